@@ -1,0 +1,37 @@
+# manipctl: the two commands of the quick start, plus benchmarks.
+#   make demo   creates .venv, installs manipctl with every extra, runs `manipctl reproduce`
+#   make test   ruff + the whole pytest suite (installs first)
+#   make bench  speed against baselines measured in the same run
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed
+OUT    ?= results
+
+.PHONY: demo test lint bench install clean
+
+$(BIN)/python:
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+
+$(STAMP): $(BIN)/python pyproject.toml
+	$(BIN)/python -m pip install --quiet -e ".[urdf,mujoco,dev]"
+	touch $(STAMP)
+
+install: $(STAMP)
+
+demo: $(STAMP)
+	$(BIN)/manipctl reproduce --out $(OUT)
+
+lint: $(STAMP)
+	$(BIN)/ruff check src tests benchmarks
+
+test: lint
+	$(BIN)/python -m pytest -q
+
+bench: $(STAMP)
+	$(BIN)/python benchmarks/run.py
+
+clean:
+	rm -rf $(VENV) results build src/*.egg-info
+	find . -name __pycache__ -type d -prune -exec rm -rf {} +

@@ -1,0 +1,37 @@
+"""manipctl: Lyapunov-based motion control of robot manipulators under uncertainty.
+
+The public surface: robots, controllers, references, the simulator and scenarios.
+"""
+
+from . import kernel_types as _kernel_types  # noqa: F401  (silences numba's notice first)
+from .control import (
+    PID,
+    Controller,
+    PDDesiredGravity,
+    PDGravity,
+    PIDGravity,
+    SaturatedPID,
+    TaskPDGravity,
+)
+from .references import Reference
+from .results import SimResult
+from .robots import KernelRobot, Robot, TwoLinkArm
+from .simulate import simulate
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "Robot",
+    "KernelRobot",
+    "TwoLinkArm",
+    "Controller",
+    "PDGravity",
+    "PDDesiredGravity",
+    "PID",
+    "SaturatedPID",
+    "PIDGravity",
+    "TaskPDGravity",
+    "Reference",
+    "SimResult",
+    "simulate",
+]

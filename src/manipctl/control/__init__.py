@@ -1,0 +1,15 @@
+"""Controllers: the laws of the chapter, one compiled kernel each."""
+
+from .base import Controller
+from .joint_space import PDDesiredGravity, PDGravity, PIDGravity, PID, SaturatedPID
+from .task_space import TaskPDGravity
+
+__all__ = [
+    "Controller",
+    "PDGravity",
+    "PDDesiredGravity",
+    "PID",
+    "SaturatedPID",
+    "PIDGravity",
+    "TaskPDGravity",
+]

@@ -1,0 +1,156 @@
+"""The Controller contract.
+
+A controller sees measurements and its own model of the robot, never the plant.
+It owns a state ``z`` (the integral of the error, theta_hat, phi_hat, ...), declared
+as named blocks in ``state_names``, with initial value ``z0``. One compiled law
+
+    law(t, q, dq, x, dx, z, ref, gains, model, model_params, u_out, dz_out)
+
+returns the torque ``u`` (n,) N m and ``dz``. ``ref`` is the reference evaluated at
+``t``: ``[pos_d, vel_d, acc_d]`` in joint space (rad) or task space (m), per
+``space``. ``gains`` is the flat float64 vector that the class packs and the kernel
+unpacks; its layout is documented by each class.
+
+The state lives in ``z``, never in ``self``: an integrator evaluates the law at trial
+points that it may throw away. Where the chapter proves dV/dt <= 0, the controller
+also provides a compiled Lyapunov function
+
+    V(t, q, dq, x, dx, z, ref, gains, plant_model, plant_params, truth) -> float
+
+evaluated with the true plant; ``truth`` is what ``lyapunov_truth(plant)`` returns
+(the true parameters that the estimates are compared with).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..robots.base import KernelRobot
+
+
+def gain_matrix(name: str, value, n: int, *, allow_zero: bool = False) -> np.ndarray:
+    """Turn a gain into an (n, n) symmetric positive definite matrix.
+
+    A scalar means ``value * I``, a length-n vector a diagonal matrix, and an
+    (n, n) array is taken as it is. Raises ``ValueError`` naming the gain if the
+    result is not finite, symmetric and positive definite (positive semi-definite
+    when ``allow_zero``).
+    """
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}: expected a number, {n} numbers or an {n}x{n} matrix") from None
+    if arr.ndim == 0:
+        K = float(arr) * np.eye(n)
+    elif arr.shape == (n,):
+        K = np.diag(arr)
+    elif arr.shape == (n, n):
+        K = arr.copy()
+    else:
+        raise ValueError(
+            f"{name}: expected a number, {n} numbers or an {n}x{n} matrix, got shape {arr.shape}"
+        )
+    if not np.all(np.isfinite(K)):
+        raise ValueError(f"{name}: expected finite values")
+    if not np.allclose(K, K.T, rtol=1e-12, atol=1e-12 * max(1.0, np.abs(K).max())):
+        raise ValueError(f"{name}: expected a symmetric matrix")
+    eig = np.linalg.eigvalsh(K)
+    if allow_zero:
+        if eig.min() < 0:
+            raise ValueError(
+                f"{name}: expected a positive semi-definite matrix, smallest eigenvalue {eig.min():.3g}"
+            )
+    elif eig.min() <= 0:
+        raise ValueError(
+            f"{name}: expected a positive definite matrix, smallest eigenvalue {eig.min():.3g}"
+        )
+    return np.ascontiguousarray(K)
+
+
+def positive_scalar(name: str, value) -> float:
+    """A finite, strictly positive scalar gain, or ``ValueError`` naming it."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}: expected a positive number, got {value!r}") from None
+    if not np.isfinite(v) or v <= 0:
+        raise ValueError(f"{name}: expected a positive number, got {value!r}")
+    return v
+
+
+class Controller:
+    """Base class: holds a model, packed gains and the compiled kernels.
+
+    Subclasses set ``law_kernel`` (and ``lyapunov_kernel`` where a V exists),
+    ``space`` ("joint" or "task"), ``equation`` (e.g. "Eq. 20"), and fill
+    ``self.gains``, ``self.state_names`` and ``self.z0`` in ``__init__``.
+    """
+
+    law_kernel = None
+    lyapunov_kernel = None
+    space: str = "joint"
+    #: whether the law reads the measured x, dx (task-space laws do)
+    needs_measurement: bool = False
+    equation: str = ""
+    name: str = ""
+
+    def __init__(self, model: KernelRobot):
+        if not isinstance(model, KernelRobot):
+            raise ValueError(
+                f"model: expected a Robot (e.g. TwoLinkArm), got {type(model).__name__}"
+            )
+        self.model = model
+        self.gains = np.zeros(0)
+        self.state_names: tuple[tuple[str, int], ...] = ()
+        self.z0 = np.zeros(0)
+
+    @property
+    def nz(self) -> int:
+        """Size of the controller's own state z."""
+        return int(sum(size for _, size in self.state_names))
+
+    def reference_size(self) -> int:
+        """Size k of one block of the reference: n in joint space, m in task space."""
+        return self.model.n if self.space == "joint" else self.model.m
+
+    def lyapunov_truth(self, plant) -> np.ndarray:
+        """The true quantities that V compares the estimates with (default: none)."""
+        return np.zeros(0)
+
+    def lyapunov_valid(self, plant) -> bool:
+        """Whether the chapter's proof of dV/dt <= 0 applies with this plant."""
+        return self.lyapunov_kernel is not None
+
+    def split_state(self, z: np.ndarray) -> dict[str, np.ndarray]:
+        """Split z (..., nz) into its named blocks."""
+        out, i = {}, 0
+        for name, size in self.state_names:
+            out[name] = z[..., i : i + size]
+            i += size
+        return out
+
+    def law(self, t, q, dq, x, dx, z, ref):
+        """Evaluate the compiled law once: returns ``(u (n,) N m, dz (nz,))``."""
+        n = self.model.n
+        u = np.empty(n)
+        dz = np.empty(self.nz)
+        f = np.ascontiguousarray
+        self.law_kernel(
+            float(t),
+            f(q, float),
+            f(dq, float),
+            f(x, float),
+            f(dx, float),
+            f(z, float),
+            f(ref, float),
+            self.gains,
+            self.model.kernels,
+            self.model.params,
+            u,
+            dz,
+        )
+        return u, dz
+
+    def describe(self) -> dict:
+        """A JSON-friendly description (for metrics.json)."""
+        return {"law": self.name, "equation": self.equation, "space": self.space}

@@ -1,0 +1,194 @@
+"""Joint-space set-point laws: PD + gravity (Eq. 20, 34), PID (Eq. 35, 36, 106).
+
+The reference is joint-space: ``ref = [q_d (n), dq_d (n), ddq_d (n)]`` in rad.
+Gains are packed row-major as full (n, n) matrices.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from .. import kernel_types as kt
+from .base import Controller, gain_matrix, positive_scalar
+from .saturation import KINDS, saturate
+
+
+@njit(cache=True, inline="always")
+def _pd_terms(q, dq, ref, Kp, Kv, u):
+    """u <- u - Kp (q - q_d) - Kv dq, with Kp, Kv flat (n*n,) row-major."""
+    n = q.shape[0]
+    for i in range(n):
+        acc = 0.0
+        for j in range(n):
+            acc += Kp[i * n + j] * (q[j] - ref[j]) + Kv[i * n + j] * dq[j]
+        u[i] -= acc
+
+
+@njit(kt.LAW_SIG, cache=True)
+def pd_gravity_law(t, q, dq, x, dx, z, ref, gains, model, mp, u, dz):
+    """PD plus gravity, Eq. 20: u = -Kv dq - Kp q~ + g^(q). gains = [Kp, Kv]."""
+    n = q.shape[0]
+    model[kt.GRAVITY](q, mp, u)  # g^(q) from the controller's own model
+    _pd_terms(q, dq, ref, gains[: n * n], gains[n * n : 2 * n * n], u)  # Eq. 20
+
+
+@njit(kt.LAW_SIG, cache=True)
+def pd_desired_gravity_law(t, q, dq, x, dx, z, ref, gains, model, mp, u, dz):
+    """PD plus desired gravity, Eq. 34: u = -Kv dq - Kp q~ + g^(q_d). gains = [Kp, Kv]."""
+    n = q.shape[0]
+    model[kt.GRAVITY](ref[:n], mp, u)  # g^(q_d): computable off-line
+    _pd_terms(q, dq, ref, gains[: n * n], gains[n * n : 2 * n * n], u)  # Eq. 34
+
+
+@njit(kt.LYAPUNOV_SIG, cache=True)
+def pd_lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth):
+    """Eq. 22: V = 1/2 dq^T M(q) dq + 1/2 q~^T Kp q~, with the true M."""
+    n = q.shape[0]
+    M = np.empty((n, n))
+    plant[kt.INERTIA](q, pp, M)
+    v = 0.0
+    for i in range(n):
+        for j in range(n):
+            v += 0.5 * dq[i] * M[i, j] * dq[j]
+            v += 0.5 * (q[i] - ref[i]) * gains[i * n + j] * (q[j] - ref[j])
+    return v
+
+
+@njit(cache=True)
+def _pid(q, dq, z, ref, gains, model, mp, u, dz, with_gravity):
+    # gains = [Kp (n*n), Ki (n*n), Kv (n*n), saturation kind, saturation level]
+    # kind < 0 means no saturation (the integral of q~ itself).
+    n = q.shape[0]
+    nn = n * n
+    kind = int(gains[3 * nn])
+    level = gains[3 * nn + 1]
+    if with_gravity:
+        model[kt.GRAVITY](q, mp, u)
+    else:
+        for i in range(n):
+            u[i] = 0.0
+    _pd_terms(q, dq, ref, gains[:nn], gains[2 * nn : 3 * nn], u)
+    for i in range(n):
+        acc = 0.0
+        for j in range(n):
+            acc += gains[nn + i * n + j] * z[j]
+        u[i] -= acc  # - Ki * integral
+        e = q[i] - ref[i]
+        dz[i] = e if kind < 0 else saturate(kind, level, e)
+
+
+@njit(kt.LAW_SIG, cache=True)
+def pid_law(t, q, dq, x, dx, z, ref, gains, model, mp, u, dz):
+    """PID, Eq. 35: u = -Kv dq - Kp q~ - Ki int q~ dt. z = int q~ dt."""
+    _pid(q, dq, z, ref, gains, model, mp, u, dz, False)  # Eq. 35 (Eq. 36 when saturated)
+
+
+@njit(kt.LAW_SIG, cache=True)
+def pid_gravity_law(t, q, dq, x, dx, z, ref, gains, model, mp, u, dz):
+    """PID plus gravity, Eq. 106: u = -Kv dq - Kp q~ - Ki int q~ dt + g^(q)."""
+    _pid(q, dq, z, ref, gains, model, mp, u, dz, True)  # Eq. 106
+
+
+class PDGravity(Controller):
+    """PD plus gravity, Eq. 20: ``u = -Kv dq - Kp (q - q_d) + g^(q)``.
+
+    With a wrong ``model`` (e.g. ``arm.scaled(1.1, [...])``) g^ is that model's
+    gravity, and the arm settles with an offset (Fig. 15).
+
+    Parameters
+    ----------
+    model : Robot
+        The controller's model of the arm (its gravity is used).
+    Kp, Kv : scalar, (n,) or (n, n)
+        Symmetric positive definite gains, N m/rad and N m s/rad.
+    """
+
+    law_kernel = staticmethod(pd_gravity_law)
+    lyapunov_kernel = staticmethod(pd_lyapunov)
+    equation = "Eq. 20"
+    name = "pd-gravity"
+
+    def __init__(self, model, Kp, Kv):
+        super().__init__(model)
+        n = model.n
+        self.Kp = gain_matrix("Kp", Kp, n)
+        self.Kv = gain_matrix("Kv", Kv, n)
+        self.gains = np.concatenate([self.Kp.ravel(), self.Kv.ravel()])
+
+    def lyapunov_valid(self, plant) -> bool:
+        # Eq. 25 needs g^ = g; otherwise V of Eq. 22 may rise.
+        return _same_gravity(self.model, plant)
+
+
+class PDDesiredGravity(PDGravity):
+    """PD plus desired gravity, Eq. 34: ``u = -Kv dq - Kp (q - q_d) + g^(q_d)``.
+
+    The gravity term is a constant, computable off-line.
+    """
+
+    law_kernel = staticmethod(pd_desired_gravity_law)
+    lyapunov_kernel = None  # Eq. 22 is not a Lyapunov function for Eq. 34
+    equation = "Eq. 34"
+    name = "pd-desired-gravity"
+
+
+class PID(Controller):
+    """PID, Eq. 35: ``u = -Kv dq - Kp q~ - Ki int q~ dt`` (no gravity term).
+
+    The state is ``integral`` (n,), rad s. Locally asymptotically stable only.
+    """
+
+    law_kernel = staticmethod(pid_law)
+    equation = "Eq. 35"
+    name = "pid"
+    _saturation = None
+
+    def __init__(self, model, Kp, Ki, Kv, saturation: str | None = None, level: float = 1.0):
+        super().__init__(model)
+        n = model.n
+        self.Kp = gain_matrix("Kp", Kp, n)
+        self.Ki = gain_matrix("Ki", Ki, n)
+        self.Kv = gain_matrix("Kv", Kv, n)
+        if saturation is None:
+            kind = -1
+        elif saturation in KINDS:
+            kind = KINDS[saturation]
+        else:
+            raise ValueError(f"saturation: expected one of {', '.join(KINDS)}, got {saturation!r}")
+        self.saturation = saturation
+        self.level = positive_scalar("level", level)
+        self.gains = np.concatenate(
+            [self.Kp.ravel(), self.Ki.ravel(), self.Kv.ravel(), [float(kind), self.level]]
+        )
+        self.state_names = (("integral", n),)
+        self.z0 = np.zeros(n)
+
+
+class SaturatedPID(PID):
+    """Saturated-integral PID, Eq. 36: ``u = -Kv dq - Kp q~ - Ki int s(q~) dt``.
+
+    ``s`` is a saturation of Definition 1 (``"tanh"`` or ``"flat"``) with level
+    ``level`` rad.
+    """
+
+    equation = "Eq. 36"
+    name = "saturated-pid"
+
+    def __init__(self, model, Kp, Ki, Kv, saturation: str = "tanh", level: float = 0.1):
+        super().__init__(model, Kp, Ki, Kv, saturation=saturation, level=level)
+
+
+class PIDGravity(PID):
+    """PID plus gravity, Eq. 106: ``u = -Kv dq - Kp q~ - Ki int q~ dt + g^(q)``."""
+
+    law_kernel = staticmethod(pid_gravity_law)
+    equation = "Eq. 106"
+    name = "pid-gravity"
+
+
+def _same_gravity(model, plant) -> bool:
+    try:
+        return bool(np.allclose(model.gravity_params, plant.gravity_params, rtol=1e-12, atol=0))
+    except AttributeError:
+        return False

@@ -1,0 +1,30 @@
+"""Saturation functions s(.) in the sense of Definition 1 (Eq. 54).
+
+Each is a scalar kernel ``saturate(kind, level, phi)``; ``level`` (gamma) sets
+where it saturates. The kinds:
+
+- ``TANH`` (0): s(phi) = gamma tanh(phi / gamma). Smooth, strictly increasing,
+  tends to +-gamma.
+- ``FLAT`` (1): s(phi) = phi - phi |phi| / (2 gamma) for |phi| < gamma, and
+  +-gamma/2 beyond: C1 and exactly flat past gamma.
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+TANH = 0
+FLAT = 1
+KINDS = {"tanh": TANH, "flat": FLAT}
+
+
+@njit(cache=True)
+def saturate(kind, level, phi):
+    if kind == TANH:
+        return level * math.tanh(phi / level)
+    a = abs(phi)
+    if a >= level:
+        return 0.5 * level if phi > 0 else -0.5 * level
+    return phi - phi * a / (2.0 * level)

@@ -1,0 +1,87 @@
+"""Task-space laws: task PD + gravity (Eq. 28, sign per ERRATA.md).
+
+The reference is task-space: ``ref = [x_d (m), dx_d (m), ddx_d (m)]`` in metres.
+``x`` and ``dx`` are the measured task-space position and velocity.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from .. import kernel_types as kt
+from .base import Controller, gain_matrix
+from .joint_space import _same_gravity
+
+
+@njit(kt.LAW_SIG, cache=True)
+def task_pd_gravity_law(t, q, dq, x, dx, z, ref, gains, model, mp, u, dz):
+    """Task-space PD plus gravity, Eq. 28 (corrected): u = -J^T (Kv x~' + Kp x~) + g^(q).
+
+    gains = [Kp (m*m), Kv (m*m)].
+    """
+    n = q.shape[0]
+    m = x.shape[0]
+    J = np.empty((m, n))
+    model[kt.JACOBIAN](q, mp, J)
+    model[kt.GRAVITY](q, mp, u)
+    for i in range(m):
+        f = 0.0  # f = Kv (dx - dx_d) + Kp (x - x_d)
+        for j in range(m):
+            f += gains[m * m + i * m + j] * (dx[j] - ref[m + j]) + gains[i * m + j] * (
+                x[j] - ref[j]
+            )
+        for k in range(n):
+            u[k] -= J[i, k] * f  # Eq. 28: -J^T f
+
+
+@njit(kt.LYAPUNOV_SIG, cache=True)
+def task_pd_lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth):
+    """Eq. 30: V = 1/2 dq^T M(q) dq + 1/2 x~^T Kp x~, with the true M."""
+    n = q.shape[0]
+    m = x.shape[0]
+    M = np.empty((n, n))
+    plant[kt.INERTIA](q, pp, M)
+    v = 0.0
+    for i in range(n):
+        for j in range(n):
+            v += 0.5 * dq[i] * M[i, j] * dq[j]
+    for i in range(m):
+        for j in range(m):
+            v += 0.5 * (x[i] - ref[i]) * gains[i * m + j] * (x[j] - ref[j])
+    return v
+
+
+class TaskPDGravity(Controller):
+    """Task-space PD plus gravity, Eq. 28 with the sign of ERRATA.md::
+
+        u = -J^T(q) (Kv (dx - dx_d) + Kp (x - x_d)) + g^(q)
+
+    ``J`` and ``g^`` come from the controller's model; ``x``, ``dx`` are measured.
+
+    Parameters
+    ----------
+    model : Robot
+    Kp, Kv : scalar, (m,) or (m, m)
+        Symmetric positive definite gains, N/m and N s/m.
+    """
+
+    law_kernel = staticmethod(task_pd_gravity_law)
+    lyapunov_kernel = staticmethod(task_pd_lyapunov)
+    space = "task"
+    needs_measurement = True
+    equation = "Eq. 28"
+    name = "task-pd-gravity"
+
+    def __init__(self, model, Kp, Kv):
+        super().__init__(model)
+        m = model.m
+        self.Kp = gain_matrix("Kp", Kp, m)
+        self.Kv = gain_matrix("Kv", Kv, m)
+        self.gains = np.concatenate([self.Kp.ravel(), self.Kv.ravel()])
+
+    def lyapunov_valid(self, plant) -> bool:
+        same_kin = np.allclose(
+            self.model.kinematic_params, plant.kinematic_params, rtol=1e-12, atol=0
+        )
+        return _same_gravity(self.model, plant) and bool(same_kin)

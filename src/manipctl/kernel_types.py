@@ -1,0 +1,133 @@
+"""The numba signatures of the compiled contracts.
+
+Every robot model, control law, Lyapunov function and reference is a plain
+``@njit(SIGNATURE, cache=True)`` function with one of the signatures below.
+The closed-loop integrators take them as *first-class function pointers*
+(``numba.types.FunctionType``), so one cached, compiled integrator serves every
+combination of plant, controller and reference, and a new law needs no
+recompilation of the integrators.
+
+All kernels write their results into output arguments (the last ones) instead of
+returning new arrays: nothing is allocated per call, which is what a 1 kHz hardware
+loop and a batch of ten thousand runs need.
+
+A robot model is a tuple of nine function pointers, indexed by the constants below::
+
+    model[INERTIA](q, p, M)                       M  (n, n)   kg m^2
+    model[CORIOLIS](q, dq, p, C)                  C  (n, n)   Christoffel form (Eq. 6)
+    model[DAMPING](q, p, D)                       D  (n, n)   N m s/rad
+    model[GRAVITY](q, p, g)                       g  (n,)     N m
+    model[FKINE](q, p, x)                         x  (m,)     m
+    model[JACOBIAN](q, p, J)                      J  (m, n)
+    model[REGRESSOR](q, dq, dq_r, ddq_r, p, Y)    Y  (n, p_d)  Eq. 45
+    model[KINEMATIC_REGRESSOR](q, dq, p, Y_k)     Y_k (m, p_k) Eq. 16/19
+    model[GRAVITY_REGRESSOR](q, p, Z)             Z  (n, p_g)  Eq. 69
+
+``p`` is the robot's own parameter vector (for the two-link arm, Table 1).
+"""
+
+from __future__ import annotations
+
+import warnings
+
+from numba import types
+from numba.core.errors import NumbaExperimentalFeatureWarning
+from numba.core.types.function_type import WrapperAddressProtocol
+from numba.experimental.function_type import _get_wrapper_address
+
+# First-class function types are marked experimental in numba, but they are the
+# mechanism that lets one cached integrator call any kernel; silence the notice.
+warnings.filterwarnings("ignore", category=NumbaExperimentalFeatureWarning)
+
+f8 = types.float64
+i8 = types.int64
+vec = types.float64[::1]
+mat = types.float64[:, ::1]
+
+# --- robot model -------------------------------------------------------------
+INERTIA = 0
+CORIOLIS = 1
+DAMPING = 2
+GRAVITY = 3
+FKINE = 4
+JACOBIAN = 5
+REGRESSOR = 6
+KINEMATIC_REGRESSOR = 7
+GRAVITY_REGRESSOR = 8
+
+Q_P_MAT = types.void(vec, vec, mat)  # inertia, damping, jacobian, gravity_regressor
+Q_DQ_P_MAT = types.void(vec, vec, vec, mat)  # coriolis, kinematic_regressor
+Q_P_VEC = types.void(vec, vec, vec)  # gravity, fkine
+REGRESSOR_SIG = types.void(vec, vec, vec, vec, vec, mat)
+
+MODEL_SIGNATURES = (
+    Q_P_MAT,  # INERTIA
+    Q_DQ_P_MAT,  # CORIOLIS
+    Q_P_MAT,  # DAMPING
+    Q_P_VEC,  # GRAVITY
+    Q_P_VEC,  # FKINE
+    Q_P_MAT,  # JACOBIAN
+    REGRESSOR_SIG,  # REGRESSOR
+    Q_DQ_P_MAT,  # KINEMATIC_REGRESSOR
+    Q_P_MAT,  # GRAVITY_REGRESSOR
+)
+MODEL = types.Tuple([types.FunctionType(s) for s in MODEL_SIGNATURES])
+
+# --- controller --------------------------------------------------------------
+#: law(t, q, dq, x, dx, z, ref, gains, model, model_params, u_out, dz_out)
+LAW_SIG = types.void(f8, vec, vec, vec, vec, vec, vec, vec, MODEL, vec, vec, vec)
+LAW = types.FunctionType(LAW_SIG)
+
+#: V(t, q, dq, x, dx, z, ref, gains, plant_model, plant_params, truth) -> V
+LYAPUNOV_SIG = f8(f8, vec, vec, vec, vec, vec, vec, vec, MODEL, vec, vec)
+LYAPUNOV = types.FunctionType(LYAPUNOV_SIG)
+
+# --- reference ---------------------------------------------------------------
+#: reference(t, ref_params, out): out = [pos_d (k), vel_d (k), acc_d (k)]
+REFERENCE_SIG = types.void(f8, vec, vec)
+REFERENCE = types.FunctionType(REFERENCE_SIG)
+
+
+# --- pointers ----------------------------------------------------------------
+class KernelPointer(WrapperAddressProtocol):
+    """A compiled kernel as a first-class function pointer, resolved once.
+
+    Numba resolves a dispatcher passed as a function-typed argument on *every*
+    call (a few tens of microseconds each); this object caches the address.
+    """
+
+    __slots__ = ("kernel", "_sig", "_addr")
+
+    def __init__(self, kernel, sig):
+        self.kernel = kernel  # keeps the compiled code alive
+        self._sig = sig
+        self._addr = _get_wrapper_address(kernel, sig)
+
+    def __wrapper_address__(self):
+        return self._addr
+
+    def signature(self):
+        return self._sig
+
+    def __call__(self, *args):
+        return self.kernel(*args)
+
+    def __repr__(self):
+        return f"KernelPointer({getattr(self.kernel, '__name__', self.kernel)!r})"
+
+
+_POINTERS: dict = {}
+
+
+def pointer(kernel, sig) -> KernelPointer:
+    """The cached :class:`KernelPointer` of ``kernel`` for signature ``sig``."""
+    key = (id(kernel), str(sig))
+    ptr = _POINTERS.get(key)
+    if ptr is None or ptr.kernel is not kernel:
+        ptr = _POINTERS[key] = KernelPointer(kernel, sig)
+    return ptr
+
+
+def model_pointers(kernels) -> tuple:
+    """The nine model kernels of a robot as pointers (see the module docstring)."""
+    return tuple(pointer(k, s) for k, s in zip(kernels, MODEL_SIGNATURES, strict=True))

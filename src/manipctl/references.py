@@ -1,0 +1,107 @@
+"""Set-points and desired trajectories (Eq. 107, 108).
+
+Every reference is one compiled kernel, ``reference(t, params, out)``, that writes
+``out = [pos_d (k), vel_d (k), acc_d (k)]``: joint angles in rad or task positions
+in m, and their first two time derivatives.
+
+All references here are sums of sinusoids on top of a ramp, per coordinate::
+
+    pos_d_i(t) = offset_i + slope_i t + sum_j amp_ij sin(omega_ij t + phase_ij)
+
+A set-point has no slope and no terms; Eq. 107 and Eq. 108 are two terms each.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from . import kernel_types as kt
+
+
+@njit(kt.REFERENCE_SIG, cache=True)
+def trig_reference(t, rp, out):
+    # rp = [k, n_terms, offset (k), slope (k), (amp (k), omega (k), phase (k)) * n_terms]
+    k = int(rp[0])
+    nt = int(rp[1])
+    for i in range(k):
+        out[i] = rp[2 + i] + rp[2 + k + i] * t
+        out[k + i] = rp[2 + k + i]
+        out[2 * k + i] = 0.0
+    base = 2 + 2 * k
+    for j in range(nt):
+        o = base + 3 * k * j
+        for i in range(k):
+            a = rp[o + i]
+            w = rp[o + k + i]
+            ph = rp[o + 2 * k + i]
+            s = math.sin(w * t + ph)
+            c = math.cos(w * t + ph)
+            out[i] += a * s
+            out[k + i] += a * w * c
+            out[2 * k + i] -= a * w * w * s
+
+
+class Reference:
+    """A desired position (set-point or trajectory) in joint or task space.
+
+    Parameters
+    ----------
+    offset : (k,) rad or m
+    slope : (k,) rad/s or m/s, optional
+    terms : list of (amp (k,), omega (k,) rad/s, phase (k,) rad), optional
+    space : "joint" or "task"
+    """
+
+    kernel = staticmethod(trig_reference)
+
+    def __init__(self, offset, slope=None, terms=(), space: str = "joint", label: str = ""):
+        offset = np.atleast_1d(np.asarray(offset, dtype=float))
+        k = offset.shape[0]
+        slope = np.zeros(k) if slope is None else np.asarray(slope, dtype=float).reshape(k)
+        parts = [np.array([k, len(terms)], dtype=float), offset, slope]
+        for amp, omega, phase in terms:
+            parts += [
+                np.broadcast_to(np.asarray(v, dtype=float), (k,)) for v in (amp, omega, phase)
+            ]
+        self.params = np.ascontiguousarray(np.concatenate(parts))
+        self.k = k
+        self.space = space
+        self.label = label
+        self.is_setpoint = len(terms) == 0 and not np.any(slope)
+        if not np.all(np.isfinite(self.params)):
+            raise ValueError("reference: expected finite numbers")
+
+    def __call__(self, t) -> np.ndarray:
+        """``[pos_d, vel_d, acc_d]`` (3k,) at time t (s)."""
+        out = np.empty(3 * self.k)
+        self.kernel(float(t), self.params, out)
+        return out
+
+    @classmethod
+    def setpoint(cls, value, space: str = "joint") -> Reference:
+        """A constant desired position."""
+        return cls(value, space=space, label="set-point")
+
+    @classmethod
+    def eq107(cls) -> Reference:
+        """Eq. 107: q_d(t) = [0.1 + 0.1 t + 0.2 sin t, 0.1 + 0.1 t + 0.2 cos t] rad."""
+        return cls(
+            [0.1, 0.1],
+            slope=[0.1, 0.1],
+            terms=[([0.2, 0.2], [1.0, 1.0], [0.0, math.pi / 2])],
+            space="joint",
+            label="Eq. 107",
+        )
+
+    @classmethod
+    def eq108(cls) -> Reference:
+        """Eq. 108: x_d(t) = [0.15 + 0.05 sin(t/2), 0.15 + 0.05 cos(t/2)] m."""
+        return cls(
+            [0.15, 0.15],
+            terms=[([0.05, 0.05], [0.5, 0.5], [0.0, math.pi / 2])],
+            space="task",
+            label="Eq. 108",
+        )

@@ -1,0 +1,168 @@
+"""SimResult: the recorded closed loop, its metrics, and save/load.
+
+Arrays are time-major: ``t (N,)``, ``q, dq, u (N, n)``, ``x, dx (N, m)``, the
+reference ``pos_d, vel_d, acc_d (N, k)``, every controller state under its own name
+(``integral``, ``theta_hat``, ...), and ``V (N,)`` where the controller has one.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+
+@dataclass
+class SimResult:
+    """One closed-loop run.
+
+    Attributes
+    ----------
+    t : (N,) s
+    q, dq : (N, n) rad, rad/s
+    u : (N, n) N m, the torque the law gave at each sample
+    x, dx : (N, m) m, m/s, the measured task-space position and velocity
+    pos_d, vel_d, acc_d : (N, k), the reference (rad or m), ``space`` says which
+    states : dict name -> (N, size), the controller's own state z
+    dz : (N, nz), dz/dt at each sample
+    V : (N,) or None, the controller's Lyapunov function, evaluated with the plant
+    status : "ok", "diverged", "max_steps" or "step_underflow"
+    message : str, a human-readable account of how the run ended
+    metrics : dict, see :func:`compute_metrics` (claims are added by scenarios)
+    info : dict, integrator statistics and the run's settings
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    dq: np.ndarray
+    u: np.ndarray
+    x: np.ndarray
+    dx: np.ndarray
+    pos_d: np.ndarray
+    vel_d: np.ndarray
+    acc_d: np.ndarray
+    space: str
+    states: dict = field(default_factory=dict)
+    dz: np.ndarray | None = None
+    V: np.ndarray | None = None
+    status: str = "ok"
+    message: str = ""
+    metrics: dict = field(default_factory=dict)
+    info: dict = field(default_factory=dict)
+    name: str = ""
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+    @property
+    def error(self) -> np.ndarray:
+        """(N, k): q - q_d in joint space (rad), x - x_d in task space (m)."""
+        return (self.q if self.space == "joint" else self.x) - self.pos_d
+
+    def __getattr__(self, item):
+        # controller states by name: result.integral, result.theta_hat, ...
+        states = self.__dict__.get("states", {})
+        if item in states:
+            return states[item]
+        raise AttributeError(item)
+
+    # -- files ---------------------------------------------------------------------
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The arrays of trajectory.npz, under their documented keys."""
+        d = "q" if self.space == "joint" else "x"
+        out = {
+            "t": self.t,
+            "q": self.q,
+            "dq": self.dq,
+            "u": self.u,
+            "x": self.x,
+            "dx": self.dx,
+            f"{d}_d": self.pos_d,
+            f"d{d}_d": self.vel_d,
+            f"dd{d}_d": self.acc_d,
+        }
+        out.update(self.states)
+        if self.V is not None:
+            out["V"] = self.V
+        return out
+
+    def save(self, directory) -> Path:
+        """Write ``trajectory.npz`` and ``metrics.json`` into ``directory``."""
+        path = Path(directory)
+        path.mkdir(parents=True, exist_ok=True)
+        np.savez_compressed(path / "trajectory.npz", **self.arrays())
+        doc = {
+            "name": self.name,
+            "status": self.status,
+            "message": self.message,
+            **_jsonable(self.metrics),
+            "info": _jsonable(self.info),
+        }
+        (path / "metrics.json").write_text(json.dumps(doc, indent=2, allow_nan=False) + "\n")
+        return path
+
+
+def _jsonable(obj):
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _jsonable(obj.tolist())
+    if isinstance(obj, (np.floating, float)):
+        v = float(obj)
+        return v if math.isfinite(v) else None
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, np.bool_):
+        return bool(obj)
+    return obj
+
+
+def settling_time(t: np.ndarray, err_norm: np.ndarray, fraction: float = 0.02) -> float | None:
+    """Earliest time after which ``err_norm`` stays within ``fraction`` of its
+    initial value until the end; None if it never settles (or starts at zero)."""
+    e0 = float(err_norm[0])
+    if not e0 > 0:
+        return None
+    outside = np.nonzero(err_norm > fraction * e0)[0]
+    if outside.size == 0:
+        return float(t[0])
+    last = outside[-1]
+    if last + 1 >= t.size:
+        return None
+    return float(t[last + 1])
+
+
+def compute_metrics(res: SimResult, steady_fraction: float = 0.1) -> dict:
+    """Final error, steady-state error, peak |u| per joint, 2 % settling time, and
+    the largest rise of V between samples.
+
+    ``steady_state_error`` is the largest error norm over the last
+    ``steady_fraction`` of the run.
+    """
+    e = res.error
+    en = np.linalg.norm(e, axis=1)
+    t = res.t
+    tail = t >= t[-1] - steady_fraction * (t[-1] - t[0])
+    unit = "rad" if res.space == "joint" else "m"
+    m = {
+        "error_unit": unit,
+        "t_final": float(t[-1]),
+        "final_error": float(en[-1]),
+        "final_error_vector": e[-1].tolist(),
+        "steady_state_error": float(en[tail].max()),
+        "peak_abs_u": np.abs(res.u).max(axis=0).tolist(),
+        "settling_time_2pct": settling_time(t, en, 0.02),
+    }
+    if res.V is not None and res.V.size > 1:
+        dV = np.diff(res.V)
+        m["V0"] = float(res.V[0])
+        m["V_final"] = float(res.V[-1])
+        m["V_max_increase"] = float(max(dV.max(), 0.0))
+        m["V_max_increase_relative"] = float(max(dV.max(), 0.0) / max(abs(res.V[0]), 1e-300))
+    return m

@@ -1,0 +1,161 @@
+"""The Robot contract: names, shapes and units of every method.
+
+A robot has ``n`` joints and ``m`` task coordinates. Its dynamics (Eq. 3) are::
+
+    M(q) ddq + C(q, dq) dq + D(q) dq + g(q) = u
+
+Every method takes NumPy arrays (anything ``np.asarray`` accepts) and returns new
+arrays. ``KernelRobot`` implements all of them on top of the nine compiled model
+kernels listed in :mod:`manipctl.kernel_types`, so the NumPy face of a robot and
+the compiled simulator share one implementation of every equation.
+
+A model is immutable: ``robot.replace(m1=5.5)`` returns a new one. That is how a
+controller gets a wrong model of the plant.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from .. import kernel_types as kt
+
+
+@runtime_checkable
+class Robot(Protocol):
+    """What every robot provides (see the module docstring for the equations)."""
+
+    n: int
+    m: int
+
+    def inertia(self, q) -> np.ndarray: ...  # (n,) rad -> (n, n) kg m^2
+    def coriolis(self, q, dq) -> np.ndarray: ...  # -> (n, n), Christoffel form
+    def damping(self, q) -> np.ndarray: ...  # -> (n, n) N m s/rad
+    def gravity(self, q) -> np.ndarray: ...  # -> (n,) N m
+    def fkine(self, q) -> np.ndarray: ...  # -> (m,) m
+    def jacobian(self, q) -> np.ndarray: ...  # -> (m, n)
+    def regressor(self, q, dq, dq_r, ddq_r) -> np.ndarray: ...  # -> (n, p_d)
+    def kinematic_regressor(self, q, dq) -> np.ndarray: ...  # -> (m, p_k)
+    def gravity_regressor(self, q) -> np.ndarray: ...  # -> (n, p_g)
+    def forward_dynamics(self, q, dq, u) -> np.ndarray: ...  # -> ddq (n,) rad/s^2
+    def inverse_dynamics(self, q, dq, ddq) -> np.ndarray: ...  # -> u (n,) N m
+
+    @property
+    def dynamic_params(self) -> np.ndarray: ...  # (p_d,)
+
+    @property
+    def kinematic_params(self) -> np.ndarray: ...  # (p_k,)
+
+    @property
+    def gravity_params(self) -> np.ndarray: ...  # (p_g,)
+
+
+def _vec(name: str, value, size: int) -> np.ndarray:
+    arr = np.ascontiguousarray(value, dtype=np.float64)
+    if arr.shape != (size,):
+        raise ValueError(f"{name}: expected shape ({size},), got {arr.shape}")
+    return arr
+
+
+class KernelRobot:
+    """A robot whose model is a tuple of compiled kernels plus a parameter vector.
+
+    Subclasses set ``n``, ``m``, ``p_d``, ``p_k``, ``p_g`` and provide ``kernels``
+    (the model tuple of :mod:`manipctl.kernel_types`) and ``params`` (a read-only
+    float64 vector). Everything else is derived here.
+    """
+
+    n: int
+    m: int
+    p_d: int
+    p_k: int
+    p_g: int
+    kernels: tuple
+    params: np.ndarray
+    #: True when every kernel is numba-compiled (the simulator can run it natively).
+    compiled: bool = True
+
+    # -- dynamics ---------------------------------------------------------------
+    def inertia(self, q) -> np.ndarray:
+        """Inertia matrix M(q), (n, n) kg m^2, for q (n,) rad."""
+        out = np.empty((self.n, self.n))
+        self.kernels[kt.INERTIA](_vec("q", q, self.n), self.params, out)
+        return out
+
+    def coriolis(self, q, dq) -> np.ndarray:
+        """Coriolis and centripetal matrix C(q, dq), (n, n), Christoffel form (Eq. 6)."""
+        out = np.empty((self.n, self.n))
+        self.kernels[kt.CORIOLIS](_vec("q", q, self.n), _vec("dq", dq, self.n), self.params, out)
+        return out
+
+    def damping(self, q) -> np.ndarray:
+        """Viscous damping matrix D(q), (n, n) N m s/rad."""
+        out = np.empty((self.n, self.n))
+        self.kernels[kt.DAMPING](_vec("q", q, self.n), self.params, out)
+        return out
+
+    def gravity(self, q) -> np.ndarray:
+        """Gravity torque g(q), (n,) N m."""
+        out = np.empty(self.n)
+        self.kernels[kt.GRAVITY](_vec("q", q, self.n), self.params, out)
+        return out
+
+    def forward_dynamics(self, q, dq, u) -> np.ndarray:
+        """Joint acceleration ddq (n,) rad/s^2 from Eq. 3 for torque u (n,) N m."""
+        q = _vec("q", q, self.n)
+        dq = _vec("dq", dq, self.n)
+        u = _vec("u", u, self.n)
+        rhs = u - (self.coriolis(q, dq) + self.damping(q)) @ dq - self.gravity(q)
+        return np.linalg.solve(self.inertia(q), rhs)
+
+    def inverse_dynamics(self, q, dq, ddq) -> np.ndarray:
+        """Torque u (n,) N m that produces ddq (n,) rad/s^2 at (q, dq), Eq. 3."""
+        q = _vec("q", q, self.n)
+        dq = _vec("dq", dq, self.n)
+        ddq = _vec("ddq", ddq, self.n)
+        return (
+            self.inertia(q) @ ddq + (self.coriolis(q, dq) + self.damping(q)) @ dq + self.gravity(q)
+        )
+
+    # -- kinematics -------------------------------------------------------------
+    def fkine(self, q) -> np.ndarray:
+        """Task-space position x = h(q), (m,) m (Eq. 13)."""
+        out = np.empty(self.m)
+        self.kernels[kt.FKINE](_vec("q", q, self.n), self.params, out)
+        return out
+
+    def jacobian(self, q) -> np.ndarray:
+        """Jacobian J(q), (m, n), with dx = J dq (Eq. 14)."""
+        out = np.empty((self.m, self.n))
+        self.kernels[kt.JACOBIAN](_vec("q", q, self.n), self.params, out)
+        return out
+
+    # -- regressors -------------------------------------------------------------
+    def regressor(self, q, dq, dq_r, ddq_r) -> np.ndarray:
+        """Slotine-Li regressor Y (n, p_d), Eq. 45:
+        ``Y @ dynamic_params = M ddq_r + C(q, dq) dq_r + D dq_r + g``."""
+        out = np.empty((self.n, self.p_d))
+        self.kernels[kt.REGRESSOR](
+            _vec("q", q, self.n),
+            _vec("dq", dq, self.n),
+            _vec("dq_r", dq_r, self.n),
+            _vec("ddq_r", ddq_r, self.n),
+            self.params,
+            out,
+        )
+        return out
+
+    def kinematic_regressor(self, q, dq) -> np.ndarray:
+        """Kinematic regressor Y_k (m, p_k), Eq. 16: ``Y_k @ kinematic_params = J dq``."""
+        out = np.empty((self.m, self.p_k))
+        self.kernels[kt.KINEMATIC_REGRESSOR](
+            _vec("q", q, self.n), _vec("dq", dq, self.n), self.params, out
+        )
+        return out
+
+    def gravity_regressor(self, q) -> np.ndarray:
+        """Gravity regressor Z (n, p_g), Eq. 69: ``Z @ gravity_params = g(q)``."""
+        out = np.empty((self.n, self.p_g))
+        self.kernels[kt.GRAVITY_REGRESSOR](_vec("q", q, self.n), self.params, out)
+        return out

@@ -1,0 +1,306 @@
+"""The chapter's two-link planar arm: Fig. 1, Table 1, Appendix 2, Examples 1-4.
+
+Uniform rods (ERRATA.md): the factor 4/3 in M(q) is the rod's inertia about its
+joint. ``q1`` is measured from the horizontal x axis, ``q2`` relative to link 1,
+gravity acts along -y. The task space is the tip position (x, y) in metres.
+
+The parameter vector ``p`` handed to the kernels is, in this order::
+
+    p = [m1, m2, l1, l2, lc1, lc2, d1, d2, g]
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields
+from dataclasses import replace as _dc_replace
+
+import numpy as np
+from numba import njit
+
+from .. import kernel_types as kt
+from .base import KernelRobot
+
+PARAM_NAMES = ("m1", "m2", "l1", "l2", "lc1", "lc2", "d1", "d2", "g")
+M1, M2, L1, L2, LC1, LC2, D1, D2, G = range(9)
+
+
+@njit(kt.Q_P_MAT, cache=True)
+def _inertia(q, p, M):
+    # Eq. 113
+    h = p[M2] * p[L1] * p[LC2]
+    c2 = math.cos(q[1])
+    m22 = 4.0 / 3.0 * p[M2] * p[LC2] ** 2
+    M[0, 0] = 4.0 / 3.0 * p[M1] * p[LC1] ** 2 + m22 + p[M2] * p[L1] ** 2 + 2.0 * h * c2
+    M[0, 1] = m22 + h * c2
+    M[1, 0] = M[0, 1]
+    M[1, 1] = m22
+
+
+@njit(kt.Q_DQ_P_MAT, cache=True)
+def _coriolis(q, dq, p, C):
+    # Eq. 114 (Christoffel form, Eq. 6)
+    h = p[M2] * p[L1] * p[LC2] * math.sin(q[1])
+    C[0, 0] = -h * dq[1]
+    C[0, 1] = -h * (dq[0] + dq[1])
+    C[1, 0] = h * dq[0]
+    C[1, 1] = 0.0
+
+
+@njit(kt.Q_P_MAT, cache=True)
+def _damping(q, p, D):
+    # Eq. 4: D = diag(D11, D22)
+    D[0, 0] = p[D1]
+    D[0, 1] = 0.0
+    D[1, 0] = 0.0
+    D[1, 1] = p[D2]
+
+
+@njit(kt.Q_P_VEC, cache=True)
+def _gravity(q, p, g):
+    # Eq. 115
+    c12 = math.cos(q[0] + q[1])
+    g[0] = (p[M1] * p[LC1] + p[M2] * p[L1]) * p[G] * math.cos(q[0]) + p[M2] * p[LC2] * p[G] * c12
+    g[1] = p[M2] * p[LC2] * p[G] * c12
+
+
+@njit(kt.Q_P_VEC, cache=True)
+def _fkine(q, p, x):
+    # Eq. 17
+    x[0] = p[L1] * math.cos(q[0]) + p[L2] * math.cos(q[0] + q[1])
+    x[1] = p[L1] * math.sin(q[0]) + p[L2] * math.sin(q[0] + q[1])
+
+
+@njit(kt.Q_P_MAT, cache=True)
+def _jacobian(q, p, J):
+    # Eq. 18
+    s1 = math.sin(q[0])
+    c1 = math.cos(q[0])
+    s12 = math.sin(q[0] + q[1])
+    c12 = math.cos(q[0] + q[1])
+    J[0, 0] = -p[L1] * s1 - p[L2] * s12
+    J[0, 1] = -p[L2] * s12
+    J[1, 0] = p[L1] * c1 + p[L2] * c12
+    J[1, 1] = p[L2] * c12
+
+
+@njit(kt.REGRESSOR_SIG, cache=True)
+def _regressor(q, dq, dq_r, ddq_r, p, Y):
+    # Example 2 in the Slotine-Li form of Eq. 45:
+    # Y(q, dq, dq_r, ddq_r) theta_d = M ddq_r + C(q, dq) dq_r + D dq_r + g
+    c1 = math.cos(q[0])
+    c2 = math.cos(q[1])
+    s2 = math.sin(q[1])
+    c12 = math.cos(q[0] + q[1])
+    Y[0, 0] = ddq_r[0]
+    Y[0, 1] = ddq_r[1]
+    Y[0, 2] = c2 * (2.0 * ddq_r[0] + ddq_r[1]) - s2 * (dq[1] * dq_r[0] + (dq[0] + dq[1]) * dq_r[1])
+    Y[0, 3] = dq_r[0]
+    Y[0, 4] = 0.0
+    Y[0, 5] = c1
+    Y[0, 6] = c12
+    Y[1, 0] = 0.0
+    Y[1, 1] = ddq_r[0] + ddq_r[1]
+    Y[1, 2] = c2 * ddq_r[0] + s2 * dq[0] * dq_r[0]
+    Y[1, 3] = 0.0
+    Y[1, 4] = dq_r[1]
+    Y[1, 5] = 0.0
+    Y[1, 6] = c12
+
+
+@njit(kt.Q_DQ_P_MAT, cache=True)
+def _kinematic_regressor(q, dq, p, Yk):
+    # Eq. 19: Y_k(q, dq) [L1, L2] = J(q) dq
+    s1 = math.sin(q[0])
+    c1 = math.cos(q[0])
+    s12 = math.sin(q[0] + q[1])
+    c12 = math.cos(q[0] + q[1])
+    Yk[0, 0] = -s1 * dq[0]
+    Yk[0, 1] = -s12 * (dq[0] + dq[1])
+    Yk[1, 0] = c1 * dq[0]
+    Yk[1, 1] = c12 * (dq[0] + dq[1])
+
+
+@njit(kt.Q_P_MAT, cache=True)
+def _gravity_regressor(q, p, Z):
+    # Example 4: Z(q) phi = g(q)
+    c12 = math.cos(q[0] + q[1])
+    Z[0, 0] = math.cos(q[0])
+    Z[0, 1] = c12
+    Z[1, 0] = 0.0
+    Z[1, 1] = c12
+
+
+KERNELS = (
+    _inertia,
+    _coriolis,
+    _damping,
+    _gravity,
+    _fkine,
+    _jacobian,
+    _regressor,
+    _kinematic_regressor,
+    _gravity_regressor,
+)
+
+
+@dataclass(frozen=True, eq=True)
+class TwoLinkArm(KernelRobot):
+    """The chapter's two-link planar arm. Defaults are Table 1.
+
+    Parameters
+    ----------
+    m1, m2 : float, kg
+        Link masses (> 0).
+    l1, l2 : float, m
+        Link lengths (> 0).
+    lc1, lc2 : float, m
+        Distance from each joint to its link's centre of mass, in (0, l].
+    d1, d2 : float, N m s/rad
+        Viscous joint damping (>= 0).
+    g : float, m/s^2
+        Gravitational acceleration, acting along -y.
+
+    Examples
+    --------
+    >>> arm = TwoLinkArm()
+    >>> arm.gravity([0.0, 0.0]).round(4)
+    array([19.62 ,  4.905])
+    >>> wrong = arm.scaled(1.1, ["m1", "m2", "l1", "l2"])  # the "measured" model
+    """
+
+    m1: float = 5.0
+    m2: float = 5.0
+    l1: float = 0.2
+    l2: float = 0.2
+    lc1: float = 0.1
+    lc2: float = 0.1
+    d1: float = 1.0
+    d2: float = 1.0
+    g: float = 9.81
+    params: np.ndarray = field(init=False, repr=False, compare=False)
+
+    n = 2
+    m = 2
+    p_d = 7
+    p_k = 2
+    p_g = 2
+    kernels = KERNELS
+
+    def __post_init__(self):
+        for name in PARAM_NAMES:
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(
+                value, (int, float, np.floating, np.integer)
+            ):
+                raise ValueError(f"{name}: expected a real number, got {value!r}")
+            if not math.isfinite(float(value)):
+                raise ValueError(f"{name}: expected a finite number, got {value!r}")
+            object.__setattr__(self, name, float(value))
+        for name in ("m1", "m2"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"{name}: mass must be > 0 kg, got {getattr(self, name)}")
+        for name in ("l1", "l2"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"{name}: length must be > 0 m, got {getattr(self, name)}")
+        for lc, l in (("lc1", "l1"), ("lc2", "l2")):
+            if not 0 < getattr(self, lc) <= getattr(self, l):
+                raise ValueError(
+                    f"{lc}: expected a value in (0, {l}] = (0, {getattr(self, l)}] m, "
+                    f"got {getattr(self, lc)}"
+                )
+        for name in ("d1", "d2"):
+            if getattr(self, name) < 0:
+                raise ValueError(
+                    f"{name}: damping must be >= 0 N m s/rad, got {getattr(self, name)}"
+                )
+        p = np.array([getattr(self, k) for k in PARAM_NAMES], dtype=np.float64)
+        object.__setattr__(self, "params", p)
+
+    # -- models -------------------------------------------------------------------
+    def replace(self, **changes) -> TwoLinkArm:
+        """A new arm with some parameters changed, e.g. ``arm.replace(l1=0.22)``."""
+        unknown = set(changes) - set(PARAM_NAMES)
+        if unknown:
+            raise ValueError(
+                f"{sorted(unknown)[0]}: unknown TwoLinkArm parameter; expected one of "
+                f"{', '.join(PARAM_NAMES)}"
+            )
+        return _dc_replace(self, **changes)
+
+    def scaled(self, factor: float, names) -> TwoLinkArm:
+        """The "measured" model of the mismatch experiments: each named parameter
+        multiplied by ``factor`` (Figs. 15-19 use 1.1 on m1, m2, l1, l2)."""
+        if isinstance(names, str):
+            names = [names]
+        return self.replace(**{k: getattr(self, k) * float(factor) for k in names})
+
+    def as_dict(self) -> dict:
+        """The parameters as a plain dict (for metrics.json)."""
+        return {f.name: getattr(self, f.name) for f in fields(self) if f.name in PARAM_NAMES}
+
+    # -- parameter vectors ----------------------------------------------------------
+    @property
+    def dynamic_params(self) -> np.ndarray:
+        """theta_d of Example 2, (7,): [4/3 m1 lc1^2 + 4/3 m2 lc2^2 + m2 l1^2,
+        4/3 m2 lc2^2, m2 l1 lc2, d1, d2, (m1 lc1 + m2 l1) g, m2 lc2 g]."""
+        m1, m2, l1, lc1, lc2, g = self.m1, self.m2, self.l1, self.lc1, self.lc2, self.g
+        return np.array(
+            [
+                4 / 3 * m1 * lc1**2 + 4 / 3 * m2 * lc2**2 + m2 * l1**2,
+                4 / 3 * m2 * lc2**2,
+                m2 * l1 * lc2,
+                self.d1,
+                self.d2,
+                (m1 * lc1 + m2 * l1) * g,
+                m2 * lc2 * g,
+            ]
+        )
+
+    @property
+    def kinematic_params(self) -> np.ndarray:
+        """theta_k of Example 3 / Eq. 19, (2,): [l1, l2] m."""
+        return np.array([self.l1, self.l2])
+
+    @property
+    def gravity_params(self) -> np.ndarray:
+        """phi of Example 4, (2,): [(m1 lc1 + m2 l1) g, m2 lc2 g] N m."""
+        return np.array(
+            [(self.m1 * self.lc1 + self.m2 * self.l1) * self.g, self.m2 * self.lc2 * self.g]
+        )
+
+    # -- kinematics -----------------------------------------------------------------
+    def inverse_kinematics(self, x, elbow: str = "up") -> np.ndarray:
+        """Joint angles q (2,) rad that put the tip at x (2,) m.
+
+        ``elbow="up"`` puts the elbow on the counter-clockwise side of the line from
+        the base to the tip (q2 <= 0); ``"down"`` on the clockwise side (q2 >= 0).
+        Raises ``ValueError`` if x is out of reach.
+        """
+        if elbow not in ("up", "down"):
+            raise ValueError(f"elbow: expected 'up' or 'down', got {elbow!r}")
+        x = np.asarray(x, dtype=float)
+        if x.shape != (2,) or not np.all(np.isfinite(x)):
+            raise ValueError(f"x: expected 2 finite numbers (m), got {x.tolist()}")
+        r2 = float(x @ x)
+        c2 = (r2 - self.l1**2 - self.l2**2) / (2 * self.l1 * self.l2)
+        tol = 1e-12
+        if c2 > 1 + tol or c2 < -1 - tol:
+            r = math.sqrt(r2)
+            raise ValueError(
+                f"x: {x.tolist()} is out of reach (|x| = {r:.4g} m, the arm reaches "
+                f"[{abs(self.l1 - self.l2):.4g}, {self.l1 + self.l2:.4g}] m)"
+            )
+        c2 = min(1.0, max(-1.0, c2))
+        q2 = math.acos(c2)
+        if elbow == "up":
+            q2 = -q2
+        q1 = math.atan2(x[1], x[0]) - math.atan2(
+            self.l2 * math.sin(q2), self.l1 + self.l2 * math.cos(q2)
+        )
+        return np.array([q1, q2])
+
+    def reachable(self, x) -> bool:
+        """Whether the tip position x (2,) m is within reach."""
+        r = float(np.hypot(*np.asarray(x, dtype=float)))
+        return abs(self.l1 - self.l2) - 1e-12 <= r <= self.l1 + self.l2 + 1e-12

@@ -1,0 +1,219 @@
+"""The closed loop: a plant, a controller and a reference, integrated as one ODE.
+
+``simulate`` checks its inputs, hands the compiled kernels to one of the
+integrators of :mod:`manipctl.integrators`, and returns a :class:`SimResult`. It
+never raises on a diverging run: the result carries ``status`` and keeps every
+sample computed before the state stopped being finite or left its bound.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from . import integrators as ig
+from . import kernel_types as kt
+from .control.base import Controller
+from .references import Reference
+from .results import SimResult, compute_metrics
+from .robots.base import KernelRobot
+
+MODES = ("adaptive", "rk4", "zoh")
+
+
+def _state(name, value, n):
+    arr = np.ascontiguousarray(value, dtype=float).reshape(-1)
+    if arr.shape != (n,):
+        raise ValueError(f"{name}: expected {n} numbers, got {np.size(value)}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name}: expected finite numbers")
+    return arr
+
+
+def simulate(
+    plant: KernelRobot,
+    controller: Controller,
+    reference: Reference,
+    *,
+    q0,
+    dq0=None,
+    z0=None,
+    t_final: float,
+    mode: str = "adaptive",
+    rtol: float = 1e-10,
+    atol: float = 1e-10,
+    dt_out: float = 0.01,
+    rate_hz: float = 1000.0,
+    substeps: int = 1,
+    h_max: float | None = None,
+    max_steps: int = 20_000_000,
+    bound: float = 1e6,
+    name: str = "",
+) -> SimResult:
+    """Simulate the closed loop from t = 0 to ``t_final``.
+
+    Parameters
+    ----------
+    plant : Robot
+        The true arm. The controller never sees it.
+    controller : Controller
+        The law, with its own (possibly wrong) model.
+    reference : Reference
+        The desired position, in the controller's space.
+    q0, dq0 : (n,) rad, rad/s
+        Initial joint state (dq0 defaults to zero).
+    z0 : (nz,), optional
+        Initial controller state; defaults to ``controller.z0``.
+    t_final : s
+    mode : "adaptive" | "rk4" | "zoh"
+        ``adaptive``: Dormand-Prince 5(4), the accurate default. ``rk4``: fixed-step
+        RK4 at ``rate_hz``, the law at every stage. ``zoh``: a digital controller at
+        ``rate_hz``, sample-and-hold (see :mod:`manipctl.integrators`).
+    rtol, atol : adaptive error tolerances (on rad, rad/s and z).
+    dt_out : s, the sample period of the recorded trajectory. In the fixed-step
+        modes it must be a whole number of controller periods.
+    substeps : RK4 steps of the plant per sample in ``zoh`` mode.
+    h_max : s, largest adaptive step (default: unlimited; dense output fills the grid).
+    max_steps : adaptive steps (accepted + rejected) before giving up.
+    bound : the run is ``diverged`` once any |y_i| exceeds it.
+
+    Returns
+    -------
+    SimResult
+    """
+    if not isinstance(plant, KernelRobot):
+        raise ValueError(f"plant: expected a Robot, got {type(plant).__name__}")
+    if not isinstance(controller, Controller):
+        raise ValueError(f"controller: expected a Controller, got {type(controller).__name__}")
+    if not (plant.compiled and controller.model.compiled):
+        raise ValueError("plant: the compiled simulator needs robots with compiled kernels")
+    n, m = plant.n, plant.m
+    if controller.model.n != n:
+        raise ValueError(f"controller: its model has {controller.model.n} joints, the plant {n}")
+    if reference.space != controller.space:
+        raise ValueError(
+            f"reference: a {reference.space}-space reference for a {controller.space}-space law"
+        )
+    k = controller.reference_size()
+    if reference.k != k:
+        raise ValueError(f"reference: expected {k} coordinates, got {reference.k}")
+    if mode not in MODES:
+        raise ValueError(f"mode: expected one of {', '.join(MODES)}, got {mode!r}")
+    t_final = float(t_final)
+    if not (math.isfinite(t_final) and t_final > 0):
+        raise ValueError(f"t_final: expected a positive number of seconds, got {t_final}")
+    if not (dt_out > 0 and math.isfinite(dt_out)):
+        raise ValueError(f"dt_out: expected a positive number of seconds, got {dt_out}")
+    q0 = _state("q0", q0, n)
+    dq0 = np.zeros(n) if dq0 is None else _state("dq0", dq0, n)
+    z0 = controller.z0 if z0 is None else _state("z0", z0, controller.nz)
+    y0 = np.ascontiguousarray(np.concatenate([q0, dq0, z0]))
+    ny = y0.size
+    nref = 3 * k
+
+    n_out = int(round(t_final / dt_out))
+    if abs(n_out * dt_out - t_final) > 1e-9 * max(1.0, t_final):
+        raise ValueError(f"t_final: {t_final} s is not a whole number of dt_out = {dt_out} s")
+    t_grid = np.linspace(0.0, t_final, n_out + 1)
+    T = np.zeros(n_out + 2)
+    Y = np.zeros((n_out + 2, ny))
+
+    plant_ptr = kt.model_pointers(plant.kernels)
+    args = (
+        plant_ptr,
+        plant.params,
+        kt.model_pointers(controller.model.kernels),
+        controller.model.params,
+        kt.pointer(controller.law_kernel, kt.LAW_SIG),
+        controller.gains,
+        kt.pointer(reference.kernel, kt.REFERENCE_SIG),
+        reference.params,
+        n,
+        m if controller.needs_measurement else 0,
+        nref,
+        y0,
+        t_grid,
+    )
+    info: dict = {"mode": mode, "t_final": t_final, "dt_out": dt_out}
+    if mode == "adaptive":
+        hm = float(np.inf if h_max is None else h_max)
+        status, count, n_steps, n_rej = ig.integrate_adaptive(
+            *args, float(rtol), float(atol), hm, int(max_steps), float(bound), T, Y
+        )
+        info.update(rtol=rtol, atol=atol, h_max=hm, n_steps=n_steps, n_rejected=n_rej)
+    else:
+        if not (rate_hz > 0 and math.isfinite(rate_hz)):
+            raise ValueError(f"rate_hz: expected a positive rate in Hz, got {rate_hz}")
+        h = 1.0 / rate_hz
+        every = int(round(dt_out / h))
+        if every < 1 or abs(every * h - dt_out) > 1e-9 * dt_out:
+            raise ValueError(
+                f"dt_out: expected a whole number of controller periods (1/{rate_hz} s), got {dt_out}"
+            )
+        if int(substeps) < 1:
+            raise ValueError(f"substeps: expected an integer >= 1, got {substeps}")
+        fn = ig.integrate_rk4 if mode == "rk4" else ig.integrate_zoh
+        status, count, n_steps, n_rej = fn(*args, h, int(substeps), every, float(bound), T, Y)
+        info.update(rate_hz=rate_hz, substeps=int(substeps), n_steps=n_steps)
+
+    T = T[:count].copy()
+    Y = Y[:count].copy()
+    U = np.empty((count, n))
+    X = np.empty((count, m))
+    DX = np.empty((count, m))
+    REF = np.empty((count, nref))
+    DZ = np.empty((count, controller.nz))
+    V = np.empty(count)
+    has_V = controller.lyapunov_kernel is not None
+    lyap = kt.pointer(controller.lyapunov_kernel if has_V else ig.no_lyapunov, kt.LYAPUNOV_SIG)
+    truth = np.ascontiguousarray(controller.lyapunov_truth(plant), dtype=float)
+    ig.evaluate_outputs(*args[:8], n, m, nref, lyap, truth, T, Y, count, U, X, DX, REF, DZ, V)
+    if not has_V:
+        V = None
+
+    status_name = ig.STATUS[status]
+    message = _message(status_name, T, info, bound)
+    res = SimResult(
+        t=T,
+        q=Y[:, :n],
+        dq=Y[:, n : 2 * n],
+        u=U,
+        x=X,
+        dx=DX,
+        pos_d=REF[:, :k],
+        vel_d=REF[:, k : 2 * k],
+        acc_d=REF[:, 2 * k :],
+        space=controller.space,
+        states=controller.split_state(Y[:, 2 * n :]),
+        dz=DZ,
+        V=V,
+        status=status_name,
+        message=message,
+        info=info,
+        name=name,
+    )
+    res.metrics = compute_metrics(res)
+    if V is not None:
+        res.metrics["lyapunov_valid"] = controller.lyapunov_valid(plant)
+    return res
+
+
+def _message(status: str, T: np.ndarray, info: dict, bound: float) -> str:
+    t_last = float(T[-1])
+    if status == "ok":
+        return f"completed {info['t_final']:g} s"
+    if status == "diverged":
+        return (
+            f"diverged at t = {t_last:.6g} s: the state stopped being finite or exceeded "
+            f"|y| <= {bound:g}; the trajectory up to that time is kept"
+        )
+    if status == "max_steps":
+        return (
+            f"stopped at t = {t_last:.6g} s after {info.get('n_steps', 0)} accepted steps: the "
+            "step budget (max_steps) ran out; the loop is very stiff or diverging"
+        )
+    return (
+        f"stopped at t = {t_last:.6g} s: the adaptive step fell below machine precision; the "
+        "solution is blowing up or the loop is singular"
+    )
