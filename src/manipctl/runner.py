@@ -1,0 +1,73 @@
+"""Run scenarios: build the plant, controller and reference, simulate, check claims."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .claims import evaluate_claim
+from .results import SimResult
+from .scenarios import Scenario, ScenarioError, load_scenario, parse_sim
+from .simulate import simulate
+
+OVERRIDABLE = ("t_final", "mode", "rtol", "atol", "dt_out", "rate_hz", "substeps", "bound", "max_steps")
+
+
+def _settings(scenario: Scenario, overrides: dict) -> dict:
+    for k in overrides:
+        if k not in OVERRIDABLE:
+            raise ScenarioError(f"{k}: not an overridable setting; expected one of {', '.join(OVERRIDABLE)}")
+    settings = dict(scenario.sim)
+    settings.update(parse_sim({k: v for k, v in overrides.items() if v is not None}, prefix="override"))
+    return settings
+
+
+def simulate_scenario(scenario: Scenario, **overrides) -> SimResult:
+    """Simulate a loaded scenario (no claims). Overrides: simulation settings."""
+    settings = _settings(scenario, overrides)
+    controller = scenario.controller()
+    res = simulate(
+        scenario.plant, controller, scenario.reference, q0=scenario.q0, dq0=scenario.dq0,
+        name=scenario.name, **settings,
+    )
+    res.info.update(
+        scenario=scenario.name, source=scenario.source, law=controller.describe(),
+        plant=scenario.plant.as_dict(), model=scenario.model.as_dict(),
+        gains={k: np.asarray(v).tolist() for k, v in scenario.controller_args.items()},
+        initial=scenario.initial or {"q0": scenario.q0.tolist()},
+    )
+    return res
+
+
+def run_scenario(name_or_path, *, _cache: dict | None = None, **overrides) -> SimResult:
+    """Load, simulate and check a scenario (a built-in name or a TOML path).
+
+    ``overrides`` are simulation settings, e.g. ``t_final=5`` or ``mode="zoh"``.
+    The result's ``metrics["claims"]`` holds name -> {passed, value, threshold}.
+    Scenarios that a ``compare`` claim refers to are run too, with the same
+    overrides.
+    """
+    cache = {} if _cache is None else _cache
+    scenario = load_scenario(name_or_path)
+    key = (scenario.source, tuple(sorted(overrides.items())))
+    if key in cache:
+        return cache[key]
+    res = simulate_scenario(scenario, **overrides)
+    cache[key] = res
+    others = {}
+    for claim in scenario.claims:
+        if claim["kind"] == "compare" and claim["other"] not in others:
+            others[claim["other"]] = run_scenario(_sibling(scenario, claim["other"]), _cache=cache, **overrides)
+    res.metrics["claims"] = {c["name"]: evaluate_claim(c, scenario, res, others) for c in scenario.claims}
+    res.metrics["all_claims_passed"] = all(c["passed"] for c in res.metrics["claims"].values())
+    return res
+
+
+def _sibling(scenario: Scenario, other: str):
+    """Resolve a scenario named in a claim: a file beside this one, else a built-in."""
+    from pathlib import Path
+
+    if scenario.source:
+        p = Path(scenario.source).with_name(f"{other}.toml")
+        if p.is_file():
+            return p
+    return other

@@ -1,0 +1,434 @@
+"""Scenarios as data: the chapter's experiments as TOML files, and their loader.
+
+A scenario names a plant, the controller's model of it, a law with its gains, a
+reference, an initial state, the simulation settings and the claims the run must
+satisfy. See ``pd-gravity.toml`` for a commented example. The loader checks every
+field and raises :class:`ScenarioError` with one line naming the field and what
+was expected.
+
+Numbers may be written as TOML numbers or as short expressions in ``pi``, e.g.
+``"pi/4"`` or ``"-2*pi/3"``.
+"""
+
+from __future__ import annotations
+
+import ast
+import math
+import operator
+import tomllib
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from ..control import PID, PDDesiredGravity, PDGravity, PIDGravity, SaturatedPID, TaskPDGravity
+from ..control.saturation import KINDS as SATURATIONS
+from ..references import Reference
+from ..robots.two_link import PARAM_NAMES, TwoLinkArm
+from ..simulate import MODES
+
+
+class ScenarioError(ValueError):
+    """A scenario file is invalid; the message is one line naming the field."""
+
+
+# law name -> (class, required gains, optional gains)
+LAWS = {
+    "pd-gravity": (PDGravity, ("Kp", "Kv"), ()),
+    "pd-desired-gravity": (PDDesiredGravity, ("Kp", "Kv"), ()),
+    "pid": (PID, ("Kp", "Ki", "Kv"), ()),
+    "saturated-pid": (SaturatedPID, ("Kp", "Ki", "Kv"), ("saturation", "level")),
+    "pid-gravity": (PIDGravity, ("Kp", "Ki", "Kv"), ()),
+    "task-pd-gravity": (TaskPDGravity, ("Kp", "Kv"), ()),
+}
+ROBOTS = {"two-link": TwoLinkArm}
+REFERENCES = ("setpoint", "eq107", "eq108", "trig")
+CLAIM_KINDS = (
+    "error_below", "offset_matches_root", "compare", "lyapunov_nonincreasing", "status_ok",
+)
+SECTIONS = {
+    "name", "title", "description", "figures", "plant", "model", "controller", "reference",
+    "initial", "simulation", "claims", "notes",
+}
+SIM_KEYS = {"t_final", "mode", "rtol", "atol", "dt_out", "rate_hz", "substeps", "bound", "max_steps"}
+
+_OPS = {
+    ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul,
+    ast.Div: operator.truediv, ast.Pow: operator.pow, ast.USub: operator.neg, ast.UAdd: operator.pos,
+}
+
+
+def _eval_expr(node):
+    if isinstance(node, ast.Expression):
+        return _eval_expr(node.body)
+    if isinstance(node, ast.Constant) and isinstance(node.value, (int, float)) and not isinstance(
+        node.value, bool
+    ):
+        return float(node.value)
+    if isinstance(node, ast.Name) and node.id == "pi":
+        return math.pi
+    if isinstance(node, ast.BinOp) and type(node.op) in _OPS:
+        return _OPS[type(node.op)](_eval_expr(node.left), _eval_expr(node.right))
+    if isinstance(node, ast.UnaryOp) and type(node.op) in _OPS:
+        return _OPS[type(node.op)](_eval_expr(node.operand))
+    raise ValueError
+
+
+def number(field_name: str, value) -> float:
+    """A finite float from a TOML number or a ``pi`` expression string."""
+    if isinstance(value, bool):
+        raise ScenarioError(f"{field_name}: expected a number, got {value!r}")
+    if isinstance(value, (int, float)):
+        v = float(value)
+    elif isinstance(value, str):
+        try:
+            v = _eval_expr(ast.parse(value.strip(), mode="eval"))
+        except (SyntaxError, ValueError, ZeroDivisionError, OverflowError):
+            raise ScenarioError(
+                f"{field_name}: expected a number or an expression in pi such as \"pi/4\", got {value!r}"
+            ) from None
+    else:
+        raise ScenarioError(f"{field_name}: expected a number, got {type(value).__name__}")
+    if not math.isfinite(v):
+        raise ScenarioError(f"{field_name}: expected a finite number, got {value!r}")
+    return v
+
+
+def vector(field_name: str, value, size: int) -> np.ndarray:
+    """A length-``size`` vector of finite numbers."""
+    if not isinstance(value, list):
+        raise ScenarioError(f"{field_name}: expected a list of {size} numbers, got {value!r}")
+    if len(value) != size:
+        raise ScenarioError(f"{field_name}: expected {size} numbers, got {len(value)}")
+    return np.array([number(f"{field_name}[{i}]", v) for i, v in enumerate(value)])
+
+
+def gain(field_name: str, value, size: int):
+    """A gain: a number, a list of ``size`` numbers (diagonal) or a size x size matrix."""
+    if isinstance(value, list) and value and isinstance(value[0], list):
+        if len(value) != size:
+            raise ScenarioError(f"{field_name}: expected a {size}x{size} matrix, got {len(value)} rows")
+        return np.array([vector(f"{field_name}[{i}]", row, size) for i, row in enumerate(value)])
+    if isinstance(value, list):
+        return vector(field_name, value, size)
+    return number(field_name, value)
+
+
+def _table(doc: dict, key: str, required: bool = True) -> dict:
+    if key not in doc:
+        if required:
+            raise ScenarioError(f"{key}: missing section [{key}]")
+        return {}
+    if not isinstance(doc[key], dict):
+        raise ScenarioError(f"{key}: expected a table [{key}]")
+    return doc[key]
+
+
+def _unknown(section: str, table: dict, allowed) -> None:
+    for k in table:
+        if k not in allowed:
+            raise ScenarioError(
+                f"{section}.{k}: unknown key; expected one of {', '.join(sorted(allowed))}"
+            )
+
+
+@dataclass
+class Scenario:
+    """A validated scenario: everything needed to build and run it."""
+
+    name: str
+    title: str
+    description: str
+    figures: str
+    plant: TwoLinkArm
+    model: TwoLinkArm
+    law: str
+    controller_args: dict
+    reference: Reference
+    q0: np.ndarray
+    dq0: np.ndarray
+    sim: dict
+    claims: list = field(default_factory=list)
+    source: str = ""
+    notes: str = ""
+    initial: dict = field(default_factory=dict)
+
+    @property
+    def space(self) -> str:
+        return LAWS[self.law][0].space
+
+    def controller(self):
+        cls = LAWS[self.law][0]
+        try:
+            return cls(self.model, **self.controller_args)
+        except ValueError as exc:
+            raise ScenarioError(f"controller.{exc}") from None
+
+
+def builtin_names() -> list[str]:
+    """Names of the scenarios shipped with manipctl."""
+    files = resources.files(__name__).iterdir()
+    return sorted(p.name[:-5] for p in files if p.name.endswith(".toml"))
+
+
+def scenario_path(name_or_path) -> Path:
+    """The file of a built-in scenario name, or the given path."""
+    p = Path(str(name_or_path))
+    if p.suffix == ".toml" or p.exists():
+        if not p.is_file():
+            raise ScenarioError(f"scenario: no such file {str(p)!r}")
+        return p
+    candidate = Path(str(resources.files(__name__) / f"{name_or_path}.toml"))
+    if candidate.is_file():
+        return candidate
+    raise ScenarioError(
+        f"scenario: unknown name {str(name_or_path)!r}; expected a .toml file or one of "
+        f"{', '.join(builtin_names())}"
+    )
+
+
+def load_scenario(name_or_path) -> Scenario:
+    """Read and validate a scenario (a built-in name or a TOML path)."""
+    path = scenario_path(name_or_path)
+    try:
+        doc = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{path.name}: not valid TOML: {exc}") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError(f"{path.name}: cannot read: {exc}") from None
+    return parse_scenario(doc, source=str(path))
+
+
+def _arm(section: str, table: dict, base: TwoLinkArm | None) -> TwoLinkArm:
+    params = {}
+    for k, v in table.items():
+        if k in PARAM_NAMES:
+            params[k] = number(f"{section}.{k}", v)
+    try:
+        if base is None:
+            return TwoLinkArm(**params)
+        return base.replace(**params)
+    except ValueError as exc:
+        raise ScenarioError(f"{section}.{exc}") from None
+
+
+def parse_scenario(doc: dict, source: str = "") -> Scenario:
+    """Validate a parsed TOML document into a :class:`Scenario`."""
+    _unknown("scenario", doc, SECTIONS)
+    name = doc.get("name", Path(source).stem if source else "scenario")
+    if not isinstance(name, str) or not name:
+        raise ScenarioError("name: expected a non-empty string")
+    for key in ("title", "description", "figures", "notes"):
+        if key in doc and not isinstance(doc[key], str):
+            raise ScenarioError(f"{key}: expected a string")
+
+    # plant
+    plant_t = _table(doc, "plant")
+    _unknown("plant", plant_t, {"robot", *PARAM_NAMES})
+    robot = plant_t.get("robot", "two-link")
+    if robot not in ROBOTS:
+        raise ScenarioError(f"plant.robot: expected one of {', '.join(ROBOTS)}, got {robot!r}")
+    plant = _arm("plant", plant_t, None)
+
+    # the controller's model: the plant, changed or scaled
+    model_t = _table(doc, "model", required=False)
+    _unknown("model", model_t, {"scale", "scale_names", *PARAM_NAMES})
+    model = _arm("model", model_t, plant)
+    if "scale" in model_t or "scale_names" in model_t:
+        if "scale" not in model_t or "scale_names" not in model_t:
+            raise ScenarioError("model.scale: 'scale' and 'scale_names' go together")
+        factor = number("model.scale", model_t["scale"])
+        names = model_t["scale_names"]
+        if not isinstance(names, list) or not all(isinstance(x, str) for x in names):
+            raise ScenarioError("model.scale_names: expected a list of parameter names")
+        for x in names:
+            if x not in PARAM_NAMES:
+                raise ScenarioError(
+                    f"model.scale_names: unknown parameter {x!r}; expected some of {', '.join(PARAM_NAMES)}"
+                )
+        try:
+            model = model.scaled(factor, names)
+        except ValueError as exc:
+            raise ScenarioError(f"model.{exc}") from None
+
+    # controller
+    ctrl_t = _table(doc, "controller")
+    law = ctrl_t.get("law")
+    if law not in LAWS:
+        raise ScenarioError(f"controller.law: expected one of {', '.join(LAWS)}, got {law!r}")
+    cls, required, optional = LAWS[law]
+    _unknown("controller", ctrl_t, {"law", *required, *optional})
+    size = plant.n if cls.space == "joint" else plant.m
+    args = {}
+    for k in required:
+        if k not in ctrl_t:
+            raise ScenarioError(f"controller.{k}: missing gain for law {law!r}")
+        args[k] = gain(f"controller.{k}", ctrl_t[k], size)
+    if "saturation" in ctrl_t:
+        if ctrl_t["saturation"] not in SATURATIONS:
+            raise ScenarioError(
+                f"controller.saturation: expected one of {', '.join(SATURATIONS)}, got {ctrl_t['saturation']!r}"
+            )
+        args["saturation"] = ctrl_t["saturation"]
+    if "level" in ctrl_t:
+        args["level"] = number("controller.level", ctrl_t["level"])
+
+    # reference
+    ref_t = _table(doc, "reference")
+    kind = ref_t.get("kind", "setpoint")
+    if kind not in REFERENCES:
+        raise ScenarioError(f"reference.kind: expected one of {', '.join(REFERENCES)}, got {kind!r}")
+    space = cls.space
+    pos = "q_d" if space == "joint" else "x_d"
+    if kind == "setpoint":
+        _unknown("reference", ref_t, {"kind", pos})
+        if pos not in ref_t:
+            raise ScenarioError(f"reference.{pos}: missing set-point for a {space}-space law")
+        value = vector(f"reference.{pos}", ref_t[pos], size)
+        if space == "task" and not plant.reachable(value):
+            raise ScenarioError(
+                f"reference.x_d: {value.tolist()} is out of reach of the plant "
+                f"(|x| must lie in [{abs(plant.l1 - plant.l2):g}, {plant.l1 + plant.l2:g}] m)"
+            )
+        reference = Reference.setpoint(value, space=space)
+    elif kind in ("eq107", "eq108"):
+        _unknown("reference", ref_t, {"kind"})
+        want = "joint" if kind == "eq107" else "task"
+        if want != space:
+            raise ScenarioError(f"reference.kind: {kind} is a {want}-space reference, the law is {space}-space")
+        reference = Reference.eq107() if kind == "eq107" else Reference.eq108()
+    else:
+        _unknown("reference", ref_t, {"kind", "offset", "slope", "terms"})
+        offset = vector("reference.offset", ref_t.get("offset"), size)
+        slope = vector("reference.slope", ref_t["slope"], size) if "slope" in ref_t else None
+        terms = []
+        raw_terms = ref_t.get("terms", [])
+        if not isinstance(raw_terms, list):
+            raise ScenarioError("reference.terms: expected a list of tables")
+        for i, term in enumerate(raw_terms):
+            if not isinstance(term, dict):
+                raise ScenarioError(f"reference.terms[{i}]: expected a table with amp, omega, phase")
+            _unknown(f"reference.terms[{i}]", term, {"amp", "omega", "phase"})
+            terms.append(
+                tuple(
+                    vector(f"reference.terms[{i}].{k}", term.get(k, [0.0] * size), size)
+                    for k in ("amp", "omega", "phase")
+                )
+            )
+        reference = Reference(offset, slope=slope, terms=terms, space=space, label="trig")
+
+    # initial state
+    init_t = _table(doc, "initial")
+    _unknown("initial", init_t, {"q0", "x0", "elbow", "dq0"})
+    initial = {}
+    if ("q0" in init_t) == ("x0" in init_t):
+        raise ScenarioError("initial.q0: give exactly one of q0 (rad) or x0 (m)")
+    if "q0" in init_t:
+        q0 = vector("initial.q0", init_t["q0"], plant.n)
+        initial["q0"] = q0.tolist()
+    else:
+        x0 = vector("initial.x0", init_t["x0"], plant.m)
+        elbow = init_t.get("elbow", "up")
+        if elbow not in ("up", "down"):
+            raise ScenarioError(f"initial.elbow: expected 'up' or 'down', got {elbow!r}")
+        try:
+            q0 = plant.inverse_kinematics(x0, elbow=elbow)
+        except ValueError:
+            raise ScenarioError(
+                f"initial.x0: {x0.tolist()} is out of reach of the plant "
+                f"(|x| must lie in [{abs(plant.l1 - plant.l2):g}, {plant.l1 + plant.l2:g}] m)"
+            ) from None
+        initial.update(x0=x0.tolist(), elbow=elbow, q0=q0.tolist())
+    dq0 = vector("initial.dq0", init_t["dq0"], plant.n) if "dq0" in init_t else np.zeros(plant.n)
+
+    # simulation
+    sim_t = _table(doc, "simulation")
+    _unknown("simulation", sim_t, SIM_KEYS)
+    sim = parse_sim(sim_t)
+
+    # claims
+    claims = doc.get("claims", [])
+    if not isinstance(claims, list):
+        raise ScenarioError("claims: expected an array of tables [[claims]]")
+    parsed = []
+    for i, c in enumerate(claims):
+        parsed.append(parse_claim(f"claims[{i}]", c))
+
+    sc = Scenario(
+        name=name, title=doc.get("title", name), description=doc.get("description", ""),
+        figures=doc.get("figures", ""), plant=plant, model=model, law=law, controller_args=args,
+        reference=reference, q0=q0, dq0=dq0, sim=sim, claims=parsed, source=source,
+        notes=doc.get("notes", ""), initial=initial,
+    )
+    sc.controller()  # validates the gains (positive definite, ...)
+    return sc
+
+
+def parse_sim(sim_t: dict, prefix: str = "simulation") -> dict:
+    """Validate the [simulation] table; returns keyword arguments for ``simulate``."""
+    sim = {}
+    if "t_final" not in sim_t and prefix == "simulation":
+        raise ScenarioError("simulation.t_final: missing duration (s)")
+    for k in ("t_final", "rtol", "atol", "dt_out", "rate_hz", "bound"):
+        if k in sim_t:
+            v = number(f"{prefix}.{k}", sim_t[k])
+            if v <= 0:
+                raise ScenarioError(f"{prefix}.{k}: expected a positive number, got {v:g}")
+            sim[k] = v
+    for k in ("substeps", "max_steps"):
+        if k in sim_t:
+            v = sim_t[k]
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ScenarioError(f"{prefix}.{k}: expected an integer >= 1, got {v!r}")
+            sim[k] = v
+    if "mode" in sim_t:
+        if sim_t["mode"] not in MODES:
+            raise ScenarioError(f"{prefix}.mode: expected one of {', '.join(MODES)}, got {sim_t['mode']!r}")
+        sim["mode"] = sim_t["mode"]
+    return sim
+
+
+def parse_claim(prefix: str, c) -> dict:
+    """Validate one [[claims]] table."""
+    if not isinstance(c, dict):
+        raise ScenarioError(f"{prefix}: expected a table")
+    kind = c.get("kind")
+    if kind not in CLAIM_KINDS:
+        raise ScenarioError(f"{prefix}.kind: expected one of {', '.join(CLAIM_KINDS)}, got {kind!r}")
+    allowed = {
+        "error_below": {"at", "threshold"},
+        "offset_matches_root": {"threshold"},
+        "compare": {"metric", "other", "relation", "factor"},
+        "lyapunov_nonincreasing": {"relative_tolerance"},
+        "status_ok": set(),
+    }[kind] | {"kind", "name"}
+    _unknown(prefix, c, allowed)
+    out = {"kind": kind, "name": c.get("name", kind)}
+    if not isinstance(out["name"], str):
+        raise ScenarioError(f"{prefix}.name: expected a string")
+    for k in ("at", "threshold", "factor", "relative_tolerance"):
+        if k in c:
+            v = number(f"{prefix}.{k}", c[k])
+            if v < 0 or (k != "at" and v == 0):
+                raise ScenarioError(f"{prefix}.{k}: expected a positive number, got {v:g}")
+            out[k] = v
+    if kind in ("error_below", "offset_matches_root") and "threshold" not in out:
+        raise ScenarioError(f"{prefix}.threshold: missing for claim {kind!r}")
+    if kind == "compare":
+        from ..claims import METRICS
+
+        for k in ("metric", "other", "relation"):
+            if k not in c:
+                raise ScenarioError(f"{prefix}.{k}: missing for claim 'compare'")
+        if c["metric"] not in METRICS:
+            raise ScenarioError(f"{prefix}.metric: expected one of {', '.join(METRICS)}, got {c['metric']!r}")
+        if c["relation"] not in ("<", ">"):
+            raise ScenarioError(f"{prefix}.relation: expected '<' or '>', got {c['relation']!r}")
+        if not isinstance(c["other"], str):
+            raise ScenarioError(f"{prefix}.other: expected a scenario name")
+        out.update(metric=c["metric"], other=c["other"], relation=c["relation"])
+        out.setdefault("factor", 1.0)
+    if kind == "lyapunov_nonincreasing":
+        out.setdefault("relative_tolerance", 1e-6)
+    return out
