@@ -42,7 +42,9 @@ def setpoint_offset(plant, model, Kp, q_d, *, desired_gravity: bool = False, tol
         if np.abs(r).max() < 1e-15:
             break
         h = 1e-7
-        Jr = np.column_stack([(residual(e + h * ei) - residual(e - h * ei)) / (2 * h) for ei in np.eye(n)])
+        Jr = np.column_stack(
+            [(residual(e + h * ei) - residual(e - h * ei)) / (2 * h) for ei in np.eye(n)]
+        )
         e = e - np.linalg.solve(Jr, r)
     if not np.all(np.isfinite(e)) or np.abs(residual(e)).max() > 1e-10:
         raise RuntimeError("setpoint_offset: no equilibrium found")

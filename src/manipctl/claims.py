@@ -42,8 +42,12 @@ def evaluate_claim(claim: dict, scenario, result: SimResult, others: dict) -> di
         err = np.linalg.norm(result.error, axis=1)
         idx = np.nonzero(np.abs(result.t - at) <= 1e-9 * max(1.0, at))[0]
         if result.status != "ok" or idx.size == 0:
-            out.update(value=None, threshold=claim["threshold"], passed=False,
-                       note=f"the run has no sample at t = {at:g} s")
+            out.update(
+                value=None,
+                threshold=claim["threshold"],
+                passed=False,
+                note=f"the run has no sample at t = {at:g} s",
+            )
             return out
         v = float(err[idx[0]])
         out.update(value=v, threshold=claim["threshold"], passed=v < claim["threshold"])
@@ -51,24 +55,40 @@ def evaluate_claim(claim: dict, scenario, result: SimResult, others: dict) -> di
     if kind == "offset_matches_root":
         ctrl = scenario.controller()
         root = setpoint_offset(
-            scenario.plant, scenario.model, ctrl.Kp, scenario.reference(0.0)[: scenario.plant.n],
+            scenario.plant,
+            scenario.model,
+            ctrl.Kp,
+            scenario.reference(0.0)[: scenario.plant.n],
             desired_gravity=scenario.law == "pd-desired-gravity",
         )
         offset = result.error[-1]
         v = float(np.abs(offset - root).max())
-        out.update(value=v, threshold=claim["threshold"], passed=result.ok and v < claim["threshold"],
-                   root=root.tolist(), offset=offset.tolist())
+        out.update(
+            value=v,
+            threshold=claim["threshold"],
+            passed=result.ok and v < claim["threshold"],
+            root=root.tolist(),
+            offset=offset.tolist(),
+        )
         return out
     if kind == "compare":
         other = others.get(claim["other"])
         if other is None:
-            out.update(value=None, threshold=None, passed=False, note=f"{claim['other']} was not run")
+            out.update(
+                value=None, threshold=None, passed=False, note=f"{claim['other']} was not run"
+            )
             return out
         a = METRICS[claim["metric"]](result)
         b = claim["factor"] * METRICS[claim["metric"]](other)
         passed = a < b if claim["relation"] == "<" else a > b
-        out.update(value=a, threshold=b, relation=claim["relation"], other=claim["other"],
-                   metric=claim["metric"], passed=bool(passed and result.ok and other.ok))
+        out.update(
+            value=a,
+            threshold=b,
+            relation=claim["relation"],
+            other=claim["other"],
+            metric=claim["metric"],
+            passed=bool(passed and result.ok and other.ok),
+        )
         return out
     if kind == "lyapunov_nonincreasing":
         if result.V is None:

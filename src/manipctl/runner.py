@@ -9,15 +9,29 @@ from .results import SimResult
 from .scenarios import Scenario, ScenarioError, load_scenario, parse_sim
 from .simulate import simulate
 
-OVERRIDABLE = ("t_final", "mode", "rtol", "atol", "dt_out", "rate_hz", "substeps", "bound", "max_steps")
+OVERRIDABLE = (
+    "t_final",
+    "mode",
+    "rtol",
+    "atol",
+    "dt_out",
+    "rate_hz",
+    "substeps",
+    "bound",
+    "max_steps",
+)
 
 
 def _settings(scenario: Scenario, overrides: dict) -> dict:
     for k in overrides:
         if k not in OVERRIDABLE:
-            raise ScenarioError(f"{k}: not an overridable setting; expected one of {', '.join(OVERRIDABLE)}")
+            raise ScenarioError(
+                f"{k}: not an overridable setting; expected one of {', '.join(OVERRIDABLE)}"
+            )
     settings = dict(scenario.sim)
-    settings.update(parse_sim({k: v for k, v in overrides.items() if v is not None}, prefix="override"))
+    settings.update(
+        parse_sim({k: v for k, v in overrides.items() if v is not None}, prefix="override")
+    )
     return settings
 
 
@@ -26,12 +40,20 @@ def simulate_scenario(scenario: Scenario, **overrides) -> SimResult:
     settings = _settings(scenario, overrides)
     controller = scenario.controller()
     res = simulate(
-        scenario.plant, controller, scenario.reference, q0=scenario.q0, dq0=scenario.dq0,
-        name=scenario.name, **settings,
+        scenario.plant,
+        controller,
+        scenario.reference,
+        q0=scenario.q0,
+        dq0=scenario.dq0,
+        name=scenario.name,
+        **settings,
     )
     res.info.update(
-        scenario=scenario.name, source=scenario.source, law=controller.describe(),
-        plant=scenario.plant.as_dict(), model=scenario.model.as_dict(),
+        scenario=scenario.name,
+        source=scenario.source,
+        law=controller.describe(),
+        plant=scenario.plant.as_dict(),
+        model=scenario.model.as_dict(),
         gains={k: np.asarray(v).tolist() for k, v in scenario.controller_args.items()},
         initial=scenario.initial or {"q0": scenario.q0.tolist()},
     )
@@ -56,8 +78,12 @@ def run_scenario(name_or_path, *, _cache: dict | None = None, **overrides) -> Si
     others = {}
     for claim in scenario.claims:
         if claim["kind"] == "compare" and claim["other"] not in others:
-            others[claim["other"]] = run_scenario(_sibling(scenario, claim["other"]), _cache=cache, **overrides)
-    res.metrics["claims"] = {c["name"]: evaluate_claim(c, scenario, res, others) for c in scenario.claims}
+            others[claim["other"]] = run_scenario(
+                _sibling(scenario, claim["other"]), _cache=cache, **overrides
+            )
+    res.metrics["claims"] = {
+        c["name"]: evaluate_claim(c, scenario, res, others) for c in scenario.claims
+    }
     res.metrics["all_claims_passed"] = all(c["passed"] for c in res.metrics["claims"].values())
     return res
 

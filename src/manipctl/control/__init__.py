@@ -1,7 +1,7 @@
 """Controllers: the laws of the chapter, one compiled kernel each."""
 
 from .base import Controller
-from .joint_space import PDDesiredGravity, PDGravity, PIDGravity, PID, SaturatedPID
+from .joint_space import PID, PDDesiredGravity, PDGravity, PIDGravity, SaturatedPID
 from .task_space import TaskPDGravity
 
 __all__ = [

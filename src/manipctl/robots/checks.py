@@ -99,7 +99,8 @@ def check_properties(robot, n_states: int = 100, seed: int = 0, tol: float = 1e-
         denom = (x @ x) * (np.abs(Md).max() + 2 * np.abs(C).max() + 1e-300)
         worst["skew"] = max(worst["skew"], abs(skew) / denom)
         worst["christoffel"] = max(
-            worst["christoffel"], np.abs(Md - C - C.T).max() / (np.abs(Md).max() + 1e-300 + np.abs(C).max())
+            worst["christoffel"],
+            np.abs(Md - C - C.T).max() / (np.abs(Md).max() + 1e-300 + np.abs(C).max()),
         )
         Y = robot.regressor(q, dq, dq_r, ddq_r)
         rhs = M @ ddq_r + C @ dq_r + D @ dq_r + g
@@ -112,11 +113,15 @@ def check_properties(robot, n_states: int = 100, seed: int = 0, tol: float = 1e-
         J = robot.jacobian(q)
         Yk = robot.kinematic_regressor(q, dq)
         Jdq = J @ dq
-        worst["Yk"] = max(worst["Yk"], np.abs(Yk @ theta_k - Jdq).max() / (np.abs(Jdq).max() + 1e-300))
-        worst["J"] = max(worst["J"], np.abs(_jac_fd(robot, q) - J).max() / (np.abs(J).max() + 1e-300))
+        worst["Yk"] = max(
+            worst["Yk"], np.abs(Yk @ theta_k - Jdq).max() / (np.abs(Jdq).max() + 1e-300)
+        )
+        worst["J"] = max(
+            worst["J"], np.abs(_jac_fd(robot, q) - J).max() / (np.abs(J).max() + 1e-300)
+        )
     rows = [
         CheckRow("M = M^T", "1", worst["sym"], tol),
-        CheckRow("M > 0", "1", worst["pd"], 0.5, f"smallest eigenvalue {min_eig:.4g} kg m^2"),
+        CheckRow("M > 0", "1", worst["pd"], 0.0, f"smallest eigenvalue {min_eig:.4g} kg m^2"),
         CheckRow("x^T (Mdot - 2C) x = 0", "2", worst["skew"], fd_tol, "Mdot by finite differences"),
         CheckRow("Mdot = C + C^T", "2", worst["christoffel"], fd_tol, "Christoffel form (Eq. 6)"),
         CheckRow("Y theta = M ddq_r + C dq_r + D dq_r + g", "3", worst["Y"], tol, "Eq. 45"),
@@ -135,7 +140,13 @@ def random_two_link_arm(rng: np.random.Generator):
 
     l1, l2 = rng.uniform(0.05, 2.0, 2)
     return TwoLinkArm(
-        m1=rng.uniform(0.5, 20), m2=rng.uniform(0.5, 20), l1=l1, l2=l2,
-        lc1=l1 * rng.uniform(0.05, 1.0), lc2=l2 * rng.uniform(0.05, 1.0),
-        d1=rng.uniform(0, 5), d2=rng.uniform(0, 5), g=rng.uniform(0, 20),
+        m1=rng.uniform(0.5, 20),
+        m2=rng.uniform(0.5, 20),
+        l1=l1,
+        l2=l2,
+        lc1=l1 * rng.uniform(0.05, 1.0),
+        lc2=l2 * rng.uniform(0.05, 1.0),
+        d1=rng.uniform(0, 5),
+        d2=rng.uniform(0, 5),
+        g=rng.uniform(0, 20),
     )

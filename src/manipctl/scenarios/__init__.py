@@ -45,25 +45,56 @@ LAWS = {
 ROBOTS = {"two-link": TwoLinkArm}
 REFERENCES = ("setpoint", "eq107", "eq108", "trig")
 CLAIM_KINDS = (
-    "error_below", "offset_matches_root", "compare", "lyapunov_nonincreasing", "status_ok",
+    "error_below",
+    "offset_matches_root",
+    "compare",
+    "lyapunov_nonincreasing",
+    "status_ok",
 )
 SECTIONS = {
-    "name", "title", "description", "figures", "plant", "model", "controller", "reference",
-    "initial", "simulation", "claims", "notes",
+    "name",
+    "title",
+    "description",
+    "figures",
+    "plant",
+    "model",
+    "controller",
+    "reference",
+    "initial",
+    "simulation",
+    "claims",
+    "notes",
 }
-SIM_KEYS = {"t_final", "mode", "rtol", "atol", "dt_out", "rate_hz", "substeps", "bound", "max_steps"}
+SIM_KEYS = {
+    "t_final",
+    "mode",
+    "rtol",
+    "atol",
+    "dt_out",
+    "rate_hz",
+    "substeps",
+    "bound",
+    "max_steps",
+}
 
 _OPS = {
-    ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul,
-    ast.Div: operator.truediv, ast.Pow: operator.pow, ast.USub: operator.neg, ast.UAdd: operator.pos,
+    ast.Add: operator.add,
+    ast.Sub: operator.sub,
+    ast.Mult: operator.mul,
+    ast.Div: operator.truediv,
+    ast.Pow: operator.pow,
+    ast.USub: operator.neg,
+    ast.UAdd: operator.pos,
 }
 
 
 def _eval_expr(node):
     if isinstance(node, ast.Expression):
         return _eval_expr(node.body)
-    if isinstance(node, ast.Constant) and isinstance(node.value, (int, float)) and not isinstance(
-        node.value, bool
+    if (
+        isinstance(node, ast.Constant)
+        and isinstance(node.value, (int, float))
+        and not isinstance(node.value, bool)
     ):
         return float(node.value)
     if isinstance(node, ast.Name) and node.id == "pi":
@@ -86,7 +117,7 @@ def number(field_name: str, value) -> float:
             v = _eval_expr(ast.parse(value.strip(), mode="eval"))
         except (SyntaxError, ValueError, ZeroDivisionError, OverflowError):
             raise ScenarioError(
-                f"{field_name}: expected a number or an expression in pi such as \"pi/4\", got {value!r}"
+                f'{field_name}: expected a number or an expression in pi such as "pi/4", got {value!r}'
             ) from None
     else:
         raise ScenarioError(f"{field_name}: expected a number, got {type(value).__name__}")
@@ -108,7 +139,9 @@ def gain(field_name: str, value, size: int):
     """A gain: a number, a list of ``size`` numbers (diagonal) or a size x size matrix."""
     if isinstance(value, list) and value and isinstance(value[0], list):
         if len(value) != size:
-            raise ScenarioError(f"{field_name}: expected a {size}x{size} matrix, got {len(value)} rows")
+            raise ScenarioError(
+                f"{field_name}: expected a {size}x{size} matrix, got {len(value)} rows"
+            )
         return np.array([vector(f"{field_name}[{i}]", row, size) for i, row in enumerate(value)])
     if isinstance(value, list):
         return vector(field_name, value, size)
@@ -278,7 +311,9 @@ def parse_scenario(doc: dict, source: str = "") -> Scenario:
     ref_t = _table(doc, "reference")
     kind = ref_t.get("kind", "setpoint")
     if kind not in REFERENCES:
-        raise ScenarioError(f"reference.kind: expected one of {', '.join(REFERENCES)}, got {kind!r}")
+        raise ScenarioError(
+            f"reference.kind: expected one of {', '.join(REFERENCES)}, got {kind!r}"
+        )
     space = cls.space
     pos = "q_d" if space == "joint" else "x_d"
     if kind == "setpoint":
@@ -296,7 +331,9 @@ def parse_scenario(doc: dict, source: str = "") -> Scenario:
         _unknown("reference", ref_t, {"kind"})
         want = "joint" if kind == "eq107" else "task"
         if want != space:
-            raise ScenarioError(f"reference.kind: {kind} is a {want}-space reference, the law is {space}-space")
+            raise ScenarioError(
+                f"reference.kind: {kind} is a {want}-space reference, the law is {space}-space"
+            )
         reference = Reference.eq107() if kind == "eq107" else Reference.eq108()
     else:
         _unknown("reference", ref_t, {"kind", "offset", "slope", "terms"})
@@ -308,7 +345,9 @@ def parse_scenario(doc: dict, source: str = "") -> Scenario:
             raise ScenarioError("reference.terms: expected a list of tables")
         for i, term in enumerate(raw_terms):
             if not isinstance(term, dict):
-                raise ScenarioError(f"reference.terms[{i}]: expected a table with amp, omega, phase")
+                raise ScenarioError(
+                    f"reference.terms[{i}]: expected a table with amp, omega, phase"
+                )
             _unknown(f"reference.terms[{i}]", term, {"amp", "omega", "phase"})
             terms.append(
                 tuple(
@@ -356,10 +395,22 @@ def parse_scenario(doc: dict, source: str = "") -> Scenario:
         parsed.append(parse_claim(f"claims[{i}]", c))
 
     sc = Scenario(
-        name=name, title=doc.get("title", name), description=doc.get("description", ""),
-        figures=doc.get("figures", ""), plant=plant, model=model, law=law, controller_args=args,
-        reference=reference, q0=q0, dq0=dq0, sim=sim, claims=parsed, source=source,
-        notes=doc.get("notes", ""), initial=initial,
+        name=name,
+        title=doc.get("title", name),
+        description=doc.get("description", ""),
+        figures=doc.get("figures", ""),
+        plant=plant,
+        model=model,
+        law=law,
+        controller_args=args,
+        reference=reference,
+        q0=q0,
+        dq0=dq0,
+        sim=sim,
+        claims=parsed,
+        source=source,
+        notes=doc.get("notes", ""),
+        initial=initial,
     )
     sc.controller()  # validates the gains (positive definite, ...)
     return sc
@@ -384,7 +435,9 @@ def parse_sim(sim_t: dict, prefix: str = "simulation") -> dict:
             sim[k] = v
     if "mode" in sim_t:
         if sim_t["mode"] not in MODES:
-            raise ScenarioError(f"{prefix}.mode: expected one of {', '.join(MODES)}, got {sim_t['mode']!r}")
+            raise ScenarioError(
+                f"{prefix}.mode: expected one of {', '.join(MODES)}, got {sim_t['mode']!r}"
+            )
         sim["mode"] = sim_t["mode"]
     return sim
 
@@ -395,7 +448,9 @@ def parse_claim(prefix: str, c) -> dict:
         raise ScenarioError(f"{prefix}: expected a table")
     kind = c.get("kind")
     if kind not in CLAIM_KINDS:
-        raise ScenarioError(f"{prefix}.kind: expected one of {', '.join(CLAIM_KINDS)}, got {kind!r}")
+        raise ScenarioError(
+            f"{prefix}.kind: expected one of {', '.join(CLAIM_KINDS)}, got {kind!r}"
+        )
     allowed = {
         "error_below": {"at", "threshold"},
         "offset_matches_root": {"threshold"},
@@ -422,7 +477,9 @@ def parse_claim(prefix: str, c) -> dict:
             if k not in c:
                 raise ScenarioError(f"{prefix}.{k}: missing for claim 'compare'")
         if c["metric"] not in METRICS:
-            raise ScenarioError(f"{prefix}.metric: expected one of {', '.join(METRICS)}, got {c['metric']!r}")
+            raise ScenarioError(
+                f"{prefix}.metric: expected one of {', '.join(METRICS)}, got {c['metric']!r}"
+            )
         if c["relation"] not in ("<", ">"):
             raise ScenarioError(f"{prefix}.relation: expected '<' or '>', got {c['relation']!r}")
         if not isinstance(c["other"], str):

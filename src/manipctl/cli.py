@@ -1,0 +1,293 @@
+"""The manipctl command line.
+
+Exit codes: 0 every claim holds; 1 a claim failed or a run diverged; 2 bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from rich.console import Console
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+from rich.table import Table
+
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+
+console = Console(highlight=False)
+err_console = Console(stderr=True, highlight=False)
+
+
+def _error(message: str) -> None:
+    """Bad input: one plain line on stderr (no wrapping, no markup)."""
+    print(f"manipctl: error: {' '.join(message.split())}", file=sys.stderr)
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line and exit 2, as for every bad input
+        _error(f"{message} (see {self.prog} --help)")
+        raise SystemExit(EXIT_BAD_INPUT)
+
+
+def _positive_float(name):
+    def parse(text):
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"{name}: expected a positive number, got {text!r}"
+            ) from None
+        if not v > 0 or v == float("inf"):
+            raise argparse.ArgumentTypeError(f"{name}: expected a positive number, got {text!r}")
+        return v
+
+    return parse
+
+
+def _positive_int(name):
+    def parse(text):
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"{name}: expected a positive integer, got {text!r}"
+            ) from None
+        if v < 1:
+            raise argparse.ArgumentTypeError(f"{name}: expected a positive integer, got {text!r}")
+        return v
+
+    return parse
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(
+        prog="manipctl",
+        description="Lyapunov-based motion control of robot manipulators: simulate the chapter's "
+        "controllers, check them against the theory, reproduce its experiments.",
+        epilog="Exit codes: 0 every claim holds, 1 a claim failed or a run diverged, 2 bad input.",
+    )
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    sub.add_parser(
+        "list",
+        help="list the built-in scenarios",
+        description="List the built-in scenarios with their law and chapter figures.",
+    )
+
+    r = sub.add_parser(
+        "run",
+        help="run one scenario and check its claims",
+        description="Run a built-in scenario or a TOML file. Writes DIR/NAME/trajectory.npz, "
+        "metrics.json and PNG figures, prints the claims table.",
+    )
+    r.add_argument(
+        "scenario",
+        metavar="NAME_OR_FILE",
+        help="a built-in name (see `manipctl list`) or a .toml path",
+    )
+    r.add_argument(
+        "--out", metavar="DIR", default="results", help="output folder (default: results)"
+    )
+    r.add_argument(
+        "--t-final",
+        metavar="T",
+        type=_positive_float("--t-final"),
+        help="simulated time in s (default: the scenario's)",
+    )
+    r.add_argument(
+        "--mode", choices=("adaptive", "rk4", "zoh"), help="integrator (default: the scenario's)"
+    )
+    r.add_argument("--no-plots", action="store_true", help="skip the figures")
+
+    rep = sub.add_parser(
+        "reproduce",
+        help="run every built-in scenario and write a report",
+        description="Run every built-in scenario, write DIR/NAME/ for each and DIR/report.md "
+        "with every figure and one claims table, and print that table.",
+    )
+    rep.add_argument(
+        "--out", metavar="DIR", default="results", help="output folder (default: results)"
+    )
+    rep.add_argument(
+        "--t-final",
+        metavar="T",
+        type=_positive_float("--t-final"),
+        help="override every scenario's simulated time (s); claims at later times then fail",
+    )
+
+    c = sub.add_parser(
+        "check",
+        help="check Properties 1-4 of the arm numerically",
+        description="Verify Properties 1-4 (M symmetric positive definite, Mdot - 2C skew, the "
+        "regressor identities) at random states, on the chapter's arm and on random valid arms. "
+        "Prints the worst residuals; exits 1 if any identity fails.",
+    )
+    c.add_argument(
+        "--states",
+        metavar="N",
+        type=_positive_int("--states"),
+        default=200,
+        help="random states per arm (default: 200)",
+    )
+    c.add_argument(
+        "--random-arms",
+        metavar="K",
+        type=int,
+        default=20,
+        help="random valid two-link arms to check besides Table 1 (default: 20)",
+    )
+    c.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
+    return p
+
+
+def _claims_table(results: dict) -> tuple[Table, bool]:
+    from .report import claim_rows
+
+    t = Table(title="claims")
+    t.add_column("scenario", no_wrap=True)
+    for col in ("claim", "value", "threshold", "passed"):
+        t.add_column(col)
+    ok = True
+    for row in claim_rows(results):
+        ok &= row[4]
+        t.add_row(row[0], row[1], row[2], row[3], "[green]yes[/]" if row[4] else "[red]NO[/]")
+    return t, ok
+
+
+def _save(res, scenario, out: Path, plots: bool) -> dict:
+    from .plots import scenario_figures
+
+    d = res.save(out / scenario.name)
+    return scenario_figures(res, scenario.plant, d, scenario.figures) if plots else {}
+
+
+def cmd_list(args) -> int:
+    from .scenarios import builtin_names, load_scenario
+
+    t = Table(title="built-in scenarios")
+    t.add_column("name", no_wrap=True)
+    for col in ("law", "figures", "title"):
+        t.add_column(col)
+    for name in builtin_names():
+        sc = load_scenario(name)
+        t.add_row(name, f"{sc.law} ({sc.controller().equation})", sc.figures, sc.title)
+    console.print(t)
+    return EXIT_OK
+
+
+def cmd_run(args) -> int:
+    from .runner import run_scenario
+    from .scenarios import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    overrides = {"t_final": args.t_final, "mode": args.mode}
+    overrides = {k: v for k, v in overrides.items() if v is not None}
+    res = run_scenario(args.scenario, **overrides)
+    out = Path(args.out)
+    _save(res, scenario, out, not args.no_plots)
+    console.print(f"{scenario.name}: {res.status}: {res.message}; wrote {out / scenario.name}")
+    table, ok = _claims_table({scenario.name: res})
+    console.print(table)
+    return EXIT_OK if ok and res.ok else EXIT_FAILED
+
+
+def cmd_reproduce(args) -> int:
+    from .report import write_report
+    from .runner import run_scenario
+    from .scenarios import builtin_names, load_scenario
+
+    out = Path(args.out)
+    names = builtin_names()
+    overrides = {"t_final": args.t_final} if args.t_final else {}
+    cache: dict = {}
+    results, figures, scenarios = {}, {}, {}
+    with Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        TextColumn("{task.completed}/{task.total}"),
+        TimeElapsedColumn(),
+        TimeRemainingColumn(),
+        console=err_console,
+        transient=True,
+    ) as progress:
+        task = progress.add_task("reproduce", total=len(names))
+        for name in names:
+            progress.update(task, description=f"reproduce: {name}")
+            sc = load_scenario(name)
+            res = run_scenario(name, _cache=cache, **overrides)
+            scenarios[name], results[name] = sc, res
+            figures[name] = _save(res, sc, out, True)
+            progress.advance(task)
+    report = write_report(out, results, figures, scenarios)
+    table, ok = _claims_table(results)
+    console.print(table)
+    console.print(f"wrote {report}")
+    return EXIT_OK if ok and all(r.ok for r in results.values()) else EXIT_FAILED
+
+
+def cmd_check(args) -> int:
+    import numpy as np
+
+    from .robots import TwoLinkArm
+    from .robots.checks import check_properties, random_two_link_arm
+
+    if args.random_arms < 0:
+        raise ValueError(f"--random-arms: expected an integer >= 0, got {args.random_arms}")
+    rng = np.random.default_rng(args.seed)
+    arms = [("Table 1", TwoLinkArm())] + [
+        (f"random arm {i + 1}", random_two_link_arm(rng)) for i in range(args.random_arms)
+    ]
+    reports = [
+        (label, check_properties(arm, args.states, seed=args.seed + i))
+        for i, (label, arm) in enumerate(arms)
+    ]
+    first = reports[0][1]
+    t = Table(
+        title=f"Properties 1-4: worst relative residual over {len(arms)} arms x {args.states} states"
+    )
+    for col in ("property", "identity", "worst residual", "tolerance", "passed"):
+        t.add_column(col)
+    ok = True
+    for j, row in enumerate(first.rows):
+        worst = max(rep.rows[j].worst for _, rep in reports)
+        passed = all(rep.rows[j].passed for _, rep in reports)
+        ok &= passed
+        t.add_row(
+            row.property,
+            row.name,
+            f"{worst:.2e}",
+            f"{row.tolerance:.0e}",
+            "[green]yes[/]" if passed else "[red]NO[/]",
+        )
+    console.print(t)
+    eig = min(rep.min_eigenvalue for _, rep in reports)
+    console.print(
+        f"smallest eigenvalue of M: {first.min_eigenvalue:.4g} kg m^2 (Table 1), "
+        f"{eig:.4g} kg m^2 (all arms)"
+    )
+    for label, rep in reports:
+        if not rep.passed:
+            bad = ", ".join(r.name for r in rep.rows if not r.passed)
+            console.print(f"[red]{label} fails:[/] {bad}")
+    return EXIT_OK if ok else EXIT_FAILED
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    from .scenarios import ScenarioError
+
+    handlers = {"list": cmd_list, "run": cmd_run, "reproduce": cmd_reproduce, "check": cmd_check}
+    try:
+        return handlers[args.command](args)
+    except (ScenarioError, ValueError) as exc:
+        _error(str(exc))
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        err_console.print("manipctl: interrupted")
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,90 @@
+"""The reproduce report: one Markdown file with every figure and one claims table."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+
+def _fmt(v) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, float):
+        return f"{v:.3g}"
+    return str(v)
+
+
+def claim_rows(results: dict) -> list[tuple]:
+    """(scenario, claim, value, threshold, passed) for every claim of every result."""
+    rows = []
+    for name, res in results.items():
+        claims = res.metrics.get("claims", {})
+        if res.status != "ok":
+            rows.append((name, "run completes", res.status, "ok", False))
+        for cname, c in claims.items():
+            rel = c.get(
+                "relation", "<" if c["kind"] in ("error_below", "offset_matches_root") else "<="
+            )
+            thr = c.get("threshold")
+            rows.append(
+                (
+                    name,
+                    cname,
+                    _fmt(c.get("value")),
+                    f"{rel} {_fmt(thr)}" if thr is not None else "-",
+                    bool(c["passed"]),
+                )
+            )
+    return rows
+
+
+def write_report(directory, results: dict, figures: dict, scenarios: dict) -> Path:
+    """Write ``directory/report.md``: per scenario its description, metrics and
+    figures, then one claims table for all."""
+    d = Path(directory)
+    lines = [
+        "# manipctl reproduce",
+        "",
+        "The chapter's experiments, simulated and checked against the claims of scenarios.md.",
+        "",
+    ]
+    lines += [
+        "## Claims",
+        "",
+        "| scenario | claim | value | threshold | passed |",
+        "|---|---|---|---|---|",
+    ]
+    for row in claim_rows(results):
+        lines.append(
+            f"| {row[0]} | {row[1]} | {row[2]} | {row[3]} | {'yes' if row[4] else '**NO**'} |"
+        )
+    lines.append("")
+    for name, res in results.items():
+        sc = scenarios[name]
+        m = res.metrics
+        lines += [f"## {name}: {sc.title}", ""]
+        if sc.figures:
+            lines.append(f"Chapter figures {sc.figures}. {sc.description}")
+        else:
+            lines.append(sc.description)
+        if sc.notes:
+            lines += ["", f"*{sc.notes}*"]
+        unit = m["error_unit"]
+        lines += [
+            "",
+            f"- status: {res.status} ({res.message})",
+            f"- final error: {m['final_error']:.3g} {unit}; steady-state error: {m['steady_state_error']:.3g} {unit}",
+            f"- peak |u| per joint: {', '.join(f'{v:.3g}' for v in m['peak_abs_u'])} N m",
+            f"- 2 % settling time: {_fmt(m['settling_time_2pct'])} s",
+        ]
+        if "V_max_increase" in m:
+            lines.append(
+                f"- largest rise of V between samples: {m['V_max_increase']:.3g} (V(0) = {m['V0']:.3g})"
+            )
+        lines.append("")
+        for key, path in figures.get(name, {}).items():
+            rel = Path(path).relative_to(d)
+            lines.append(f"![{name} {key}]({rel.as_posix()})")
+        lines.append("")
+    path = d / "report.md"
+    path.write_text("\n".join(lines) + "\n")
+    return path

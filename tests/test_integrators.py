@@ -1,0 +1,152 @@
+"""The compiled integrators: tableau, accuracy, fixed-step modes, divergence."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+from scipy.integrate._ivp.rk import RK45
+
+import manipctl as mc
+from manipctl import integrators as ig
+
+Q0 = [math.pi / 4, math.pi / 6]
+QD = [math.pi / 2, math.pi / 3]
+
+
+def test_tableau_matches_scipy_rk45():
+    assert np.allclose(ig.DENSE_P, RK45.P, rtol=0, atol=1e-15)
+    assert np.allclose([ig.B1, 0, ig.B3, ig.B4, ig.B5, ig.B6], RK45.B, atol=1e-16)
+    assert np.allclose([ig.E1, 0, ig.E3, ig.E4, ig.E5, ig.E6, ig.E7], RK45.E, atol=1e-16)
+    assert np.allclose([0, ig.C2, ig.C3, ig.C4, ig.C5, 1], RK45.C, atol=1e-16)
+
+
+@pytest.fixture(scope="module")
+def pd_runs():
+    arm = mc.TwoLinkArm()
+    ctrl = mc.PDGravity(arm, 10, 5)
+    ref = mc.Reference.setpoint(QD)
+    run = lambda **kw: mc.simulate(arm, ctrl, ref, q0=Q0, t_final=20, **kw)  # noqa: E731
+    return {
+        "adaptive": run(),
+        "tight": run(rtol=1e-13, atol=1e-13),
+        "rk4_1k": run(mode="rk4", rate_hz=1000),
+        "rk4_2k": run(mode="rk4", rate_hz=2000),
+        "zoh_1k": run(mode="zoh", rate_hz=1000),
+    }
+
+
+def test_adaptive_accuracy(pd_runs):
+    err = np.abs(pd_runs["adaptive"].q - pd_runs["tight"].q).max()
+    assert err < 1e-8, err
+
+
+def test_adaptive_agrees_with_scipy_dop853():
+    """An independent integrator (SciPy DOP853) on the same closed loop."""
+    arm = mc.TwoLinkArm()
+    ctrl = mc.PDGravity(arm, 10, 5)
+    res = mc.simulate(arm, ctrl, mc.Reference.setpoint(QD), q0=Q0, t_final=5)
+
+    def f(t, y):
+        q, dq = y[:2], y[2:]
+        u, _ = ctrl.law(t, q, dq, arm.fkine(q), arm.jacobian(q) @ dq, [], [*QD, 0, 0, 0, 0])
+        return np.concatenate([dq, arm.forward_dynamics(q, dq, u)])
+
+    sol = solve_ivp(f, (0, 5), [*Q0, 0, 0], method="DOP853", rtol=1e-12, atol=1e-12, t_eval=res.t)
+    assert np.abs(sol.y[:2].T - res.q).max() < 1e-8
+
+
+def test_rk4_at_every_stage_converges_at_fourth_order(pd_runs):
+    tight = pd_runs["tight"].q
+    e1 = np.abs(pd_runs["rk4_1k"].q - tight).max()
+    e2 = np.abs(pd_runs["rk4_2k"].q - tight).max()
+    # measured: 1.96e-8 rad at 1 kHz (the first 10 ms dominate), 1.07e-9 at 2 kHz
+    assert e1 < 2.5e-8
+    assert e2 < 1e-8
+    assert 12 < e1 / e2 < 24  # order 4: halving h divides the error by ~16
+
+
+def test_sample_and_hold_at_1khz(pd_runs):
+    err = np.abs(pd_runs["zoh_1k"].q - pd_runs["adaptive"].q).max()
+    assert 1e-5 < err < 1e-3  # a real (not zero) sample-and-hold effect, below 1 mrad
+
+
+def test_zoh_integral_state_uses_forward_euler():
+    arm = mc.TwoLinkArm()
+    ctrl = mc.PIDGravity(arm, 10, 2, 5)
+    res = mc.simulate(
+        arm,
+        ctrl,
+        mc.Reference.setpoint(QD),
+        q0=Q0,
+        t_final=0.05,
+        mode="zoh",
+        rate_hz=1000,
+        dt_out=0.001,
+    )
+    z = res.integral
+    expected = z[:-1] + 1e-3 * (res.q[:-1] - np.array(QD))
+    assert np.allclose(z[1:], expected, rtol=0, atol=1e-15)
+
+
+def test_divergence_keeps_the_trajectory():
+    arm = mc.TwoLinkArm()
+    ctrl = mc.PDGravity(arm, 10, 500)  # Kv T / M22 >> 2: the 50 Hz digital loop is unstable
+    res = mc.simulate(
+        arm, ctrl, mc.Reference.setpoint(QD), q0=Q0, t_final=20, mode="zoh", rate_hz=50, dt_out=0.02
+    )
+    assert res.status == "diverged"
+    assert "diverged at t" in res.message
+    assert 0 < res.t[-1] < 20
+    assert len(res.t) > 2 and np.all(np.isfinite(res.q[:-1]))
+    assert np.all(np.diff(res.t) > 0)
+
+
+def test_adaptive_divergence_is_reported_not_raised():
+    arm = mc.TwoLinkArm()
+    ctrl = mc.PDGravity(arm, 10, 5)
+    res = mc.simulate(arm, ctrl, mc.Reference.setpoint(QD), q0=Q0, t_final=20, bound=1.2)
+    assert res.status == "diverged"
+    assert np.abs(res.q[-1]).max() > 1.2  # the last state reached is kept
+    assert np.abs(res.q[:-2]).max() <= 1.2
+    assert res.t[-1] < 20
+
+
+def test_max_steps_is_a_status():
+    arm = mc.TwoLinkArm()
+    ctrl = mc.PDGravity(arm, 10, 5)
+    res = mc.simulate(arm, ctrl, mc.Reference.setpoint(QD), q0=Q0, t_final=20, max_steps=50)
+    assert res.status == "max_steps"
+    assert res.t[-1] < 20
+
+
+@pytest.mark.parametrize(
+    "kwargs,field",
+    [
+        ({"q0": [0.0]}, "q0"),
+        ({"q0": [0.0, float("nan")]}, "q0"),
+        ({"t_final": -1}, "t_final"),
+        ({"mode": "euler"}, "mode"),
+        ({"dt_out": 0.0}, "dt_out"),
+        ({"mode": "rk4", "rate_hz": 1000, "dt_out": 0.0015, "t_final": 0.003}, "dt_out"),
+        ({"dq0": [1, 2, 3]}, "dq0"),
+        ({"t_final": 1.005}, "t_final"),
+    ],
+)
+def test_bad_simulate_arguments(kwargs, field):
+    arm = mc.TwoLinkArm()
+    args = {"q0": Q0, "t_final": 1.0, **kwargs}
+    with pytest.raises(ValueError, match=rf"^{field}:"):
+        mc.simulate(arm, mc.PDGravity(arm, 10, 5), mc.Reference.setpoint(QD), **args)
+
+
+def test_reference_space_must_match():
+    arm = mc.TwoLinkArm()
+    with pytest.raises(ValueError, match="^reference:"):
+        mc.simulate(
+            arm,
+            mc.PDGravity(arm, 10, 5),
+            mc.Reference.setpoint([0.1, 0.3], space="task"),
+            q0=Q0,
+            t_final=1,
+        )
