@@ -107,7 +107,7 @@ def _solve_spd(A, b, out):
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _workspace(n, m, nref, ny):
     """Buffers for one closed loop: q, dq, z, ref, x, dx, J, u, dz, M, C, D, b, ddq."""
     return (
@@ -253,7 +253,7 @@ _SIM_RET = types.UniTuple(kt.i8, 4)
 ADAPTIVE_SIG = _SIM_RET(*_SIM_ARGS, kt.f8, kt.f8, kt.f8, kt.i8, kt.f8, kt.vec, kt.mat)
 
 
-@njit(ADAPTIVE_SIG, cache=True)
+@njit(ADAPTIVE_SIG, cache=True, error_model="numpy")
 def integrate_adaptive(
     plant,
     pp,
@@ -634,7 +634,7 @@ def integrate_adaptive(
 FIXED_SIG = _SIM_RET(*_SIM_ARGS, kt.f8, kt.i8, kt.i8, kt.f8, kt.vec, kt.mat)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _rk4_step(t, y, h, n, plant, pp, ctrl, mp, law, gains, ref_fn, rp, W, K, y_stage, hold):
     """One RK4 step in place on y. With ``hold``, u (W[7]) is held and z frozen
     (sample-and-hold); otherwise the law runs at every stage."""
@@ -688,7 +688,7 @@ def _rk4_step(t, y, h, n, plant, pp, ctrl, mp, law, gains, ref_fn, rp, W, K, y_s
         y[i] += h / 6.0 * (K[0, i] + 2.0 * K[1, i] + 2.0 * K[2, i] + K[3, i])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _fixed(
     plant,
     pp,
@@ -774,7 +774,7 @@ def _fixed(
     return status, count, done, 0
 
 
-@njit(FIXED_SIG, cache=True)
+@njit(FIXED_SIG, cache=True, error_model="numpy")
 def integrate_rk4(
     plant,
     pp,
@@ -822,7 +822,7 @@ def integrate_rk4(
     )
 
 
-@njit(FIXED_SIG, cache=True)
+@njit(FIXED_SIG, cache=True, error_model="numpy")
 def integrate_zoh(
     plant,
     pp,
@@ -870,7 +870,7 @@ def integrate_zoh(
     )
 
 
-@njit(kt.LYAPUNOV_SIG, cache=True)
+@njit(kt.LYAPUNOV_SIG, cache=True, error_model="numpy")
 def no_lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth):
     """Stand-in for a controller without a Lyapunov function."""
     return np.nan
@@ -902,7 +902,7 @@ OUTPUTS_SIG = types.void(
 )
 
 
-@njit(OUTPUTS_SIG, cache=True)
+@njit(OUTPUTS_SIG, cache=True, error_model="numpy")
 def evaluate_outputs(
     plant,
     pp,

@@ -1,7 +1,7 @@
 """The numba signatures of the compiled contracts.
 
 Every robot model, control law, Lyapunov function and reference is a plain
-``@njit(SIGNATURE, cache=True)`` function with one of the signatures below.
+``@njit(SIGNATURE, cache=True, error_model="numpy")`` function with one of the signatures below.
 The closed-loop integrators take them as *first-class function pointers*
 (``numba.types.FunctionType``), so one cached, compiled integrator serves every
 combination of plant, controller and reference, and a new law needs no
@@ -34,6 +34,7 @@ from numba import types
 from numba.core.errors import NumbaExperimentalFeatureWarning
 from numba.core.types.function_type import WrapperAddressProtocol
 from numba.experimental.function_type import _get_wrapper_address
+from numba.extending import typeof_impl
 
 # First-class function types are marked experimental in numba, but they are the
 # mechanism that lets one cached integrator call any kernel; silence the notice.
@@ -96,12 +97,13 @@ class KernelPointer(WrapperAddressProtocol):
     call (a few tens of microseconds each); this object caches the address.
     """
 
-    __slots__ = ("kernel", "_sig", "_addr")
+    __slots__ = ("kernel", "_sig", "_addr", "numba_type")
 
     def __init__(self, kernel, sig):
         self.kernel = kernel  # keeps the compiled code alive
         self._sig = sig
         self._addr = _get_wrapper_address(kernel, sig)
+        self.numba_type = types.FunctionType(sig)
 
     def __wrapper_address__(self):
         return self._addr
@@ -114,6 +116,12 @@ class KernelPointer(WrapperAddressProtocol):
 
     def __repr__(self):
         return f"KernelPointer({getattr(self.kernel, '__name__', self.kernel)!r})"
+
+
+@typeof_impl.register(KernelPointer)
+def _typeof_kernel_pointer(val, c):
+    # numba would rebuild FunctionType(sig) on every call; the pointer knows it
+    return val.numba_type
 
 
 _POINTERS: dict = {}

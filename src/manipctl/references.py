@@ -21,7 +21,7 @@ from numba import njit
 from . import kernel_types as kt
 
 
-@njit(kt.REFERENCE_SIG, cache=True)
+@njit(kt.REFERENCE_SIG, cache=True, error_model="numpy")
 def trig_reference(t, rp, out):
     # rp = [k, n_terms, offset (k), slope (k), (amp (k), omega (k), phase (k)) * n_terms]
     k = int(rp[0])

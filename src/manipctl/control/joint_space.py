@@ -25,7 +25,7 @@ def _pd_terms(q, dq, ref, Kp, Kv, u):
         u[i] -= acc
 
 
-@njit(kt.LAW_SIG, cache=True)
+@njit(kt.LAW_SIG, cache=True, error_model="numpy")
 def pd_gravity_law(t, q, dq, x, dx, z, ref, gains, model, mp, u, dz):
     """PD plus gravity, Eq. 20: u = -Kv dq - Kp q~ + g^(q). gains = [Kp, Kv]."""
     n = q.shape[0]
@@ -33,7 +33,7 @@ def pd_gravity_law(t, q, dq, x, dx, z, ref, gains, model, mp, u, dz):
     _pd_terms(q, dq, ref, gains[: n * n], gains[n * n : 2 * n * n], u)  # Eq. 20
 
 
-@njit(kt.LAW_SIG, cache=True)
+@njit(kt.LAW_SIG, cache=True, error_model="numpy")
 def pd_desired_gravity_law(t, q, dq, x, dx, z, ref, gains, model, mp, u, dz):
     """PD plus desired gravity, Eq. 34: u = -Kv dq - Kp q~ + g^(q_d). gains = [Kp, Kv]."""
     n = q.shape[0]
@@ -41,7 +41,7 @@ def pd_desired_gravity_law(t, q, dq, x, dx, z, ref, gains, model, mp, u, dz):
     _pd_terms(q, dq, ref, gains[: n * n], gains[n * n : 2 * n * n], u)  # Eq. 34
 
 
-@njit(kt.LYAPUNOV_SIG, cache=True)
+@njit(kt.LYAPUNOV_SIG, cache=True, error_model="numpy")
 def pd_lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth):
     """Eq. 22: V = 1/2 dq^T M(q) dq + 1/2 q~^T Kp q~, with the true M."""
     n = q.shape[0]
@@ -55,7 +55,7 @@ def pd_lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth):
     return v
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _pid(q, dq, z, ref, gains, model, mp, u, dz, with_gravity):
     # gains = [Kp (n*n), Ki (n*n), Kv (n*n), saturation kind, saturation level]
     # kind < 0 means no saturation (the integral of q~ itself).
@@ -78,13 +78,13 @@ def _pid(q, dq, z, ref, gains, model, mp, u, dz, with_gravity):
         dz[i] = e if kind < 0 else saturate(kind, level, e)
 
 
-@njit(kt.LAW_SIG, cache=True)
+@njit(kt.LAW_SIG, cache=True, error_model="numpy")
 def pid_law(t, q, dq, x, dx, z, ref, gains, model, mp, u, dz):
     """PID, Eq. 35: u = -Kv dq - Kp q~ - Ki int q~ dt. z = int q~ dt."""
     _pid(q, dq, z, ref, gains, model, mp, u, dz, False)  # Eq. 35 (Eq. 36 when saturated)
 
 
-@njit(kt.LAW_SIG, cache=True)
+@njit(kt.LAW_SIG, cache=True, error_model="numpy")
 def pid_gravity_law(t, q, dq, x, dx, z, ref, gains, model, mp, u, dz):
     """PID plus gravity, Eq. 106: u = -Kv dq - Kp q~ - Ki int q~ dt + g^(q)."""
     _pid(q, dq, z, ref, gains, model, mp, u, dz, True)  # Eq. 106

@@ -20,7 +20,7 @@ FLAT = 1
 KINDS = {"tanh": TANH, "flat": FLAT}
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def saturate(kind, level, phi):
     if kind == TANH:
         return level * math.tanh(phi / level)

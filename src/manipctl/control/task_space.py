@@ -14,7 +14,7 @@ from .base import Controller, gain_matrix
 from .joint_space import _same_gravity
 
 
-@njit(kt.LAW_SIG, cache=True)
+@njit(kt.LAW_SIG, cache=True, error_model="numpy")
 def task_pd_gravity_law(t, q, dq, x, dx, z, ref, gains, model, mp, u, dz):
     """Task-space PD plus gravity, Eq. 28 (corrected): u = -J^T (Kv x~' + Kp x~) + g^(q).
 
@@ -35,7 +35,7 @@ def task_pd_gravity_law(t, q, dq, x, dx, z, ref, gains, model, mp, u, dz):
             u[k] -= J[i, k] * f  # Eq. 28: -J^T f
 
 
-@njit(kt.LYAPUNOV_SIG, cache=True)
+@njit(kt.LYAPUNOV_SIG, cache=True, error_model="numpy")
 def task_pd_lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth):
     """Eq. 30: V = 1/2 dq^T M(q) dq + 1/2 x~^T Kp x~, with the true M."""
     n = q.shape[0]

@@ -25,7 +25,7 @@ PARAM_NAMES = ("m1", "m2", "l1", "l2", "lc1", "lc2", "d1", "d2", "g")
 M1, M2, L1, L2, LC1, LC2, D1, D2, G = range(9)
 
 
-@njit(kt.Q_P_MAT, cache=True)
+@njit(kt.Q_P_MAT, cache=True, error_model="numpy")
 def _inertia(q, p, M):
     # Eq. 113
     h = p[M2] * p[L1] * p[LC2]
@@ -37,7 +37,7 @@ def _inertia(q, p, M):
     M[1, 1] = m22
 
 
-@njit(kt.Q_DQ_P_MAT, cache=True)
+@njit(kt.Q_DQ_P_MAT, cache=True, error_model="numpy")
 def _coriolis(q, dq, p, C):
     # Eq. 114 (Christoffel form, Eq. 6)
     h = p[M2] * p[L1] * p[LC2] * math.sin(q[1])
@@ -47,7 +47,7 @@ def _coriolis(q, dq, p, C):
     C[1, 1] = 0.0
 
 
-@njit(kt.Q_P_MAT, cache=True)
+@njit(kt.Q_P_MAT, cache=True, error_model="numpy")
 def _damping(q, p, D):
     # Eq. 4: D = diag(D11, D22)
     D[0, 0] = p[D1]
@@ -56,7 +56,7 @@ def _damping(q, p, D):
     D[1, 1] = p[D2]
 
 
-@njit(kt.Q_P_VEC, cache=True)
+@njit(kt.Q_P_VEC, cache=True, error_model="numpy")
 def _gravity(q, p, g):
     # Eq. 115
     c12 = math.cos(q[0] + q[1])
@@ -64,14 +64,14 @@ def _gravity(q, p, g):
     g[1] = p[M2] * p[LC2] * p[G] * c12
 
 
-@njit(kt.Q_P_VEC, cache=True)
+@njit(kt.Q_P_VEC, cache=True, error_model="numpy")
 def _fkine(q, p, x):
     # Eq. 17
     x[0] = p[L1] * math.cos(q[0]) + p[L2] * math.cos(q[0] + q[1])
     x[1] = p[L1] * math.sin(q[0]) + p[L2] * math.sin(q[0] + q[1])
 
 
-@njit(kt.Q_P_MAT, cache=True)
+@njit(kt.Q_P_MAT, cache=True, error_model="numpy")
 def _jacobian(q, p, J):
     # Eq. 18
     s1 = math.sin(q[0])
@@ -84,7 +84,7 @@ def _jacobian(q, p, J):
     J[1, 1] = p[L2] * c12
 
 
-@njit(kt.REGRESSOR_SIG, cache=True)
+@njit(kt.REGRESSOR_SIG, cache=True, error_model="numpy")
 def _regressor(q, dq, dq_r, ddq_r, p, Y):
     # Example 2 in the Slotine-Li form of Eq. 45:
     # Y(q, dq, dq_r, ddq_r) theta_d = M ddq_r + C(q, dq) dq_r + D dq_r + g
@@ -108,7 +108,7 @@ def _regressor(q, dq, dq_r, ddq_r, p, Y):
     Y[1, 6] = c12
 
 
-@njit(kt.Q_DQ_P_MAT, cache=True)
+@njit(kt.Q_DQ_P_MAT, cache=True, error_model="numpy")
 def _kinematic_regressor(q, dq, p, Yk):
     # Eq. 19: Y_k(q, dq) [L1, L2] = J(q) dq
     s1 = math.sin(q[0])
@@ -121,7 +121,7 @@ def _kinematic_regressor(q, dq, p, Yk):
     Yk[1, 1] = c12 * (dq[0] + dq[1])
 
 
-@njit(kt.Q_P_MAT, cache=True)
+@njit(kt.Q_P_MAT, cache=True, error_model="numpy")
 def _gravity_regressor(q, p, Z):
     # Example 4: Z(q) phi = g(q)
     c12 = math.cos(q[0] + q[1])

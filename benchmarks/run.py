@@ -1,0 +1,164 @@
+"""manipctl against a plain SciPy solve_ivp + NumPy implementation, in one run.
+
+For each built-in scenario: the wall time of ``manipctl.simulate`` (compiled
+kernels, numba cache warm) and of what a user would otherwise write, SciPy's
+``solve_ivp`` (RK45, the same Dormand-Prince pair) with a NumPy right-hand side,
+at the same rtol/atol and the same output grid. Reports medians and the ratio.
+
+Run with ``make bench``. Nothing here is asserted: speed lives in benchmarks.
+"""
+
+from __future__ import annotations
+
+import statistics
+import sys
+import time
+
+import numpy as np
+from rich.console import Console
+from rich.table import Table
+from scipy.integrate import solve_ivp
+
+from manipctl.runner import simulate_scenario
+from manipctl.scenarios import load_scenario
+
+NAMES = [
+    "pd-gravity",
+    "pd-gravity-mismatch",
+    "pd-gravity-high-gain",
+    "pid-gravity",
+    "task-pd-gravity",
+]
+
+
+# --- the baseline: the chapter's arm and laws in plain NumPy ---------------------
+def _arm(p):
+    m1, m2, l1, l2, lc1, lc2, d1, d2, g = p
+
+    def M(q):
+        h = m2 * l1 * lc2
+        c2 = np.cos(q[1])
+        m22 = 4 / 3 * m2 * lc2**2
+        return np.array(
+            [
+                [4 / 3 * m1 * lc1**2 + m22 + m2 * l1**2 + 2 * h * c2, m22 + h * c2],
+                [m22 + h * c2, m22],
+            ]
+        )
+
+    def C(q, dq):
+        h = m2 * l1 * lc2 * np.sin(q[1])
+        return np.array([[-h * dq[1], -h * (dq[0] + dq[1])], [h * dq[0], 0.0]])
+
+    def G(q):
+        c12 = np.cos(q[0] + q[1])
+        return np.array(
+            [(m1 * lc1 + m2 * l1) * g * np.cos(q[0]) + m2 * lc2 * g * c12, m2 * lc2 * g * c12]
+        )
+
+    def J(q):
+        s1, c1, s12, c12 = np.sin(q[0]), np.cos(q[0]), np.sin(q[0] + q[1]), np.cos(q[0] + q[1])
+        return np.array([[-l1 * s1 - l2 * s12, -l2 * s12], [l1 * c1 + l2 * c12, l2 * c12]])
+
+    def fk(q):
+        return np.array(
+            [
+                l1 * np.cos(q[0]) + l2 * np.cos(q[0] + q[1]),
+                l1 * np.sin(q[0]) + l2 * np.sin(q[0] + q[1]),
+            ]
+        )
+
+    return M, C, np.diag([d1, d2]), G, J, fk
+
+
+def baseline(sc):
+    """A SciPy + NumPy closed loop for scenario ``sc``; returns a callable that runs it."""
+    M, C, D, G, J, fk = _arm(sc.plant.params)
+    _, _, _, Gh, Jh, _ = _arm(sc.model.params)
+    a = {
+        k: (v * np.eye(2) if np.ndim(v) == 0 else np.diag(v) if np.ndim(v) == 1 else v)
+        for k, v in sc.controller_args.items()
+        if k in ("Kp", "Kv", "Ki")
+    }
+    target = sc.reference(0.0)[:2]
+    law = sc.law
+
+    def rhs(t, y):
+        q, dq = y[:2], y[2:4]
+        if law == "pd-gravity":
+            u = -a["Kv"] @ dq - a["Kp"] @ (q - target) + Gh(q)
+            dz = np.zeros(0)
+        elif law == "pid-gravity":
+            e = q - target
+            u = -a["Kv"] @ dq - a["Kp"] @ e - a["Ki"] @ y[4:] + Gh(q)
+            dz = e
+        else:  # task-pd-gravity
+            x, dx = fk(q), J(q) @ dq
+            u = -Jh(q).T @ (a["Kv"] @ dx + a["Kp"] @ (x - target)) + Gh(q)
+            dz = np.zeros(0)
+        ddq = np.linalg.solve(M(q), u - (C(q, dq) + D) @ dq - G(q))
+        return np.concatenate([dq, ddq, dz])
+
+    nz = 2 if law == "pid-gravity" else 0
+    y0 = np.concatenate([sc.q0, sc.dq0, np.zeros(nz)])
+    T = sc.sim["t_final"]
+    dt = sc.sim.get("dt_out", 0.01)
+    t_eval = np.linspace(0, T, int(round(T / dt)) + 1)
+    rtol = sc.sim.get("rtol", 1e-10)
+    atol = sc.sim.get("atol", 1e-10)
+
+    def run():
+        return solve_ivp(rhs, (0, T), y0, method="RK45", rtol=rtol, atol=atol, t_eval=t_eval)
+
+    return run
+
+
+def timeit(fn, repeat):
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times), out
+
+
+def main(argv=None) -> int:
+    console = Console()
+    quick = "--quick" in (argv or sys.argv[1:])
+    table = Table(
+        title="manipctl.simulate vs SciPy solve_ivp (RK45) + NumPy, same tolerance, same grid"
+    )
+    for col in (
+        "scenario",
+        "sim time (s)",
+        "manipctl (ms)",
+        "SciPy (ms)",
+        "ratio",
+        "max |q diff| (rad)",
+    ):
+        table.add_column(col, justify="right" if col != "scenario" else "left")
+    ratios = []
+    for name in NAMES:
+        sc = load_scenario(name)
+        simulate_scenario(sc)  # warm: numba cache loaded, pointers resolved
+        t_mc, res = timeit(lambda sc=sc: simulate_scenario(sc), 5 if quick else 20)
+        run = baseline(sc)
+        t_sp, sol = timeit(run, 1 if quick else 3)
+        diff = np.abs(sol.y[:2].T - res.q).max()
+        ratio = t_sp / t_mc
+        ratios.append(ratio)
+        table.add_row(
+            name,
+            f"{sc.sim['t_final']:g}",
+            f"{1e3 * t_mc:.2f}",
+            f"{1e3 * t_sp:.1f}",
+            f"{ratio:.0f}x",
+            f"{diff:.1e}",
+        )
+    console.print(table)
+    console.print(f"geometric-mean ratio: {np.exp(np.mean(np.log(ratios))):.0f}x (target >= 50x)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
