@@ -16,6 +16,8 @@ from .control import (
 from .references import Reference
 from .results import SimResult
 from .robots import KernelRobot, Robot, TwoLinkArm
+from .runner import run_scenario
+from .scenarios import ScenarioError, load_scenario
 from .simulate import simulate
 
 __version__ = "0.1.0"
@@ -34,4 +36,7 @@ __all__ = [
     "Reference",
     "SimResult",
     "simulate",
+    "run_scenario",
+    "load_scenario",
+    "ScenarioError",
 ]
