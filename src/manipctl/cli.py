@@ -183,7 +183,7 @@ def cmd_run(args) -> int:
     scenario = load_scenario(args.scenario)
     overrides = {"t_final": args.t_final, "mode": args.mode}
     overrides = {k: v for k, v in overrides.items() if v is not None}
-    res = run_scenario(args.scenario, **overrides)
+    res = run_scenario(scenario, **overrides)
     out = Path(args.out)
     _save(res, scenario, out, not args.no_plots)
     console.print(f"{scenario.name}: {res.status}: {res.message}; wrote {out / scenario.name}")
@@ -215,7 +215,7 @@ def cmd_reproduce(args) -> int:
         for name in names:
             progress.update(task, description=f"reproduce: {name}")
             sc = load_scenario(name)
-            res = run_scenario(name, _cache=cache, **overrides)
+            res = run_scenario(sc, _cache=cache, **overrides)
             scenarios[name], results[name] = sc, res
             figures[name] = _save(res, sc, out, True)
             progress.advance(task)

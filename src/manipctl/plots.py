@@ -76,7 +76,6 @@ def plot_path(res, plant, path, title="End-effector path", snapshots: int = 6):
     """The end-effector path in the plane with arm snapshots (Fig. 20)."""
     fig, ax = plt.subplots(figsize=(5.0, 5.0))
     ax.plot(res.x[:, 0], res.x[:, 1], lw=1.6, label="tip path")
-    idx = np.unique(np.linspace(0, len(res.t) - 1, snapshots).astype(int))
     # snapshots denser early, where the arm moves
     tq = np.geomspace(max(res.t[1], 1e-3), res.t[-1], snapshots - 1)
     idx = np.unique(np.concatenate([[0], np.searchsorted(res.t, tq).clip(0, len(res.t) - 1)]))

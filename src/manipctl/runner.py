@@ -6,20 +6,10 @@ import numpy as np
 
 from .claims import evaluate_claim
 from .results import SimResult
-from .scenarios import Scenario, ScenarioError, load_scenario, parse_sim
+from .scenarios import SIM_KEYS, Scenario, ScenarioError, load_scenario, parse_sim
 from .simulate import simulate
 
-OVERRIDABLE = (
-    "t_final",
-    "mode",
-    "rtol",
-    "atol",
-    "dt_out",
-    "rate_hz",
-    "substeps",
-    "bound",
-    "max_steps",
-)
+OVERRIDABLE = tuple(sorted(SIM_KEYS))  # every [simulation] key can be overridden
 
 
 def _settings(scenario: Scenario, overrides: dict) -> dict:
@@ -61,7 +51,8 @@ def simulate_scenario(scenario: Scenario, **overrides) -> SimResult:
 
 
 def run_scenario(name_or_path, *, _cache: dict | None = None, **overrides) -> SimResult:
-    """Load, simulate and check a scenario (a built-in name or a TOML path).
+    """Load, simulate and check a scenario (a built-in name, a TOML path, or a
+    :class:`Scenario` already loaded).
 
     ``overrides`` are simulation settings, e.g. ``t_final=5`` or ``mode="zoh"``.
     The result's ``metrics["claims"]`` holds name -> {passed, value, threshold}.
@@ -69,7 +60,7 @@ def run_scenario(name_or_path, *, _cache: dict | None = None, **overrides) -> Si
     overrides.
     """
     cache = {} if _cache is None else _cache
-    scenario = load_scenario(name_or_path)
+    scenario = name_or_path if isinstance(name_or_path, Scenario) else load_scenario(name_or_path)
     key = (scenario.source, tuple(sorted(overrides.items())))
     if key in cache:
         return cache[key]

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .. import kernel_types as kt
 from ..robots.base import KernelRobot
 
 
@@ -130,11 +131,17 @@ class Controller:
         return out
 
     def law(self, t, q, dq, x, dx, z, ref):
-        """Evaluate the compiled law once: returns ``(u (n,) N m, dz (nz,))``."""
+        """Evaluate the compiled law once: returns ``(u (n,) N m, dz (nz,))``.
+
+        ``x, dx`` (m,) are the measured task-space position and velocity (ignored by
+        joint-space laws); ``ref`` is ``[pos_d, vel_d, acc_d]`` (3k,).
+        """
         n = self.model.n
         u = np.empty(n)
         dz = np.empty(self.nz)
         f = np.ascontiguousarray
+        # the model as resolved pointers: a tuple of dispatchers would be resolved
+        # by numba on every call (hundreds of microseconds)
         self.law_kernel(
             float(t),
             f(q, float),
@@ -144,7 +151,7 @@ class Controller:
             f(z, float),
             f(ref, float),
             self.gains,
-            self.model.kernels,
+            kt.model_pointers(self.model.kernels),
             self.model.params,
             u,
             dz,

@@ -45,24 +45,24 @@ class CheckReport:
         return all(r.passed for r in self.rows)
 
 
+def _derivative(f, h):
+    """d/ds f(s) at s = 0: central differences at h and h/2, Richardson-extrapolated
+    (error O(h^4))."""
+    d1 = (f(h) - f(-h)) / (2 * h)
+    d2 = (f(h / 2) - f(-h / 2)) / h
+    return (4 * d2 - d1) / 3
+
+
 def _mdot(robot, q, dq, h=1e-3):
-    """dM/dt along dq by a Richardson-extrapolated central difference (O(h^4))."""
-
-    def central(step):
-        return (robot.inertia(q + step * dq) - robot.inertia(q - step * dq)) / (2 * step)
-
-    return (4 * central(h / 2) - central(h)) / 3
+    """dM/dt along dq, independent of C."""
+    return _derivative(lambda s: robot.inertia(q + s * dq), h)
 
 
 def _jac_fd(robot, q, h=1e-4):
-    cols = []
-    for i in range(robot.n):
-        e = np.zeros(robot.n)
-        e[i] = h
-        d1 = (robot.fkine(q + e) - robot.fkine(q - e)) / (2 * h)
-        d2 = (robot.fkine(q + e / 2) - robot.fkine(q - e / 2)) / h
-        cols.append((4 * d2 - d1) / 3)
-    return np.column_stack(cols)
+    """dh/dq column by column."""
+    return np.column_stack(
+        [_derivative(lambda s, e=e: robot.fkine(q + s * e), h) for e in np.eye(robot.n)]
+    )
 
 
 def check_properties(robot, n_states: int = 100, seed: int = 0, tol: float = 1e-9) -> CheckReport:
