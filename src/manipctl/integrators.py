@@ -107,25 +107,57 @@ def _solve_spd(A, b, out):
     return True
 
 
-@njit(cache=True, error_model="numpy")
-def _workspace(n, m, nref, ny):
-    """Buffers for one closed loop: q, dq, z, ref, x, dx, J, u, dz, M, C, D, b, ddq."""
+WORKSPACE = types.Tuple(
+    (
+        kt.vec,
+        kt.vec,
+        kt.vec,
+        kt.vec,
+        kt.vec,
+        kt.vec,
+        kt.mat,
+        kt.vec,
+        kt.vec,
+    )  # q dq z ref x dx J u dz
+    + (kt.mat, kt.mat, kt.mat, kt.vec, kt.vec)  # M C D b ddq
+    + (kt.mat, kt.vec, kt.vec, kt.vec)  # K (7, ny) stages, y, y_new, y_stage
+)
+
+
+def workspace(n: int, m: int, nref: int, ny: int) -> tuple:
+    """Every buffer an integrator needs, allocated here, in Python.
+
+    The integrators are compiled without numba's reference counting (``_nrt=False``),
+    which makes them about three times faster: each array passed to a kernel
+    pointer otherwise costs atomic incref/decref operations. Such code must not
+    allocate, so the buffers come from here. ``m = 0`` skips the task-space
+    measurement during integration (for laws that do not read x).
+    """
+    nz = ny - 2 * n
+    e = np.empty
     return (
-        np.empty(n),
-        np.empty(n),
-        np.empty(ny - 2 * n),
-        np.empty(nref),
-        np.empty(m),
-        np.empty(m),
-        np.empty((m, n)),
-        np.empty(n),
-        np.empty(ny - 2 * n),
-        np.empty((n, n)),
-        np.empty((n, n)),
-        np.empty((n, n)),
-        np.empty(n),
-        np.empty(n),
+        e(n),
+        e(n),
+        e(nz),
+        e(nref),
+        e(m),
+        e(m),
+        e((m, n)),
+        e(n),
+        e(nz),
+        e((n, n)),
+        e((n, n)),
+        e((n, n)),
+        e(n),
+        e(n),
+        e((7, ny)),
+        e(ny),
+        e(ny),
+        e(ny),
     )
+
+
+_FAST = {"cache": True, "error_model": "numpy", "_nrt": False}
 
 
 @njit(cache=True, inline="always")
@@ -225,6 +257,13 @@ def _held_plant(y, n, u, plant, pp, q, dq, M, C, D, b, ddq, dy):
 
 
 @njit(cache=True, inline="always")
+def _copy(src, dst):
+    """dst[:] = src, written out: slice assignment needs numba's runtime."""
+    for i in range(src.shape[0]):
+        dst[i] = src[i]
+
+
+@njit(cache=True, inline="always")
 def _out_of_bounds(y, bound):
     for i in range(y.shape[0]):
         v = y[i]
@@ -250,10 +289,10 @@ _SIM_ARGS = (
 )
 _SIM_RET = types.UniTuple(kt.i8, 4)
 
-ADAPTIVE_SIG = _SIM_RET(*_SIM_ARGS, kt.f8, kt.f8, kt.f8, kt.i8, kt.f8, kt.vec, kt.mat)
+ADAPTIVE_SIG = _SIM_RET(*_SIM_ARGS, kt.f8, kt.f8, kt.f8, kt.i8, kt.f8, kt.vec, kt.mat, WORKSPACE)
 
 
-@njit(ADAPTIVE_SIG, cache=True, error_model="numpy")
+@njit(ADAPTIVE_SIG, **_FAST)
 def integrate_adaptive(
     plant,
     pp,
@@ -275,18 +314,16 @@ def integrate_adaptive(
     bound,
     T_out,
     Y_out,
+    W,
 ):
     ny = y0.shape[0]
     N = t_out.shape[0]
-    q, dq, z, ref, x, dx, J, u, dz, M, C, D, b, ddq = _workspace(n, m, nref, ny)
-    K = np.empty((7, ny))
-    y = y0.copy()
-    y_new = np.empty(ny)
-    y_stage = np.empty(ny)
+    q, dq, z, ref, x, dx, J, u, dz, M, C, D, b, ddq, K, y, y_new, y_stage = W
+    _copy(y0, y)
     t = t_out[0]
     t_end = t_out[N - 1]
     T_out[0] = t
-    Y_out[0, :] = y
+    _copy(y, Y_out[0])
     count = 1
     if N == 1:
         return OK, count, 0, 0
@@ -383,7 +420,7 @@ def integrate_adaptive(
         h = min(h, h_max)
         if t + h > t_end:
             h = t_end - t
-        h_min = 10.0 * np.finfo(np.float64).eps * max(abs(t), 1.0)
+        h_min = 10.0 * 2.220446049250313e-16 * max(abs(t), 1.0)
         if h < h_min:
             status = STEP_UNDERFLOW
             break
@@ -626,20 +663,20 @@ def integrate_adaptive(
     if status != OK:
         # keep the last state reached, so a diverging run shows how it diverged
         T_out[count] = t
-        Y_out[count, :] = y
+        _copy(y, Y_out[count])
         count += 1
     return status, count, n_steps, n_rej
 
 
-FIXED_SIG = _SIM_RET(*_SIM_ARGS, kt.f8, kt.i8, kt.i8, kt.f8, kt.vec, kt.mat)
+FIXED_SIG = _SIM_RET(*_SIM_ARGS, kt.f8, kt.i8, kt.i8, kt.f8, kt.vec, kt.mat, WORKSPACE)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(**_FAST)
 def _rk4_step(t, y, h, n, plant, pp, ctrl, mp, law, gains, ref_fn, rp, W, K, y_stage, hold):
     """One RK4 step in place on y. With ``hold``, u (W[7]) is held and z frozen
     (sample-and-hold); otherwise the law runs at every stage."""
     ny = y.shape[0]
-    q, dq, z, ref, x, dx, J, u, dz, M, C, D, b, ddq = W
+    q, dq, z, ref, x, dx, J, u, dz, M, C, D, b, ddq, _K, _y, _yn, _ys = W
     for s in range(4):
         if s == 0:
             for i in range(ny):
@@ -688,7 +725,7 @@ def _rk4_step(t, y, h, n, plant, pp, ctrl, mp, law, gains, ref_fn, rp, W, K, y_s
         y[i] += h / 6.0 * (K[0, i] + 2.0 * K[1, i] + 2.0 * K[2, i] + K[3, i])
 
 
-@njit(cache=True, error_model="numpy")
+@njit(**_FAST)
 def _fixed(
     plant,
     pp,
@@ -710,17 +747,18 @@ def _fixed(
     T_out,
     Y_out,
     hold,
+    W,
 ):
     ny = y0.shape[0]
     N = t_out.shape[0]
-    W = _workspace(n, m, nref, ny)
-    q, dq, z, ref, x, dx, J, u, dz, M, C, D, b, ddq = W
-    K = np.empty((4, ny))
-    y_stage = np.empty(ny)
-    y = y0.copy()
+    q, dq, z, ref, x, dx, J, u, dz, M, C, D, b, ddq = W[:14]
+    K = W[14]
+    y = W[15]
+    y_stage = W[17]
+    _copy(y0, y)
     t0 = t_out[0]
     T_out[0] = t0
-    Y_out[0, :] = y
+    _copy(y, Y_out[0])
     count = 1
     steps = (N - 1) * every
     status = OK
@@ -762,19 +800,19 @@ def _fixed(
         t = t0 + (k + 1) * h
         if (k + 1) % every == 0:
             T_out[count] = t
-            Y_out[count, :] = y
+            _copy(y, Y_out[count])
             count += 1
         if _out_of_bounds(y, bound):
             status = DIVERGED
             break
     if status != OK and T_out[count - 1] != t:
         T_out[count] = t
-        Y_out[count, :] = y
+        _copy(y, Y_out[count])
         count += 1
     return status, count, done, 0
 
 
-@njit(FIXED_SIG, cache=True, error_model="numpy")
+@njit(FIXED_SIG, **_FAST)
 def integrate_rk4(
     plant,
     pp,
@@ -795,6 +833,7 @@ def integrate_rk4(
     bound,
     T_out,
     Y_out,
+    W,
 ):
     """Fixed-step RK4 of the whole closed loop, step h; a sample every ``every``
     steps. (``substeps`` is unused here; the signature is shared with zoh.)"""
@@ -819,10 +858,11 @@ def integrate_rk4(
         T_out,
         Y_out,
         False,
+        W,
     )
 
 
-@njit(FIXED_SIG, cache=True, error_model="numpy")
+@njit(FIXED_SIG, **_FAST)
 def integrate_zoh(
     plant,
     pp,
@@ -843,6 +883,7 @@ def integrate_zoh(
     bound,
     T_out,
     Y_out,
+    W,
 ):
     """Sample-and-hold at period h: the law once per sample, u held, the plant by
     ``substeps`` RK4 steps, z by forward Euler."""
@@ -867,6 +908,7 @@ def integrate_zoh(
         T_out,
         Y_out,
         True,
+        W,
     )
 
 
@@ -899,10 +941,11 @@ OUTPUTS_SIG = types.void(
     kt.mat,
     kt.mat,
     kt.vec,
+    WORKSPACE,
 )
 
 
-@njit(OUTPUTS_SIG, cache=True, error_model="numpy")
+@njit(OUTPUTS_SIG, **_FAST)
 def evaluate_outputs(
     plant,
     pp,
@@ -926,12 +969,13 @@ def evaluate_outputs(
     REF,
     DZ,
     V,
+    W,
 ):
     """At each recorded sample, recompute the reference, the true measurement, the
     torque and dz (the law at the recorded state, so u is exactly consistent), and
     V with the true plant."""
     ny = Y.shape[1]
-    q, dq, z, ref, x, dx, J, u, dz, M, C, D, b, ddq = _workspace(n, m, nref, ny)
+    q, dq, z, ref, x, dx, J, u, dz, M, C, D, b, ddq = W[:14]
     for k in range(count):
         _law_at(
             T[k],

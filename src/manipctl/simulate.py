@@ -119,9 +119,9 @@ def simulate(
     T = np.zeros(n_out + 2)
     Y = np.zeros((n_out + 2, ny))
 
-    plant_ptr = kt.model_pointers(plant.kernels)
+    m_measured = m if controller.needs_measurement else 0
     args = (
-        plant_ptr,
+        kt.model_pointers(plant.kernels),
         plant.params,
         kt.model_pointers(controller.model.kernels),
         controller.model.params,
@@ -130,7 +130,7 @@ def simulate(
         kt.pointer(reference.kernel, kt.REFERENCE_SIG),
         reference.params,
         n,
-        m if controller.needs_measurement else 0,
+        m_measured,
         nref,
         y0,
         t_grid,
@@ -139,7 +139,15 @@ def simulate(
     if mode == "adaptive":
         hm = float(np.inf if h_max is None else h_max)
         status, count, n_steps, n_rej = ig.integrate_adaptive(
-            *args, float(rtol), float(atol), hm, int(max_steps), float(bound), T, Y
+            *args,
+            float(rtol),
+            float(atol),
+            hm,
+            int(max_steps),
+            float(bound),
+            T,
+            Y,
+            ig.workspace(n, m_measured, nref, ny),
         )
         info.update(rtol=rtol, atol=atol, h_max=hm, n_steps=n_steps, n_rejected=n_rej)
     else:
@@ -154,7 +162,16 @@ def simulate(
         if int(substeps) < 1:
             raise ValueError(f"substeps: expected an integer >= 1, got {substeps}")
         fn = ig.integrate_rk4 if mode == "rk4" else ig.integrate_zoh
-        status, count, n_steps, n_rej = fn(*args, h, int(substeps), every, float(bound), T, Y)
+        status, count, n_steps, n_rej = fn(
+            *args,
+            h,
+            int(substeps),
+            every,
+            float(bound),
+            T,
+            Y,
+            ig.workspace(n, m_measured, nref, ny),
+        )
         info.update(rate_hz=rate_hz, substeps=int(substeps), n_steps=n_steps)
 
     T = T[:count].copy()
@@ -168,7 +185,24 @@ def simulate(
     has_V = controller.lyapunov_kernel is not None
     lyap = kt.pointer(controller.lyapunov_kernel if has_V else ig.no_lyapunov, kt.LYAPUNOV_SIG)
     truth = np.ascontiguousarray(controller.lyapunov_truth(plant), dtype=float)
-    ig.evaluate_outputs(*args[:8], n, m, nref, lyap, truth, T, Y, count, U, X, DX, REF, DZ, V)
+    ig.evaluate_outputs(
+        *args[:8],
+        n,
+        m,
+        nref,
+        lyap,
+        truth,
+        T,
+        Y,
+        count,
+        U,
+        X,
+        DX,
+        REF,
+        DZ,
+        V,
+        ig.workspace(n, m, nref, ny),
+    )
     if not has_V:
         V = None
 
