@@ -8,7 +8,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 OUT    ?= results
 
-.PHONY: demo test lint bench install clean
+.PHONY: demo test lint bench install clean clean-cache
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -32,6 +32,9 @@ test: lint
 bench: $(STAMP)
 	$(BIN)/python benchmarks/run.py
 
-clean:
+clean: clean-cache
 	rm -rf $(VENV) results build src/*.egg-info
-	find . -name __pycache__ -type d -prune -exec rm -rf {} +
+
+# numba's on-disk caches (they do not see edits to helpers in other files)
+clean-cache:
+	find . -path ./$(VENV) -prune -o -name __pycache__ -type d -prune -exec rm -rf {} +

@@ -121,17 +121,19 @@ WORKSPACE = types.Tuple(
     )  # q dq z ref x dx J u dz
     + (kt.mat, kt.mat, kt.mat, kt.vec, kt.vec)  # M C D b ddq
     + (kt.mat, kt.vec, kt.vec, kt.vec)  # K (7, ny) stages, y, y_new, y_stage
+    + (kt.vec,)  # the law's scratch space
 )
 
 
-def workspace(n: int, m: int, nref: int, ny: int) -> tuple:
+def workspace(n: int, m: int, nref: int, ny: int, nw: int = 0) -> tuple:
     """Every buffer an integrator needs, allocated here, in Python.
 
     The integrators are compiled without numba's reference counting (``_nrt=False``),
     which makes them about three times faster: each array passed to a kernel
     pointer otherwise costs atomic incref/decref operations. Such code must not
     allocate, so the buffers come from here. ``m = 0`` skips the task-space
-    measurement during integration (for laws that do not read x).
+    measurement during integration (for laws that do not read x); ``nw`` is the
+    size of the law's scratch space (``Controller.work_size``).
     """
     nz = ny - 2 * n
     e = np.empty
@@ -154,6 +156,7 @@ def workspace(n: int, m: int, nref: int, ny: int) -> tuple:
         e(ny),
         e(ny),
         e(ny),
+        e(nw),
     )
 
 
@@ -186,7 +189,9 @@ def _unpack(y, n, q, dq, z):
 
 
 @njit(cache=True, inline="always")
-def _law_at(t, y, n, plant, pp, ctrl, mp, law, gains, ref_fn, rp, q, dq, z, ref, x, dx, J, u, dz):
+def _law_at(
+    t, y, n, plant, pp, ctrl, mp, law, gains, ref_fn, rp, q, dq, z, ref, x, dx, J, u, dz, w
+):
     """Reference, true measurement (x = h(q), dx = J(q) dq) and the law at (t, y).
     Leaves q, dq, z unpacked from y, u and dz filled. A workspace with m = 0
     skips the measurement (for laws that do not read x)."""
@@ -200,7 +205,7 @@ def _law_at(t, y, n, plant, pp, ctrl, mp, law, gains, ref_fn, rp, q, dq, z, ref,
             for j in range(n):
                 s += J[i, j] * dq[j]
             dx[i] = s
-    law(t, q, dq, x, dx, z, ref, gains, ctrl, mp, u, dz)
+    law(t, q, dq, x, dx, z, ref, gains, ctrl, mp, w, u, dz)
 
 
 @njit(cache=True, inline="always")
@@ -225,6 +230,7 @@ def _closed_loop(
     J,
     u,
     dz,
+    w,
     M,
     C,
     D,
@@ -233,7 +239,7 @@ def _closed_loop(
     dy,
 ):
     """dy/dt of the closed loop: [dq, ddq (Eq. 3), dz (the law)]."""
-    _law_at(t, y, n, plant, pp, ctrl, mp, law, gains, ref_fn, rp, q, dq, z, ref, x, dx, J, u, dz)
+    _law_at(t, y, n, plant, pp, ctrl, mp, law, gains, ref_fn, rp, q, dq, z, ref, x, dx, J, u, dz, w)
     _forward_dynamics(q, dq, u, plant, pp, M, C, D, b, ddq)
     for i in range(n):
         dy[i] = dq[i]
@@ -318,7 +324,7 @@ def integrate_adaptive(
 ):
     ny = y0.shape[0]
     N = t_out.shape[0]
-    q, dq, z, ref, x, dx, J, u, dz, M, C, D, b, ddq, K, y, y_new, y_stage = W
+    q, dq, z, ref, x, dx, J, u, dz, M, C, D, b, ddq, K, y, y_new, y_stage, w = W
     _copy(y0, y)
     t = t_out[0]
     t_end = t_out[N - 1]
@@ -350,6 +356,7 @@ def integrate_adaptive(
         J,
         u,
         dz,
+        w,
         M,
         C,
         D,
@@ -392,6 +399,7 @@ def integrate_adaptive(
         J,
         u,
         dz,
+        w,
         M,
         C,
         D,
@@ -448,6 +456,7 @@ def integrate_adaptive(
             J,
             u,
             dz,
+            w,
             M,
             C,
             D,
@@ -478,6 +487,7 @@ def integrate_adaptive(
             J,
             u,
             dz,
+            w,
             M,
             C,
             D,
@@ -508,6 +518,7 @@ def integrate_adaptive(
             J,
             u,
             dz,
+            w,
             M,
             C,
             D,
@@ -538,6 +549,7 @@ def integrate_adaptive(
             J,
             u,
             dz,
+            w,
             M,
             C,
             D,
@@ -570,6 +582,7 @@ def integrate_adaptive(
             J,
             u,
             dz,
+            w,
             M,
             C,
             D,
@@ -602,6 +615,7 @@ def integrate_adaptive(
             J,
             u,
             dz,
+            w,
             M,
             C,
             D,
@@ -676,7 +690,7 @@ def _rk4_step(t, y, h, n, plant, pp, ctrl, mp, law, gains, ref_fn, rp, W, K, y_s
     """One RK4 step in place on y. With ``hold``, u (W[7]) is held and z frozen
     (sample-and-hold); otherwise the law runs at every stage."""
     ny = y.shape[0]
-    q, dq, z, ref, x, dx, J, u, dz, M, C, D, b, ddq, _K, _y, _yn, _ys = W
+    q, dq, z, ref, x, dx, J, u, dz, M, C, D, b, ddq, _K, _y, _yn, _ys, w = W
     for s in range(4):
         if s == 0:
             for i in range(ny):
@@ -714,6 +728,7 @@ def _rk4_step(t, y, h, n, plant, pp, ctrl, mp, law, gains, ref_fn, rp, W, K, y_s
                 J,
                 u,
                 dz,
+                w,
                 M,
                 C,
                 D,
@@ -752,6 +767,7 @@ def _fixed(
     ny = y0.shape[0]
     N = t_out.shape[0]
     q, dq, z, ref, x, dx, J, u, dz, M, C, D, b, ddq = W[:14]
+    w = W[18]
     K = W[14]
     y = W[15]
     y_stage = W[17]
@@ -771,7 +787,7 @@ def _fixed(
         t = t0 + k * h
         if hold:
             _law_at(
-                t, y, n, plant, pp, ctrl, mp, law, gains, ref_fn, rp, q, dq, z, ref, x, dx, J, u, dz
+                t, y, n, plant, pp, ctrl, mp, law, gains, ref_fn, rp, q, dq, z, ref, x, dx, J, u, dz, w
             )
             hs = h / substeps
             for s in range(substeps):
@@ -976,6 +992,7 @@ def evaluate_outputs(
     V with the true plant."""
     ny = Y.shape[1]
     q, dq, z, ref, x, dx, J, u, dz, M, C, D, b, ddq = W[:14]
+    w = W[18]
     for k in range(count):
         _law_at(
             T[k],
@@ -998,6 +1015,7 @@ def evaluate_outputs(
             J,
             u,
             dz,
+            w,
         )
         for i in range(n):
             U[k, i] = u[i]

@@ -75,8 +75,9 @@ MODEL_SIGNATURES = (
 MODEL = types.Tuple([types.FunctionType(s) for s in MODEL_SIGNATURES])
 
 # --- controller --------------------------------------------------------------
-#: law(t, q, dq, x, dx, z, ref, gains, model, model_params, u_out, dz_out)
-LAW_SIG = types.void(f8, vec, vec, vec, vec, vec, vec, vec, MODEL, vec, vec, vec)
+#: law(t, q, dq, x, dx, z, ref, gains, model, model_params, work, u_out, dz_out);
+#: ``work`` is scratch space of ``Controller.work_size`` floats, so a law need not allocate
+LAW_SIG = types.void(f8, vec, vec, vec, vec, vec, vec, vec, MODEL, vec, vec, vec, vec)
 LAW = types.FunctionType(LAW_SIG)
 
 #: V(t, q, dq, x, dx, z, ref, gains, plant_model, plant_params, truth) -> V

@@ -147,7 +147,7 @@ def simulate(
             float(bound),
             T,
             Y,
-            ig.workspace(n, m_measured, nref, ny),
+            ig.workspace(n, m_measured, nref, ny, controller.work_size),
         )
         info.update(rtol=rtol, atol=atol, h_max=hm, n_steps=n_steps, n_rejected=n_rej)
     else:
@@ -170,7 +170,7 @@ def simulate(
             float(bound),
             T,
             Y,
-            ig.workspace(n, m_measured, nref, ny),
+            ig.workspace(n, m_measured, nref, ny, controller.work_size),
         )
         info.update(rate_hz=rate_hz, substeps=int(substeps), n_steps=n_steps)
 
@@ -201,7 +201,7 @@ def simulate(
         REF,
         DZ,
         V,
-        ig.workspace(n, m, nref, ny),
+        ig.workspace(n, m, nref, ny, controller.work_size),
     )
     if not has_V:
         V = None

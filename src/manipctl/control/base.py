@@ -4,12 +4,14 @@ A controller sees measurements and its own model of the robot, never the plant.
 It owns a state ``z`` (the integral of the error, theta_hat, phi_hat, ...), declared
 as named blocks in ``state_names``, with initial value ``z0``. One compiled law
 
-    law(t, q, dq, x, dx, z, ref, gains, model, model_params, u_out, dz_out)
+    law(t, q, dq, x, dx, z, ref, gains, model, model_params, work, u_out, dz_out)
 
 returns the torque ``u`` (n,) N m and ``dz``. ``ref`` is the reference evaluated at
 ``t``: ``[pos_d, vel_d, acc_d]`` in joint space (rad) or task space (m), per
 ``space``. ``gains`` is the flat float64 vector that the class packs and the kernel
-unpacks; its layout is documented by each class.
+unpacks; its layout is documented by each class. ``work`` is scratch space of
+``work_size`` floats that the caller allocates once, so that a law (a regressor
+product, a matrix-vector product) allocates nothing per call.
 
 The state lives in ``z``, never in ``self``: an integrator evaluates the law at trial
 points that it may throw away. Where the chapter proves dV/dt <= 0, the controller
@@ -105,6 +107,9 @@ class Controller:
         self.state_names: tuple[tuple[str, int], ...] = ()
         self.z0 = np.zeros(0)
 
+    #: floats of scratch space the law needs (the ``work`` argument)
+    work_size: int = 0
+
     @property
     def nz(self) -> int:
         """Size of the controller's own state z."""
@@ -139,6 +144,7 @@ class Controller:
         n = self.model.n
         u = np.empty(n)
         dz = np.empty(self.nz)
+        work = np.empty(self.work_size)
         f = np.ascontiguousarray
         # the model as resolved pointers: a tuple of dispatchers would be resolved
         # by numba on every call (hundreds of microseconds)
@@ -153,6 +159,7 @@ class Controller:
             self.gains,
             kt.model_pointers(self.model.kernels),
             self.model.params,
+            work,
             u,
             dz,
         )

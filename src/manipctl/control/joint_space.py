@@ -26,7 +26,7 @@ def _pd_terms(q, dq, ref, Kp, Kv, u):
 
 
 @njit(kt.LAW_SIG, cache=True, error_model="numpy")
-def pd_gravity_law(t, q, dq, x, dx, z, ref, gains, model, mp, u, dz):
+def pd_gravity_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
     """PD plus gravity, Eq. 20: u = -Kv dq - Kp q~ + g^(q). gains = [Kp, Kv]."""
     n = q.shape[0]
     model[kt.GRAVITY](q, mp, u)  # g^(q) from the controller's own model
@@ -34,7 +34,7 @@ def pd_gravity_law(t, q, dq, x, dx, z, ref, gains, model, mp, u, dz):
 
 
 @njit(kt.LAW_SIG, cache=True, error_model="numpy")
-def pd_desired_gravity_law(t, q, dq, x, dx, z, ref, gains, model, mp, u, dz):
+def pd_desired_gravity_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
     """PD plus desired gravity, Eq. 34: u = -Kv dq - Kp q~ + g^(q_d). gains = [Kp, Kv]."""
     n = q.shape[0]
     model[kt.GRAVITY](ref[:n], mp, u)  # g^(q_d): computable off-line
@@ -79,13 +79,13 @@ def _pid(q, dq, z, ref, gains, model, mp, u, dz, with_gravity):
 
 
 @njit(kt.LAW_SIG, cache=True, error_model="numpy")
-def pid_law(t, q, dq, x, dx, z, ref, gains, model, mp, u, dz):
+def pid_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
     """PID, Eq. 35: u = -Kv dq - Kp q~ - Ki int q~ dt. z = int q~ dt."""
     _pid(q, dq, z, ref, gains, model, mp, u, dz, False)  # Eq. 35 (Eq. 36 when saturated)
 
 
 @njit(kt.LAW_SIG, cache=True, error_model="numpy")
-def pid_gravity_law(t, q, dq, x, dx, z, ref, gains, model, mp, u, dz):
+def pid_gravity_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
     """PID plus gravity, Eq. 106: u = -Kv dq - Kp q~ - Ki int q~ dt + g^(q)."""
     _pid(q, dq, z, ref, gains, model, mp, u, dz, True)  # Eq. 106
 

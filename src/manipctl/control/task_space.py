@@ -15,7 +15,7 @@ from .joint_space import _same_gravity
 
 
 @njit(kt.LAW_SIG, cache=True, error_model="numpy")
-def task_pd_gravity_law(t, q, dq, x, dx, z, ref, gains, model, mp, u, dz):
+def task_pd_gravity_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
     """Task-space PD plus gravity, Eq. 28 (corrected): u = -J^T (Kv x~' + Kp x~) + g^(q).
 
     gains = [Kp (m*m), Kv (m*m)].
