@@ -28,7 +28,36 @@ NAMES = [
     "pd-gravity-high-gain",
     "pid-gravity",
     "task-pd-gravity",
+    "adaptive-tracking",
+    "adaptive-gravity-setpoint",
 ]
+
+
+def _regressor(q, dq, dqr, ddqr):
+    """Example 2: Y (2, 7) of Eq. 45, in NumPy."""
+    c1, c2, s2, c12 = np.cos(q[0]), np.cos(q[1]), np.sin(q[1]), np.cos(q[0] + q[1])
+    return np.array(
+        [
+            [
+                ddqr[0],
+                ddqr[1],
+                c2 * (2 * ddqr[0] + ddqr[1]) - s2 * (dq[1] * dqr[0] + (dq[0] + dq[1]) * dqr[1]),
+                dqr[0],
+                0.0,
+                c1,
+                c12,
+            ],
+            [0.0, ddqr[0] + ddqr[1], c2 * ddqr[0] + s2 * dq[0] * dqr[0], 0.0, dqr[1], 0.0, c12],
+        ]
+    )
+
+
+def _eq107(t):
+    """q_d, dq_d, ddq_d of Eq. 107, in NumPy."""
+    qd = np.array([0.1 + 0.1 * t + 0.2 * np.sin(t), 0.1 + 0.1 * t + 0.2 * np.cos(t)])
+    dqd = np.array([0.1 + 0.2 * np.cos(t), 0.1 - 0.2 * np.sin(t)])
+    ddqd = np.array([-0.2 * np.sin(t), -0.2 * np.cos(t)])
+    return qd, dqd, ddqd
 
 
 # --- the baseline: the chapter's arm and laws in plain NumPy ---------------------
@@ -75,11 +104,8 @@ def baseline(sc):
     """A SciPy + NumPy closed loop for scenario ``sc``; returns a callable that runs it."""
     M, C, D, G, J, fk = _arm(sc.plant.params)
     _, _, _, Gh, Jh, _ = _arm(sc.model.params)
-    a = {
-        k: (v * np.eye(2) if np.ndim(v) == 0 else np.diag(v) if np.ndim(v) == 1 else v)
-        for k, v in sc.controller_args.items()
-        if k in ("Kp", "Kv", "Ki")
-    }
+    ctrl = sc.controller()  # its gain matrices, as the law's constructor built them
+    a = {k: getattr(ctrl, k) for k in ("Kp", "Kv", "Ki", "Ks", "L") if hasattr(ctrl, k)}
     target = sc.reference(0.0)[:2]
     law = sc.law
 
@@ -92,6 +118,22 @@ def baseline(sc):
             e = q - target
             u = -a["Kv"] @ dq - a["Kp"] @ e - a["Ki"] @ y[4:] + Gh(q)
             dz = e
+        elif law == "slotine-li":  # Eq. 39-47
+            lam = ctrl.lam
+            qd, dqd, ddqd = _eq107(t)
+            dqr = dqd - lam * (q - qd)
+            ddqr = ddqd - lam * (dq - dqd)
+            s = dq - dqr
+            Y = _regressor(q, dq, dqr, ddqr)
+            u = -a["Ks"] @ s + Y @ y[4:]
+            dz = -a["L"] @ (Y.T @ s)
+        elif law == "adaptive-gravity":  # Eq. 37-38
+            alpha, gam = ctrl.alpha, ctrl.level
+            e = q - target
+            c12 = np.cos(q[0] + q[1])
+            Z = np.array([[np.cos(q[0]), c12], [0.0, c12]])
+            u = -a["Kv"] @ dq - a["Kp"] @ e + Z @ y[4:]
+            dz = -a["L"] @ (Z.T @ (dq + alpha * gam * np.tanh(e / gam)))
         else:  # task-pd-gravity
             x, dx = fk(q), J(q) @ dq
             u = -Jh(q).T @ (a["Kv"] @ dx + a["Kp"] @ (x - target)) + Gh(q)
@@ -99,8 +141,8 @@ def baseline(sc):
         ddq = np.linalg.solve(M(q), u - (C(q, dq) + D) @ dq - G(q))
         return np.concatenate([dq, ddq, dz])
 
-    nz = 2 if law == "pid-gravity" else 0
-    y0 = np.concatenate([sc.q0, sc.dq0, np.zeros(nz)])
+    z0 = ctrl.z0
+    y0 = np.concatenate([sc.q0, sc.dq0, z0])
     T = sc.sim["t_final"]
     dt = sc.sim.get("dt_out", 0.01)
     t_eval = np.linspace(0, T, int(round(T / dt)) + 1)
@@ -123,7 +165,7 @@ def timeit(fn, repeat):
 
 
 def main(argv=None) -> int:
-    console = Console()
+    console = Console(width=max(120, Console().width))
     quick = "--quick" in (argv or sys.argv[1:])
     table = Table(
         title="manipctl.simulate vs SciPy solve_ivp (RK45) + NumPy, same tolerance, same grid"

@@ -173,10 +173,81 @@ BAD_TASK = [
     ),
 ]
 
+ADAPTIVE = (
+    GOOD.replace('law = "pd-gravity"', 'law = "slotine-li"')
+    .replace("Kp = 10\nKv = 5", "Ks = 15\nlambda = 10\nL = 50\ntheta_hat0 = [0, 0, 0, 0, 0, 0, 0]")
+    .replace('kind = "setpoint"\nq_d = ["pi/2", "pi/3"]', 'kind = "eq107"')
+)
+BOUNDS = (
+    "\n[controller.projection]\nlower = [0, 0, 0, 0, 0, 0, 0]\nupper = [9, 9, 9, 9, 9, 9, 60]\n"
+)
+BAD_ADAPTIVE = [
+    (
+        "non-symmetric Ks",
+        lambda s: s.replace("Ks = 15", "Ks = [[15, 1], [0, 15]]"),
+        "controller.Ks",
+    ),
+    ("negative lambda", lambda s: s.replace("lambda = 10", "lambda = -10"), "controller.lambda"),
+    (
+        "non-positive-definite L",
+        lambda s: s.replace("L = 50", "L = [50, 50, 50, 50, 50, 50, 0]"),
+        "controller.L",
+    ),
+    ("missing lambda", lambda s: s.replace("lambda = 10\n", ""), "controller.lambda"),
+    (
+        "theta_hat0 of wrong length",
+        lambda s: s.replace("[0, 0, 0, 0, 0, 0, 0]", "[0, 0, 0, 0, 0, 0]"),
+        "controller.theta_hat0",
+    ),
+    (
+        "bounds lower > upper",
+        lambda s: s.replace(
+            "[simulation]", BOUNDS.replace("upper = [9", "upper = [-1") + "[simulation]"
+        ),
+        "controller.projection",
+    ),
+    (
+        "bounds of wrong length",
+        lambda s: s.replace(
+            "[simulation]", BOUNDS.replace("lower = [0, ", "lower = [") + "[simulation]"
+        ),
+        "controller.projection.lower",
+    ),
+    (
+        "unknown projection key",
+        lambda s: s.replace("[simulation]", BOUNDS + "kind = 'box'\n[simulation]"),
+        "controller.projection.kind",
+    ),
+    (
+        "unknown claim kind",
+        lambda s: s + '\n[[claims]]\nkind = "converges"\n',
+        "claims[0].kind",
+    ),
+    (
+        "bad claim window",
+        lambda s: s + '\n[[claims]]\nkind = "error_window"\nwindow = [5, 1]\nthreshold = 1\n',
+        "claims[0].window",
+    ),
+]
 
-@pytest.mark.parametrize("label,edit,field", BAD + BAD_TASK, ids=[b[0] for b in BAD + BAD_TASK])
+
+def test_adaptive_base_file_is_good(tmp_path):
+    assert main(["run", str(_write(tmp_path, ADAPTIVE)), "--out", str(tmp_path / "o")]) == 0
+    with np.load(tmp_path / "o" / "mine" / "trajectory.npz") as z:
+        assert z["theta_hat"].shape == (201, 7) and z["V"].shape == (201,)
+
+
+ALL_BAD = BAD + BAD_TASK + BAD_ADAPTIVE
+
+
+@pytest.mark.parametrize("label,edit,field", ALL_BAD, ids=[b[0] for b in ALL_BAD])
 def test_bad_scenario_one_line_exit_2(tmp_path, capsys, label, edit, field):
-    base = TASK if (label, edit, field) in BAD_TASK else GOOD
+    if (label, edit, field) in BAD_TASK:
+        base = TASK
+    elif (label, edit, field) in BAD_ADAPTIVE:
+        base = ADAPTIVE
+    else:
+        base = GOOD
     p = _write(tmp_path, edit(base))
     assert main(["run", str(p), "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err.strip()

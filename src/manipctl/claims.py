@@ -12,6 +12,17 @@ Claim kinds (the ``kind`` key of a ``[[claims]]`` table):
 - ``lyapunov_nonincreasing``: V never rises between samples by more than
   ``relative_tolerance * V(0)``.
 - ``status_ok``: the run completed without diverging.
+- ``error_window``: the ``statistic`` (``max`` or ``rms``) of the error norm over
+  the samples in ``window = [start, end]`` s is below ``threshold``.
+- ``error_shrinks``: the RMS error norm over ``window`` is below the RMS over the
+  earlier window ``than``.
+- ``steady_state_below``: the largest error norm over the last 10 % of the run
+  (the ``steady_state_error`` metric) is below ``threshold``.
+- ``parameters_converge``: every entry of the adaptive estimate ends within
+  ``threshold`` (a fraction) of the true parameter; with ``relation = ">"``, the
+  claim is the opposite (some entry ends farther than that: Remark 5).
+- ``estimate_within_bounds``: the estimate stays inside the projection bounds at
+  every sample.
 """
 
 from __future__ import annotations
@@ -27,6 +38,19 @@ METRICS = {
     "steady_state_error": lambda r: r.metrics["steady_state_error"],
     "peak_abs_u": lambda r: float(max(r.metrics["peak_abs_u"])),
 }
+
+
+def _window(result: SimResult, window) -> np.ndarray | None:
+    """The error norms of the samples in [start, end], or None if the run ended first."""
+    a, b = window
+    if result.status != "ok" or result.t[-1] < b - 1e-9 * max(1.0, b):
+        return None
+    sel = (result.t >= a - 1e-12) & (result.t <= b + 1e-12)
+    return np.linalg.norm(result.error[sel], axis=1)
+
+
+def _rms(e: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(e**2)))
 
 
 def evaluate_claim(claim: dict, scenario, result: SimResult, others: dict) -> dict:
@@ -97,5 +121,70 @@ def evaluate_claim(claim: dict, scenario, result: SimResult, others: dict) -> di
         tol = claim["relative_tolerance"] * abs(float(result.V[0]))
         v = float(max(np.diff(result.V).max(initial=0.0), 0.0))
         out.update(value=v, threshold=tol, passed=bool(v <= tol))
+        return out
+    if kind == "error_window":
+        e = _window(result, claim["window"])
+        out.update(window=claim["window"], statistic=claim["statistic"], relation="<")
+        if e is None:
+            out.update(
+                value=None,
+                threshold=claim["threshold"],
+                passed=False,
+                note="the run ended before the window",
+            )
+            return out
+        v = float(e.max()) if claim["statistic"] == "max" else _rms(e)
+        out.update(value=v, threshold=claim["threshold"], passed=v < claim["threshold"])
+        return out
+    if kind == "error_shrinks":
+        late, early = _window(result, claim["window"]), _window(result, claim["than"])
+        out.update(window=claim["window"], than=claim["than"], relation="<")
+        if late is None or early is None:
+            out.update(
+                value=None, threshold=None, passed=False, note="the run ended before the window"
+            )
+            return out
+        v, thr = _rms(late), _rms(early)
+        out.update(value=v, threshold=thr, passed=v < thr)
+        return out
+    if kind == "steady_state_below":
+        v = result.metrics["steady_state_error"]
+        out.update(
+            value=v,
+            threshold=claim["threshold"],
+            relation="<",
+            passed=bool(result.ok and v < claim["threshold"]),
+        )
+        return out
+    if kind == "parameters_converge":
+        rel = result.metrics.get("parameter_error_relative_max_final")
+        if rel is None:
+            out.update(
+                value=None,
+                threshold=claim["threshold"],
+                passed=False,
+                note="the law has no parameter estimate",
+            )
+            return out
+        relation = claim.get("relation", "<")
+        below = rel < claim["threshold"]
+        out.update(
+            value=rel,
+            threshold=claim["threshold"],
+            relation=relation,
+            passed=bool(result.ok and (below if relation == "<" else not below)),
+        )
+        return out
+    if kind == "estimate_within_bounds":
+        inside = result.metrics.get("projection_inside_bounds")
+        if inside is None:
+            out.update(value=None, threshold=None, passed=False, note="the law has no projection")
+            return out
+        out.update(
+            value="inside" if inside else "outside",
+            threshold="inside",
+            relation="=",
+            passed=bool(inside),
+        )
         return out
     raise ValueError(f"claims: unknown kind {kind!r}")

@@ -156,7 +156,7 @@ def workspace(n: int, m: int, nref: int, ny: int, nw: int = 0) -> tuple:
         e(ny),
         e(ny),
         e(ny),
-        e(nw),
+        np.full(nw, np.nan),  # NaN: a law's cache key never matches at the start
     )
 
 
@@ -787,7 +787,27 @@ def _fixed(
         t = t0 + k * h
         if hold:
             _law_at(
-                t, y, n, plant, pp, ctrl, mp, law, gains, ref_fn, rp, q, dq, z, ref, x, dx, J, u, dz, w
+                t,
+                y,
+                n,
+                plant,
+                pp,
+                ctrl,
+                mp,
+                law,
+                gains,
+                ref_fn,
+                rp,
+                q,
+                dq,
+                z,
+                ref,
+                x,
+                dx,
+                J,
+                u,
+                dz,
+                w,
             )
             hs = h / substeps
             for s in range(substeps):

@@ -16,10 +16,14 @@ import numpy as np  # noqa: E402
 DPI = 110
 
 
-def _finish(fig, ax, path, title):
+def _finish(fig, ax, path, title, square: bool = False):
     ax.grid(True, alpha=0.35)
     ax.set_title(title, fontsize=10)
-    fig.tight_layout()
+    # fixed margins: tight_layout measured every tick label and was half the cost
+    if square:
+        fig.subplots_adjust(left=0.16, right=0.97, bottom=0.1, top=0.93)
+    else:
+        fig.subplots_adjust(left=0.13, right=0.97, bottom=0.15, top=0.9)
     fig.savefig(path, dpi=DPI)
     plt.close(fig)
     return Path(path)
@@ -72,6 +76,66 @@ def plot_lyapunov(res, path, title="Lyapunov function"):
     return _finish(fig, ax, path, title)
 
 
+def plot_joint_tracking(res, joint: int, path, title=None, velocity: bool = False):
+    """Joint ``joint`` (0-based) position (or velocity) against its reference
+    (Figs. 22-25)."""
+    i = joint
+    fig, ax = plt.subplots(figsize=(6.0, 3.4))
+    if velocity:
+        ax.plot(res.t, res.dq[:, i], lw=1.4, label=f"$\\dot q_{i + 1}$")
+        ax.plot(res.t, res.vel_d[:, i], "--", lw=1.2, label=f"$\\dot q_{{d{i + 1}}}$")
+        ax.set_ylabel("velocity (rad/s)")
+        kind = "velocity"
+    else:
+        ax.plot(res.t, res.q[:, i], lw=1.4, label=f"$q_{i + 1}$")
+        ax.plot(res.t, res.pos_d[:, i], "--", lw=1.2, label=f"$q_{{d{i + 1}}}$")
+        ax.set_ylabel("position (rad)")
+        kind = "position"
+    ax.set_xlabel("t (s)")
+    ax.legend(loc="best", fontsize=9)
+    return _finish(fig, ax, path, title or f"Joint {i + 1} {kind} and its reference")
+
+
+def plot_estimates(res, name: str, true, path, title=None):
+    """Each entry of an adaptive estimate (e.g. ``theta_hat``) against time, with
+    its true value dashed; one small panel per parameter (their scales differ)."""
+    est = res.states[name]
+    true = np.asarray(true, dtype=float)
+    p = est.shape[1]
+    cols = min(p, 4)
+    rows = -(-p // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(2.6 * cols, 2.0 * rows), squeeze=False)
+    for k, ax in enumerate(axes.flat):
+        if k >= p:
+            ax.axis("off")
+            continue
+        ax.plot(res.t, est[:, k], lw=1.3)
+        ax.axhline(true[k], color="k", ls="--", lw=1.0)
+        ax.set_title(f"{name}[{k}]  (true {true[k]:.3g})", fontsize=8)
+        ax.tick_params(labelsize=7)
+        ax.grid(True, alpha=0.35)
+    fig.suptitle(title or f"{name}(t) and the true values (dashed)", fontsize=10)
+    fig.subplots_adjust(left=0.06, right=0.98, bottom=0.08, top=0.84, wspace=0.35, hspace=0.55)
+    fig.savefig(path, dpi=DPI)
+    plt.close(fig)
+    return Path(path)
+
+
+def plot_parameter_error(res, name: str, true, path, title=None):
+    """The relative error |theta^_i - theta_i| / |theta_i| of each parameter, log scale."""
+    est = res.states[name]
+    true = np.asarray(true, dtype=float)
+    rel = np.abs(est - true) / np.maximum(np.abs(true), 1e-12)
+    fig, ax = plt.subplots(figsize=(6.0, 3.4))
+    for k in range(rel.shape[1]):
+        ax.semilogy(res.t, np.maximum(rel[:, k], 1e-16), lw=0.9, alpha=0.7, label=f"{k}")
+    ax.semilogy(res.t, np.maximum(rel.max(axis=1), 1e-16), "k", lw=1.6, label="max")
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("relative parameter error")
+    ax.legend(loc="best", fontsize=7, ncol=4, title=name, title_fontsize=8)
+    return _finish(fig, ax, path, title or f"Relative error of {name}")
+
+
 def plot_path(res, plant, path, title="End-effector path", snapshots: int = 6):
     """The end-effector path in the plane with arm snapshots (Fig. 20)."""
     fig, ax = plt.subplots(figsize=(5.0, 5.0))
@@ -95,7 +159,7 @@ def plot_path(res, plant, path, title="End-effector path", snapshots: int = 6):
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.legend(loc="lower left", fontsize=9)
-    return _finish(fig, ax, path, title)
+    return _finish(fig, ax, path, title, square=True)
 
 
 def scenario_figures(res, plant, directory, figures: str = "") -> dict[str, Path]:
@@ -104,7 +168,20 @@ def scenario_figures(res, plant, directory, figures: str = "") -> dict[str, Path
     d.mkdir(parents=True, exist_ok=True)
     tag = f" (Fig. {figures})" if figures else ""
     out = {"errors": plot_errors(res, d / "errors.png", f"{res.name}: position error{tag}")}
-    if res.space == "joint":
+    tracking = res.space == "joint" and np.ptp(res.pos_d, axis=0).max() > 0
+    if tracking:  # Figs. 22-25: each joint against its reference
+        for i in range(res.q.shape[1]):
+            out[f"position_{i + 1}"] = plot_joint_tracking(
+                res, i, d / f"position_{i + 1}.png", f"{res.name}: joint {i + 1} position"
+            )
+            out[f"velocity_{i + 1}"] = plot_joint_tracking(
+                res,
+                i,
+                d / f"velocity_{i + 1}.png",
+                f"{res.name}: joint {i + 1} velocity",
+                velocity=True,
+            )
+    elif res.space == "joint":
         out["velocities"] = plot_velocities(
             res, d / "velocities.png", f"{res.name}: joint velocities"
         )
@@ -113,4 +190,12 @@ def scenario_figures(res, plant, directory, figures: str = "") -> dict[str, Path
     out["torques"] = plot_torques(res, d / "torques.png", f"{res.name}: actuator torques")
     if res.V is not None:
         out["lyapunov"] = plot_lyapunov(res, d / "lyapunov.png", f"{res.name}: Lyapunov function")
+    for name in res.states:
+        true = res.metrics.get(f"{name}_true")
+        if true is None:
+            continue
+        out[name] = plot_estimates(res, name, true, d / f"{name}.png", f"{res.name}: {name}(t)")
+        out[f"{name}_error"] = plot_parameter_error(
+            res, name, true, d / f"{name}_error.png", f"{res.name}: relative error of {name}"
+        )
     return out

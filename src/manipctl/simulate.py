@@ -228,6 +228,7 @@ def simulate(
         name=name,
     )
     res.metrics = compute_metrics(res)
+    res.metrics.update(controller.metrics(res, plant))
     if V is not None:
         res.metrics["lyapunov_valid"] = controller.lyapunov_valid(plant)
     return res

@@ -144,7 +144,7 @@ class Controller:
         n = self.model.n
         u = np.empty(n)
         dz = np.empty(self.nz)
-        work = np.empty(self.work_size)
+        work = np.full(self.work_size, np.nan)
         f = np.ascontiguousarray
         # the model as resolved pointers: a tuple of dispatchers would be resolved
         # by numba on every call (hundreds of microseconds)
@@ -164,6 +164,10 @@ class Controller:
             dz,
         )
         return u, dz
+
+    def metrics(self, result, plant) -> dict:
+        """Law-specific entries for metrics.json (default: none)."""
+        return {}
 
     def describe(self) -> dict:
         """A JSON-friendly description (for metrics.json)."""

@@ -22,7 +22,17 @@ from pathlib import Path
 
 import numpy as np
 
-from ..control import PID, PDDesiredGravity, PDGravity, PIDGravity, SaturatedPID, TaskPDGravity
+from ..control import (
+    PID,
+    AdaptiveGravity,
+    DesiredRegressor,
+    PDDesiredGravity,
+    PDGravity,
+    PIDGravity,
+    SaturatedPID,
+    SlotineLi,
+    TaskPDGravity,
+)
 from ..control.saturation import KINDS as SATURATIONS
 from ..references import Reference
 from ..robots.two_link import PARAM_NAMES, TwoLinkArm
@@ -41,11 +51,32 @@ LAWS = {
     "saturated-pid": (SaturatedPID, ("Kp", "Ki", "Kv"), ("saturation", "level")),
     "pid-gravity": (PIDGravity, ("Kp", "Ki", "Kv"), ()),
     "task-pd-gravity": (TaskPDGravity, ("Kp", "Kv"), ()),
+    "adaptive-gravity": (
+        AdaptiveGravity,
+        ("Kp", "Kv", "L"),
+        ("alpha", "saturation", "level", "phi_hat0", "projection", "desired"),
+    ),
+    "slotine-li": (SlotineLi, ("Ks", "lambda", "L"), ("theta_hat0", "projection")),
+    "desired-regressor": (
+        DesiredRegressor,
+        ("Kp", "Kv", "L"),
+        ("alpha", "saturation", "level", "theta_hat0", "projection"),
+    ),
 }
+#: gains sized by the robot (n in joint space, m in task space); the others (L,
+#: lambda, alpha, estimates) are read as numbers or arrays and checked by the law
+SIZED_GAINS = ("Kp", "Ki", "Kv", "Ks")
+#: TOML key -> constructor argument, where they differ
+ARG_NAMES = {"lambda": "lam"}
 ROBOTS = {"two-link": TwoLinkArm}
 REFERENCES = ("setpoint", "eq107", "eq108", "trig")
 CLAIM_KINDS = (
     "error_below",
+    "error_window",
+    "error_shrinks",
+    "steady_state_below",
+    "parameters_converge",
+    "estimate_within_bounds",
     "offset_matches_root",
     "compare",
     "lyapunov_nonincreasing",
@@ -146,6 +177,34 @@ def gain(field_name: str, value, size: int):
     if isinstance(value, list):
         return vector(field_name, value, size)
     return number(field_name, value)
+
+
+def array(field_name: str, value):
+    """A number, a list of numbers or a list of equal-length lists, as floats; the
+    law checks the shape."""
+    if isinstance(value, list) and value and isinstance(value[0], list):
+        width = len(value[0])
+        return np.array([vector(f"{field_name}[{i}]", row, width) for i, row in enumerate(value)])
+    if isinstance(value, list):
+        return vector(field_name, value, len(value))
+    return number(field_name, value)
+
+
+def _projection(field_name: str, value) -> dict:
+    """A [controller.projection] table: lower, upper (lists) and an optional layer."""
+    if not isinstance(value, dict):
+        raise ScenarioError(f"{field_name}: expected a table with lower and upper")
+    _unknown(field_name, value, {"lower", "upper", "layer"})
+    out = {}
+    for k in ("lower", "upper"):
+        if k not in value:
+            raise ScenarioError(f"{field_name}.{k}: missing bound")
+        if not isinstance(value[k], list):
+            raise ScenarioError(f"{field_name}.{k}: expected a list of numbers")
+        out[k] = vector(f"{field_name}.{k}", value[k], len(value[k]))
+    if "layer" in value:
+        out["layer"] = number(f"{field_name}.layer", value["layer"])
+    return out
 
 
 def _table(doc: dict, key: str, required: bool = True) -> dict:
@@ -297,15 +356,28 @@ def parse_scenario(doc: dict, source: str = "") -> Scenario:
     for k in required:
         if k not in ctrl_t:
             raise ScenarioError(f"controller.{k}: missing gain for law {law!r}")
-        args[k] = gain(f"controller.{k}", ctrl_t[k], size)
-    if "saturation" in ctrl_t:
-        if ctrl_t["saturation"] not in SATURATIONS:
-            raise ScenarioError(
-                f"controller.saturation: expected one of {', '.join(SATURATIONS)}, got {ctrl_t['saturation']!r}"
-            )
-        args["saturation"] = ctrl_t["saturation"]
-    if "level" in ctrl_t:
-        args["level"] = number("controller.level", ctrl_t["level"])
+    for k in (*required, *optional):
+        if k not in ctrl_t:
+            continue
+        field_name = f"controller.{k}"
+        v = ctrl_t[k]
+        if k in SIZED_GAINS:
+            value = gain(field_name, v, size)
+        elif k == "saturation":
+            if v not in SATURATIONS:
+                raise ScenarioError(
+                    f"{field_name}: expected one of {', '.join(SATURATIONS)}, got {v!r}"
+                )
+            value = v
+        elif k == "desired":
+            if not isinstance(v, bool):
+                raise ScenarioError(f"{field_name}: expected true or false, got {v!r}")
+            value = v
+        elif k == "projection":
+            value = _projection(field_name, v)
+        else:
+            value = array(field_name, v)
+        args[ARG_NAMES.get(k, k)] = value
 
     # reference
     ref_t = _table(doc, "reference")
@@ -453,6 +525,11 @@ def parse_claim(prefix: str, c) -> dict:
         )
     allowed = {
         "error_below": {"at", "threshold"},
+        "error_window": {"window", "statistic", "threshold"},
+        "error_shrinks": {"window", "than"},
+        "steady_state_below": {"threshold"},
+        "parameters_converge": {"threshold", "relation"},
+        "estimate_within_bounds": set(),
         "offset_matches_root": {"threshold"},
         "compare": {"metric", "other", "relation", "factor"},
         "lyapunov_nonincreasing": {"relative_tolerance"},
@@ -468,8 +545,37 @@ def parse_claim(prefix: str, c) -> dict:
             if v < 0 or (k != "at" and v == 0):
                 raise ScenarioError(f"{prefix}.{k}: expected a positive number, got {v:g}")
             out[k] = v
-    if kind in ("error_below", "offset_matches_root") and "threshold" not in out:
+    needs_threshold = (
+        "error_below",
+        "offset_matches_root",
+        "error_window",
+        "steady_state_below",
+        "parameters_converge",
+    )
+    if kind in needs_threshold and "threshold" not in out:
         raise ScenarioError(f"{prefix}.threshold: missing for claim {kind!r}")
+    for k in ("window", "than"):
+        if k in c:
+            w = vector(f"{prefix}.{k}", c[k], 2)
+            if not (0 <= w[0] < w[1]):
+                raise ScenarioError(
+                    f"{prefix}.{k}: expected [start, end] s with 0 <= start < end, got {w.tolist()}"
+                )
+            out[k] = w.tolist()
+    if kind in ("error_window", "error_shrinks") and "window" not in out:
+        raise ScenarioError(f"{prefix}.window: missing [start, end] s for claim {kind!r}")
+    if kind == "error_shrinks" and "than" not in out:
+        raise ScenarioError(f"{prefix}.than: missing the earlier [start, end] s")
+    if kind == "parameters_converge":
+        rel = c.get("relation", "<")
+        if rel not in ("<", ">"):
+            raise ScenarioError(f"{prefix}.relation: expected '<' or '>', got {rel!r}")
+        out["relation"] = rel
+    if kind == "error_window":
+        stat = c.get("statistic", "max")
+        if stat not in ("max", "rms"):
+            raise ScenarioError(f"{prefix}.statistic: expected 'max' or 'rms', got {stat!r}")
+        out["statistic"] = stat
     if kind == "compare":
         from ..claims import METRICS
 
