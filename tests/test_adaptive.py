@@ -103,7 +103,7 @@ def test_slotine_li_u_and_update_recomputed_by_hand(runs):
     r = runs["adaptive-tracking"]
     Ks, lam, L = 15.0, 10.0, 50.0
     worst_u = worst_dz = 0.0
-    for k in range(0, r.t.size, 7):
+    for k in range(r.t.size):
         q, dq, th = r.q[k], r.dq[k], r.theta_hat[k]
         qd, dqd, ddqd = r.pos_d[k], r.vel_d[k], r.acc_d[k]
         dqr = dqd - lam * (q - qd)
@@ -112,8 +112,8 @@ def test_slotine_li_u_and_update_recomputed_by_hand(runs):
         Y = regressor_by_hand(q, dq, dqr, ddqr)
         u = -Ks * s + Y @ th
         dth = -L * Y.T @ s
-        worst_u = max(worst_u, np.abs(u - r.u[k]).max() / max(1.0, np.abs(u).max()))
-        worst_dz = max(worst_dz, np.abs(dth - r.dz[k]).max() / max(1.0, np.abs(dth).max()))
+        worst_u = max(worst_u, np.abs(u - r.u[k]).max())
+        worst_dz = max(worst_dz, np.abs(dth - r.dz[k]).max())
     assert worst_u < 1e-9
     assert worst_dz < 1e-9
 
