@@ -11,7 +11,7 @@ All kernels write their results into output arguments (the last ones) instead of
 returning new arrays: nothing is allocated per call, which is what a 1 kHz hardware
 loop and a batch of ten thousand runs need.
 
-A robot model is a tuple of nine function pointers, indexed by the constants below::
+A robot model is a tuple of ten function pointers, indexed by the constants below::
 
     model[INERTIA](q, p, M)                       M  (n, n)   kg m^2
     model[CORIOLIS](q, dq, p, C)                  C  (n, n)   Christoffel form (Eq. 6)
@@ -22,6 +22,7 @@ A robot model is a tuple of nine function pointers, indexed by the constants bel
     model[REGRESSOR](q, dq, dq_r, ddq_r, p, Y)    Y  (n, p_d)  Eq. 45
     model[KINEMATIC_REGRESSOR](q, dq, p, Y_k)     Y_k (m, p_k) Eq. 16/19
     model[GRAVITY_REGRESSOR](q, p, Z)             Z  (n, p_g)  Eq. 69
+    model[KINEMATIC_REGRESSOR_DOT](q, dq, v, p, W) W (m, p_k) d/dt Y_k(q, v) along dq, v fixed
 
 ``p`` is the robot's own parameter vector (for the two-link arm, Table 1).
 """
@@ -55,11 +56,13 @@ JACOBIAN = 5
 REGRESSOR = 6
 KINEMATIC_REGRESSOR = 7
 GRAVITY_REGRESSOR = 8
+KINEMATIC_REGRESSOR_DOT = 9
 
 Q_P_MAT = types.void(vec, vec, mat)  # inertia, damping, jacobian, gravity_regressor
 Q_DQ_P_MAT = types.void(vec, vec, vec, mat)  # coriolis, kinematic_regressor
 Q_P_VEC = types.void(vec, vec, vec)  # gravity, fkine
 REGRESSOR_SIG = types.void(vec, vec, vec, vec, vec, mat)
+Q_DQ_V_P_MAT = types.void(vec, vec, vec, vec, mat)  # kinematic_regressor_dot
 
 MODEL_SIGNATURES = (
     Q_P_MAT,  # INERTIA
@@ -71,6 +74,7 @@ MODEL_SIGNATURES = (
     REGRESSOR_SIG,  # REGRESSOR
     Q_DQ_P_MAT,  # KINEMATIC_REGRESSOR
     Q_P_MAT,  # GRAVITY_REGRESSOR
+    Q_DQ_V_P_MAT,  # KINEMATIC_REGRESSOR_DOT
 )
 MODEL = types.Tuple([types.FunctionType(s) for s in MODEL_SIGNATURES])
 
@@ -138,5 +142,5 @@ def pointer(kernel, sig) -> KernelPointer:
 
 
 def model_pointers(kernels) -> tuple:
-    """The nine model kernels of a robot as pointers (see the module docstring)."""
+    """The ten model kernels of a robot as pointers (see the module docstring)."""
     return tuple(pointer(k, s) for k, s in zip(kernels, MODEL_SIGNATURES, strict=True))

@@ -5,7 +5,7 @@ A robot has ``n`` joints and ``m`` task coordinates. Its dynamics (Eq. 3) are::
     M(q) ddq + C(q, dq) dq + D(q) dq + g(q) = u
 
 Every method takes NumPy arrays (anything ``np.asarray`` accepts) and returns new
-arrays. ``KernelRobot`` implements all of them on top of the nine compiled model
+arrays. ``KernelRobot`` implements all of them on top of the ten compiled model
 kernels listed in :mod:`manipctl.kernel_types`, so the NumPy face of a robot and
 the compiled simulator share one implementation of every equation.
 
@@ -38,6 +38,7 @@ class Robot(Protocol):
     def regressor(self, q, dq, dq_r, ddq_r) -> np.ndarray: ...  # -> (n, p_d)
     def kinematic_regressor(self, q, dq) -> np.ndarray: ...  # -> (m, p_k)
     def gravity_regressor(self, q) -> np.ndarray: ...  # -> (n, p_g)
+    def kinematic_regressor_dot(self, q, dq, v) -> np.ndarray: ...  # -> (m, p_k)
     def forward_dynamics(self, q, dq, u) -> np.ndarray: ...  # -> ddq (n,) rad/s^2
     def inverse_dynamics(self, q, dq, ddq) -> np.ndarray: ...  # -> u (n,) N m
 
@@ -158,4 +159,14 @@ class KernelRobot:
         """Gravity regressor Z (n, p_g), Eq. 69: ``Z @ gravity_params = g(q)``."""
         out = np.empty((self.n, self.p_g))
         self.kernels[kt.GRAVITY_REGRESSOR](_vec("q", q, self.n), self.params, out)
+        return out
+
+    def kinematic_regressor_dot(self, q, dq, v) -> np.ndarray:
+        """d/dt Y_k(q, v) (m, p_k) along dq with v held (1/s times Y_k's units):
+        ``d/dt [J(q, theta_k) v] = kinematic_regressor_dot(q, dq, v) @ theta_k``
+        for a constant v and theta_k (the d/dt J^-1 of Eq. 84)."""
+        out = np.empty((self.m, self.p_k))
+        self.kernels[kt.KINEMATIC_REGRESSOR_DOT](
+            _vec("q", q, self.n), _vec("dq", dq, self.n), _vec("v", v, self.n), self.params, out
+        )
         return out

@@ -79,7 +79,9 @@ def check_properties(robot, n_states: int = 100, seed: int = 0, tol: float = 1e-
     theta = np.asarray(robot.dynamic_params)
     theta_k = np.asarray(robot.kinematic_params)
     phi = np.asarray(robot.gravity_params)
-    worst = {k: 0.0 for k in ("sym", "pd", "skew", "christoffel", "Y", "Z", "id", "Yk", "J")}
+    worst = {
+        k: 0.0 for k in ("sym", "pd", "skew", "christoffel", "Y", "Z", "id", "Yk", "J", "Ykd")
+    }
     min_eig = np.inf
     fd_tol = max(tol, 1e-7)
     for _ in range(int(n_states)):
@@ -119,6 +121,11 @@ def check_properties(robot, n_states: int = 100, seed: int = 0, tol: float = 1e-
         worst["J"] = max(
             worst["J"], np.abs(_jac_fd(robot, q) - J).max() / (np.abs(J).max() + 1e-300)
         )
+        Ykd = robot.kinematic_regressor_dot(q, dq, x)
+        Ykd_fd = _derivative(lambda h: robot.kinematic_regressor(q + h * dq, x), 1e-4)
+        worst["Ykd"] = max(
+            worst["Ykd"], np.abs(Ykd - Ykd_fd).max() / (np.abs(Ykd_fd).max() + 1e-300)
+        )
     rows = [
         CheckRow("M = M^T", "1", worst["sym"], tol),
         CheckRow("M > 0", "1", worst["pd"], 0.0, f"smallest eigenvalue {min_eig:.4g} kg m^2"),
@@ -129,6 +136,9 @@ def check_properties(robot, n_states: int = 100, seed: int = 0, tol: float = 1e-
         CheckRow("forward(inverse(ddq)) = ddq", "3", worst["id"], tol),
         CheckRow("Y_k theta_k = J dq", "4", worst["Yk"], tol, "Eq. 16"),
         CheckRow("J = dh/dq", "4", worst["J"], fd_tol, "finite differences of Eq. 13"),
+        CheckRow(
+            "d/dt Y_k(q, v) along dq", "4", worst["Ykd"], fd_tol, "finite differences (Eq. 84)"
+        ),
     ]
     return CheckReport(repr(robot), int(n_states), rows, float(min_eig))
 

@@ -131,6 +131,21 @@ def _gravity_regressor(q, p, Z):
     Z[1, 1] = c12
 
 
+@njit(kt.Q_DQ_V_P_MAT, cache=True, error_model="numpy")
+def _kinematic_regressor_dot(q, dq, v, p, W):
+    # d/dt of Y_k(q, v) (Eq. 19) along dq, with v held: used by the d/dt J^-1 of Eq. 84
+    s1 = math.sin(q[0])
+    c1 = math.cos(q[0])
+    s12 = math.sin(q[0] + q[1])
+    c12 = math.cos(q[0] + q[1])
+    w12 = dq[0] + dq[1]
+    v12 = v[0] + v[1]
+    W[0, 0] = -c1 * dq[0] * v[0]
+    W[0, 1] = -c12 * w12 * v12
+    W[1, 0] = -s1 * dq[0] * v[0]
+    W[1, 1] = -s12 * w12 * v12
+
+
 KERNELS = (
     _inertia,
     _coriolis,
@@ -141,6 +156,7 @@ KERNELS = (
     _regressor,
     _kinematic_regressor,
     _gravity_regressor,
+    _kinematic_regressor_dot,
 )
 
 
