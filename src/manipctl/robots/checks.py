@@ -79,9 +79,7 @@ def check_properties(robot, n_states: int = 100, seed: int = 0, tol: float = 1e-
     theta = np.asarray(robot.dynamic_params)
     theta_k = np.asarray(robot.kinematic_params)
     phi = np.asarray(robot.gravity_params)
-    worst = {
-        k: 0.0 for k in ("sym", "pd", "skew", "christoffel", "Y", "Z", "id", "Yk", "J", "Ykd")
-    }
+    worst = {k: 0.0 for k in ("sym", "pd", "skew", "christoffel", "Y", "Z", "id", "Yk", "J", "Ykd")}
     min_eig = np.inf
     fd_tol = max(tol, 1e-7)
     for _ in range(int(n_states)):
@@ -122,7 +120,9 @@ def check_properties(robot, n_states: int = 100, seed: int = 0, tol: float = 1e-
             worst["J"], np.abs(_jac_fd(robot, q) - J).max() / (np.abs(J).max() + 1e-300)
         )
         Ykd = robot.kinematic_regressor_dot(q, dq, x)
-        Ykd_fd = _derivative(lambda h: robot.kinematic_regressor(q + h * dq, x), 1e-4)
+        Ykd_fd = _derivative(
+            lambda h, q=q, dq=dq, x=x: robot.kinematic_regressor(q + h * dq, x), 1e-4
+        )
         worst["Ykd"] = max(
             worst["Ykd"], np.abs(Ykd - Ykd_fd).max() / (np.abs(Ykd_fd).max() + 1e-300)
         )
