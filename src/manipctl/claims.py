@@ -37,7 +37,15 @@ METRICS = {
     "final_error": lambda r: r.metrics["final_error"],
     "steady_state_error": lambda r: r.metrics["steady_state_error"],
     "peak_abs_u": lambda r: float(max(r.metrics["peak_abs_u"])),
+    "error_at_10s": lambda r: _error_at(r, 10.0),
+    "error_at_30s": lambda r: _error_at(r, 30.0),
 }
+
+
+def _error_at(result: SimResult, at: float) -> float:
+    """The error norm at the sample at ``at`` s (NaN if the run has none)."""
+    idx = np.nonzero(np.abs(result.t - at) <= 1e-9 * max(1.0, at))[0]
+    return float(np.linalg.norm(result.error[idx[0]])) if idx.size else float("nan")
 
 
 def _window(result: SimResult, window) -> np.ndarray | None:

@@ -15,7 +15,8 @@ from rich.table import Table
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 
-console = Console(highlight=False)
+# piped output gets 120 columns (rich would use 80 and wrap the claims table)
+console = Console(highlight=False, width=None if sys.stdout.isatty() else 120)
 err_console = Console(stderr=True, highlight=False)
 
 

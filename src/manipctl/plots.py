@@ -104,7 +104,8 @@ def plot_estimates(res, name: str, true, path, title=None):
     p = est.shape[1]
     cols = min(p, 4)
     rows = -(-p // cols)
-    fig, axes = plt.subplots(rows, cols, figsize=(2.6 * cols, 2.0 * rows), squeeze=False)
+    height = 2.0 * rows + 0.5
+    fig, axes = plt.subplots(rows, cols, figsize=(2.6 * cols, height), squeeze=False)
     for k, ax in enumerate(axes.flat):
         if k >= p:
             ax.axis("off")
@@ -115,7 +116,9 @@ def plot_estimates(res, name: str, true, path, title=None):
         ax.tick_params(labelsize=7)
         ax.grid(True, alpha=0.35)
     fig.suptitle(title or f"{name}(t) and the true values (dashed)", fontsize=10)
-    fig.subplots_adjust(left=0.06, right=0.98, bottom=0.08, top=0.84, wspace=0.35, hspace=0.55)
+    fig.subplots_adjust(
+        left=0.06, right=0.98, bottom=0.4 / height, top=1 - 0.75 / height, wspace=0.35, hspace=0.55
+    )
     fig.savefig(path, dpi=DPI)
     plt.close(fig)
     return Path(path)
@@ -150,7 +153,10 @@ def plot_path(res, plant, path, title="End-effector path", snapshots: int = 6):
         pts = np.array([[0, 0], elbow, tip])
         shade = 0.25 + 0.65 * k / max(1, len(idx) - 1)
         ax.plot(pts[:, 0], pts[:, 1], "-o", color=str(1 - shade), ms=3, lw=2)
-    ax.plot(*res.pos_d[-1], "r*", ms=12, label="$x_d$")
+    if np.ptp(res.pos_d, axis=0).max() > 0:  # a trajectory (Fig. 29): its path, dashed
+        ax.plot(res.pos_d[:, 0], res.pos_d[:, 1], "r--", lw=1.0, label="$x_d(t)$")
+    else:
+        ax.plot(*res.pos_d[-1], "r*", ms=12, label="$x_d$")
     ax.plot(*res.x[0], "ks", ms=6, label="$x(0)$")
     reach = plant.l1 + plant.l2
     ax.set_xlim(-reach * 1.05, reach * 1.05)

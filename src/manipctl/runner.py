@@ -44,10 +44,24 @@ def simulate_scenario(scenario: Scenario, **overrides) -> SimResult:
         law=controller.describe(),
         plant=scenario.plant.as_dict(),
         model=scenario.model.as_dict(),
-        gains={k: np.asarray(v).tolist() for k, v in scenario.controller_args.items()},
+        gains={k: _plain(v) for k, v in scenario.controller_args.items()},
         initial=scenario.initial or {"q0": scenario.q0.tolist()},
     )
+    if scenario.random:
+        res.info["random_initial_estimates"] = scenario.random
+        res.metrics["seed"] = scenario.seed
     return res
+
+
+def _plain(v):
+    """A controller argument as JSON-friendly data (arrays, robots, bound tables)."""
+    if hasattr(v, "as_dict"):
+        return v.as_dict()
+    if isinstance(v, dict):
+        return {k: _plain(x) for k, x in v.items()}
+    if isinstance(v, (str, bool)):
+        return v
+    return np.asarray(v).tolist()
 
 
 def run_scenario(name_or_path, *, _cache: dict | None = None, **overrides) -> SimResult:

@@ -136,6 +136,7 @@ def simulate(
         t_grid,
     )
     info: dict = {"mode": mode, "t_final": t_final, "dt_out": dt_out}
+    W = ig.workspace(n, m_measured, nref, ny, controller.work_size)
     if mode == "adaptive":
         hm = float(np.inf if h_max is None else h_max)
         status, count, n_steps, n_rej = ig.integrate_adaptive(
@@ -147,7 +148,7 @@ def simulate(
             float(bound),
             T,
             Y,
-            ig.workspace(n, m_measured, nref, ny, controller.work_size),
+            W,
         )
         info.update(rtol=rtol, atol=atol, h_max=hm, n_steps=n_steps, n_rejected=n_rej)
     else:
@@ -170,7 +171,7 @@ def simulate(
             float(bound),
             T,
             Y,
-            ig.workspace(n, m_measured, nref, ny, controller.work_size),
+            W,
         )
         info.update(rate_hz=rate_hz, substeps=int(substeps), n_steps=n_steps)
 
@@ -207,6 +208,9 @@ def simulate(
         V = None
 
     status_name = ig.STATUS[status]
+    flag = getattr(controller, "singular_flag", None)
+    if status != ig.OK and flag is not None and W[-1][flag] == 1.0:
+        status_name = "singular"  # the law's solve failed: Ĵ lost rank
     message = _message(status_name, T, info, bound)
     res = SimResult(
         t=T,
@@ -242,6 +246,12 @@ def _message(status: str, T: np.ndarray, info: dict, bound: float) -> str:
         return (
             f"diverged at t = {t_last:.6g} s: the state stopped being finite or exceeded "
             f"|y| <= {bound:g}; the trajectory up to that time is kept"
+        )
+    if status == "singular":
+        return (
+            f"stopped at t = {t_last:.6g} s: the estimated Jacobian became singular "
+            "(a pivot of its solve fell below 1e-9 of its largest entry); the trajectory "
+            "up to that time is kept"
         )
     if status == "max_steps":
         return (

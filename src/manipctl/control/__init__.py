@@ -1,6 +1,15 @@
 """Controllers: the laws of the chapter, one compiled kernel each."""
 
 from .adaptive import AdaptiveGravity, DesiredRegressor, Projection, SlotineLi
+from .adaptive_jacobian import AdaptiveJacobian
+from .approx_jacobian import (
+    ApproxJacobian,
+    ApproxJacobianInverse,
+    ApproxJacobianJointDamping,
+    ApproxJacobianPD,
+    ApproxJacobianTranspose,
+    JacobianKernel,
+)
 from .base import Controller
 from .joint_space import PID, PDDesiredGravity, PDGravity, PIDGravity, SaturatedPID
 from .task_space import TaskPDGravity
@@ -17,4 +26,11 @@ __all__ = [
     "SlotineLi",
     "DesiredRegressor",
     "Projection",
+    "ApproxJacobian",
+    "ApproxJacobianPD",
+    "ApproxJacobianInverse",
+    "ApproxJacobianJointDamping",
+    "ApproxJacobianTranspose",
+    "JacobianKernel",
+    "AdaptiveJacobian",
 ]

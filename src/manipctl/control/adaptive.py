@@ -383,6 +383,45 @@ def _is_diagonal(K: np.ndarray) -> bool:
     return bool(np.all(K == np.diag(np.diag(K))))
 
 
+@dataclass
+class AdaptationBlock:
+    """One adapted parameter vector: its gain L (p, p), L^-1, projection, initial
+    value z0 and the packed gains ``[L, L^-1, projection]`` the kernels read."""
+
+    L: np.ndarray
+    Linv: np.ndarray
+    projection: Projection | None
+    z0: np.ndarray
+    packed: np.ndarray
+
+
+def adaptation_block(name: str, L, hat0, projection, p: int, L_name: str = "L") -> AdaptationBlock:
+    """Validate an adaptation gain, an initial estimate (``name`` + "0") and bounds."""
+    Lm = gain_matrix(L_name, L, p)
+    Linv = np.linalg.inv(Lm)
+    Linv = 0.5 * (Linv + Linv.T)
+    name0 = f"{name}0"
+    try:
+        arr = np.asarray(hat0, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name0}: expected {p} numbers") from None
+    if arr.shape != (p,):
+        raise ValueError(f"{name0}: expected {p} numbers, got {arr.size}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name0}: expected finite numbers")
+    proj_name = "projection" if name in ("theta_hat", "phi_hat") else f"projection_{name}"
+    proj = Projection.make(projection, p, proj_name)
+    if proj is not None:
+        if not _is_diagonal(Lm):
+            raise ValueError(f"{L_name}: the box projection needs a diagonal {L_name}")
+        if not proj.inside(arr):
+            raise ValueError(f"{name0}: expected a value inside the projection bounds")
+    packed = np.concatenate(
+        [Lm.ravel(), Linv.ravel(), _no_projection(p) if proj is None else proj.pack()]
+    )
+    return AdaptationBlock(Lm, Linv, proj, np.ascontiguousarray(arr), packed)
+
+
 class AdaptiveController(Controller):
     """Shared set-up of the adaptive laws: the adaptation gain L, the estimate's
     initial value and the projection. Subclasses set ``estimate`` (the state's name)
@@ -392,30 +431,13 @@ class AdaptiveController(Controller):
     truth_attr = "dynamic_params"
 
     def _adaptation(self, L, hat0, projection, p: int) -> np.ndarray:
-        self.L = gain_matrix("L", L, p)
-        self.Linv = np.linalg.inv(self.L)
-        self.Linv = 0.5 * (self.Linv + self.Linv.T)
-        name0 = f"{self.estimate}0"
         if hat0 is None:
             hat0 = getattr(self.model, self.truth_attr)  # the model's own values
-        try:
-            arr = np.asarray(hat0, dtype=float).reshape(-1)
-        except (TypeError, ValueError):
-            raise ValueError(f"{name0}: expected {p} numbers") from None
-        if arr.shape != (p,):
-            raise ValueError(f"{name0}: expected {p} numbers, got {arr.size}")
-        if not np.all(np.isfinite(arr)):
-            raise ValueError(f"{name0}: expected finite numbers")
-        self.projection = Projection.make(projection, p)
-        if self.projection is not None:
-            if not _is_diagonal(self.L):
-                raise ValueError("L: the box projection needs a diagonal L")
-            if not self.projection.inside(arr):
-                raise ValueError(f"{name0}: expected a value inside the projection bounds")
+        blk = adaptation_block(self.estimate, L, hat0, projection, p)
+        self.L, self.Linv, self.projection = blk.L, blk.Linv, blk.projection
         self.state_names = ((self.estimate, p),)
-        self.z0 = np.ascontiguousarray(arr)
-        proj = _no_projection(p) if self.projection is None else self.projection.pack()
-        return np.concatenate([self.L.ravel(), self.Linv.ravel(), proj])
+        self.z0 = blk.z0
+        return blk.packed
 
     def lyapunov_truth(self, plant) -> np.ndarray:
         return np.ascontiguousarray(getattr(plant, self.truth_attr), dtype=float)

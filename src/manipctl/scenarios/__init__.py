@@ -25,6 +25,11 @@ import numpy as np
 from ..control import (
     PID,
     AdaptiveGravity,
+    AdaptiveJacobian,
+    ApproxJacobianInverse,
+    ApproxJacobianJointDamping,
+    ApproxJacobianPD,
+    ApproxJacobianTranspose,
     DesiredRegressor,
     PDDesiredGravity,
     PDGravity,
@@ -62,7 +67,43 @@ LAWS = {
         ("Kp", "Kv", "L"),
         ("alpha", "saturation", "level", "theta_hat0", "projection"),
     ),
+    "approx-jacobian": (ApproxJacobianPD, ("Kp", "Kv", "jacobian"), ("saturation", "level")),
+    "approx-jacobian-joint-damping": (
+        ApproxJacobianJointDamping,
+        ("Kp", "Kv", "jacobian"),
+        ("saturation", "level"),
+    ),
+    "approx-jacobian-adaptive-gravity-inverse": (
+        ApproxJacobianInverse,
+        ("Kp", "Kv", "jacobian", "L"),
+        ("alpha", "saturation", "level", "phi_hat0", "projection"),
+    ),
+    "approx-jacobian-adaptive-gravity": (
+        ApproxJacobianTranspose,
+        ("Kp", "Kv", "jacobian", "L"),
+        ("alpha", "saturation", "level", "phi_hat0", "projection"),
+    ),
+    "approx-jacobian-adaptive-gravity-joint-damped": (
+        ApproxJacobianTranspose,
+        ("Kp", "Kv", "jacobian", "L"),
+        ("alpha", "saturation", "level", "phi_hat0", "projection"),
+        {"damping": "joint"},
+    ),
+    "adaptive-jacobian": (
+        AdaptiveJacobian,
+        ("Kp", "Kv", "alpha", "Lk", "Ld"),
+        (
+            "theta_k_hat0",
+            "theta_d_hat0",
+            "projection_k",
+            "projection_d",
+            "theta_hat_uniform",
+            "seed",
+        ),
+    ),
 }
+#: laws whose Kv damps the joints (n x n); elsewhere Kv is sized like Kp
+JOINT_KV = {"approx-jacobian-joint-damping", "approx-jacobian-adaptive-gravity-joint-damped"}
 #: gains sized by the robot (n in joint space, m in task space); the others (L,
 #: lambda, alpha, estimates) are read as numbers or arrays and checked by the law
 SIZED_GAINS = ("Kp", "Ki", "Kv", "Ks")
@@ -245,15 +286,22 @@ class Scenario:
     source: str = ""
     notes: str = ""
     initial: dict = field(default_factory=dict)
+    random: dict = field(default_factory=dict)
 
     @property
     def space(self) -> str:
         return LAWS[self.law][0].space
 
+    @property
+    def seed(self) -> int | None:
+        """The seed of the random initial estimates, if the scenario draws them."""
+        return self.random.get("seed")
+
     def controller(self):
-        cls = LAWS[self.law][0]
+        entry = LAWS[self.law]
+        fixed = entry[3] if len(entry) > 3 else {}
         try:
-            return cls(self.model, **self.controller_args)
+            return entry[0](self.model, **self.controller_args, **fixed)
         except ValueError as exc:
             raise ScenarioError(f"controller.{exc}") from None
 
@@ -349,10 +397,11 @@ def parse_scenario(doc: dict, source: str = "") -> Scenario:
     law = ctrl_t.get("law")
     if law not in LAWS:
         raise ScenarioError(f"controller.law: expected one of {', '.join(LAWS)}, got {law!r}")
-    cls, required, optional = LAWS[law]
+    cls, required, optional = LAWS[law][:3]
     _unknown("controller", ctrl_t, {"law", *required, *optional})
     size = plant.n if cls.space == "joint" else plant.m
     args = {}
+    random_init = {}
     for k in required:
         if k not in ctrl_t:
             raise ScenarioError(f"controller.{k}: missing gain for law {law!r}")
@@ -362,7 +411,26 @@ def parse_scenario(doc: dict, source: str = "") -> Scenario:
         field_name = f"controller.{k}"
         v = ctrl_t[k]
         if k in SIZED_GAINS:
-            value = gain(field_name, v, size)
+            value = gain(field_name, v, plant.n if (k == "Kv" and law in JOINT_KV) else size)
+        elif k == "jacobian":
+            if not isinstance(v, dict):
+                raise ScenarioError(
+                    f"{field_name}: expected a table of the model's parameters to change, "
+                    "e.g. {{ l1 = 0.22, l2 = 0.18 }}"
+                )
+            _unknown(field_name, v, set(PARAM_NAMES))
+            value = _arm(field_name, v, model)
+        elif k == "seed":
+            if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+                raise ScenarioError(f"{field_name}: expected a non-negative integer, got {v!r}")
+            random_init["seed"] = v
+            continue
+        elif k == "theta_hat_uniform":
+            lo_hi = vector(field_name, v, 2)
+            if not lo_hi[0] < lo_hi[1]:
+                raise ScenarioError(f"{field_name}: expected [low, high] with low < high")
+            random_init["uniform"] = lo_hi.tolist()
+            continue
         elif k == "saturation":
             if v not in SATURATIONS:
                 raise ScenarioError(
@@ -378,6 +446,20 @@ def parse_scenario(doc: dict, source: str = "") -> Scenario:
         else:
             value = array(field_name, v)
         args[ARG_NAMES.get(k, k)] = value
+
+    if random_init:
+        if set(random_init) != {"seed", "uniform"}:
+            raise ScenarioError(
+                "controller.seed: theta_hat_uniform and seed go together "
+                "(random initial estimates need both)"
+            )
+        for k in ("theta_k_hat0", "theta_d_hat0"):
+            if k in args:
+                raise ScenarioError(f"controller.{k}: given twice (and drawn by theta_hat_uniform)")
+        rng = np.random.default_rng(random_init["seed"])
+        lo, hi = random_init["uniform"]
+        args["theta_k_hat0"] = rng.uniform(lo, hi, len(model.kinematic_params))
+        args["theta_d_hat0"] = rng.uniform(lo, hi, len(model.dynamic_params))
 
     # reference
     ref_t = _table(doc, "reference")
@@ -483,6 +565,7 @@ def parse_scenario(doc: dict, source: str = "") -> Scenario:
         source=source,
         notes=doc.get("notes", ""),
         initial=initial,
+        random=random_init,
     )
     sc.controller()  # validates the gains (positive definite, ...)
     return sc

@@ -1,0 +1,332 @@
+"""Adaptive Jacobian tracking (Eq. 77-96, Cheah et al. 2004), with Eq. 90-91 as
+corrected in ERRATA.md.
+
+With the estimated kinematic parameters theta_k^ (Eq. 77):
+
+    Ĵ(q, theta_k^) v = Y_k(q, v) theta_k^            (Eq. 16/19, linear in v)
+    dx_r  = dx_d - alpha (x - x_d)                    (Eq. 78)
+    ddx_r = ddx_d - alpha (dx - dx_d)                 (Eq. 79, measured dx)
+    dq_r  = Ĵ^-1 dx_r                                 (Eq. 83)
+    ddq_r = Ĵ^-1 (ddx_r - dĴ/dt dq_r)                 (Eq. 84: d/dt Ĵ^-1 = -Ĵ^-1 dĴ/dt Ĵ^-1)
+    dĴ/dt v = Ydot_k(q, dq; v) theta_k^ + Y_k(q, v) theta_k^'   (depends on dq and theta_k^')
+    s = dq - dq_r                                     (Eq. 85)
+    u = -Ĵ^T (Kv x~' + Kp x~) + Y(q, dq, dq_r, ddq_r) theta_d^   (Eq. 90)
+    theta_k^' = +L_k Y_k^T(q, dq) (Kv x~' + Kp x~)    (Eq. 91)
+    theta_d^' = -L_d Y^T(q, dq, dq_r, ddq_r) s         (Eq. 92)
+
+V of Eq. 94 is monitored: dV/dt = -s^T D s - x~'^T Kv x~' - alpha x~^T Kp x~ (Eq. 96).
+Where Ĵ loses rank the run stops with status ``singular`` (no damped inverse: the
+proof needs Ĵ^-1).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .. import kernel_types as kt
+from .adaptive import AdaptiveController, _project, adaptation_block
+from .approx_jacobian import SINGULAR_FLAG, pinv_apply
+from .base import Controller, gain_matrix, positive_scalar
+
+# gains = [alpha, Kp (m m), Kv (m m), Lk (pk pk), Lk^-1, proj_k (1 + 3 pk),
+#          Ld (pd pd), Ld^-1, proj_d (1 + 3 pd), pk]
+
+
+@njit(cache=True, inline="always")
+def _jhat(q, thk, model, mp, e, Yk, Jh):
+    """Ĵ(q, theta_k^) column by column from the kinematic regressor."""
+    m, n = Jh.shape
+    pk = thk.shape[0]
+    for j in range(n):
+        for i in range(n):
+            e[i] = 0.0
+        e[j] = 1.0
+        model[kt.KINEMATIC_REGRESSOR](q, e, mp, Yk)
+        for i in range(m):
+            acc = 0.0
+            for k in range(pk):
+                acc += Yk[i, k] * thk[k]
+            Jh[i, j] = acc
+
+
+@njit(kt.LAW_SIG, cache=True, error_model="numpy")
+def adaptive_jacobian_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
+    """Eq. 90-92 with Eq. 78-85 (module docstring). z = [theta_k^ (pk), theta_d^ (pd)]."""
+    n = q.shape[0]
+    m = x.shape[0]
+    pk = int(gains[gains.shape[0] - 1])
+    pd = z.shape[0] - pk
+    alpha = gains[0]
+    oKp = 1
+    oKv = oKp + m * m
+    oLk = oKv + m * m
+    oPk = oLk + 2 * pk * pk
+    oLd = oPk + 1 + 3 * pk
+    oPd = oLd + 2 * pd * pd
+    thk = z[:pk]
+    thd = z[pk:]
+    # scratch
+    o = 1
+    f = work[o : o + m]
+    o += m
+    xr = work[o : o + m]
+    o += m
+    xrr = work[o : o + m]
+    o += m
+    rhs = work[o : o + m]
+    o += m
+    sol = work[o : o + m]
+    o += m
+    dqr = work[o : o + n]
+    o += n
+    ddqr = work[o : o + n]
+    o += n
+    s = work[o : o + n]
+    o += n
+    e = work[o : o + n]
+    o += n
+    wk = work[o : o + pk]
+    o += pk
+    tk = work[o : o + pk]
+    o += pk
+    wd = work[o : o + pd]
+    o += pd
+    td = work[o : o + pd]
+    o += pd
+    Jh = work[o : o + m * n].reshape((m, n))
+    o += m * n
+    A = work[o : o + m * m].reshape((m, m))
+    o += m * m
+    Yk = work[o : o + m * pk].reshape((m, pk))
+    o += m * pk
+    Ykd = work[o : o + m * pk].reshape((m, pk))
+    o += m * pk
+    Y = work[o : o + n * pd].reshape((n, pd))
+
+    _jhat(q, thk, model, mp, e, Yk, Jh)
+    for i in range(m):
+        ex = x[i] - ref[i]
+        edx = dx[i] - ref[m + i]
+        xr[i] = ref[m + i] - alpha * ex  # Eq. 78
+        xrr[i] = ref[2 * m + i] - alpha * edx  # Eq. 79
+    for i in range(m):
+        acc = 0.0
+        for j in range(m):
+            acc += gains[oKv + i * m + j] * (dx[j] - ref[m + j])
+            acc += gains[oKp + i * m + j] * (x[j] - ref[j])
+        f[i] = acc  # Kv x~' + Kp x~
+    # Eq. 91: theta_k^' = L_k Y_k^T(q, dq) f, then the projection
+    model[kt.KINEMATIC_REGRESSOR](q, dq, mp, Yk)
+    for k in range(pk):
+        acc = 0.0
+        for i in range(m):
+            acc += Yk[i, k] * f[i]
+        wk[k] = acc
+    for k in range(pk):
+        acc = 0.0
+        for j in range(pk):
+            acc += gains[oLk + k * pk + j] * wk[j]
+        tk[k] = acc
+    _project(thk, tk, gains, oPk, dz[:pk])
+    # Eq. 83: dq_r = Ĵ^-1 dx_r
+    ok = pinv_apply(Jh, xr, A, rhs, sol, dqr)
+    # Eq. 84: ddq_r = Ĵ^-1 (ddx_r - dĴ/dt dq_r)
+    model[kt.KINEMATIC_REGRESSOR_DOT](q, dq, dqr, mp, Ykd)
+    model[kt.KINEMATIC_REGRESSOR](q, dqr, mp, Yk)
+    for i in range(m):
+        acc = 0.0
+        for k in range(pk):
+            acc += Ykd[i, k] * thk[k] + Yk[i, k] * dz[k]
+        f[i] = xrr[i] - acc  # f is free again: it is recomputed below
+    ok = pinv_apply(Jh, f, A, rhs, sol, ddqr) and ok
+    for i in range(n):
+        s[i] = dq[i] - dqr[i]  # Eq. 85
+    model[kt.REGRESSOR](q, dq, dqr, ddqr, mp, Y)  # Eq. 89
+    for i in range(m):
+        acc = 0.0
+        for j in range(m):
+            acc += gains[oKv + i * m + j] * (dx[j] - ref[m + j])
+            acc += gains[oKp + i * m + j] * (x[j] - ref[j])
+        f[i] = acc
+    for k in range(n):
+        acc = 0.0
+        for j in range(pd):
+            acc += Y[k, j] * thd[j]
+        for i in range(m):
+            acc -= Jh[i, k] * f[i]
+        u[k] = acc  # Eq. 90
+    # Eq. 92: theta_d^' = -L_d Y^T s, then the projection
+    for j in range(pd):
+        acc = 0.0
+        for k in range(n):
+            acc += Y[k, j] * s[k]
+        wd[j] = acc
+    for j in range(pd):
+        acc = 0.0
+        for i in range(pd):
+            acc += gains[oLd + j * pd + i] * wd[i]
+        td[j] = -acc
+    _project(thd, td, gains, oPd, dz[pk:])
+    if not ok:
+        work[SINGULAR_FLAG] = 1.0
+        for k in range(n):
+            u[k] = math.nan
+
+
+@njit(kt.LYAPUNOV_SIG, cache=True, error_model="numpy")
+def adaptive_jacobian_lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth):
+    """Eq. 94: V = 1/2 s^T M s + 1/2 dtheta_d^T L_d^-1 dtheta_d
+    + 1/2 dtheta_k^T L_k^-1 dtheta_k + 1/2 x~^T (Kp + alpha Kv) x~ (true M, theta)."""
+    n = q.shape[0]
+    m = x.shape[0]
+    pk = int(gains[gains.shape[0] - 1])
+    pd = z.shape[0] - pk
+    alpha = gains[0]
+    oKp = 1
+    oKv = oKp + m * m
+    oLk = oKv + m * m
+    oPk = oLk + 2 * pk * pk
+    oLd = oPk + 1 + 3 * pk
+    Jh = np.empty((m, n))
+    Yk = np.empty((m, pk))
+    e = np.empty(n)
+    _jhat(q, z[:pk], plant, pp, e, Yk, Jh)
+    xr = np.empty(m)
+    for i in range(m):
+        xr[i] = ref[m + i] - alpha * (x[i] - ref[i])
+    dqr = np.empty(n)
+    A = np.empty((m, m))
+    rhs = np.empty(m)
+    sol = np.empty(m)
+    if not pinv_apply(Jh, xr, A, rhs, sol, dqr):
+        return math.nan
+    M = np.empty((n, n))
+    plant[kt.INERTIA](q, pp, M)
+    v = 0.0
+    for i in range(n):
+        for j in range(n):
+            v += 0.5 * (dq[i] - dqr[i]) * M[i, j] * (dq[j] - dqr[j])
+    for i in range(m):
+        for j in range(m):
+            kk = gains[oKp + i * m + j] + alpha * gains[oKv + i * m + j]
+            v += 0.5 * (x[i] - ref[i]) * kk * (x[j] - ref[j])
+    for i in range(pk):
+        for j in range(pk):
+            v += 0.5 * (truth[i] - z[i]) * gains[oLk + pk * pk + i * pk + j] * (truth[j] - z[j])
+    for i in range(pd):
+        for j in range(pd):
+            v += (
+                0.5
+                * (truth[pk + i] - z[pk + i])
+                * gains[oLd + pd * pd + i * pd + j]
+                * (truth[pk + j] - z[pk + j])
+            )
+    return v
+
+
+class AdaptiveJacobian(AdaptiveController):
+    """Adaptive Jacobian tracking, Eq. 90-92 (module docstring).
+
+    Parameters
+    ----------
+    model : Robot
+        Its kinematic regressor Y_k, its time derivative and its dynamic regressor
+        Y are used (the structure, not its parameter values).
+    Kp, Kv : scalar, (m,) or (m, m): N/m and N s/m, symmetric positive definite.
+    alpha : positive scalar, 1/s (Eq. 78).
+    Lk, Ld : adaptation gains, (p_k, p_k) and (p_d, p_d), symmetric positive definite.
+    theta_k_hat0 : (p_k,) m, default the model's kinematic parameters.
+    theta_d_hat0 : (p_d,), default the model's dynamic parameters.
+    projection_k, projection_d : optional bounds ({"lower", "upper", "layer"}).
+
+    State: ``theta_k_hat`` (p_k,) and ``theta_d_hat`` (p_d,).
+    """
+
+    law_kernel = staticmethod(adaptive_jacobian_law)
+    lyapunov_kernel = staticmethod(adaptive_jacobian_lyapunov)
+    space = "task"
+    needs_measurement = True
+    equation = "Eq. 90-92"
+    name = "adaptive-jacobian"
+    singular_flag = SINGULAR_FLAG
+
+    def __init__(
+        self,
+        model,
+        Kp,
+        Kv,
+        alpha,
+        Lk,
+        Ld,
+        theta_k_hat0=None,
+        theta_d_hat0=None,
+        projection_k=None,
+        projection_d=None,
+    ):
+        Controller.__init__(self, model)
+        n, m = model.n, model.m
+        if n != m:
+            raise ValueError(
+                f"model: Eq. 83 inverts Ĵ, so it needs n = m; this robot has n = {n}, m = {m}"
+            )
+        pk, pd = len(model.kinematic_params), len(model.dynamic_params)
+        self.Kp = gain_matrix("Kp", Kp, m)
+        self.Kv = gain_matrix("Kv", Kv, m)
+        self.alpha = positive_scalar("alpha", alpha)
+        k0 = model.kinematic_params if theta_k_hat0 is None else theta_k_hat0
+        d0 = model.dynamic_params if theta_d_hat0 is None else theta_d_hat0
+        self.kin = adaptation_block("theta_k_hat", Lk, k0, projection_k, pk, "Lk")
+        self.dyn = adaptation_block("theta_d_hat", Ld, d0, projection_d, pd, "Ld")
+        self.projection = None
+        self.state_names = (("theta_k_hat", pk), ("theta_d_hat", pd))
+        self.z0 = np.ascontiguousarray(np.concatenate([self.kin.z0, self.dyn.z0]))
+        self.gains = np.ascontiguousarray(
+            np.concatenate(
+                [
+                    [self.alpha],
+                    self.Kp.ravel(),
+                    self.Kv.ravel(),
+                    self.kin.packed,
+                    self.dyn.packed,
+                    [pk],
+                ]
+            )
+        )
+        self.work_size = 1 + 5 * m + 4 * n + 2 * pk + 2 * pd + m * n + m * m + 2 * m * pk + n * pd
+
+    def lyapunov_truth(self, plant) -> np.ndarray:
+        return np.ascontiguousarray(
+            np.concatenate([plant.kinematic_params, plant.dynamic_params]), dtype=float
+        )
+
+    def metrics(self, result, plant) -> dict:
+        out = {}
+        for name, true, blk in (
+            ("theta_k_hat", plant.kinematic_params, self.kin),
+            ("theta_d_hat", plant.dynamic_params, self.dyn),
+        ):
+            hat = result.states[name]
+            true = np.asarray(true, dtype=float)
+            out[f"{name}_final"] = hat[-1].tolist()
+            out[f"{name}_true"] = true.tolist()
+            out[f"{name}_error_relative_final"] = (
+                np.abs(hat[-1] - true) / np.maximum(np.abs(true), 1e-12)
+            ).tolist()
+            if blk.projection is not None:
+                act = blk.projection.active(hat, self.split_state(result.dz)[name])
+                out[f"{name}_projection"] = blk.projection.as_dict()
+                out[f"{name}_projection_active_fraction"] = float(np.mean(np.any(act, axis=1)))
+                out[f"{name}_projection_inside_bounds"] = bool(np.all(blk.projection.inside(hat)))
+        bounds = [k for k in out if k.endswith("_projection_inside_bounds")]
+        if bounds:
+            out["projection_inside_bounds"] = all(out[k] for k in bounds)
+        return out
+
+    def describe(self) -> dict:
+        d = Controller.describe(self)
+        d["projection_k"] = None if self.kin.projection is None else self.kin.projection.as_dict()
+        d["projection_d"] = None if self.dyn.projection is None else self.dyn.projection.as_dict()
+        return d

@@ -1,0 +1,503 @@
+"""Approximate-Jacobian set-point control (Eq. 55, 70-71, 74, 75-76).
+
+Task-space regulation from a measured end-effector position x, with an uncertain
+Jacobian Ĵ(q) in place of J(q). One kernel implements the family; the options
+pick the equation:
+
+============================  ==========  ========  =========================
+class (scenario law)          damping     gravity   update of phi^
+============================  ==========  ========  =========================
+ApproxJacobianPD (Eq. 55)     task        model     -
+ApproxJacobianInverse (70-71) task        adaptive  -L Z^T (dq + alpha Ĵ^+ s)
+ApproxJacobianJointDamping    joint       model     -
+  (Eq. 74)
+ApproxJacobianTranspose       task        adaptive  -L Z^T (dq + alpha Ĵ^T s)
+  (Eq. 75-76 as printed)
+ApproxJacobianTranspose       joint       adaptive  -L Z^T (dq + alpha Ĵ^T s)
+  (damping="joint": Cheah 2003)
+============================  ==========  ========  =========================
+
+with ``s = s(x~)`` a saturation of Definition 1 (per coordinate) and
+``x~ = x - x_d``. Task damping is ``-Ĵ^T Kv (dx - dx_d)`` with the measured task
+velocity; joint damping is ``-Kv dq``. Ĵ^+ is the inverse for n = m and
+``Ĵ^T (Ĵ Ĵ^T)^-1`` for n > m (ERRATA.md, Eq. 58, 71).
+
+Ĵ is given as a Robot whose ``jacobian`` is Ĵ (e.g.
+``arm.replace(l1=0.22, l2=0.18)``), that robot's bound ``.jacobian``, or a
+:class:`JacobianKernel` (a compiled ``jac(q, p, J_out)`` with its parameters).
+A law that needs Ĵ^+ stops the run with status ``singular`` when Ĵ loses rank.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from .. import kernel_types as kt
+from ..robots.base import KernelRobot
+from .adaptive import AdaptiveController, _minus_L_times, _project
+from .base import Controller, gain_matrix, positive_scalar
+from .saturation import Saturation, saturate
+
+#: |pivot| / max|A| below this counts as singular in the in-kernel solves
+SINGULAR_TOL = 1e-9
+#: index in ``work`` of the singularity flag (1.0 once a solve failed)
+SINGULAR_FLAG = 0
+
+
+@njit(cache=True, inline="always")
+def lu_solve(A, b, k, x):
+    """Solve A[:k, :k] x = b[:k] by Gaussian elimination with partial pivoting, in
+    place (A and b are overwritten). Returns False when a pivot falls below
+    ``SINGULAR_TOL * max|A|`` (then x is NaN)."""
+    scale = 0.0
+    for i in range(k):
+        for j in range(k):
+            scale = max(scale, abs(A[i, j]))
+    if not (scale > 0.0):
+        for i in range(k):
+            x[i] = math.nan
+        return False
+    for c in range(k):
+        p = c
+        for r in range(c + 1, k):
+            if abs(A[r, c]) > abs(A[p, c]):
+                p = r
+        if not (abs(A[p, c]) > SINGULAR_TOL * scale):
+            for i in range(k):
+                x[i] = math.nan
+            return False
+        if p != c:
+            for j in range(k):
+                tmp = A[c, j]
+                A[c, j] = A[p, j]
+                A[p, j] = tmp
+            tmp = b[c]
+            b[c] = b[p]
+            b[p] = tmp
+        for r in range(c + 1, k):
+            f = A[r, c] / A[c, c]
+            for j in range(c, k):
+                A[r, j] -= f * A[c, j]
+            b[r] -= f * b[c]
+    for i in range(k - 1, -1, -1):
+        acc = b[i]
+        for j in range(i + 1, k):
+            acc -= A[i, j] * x[j]
+        x[i] = acc / A[i, i]
+    return True
+
+
+@njit(cache=True, inline="always")
+def pinv_apply(Jh, v, A, rhs, w, out):
+    """out (n) <- Ĵ^+ v: Ĵ^-1 v for n = m, Ĵ^T (Ĵ Ĵ^T)^-1 v for n > m. A (m, m),
+    rhs, w (m) are scratch. Returns False if the solve is singular."""
+    m, n = Jh.shape
+    for i in range(m):
+        rhs[i] = v[i]
+        for j in range(m):
+            if n == m:
+                A[i, j] = Jh[i, j]
+            else:
+                acc = 0.0
+                for k in range(n):
+                    acc += Jh[i, k] * Jh[j, k]
+                A[i, j] = acc
+    ok = lu_solve(A, rhs, m, w)
+    if n == m:
+        for i in range(n):
+            out[i] = w[i]
+    else:
+        for k in range(n):
+            acc = 0.0
+            for i in range(m):
+                acc += Jh[i, k] * w[i]
+            out[k] = acc
+    return ok
+
+
+# gains = [joint_damping, adaptive, transpose, kind, level, alpha, nJ,
+#          Kp (m m), Kv (kv kv), jparams (nJ), (L (p p), Linv (p p), projection)]
+# work  = [flag, f (m), y (n), v (n), w (p), tau (p), rhs (m), sol (m),
+#          Jh (m n), A (m m), Z (n p)]
+N_FLAGS = 7
+
+
+@njit(kt.LAW_SIG, cache=True, error_model="numpy")
+def approx_jacobian_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
+    """Eq. 55 / 70-71 / 74 / 75-76 (see the module docstring for the options)."""
+    n = q.shape[0]
+    m = x.shape[0]
+    p = z.shape[0]
+    joint = gains[0] > 0.5
+    adaptive = gains[1] > 0.5
+    transpose = gains[2] > 0.5
+    kind = int(gains[3])
+    level = gains[4]
+    alpha = gains[5]
+    nJ = int(gains[6])
+    kv = n if joint else m
+    oKp = N_FLAGS
+    oKv = oKp + m * m
+    oJ = oKv + kv * kv
+    oL = oJ + nJ
+    oP = oL + 2 * p * p
+    # scratch
+    f = work[1 : 1 + m]
+    y = work[1 + m : 1 + m + n]
+    v = work[1 + m + n : 1 + m + 2 * n]
+    w = work[1 + m + 2 * n : 1 + m + 2 * n + p]
+    tau = work[1 + m + 2 * n + p : 1 + m + 2 * n + 2 * p]
+    o = 1 + m + 2 * n + 2 * p
+    rhs = work[o : o + m]
+    sol = work[o + m : o + 2 * m]
+    o += 2 * m
+    Jh = work[o : o + m * n].reshape((m, n))
+    o += m * n
+    A = work[o : o + m * m].reshape((m, m))
+    o += m * m
+    Z = work[o : o + n * p].reshape((n, p))
+
+    model[kt.JACOBIAN](q, gains[oJ : oJ + nJ], Jh)  # Ĵ(q) with its own parameters
+    # f = Kp s(x~) (+ Kv x~' with task damping); rhs keeps s(x~)
+    for i in range(m):
+        rhs[i] = saturate(kind, level, x[i] - ref[i])
+    for i in range(m):
+        acc = 0.0
+        for j in range(m):
+            acc += gains[oKp + i * m + j] * rhs[j]
+            if not joint:
+                acc += gains[oKv + i * m + j] * (dx[j] - ref[m + j])
+        f[i] = acc
+    if adaptive:
+        model[kt.GRAVITY_REGRESSOR](q, mp, Z)
+        for i in range(n):
+            acc = 0.0
+            for j in range(p):
+                acc += Z[i, j] * z[j]
+            u[i] = acc  # Z phi^ (Eq. 70, 75)
+    else:
+        model[kt.GRAVITY](q, mp, u)  # g(q) (Eq. 55, 74)
+    for k in range(n):
+        acc = 0.0
+        for i in range(m):
+            acc += Jh[i, k] * f[i]
+        u[k] -= acc  # -Ĵ^T f
+        if joint:
+            acc = 0.0
+            for j in range(n):
+                acc += gains[oKv + k * n + j] * dq[j]
+            u[k] -= acc  # -Kv dq (Eq. 74, Cheah 2003)
+    if not adaptive:
+        return
+    # y = Ĵ^+ s (Eq. 71) or Ĵ^T s (Eq. 76)
+    if transpose:
+        for k in range(n):
+            acc = 0.0
+            for i in range(m):
+                acc += Jh[i, k] * rhs[i]
+            y[k] = acc
+    else:
+        for i in range(m):
+            f[i] = rhs[i]
+        if not pinv_apply(Jh, f, A, rhs, sol, y):
+            work[0] = 1.0  # singular Ĵ: NaN goes out, the run stops
+            for k in range(n):
+                u[k] = math.nan
+    for k in range(n):
+        v[k] = dq[k] + alpha * y[k]
+    for j in range(p):
+        acc = 0.0
+        for i in range(n):
+            acc += Z[i, j] * v[i]
+        w[j] = acc
+    _minus_L_times(gains, oL, w, tau)  # Eq. 71 / 76
+    _project(z, tau, gains, oP, dz)
+
+
+@dataclass(frozen=True)
+class JacobianKernel:
+    """A compiled estimated Jacobian: ``kernel(q, params, J_out)`` with the
+    signature ``kernel_types.Q_P_MAT``, its parameter vector, and its shape (m, n)."""
+
+    kernel: object
+    params: np.ndarray
+    shape: tuple[int, int]
+
+
+def jacobian_source(jacobian, model) -> JacobianKernel:
+    """Resolve a user's Ĵ into a compiled kernel and its parameters, checking the shape.
+
+    Accepts a Robot (its ``jacobian``), a Robot's bound ``.jacobian`` or a
+    :class:`JacobianKernel`; a plain Python function is checked for its shape and
+    then refused (it cannot run inside the compiled loop).
+    """
+    want = (model.m, model.n)
+    if isinstance(jacobian, JacobianKernel):
+        src = jacobian
+    else:
+        owner = getattr(jacobian, "__self__", None)
+        if isinstance(owner, KernelRobot) and getattr(jacobian, "__name__", "") == "jacobian":
+            jacobian = owner
+        if isinstance(jacobian, KernelRobot):
+            if not jacobian.compiled:
+                raise ValueError("jacobian: expected a robot with compiled kernels")
+            src = JacobianKernel(
+                jacobian.kernels[kt.JACOBIAN],
+                np.asarray(jacobian.params, dtype=float),
+                (jacobian.m, jacobian.n),
+            )
+        elif callable(jacobian):
+            try:
+                shape = np.shape(jacobian(np.zeros(model.n)))
+            except Exception as exc:  # noqa: BLE001 - any failure of user code
+                raise ValueError(f"jacobian: calling it at q = 0 failed: {exc}") from None
+            if shape != want:
+                raise ValueError(f"jacobian: expected shape {want}, got {shape}")
+            raise ValueError(
+                "jacobian: expected a compiled Ĵ (a Robot, its .jacobian, or a "
+                "JacobianKernel); a plain Python function cannot run in the compiled loop"
+            )
+        else:
+            raise ValueError(
+                f"jacobian: expected a Robot, its .jacobian or a JacobianKernel, "
+                f"got {type(jacobian).__name__}"
+            )
+    if tuple(src.shape) != want:
+        raise ValueError(f"jacobian: expected shape {want}, got {tuple(src.shape)}")
+    params = np.ascontiguousarray(src.params, dtype=float)
+    if not np.all(np.isfinite(params)):
+        raise ValueError("jacobian: its parameters must be finite")
+    return JacobianKernel(src.kernel, params, want)
+
+
+class ModelWithJacobian(KernelRobot):
+    """The controller's model with its Jacobian slot replaced by Ĵ.
+
+    Everything else (gravity, regressors, parameters) is the base model's;
+    ``jacobian(q)`` is Ĵ(q). The law passes Ĵ's own parameters from its gains.
+    """
+
+    def __init__(self, base: KernelRobot, source: JacobianKernel):
+        self.base = base
+        self.source = source
+        self.n, self.m = base.n, base.m
+        self.p_d, self.p_k, self.p_g = base.p_d, base.p_k, base.p_g
+        self.params = base.params
+        kernels = list(base.kernels)
+        kernels[kt.JACOBIAN] = source.kernel
+        self.kernels = tuple(kernels)
+        self.compiled = base.compiled
+
+    def __getattr__(self, name):
+        if name in ("base", "source"):
+            raise AttributeError(name)
+        return getattr(self.base, name)
+
+    def jacobian(self, q) -> np.ndarray:
+        """Ĵ(q) (m, n)."""
+        out = np.empty((self.m, self.n))
+        self.source.kernel(np.ascontiguousarray(q, dtype=float), self.source.params, out)
+        return out
+
+    def __repr__(self):
+        return f"ModelWithJacobian({self.base!r})"
+
+
+class ApproxJacobian(AdaptiveController):
+    """The approximate-Jacobian regulator family (module docstring).
+
+    Parameters
+    ----------
+    model : Robot
+        The controller's model: its gravity g^ (``gravity="model"``) or its gravity
+        regressor Z (``gravity="adaptive"``).
+    Kp : scalar, (m,) or (m, m), N/m: task stiffness on s(x~).
+    Kv : N s/m on the task velocity (``damping="task"``: (m, m)) or N m s/rad on
+        dq (``damping="joint"``: (n, n)).
+    jacobian : Ĵ, see :func:`jacobian_source`.
+    saturation, level : s(.) of Definition 1, level in m.
+    damping : "task" or "joint".
+    gravity : "model" or "adaptive".
+    update : "inverse" (Eq. 71) or "transpose" (Eq. 76), for adaptive gravity.
+    L, alpha, phi_hat0, projection : the adaptive-gravity update (L > 0 (p, p),
+        alpha > 0 in 1/s for "inverse" and 1/(N s) scale for "transpose").
+
+    State: ``phi_hat`` (p,) N m with adaptive gravity, none otherwise.
+    """
+
+    law_kernel = staticmethod(approx_jacobian_law)
+    space = "task"
+    needs_measurement = True
+    estimate = "phi_hat"
+    truth_attr = "gravity_params"
+    equation = "Eq. 55"
+    name = "approx-jacobian"
+    #: work index of the singularity flag
+    singular_flag = SINGULAR_FLAG
+
+    def __init__(
+        self,
+        model,
+        Kp,
+        Kv,
+        jacobian,
+        saturation: str = "tanh",
+        level: float = 0.1,
+        damping: str = "task",
+        gravity: str = "model",
+        update: str = "inverse",
+        L=None,
+        alpha=None,
+        phi_hat0=None,
+        projection=None,
+    ):
+        Controller.__init__(self, model)
+        n, m = model.n, model.m
+        if damping not in ("task", "joint"):
+            raise ValueError(f"damping: expected 'task' or 'joint', got {damping!r}")
+        if gravity not in ("model", "adaptive"):
+            raise ValueError(f"gravity: expected 'model' or 'adaptive', got {gravity!r}")
+        if update not in ("inverse", "transpose"):
+            raise ValueError(f"update: expected 'inverse' or 'transpose', got {update!r}")
+        self.damping, self.gravity_mode, self.update = damping, gravity, update
+        self.sat = Saturation(saturation, level)
+        self.Kp = gain_matrix("Kp", Kp, m)
+        self.Kv = gain_matrix("Kv", Kv, n if damping == "joint" else m)
+        self.source = jacobian_source(jacobian, model)
+        self.model = ModelWithJacobian(model, self.source)
+        adaptive = gravity == "adaptive"
+        p = len(model.gravity_params) if adaptive else 0
+        if adaptive:
+            if L is None:
+                raise ValueError("L: missing adaptation gain for adaptive gravity")
+            self.alpha = positive_scalar("alpha", 1.0 if alpha is None else alpha)
+            tail = self._adaptation(L, phi_hat0, projection, p)
+        else:
+            for name, val in (("L", L), ("alpha", alpha), ("phi_hat0", phi_hat0)):
+                if val is not None:
+                    raise ValueError(f"{name}: only used with gravity = 'adaptive'")
+            self.alpha = 0.0
+            self.projection = None
+            tail = np.zeros(0)
+        head = [
+            float(damping == "joint"),
+            float(adaptive),
+            float(update == "transpose"),
+            float(self.sat.code),
+            self.sat.level,
+            self.alpha,
+            float(self.source.params.size),
+        ]
+        self.gains = np.ascontiguousarray(
+            np.concatenate([head, self.Kp.ravel(), self.Kv.ravel(), self.source.params, tail])
+        )
+        self.work_size = 1 + 3 * m + 2 * n + 2 * p + m * n + m * m + n * p
+
+    def lyapunov_truth(self, plant) -> np.ndarray:
+        return np.ascontiguousarray(plant.gravity_params, dtype=float)
+
+    def metrics(self, result, plant) -> dict:
+        out = super().metrics(result, plant) if self.nz else {}
+        out["jacobian_error_gamma"] = jacobian_gamma(plant, self.model, result.q)
+        return out
+
+    def describe(self) -> dict:
+        d = Controller.describe(self)
+        d.update(
+            damping=self.damping,
+            gravity=self.gravity_mode,
+            update=self.update if self.nz else None,
+            saturation={"kind": self.sat.kind, "level": self.sat.level},
+        )
+        return d
+
+
+def jacobian_gamma(plant, jhat_model, qs) -> float:
+    """max over the states ``qs`` (N, n) of ||J^T(q) - Ĵ^T(q)|| (spectral norm, Eq. 56)."""
+    qs = np.atleast_2d(qs)
+    return float(max(np.linalg.norm(plant.jacobian(q) - jhat_model.jacobian(q), 2) for q in qs))
+
+
+class ApproxJacobianPD(ApproxJacobian):
+    """Eq. 55: ``u = -Ĵ^T (Kp s(x~) + Kv x~') + g(q)``, task-space damping."""
+
+    equation = "Eq. 55"
+    name = "approx-jacobian"
+
+    def __init__(self, model, Kp, Kv, jacobian, saturation="tanh", level=0.1):
+        super().__init__(model, Kp, Kv, jacobian, saturation, level)
+
+
+class ApproxJacobianJointDamping(ApproxJacobian):
+    """Eq. 74 (Cheah et al. 2003): ``u = -Ĵ^T Kp s(x~) - Kv dq + g(q)``."""
+
+    equation = "Eq. 74"
+    name = "approx-jacobian-joint-damping"
+
+    def __init__(self, model, Kp, Kv, jacobian, saturation="tanh", level=0.1):
+        super().__init__(model, Kp, Kv, jacobian, saturation, level, damping="joint")
+
+
+class ApproxJacobianInverse(ApproxJacobian):
+    """Eq. 70-71: ``u = -Ĵ^T (Kp s(x~) + Kv x~') + Z phi^``,
+    ``phi^' = -L Z^T (dq + alpha Ĵ^+ s(x~))``. Stops with status ``singular``
+    where Ĵ loses rank."""
+
+    equation = "Eq. 70-71"
+    name = "approx-jacobian-adaptive-gravity-inverse"
+
+    def __init__(
+        self,
+        model,
+        Kp,
+        Kv,
+        jacobian,
+        L,
+        alpha=1.0,
+        saturation="tanh",
+        level=0.1,
+        phi_hat0=None,
+        projection=None,
+    ):
+        super().__init__(
+            model, Kp, Kv, jacobian, saturation, level, "task", "adaptive", "inverse",
+            L, alpha, phi_hat0, projection,
+        )  # fmt: skip
+
+
+class ApproxJacobianTranspose(ApproxJacobian):
+    """Eq. 75-76, no inverse Jacobian: ``phi^' = -L Z^T (dq + alpha Ĵ^T s(x~))`` and
+
+    - ``damping="task"`` (Eq. 75 as printed): ``u = -Ĵ^T (Kp s(x~) + Kv x~') + Z phi^``;
+    - ``damping="joint"`` (Cheah et al. 2003, the sentence after Eq. 76):
+      ``u = -Ĵ^T Kp s(x~) - Kv dq + Z phi^``.
+    """
+
+    equation = "Eq. 75-76"
+    name = "approx-jacobian-adaptive-gravity"
+
+    def __init__(
+        self,
+        model,
+        Kp,
+        Kv,
+        jacobian,
+        L,
+        alpha=1.0,
+        saturation="tanh",
+        level=0.1,
+        phi_hat0=None,
+        projection=None,
+        damping="task",
+    ):
+        super().__init__(
+            model, Kp, Kv, jacobian, saturation, level, damping, "adaptive", "transpose",
+            L, alpha, phi_hat0, projection,
+        )  # fmt: skip
+        if damping == "joint":
+            self.equation = "Eq. 75-76, joint damping (Cheah 2003)"
+            self.name = "approx-jacobian-adaptive-gravity-joint-damped"
