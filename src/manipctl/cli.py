@@ -282,7 +282,7 @@ def main(argv=None) -> int:
     handlers = {"list": cmd_list, "run": cmd_run, "reproduce": cmd_reproduce, "check": cmd_check}
     try:
         return handlers[args.command](args)
-    except (ScenarioError, ValueError) as exc:
+    except ScenarioError as exc:  # bad input; anything else is a bug and shows its traceback
         _error(str(exc))
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:

@@ -429,7 +429,7 @@ def integrate_adaptive(
         if t + h > t_end:
             h = t_end - t
         h_min = 10.0 * 2.220446049250313e-16 * max(abs(t), 1.0)
-        if h < h_min:
+        if not (h >= h_min):  # also catches a NaN step (a non-finite derivative)
             status = STEP_UNDERFLOW
             break
         # stages 2..7 (K[0] holds f(t, y), first same as last)

@@ -144,8 +144,14 @@ def plot_path(res, plant, path, title="End-effector path", snapshots: int = 6):
     fig, ax = plt.subplots(figsize=(5.0, 5.0))
     ax.plot(res.x[:, 0], res.x[:, 1], lw=1.6, label="tip path")
     # snapshots denser early, where the arm moves
-    tq = np.geomspace(max(res.t[1], 1e-3), res.t[-1], snapshots - 1)
-    idx = np.unique(np.concatenate([[0], np.searchsorted(res.t, tq).clip(0, len(res.t) - 1)]))
+    t_end = float(res.t[-1])
+    if res.t.size > 1 and t_end > 0:
+        t_first = min(max(float(res.t[1]), 1e-3), t_end)
+        tq = np.geomspace(t_first, t_end, snapshots - 1)
+        idx = np.searchsorted(res.t, tq).clip(0, len(res.t) - 1)
+        idx = np.unique(np.concatenate([[0], idx]))
+    else:  # a run that stopped at once: the start only
+        idx = np.array([0])
     for k, i in enumerate(idx):
         q = res.q[i]
         elbow = np.array([plant.l1 * np.cos(q[0]), plant.l1 * np.sin(q[0])])

@@ -29,15 +29,18 @@ def simulate_scenario(scenario: Scenario, **overrides) -> SimResult:
     """Simulate a loaded scenario (no claims). Overrides: simulation settings."""
     settings = _settings(scenario, overrides)
     controller = scenario.controller()
-    res = simulate(
-        scenario.plant,
-        controller,
-        scenario.reference,
-        q0=scenario.q0,
-        dq0=scenario.dq0,
-        name=scenario.name,
-        **settings,
-    )
+    try:
+        res = simulate(
+            scenario.plant,
+            controller,
+            scenario.reference,
+            q0=scenario.q0,
+            dq0=scenario.dq0,
+            name=scenario.name,
+            **settings,
+        )
+    except ValueError as exc:  # simulate checks its inputs before it runs
+        raise ScenarioError(str(exc)) from None
     res.info.update(
         scenario=scenario.name,
         source=scenario.source,

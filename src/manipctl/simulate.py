@@ -259,6 +259,7 @@ def _message(status: str, T: np.ndarray, info: dict, bound: float) -> str:
             "step budget (max_steps) ran out; the loop is very stiff or diverging"
         )
     return (
-        f"stopped at t = {t_last:.6g} s: the adaptive step fell below machine precision; the "
-        "solution is blowing up or the loop is singular"
+        f"stopped at t = {t_last:.6g} s: the adaptive step fell below machine precision or "
+        "the closed loop's derivative stopped being finite; the solution is blowing up or "
+        "the loop is singular"
     )
