@@ -23,6 +23,10 @@ Claim kinds (the ``kind`` key of a ``[[claims]]`` table):
   claim is the opposite (some entry ends farther than that: Remark 5).
 - ``estimate_within_bounds``: the estimate stays inside the projection bounds at
   every sample.
+- ``diverges``: the run does not hold: it ends early (diverged, singular, ...), or
+  its largest error over ``window`` exceeds ``threshold``. A scenario with this
+  claim shows a failure on purpose (e.g. a sensor without its filter), so its
+  ending early is not itself a failure.
 """
 
 from __future__ import annotations
@@ -194,5 +198,14 @@ def evaluate_claim(claim: dict, scenario, result: SimResult, others: dict) -> di
             relation="=",
             passed=bool(inside),
         )
+        return out
+    if kind == "diverges":
+        out.update(window=claim["window"], relation=">")
+        if result.status != "ok":
+            out.update(value=result.status, threshold=claim["threshold"], passed=True)
+            return out
+        e = _window(result, claim["window"])
+        v = float(e.max())
+        out.update(value=v, threshold=claim["threshold"], passed=v > claim["threshold"])
         return out
     raise ValueError(f"claims: unknown kind {kind!r}")

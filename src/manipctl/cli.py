@@ -142,6 +142,11 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def expects_failure(res) -> bool:
+    """Whether the scenario claims that this run diverges (a ``diverges`` claim)."""
+    return any(c.get("kind") == "diverges" for c in res.metrics.get("claims", {}).values())
+
+
 def _claims_table(results: dict) -> tuple[Table, bool]:
     from .report import claim_rows
 
@@ -190,7 +195,7 @@ def cmd_run(args) -> int:
     console.print(f"{scenario.name}: {res.status}: {res.message}; wrote {out / scenario.name}")
     table, ok = _claims_table({scenario.name: res})
     console.print(table)
-    return EXIT_OK if ok and res.ok else EXIT_FAILED
+    return EXIT_OK if ok and (res.ok or expects_failure(res)) else EXIT_FAILED
 
 
 def cmd_reproduce(args) -> int:
@@ -224,7 +229,8 @@ def cmd_reproduce(args) -> int:
     table, ok = _claims_table(results)
     console.print(table)
     console.print(f"wrote {report}")
-    return EXIT_OK if ok and all(r.ok for r in results.values()) else EXIT_FAILED
+    done = all(r.ok or expects_failure(r) for r in results.values())
+    return EXIT_OK if ok and done else EXIT_FAILED
 
 
 def cmd_check(args) -> int:

@@ -948,6 +948,176 @@ def integrate_zoh(
     )
 
 
+SENSOR_SIG = _SIM_RET(
+    *_SIM_ARGS,
+    kt.f8,
+    kt.i8,
+    kt.i8,
+    kt.f8,
+    kt.vec,
+    kt.mat,
+    WORKSPACE,
+    kt.vec,  # sensor: [delay, derivative code, a]
+    kt.mat,  # noise (steps + 1, m)
+    kt.mat,  # history of true positions (delay + 1, m)
+    kt.vec,  # [x_prev (m), v1 (m), v2 (m)]
+    kt.mat,  # U_rec (N, n): the torque applied at each recorded sample
+    kt.mat,  # XM (N, m): the measured position there
+    kt.mat,  # DXM (N, m): the estimated velocity there
+)
+
+
+@njit(cache=True, inline="always")
+def _sensed_law(
+    k, t, y, n, plant, pp, ctrl, mp, law, gains, ref_fn, rp, W, sensor, noise, hist, sb
+):
+    """Sample k of the sensor (module sensors) and the law on what it measured."""
+    q, dq, z, ref, x, dx, J, u, dz = W[:9]
+    w = W[18]
+    m = x.shape[0]
+    _unpack(y, n, q, dq, z)
+    ref_fn(t, rp, ref)
+    delay = int(sensor[0])
+    kind = int(sensor[1])
+    a = sensor[2]
+    D = delay + 1
+    plant[kt.FKINE](q, pp, x)  # the true position now ...
+    for i in range(m):
+        hist[k % D, i] = x[i]
+    for i in range(m):  # ... and what the sensor reports: delayed, noisy
+        x[i] = hist[(k - delay) % D, i] + noise[k, i]  # before sample 0: x(0)
+    if kind == 0:
+        plant[kt.JACOBIAN](q, pp, J)
+        for i in range(m):
+            s = 0.0
+            for j in range(n):
+                s += J[i, j] * dq[j]
+            dx[i] = s
+    else:
+        T = sb[3 * m]
+        for i in range(m):
+            raw = (x[i] - sb[i]) / T
+            sb[i] = x[i]
+            if kind == 1:
+                dx[i] = raw
+            else:
+                sb[m + i] = a * sb[m + i] + (1.0 - a) * raw
+                if kind == 2:
+                    dx[i] = sb[m + i]
+                else:
+                    sb[2 * m + i] = a * sb[2 * m + i] + (1.0 - a) * sb[m + i]
+                    dx[i] = sb[2 * m + i]
+    law(t, q, dq, x, dx, z, ref, gains, ctrl, mp, w, u, dz)
+
+
+@njit(SENSOR_SIG, **_FAST)
+def integrate_zoh_sensor(
+    plant,
+    pp,
+    ctrl,
+    mp,
+    law,
+    gains,
+    ref_fn,
+    rp,
+    n,
+    m,
+    nref,
+    y0,
+    t_out,
+    h,
+    substeps,
+    every,
+    bound,
+    T_out,
+    Y_out,
+    W,
+    sensor,
+    noise,
+    hist,
+    sb,
+    U_rec,
+    XM,
+    DXM,
+):
+    """Sample-and-hold at period h with the law fed by a sensor (module sensors):
+    u held, the plant by ``substeps`` RK4 steps, z by forward Euler. The applied
+    torque and the measurements are recorded at every output sample.
+
+    ``hist`` must hold the initial position in every row, and ``sb`` =
+    [x(0) (m), v(0) (m), v(0) (m), h]."""
+    ny = y0.shape[0]
+    N = t_out.shape[0]
+    u = W[7]
+    x = W[4]
+    dx = W[5]
+    dz = W[8]
+    K = W[14]
+    y = W[15]
+    y_stage = W[17]
+    _copy(y0, y)
+    t0 = t_out[0]
+    T_out[0] = t0
+    _copy(y, Y_out[0])
+    count = 1
+    steps = (N - 1) * every
+    status = OK
+    t = t0
+    done = 0
+    if _out_of_bounds(y, bound):
+        return DIVERGED, count, 0, 0
+    for k in range(steps + 1):
+        t = t0 + k * h
+        _sensed_law(
+            k, t, y, n, plant, pp, ctrl, mp, law, gains, ref_fn, rp, W, sensor, noise, hist, sb
+        )
+        if k % every == 0:  # a recorded sample: what the controller saw and did
+            r = k // every
+            for i in range(n):
+                U_rec[r, i] = u[i]
+            for i in range(m):
+                XM[r, i] = x[i]
+                DXM[r, i] = dx[i]
+        if k == steps:
+            break
+        done = k + 1
+        hs = h / substeps
+        for s in range(substeps):
+            _rk4_step(
+                t + s * hs,
+                y,
+                hs,
+                n,
+                plant,
+                pp,
+                ctrl,
+                mp,
+                law,
+                gains,
+                ref_fn,
+                rp,
+                W,
+                K,
+                y_stage,
+                True,
+            )
+        for i in range(2 * n, ny):
+            y[i] += h * dz[i - 2 * n]  # forward Euler, as the digital controller does
+        t = t0 + (k + 1) * h
+        if (k + 1) % every == 0:
+            T_out[count] = t
+            _copy(y, Y_out[count])
+            count += 1
+        if _out_of_bounds(y, bound):
+            status = DIVERGED
+            break
+    if status != OK and T_out[count - 1] != t:
+        T_out[count] = t
+        _copy(y, Y_out[count])
+        count += 1
+    return status, count, done, 0
+
+
 @njit(kt.LYAPUNOV_SIG, cache=True, error_model="numpy")
 def no_lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth):
     """Stand-in for a controller without a Lyapunov function."""

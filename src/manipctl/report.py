@@ -18,7 +18,8 @@ def claim_rows(results: dict) -> list[tuple]:
     rows = []
     for name, res in results.items():
         claims = res.metrics.get("claims", {})
-        if res.status != "ok":
+        expected = any(c.get("kind") == "diverges" for c in claims.values())
+        if res.status != "ok" and not expected:
             rows.append((name, "run completes", res.status, "ok", False))
         for cname, c in claims.items():
             rel = c.get(

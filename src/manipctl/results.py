@@ -33,6 +33,9 @@ class SimResult:
     message : str, a human-readable account of how the run ended
     metrics : dict, see :func:`compute_metrics` (claims are added by scenarios)
     info : dict, integrator statistics and the run's settings
+    extra : dict name -> (N, ...), further recorded arrays (e.g. with a sensor,
+        ``x_measured`` and ``dx_measured``: what the controller saw; ``u`` is then
+        the torque it applied)
     """
 
     t: np.ndarray
@@ -53,6 +56,7 @@ class SimResult:
     metrics: dict = field(default_factory=dict)
     info: dict = field(default_factory=dict)
     name: str = ""
+    extra: dict = field(default_factory=dict)
 
     @property
     def ok(self) -> bool:
@@ -65,9 +69,10 @@ class SimResult:
 
     def __getattr__(self, item):
         # controller states by name: result.integral, result.theta_hat, ...
-        states = self.__dict__.get("states", {})
-        if item in states:
-            return states[item]
+        for group in ("states", "extra"):
+            d = self.__dict__.get(group, {})
+            if item in d:
+                return d[item]
         raise AttributeError(item)
 
     # -- files ---------------------------------------------------------------------
@@ -86,6 +91,7 @@ class SimResult:
             f"dd{d}_d": self.acc_d,
         }
         out.update(self.states)
+        out.update(self.extra)
         if self.V is not None:
             out["V"] = self.V
         return out

@@ -37,6 +37,7 @@ def simulate_scenario(scenario: Scenario, **overrides) -> SimResult:
             q0=scenario.q0,
             dq0=scenario.dq0,
             name=scenario.name,
+            sensor=scenario.sensor,
             **settings,
         )
     except ValueError as exc:  # simulate checks its inputs before it runs

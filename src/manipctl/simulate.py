@@ -18,6 +18,7 @@ from .control.base import Controller
 from .references import Reference
 from .results import SimResult, compute_metrics
 from .robots.base import KernelRobot
+from .sensors import Sensor
 
 MODES = ("adaptive", "rk4", "zoh")
 
@@ -50,6 +51,7 @@ def simulate(
     max_steps: int = 20_000_000,
     bound: float = 1e6,
     name: str = "",
+    sensor: Sensor | None = None,
 ) -> SimResult:
     """Simulate the closed loop from t = 0 to ``t_final``.
 
@@ -77,6 +79,10 @@ def simulate(
     h_max : s, largest adaptive step (default: unlimited; dense output fills the grid).
     max_steps : adaptive steps (accepted + rejected) before giving up.
     bound : the run is ``diverged`` once any |y_i| exceeds it.
+    sensor : :class:`manipctl.sensors.Sensor`, optional
+        Measure x with noise, delay and a velocity estimate (``mode="zoh"`` only,
+        task-space laws only). The recorded ``u`` is then the applied torque, and
+        ``extra`` holds ``x_measured`` and ``dx_measured``.
 
     Returns
     -------
@@ -119,6 +125,17 @@ def simulate(
     T = np.zeros(n_out + 2)
     Y = np.zeros((n_out + 2, ny))
 
+    if sensor is not None:
+        if not isinstance(sensor, Sensor):
+            raise ValueError(
+                f"sensor: expected a manipctl.sensors.Sensor, got {type(sensor).__name__}"
+            )
+        if mode != "zoh":
+            raise ValueError(
+                f"sensor: a sensor needs mode = 'zoh' (a digital controller), got {mode!r}"
+            )
+        if not controller.needs_measurement:
+            raise ValueError("sensor: this law does not read the task-space measurement")
     m_measured = m if controller.needs_measurement else 0
     args = (
         kt.model_pointers(plant.kernels),
@@ -162,17 +179,28 @@ def simulate(
             )
         if int(substeps) < 1:
             raise ValueError(f"substeps: expected an integer >= 1, got {substeps}")
-        fn = ig.integrate_rk4 if mode == "rk4" else ig.integrate_zoh
-        status, count, n_steps, n_rej = fn(
-            *args,
-            h,
-            int(substeps),
-            every,
-            float(bound),
-            T,
-            Y,
-            W,
-        )
+        fixed = (*args, h, int(substeps), every, float(bound), T, Y, W)
+        if sensor is not None:
+            n_samples = (T.shape[0] - 2) * every + 1
+            x0 = plant.fkine(q0)
+            v0 = plant.jacobian(q0) @ dq0
+            U_rec = np.full((T.shape[0], n), np.nan)
+            XM = np.full((T.shape[0], m), np.nan)
+            DXM = np.full((T.shape[0], m), np.nan)
+            status, count, n_steps, n_rej = ig.integrate_zoh_sensor(
+                *fixed,
+                sensor.pack(h),
+                sensor.noise(n_samples, m),
+                np.ascontiguousarray(np.tile(x0, (sensor.delay + 1, 1))),
+                np.concatenate([x0, v0, v0, [h]]),
+                U_rec,
+                XM,
+                DXM,
+            )
+            info["sensor"] = sensor.as_dict()
+        else:
+            fn = ig.integrate_rk4 if mode == "rk4" else ig.integrate_zoh
+            status, count, n_steps, n_rej = fn(*fixed)
         info.update(rate_hz=rate_hz, substeps=int(substeps), n_steps=n_steps)
 
     T = T[:count].copy()
@@ -206,6 +234,10 @@ def simulate(
     )
     if not has_V:
         V = None
+    extra = {}
+    if sensor is not None:  # what the controller saw and applied, not the ideal law
+        U = U_rec[:count].copy()
+        extra = {"x_measured": XM[:count].copy(), "dx_measured": DXM[:count].copy()}
 
     status_name = ig.STATUS[status]
     flag = getattr(controller, "singular_flag", None)
@@ -230,9 +262,17 @@ def simulate(
         message=message,
         info=info,
         name=name,
+        extra=extra,
     )
     res.metrics = compute_metrics(res)
     res.metrics.update(controller.metrics(res, plant))
+    if sensor is not None:
+        res.metrics["sensor"] = sensor.as_dict()
+        ok_rows = np.all(np.isfinite(extra["dx_measured"]), axis=1)
+        dv = extra["dx_measured"][ok_rows] - DX[ok_rows]
+        res.metrics["sensor_velocity_error_rms"] = (
+            float(np.sqrt(np.mean(dv**2))) if dv.size else None
+        )
     if V is not None:
         res.metrics["lyapunov_valid"] = controller.lyapunov_valid(plant)
     return res

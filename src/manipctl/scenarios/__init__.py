@@ -41,6 +41,7 @@ from ..control import (
 from ..control.saturation import KINDS as SATURATIONS
 from ..references import Reference
 from ..robots.two_link import PARAM_NAMES, TwoLinkArm
+from ..sensors import Sensor
 from ..simulate import MODES
 
 
@@ -118,6 +119,7 @@ CLAIM_KINDS = (
     "steady_state_below",
     "parameters_converge",
     "estimate_within_bounds",
+    "diverges",
     "offset_matches_root",
     "compare",
     "lyapunov_nonincreasing",
@@ -136,6 +138,7 @@ SECTIONS = {
     "simulation",
     "claims",
     "notes",
+    "sensor",
 }
 SIM_KEYS = {
     "t_final",
@@ -287,6 +290,7 @@ class Scenario:
     notes: str = ""
     initial: dict = field(default_factory=dict)
     random: dict = field(default_factory=dict)
+    sensor: object = None
 
     @property
     def space(self) -> str:
@@ -441,7 +445,7 @@ def parse_scenario(doc: dict, source: str = "") -> Scenario:
             if not isinstance(v, bool):
                 raise ScenarioError(f"{field_name}: expected true or false, got {v!r}")
             value = v
-        elif k == "projection":
+        elif k in ("projection", "projection_k", "projection_d"):
             value = _projection(field_name, v)
         else:
             value = array(field_name, v)
@@ -540,6 +544,32 @@ def parse_scenario(doc: dict, source: str = "") -> Scenario:
     _unknown("simulation", sim_t, SIM_KEYS)
     sim = parse_sim(sim_t)
 
+    # the task-space sensor (digital controllers only)
+    sensor = None
+    if "sensor" in doc:
+        sens_t = _table(doc, "sensor")
+        _unknown("sensor", sens_t, {"sigma", "delay", "derivative", "cutoff", "seed"})
+        kw = {}
+        for k in ("sigma", "cutoff"):
+            if k in sens_t:
+                kw[k] = number(f"sensor.{k}", sens_t[k])
+        for k in ("delay", "seed"):
+            if k in sens_t:
+                v = sens_t[k]
+                if isinstance(v, bool) or not isinstance(v, int):
+                    raise ScenarioError(f"sensor.{k}: expected an integer >= 0, got {v!r}")
+                kw[k] = v
+        if "derivative" in sens_t:
+            kw["derivative"] = sens_t["derivative"]
+        try:
+            sensor = Sensor(**kw)
+        except ValueError as exc:
+            raise ScenarioError(str(exc)) from None
+        if sim.get("mode") != "zoh":
+            raise ScenarioError('sensor: a sensor needs [simulation] mode = "zoh"')
+        if cls.space != "task":
+            raise ScenarioError(f"sensor: law {law!r} does not read the task-space measurement")
+
     # claims
     claims = doc.get("claims", [])
     if not isinstance(claims, list):
@@ -566,6 +596,7 @@ def parse_scenario(doc: dict, source: str = "") -> Scenario:
         notes=doc.get("notes", ""),
         initial=initial,
         random=random_init,
+        sensor=sensor,
     )
     sc.controller()  # validates the gains (positive definite, ...)
     return sc
@@ -613,6 +644,7 @@ def parse_claim(prefix: str, c) -> dict:
         "steady_state_below": {"threshold"},
         "parameters_converge": {"threshold", "relation"},
         "estimate_within_bounds": set(),
+        "diverges": {"window", "threshold"},
         "offset_matches_root": {"threshold"},
         "compare": {"metric", "other", "relation", "factor"},
         "lyapunov_nonincreasing": {"relative_tolerance"},
@@ -634,6 +666,7 @@ def parse_claim(prefix: str, c) -> dict:
         "error_window",
         "steady_state_below",
         "parameters_converge",
+        "diverges",
     )
     if kind in needs_threshold and "threshold" not in out:
         raise ScenarioError(f"{prefix}.threshold: missing for claim {kind!r}")
@@ -645,7 +678,7 @@ def parse_claim(prefix: str, c) -> dict:
                     f"{prefix}.{k}: expected [start, end] s with 0 <= start < end, got {w.tolist()}"
                 )
             out[k] = w.tolist()
-    if kind in ("error_window", "error_shrinks") and "window" not in out:
+    if kind in ("error_window", "error_shrinks", "diverges") and "window" not in out:
         raise ScenarioError(f"{prefix}.window: missing [start, end] s for claim {kind!r}")
     if kind == "error_shrinks" and "than" not in out:
         raise ScenarioError(f"{prefix}.than: missing the earlier [start, end] s")
