@@ -174,6 +174,54 @@ def plot_path(res, plant, path, title="End-effector path", snapshots: int = 6):
     return _finish(fig, ax, path, title, square=True)
 
 
+def plot_fig7(data: dict, path, title=None):
+    """Fig. 7: the allowable Jacobian error γ (m) against the gains ratio a, for the
+    chapter's condition (in m and in mm), the full proof and the unit-invariant
+    optimal-Young form, over the simulated grid (each run marked by its outcome)."""
+    fig, ax = plt.subplots(figsize=(7.2, 4.6))
+    a = np.asarray(data["curve_a"])
+    styles = {
+        "chapter": ("k-", "Eq. 68 (chapter), lengths in m"),
+        "chapter_mm": ("k:", "Eq. 68 (chapter), lengths in mm"),
+        "full": ("b--", "Eq. 60 + 63 + 64 with c0, c1 over Ω"),
+        "young": ("g-", "optimal-Young form (unit-invariant)"),
+    }
+    for key, (st, label) in styles.items():
+        ax.plot(a, data["curves"][key], st, lw=1.6, label=label)
+    marks = {
+        "converged": ("o", "tab:green", "simulated: converged"),
+        "slow": ("o", "gold", "simulated: slow (stable, not yet 1 mm)"),
+        "failed": ("x", "tab:red", "simulated: failed"),
+        "left_region": (".", "0.6", "simulated: left Ω (set aside)"),
+    }
+    pts = data["points"]
+    for key, (mk, col, label) in marks.items():
+        sel = [p for p in pts if p["outcome"] == key]
+        if sel:
+            ax.scatter(
+                [p["a"] for p in sel],
+                [p["gamma"] for p in sel],
+                marker=mk,
+                s=14,
+                color=col,
+                label=f"{label} ({len(sel)})",
+                zorder=3,
+            )
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("gains ratio a = k_p / k_v (1/s)")
+    ax.set_ylabel("Jacobian error γ = max ||J^T - Ĵ^T|| (m)")
+    ax.legend(loc="lower left", fontsize=7, ncol=1)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.set_title(
+        title or f"Fig. 7: allowable γ, k_v = {data['kv']:g} N s/m (length unit: m)", fontsize=10
+    )
+    fig.subplots_adjust(left=0.12, right=0.97, bottom=0.12, top=0.92)
+    fig.savefig(path, dpi=DPI)
+    plt.close(fig)
+    return Path(path)
+
+
 def scenario_figures(res, plant, directory, figures: str = "") -> dict[str, Path]:
     """All figures of one scenario run into ``directory``; returns name -> path."""
     d = Path(directory)
