@@ -386,3 +386,24 @@ def test_good_task_space_files_run(tmp_path):
         p.write_text(text)
         assert main(["run", str(p), "--out", str(tmp_path / "o")]) in (0, 1)
         assert (tmp_path / "o" / "mine" / "trajectory.npz").exists()
+
+
+def test_adaptive_jacobian_over_seeds_0_to_19():
+    """The median over seeds 0-19 of the max error over [30, 40] s is below 1 cm (the
+    distribution is in docs/architecture.md)."""
+    sc = mc.load_scenario("adaptive-jacobian-tracking")
+    q0 = sc.q0
+    late = []
+    for seed in range(20):
+        rng = np.random.default_rng(seed)  # as the loader draws them: theta_k^ first
+        k0, d0 = rng.uniform(0, 10, 2), rng.uniform(0, 10, 7)
+        if seed == 0:
+            assert np.array_equal(k0, sc.controller().z0[:2])
+        ctrl = AdaptiveJacobian(
+            ARM, Kp=800, Kv=80, alpha=2, Lk=5, Ld=5, theta_k_hat0=k0, theta_d_hat0=d0
+        )
+        r = mc.simulate(ARM, ctrl, mc.Reference.eq108(), q0=q0, t_final=40, max_steps=5_000_000)
+        late.append(np.linalg.norm(r.error[r.t >= 30], axis=1).max() if r.ok else np.inf)
+    late = np.array(late)
+    assert np.median(late) < 0.01
+    assert np.all(late < 0.01)  # measured: every seed, worst 9.0 mm

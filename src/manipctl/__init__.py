@@ -6,18 +6,30 @@ The public surface: robots, controllers, references, the simulator and scenarios
 from . import kernel_types as _kernel_types  # noqa: F401  (silences numba's notice first)
 from .control import (
     PID,
+    AdaptiveGravity,
+    AdaptiveJacobian,
+    ApproxJacobianInverse,
+    ApproxJacobianJointDamping,
+    ApproxJacobianPD,
+    ApproxJacobianTranspose,
     Controller,
+    DesiredRegressor,
+    JacobianKernel,
     PDDesiredGravity,
     PDGravity,
     PIDGravity,
+    Projection,
     SaturatedPID,
+    SlotineLi,
     TaskPDGravity,
 )
+from .control.saturation import Saturation
 from .references import Reference
 from .results import SimResult
 from .robots import KernelRobot, Robot, TwoLinkArm
 from .runner import run_scenario
 from .scenarios import ScenarioError, load_scenario
+from .sensors import Sensor
 from .simulate import simulate
 
 __version__ = "0.1.0"
@@ -33,6 +45,18 @@ __all__ = [
     "SaturatedPID",
     "PIDGravity",
     "TaskPDGravity",
+    "AdaptiveGravity",
+    "SlotineLi",
+    "DesiredRegressor",
+    "Projection",
+    "ApproxJacobianPD",
+    "ApproxJacobianInverse",
+    "ApproxJacobianJointDamping",
+    "ApproxJacobianTranspose",
+    "JacobianKernel",
+    "AdaptiveJacobian",
+    "Saturation",
+    "Sensor",
     "Reference",
     "SimResult",
     "simulate",
