@@ -139,6 +139,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="random valid two-link arms to check besides Table 1 (default: 20)",
     )
     c.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
+    c.add_argument(
+        "--robot",
+        metavar="NAME_OR_URDF",
+        help="check this robot instead: two-link-urdf, panda, ur5 or a URDF path (needs --tip); "
+        "also prints its standard and base parameter counts p and p_b",
+    )
+    c.add_argument("--tip", metavar="FRAME", help="the tip frame of a URDF given by path")
 
     st = sub.add_parser(
         "stability",
@@ -286,9 +293,28 @@ def cmd_check(args) -> int:
 
         raise ScenarioError(f"--random-arms: expected an integer >= 0, got {args.random_arms}")
     rng = np.random.default_rng(args.seed)
-    arms = [("Table 1", TwoLinkArm())] + [
-        (f"random arm {i + 1}", random_two_link_arm(rng)) for i in range(args.random_arms)
-    ]
+    base = None
+    if args.robot:
+        from .robots.urdf import UrdfError, UrdfRobot
+        from .scenarios import ScenarioError
+
+        try:
+            if args.robot == "two-link-urdf":
+                robot = UrdfRobot.two_link()
+            elif args.robot in ("panda", "ur5"):
+                robot = UrdfRobot.from_example(args.robot)
+            else:
+                if not args.tip:
+                    raise ScenarioError("--tip: a URDF given by path needs its tip frame")
+                robot = UrdfRobot.from_urdf(args.robot, tip=args.tip)
+        except UrdfError as exc:
+            raise ScenarioError(str(exc)) from None
+        arms = [(args.robot, robot)]
+        base = robot.base_parameters()
+    else:
+        arms = [("Table 1", TwoLinkArm())] + [
+            (f"random arm {i + 1}", random_two_link_arm(rng)) for i in range(args.random_arms)
+        ]
     reports = [
         (label, check_properties(arm, args.states, seed=args.seed + i))
         for i, (label, arm) in enumerate(arms)
@@ -312,9 +338,16 @@ def cmd_check(args) -> int:
             "[green]yes[/]" if passed else "[red]NO[/]",
         )
     console.print(t)
+    if base is not None:
+        console.print(
+            f"{args.robot}: n = {arms[0][1].n} joints, p = {arms[0][1].p_d} standard parameters "
+            f"(10 per body + 1 damping per joint), p_b = {base.rank} base parameters "
+            f"(QR with pivoting on {base.samples} random states, tolerance {base.tolerance:.1e} "
+            "relative to the largest |R_ii|)"
+        )
     eig = min(rep.min_eigenvalue for _, rep in reports)
     console.print(
-        f"smallest eigenvalue of M: {first.min_eigenvalue:.4g} kg m^2 (Table 1), "
+        f"smallest eigenvalue of M: {first.min_eigenvalue:.4g} kg m^2 ({arms[0][0]}), "
         f"{eig:.4g} kg m^2 (all arms)"
     )
     for label, rep in reports:

@@ -212,8 +212,13 @@ def simulate(
     DZ = np.empty((count, controller.nz))
     V = np.empty(count)
     has_V = controller.lyapunov_kernel is not None
+    truth = controller.lyapunov_truth(plant) if has_V else np.zeros(0)
+    if truth is None:  # the plant's parameters are not in the controller's parameterization
+        has_V = False
+        info["lyapunov"] = "not evaluated: the plant's true parameters do not match the law's"
+        truth = np.zeros(0)
+    truth = np.ascontiguousarray(truth, dtype=float)
     lyap = kt.pointer(controller.lyapunov_kernel if has_V else ig.no_lyapunov, kt.LYAPUNOV_SIG)
-    truth = np.ascontiguousarray(controller.lyapunov_truth(plant), dtype=float)
     ig.evaluate_outputs(
         *args[:8],
         n,

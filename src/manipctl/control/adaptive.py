@@ -439,13 +439,18 @@ class AdaptiveController(Controller):
         self.z0 = blk.z0
         return blk.packed
 
-    def lyapunov_truth(self, plant) -> np.ndarray:
-        return np.ascontiguousarray(getattr(plant, self.truth_attr), dtype=float)
+    def lyapunov_truth(self, plant) -> np.ndarray | None:
+        """The plant's true parameters, or None when they are not in the law's
+        parameterization (e.g. a URDF plant under a TwoLinkArm model)."""
+        true = np.ascontiguousarray(getattr(plant, self.truth_attr), dtype=float)
+        return true if true.shape == self.z0.shape else None
 
     def metrics(self, result, plant) -> dict:
         """Parameter error and projection activity, for metrics.json."""
         hat = result.states[self.estimate]
         true = np.asarray(getattr(plant, self.truth_attr), dtype=float)
+        if true.shape != hat.shape[1:]:
+            return {f"{self.estimate}_final": hat[-1].tolist()}
         rel = np.abs(hat - true) / np.maximum(np.abs(true), 1e-12)
         out = {
             f"{self.estimate}_final": hat[-1].tolist(),

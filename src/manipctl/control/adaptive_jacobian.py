@@ -297,10 +297,11 @@ class AdaptiveJacobian(AdaptiveController):
         )
         self.work_size = 1 + 5 * m + 4 * n + 2 * pk + 2 * pd + m * n + m * m + 2 * m * pk + n * pd
 
-    def lyapunov_truth(self, plant) -> np.ndarray:
-        return np.ascontiguousarray(
+    def lyapunov_truth(self, plant) -> np.ndarray | None:
+        true = np.ascontiguousarray(
             np.concatenate([plant.kinematic_params, plant.dynamic_params]), dtype=float
         )
+        return true if true.shape == self.z0.shape else None
 
     def metrics(self, result, plant) -> dict:
         out = {}
@@ -311,6 +312,8 @@ class AdaptiveJacobian(AdaptiveController):
             hat = result.states[name]
             true = np.asarray(true, dtype=float)
             out[f"{name}_final"] = hat[-1].tolist()
+            if true.shape != hat.shape[1:]:
+                continue
             out[f"{name}_true"] = true.tolist()
             out[f"{name}_error_relative_final"] = (
                 np.abs(hat[-1] - true) / np.maximum(np.abs(true), 1e-12)

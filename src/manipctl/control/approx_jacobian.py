@@ -397,8 +397,9 @@ class ApproxJacobian(AdaptiveController):
         )
         self.work_size = 1 + 3 * m + 2 * n + 2 * p + m * n + m * m + n * p
 
-    def lyapunov_truth(self, plant) -> np.ndarray:
-        return np.ascontiguousarray(plant.gravity_params, dtype=float)
+    def lyapunov_truth(self, plant) -> np.ndarray | None:
+        true = np.ascontiguousarray(plant.gravity_params, dtype=float)
+        return true if true.shape == self.z0.shape else None
 
     def metrics(self, result, plant) -> dict:
         out = super().metrics(result, plant) if self.nz else {}

@@ -190,5 +190,5 @@ class PIDGravity(PID):
 def _same_gravity(model, plant) -> bool:
     try:
         return bool(np.allclose(model.gravity_params, plant.gravity_params, rtol=1e-12, atol=0))
-    except AttributeError:
+    except (AttributeError, ValueError):  # another robot class: not comparable
         return False

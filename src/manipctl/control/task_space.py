@@ -81,7 +81,10 @@ class TaskPDGravity(Controller):
         self.gains = np.concatenate([self.Kp.ravel(), self.Kv.ravel()])
 
     def lyapunov_valid(self, plant) -> bool:
-        same_kin = np.allclose(
-            self.model.kinematic_params, plant.kinematic_params, rtol=1e-12, atol=0
-        )
+        try:
+            same_kin = np.allclose(
+                self.model.kinematic_params, plant.kinematic_params, rtol=1e-12, atol=0
+            )
+        except ValueError:  # another robot class: not comparable
+            return False
         return _same_gravity(self.model, plant) and bool(same_kin)

@@ -96,11 +96,13 @@ def check_properties(robot, n_states: int = 100, seed: int = 0, tol: float = 1e-
         worst["pd"] = max(worst["pd"], 0.0 if eig.min() > 0 else 1.0)
         Md = _mdot(robot, q, dq)
         skew = x @ (Md - 2 * C) @ x
-        denom = (x @ x) * (np.abs(Md).max() + 2 * np.abs(C).max() + 1e-300)
+        # the scale of Mdot is |M| |dq|: it keeps the ratio honest when Mdot and C vanish
+        md_scale = scale_M * np.abs(dq).max()
+        denom = (x @ x) * (np.abs(Md).max() + 2 * np.abs(C).max() + md_scale + 1e-300)
         worst["skew"] = max(worst["skew"], abs(skew) / denom)
         worst["christoffel"] = max(
             worst["christoffel"],
-            np.abs(Md - C - C.T).max() / (np.abs(Md).max() + 1e-300 + np.abs(C).max()),
+            np.abs(Md - C - C.T).max() / (np.abs(Md).max() + np.abs(C).max() + md_scale + 1e-300),
         )
         Y = robot.regressor(q, dq, dq_r, ddq_r)
         rhs = M @ ddq_r + C @ dq_r + D @ dq_r + g

@@ -1,0 +1,361 @@
+"""Any serial (or tree) arm from a URDF, on Pinocchio (the ``urdf`` extra).
+
+Pinocchio reads the URDF (merging fixed joints into their parents, as it must: the
+case of Robotics Toolbox issue #636); manipctl then packs the joint placements,
+axes, inertias and damping into the flat parameter vector of
+:mod:`manipctl.robots.chain`, whose compiled kernels implement the whole Robot
+contract. Pinocchio is used to load and to check, never in the simulation loop.
+
+Parameters (``dynamic_params``): per body, Pinocchio's standard 10 (m, m c (3),
+I about the joint origin xx, xy, yy, xz, yz, zz, in the joint frame), then one
+viscous coefficient per joint. ``kinematic_params``: the translations of every
+joint placement (in its parent's frame) and of the tip (in the tip joint's
+frame), 3 (n + 1); the tip position is linear in them. ``gravity_params``: m and
+m c of every body, 4 n.
+
+Supported joints: revolute (any axis) and continuous (taken as an unbounded
+revolute angle). Prismatic, floating and other joints are refused by name; lock
+them first (``lock=[...]``), as :meth:`UrdfRobot.from_example` does for the Panda's
+fingers.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from . import chain
+from .base import KernelRobot
+
+_REVOLUTE = {"JointModelRX": (1, 0, 0), "JointModelRY": (0, 1, 0), "JointModelRZ": (0, 0, 1)}
+_CONTINUOUS = {
+    "JointModelRUBX": (1, 0, 0),
+    "JointModelRUBY": (0, 1, 0),
+    "JointModelRUBZ": (0, 0, 1),
+}
+_AXES = {"x": 0, "y": 1, "z": 2}
+
+#: example-robot-data names: (relative URDF path, tip frame, joints to lock)
+EXAMPLES = {
+    "panda": (
+        "panda_description/urdf/panda.urdf",
+        "panda_hand_tcp",
+        ("panda_finger_joint1", "panda_finger_joint2"),
+    ),
+    "ur5": ("ur_description/urdf/ur5_robot.urdf", "tool0", ()),
+}
+
+
+class UrdfError(ValueError):
+    """A URDF that cannot become a Robot; the message names the problem."""
+
+
+def _pin():
+    try:
+        import pinocchio as pin
+    except ImportError:  # pragma: no cover - the extra is installed by make
+        raise UrdfError("urdf: needs the 'urdf' extra (pip install manipctl[urdf])") from None
+    return pin
+
+
+def example_robot_data_dir() -> Path:
+    """The robots/ folder that example-robot-data installs (no download)."""
+    import sys
+    import sysconfig
+
+    candidates = [Path(sysconfig.get_paths()["purelib"]), *map(Path, sys.path)]
+    for base in candidates:
+        d = base / "cmeel.prefix" / "share" / "example-robot-data" / "robots"
+        if d.is_dir():
+            return d
+    raise UrdfError("urdf: example-robot-data is not installed (pip install manipctl[urdf])")
+
+
+@dataclass(frozen=True)
+class BaseParameters:
+    """Base (minimal) parameters (Gautier 1990), from QR with column pivoting of
+    regressors stacked at random states.
+
+    ``theta_b = K @ theta`` maps the standard parameters to the base ones;
+    ``Y_b = Y[:, independent]`` and ``Y_b @ theta_b = Y @ theta``.
+    """
+
+    rank: int
+    independent: np.ndarray  # (p_b,) columns of Y kept
+    K: np.ndarray  # (p_b, p)
+    tolerance: float
+    samples: int
+    singular_values: np.ndarray
+
+
+class UrdfRobot(KernelRobot):
+    """A Robot from a URDF. Use :meth:`from_urdf` or :meth:`from_example`."""
+
+    def __init__(self, params: np.ndarray, n: int, m: int, names: tuple, info: dict):
+        self.params = params
+        self.n, self.m = n, m
+        self.p_d = 11 * n if params[chain.REGMODE] == 0 else int(params[chain.NBASE])
+        self.p_k = 3 * (n + 1)
+        self.p_g = 4 * n
+        self.kernels = chain.KERNELS
+        self.joint_names = names
+        self.info = info
+
+    # -- constructors ---------------------------------------------------------
+    @classmethod
+    def from_urdf(
+        cls,
+        path,
+        tip: str,
+        task: str = "position",
+        damping=None,
+        gravity=(0.0, 0.0, -9.81),
+        lock=(),
+    ) -> UrdfRobot:
+        """Load ``path``; the task space is the world position of frame ``tip``.
+
+        task : "position" (m = 3) or two world axes such as "xz" (a planar arm, m = 2).
+        damping : None (the URDF's <dynamics damping>), a number, or (n,) N m s/rad.
+        gravity : (3,) m/s^2, the world gravity vector.
+        lock : joint names to fix at 0 (e.g. gripper fingers).
+        """
+        pin = _pin()
+        p = Path(path)
+        if not p.is_file():
+            raise UrdfError(f"urdf: no such file {str(p)!r}")
+        try:
+            model = pin.buildModelFromUrdf(str(p))
+        except Exception as exc:  # noqa: BLE001 - Pinocchio's parser errors are varied
+            raise UrdfError(f"urdf: {p.name} cannot be read: {str(exc).splitlines()[0]}") from None
+        if lock:
+            ids = []
+            for name in lock:
+                if not model.existJointName(name):
+                    raise UrdfError(f"lock: no joint named {name!r} in {p.name}")
+                ids.append(model.getJointId(name))
+            model = pin.buildReducedModel(model, ids, pin.neutral(model))
+        return cls._from_model(model, tip, task, damping, gravity, source=str(p))
+
+    @classmethod
+    def from_example(cls, name: str, task: str = "position", damping=None) -> UrdfRobot:
+        """A robot shipped in example-robot-data's wheel: "panda" (fingers locked) or "ur5"."""
+        if name not in EXAMPLES:
+            raise UrdfError(f"robot: expected one of {', '.join(EXAMPLES)}, got {name!r}")
+        rel, tip, lock = EXAMPLES[name]
+        return cls.from_urdf(
+            example_robot_data_dir() / rel, tip=tip, task=task, damping=damping, lock=lock
+        )
+
+    @classmethod
+    def two_link(cls) -> UrdfRobot:
+        """The chapter's arm from the URDF shipped with manipctl (planar task x-z)."""
+        path = Path(str(resources.files("manipctl.robots") / "data" / "two_link.urdf"))
+        return cls.from_urdf(path, tip="tip", task="xz")
+
+    @classmethod
+    def _from_model(cls, model, tip, task, damping, gravity, source) -> UrdfRobot:
+        n = model.njoints - 1
+        if n < 1:
+            raise UrdfError("urdf: the model has no moving joints")
+        names = tuple(model.names[j] for j in range(1, model.njoints))
+        axes = []
+        for j in range(1, model.njoints):
+            jm = model.joints[j]
+            kind = jm.shortname()
+            if kind in _REVOLUTE:
+                axes.append(_REVOLUTE[kind])
+            elif kind in _CONTINUOUS:
+                axes.append(_CONTINUOUS[kind])
+            elif kind in ("JointModelRevoluteUnaligned", "JointModelRevoluteUnboundedUnaligned"):
+                axes.append(tuple(np.asarray(jm.extract().axis, dtype=float)))
+            elif kind == "JointModelFreeFlyer":
+                raise UrdfError(
+                    f"urdf: joint {names[j - 1]!r} is a floating base; manipctl needs a fixed base"
+                )
+            elif kind.startswith("JointModelP"):
+                raise UrdfError(
+                    f"urdf: joint {names[j - 1]!r} is prismatic, which manipctl does not support; "
+                    "lock it (lock=[...])"
+                )
+            else:
+                raise UrdfError(f"urdf: joint {names[j - 1]!r} has an unsupported kind ({kind})")
+            if jm.nv != 1:
+                raise UrdfError(
+                    f"urdf: joint {names[j - 1]!r} has {jm.nv} degrees of freedom; expected 1"
+                )
+        if not model.existFrame(tip):
+            known = [f.name for f in model.frames][-5:]
+            raise UrdfError(f"tip: no frame named {tip!r}; the last frames are {', '.join(known)}")
+        frame = model.frames[model.getFrameId(tip)]
+        tip_joint = int(frame.parentJoint) - 1  # -1: the base
+        if task == "position":
+            mode, ax0, ax1, m = 0, 0, 0, 3
+        elif len(task) == 2 and all(c in _AXES for c in task) and task[0] != task[1]:
+            mode, ax0, ax1, m = 1, _AXES[task[0]], _AXES[task[1]], 2
+        else:
+            raise UrdfError(
+                f"task: expected 'position' or two world axes such as 'xz', got {task!r}"
+            )
+        if damping is None:
+            d = np.asarray(model.damping, dtype=float).reshape(-1)
+        else:
+            d = np.broadcast_to(np.asarray(damping, dtype=float), (n,)).copy()
+        if d.shape != (n,) or not np.all(np.isfinite(d)) or np.any(d < 0):
+            raise UrdfError(f"damping: expected {n} non-negative numbers (N m s/rad)")
+        g = np.asarray(gravity, dtype=float).reshape(3)
+        p = np.zeros(chain.HDR + chain.STRIDE * n + n)
+        p[chain.N] = n
+        p[chain.TASK] = mode
+        p[chain.AX0] = ax0
+        p[chain.AX1] = ax1
+        p[chain.TIP] = tip_joint
+        p[chain.GRAV : chain.GRAV + 3] = g
+        p[chain.TIP_T : chain.TIP_T + 3] = frame.placement.translation
+        p[chain.TIP_R : chain.TIP_R + 9] = frame.placement.rotation.ravel()
+        for j in range(1, model.njoints):
+            o = chain.HDR + chain.STRIDE * (j - 1)
+            pl = model.jointPlacements[j]
+            inert = model.inertias[j]
+            p[o] = model.parents[j] - 1
+            p[o + 1 : o + 10] = pl.rotation.ravel()
+            p[o + 10 : o + 13] = pl.translation
+            a = np.asarray(axes[j - 1], dtype=float)
+            p[o + 13 : o + 16] = a / np.linalg.norm(a)
+            p[o + 16] = inert.mass
+            p[o + 17 : o + 20] = inert.lever
+            I = np.asarray(inert.inertia)
+            p[o + 20 : o + 26] = [I[0, 0], I[0, 1], I[1, 1], I[0, 2], I[1, 2], I[2, 2]]
+        p[chain.HDR + chain.STRIDE * n :] = d
+        robot = cls(p, n, m, names, {"source": source, "tip": tip, "task": task})
+        robot._check_inertia()
+        robot._pin_model = model
+        return robot
+
+    def _check_inertia(self):
+        """Refuse a chain whose M is singular: a link without inertia where one is needed."""
+        rng = np.random.default_rng(0)
+        for _ in range(5):
+            q = rng.uniform(-math.pi, math.pi, self.n)
+            M = self.inertia(q)
+            w, V = np.linalg.eigh(M)
+            if not w[0] > 1e-12 * max(1.0, w[-1]):
+                j = int(np.argmax(np.abs(V[:, 0])))
+                raise UrdfError(
+                    f"urdf: M is singular (smallest eigenvalue {w[0]:.3g}): the link moved by "
+                    f"joint {self.joint_names[j]!r} has no inertia about its axis"
+                )
+
+    # -- parameters -------------------------------------------------------------
+    def _joint(self, j):
+        o = chain.HDR + chain.STRIDE * j
+        return self.params[o : o + chain.STRIDE]
+
+    @property
+    def standard_params(self) -> np.ndarray:
+        """(11 n,): per body (m, m c, I_origin (6)), then the joint damping."""
+        out = []
+        for j in range(self.n):
+            blk = self._joint(j)
+            m, c, I6 = blk[16], blk[17:20], blk[20:26]
+            Ic = np.array([[I6[0], I6[1], I6[3]], [I6[1], I6[2], I6[4]], [I6[3], I6[4], I6[5]]])
+            Io = Ic + m * (c @ c * np.eye(3) - np.outer(c, c))  # parallel axis
+            out += [m, *(m * c), Io[0, 0], Io[0, 1], Io[1, 1], Io[0, 2], Io[1, 2], Io[2, 2]]
+        o = chain.HDR + chain.STRIDE * self.n
+        return np.concatenate([out, self.params[o : o + self.n]])
+
+    @property
+    def dynamic_params(self) -> np.ndarray:
+        theta = self.standard_params
+        if self.params[chain.REGMODE] == 0:
+            return theta
+        return self._base.K @ theta
+
+    @property
+    def kinematic_params(self) -> np.ndarray:
+        t = [self._joint(j)[10:13] for j in range(self.n)]
+        t.append(self.params[chain.TIP_T : chain.TIP_T + 3])
+        return np.concatenate(t)
+
+    @property
+    def gravity_params(self) -> np.ndarray:
+        th = self.standard_params[: 10 * self.n].reshape(self.n, 10)
+        return th[:, :4].ravel()
+
+    def joint_limits(self):
+        """(lower, upper) rad from the URDF (infinite for continuous joints)."""
+        m = self._pin_model
+        return np.asarray(m.lowerPositionLimit), np.asarray(m.upperPositionLimit)
+
+    # -- base parameters --------------------------------------------------------
+    def base_parameters(
+        self, samples: int = 60, seed: int = 0, tol: float | None = None
+    ) -> BaseParameters:
+        """Base parameters by QR with column pivoting (Gautier 1990) on regressors
+        stacked at ``samples`` random states; ``tol`` on |R_ii| / |R_00| defaults
+        to ``1e3 * eps * rows``."""
+        import scipy.linalg
+
+        full = self if self.params[chain.REGMODE] == 0 else self.with_standard_parameters()
+        rng = np.random.default_rng(seed)
+        W = np.vstack(
+            [
+                full.regressor(*rng.uniform(-math.pi, math.pi, (4, self.n)) * [[1], [2], [2], [4]])
+                for _ in range(samples)
+            ]
+        )
+        Q, R, piv = scipy.linalg.qr(W, mode="economic", pivoting=True)
+        d = np.abs(np.diag(R))
+        tol = 1e3 * np.finfo(float).eps * W.shape[0] if tol is None else tol
+        r = int(np.sum(d > tol * d[0]))
+        indep = np.sort(piv[:r])
+        # theta_b = theta_indep + K_d theta_dep from R11^-1 R12, in the pivoted order
+        R11, R12 = R[:r, :r], R[:r, r:]
+        Kd = scipy.linalg.solve_triangular(R11, R12)
+        p = W.shape[1]
+        K = np.zeros((r, p))
+        K[np.arange(r), piv[:r]] = 1.0
+        K[:, piv[r:]] = Kd
+        order = np.argsort(piv[:r])  # rows in increasing column order
+        return BaseParameters(r, indep, K[order], float(tol), samples, d)
+
+    def with_base_parameters(self, **kw) -> UrdfRobot:
+        """The same robot whose regressor is Y_b and whose dynamic_params are theta_b."""
+        base = self.base_parameters(**kw)
+        p = np.concatenate(
+            [np.array(self.params[: chain.HDR + chain.STRIDE * self.n + self.n]), base.independent]
+        )
+        p[chain.REGMODE] = 1
+        p[chain.NBASE] = base.rank
+        r = UrdfRobot(p, self.n, self.m, self.joint_names, dict(self.info, parameters="base"))
+        r._pin_model = self._pin_model
+        r._base = base
+        return r
+
+    def with_standard_parameters(self) -> UrdfRobot:
+        p = np.array(self.params[: chain.HDR + chain.STRIDE * self.n + self.n])
+        p[chain.REGMODE] = 0
+        p[chain.NBASE] = 0
+        r = UrdfRobot(p, self.n, self.m, self.joint_names, dict(self.info, parameters="standard"))
+        r._pin_model = self._pin_model
+        return r
+
+    def replace_damping(self, damping) -> UrdfRobot:
+        """A copy with other joint damping (N m s/rad)."""
+        p = np.array(self.params)
+        o = chain.HDR + chain.STRIDE * self.n
+        p[o : o + self.n] = np.broadcast_to(np.asarray(damping, float), (self.n,))
+        r = UrdfRobot(p, self.n, self.m, self.joint_names, self.info)
+        r._pin_model = self._pin_model
+        if self.params[chain.REGMODE] == 1:
+            r._base = self._base
+        return r
+
+    def as_dict(self) -> dict:
+        return {"robot": "urdf", **self.info, "n": self.n, "m": self.m}
+
+    def __repr__(self):
+        return f"UrdfRobot({self.info.get('source', '?')!r}, n={self.n}, m={self.m})"

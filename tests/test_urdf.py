@@ -1,0 +1,264 @@
+"""UrdfRobot: the compiled Newton-Euler kernels against Pinocchio, MuJoCo and the
+chapter's TwoLinkArm; base parameters; Slotine-Li on the Panda; bad URDFs."""
+
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import manipctl as mc
+from manipctl.cli import main
+from manipctl.control import SlotineLi
+from manipctl.robots.checks import check_properties
+from manipctl.robots.urdf import UrdfError, UrdfRobot
+from manipctl.runner import simulate_scenario
+from manipctl.scenarios import load_scenario
+
+DATA = Path(__file__).parent / "data"
+FIXED = DATA / "fixed_middle.urdf"
+
+
+@pytest.fixture(scope="module")
+def robots():
+    return {
+        "two-link": UrdfRobot.two_link(),
+        "ur5": UrdfRobot.from_example("ur5"),
+        "panda": UrdfRobot.from_example("panda"),
+        "fixed-middle": UrdfRobot.from_urdf(FIXED, tip="tool"),
+    }
+
+
+@pytest.mark.parametrize("name", ["two-link", "ur5", "panda", "fixed-middle"])
+def test_properties_at_50_states(robots, name):
+    rep = check_properties(robots[name], 50, seed=3)
+    assert rep.min_eigenvalue > 0
+    for row in rep.rows:
+        limit = 1e-8 if row.name.startswith("d/dt Y_k") else 1e-9
+        assert row.worst < limit, (row.name, row.worst)
+
+
+@pytest.mark.parametrize("name", ["two-link", "ur5", "panda", "fixed-middle"])
+def test_against_pinocchio(robots, name):
+    r = robots[name]
+    model = r._pin_model
+    data = model.createData()
+    fid = model.getFrameId(r.info["tip"])
+    theta = np.concatenate(
+        [model.inertias[j].toDynamicParameters() for j in range(1, model.njoints)]
+    )
+    assert np.allclose(r.standard_params[: 10 * r.n], theta, atol=1e-14)
+    rng = np.random.default_rng(2)
+    for _ in range(20):
+        q = rng.uniform(-np.pi, np.pi, r.n)
+        v, a = rng.normal(size=(2, r.n))
+        M = pin.crba(model, data, q)
+        M = np.triu(M) + np.triu(M, 1).T
+        assert np.allclose(r.inertia(q), M, rtol=0, atol=1e-12)
+        assert np.allclose(
+            r.coriolis(q, v), pin.computeCoriolisMatrix(model, data, q, v), atol=1e-12
+        )
+        assert np.allclose(r.gravity(q), pin.computeGeneralizedGravity(model, data, q), atol=1e-12)
+        pin.forwardKinematics(model, data, q)
+        pin.updateFramePlacements(model, data)
+        J = pin.computeFrameJacobian(model, data, q, fid, pin.LOCAL_WORLD_ALIGNED)[:3]
+        x = data.oMf[fid].translation
+        if r.m == 2:  # the planar two-link arm: world x and z
+            J, x = J[[0, 2]], x[[0, 2]]
+        assert np.allclose(r.fkine(q), x, atol=1e-14)
+        assert np.allclose(r.jacobian(q), J, atol=1e-13)
+        # with dq_r = dq the Slotine-Li regressor is Pinocchio's joint torque regressor
+        Y = r.regressor(q, v, v, a)
+        assert np.allclose(
+            Y[:, : 10 * r.n], pin.computeJointTorqueRegressor(model, data, q, v, a), atol=1e-12
+        )
+        assert np.allclose(Y[:, 10 * r.n :], np.diag(v), atol=0)
+
+
+def test_fixed_joint_urdf_against_mujoco(robots):
+    r = robots["fixed-middle"]
+    m = mujoco.MjModel.from_xml_path(str(FIXED))
+    d = mujoco.MjData(m)
+    assert m.nv == r.n and np.allclose(m.dof_damping, np.diag(r.damping(np.zeros(3))))
+    rng = np.random.default_rng(0)
+    for _ in range(10):
+        q, v = rng.uniform(-1, 1, 3), rng.normal(size=3)
+        d.qpos[:], d.qvel[:] = q, v
+        mujoco.mj_forward(m, d)
+        M = np.zeros((3, 3))
+        mujoco.mj_fullM(m, d, M)
+        assert np.allclose(M, r.inertia(q), atol=1e-12)
+        # MuJoCo keeps damping out of qfrc_bias (it is passive force)
+        assert np.allclose(d.qfrc_bias, r.coriolis(q, v) @ v + r.gravity(q), atol=1e-12)
+        assert np.allclose(d.qfrc_passive, -r.damping(q) @ v, atol=1e-12)
+
+
+def test_two_link_urdf_is_table_1(robots):
+    u, arm = robots["two-link"], mc.TwoLinkArm()
+    rng = np.random.default_rng(4)
+    for _ in range(50):
+        q, dq, dqr, ddqr = rng.normal(size=(4, 2)) * 2
+        for f, args in (
+            ("inertia", (q,)),
+            ("coriolis", (q, dq)),
+            ("damping", (q,)),
+            ("gravity", (q,)),
+            ("fkine", (q,)),
+            ("jacobian", (q,)),
+        ):
+            assert np.allclose(getattr(u, f)(*args), getattr(arm, f)(*args), rtol=0, atol=1e-12), f
+        rhs = (
+            arm.inertia(q) @ ddqr
+            + arm.coriolis(q, dq) @ dqr
+            + arm.damping(q) @ dqr
+            + arm.gravity(q)
+        )
+        assert np.allclose(u.regressor(q, dq, dqr, ddqr) @ u.dynamic_params, rhs, atol=1e-12)
+        assert np.allclose(u.gravity_regressor(q) @ u.gravity_params, arm.gravity(q), atol=1e-12)
+        assert np.allclose(
+            u.kinematic_regressor(q, dq) @ u.kinematic_params, arm.jacobian(q) @ dq, atol=1e-14
+        )
+
+
+@pytest.mark.parametrize(
+    "name",
+    [
+        "pd-gravity",
+        "pd-gravity-mismatch",
+        "pd-gravity-high-gain",
+        "pid-gravity",
+        "task-pd-gravity",
+        "adaptive-tracking",
+        "approx-jacobian-setpoint",
+    ],
+)
+def test_chapter_scenarios_on_the_urdf_plant(robots, name):
+    """The same scenario with the plant swapped for the URDF arm: trajectories agree to 1e-8."""
+    sc = load_scenario(name)
+    ref = simulate_scenario(sc)
+    sc.plant = robots["two-link"]
+    urdf = simulate_scenario(sc)
+    assert urdf.status == "ok"
+    assert np.abs(urdf.q - ref.q).max() < 1e-8
+    assert np.abs(urdf.u - ref.u).max() < 1e-6
+
+
+def test_base_parameters(robots):
+    counts = {}
+    for name in ("two-link", "ur5", "panda"):
+        r = robots[name]
+        ranks = {r.base_parameters(samples=s, seed=s).rank for s in (20, 40, 80)}
+        assert len(ranks) == 1  # stable across sample sizes
+        b = r.with_base_parameters()
+        counts[name] = (r.p_d, b.p_d)
+        rng = np.random.default_rng(11)  # fresh states
+        for _ in range(50):
+            args = rng.normal(size=(4, r.n)) * 2
+            assert np.allclose(
+                b.regressor(*args) @ b.dynamic_params,
+                r.regressor(*args) @ r.dynamic_params,
+                atol=1e-9,
+            )
+    # two-link: Example 2's 7 plus m2 c_z of link 2 (Example 2 puts the centre of mass on the link)
+    assert counts == {"two-link": (22, 8), "ur5": (66, 42), "panda": (77, 50)}
+
+
+def test_base_rank_against_example_2(robots):
+    """p_b = 8 = 7 - 1 + 2: Example 2 treats l1 and g as unknown (theta_3 = m2 l1 lc2 and
+    theta_7 = m2 lc2 g apart), the URDF knows them (both come from m2 c_x2); the URDF
+    allows centres of mass off the link axes (m c_z of both links). So the spans share
+    7 - 1 = 6 + the merged column, and together have rank 9."""
+    b = robots["two-link"].with_base_parameters()
+    arm = mc.TwoLinkArm()
+    A = np.random.default_rng(5).normal(size=(40, 4, 2))
+    Yb = np.vstack([b.regressor(*a) for a in A])
+    Y7 = np.vstack([arm.regressor(*a) for a in A])
+
+    def rank(X):
+        return np.linalg.matrix_rank(X, tol=1e-9 * np.abs(X).max())
+
+    assert (rank(Yb), rank(Y7), rank(np.hstack([Yb, Y7]))) == (8, 7, 9)
+    # with theta_3 and theta_7 tied as the URDF ties them, Example 2 lies in span(Y_b)
+    tied = np.column_stack([Y7[:, [0, 1, 3, 4, 5]], arm.l1 * Y7[:, 2] + arm.g * Y7[:, 6]])
+    coef, *_ = np.linalg.lstsq(Yb, tied, rcond=None)
+    assert np.abs(Yb @ coef - tied).max() < 1e-10
+
+
+@pytest.mark.parametrize("params", ["standard", "base"])
+def test_slotine_li_on_the_panda(robots, params):
+    r = robots["panda"] if params == "standard" else robots["panda"].with_base_parameters()
+    q0 = np.array([0, -0.5, 0, -2.0, 0, 1.5, 0.8])
+    ref = mc.Reference(q0, terms=[(0.3 * np.ones(7), np.linspace(0.8, 1.6, 7), np.zeros(7))])
+    c = SlotineLi(r, Ks=20, lam=5, L=1.0, theta_hat0=np.zeros(r.p_d))
+    res = mc.simulate(r, c, ref, q0=ref(0)[:7], dq0=ref(0)[7:14], t_final=6, rtol=1e-8, atol=1e-8)
+    assert res.status == "ok"
+    assert np.diff(res.V).max() <= 1e-6 * res.V[0]
+    e = np.linalg.norm(res.error, axis=1)
+    assert e[res.t >= 5].max() < 0.5 * e[(res.t >= 0.5) & (res.t <= 1.5)].max()  # it tracks
+
+
+BAD = {
+    "missing file": (lambda tmp: (tmp / "none.urdf", "tip"), "no such file"),
+    "unknown tip": (lambda tmp: (FIXED, "gripper"), "tip: no frame named 'gripper'"),
+}
+
+
+def _write(tmp, name, text):
+    p = tmp / f"{name}.urdf"
+    p.write_text(text)
+    return p
+
+
+LINK = (
+    '<link name="{n}"><inertial><mass value="1"/>'
+    '<inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial></link>'
+)
+
+
+def _urdf(joint_type, child_inertia=True, axis="0 0 1"):
+    child = LINK.format(n="l1") if child_inertia else '<link name="l1"/>'
+    limit = (
+        '<limit lower="-1" upper="1" effort="1" velocity="1"/>' if joint_type != "floating" else ""
+    )
+    return f"""<?xml version="1.0"?><robot name="r"><link name="base"/>{child}<link name="tool"/>
+<joint name="j1" type="{joint_type}"><parent link="base"/><child link="l1"/><axis xyz="{axis}"/>{limit}</joint>
+<joint name="t" type="fixed"><parent link="l1"/><child link="tool"/><origin xyz="0.1 0 0"/></joint></robot>"""
+
+
+@pytest.mark.parametrize(
+    "label,text,message",
+    [
+        ("floating base", _urdf("floating"), "floating base"),
+        ("prismatic", _urdf("prismatic"), "is prismatic"),
+        ("no inertia", _urdf("revolute", child_inertia=False), "has no inertia"),
+    ],
+)
+def test_bad_urdfs_one_line(tmp_path, label, text, message):
+    p = _write(tmp_path, label.replace(" ", "_"), text)
+    with pytest.raises(UrdfError) as info:
+        UrdfRobot.from_urdf(p, tip="tool")
+    assert message in str(info.value) and "\n" not in str(info.value)
+
+
+@pytest.mark.parametrize("key", list(BAD))
+def test_bad_paths_and_frames(tmp_path, key):
+    make, message = BAD[key]
+    path, tip = make(tmp_path)
+    with pytest.raises(UrdfError, match=message):
+        UrdfRobot.from_urdf(path, tip=tip)
+
+
+def test_continuous_joints_are_revolute(tmp_path):
+    p = _write(tmp_path, "cont", _urdf("continuous"))
+    r = UrdfRobot.from_urdf(p, tip="tool")
+    assert r.n == 1
+    assert check_properties(r, 10).passed
+
+
+def test_check_command_prints_p_and_p_b(capsys):
+    assert main(["check", "--robot", "panda", "--states", "10"]) == 0
+    out = capsys.readouterr().out
+    assert "p = 77" in out and "p_b = 50" in out
+    assert main(["check", "--robot", "nowhere.urdf", "--tip", "x"]) == 2
+    assert "no such file" in capsys.readouterr().err
