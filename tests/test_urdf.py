@@ -262,3 +262,56 @@ def test_check_command_prints_p_and_p_b(capsys):
     assert "p = 77" in out and "p_b = 50" in out
     assert main(["check", "--robot", "nowhere.urdf", "--tip", "x"]) == 2
     assert "no such file" in capsys.readouterr().err
+
+
+def test_panda_adaptive_jacobian_scenarios():
+    from manipctl.runner import run_scenario
+
+    res = run_scenario("panda-adaptive-jacobian")
+    assert res.ok and res.metrics["all_claims_passed"], res.metrics["claims"]
+    late = res.t >= 15
+    assert np.linalg.norm(res.error[late], axis=1).max() < 0.01
+    assert np.diff(res.V).max() <= 1e-6 * res.V[0]
+    assert res.metrics["nullspace_gain"] == 2.0
+
+
+def test_redundant_ddq_r_is_the_derivative_of_dq_r():
+    """Eq. 105 on the Panda: the kernel's q_r'' against a central difference of q_r'
+    recomputed in NumPy (pseudo-inverse and null-space projector) along a run."""
+    from manipctl import kernel_types as kt
+    from manipctl.control.adaptive_jacobian import _reference_rates
+
+    sc = load_scenario("panda-adaptive-jacobian")
+    ctrl = sc.controller()
+    res = simulate_scenario(sc, t_final=0.4, dt_out=2e-4)
+    r = sc.plant
+    n, m, pk = r.n, r.m, r.p_k
+    c, w = ctrl.nullspace[1 : 1 + n], ctrl.nullspace[1 + n :]
+
+    def dq_r(k):
+        thk = res.theta_k_hat[k]
+        Jh = np.column_stack([r.kinematic_regressor(res.q[k], e) @ thk for e in np.eye(n)])
+        xr = res.vel_d[k] - 2.0 * (res.x[k] - res.pos_d[k])
+        psi = -2.0 * w * (res.q[k] - c)
+        Jp = np.linalg.pinv(Jh)
+        return Jp @ xr + (np.eye(n) - Jp @ Jh) @ psi
+
+    mp = kt.model_pointers(r.kernels)
+    oN = ctrl.gains.size - 1 - (1 + 2 * n)
+    worst = scale = 0.0
+    for k in range(50, res.t.size - 1, 200):
+        fd = (dq_r(k + 1) - dq_r(k - 1)) / (res.t[k + 1] - res.t[k - 1])
+        Jh, a, b = np.empty((m, n)), np.empty(n), np.empty(n)
+        thk = np.ascontiguousarray(res.theta_k_hat[k])
+        for i, e in enumerate(np.eye(n)):
+            Jh[:, i] = r.kinematic_regressor(res.q[k], e) @ thk
+        ok = _reference_rates(
+            res.q[k], res.dq[k], res.x[k], res.dx[k],
+            np.concatenate([res.pos_d[k], res.vel_d[k], res.acc_d[k]]),
+            thk, np.ascontiguousarray(res.dz[k, :pk]), 2.0, mp, r.params, ctrl.gains, oN, Jh, a, b,
+        )  # fmt: skip
+        assert ok
+        assert np.allclose(a, dq_r(k), atol=1e-10)
+        worst = max(worst, np.abs(b - fd).max())
+        scale = max(scale, np.abs(b).max())
+    assert worst < 1e-4 * scale, (worst, scale)

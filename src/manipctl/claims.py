@@ -43,6 +43,7 @@ METRICS = {
     "peak_abs_u": lambda r: float(max(r.metrics["peak_abs_u"])),
     "error_at_10s": lambda r: _error_at(r, 10.0),
     "error_at_30s": lambda r: _error_at(r, 30.0),
+    "nullspace_cost_mean": lambda r: r.metrics["nullspace_cost_mean"],
 }
 
 

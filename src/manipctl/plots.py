@@ -152,7 +152,7 @@ def plot_path(res, plant, path, title="End-effector path", snapshots: int = 6):
         idx = np.unique(np.concatenate([[0], idx]))
     else:  # a run that stopped at once: the start only
         idx = np.array([0])
-    for k, i in enumerate(idx):
+    for k, i in enumerate(idx if hasattr(plant, "l1") else []):  # snapshots of the two-link arm
         q = res.q[i]
         elbow = np.array([plant.l1 * np.cos(q[0]), plant.l1 * np.sin(q[0])])
         tip = plant.fkine(q)
@@ -164,14 +164,34 @@ def plot_path(res, plant, path, title="End-effector path", snapshots: int = 6):
     else:
         ax.plot(*res.pos_d[-1], "r*", ms=12, label="$x_d$")
     ax.plot(*res.x[0], "ks", ms=6, label="$x(0)$")
-    reach = plant.l1 + plant.l2
-    ax.set_xlim(-reach * 1.05, reach * 1.05)
-    ax.set_ylim(-reach * 1.05, reach * 1.05)
+    if hasattr(plant, "l1"):
+        reach = plant.l1 + plant.l2
+        ax.set_xlim(-reach * 1.05, reach * 1.05)
+        ax.set_ylim(-reach * 1.05, reach * 1.05)
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.legend(loc="lower left", fontsize=9)
     return _finish(fig, ax, path, title, square=True)
+
+
+def plot_path_3d(res, path, title="Tool path"):
+    """A 3-D task: the tool path and the desired path in the x-y and x-z planes."""
+    fig, axes = plt.subplots(1, 2, figsize=(9.0, 4.2))
+    for ax, (a, b, la, lb) in zip(axes, ((0, 1, "x", "y"), (0, 2, "x", "z")), strict=True):
+        ax.plot(res.x[:, a], res.x[:, b], lw=1.5, label="tool path")
+        ax.plot(res.pos_d[:, a], res.pos_d[:, b], "r--", lw=1.0, label="desired")
+        ax.plot(res.x[0, a], res.x[0, b], "ks", ms=5, label="start")
+        ax.set_xlabel(f"{la} (m)")
+        ax.set_ylabel(f"{lb} (m)")
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.grid(True, alpha=0.35)
+    axes[0].legend(fontsize=8, loc="best")
+    fig.suptitle(title, fontsize=10)
+    fig.subplots_adjust(left=0.09, right=0.98, bottom=0.13, top=0.88, wspace=0.3)
+    fig.savefig(path, dpi=DPI)
+    plt.close(fig)
+    return Path(path)
 
 
 def plot_fig7(data: dict, path, title=None):
@@ -246,7 +266,10 @@ def scenario_figures(res, plant, directory, figures: str = "") -> dict[str, Path
             res, d / "velocities.png", f"{res.name}: joint velocities"
         )
     else:
-        out["path"] = plot_path(res, plant, d / "path.png", f"{res.name}: end-effector path")
+        if res.x.shape[1] == 3:
+            out["path"] = plot_path_3d(res, d / "path.png", f"{res.name}: tool path")
+        else:
+            out["path"] = plot_path(res, plant, d / "path.png", f"{res.name}: end-effector path")
     out["torques"] = plot_torques(res, d / "torques.png", f"{res.name}: actuator torques")
     if res.V is not None:
         out["lyapunov"] = plot_lyapunov(res, d / "lyapunov.png", f"{res.name}: Lyapunov function")
@@ -254,7 +277,8 @@ def scenario_figures(res, plant, directory, figures: str = "") -> dict[str, Path
         true = res.metrics.get(f"{name}_true")
         if true is None:
             continue
-        out[name] = plot_estimates(res, name, true, d / f"{name}.png", f"{res.name}: {name}(t)")
+        if len(true) <= 12:  # one panel per parameter; beyond that only the error plot
+            out[name] = plot_estimates(res, name, true, d / f"{name}.png", f"{res.name}: {name}(t)")
         out[f"{name}_error"] = plot_parameter_error(
             res, name, true, d / f"{name}_error.png", f"{res.name}: relative error of {name}"
         )

@@ -28,7 +28,7 @@ from numba import njit
 
 from .. import kernel_types as kt
 from .adaptive import AdaptiveController, _project, adaptation_block
-from .approx_jacobian import SINGULAR_FLAG, pinv_apply
+from .approx_jacobian import SINGULAR_FLAG, lu_solve, pinv_apply
 from .base import Controller, gain_matrix, positive_scalar
 
 # gains = [alpha, Kp (m m), Kv (m m), Lk (pk pk), Lk^-1, proj_k (1 + 3 pk),
@@ -52,9 +52,114 @@ def _jhat(q, thk, model, mp, e, Yk, Jh):
             Jh[i, j] = acc
 
 
+@njit(cache=True, inline="always")
+def _nullspace(q, gains, oN, psi, dpsi, dq):
+    """psi = -k grad h(q), h = 1/2 sum_i w_i (q_i - mid_i)^2 (Eq. 105), and its rate."""
+    n = q.shape[0]
+    k = gains[oN]
+    for i in range(n):
+        wi = gains[oN + 1 + n + i]
+        psi[i] = -k * wi * (q[i] - gains[oN + 1 + i])
+        dpsi[i] = -k * wi * dq[i]
+
+
+@njit(cache=True)
+def _reference_rates(q, dq, x, dx, ref, thk, dthk, alpha, model, mp, gains, oN, Jh, dqr, ddqr):
+    """dq_r (Eq. 83, or Eq. 105 when n > m) and its exact derivative ddq_r (Eq. 84).
+
+    Square: dq_r = Ĵ^-1 dx_r, ddq_r = Ĵ^-1 (ddx_r - dĴ/dt dq_r).
+    Redundant: dq_r = Ĵ^T A^-1 (dx_r - Ĵ psi) + psi with A = Ĵ Ĵ^T, so with
+    w = A^-1 r, r = dx_r - Ĵ psi: ddq_r = dĴ^T w + Ĵ^T A^-1 (dr - dA w) + dpsi,
+    dr = ddx_r - dĴ psi - Ĵ dpsi, dA = dĴ Ĵ^T + Ĵ dĴ^T.
+    Returns False when Ĵ (or A) is singular."""
+    m, n = Jh.shape
+    pk = thk.shape[0]
+    xr = np.empty(m)
+    xrr = np.empty(m)
+    for i in range(m):
+        xr[i] = ref[m + i] - alpha * (x[i] - ref[i])  # Eq. 78
+        xrr[i] = ref[2 * m + i] - alpha * (dx[i] - ref[m + i])  # Eq. 79
+    # dĴ/dt, column by column: d/dt (Ĵ e_j) = Ydot_k(q, dq; e_j) theta_k + Y_k(q, e_j) theta_k'
+    Jd = np.empty((m, n))
+    Yk = np.empty((m, pk))
+    Ykd = np.empty((m, pk))
+    e = np.zeros(n)
+    for j in range(n):
+        e[j] = 1.0
+        model[kt.KINEMATIC_REGRESSOR_DOT](q, dq, e, mp, Ykd)
+        model[kt.KINEMATIC_REGRESSOR](q, e, mp, Yk)
+        e[j] = 0.0
+        for i in range(m):
+            acc = 0.0
+            for k in range(pk):
+                acc += Ykd[i, k] * thk[k] + Yk[i, k] * dthk[k]
+            Jd[i, j] = acc
+    A = np.empty((m, m))
+    rhs = np.empty(m)
+    sol = np.empty(m)
+    if n == m:
+        ok = pinv_apply(Jh, xr, A, rhs, sol, dqr)
+        for i in range(m):
+            acc = 0.0
+            for j in range(n):
+                acc += Jd[i, j] * dqr[j]
+            xrr[i] -= acc
+        ok = pinv_apply(Jh, xrr, A, rhs, sol, ddqr) and ok
+        return ok
+    psi = np.empty(n)
+    dpsi = np.empty(n)
+    _nullspace(q, gains, oN, psi, dpsi, dq)
+    r = np.empty(m)
+    dr = np.empty(m)
+    for i in range(m):
+        a1 = 0.0
+        a2 = 0.0
+        for j in range(n):
+            a1 += Jh[i, j] * psi[j]
+            a2 += Jd[i, j] * psi[j] + Jh[i, j] * dpsi[j]
+        r[i] = xr[i] - a1
+        dr[i] = xrr[i] - a2
+    for i in range(m):
+        for j in range(m):
+            acc = 0.0
+            for k in range(n):
+                acc += Jh[i, k] * Jh[j, k]
+            A[i, j] = acc
+    w = np.empty(m)
+    ok = lu_solve(A.copy(), r.copy(), m, w)
+    for k in range(n):
+        acc = psi[k]
+        for i in range(m):
+            acc += Jh[i, k] * w[i]
+        dqr[k] = acc  # Eq. 105
+    # dr - dA w, dA = Jd Jh^T + Jh Jd^T
+    for i in range(m):
+        acc = dr[i]
+        for j in range(m):
+            dA = 0.0
+            for k in range(n):
+                dA += Jd[i, k] * Jh[j, k] + Jh[i, k] * Jd[j, k]
+            acc -= dA * w[j]
+        rhs[i] = acc
+    for i in range(m):
+        for j in range(m):
+            acc = 0.0
+            for k in range(n):
+                acc += Jh[i, k] * Jh[j, k]
+            A[i, j] = acc
+    ok = lu_solve(A, rhs, m, sol) and ok
+    for k in range(n):
+        acc = dpsi[k]
+        for i in range(m):
+            acc += Jd[i, k] * w[i] + Jh[i, k] * sol[i]
+        ddqr[k] = acc
+    return ok
+
+
 @njit(kt.LAW_SIG, cache=True, error_model="numpy")
 def adaptive_jacobian_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
-    """Eq. 90-92 with Eq. 78-85 (module docstring). z = [theta_k^ (pk), theta_d^ (pd)]."""
+    """Eq. 90-92 with Eq. 78-85 (Eq. 105 for n > m; module docstring).
+    z = [theta_k^ (pk), theta_d^ (pd)]."""
     n = q.shape[0]
     m = x.shape[0]
     pk = int(gains[gains.shape[0] - 1])
@@ -66,19 +171,12 @@ def adaptive_jacobian_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz
     oPk = oLk + 2 * pk * pk
     oLd = oPk + 1 + 3 * pk
     oPd = oLd + 2 * pd * pd
+    oN = oPd + 1 + 3 * pd
     thk = z[:pk]
     thd = z[pk:]
     # scratch
     o = 1
     f = work[o : o + m]
-    o += m
-    xr = work[o : o + m]
-    o += m
-    xrr = work[o : o + m]
-    o += m
-    rhs = work[o : o + m]
-    o += m
-    sol = work[o : o + m]
     o += m
     dqr = work[o : o + n]
     o += n
@@ -98,20 +196,11 @@ def adaptive_jacobian_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz
     o += pd
     Jh = work[o : o + m * n].reshape((m, n))
     o += m * n
-    A = work[o : o + m * m].reshape((m, m))
-    o += m * m
     Yk = work[o : o + m * pk].reshape((m, pk))
-    o += m * pk
-    Ykd = work[o : o + m * pk].reshape((m, pk))
     o += m * pk
     Y = work[o : o + n * pd].reshape((n, pd))
 
     _jhat(q, thk, model, mp, e, Yk, Jh)
-    for i in range(m):
-        ex = x[i] - ref[i]
-        edx = dx[i] - ref[m + i]
-        xr[i] = ref[m + i] - alpha * ex  # Eq. 78
-        xrr[i] = ref[2 * m + i] - alpha * edx  # Eq. 79
     for i in range(m):
         acc = 0.0
         for j in range(m):
@@ -131,26 +220,13 @@ def adaptive_jacobian_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz
             acc += gains[oLk + k * pk + j] * wk[j]
         tk[k] = acc
     _project(thk, tk, gains, oPk, dz[:pk])
-    # Eq. 83: dq_r = Ĵ^-1 dx_r
-    ok = pinv_apply(Jh, xr, A, rhs, sol, dqr)
-    # Eq. 84: ddq_r = Ĵ^-1 (ddx_r - dĴ/dt dq_r)
-    model[kt.KINEMATIC_REGRESSOR_DOT](q, dq, dqr, mp, Ykd)
-    model[kt.KINEMATIC_REGRESSOR](q, dqr, mp, Yk)
-    for i in range(m):
-        acc = 0.0
-        for k in range(pk):
-            acc += Ykd[i, k] * thk[k] + Yk[i, k] * dz[k]
-        f[i] = xrr[i] - acc  # f is free again: it is recomputed below
-    ok = pinv_apply(Jh, f, A, rhs, sol, ddqr) and ok
+    # Eq. 83-84 (Eq. 105 when redundant)
+    ok = _reference_rates(
+        q, dq, x, dx, ref, thk, dz[:pk], alpha, model, mp, gains, oN, Jh, dqr, ddqr
+    )
     for i in range(n):
         s[i] = dq[i] - dqr[i]  # Eq. 85
     model[kt.REGRESSOR](q, dq, dqr, ddqr, mp, Y)  # Eq. 89
-    for i in range(m):
-        acc = 0.0
-        for j in range(m):
-            acc += gains[oKv + i * m + j] * (dx[j] - ref[m + j])
-            acc += gains[oKp + i * m + j] * (x[j] - ref[j])
-        f[i] = acc
     for k in range(n):
         acc = 0.0
         for j in range(pd):
@@ -190,6 +266,8 @@ def adaptive_jacobian_lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth)
     oLk = oKv + m * m
     oPk = oLk + 2 * pk * pk
     oLd = oPk + 1 + 3 * pk
+    oPd = oLd + 2 * pd * pd
+    oN = oPd + 1 + 3 * pd
     Jh = np.empty((m, n))
     Yk = np.empty((m, pk))
     e = np.empty(n)
@@ -201,8 +279,22 @@ def adaptive_jacobian_lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth)
     A = np.empty((m, m))
     rhs = np.empty(m)
     sol = np.empty(m)
-    if not pinv_apply(Jh, xr, A, rhs, sol, dqr):
-        return math.nan
+    if n == m:
+        if not pinv_apply(Jh, xr, A, rhs, sol, dqr):
+            return math.nan
+    else:  # Eq. 105: dq_r = Ĵ^T (Ĵ Ĵ^T)^-1 (dx_r - Ĵ psi) + psi
+        psi = np.empty(n)
+        dpsi = np.empty(n)
+        _nullspace(q, gains, oN, psi, dpsi, dq)
+        for i in range(m):
+            acc = 0.0
+            for j in range(n):
+                acc += Jh[i, j] * psi[j]
+            rhs[i] = xr[i] - acc
+        if not pinv_apply(Jh, rhs, A, xr, sol, dqr):
+            return math.nan
+        for j in range(n):
+            dqr[j] += psi[j]
     M = np.empty((n, n))
     plant[kt.INERTIA](q, pp, M)
     v = 0.0
@@ -241,6 +333,10 @@ class AdaptiveJacobian(AdaptiveController):
     theta_k_hat0 : (p_k,) m, default the model's kinematic parameters.
     theta_d_hat0 : (p_d,), default the model's dynamic parameters.
     projection_k, projection_d : optional bounds ({"lower", "upper", "layer"}).
+    nullspace_gain, nullspace_center, nullspace_weights : for a redundant arm
+        (n > m), Eq. 105's psi = -k grad h, h = 1/2 sum w_i (q_i - c_i)^2; the
+        default centre is the middle of the URDF's joint limits and the weights
+        1 / range^2 (joint-limit avoidance). Ignored when n = m.
 
     State: ``theta_k_hat`` (p_k,) and ``theta_d_hat`` (p_d,).
     """
@@ -265,13 +361,14 @@ class AdaptiveJacobian(AdaptiveController):
         theta_d_hat0=None,
         projection_k=None,
         projection_d=None,
+        nullspace_gain=0.0,
+        nullspace_center=None,
+        nullspace_weights=None,
     ):
         Controller.__init__(self, model)
         n, m = model.n, model.m
-        if n != m:
-            raise ValueError(
-                f"model: Eq. 83 inverts Ĵ, so it needs n = m; this robot has n = {n}, m = {m}"
-            )
+        if n < m:
+            raise ValueError(f"model: needs n >= m joints; this robot has n = {n}, m = {m}")
         pk, pd = len(model.kinematic_params), len(model.dynamic_params)
         self.Kp = gain_matrix("Kp", Kp, m)
         self.Kv = gain_matrix("Kv", Kv, m)
@@ -283,6 +380,9 @@ class AdaptiveJacobian(AdaptiveController):
         self.projection = None
         self.state_names = (("theta_k_hat", pk), ("theta_d_hat", pd))
         self.z0 = np.ascontiguousarray(np.concatenate([self.kin.z0, self.dyn.z0]))
+        self.nullspace = _nullspace_setup(
+            model, nullspace_gain, nullspace_center, nullspace_weights
+        )
         self.gains = np.ascontiguousarray(
             np.concatenate(
                 [
@@ -291,11 +391,12 @@ class AdaptiveJacobian(AdaptiveController):
                     self.Kv.ravel(),
                     self.kin.packed,
                     self.dyn.packed,
+                    self.nullspace,
                     [pk],
                 ]
             )
         )
-        self.work_size = 1 + 5 * m + 4 * n + 2 * pk + 2 * pd + m * n + m * m + 2 * m * pk + n * pd
+        self.work_size = 1 + m + 4 * n + 2 * pk + 2 * pd + m * n + m * pk + n * pd
 
     def lyapunov_truth(self, plant) -> np.ndarray | None:
         true = np.ascontiguousarray(
@@ -323,6 +424,11 @@ class AdaptiveJacobian(AdaptiveController):
                 out[f"{name}_projection"] = blk.projection.as_dict()
                 out[f"{name}_projection_active_fraction"] = float(np.mean(np.any(act, axis=1)))
                 out[f"{name}_projection_inside_bounds"] = bool(np.all(blk.projection.inside(hat)))
+        if self.model.n > self.model.m:
+            h = nullspace_cost(result.q, self.nullspace)
+            out["nullspace_gain"] = float(self.nullspace[0])
+            out["nullspace_cost_mean"] = float(np.mean(h))
+            out["nullspace_cost_final"] = float(h[-1])
         bounds = [k for k in out if k.endswith("_projection_inside_bounds")]
         if bounds:
             out["projection_inside_bounds"] = all(out[k] for k in bounds)
@@ -333,3 +439,33 @@ class AdaptiveJacobian(AdaptiveController):
         d["projection_k"] = None if self.kin.projection is None else self.kin.projection.as_dict()
         d["projection_d"] = None if self.dyn.projection is None else self.dyn.projection.as_dict()
         return d
+
+
+def _nullspace_setup(model, gain, center, weights) -> np.ndarray:
+    """[k, centre (n), weights (n)] for Eq. 105."""
+    n = model.n
+    k = float(gain)
+    if not (math.isfinite(k) and k >= 0):
+        raise ValueError(f"nullspace_gain: expected a number >= 0 (1/s), got {gain!r}")
+    if center is None or weights is None:
+        lo, hi = getattr(model, "joint_limits", lambda: (np.full(n, -np.pi), np.full(n, np.pi)))()
+        lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+        finite = np.isfinite(lo) & np.isfinite(hi) & (hi > lo)
+        mid = np.where(finite, 0.5 * (lo + hi), 0.0)
+        wgt = np.where(finite, 1.0 / np.where(finite, hi - lo, 1.0) ** 2, 0.0)
+        center = mid if center is None else center
+        weights = wgt if weights is None else weights
+    c = np.asarray(center, dtype=float).reshape(-1)
+    w = np.asarray(weights, dtype=float).reshape(-1)
+    if c.shape != (n,) or w.shape != (n,):
+        raise ValueError(f"nullspace_center: expected {n} numbers (and {n} weights)")
+    if np.any(w < 0) or not np.all(np.isfinite(np.concatenate([c, w]))):
+        raise ValueError("nullspace_weights: expected finite numbers >= 0")
+    return np.concatenate([[k], c, w])
+
+
+def nullspace_cost(q, nullspace: np.ndarray) -> np.ndarray:
+    """h(q) = 1/2 sum_i w_i (q_i - c_i)^2 at each row of q (N, n)."""
+    n = q.shape[-1]
+    c, w = nullspace[1 : 1 + n], nullspace[1 + n : 1 + 2 * n]
+    return 0.5 * np.sum(w * (q - c) ** 2, axis=-1)

@@ -100,6 +100,9 @@ LAWS = {
             "projection_d",
             "theta_hat_uniform",
             "seed",
+            "theta_k_hat0_tip_error",
+            "theta_d_hat0_scale",
+            "nullspace_gain",
         ),
     ),
 }
@@ -111,6 +114,20 @@ SIZED_GAINS = ("Kp", "Ki", "Kv", "Ks")
 #: TOML key -> constructor argument, where they differ
 ARG_NAMES = {"lambda": "lam"}
 ROBOTS = {"two-link": TwoLinkArm}
+#: URDF robots (the ``urdf`` extra): name -> constructor
+URDF_ROBOTS = {
+    "two-link-urdf": lambda: _urdf().two_link(),
+    "panda": lambda: _urdf().from_example("panda"),
+    "ur5": lambda: _urdf().from_example("ur5"),
+}
+
+
+def _urdf():
+    from ..robots.urdf import UrdfRobot
+
+    return UrdfRobot
+
+
 REFERENCES = ("setpoint", "eq107", "eq108", "trig")
 CLAIM_KINDS = (
     "error_below",
@@ -369,14 +386,29 @@ def parse_scenario(doc: dict, source: str = "") -> Scenario:
 
     # plant
     plant_t = _table(doc, "plant")
-    _unknown("plant", plant_t, {"robot", *PARAM_NAMES})
     robot = plant_t.get("robot", "two-link")
-    if robot not in ROBOTS:
-        raise ScenarioError(f"plant.robot: expected one of {', '.join(ROBOTS)}, got {robot!r}")
-    plant = _arm("plant", plant_t, None)
-
-    # the controller's model: the plant, changed or scaled
+    if robot not in ROBOTS and robot not in URDF_ROBOTS:
+        raise ScenarioError(
+            f"plant.robot: expected one of {', '.join([*ROBOTS, *URDF_ROBOTS])}, got {robot!r}"
+        )
     model_t = _table(doc, "model", required=False)
+    if robot in URDF_ROBOTS:
+        _unknown("plant", plant_t, {"robot"})
+        if model_t:
+            raise ScenarioError(
+                "model: a URDF plant has no parameter overrides; give the law's initial estimates"
+            )
+        plant = URDF_ROBOTS[robot]()
+        model_t = None
+    else:
+        _unknown("plant", plant_t, {"robot", *PARAM_NAMES})
+        plant = _arm("plant", plant_t, None)
+    model = plant if model_t is None else _parse_model(model_t, plant)
+    return _parse_rest(doc, name, plant, model, source)
+
+
+def _parse_model(model_t: dict, plant):
+    """The controller's model of a TwoLinkArm plant: the plant, changed or scaled."""
     _unknown("model", model_t, {"scale", "scale_names", *PARAM_NAMES})
     model = _arm("model", model_t, plant)
     if "scale" in model_t or "scale_names" in model_t:
@@ -395,7 +427,11 @@ def parse_scenario(doc: dict, source: str = "") -> Scenario:
             model = model.scaled(factor, names)
         except ValueError as exc:
             raise ScenarioError(f"model.{exc}") from None
+    return model
 
+
+def _parse_rest(doc: dict, name: str, plant, model, source: str) -> Scenario:
+    """Everything after the plant and the model."""
     # controller
     ctrl_t = _table(doc, "controller")
     law = ctrl_t.get("law")
@@ -417,6 +453,8 @@ def parse_scenario(doc: dict, source: str = "") -> Scenario:
         if k in SIZED_GAINS:
             value = gain(field_name, v, plant.n if (k == "Kv" and law in JOINT_KV) else size)
         elif k == "jacobian":
+            if not isinstance(model, TwoLinkArm):
+                raise ScenarioError(f"{field_name}: wrong link lengths need the two-link arm")
             if not isinstance(v, dict):
                 raise ScenarioError(
                     f"{field_name}: expected a table of the model's parameters to change, "
@@ -428,6 +466,17 @@ def parse_scenario(doc: dict, source: str = "") -> Scenario:
             if isinstance(v, bool) or not isinstance(v, int) or v < 0:
                 raise ScenarioError(f"{field_name}: expected a non-negative integer, got {v!r}")
             random_init["seed"] = v
+            continue
+        elif k == "theta_k_hat0_tip_error":
+            err = vector(field_name, v, 3)
+            th = np.array(model.kinematic_params, dtype=float)
+            if th.size < 3:
+                raise ScenarioError(f"{field_name}: the model has no tip translation")
+            th[-3:] += err  # the tool offset (the last translation) is wrong by this much
+            args["theta_k_hat0"] = th
+            continue
+        elif k == "theta_d_hat0_scale":
+            args["theta_d_hat0"] = number(field_name, v) * np.asarray(model.dynamic_params)
             continue
         elif k == "theta_hat_uniform":
             lo_hi = vector(field_name, v, 2)
@@ -479,7 +528,7 @@ def parse_scenario(doc: dict, source: str = "") -> Scenario:
         if pos not in ref_t:
             raise ScenarioError(f"reference.{pos}: missing set-point for a {space}-space law")
         value = vector(f"reference.{pos}", ref_t[pos], size)
-        if space == "task" and not plant.reachable(value):
+        if space == "task" and hasattr(plant, "reachable") and not plant.reachable(value):
             raise ScenarioError(
                 f"reference.x_d: {value.tolist()} is out of reach of the plant "
                 f"(|x| must lie in [{abs(plant.l1 - plant.l2):g}, {plant.l1 + plant.l2:g}] m)"
@@ -525,6 +574,10 @@ def parse_scenario(doc: dict, source: str = "") -> Scenario:
         q0 = vector("initial.q0", init_t["q0"], plant.n)
         initial["q0"] = q0.tolist()
     else:
+        if not hasattr(plant, "inverse_kinematics"):
+            raise ScenarioError(
+                "initial.x0: this robot has no closed-form inverse kinematics; give q0"
+            )
         x0 = vector("initial.x0", init_t["x0"], plant.m)
         elbow = init_t.get("elbow", "up")
         if elbow not in ("up", "down"):
