@@ -99,6 +99,19 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument(
         "--mode", choices=("adaptive", "rk4", "zoh"), help="integrator (default: the scenario's)"
     )
+    r.add_argument(
+        "--plant",
+        choices=("builtin", "urdf", "mujoco"),
+        default="builtin",
+        help="the plant: the scenario's own (default), the chapter's arm from its URDF, or "
+        "MuJoCo with the shipped MJCF (a digital controller at --rate-hz)",
+    )
+    r.add_argument(
+        "--rate-hz",
+        metavar="HZ",
+        type=_positive_float("--rate-hz"),
+        help="controller rate for --mode rk4/zoh and --plant mujoco (default: 1000)",
+    )
     r.add_argument("--no-plots", action="store_true", help="skip the figures")
 
     rep = sub.add_parser(
@@ -236,9 +249,9 @@ def cmd_run(args) -> int:
     from .scenarios import load_scenario
 
     scenario = load_scenario(args.scenario)
-    overrides = {"t_final": args.t_final, "mode": args.mode}
+    overrides = {"t_final": args.t_final, "mode": args.mode, "rate_hz": args.rate_hz}
     overrides = {k: v for k, v in overrides.items() if v is not None}
-    res = run_scenario(scenario, **overrides)
+    res = run_scenario(scenario, plant=args.plant, **overrides)
     out = Path(args.out)
     _save(res, scenario, out, not args.no_plots)
     console.print(f"{scenario.name}: {res.status}: {res.message}; wrote {out / scenario.name}")

@@ -144,3 +144,46 @@ def pointer(kernel, sig) -> KernelPointer:
 def model_pointers(kernels) -> tuple:
     """The ten model kernels of a robot as pointers (see the module docstring)."""
     return tuple(pointer(k, s) for k, s in zip(kernels, MODEL_SIGNATURES, strict=True))
+
+
+_BOUND: dict = {}
+
+
+def bound_law(law, kernels):
+    """The law with the model's kernels bound in at compile time:
+    ``f(t, q, dq, x, dx, z, ref, gains, model_params, work, u_out, dz_out)``.
+
+    Calling a kernel from Python with the model as a tuple of function pointers costs
+    tens of microseconds (numba types the tuple on every call); with the kernels
+    bound in, a call costs about a microsecond. One compilation (a fraction of a
+    second) per (law, robot kernels), kept for the process; not cached on disk.
+    """
+    from numba import njit
+
+    key = (id(law), tuple(id(k) for k in kernels))
+    hit = _BOUND.get(key)
+    if hit is not None:
+        return hit[0]
+    K = tuple(kernels)
+    k0, k1, k2, k3, k4, k5, k6, k7, k8, k9 = K
+
+    @njit(error_model="numpy")
+    def call(t, q, dq, x, dx, z, ref, gains, mp, work, u, dz):
+        law(
+            t,
+            q,
+            dq,
+            x,
+            dx,
+            z,
+            ref,
+            gains,
+            (k0, k1, k2, k3, k4, k5, k6, k7, k8, k9),
+            mp,
+            work,
+            u,
+            dz,
+        )
+
+    _BOUND[key] = (call, K, law)  # keep the kernels alive with the compiled code
+    return call

@@ -25,10 +25,47 @@ def _settings(scenario: Scenario, overrides: dict) -> dict:
     return settings
 
 
-def simulate_scenario(scenario: Scenario, **overrides) -> SimResult:
-    """Simulate a loaded scenario (no claims). Overrides: simulation settings."""
+PLANTS = ("builtin", "urdf", "mujoco")
+
+
+def simulate_scenario(scenario: Scenario, plant: str = "builtin", **overrides) -> SimResult:
+    """Simulate a loaded scenario (no claims). Overrides: simulation settings.
+
+    ``plant``: "builtin" (the scenario's), "urdf" (the chapter's arm from its
+    URDF, :class:`~manipctl.robots.urdf.UrdfRobot`) or "mujoco" (MuJoCo with the
+    shipped MJCF, a digital controller at ``rate_hz``); the last two need the
+    scenario's plant to be Table 1's arm.
+    """
     settings = _settings(scenario, overrides)
     controller = scenario.controller()
+    if plant not in PLANTS:
+        raise ScenarioError(f"plant: expected one of {', '.join(PLANTS)}, got {plant!r}")
+    if plant != "builtin":
+        from .robots.two_link import TwoLinkArm
+
+        if scenario.plant != TwoLinkArm() or scenario.sensor is not None:
+            raise ScenarioError(
+                f"plant: --plant {plant} runs the chapter's arm (Table 1, no sensor); "
+                f"{scenario.name} has another plant"
+            )
+    if plant == "urdf":
+        from .robots.urdf import UrdfRobot
+
+        scenario = _with_plant(scenario, UrdfRobot.two_link())
+    if plant == "mujoco":
+        from .mujoco_plant import MujocoPlant, simulate_mujoco
+
+        mp = MujocoPlant.two_link()
+        allowed = {"t_final", "dt_out", "rate_hz", "bound"}
+        kw = {k: v for k, v in settings.items() if k in allowed}
+        try:
+            res = simulate_mujoco(
+                mp, controller, scenario.reference, q0=scenario.q0, dq0=scenario.dq0,
+                name=scenario.name, **kw,
+            )  # fmt: skip
+        except ValueError as exc:
+            raise ScenarioError(str(exc)) from None
+        return _annotate(res, scenario, controller)
     try:
         res = simulate(
             scenario.plant,
@@ -42,11 +79,21 @@ def simulate_scenario(scenario: Scenario, **overrides) -> SimResult:
         )
     except ValueError as exc:  # simulate checks its inputs before it runs
         raise ScenarioError(str(exc)) from None
+    return _annotate(res, scenario, controller)
+
+
+def _with_plant(scenario: Scenario, plant) -> Scenario:
+    import dataclasses
+
+    return dataclasses.replace(scenario, plant=plant)
+
+
+def _annotate(res: SimResult, scenario: Scenario, controller) -> SimResult:
     res.info.update(
         scenario=scenario.name,
         source=scenario.source,
         law=controller.describe(),
-        plant=scenario.plant.as_dict(),
+        plant=res.info.get("plant") or scenario.plant.as_dict(),
         model=scenario.model.as_dict(),
         gains={k: _plain(v) for k, v in scenario.controller_args.items()},
         initial=scenario.initial or {"q0": scenario.q0.tolist()},
@@ -68,7 +115,9 @@ def _plain(v):
     return np.asarray(v).tolist()
 
 
-def run_scenario(name_or_path, *, _cache: dict | None = None, **overrides) -> SimResult:
+def run_scenario(
+    name_or_path, *, _cache: dict | None = None, plant: str = "builtin", **overrides
+) -> SimResult:
     """Load, simulate and check a scenario (a built-in name, a TOML path, or a
     :class:`Scenario` already loaded).
 
@@ -79,16 +128,16 @@ def run_scenario(name_or_path, *, _cache: dict | None = None, **overrides) -> Si
     """
     cache = {} if _cache is None else _cache
     scenario = name_or_path if isinstance(name_or_path, Scenario) else load_scenario(name_or_path)
-    key = (scenario.source, tuple(sorted(overrides.items())))
+    key = (scenario.source, plant, tuple(sorted(overrides.items())))
     if key in cache:
         return cache[key]
-    res = simulate_scenario(scenario, **overrides)
+    res = simulate_scenario(scenario, plant=plant, **overrides)
     cache[key] = res
     others = {}
     for claim in scenario.claims:
         if claim["kind"] == "compare" and claim["other"] not in others:
             others[claim["other"]] = run_scenario(
-                _sibling(scenario, claim["other"]), _cache=cache, **overrides
+                _sibling(scenario, claim["other"]), _cache=cache, plant=plant, **overrides
             )
     res.metrics["claims"] = {
         c["name"]: evaluate_claim(c, scenario, res, others) for c in scenario.claims

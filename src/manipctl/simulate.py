@@ -205,6 +205,48 @@ def simulate(
 
     T = T[:count].copy()
     Y = Y[:count].copy()
+    status_name = ig.STATUS[status]
+    flag = getattr(controller, "singular_flag", None)
+    if status != ig.OK and flag is not None and W[-1][flag] == 1.0:
+        status_name = "singular"  # the law's solve failed: Ĵ lost rank
+    U_applied, extra = None, {}
+    if sensor is not None:  # what the controller saw and applied, not the ideal law
+        U_applied = U_rec[:count].copy()
+        extra = {"x_measured": XM[:count].copy(), "dx_measured": DXM[:count].copy()}
+    res = record(
+        plant, controller, reference, T, Y, status_name, info, name, bound, U_applied, extra
+    )
+    if sensor is not None:
+        res.metrics["sensor"] = sensor.as_dict()
+        ok_rows = np.all(np.isfinite(extra["dx_measured"]), axis=1)
+        dv = extra["dx_measured"][ok_rows] - res.dx[ok_rows]
+        res.metrics["sensor_velocity_error_rms"] = (
+            float(np.sqrt(np.mean(dv**2))) if dv.size else None
+        )
+    return res
+
+
+def record(
+    plant, controller, reference, T, Y, status_name, info, name, bound, U_applied=None, extra=None
+) -> SimResult:
+    """The SimResult of recorded states: one compiled pass recomputes the reference,
+    the true measurement, u, dz and V (with the true ``plant``) at every sample.
+    ``U_applied`` replaces u where the applied torque differs (a sensor)."""
+    n, m = plant.n, plant.m
+    k = controller.reference_size()
+    nref = 3 * k
+    count = T.shape[0]
+    ny = Y.shape[1]
+    args = (
+        kt.model_pointers(plant.kernels),
+        plant.params,
+        kt.model_pointers(controller.model.kernels),
+        controller.model.params,
+        kt.pointer(controller.law_kernel, kt.LAW_SIG),
+        controller.gains,
+        kt.pointer(reference.kernel, kt.REFERENCE_SIG),
+        reference.params,
+    )
     U = np.empty((count, n))
     X = np.empty((count, m))
     DX = np.empty((count, m))
@@ -239,15 +281,8 @@ def simulate(
     )
     if not has_V:
         V = None
-    extra = {}
-    if sensor is not None:  # what the controller saw and applied, not the ideal law
-        U = U_rec[:count].copy()
-        extra = {"x_measured": XM[:count].copy(), "dx_measured": DXM[:count].copy()}
-
-    status_name = ig.STATUS[status]
-    flag = getattr(controller, "singular_flag", None)
-    if status != ig.OK and flag is not None and W[-1][flag] == 1.0:
-        status_name = "singular"  # the law's solve failed: Ĵ lost rank
+    if U_applied is not None:
+        U = U_applied
     message = _message(status_name, T, info, bound)
     res = SimResult(
         t=T,
@@ -267,17 +302,10 @@ def simulate(
         message=message,
         info=info,
         name=name,
-        extra=extra,
+        extra=extra or {},
     )
     res.metrics = compute_metrics(res)
     res.metrics.update(controller.metrics(res, plant))
-    if sensor is not None:
-        res.metrics["sensor"] = sensor.as_dict()
-        ok_rows = np.all(np.isfinite(extra["dx_measured"]), axis=1)
-        dv = extra["dx_measured"][ok_rows] - DX[ok_rows]
-        res.metrics["sensor_velocity_error_rms"] = (
-            float(np.sqrt(np.mean(dv**2))) if dv.size else None
-        )
     if V is not None:
         res.metrics["lyapunov_valid"] = controller.lyapunov_valid(plant)
     return res

@@ -146,9 +146,9 @@ class Controller:
         dz = np.empty(self.nz)
         work = np.full(self.work_size, np.nan)
         f = np.ascontiguousarray
-        # the model as resolved pointers: a tuple of dispatchers would be resolved
-        # by numba on every call (hundreds of microseconds)
-        self.law_kernel(
+        # the model's kernels bound in at compile time: a tuple of function pointers
+        # would be typed by numba on every call (tens of microseconds)
+        kt.bound_law(self.law_kernel, self.model.kernels)(
             float(t),
             f(q, float),
             f(dq, float),
@@ -157,7 +157,6 @@ class Controller:
             f(z, float),
             f(ref, float),
             self.gains,
-            kt.model_pointers(self.model.kernels),
             self.model.params,
             work,
             u,

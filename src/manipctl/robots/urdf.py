@@ -138,7 +138,9 @@ class UrdfRobot(KernelRobot):
                     raise UrdfError(f"lock: no joint named {name!r} in {p.name}")
                 ids.append(model.getJointId(name))
             model = pin.buildReducedModel(model, ids, pin.neutral(model))
-        return cls._from_model(model, tip, task, damping, gravity, source=str(p))
+        robot = cls._from_model(model, tip, task, damping, gravity, source=str(p))
+        robot.info["lock"] = list(lock)
+        return robot
 
     @classmethod
     def from_example(cls, name: str, task: str = "position", damping=None) -> UrdfRobot:

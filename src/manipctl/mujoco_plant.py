@@ -1,0 +1,223 @@
+"""MuJoCo as an independent plant (the ``mujoco`` extra).
+
+:class:`MujocoPlant` wraps an MJCF (or a URDF, which MuJoCo reads) together with a
+*twin*: the manipctl robot of the same arm (``TwoLinkArm`` or ``UrdfRobot``). The
+controller runs as a digital controller at ``rate_hz`` against MuJoCo's own
+integrator: at each sample it reads q, dq from MuJoCo, the law gives u, u is
+applied as ``qfrc_applied`` and held for one ``mj_step`` of 1/rate_hz s, and the
+controller state advances by forward Euler (as ``mode="zoh"`` does). Joint damping
+is MuJoCo's passive force (``qfrc_passive``), never added twice.
+
+The twin gives the task-space measurement (MuJoCo and the twin have the same
+kinematics; a test checks it) and the true plant of the Lyapunov monitor.
+:func:`simulate_mujoco` returns the usual :class:`~manipctl.results.SimResult`.
+"""
+
+from __future__ import annotations
+
+import math
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from . import kernel_types as kt
+from .control.base import Controller
+from .references import Reference
+from .robots.base import KernelRobot
+from .simulate import record
+
+INTEGRATORS = ("RK4", "Euler", "implicit", "implicitfast")
+
+
+def _mujoco():
+    try:
+        import mujoco
+    except ImportError:  # pragma: no cover - the extra is installed by make
+        raise ValueError(
+            "plant: MuJoCo needs the 'mujoco' extra (pip install manipctl[mujoco])"
+        ) from None
+    return mujoco
+
+
+class MujocoPlant:
+    """A MuJoCo model and its manipctl twin (same joints, same order)."""
+
+    def __init__(self, path, twin: KernelRobot, integrator: str = "RK4"):
+        mj = _mujoco()
+        p = Path(path)
+        if not p.is_file():
+            raise ValueError(f"plant: no such MuJoCo model {str(p)!r}")
+        if integrator not in INTEGRATORS:
+            raise ValueError(
+                f"integrator: expected one of {', '.join(INTEGRATORS)}, got {integrator!r}"
+            )
+        try:
+            self.model = mj.MjModel.from_xml_path(str(p))
+        except Exception as exc:  # noqa: BLE001 - MuJoCo's parser errors
+            raise ValueError(
+                f"plant: {p.name} cannot be loaded: {str(exc).splitlines()[0]}"
+            ) from None
+        if self.model.nv != twin.n or self.model.nq != twin.n:
+            raise ValueError(
+                f"plant: {p.name} has {self.model.nv} degrees of freedom, its twin {twin.n}"
+            )
+        self.model.opt.integrator = getattr(mj.mjtIntegrator, f"mjINT_{integrator.upper()}")
+        self.data = mj.MjData(self.model)
+        self.twin = twin
+        self.n, self.m = twin.n, twin.m
+        self.source = str(p)
+        self.integrator = integrator
+
+    @classmethod
+    def two_link(cls, integrator: str = "RK4") -> MujocoPlant:
+        """The chapter's arm from the MJCF shipped with manipctl, twin ``TwoLinkArm()``."""
+        from .robots.two_link import TwoLinkArm
+
+        path = Path(str(resources.files("manipctl.robots") / "data" / "two_link.xml"))
+        return cls(path, TwoLinkArm(), integrator)
+
+    @classmethod
+    def from_urdf_robot(cls, robot, integrator: str = "RK4", workdir=None) -> MujocoPlant:
+        """MuJoCo's reading of the URDF that a :class:`UrdfRobot` came from: meshes
+        (visual and collision elements) dropped, the joints the robot locked made
+        fixed, written to ``workdir`` (default: a temporary folder)."""
+        import re
+        import tempfile
+
+        text = Path(robot.info["source"]).read_text()
+        text = re.sub(r"<visual\b.*?</visual>", "", text, flags=re.S)
+        text = re.sub(r"<collision\b.*?</collision>", "", text, flags=re.S)
+        for name in robot.info.get("lock", []):
+            text = re.sub(
+                rf'(<joint\s+name="{re.escape(name)}"\s+)type="\w+"', r'\1type="fixed"', text
+            )
+        d = Path(workdir or tempfile.mkdtemp(prefix="manipctl-mujoco-"))
+        path = d / (Path(robot.info["source"]).stem + "_mujoco.urdf")
+        path.write_text(text)
+        return cls(path, robot, integrator)
+
+    # -- the NumPy face MuJoCo can give ---------------------------------------
+    def _set(self, q, dq=None):
+        mj = _mujoco()
+        self.data.qpos[:] = q
+        self.data.qvel[:] = 0.0 if dq is None else dq
+        mj.mj_forward(self.model, self.data)
+
+    def inertia(self, q) -> np.ndarray:
+        """M(q) (n, n) from MuJoCo (mj_fullM)."""
+        mj = _mujoco()
+        self._set(q)
+        M = np.zeros((self.n, self.n))
+        mj.mj_fullM(self.model, self.data, M)
+        return M
+
+    def bias(self, q, dq) -> np.ndarray:
+        """C(q, dq) dq + g(q) (n,): MuJoCo's qfrc_bias (damping is passive, not here)."""
+        self._set(q, dq)
+        return np.array(self.data.qfrc_bias)
+
+    def passive(self, q, dq) -> np.ndarray:
+        """MuJoCo's passive force (n,): -D dq for joint damping."""
+        self._set(q, dq)
+        return np.array(self.data.qfrc_passive)
+
+    def as_dict(self) -> dict:
+        return {"robot": "mujoco", "source": self.source, "integrator": self.integrator}
+
+    def __repr__(self):
+        return f"MujocoPlant({self.source!r}, integrator={self.integrator!r})"
+
+
+def simulate_mujoco(
+    plant: MujocoPlant,
+    controller: Controller,
+    reference: Reference,
+    *,
+    q0,
+    dq0=None,
+    z0=None,
+    t_final: float,
+    rate_hz: float = 1000.0,
+    dt_out: float = 0.01,
+    bound: float = 1e6,
+    name: str = "",
+    progress=None,
+) -> object:
+    """The closed loop with MuJoCo as the plant (module docstring); see ``simulate``
+    for the arguments. Returns a SimResult whose ``info["plant"]`` is "mujoco"."""
+    mj = _mujoco()
+    if not isinstance(plant, MujocoPlant):
+        raise ValueError(f"plant: expected a MujocoPlant, got {type(plant).__name__}")
+    n, m = plant.n, plant.m
+    twin = plant.twin
+    if not (rate_hz > 0 and math.isfinite(rate_hz)):
+        raise ValueError(f"rate_hz: expected a positive rate in Hz, got {rate_hz}")
+    h = 1.0 / rate_hz
+    every = int(round(dt_out / h))
+    if every < 1 or abs(every * h - dt_out) > 1e-9 * dt_out:
+        raise ValueError(f"dt_out: expected a whole number of controller periods (1/{rate_hz} s)")
+    n_out = int(round(t_final / dt_out))
+    if n_out < 1 or abs(n_out * dt_out - t_final) > 1e-9 * max(1.0, t_final):
+        raise ValueError(f"t_final: {t_final} s is not a whole number of dt_out = {dt_out} s")
+    q0 = np.ascontiguousarray(q0, dtype=float).reshape(n)
+    dq0 = np.zeros(n) if dq0 is None else np.ascontiguousarray(dq0, dtype=float).reshape(n)
+    z = np.array(controller.z0 if z0 is None else z0, dtype=float)
+    model, data = plant.model, plant.data
+    model.opt.timestep = h
+    mj.mj_resetData(model, data)
+    data.qpos[:] = q0
+    data.qvel[:] = dq0
+    # everything the law needs, bound once (a Python loop: keep the call cheap)
+    law = kt.bound_law(controller.law_kernel, controller.model.kernels)
+    mp, gains = controller.model.params, controller.gains
+    work = np.full(controller.work_size, np.nan)
+    u = np.zeros(n)
+    dz = np.zeros(controller.nz)
+    ref = np.empty(3 * controller.reference_size())
+    x, dx = np.zeros(m), np.zeros(m)
+    measure = controller.needs_measurement
+    T = np.empty(n_out + 2)
+    Y = np.empty((n_out + 2, 2 * n + controller.nz))
+    count = 0
+    status = "ok"
+    t = 0.0
+    steps = n_out * every
+    for k in range(steps + 1):
+        t = k * h
+        q = np.array(data.qpos)
+        dq = np.array(data.qvel)
+        if k % every == 0:
+            T[count] = t
+            Y[count, :n], Y[count, n : 2 * n], Y[count, 2 * n :] = q, dq, z
+            count += 1
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))) or np.abs(q).max() > bound:
+            status = "diverged"
+            break
+        if k == steps:
+            break
+        reference.kernel(t, reference.params, ref)
+        if measure:
+            x[:] = twin.fkine(q)
+            dx[:] = twin.jacobian(q) @ dq
+        law(t, q, dq, x, dx, z, ref, gains, mp, work, u, dz)
+        data.qfrc_applied[:] = u
+        mj.mj_step(model, data)
+        z = z + h * dz  # forward Euler, as the digital controller does
+        if progress is not None and k % 1000 == 0:
+            progress(k / steps)
+    if status != "ok" and T[count - 1] != t:
+        T[count] = t
+        Y[count] = np.concatenate([data.qpos, data.qvel, z])
+        count += 1
+    info = {
+        "mode": "mujoco",
+        "plant": plant.as_dict(),
+        "rate_hz": rate_hz,
+        "t_final": t_final,
+        "dt_out": dt_out,
+        "n_steps": k,
+    }
+    return record(
+        twin, controller, reference, T[:count].copy(), Y[:count].copy(), status, info, name, bound
+    )

@@ -1,0 +1,99 @@
+"""MuJoCo as an independent plant: its M and bias against the kernels, and the
+chapter's scenarios run against MuJoCo's own integrator."""
+
+import numpy as np
+import pytest
+
+import manipctl as mc
+from manipctl.cli import main
+from manipctl.mujoco_plant import MujocoPlant, simulate_mujoco
+from manipctl.robots.urdf import UrdfRobot
+from manipctl.runner import run_scenario, simulate_scenario
+from manipctl.scenarios import load_scenario
+
+SETPOINT = [
+    "pd-gravity",
+    "pd-gravity-mismatch",
+    "pd-gravity-high-gain",
+    "pid-gravity",
+    "task-pd-gravity",
+]
+
+
+def test_shipped_mjcf_is_table_1():
+    p = MujocoPlant.two_link()
+    arm = mc.TwoLinkArm()
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        q, dq = rng.normal(size=(2, 2)) * 2
+        assert np.allclose(p.inertia(q), arm.inertia(q), atol=1e-12)
+        assert np.allclose(p.bias(q, dq), arm.coriolis(q, dq) @ dq + arm.gravity(q), atol=1e-12)
+        assert np.allclose(p.passive(q, dq), -arm.damping(q) @ dq, atol=1e-12)
+        site = p.data.site_xpos[0]
+        assert np.allclose(site[[0, 2]], arm.fkine(q), atol=1e-14)
+
+
+@pytest.mark.parametrize("name", ["ur5", "panda"])
+def test_urdf_arms_in_mujoco_agree_with_the_kernels(name, tmp_path):
+    robot = UrdfRobot.from_example(name)
+    p = MujocoPlant.from_urdf_robot(robot, workdir=tmp_path)
+    rng = np.random.default_rng(1)
+    for _ in range(10):
+        q, dq = rng.uniform(-1, 1, robot.n), rng.normal(size=robot.n)
+        assert np.allclose(p.inertia(q), robot.inertia(q), atol=1e-9)
+        assert np.allclose(p.bias(q, dq), robot.coriolis(q, dq) @ dq + robot.gravity(q), atol=1e-9)
+
+
+@pytest.mark.parametrize("name", SETPOINT)
+def test_setpoint_scenarios_on_mujoco(name):
+    """The claims hold on MuJoCo at 1 kHz; the trajectory equals manipctl's own
+    sample-and-hold (RK4, u held) to round-off and differs from the adaptive-step
+    run by the sample-and-hold error (about 1e-3 rad, as in the foundation)."""
+    r = run_scenario(name, plant="mujoco")
+    assert r.ok and r.metrics["all_claims_passed"], r.metrics["claims"]
+    sc = load_scenario(name)
+    zoh = simulate_scenario(sc, mode="zoh", rate_hz=1000)
+    ada = simulate_scenario(sc)
+    assert np.abs(r.q - zoh.q).max() < 1e-12
+    assert 1e-5 < np.abs(r.q - ada.q).max() < 2e-3
+    assert r.info["plant"]["robot"] == "mujoco"
+
+
+def test_adaptive_tracking_on_mujoco():
+    """Slotine-Li as a digital controller: at 1 kHz it diverges (in MuJoCo and in
+    manipctl's own sample-and-hold alike); at 10 kHz it meets every claim."""
+    fast = run_scenario("adaptive-tracking", plant="mujoco", rate_hz=10000)
+    assert fast.ok and fast.metrics["all_claims_passed"], fast.metrics["claims"]
+    zoh = simulate_scenario(load_scenario("adaptive-tracking"), mode="zoh", rate_hz=10000)
+    assert np.abs(fast.q - zoh.q).max() < 1e-10
+    slow = run_scenario("adaptive-tracking", plant="mujoco", rate_hz=1000, t_final=1.0)
+    assert slow.status == "diverged"
+    assert (
+        simulate_scenario(
+            load_scenario("adaptive-tracking"), mode="zoh", rate_hz=1000, t_final=1.0
+        ).status
+        == "diverged"
+    )
+
+
+def test_cli_plant_mujoco(tmp_path, capsys):
+    assert (
+        main(["run", "pd-gravity", "--plant", "mujoco", "--out", str(tmp_path), "--no-plots"]) == 0
+    )
+    assert (
+        main(["run", "panda-adaptive-jacobian", "--plant", "mujoco", "--out", str(tmp_path)]) == 2
+    )
+    assert "--plant mujoco runs the chapter's arm" in capsys.readouterr().err
+
+
+def test_bad_mujoco_inputs(tmp_path):
+    with pytest.raises(ValueError, match="^plant: no such MuJoCo model"):
+        MujocoPlant(tmp_path / "none.xml", mc.TwoLinkArm())
+    with pytest.raises(ValueError, match="^integrator:"):
+        MujocoPlant.two_link(integrator="leapfrog")
+    with pytest.raises(ValueError, match="^plant: .* 2 degrees of freedom, its twin 7"):
+        MujocoPlant(MujocoPlant.two_link().source, UrdfRobot.from_example("panda"))
+    p = MujocoPlant.two_link()
+    c = mc.PDGravity(mc.TwoLinkArm(), Kp=10, Kv=5)
+    with pytest.raises(ValueError, match="^dt_out:"):
+        simulate_mujoco(p, c, mc.Reference.setpoint([1, 1]), q0=[0, 0], t_final=1, dt_out=0.0015)
