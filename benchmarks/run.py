@@ -199,6 +199,9 @@ def main(argv=None) -> int:
         )
     console.print(table)
     console.print(f"geometric-mean ratio: {np.exp(np.mean(np.log(ratios))):.0f}x (target >= 50x)")
+    import panda  # the URDF robot against NumPy + Pinocchio
+
+    panda.main()
     return 0
 
 

@@ -27,10 +27,20 @@ from .control.saturation import Saturation
 from .references import Reference
 from .results import SimResult
 from .robots import KernelRobot, Robot, TwoLinkArm
+from .robots.urdf import UrdfRobot
 from .runner import run_scenario
 from .scenarios import ScenarioError, load_scenario
 from .sensors import Sensor
 from .simulate import simulate
+
+
+def __getattr__(name):  # MuJoCo is imported only when asked for
+    if name in ("MujocoPlant", "simulate_mujoco"):
+        from . import mujoco_plant
+
+        return getattr(mujoco_plant, name)
+    raise AttributeError(f"module 'manipctl' has no attribute {name!r}")
+
 
 __version__ = "0.1.0"
 
@@ -38,6 +48,9 @@ __all__ = [
     "Robot",
     "KernelRobot",
     "TwoLinkArm",
+    "UrdfRobot",
+    "MujocoPlant",
+    "simulate_mujoco",
     "Controller",
     "PDGravity",
     "PDDesiredGravity",
