@@ -130,7 +130,9 @@ def test_two_link_urdf_is_table_1(robots):
         "pid-gravity",
         "task-pd-gravity",
         "adaptive-tracking",
+        "adaptive-gravity-setpoint",
         "approx-jacobian-setpoint",
+        "approx-jacobian-adaptive-gravity",
     ],
 )
 def test_chapter_scenarios_on_the_urdf_plant(robots, name):
@@ -142,6 +144,26 @@ def test_chapter_scenarios_on_the_urdf_plant(robots, name):
     assert urdf.status == "ok"
     assert np.abs(urdf.q - ref.q).max() < 1e-8
     assert np.abs(urdf.u - ref.u).max() < 1e-6
+
+
+def test_random_estimate_scenario_on_the_urdf_plant(robots):
+    """adaptive-jacobian-tracking starts from random estimates and passes a nearly
+    singular Ĵ: perturbing q(0) by 1e-14 rad already moves its trajectory by about
+    5e-6 rad. The URDF plant moves it by no more than that sensitivity, and meets
+    the same claims."""
+    import dataclasses
+
+    from manipctl.runner import run_scenario
+
+    sc = load_scenario("adaptive-jacobian-tracking")
+    ref = simulate_scenario(sc)
+    nudged = simulate_scenario(dataclasses.replace(sc, q0=sc.q0 + 1e-14))
+    sensitivity = np.abs(nudged.q - ref.q).max()
+    urdf = simulate_scenario(dataclasses.replace(sc, plant=robots["two-link"]))
+    assert np.abs(urdf.q - ref.q).max() < 10 * sensitivity
+    late = urdf.t >= 30
+    assert np.linalg.norm(urdf.error[late], axis=1).max() < 0.01
+    assert run_scenario(sc).metrics["all_claims_passed"]
 
 
 def test_base_parameters(robots):
@@ -315,3 +337,42 @@ def test_redundant_ddq_r_is_the_derivative_of_dq_r():
         worst = max(worst, np.abs(b - fd).max())
         scale = max(scale, np.abs(b).max())
     assert worst < 1e-4 * scale, (worst, scale)
+
+
+@pytest.mark.parametrize("name", ["ur5", "panda"])
+def test_every_law_runs_unchanged_on_urdf_arms(robots, name):
+    """PD + gravity and PID regulate, Slotine-Li tracks, and the approximate-Jacobian
+    regulator (Eq. 55) brings the 3-D tip to its set-point with Ĵ from wrong chain
+    translations."""
+    r = robots[name]
+    q0 = {
+        "ur5": np.array([0.1, -1.0, 1.2, -1.5, -1.5, 0.2]),
+        "panda": np.array([0, -0.5, 0, -2.0, 0, 1.5, 0.8]),
+    }[name]
+    qd = q0 + 0.2
+    M = np.diag(r.inertia(q0))
+    # PD + gravity settles; PID + gravity (exact gravity, nothing to integrate away) too,
+    # more slowly: its integral state decays with Ki
+    for ctrl, tol in (
+        (mc.PDGravity(r, Kp=50 * M / M.min(), Kv=5 * M / M.min()), 1e-3),
+        (mc.PIDGravity(r, Kp=50 * M / M.min(), Ki=5 * M / M.min(), Kv=5 * M / M.min()), 1e-2),
+    ):
+        res = mc.simulate(
+            r, ctrl, mc.Reference.setpoint(qd), q0=q0, t_final=10, rtol=1e-8, atol=1e-8
+        )
+        e = np.linalg.norm(res.error, axis=1)
+        assert res.ok and e[-1] < tol and e[-1] < 0.1 * e[0], (type(ctrl).__name__, e[-1])
+    ref = mc.Reference(q0, terms=[(0.2 * np.ones(r.n), np.linspace(0.8, 1.4, r.n), np.zeros(r.n))])
+    sl = mc.SlotineLi(r, Ks=20 * M / M.min(), lam=5, L=1.0, theta_hat0=0.5 * r.dynamic_params)
+    res = mc.simulate(
+        r, sl, ref, q0=ref(0)[: r.n], dq0=ref(0)[r.n : 2 * r.n], t_final=6, rtol=1e-8, atol=1e-8
+    )
+    assert res.ok and np.diff(res.V).max() <= 1e-6 * res.V[0]
+    # Eq. 55 on the tip position, Ĵ from translations 10 % long
+    jh = r.replace_kinematics(1.1 * r.kinematic_params)
+    xd = r.fkine(q0) + np.array([0.03, -0.02, 0.02])
+    ctrl = mc.ApproxJacobianPD(r, Kp=200, Kv=20, jacobian=jh)
+    res = mc.simulate(
+        r, ctrl, mc.Reference.setpoint(xd, space="task"), q0=q0, t_final=10, rtol=1e-8, atol=1e-8
+    )
+    assert res.ok and res.metrics["final_error"] < 1e-4, res.metrics["final_error"]

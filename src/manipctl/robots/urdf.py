@@ -345,6 +345,23 @@ class UrdfRobot(KernelRobot):
         r._pin_model = self._pin_model
         return r
 
+    def replace_kinematics(self, theta_k) -> UrdfRobot:
+        """A copy whose chain translations (``kinematic_params``, 3 (n + 1) m) are
+        ``theta_k``: a wrong kinematic model, e.g. for an approximate Jacobian."""
+        th = np.asarray(theta_k, dtype=float).reshape(-1)
+        if th.shape != (self.p_k,) or not np.all(np.isfinite(th)):
+            raise ValueError(f"theta_k: expected {self.p_k} finite numbers (m)")
+        p = np.array(self.params)
+        for j in range(self.n):
+            o = chain.HDR + chain.STRIDE * j
+            p[o + 10 : o + 13] = th[3 * j : 3 * j + 3]
+        p[chain.TIP_T : chain.TIP_T + 3] = th[-3:]
+        r = UrdfRobot(p, self.n, self.m, self.joint_names, dict(self.info, kinematics="replaced"))
+        r._pin_model = self._pin_model
+        if self.params[chain.REGMODE] == 1:
+            r._base = self._base
+        return r
+
     def replace_damping(self, damping) -> UrdfRobot:
         """A copy with other joint damping (N m s/rad)."""
         p = np.array(self.params)
