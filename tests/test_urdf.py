@@ -354,8 +354,8 @@ def test_every_law_runs_unchanged_on_urdf_arms(robots, name):
     # PD + gravity settles; PID + gravity (exact gravity, nothing to integrate away) too,
     # more slowly: its integral state decays with Ki
     for ctrl, tol in (
-        (mc.PDGravity(r, Kp=50 * M / M.min(), Kv=5 * M / M.min()), 1e-3),
-        (mc.PIDGravity(r, Kp=50 * M / M.min(), Ki=5 * M / M.min(), Kv=5 * M / M.min()), 1e-2),
+        (mc.PDGravity(r, Kp=100 * M, Kv=20 * M), 1e-3),
+        (mc.PIDGravity(r, Kp=100 * M, Ki=20 * M, Kv=20 * M), 1e-2),
     ):
         res = mc.simulate(
             r, ctrl, mc.Reference.setpoint(qd), q0=q0, t_final=10, rtol=1e-8, atol=1e-8
@@ -363,7 +363,7 @@ def test_every_law_runs_unchanged_on_urdf_arms(robots, name):
         e = np.linalg.norm(res.error, axis=1)
         assert res.ok and e[-1] < tol and e[-1] < 0.1 * e[0], (type(ctrl).__name__, e[-1])
     ref = mc.Reference(q0, terms=[(0.2 * np.ones(r.n), np.linspace(0.8, 1.4, r.n), np.zeros(r.n))])
-    sl = mc.SlotineLi(r, Ks=20 * M / M.min(), lam=5, L=1.0, theta_hat0=0.5 * r.dynamic_params)
+    sl = mc.SlotineLi(r, Ks=20 * M, lam=5, L=1.0, theta_hat0=0.5 * r.dynamic_params)
     res = mc.simulate(
         r, sl, ref, q0=ref(0)[: r.n], dq0=ref(0)[r.n : 2 * r.n], t_final=6, rtol=1e-8, atol=1e-8
     )
