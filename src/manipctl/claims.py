@@ -44,6 +44,7 @@ METRICS = {
     "error_at_10s": lambda r: _error_at(r, 10.0),
     "error_at_30s": lambda r: _error_at(r, 30.0),
     "nullspace_cost_mean": lambda r: r.metrics["nullspace_cost_mean"],
+    "rms_last_5s": lambda r: r.metrics["rms_last_5s"],
 }
 
 

@@ -47,7 +47,7 @@ def plot_errors(res, path, title="Position error"):
         ylabel = "error (rad)"
     else:
         labels = [f"$\\tilde x_{i + 1}$" for i in range(e.shape[1])]
-        ylabel = "error (m)"
+        ylabel = f"error ({res.metrics.get('error_unit', 'm')})"
     return _lines(res, e, labels, ylabel, path, title)
 
 
@@ -169,8 +169,13 @@ def plot_path(res, plant, path, title="End-effector path", snapshots: int = 6):
         ax.set_xlim(-reach * 1.05, reach * 1.05)
         ax.set_ylim(-reach * 1.05, reach * 1.05)
     ax.set_aspect("equal")
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
+    if res.metrics.get("error_unit") == "px":  # an image: v grows downwards
+        ax.set_xlabel("u (px)")
+        ax.set_ylabel("v (px)")
+        ax.invert_yaxis()
+    else:
+        ax.set_xlabel("x (m)")
+        ax.set_ylabel("y (m)")
     ax.legend(loc="lower left", fontsize=9)
     return _finish(fig, ax, path, title, square=True)
 
@@ -192,6 +197,17 @@ def plot_path_3d(res, path, title="Tool path"):
     fig.savefig(path, dpi=DPI)
     plt.close(fig)
     return Path(path)
+
+
+def plot_depth(res, path, title="Depth"):
+    """The true depth of the feature and the controller's estimate ẑ (m)."""
+    fig, ax = plt.subplots(figsize=(6.0, 3.4))
+    ax.plot(res.t, res.extra["depth"], lw=1.4, label="true depth z")
+    ax.plot(res.t, res.extra["depth_estimate"], "--", lw=1.4, label="estimate ẑ")
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("depth (m)")
+    ax.legend(fontsize=9)
+    return _finish(fig, ax, path, title)
 
 
 def plot_fig7(data: dict, path, title=None):
@@ -273,6 +289,8 @@ def scenario_figures(res, plant, directory, figures: str = "") -> dict[str, Path
     out["torques"] = plot_torques(res, d / "torques.png", f"{res.name}: actuator torques")
     if res.V is not None:
         out["lyapunov"] = plot_lyapunov(res, d / "lyapunov.png", f"{res.name}: Lyapunov function")
+    if "depth" in res.extra:
+        out["depth"] = plot_depth(res, d / "depth.png", f"{res.name}: true and estimated depth")
     for name in res.states:
         true = res.metrics.get(f"{name}_true")
         if true is None:

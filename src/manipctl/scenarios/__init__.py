@@ -39,6 +39,7 @@ from ..control import (
     TaskPDGravity,
 )
 from ..control.saturation import KINDS as SATURATIONS
+from ..control.visual import Camera, VisualArm, VisualServo
 from ..references import Reference
 from ..robots.two_link import PARAM_NAMES, TwoLinkArm
 from ..sensors import Sensor
@@ -105,6 +106,11 @@ LAWS = {
             "nullspace_gain",
         ),
     ),
+    "visual-servo": (
+        VisualServo,
+        ("Kp", "Kv", "alpha", "Ld"),
+        ("Lk", "Lz", "Lk_scale", "Lz_scale", "adapt_depth", "depth_floor"),
+    ),
 }
 #: laws whose Kv damps the joints (n x n); elsewhere Kv is sized like Kp
 JOINT_KV = {"approx-jacobian-joint-damping", "approx-jacobian-adaptive-gravity-joint-damped"}
@@ -156,6 +162,7 @@ SECTIONS = {
     "claims",
     "notes",
     "sensor",
+    "camera",
 }
 SIM_KEYS = {
     "t_final",
@@ -403,8 +410,65 @@ def parse_scenario(doc: dict, source: str = "") -> Scenario:
     else:
         _unknown("plant", plant_t, {"robot", *PARAM_NAMES})
         plant = _arm("plant", plant_t, None)
+    cam_model = None
+    if model_t is not None and "camera" in model_t:
+        model_t = dict(model_t)
+        cam_model = model_t.pop("camera")
     model = plant if model_t is None else _parse_model(model_t, plant)
+    if "camera" in doc:  # the arm seen by a camera: the task space is the image
+        cam = _camera("camera", doc["camera"])
+        plant = VisualArm(plant, cam)
+        guess = cam if cam_model is None else _camera("model.camera", cam_model, base=cam)
+        model = VisualArm(model, guess)
+    elif cam_model is not None:
+        raise ScenarioError("model.camera: there is no [camera] section")
     return _parse_rest(doc, name, plant, model, source)
+
+
+def _camera(field_name: str, t, base=None):
+    """A [camera] table: f (px), principal_point [u0, v0] (px), and either R and t
+    (world to camera) or target (m), distance (m) and tilt (rad from the plane normal).
+    ``base`` fills keys that the table leaves out (the guess starts from the truth)."""
+    if not isinstance(t, dict):
+        raise ScenarioError(f"{field_name}: expected a table")
+    _unknown(field_name, t, {"f", "principal_point", "R", "t", "target", "distance", "tilt"})
+    look = {"target", "distance", "tilt"} & set(t)
+    pose = {"R", "t"} & set(t)
+    if look and pose:
+        raise ScenarioError(f"{field_name}: give R and t, or target, distance and tilt")
+    f = number(f"{field_name}.f", t["f"]) if "f" in t else (base.f if base else None)
+    if f is None:
+        raise ScenarioError(f"{field_name}.f: missing focal length (px)")
+    if "principal_point" in t:
+        u0, v0 = vector(f"{field_name}.principal_point", t["principal_point"], 2)
+    elif base is not None:
+        u0, v0 = base.u0, base.v0
+    else:
+        raise ScenarioError(f"{field_name}.principal_point: missing [u0, v0] (px)")
+    try:
+        if pose:
+            for k in ("R", "t"):
+                if k not in t:
+                    raise ScenarioError(f"{field_name}.{k}: missing (R and t go together)")
+            R = np.array([vector(f"{field_name}.R[{i}]", row, 3) for i, row in enumerate(t["R"])])
+            return Camera(f, u0, v0, R, vector(f"{field_name}.t", t["t"], 3))
+        for k in ("target", "distance", "tilt"):
+            if k not in t and base is None:
+                raise ScenarioError(f"{field_name}.{k}: missing")
+        target = vector(f"{field_name}.target", t["target"], 3) if "target" in t else base._target
+        dist = (
+            number(f"{field_name}.distance", t["distance"]) if "distance" in t else base._distance
+        )
+        tilt = number(f"{field_name}.tilt", t["tilt"]) if "tilt" in t else base._tilt
+        if not dist > 0:
+            raise ScenarioError(f"{field_name}.distance: expected a positive distance (m)")
+        cam = Camera.looking_at(target, dist, tilt, f, u0, v0)
+        cam._target, cam._distance, cam._tilt = target, dist, tilt
+        return cam
+    except ValueError as exc:
+        if isinstance(exc, ScenarioError):
+            raise
+        raise ScenarioError(str(exc).replace("camera.", f"{field_name}.", 1)) from None
 
 
 def _parse_model(model_t: dict, plant):
@@ -462,6 +526,8 @@ def _parse_rest(doc: dict, name: str, plant, model, source: str) -> Scenario:
                 )
             _unknown(field_name, v, set(PARAM_NAMES))
             value = _arm(field_name, v, model)
+        elif k == "depth_floor":
+            value = tuple(vector(field_name, v, 3))
         elif k == "seed":
             if isinstance(v, bool) or not isinstance(v, int) or v < 0:
                 raise ScenarioError(f"{field_name}: expected a non-negative integer, got {v!r}")
@@ -490,7 +556,7 @@ def _parse_rest(doc: dict, name: str, plant, model, source: str) -> Scenario:
                     f"{field_name}: expected one of {', '.join(SATURATIONS)}, got {v!r}"
                 )
             value = v
-        elif k == "desired":
+        elif k in ("desired", "adapt_depth"):
             if not isinstance(v, bool):
                 raise ScenarioError(f"{field_name}: expected true or false, got {v!r}")
             value = v
@@ -573,6 +639,15 @@ def _parse_rest(doc: dict, name: str, plant, model, source: str) -> Scenario:
     if "q0" in init_t:
         q0 = vector("initial.q0", init_t["q0"], plant.n)
         initial["q0"] = q0.tolist()
+    elif hasattr(plant, "back_project"):  # a pixel: the ray to the arm's plane, elbow up
+        x0 = vector("initial.x0", init_t["x0"], plant.m)
+        try:
+            q0 = plant.back_project(x0)
+        except ValueError:
+            raise ScenarioError(
+                f"initial.x0: pixel {x0.tolist()} is out of the arm's reach"
+            ) from None
+        initial.update(x0=x0.tolist(), elbow="up", q0=q0.tolist())
     else:
         if not hasattr(plant, "inverse_kinematics"):
             raise ScenarioError(
@@ -591,6 +666,12 @@ def _parse_rest(doc: dict, name: str, plant, model, source: str) -> Scenario:
             ) from None
         initial.update(x0=x0.tolist(), elbow=elbow, q0=q0.tolist())
     dq0 = vector("initial.dq0", init_t["dq0"], plant.n) if "dq0" in init_t else np.zeros(plant.n)
+    if hasattr(plant, "depth"):
+        for label, robot in (("camera", plant), ("model.camera", model)):
+            if not robot.depth(q0) > 0:
+                raise ScenarioError(
+                    f"{label}: the feature is behind the camera at q(0) (depth {robot.depth(q0):.3g} m)"
+                )
 
     # simulation
     sim_t = _table(doc, "simulation")
