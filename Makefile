@@ -24,7 +24,7 @@ demo: $(STAMP)
 	$(BIN)/manipctl reproduce --out $(OUT)
 
 lint: $(STAMP)
-	$(BIN)/ruff check src tests benchmarks
+	$(BIN)/ruff check src tests benchmarks examples
 
 test: lint
 	$(BIN)/python -m pytest -q

@@ -1,0 +1,214 @@
+"""A real-time step API: the same compiled law, one call per control period.
+
+``StepController(controller, reference, rate_hz=1000)`` compiles (once, a fraction
+of a second) a step kernel with the law, the controller's model and the reference
+bound in. Each ``step(t, q, dq, x=None, dx=None)`` then, with nothing allocated:
+
+1. checks the inputs (the watchdog): q and dq (and x, dx for task-space laws) must
+   be present and finite, and t must advance by at most ``late_factor`` periods
+   since the previous step;
+2. evaluates the reference at t and the law, giving u and dz;
+3. clips u to the torque limits;
+4. advances the controller's own state by forward Euler over one period,
+   ``z <- z + T dz`` (T = 1 / rate_hz: the scheme of ``simulate(mode="zoh")``).
+
+When the watchdog trips, the step returns the safe torque, the model's gravity
+g^(q) at the last good q (clipped too), leaves z unchanged, and counts the fault;
+``faults`` and ``last_fault`` report it. The returned u is a view of an internal
+buffer, overwritten by the next step: copy it if you keep it.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from . import kernel_types as kt
+from .control.base import Controller
+from .references import Reference
+
+OK, MISSING, NONFINITE, LATE = 0, 1, 2, 3
+FAULTS = {MISSING: "missing", NONFINITE: "nonfinite", LATE: "late"}
+
+
+def _compile(controller: Controller, reference: Reference):
+    """The step kernel with the law, the model's kernels and the reference bound in."""
+    law = controller.law_kernel
+    ref_fn = reference.kernel
+    k0, k1, k2, k3, k4, k5, k6, k7, k8, k9 = controller.model.kernels
+    grav = controller.model.kernels[kt.GRAVITY]
+
+    @njit(error_model="numpy")
+    def step(t, q, dq, x, dx, have_x, buf, gains, mp, rp, lay):
+        # lay = [n, m, nz, nw, nref, o_z, o_u, o_dz, o_w, o_ref, o_q, h, late, t_last, umax...]
+        n = int(lay[0])
+        nz = int(lay[2])
+        nw = int(lay[3])
+        nref = int(lay[4])
+        oz, ou, odz, ow, oref, oq = (int(lay[5]), int(lay[6]), int(lay[7]),
+                                     int(lay[8]), int(lay[9]), int(lay[10]))  # fmt: skip
+        h = lay[11]
+        late = lay[12]
+        z = buf[oz : oz + nz]
+        u = buf[ou : ou + n]
+        dz = buf[odz : odz + nz]
+        work = buf[ow : ow + nw]
+        ref = buf[oref : oref + nref]
+        qgood = buf[oq : oq + n]
+        code = 0
+        if q.shape[0] != n or dq.shape[0] != n:
+            code = 1
+        elif lay[1] > 0 and not have_x:
+            code = 1
+        else:
+            for i in range(n):
+                if not (math.isfinite(q[i]) and math.isfinite(dq[i])):
+                    code = 2
+            if have_x:
+                for i in range(x.shape[0]):
+                    if not (math.isfinite(x[i]) and math.isfinite(dx[i])):
+                        code = 2
+        t_last = lay[13]
+        if code == 0 and t_last == t_last and not (t > t_last and t - t_last <= late * h):
+            code = 3  # not advancing, or more than `late` periods since the last step
+        if code != 0:
+            grav(qgood, mp, u)  # the safe torque: gravity at the last good q
+        else:
+            ref_fn(t, rp, ref)
+            law(
+                t,
+                q,
+                dq,
+                x,
+                dx,
+                z,
+                ref,
+                gains,
+                (k0, k1, k2, k3, k4, k5, k6, k7, k8, k9),
+                mp,
+                work,
+                u,
+                dz,
+            )
+            for i in range(nz):
+                z[i] += h * dz[i]  # forward Euler over one period
+            for i in range(n):
+                qgood[i] = q[i]
+            lay[13] = t
+        for i in range(n):  # torque limits
+            lim = lay[14 + i]
+            if u[i] > lim:
+                u[i] = lim
+            elif u[i] < -lim:
+                u[i] = -lim
+        return code
+
+    return step
+
+
+class StepController:
+    """The controller as a 1 kHz (or any fixed-rate) step function (module docstring).
+
+    Parameters
+    ----------
+    controller : Controller
+    reference : Reference, in the controller's space.
+    rate_hz : the control rate; z advances by forward Euler over 1 / rate_hz.
+    u_max : None, a number or (n,) N m, the torque limits (symmetric).
+    late_factor : the watchdog trips when t advances by more than this many periods.
+    """
+
+    def __init__(self, controller: Controller, reference: Reference, rate_hz: float = 1000.0,
+                 u_max=None, late_factor: float = 1.5):  # fmt: skip
+        if not isinstance(controller, Controller):
+            raise ValueError(f"controller: expected a Controller, got {type(controller).__name__}")
+        if reference.space != controller.space:
+            raise ValueError(
+                f"reference: a {reference.space}-space reference for a {controller.space}-space law"
+            )
+        rate_hz = float(rate_hz)
+        if not (math.isfinite(rate_hz) and rate_hz > 0):
+            raise ValueError(f"rate_hz: expected a positive rate in Hz, got {rate_hz!r}")
+        if not (late_factor >= 1.0):
+            raise ValueError(f"late_factor: expected a number >= 1 (periods), got {late_factor!r}")
+        n = controller.model.n
+        lim = (
+            np.full(n, np.inf)
+            if u_max is None
+            else np.broadcast_to(np.asarray(u_max, float), (n,)).copy()
+        )
+        if not np.all(lim > 0):
+            raise ValueError("u_max: expected positive torque limits (N m)")
+        self.controller, self.reference = controller, reference
+        self.n, self.h = n, 1.0 / rate_hz
+        nz, nw, nref = controller.nz, controller.work_size, 3 * controller.reference_size()
+        m = controller.model.m if controller.needs_measurement else 0
+        sizes = [nz, n, nz, nw, nref, n]
+        offs = np.concatenate([[0], np.cumsum(sizes)])
+        self._buf = np.zeros(int(offs[-1]))
+        self._lay = np.concatenate(
+            [[n, float(m > 0), nz, nw, nref], offs[:6], [self.h, late_factor, np.nan], lim]
+        )
+        self._u = self._buf[offs[1] : offs[1] + n]
+        self._z = self._buf[offs[0] : offs[0] + nz]
+        self._work = self._buf[offs[3] : offs[3] + nw]
+        self._qgood = self._buf[offs[5] : offs[5] + n]
+        self._empty = np.zeros(controller.model.m)
+        self._gains, self._mp, self._rp = (
+            controller.gains,
+            controller.model.params,
+            reference.params,
+        )
+        self._step = _compile(controller, reference)
+        self.faults = {name: 0 for name in FAULTS.values()}
+        self.last_fault = None
+        self.reset(np.zeros(n), np.zeros(n))
+        self._warm()
+
+    def _warm(self):
+        z = self._empty
+        self._step(
+            0.0,
+            self._qgood,
+            self._qgood,
+            z,
+            z,
+            False,
+            self._buf,
+            self._gains,
+            self._mp,
+            self._rp,
+            self._lay,
+        )
+        self.reset(self._qgood.copy(), np.zeros(self.n))
+
+    @property
+    def z(self) -> np.ndarray:
+        """The controller's state (a copy)."""
+        return self._z.copy()
+
+    def reset(self, q0, dq0, z0=None):
+        """Start again: z = z0 (default the controller's), the watchdog cleared."""
+        self._work[:] = np.nan
+        self._z[:] = self.controller.z0 if z0 is None else np.asarray(z0, float)
+        self._qgood[:] = np.asarray(q0, dtype=float)
+        self._lay[13] = np.nan  # no previous step
+        self.faults = {name: 0 for name in FAULTS.values()}
+        self.last_fault = None
+
+    def step(self, t: float, q, dq, x=None, dx=None) -> np.ndarray:
+        """u (n,) N m for the measurement at time t (s); see the module docstring."""
+        have = x is not None and dx is not None
+        if q is None or dq is None:
+            code = self._step(float(t), self._empty[:0], self._empty[:0], self._empty, self._empty,
+                              False, self._buf, self._gains, self._mp, self._rp, self._lay)  # fmt: skip
+        else:
+            code = self._step(float(t), q, dq, x if have else self._empty, dx if have else self._empty,
+                              have, self._buf, self._gains, self._mp, self._rp, self._lay)  # fmt: skip
+        if code:
+            name = FAULTS[code]
+            self.faults[name] += 1
+            self.last_fault = (float(t), name)
+        return self._u

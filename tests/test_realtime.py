@@ -1,0 +1,109 @@
+"""The real-time step API: the same law as the simulator, the watchdog, torque
+limits, no allocation, and the 1 kHz MuJoCo example against fixed-step simulation."""
+
+import runpy
+import tracemalloc
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import manipctl as mc
+from manipctl.realtime import StepController
+
+ARM = mc.TwoLinkArm()
+REF = mc.Reference.setpoint([np.pi / 2, np.pi / 3])
+
+
+def _pid():
+    return mc.PIDGravity(ARM.scaled(1.1, ["m1", "m2", "l1", "l2"]), Kp=10, Ki=2, Kv=5)
+
+
+def test_step_equals_the_law_and_euler_on_z():
+    ctrl = _pid()
+    sc = StepController(ctrl, REF, rate_hz=1000)
+    q, dq = np.array([0.3, 0.1]), np.array([0.2, -0.1])
+    u = sc.step(0.0, q, dq).copy()
+    u_ref, dz = ctrl.law(0.0, q, dq, np.zeros(2), np.zeros(2), ctrl.z0, REF(0.0))
+    assert np.array_equal(u, u_ref)
+    assert np.allclose(sc.z, ctrl.z0 + 1e-3 * dz, atol=0)
+
+
+def test_step_matches_zoh_simulation():
+    """Driven by the simulator's own plant steps, the step API reproduces mode="zoh"."""
+    ctrl = _pid()
+    res = mc.simulate(
+        ARM, ctrl, REF, q0=[0.8, 0.5], t_final=1.0, mode="zoh", rate_hz=1000, dt_out=0.001
+    )
+    sc = StepController(ctrl, REF, rate_hz=1000)
+    sc.reset(res.q[0], res.dq[0])
+    for k in range(0, 1000, 97):
+        sc.reset(res.q[k], res.dq[k], z0=res.integral[k])
+        sc._lay[13] = np.nan
+        u = sc.step(res.t[k], res.q[k], res.dq[k])
+        assert np.allclose(u, res.u[k], atol=1e-12)
+        assert np.allclose(sc.z, res.integral[k + 1], atol=1e-12)
+
+
+def test_watchdog_nan_missing_late_and_limits():
+    ctrl = _pid()
+    sc = StepController(ctrl, REF, rate_hz=1000, u_max=[15.0, 5.0])
+    q, dq = np.array([0.3, 0.1]), np.zeros(2)
+    safe = np.clip(ctrl.model.gravity(q), [-15, -5], [15, 5])
+    u = sc.step(0.0, q, dq).copy()
+    assert np.all(np.abs(u) <= [15, 5]) and np.any(np.abs(u) == [15, 5])  # clipped
+    z1 = sc.z
+    assert np.allclose(sc.step(0.001, np.array([np.nan, 0.1]), dq), safe)
+    assert sc.faults["nonfinite"] == 1 and np.array_equal(sc.z, z1)  # z held
+    assert np.allclose(sc.step(0.002, None, None), safe)
+    assert sc.faults["missing"] == 1
+    assert np.allclose(sc.step(0.010, q, dq), safe)  # 9 periods late
+    assert sc.faults["late"] == 1 and sc.last_fault == (0.010, "late")
+    assert np.allclose(sc.step(0.010, q, dq), safe)  # time did not advance
+    assert sc.faults["late"] == 2
+    sc.reset(q, dq)
+    sc.step(0.0, q, dq)
+    u = sc.step(0.001, q, dq)
+    assert sc.faults == {"missing": 0, "nonfinite": 0, "late": 0} and np.all(np.isfinite(u))
+
+
+def test_task_space_law_needs_its_measurement():
+    ctrl = mc.TaskPDGravity(ARM, Kp=200, Kv=50)
+    sc = StepController(ctrl, mc.Reference.setpoint([0.1, 0.3], space="task"))
+    q = np.array([0.3, 0.4])
+    sc.step(0.0, q, np.zeros(2))
+    assert sc.faults["missing"] == 1
+    x, dx = ARM.fkine(q), np.zeros(2)
+    u = sc.step(0.001, q, np.zeros(2), x, dx)
+    u_ref, _ = ctrl.law(0.001, q, np.zeros(2), x, dx, np.zeros(0), np.array([0.1, 0.3, 0, 0, 0, 0]))
+    assert np.array_equal(u, u_ref)
+
+
+def test_no_allocation_in_the_hot_path():
+    sc = StepController(_pid(), REF)
+    q, dq = np.array([0.3, 0.1]), np.zeros(2)
+    out = sc.step(0.0, q, dq)
+    tracemalloc.start()
+    for k in range(1, 5001):
+        assert sc.step(k * 1e-3, q, dq) is out  # the same buffer, every step
+    current, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    assert peak < 2000, peak  # no arrays: a few Python floats at most
+
+
+def test_bad_step_setup():
+    with pytest.raises(ValueError, match="^rate_hz:"):
+        StepController(_pid(), REF, rate_hz=0)
+    with pytest.raises(ValueError, match="^u_max:"):
+        StepController(_pid(), REF, u_max=-1)
+    with pytest.raises(ValueError, match="^reference:"):
+        StepController(_pid(), mc.Reference.setpoint([0.1, 0.3], space="task"))
+
+
+def test_mujoco_example_matches_fixed_step():
+    mod = runpy.run_path(str(Path(__file__).parents[1] / "examples" / "step_api_mujoco.py"))
+    qs, step = mod["run"](t_final=1.0)
+    ref = mc.simulate(ARM, mc.PDGravity(ARM, Kp=10, Kv=5), REF, q0=[np.pi / 4, np.pi / 6], t_final=1.0,
+                      mode="zoh", rate_hz=1000, dt_out=0.001)  # fmt: skip
+    assert np.abs(qs - ref.q).max() < 1e-12
+    assert step.faults == {"missing": 0, "nonfinite": 0, "late": 0}
