@@ -202,6 +202,9 @@ def main(argv=None) -> int:
     import panda  # the URDF robot against NumPy + Pinocchio
 
     panda.main()
+    import field  # batch throughput and the step API
+
+    field.main()
     return 0
 
 

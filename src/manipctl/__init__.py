@@ -39,6 +39,14 @@ def __getattr__(name):  # MuJoCo is imported only when asked for
         from . import mujoco_plant
 
         return getattr(mujoco_plant, name)
+    if name == "simulate_batch":
+        from .batch import simulate_batch
+
+        return simulate_batch
+    if name == "StepController":
+        from .realtime import StepController
+
+        return StepController
     raise AttributeError(f"module 'manipctl' has no attribute {name!r}")
 
 
@@ -51,6 +59,8 @@ __all__ = [
     "UrdfRobot",
     "MujocoPlant",
     "simulate_mujoco",
+    "simulate_batch",
+    "StepController",
     "Controller",
     "PDGravity",
     "PDDesiredGravity",

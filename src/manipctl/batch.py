@@ -1,0 +1,183 @@
+"""Batch simulation: B independent closed loops, compiled and parallel.
+
+``simulate_batch`` runs B members that share one robot class, one law and one
+reference kind (so one set of kernels: the same ones single runs use), each with
+its own plant parameters, controller model parameters, gains, reference
+parameters and initial state. The members run in a numba ``prange`` loop over
+the cached adaptive-step integrator of :mod:`manipctl.integrators`, each with its
+own workspace, so a diverging member stops alone and the others are untouched.
+
+It returns a :class:`BatchResult` of arrays (statuses, recorded states), and
+``results()`` turns members into ordinary :class:`~manipctl.results.SimResult`
+objects (the same post-processing as ``simulate``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit, prange
+
+from . import integrators as ig
+from . import kernel_types as kt
+from .control.base import Controller
+from .references import Reference
+from .simulate import record
+
+
+@njit(parallel=True, cache=True)
+def _run_batch(plant, PP, ctrl, MP, law, G, ref_fn, RP, n, m, nref, Y0, t_out, rtol, atol, h_max,
+               max_steps, bound, T, Y, S, Wv, WJ, WM, K7):  # fmt: skip
+    B = Y0.shape[0]
+    for b in prange(B):
+        Wb = (
+            Wv[b, 0, :n], Wv[b, 1, :n], Wv[b, 2, : Y0.shape[1] - 2 * n], Wv[b, 3, :nref],
+            Wv[b, 4, :m], Wv[b, 5, :m], WJ[b], Wv[b, 6, :n],
+            Wv[b, 7, : Y0.shape[1] - 2 * n], WM[b, 0], WM[b, 1], WM[b, 2],
+            Wv[b, 8, :n], Wv[b, 9, :n], K7[b], Wv[b, 10, : Y0.shape[1]], Wv[b, 11, : Y0.shape[1]],
+            Wv[b, 12, : Y0.shape[1]], Wv[b, 13, :],
+        )  # fmt: skip
+        st, count, steps, rej = ig.integrate_adaptive(
+            plant, PP[b], ctrl, MP[b], law, G[b], ref_fn, RP[b], n, m, nref, Y0[b], t_out,
+            rtol, atol, h_max, max_steps, bound, T[b], Y[b], Wb,
+        )  # fmt: skip
+        S[b, 0] = st
+        S[b, 1] = count
+        S[b, 2] = steps
+        S[b, 3] = rej
+
+
+@dataclass
+class BatchResult:
+    """B runs: ``status`` (B,) names, ``count`` (B,) valid samples, ``t`` (B, N + 1)
+    and ``y`` (B, N + 1, 2 n + nz) recorded states (rows past ``count`` unused),
+    and what ``results()`` needs to build SimResults."""
+
+    status: list
+    count: np.ndarray
+    n_steps: np.ndarray
+    t: np.ndarray
+    y: np.ndarray
+    plants: list
+    controllers: list
+    references: list
+    info: dict
+
+    def __len__(self):
+        return len(self.status)
+
+    def final_state(self) -> np.ndarray:
+        """(B, 2 n + nz): the last recorded state of each member."""
+        return self.y[np.arange(len(self)), self.count - 1]
+
+    def result(self, b: int):
+        """Member b as a SimResult (the reference, u, the measurement, dz and V
+        recomputed from its recorded states, as ``simulate`` does)."""
+        c = int(self.count[b])
+        info = dict(self.info, member=b, n_steps=int(self.n_steps[b]))
+        return record(self.plants[b], self.controllers[b], self.references[b], self.t[b, :c].copy(),
+                      self.y[b, :c].copy(), self.status[b], info, f"member {b}", self.info["bound"])  # fmt: skip
+
+    def results(self) -> list:
+        return [self.result(b) for b in range(len(self))]
+
+
+def _stack(name, arrays):
+    sizes = {a.shape for a in arrays}
+    if len(sizes) != 1:
+        raise ValueError(f"{name}: every member needs the same size, got {sorted(sizes)}")
+    return np.ascontiguousarray(np.stack(arrays))
+
+
+def simulate_batch(
+    plants,
+    controllers,
+    references,
+    *,
+    q0,
+    dq0=None,
+    t_final: float,
+    rtol: float = 1e-10,
+    atol: float = 1e-10,
+    dt_out: float = 0.01,
+    h_max: float | None = None,
+    max_steps: int = 20_000_000,
+    bound: float = 1e6,
+) -> BatchResult:
+    """Simulate B closed loops in parallel (adaptive step, as ``simulate``'s default).
+
+    plants, controllers, references : a list of B each, or one object shared by all.
+        They must share their kernels (one robot class, one law, one reference kind).
+    q0, dq0 : (B, n) rad, rad/s (dq0 defaults to zero).
+    Other arguments as in ``simulate``. Members run independently: one diverging
+    member ends with its own status and does not change the others' results.
+    """
+    q0 = np.atleast_2d(np.asarray(q0, dtype=float))
+    B = q0.shape[0]
+
+    def as_list(name, v, cls):
+        out = list(v) if isinstance(v, (list, tuple)) else [v] * B
+        if len(out) != B:
+            raise ValueError(f"{name}: expected {B} members (one per row of q0), got {len(out)}")
+        for o in out:
+            if not isinstance(o, cls):
+                raise ValueError(f"{name}: expected {cls.__name__} objects, got {type(o).__name__}")
+        return out
+
+    plants = as_list("plants", plants, object)
+    ctrls = as_list("controllers", controllers, Controller)
+    refs = as_list("references", references, Reference)
+    n = plants[0].n
+    dq0 = np.zeros_like(q0) if dq0 is None else np.atleast_2d(np.asarray(dq0, dtype=float))
+    if q0.shape != (B, n) or dq0.shape != (B, n):
+        raise ValueError(
+            f"q0: expected shape ({B}, {n}) (and dq0 the same), got {q0.shape}, {dq0.shape}"
+        )
+    for name, objs, key in (
+        ("plants", plants, lambda p: p.kernels),
+        ("controllers", [c.model for c in ctrls], lambda p: p.kernels),
+        ("controllers", ctrls, lambda c: (c.law_kernel,)),
+        ("references", refs, lambda r: (r.kernel,)),
+    ):
+        first = key(objs[0])
+        if any(key(o) != first for o in objs):
+            raise ValueError(
+                f"{name}: every member must share the same kernels (robot class, law, reference kind)"
+            )
+    t_final = float(t_final)
+    n_out = int(round(t_final / dt_out))
+    if n_out < 1 or abs(n_out * dt_out - t_final) > 1e-9 * max(1.0, t_final):
+        raise ValueError(f"t_final: {t_final} s is not a whole number of dt_out = {dt_out} s")
+    t_grid = np.linspace(0.0, t_final, n_out + 1)
+    c0 = ctrls[0]
+    m = plants[0].m if c0.needs_measurement else 0
+    nref = 3 * c0.reference_size()
+    Z0 = _stack("controllers z0", [np.asarray(c.z0, float) for c in ctrls])
+    Y0 = np.ascontiguousarray(np.concatenate([q0, dq0, Z0], axis=1))
+    ny = Y0.shape[1]
+    if not np.all(np.isfinite(Y0)):
+        raise ValueError("q0: expected finite initial states")
+    width = max(ny, nref, m, n, c0.work_size, 1)
+    Wv = np.zeros((B, 14, width))
+    Wv[:, 13, :] = np.nan  # the law's scratch (row 13) starts as NaN, as in simulate
+    WJ = np.zeros((B, m, n))
+    WM = np.zeros((B, 3, n, n))
+    K7 = np.zeros((B, 7, ny))
+    T = np.zeros((B, n_out + 2))
+    Y = np.zeros((B, n_out + 2, ny))
+    S = np.zeros((B, 4), dtype=np.int64)
+    _run_batch(
+        kt.model_pointers(plants[0].kernels), _stack("plant params", [p.params for p in plants]),
+        kt.model_pointers(c0.model.kernels), _stack("model params", [c.model.params for c in ctrls]),
+        kt.pointer(c0.law_kernel, kt.LAW_SIG), _stack("gains", [c.gains for c in ctrls]),
+        kt.pointer(refs[0].kernel, kt.REFERENCE_SIG), _stack("reference params", [r.params for r in refs]),
+        n, m, nref, Y0, t_grid, float(rtol), float(atol),
+        float(math.inf if h_max is None else h_max), int(max_steps), float(bound),
+        T, Y, S, Wv, WJ, WM, K7,
+    )  # fmt: skip
+    status = [ig.STATUS[int(s)] for s in S[:, 0]]
+    info = {"mode": "adaptive", "t_final": t_final, "dt_out": dt_out, "rtol": rtol, "atol": atol,
+            "bound": bound, "batch": B}  # fmt: skip
+    return BatchResult(status, S[:, 1].copy(), S[:, 2].copy(), T, Y, plants, ctrls, refs, info)
