@@ -160,6 +160,24 @@ def build_parser() -> argparse.ArgumentParser:
     )
     c.add_argument("--tip", metavar="FRAME", help="the tip frame of a URDF given by path")
 
+    sw = sub.add_parser(
+        "sweep",
+        help="many runs over parameter distributions and gain grids, resumable",
+        description="Run a sweep spec (a built-in name: gain-tradeoff, robustness, fig7-empirical; or a "
+        "TOML path). Writes DIR/chunks/ as it goes (atomically: a killed sweep resumes where it "
+        "stopped, with the same result), then DIR/runs.parquet, DIR/summary.json and figures "
+        "(histograms; heat maps over 2-D grids).",
+    )
+    sw.add_argument("spec", metavar="SPEC", help="a built-in sweep name or a .toml path")
+    sw.add_argument(
+        "--out", metavar="DIR", required=True, help="output folder (reuse it to resume)"
+    )
+    sw.add_argument(
+        "--dask",
+        metavar="WHERE",
+        help="run the chunks on dask: 'local' (a LocalCluster of 2 workers) or tcp://HOST:PORT",
+    )
+
     st = sub.add_parser(
         "stability",
         help="the approximate-Jacobian stability condition: Fig. 7 with a simulated overlay",
@@ -370,6 +388,43 @@ def cmd_check(args) -> int:
     return EXIT_OK if ok else EXIT_FAILED
 
 
+def cmd_sweep(args) -> int:
+    from .scenarios import ScenarioError
+    from .sweep import load_sweep, run_sweep
+
+    if args.dask is not None and args.dask != "local" and not args.dask.startswith("tcp://"):
+        raise ScenarioError(f"--dask: expected 'local' or tcp://HOST:PORT, got {args.dask!r}")
+    spec = load_sweep(args.spec)
+    with Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        TextColumn("{task.completed}/{task.total} runs"),
+        TextColumn("{task.fields[rate]}"),
+        TimeElapsedColumn(),
+        TimeRemainingColumn(),
+        console=err_console,
+    ) as progress:
+        task = progress.add_task(f"sweep {spec.name}", total=None, rate="")
+
+        def tick(k, total):
+            progress.update(task, total=total, advance=k)
+            speed = progress.tasks[0].speed
+            progress.update(task, rate=f"{speed:.0f} runs/s" if speed else "")
+
+        summary = run_sweep(spec, args.out, dask=args.dask, progress=tick)
+    t = Table(title=f"sweep {spec.name}: {summary['runs']} runs")
+    t.add_column("scenario")
+    t.add_column("status")
+    for mname in spec.metrics:
+        t.add_column(f"{mname} (median)")
+    for s, d in summary["by_scenario"].items():
+        t.add_row(s, ", ".join(f"{k} {v}" for k, v in d["status"].items()),
+                  *(f"{d[m]['median']:.3g}" if m in d else "-" for m in spec.metrics))  # fmt: skip
+    console.print(t)
+    console.print(f"wrote {args.out}")
+    return EXIT_OK
+
+
 def cmd_stability(args) -> int:
     import json
 
@@ -474,6 +529,7 @@ def main(argv=None) -> int:
         "reproduce": cmd_reproduce,
         "check": cmd_check,
         "stability": cmd_stability,
+        "sweep": cmd_sweep,
     }
     try:
         return handlers[args.command](args)

@@ -1,0 +1,528 @@
+"""Sweeps: many runs of a scenario over parameter distributions and gain grids,
+written in chunks that survive a kill, optionally on a dask cluster.
+
+A sweep spec (TOML)::
+
+    name = "gain-tradeoff"
+    scenarios = ["pd-gravity-mismatch"]     # base scenarios (a column of the table)
+    runs = 1                                # random draws per grid point
+    seed = 0
+    chunk_size = 25
+    metrics = ["steady_state_error", "peak_abs_u"]
+    [simulation]                            # overrides of every base's [simulation]
+    t_final = 20
+    [[vary]]
+    target = "controller"                   # "plant", "model" or "controller"
+    name = "Kp"
+    grid = [5, 10, 20, 40, 60]              # or relative = 0.2 (+-20 %, uniform) or uniform = [lo, hi]
+
+The design (every run's values) is drawn up front from ``seed``, so a run's values
+depend only on its index. Chunks of ``chunk_size`` runs are written atomically
+(a temporary file, then ``os.replace``) to ``DIR/chunks/``; a restarted sweep
+skips the chunks it finds, so after a ``kill -9`` the same command finishes the
+table, identical to an uninterrupted run. ``DIR/runs.parquet`` (``runs.csv``
+without pyarrow), ``DIR/summary.json`` and the figures come last.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import math
+import os
+import tomllib
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from .scenarios import ScenarioError, load_scenario, number, parse_sim, vector
+
+TARGETS = ("plant", "model", "controller", "jacobian")
+METRIC_NAMES = (
+    "final_error",
+    "steady_state_error",
+    "peak_abs_u",
+    "settling_time_2pct",
+    "V_max_increase",
+)
+
+
+@dataclass
+class Vary:
+    target: str
+    name: str
+    grid: list | None = None
+    relative: float | None = None
+    uniform: tuple | None = None
+
+    @property
+    def column(self) -> str:
+        return f"{self.target}.{self.name}"
+
+
+@dataclass
+class SweepSpec:
+    name: str
+    scenarios: list
+    vary: list
+    runs: int = 1
+    seed: int = 0
+    chunk_size: int = 25
+    metrics: list = field(
+        default_factory=lambda: ["final_error", "steady_state_error", "peak_abs_u"]
+    )
+    sim: dict = field(default_factory=dict)
+    description: str = ""
+    source: str = ""
+
+    def fingerprint(self) -> str:
+        doc = {
+            k: getattr(self, k)
+            for k in ("name", "scenarios", "runs", "seed", "chunk_size", "metrics", "sim")
+        }
+        doc["vary"] = [v.__dict__ for v in self.vary]
+        return hashlib.sha256(json.dumps(doc, sort_keys=True, default=str).encode()).hexdigest()[
+            :16
+        ]
+
+
+def builtin_sweeps() -> list[str]:
+    d = resources.files("manipctl") / "sweeps"
+    return sorted(p.name[:-5] for p in d.iterdir() if p.name.endswith(".toml"))
+
+
+def load_sweep(name_or_path) -> SweepSpec:
+    """Read and validate a sweep spec (a built-in name or a TOML path)."""
+    p = Path(str(name_or_path))
+    if not p.is_file():
+        cand = Path(str(resources.files("manipctl") / "sweeps" / f"{name_or_path}.toml"))
+        if not cand.is_file():
+            raise ScenarioError(
+                f"sweep: no such file or built-in sweep {str(name_or_path)!r}; built-in: {', '.join(builtin_sweeps())}"
+            )
+        p = cand
+    try:
+        doc = tomllib.loads(p.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{p.name}: not valid TOML: {exc}") from None
+    allowed = {
+        "name",
+        "description",
+        "scenarios",
+        "runs",
+        "seed",
+        "chunk_size",
+        "metrics",
+        "simulation",
+        "vary",
+    }
+    for k in doc:
+        if k not in allowed:
+            raise ScenarioError(
+                f"sweep.{k}: unknown key; expected one of {', '.join(sorted(allowed))}"
+            )
+    scen = doc.get("scenarios")
+    if not isinstance(scen, list) or not scen or not all(isinstance(s, str) for s in scen):
+        raise ScenarioError("sweep.scenarios: expected a list of scenario names")
+    for s in scen:
+        _sibling_scenario(p, s)  # validates
+    for k in ("runs", "seed", "chunk_size"):
+        v = doc.get(k, {"runs": 1, "seed": 0, "chunk_size": 25}[k])
+        if isinstance(v, bool) or not isinstance(v, int) or v < (0 if k == "seed" else 1):
+            raise ScenarioError(
+                f"sweep.{k}: expected an integer >= {0 if k == 'seed' else 1}, got {v!r}"
+            )
+    metrics = doc.get("metrics", ["final_error", "steady_state_error", "peak_abs_u"])
+    for m in metrics:
+        if m not in METRIC_NAMES:
+            raise ScenarioError(
+                f"sweep.metrics: unknown metric {m!r}; expected some of {', '.join(METRIC_NAMES)}"
+            )
+    vary = []
+    raw = doc.get("vary", [])
+    if not isinstance(raw, list) or not raw:
+        raise ScenarioError("sweep.vary: expected at least one [[vary]] table")
+    for i, v in enumerate(raw):
+        f = f"sweep.vary[{i}]"
+        if not isinstance(v, dict):
+            raise ScenarioError(f"{f}: expected a table")
+        for k in v:
+            if k not in ("target", "name", "grid", "relative", "uniform"):
+                raise ScenarioError(
+                    f"{f}.{k}: unknown key; expected target, name, grid, relative or uniform"
+                )
+        if v.get("target") not in TARGETS:
+            raise ScenarioError(
+                f"{f}.target: expected one of {', '.join(TARGETS)}, got {v.get('target')!r}"
+            )
+        if not isinstance(v.get("name"), str):
+            raise ScenarioError(f"{f}.name: expected a parameter or gain name")
+        kinds = [k for k in ("grid", "relative", "uniform") if k in v]
+        if len(kinds) != 1:
+            raise ScenarioError(f"{f}: give exactly one of grid, relative or uniform")
+        item = Vary(v["target"], v["name"])
+        if "grid" in v:
+            if not isinstance(v["grid"], list) or not v["grid"]:
+                raise ScenarioError(f"{f}.grid: expected a list of numbers")
+            item.grid = [number(f"{f}.grid[{j}]", x) for j, x in enumerate(v["grid"])]
+        elif "relative" in v:
+            item.relative = number(f"{f}.relative", v["relative"])
+            if not 0 < item.relative < 1:
+                raise ScenarioError(f"{f}.relative: expected a fraction in (0, 1)")
+        else:
+            lo, hi = vector(f"{f}.uniform", v["uniform"], 2)
+            if not lo < hi:
+                raise ScenarioError(f"{f}.uniform: expected [low, high] with low < high")
+            item.uniform = (float(lo), float(hi))
+        vary.append(item)
+    sim = (
+        parse_sim(doc.get("simulation", {}), prefix="sweep.simulation")
+        if "simulation" in doc
+        else {}
+    )
+    spec = SweepSpec(
+        name=doc.get("name", p.stem), scenarios=scen, vary=vary, runs=doc.get("runs", 1),
+        seed=doc.get("seed", 0), chunk_size=doc.get("chunk_size", 25), metrics=metrics, sim=sim,
+        description=doc.get("description", ""), source=str(p),
+    )  # fmt: skip
+    design(spec)  # validates the names against the scenarios
+    return spec
+
+
+def _sibling_scenario(spec_path: Path, name: str):
+    p = spec_path.with_name(f"{name}.toml")
+    return load_scenario(p if p.is_file() else name)
+
+
+def design(spec: SweepSpec) -> list[dict]:
+    """Every run's values, drawn from the seed: {run, scenario, <target.name>: value}."""
+    rng = np.random.default_rng(spec.seed)
+    grids = [v for v in spec.vary if v.grid is not None]
+    rows = []
+    bases = {s: _sibling_scenario(Path(spec.source or "."), s) for s in spec.scenarios}
+    for sc in bases.values():
+        for v in spec.vary:
+            _base_value(sc, v)  # raises on an unknown name
+    for s in spec.scenarios:
+        for combo in itertools.product(*[g.grid for g in grids]) if grids else [()]:
+            for _ in range(spec.runs):
+                row = {"run": len(rows), "scenario": s}
+                values = dict(zip([g.column for g in grids], combo, strict=True))
+                for v in spec.vary:
+                    if v.grid is not None:
+                        row[v.column] = float(values[v.column])
+                    elif v.relative is not None:
+                        row[v.column] = float(
+                            1.0 + rng.uniform(-v.relative, v.relative)
+                        )  # a factor
+                    else:
+                        row[v.column] = float(rng.uniform(*v.uniform))
+                rows.append(row)
+    return rows
+
+
+def _base_value(sc, v: Vary):
+    if v.target == "jacobian":  # a parameter of the law's estimated Jacobian (a robot)
+        jh = sc.controller_args.get("jacobian")
+        if jh is None or not hasattr(jh, v.name):
+            raise ScenarioError(f"sweep.vary: {sc.name} has no Ĵ parameter {v.name!r}")
+        return getattr(jh, v.name)
+    if v.target == "controller":
+        if v.name not in sc.controller_args:
+            raise ScenarioError(
+                f"sweep.vary: {sc.name} has no gain {v.name!r} (it has {', '.join(sc.controller_args)})"
+            )
+        return sc.controller_args[v.name]
+    robot = sc.plant if v.target == "plant" else sc.model
+    if not hasattr(robot, v.name):
+        raise ScenarioError(f"sweep.vary: the {v.target} of {sc.name} has no parameter {v.name!r}")
+    return getattr(robot, v.name)
+
+
+def run_one(spec: SweepSpec, row: dict) -> dict:
+    """Simulate one row of the design and return it with its metrics."""
+    import dataclasses
+
+    from .runner import simulate_scenario
+
+    sc = _sibling_scenario(Path(spec.source or "."), row["scenario"])
+    plant_changes, model_changes, jac_changes, gains = {}, {}, {}, dict(sc.controller_args)
+    for v in spec.vary:
+        val = row[v.column]
+        if v.relative is not None:  # the row holds a factor on the base value
+            val = val * np.asarray(_base_value(sc, v), dtype=float)
+            val = float(val) if val.ndim == 0 else val
+        {
+            "plant": plant_changes,
+            "model": model_changes,
+            "jacobian": jac_changes,
+            "controller": gains,
+        }[v.target][v.name] = val
+    try:
+        if jac_changes:  # only the Jacobian matters: keep each lc within its new link
+            jh = gains["jacobian"]
+            for name, lc in (("l1", "lc1"), ("l2", "lc2")):
+                if name in jac_changes and hasattr(jh, lc):
+                    jac_changes.setdefault(lc, min(getattr(jh, lc), jac_changes[name]))
+            gains["jacobian"] = jh.replace(**jac_changes)
+        sc = dataclasses.replace(
+            sc,
+            plant=sc.plant.replace(**plant_changes) if plant_changes else sc.plant,
+            model=sc.model.replace(**model_changes) if model_changes else sc.model,
+            controller_args=gains,
+        )
+        res = simulate_scenario(sc, **spec.sim)
+        out = dict(row, status=res.status)
+        for mname in spec.metrics:
+            val = res.metrics.get(mname)
+            if mname == "peak_abs_u":
+                val = float(max(val))
+            out[mname] = float("nan") if val is None else float(val)
+    except (ValueError, ScenarioError) as exc:  # an invalid draw: keep the row, say why
+        out = dict(row, status=f"invalid: {str(exc)[:80]}")
+        for mname in spec.metrics:
+            out[mname] = float("nan")
+    return out
+
+
+def run_chunk(spec: SweepSpec, rows: list) -> list:
+    return [run_one(spec, r) for r in rows]
+
+
+def _write_table(rows: list, path: Path) -> Path:
+    """Atomically write rows (list of dicts) as Parquet (or CSV without pyarrow)."""
+    tmp = path.with_name(path.name + ".tmp")
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        cols = {k: [r[k] for r in rows] for k in rows[0]}
+        pq.write_table(pa.table(cols), tmp)
+    except ImportError:  # pragma: no cover - pyarrow is in the sweep extra
+        import csv
+
+        with open(tmp, "w", newline="") as fh:
+            w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+            w.writeheader()
+            for r in rows:
+                w.writerow({k: repr(v) if isinstance(v, float) else v for k, v in r.items()})
+    os.replace(tmp, path)
+    return path
+
+
+def _read_table(path: Path) -> list:
+    if path.suffix == ".parquet":
+        import pyarrow.parquet as pq
+
+        return pq.read_table(path).to_pylist()
+    import csv
+
+    with open(path, newline="") as fh:
+        return [{k: _num(v) for k, v in r.items()} for r in csv.DictReader(fh)]
+
+
+def _num(v):
+    try:
+        return float(v) if "." in v or "e" in v or v in ("nan", "inf", "-inf") else int(v)
+    except ValueError:
+        return v
+
+
+def table_ext() -> str:
+    try:
+        import pyarrow  # noqa: F401
+
+        return ".parquet"
+    except ImportError:  # pragma: no cover
+        return ".csv"
+
+
+def run_sweep(spec: SweepSpec, out, dask: str | None = None, progress=None) -> dict:
+    """Run (or finish) a sweep into ``out``; returns the summary."""
+    out = Path(out)
+    chunks_dir = out / "chunks"
+    chunks_dir.mkdir(parents=True, exist_ok=True)
+    rows = design(spec)
+    fp = spec.fingerprint()
+    meta = out / "design.json"
+    if meta.is_file():
+        old = json.loads(meta.read_text())
+        if old.get("fingerprint") != fp:
+            raise ScenarioError(
+                f"--out: {out} holds another sweep (fingerprint {old.get('fingerprint')}); use a new folder"
+            )
+    else:
+        tmp = meta.with_name("design.json.tmp")
+        tmp.write_text(
+            json.dumps({"fingerprint": fp, "spec": spec.source, "runs": len(rows)}, indent=1)
+        )
+        os.replace(tmp, meta)
+    ext = table_ext()
+    size = spec.chunk_size
+    chunks = [rows[i : i + size] for i in range(0, len(rows), size)]
+    todo = [i for i in range(len(chunks)) if not (chunks_dir / f"chunk-{i:05d}{ext}").is_file()]
+    done_runs = (len(chunks) - len(todo)) * size
+
+    def finish(i, result):
+        _write_table(result, chunks_dir / f"chunk-{i:05d}{ext}")
+        if progress is not None:
+            progress(len(result), len(rows))
+
+    if progress is not None:
+        progress(min(done_runs, len(rows)), len(rows))
+    if dask:
+        from distributed import Client, LocalCluster, as_completed
+
+        cluster = (
+            LocalCluster(n_workers=2, threads_per_worker=1, processes=True)
+            if dask == "local"
+            else None
+        )
+        client = Client(cluster if cluster is not None else dask)
+        try:
+            futures = {client.submit(run_chunk, spec, chunks[i], pure=False): i for i in todo}
+            for fut in as_completed(futures):
+                finish(futures[fut], fut.result())
+        finally:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+    else:
+        for i in todo:
+            finish(i, run_chunk(spec, chunks[i]))
+    table = []
+    for i in range(len(chunks)):
+        table += _read_table(chunks_dir / f"chunk-{i:05d}{ext}")
+    table.sort(key=lambda r: r["run"])
+    _write_table(table, out / f"runs{ext}")
+    summary = summarize(spec, table)
+    tmp = out / "summary.json.tmp"
+    tmp.write_text(json.dumps(summary, indent=1, allow_nan=False, default=_json_default) + "\n")
+    os.replace(tmp, out / "summary.json")
+    figs = sweep_figures(spec, table, out)
+    _report(spec, summary, figs, out)
+    return summary
+
+
+def _report(spec: SweepSpec, summary: dict, figs: list, out: Path) -> Path:
+    """DIR/report.md: the spec, the summary per scenario and every figure."""
+    lines = [
+        f"# sweep {spec.name}",
+        "",
+        spec.description,
+        "",
+        f"{summary['runs']} runs, seed {spec.seed}.",
+        "",
+    ]
+    lines += [
+        "| scenario | status | " + " | ".join(f"{m} (median, min-max)" for m in spec.metrics) + " |"
+    ]
+    lines += ["|---" * (2 + len(spec.metrics)) + "|"]
+    for s, d in summary["by_scenario"].items():
+        cells = [
+            f"{d[m]['median']:.3g} ({d[m]['min']:.3g}-{d[m]['max']:.3g})" if m in d else "-"
+            for m in spec.metrics
+        ]
+        st = ", ".join(f"{k} {v}" for k, v in d["status"].items())
+        lines.append(f"| {s} | {st} | " + " | ".join(cells) + " |")
+    lines.append("")
+    for f in figs:
+        lines += [f"![{f.stem}]({f.name})", ""]
+    p = out / "report.md"
+    p.write_text("\n".join(lines))
+    return p
+
+
+def _json_default(o):
+    if isinstance(o, float) and not math.isfinite(o):
+        return None
+    raise TypeError(type(o))
+
+
+def _finite(xs):
+    return [float(x) for x in xs if isinstance(x, (int, float)) and math.isfinite(x)]
+
+
+def summarize(spec: SweepSpec, table: list) -> dict:
+    out = {"name": spec.name, "runs": len(table), "seed": spec.seed, "by_scenario": {}}
+    for s in spec.scenarios:
+        rows = [r for r in table if r["scenario"] == s]
+        d = {"runs": len(rows), "status": {}}
+        for r in rows:
+            d["status"][r["status"]] = d["status"].get(r["status"], 0) + 1
+        for mname in spec.metrics:
+            vals = _finite(r[mname] for r in rows)
+            if vals:
+                d[mname] = {"mean": float(np.mean(vals)), "median": float(np.median(vals)),
+                            "min": float(np.min(vals)), "max": float(np.max(vals))}  # fmt: skip
+        out["by_scenario"][s] = d
+    return out
+
+
+def sweep_figures(spec: SweepSpec, table: list, out: Path) -> list:
+    """Histograms of the final error and peak torque per scenario, and a heat map of
+    each metric over a 2-D grid."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    paths = []
+    for mname in [
+        m for m in ("steady_state_error", "final_error", "peak_abs_u") if m in spec.metrics
+    ][:2]:
+        fig, ax = plt.subplots(figsize=(6, 3.4))
+        for s in spec.scenarios:
+            vals = _finite(r[mname] for r in table if r["scenario"] == s)
+            if vals:
+                pos = [v for v in vals if v > 0]
+                bins = (
+                    np.geomspace(min(pos), max(pos) * 1.0001, 30)
+                    if mname != "peak_abs_u" and pos
+                    else 30
+                )
+                ax.hist(vals, bins=bins, alpha=0.6, label=s)
+        if mname != "peak_abs_u":
+            ax.set_xscale("log")
+        ax.set_xlabel(mname)
+        ax.set_ylabel("runs")
+        ax.legend(fontsize=8)
+        ax.set_title(f"{spec.name}: {mname}", fontsize=10)
+        fig.subplots_adjust(left=0.12, right=0.97, bottom=0.15, top=0.9)
+        p = out / f"hist_{mname}.png"
+        fig.savefig(p, dpi=110)
+        plt.close(fig)
+        paths.append(p)
+    grids = [v for v in spec.vary if v.grid is not None]
+    if len(grids) == 2:
+        a, b = grids
+        for s in spec.scenarios:
+            for mname in spec.metrics:
+                Z = np.full((len(b.grid), len(a.grid)), np.nan)
+                for r in table:
+                    if r["scenario"] == s:
+                        i, j = b.grid.index(r[b.column]), a.grid.index(r[a.column])
+                        Z[i, j] = r[mname] if isinstance(r[mname], float) else np.nan
+                fig, ax = plt.subplots(figsize=(5.4, 4.2))
+                norm = None
+                pos = Z[np.isfinite(Z) & (Z > 0)]
+                if "error" in mname and pos.size:  # errors span decades: a log colour scale
+                    from matplotlib.colors import LogNorm
+
+                    norm = LogNorm(vmin=pos.min(), vmax=pos.max())
+                im = ax.imshow(Z, origin="lower", aspect="auto", norm=norm,
+                               extent=(-0.5, len(a.grid) - 0.5, -0.5, len(b.grid) - 0.5))  # fmt: skip
+                ax.set_xticks(range(len(a.grid)), [f"{x:g}" for x in a.grid])
+                ax.set_yticks(range(len(b.grid)), [f"{x:g}" for x in b.grid])
+                ax.set_xlabel(a.column)
+                ax.set_ylabel(b.column)
+                fig.colorbar(im, ax=ax, label=mname)
+                ax.set_title(f"{s}: {mname}", fontsize=10)
+                p = out / f"heat_{s}_{mname}.png"
+                fig.savefig(p, dpi=110)
+                plt.close(fig)
+                paths.append(p)
+    return paths

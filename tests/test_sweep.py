@@ -1,0 +1,133 @@
+"""Sweeps: the design, resuming after kill -9 (a real subprocess), dask's
+LocalCluster giving the same table, the shipped specs, bad specs."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pyarrow.parquet as pq
+import pytest
+
+from manipctl.cli import main
+from manipctl.scenarios import ScenarioError
+from manipctl.sweep import builtin_sweeps, design, load_sweep, run_sweep
+
+SPEC = """
+name = "t"
+scenarios = ["pd-gravity-mismatch", "pid-gravity"]
+runs = {runs}
+seed = 3
+chunk_size = {chunk}
+metrics = ["steady_state_error", "peak_abs_u"]
+[simulation]
+t_final = {t_final}
+[[vary]]
+target = "plant"
+name = "m1"
+relative = 0.2
+[[vary]]
+target = "controller"
+name = "Kv"
+grid = [3, 6]
+"""
+
+
+def _spec(tmp_path, runs=4, chunk=4, t_final=2.0):
+    p = tmp_path / "t.toml"
+    p.write_text(SPEC.format(runs=runs, chunk=chunk, t_final=t_final))
+    return p
+
+
+def _table(d):
+    return pq.read_table(Path(d) / "runs.parquet").to_pylist()
+
+
+def test_design_is_fixed_by_the_seed(tmp_path):
+    spec = load_sweep(_spec(tmp_path))
+    a, b = design(spec), design(spec)
+    assert a == b and len(a) == 2 * 2 * 4  # scenarios x grid x runs
+    assert len({r["plant.m1"] for r in a}) == len(a)  # every run its own draw
+    assert all(0.8 <= r["plant.m1"] <= 1.2 for r in a)  # factors within +-20 %
+
+
+def test_kill_9_then_resume_gives_the_same_table(tmp_path):
+    spec = _spec(tmp_path, runs=40, chunk=8, t_final=20.0)  # 160 runs, 20 chunks
+    whole = tmp_path / "whole"
+    run_sweep(load_sweep(spec), whole)
+    killed = tmp_path / "killed"
+    cmd = [sys.executable, "-m", "manipctl.cli", "sweep", str(spec), "--out", str(killed)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 120
+    while time.time() < deadline:
+        chunks = (
+            list((killed / "chunks").glob("chunk-*.parquet"))
+            if (killed / "chunks").is_dir()
+            else []
+        )
+        if len(chunks) >= 3:
+            break
+        time.sleep(0.02)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    done = len(list((killed / "chunks").glob("chunk-*.parquet")))
+    assert 3 <= done < 20, done  # killed halfway
+    assert not (killed / "runs.parquet").exists()
+    assert subprocess.run(cmd, capture_output=True).returncode == 0  # the same command resumes
+    assert _table(killed) == _table(whole)
+
+
+def test_dask_local_cluster_gives_the_same_table(tmp_path):
+    spec = load_sweep(_spec(tmp_path, runs=3, chunk=3))
+    run_sweep(spec, tmp_path / "inproc")
+    run_sweep(spec, tmp_path / "dask", dask="local")
+    assert _table(tmp_path / "dask") == _table(tmp_path / "inproc")
+
+
+def test_shipped_specs_run(tmp_path, capsys):
+    assert set(builtin_sweeps()) == {"gain-tradeoff", "robustness", "fig7-empirical"}
+    assert main(["sweep", "gain-tradeoff", "--out", str(tmp_path / "g")]) == 0
+    s = json.loads((tmp_path / "g" / "summary.json").read_text())
+    rows = _table(tmp_path / "g")
+    assert s["runs"] == len(rows) == 30
+    # the trade-off of Figs. 15-17: more Kp, a smaller offset and a larger peak torque
+    by_kp = {}
+    for r in rows:
+        if r["controller.Kv"] == 5:
+            by_kp[r["controller.Kp"]] = (r["steady_state_error"], r["peak_abs_u"])
+    kps = sorted(by_kp)
+    assert all(by_kp[a][0] > by_kp[b][0] for a, b in zip(kps, kps[1:], strict=False))
+    assert by_kp[kps[-1]][1] > by_kp[kps[0]][1]
+    assert (tmp_path / "g" / "heat_pd-gravity-mismatch_steady_state_error.png").is_file()
+    assert (tmp_path / "g" / "report.md").is_file()
+    for name in ("robustness", "fig7-empirical"):
+        spec = load_sweep(name)
+        assert len(design(spec)) > 0
+
+
+def test_reusing_a_folder_for_another_sweep_is_refused(tmp_path):
+    run_sweep(load_sweep(_spec(tmp_path, runs=1, chunk=2)), tmp_path / "o")
+    with pytest.raises(ScenarioError, match="holds another sweep"):
+        run_sweep(load_sweep(_spec(tmp_path, runs=2, chunk=2)), tmp_path / "o")
+
+
+@pytest.mark.parametrize(
+    "edit,field",
+    [
+        (lambda s: s.replace('name = "m1"', 'name = "mass"'), "sweep.vary"),
+        (lambda s: s.replace('target = "plant"', 'target = "camera"'), "sweep.vary[0].target"),
+        (lambda s: s.replace("relative = 0.2", "relative = 2"), "sweep.vary[0].relative"),
+        (lambda s: s.replace("seed = 3", "seed = 1.5"), "sweep.seed"),
+        (lambda s: s.replace('"peak_abs_u"]', '"speed"]'), "sweep.metrics"),
+        (lambda s: "colour = 1\n" + s, "sweep.colour"),
+    ],
+)
+def test_bad_specs_one_line_exit_2(tmp_path, capsys, edit, field):
+    p = tmp_path / "bad.toml"
+    p.write_text(edit(SPEC.format(runs=1, chunk=2, t_final=1.0)))
+    assert main(["sweep", str(p), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and field in err, err
