@@ -53,7 +53,127 @@ def latency(ctrl, ref, q, n=20_000):
     return np.median(ts) * 1e6, np.percentile(ts, 99) * 1e6
 
 
+def pd_gravity_field(T=20.0, rate=1000.0):
+    """PD + gravity, 20 s, on the chapter's arm: every way a user could run it.
+    Returns rows (name, wall s, note)."""
+    import mujoco
+    import pinocchio as pin
+    from scipy.integrate import solve_ivp
+
+    arm = mc.TwoLinkArm()
+    ctrl = mc.PDGravity(arm, Kp=10, Kv=5)
+    ref = mc.Reference.setpoint([np.pi / 2, np.pi / 3])
+    q0 = np.array([np.pi / 4, np.pi / 6])
+    qd = ref(0)[:2]
+    Kp, Kv = 10 * np.eye(2), 5 * np.eye(2)
+    M, C, D, G = arm.inertia, arm.coriolis, arm.damping, arm.gravity
+
+    def law(q, dq):
+        return -Kv @ dq - Kp @ (q - qd) + G(q)
+
+    def f_np(q, dq, u):
+        return np.linalg.solve(M(q), u - (C(q, dq) + D(q)) @ dq - G(q))
+
+    rows = []
+
+    def timed(name, fn, note):
+        fn()  # warm
+        t0 = time.perf_counter()
+        fn()
+        rows.append((name, time.perf_counter() - t0, note))
+
+    def scipy_run():
+        def rhs(t, y):
+            return np.concatenate([y[2:], f_np(y[:2], y[2:], law(y[:2], y[2:]))])
+
+        solve_ivp(rhs, (0, T), np.concatenate([q0, [0, 0]]), rtol=1e-10, atol=1e-10,
+                  t_eval=np.linspace(0, T, 2001))  # fmt: skip
+
+    def rk4(f):
+        h = 1.0 / rate
+        q, dq = q0.copy(), np.zeros(2)
+        for _ in range(int(T * rate)):
+            u = law(q, dq)
+            k1q, k1v = dq, f(q, dq, u)
+            k2q, k2v = dq + 0.5 * h * k1v, f(q + 0.5 * h * k1q, dq + 0.5 * h * k1v, u)
+            k3q, k3v = dq + 0.5 * h * k2v, f(q + 0.5 * h * k2q, dq + 0.5 * h * k2v, u)
+            k4q, k4v = dq + h * k3v, f(q + h * k3q, dq + h * k3v, u)
+            q = q + h / 6 * (k1q + 2 * k2q + 2 * k3q + k4q)
+            dq = dq + h / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
+
+    urdf = mc.UrdfRobot.two_link()
+    model = urdf._pin_model
+    data = model.createData()
+    Dd = np.diag(urdf.damping(q0))
+
+    def f_pin(q, dq, u):
+        return pin.aba(model, data, q, dq, u - Dd * dq)
+
+    mp = mc.MujocoPlant.two_link()
+
+    def mj_loop():
+        m, d = mp.model, mp.data
+        m.opt.timestep = 1.0 / rate
+        mujoco.mj_resetData(m, d)
+        d.qpos[:] = q0
+        for _ in range(int(T * rate)):
+            d.qfrc_applied[:] = law(d.qpos, d.qvel)
+            mujoco.mj_step(m, d)
+
+    timed("SciPy solve_ivp (RK45) + NumPy", scipy_run, "rtol 1e-10")
+    timed("Python RK4 loop + NumPy", lambda: rk4(f_np), "1 kHz, u held")
+    timed("Pinocchio ABA RK4 loop", lambda: rk4(f_pin), "1 kHz, u held")
+    timed("MuJoCo mj_step loop, controller in Python", mj_loop, "1 kHz, MuJoCo RK4")
+    timed(
+        "manipctl simulate (adaptive)",
+        lambda: mc.simulate(arm, ctrl, ref, q0=q0, t_final=T),
+        "rtol 1e-10",
+    )
+    timed("manipctl simulate (zoh, 1 kHz)",
+          lambda: mc.simulate(arm, ctrl, ref, q0=q0, t_final=T, mode="zoh", rate_hz=rate), "1 kHz, u held")  # fmt: skip
+    B = 2000
+    Q0 = np.tile(q0, (B, 1))
+    simulate_batch(arm, ctrl, ref, q0=Q0[:2], t_final=1.0)
+    t0 = time.perf_counter()
+    simulate_batch(arm, ctrl, ref, q0=Q0, t_final=T, dt_out=0.1)
+    rows.append(
+        (
+            "manipctl simulate_batch, per run",
+            (time.perf_counter() - t0) / B,
+            f"{B} runs, rtol 1e-10",
+        )
+    )
+    return rows
+
+
+def field_table(out_dir: str | None = "results/bench"):
+    """Print the Markdown table of every way to run PD + gravity and draw its plot."""
+    rows = pd_gravity_field()
+    base = rows[0][1]
+    print("\n| PD + gravity, 20 s simulated | wall time | vs SciPy | note |\n|---|---|---|---|")
+    for name, t, note in rows:
+        print(f"| {name} | {t * 1e3:.2f} ms | {base / t:.1f}x | {note} |")
+    if out_dir:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        from pathlib import Path
+
+        import matplotlib.pyplot as plt
+
+        Path(out_dir).mkdir(parents=True, exist_ok=True)
+        fig, ax = plt.subplots(figsize=(7.5, 3.6))
+        ax.barh([r[0] for r in rows][::-1], [r[1] * 1e3 for r in rows][::-1])
+        ax.set_xscale("log")
+        ax.set_xlabel("wall time for 20 s of PD + gravity (ms, log)")
+        fig.subplots_adjust(left=0.45, right=0.97, bottom=0.15, top=0.95)
+        fig.savefig(Path(out_dir) / "field.png", dpi=110)
+        plt.close(fig)
+        print(f"\nwrote {Path(out_dir) / 'field.png'}")
+
+
 def main():
+    field_table()
     batch()
     arm = mc.TwoLinkArm()
     med, p99 = latency(
