@@ -298,13 +298,30 @@ def cmd_reproduce(args) -> int:
         transient=True,
     ) as progress:
         task = progress.add_task("reproduce", total=len(names))
-        for name in names:
-            progress.update(task, description=f"reproduce: {name}")
-            sc = load_scenario(name)
-            res = run_scenario(sc, _cache=cache, **overrides)
-            scenarios[name], results[name] = sc, res
-            figures[name] = _save(res, sc, out, True)
-            progress.advance(task)
+        # figures are most of the time: draw them in worker processes while the next
+        # scenarios simulate
+        import multiprocessing
+        import os
+        from concurrent.futures import ProcessPoolExecutor
+
+        from .plots import scenario_figures
+        from .robots.two_link import TwoLinkArm
+
+        workers = max(1, min(4, os.cpu_count() or 1))
+        pending = {}
+        with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+            for name in names:
+                progress.update(task, description=f"reproduce: {name}")
+                sc = load_scenario(name)
+                res = run_scenario(sc, _cache=cache, **overrides)
+                scenarios[name], results[name] = sc, res
+                d = res.save(out / sc.name)
+                plant = sc.plant if isinstance(sc.plant, TwoLinkArm) else None  # arm snapshots
+                pending[name] = pool.submit(scenario_figures, res, plant, d, sc.figures)
+                progress.advance(task)
+            progress.update(task, description="reproduce: figures")
+            for name, fut in pending.items():
+                figures[name] = fut.result()
     report = write_report(out, results, figures, scenarios)
     table, ok = _claims_table(results)
     console.print(table)

@@ -258,8 +258,33 @@ def plot_fig7(data: dict, path, title=None):
     return Path(path)
 
 
+def _thinned(res, max_points: int = 3000):
+    """Every k-th sample (k = ceil(N / max_points)), the last one kept: line plots of
+    8000 samples draw slowly and look the same."""
+    import dataclasses
+
+    N = res.t.size
+    if N <= max_points:
+        return res
+    idx = np.unique(np.concatenate([np.arange(0, N, -(-N // max_points)), [N - 1]]))
+
+    def cut(a):
+        return a[idx] if isinstance(a, np.ndarray) and a.shape[:1] == (N,) else a
+
+    return dataclasses.replace(
+        res,
+        **{
+            f: cut(getattr(res, f))
+            for f in ("t", "q", "dq", "u", "x", "dx", "pos_d", "vel_d", "acc_d", "dz", "V")
+        },
+        states={k: cut(v) for k, v in res.states.items()},
+        extra={k: cut(v) for k, v in res.extra.items()},
+    )
+
+
 def scenario_figures(res, plant, directory, figures: str = "") -> dict[str, Path]:
     """All figures of one scenario run into ``directory``; returns name -> path."""
+    res = _thinned(res)
     d = Path(directory)
     d.mkdir(parents=True, exist_ok=True)
     tag = f" (Fig. {figures})" if figures else ""
