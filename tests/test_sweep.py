@@ -103,9 +103,18 @@ def test_shipped_specs_run(tmp_path, capsys):
     assert by_kp[kps[-1]][1] > by_kp[kps[0]][1]
     assert (tmp_path / "g" / "heat_pd-gravity-mismatch_steady_state_error.png").is_file()
     assert (tmp_path / "g" / "report.md").is_file()
-    for name in ("robustness", "fig7-empirical"):
-        spec = load_sweep(name)
-        assert len(design(spec)) > 0
+    # the other two shipped specs run whole
+    s = run_sweep(load_sweep("robustness"), tmp_path / "r")
+    pd, sl = s["by_scenario"]["pd-gravity-mismatch"], s["by_scenario"]["slotine-li-setpoint"]
+    assert pd["status"] == {"ok": 100} and sl["status"] == {"ok": 100}
+    assert (
+        sl["steady_state_error"]["max"] < 1e-3 < pd["steady_state_error"]["median"]
+    )  # no offset left
+    s = run_sweep(load_sweep("fig7-empirical"), tmp_path / "f")
+    assert (
+        s["runs"] == 48
+        and (tmp_path / "f" / "heat_approx-jacobian-setpoint_final_error.png").is_file()
+    )
 
 
 def test_reusing_a_folder_for_another_sweep_is_refused(tmp_path):

@@ -231,6 +231,8 @@ def test_eight_wrong_cameras_with_and_without_depth_adaptation():
                             Lk_scale=0.3, Lz_scale=0.3, adapt_depth=adapt)  # fmt: skip
             r = mc.simulate(sc.plant, c, sc.reference, q0=sc.q0, t_final=60, rtol=1e-8, atol=1e-8)
             rms.append(r.metrics["rms_last_5s"] if r.ok else np.inf)
+            if adapt:  # the depth estimate never collapses (the one failure is Ĵ going singular)
+                assert c.estimated_depth(r).min() > 0.14
         summary[adapt] = np.array(rms)
     converged = {k: int(np.sum(v < 1.0)) for k, v in summary.items()}
     assert converged[True] >= 7 and converged[True] >= converged[False]  # measured: 7 and 6
