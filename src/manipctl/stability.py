@@ -42,11 +42,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import kernel_types as kt
+from .batch import simulate_batch
 from .control.approx_jacobian import ApproxJacobianPD, JacobianKernel
 from .control.saturation import Saturation
 from .references import Reference
 from .robots.two_link import L1, L2
-from .simulate import simulate
 
 
 @dataclass(frozen=True)
@@ -314,7 +314,8 @@ def empirical_map(
     progress=None,
 ) -> list[MapPoint]:
     """Simulate Eq. 55 on a grid of gains ratios a and length errors e (Ĵ of
-    :func:`jacobian_error_family`), K_v = k_v I, K_p = a k_v I, exact gravity.
+    :func:`jacobian_error_family`), K_v = k_v I, K_p = a k_v I, exact gravity: one
+    :func:`~manipctl.batch.simulate_batch` per gains ratio.
 
     The horizon is ``max(20, horizon / a)`` s (the slow eigenvalue scales with a).
     A run is ``converged`` if its error falls below ``tol`` m, ``left_region`` if q
@@ -341,20 +342,30 @@ def empirical_map(
         for e in e_values
     }
     for a in a_values:
-        for e in e_values:
-            jh = jacobian_error_family(plant, e)
-            ctrl = ApproxJacobianPD(
-                plant, Kp=a * kv, Kv=kv, jacobian=jh, saturation=sat.kind, level=sat.level
-            )
-            T = max(20.0, horizon / a)
-            res = simulate(
-                plant, ctrl, ref, q0=q0, t_final=T, dt_out=T / 400, rtol=1e-8, atol=1e-10
-            )
-            err = float(np.linalg.norm(res.error[-1])) if res.t.size else math.inf
+        # one batch per gains ratio: every Ĵ of the row shares the kernels and the horizon
+        T = max(20.0, horizon / a)
+        ctrls = [
+            ApproxJacobianPD(
+                plant,
+                Kp=a * kv,
+                Kv=kv,
+                jacobian=jacobian_error_family(plant, e),
+                saturation=sat.kind,
+                level=sat.level,
+            )  # fmt: skip
+            for e in e_values
+        ]
+        batch = simulate_batch(plant, ctrls, ref, q0=np.tile(q0, (len(ctrls), 1)), t_final=T,
+                               dt_out=T / 400, rtol=1e-8, atol=1e-10)  # fmt: skip
+        for b, e in enumerate(e_values):
+            ctrl = ctrls[b]
+            c = int(batch.count[b])
+            qs = batch.y[b, :c, : plant.n]  # the recorded joint path
+            err = float(np.linalg.norm(plant.fkine(qs[-1]) - np.asarray(x_d))) if c else math.inf
             gam = gammas[e]
-            if not np.all(region.contains(res.q)):
+            if not np.all(region.contains(qs)):
                 outcome = "left_region"
-            elif res.status != "ok":
+            elif batch.status[b] != "ok":
                 outcome = "failed"
             elif err < tol:
                 outcome = "converged"
@@ -362,7 +373,7 @@ def empirical_map(
                 outcome = "slow"
             else:
                 outcome = "failed"
-            out.append(MapPoint(float(a), float(e), gam, outcome, err, float(res.t[-1])))
+            out.append(MapPoint(float(a), float(e), gam, outcome, err, float(batch.t[b, c - 1])))
             if progress is not None:
                 progress()
     return out
