@@ -740,30 +740,66 @@ def _rk4_step(t, y, h, n, plant, pp, ctrl, mp, law, gains, ref_fn, rp, W, K, y_s
         y[i] += h / 6.0 * (K[0, i] + 2.0 * K[1, i] + 2.0 * K[2, i] + K[3, i])
 
 
+@njit(cache=True, inline="always")
+def _sensed_law(
+    k, t, y, n, plant, pp, ctrl, mp, law, gains, ref_fn, rp, W, sensor, noise, hist, sb
+):
+    """Sample k of the sensor (module sensors) and the law on what it measured."""
+    q, dq, z, ref, x, dx, J, u, dz = W[:9]
+    w = W[18]
+    m = x.shape[0]
+    _unpack(y, n, q, dq, z)
+    ref_fn(t, rp, ref)
+    delay = int(sensor[0])
+    kind = int(sensor[1])
+    a = sensor[2]
+    D = delay + 1
+    plant[kt.FKINE](q, pp, x)  # the true position now ...
+    for i in range(m):
+        hist[k % D, i] = x[i]
+    for i in range(m):  # ... and what the sensor reports: delayed, noisy
+        x[i] = hist[(k - delay) % D, i] + noise[k, i]  # before sample 0: x(0)
+    if kind == 0:
+        plant[kt.JACOBIAN](q, pp, J)
+        for i in range(m):
+            s = 0.0
+            for j in range(n):
+                s += J[i, j] * dq[j]
+            dx[i] = s
+    else:
+        T = sb[3 * m]
+        for i in range(m):
+            raw = (x[i] - sb[i]) / T
+            sb[i] = x[i]
+            if kind == 1:
+                dx[i] = raw
+            else:
+                sb[m + i] = a * sb[m + i] + (1.0 - a) * raw
+                if kind == 2:
+                    dx[i] = sb[m + i]
+                else:
+                    sb[2 * m + i] = a * sb[2 * m + i] + (1.0 - a) * sb[m + i]
+                    dx[i] = sb[2 * m + i]
+    law(t, q, dq, x, dx, z, ref, gains, ctrl, mp, w, u, dz)
+
+
+@njit(cache=True, inline="always")
+def _NO_SENSOR(W, Y_out):
+    """Stand-ins for the sensor arrays of :func:`_fixed` when there is no sensor
+    (never read; this code may not allocate)."""
+    return W[3], Y_out, Y_out, W[3], Y_out, Y_out, Y_out
+
+
 @njit(**_FAST)
 def _fixed(
-    plant,
-    pp,
-    ctrl,
-    mp,
-    law,
-    gains,
-    ref_fn,
-    rp,
-    n,
-    m,
-    nref,
-    y0,
-    t_out,
-    h,
-    substeps,
-    every,
-    bound,
-    T_out,
-    Y_out,
-    hold,
-    W,
-):
+    plant, pp, ctrl, mp, law, gains, ref_fn, rp, n, m, nref, y0, t_out, h, substeps, every,
+    bound, T_out, Y_out, hold, W, use_sensor, sensor, noise, hist, sb, U_rec, XM, DXM,
+):  # fmt: skip
+    """The fixed-step loop of all three schemes. ``hold``: the law once per period,
+    u held over ``substeps`` RK4 steps of the plant, z by forward Euler; otherwise
+    RK4 of the whole loop. ``use_sensor`` (with ``hold``): the law reads the sensor
+    of :func:`_sensed_law`, and what it saw and applied is recorded at every output
+    sample (the sensor arrays are not touched otherwise)."""
     ny = y0.shape[0]
     N = t_out.shape[0]
     q, dq, z, ref, x, dx, J, u, dz, M, C, D, b, ddq = W[:14]
@@ -782,33 +818,47 @@ def _fixed(
     done = 0
     if _out_of_bounds(y, bound):
         return DIVERGED, count, 0, 0
-    for k in range(steps):
-        done = k + 1
+    for k in range(steps + 1):
         t = t0 + k * h
-        if hold:
-            _law_at(
-                t,
-                y,
-                n,
-                plant,
-                pp,
-                ctrl,
-                mp,
-                law,
-                gains,
-                ref_fn,
-                rp,
-                q,
-                dq,
-                z,
-                ref,
-                x,
-                dx,
-                J,
-                u,
-                dz,
-                w,
+        if use_sensor:
+            _sensed_law(
+                k, t, y, n, plant, pp, ctrl, mp, law, gains, ref_fn, rp, W, sensor, noise, hist, sb
             )
+            if k % every == 0:  # a recorded sample: what the controller saw and did
+                r = k // every
+                for i in range(n):
+                    U_rec[r, i] = u[i]
+                for i in range(m):
+                    XM[r, i] = x[i]
+                    DXM[r, i] = dx[i]
+        if k == steps:
+            break
+        done = k + 1
+        if hold:
+            if not use_sensor:
+                _law_at(
+                    t,
+                    y,
+                    n,
+                    plant,
+                    pp,
+                    ctrl,
+                    mp,
+                    law,
+                    gains,
+                    ref_fn,
+                    rp,
+                    q,
+                    dq,
+                    z,
+                    ref,
+                    x,
+                    dx,
+                    J,
+                    u,
+                    dz,
+                    w,
+                )
             hs = h / substeps
             for s in range(substeps):
                 _rk4_step(
@@ -895,6 +945,8 @@ def integrate_rk4(
         Y_out,
         False,
         W,
+        False,
+        *_NO_SENSOR(W, Y_out),
     )
 
 
@@ -945,6 +997,8 @@ def integrate_zoh(
         Y_out,
         True,
         W,
+        False,
+        *_NO_SENSOR(W, Y_out),
     )
 
 
@@ -965,49 +1019,6 @@ SENSOR_SIG = _SIM_RET(
     kt.mat,  # XM (N, m): the measured position there
     kt.mat,  # DXM (N, m): the estimated velocity there
 )
-
-
-@njit(cache=True, inline="always")
-def _sensed_law(
-    k, t, y, n, plant, pp, ctrl, mp, law, gains, ref_fn, rp, W, sensor, noise, hist, sb
-):
-    """Sample k of the sensor (module sensors) and the law on what it measured."""
-    q, dq, z, ref, x, dx, J, u, dz = W[:9]
-    w = W[18]
-    m = x.shape[0]
-    _unpack(y, n, q, dq, z)
-    ref_fn(t, rp, ref)
-    delay = int(sensor[0])
-    kind = int(sensor[1])
-    a = sensor[2]
-    D = delay + 1
-    plant[kt.FKINE](q, pp, x)  # the true position now ...
-    for i in range(m):
-        hist[k % D, i] = x[i]
-    for i in range(m):  # ... and what the sensor reports: delayed, noisy
-        x[i] = hist[(k - delay) % D, i] + noise[k, i]  # before sample 0: x(0)
-    if kind == 0:
-        plant[kt.JACOBIAN](q, pp, J)
-        for i in range(m):
-            s = 0.0
-            for j in range(n):
-                s += J[i, j] * dq[j]
-            dx[i] = s
-    else:
-        T = sb[3 * m]
-        for i in range(m):
-            raw = (x[i] - sb[i]) / T
-            sb[i] = x[i]
-            if kind == 1:
-                dx[i] = raw
-            else:
-                sb[m + i] = a * sb[m + i] + (1.0 - a) * raw
-                if kind == 2:
-                    dx[i] = sb[m + i]
-                else:
-                    sb[2 * m + i] = a * sb[2 * m + i] + (1.0 - a) * sb[m + i]
-                    dx[i] = sb[2 * m + i]
-    law(t, q, dq, x, dx, z, ref, gains, ctrl, mp, w, u, dz)
 
 
 @njit(SENSOR_SIG, **_FAST)
@@ -1046,76 +1057,10 @@ def integrate_zoh_sensor(
 
     ``hist`` must hold the initial position in every row, and ``sb`` =
     [x(0) (m), v(0) (m), v(0) (m), h]."""
-    ny = y0.shape[0]
-    N = t_out.shape[0]
-    u = W[7]
-    x = W[4]
-    dx = W[5]
-    dz = W[8]
-    K = W[14]
-    y = W[15]
-    y_stage = W[17]
-    _copy(y0, y)
-    t0 = t_out[0]
-    T_out[0] = t0
-    _copy(y, Y_out[0])
-    count = 1
-    steps = (N - 1) * every
-    status = OK
-    t = t0
-    done = 0
-    if _out_of_bounds(y, bound):
-        return DIVERGED, count, 0, 0
-    for k in range(steps + 1):
-        t = t0 + k * h
-        _sensed_law(
-            k, t, y, n, plant, pp, ctrl, mp, law, gains, ref_fn, rp, W, sensor, noise, hist, sb
-        )
-        if k % every == 0:  # a recorded sample: what the controller saw and did
-            r = k // every
-            for i in range(n):
-                U_rec[r, i] = u[i]
-            for i in range(m):
-                XM[r, i] = x[i]
-                DXM[r, i] = dx[i]
-        if k == steps:
-            break
-        done = k + 1
-        hs = h / substeps
-        for s in range(substeps):
-            _rk4_step(
-                t + s * hs,
-                y,
-                hs,
-                n,
-                plant,
-                pp,
-                ctrl,
-                mp,
-                law,
-                gains,
-                ref_fn,
-                rp,
-                W,
-                K,
-                y_stage,
-                True,
-            )
-        for i in range(2 * n, ny):
-            y[i] += h * dz[i - 2 * n]  # forward Euler, as the digital controller does
-        t = t0 + (k + 1) * h
-        if (k + 1) % every == 0:
-            T_out[count] = t
-            _copy(y, Y_out[count])
-            count += 1
-        if _out_of_bounds(y, bound):
-            status = DIVERGED
-            break
-    if status != OK and T_out[count - 1] != t:
-        T_out[count] = t
-        _copy(y, Y_out[count])
-        count += 1
-    return status, count, done, 0
+    return _fixed(
+        plant, pp, ctrl, mp, law, gains, ref_fn, rp, n, m, nref, y0, t_out, h, substeps, every,
+        bound, T_out, Y_out, True, W, True, sensor, noise, hist, sb, U_rec, XM, DXM,
+    )  # fmt: skip
 
 
 @njit(kt.LYAPUNOV_SIG, cache=True, error_model="numpy")
