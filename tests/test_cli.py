@@ -277,6 +277,8 @@ def test_help_on_each_command():
         ["reproduce", "--help"],
         ["check", "--help"],
         ["list", "--help"],
+        ["sweep", "--help"],
+        ["stability", "--help"],
     ):
         proc = subprocess.run(
             [sys.executable, "-m", "manipctl.cli", *args], capture_output=True, text=True
