@@ -3,7 +3,6 @@
 import json
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -284,4 +283,3 @@ def test_help_on_each_command():
             [sys.executable, "-m", "manipctl.cli", *args], capture_output=True, text=True
         )
         assert proc.returncode == 0 and "usage: manipctl" in proc.stdout
-    assert Path  # keep import used
