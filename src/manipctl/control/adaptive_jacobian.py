@@ -27,12 +27,12 @@ import numpy as np
 from numba import njit
 
 from .. import kernel_types as kt
-from .adaptive import AdaptiveController, _project, adaptation_block
+from .adaptive import AdaptiveController, _project, _quadratic_error, adaptation_block
 from .approx_jacobian import SINGULAR_FLAG, lu_solve, pinv_apply
 from .base import Controller, gain_matrix, positive_scalar
 
 # gains = [alpha, Kp (m m), Kv (m m), Lk (pk pk), Lk^-1, proj_k (1 + 3 pk),
-#          Ld (pd pd), Ld^-1, proj_d (1 + 3 pd), pk]
+#          Ld (pd pd), Ld^-1, proj_d (1 + 3 pd), null space [k, centre (n), weights (n)], pk]
 
 
 @njit(cache=True, inline="always")
@@ -50,6 +50,21 @@ def _jhat(q, thk, model, mp, e, Yk, Jh):
             for k in range(pk):
                 acc += Yk[i, k] * thk[k]
             Jh[i, j] = acc
+
+
+@njit(cache=True, inline="always")
+def _layout(gains, m, nz):
+    """Sizes and offsets of the gains vector (see the layout comment above)."""
+    pk = int(gains[gains.shape[0] - 1])
+    pd = nz - pk
+    oKp = 1
+    oKv = oKp + m * m
+    oLk = oKv + m * m
+    oPk = oLk + 2 * pk * pk
+    oLd = oPk + 1 + 3 * pk
+    oPd = oLd + 2 * pd * pd
+    oN = oPd + 1 + 3 * pd
+    return pk, pd, oKp, oKv, oLk, oPk, oLd, oPd, oN
 
 
 @njit(cache=True, inline="always")
@@ -162,16 +177,8 @@ def adaptive_jacobian_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz
     z = [theta_k^ (pk), theta_d^ (pd)]."""
     n = q.shape[0]
     m = x.shape[0]
-    pk = int(gains[gains.shape[0] - 1])
-    pd = z.shape[0] - pk
+    pk, pd, oKp, oKv, oLk, oPk, oLd, oPd, oN = _layout(gains, m, z.shape[0])
     alpha = gains[0]
-    oKp = 1
-    oKv = oKp + m * m
-    oLk = oKv + m * m
-    oPk = oLk + 2 * pk * pk
-    oLd = oPk + 1 + 3 * pk
-    oPd = oLd + 2 * pd * pd
-    oN = oPd + 1 + 3 * pd
     thk = z[:pk]
     thd = z[pk:]
     # scratch
@@ -255,46 +262,22 @@ def adaptive_jacobian_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz
 @njit(kt.LYAPUNOV_SIG, cache=True, error_model="numpy")
 def adaptive_jacobian_lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth):
     """Eq. 94: V = 1/2 s^T M s + 1/2 dtheta_d^T L_d^-1 dtheta_d
-    + 1/2 dtheta_k^T L_k^-1 dtheta_k + 1/2 x~^T (Kp + alpha Kv) x~ (true M, theta)."""
+    + 1/2 dtheta_k^T L_k^-1 dtheta_k + 1/2 x~^T (Kp + alpha Kv) x~ (true M, theta),
+    with s from the law's own dq_r (:func:`_reference_rates`)."""
     n = q.shape[0]
     m = x.shape[0]
-    pk = int(gains[gains.shape[0] - 1])
-    pd = z.shape[0] - pk
+    pk, pd, oKp, oKv, oLk, oPk, oLd, oPd, oN = _layout(gains, m, z.shape[0])
     alpha = gains[0]
-    oKp = 1
-    oKv = oKp + m * m
-    oLk = oKv + m * m
-    oPk = oLk + 2 * pk * pk
-    oLd = oPk + 1 + 3 * pk
-    oPd = oLd + 2 * pd * pd
-    oN = oPd + 1 + 3 * pd
     Jh = np.empty((m, n))
     Yk = np.empty((m, pk))
     e = np.empty(n)
     _jhat(q, z[:pk], plant, pp, e, Yk, Jh)
-    xr = np.empty(m)
-    for i in range(m):
-        xr[i] = ref[m + i] - alpha * (x[i] - ref[i])
     dqr = np.empty(n)
-    A = np.empty((m, m))
-    rhs = np.empty(m)
-    sol = np.empty(m)
-    if n == m:
-        if not pinv_apply(Jh, xr, A, rhs, sol, dqr):
-            return math.nan
-    else:  # Eq. 105: dq_r = Ĵ^T (Ĵ Ĵ^T)^-1 (dx_r - Ĵ psi) + psi
-        psi = np.empty(n)
-        dpsi = np.empty(n)
-        _nullspace(q, gains, oN, psi, dpsi, dq)
-        for i in range(m):
-            acc = 0.0
-            for j in range(n):
-                acc += Jh[i, j] * psi[j]
-            rhs[i] = xr[i] - acc
-        if not pinv_apply(Jh, rhs, A, xr, sol, dqr):
-            return math.nan
-        for j in range(n):
-            dqr[j] += psi[j]
+    ddqr = np.empty(n)  # not needed for V: theta_k^' is passed as zero
+    if not _reference_rates(
+        q, dq, x, dx, ref, z[:pk], np.zeros(pk), alpha, plant, pp, gains, oN, Jh, dqr, ddqr
+    ):
+        return math.nan
     M = np.empty((n, n))
     plant[kt.INERTIA](q, pp, M)
     v = 0.0
@@ -305,17 +288,8 @@ def adaptive_jacobian_lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth)
         for j in range(m):
             kk = gains[oKp + i * m + j] + alpha * gains[oKv + i * m + j]
             v += 0.5 * (x[i] - ref[i]) * kk * (x[j] - ref[j])
-    for i in range(pk):
-        for j in range(pk):
-            v += 0.5 * (truth[i] - z[i]) * gains[oLk + pk * pk + i * pk + j] * (truth[j] - z[j])
-    for i in range(pd):
-        for j in range(pd):
-            v += (
-                0.5
-                * (truth[pk + i] - z[pk + i])
-                * gains[oLd + pd * pd + i * pd + j]
-                * (truth[pk + j] - z[pk + j])
-            )
+    v += _quadratic_error(z[:pk], truth[:pk], gains, oLk + pk * pk)
+    v += _quadratic_error(z[pk:], truth[pk:], gains, oLd + pd * pd)
     return v
 
 
