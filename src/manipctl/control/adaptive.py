@@ -32,7 +32,7 @@ from numba import njit
 
 from .. import kernel_types as kt
 from .base import Controller, gain_matrix, positive_scalar
-from .saturation import KINDS, saturate, saturate_integral
+from .saturation import Saturation, saturate, saturate_integral
 
 # ---------------------------------------------------------------------------------
 # shared compiled pieces
@@ -439,6 +439,21 @@ class AdaptiveController(Controller):
         self.z0 = blk.z0
         return blk.packed
 
+    def _pd_head(self, Kp, Kv, alpha, saturation, level) -> list:
+        """Validate the PD part shared by Eq. 37-38 and Eq. 52-53 and return its packed
+        gains: [Kp (n n), Kv (n n), [alpha, saturation kind, level]]."""
+        n = self.model.n
+        self.Kp = gain_matrix("Kp", Kp, n)
+        self.Kv = gain_matrix("Kv", Kv, n)
+        self.alpha = positive_scalar("alpha", alpha)
+        self.sat = Saturation(saturation, level)  # Definition 1, or a one-line error
+        self.saturation, self.level = self.sat.kind, self.sat.level
+        return [
+            self.Kp.ravel(),
+            self.Kv.ravel(),
+            [self.alpha, float(self.sat.code), self.sat.level],
+        ]
+
     def lyapunov_truth(self, plant) -> np.ndarray | None:
         """The plant's true parameters, or None when they are not in the law's
         parameterization (e.g. a URDF plant under a TwoLinkArm model)."""
@@ -470,12 +485,6 @@ class AdaptiveController(Controller):
         d = super().describe()
         d["projection"] = None if self.projection is None else self.projection.as_dict()
         return d
-
-
-def _saturation_kind(saturation: str) -> float:
-    if saturation not in KINDS:
-        raise ValueError(f"saturation: expected one of {', '.join(KINDS)}, got {saturation!r}")
-    return float(KINDS[saturation])
 
 
 class AdaptiveGravity(AdaptiveController):
@@ -527,17 +536,8 @@ class AdaptiveGravity(AdaptiveController):
         super().__init__(model)
         n = model.n
         p = len(model.gravity_params)
-        self.Kp = gain_matrix("Kp", Kp, n)
-        self.Kv = gain_matrix("Kv", Kv, n)
-        self.alpha = positive_scalar("alpha", alpha)
-        self.saturation = saturation
-        self.level = positive_scalar("level", level)
         self.desired = bool(desired)
-        head = [
-            self.Kp.ravel(),
-            self.Kv.ravel(),
-            [self.alpha, _saturation_kind(saturation), self.level, float(self.desired)],
-        ]
+        head = self._pd_head(Kp, Kv, alpha, saturation, level) + [[float(self.desired)]]
         tail = self._adaptation(L, phi_hat0, projection, p)
         self.gains = np.ascontiguousarray(np.concatenate(head + [tail]))
         self.work_size = 2 * n + n * p + 2 * p
@@ -637,16 +637,7 @@ class DesiredRegressor(AdaptiveController):
         super().__init__(model)
         n = model.n
         p = len(model.dynamic_params)
-        self.Kp = gain_matrix("Kp", Kp, n)
-        self.Kv = gain_matrix("Kv", Kv, n)
-        self.alpha = positive_scalar("alpha", alpha)
-        self.saturation = saturation
-        self.level = positive_scalar("level", level)
-        head = [
-            self.Kp.ravel(),
-            self.Kv.ravel(),
-            [self.alpha, _saturation_kind(saturation), self.level],
-        ]
+        head = self._pd_head(Kp, Kv, alpha, saturation, level)
         tail = self._adaptation(L, theta_hat0, projection, p)
         self.gains = np.ascontiguousarray(np.concatenate(head + [tail]))
         self.work_size = 3 * n + n * p + n + 2 * p

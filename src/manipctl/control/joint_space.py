@@ -11,7 +11,7 @@ from numba import njit
 
 from .. import kernel_types as kt
 from .base import Controller, gain_matrix, positive_scalar
-from .saturation import KINDS, saturate
+from .saturation import Saturation, saturate
 
 
 @njit(cache=True, inline="always")
@@ -150,14 +150,13 @@ class PID(Controller):
         self.Kp = gain_matrix("Kp", Kp, n)
         self.Ki = gain_matrix("Ki", Ki, n)
         self.Kv = gain_matrix("Kv", Kv, n)
-        if saturation is None:
+        if saturation is None:  # the integral of q~ itself (Eq. 35)
             kind = -1
-        elif saturation in KINDS:
-            kind = KINDS[saturation]
-        else:
-            raise ValueError(f"saturation: expected one of {', '.join(KINDS)}, got {saturation!r}")
+            self.level = positive_scalar("level", level)
+        else:  # Eq. 36: a saturation of Definition 1
+            sat = Saturation(saturation, level)
+            kind, self.level = sat.code, sat.level
         self.saturation = saturation
-        self.level = positive_scalar("level", level)
         self.gains = np.concatenate(
             [self.Kp.ravel(), self.Ki.ravel(), self.Kv.ravel(), [float(kind), self.level]]
         )
