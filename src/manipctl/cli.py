@@ -222,6 +222,20 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _progress(unit: str = "", *extra, transient: bool = True) -> Progress:
+    """The progress bar of long commands (on stderr): done/total, elapsed, time left."""
+    return Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        TextColumn("{task.completed}/{task.total}" + unit),
+        *extra,
+        TimeElapsedColumn(),
+        TimeRemainingColumn(),
+        console=err_console,
+        transient=transient,
+    )
+
+
 def expects_failure(res) -> bool:
     """Whether the scenario claims that this run diverges (a ``diverges`` claim)."""
     return any(c.get("kind") == "diverges" for c in res.metrics.get("claims", {}).values())
@@ -288,15 +302,7 @@ def cmd_reproduce(args) -> int:
     overrides = {"t_final": args.t_final} if args.t_final else {}
     cache: dict = {}
     results, figures, scenarios = {}, {}, {}
-    with Progress(
-        TextColumn("{task.description}"),
-        BarColumn(),
-        TextColumn("{task.completed}/{task.total}"),
-        TimeElapsedColumn(),
-        TimeRemainingColumn(),
-        console=err_console,
-        transient=True,
-    ) as progress:
+    with _progress() as progress:
         task = progress.add_task("reproduce", total=len(names))
         # figures are most of the time: draw them in worker processes while the next
         # scenarios simulate
@@ -412,15 +418,7 @@ def cmd_sweep(args) -> int:
     if args.dask is not None and args.dask != "local" and not args.dask.startswith("tcp://"):
         raise ScenarioError(f"--dask: expected 'local' or tcp://HOST:PORT, got {args.dask!r}")
     spec = load_sweep(args.spec)
-    with Progress(
-        TextColumn("{task.description}"),
-        BarColumn(),
-        TextColumn("{task.completed}/{task.total} runs"),
-        TextColumn("{task.fields[rate]}"),
-        TimeElapsedColumn(),
-        TimeRemainingColumn(),
-        console=err_console,
-    ) as progress:
+    with _progress(" runs", TextColumn("{task.fields[rate]}"), transient=False) as progress:
         task = progress.add_task(f"sweep {spec.name}", total=None, rate="")
 
         def tick(k, total):
@@ -504,15 +502,7 @@ def cmd_stability(args) -> int:
 
     a_values = np.geomspace(0.1, 20, args.grid_a)
     e_values = np.linspace(0, 1.2, args.grid_e)
-    with Progress(
-        TextColumn("{task.description}"),
-        BarColumn(),
-        TextColumn("{task.completed}/{task.total} runs"),
-        TimeElapsedColumn(),
-        TimeRemainingColumn(),
-        console=err_console,
-        transient=True,
-    ) as progress:
+    with _progress(" runs") as progress:
         task = progress.add_task("empirical Fig. 7", total=len(a_values) * len(e_values))
         data = st.analyse(
             plant, args.kv, a_values, e_values, region,
