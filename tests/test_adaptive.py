@@ -2,12 +2,11 @@
 their updates recomputed by the test's own code, dV/dt against its derivation,
 projection, and bad gains."""
 
-import math
-
 import numpy as np
 import pytest
 
 import manipctl as mc
+from hand import gravity_regressor_by_hand, regressor_by_hand  # the tests' own formulas
 from manipctl import kernel_types as kt
 from manipctl.control import AdaptiveGravity, DesiredRegressor, Projection, SlotineLi
 from manipctl.control.adaptive import _project
@@ -30,30 +29,6 @@ def runs():
 
 
 # -- the test's own implementations -----------------------------------------------
-
-
-def regressor_by_hand(q, dq, dqr, ddqr):
-    """Example 2 written out again: Y (2, 7) with Y theta = M ddq_r + C dq_r + D dq_r + g."""
-    c1, c2, s2, c12 = math.cos(q[0]), math.cos(q[1]), math.sin(q[1]), math.cos(q[0] + q[1])
-    return np.array(
-        [
-            [
-                ddqr[0],
-                ddqr[1],
-                c2 * (2 * ddqr[0] + ddqr[1]) - s2 * (dq[1] * dqr[0] + (dq[0] + dq[1]) * dqr[1]),
-                dqr[0],
-                0.0,
-                c1,
-                c12,
-            ],
-            [0.0, ddqr[0] + ddqr[1], c2 * ddqr[0] + s2 * dq[0] * dqr[0], 0.0, dqr[1], 0.0, c12],
-        ]
-    )
-
-
-def gravity_regressor_by_hand(q):
-    c12 = math.cos(q[0] + q[1])
-    return np.array([[math.cos(q[0]), c12], [0.0, c12]])
 
 
 def test_hand_regressor_matches_the_dynamics():

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 import manipctl as mc
+from hand import regressor_by_hand  # the tests' own formulas
 from manipctl import kernel_types as kt
 from manipctl.cli import main
 from manipctl.control import (
@@ -64,24 +65,6 @@ def Yk_by_hand(q, dq):
     s1, c1 = math.sin(q[0]), math.cos(q[0])
     s12, c12 = math.sin(q[0] + q[1]), math.cos(q[0] + q[1])
     return np.array([[-s1 * dq[0], -s12 * (dq[0] + dq[1])], [c1 * dq[0], c12 * (dq[0] + dq[1])]])
-
-
-def Y_by_hand(q, dq, dqr, ddqr):
-    c1, c2, s2, c12 = math.cos(q[0]), math.cos(q[1]), math.sin(q[1]), math.cos(q[0] + q[1])
-    return np.array(
-        [
-            [
-                ddqr[0],
-                ddqr[1],
-                c2 * (2 * ddqr[0] + ddqr[1]) - s2 * (dq[1] * dqr[0] + (dq[0] + dq[1]) * dqr[1]),
-                dqr[0],
-                0.0,
-                c1,
-                c12,
-            ],
-            [0.0, ddqr[0] + ddqr[1], c2 * ddqr[0] + s2 * dq[0] * dqr[0], 0.0, dqr[1], 0.0, c12],
-        ]
-    )
 
 
 def tanh_sat(e, level=0.1):
@@ -186,7 +169,7 @@ def adaptive_jacobian_by_hand(q, dq, x, dx, thk, thd, r, Kp, Kv, alpha, Lk, Ld):
     Jinv = np.linalg.inv(Jh)
     ddqr = Jinv @ xrr - Jinv @ Jdot @ Jinv @ xr  # Eq. 84 with d/dt J^-1 = -J^-1 Jdot J^-1
     s = dq - dqr  # Eq. 85
-    Y = Y_by_hand(q, dq, dqr, ddqr)
+    Y = regressor_by_hand(q, dq, dqr, ddqr)
     u = -Jh.T @ f + Y @ thd  # Eq. 90
     dthd = -Ld @ Y.T @ s  # Eq. 92
     return u, dthk, dthd, dqr, ddqr
