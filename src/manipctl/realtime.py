@@ -35,9 +35,8 @@ FAULTS = {MISSING: "missing", NONFINITE: "nonfinite", LATE: "late"}
 
 def _compile(controller: Controller, reference: Reference):
     """The step kernel with the law, the model's kernels and the reference bound in."""
-    law = controller.law_kernel
+    law = kt.bound_law(controller.law_kernel, controller.model.kernels)  # the model bound in
     ref_fn = reference.kernel
-    k0, k1, k2, k3, k4, k5, k6, k7, k8, k9 = controller.model.kernels
     grav = controller.model.kernels[kt.GRAVITY]
 
     @njit(error_model="numpy")
@@ -77,21 +76,7 @@ def _compile(controller: Controller, reference: Reference):
             grav(qgood, mp, u)  # the safe torque: gravity at the last good q
         else:
             ref_fn(t, rp, ref)
-            law(
-                t,
-                q,
-                dq,
-                x,
-                dx,
-                z,
-                ref,
-                gains,
-                (k0, k1, k2, k3, k4, k5, k6, k7, k8, k9),
-                mp,
-                work,
-                u,
-                dz,
-            )
+            law(t, q, dq, x, dx, z, ref, gains, mp, work, u, dz)
             for i in range(nz):
                 z[i] += h * dz[i]  # forward Euler over one period
             for i in range(n):

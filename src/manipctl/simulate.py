@@ -32,6 +32,22 @@ def _state(name, value, n):
     return arr
 
 
+def loop_pieces(plant, controller, reference) -> tuple:
+    """The first eight arguments of every compiled loop: the plant's and the
+    controller's model kernels with their parameters, the law with its gains, and
+    the reference with its parameters."""
+    return (
+        kt.model_pointers(plant.kernels),
+        plant.params,
+        kt.model_pointers(controller.model.kernels),
+        controller.model.params,
+        kt.pointer(controller.law_kernel, kt.LAW_SIG),
+        controller.gains,
+        kt.pointer(reference.kernel, kt.REFERENCE_SIG),
+        reference.params,
+    )
+
+
 def simulate(
     plant: KernelRobot,
     controller: Controller,
@@ -138,14 +154,7 @@ def simulate(
             raise ValueError("sensor: this law does not read the task-space measurement")
     m_measured = m if controller.needs_measurement else 0
     args = (
-        kt.model_pointers(plant.kernels),
-        plant.params,
-        kt.model_pointers(controller.model.kernels),
-        controller.model.params,
-        kt.pointer(controller.law_kernel, kt.LAW_SIG),
-        controller.gains,
-        kt.pointer(reference.kernel, kt.REFERENCE_SIG),
-        reference.params,
+        *loop_pieces(plant, controller, reference),
         n,
         m_measured,
         nref,
@@ -237,16 +246,7 @@ def record(
     nref = 3 * k
     count = T.shape[0]
     ny = Y.shape[1]
-    args = (
-        kt.model_pointers(plant.kernels),
-        plant.params,
-        kt.model_pointers(controller.model.kernels),
-        controller.model.params,
-        kt.pointer(controller.law_kernel, kt.LAW_SIG),
-        controller.gains,
-        kt.pointer(reference.kernel, kt.REFERENCE_SIG),
-        reference.params,
-    )
+    args = loop_pieces(plant, controller, reference)
     U = np.empty((count, n))
     X = np.empty((count, m))
     DX = np.empty((count, m))
