@@ -31,7 +31,7 @@ import numpy as np
 from numba import njit
 
 from .. import kernel_types as kt
-from .base import Controller, gain_matrix, positive_scalar
+from .base import Controller, gain_matrix, half_quadratic, kinetic, positive_scalar
 from .saturation import Saturation, saturate, saturate_integral
 
 # ---------------------------------------------------------------------------------
@@ -82,17 +82,6 @@ def _same(a, b, k):
         if not (a[i] == b[i]):
             return False
     return True
-
-
-@njit(cache=True, inline="always")
-def _quadratic_error(z, truth, gains, oLinv):
-    """1/2 (theta - theta_hat)^T L^-1 (theta - theta_hat)."""
-    p = z.shape[0]
-    v = 0.0
-    for i in range(p):
-        for j in range(p):
-            v += 0.5 * (truth[i] - z[i]) * gains[oLinv + i * p + j] * (truth[j] - z[j])
-    return v
 
 
 # ---------------------------------------------------------------------------------
@@ -173,7 +162,7 @@ def adaptive_gravity_lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth):
             ej = q[j] - ref[j]
             v += 0.5 * dq[i] * M[i, j] * dq[j] + 0.5 * ei * gains[i * n + j] * ej
             v += alpha * si * M[i, j] * dq[j]
-    return v + _quadratic_error(z, truth, gains, oLinv)
+    return v + half_quadratic(z, truth, gains, oLinv)
 
 
 # ---------------------------------------------------------------------------------
@@ -234,16 +223,10 @@ def slotine_li_lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth):
     nn = n * n
     lam = gains[nn]
     oLinv = nn + 1 + p * p
-    M = np.empty((n, n))
-    plant[kt.INERTIA](q, pp, M)
     s = np.empty(n)
     for i in range(n):
         s[i] = dq[i] - ref[n + i] + lam * (q[i] - ref[i])
-    v = 0.0
-    for i in range(n):
-        for j in range(n):
-            v += 0.5 * s[i] * M[i, j] * s[j]
-    return v + _quadratic_error(z, truth, gains, oLinv)
+    return kinetic(plant, pp, q, s) + half_quadratic(z, truth, gains, oLinv)
 
 
 # ---------------------------------------------------------------------------------

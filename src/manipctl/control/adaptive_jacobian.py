@@ -27,9 +27,9 @@ import numpy as np
 from numba import njit
 
 from .. import kernel_types as kt
-from .adaptive import AdaptiveController, _project, _quadratic_error, adaptation_block
+from .adaptive import AdaptiveController, _project, adaptation_block
 from .approx_jacobian import SINGULAR_FLAG, lu_solve, pinv_apply
-from .base import Controller, gain_matrix, positive_scalar
+from .base import Controller, gain_matrix, half_quadratic, kinetic, positive_scalar
 
 # gains = [alpha, Kp (m m), Kv (m m), Lk (pk pk), Lk^-1, proj_k (1 + 3 pk),
 #          Ld (pd pd), Ld^-1, proj_d (1 + 3 pd), null space [k, centre (n), weights (n)], pk]
@@ -278,19 +278,13 @@ def adaptive_jacobian_lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth)
         q, dq, x, dx, ref, z[:pk], np.zeros(pk), alpha, plant, pp, gains, oN, Jh, dqr, ddqr
     ):
         return math.nan
-    M = np.empty((n, n))
-    plant[kt.INERTIA](q, pp, M)
-    v = 0.0
+    s = np.empty(n)
     for i in range(n):
-        for j in range(n):
-            v += 0.5 * (dq[i] - dqr[i]) * M[i, j] * (dq[j] - dqr[j])
-    for i in range(m):
-        for j in range(m):
-            kk = gains[oKp + i * m + j] + alpha * gains[oKv + i * m + j]
-            v += 0.5 * (x[i] - ref[i]) * kk * (x[j] - ref[j])
-    v += _quadratic_error(z[:pk], truth[:pk], gains, oLk + pk * pk)
-    v += _quadratic_error(z[pk:], truth[pk:], gains, oLd + pd * pd)
-    return v
+        s[i] = dq[i] - dqr[i]  # Eq. 85
+    v = kinetic(plant, pp, q, s)
+    v += half_quadratic(x, ref, gains, oKp) + alpha * half_quadratic(x, ref, gains, oKv)
+    v += half_quadratic(z[:pk], truth[:pk], gains, oLk + pk * pk)
+    return v + half_quadratic(z[pk:], truth[pk:], gains, oLd + pd * pd)
 
 
 class AdaptiveJacobian(AdaptiveController):

@@ -26,9 +26,35 @@ evaluated with the true plant; ``truth`` is what ``lyapunov_truth(plant)`` retur
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 from .. import kernel_types as kt
 from ..robots.base import KernelRobot
+
+
+@njit(cache=True, inline="always")
+def kinetic(plant, pp, q, v):
+    """1/2 v^T M(q) v with the plant's own M (the first term of every V here)."""
+    n = q.shape[0]
+    M = np.empty((n, n))
+    plant[kt.INERTIA](q, pp, M)
+    e = 0.0
+    for i in range(n):
+        for j in range(n):
+            e += 0.5 * v[i] * M[i, j] * v[j]
+    return e
+
+
+@njit(cache=True, inline="always")
+def half_quadratic(a, b, K, o):
+    """1/2 (b - a)^T K (b - a) for the first len(a) entries, with K (p, p) stored
+    row-major at K[o:] (a gain, or an L^-1 for a parameter error)."""
+    p = a.shape[0]
+    e = 0.0
+    for i in range(p):
+        for j in range(p):
+            e += 0.5 * (b[i] - a[i]) * K[o + i * p + j] * (b[j] - a[j])
+    return e
 
 
 def gain_matrix(name: str, value, n: int, *, allow_zero: bool = False) -> np.ndarray:

@@ -10,7 +10,7 @@ import numpy as np
 from numba import njit
 
 from .. import kernel_types as kt
-from .base import Controller, gain_matrix, positive_scalar
+from .base import Controller, gain_matrix, half_quadratic, kinetic, positive_scalar
 from .saturation import Saturation, saturate
 
 
@@ -44,15 +44,7 @@ def pd_desired_gravity_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, d
 @njit(kt.LYAPUNOV_SIG, cache=True, error_model="numpy")
 def pd_lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth):
     """Eq. 22: V = 1/2 dq^T M(q) dq + 1/2 q~^T Kp q~, with the true M."""
-    n = q.shape[0]
-    M = np.empty((n, n))
-    plant[kt.INERTIA](q, pp, M)
-    v = 0.0
-    for i in range(n):
-        for j in range(n):
-            v += 0.5 * dq[i] * M[i, j] * dq[j]
-            v += 0.5 * (q[i] - ref[i]) * gains[i * n + j] * (q[j] - ref[j])
-    return v
+    return kinetic(plant, pp, q, dq) + half_quadratic(q, ref, gains, 0)
 
 
 @njit(cache=True, error_model="numpy")

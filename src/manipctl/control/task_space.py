@@ -10,7 +10,7 @@ import numpy as np
 from numba import njit
 
 from .. import kernel_types as kt
-from .base import Controller, gain_matrix
+from .base import Controller, gain_matrix, half_quadratic, kinetic
 from .joint_space import _same_gravity
 
 
@@ -38,18 +38,7 @@ def task_pd_gravity_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
 @njit(kt.LYAPUNOV_SIG, cache=True, error_model="numpy")
 def task_pd_lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth):
     """Eq. 30: V = 1/2 dq^T M(q) dq + 1/2 x~^T Kp x~, with the true M."""
-    n = q.shape[0]
-    m = x.shape[0]
-    M = np.empty((n, n))
-    plant[kt.INERTIA](q, pp, M)
-    v = 0.0
-    for i in range(n):
-        for j in range(n):
-            v += 0.5 * dq[i] * M[i, j] * dq[j]
-    for i in range(m):
-        for j in range(m):
-            v += 0.5 * (x[i] - ref[i]) * gains[i * m + j] * (x[j] - ref[j])
-    return v
+    return kinetic(plant, pp, q, dq) + half_quadratic(x, ref, gains, 0)
 
 
 class TaskPDGravity(Controller):

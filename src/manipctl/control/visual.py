@@ -55,7 +55,7 @@ from ..robots.two_link import KERNELS as ARM_KERNELS
 from ..robots.two_link import L1, L2, TwoLinkArm
 from .adaptive import AdaptiveController, adaptation_block
 from .approx_jacobian import SINGULAR_FLAG, lu_solve
-from .base import Controller, gain_matrix, positive_scalar
+from .base import Controller, gain_matrix, half_quadratic, kinetic, positive_scalar
 
 # camera parameters, appended to the arm's 9: [f, u0, v0, R (9, row-major), t (3)]
 CAM = 9
@@ -455,23 +455,12 @@ def visual_lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth):
     ok, zh, s = _visual_core(q, dq, x, dx, z, ref, gains, plant, pp, u, dz, False)
     if not ok:
         return math.nan
-    M = np.empty((2, 2))
-    plant[kt.INERTIA](q, pp, M)
-    v = 0.0
-    for i in range(2):
-        for j in range(2):
-            v += 0.5 * s[i] * M[i, j] * s[j]
-            kk = gains[oKp + 2 * i + j] + alpha * gains[oKv + 2 * i + j]
-            v += 0.5 * (x[i] - ref[i]) * kk * (x[j] - ref[j])
-    for blk, o, p0, size in ((0, oLd, 0, PD), (1, oLk, PD, PK), (2, oLz, PD + PK, PZ)):
-        if blk == 2 and not adapt:
-            continue
-        for i in range(size):
-            for j in range(size):
-                v += (
-                    0.5 * (truth[p0 + i] - z[p0 + i]) * gains[o + size * size + i * size + j]
-                    * (truth[p0 + j] - z[p0 + j])
-                )  # fmt: skip
+    v = kinetic(plant, pp, q, s)
+    v += half_quadratic(x, ref, gains, oKp) + alpha * half_quadratic(x, ref, gains, oKv)
+    v += half_quadratic(z[:PD], truth[:PD], gains, oLd + PD * PD)
+    v += half_quadratic(z[PD : PD + PK], truth[PD : PD + PK], gains, oLk + PK * PK)
+    if adapt:  # without depth adaptation the theta_z term is not part of V
+        v += half_quadratic(z[PD + PK :], truth[PD + PK :], gains, oLz + PZ * PZ)
     return v
 
 
