@@ -11,7 +11,10 @@ returns the torque ``u`` (n,) N m and ``dz``. ``ref`` is the reference evaluated
 ``space``. ``gains`` is the flat float64 vector that the class packs and the kernel
 unpacks; its layout is documented by each class. ``work`` is scratch space of
 ``work_size`` floats that the caller allocates once, so that a law (a regressor
-product, a matrix-vector product) allocates nothing per call.
+product, a matrix-vector product) need not allocate per call. The joint-space laws,
+task-space PD, the adaptive laws of ``adaptive.py`` and the approximate-Jacobian
+family allocate nothing; the adaptive-Jacobian and visual laws still allocate their
+small temporaries inside the kernel, and so do the URDF robots' model kernels.
 
 The state lives in ``z``, never in ``self``: an integrator evaluates the law at trial
 points that it may throw away. Where the chapter proves dV/dt <= 0, the controller

@@ -22,7 +22,7 @@ def task_pd_gravity_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
     """
     n = q.shape[0]
     m = x.shape[0]
-    J = np.empty((m, n))
+    J = work[: m * n].reshape((m, n))  # scratch: nothing allocated per call
     model[kt.JACOBIAN](q, mp, J)
     model[kt.GRAVITY](q, mp, u)
     for i in range(m):
@@ -68,6 +68,7 @@ class TaskPDGravity(Controller):
         self.Kp = gain_matrix("Kp", Kp, m)
         self.Kv = gain_matrix("Kv", Kv, m)
         self.gains = np.concatenate([self.Kp.ravel(), self.Kv.ravel()])
+        self.work_size = m * model.n
 
     def lyapunov_valid(self, plant) -> bool:
         try:
