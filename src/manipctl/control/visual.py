@@ -214,27 +214,22 @@ class VisualArm(KernelRobot):
         return self.camera.theta_z(self.arm.l1, self.arm.l2)
 
     def depth(self, q) -> float:
-        """Z(q) (m): the tip's depth in the camera frame."""
-        c1, s1 = math.cos(q[0]), math.sin(q[0])
-        c12, s12 = math.cos(q[0] + q[1]), math.sin(q[0] + q[1])
-        return float(np.array([c1, c12, s1, s12, 1.0]) @ self.depth_params)
+        """Z(q) (m): the tip's depth in the camera frame, y_z(q)^T theta_z (Eq. 99)."""
+        return float(_yz(np.asarray(q, dtype=float)) @ self.depth_params)
 
     def kinematic_regressor(self, q, dq):  # Eq. 100 needs x: see kinematic_regressor_at
         raise NotImplementedError("VisualArm: use kinematic_regressor_at(x, q, v) (it needs x)")
 
     def kinematic_regressor_at(self, x, q, v) -> np.ndarray:
-        """Y_k(x, q, v) (2, 12) of Eq. 100: L(x) J_m(q) v = Y_k theta_k."""
-        w = _w(q, v)
-        Y = np.zeros((2, 12))
-        Y[0, 0:4] = w
-        Y[1, 4:8] = w
-        Y[0, 8:12] = -x[0] * w
-        Y[1, 8:12] = -x[1] * w
+        """Y_k(x, q, v) (2, 12) of Eq. 100: L(x) J_m(q) v = Y_k theta_k (the law's kernel)."""
+        Y = np.empty((2, 12))
+        f = np.ascontiguousarray
+        _yk_into(f(x, float), f(q, float), f(v, float), Y)
         return Y
 
     def depth_regressor(self, q, dx) -> np.ndarray:
         """Y_z(q, dx) (2, 5) of Eq. 99: Z(q) dx = Y_z theta_z."""
-        return np.outer(dx, _yz(q))
+        return np.outer(dx, _yz(np.asarray(q, dtype=float)))
 
     def back_project(self, pixel) -> np.ndarray:
         """The joint angles (elbow up) that put the tip at ``pixel``: the ray meets
@@ -251,18 +246,6 @@ class VisualArm(KernelRobot):
         return {"robot": "two-link + camera", **self.arm.as_dict(), "camera": self.camera.as_dict()}
 
 
-def _w(q, v):
-    s1, c1 = math.sin(q[0]), math.cos(q[0])
-    s12, c12 = math.sin(q[0] + q[1]), math.cos(q[0] + q[1])
-    return np.array([-s1 * v[0], -s12 * (v[0] + v[1]), c1 * v[0], c12 * (v[0] + v[1])])
-
-
-def _yz(q):
-    return np.array(
-        [math.cos(q[0]), math.cos(q[0] + q[1]), math.sin(q[0]), math.sin(q[0] + q[1]), 1.0]
-    )
-
-
 # ------------------------------------------------------------------------------
 # the law
 #
@@ -270,6 +253,14 @@ def _yz(q):
 #          L_z block]   (blocks: L, L^-1, projection, as adaptation_block packs them)
 # z = [theta_d (7), theta_k (12), theta_z (5)]
 PD, PK, PZ = 7, 12, 5
+
+
+@njit(cache=True)
+def _yz(q):
+    """y_z(q) of Eq. 99: Z = y_z^T theta_z."""
+    return np.array(
+        [math.cos(q[0]), math.cos(q[0] + q[1]), math.sin(q[0]), math.sin(q[0] + q[1]), 1.0]
+    )
 
 
 @njit(cache=True, inline="always")
@@ -302,7 +293,7 @@ def _visual_core(q, dq, x, dx, z, ref, gains, model, mp, u, dz, want_u):
     thz = z[PD + PK :]
     s1, c1 = math.sin(q[0]), math.cos(q[0])
     s12, c12 = math.sin(q[0] + q[1]), math.cos(q[0] + q[1])
-    yz = np.array([c1, c12, s1, s12, 1.0])
+    yz = _yz(q)
     w12 = dq[0] + dq[1]
     dyz = np.array([-s1 * dq[0], -s12 * w12, c1 * dq[0], c12 * w12, 0.0])
     zh = 0.0
@@ -561,7 +552,7 @@ class VisualServo(AdaptiveController):
 
     def estimated_depth(self, result) -> np.ndarray:
         """ẑ(t) (N,) m from the recorded theta_z^."""
-        yz = np.array([_yz(q) for q in result.q])
+        yz = np.array([_yz(np.ascontiguousarray(q)) for q in result.q])
         return np.sum(yz * result.theta_z_hat, axis=1)
 
     def metrics(self, result, plant) -> dict:
