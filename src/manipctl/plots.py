@@ -287,7 +287,7 @@ def scenario_figures(res, plant, directory, figures: str = "") -> dict[str, Path
     res = _thinned(res)
     d = Path(directory)
     d.mkdir(parents=True, exist_ok=True)
-    tag = f" (Fig. {figures})" if figures else ""
+    tag = (f" (Fig. {figures})" if figures[:1].isdigit() else f" ({figures})") if figures else ""
     out = {"errors": plot_errors(res, d / "errors.png", f"{res.name}: position error{tag}")}
     tracking = res.space == "joint" and np.ptp(res.pos_d, axis=0).max() > 0
     if tracking:  # Figs. 22-25: each joint against its reference
