@@ -16,9 +16,19 @@ QD = [math.pi / 2, math.pi / 3]
 
 def test_tableau_matches_scipy_rk45():
     assert np.allclose(ig.DENSE_P, RK45.P, rtol=0, atol=1e-15)
-    assert np.allclose([ig.B1, 0, ig.B3, ig.B4, ig.B5, ig.B6], RK45.B, atol=1e-16)
-    assert np.allclose([ig.E1, 0, ig.E3, ig.E4, ig.E5, ig.E6, ig.E7], RK45.E, atol=1e-16)
-    assert np.allclose([0, ig.C2, ig.C3, ig.C4, ig.C5, 1], RK45.C, atol=1e-16)
+    assert np.allclose(ig.DP_A[:6, :5], RK45.A, rtol=0, atol=1e-16)
+    assert np.allclose(ig.DP_A[6, :6], RK45.B, atol=1e-16)  # first same as last
+    assert np.allclose(ig.DP_E, RK45.E, atol=1e-16)
+    assert np.allclose(ig.DP_C[:6], RK45.C, atol=1e-16)
+    assert ig.DP_C[6] == 1.0
+
+
+def test_tableaux_are_consistent():
+    """Row sums of A equal C (every stage at its own time), and the weights sum to 1."""
+    for A, C in ((ig.DP_A, ig.DP_C), (ig.RK4_A, ig.RK4_C)):
+        assert np.allclose(A.sum(axis=1), C, rtol=0, atol=1e-15)
+        assert np.allclose(np.triu(A), 0)  # explicit
+    assert abs(ig.RK4_B.sum() - 1) < 1e-15 and abs(ig.DP_E.sum()) < 1e-15
 
 
 @pytest.fixture(scope="module")

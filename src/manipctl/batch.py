@@ -31,18 +31,18 @@ from .simulate import record
 def _run_batch(plant, PP, ctrl, MP, law, G, ref_fn, RP, n, m, nref, Y0, t_out, rtol, atol, h_max,
                max_steps, bound, T, Y, S, Wv, WJ, WM, K7):  # fmt: skip
     B = Y0.shape[0]
+    ny = Y0.shape[1]
     for b in prange(B):
-        Wb = (
-            Wv[b, 0, :n], Wv[b, 1, :n], Wv[b, 2, : Y0.shape[1] - 2 * n], Wv[b, 3, :nref],
-            Wv[b, 4, :m], Wv[b, 5, :m], WJ[b], Wv[b, 6, :n],
-            Wv[b, 7, : Y0.shape[1] - 2 * n], WM[b, 0], WM[b, 1], WM[b, 2],
-            Wv[b, 8, :n], Wv[b, 9, :n], K7[b], Wv[b, 10, : Y0.shape[1]], Wv[b, 11, : Y0.shape[1]],
-            Wv[b, 12, : Y0.shape[1]], Wv[b, 13, :],
+        L = ig.Loop(plant, PP[b], ctrl, MP[b], law, G[b], ref_fn, RP[b], n)
+        W = ig.Work(
+            Wv[b, 0, :n], Wv[b, 1, :n], Wv[b, 2, : ny - 2 * n], Wv[b, 3, :nref],
+            Wv[b, 4, :m], Wv[b, 5, :m], WJ[b], Wv[b, 6, :n], Wv[b, 7, : ny - 2 * n],
+            WM[b, 0], WM[b, 1], WM[b, 2], Wv[b, 8, :n], Wv[b, 9, :n],
+            K7[b], Wv[b, 10, :ny], Wv[b, 11, :ny], Wv[b, 12, :],
         )  # fmt: skip
         st, count, steps, rej = ig.integrate_adaptive(
-            plant, PP[b], ctrl, MP[b], law, G[b], ref_fn, RP[b], n, m, nref, Y0[b], t_out,
-            rtol, atol, h_max, max_steps, bound, T[b], Y[b], Wb,
-        )  # fmt: skip
+            L, W, Y0[b], t_out, rtol, atol, h_max, max_steps, bound, T[b], Y[b]
+        )
         S[b, 0] = st
         S[b, 1] = count
         S[b, 2] = steps
@@ -147,10 +147,8 @@ def simulate_batch(
                 f"{name}: every member must share the same kernels (robot class, law, reference kind)"
             )
     t_final = float(t_final)
-    n_out = int(round(t_final / dt_out))
-    if n_out < 1 or abs(n_out * dt_out - t_final) > 1e-9 * max(1.0, t_final):
-        raise ValueError(f"t_final: {t_final} s is not a whole number of dt_out = {dt_out} s")
-    t_grid = np.linspace(0.0, t_final, n_out + 1)
+    t_grid = ig.output_grid(t_final, dt_out)
+    n_out = t_grid.size - 1
     c0 = ctrls[0]
     m = plants[0].m if c0.needs_measurement else 0
     nref = 3 * c0.reference_size()
@@ -160,8 +158,8 @@ def simulate_batch(
     if not np.all(np.isfinite(Y0)):
         raise ValueError("q0: expected finite initial states")
     width = max(ny, nref, m, n, c0.work_size, 1)
-    Wv = np.zeros((B, 14, width))
-    Wv[:, 13, :] = np.nan  # the law's scratch (row 13) starts as NaN, as in simulate
+    Wv = np.zeros((B, 13, width))
+    Wv[:, 12, :] = np.nan  # the law's scratch (row 12) starts as NaN, as in simulate
     WJ = np.zeros((B, m, n))
     WM = np.zeros((B, 3, n, n))
     K7 = np.zeros((B, 7, ny))

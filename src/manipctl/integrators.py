@@ -6,19 +6,29 @@ model kernels (forward dynamics, Eq. 3), the controller's law and the reference,
 all passed as function pointers, so each integrator below is compiled once and
 cached for every plant, law and reference.
 
+Every integrator takes two bundles: a :class:`Loop` (the compiled pieces of the
+closed loop: the plant's and the controller's model kernels with their parameters,
+the law with its gains, the reference with its parameters, and n) and a
+:class:`Work` (every buffer, allocated once in Python by :func:`workspace`).
+
 Schemes
 -------
 ``integrate_adaptive``
     Dormand-Prince 5(4) with error control on every component of y and Shampine's
     4th-order dense output onto the output grid (the scheme of MATLAB's ode45 and
-    SciPy's RK45).
+    SciPy's RK45). The stages are driven by the tableau ``DP_A``, ``DP_C``,
+    ``DP_E``, ``DENSE_P``; a new explicit scheme is a new table.
 ``integrate_rk4``
-    Classic fixed-step RK4, the law evaluated at every stage.
+    Classic fixed-step RK4 (the tableau ``RK4_A``, ``RK4_B``, ``RK4_C``), the law
+    evaluated at every stage.
 ``integrate_zoh``
-    A digital controller: at each sample the law is evaluated once, u is held for
-    the sample period while the plant is integrated with RK4 sub-steps, and the
-    controller state is updated by forward Euler, ``z_{k+1} = z_k + T dz_k``
-    (what a controller running at that rate computes).
+    A digital controller: at each sample :func:`controller_period` evaluates the
+    law once and advances the controller state by forward Euler,
+    ``z_{k+1} = z_k + T dz_k`` (what a controller running at that rate computes),
+    and u is held for the sample period while the plant is integrated with RK4
+    sub-steps. :class:`~manipctl.realtime.StepController` (and through it the
+    MuJoCo loop) calls the same :func:`controller_period`, so the three agree by
+    construction.
 
 Every integrator stops when the state stops being finite or leaves ``|y_i| <=
 bound``, and returns the samples computed so far plus the last state reached.
@@ -30,9 +40,11 @@ rows of ``T_out``/``Y_out`` are valid.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit, types
+from numba.extending import typeof_impl
 
 from . import kernel_types as kt
 
@@ -42,22 +54,22 @@ MAX_STEPS = 2
 STEP_UNDERFLOW = 3
 STATUS = {OK: "ok", DIVERGED: "diverged", MAX_STEPS: "max_steps", STEP_UNDERFLOW: "step_underflow"}
 
-# Dormand-Prince 5(4) tableau
-C2, C3, C4, C5 = 1 / 5, 3 / 10, 4 / 5, 8 / 9
-A21 = 1 / 5
-A31, A32 = 3 / 40, 9 / 40
-A41, A42, A43 = 44 / 45, -56 / 15, 32 / 9
-A51, A52, A53, A54 = 19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729
-A61, A62, A63, A64, A65 = 9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656
-B1, B3, B4, B5, B6 = 35 / 384, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84
-E1, E3, E4, E5, E6, E7 = (
-    -71 / 57600,
-    71 / 16695,
-    -71 / 1920,
-    17253 / 339200,
-    -22 / 525,
-    1 / 40,
+# --- tableaux -----------------------------------------------------------------
+# Dormand-Prince 5(4). Row 6 of A is the 5th-order solution (first same as last).
+DP_C = np.array([0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0, 1.0])
+DP_A = np.array(
+    [
+        [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        [1 / 5, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        [3 / 40, 9 / 40, 0.0, 0.0, 0.0, 0.0, 0.0],
+        [44 / 45, -56 / 15, 32 / 9, 0.0, 0.0, 0.0, 0.0],
+        [19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729, 0.0, 0.0, 0.0],
+        [9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656, 0.0, 0.0],
+        [35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84, 0.0],
+    ]
 )
+#: the error estimate: the 5th-order minus the embedded 4th-order weights
+DP_E = np.array([-71 / 57600, 0.0, 71 / 16695, -71 / 1920, 17253 / 339200, -22 / 525, 1 / 40])
 # Shampine's dense output: y(t + th h) = y + h * sum_i K_i * (P_i . [th, th^2, th^3, th^4])
 DENSE_P = np.array(
     [
@@ -70,6 +82,95 @@ DENSE_P = np.array(
         [0.0, 40617522 / 29380423, -110615467 / 29380423, 69997945 / 29380423],
     ]
 )
+# classic RK4
+RK4_C = np.array([0.0, 0.5, 0.5, 1.0])
+RK4_A = np.array(
+    [[0.0, 0.0, 0.0, 0.0], [0.5, 0.0, 0.0, 0.0], [0.0, 0.5, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]]
+)
+RK4_B = np.array([1 / 6, 1 / 3, 1 / 3, 1 / 6])
+
+
+# --- the two bundles ----------------------------------------------------------
+class Loop(NamedTuple):
+    """The compiled pieces of one closed loop (built by ``simulate.loop_pieces``)."""
+
+    plant: object  #: the plant's model kernels (kernel_types.MODEL)
+    pp: np.ndarray  #: the plant's parameters
+    ctrl: object  #: the controller's model kernels
+    mp: np.ndarray  #: the controller model's parameters
+    law: object  #: the law (kernel_types.LAW)
+    gains: np.ndarray  #: the law's packed gains
+    ref_fn: object  #: the reference (kernel_types.REFERENCE)
+    rp: np.ndarray  #: the reference's parameters
+    n: int  #: joints
+
+
+LOOP = types.NamedTuple(
+    (kt.MODEL, kt.vec, kt.MODEL, kt.vec, kt.LAW, kt.vec, kt.REFERENCE, kt.vec, kt.i8), Loop
+)
+
+
+@typeof_impl.register(Loop)
+def _typeof_loop(val, c):
+    # numba would type a named tuple member by member on every call (~0.2 ms for the
+    # ten-pointer models); a Loop is only built by simulate.loop_pieces, whose
+    # members have exactly these types
+    return LOOP
+
+
+class Work(NamedTuple):
+    """Every buffer an integrator writes, allocated once by :func:`workspace`."""
+
+    q: np.ndarray  #: (n,) the state unpacked from y
+    dq: np.ndarray  #: (n,)
+    z: np.ndarray  #: (nz,)
+    ref: np.ndarray  #: (nref,) the reference at t
+    x: np.ndarray  #: (m,) the measurement (m = 0: the law does not read it)
+    dx: np.ndarray  #: (m,)
+    J: np.ndarray  #: (m, n)
+    u: np.ndarray  #: (n,) the law's torque
+    dz: np.ndarray  #: (nz,)
+    M: np.ndarray  #: (n, n) forward dynamics
+    C: np.ndarray  #: (n, n)
+    D: np.ndarray  #: (n, n)
+    b: np.ndarray  #: (n,)
+    ddq: np.ndarray  #: (n,)
+    K: np.ndarray  #: (7, ny) the Runge-Kutta stages
+    y: np.ndarray  #: (ny,) the current state
+    y_stage: np.ndarray  #: (ny,) a stage's state (the proposed step after the last stage)
+    w: np.ndarray  #: (nw,) the law's scratch space
+
+
+WORK = types.NamedTuple(
+    (kt.vec,) * 6 + (kt.mat, kt.vec, kt.vec) + (kt.mat,) * 3 + (kt.vec, kt.vec)
+    + (kt.mat, kt.vec, kt.vec, kt.vec),
+    Work,
+)  # fmt: skip
+
+
+@typeof_impl.register(Work)
+def _typeof_work(val, c):
+    return WORK  # a Work is only built by workspace() (or in compiled code)
+
+
+def workspace(n: int, m: int, nref: int, ny: int, nw: int = 0) -> Work:
+    """Every buffer an integrator needs, allocated here, in Python.
+
+    The integrators are compiled without numba's reference counting (``_nrt=False``),
+    which makes them about three times faster: each array passed to a kernel
+    pointer otherwise costs atomic incref/decref operations. Such code must not
+    allocate, so the buffers come from here. ``m = 0`` skips the task-space
+    measurement during integration (for laws that do not read x); ``nw`` is the
+    size of the law's scratch space (``Controller.work_size``).
+    """
+    e = np.empty
+    nz = ny - 2 * n
+    return Work(
+        e(n), e(n), e(nz), e(nref), e(m), e(m), e((m, n)), e(n), e(nz),
+        e((n, n)), e((n, n)), e((n, n)), e(n), e(n),
+        e((7, ny)), e(ny), e(ny),
+        np.full(nw, np.nan),  # NaN: a law's cache key never matches at the start
+    )  # fmt: skip
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -107,159 +208,107 @@ def _solve_spd(A, b, out):
     return True
 
 
-WORKSPACE = types.Tuple(
-    (
-        kt.vec,
-        kt.vec,
-        kt.vec,
-        kt.vec,
-        kt.vec,
-        kt.vec,
-        kt.mat,
-        kt.vec,
-        kt.vec,
-    )  # q dq z ref x dx J u dz
-    + (kt.mat, kt.mat, kt.mat, kt.vec, kt.vec)  # M C D b ddq
-    + (kt.mat, kt.vec, kt.vec, kt.vec)  # K (7, ny) stages, y, y_new, y_stage
-    + (kt.vec,)  # the law's scratch space
-)
-
-
-def workspace(n: int, m: int, nref: int, ny: int, nw: int = 0) -> tuple:
-    """Every buffer an integrator needs, allocated here, in Python.
-
-    The integrators are compiled without numba's reference counting (``_nrt=False``),
-    which makes them about three times faster: each array passed to a kernel
-    pointer otherwise costs atomic incref/decref operations. Such code must not
-    allocate, so the buffers come from here. ``m = 0`` skips the task-space
-    measurement during integration (for laws that do not read x); ``nw`` is the
-    size of the law's scratch space (``Controller.work_size``).
-    """
-    nz = ny - 2 * n
-    e = np.empty
-    return (
-        e(n),
-        e(n),
-        e(nz),
-        e(nref),
-        e(m),
-        e(m),
-        e((m, n)),
-        e(n),
-        e(nz),
-        e((n, n)),
-        e((n, n)),
-        e((n, n)),
-        e(n),
-        e(n),
-        e((7, ny)),
-        e(ny),
-        e(ny),
-        e(ny),
-        np.full(nw, np.nan),  # NaN: a law's cache key never matches at the start
-    )
-
-
 _FAST = {"cache": True, "error_model": "numpy", "_nrt": False}
 
 
 @njit(cache=True, inline="always")
-def _forward_dynamics(q, dq, u, plant, pp, M, C, D, b, ddq):
-    """Eq. 3 solved for ddq with the plant's own model."""
-    n = q.shape[0]
-    plant[kt.INERTIA](q, pp, M)
-    plant[kt.CORIOLIS](q, dq, pp, C)
-    plant[kt.DAMPING](q, pp, D)
-    plant[kt.GRAVITY](q, pp, b)
-    for i in range(n):
-        s = u[i] - b[i]
-        for j in range(n):
+def _forward_dynamics(L, W):
+    """Eq. 3 solved for W.ddq with the plant's own model at W.q, W.dq and torque W.u."""
+    q, dq, M, C, D, b = W.q, W.dq, W.M, W.C, W.D, W.b
+    L.plant[kt.INERTIA](q, L.pp, M)
+    L.plant[kt.CORIOLIS](q, dq, L.pp, C)
+    L.plant[kt.DAMPING](q, L.pp, D)
+    L.plant[kt.GRAVITY](q, L.pp, b)
+    for i in range(L.n):
+        s = W.u[i] - b[i]
+        for j in range(L.n):
             s -= (C[i, j] + D[i, j]) * dq[j]
         b[i] = s
-    _solve_spd(M, b, ddq)
+    _solve_spd(M, b, W.ddq)
 
 
 @njit(cache=True, inline="always")
-def _unpack(y, n, q, dq, z):
+def _measure(y, L, W):
+    """Unpack y into W.q, W.dq, W.z and take the true measurement x = h(q),
+    dx = J(q) dq (skipped by a workspace with m = 0: laws that do not read x)."""
+    n = L.n
     for i in range(n):
-        q[i] = y[i]
-        dq[i] = y[n + i]
-    for i in range(z.shape[0]):
-        z[i] = y[2 * n + i]
-
-
-@njit(cache=True, inline="always")
-def _law_at(
-    t, y, n, plant, pp, ctrl, mp, law, gains, ref_fn, rp, q, dq, z, ref, x, dx, J, u, dz, w
-):
-    """Reference, true measurement (x = h(q), dx = J(q) dq) and the law at (t, y).
-    Leaves q, dq, z unpacked from y, u and dz filled. A workspace with m = 0
-    skips the measurement (for laws that do not read x)."""
-    _unpack(y, n, q, dq, z)
-    ref_fn(t, rp, ref)
-    if x.shape[0] > 0:
-        plant[kt.FKINE](q, pp, x)
-        plant[kt.JACOBIAN](q, pp, J)
-        for i in range(x.shape[0]):
+        W.q[i] = y[i]
+        W.dq[i] = y[n + i]
+    for i in range(W.z.shape[0]):
+        W.z[i] = y[2 * n + i]
+    if W.x.shape[0] > 0:
+        L.plant[kt.FKINE](W.q, L.pp, W.x)
+        L.plant[kt.JACOBIAN](W.q, L.pp, W.J)
+        for i in range(W.x.shape[0]):
             s = 0.0
             for j in range(n):
-                s += J[i, j] * dq[j]
-            dx[i] = s
+                s += W.J[i, j] * W.dq[j]
+            W.dx[i] = s
+
+
+@njit(cache=True, inline="always")
+def _law_at(t, y, L, W):
+    """The reference and the law at (t, y): W.u and W.dz filled."""
+    _measure(y, L, W)
+    L.ref_fn(t, L.rp, W.ref)
+    L.law(t, W.q, W.dq, W.x, W.dx, W.z, W.ref, L.gains, L.ctrl, L.mp, W.w, W.u, W.dz)
+
+
+@njit(cache=True, inline="always")
+def controller_period(t, h, q, dq, x, dx, z, law, ctrl, mp, gains, ref_fn, rp, ref, w, u, dz):
+    """One period of a digital controller (a periodic discrete update): the
+    reference at t, the law on the measurement (q, dq, x, dx), and z advanced by
+    forward Euler over the period h, ``z <- z + h dz``. The torque u is then held
+    for h by whatever plant is behind it: RK4 sub-steps (``integrate_zoh``),
+    MuJoCo or a real arm (``StepController``). This is the only implementation."""
+    ref_fn(t, rp, ref)
     law(t, q, dq, x, dx, z, ref, gains, ctrl, mp, w, u, dz)
+    for i in range(z.shape[0]):
+        z[i] += h * dz[i]
 
 
 @njit(cache=True, inline="always")
-def _closed_loop(
-    t,
-    y,
-    n,
-    plant,
-    pp,
-    ctrl,
-    mp,
-    law,
-    gains,
-    ref_fn,
-    rp,
-    q,
-    dq,
-    z,
-    ref,
-    x,
-    dx,
-    J,
-    u,
-    dz,
-    w,
-    M,
-    C,
-    D,
-    b,
-    ddq,
-    dy,
-):
+def _closed_loop(t, y, L, W, dy):
     """dy/dt of the closed loop: [dq, ddq (Eq. 3), dz (the law)]."""
-    _law_at(t, y, n, plant, pp, ctrl, mp, law, gains, ref_fn, rp, q, dq, z, ref, x, dx, J, u, dz, w)
-    _forward_dynamics(q, dq, u, plant, pp, M, C, D, b, ddq)
+    n = L.n
+    _law_at(t, y, L, W)
+    _forward_dynamics(L, W)
     for i in range(n):
-        dy[i] = dq[i]
-        dy[n + i] = ddq[i]
-    for i in range(dz.shape[0]):
-        dy[2 * n + i] = dz[i]
+        dy[i] = W.dq[i]
+        dy[n + i] = W.ddq[i]
+    for i in range(W.dz.shape[0]):
+        dy[2 * n + i] = W.dz[i]
 
 
 @njit(cache=True, inline="always")
-def _held_plant(y, n, u, plant, pp, q, dq, M, C, D, b, ddq, dy):
-    """dy/dt with u held and z frozen (sample-and-hold)."""
+def _held_plant(t, y, L, W, dy):
+    """dy/dt with u (W.u) held and z frozen (sample-and-hold)."""
+    n = L.n
     for i in range(n):
-        q[i] = y[i]
-        dq[i] = y[n + i]
-    _forward_dynamics(q, dq, u, plant, pp, M, C, D, b, ddq)
+        W.q[i] = y[i]
+        W.dq[i] = y[n + i]
+    _forward_dynamics(L, W)
     for i in range(n):
-        dy[i] = dq[i]
-        dy[n + i] = ddq[i]
+        dy[i] = W.dq[i]
+        dy[n + i] = W.ddq[i]
     for i in range(2 * n, y.shape[0]):
         dy[i] = 0.0
+
+
+@njit(cache=True, inline="always")
+def _stages(A, C, t, y, h, L, W, f):
+    """Stages 1.. of an explicit Runge-Kutta tableau (A, C) of dy/dt = f: W.K[s] =
+    f(t + C[s] h, y + h sum_{j<s} A[s, j] K[j]), with W.K[0] given. The last
+    stage's state is left in W.y_stage."""
+    K, y_stage = W.K, W.y_stage
+    for s in range(1, C.shape[0]):
+        for i in range(y.shape[0]):
+            acc = 0.0
+            for j in range(s):
+                acc += A[s, j] * K[j, i]
+            y_stage[i] = y[i] + h * acc
+        f(t + C[s] * h, y_stage, L, W, K[s])
 
 
 @njit(cache=True, inline="always")
@@ -278,53 +327,26 @@ def _out_of_bounds(y, bound):
     return False
 
 
-_SIM_ARGS = (
-    kt.MODEL,
-    kt.vec,
-    kt.MODEL,
-    kt.vec,
-    kt.LAW,
-    kt.vec,
-    kt.REFERENCE,
-    kt.vec,  # loop pieces
-    kt.i8,
-    kt.i8,
-    kt.i8,  # n, m, nref
-    kt.vec,
-    kt.vec,  # y0, t_out
-)
+@njit(cache=True, inline="always")
+def _rms_norm(v, y, rtol, atol):
+    """sqrt(mean((v_i / (atol + rtol |y_i|))^2))."""
+    acc = 0.0
+    for i in range(y.shape[0]):
+        acc += (v[i] / (atol + rtol * abs(y[i]))) ** 2
+    return math.sqrt(acc / y.shape[0])
+
+
 _SIM_RET = types.UniTuple(kt.i8, 4)
 
-ADAPTIVE_SIG = _SIM_RET(*_SIM_ARGS, kt.f8, kt.f8, kt.f8, kt.i8, kt.f8, kt.vec, kt.mat, WORKSPACE)
+ADAPTIVE_SIG = _SIM_RET(LOOP, WORK, kt.vec, kt.vec, kt.f8, kt.f8, kt.f8, kt.i8, kt.f8, kt.vec, kt.mat)
 
 
 @njit(ADAPTIVE_SIG, **_FAST)
-def integrate_adaptive(
-    plant,
-    pp,
-    ctrl,
-    mp,
-    law,
-    gains,
-    ref_fn,
-    rp,
-    n,
-    m,
-    nref,
-    y0,
-    t_out,
-    rtol,
-    atol,
-    h_max,
-    max_steps,
-    bound,
-    T_out,
-    Y_out,
-    W,
-):
+def integrate_adaptive(L, W, y0, t_out, rtol, atol, h_max, max_steps, bound, T_out, Y_out):
+    """Dormand-Prince 5(4) from y0 over the grid t_out (module docstring)."""
     ny = y0.shape[0]
     N = t_out.shape[0]
-    q, dq, z, ref, x, dx, J, u, dz, M, C, D, b, ddq, K, y, y_new, y_stage, w = W
+    K, y, y_new = W.K, W.y, W.y_stage  # after the last stage, y_stage is the proposed step
     _copy(y0, y)
     t = t_out[0]
     t_end = t_out[N - 1]
@@ -335,82 +357,19 @@ def integrate_adaptive(
         return OK, count, 0, 0
     if _out_of_bounds(y, bound):
         return DIVERGED, count, 0, 0
-    _closed_loop(
-        t,
-        y,
-        n,
-        plant,
-        pp,
-        ctrl,
-        mp,
-        law,
-        gains,
-        ref_fn,
-        rp,
-        q,
-        dq,
-        z,
-        ref,
-        x,
-        dx,
-        J,
-        u,
-        dz,
-        w,
-        M,
-        C,
-        D,
-        b,
-        ddq,
-        K[0],
-    )
+    _closed_loop(t, y, L, W, K[0])
 
     # initial step (Hairer, Norsett & Wanner, II.4)
-    d0 = 0.0
-    d1 = 0.0
-    for i in range(ny):
-        sc = atol + rtol * abs(y[i])
-        d0 += (y[i] / sc) ** 2
-        d1 += (K[0, i] / sc) ** 2
-    d0 = math.sqrt(d0 / ny)
-    d1 = math.sqrt(d1 / ny)
+    d0 = _rms_norm(y, y, rtol, atol)
+    d1 = _rms_norm(K[0], y, rtol, atol)
     h = 1e-6 if (d0 < 1e-5 or d1 < 1e-5) else 0.01 * d0 / d1
     h = min(h, h_max, t_end - t)
     for i in range(ny):
-        y_stage[i] = y[i] + h * K[0, i]
-    _closed_loop(
-        t + h,
-        y_stage,
-        n,
-        plant,
-        pp,
-        ctrl,
-        mp,
-        law,
-        gains,
-        ref_fn,
-        rp,
-        q,
-        dq,
-        z,
-        ref,
-        x,
-        dx,
-        J,
-        u,
-        dz,
-        w,
-        M,
-        C,
-        D,
-        b,
-        ddq,
-        K[1],
-    )
+        W.y_stage[i] = y[i] + h * K[0, i]
+    _closed_loop(t + h, W.y_stage, L, W, K[1])
     d2 = 0.0
     for i in range(ny):
-        sc = atol + rtol * abs(y[i])
-        d2 += ((K[1, i] - K[0, i]) / sc) ** 2
+        d2 += ((K[1, i] - K[0, i]) / (atol + rtol * abs(y[i]))) ** 2
     d2 = math.sqrt(d2 / ny) / h
     if max(d1, d2) <= 1e-15:
         h1 = max(1e-6, h * 1e-3)
@@ -432,217 +391,19 @@ def integrate_adaptive(
         if not (h >= h_min):  # also catches a NaN step (a non-finite derivative)
             status = STEP_UNDERFLOW
             break
-        # stages 2..7 (K[0] holds f(t, y), first same as last)
-        for i in range(ny):
-            y_stage[i] = y[i] + h * A21 * K[0, i]
-        _closed_loop(
-            t + C2 * h,
-            y_stage,
-            n,
-            plant,
-            pp,
-            ctrl,
-            mp,
-            law,
-            gains,
-            ref_fn,
-            rp,
-            q,
-            dq,
-            z,
-            ref,
-            x,
-            dx,
-            J,
-            u,
-            dz,
-            w,
-            M,
-            C,
-            D,
-            b,
-            ddq,
-            K[1],
-        )
-        for i in range(ny):
-            y_stage[i] = y[i] + h * (A31 * K[0, i] + A32 * K[1, i])
-        _closed_loop(
-            t + C3 * h,
-            y_stage,
-            n,
-            plant,
-            pp,
-            ctrl,
-            mp,
-            law,
-            gains,
-            ref_fn,
-            rp,
-            q,
-            dq,
-            z,
-            ref,
-            x,
-            dx,
-            J,
-            u,
-            dz,
-            w,
-            M,
-            C,
-            D,
-            b,
-            ddq,
-            K[2],
-        )
-        for i in range(ny):
-            y_stage[i] = y[i] + h * (A41 * K[0, i] + A42 * K[1, i] + A43 * K[2, i])
-        _closed_loop(
-            t + C4 * h,
-            y_stage,
-            n,
-            plant,
-            pp,
-            ctrl,
-            mp,
-            law,
-            gains,
-            ref_fn,
-            rp,
-            q,
-            dq,
-            z,
-            ref,
-            x,
-            dx,
-            J,
-            u,
-            dz,
-            w,
-            M,
-            C,
-            D,
-            b,
-            ddq,
-            K[3],
-        )
-        for i in range(ny):
-            y_stage[i] = y[i] + h * (A51 * K[0, i] + A52 * K[1, i] + A53 * K[2, i] + A54 * K[3, i])
-        _closed_loop(
-            t + C5 * h,
-            y_stage,
-            n,
-            plant,
-            pp,
-            ctrl,
-            mp,
-            law,
-            gains,
-            ref_fn,
-            rp,
-            q,
-            dq,
-            z,
-            ref,
-            x,
-            dx,
-            J,
-            u,
-            dz,
-            w,
-            M,
-            C,
-            D,
-            b,
-            ddq,
-            K[4],
-        )
-        for i in range(ny):
-            y_stage[i] = y[i] + h * (
-                A61 * K[0, i] + A62 * K[1, i] + A63 * K[2, i] + A64 * K[3, i] + A65 * K[4, i]
-            )
-        _closed_loop(
-            t + h,
-            y_stage,
-            n,
-            plant,
-            pp,
-            ctrl,
-            mp,
-            law,
-            gains,
-            ref_fn,
-            rp,
-            q,
-            dq,
-            z,
-            ref,
-            x,
-            dx,
-            J,
-            u,
-            dz,
-            w,
-            M,
-            C,
-            D,
-            b,
-            ddq,
-            K[5],
-        )
-        for i in range(ny):
-            y_new[i] = y[i] + h * (
-                B1 * K[0, i] + B3 * K[2, i] + B4 * K[3, i] + B5 * K[4, i] + B6 * K[5, i]
-            )
-        _closed_loop(
-            t + h,
-            y_new,
-            n,
-            plant,
-            pp,
-            ctrl,
-            mp,
-            law,
-            gains,
-            ref_fn,
-            rp,
-            q,
-            dq,
-            z,
-            ref,
-            x,
-            dx,
-            J,
-            u,
-            dz,
-            w,
-            M,
-            C,
-            D,
-            b,
-            ddq,
-            K[6],
-        )
+        _stages(DP_A, DP_C, t, y, h, L, W, _closed_loop)  # K[0] holds f(t, y): first same as last
         err = 0.0
         for i in range(ny):
-            e = h * (
-                E1 * K[0, i]
-                + E3 * K[2, i]
-                + E4 * K[3, i]
-                + E5 * K[4, i]
-                + E6 * K[5, i]
-                + E7 * K[6, i]
-            )
-            sc = atol + rtol * max(abs(y[i]), abs(y_new[i]))
-            err += (e / sc) ** 2
+            e = 0.0
+            for s in range(7):
+                e += DP_E[s] * K[s, i]
+            err += (h * e / (atol + rtol * max(abs(y[i]), abs(y_new[i])))) ** 2
         err = math.sqrt(err / ny)
         if err <= 1.0:
             t_new = t + h
             # dense output onto every grid time inside (t, t_new]
             while count < N and t_out[count] <= t_new + 1e-12 * max(1.0, abs(t_new)):
-                th = (t_out[count] - t) / h
-                if th > 1.0:
-                    th = 1.0
+                th = min((t_out[count] - t) / h, 1.0)
                 th2 = th * th
                 th3 = th2 * th
                 th4 = th3 * th
@@ -682,89 +443,48 @@ def integrate_adaptive(
     return status, count, n_steps, n_rej
 
 
-FIXED_SIG = _SIM_RET(*_SIM_ARGS, kt.f8, kt.i8, kt.i8, kt.f8, kt.vec, kt.mat, WORKSPACE)
-
-
-@njit(**_FAST)
-def _rk4_step(t, y, h, n, plant, pp, ctrl, mp, law, gains, ref_fn, rp, W, K, y_stage, hold):
-    """One RK4 step in place on y. With ``hold``, u (W[7]) is held and z frozen
-    (sample-and-hold); otherwise the law runs at every stage."""
-    ny = y.shape[0]
-    q, dq, z, ref, x, dx, J, u, dz, M, C, D, b, ddq, _K, _y, _yn, _ys, w = W
-    for s in range(4):
-        if s == 0:
-            for i in range(ny):
-                y_stage[i] = y[i]
-            ts = t
-        elif s < 3:
-            for i in range(ny):
-                y_stage[i] = y[i] + 0.5 * h * K[s - 1, i]
-            ts = t + 0.5 * h
-        else:
-            for i in range(ny):
-                y_stage[i] = y[i] + h * K[2, i]
-            ts = t + h
-        if hold:
-            _held_plant(y_stage, n, u, plant, pp, q, dq, M, C, D, b, ddq, K[s])
-        else:
-            _closed_loop(
-                ts,
-                y_stage,
-                n,
-                plant,
-                pp,
-                ctrl,
-                mp,
-                law,
-                gains,
-                ref_fn,
-                rp,
-                q,
-                dq,
-                z,
-                ref,
-                x,
-                dx,
-                J,
-                u,
-                dz,
-                w,
-                M,
-                C,
-                D,
-                b,
-                ddq,
-                K[s],
-            )
-    for i in range(ny):
-        y[i] += h / 6.0 * (K[0, i] + 2.0 * K[1, i] + 2.0 * K[2, i] + K[3, i])
+@njit(cache=True, inline="always")
+def _rk4_step(t, y, h, L, W, f):
+    """One RK4 step of dy/dt = f in place on y (the RK4 tableau): f is
+    :func:`_closed_loop` (the law at every stage) or :func:`_held_plant`
+    (sample-and-hold)."""
+    K = W.K
+    f(t, y, L, W, K[0])
+    _stages(RK4_A, RK4_C, t, y, h, L, W, f)
+    for i in range(y.shape[0]):
+        acc = 0.0
+        for s in range(4):
+            acc += RK4_B[s] * K[s, i]
+        y[i] += h * acc
 
 
 @njit(cache=True, inline="always")
-def _sensed_law(
-    k, t, y, n, plant, pp, ctrl, mp, law, gains, ref_fn, rp, W, sensor, noise, hist, sb
-):
-    """Sample k of the sensor (module sensors) and the law on what it measured."""
-    q, dq, z, ref, x, dx, J, u, dz = W[:9]
-    w = W[18]
+def _sense(k, y, L, W, sensor, noise, hist, sb):
+    """Sample k of the sensor (module sensors): W.q, W.dq, W.z unpacked from y and
+    W.x, W.dx what the sensor reports (delayed, noisy, the chosen velocity estimate)."""
+    n = L.n
+    q, dq, x, dx = W.q, W.dq, W.x, W.dx
     m = x.shape[0]
-    _unpack(y, n, q, dq, z)
-    ref_fn(t, rp, ref)
+    for i in range(n):
+        q[i] = y[i]
+        dq[i] = y[n + i]
+    for i in range(W.z.shape[0]):
+        W.z[i] = y[2 * n + i]
     delay = int(sensor[0])
     kind = int(sensor[1])
     a = sensor[2]
     D = delay + 1
-    plant[kt.FKINE](q, pp, x)  # the true position now ...
+    L.plant[kt.FKINE](q, L.pp, x)  # the true position now ...
     for i in range(m):
         hist[k % D, i] = x[i]
     for i in range(m):  # ... and what the sensor reports: delayed, noisy
         x[i] = hist[(k - delay) % D, i] + noise[k, i]  # before sample 0: x(0)
     if kind == 0:
-        plant[kt.JACOBIAN](q, pp, J)
+        L.plant[kt.JACOBIAN](q, L.pp, W.J)
         for i in range(m):
             s = 0.0
             for j in range(n):
-                s += J[i, j] * dq[j]
+                s += W.J[i, j] * dq[j]
             dx[i] = s
     else:
         T = sb[3 * m]
@@ -780,33 +500,28 @@ def _sensed_law(
                 else:
                     sb[2 * m + i] = a * sb[2 * m + i] + (1.0 - a) * sb[m + i]
                     dx[i] = sb[2 * m + i]
-    law(t, q, dq, x, dx, z, ref, gains, ctrl, mp, w, u, dz)
 
 
 @njit(cache=True, inline="always")
 def _NO_SENSOR(W, Y_out):
     """Stand-ins for the sensor arrays of :func:`_fixed` when there is no sensor
     (never read; this code may not allocate)."""
-    return W[3], Y_out, Y_out, W[3], Y_out, Y_out, Y_out
+    return W.ref, Y_out, Y_out, W.ref, Y_out, Y_out, Y_out
 
 
 @njit(**_FAST)
-def _fixed(
-    plant, pp, ctrl, mp, law, gains, ref_fn, rp, n, m, nref, y0, t_out, h, substeps, every,
-    bound, T_out, Y_out, hold, W, use_sensor, sensor, noise, hist, sb, U_rec, XM, DXM,
-):  # fmt: skip
-    """The fixed-step loop of all three schemes. ``hold``: the law once per period,
-    u held over ``substeps`` RK4 steps of the plant, z by forward Euler; otherwise
-    RK4 of the whole loop. ``use_sensor`` (with ``hold``): the law reads the sensor
-    of :func:`_sensed_law`, and what it saw and applied is recorded at every output
-    sample (the sensor arrays are not touched otherwise)."""
+def _fixed(L, W, y0, t_out, h, substeps, every, bound, T_out, Y_out, hold,
+           use_sensor, sensor, noise, hist, sb, U_rec, XM, DXM):  # fmt: skip
+    """The fixed-step loop of all three schemes. ``hold``: one
+    :func:`controller_period` per period (the law once, z by forward Euler), u held
+    over ``substeps`` RK4 steps of the plant; otherwise RK4 of the whole loop.
+    ``use_sensor`` (with ``hold``): the law reads the sensor of :func:`_sense`, and
+    what it saw and applied is recorded at every output sample (the sensor arrays
+    are not touched otherwise)."""
+    n = L.n
     ny = y0.shape[0]
     N = t_out.shape[0]
-    q, dq, z, ref, x, dx, J, u, dz, M, C, D, b, ddq = W[:14]
-    w = W[18]
-    K = W[14]
-    y = W[15]
-    y_stage = W[17]
+    y = W.y
     _copy(y0, y)
     t0 = t_out[0]
     T_out[0] = t0
@@ -820,69 +535,31 @@ def _fixed(
         return DIVERGED, count, 0, 0
     for k in range(steps + 1):
         t = t0 + k * h
-        if use_sensor:
-            _sensed_law(
-                k, t, y, n, plant, pp, ctrl, mp, law, gains, ref_fn, rp, W, sensor, noise, hist, sb
-            )
-            if k % every == 0:  # a recorded sample: what the controller saw and did
+        if hold:  # the digital controller: sample, law, z by forward Euler
+            if use_sensor:
+                _sense(k, y, L, W, sensor, noise, hist, sb)
+            else:
+                _measure(y, L, W)
+            controller_period(t, h, W.q, W.dq, W.x, W.dx, W.z, L.law, L.ctrl, L.mp, L.gains,
+                              L.ref_fn, L.rp, W.ref, W.w, W.u, W.dz)  # fmt: skip
+            if use_sensor and k % every == 0:  # a recorded sample: what it saw and did
                 r = k // every
                 for i in range(n):
-                    U_rec[r, i] = u[i]
-                for i in range(m):
-                    XM[r, i] = x[i]
-                    DXM[r, i] = dx[i]
+                    U_rec[r, i] = W.u[i]
+                for i in range(W.x.shape[0]):
+                    XM[r, i] = W.x[i]
+                    DXM[r, i] = W.dx[i]
         if k == steps:
             break
         done = k + 1
         if hold:
-            if not use_sensor:
-                _law_at(
-                    t,
-                    y,
-                    n,
-                    plant,
-                    pp,
-                    ctrl,
-                    mp,
-                    law,
-                    gains,
-                    ref_fn,
-                    rp,
-                    q,
-                    dq,
-                    z,
-                    ref,
-                    x,
-                    dx,
-                    J,
-                    u,
-                    dz,
-                    w,
-                )
+            for i in range(2 * n, ny):
+                y[i] = W.z[i - 2 * n]  # z_{k+1}, held by the plant's sub-steps
             hs = h / substeps
             for s in range(substeps):
-                _rk4_step(
-                    t + s * hs,
-                    y,
-                    hs,
-                    n,
-                    plant,
-                    pp,
-                    ctrl,
-                    mp,
-                    law,
-                    gains,
-                    ref_fn,
-                    rp,
-                    W,
-                    K,
-                    y_stage,
-                    True,
-                )
-            for i in range(2 * n, ny):
-                y[i] += h * dz[i - 2 * n]  # forward Euler, as the digital controller does
+                _rk4_step(t + s * hs, y, hs, L, W, _held_plant)
         else:
-            _rk4_step(t, y, h, n, plant, pp, ctrl, mp, law, gains, ref_fn, rp, W, K, y_stage, False)
+            _rk4_step(t, y, h, L, W, _closed_loop)
         t = t0 + (k + 1) * h
         if (k + 1) % every == 0:
             T_out[count] = t
@@ -898,123 +575,31 @@ def _fixed(
     return status, count, done, 0
 
 
+FIXED_SIG = _SIM_RET(LOOP, WORK, kt.vec, kt.vec, kt.f8, kt.i8, kt.i8, kt.f8, kt.vec, kt.mat)
+
+
 @njit(FIXED_SIG, **_FAST)
-def integrate_rk4(
-    plant,
-    pp,
-    ctrl,
-    mp,
-    law,
-    gains,
-    ref_fn,
-    rp,
-    n,
-    m,
-    nref,
-    y0,
-    t_out,
-    h,
-    substeps,
-    every,
-    bound,
-    T_out,
-    Y_out,
-    W,
-):
+def integrate_rk4(L, W, y0, t_out, h, substeps, every, bound, T_out, Y_out):
     """Fixed-step RK4 of the whole closed loop, step h; a sample every ``every``
     steps. (``substeps`` is unused here; the signature is shared with zoh.)"""
-    return _fixed(
-        plant,
-        pp,
-        ctrl,
-        mp,
-        law,
-        gains,
-        ref_fn,
-        rp,
-        n,
-        m,
-        nref,
-        y0,
-        t_out,
-        h,
-        1,
-        every,
-        bound,
-        T_out,
-        Y_out,
-        False,
-        W,
-        False,
-        *_NO_SENSOR(W, Y_out),
-    )
+    return _fixed(L, W, y0, t_out, h, 1, every, bound, T_out, Y_out, False, False,
+                  *_NO_SENSOR(W, Y_out))  # fmt: skip
 
 
 @njit(FIXED_SIG, **_FAST)
-def integrate_zoh(
-    plant,
-    pp,
-    ctrl,
-    mp,
-    law,
-    gains,
-    ref_fn,
-    rp,
-    n,
-    m,
-    nref,
-    y0,
-    t_out,
-    h,
-    substeps,
-    every,
-    bound,
-    T_out,
-    Y_out,
-    W,
-):
-    """Sample-and-hold at period h: the law once per sample, u held, the plant by
-    ``substeps`` RK4 steps, z by forward Euler."""
-    return _fixed(
-        plant,
-        pp,
-        ctrl,
-        mp,
-        law,
-        gains,
-        ref_fn,
-        rp,
-        n,
-        m,
-        nref,
-        y0,
-        t_out,
-        h,
-        substeps,
-        every,
-        bound,
-        T_out,
-        Y_out,
-        True,
-        W,
-        False,
-        *_NO_SENSOR(W, Y_out),
-    )
+def integrate_zoh(L, W, y0, t_out, h, substeps, every, bound, T_out, Y_out):
+    """Sample-and-hold at period h: one :func:`controller_period` per sample, u
+    held, the plant by ``substeps`` RK4 steps."""
+    return _fixed(L, W, y0, t_out, h, substeps, every, bound, T_out, Y_out, True, False,
+                  *_NO_SENSOR(W, Y_out))  # fmt: skip
 
 
 SENSOR_SIG = _SIM_RET(
-    *_SIM_ARGS,
-    kt.f8,
-    kt.i8,
-    kt.i8,
-    kt.f8,
-    kt.vec,
-    kt.mat,
-    WORKSPACE,
+    *FIXED_SIG.args,
     kt.vec,  # sensor: [delay, derivative code, a]
     kt.mat,  # noise (steps + 1, m)
     kt.mat,  # history of true positions (delay + 1, m)
-    kt.vec,  # [x_prev (m), v1 (m), v2 (m)]
+    kt.vec,  # [x_prev (m), v1 (m), v2 (m), h]
     kt.mat,  # U_rec (N, n): the torque applied at each recorded sample
     kt.mat,  # XM (N, m): the measured position there
     kt.mat,  # DXM (N, m): the estimated velocity there
@@ -1022,45 +607,16 @@ SENSOR_SIG = _SIM_RET(
 
 
 @njit(SENSOR_SIG, **_FAST)
-def integrate_zoh_sensor(
-    plant,
-    pp,
-    ctrl,
-    mp,
-    law,
-    gains,
-    ref_fn,
-    rp,
-    n,
-    m,
-    nref,
-    y0,
-    t_out,
-    h,
-    substeps,
-    every,
-    bound,
-    T_out,
-    Y_out,
-    W,
-    sensor,
-    noise,
-    hist,
-    sb,
-    U_rec,
-    XM,
-    DXM,
-):
+def integrate_zoh_sensor(L, W, y0, t_out, h, substeps, every, bound, T_out, Y_out,
+                         sensor, noise, hist, sb, U_rec, XM, DXM):  # fmt: skip
     """Sample-and-hold at period h with the law fed by a sensor (module sensors):
     u held, the plant by ``substeps`` RK4 steps, z by forward Euler. The applied
     torque and the measurements are recorded at every output sample.
 
     ``hist`` must hold the initial position in every row, and ``sb`` =
     [x(0) (m), v(0) (m), v(0) (m), h]."""
-    return _fixed(
-        plant, pp, ctrl, mp, law, gains, ref_fn, rp, n, m, nref, y0, t_out, h, substeps, every,
-        bound, T_out, Y_out, True, W, True, sensor, noise, hist, sb, U_rec, XM, DXM,
-    )  # fmt: skip
+    return _fixed(L, W, y0, t_out, h, substeps, every, bound, T_out, Y_out, True, True,
+                  sensor, noise, hist, sb, U_rec, XM, DXM)  # fmt: skip
 
 
 @njit(kt.LYAPUNOV_SIG, cache=True, error_model="numpy")
@@ -1069,96 +625,56 @@ def no_lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth):
     return np.nan
 
 
-OUTPUTS_SIG = types.void(
-    kt.MODEL,
-    kt.vec,
-    kt.MODEL,
-    kt.vec,
-    kt.LAW,
-    kt.vec,
-    kt.REFERENCE,
-    kt.vec,
-    kt.i8,
-    kt.i8,
-    kt.i8,
-    kt.LYAPUNOV,
-    kt.vec,
-    kt.vec,
-    kt.mat,
-    kt.i8,
-    kt.mat,
-    kt.mat,
-    kt.mat,
-    kt.mat,
-    kt.mat,
-    kt.vec,
-    WORKSPACE,
-)
+OUTPUTS_SIG = types.void(LOOP, WORK, kt.LYAPUNOV, kt.vec, kt.vec, kt.mat, kt.i8,
+                         kt.mat, kt.mat, kt.mat, kt.mat, kt.mat, kt.vec)  # fmt: skip
 
 
 @njit(OUTPUTS_SIG, **_FAST)
-def evaluate_outputs(
-    plant,
-    pp,
-    ctrl,
-    mp,
-    law,
-    gains,
-    ref_fn,
-    rp,
-    n,
-    m,
-    nref,
-    lyap,
-    truth,
-    T,
-    Y,
-    count,
-    U,
-    X,
-    DX,
-    REF,
-    DZ,
-    V,
-    W,
-):
+def evaluate_outputs(L, W, lyap, truth, T, Y, count, U, X, DX, REF, DZ, V):
     """At each recorded sample, recompute the reference, the true measurement, the
     torque and dz (the law at the recorded state, so u is exactly consistent), and
     V with the true plant."""
-    ny = Y.shape[1]
-    q, dq, z, ref, x, dx, J, u, dz, M, C, D, b, ddq = W[:14]
-    w = W[18]
     for k in range(count):
-        _law_at(
-            T[k],
-            Y[k],
-            n,
-            plant,
-            pp,
-            ctrl,
-            mp,
-            law,
-            gains,
-            ref_fn,
-            rp,
-            q,
-            dq,
-            z,
-            ref,
-            x,
-            dx,
-            J,
-            u,
-            dz,
-            w,
+        _law_at(T[k], Y[k], L, W)
+        for i in range(L.n):
+            U[k, i] = W.u[i]
+        for i in range(W.x.shape[0]):
+            X[k, i] = W.x[i]
+            DX[k, i] = W.dx[i]
+        for i in range(W.ref.shape[0]):
+            REF[k, i] = W.ref[i]
+        for i in range(W.dz.shape[0]):
+            DZ[k, i] = W.dz[i]
+        V[k] = lyap(T[k], W.q, W.dq, W.x, W.dx, W.z, W.ref, L.gains, L.plant, L.pp, truth)
+
+
+def output_grid(t_final: float, dt_out: float) -> np.ndarray:
+    """The recorded grid 0, dt_out, ..., t_final, or ``ValueError`` naming the field.
+    (Shared by simulate, simulate_batch and the MuJoCo loop.)"""
+    if not (math.isfinite(dt_out) and dt_out > 0):
+        raise ValueError(f"dt_out: expected a positive number of seconds, got {dt_out}")
+    n_out = int(round(t_final / dt_out))
+    if n_out < 1 or abs(n_out * dt_out - t_final) > 1e-9 * max(1.0, t_final):
+        raise ValueError(f"t_final: {t_final} s is not a whole number of dt_out = {dt_out} s")
+    return np.linspace(0.0, t_final, n_out + 1)
+
+
+def controller_rate(rate_hz: float, dt_out: float) -> tuple[float, int]:
+    """(h, every): the controller period 1/rate_hz and the periods per recorded
+    sample, or ``ValueError`` naming the field (shared by simulate's fixed-step
+    modes, the MuJoCo loop and StepController)."""
+    try:
+        rate_hz = float(rate_hz)
+    except (TypeError, ValueError):
+        raise ValueError(f"rate_hz: expected a positive rate in Hz, got {rate_hz!r}") from None
+    if not (rate_hz > 0 and math.isfinite(rate_hz)):
+        raise ValueError(f"rate_hz: expected a positive rate in Hz, got {rate_hz}")
+    h = 1.0 / rate_hz
+    if dt_out is None:
+        return h, 1
+    every = int(round(dt_out / h))
+    if every < 1 or abs(every * h - dt_out) > 1e-9 * dt_out:
+        raise ValueError(
+            f"dt_out: expected a whole number of controller periods (1/{rate_hz:g} s), got {dt_out}"
         )
-        for i in range(n):
-            U[k, i] = u[i]
-        for i in range(m):
-            X[k, i] = x[i]
-            DX[k, i] = dx[i]
-        for i in range(nref):
-            REF[k, i] = ref[i]
-        for i in range(ny - 2 * n):
-            DZ[k, i] = dz[i]
-        V[k] = lyap(T[k], q, dq, x, dx, z, ref, gains, plant, pp, truth)
+    return h, every

@@ -134,9 +134,9 @@ _POINTERS: dict = {}
 
 def pointer(kernel, sig) -> KernelPointer:
     """The cached :class:`KernelPointer` of ``kernel`` for signature ``sig``."""
-    key = (id(kernel), str(sig))
+    key = (id(kernel), id(sig))  # the signatures are this module's constants
     ptr = _POINTERS.get(key)
-    if ptr is None or ptr.kernel is not kernel:
+    if ptr is None or ptr.kernel is not kernel or ptr._sig is not sig:
         ptr = _POINTERS[key] = KernelPointer(kernel, sig)
     return ptr
 

@@ -15,14 +15,14 @@ kinematics; a test checks it) and the true plant of the Lyapunov monitor.
 
 from __future__ import annotations
 
-import math
 from importlib import resources
 from pathlib import Path
 
 import numpy as np
 
-from . import kernel_types as kt
+from . import integrators as ig
 from .control.base import Controller
+from .realtime import StepController
 from .references import Reference
 from .robots.base import KernelRobot
 from .simulate import record
@@ -149,33 +149,21 @@ def simulate_mujoco(
     mj = _mujoco()
     if not isinstance(plant, MujocoPlant):
         raise ValueError(f"plant: expected a MujocoPlant, got {type(plant).__name__}")
-    n, m = plant.n, plant.m
+    n = plant.n
     twin = plant.twin
-    if not (rate_hz > 0 and math.isfinite(rate_hz)):
-        raise ValueError(f"rate_hz: expected a positive rate in Hz, got {rate_hz}")
-    h = 1.0 / rate_hz
-    every = int(round(dt_out / h))
-    if every < 1 or abs(every * h - dt_out) > 1e-9 * dt_out:
-        raise ValueError(f"dt_out: expected a whole number of controller periods (1/{rate_hz} s)")
-    n_out = int(round(t_final / dt_out))
-    if n_out < 1 or abs(n_out * dt_out - t_final) > 1e-9 * max(1.0, t_final):
-        raise ValueError(f"t_final: {t_final} s is not a whole number of dt_out = {dt_out} s")
+    h, every = ig.controller_rate(rate_hz, dt_out)
+    n_out = ig.output_grid(float(t_final), dt_out).size - 1
     q0 = np.ascontiguousarray(q0, dtype=float).reshape(n)
     dq0 = np.zeros(n) if dq0 is None else np.ascontiguousarray(dq0, dtype=float).reshape(n)
-    z = np.array(controller.z0 if z0 is None else z0, dtype=float)
     model, data = plant.model, plant.data
     model.opt.timestep = h
     mj.mj_resetData(model, data)
     data.qpos[:] = q0
     data.qvel[:] = dq0
-    # everything the law needs, bound once (a Python loop: keep the call cheap)
-    law = kt.bound_law(controller.law_kernel, controller.model.kernels)
-    mp, gains = controller.model.params, controller.gains
-    work = np.full(controller.work_size, np.nan)
-    u = np.zeros(n)
-    dz = np.zeros(controller.nz)
-    ref = np.empty(3 * controller.reference_size())
-    x, dx = np.zeros(m), np.zeros(m)
+    # the digital controller: the step API's compiled controller period (the one
+    # simulate(mode="zoh") runs), MuJoCo's mj_step as the plant behind it
+    step = StepController(controller, reference, rate_hz=rate_hz)
+    step.reset(q0, dq0, z0=z0)
     measure = controller.needs_measurement
     T = np.empty(n_out + 2)
     Y = np.empty((n_out + 2, 2 * n + controller.nz))
@@ -189,26 +177,24 @@ def simulate_mujoco(
         dq = np.array(data.qvel)
         if k % every == 0:
             T[count] = t
-            Y[count, :n], Y[count, n : 2 * n], Y[count, 2 * n :] = q, dq, z
+            Y[count, :n], Y[count, n : 2 * n], Y[count, 2 * n :] = q, dq, step.z
             count += 1
         if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))) or np.abs(q).max() > bound:
             status = "diverged"
             break
         if k == steps:
             break
-        reference.kernel(t, reference.params, ref)
         if measure:
-            x[:] = twin.fkine(q)
-            dx[:] = twin.jacobian(q) @ dq
-        law(t, q, dq, x, dx, z, ref, gains, mp, work, u, dz)
+            u = step.step(t, q, dq, twin.fkine(q), twin.jacobian(q) @ dq)
+        else:
+            u = step.step(t, q, dq)
         data.qfrc_applied[:] = u
         mj.mj_step(model, data)
-        z = z + h * dz  # forward Euler, as the digital controller does
         if progress is not None and k % 1000 == 0:
             progress(k / steps)
     if status != "ok" and T[count - 1] != t:
         T[count] = t
-        Y[count] = np.concatenate([data.qpos, data.qvel, z])
+        Y[count] = np.concatenate([data.qpos, data.qvel, step.z])
         count += 1
     info = {
         "mode": "mujoco",
@@ -217,6 +203,7 @@ def simulate_mujoco(
         "t_final": t_final,
         "dt_out": dt_out,
         "n_steps": k,
+        "watchdog_faults": dict(step.faults),
     }
     return record(
         twin, controller, reference, T[:count].copy(), Y[:count].copy(), status, info, name, bound

@@ -7,10 +7,11 @@ bound in. Each ``step(t, q, dq, x=None, dx=None)`` then, with nothing allocated:
 1. checks the inputs (the watchdog): q and dq (and x, dx for task-space laws) must
    be present and finite, and t must advance by at most ``late_factor`` periods
    since the previous step;
-2. evaluates the reference at t and the law, giving u and dz;
-3. clips u to the torque limits;
-4. advances the controller's own state by forward Euler over one period,
-   ``z <- z + T dz`` (T = 1 / rate_hz: the scheme of ``simulate(mode="zoh")``).
+2. runs one controller period, :func:`manipctl.integrators.controller_period`: the
+   reference at t, the law (u and dz), and the controller's own state advanced by
+   forward Euler over one period, ``z <- z + T dz`` (T = 1 / rate_hz). It is the
+   same compiled function that ``simulate(mode="zoh")`` and the MuJoCo loop call;
+3. clips u to the torque limits.
 
 When the watchdog trips, the step returns the safe torque, the model's gravity
 g^(q) at the last good q (clipped too), leaves z unchanged, and counts the fault;
@@ -25,7 +26,7 @@ import math
 import numpy as np
 from numba import njit
 
-from . import kernel_types as kt
+from . import integrators as ig
 from .control.base import Controller
 from .references import Reference
 
@@ -33,11 +34,25 @@ OK, MISSING, NONFINITE, LATE = 0, 1, 2, 3
 FAULTS = {MISSING: "missing", NONFINITE: "nonfinite", LATE: "late"}
 
 
+_COMPILED: dict = {}
+
+
 def _compile(controller: Controller, reference: Reference):
-    """The step kernel with the law, the model's kernels and the reference bound in."""
-    law = kt.bound_law(controller.law_kernel, controller.model.kernels)  # the model bound in
+    """The step kernel with the law, the model's kernels and the reference bound in
+    (compiled once per law, model kernels and reference kind, kept for the process)."""
+    key = (id(controller.law_kernel), tuple(map(id, controller.model.kernels)), id(reference.kernel))
+    hit = _COMPILED.get(key)
+    if hit is None:
+        hit = _COMPILED[key] = (_build(controller, reference), controller, reference)
+    return hit[0]
+
+
+def _build(controller: Controller, reference: Reference):
+    law = controller.law_kernel
     ref_fn = reference.kernel
-    grav = controller.model.kernels[kt.GRAVITY]
+    k0, k1, k2, k3, k4, k5, k6, k7, k8, k9 = controller.model.kernels
+    grav = k3
+    period = ig.controller_period
 
     @njit(error_model="numpy")
     def step(t, q, dq, x, dx, have_x, buf, gains, mp, rp, lay):
@@ -75,10 +90,8 @@ def _compile(controller: Controller, reference: Reference):
         if code != 0:
             grav(qgood, mp, u)  # the safe torque: gravity at the last good q
         else:
-            ref_fn(t, rp, ref)
-            law(t, q, dq, x, dx, z, ref, gains, mp, work, u, dz)
-            for i in range(nz):
-                z[i] += h * dz[i]  # forward Euler over one period
+            model = (k0, k1, k2, k3, k4, k5, k6, k7, k8, k9)  # bound in at compile time
+            period(t, h, q, dq, x, dx, z, law, model, mp, gains, ref_fn, rp, ref, work, u, dz)
             for i in range(n):
                 qgood[i] = q[i]
             lay[13] = t
@@ -113,9 +126,7 @@ class StepController:
             raise ValueError(
                 f"reference: a {reference.space}-space reference for a {controller.space}-space law"
             )
-        rate_hz = float(rate_hz)
-        if not (math.isfinite(rate_hz) and rate_hz > 0):
-            raise ValueError(f"rate_hz: expected a positive rate in Hz, got {rate_hz!r}")
+        h, _ = ig.controller_rate(rate_hz, None)
         if not (late_factor >= 1.0):
             raise ValueError(f"late_factor: expected a number >= 1 (periods), got {late_factor!r}")
         n = controller.model.n
@@ -127,7 +138,7 @@ class StepController:
         if not np.all(lim > 0):
             raise ValueError("u_max: expected positive torque limits (N m)")
         self.controller, self.reference = controller, reference
-        self.n, self.h = n, 1.0 / rate_hz
+        self.n, self.h = n, h
         nz, nw, nref = controller.nz, controller.work_size, 3 * controller.reference_size()
         m = controller.model.m if controller.needs_measurement else 0
         sizes = [nz, n, nz, nw, nref, n]

@@ -32,19 +32,21 @@ def _state(name, value, n):
     return arr
 
 
-def loop_pieces(plant, controller, reference) -> tuple:
-    """The first eight arguments of every compiled loop: the plant's and the
-    controller's model kernels with their parameters, the law with its gains, and
-    the reference with its parameters."""
-    return (
+def loop_pieces(plant, controller, reference) -> ig.Loop:
+    """The closed-loop bundle every compiled loop takes: the plant's and the
+    controller's model kernels with their parameters, the law with its gains, the
+    reference with its parameters, and n."""
+    f = np.ascontiguousarray  # the types ig.LOOP declares
+    return ig.Loop(
         kt.model_pointers(plant.kernels),
-        plant.params,
+        f(plant.params, float),
         kt.model_pointers(controller.model.kernels),
-        controller.model.params,
+        f(controller.model.params, float),
         kt.pointer(controller.law_kernel, kt.LAW_SIG),
-        controller.gains,
+        f(controller.gains, float),
         kt.pointer(reference.kernel, kt.REFERENCE_SIG),
-        reference.params,
+        f(reference.params, float),
+        int(plant.n),
     )
 
 
@@ -125,8 +127,6 @@ def simulate(
     t_final = float(t_final)
     if not (math.isfinite(t_final) and t_final > 0):
         raise ValueError(f"t_final: expected a positive number of seconds, got {t_final}")
-    if not (dt_out > 0 and math.isfinite(dt_out)):
-        raise ValueError(f"dt_out: expected a positive number of seconds, got {dt_out}")
     q0 = _state("q0", q0, n)
     dq0 = np.zeros(n) if dq0 is None else _state("dq0", dq0, n)
     z0 = controller.z0 if z0 is None else _state("z0", z0, controller.nz)
@@ -134,12 +134,9 @@ def simulate(
     ny = y0.size
     nref = 3 * k
 
-    n_out = int(round(t_final / dt_out))
-    if abs(n_out * dt_out - t_final) > 1e-9 * max(1.0, t_final):
-        raise ValueError(f"t_final: {t_final} s is not a whole number of dt_out = {dt_out} s")
-    t_grid = np.linspace(0.0, t_final, n_out + 1)
-    T = np.zeros(n_out + 2)
-    Y = np.zeros((n_out + 2, ny))
+    t_grid = ig.output_grid(t_final, dt_out)
+    T = np.zeros(t_grid.size + 1)
+    Y = np.zeros((t_grid.size + 1, ny))
 
     if sensor is not None:
         if not isinstance(sensor, Sensor):
@@ -153,16 +150,9 @@ def simulate(
         if not controller.needs_measurement:
             raise ValueError("sensor: this law does not read the task-space measurement")
     m_measured = m if controller.needs_measurement else 0
-    args = (
-        *loop_pieces(plant, controller, reference),
-        n,
-        m_measured,
-        nref,
-        y0,
-        t_grid,
-    )
     info: dict = {"mode": mode, "t_final": t_final, "dt_out": dt_out}
     W = ig.workspace(n, m_measured, nref, ny, controller.work_size)
+    args = (loop_pieces(plant, controller, reference), W, y0, t_grid)
     if mode == "adaptive":
         hm = float(np.inf if h_max is None else h_max)
         status, count, n_steps, n_rej = ig.integrate_adaptive(
@@ -174,21 +164,13 @@ def simulate(
             float(bound),
             T,
             Y,
-            W,
         )
         info.update(rtol=rtol, atol=atol, h_max=hm, n_steps=n_steps, n_rejected=n_rej)
     else:
-        if not (rate_hz > 0 and math.isfinite(rate_hz)):
-            raise ValueError(f"rate_hz: expected a positive rate in Hz, got {rate_hz}")
-        h = 1.0 / rate_hz
-        every = int(round(dt_out / h))
-        if every < 1 or abs(every * h - dt_out) > 1e-9 * dt_out:
-            raise ValueError(
-                f"dt_out: expected a whole number of controller periods (1/{rate_hz} s), got {dt_out}"
-            )
+        h, every = ig.controller_rate(rate_hz, dt_out)
         if int(substeps) < 1:
             raise ValueError(f"substeps: expected an integer >= 1, got {substeps}")
-        fixed = (*args, h, int(substeps), every, float(bound), T, Y, W)
+        fixed = (*args, h, int(substeps), every, float(bound), T, Y)
         if sensor is not None:
             n_samples = (T.shape[0] - 2) * every + 1
             x0 = plant.fkine(q0)
@@ -216,7 +198,7 @@ def simulate(
     Y = Y[:count].copy()
     status_name = ig.STATUS[status]
     flag = getattr(controller, "singular_flag", None)
-    if status != ig.OK and flag is not None and W[-1][flag] == 1.0:
+    if status != ig.OK and flag is not None and W.w[flag] == 1.0:
         status_name = "singular"  # the law's solve failed: Ĵ lost rank
     U_applied, extra = None, {}
     if sensor is not None:  # what the controller saw and applied, not the ideal law
@@ -246,7 +228,6 @@ def record(
     nref = 3 * k
     count = T.shape[0]
     ny = Y.shape[1]
-    args = loop_pieces(plant, controller, reference)
     U = np.empty((count, n))
     X = np.empty((count, m))
     DX = np.empty((count, m))
@@ -262,10 +243,8 @@ def record(
     truth = np.ascontiguousarray(truth, dtype=float)
     lyap = kt.pointer(controller.lyapunov_kernel if has_V else ig.no_lyapunov, kt.LYAPUNOV_SIG)
     ig.evaluate_outputs(
-        *args[:8],
-        n,
-        m,
-        nref,
+        loop_pieces(plant, controller, reference),
+        ig.workspace(n, m, nref, ny, controller.work_size),
         lyap,
         truth,
         T,
@@ -277,7 +256,6 @@ def record(
         REF,
         DZ,
         V,
-        ig.workspace(n, m, nref, ny, controller.work_size),
     )
     if not has_V:
         V = None
