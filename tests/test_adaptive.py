@@ -9,7 +9,8 @@ import manipctl as mc
 from hand import gravity_regressor_by_hand, regressor_by_hand  # the tests' own formulas
 from manipctl import kernel_types as kt
 from manipctl.control import AdaptiveGravity, DesiredRegressor, Projection, SlotineLi
-from manipctl.control.adaptive import _project
+from manipctl.control.adaptive import _no_projection, _project, adaptation_blocks
+from manipctl.control.layout import LawLayout
 from manipctl.control.saturation import FLAT, TANH, saturate, saturate_integral
 from manipctl.runner import run_scenario
 
@@ -296,7 +297,8 @@ def test_projection_helper():
         return out
 
     p = Projection.make({"lower": [0.0, 0.0], "upper": [1.0, 1.0], "layer": 0.1}, 2)
-    g = p.pack()
+    group = LawLayout(gains=adaptation_blocks())  # the declaration every adaptive law uses
+    g = group.pack({"p": 2}, L=np.eye(2), Linv=np.eye(2), **p.blocks())
     # deep inside: unchanged
     assert np.allclose(proj(np.array([0.5, 0.5]), np.array([3.0, -2.0]), g), [3.0, -2.0])
     # at the upper bound pushing out: stopped; pulling in: unchanged
@@ -306,7 +308,7 @@ def test_projection_helper():
     # at the lower bound pushing out: stopped; at 0.07, c = 2 (0.1 - 0.07) / 0.1 = 0.6
     assert np.allclose(proj(np.array([0.0, 0.07]), np.array([-1.0, -1.0]), g), [0.0, -0.4])
     # off: unchanged
-    off = np.zeros(7)
+    off = group.pack({"p": 2}, L=np.eye(2), Linv=np.eye(2), **_no_projection(2))
     assert np.allclose(proj(np.array([5.0, -5.0]), np.array([1.0, -1.0]), off), [1.0, -1.0])
 
 

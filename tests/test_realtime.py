@@ -39,7 +39,7 @@ def test_step_matches_zoh_simulation():
     sc.reset(res.q[0], res.dq[0])
     for k in range(0, 1000, 97):
         sc.reset(res.q[k], res.dq[k], z0=res.integral[k])
-        sc._lay[13] = np.nan
+        sc._lay[sc._t_last] = np.nan
         u = sc.step(res.t[k], res.q[k], res.dq[k])
         assert np.allclose(u, res.u[k], atol=1e-12)
         assert np.allclose(sc.z, res.integral[k + 1], atol=1e-12)

@@ -319,7 +319,6 @@ def test_redundant_ddq_r_is_the_derivative_of_dq_r():
         return Jp @ xr + (np.eye(n) - Jp @ Jh) @ psi
 
     mp = kt.model_pointers(r.kernels)
-    oN = ctrl.gains.size - 1 - (1 + 2 * n)
     worst = scale = 0.0
     for k in range(50, res.t.size - 1, 200):
         fd = (dq_r(k + 1) - dq_r(k - 1)) / (res.t[k + 1] - res.t[k - 1])
@@ -330,7 +329,7 @@ def test_redundant_ddq_r_is_the_derivative_of_dq_r():
         ok = _reference_rates(
             res.q[k], res.dq[k], res.x[k], res.dx[k],
             np.concatenate([res.pos_d[k], res.vel_d[k], res.acc_d[k]]),
-            thk, np.ascontiguousarray(res.dz[k, :pk]), 2.0, mp, r.params, ctrl.gains, oN, Jh, a, b,
+            thk, np.ascontiguousarray(res.dz[k, :pk]), 2.0, mp, r.params, ctrl.gains, Jh, a, b,
         )  # fmt: skip
         assert ok
         assert np.allclose(a, dq_r(k), atol=1e-10)

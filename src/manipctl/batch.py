@@ -23,6 +23,7 @@ from numba import njit, prange
 from . import integrators as ig
 from . import kernel_types as kt
 from .control.base import Controller
+from .errors import InputError
 from .references import Reference
 from .simulate import record
 
@@ -87,7 +88,7 @@ class BatchResult:
 def _stack(name, arrays):
     sizes = {a.shape for a in arrays}
     if len(sizes) != 1:
-        raise ValueError(f"{name}: every member needs the same size, got {sorted(sizes)}")
+        raise InputError(f"{name}: every member needs the same size, got {sorted(sizes)}")
     return np.ascontiguousarray(np.stack(arrays))
 
 
@@ -120,10 +121,10 @@ def simulate_batch(
     def as_list(name, v, cls):
         out = list(v) if isinstance(v, (list, tuple)) else [v] * B
         if len(out) != B:
-            raise ValueError(f"{name}: expected {B} members (one per row of q0), got {len(out)}")
+            raise InputError(f"{name}: expected {B} members (one per row of q0), got {len(out)}")
         for o in out:
             if not isinstance(o, cls):
-                raise ValueError(f"{name}: expected {cls.__name__} objects, got {type(o).__name__}")
+                raise InputError(f"{name}: expected {cls.__name__} objects, got {type(o).__name__}")
         return out
 
     plants = as_list("plants", plants, object)
@@ -132,7 +133,7 @@ def simulate_batch(
     n = plants[0].n
     dq0 = np.zeros_like(q0) if dq0 is None else np.atleast_2d(np.asarray(dq0, dtype=float))
     if q0.shape != (B, n) or dq0.shape != (B, n):
-        raise ValueError(
+        raise InputError(
             f"q0: expected shape ({B}, {n}) (and dq0 the same), got {q0.shape}, {dq0.shape}"
         )
     for name, objs, key in (
@@ -143,7 +144,7 @@ def simulate_batch(
     ):
         first = key(objs[0])
         if any(key(o) != first for o in objs):
-            raise ValueError(
+            raise InputError(
                 f"{name}: every member must share the same kernels (robot class, law, reference kind)"
             )
     t_final = float(t_final)
@@ -156,7 +157,7 @@ def simulate_batch(
     Y0 = np.ascontiguousarray(np.concatenate([q0, dq0, Z0], axis=1))
     ny = Y0.shape[1]
     if not np.all(np.isfinite(Y0)):
-        raise ValueError("q0: expected finite initial states")
+        raise InputError("q0: expected finite initial states")
     width = max(ny, nref, m, n, c0.work_size, 1)
     Wv = np.zeros((B, 13, width))
     Wv[:, 12, :] = np.nan  # the law's scratch (row 12) starts as NaN, as in simulate

@@ -34,6 +34,7 @@ from __future__ import annotations
 import numpy as np
 
 from .analysis import setpoint_offset
+from .errors import InputError
 from .results import SimResult
 
 #: metrics that a ``compare`` claim can use: name -> function of a SimResult
@@ -210,4 +211,4 @@ def evaluate_claim(claim: dict, scenario, result: SimResult, others: dict) -> di
         v = float(e.max())
         out.update(value=v, threshold=claim["threshold"], passed=v > claim["threshold"])
         return out
-    raise ValueError(f"claims: unknown kind {kind!r}")
+    raise InputError(f"claims: unknown kind {kind!r}")

@@ -47,6 +47,7 @@ from numba import njit, types
 from numba.extending import typeof_impl
 
 from . import kernel_types as kt
+from .errors import InputError
 
 OK = 0
 DIVERGED = 1
@@ -652,10 +653,10 @@ def output_grid(t_final: float, dt_out: float) -> np.ndarray:
     """The recorded grid 0, dt_out, ..., t_final, or ``ValueError`` naming the field.
     (Shared by simulate, simulate_batch and the MuJoCo loop.)"""
     if not (math.isfinite(dt_out) and dt_out > 0):
-        raise ValueError(f"dt_out: expected a positive number of seconds, got {dt_out}")
+        raise InputError(f"dt_out: expected a positive number of seconds, got {dt_out}")
     n_out = int(round(t_final / dt_out))
     if n_out < 1 or abs(n_out * dt_out - t_final) > 1e-9 * max(1.0, t_final):
-        raise ValueError(f"t_final: {t_final} s is not a whole number of dt_out = {dt_out} s")
+        raise InputError(f"t_final: {t_final} s is not a whole number of dt_out = {dt_out} s")
     return np.linspace(0.0, t_final, n_out + 1)
 
 
@@ -666,15 +667,15 @@ def controller_rate(rate_hz: float, dt_out: float) -> tuple[float, int]:
     try:
         rate_hz = float(rate_hz)
     except (TypeError, ValueError):
-        raise ValueError(f"rate_hz: expected a positive rate in Hz, got {rate_hz!r}") from None
+        raise InputError(f"rate_hz: expected a positive rate in Hz, got {rate_hz!r}") from None
     if not (rate_hz > 0 and math.isfinite(rate_hz)):
-        raise ValueError(f"rate_hz: expected a positive rate in Hz, got {rate_hz}")
+        raise InputError(f"rate_hz: expected a positive rate in Hz, got {rate_hz}")
     h = 1.0 / rate_hz
     if dt_out is None:
         return h, 1
     every = int(round(dt_out / h))
     if every < 1 or abs(every * h - dt_out) > 1e-9 * dt_out:
-        raise ValueError(
+        raise InputError(
             f"dt_out: expected a whole number of controller periods (1/{rate_hz:g} s), got {dt_out}"
         )
     return h, every

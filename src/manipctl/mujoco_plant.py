@@ -22,6 +22,7 @@ import numpy as np
 
 from . import integrators as ig
 from .control.base import Controller
+from .errors import InputError
 from .realtime import StepController
 from .references import Reference
 from .robots.base import KernelRobot
@@ -34,7 +35,7 @@ def _mujoco():
     try:
         import mujoco
     except ImportError:  # pragma: no cover - the extra is installed by make
-        raise ValueError(
+        raise InputError(
             "plant: MuJoCo needs the 'mujoco' extra (pip install manipctl[mujoco])"
         ) from None
     return mujoco
@@ -47,19 +48,19 @@ class MujocoPlant:
         mj = _mujoco()
         p = Path(path)
         if not p.is_file():
-            raise ValueError(f"plant: no such MuJoCo model {str(p)!r}")
+            raise InputError(f"plant: no such MuJoCo model {str(p)!r}")
         if integrator not in INTEGRATORS:
-            raise ValueError(
+            raise InputError(
                 f"integrator: expected one of {', '.join(INTEGRATORS)}, got {integrator!r}"
             )
         try:
             self.model = mj.MjModel.from_xml_path(str(p))
         except Exception as exc:  # noqa: BLE001 - MuJoCo's parser errors
-            raise ValueError(
+            raise InputError(
                 f"plant: {p.name} cannot be loaded: {str(exc).splitlines()[0]}"
             ) from None
         if self.model.nv != twin.n or self.model.nq != twin.n:
-            raise ValueError(
+            raise InputError(
                 f"plant: {p.name} has {self.model.nv} degrees of freedom, its twin {twin.n}"
             )
         self.model.opt.integrator = getattr(mj.mjtIntegrator, f"mjINT_{integrator.upper()}")
@@ -148,7 +149,7 @@ def simulate_mujoco(
     for the arguments. Returns a SimResult whose ``info["plant"]`` is "mujoco"."""
     mj = _mujoco()
     if not isinstance(plant, MujocoPlant):
-        raise ValueError(f"plant: expected a MujocoPlant, got {type(plant).__name__}")
+        raise InputError(f"plant: expected a MujocoPlant, got {type(plant).__name__}")
     n = plant.n
     twin = plant.twin
     h, every = ig.controller_rate(rate_hz, dt_out)

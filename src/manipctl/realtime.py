@@ -28,11 +28,38 @@ from numba import njit
 
 from . import integrators as ig
 from .control.base import Controller
+from .control.layout import Block, LawLayout, flag, scalar, start, vec
+from .errors import InputError
 from .references import Reference
 
 OK, MISSING, NONFINITE, LATE = 0, 1, 2, 3
 FAULTS = {MISSING: "missing", NONFINITE: "nonfinite", LATE: "late"}
 
+
+#: the step kernel's settings (its "gains") and its one buffer (its "work")
+STEP_LAYOUT = LawLayout(
+    gains=[
+        Block("needs_x", (), "flag"),  # the law reads x, dx: missing ones trip the watchdog
+        Block("h"),  # s, the period
+        Block("late"),  # periods after which a step is late
+        Block("t_last"),  # s, the time of the last good step (NaN: none yet)
+        Block("u_max", ("n",)),  # N m, the torque limits
+    ],
+    work=[
+        Block("z", ("nz",)),
+        Block("u", ("n",)),
+        Block("dz", ("nz",)),
+        Block("work", ("nw",)),  # the law's scratch
+        Block("ref", ("nref",)),
+        Block("q_good", ("n",)),  # the last good q (the safe torque is gravity there)
+    ],
+)
+S_NEEDS_X, S_H, S_LATE, S_TLAST, S_UMAX = STEP_LAYOUT.gains_index(
+    "needs_x", "h", "late", "t_last", "u_max"
+)
+B_Z, B_U, B_DZ, B_WORK, B_REF, B_QGOOD = STEP_LAYOUT.work_index(
+    "z", "u", "dz", "work", "ref", "q_good"
+)
 
 _COMPILED: dict = {}
 
@@ -56,25 +83,21 @@ def _build(controller: Controller, reference: Reference):
 
     @njit(error_model="numpy")
     def step(t, q, dq, x, dx, have_x, buf, gains, mp, rp, lay):
-        # lay = [n, m, nz, nw, nref, o_z, o_u, o_dz, o_w, o_ref, o_q, h, late, t_last, umax...]
-        n = int(lay[0])
-        nz = int(lay[2])
-        nw = int(lay[3])
-        nref = int(lay[4])
-        oz, ou, odz, ow, oref, oq = (int(lay[5]), int(lay[6]), int(lay[7]),
-                                     int(lay[8]), int(lay[9]), int(lay[10]))  # fmt: skip
-        h = lay[11]
-        late = lay[12]
-        z = buf[oz : oz + nz]
-        u = buf[ou : ou + n]
-        dz = buf[odz : odz + nz]
-        work = buf[ow : ow + nw]
-        ref = buf[oref : oref + nref]
-        qgood = buf[oq : oq + n]
+        # lay: the settings of STEP_LAYOUT, buf: its buffer blocks
+        z = vec(buf, lay, B_Z)
+        u = vec(buf, lay, B_U)
+        dz = vec(buf, lay, B_DZ)
+        work = vec(buf, lay, B_WORK)
+        ref = vec(buf, lay, B_REF)
+        qgood = vec(buf, lay, B_QGOOD)
+        n = u.shape[0]
+        h = scalar(lay, S_H)
+        late = scalar(lay, S_LATE)
+        u_max = vec(lay, lay, S_UMAX)
         code = 0
         if q.shape[0] != n or dq.shape[0] != n:
             code = 1
-        elif lay[1] > 0 and not have_x:
+        elif flag(lay, S_NEEDS_X) and not have_x:
             code = 1
         else:
             for i in range(n):
@@ -84,7 +107,7 @@ def _build(controller: Controller, reference: Reference):
                 for i in range(x.shape[0]):
                     if not (math.isfinite(x[i]) and math.isfinite(dx[i])):
                         code = 2
-        t_last = lay[13]
+        t_last = scalar(lay, S_TLAST)
         if code == 0 and t_last == t_last and not (t > t_last and t - t_last <= late * h):
             code = 3  # not advancing, or more than `late` periods since the last step
         if code != 0:
@@ -94,9 +117,9 @@ def _build(controller: Controller, reference: Reference):
             period(t, h, q, dq, x, dx, z, law, model, mp, gains, ref_fn, rp, ref, work, u, dz)
             for i in range(n):
                 qgood[i] = q[i]
-            lay[13] = t
+            lay[start(lay, S_TLAST)] = t
         for i in range(n):  # torque limits
-            lim = lay[14 + i]
+            lim = u_max[i]
             if u[i] > lim:
                 u[i] = lim
             elif u[i] < -lim:
@@ -121,14 +144,14 @@ class StepController:
     def __init__(self, controller: Controller, reference: Reference, rate_hz: float = 1000.0,
                  u_max=None, late_factor: float = 1.5):  # fmt: skip
         if not isinstance(controller, Controller):
-            raise ValueError(f"controller: expected a Controller, got {type(controller).__name__}")
+            raise InputError(f"controller: expected a Controller, got {type(controller).__name__}")
         if reference.space != controller.space:
-            raise ValueError(
+            raise InputError(
                 f"reference: a {reference.space}-space reference for a {controller.space}-space law"
             )
         h, _ = ig.controller_rate(rate_hz, None)
         if not (late_factor >= 1.0):
-            raise ValueError(f"late_factor: expected a number >= 1 (periods), got {late_factor!r}")
+            raise InputError(f"late_factor: expected a number >= 1 (periods), got {late_factor!r}")
         n = controller.model.n
         lim = (
             np.full(n, np.inf)
@@ -136,21 +159,17 @@ class StepController:
             else np.broadcast_to(np.asarray(u_max, float), (n,)).copy()
         )
         if not np.all(lim > 0):
-            raise ValueError("u_max: expected positive torque limits (N m)")
+            raise InputError("u_max: expected positive torque limits (N m)")
         self.controller, self.reference = controller, reference
         self.n, self.h = n, h
-        nz, nw, nref = controller.nz, controller.work_size, 3 * controller.reference_size()
-        m = controller.model.m if controller.needs_measurement else 0
-        sizes = [nz, n, nz, nw, nref, n]
-        offs = np.concatenate([[0], np.cumsum(sizes)])
-        self._buf = np.zeros(int(offs[-1]))
-        self._lay = np.concatenate(
-            [[n, float(m > 0), nz, nw, nref], offs[:6], [self.h, late_factor, np.nan], lim]
-        )
-        self._u = self._buf[offs[1] : offs[1] + n]
-        self._z = self._buf[offs[0] : offs[0] + nz]
-        self._work = self._buf[offs[3] : offs[3] + nw]
-        self._qgood = self._buf[offs[5] : offs[5] + n]
+        dims = {"n": n, "nz": controller.nz, "nw": controller.work_size,
+                "nref": 3 * controller.reference_size()}  # fmt: skip
+        self._lay = STEP_LAYOUT.pack(dims, needs_x=controller.needs_measurement, h=self.h,
+                                     late=late_factor, t_last=np.nan, u_max=lim)  # fmt: skip
+        self._buf = np.zeros(STEP_LAYOUT.work_size(dims))
+        blocks = {k: self._buf[a:b] for k, (a, b) in STEP_LAYOUT.offsets(dims)[1].items()}
+        self._u, self._z, self._work, self._qgood = (blocks[k] for k in ("u", "z", "work", "q_good"))
+        self._t_last = STEP_LAYOUT.offsets(dims)[0]["t_last"][0]
         self._empty = np.zeros(controller.model.m)
         self._gains, self._mp, self._rp = (
             controller.gains,
@@ -190,13 +209,17 @@ class StepController:
         self._work[:] = np.nan
         self._z[:] = self.controller.z0 if z0 is None else np.asarray(z0, float)
         self._qgood[:] = np.asarray(q0, dtype=float)
-        self._lay[13] = np.nan  # no previous step
+        self._lay[self._t_last] = np.nan  # no previous step
         self.faults = {name: 0 for name in FAULTS.values()}
         self.last_fault = None
 
     def step(self, t: float, q, dq, x=None, dx=None) -> np.ndarray:
         """u (n,) N m for the measurement at time t (s); see the module docstring."""
         have = x is not None and dx is not None
+        if q is not None and dq is not None and (len(q) != self.n or len(dq) != self.n):
+            # a wrong shape is a programming error, not a sensor fault
+            raise InputError(f"q: expected {self.n} joint positions and velocities, got "
+                             f"{len(q)} and {len(dq)}")  # fmt: skip
         if q is None or dq is None:
             code = self._step(float(t), self._empty[:0], self._empty[:0], self._empty, self._empty,
                               False, self._buf, self._gains, self._mp, self._rp, self._lay)  # fmt: skip

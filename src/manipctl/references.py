@@ -19,6 +19,7 @@ import numpy as np
 from numba import njit
 
 from . import kernel_types as kt
+from .errors import InputError
 
 
 @njit(kt.REFERENCE_SIG, cache=True, error_model="numpy")
@@ -72,7 +73,7 @@ class Reference:
         self.label = label
         self.is_setpoint = len(terms) == 0 and not np.any(slope)
         if not np.all(np.isfinite(self.params)):
-            raise ValueError("reference: expected finite numbers")
+            raise InputError("reference: expected finite numbers")
 
     def __call__(self, t) -> np.ndarray:
         """``[pos_d, vel_d, acc_d]`` (3k,) at time t (s)."""

@@ -58,27 +58,21 @@ def simulate_scenario(scenario: Scenario, plant: str = "builtin", **overrides) -
         mp = MujocoPlant.two_link()
         allowed = {"t_final", "dt_out", "rate_hz", "bound"}
         kw = {k: v for k, v in settings.items() if k in allowed}
-        try:
-            res = simulate_mujoco(
-                mp, controller, scenario.reference, q0=scenario.q0, dq0=scenario.dq0,
-                name=scenario.name, **kw,
-            )  # fmt: skip
-        except ValueError as exc:
-            raise ScenarioError(str(exc)) from None
+        res = simulate_mujoco(
+            mp, controller, scenario.reference, q0=scenario.q0, dq0=scenario.dq0,
+            name=scenario.name, **kw,
+        )  # fmt: skip
         return _annotate(res, scenario, controller)
-    try:
-        res = simulate(
-            scenario.plant,
-            controller,
-            scenario.reference,
-            q0=scenario.q0,
-            dq0=scenario.dq0,
-            name=scenario.name,
-            sensor=scenario.sensor,
-            **settings,
-        )
-    except ValueError as exc:  # simulate checks its inputs before it runs
-        raise ScenarioError(str(exc)) from None
+    res = simulate(  # simulate checks its inputs (InputError) before it runs
+        scenario.plant,
+        controller,
+        scenario.reference,
+        q0=scenario.q0,
+        dq0=scenario.dq0,
+        name=scenario.name,
+        sensor=scenario.sensor,
+        **settings,
+    )
     return _annotate(res, scenario, controller)
 
 

@@ -25,6 +25,8 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from .errors import InputError
+
 DERIVATIVES = {"true": 0, "difference": 1, "dirty1": 2, "dirty2": 3}
 
 
@@ -41,20 +43,20 @@ class Sensor:
     def __post_init__(self):
         s = float(self.sigma)
         if not (math.isfinite(s) and s >= 0):
-            raise ValueError(f"sensor.sigma: expected a noise level >= 0 m, got {self.sigma!r}")
+            raise InputError(f"sensor.sigma: expected a noise level >= 0 m, got {self.sigma!r}")
         object.__setattr__(self, "sigma", s)
         for name in ("delay", "seed"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
-                raise ValueError(f"sensor.{name}: expected an integer >= 0, got {v!r}")
+                raise InputError(f"sensor.{name}: expected an integer >= 0, got {v!r}")
         if self.derivative not in DERIVATIVES:
-            raise ValueError(
+            raise InputError(
                 f"sensor.derivative: expected one of {', '.join(DERIVATIVES)}, "
                 f"got {self.derivative!r}"
             )
         c = float(self.cutoff)
         if not (math.isfinite(c) and c > 0):
-            raise ValueError(
+            raise InputError(
                 f"sensor.cutoff: expected a positive frequency in rad/s, got {self.cutoff!r}"
             )
         object.__setattr__(self, "cutoff", c)

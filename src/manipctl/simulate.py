@@ -15,6 +15,7 @@ import numpy as np
 from . import integrators as ig
 from . import kernel_types as kt
 from .control.base import Controller
+from .errors import InputError
 from .references import Reference
 from .results import SimResult, compute_metrics
 from .robots.base import KernelRobot
@@ -26,9 +27,9 @@ MODES = ("adaptive", "rk4", "zoh")
 def _state(name, value, n):
     arr = np.ascontiguousarray(value, dtype=float).reshape(-1)
     if arr.shape != (n,):
-        raise ValueError(f"{name}: expected {n} numbers, got {np.size(value)}")
+        raise InputError(f"{name}: expected {n} numbers, got {np.size(value)}")
     if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name}: expected finite numbers")
+        raise InputError(f"{name}: expected finite numbers")
     return arr
 
 
@@ -107,26 +108,26 @@ def simulate(
     SimResult
     """
     if not isinstance(plant, KernelRobot):
-        raise ValueError(f"plant: expected a Robot, got {type(plant).__name__}")
+        raise InputError(f"plant: expected a Robot, got {type(plant).__name__}")
     if not isinstance(controller, Controller):
-        raise ValueError(f"controller: expected a Controller, got {type(controller).__name__}")
+        raise InputError(f"controller: expected a Controller, got {type(controller).__name__}")
     if not (plant.compiled and controller.model.compiled):
-        raise ValueError("plant: the compiled simulator needs robots with compiled kernels")
+        raise InputError("plant: the compiled simulator needs robots with compiled kernels")
     n, m = plant.n, plant.m
     if controller.model.n != n:
-        raise ValueError(f"controller: its model has {controller.model.n} joints, the plant {n}")
+        raise InputError(f"controller: its model has {controller.model.n} joints, the plant {n}")
     if reference.space != controller.space:
-        raise ValueError(
+        raise InputError(
             f"reference: a {reference.space}-space reference for a {controller.space}-space law"
         )
     k = controller.reference_size()
     if reference.k != k:
-        raise ValueError(f"reference: expected {k} coordinates, got {reference.k}")
+        raise InputError(f"reference: expected {k} coordinates, got {reference.k}")
     if mode not in MODES:
-        raise ValueError(f"mode: expected one of {', '.join(MODES)}, got {mode!r}")
+        raise InputError(f"mode: expected one of {', '.join(MODES)}, got {mode!r}")
     t_final = float(t_final)
     if not (math.isfinite(t_final) and t_final > 0):
-        raise ValueError(f"t_final: expected a positive number of seconds, got {t_final}")
+        raise InputError(f"t_final: expected a positive number of seconds, got {t_final}")
     q0 = _state("q0", q0, n)
     dq0 = np.zeros(n) if dq0 is None else _state("dq0", dq0, n)
     z0 = controller.z0 if z0 is None else _state("z0", z0, controller.nz)
@@ -140,15 +141,15 @@ def simulate(
 
     if sensor is not None:
         if not isinstance(sensor, Sensor):
-            raise ValueError(
+            raise InputError(
                 f"sensor: expected a manipctl.sensors.Sensor, got {type(sensor).__name__}"
             )
         if mode != "zoh":
-            raise ValueError(
+            raise InputError(
                 f"sensor: a sensor needs mode = 'zoh' (a digital controller), got {mode!r}"
             )
         if not controller.needs_measurement:
-            raise ValueError("sensor: this law does not read the task-space measurement")
+            raise InputError("sensor: this law does not read the task-space measurement")
     m_measured = m if controller.needs_measurement else 0
     info: dict = {"mode": mode, "t_final": t_final, "dt_out": dt_out}
     W = ig.workspace(n, m_measured, nref, ny, controller.work_size)
@@ -169,7 +170,7 @@ def simulate(
     else:
         h, every = ig.controller_rate(rate_hz, dt_out)
         if int(substeps) < 1:
-            raise ValueError(f"substeps: expected an integer >= 1, got {substeps}")
+            raise InputError(f"substeps: expected an integer >= 1, got {substeps}")
         fixed = (*args, h, int(substeps), every, float(bound), T, Y)
         if sensor is not None:
             n_samples = (T.shape[0] - 2) * every + 1
@@ -197,7 +198,7 @@ def simulate(
     T = T[:count].copy()
     Y = Y[:count].copy()
     status_name = ig.STATUS[status]
-    flag = getattr(controller, "singular_flag", None)
+    flag = controller.singular_flag
     if status != ig.OK and flag is not None and W.w[flag] == 1.0:
         status_name = "singular"  # the law's solve failed: Ĵ lost rank
     U_applied, extra = None, {}

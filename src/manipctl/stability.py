@@ -45,6 +45,7 @@ from . import kernel_types as kt
 from .batch import simulate_batch
 from .control.approx_jacobian import ApproxJacobianPD, JacobianKernel
 from .control.saturation import Saturation
+from .errors import InputError
 from .references import Reference
 from .robots.two_link import L1, L2
 
@@ -252,7 +253,7 @@ def _allowable(c: Constants, a: float, kv: float, form: str) -> float:
             root = (-qb - math.sqrt(disc)) / (2 * qa)  # the positive root
             best = max(best, root)
         return best
-    raise ValueError(f"form: expected chapter, eq63, full or young, got {form!r}")
+    raise InputError(f"form: expected chapter, eq63, full or young, got {form!r}")
 
 
 def jacobian_error_family(plant, e: float) -> JacobianKernel:

@@ -31,26 +31,104 @@ import numpy as np
 from numba import njit
 
 from .. import kernel_types as kt
+from ..errors import InputError
 from .base import Controller, gain_matrix, half_quadratic, kinetic, positive_scalar
+from .layout import Block, LawLayout, flag, integer, mat, scalar, start, vec
 from .saturation import Saturation, saturate, saturate_integral
+
+# ---------------------------------------------------------------------------------
+# the declarations: one group of blocks per adapted vector, one PD head
+
+
+def adaptation_blocks(suffix: str = "", size: str = "p") -> list[Block]:
+    """The gains blocks of one adapted vector of ``size`` parameters: its gain L, L^-1
+    (for V) and its projection box (on, lower, upper, eps), in this order; a kernel
+    reaches them from the group's first index (``A_L``, ... below)."""
+    return [
+        Block(f"L{suffix}", (size, size)),
+        Block(f"Linv{suffix}", (size, size)),
+        Block(f"projection{suffix}", (), "flag"),
+        Block(f"lower{suffix}", (size,)),
+        Block(f"upper{suffix}", (size,)),
+        Block(f"eps{suffix}", (size,)),
+    ]
+
+
+#: positions of the blocks inside one adaptation group (derived from its declaration)
+A_L, A_LINV, A_ON, A_LOWER, A_UPPER, A_EPS = LawLayout(gains=adaptation_blocks()).gains_index(
+    "L", "Linv", "projection", "lower", "upper", "eps"
+)
+
+#: the PD part shared by Eq. 37-38 and Eq. 52-53
+PD_HEAD = [
+    Block("Kp", ("n", "n")),
+    Block("Kv", ("n", "n")),
+    Block("alpha"),
+    Block("saturation", (), "int"),
+    Block("level"),
+]
+
+ADAPTIVE_GRAVITY_LAYOUT = LawLayout(
+    gains=[*PD_HEAD, Block("desired", (), "flag"), *adaptation_blocks()],
+    work=[
+        Block("key", ("n",)),  # the q_d that Z(q_d) was computed at
+        Block("Z", ("n", "p")),
+        Block("v", ("n",)),
+        Block("w", ("p",)),
+        Block("tau", ("p",)),
+    ],
+)
+SLOTINE_LI_LAYOUT = LawLayout(
+    gains=[Block("Ks", ("n", "n")), Block("lam"), *adaptation_blocks()],
+    work=[
+        Block("dq_r", ("n",)),
+        Block("ddq_r", ("n",)),
+        Block("s", ("n",)),
+        Block("w", ("p",)),
+        Block("Y", ("n", "p")),
+    ],
+)
+DESIRED_REGRESSOR_LAYOUT = LawLayout(
+    gains=[*PD_HEAD, *adaptation_blocks()],
+    work=[
+        Block("key", (3, "n")),  # the reference that Y_d was computed at
+        Block("Y", ("n", "p")),
+        Block("v", ("n",)),
+        Block("w", ("p",)),
+        Block("tau", ("p",)),
+    ],
+)
+G_KP, G_KV, G_ALPHA, G_SAT, G_LEVEL, G_DESIRED, G_L = ADAPTIVE_GRAVITY_LAYOUT.gains_index(
+    "Kp", "Kv", "alpha", "saturation", "level", "desired", "L"
+)
+GW_KEY, GW_Z, GW_V, GW_W, GW_TAU = ADAPTIVE_GRAVITY_LAYOUT.work_index("key", "Z", "v", "w", "tau")
+S_KS, S_LAM, S_L = SLOTINE_LI_LAYOUT.gains_index("Ks", "lam", "L")
+SW_DQR, SW_DDQR, SW_S, SW_W, SW_Y = SLOTINE_LI_LAYOUT.work_index("dq_r", "ddq_r", "s", "w", "Y")
+R_KP, R_KV, R_ALPHA, R_SAT, R_LEVEL, R_L = DESIRED_REGRESSOR_LAYOUT.gains_index(
+    "Kp", "Kv", "alpha", "saturation", "level", "L"
+)
+RW_KEY, RW_Y, RW_V, RW_W, RW_TAU = DESIRED_REGRESSOR_LAYOUT.work_index("key", "Y", "v", "w", "tau")
+
 
 # ---------------------------------------------------------------------------------
 # shared compiled pieces
 
 
 @njit(cache=True, inline="always")
-def _project(theta, tau, gains, o, out):
-    """out <- tau projected (smooth box, see the module docstring).
-
-    ``gains[o:]`` = [on, lower (p), upper (p), eps (p)]."""
+def _project(theta, tau, gains, a, out):
+    """out <- tau projected (smooth box, see the module docstring), with the box of
+    the adaptation group whose first header index is ``a``."""
     p = theta.shape[0]
-    on = gains[o] > 0.5
+    on = flag(gains, a + A_ON)
+    lower = vec(gains, gains, a + A_LOWER)
+    upper = vec(gains, gains, a + A_UPPER)
+    width = vec(gains, gains, a + A_EPS)
     for i in range(p):
         d = tau[i]
         if on:
-            lo = gains[o + 1 + i]
-            hi = gains[o + 1 + p + i]
-            eps = gains[o + 1 + 2 * p + i]
+            lo = lower[i]
+            hi = upper[i]
+            eps = width[i]
             if d > 0.0:
                 c = 2.0 * (theta[i] - (hi - eps)) / eps
             elif d < 0.0:
@@ -65,14 +143,21 @@ def _project(theta, tau, gains, o, out):
 
 
 @njit(cache=True, inline="always")
-def _minus_L_times(gains, oL, v, out):
-    """out <- -L v with L (p, p) row-major at gains[oL:]."""
+def _minus_L_times(gains, a, v, out):
+    """out <- -L v with the L (p, p) of the adaptation group at header index ``a``."""
     p = v.shape[0]
+    L = vec(gains, gains, a + A_L)
     for i in range(p):
         acc = 0.0
         for j in range(p):
-            acc += gains[oL + i * p + j] * v[j]
+            acc += L[i * p + j] * v[j]
         out[i] = -acc
+
+
+@njit(cache=True, inline="always")
+def _parameter_error(z, truth, gains, a):
+    """1/2 (theta - theta^)^T L^-1 (theta - theta^) with the group at index ``a``."""
+    return half_quadratic(z, truth, gains, start(gains, a + A_LINV))
 
 
 @njit(cache=True, inline="always")
@@ -85,11 +170,7 @@ def _same(a, b, k):
 
 
 # ---------------------------------------------------------------------------------
-# adaptive gravity, Eq. 37-38
-#
-# gains = [Kp (n n), Kv (n n), alpha, kind, level, desired, L (p p), Linv (p p),
-#          projection (1 + 3 p)]
-# work  = [key (n), Z (n p), v (n), w (p), tau (p)]
+# adaptive gravity, Eq. 37-38 (gains and work: ADAPTIVE_GRAVITY_LAYOUT)
 
 
 @njit(kt.LAW_SIG, cache=True, error_model="numpy")
@@ -99,22 +180,21 @@ def adaptive_gravity_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz)
     With ``desired`` set, Z is evaluated at q_d (Kelly 1993), cached on q_d."""
     n = q.shape[0]
     p = z.shape[0]
-    nn = n * n
-    alpha = gains[2 * nn]
-    kind = int(gains[2 * nn + 1])
-    level = gains[2 * nn + 2]
-    desired = gains[2 * nn + 3] > 0.5
-    oL = 2 * nn + 4
-    oP = oL + 2 * p * p
-    Z = work[n : n + n * p].reshape((n, p))
-    v = work[n + n * p : 2 * n + n * p]
-    w = work[2 * n + n * p : 2 * n + n * p + p]
-    tau = work[2 * n + n * p + p : 2 * n + n * p + 2 * p]
-    if desired:
-        if not _same(ref, work, n):  # Z(q_d) depends on the reference only
+    Kp = vec(gains, gains, G_KP)
+    Kv = vec(gains, gains, G_KV)
+    alpha = scalar(gains, G_ALPHA)
+    kind = integer(gains, G_SAT)
+    level = scalar(gains, G_LEVEL)
+    key = vec(work, gains, GW_KEY)
+    Z = mat(work, gains, GW_Z, n)
+    v = vec(work, gains, GW_V)
+    w = vec(work, gains, GW_W)
+    tau = vec(work, gains, GW_TAU)
+    if flag(gains, G_DESIRED):
+        if not _same(ref, key, n):  # Z(q_d) depends on the reference only
             model[kt.GRAVITY_REGRESSOR](ref[:n], mp, Z)
             for i in range(n):
-                work[i] = ref[i]
+                key[i] = ref[i]
     else:
         model[kt.GRAVITY_REGRESSOR](q, mp, Z)
     for i in range(n):
@@ -122,7 +202,7 @@ def adaptive_gravity_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz)
         for j in range(p):
             acc += Z[i, j] * z[j]  # Z phi^
         for j in range(n):
-            acc -= gains[i * n + j] * (q[j] - ref[j]) + gains[nn + i * n + j] * dq[j]
+            acc -= Kp[i * n + j] * (q[j] - ref[j]) + Kv[i * n + j] * dq[j]
         u[i] = acc  # Eq. 37
         v[i] = dq[i] + alpha * saturate(kind, level, q[i] - ref[i])
     for j in range(p):
@@ -130,8 +210,8 @@ def adaptive_gravity_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz)
         for i in range(n):
             acc += Z[i, j] * v[i]
         w[j] = acc  # Z^T (dq + alpha s(q~))
-    _minus_L_times(gains, oL, w, tau)  # Eq. 38
-    _project(z, tau, gains, oP, dz)
+    _minus_L_times(gains, G_L, w, tau)  # Eq. 38
+    _project(z, tau, gains, G_L, dz)
 
 
 @njit(kt.LYAPUNOV_SIG, cache=True, error_model="numpy")
@@ -143,12 +223,11 @@ def adaptive_gravity_lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth):
     Kp, Kv, D: dV/dt = -dq^T (D + Kv) dq - alpha s^T Kp q~ + alpha dq^T S'(q~) M dq
     + alpha s^T C^T(q, dq) dq, which is <= 0 for alpha small enough."""
     n = q.shape[0]
-    p = z.shape[0]
-    nn = n * n
-    alpha = gains[2 * nn]
-    kind = int(gains[2 * nn + 1])
-    level = gains[2 * nn + 2]
-    oLinv = 2 * nn + 4 + p * p
+    Kp = vec(gains, gains, G_KP)
+    Kv = vec(gains, gains, G_KV)
+    alpha = scalar(gains, G_ALPHA)
+    kind = integer(gains, G_SAT)
+    level = scalar(gains, G_LEVEL)
     M = np.empty((n, n))
     D = np.empty((n, n))
     plant[kt.INERTIA](q, pp, M)
@@ -157,19 +236,16 @@ def adaptive_gravity_lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth):
     for i in range(n):
         ei = q[i] - ref[i]
         si = saturate(kind, level, ei)
-        v += alpha * (gains[nn + i * n + i] + D[i, i]) * saturate_integral(kind, level, ei)
+        v += alpha * (Kv[i * n + i] + D[i, i]) * saturate_integral(kind, level, ei)
         for j in range(n):
             ej = q[j] - ref[j]
-            v += 0.5 * dq[i] * M[i, j] * dq[j] + 0.5 * ei * gains[i * n + j] * ej
+            v += 0.5 * dq[i] * M[i, j] * dq[j] + 0.5 * ei * Kp[i * n + j] * ej
             v += alpha * si * M[i, j] * dq[j]
-    return v + half_quadratic(z, truth, gains, oLinv)
+    return v + _parameter_error(z, truth, gains, G_L)
 
 
 # ---------------------------------------------------------------------------------
-# Slotine-Li, Eq. 39-47
-#
-# gains = [Ks (n n), lambda, L (p p), Linv (p p), projection (1 + 3 p)]
-# work  = [dq_r (n), ddq_r (n), s (n), w (p), Y (n p)]
+# Slotine-Li, Eq. 39-47 (gains and work: SLOTINE_LI_LAYOUT)
 
 
 @njit(cache=True, inline="always")
@@ -186,54 +262,45 @@ def slotine_li_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
     """Eq. 46: u = -Ks s + Y(q, dq, dq_r, ddq_r) theta^; Eq. 47: theta^' = -L Y^T s."""
     n = q.shape[0]
     p = z.shape[0]
-    nn = n * n
-    lam = gains[nn]
-    oL = nn + 1
-    oP = oL + 2 * p * p
-    dq_r = work[0:n]
-    ddq_r = work[n : 2 * n]
-    s = work[2 * n : 3 * n]
-    w = work[3 * n : 3 * n + p]
-    Y = work[3 * n + p : 3 * n + p + n * p].reshape((n, p))
-    _sliding(q, dq, ref, lam, dq_r, ddq_r, s)
+    Ks = vec(gains, gains, S_KS)
+    dq_r = vec(work, gains, SW_DQR)
+    ddq_r = vec(work, gains, SW_DDQR)
+    s = vec(work, gains, SW_S)
+    w = vec(work, gains, SW_W)
+    Y = mat(work, gains, SW_Y, n)
+    _sliding(q, dq, ref, scalar(gains, S_LAM), dq_r, ddq_r, s)
     model[kt.REGRESSOR](q, dq, dq_r, ddq_r, mp, Y)  # Eq. 45
     for i in range(n):
         acc = 0.0
         for j in range(p):
             acc += Y[i, j] * z[j]
         for j in range(n):
-            acc -= gains[i * n + j] * s[j]
+            acc -= Ks[i * n + j] * s[j]
         u[i] = acc  # Eq. 46
     for j in range(p):
         acc = 0.0
         for i in range(n):
             acc += Y[i, j] * s[i]
         w[j] = acc  # Y^T s
-    _minus_L_times(gains, oL, w, dz)  # Eq. 47 (dz holds the raw update)
+    _minus_L_times(gains, S_L, w, dz)  # Eq. 47 (dz holds the raw update)
     for j in range(p):
         w[j] = dz[j]
-    _project(z, w, gains, oP, dz)
+    _project(z, w, gains, S_L, dz)
 
 
 @njit(kt.LYAPUNOV_SIG, cache=True, error_model="numpy")
 def slotine_li_lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth):
     """Eq. 49: V = 1/2 s^T M(q) s + 1/2 dtheta^T L^-1 dtheta, with the true M and theta."""
     n = q.shape[0]
-    p = z.shape[0]
-    nn = n * n
-    lam = gains[nn]
-    oLinv = nn + 1 + p * p
+    lam = scalar(gains, S_LAM)
     s = np.empty(n)
     for i in range(n):
         s[i] = dq[i] - ref[n + i] + lam * (q[i] - ref[i])
-    return kinetic(plant, pp, q, s) + half_quadratic(z, truth, gains, oLinv)
+    return kinetic(plant, pp, q, s) + _parameter_error(z, truth, gains, S_L)
 
 
 # ---------------------------------------------------------------------------------
-# desired-trajectory regressor, Eq. 52-53
-#
-# gains = [Kp (n n), Kv (n n), alpha, kind, level, L (p p), Linv (p p), projection]
-# work  = [key (3 n), Y_d (n p), v (n), w (p), tau (p)]
+# desired-trajectory regressor, Eq. 52-53 (gains and work: DESIRED_REGRESSOR_LAYOUT)
 
 
 @njit(kt.LAW_SIG, cache=True, error_model="numpy")
@@ -246,27 +313,27 @@ def desired_regressor_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz
     precomputed reference) skip the regressor."""
     n = q.shape[0]
     p = z.shape[0]
-    nn = n * n
-    alpha = gains[2 * nn]
-    kind = int(gains[2 * nn + 1])
-    level = gains[2 * nn + 2]
-    oL = 2 * nn + 3
-    oP = oL + 2 * p * p
+    Kp = vec(gains, gains, R_KP)
+    Kv = vec(gains, gains, R_KV)
+    alpha = scalar(gains, R_ALPHA)
+    kind = integer(gains, R_SAT)
+    level = scalar(gains, R_LEVEL)
     k = 3 * n
-    Y = work[k : k + n * p].reshape((n, p))
-    v = work[k + n * p : k + n * p + n]
-    w = work[k + n * p + n : k + n * p + n + p]
-    tau = work[k + n * p + n + p : k + n * p + n + 2 * p]
-    if not _same(ref, work, k):
+    key = vec(work, gains, RW_KEY)
+    Y = mat(work, gains, RW_Y, n)
+    v = vec(work, gains, RW_V)
+    w = vec(work, gains, RW_W)
+    tau = vec(work, gains, RW_TAU)
+    if not _same(ref, key, k):
         model[kt.REGRESSOR](ref[:n], ref[n : k - n], ref[n : k - n], ref[k - n : k], mp, Y)
         for i in range(k):
-            work[i] = ref[i]
+            key[i] = ref[i]
     for i in range(n):
         acc = 0.0
         for j in range(p):
             acc += Y[i, j] * z[j]
         for j in range(n):
-            acc -= gains[i * n + j] * (q[j] - ref[j]) + gains[nn + i * n + j] * (dq[j] - ref[n + j])
+            acc -= Kp[i * n + j] * (q[j] - ref[j]) + Kv[i * n + j] * (dq[j] - ref[n + j])
         u[i] = acc  # Eq. 52
         v[i] = dq[i] - ref[n + i] + alpha * saturate(kind, level, q[i] - ref[i])
     for j in range(p):
@@ -274,8 +341,8 @@ def desired_regressor_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz
         for i in range(n):
             acc += Y[i, j] * v[i]
         w[j] = acc
-    _minus_L_times(gains, oL, w, tau)  # Eq. 53
-    _project(z, tau, gains, oP, dz)
+    _minus_L_times(gains, R_L, w, tau)  # Eq. 53
+    _project(z, tau, gains, R_L, dz)
 
 
 # ---------------------------------------------------------------------------------
@@ -303,45 +370,51 @@ class Projection:
         elif isinstance(value, dict):
             extra = set(value) - {"lower", "upper", "layer"}
             if extra:
-                raise ValueError(
+                raise InputError(
                     f"{name}.{sorted(extra)[0]}: unknown key; expected lower, upper, layer"
                 )
             for k in ("lower", "upper"):
                 if k not in value:
-                    raise ValueError(f"{name}.{k}: missing bound")
+                    raise InputError(f"{name}.{k}: missing bound")
             proj = cls(
                 np.asarray(value["lower"], dtype=float),
                 np.asarray(value["upper"], dtype=float),
                 float(value.get("layer", 0.01)),
             )
         else:
-            raise ValueError(f"{name}: expected a table with lower and upper")
+            raise InputError(f"{name}: expected a table with lower and upper")
         if proj is None:
             return None
         for k in ("lower", "upper"):
             arr = np.asarray(getattr(proj, k), dtype=float).reshape(-1)
             if arr.shape != (p,):
-                raise ValueError(f"{name}.{k}: expected {p} numbers, got {arr.size}")
+                raise InputError(f"{name}.{k}: expected {p} numbers, got {arr.size}")
             if not np.all(np.isfinite(arr)):
-                raise ValueError(f"{name}.{k}: expected finite numbers")
+                raise InputError(f"{name}.{k}: expected finite numbers")
         lo = np.asarray(proj.lower, dtype=float).reshape(p)
         hi = np.asarray(proj.upper, dtype=float).reshape(p)
         bad = np.nonzero(lo >= hi)[0]
         if bad.size:
             i = int(bad[0])
-            raise ValueError(
+            raise InputError(
                 f"{name}: expected lower < upper, got lower[{i}] = {lo[i]:g} >= upper[{i}] = {hi[i]:g}"
             )
         if not (0.0 < proj.layer < 0.5) or not math.isfinite(proj.layer):
-            raise ValueError(f"{name}.layer: expected a fraction in (0, 0.5), got {proj.layer!r}")
+            raise InputError(f"{name}.layer: expected a fraction in (0, 0.5), got {proj.layer!r}")
         return cls(lo, hi, float(proj.layer))
 
     @property
     def eps(self) -> np.ndarray:
         return self.layer * (self.upper - self.lower)
 
-    def pack(self) -> np.ndarray:
-        return np.concatenate([[1.0], self.lower, self.upper, self.eps])
+    def blocks(self, suffix: str = "") -> dict:
+        """The projection blocks of an adaptation group (``adaptation_blocks``)."""
+        return {
+            f"projection{suffix}": True,
+            f"lower{suffix}": self.lower,
+            f"upper{suffix}": self.upper,
+            f"eps{suffix}": self.eps,
+        }
 
     def inside(self, theta: np.ndarray) -> np.ndarray:
         """Whether each row of theta (..., p) lies inside the bounds."""
@@ -358,8 +431,9 @@ class Projection:
         return {"lower": self.lower.tolist(), "upper": self.upper.tolist(), "layer": self.layer}
 
 
-def _no_projection(p: int) -> np.ndarray:
-    return np.concatenate([[0.0], np.zeros(3 * p)])
+def _no_projection(p: int, suffix: str = "") -> dict:
+    z = np.zeros(p)
+    return {f"projection{suffix}": False, f"lower{suffix}": z, f"upper{suffix}": z, f"eps{suffix}": z}
 
 
 def _is_diagonal(K: np.ndarray) -> bool:
@@ -368,14 +442,18 @@ def _is_diagonal(K: np.ndarray) -> bool:
 
 @dataclass
 class AdaptationBlock:
-    """One adapted parameter vector: its gain L (p, p), L^-1, projection, initial
-    value z0 and the packed gains ``[L, L^-1, projection]`` the kernels read."""
+    """One adapted parameter vector: its gain L (p, p), L^-1, projection and initial
+    value z0; ``blocks(suffix)`` gives its ``adaptation_blocks`` values."""
 
     L: np.ndarray
     Linv: np.ndarray
     projection: Projection | None
     z0: np.ndarray
-    packed: np.ndarray
+
+    def blocks(self, suffix: str = "") -> dict:
+        p = self.z0.size
+        box = _no_projection(p, suffix) if self.projection is None else self.projection.blocks(suffix)
+        return {f"L{suffix}": self.L, f"Linv{suffix}": self.Linv, **box}
 
 
 def adaptation_block(name: str, L, hat0, projection, p: int, L_name: str = "L") -> AdaptationBlock:
@@ -387,22 +465,19 @@ def adaptation_block(name: str, L, hat0, projection, p: int, L_name: str = "L") 
     try:
         arr = np.asarray(hat0, dtype=float).reshape(-1)
     except (TypeError, ValueError):
-        raise ValueError(f"{name0}: expected {p} numbers") from None
+        raise InputError(f"{name0}: expected {p} numbers") from None
     if arr.shape != (p,):
-        raise ValueError(f"{name0}: expected {p} numbers, got {arr.size}")
+        raise InputError(f"{name0}: expected {p} numbers, got {arr.size}")
     if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name0}: expected finite numbers")
+        raise InputError(f"{name0}: expected finite numbers")
     proj_name = "projection" if name in ("theta_hat", "phi_hat") else f"projection_{name}"
     proj = Projection.make(projection, p, proj_name)
     if proj is not None:
         if not _is_diagonal(Lm):
-            raise ValueError(f"{L_name}: the box projection needs a diagonal {L_name}")
+            raise InputError(f"{L_name}: the box projection needs a diagonal {L_name}")
         if not proj.inside(arr):
-            raise ValueError(f"{name0}: expected a value inside the projection bounds")
-    packed = np.concatenate(
-        [Lm.ravel(), Linv.ravel(), _no_projection(p) if proj is None else proj.pack()]
-    )
-    return AdaptationBlock(Lm, Linv, proj, np.ascontiguousarray(arr), packed)
+            raise InputError(f"{name0}: expected a value inside the projection bounds")
+    return AdaptationBlock(Lm, Linv, proj, np.ascontiguousarray(arr))
 
 
 class AdaptiveController(Controller):
@@ -413,29 +488,33 @@ class AdaptiveController(Controller):
     estimate = "theta_hat"
     truth_attr = "dynamic_params"
 
-    def _adaptation(self, L, hat0, projection, p: int) -> np.ndarray:
+    def _adaptation(self, L, hat0, projection, p: int) -> dict:
+        """Validate the adaptation (L, the initial estimate, bounds): sets the state
+        and returns the adaptation group's blocks for ``_pack``."""
         if hat0 is None:
             hat0 = getattr(self.model, self.truth_attr)  # the model's own values
         blk = adaptation_block(self.estimate, L, hat0, projection, p)
         self.L, self.Linv, self.projection = blk.L, blk.Linv, blk.projection
         self.state_names = ((self.estimate, p),)
         self.z0 = blk.z0
-        return blk.packed
+        return blk.blocks()
 
-    def _pd_head(self, Kp, Kv, alpha, saturation, level) -> list:
-        """Validate the PD part shared by Eq. 37-38 and Eq. 52-53 and return its packed
-        gains: [Kp (n n), Kv (n n), [alpha, saturation kind, level]]."""
+    def _pd_head(self, Kp, Kv, alpha, saturation, level) -> dict:
+        """Validate the PD part shared by Eq. 37-38 and Eq. 52-53 and return its
+        blocks (``PD_HEAD``)."""
         n = self.model.n
         self.Kp = gain_matrix("Kp", Kp, n)
         self.Kv = gain_matrix("Kv", Kv, n)
         self.alpha = positive_scalar("alpha", alpha)
         self.sat = Saturation(saturation, level)  # Definition 1, or a one-line error
         self.saturation, self.level = self.sat.kind, self.sat.level
-        return [
-            self.Kp.ravel(),
-            self.Kv.ravel(),
-            [self.alpha, float(self.sat.code), self.sat.level],
-        ]
+        return {
+            "Kp": self.Kp,
+            "Kv": self.Kv,
+            "alpha": self.alpha,
+            "saturation": self.sat.code,
+            "level": self.sat.level,
+        }
 
     def lyapunov_truth(self, plant) -> np.ndarray | None:
         """The plant's true parameters, or None when they are not in the law's
@@ -498,6 +577,7 @@ class AdaptiveGravity(AdaptiveController):
 
     law_kernel = staticmethod(adaptive_gravity_law)
     lyapunov_kernel = staticmethod(adaptive_gravity_lyapunov)
+    layout = ADAPTIVE_GRAVITY_LAYOUT
     equation = "Eq. 37-38"
     name = "adaptive-gravity"
     estimate = "phi_hat"
@@ -520,10 +600,9 @@ class AdaptiveGravity(AdaptiveController):
         n = model.n
         p = len(model.gravity_params)
         self.desired = bool(desired)
-        head = self._pd_head(Kp, Kv, alpha, saturation, level) + [[float(self.desired)]]
+        head = self._pd_head(Kp, Kv, alpha, saturation, level)
         tail = self._adaptation(L, phi_hat0, projection, p)
-        self.gains = np.ascontiguousarray(np.concatenate(head + [tail]))
-        self.work_size = 2 * n + n * p + 2 * p
+        self._pack({"n": n, "p": p}, **head, desired=self.desired, **tail)
         if self.desired:
             self.lyapunov_kernel = None
             self.equation = "Eq. 37-38 with Z(q_d)"
@@ -563,6 +642,7 @@ class SlotineLi(AdaptiveController):
 
     law_kernel = staticmethod(slotine_li_law)
     lyapunov_kernel = staticmethod(slotine_li_lyapunov)
+    layout = SLOTINE_LI_LAYOUT
     equation = "Eq. 46-47"
     name = "slotine-li"
 
@@ -573,8 +653,7 @@ class SlotineLi(AdaptiveController):
         self.Ks = gain_matrix("Ks", Ks, n)
         self.lam = positive_scalar("lambda", lam)
         tail = self._adaptation(L, theta_hat0, projection, p)
-        self.gains = np.ascontiguousarray(np.concatenate([self.Ks.ravel(), [self.lam], tail]))
-        self.work_size = 3 * n + p + n * p
+        self._pack({"n": n, "p": p}, Ks=self.Ks, lam=self.lam, **tail)
 
 
 class DesiredRegressor(AdaptiveController):
@@ -602,6 +681,7 @@ class DesiredRegressor(AdaptiveController):
     """
 
     law_kernel = staticmethod(desired_regressor_law)
+    layout = DESIRED_REGRESSOR_LAYOUT
     equation = "Eq. 52-53"
     name = "desired-regressor"
 
@@ -622,8 +702,7 @@ class DesiredRegressor(AdaptiveController):
         p = len(model.dynamic_params)
         head = self._pd_head(Kp, Kv, alpha, saturation, level)
         tail = self._adaptation(L, theta_hat0, projection, p)
-        self.gains = np.ascontiguousarray(np.concatenate(head + [tail]))
-        self.work_size = 3 * n + n * p + n + 2 * p
+        self._pack({"n": n, "p": p}, **head, **tail)
 
     def regressor_table(self, reference, t) -> np.ndarray:
         """Y_d at the times ``t`` (N,) s: (N, n, p), computed off-line."""

@@ -27,12 +27,56 @@ import numpy as np
 from numba import njit
 
 from .. import kernel_types as kt
-from .adaptive import AdaptiveController, _project, adaptation_block
+from ..errors import InputError
+from .adaptive import (
+    A_L,
+    A_LOWER,
+    AdaptiveController,
+    _minus_L_times,
+    _parameter_error,
+    _project,
+    adaptation_block,
+    adaptation_blocks,
+)
 from .approx_jacobian import SINGULAR_FLAG, lu_solve, pinv_apply
 from .base import Controller, gain_matrix, half_quadratic, kinetic, positive_scalar
+from .layout import Block, LawLayout, mat, scalar, start, vec
 
-# gains = [alpha, Kp (m m), Kv (m m), Lk (pk pk), Lk^-1, proj_k (1 + 3 pk),
-#          Ld (pd pd), Ld^-1, proj_d (1 + 3 pd), null space [k, centre (n), weights (n)], pk]
+ADAPTIVE_JACOBIAN_LAYOUT = LawLayout(
+    gains=[
+        Block("alpha"),
+        Block("Kp", ("m", "m")),
+        Block("Kv", ("m", "m")),
+        *adaptation_blocks("_k", "pk"),
+        *adaptation_blocks("_d", "pd"),
+        Block("nullspace_gain"),  # Eq. 105: psi = -k grad h, h = 1/2 sum w_i (q_i - c_i)^2
+        Block("nullspace_center", ("n",)),
+        Block("nullspace_weights", ("n",)),
+    ],
+    work=[
+        Block("singular", ()),  # 1.0 once Ĵ's solve failed (simulate reports it)
+        Block("f", ("m",)),
+        Block("dq_r", ("n",)),
+        Block("ddq_r", ("n",)),
+        Block("s", ("n",)),
+        Block("e", ("n",)),
+        Block("wk", ("pk",)),
+        Block("tk", ("pk",)),
+        Block("wd", ("pd",)),
+        Block("td", ("pd",)),
+        Block("Jh", ("m", "n")),
+        Block("Yk", ("m", "pk")),
+        Block("Y", ("n", "pd")),
+    ],
+)
+K_ALPHA, K_KP, K_KV, K_LK, K_LD, K_NK, K_NC, K_NW = ADAPTIVE_JACOBIAN_LAYOUT.gains_index(
+    "alpha", "Kp", "Kv", "L_k", "L_d", "nullspace_gain", "nullspace_center", "nullspace_weights"
+)
+K_LOWER_K = K_LK + A_LOWER  # a (pk,) block: the size of theta_k^
+(KW_SINGULAR, KW_F, KW_DQR, KW_DDQR, KW_S, KW_E, KW_WK, KW_TK, KW_WD, KW_TD, KW_JH, KW_YK,
+ KW_Y) = ADAPTIVE_JACOBIAN_LAYOUT.work_index(
+    "singular", "f", "dq_r", "ddq_r", "s", "e", "wk", "tk", "wd", "td", "Jh", "Yk", "Y"
+)  # fmt: skip
 
 
 @njit(cache=True, inline="always")
@@ -53,33 +97,19 @@ def _jhat(q, thk, model, mp, e, Yk, Jh):
 
 
 @njit(cache=True, inline="always")
-def _layout(gains, m, nz):
-    """Sizes and offsets of the gains vector (see the layout comment above)."""
-    pk = int(gains[gains.shape[0] - 1])
-    pd = nz - pk
-    oKp = 1
-    oKv = oKp + m * m
-    oLk = oKv + m * m
-    oPk = oLk + 2 * pk * pk
-    oLd = oPk + 1 + 3 * pk
-    oPd = oLd + 2 * pd * pd
-    oN = oPd + 1 + 3 * pd
-    return pk, pd, oKp, oKv, oLk, oPk, oLd, oPd, oN
-
-
-@njit(cache=True, inline="always")
-def _nullspace(q, gains, oN, psi, dpsi, dq):
+def _nullspace(q, gains, psi, dpsi, dq):
     """psi = -k grad h(q), h = 1/2 sum_i w_i (q_i - mid_i)^2 (Eq. 105), and its rate."""
     n = q.shape[0]
-    k = gains[oN]
+    k = scalar(gains, K_NK)
+    c = vec(gains, gains, K_NC)
+    w = vec(gains, gains, K_NW)
     for i in range(n):
-        wi = gains[oN + 1 + n + i]
-        psi[i] = -k * wi * (q[i] - gains[oN + 1 + i])
-        dpsi[i] = -k * wi * dq[i]
+        psi[i] = -k * w[i] * (q[i] - c[i])
+        dpsi[i] = -k * w[i] * dq[i]
 
 
 @njit(cache=True)
-def _reference_rates(q, dq, x, dx, ref, thk, dthk, alpha, model, mp, gains, oN, Jh, dqr, ddqr):
+def _reference_rates(q, dq, x, dx, ref, thk, dthk, alpha, model, mp, gains, Jh, dqr, ddqr):
     """dq_r (Eq. 83, or Eq. 105 when n > m) and its exact derivative ddq_r (Eq. 84).
 
     Square: dq_r = Ĵ^-1 dx_r, ddq_r = Ĵ^-1 (ddx_r - dĴ/dt dq_r).
@@ -123,7 +153,7 @@ def _reference_rates(q, dq, x, dx, ref, thk, dthk, alpha, model, mp, gains, oN, 
         return ok
     psi = np.empty(n)
     dpsi = np.empty(n)
-    _nullspace(q, gains, oN, psi, dpsi, dq)
+    _nullspace(q, gains, psi, dpsi, dq)
     r = np.empty(m)
     dr = np.empty(m)
     for i in range(m):
@@ -174,45 +204,36 @@ def _reference_rates(q, dq, x, dx, ref, thk, dthk, alpha, model, mp, gains, oN, 
 @njit(kt.LAW_SIG, cache=True, error_model="numpy")
 def adaptive_jacobian_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
     """Eq. 90-92 with Eq. 78-85 (Eq. 105 for n > m; module docstring).
-    z = [theta_k^ (pk), theta_d^ (pd)]."""
+    z = [theta_k^ (pk), theta_d^ (pd)]; gains and work: ADAPTIVE_JACOBIAN_LAYOUT."""
     n = q.shape[0]
     m = x.shape[0]
-    pk, pd, oKp, oKv, oLk, oPk, oLd, oPd, oN = _layout(gains, m, z.shape[0])
-    alpha = gains[0]
+    alpha = scalar(gains, K_ALPHA)
+    Kp = vec(gains, gains, K_KP)
+    Kv = vec(gains, gains, K_KV)
+    Lk = vec(gains, gains, K_LK + A_L)
+    f = vec(work, gains, KW_F)
+    dqr = vec(work, gains, KW_DQR)
+    ddqr = vec(work, gains, KW_DDQR)
+    s = vec(work, gains, KW_S)
+    e = vec(work, gains, KW_E)
+    wk = vec(work, gains, KW_WK)
+    tk = vec(work, gains, KW_TK)
+    wd = vec(work, gains, KW_WD)
+    td = vec(work, gains, KW_TD)
+    Jh = mat(work, gains, KW_JH, m)
+    Yk = mat(work, gains, KW_YK, m)
+    Y = mat(work, gains, KW_Y, n)
+    pk = wk.shape[0]
+    pd = wd.shape[0]
     thk = z[:pk]
     thd = z[pk:]
-    # scratch
-    o = 1
-    f = work[o : o + m]
-    o += m
-    dqr = work[o : o + n]
-    o += n
-    ddqr = work[o : o + n]
-    o += n
-    s = work[o : o + n]
-    o += n
-    e = work[o : o + n]
-    o += n
-    wk = work[o : o + pk]
-    o += pk
-    tk = work[o : o + pk]
-    o += pk
-    wd = work[o : o + pd]
-    o += pd
-    td = work[o : o + pd]
-    o += pd
-    Jh = work[o : o + m * n].reshape((m, n))
-    o += m * n
-    Yk = work[o : o + m * pk].reshape((m, pk))
-    o += m * pk
-    Y = work[o : o + n * pd].reshape((n, pd))
 
     _jhat(q, thk, model, mp, e, Yk, Jh)
     for i in range(m):
         acc = 0.0
         for j in range(m):
-            acc += gains[oKv + i * m + j] * (dx[j] - ref[m + j])
-            acc += gains[oKp + i * m + j] * (x[j] - ref[j])
+            acc += Kv[i * m + j] * (dx[j] - ref[m + j])
+            acc += Kp[i * m + j] * (x[j] - ref[j])
         f[i] = acc  # Kv x~' + Kp x~
     # Eq. 91: theta_k^' = L_k Y_k^T(q, dq) f, then the projection
     model[kt.KINEMATIC_REGRESSOR](q, dq, mp, Yk)
@@ -224,13 +245,11 @@ def adaptive_jacobian_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz
     for k in range(pk):
         acc = 0.0
         for j in range(pk):
-            acc += gains[oLk + k * pk + j] * wk[j]
+            acc += Lk[k * pk + j] * wk[j]
         tk[k] = acc
-    _project(thk, tk, gains, oPk, dz[:pk])
+    _project(thk, tk, gains, K_LK, dz[:pk])
     # Eq. 83-84 (Eq. 105 when redundant)
-    ok = _reference_rates(
-        q, dq, x, dx, ref, thk, dz[:pk], alpha, model, mp, gains, oN, Jh, dqr, ddqr
-    )
+    ok = _reference_rates(q, dq, x, dx, ref, thk, dz[:pk], alpha, model, mp, gains, Jh, dqr, ddqr)
     for i in range(n):
         s[i] = dq[i] - dqr[i]  # Eq. 85
     model[kt.REGRESSOR](q, dq, dqr, ddqr, mp, Y)  # Eq. 89
@@ -247,14 +266,10 @@ def adaptive_jacobian_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz
         for k in range(n):
             acc += Y[k, j] * s[k]
         wd[j] = acc
-    for j in range(pd):
-        acc = 0.0
-        for i in range(pd):
-            acc += gains[oLd + j * pd + i] * wd[i]
-        td[j] = -acc
-    _project(thd, td, gains, oPd, dz[pk:])
+    _minus_L_times(gains, K_LD, wd, td)
+    _project(thd, td, gains, K_LD, dz[pk:])
     if not ok:
-        work[SINGULAR_FLAG] = 1.0
+        work[start(gains, KW_SINGULAR)] = 1.0
         for k in range(n):
             u[k] = math.nan
 
@@ -266,8 +281,8 @@ def adaptive_jacobian_lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth)
     with s from the law's own dq_r (:func:`_reference_rates`)."""
     n = q.shape[0]
     m = x.shape[0]
-    pk, pd, oKp, oKv, oLk, oPk, oLd, oPd, oN = _layout(gains, m, z.shape[0])
-    alpha = gains[0]
+    pk = vec(gains, gains, K_LOWER_K).shape[0]
+    alpha = scalar(gains, K_ALPHA)
     Jh = np.empty((m, n))
     Yk = np.empty((m, pk))
     e = np.empty(n)
@@ -275,16 +290,17 @@ def adaptive_jacobian_lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth)
     dqr = np.empty(n)
     ddqr = np.empty(n)  # not needed for V: theta_k^' is passed as zero
     if not _reference_rates(
-        q, dq, x, dx, ref, z[:pk], np.zeros(pk), alpha, plant, pp, gains, oN, Jh, dqr, ddqr
+        q, dq, x, dx, ref, z[:pk], np.zeros(pk), alpha, plant, pp, gains, Jh, dqr, ddqr
     ):
         return math.nan
     s = np.empty(n)
     for i in range(n):
         s[i] = dq[i] - dqr[i]  # Eq. 85
     v = kinetic(plant, pp, q, s)
-    v += half_quadratic(x, ref, gains, oKp) + alpha * half_quadratic(x, ref, gains, oKv)
-    v += half_quadratic(z[:pk], truth[:pk], gains, oLk + pk * pk)
-    return v + half_quadratic(z[pk:], truth[pk:], gains, oLd + pd * pd)
+    v += half_quadratic(x, ref, gains, start(gains, K_KP))
+    v += alpha * half_quadratic(x, ref, gains, start(gains, K_KV))
+    v += _parameter_error(z[:pk], truth[:pk], gains, K_LK)
+    return v + _parameter_error(z[pk:], truth[pk:], gains, K_LD)
 
 
 class AdaptiveJacobian(AdaptiveController):
@@ -311,11 +327,11 @@ class AdaptiveJacobian(AdaptiveController):
 
     law_kernel = staticmethod(adaptive_jacobian_law)
     lyapunov_kernel = staticmethod(adaptive_jacobian_lyapunov)
+    layout = ADAPTIVE_JACOBIAN_LAYOUT
     space = "task"
     needs_measurement = True
     equation = "Eq. 90-92"
     name = "adaptive-jacobian"
-    singular_flag = SINGULAR_FLAG
 
     def __init__(
         self,
@@ -336,7 +352,7 @@ class AdaptiveJacobian(AdaptiveController):
         Controller.__init__(self, model)
         n, m = model.n, model.m
         if n < m:
-            raise ValueError(f"model: needs n >= m joints; this robot has n = {n}, m = {m}")
+            raise InputError(f"model: needs n >= m joints; this robot has n = {n}, m = {m}")
         pk, pd = len(model.kinematic_params), len(model.dynamic_params)
         self.Kp = gain_matrix("Kp", Kp, m)
         self.Kv = gain_matrix("Kv", Kv, m)
@@ -351,20 +367,18 @@ class AdaptiveJacobian(AdaptiveController):
         self.nullspace = _nullspace_setup(
             model, nullspace_gain, nullspace_center, nullspace_weights
         )
-        self.gains = np.ascontiguousarray(
-            np.concatenate(
-                [
-                    [self.alpha],
-                    self.Kp.ravel(),
-                    self.Kv.ravel(),
-                    self.kin.packed,
-                    self.dyn.packed,
-                    self.nullspace,
-                    [pk],
-                ]
-            )
+        self._pack(
+            {"n": n, "m": m, "pk": pk, "pd": pd},
+            alpha=self.alpha,
+            Kp=self.Kp,
+            Kv=self.Kv,
+            **self.kin.blocks("_k"),
+            **self.dyn.blocks("_d"),
+            nullspace_gain=self.nullspace[0],
+            nullspace_center=self.nullspace[1 : 1 + n],
+            nullspace_weights=self.nullspace[1 + n :],
         )
-        self.work_size = 1 + m + 4 * n + 2 * pk + 2 * pd + m * n + m * pk + n * pd
+        self.singular_flag = self.work_offset(SINGULAR_FLAG)
 
     def lyapunov_truth(self, plant) -> np.ndarray | None:
         true = np.ascontiguousarray(
@@ -414,7 +428,7 @@ def _nullspace_setup(model, gain, center, weights) -> np.ndarray:
     n = model.n
     k = float(gain)
     if not (math.isfinite(k) and k >= 0):
-        raise ValueError(f"nullspace_gain: expected a number >= 0 (1/s), got {gain!r}")
+        raise InputError(f"nullspace_gain: expected a number >= 0 (1/s), got {gain!r}")
     if center is None or weights is None:
         lo, hi = getattr(model, "joint_limits", lambda: (np.full(n, -np.pi), np.full(n, np.pi)))()
         lo, hi = np.asarray(lo, float), np.asarray(hi, float)
@@ -426,9 +440,9 @@ def _nullspace_setup(model, gain, center, weights) -> np.ndarray:
     c = np.asarray(center, dtype=float).reshape(-1)
     w = np.asarray(weights, dtype=float).reshape(-1)
     if c.shape != (n,) or w.shape != (n,):
-        raise ValueError(f"nullspace_center: expected {n} numbers (and {n} weights)")
+        raise InputError(f"nullspace_center: expected {n} numbers (and {n} weights)")
     if np.any(w < 0) or not np.all(np.isfinite(np.concatenate([c, w]))):
-        raise ValueError("nullspace_weights: expected finite numbers >= 0")
+        raise InputError("nullspace_weights: expected finite numbers >= 0")
     return np.concatenate([[k], c, w])
 
 

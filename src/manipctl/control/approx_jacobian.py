@@ -37,15 +37,24 @@ import numpy as np
 from numba import njit
 
 from .. import kernel_types as kt
+from ..errors import InputError
 from ..robots.base import KernelRobot
-from .adaptive import AdaptiveController, _minus_L_times, _project
+from .adaptive import (
+    AdaptiveController,
+    _minus_L_times,
+    _no_projection,
+    _project,
+    adaptation_blocks,
+)
 from .base import Controller, gain_matrix, positive_scalar
+from .layout import Block, LawLayout, flag, integer, mat, scalar, start, vec
 from .saturation import Saturation, saturate
 
 #: |pivot| / max|A| below this counts as singular in the in-kernel solves
 SINGULAR_TOL = 1e-9
-#: index in ``work`` of the singularity flag (1.0 once a solve failed)
-SINGULAR_FLAG = 0
+#: the work block of the singularity flag (1.0 once a solve failed), in every law
+#: that inverts Ĵ
+SINGULAR_FLAG = "singular"
 
 
 @njit(cache=True, inline="always")
@@ -119,58 +128,82 @@ def pinv_apply(Jh, v, A, rhs, w, out):
     return ok
 
 
-# gains = [joint_damping, adaptive, transpose, kind, level, alpha, nJ,
-#          Kp (m m), Kv (kv kv), jparams (nJ), (L (p p), Linv (p p), projection)]
-# work  = [flag, f (m), y (n), v (n), w (p), tau (p), rhs (m), sol (m),
-#          Jh (m n), A (m m), Z (n p)]
-N_FLAGS = 7
+APPROX_JACOBIAN_LAYOUT = LawLayout(
+    gains=[
+        Block("joint_damping", (), "flag"),  # Kv on dq (n, n) instead of on dx (m, m)
+        Block("adaptive", (), "flag"),  # Z phi^ (Eq. 70, 75) instead of g^ (Eq. 55, 74)
+        Block("transpose", (), "flag"),  # y = Ĵ^T s (Eq. 76) instead of Ĵ^+ s (Eq. 71)
+        Block("saturation", (), "int"),
+        Block("level"),
+        Block("alpha"),
+        Block("Kp", ("m", "m")),
+        Block("Kv", ("kv", "kv")),  # kv = n with joint damping, m otherwise
+        Block("jacobian", ("nJ",)),  # Ĵ's own parameters
+        *adaptation_blocks(),  # p = 0 without adaptive gravity
+    ],
+    work=[
+        Block("singular", ()),  # 1.0 once Ĵ's solve failed (simulate reports it)
+        Block("f", ("m",)),
+        Block("y", ("n",)),
+        Block("v", ("n",)),
+        Block("w", ("p",)),
+        Block("tau", ("p",)),
+        Block("rhs", ("m",)),
+        Block("sol", ("m",)),
+        Block("Jh", ("m", "n")),
+        Block("A", ("m", "m")),
+        Block("Z", ("n", "p")),
+    ],
+)
+(J_JOINT, J_ADAPTIVE, J_TRANSPOSE, J_SAT, J_LEVEL, J_ALPHA, J_KP, J_KV, J_JAC, J_L) = (
+    APPROX_JACOBIAN_LAYOUT.gains_index(
+        "joint_damping", "adaptive", "transpose", "saturation", "level", "alpha", "Kp", "Kv",
+        "jacobian", "L",
+    )
+)  # fmt: skip
+(JW_SINGULAR, JW_F, JW_Y, JW_V, JW_W, JW_TAU, JW_RHS, JW_SOL, JW_JH, JW_A, JW_Z) = (
+    APPROX_JACOBIAN_LAYOUT.work_index(
+        "singular", "f", "y", "v", "w", "tau", "rhs", "sol", "Jh", "A", "Z"
+    )
+)  # fmt: skip
 
 
 @njit(kt.LAW_SIG, cache=True, error_model="numpy")
 def approx_jacobian_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
-    """Eq. 55 / 70-71 / 74 / 75-76 (see the module docstring for the options)."""
+    """Eq. 55 / 70-71 / 74 / 75-76 (see the module docstring for the options; gains
+    and work: APPROX_JACOBIAN_LAYOUT)."""
     n = q.shape[0]
     m = x.shape[0]
     p = z.shape[0]
-    joint = gains[0] > 0.5
-    adaptive = gains[1] > 0.5
-    transpose = gains[2] > 0.5
-    kind = int(gains[3])
-    level = gains[4]
-    alpha = gains[5]
-    nJ = int(gains[6])
-    kv = n if joint else m
-    oKp = N_FLAGS
-    oKv = oKp + m * m
-    oJ = oKv + kv * kv
-    oL = oJ + nJ
-    oP = oL + 2 * p * p
-    # scratch
-    f = work[1 : 1 + m]
-    y = work[1 + m : 1 + m + n]
-    v = work[1 + m + n : 1 + m + 2 * n]
-    w = work[1 + m + 2 * n : 1 + m + 2 * n + p]
-    tau = work[1 + m + 2 * n + p : 1 + m + 2 * n + 2 * p]
-    o = 1 + m + 2 * n + 2 * p
-    rhs = work[o : o + m]
-    sol = work[o + m : o + 2 * m]
-    o += 2 * m
-    Jh = work[o : o + m * n].reshape((m, n))
-    o += m * n
-    A = work[o : o + m * m].reshape((m, m))
-    o += m * m
-    Z = work[o : o + n * p].reshape((n, p))
+    joint = flag(gains, J_JOINT)
+    adaptive = flag(gains, J_ADAPTIVE)
+    transpose = flag(gains, J_TRANSPOSE)
+    kind = integer(gains, J_SAT)
+    level = scalar(gains, J_LEVEL)
+    alpha = scalar(gains, J_ALPHA)
+    Kp = vec(gains, gains, J_KP)
+    Kv = vec(gains, gains, J_KV)
+    f = vec(work, gains, JW_F)
+    y = vec(work, gains, JW_Y)
+    v = vec(work, gains, JW_V)
+    w = vec(work, gains, JW_W)
+    tau = vec(work, gains, JW_TAU)
+    rhs = vec(work, gains, JW_RHS)
+    sol = vec(work, gains, JW_SOL)
+    Jh = mat(work, gains, JW_JH, m)
+    A = mat(work, gains, JW_A, m)
+    Z = mat(work, gains, JW_Z, n)
 
-    model[kt.JACOBIAN](q, gains[oJ : oJ + nJ], Jh)  # Ĵ(q) with its own parameters
+    model[kt.JACOBIAN](q, vec(gains, gains, J_JAC), Jh)  # Ĵ(q) with its own parameters
     # f = Kp s(x~) (+ Kv x~' with task damping); rhs keeps s(x~)
     for i in range(m):
         rhs[i] = saturate(kind, level, x[i] - ref[i])
     for i in range(m):
         acc = 0.0
         for j in range(m):
-            acc += gains[oKp + i * m + j] * rhs[j]
+            acc += Kp[i * m + j] * rhs[j]
             if not joint:
-                acc += gains[oKv + i * m + j] * (dx[j] - ref[m + j])
+                acc += Kv[i * m + j] * (dx[j] - ref[m + j])
         f[i] = acc
     if adaptive:
         model[kt.GRAVITY_REGRESSOR](q, mp, Z)
@@ -189,7 +222,7 @@ def approx_jacobian_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
         if joint:
             acc = 0.0
             for j in range(n):
-                acc += gains[oKv + k * n + j] * dq[j]
+                acc += Kv[k * n + j] * dq[j]
             u[k] -= acc  # -Kv dq (Eq. 74, Cheah 2003)
     if not adaptive:
         return
@@ -204,7 +237,7 @@ def approx_jacobian_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
         for i in range(m):
             f[i] = rhs[i]
         if not pinv_apply(Jh, f, A, rhs, sol, y):
-            work[0] = 1.0  # singular Ĵ: NaN goes out, the run stops
+            work[start(gains, JW_SINGULAR)] = 1.0  # singular Ĵ: NaN goes out, the run stops
             for k in range(n):
                 u[k] = math.nan
     for k in range(n):
@@ -214,8 +247,8 @@ def approx_jacobian_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
         for i in range(n):
             acc += Z[i, j] * v[i]
         w[j] = acc
-    _minus_L_times(gains, oL, w, tau)  # Eq. 71 / 76
-    _project(z, tau, gains, oP, dz)
+    _minus_L_times(gains, J_L, w, tau)  # Eq. 71 / 76
+    _project(z, tau, gains, J_L, dz)
 
 
 @dataclass(frozen=True)
@@ -244,7 +277,7 @@ def jacobian_source(jacobian, model) -> JacobianKernel:
             jacobian = owner
         if isinstance(jacobian, KernelRobot):
             if not jacobian.compiled:
-                raise ValueError("jacobian: expected a robot with compiled kernels")
+                raise InputError("jacobian: expected a robot with compiled kernels")
             src = JacobianKernel(
                 jacobian.kernels[kt.JACOBIAN],
                 np.asarray(jacobian.params, dtype=float),
@@ -254,23 +287,23 @@ def jacobian_source(jacobian, model) -> JacobianKernel:
             try:
                 shape = np.shape(jacobian(np.zeros(model.n)))
             except Exception as exc:  # noqa: BLE001 - any failure of user code
-                raise ValueError(f"jacobian: calling it at q = 0 failed: {exc}") from None
+                raise InputError(f"jacobian: calling it at q = 0 failed: {exc}") from None
             if shape != want:
-                raise ValueError(f"jacobian: expected shape {want}, got {shape}")
-            raise ValueError(
+                raise InputError(f"jacobian: expected shape {want}, got {shape}")
+            raise InputError(
                 "jacobian: expected a compiled Ĵ (a Robot, its .jacobian, or a "
                 "JacobianKernel); a plain Python function cannot run in the compiled loop"
             )
         else:
-            raise ValueError(
+            raise InputError(
                 f"jacobian: expected a Robot, its .jacobian or a JacobianKernel, "
                 f"got {type(jacobian).__name__}"
             )
     if tuple(src.shape) != want:
-        raise ValueError(f"jacobian: expected shape {want}, got {tuple(src.shape)}")
+        raise InputError(f"jacobian: expected shape {want}, got {tuple(src.shape)}")
     params = np.ascontiguousarray(src.params, dtype=float)
     if not np.all(np.isfinite(params)):
-        raise ValueError("jacobian: its parameters must be finite")
+        raise InputError("jacobian: its parameters must be finite")
     return JacobianKernel(src.kernel, params, want)
 
 
@@ -330,14 +363,13 @@ class ApproxJacobian(AdaptiveController):
     """
 
     law_kernel = staticmethod(approx_jacobian_law)
+    layout = APPROX_JACOBIAN_LAYOUT
     space = "task"
     needs_measurement = True
     estimate = "phi_hat"
     truth_attr = "gravity_params"
     equation = "Eq. 55"
     name = "approx-jacobian"
-    #: work index of the singularity flag
-    singular_flag = SINGULAR_FLAG
 
     def __init__(
         self,
@@ -358,11 +390,11 @@ class ApproxJacobian(AdaptiveController):
         Controller.__init__(self, model)
         n, m = model.n, model.m
         if damping not in ("task", "joint"):
-            raise ValueError(f"damping: expected 'task' or 'joint', got {damping!r}")
+            raise InputError(f"damping: expected 'task' or 'joint', got {damping!r}")
         if gravity not in ("model", "adaptive"):
-            raise ValueError(f"gravity: expected 'model' or 'adaptive', got {gravity!r}")
+            raise InputError(f"gravity: expected 'model' or 'adaptive', got {gravity!r}")
         if update not in ("inverse", "transpose"):
-            raise ValueError(f"update: expected 'inverse' or 'transpose', got {update!r}")
+            raise InputError(f"update: expected 'inverse' or 'transpose', got {update!r}")
         self.damping, self.gravity_mode, self.update = damping, gravity, update
         self.sat = Saturation(saturation, level)
         self.Kp = gain_matrix("Kp", Kp, m)
@@ -373,29 +405,31 @@ class ApproxJacobian(AdaptiveController):
         p = len(model.gravity_params) if adaptive else 0
         if adaptive:
             if L is None:
-                raise ValueError("L: missing adaptation gain for adaptive gravity")
+                raise InputError("L: missing adaptation gain for adaptive gravity")
             self.alpha = positive_scalar("alpha", 1.0 if alpha is None else alpha)
             tail = self._adaptation(L, phi_hat0, projection, p)
         else:
             for name, val in (("L", L), ("alpha", alpha), ("phi_hat0", phi_hat0)):
                 if val is not None:
-                    raise ValueError(f"{name}: only used with gravity = 'adaptive'")
+                    raise InputError(f"{name}: only used with gravity = 'adaptive'")
             self.alpha = 0.0
             self.projection = None
-            tail = np.zeros(0)
-        head = [
-            float(damping == "joint"),
-            float(adaptive),
-            float(update == "transpose"),
-            float(self.sat.code),
-            self.sat.level,
-            self.alpha,
-            float(self.source.params.size),
-        ]
-        self.gains = np.ascontiguousarray(
-            np.concatenate([head, self.Kp.ravel(), self.Kv.ravel(), self.source.params, tail])
+            tail = {"L": np.zeros((0, 0)), "Linv": np.zeros((0, 0)), **_no_projection(0)}
+        dims = {"n": n, "m": m, "p": p, "kv": self.Kv.shape[0], "nJ": self.source.params.size}
+        self._pack(
+            dims,
+            joint_damping=damping == "joint",
+            adaptive=adaptive,
+            transpose=update == "transpose",
+            saturation=self.sat.code,
+            level=self.sat.level,
+            alpha=self.alpha,
+            Kp=self.Kp,
+            Kv=self.Kv,
+            jacobian=self.source.params,
+            **tail,
         )
-        self.work_size = 1 + 3 * m + 2 * n + 2 * p + m * n + m * m + n * p
+        self.singular_flag = self.work_offset(SINGULAR_FLAG)
 
     def lyapunov_truth(self, plant) -> np.ndarray | None:
         true = np.ascontiguousarray(plant.gravity_params, dtype=float)

@@ -9,9 +9,11 @@ as named blocks in ``state_names``, with initial value ``z0``. One compiled law
 returns the torque ``u`` (n,) N m and ``dz``. ``ref`` is the reference evaluated at
 ``t``: ``[pos_d, vel_d, acc_d]`` in joint space (rad) or task space (m), per
 ``space``. ``gains`` is the flat float64 vector that the class packs and the kernel
-unpacks; its layout is documented by each class. ``work`` is scratch space of
-``work_size`` floats that the caller allocates once, so that a law (a regressor
-product, a matrix-vector product) need not allocate per call. The joint-space laws,
+unpacks, and ``work`` is scratch space of ``work_size`` floats that the caller
+allocates once, so that a law (a regressor product, a matrix-vector product) need
+not allocate per call. Both come from one declaration per law, its ``layout``
+(:class:`manipctl.control.layout.LawLayout`): the blocks' names, shapes and kinds,
+from which Python packs the gains and the kernel finds every block. The joint-space laws,
 task-space PD, the adaptive laws of ``adaptive.py`` and the approximate-Jacobian
 family allocate nothing; the adaptive-Jacobian and visual laws still allocate their
 small temporaries inside the kernel, and so do the URDF robots' model kernels.
@@ -32,7 +34,9 @@ import numpy as np
 from numba import njit
 
 from .. import kernel_types as kt
+from ..errors import InputError
 from ..robots.base import KernelRobot
+from .layout import LawLayout
 
 
 @njit(cache=True, inline="always")
@@ -71,7 +75,7 @@ def gain_matrix(name: str, value, n: int, *, allow_zero: bool = False) -> np.nda
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
-        raise ValueError(f"{name}: expected a number, {n} numbers or an {n}x{n} matrix") from None
+        raise InputError(f"{name}: expected a number, {n} numbers or an {n}x{n} matrix") from None
     if arr.ndim == 0:
         K = float(arr) * np.eye(n)
     elif arr.shape == (n,):
@@ -79,21 +83,21 @@ def gain_matrix(name: str, value, n: int, *, allow_zero: bool = False) -> np.nda
     elif arr.shape == (n, n):
         K = arr.copy()
     else:
-        raise ValueError(
+        raise InputError(
             f"{name}: expected a number, {n} numbers or an {n}x{n} matrix, got shape {arr.shape}"
         )
     if not np.all(np.isfinite(K)):
-        raise ValueError(f"{name}: expected finite values")
+        raise InputError(f"{name}: expected finite values")
     if not np.allclose(K, K.T, rtol=1e-12, atol=1e-12 * max(1.0, np.abs(K).max())):
-        raise ValueError(f"{name}: expected a symmetric matrix")
+        raise InputError(f"{name}: expected a symmetric matrix")
     eig = np.linalg.eigvalsh(K)
     if allow_zero:
         if eig.min() < 0:
-            raise ValueError(
+            raise InputError(
                 f"{name}: expected a positive semi-definite matrix, smallest eigenvalue {eig.min():.3g}"
             )
     elif eig.min() <= 0:
-        raise ValueError(
+        raise InputError(
             f"{name}: expected a positive definite matrix, smallest eigenvalue {eig.min():.3g}"
         )
     return np.ascontiguousarray(K)
@@ -104,9 +108,9 @@ def positive_scalar(name: str, value) -> float:
     try:
         v = float(value)
     except (TypeError, ValueError):
-        raise ValueError(f"{name}: expected a positive number, got {value!r}") from None
+        raise InputError(f"{name}: expected a positive number, got {value!r}") from None
     if not np.isfinite(v) or v <= 0:
-        raise ValueError(f"{name}: expected a positive number, got {value!r}")
+        raise InputError(f"{name}: expected a positive number, got {value!r}")
     return v
 
 
@@ -114,9 +118,16 @@ class Controller:
     """Base class: holds a model, packed gains and the compiled kernels.
 
     Subclasses set ``law_kernel`` (and ``lyapunov_kernel`` where a V exists),
-    ``space`` ("joint" or "task"), ``equation`` (e.g. "Eq. 20"), and fill
-    ``self.gains``, ``self.state_names`` and ``self.z0`` in ``__init__``.
+    ``layout`` (the law's :class:`~manipctl.control.layout.LawLayout`), ``space``
+    ("joint" or "task"), ``equation`` (e.g. "Eq. 20"), and in ``__init__`` call
+    ``self._pack(dims, **blocks)`` (which sets ``gains`` and ``work_size`` from the
+    layout) and fill ``self.state_names`` and ``self.z0``.
     """
+
+    #: the declaration of the law's gains and work blocks
+    layout: LawLayout = LawLayout()
+    #: where in ``work`` a law that solves with Ĵ flags a singular solve (None: it does not)
+    singular_flag: int | None = None
 
     law_kernel = None
     lyapunov_kernel = None
@@ -128,16 +139,28 @@ class Controller:
 
     def __init__(self, model: KernelRobot):
         if not isinstance(model, KernelRobot):
-            raise ValueError(
+            raise InputError(
                 f"model: expected a Robot (e.g. TwoLinkArm), got {type(model).__name__}"
             )
         self.model = model
-        self.gains = np.zeros(0)
+        self.dims: dict = {}
+        self.gains = np.zeros(0)  # set by _pack
         self.state_names: tuple[tuple[str, int], ...] = ()
         self.z0 = np.zeros(0)
 
-    #: floats of scratch space the law needs (the ``work`` argument)
-    work_size: int = 0
+    def _pack(self, dims: dict, **blocks) -> None:
+        """Pack ``gains`` from the layout (sizes ``dims``, e.g. {"n": 2, "p": 7})."""
+        self.dims = dict(dims)
+        self.gains = np.ascontiguousarray(self.layout.pack(self.dims, **blocks))
+
+    @property
+    def work_size(self) -> int:
+        """Floats of scratch space the law needs (the ``work`` argument), from its layout."""
+        return self.layout.work_size(self.dims)
+
+    def work_offset(self, name: str) -> int:
+        """Where the work block ``name`` starts (e.g. a flag the caller reads after a run)."""
+        return self.layout.offsets(self.dims)[1][name][0]
 
     @property
     def nz(self) -> int:

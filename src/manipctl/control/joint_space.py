@@ -1,7 +1,7 @@
 """Joint-space set-point laws: PD + gravity (Eq. 20, 34), PID (Eq. 35, 36, 106).
 
 The reference is joint-space: ``ref = [q_d (n), dq_d (n), ddq_d (n)]`` in rad.
-Gains are packed row-major as full (n, n) matrices.
+Gains are full (n, n) matrices, declared in ``PD_LAYOUT`` and ``PID_LAYOUT``.
 """
 
 from __future__ import annotations
@@ -11,7 +11,22 @@ from numba import njit
 
 from .. import kernel_types as kt
 from .base import Controller, gain_matrix, half_quadratic, kinetic, positive_scalar
+from .layout import Block, LawLayout, integer, scalar, start, vec
 from .saturation import Saturation, saturate
+
+PD_LAYOUT = LawLayout(gains=[Block("Kp", ("n", "n")), Block("Kv", ("n", "n"))])
+KP, KV = PD_LAYOUT.gains_index("Kp", "Kv")
+#: ``saturation`` is a Definition 1 code, or -1 for the integral of q~ itself (Eq. 35)
+PID_LAYOUT = LawLayout(
+    gains=[
+        Block("Kp", ("n", "n")),
+        Block("Ki", ("n", "n")),
+        Block("Kv", ("n", "n")),
+        Block("saturation", (), "int"),
+        Block("level"),
+    ]
+)
+I_KP, I_KI, I_KV, I_SAT, I_LEVEL = PID_LAYOUT.gains_index("Kp", "Ki", "Kv", "saturation", "level")
 
 
 @njit(cache=True, inline="always")
@@ -27,44 +42,42 @@ def _pd_terms(q, dq, ref, Kp, Kv, u):
 
 @njit(kt.LAW_SIG, cache=True, error_model="numpy")
 def pd_gravity_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
-    """PD plus gravity, Eq. 20: u = -Kv dq - Kp q~ + g^(q). gains = [Kp, Kv]."""
-    n = q.shape[0]
+    """PD plus gravity, Eq. 20: u = -Kv dq - Kp q~ + g^(q) (gains: PD_LAYOUT)."""
     model[kt.GRAVITY](q, mp, u)  # g^(q) from the controller's own model
-    _pd_terms(q, dq, ref, gains[: n * n], gains[n * n : 2 * n * n], u)  # Eq. 20
+    _pd_terms(q, dq, ref, vec(gains, gains, KP), vec(gains, gains, KV), u)  # Eq. 20
 
 
 @njit(kt.LAW_SIG, cache=True, error_model="numpy")
 def pd_desired_gravity_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
-    """PD plus desired gravity, Eq. 34: u = -Kv dq - Kp q~ + g^(q_d). gains = [Kp, Kv]."""
+    """PD plus desired gravity, Eq. 34: u = -Kv dq - Kp q~ + g^(q_d) (gains: PD_LAYOUT)."""
     n = q.shape[0]
     model[kt.GRAVITY](ref[:n], mp, u)  # g^(q_d): computable off-line
-    _pd_terms(q, dq, ref, gains[: n * n], gains[n * n : 2 * n * n], u)  # Eq. 34
+    _pd_terms(q, dq, ref, vec(gains, gains, KP), vec(gains, gains, KV), u)  # Eq. 34
 
 
 @njit(kt.LYAPUNOV_SIG, cache=True, error_model="numpy")
 def pd_lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth):
     """Eq. 22: V = 1/2 dq^T M(q) dq + 1/2 q~^T Kp q~, with the true M."""
-    return kinetic(plant, pp, q, dq) + half_quadratic(q, ref, gains, 0)
+    return kinetic(plant, pp, q, dq) + half_quadratic(q, ref, gains, start(gains, KP))
 
 
 @njit(cache=True, error_model="numpy")
 def _pid(q, dq, z, ref, gains, model, mp, u, dz, with_gravity):
-    # gains = [Kp (n*n), Ki (n*n), Kv (n*n), saturation kind, saturation level]
-    # kind < 0 means no saturation (the integral of q~ itself).
+    # gains: PID_LAYOUT; a saturation code < 0 means the integral of q~ itself
     n = q.shape[0]
-    nn = n * n
-    kind = int(gains[3 * nn])
-    level = gains[3 * nn + 1]
+    kind = integer(gains, I_SAT)
+    level = scalar(gains, I_LEVEL)
+    Ki = vec(gains, gains, I_KI)
     if with_gravity:
         model[kt.GRAVITY](q, mp, u)
     else:
         for i in range(n):
             u[i] = 0.0
-    _pd_terms(q, dq, ref, gains[:nn], gains[2 * nn : 3 * nn], u)
+    _pd_terms(q, dq, ref, vec(gains, gains, I_KP), vec(gains, gains, I_KV), u)
     for i in range(n):
         acc = 0.0
         for j in range(n):
-            acc += gains[nn + i * n + j] * z[j]
+            acc += Ki[i * n + j] * z[j]
         u[i] -= acc  # - Ki * integral
         e = q[i] - ref[i]
         dz[i] = e if kind < 0 else saturate(kind, level, e)
@@ -98,6 +111,7 @@ class PDGravity(Controller):
 
     law_kernel = staticmethod(pd_gravity_law)
     lyapunov_kernel = staticmethod(pd_lyapunov)
+    layout = PD_LAYOUT
     equation = "Eq. 20"
     name = "pd-gravity"
 
@@ -106,7 +120,7 @@ class PDGravity(Controller):
         n = model.n
         self.Kp = gain_matrix("Kp", Kp, n)
         self.Kv = gain_matrix("Kv", Kv, n)
-        self.gains = np.concatenate([self.Kp.ravel(), self.Kv.ravel()])
+        self._pack({"n": n}, Kp=self.Kp, Kv=self.Kv)
 
     def lyapunov_valid(self, plant) -> bool:
         # Eq. 25 needs g^ = g; otherwise V of Eq. 22 may rise.
@@ -132,6 +146,7 @@ class PID(Controller):
     """
 
     law_kernel = staticmethod(pid_law)
+    layout = PID_LAYOUT
     equation = "Eq. 35"
     name = "pid"
     _saturation = None
@@ -149,8 +164,8 @@ class PID(Controller):
             sat = Saturation(saturation, level)
             kind, self.level = sat.code, sat.level
         self.saturation = saturation
-        self.gains = np.concatenate(
-            [self.Kp.ravel(), self.Ki.ravel(), self.Kv.ravel(), [float(kind), self.level]]
+        self._pack(
+            {"n": n}, Kp=self.Kp, Ki=self.Ki, Kv=self.Kv, saturation=kind, level=self.level
         )
         self.state_names = (("integral", n),)
         self.z0 = np.zeros(n)

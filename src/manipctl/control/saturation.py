@@ -20,6 +20,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from ..errors import InputError
+
 TANH = 0
 FLAT = 1
 KINDS = {"tanh": TANH, "flat": FLAT}
@@ -64,13 +66,13 @@ class Saturation:
 
     def __post_init__(self):
         if self.kind not in KINDS:
-            raise ValueError(
+            raise InputError(
                 f"saturation: {self.kind!r} does not meet Definition 1 (Eq. 54); "
                 f"expected one of {', '.join(KINDS)}"
             )
         lv = float(self.level)
         if not (math.isfinite(lv) and lv > 0):
-            raise ValueError(
+            raise InputError(
                 f"level: expected a positive saturation level, got {self.level!r} "
                 "(Definition 1 needs s strictly increasing near 0)"
             )
@@ -115,7 +117,7 @@ class Saturation:
         """
         R = float(phi_max)
         if not (math.isfinite(R) and R > 0):
-            raise ValueError(f"phi_max: expected a positive range, got {phi_max!r}")
+            raise InputError(f"phi_max: expected a positive range, got {phi_max!r}")
         s_R = saturate(self.code, self.level, R)
         return {
             "kind": self.kind,

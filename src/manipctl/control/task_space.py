@@ -12,25 +12,32 @@ from numba import njit
 from .. import kernel_types as kt
 from .base import Controller, gain_matrix, half_quadratic, kinetic
 from .joint_space import _same_gravity
+from .layout import Block, LawLayout, mat, start, vec
+
+TASK_PD_LAYOUT = LawLayout(
+    gains=[Block("Kp", ("m", "m")), Block("Kv", ("m", "m"))], work=[Block("J", ("m", "n"))]
+)
+KP, KV = TASK_PD_LAYOUT.gains_index("Kp", "Kv")
+W_J = TASK_PD_LAYOUT.work_index("J")
 
 
 @njit(kt.LAW_SIG, cache=True, error_model="numpy")
 def task_pd_gravity_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
     """Task-space PD plus gravity, Eq. 28 (corrected): u = -J^T (Kv x~' + Kp x~) + g^(q).
 
-    gains = [Kp (m*m), Kv (m*m)].
+    gains and work: TASK_PD_LAYOUT.
     """
     n = q.shape[0]
     m = x.shape[0]
-    J = work[: m * n].reshape((m, n))  # scratch: nothing allocated per call
+    Kp = vec(gains, gains, KP)
+    Kv = vec(gains, gains, KV)
+    J = mat(work, gains, W_J, m)  # scratch: nothing allocated per call
     model[kt.JACOBIAN](q, mp, J)
     model[kt.GRAVITY](q, mp, u)
     for i in range(m):
         f = 0.0  # f = Kv (dx - dx_d) + Kp (x - x_d)
         for j in range(m):
-            f += gains[m * m + i * m + j] * (dx[j] - ref[m + j]) + gains[i * m + j] * (
-                x[j] - ref[j]
-            )
+            f += Kv[i * m + j] * (dx[j] - ref[m + j]) + Kp[i * m + j] * (x[j] - ref[j])
         for k in range(n):
             u[k] -= J[i, k] * f  # Eq. 28: -J^T f
 
@@ -38,7 +45,7 @@ def task_pd_gravity_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
 @njit(kt.LYAPUNOV_SIG, cache=True, error_model="numpy")
 def task_pd_lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth):
     """Eq. 30: V = 1/2 dq^T M(q) dq + 1/2 x~^T Kp x~, with the true M."""
-    return kinetic(plant, pp, q, dq) + half_quadratic(x, ref, gains, 0)
+    return kinetic(plant, pp, q, dq) + half_quadratic(x, ref, gains, start(gains, KP))
 
 
 class TaskPDGravity(Controller):
@@ -56,6 +63,7 @@ class TaskPDGravity(Controller):
     """
 
     law_kernel = staticmethod(task_pd_gravity_law)
+    layout = TASK_PD_LAYOUT
     lyapunov_kernel = staticmethod(task_pd_lyapunov)
     space = "task"
     needs_measurement = True
@@ -67,8 +75,7 @@ class TaskPDGravity(Controller):
         m = model.m
         self.Kp = gain_matrix("Kp", Kp, m)
         self.Kv = gain_matrix("Kv", Kv, m)
-        self.gains = np.concatenate([self.Kp.ravel(), self.Kv.ravel()])
-        self.work_size = m * model.n
+        self._pack({"n": model.n, "m": m}, Kp=self.Kp, Kv=self.Kv)
 
     def lyapunov_valid(self, plant) -> bool:
         try:

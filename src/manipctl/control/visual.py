@@ -50,12 +50,20 @@ import numpy as np
 from numba import njit
 
 from .. import kernel_types as kt
+from ..errors import InputError
 from ..robots.base import KernelRobot
 from ..robots.two_link import KERNELS as ARM_KERNELS
 from ..robots.two_link import L1, L2, TwoLinkArm
-from .adaptive import AdaptiveController, adaptation_block
+from .adaptive import (
+    A_L,
+    AdaptiveController,
+    _parameter_error,
+    adaptation_block,
+    adaptation_blocks,
+)
 from .approx_jacobian import SINGULAR_FLAG, lu_solve
 from .base import Controller, gain_matrix, half_quadratic, kinetic, positive_scalar
+from .layout import Block, LawLayout, flag, scalar, start, vec
 
 # camera parameters, appended to the arm's 9: [f, u0, v0, R (9, row-major), t (3)]
 CAM = 9
@@ -111,9 +119,9 @@ VISUAL_KERNELS = ARM_KERNELS[:4] + (visual_fkine, visual_jacobian) + ARM_KERNELS
 def rotation_check(R, name="camera.R") -> np.ndarray:
     R = np.asarray(R, dtype=float)
     if R.shape != (3, 3) or not np.all(np.isfinite(R)):
-        raise ValueError(f"{name}: expected a 3x3 rotation matrix")
+        raise InputError(f"{name}: expected a 3x3 rotation matrix")
     if not np.allclose(R @ R.T, np.eye(3), atol=1e-9) or not np.linalg.det(R) > 0:
-        raise ValueError(f"{name}: expected a rotation matrix (R R^T = I, det R = +1)")
+        raise InputError(f"{name}: expected a rotation matrix (R R^T = I, det R = +1)")
     return R
 
 
@@ -125,12 +133,12 @@ class Camera:
     def __init__(self, f, u0, v0, R, t):
         f = float(f)
         if not (math.isfinite(f) and f > 0):
-            raise ValueError(f"camera.f: expected a positive focal length in pixels, got {f!r}")
+            raise InputError(f"camera.f: expected a positive focal length in pixels, got {f!r}")
         self.f, self.u0, self.v0 = f, float(u0), float(v0)
         self.R = rotation_check(R)
         t = np.asarray(t, dtype=float).reshape(-1)
         if t.shape != (3,) or not np.all(np.isfinite(t)):
-            raise ValueError("camera.t: expected 3 finite numbers (m)")
+            raise InputError("camera.t: expected 3 finite numbers (m)")
         self.t = t
 
     @classmethod
@@ -184,7 +192,7 @@ class VisualArm(KernelRobot):
 
     def __init__(self, arm: TwoLinkArm, camera: Camera):
         if not isinstance(arm, TwoLinkArm):
-            raise ValueError("arm: the visual model is written for the chapter's two-link arm")
+            raise InputError("arm: the visual model is written for the chapter's two-link arm")
         self.arm, self.camera = arm, camera
         self.params = np.concatenate([arm.params, camera.pack()])
         self.kernels = VISUAL_KERNELS
@@ -249,10 +257,27 @@ class VisualArm(KernelRobot):
 # ------------------------------------------------------------------------------
 # the law
 #
-# gains = [alpha, adapt_depth, z_min, eps, k_z, Kp (4), Kv (4), L_d block, L_k block,
-#          L_z block]   (blocks: L, L^-1, projection, as adaptation_block packs them)
 # z = [theta_d (7), theta_k (12), theta_z (5)]
 PD, PK, PZ = 7, 12, 5
+VISUAL_LAYOUT = LawLayout(
+    gains=[
+        Block("alpha"),
+        Block("adapt_depth", (), "flag"),
+        Block("z_min"),  # the depth floor (module docstring): z_min, eps in m, k_z in 1/s
+        Block("eps"),
+        Block("k_z"),
+        Block("Kp", ("m", "m")),
+        Block("Kv", ("m", "m")),
+        *adaptation_blocks("_d", "pd"),
+        *adaptation_blocks("_k", "pk"),
+        *adaptation_blocks("_z", "pz"),
+    ],
+    work=[Block("singular", ())],
+)
+V_ALPHA, V_ADAPT, V_ZMIN, V_EPS, V_KZ, V_KP, V_KV, V_LD, V_LK, V_LZ = VISUAL_LAYOUT.gains_index(
+    "alpha", "adapt_depth", "z_min", "eps", "k_z", "Kp", "Kv", "L_d", "L_k", "L_z"
+)
+VW_SINGULAR = VISUAL_LAYOUT.work_index("singular")
 
 
 @njit(cache=True)
@@ -280,14 +305,15 @@ def _yk_into(x, q, v, Y):
 
 @njit(cache=True)
 def _visual_core(q, dq, x, dx, z, ref, gains, model, mp, u, dz, want_u):
-    """Everything of Eq. 101-104; returns (ok, ẑ, s (2,))."""
-    alpha = gains[0]
-    adapt = gains[1] > 0.5
-    zmin, eps, kz = gains[2], gains[3], gains[4]
-    oKp, oKv = 5, 9
-    oLd = 13
-    oLk = oLd + 2 * PD * PD + 1 + 3 * PD
-    oLz = oLk + 2 * PK * PK + 1 + 3 * PK
+    """Everything of Eq. 101-104; returns (ok, ẑ, s (2,)). gains: VISUAL_LAYOUT."""
+    alpha = scalar(gains, V_ALPHA)
+    adapt = flag(gains, V_ADAPT)
+    zmin, eps, kz = scalar(gains, V_ZMIN), scalar(gains, V_EPS), scalar(gains, V_KZ)
+    Kp = vec(gains, gains, V_KP)
+    Kv = vec(gains, gains, V_KV)
+    Ld = vec(gains, gains, V_LD + A_L)
+    Lk = vec(gains, gains, V_LK + A_L)
+    Lz = vec(gains, gains, V_LZ + A_L)
     thd = z[:PD]
     thk = z[PD : PD + PK]
     thz = z[PD + PK :]
@@ -307,8 +333,8 @@ def _visual_core(q, dq, x, dx, z, ref, gains, model, mp, u, dz, want_u):
         edx[i] = dx[i] - ref[2 + i]
     for i in range(2):
         e[i] = (
-            gains[oKp + 2 * i] * ex[0] + gains[oKp + 2 * i + 1] * ex[1]
-            + gains[oKv + 2 * i] * edx[0] + gains[oKv + 2 * i + 1] * edx[1]
+            Kp[2 * i] * ex[0] + Kp[2 * i + 1] * ex[1]
+            + Kv[2 * i] * edx[0] + Kv[2 * i + 1] * edx[1]
         )  # fmt: skip
     ez = np.empty(2)
     for i in range(2):
@@ -321,7 +347,7 @@ def _visual_core(q, dq, x, dx, z, ref, gains, model, mp, u, dz, want_u):
         acc = 0.0
         for b in range(PK):
             yb = Yk[0, b] * ez[0] + Yk[1, b] * ez[1]
-            acc += gains[oLk + a * PK + b] * yb
+            acc += Lk[a * PK + b] * yb
         dthk[a] = acc
     # Eq. 104 with the depth floor: theta_z^' = -L_z Y_z^T ẑ^-1 e, Y_z = dx y_z^T
     dthz = dz[PD + PK :]
@@ -330,7 +356,7 @@ def _visual_core(q, dq, x, dx, z, ref, gains, model, mp, u, dz, want_u):
         for a in range(PZ):
             acc = 0.0
             for b in range(PZ):
-                acc += gains[oLz + a * PZ + b] * yz[b]
+                acc += Lz[a * PZ + b] * yz[b]
             dthz[a] = -acc * g
         # the floor (module docstring)
         lo = zmin + eps
@@ -343,7 +369,7 @@ def _visual_core(q, dq, x, dx, z, ref, gains, model, mp, u, dz, want_u):
             for a in range(PZ):
                 acc = 0.0
                 for b in range(PZ):
-                    acc += gains[oLz + a * PZ + b] * yz[b]
+                    acc += Lz[a * PZ + b] * yz[b]
                 Ly[a] = acc
                 ytau += yz[a] * dthz[a]
                 yLy += yz[a] * acc
@@ -416,7 +442,7 @@ def _visual_core(q, dq, x, dx, z, ref, gains, model, mp, u, dz, want_u):
             acc = 0.0
             for b in range(PD):
                 yb = Y[0, b] * s[0] + Y[1, b] * s[1]
-                acc += gains[oLd + a * PD + b] * yb
+                acc += Ld[a * PD + b] * yb
             dthd[a] = -acc  # Eq. 102
     return ok and zh > 0.0, zh, s
 
@@ -426,7 +452,7 @@ def visual_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
     """Eq. 101-104 (module docstring)."""
     ok, zh, s = _visual_core(q, dq, x, dx, z, ref, gains, model, mp, u, dz, True)
     if not ok:
-        work[SINGULAR_FLAG] = 1.0
+        work[start(gains, VW_SINGULAR)] = 1.0
         for k in range(2):
             u[k] = math.nan
 
@@ -435,23 +461,20 @@ def visual_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
 def visual_lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth):
     """V of the module docstring, with the true M and parameters (truth = [theta_d,
     theta_k, theta_z]); without depth adaptation the theta_z term is left out."""
-    alpha = gains[0]
-    adapt = gains[1] > 0.5
-    oKp, oKv = 5, 9
-    oLd = 13
-    oLk = oLd + 2 * PD * PD + 1 + 3 * PD
-    oLz = oLk + 2 * PK * PK + 1 + 3 * PK
+    alpha = scalar(gains, V_ALPHA)
+    adapt = flag(gains, V_ADAPT)
     u = np.empty(2)
     dz = np.empty(PD + PK + PZ)
     ok, zh, s = _visual_core(q, dq, x, dx, z, ref, gains, plant, pp, u, dz, False)
     if not ok:
         return math.nan
     v = kinetic(plant, pp, q, s)
-    v += half_quadratic(x, ref, gains, oKp) + alpha * half_quadratic(x, ref, gains, oKv)
-    v += half_quadratic(z[:PD], truth[:PD], gains, oLd + PD * PD)
-    v += half_quadratic(z[PD : PD + PK], truth[PD : PD + PK], gains, oLk + PK * PK)
+    v += half_quadratic(x, ref, gains, start(gains, V_KP))
+    v += alpha * half_quadratic(x, ref, gains, start(gains, V_KV))
+    v += _parameter_error(z[:PD], truth[:PD], gains, V_LD)
+    v += _parameter_error(z[PD : PD + PK], truth[PD : PD + PK], gains, V_LK)
     if adapt:  # without depth adaptation the theta_z term is not part of V
-        v += half_quadratic(z[PD + PK :], truth[PD + PK :], gains, oLz + PZ * PZ)
+        v += _parameter_error(z[PD + PK :], truth[PD + PK :], gains, V_LZ)
     return v
 
 
@@ -480,7 +503,7 @@ class VisualServo(AdaptiveController):
     needs_measurement = True
     equation = "Eq. 101-104"
     name = "visual-servo"
-    singular_flag = SINGULAR_FLAG
+    layout = VISUAL_LAYOUT
 
     def __init__(
         self,
@@ -498,7 +521,7 @@ class VisualServo(AdaptiveController):
         Lz_scale=None,
     ):
         if not isinstance(model, VisualArm):
-            raise ValueError("model: expected a VisualArm (the arm and its camera model)")
+            raise InputError("model: expected a VisualArm (the arm and its camera model)")
         Controller.__init__(self, model)
         self.Kp = gain_matrix("Kp", Kp, 2)
         self.Kv = gain_matrix("Kv", Kv, 2)
@@ -509,7 +532,7 @@ class VisualServo(AdaptiveController):
         else:
             floor = tuple(float(v) for v in depth_floor)
             if len(floor) != 3 or not (floor[0] > 0 and floor[1] > 0 and floor[2] >= 0):
-                raise ValueError("depth_floor: expected (z_min > 0 m, eps > 0 m, k_z >= 0 1/s)")
+                raise InputError("depth_floor: expected (z_min > 0 m, eps > 0 m, k_z >= 0 1/s)")
         self.depth_floor = depth_floor
         d0 = np.zeros(PD) if theta_d_hat0 is None else theta_d_hat0
         # vision.md, pitfall 4: L = gamma diag(sigma^2), sigma the size of each group of the guess
@@ -521,23 +544,24 @@ class VisualServo(AdaptiveController):
         self.kin = adaptation_block("theta_k_hat", Lk, model.kinematic_params, None, PK, "Lk")
         self.dep = adaptation_block("theta_z_hat", Lz, model.depth_params, None, PZ, "Lz")
         if not model.depth_params[-1] > 0:
-            raise ValueError("model: the camera guess puts the arm behind the camera")
+            raise InputError("model: the camera guess puts the arm behind the camera")
         self.projection = None
         self.state_names = (("theta_d_hat", PD), ("theta_k_hat", PK), ("theta_z_hat", PZ))
         self.z0 = np.ascontiguousarray(np.concatenate([self.dyn.z0, self.kin.z0, self.dep.z0]))
-        self.gains = np.ascontiguousarray(
-            np.concatenate(
-                [
-                    [self.alpha, float(self.adapt_depth), *floor],
-                    self.Kp.ravel(),
-                    self.Kv.ravel(),
-                    self.dyn.packed,
-                    self.kin.packed,
-                    self.dep.packed,
-                ]
-            )
+        self._pack(
+            {"m": 2, "pd": PD, "pk": PK, "pz": PZ},
+            alpha=self.alpha,
+            adapt_depth=self.adapt_depth,
+            z_min=floor[0],
+            eps=floor[1],
+            k_z=floor[2],
+            Kp=self.Kp,
+            Kv=self.Kv,
+            **self.dyn.blocks("_d"),
+            **self.kin.blocks("_k"),
+            **self.dep.blocks("_z"),
         )
-        self.work_size = 1
+        self.singular_flag = self.work_offset(SINGULAR_FLAG)
         if not self.adapt_depth:
             self.equation = "Eq. 101-103, fixed depth"
             self.name = "visual-servo-fixed-depth"
@@ -577,7 +601,7 @@ def _grouped(name, L, scale, guess, groups):
     """L as given, or ``scale * diag(sigma^2)`` with sigma the RMS of each group of
     the initial guess (the parameters differ by orders of magnitude)."""
     if (L is None) == (scale is None):
-        raise ValueError(f"{name}: give {name} or {name}_scale (not both)")
+        raise InputError(f"{name}: give {name} or {name}_scale (not both)")
     if L is not None:
         return L
     k = positive_scalar(f"{name}_scale", scale)
@@ -585,7 +609,7 @@ def _grouped(name, L, scale, guess, groups):
     for g in groups:
         out[g] = np.mean(guess[g] ** 2)
     if not np.all(out > 0):
-        raise ValueError(f"{name}_scale: a group of the initial guess is all zero")
+        raise InputError(f"{name}_scale: a group of the initial guess is all zero")
     return k * out
 
 

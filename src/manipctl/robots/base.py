@@ -20,6 +20,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from .. import kernel_types as kt
+from ..errors import InputError
 
 
 @runtime_checkable
@@ -55,7 +56,7 @@ class Robot(Protocol):
 def _vec(name: str, value, size: int) -> np.ndarray:
     arr = np.ascontiguousarray(value, dtype=np.float64)
     if arr.shape != (size,):
-        raise ValueError(f"{name}: expected shape ({size},), got {arr.shape}")
+        raise InputError(f"{name}: expected shape ({size},), got {arr.shape}")
     return arr
 
 

@@ -19,6 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import InputError
+
 
 @dataclass
 class CheckRow:
@@ -73,7 +75,7 @@ def check_properties(robot, n_states: int = 100, seed: int = 0, tol: float = 1e-
     The finite-difference checks (Mdot, J) use ``max(tol, 1e-7)``.
     """
     if int(n_states) < 1:
-        raise ValueError(f"n_states: expected an integer >= 1, got {n_states}")
+        raise InputError(f"n_states: expected an integer >= 1, got {n_states}")
     rng = np.random.default_rng(seed)
     n = robot.n
     theta = np.asarray(robot.dynamic_params)

@@ -19,6 +19,7 @@ import numpy as np
 from numba import njit
 
 from .. import kernel_types as kt
+from ..errors import InputError
 from .base import KernelRobot
 
 PARAM_NAMES = ("m1", "m2", "l1", "l2", "lc1", "lc2", "d1", "d2", "g")
@@ -209,25 +210,25 @@ class TwoLinkArm(KernelRobot):
             if isinstance(value, bool) or not isinstance(
                 value, (int, float, np.floating, np.integer)
             ):
-                raise ValueError(f"{name}: expected a real number, got {value!r}")
+                raise InputError(f"{name}: expected a real number, got {value!r}")
             if not math.isfinite(float(value)):
-                raise ValueError(f"{name}: expected a finite number, got {value!r}")
+                raise InputError(f"{name}: expected a finite number, got {value!r}")
             object.__setattr__(self, name, float(value))
         for name in ("m1", "m2"):
             if getattr(self, name) <= 0:
-                raise ValueError(f"{name}: mass must be > 0 kg, got {getattr(self, name)}")
+                raise InputError(f"{name}: mass must be > 0 kg, got {getattr(self, name)}")
         for name in ("l1", "l2"):
             if getattr(self, name) <= 0:
-                raise ValueError(f"{name}: length must be > 0 m, got {getattr(self, name)}")
+                raise InputError(f"{name}: length must be > 0 m, got {getattr(self, name)}")
         for lc, l in (("lc1", "l1"), ("lc2", "l2")):
             if not 0 < getattr(self, lc) <= getattr(self, l):
-                raise ValueError(
+                raise InputError(
                     f"{lc}: expected a value in (0, {l}] = (0, {getattr(self, l)}] m, "
                     f"got {getattr(self, lc)}"
                 )
         for name in ("d1", "d2"):
             if getattr(self, name) < 0:
-                raise ValueError(
+                raise InputError(
                     f"{name}: damping must be >= 0 N m s/rad, got {getattr(self, name)}"
                 )
         p = np.array([getattr(self, k) for k in PARAM_NAMES], dtype=np.float64)
@@ -238,7 +239,7 @@ class TwoLinkArm(KernelRobot):
         """A new arm with some parameters changed, e.g. ``arm.replace(l1=0.22)``."""
         unknown = set(changes) - set(PARAM_NAMES)
         if unknown:
-            raise ValueError(
+            raise InputError(
                 f"{sorted(unknown)[0]}: unknown TwoLinkArm parameter; expected one of "
                 f"{', '.join(PARAM_NAMES)}"
             )
@@ -294,16 +295,16 @@ class TwoLinkArm(KernelRobot):
         Raises ``ValueError`` if x is out of reach.
         """
         if elbow not in ("up", "down"):
-            raise ValueError(f"elbow: expected 'up' or 'down', got {elbow!r}")
+            raise InputError(f"elbow: expected 'up' or 'down', got {elbow!r}")
         x = np.asarray(x, dtype=float)
         if x.shape != (2,) or not np.all(np.isfinite(x)):
-            raise ValueError(f"x: expected 2 finite numbers (m), got {x.tolist()}")
+            raise InputError(f"x: expected 2 finite numbers (m), got {x.tolist()}")
         r2 = float(x @ x)
         c2 = (r2 - self.l1**2 - self.l2**2) / (2 * self.l1 * self.l2)
         tol = 1e-12
         if c2 > 1 + tol or c2 < -1 - tol:
             r = math.sqrt(r2)
-            raise ValueError(
+            raise InputError(
                 f"x: {x.tolist()} is out of reach (|x| = {r:.4g} m, the arm reaches "
                 f"[{abs(self.l1 - self.l2):.4g}, {self.l1 + self.l2:.4g}] m)"
             )

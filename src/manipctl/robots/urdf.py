@@ -28,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import InputError
 from . import chain
 from .base import KernelRobot
 
@@ -50,8 +51,7 @@ EXAMPLES = {
 }
 
 
-class UrdfError(ValueError):
-    """A URDF that cannot become a Robot; the message names the problem."""
+UrdfError = InputError  # the project's one bad-input error (manipctl.errors)
 
 
 def _pin():
@@ -350,7 +350,7 @@ class UrdfRobot(KernelRobot):
         ``theta_k``: a wrong kinematic model, e.g. for an approximate Jacobian."""
         th = np.asarray(theta_k, dtype=float).reshape(-1)
         if th.shape != (self.p_k,) or not np.all(np.isfinite(th)):
-            raise ValueError(f"theta_k: expected {self.p_k} finite numbers (m)")
+            raise InputError(f"theta_k: expected {self.p_k} finite numbers (m)")
         p = np.array(self.params)
         for j in range(self.n):
             o = chain.HDR + chain.STRIDE * j

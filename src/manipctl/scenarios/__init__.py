@@ -40,14 +40,14 @@ from ..control import (
 )
 from ..control.saturation import KINDS as SATURATIONS
 from ..control.visual import Camera, VisualArm, VisualServo
+from ..errors import InputError
 from ..references import Reference
 from ..robots.two_link import PARAM_NAMES, TwoLinkArm
 from ..sensors import Sensor
 from ..simulate import MODES
 
-
-class ScenarioError(ValueError):
-    """A scenario file is invalid; the message is one line naming the field."""
+#: a scenario file is invalid (the project's one bad-input error, manipctl.errors)
+ScenarioError = InputError
 
 
 # law name -> (class, required gains, optional gains)
@@ -465,10 +465,11 @@ def _camera(field_name: str, t, base=None):
         cam = Camera.looking_at(target, dist, tilt, f, u0, v0)
         cam._target, cam._distance, cam._tilt = target, dist, tilt
         return cam
-    except ValueError as exc:
-        if isinstance(exc, ScenarioError):
+    except InputError as exc:  # Camera's own checks name camera.*: give the file's path
+        msg = str(exc)
+        if not msg.startswith("camera."):
             raise
-        raise ScenarioError(str(exc).replace("camera.", f"{field_name}.", 1)) from None
+        raise InputError(f"{field_name}.{msg[len('camera.'):]}") from None
 
 
 def _parse_model(model_t: dict, plant):
@@ -695,10 +696,7 @@ def _parse_rest(doc: dict, name: str, plant, model, source: str) -> Scenario:
                 kw[k] = v
         if "derivative" in sens_t:
             kw["derivative"] = sens_t["derivative"]
-        try:
-            sensor = Sensor(**kw)
-        except ValueError as exc:
-            raise ScenarioError(str(exc)) from None
+        sensor = Sensor(**kw)
         if sim.get("mode") != "zoh":
             raise ScenarioError('sensor: a sensor needs [simulation] mode = "zoh"')
         if cls.space != "task":

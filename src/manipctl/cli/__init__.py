@@ -1,0 +1,54 @@
+"""The manipctl command line: one module per subcommand, one error path.
+
+Each subcommand module has ``add(subparsers)``, which declares its arguments and
+sets ``func``, and ``run(args) -> exit code``. Bad input anywhere (an argument, a
+scenario or sweep file, a Python-level check) raises
+:class:`manipctl.errors.InputError`; :func:`main` turns it into one line on stderr
+and exit code 2. Any other exception is a bug and shows its traceback.
+
+Exit codes: 0 every claim holds; 1 a claim failed or a run diverged; 2 bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from ..errors import InputError
+from . import check, reproduce, run, stability, sweep
+from . import list as list_
+from .common import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, Parser, err_console, error
+
+__all__ = ["main", "build_parser", "EXIT_OK", "EXIT_FAILED", "EXIT_BAD_INPUT"]
+
+#: the subcommands, in the order --help lists them
+COMMANDS = (list_, run, reproduce, check, sweep, stability)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = Parser(
+        prog="manipctl",
+        description="Lyapunov-based motion control of robot manipulators: simulate the chapter's "
+        "controllers, check them against the theory, reproduce its experiments.",
+        epilog="Exit codes: 0 every claim holds, 1 a claim failed or a run diverged, 2 bad input.",
+    )
+    sub = p.add_subparsers(dest="command", required=True, parser_class=Parser)
+    for command in COMMANDS:
+        command.add(sub)
+    return p
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except InputError as exc:  # bad input; anything else is a bug and shows its traceback
+        error(str(exc))
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        err_console.print("manipctl: interrupted")
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

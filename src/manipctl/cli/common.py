@@ -1,0 +1,115 @@
+"""What every subcommand shares: the consoles, the one error path, argument types,
+the progress bar and the claims table."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from rich.console import Console
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+from rich.table import Table
+
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+
+# piped output gets 120 columns (rich would use 80 and wrap the claims table)
+console = Console(highlight=False, width=None if sys.stdout.isatty() else 120)
+err_console = Console(stderr=True, highlight=False)
+
+
+def error(message: str) -> None:
+    """Bad input: one plain line on stderr (no wrapping, no markup)."""
+    print(f"manipctl: error: {' '.join(message.split())}", file=sys.stderr)
+
+
+class Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line and exit 2, as for every bad input
+        error(f"{message} (see {self.prog} --help)")
+        raise SystemExit(EXIT_BAD_INPUT)
+
+
+def positive_float(name):
+    """An argparse type: a finite number > 0, or one line naming the flag."""
+
+    def parse(text):
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"{name}: expected a positive number, got {text!r}"
+            ) from None
+        if not v > 0 or v == float("inf"):
+            raise argparse.ArgumentTypeError(f"{name}: expected a positive number, got {text!r}")
+        return v
+
+    return parse
+
+
+def positive_int(name):
+    """An argparse type: an integer >= 1, or one line naming the flag."""
+
+    def parse(text):
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"{name}: expected a positive integer, got {text!r}"
+            ) from None
+        if v < 1:
+            raise argparse.ArgumentTypeError(f"{name}: expected a positive integer, got {text!r}")
+        return v
+
+    return parse
+
+
+def add_out(parser, *, required: bool = False, help: str | None = None) -> None:
+    """The --out DIR option of the commands that write files."""
+    if required:
+        parser.add_argument("--out", metavar="DIR", required=True, help=help)
+    else:
+        parser.add_argument(
+            "--out", metavar="DIR", default="results", help=help or "output folder (default: results)"
+        )
+
+
+def progress_bar(unit: str = "", *extra, transient: bool = True) -> Progress:
+    """The progress bar of long commands (on stderr): done/total, elapsed, time left."""
+    return Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        TextColumn("{task.completed}/{task.total}" + unit),
+        *extra,
+        TimeElapsedColumn(),
+        TimeRemainingColumn(),
+        console=err_console,
+        transient=transient,
+    )
+
+
+def expects_failure(res) -> bool:
+    """Whether the scenario claims that this run diverges (a ``diverges`` claim)."""
+    return any(c.get("kind") == "diverges" for c in res.metrics.get("claims", {}).values())
+
+
+def claims_table(results: dict) -> tuple[Table, bool]:
+    """The claims of every result as one table, and whether they all hold."""
+    from ..report import claim_rows
+
+    t = Table(title="claims")
+    t.add_column("scenario", no_wrap=True)
+    for col in ("claim", "value", "threshold", "passed"):
+        t.add_column(col)
+    ok = True
+    for row in claim_rows(results):
+        ok &= row[4]
+        t.add_row(row[0], row[1], row[2], row[3], "[green]yes[/]" if row[4] else "[red]NO[/]")
+    return t, ok
+
+
+def save(res, scenario, out: Path, plots: bool) -> dict:
+    """Write DIR/NAME (trajectory, metrics) and, with ``plots``, the scenario's figures."""
+    from ..plots import scenario_figures
+
+    d = res.save(out / scenario.name)
+    return scenario_figures(res, scenario.plant, d, scenario.figures) if plots else {}

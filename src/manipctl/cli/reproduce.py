@@ -1,0 +1,76 @@
+"""manipctl reproduce: every built-in scenario, one report."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from .common import (
+    EXIT_FAILED,
+    EXIT_OK,
+    add_out,
+    claims_table,
+    console,
+    expects_failure,
+    positive_float,
+    progress_bar,
+)
+
+
+def add(sub) -> None:
+    rep = sub.add_parser(
+        "reproduce",
+        help="run every built-in scenario and write a report",
+        description="Run every built-in scenario, write DIR/NAME/ for each and DIR/report.md "
+        "with every figure and one claims table, and print that table.",
+    )
+    add_out(rep)
+    rep.add_argument(
+        "--t-final",
+        metavar="T",
+        type=positive_float("--t-final"),
+        help="override every scenario's simulated time (s); claims at later times then fail",
+    )
+    rep.set_defaults(func=run)
+
+
+def run(args) -> int:
+    import multiprocessing
+    import os
+    from concurrent.futures import ProcessPoolExecutor
+
+    from ..plots import scenario_figures
+    from ..report import write_report
+    from ..robots.two_link import TwoLinkArm
+    from ..runner import run_scenario
+    from ..scenarios import builtin_names, load_scenario
+
+    out = Path(args.out)
+    names = builtin_names()
+    overrides = {"t_final": args.t_final} if args.t_final else {}
+    cache: dict = {}
+    results, figures, scenarios = {}, {}, {}
+    with progress_bar() as progress:
+        task = progress.add_task("reproduce", total=len(names))
+        # figures are most of the time: draw them in worker processes while the next
+        # scenarios simulate
+        workers = max(1, min(4, os.cpu_count() or 1))
+        pending = {}
+        with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+            for name in names:
+                progress.update(task, description=f"reproduce: {name}")
+                sc = load_scenario(name)
+                res = run_scenario(sc, _cache=cache, **overrides)
+                scenarios[name], results[name] = sc, res
+                d = res.save(out / sc.name)
+                plant = sc.plant if isinstance(sc.plant, TwoLinkArm) else None  # arm snapshots
+                pending[name] = pool.submit(scenario_figures, res, plant, d, sc.figures)
+                progress.advance(task)
+            progress.update(task, description="reproduce: figures")
+            for name, fut in pending.items():
+                figures[name] = fut.result()
+    report = write_report(out, results, figures, scenarios)
+    table, ok = claims_table(results)
+    console.print(table)
+    console.print(f"wrote {report}")
+    done = all(r.ok or expects_failure(r) for r in results.values())
+    return EXIT_OK if ok and done else EXIT_FAILED

@@ -1,0 +1,71 @@
+"""manipctl run: one scenario, its files and its claims."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from ..runner import PLANTS
+from ..simulate import MODES
+from .common import (
+    EXIT_FAILED,
+    EXIT_OK,
+    add_out,
+    claims_table,
+    console,
+    expects_failure,
+    positive_float,
+    save,
+)
+
+
+def add(sub) -> None:
+    r = sub.add_parser(
+        "run",
+        help="run one scenario and check its claims",
+        description="Run a built-in scenario or a TOML file. Writes DIR/NAME/trajectory.npz, "
+        "metrics.json and PNG figures, prints the claims table.",
+    )
+    r.add_argument(
+        "scenario",
+        metavar="NAME_OR_FILE",
+        help="a built-in name (see `manipctl list`) or a .toml path",
+    )
+    add_out(r)
+    r.add_argument(
+        "--t-final",
+        metavar="T",
+        type=positive_float("--t-final"),
+        help="simulated time in s (default: the scenario's)",
+    )
+    r.add_argument("--mode", choices=MODES, help="integrator (default: the scenario's)")
+    r.add_argument(
+        "--plant",
+        choices=PLANTS,
+        default=PLANTS[0],
+        help="the plant: the scenario's own (default), the chapter's arm from its URDF, or "
+        "MuJoCo with the shipped MJCF (a digital controller at --rate-hz)",
+    )
+    r.add_argument(
+        "--rate-hz",
+        metavar="HZ",
+        type=positive_float("--rate-hz"),
+        help="controller rate for --mode rk4/zoh and --plant mujoco (default: 1000)",
+    )
+    r.add_argument("--no-plots", action="store_true", help="skip the figures")
+    r.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from ..runner import run_scenario
+    from ..scenarios import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    overrides = {"t_final": args.t_final, "mode": args.mode, "rate_hz": args.rate_hz}
+    overrides = {k: v for k, v in overrides.items() if v is not None}
+    res = run_scenario(scenario, plant=args.plant, **overrides)
+    out = Path(args.out)
+    save(res, scenario, out, not args.no_plots)
+    console.print(f"{scenario.name}: {res.status}: {res.message}; wrote {out / scenario.name}")
+    table, ok = claims_table({scenario.name: res})
+    console.print(table)
+    return EXIT_OK if ok and (res.ok or expects_failure(res)) else EXIT_FAILED
