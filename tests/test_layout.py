@@ -74,7 +74,11 @@ def layout_violations(ctrl, state) -> list[str]:
     gains = ctrl.gains
     if gains.size != ctrl.layout.gains_size(ctrl.dims):
         bad.append(f"gains has {gains.size} floats, the layout declares {ctrl.layout.gains_size(ctrl.dims)}")
-    exact_u, exact_dz = _call(ctrl, state, gains, np.full(ctrl.work_size, np.nan))
+    try:
+        exact_u, exact_dz = _call(ctrl, state, gains, np.full(ctrl.work_size, np.nan))
+    except ValueError as exc:  # e.g. a view reshaped beyond the buffer's end
+        bad.append(f"the kernel needs more than its declared buffers ({exc})")
+        exact_u = exact_dz = None
     padded = np.concatenate([gains, np.full(PAD, np.nan)])
     work = np.full(ctrl.work_size + PAD, np.nan)
     u, dz = _call(ctrl, state, padded, work)
@@ -82,7 +86,7 @@ def layout_violations(ctrl, state) -> list[str]:
         bad.append("NaN reached u or dz: the kernel reads past its declared blocks")
     if not np.all(np.isnan(work[ctrl.work_size :])):
         bad.append("the kernel wrote past its declared scratch space")
-    if not (np.array_equal(u, exact_u) and np.array_equal(dz, exact_dz)):
+    if exact_u is not None and not (np.array_equal(u, exact_u) and np.array_equal(dz, exact_dz)):
         bad.append("padding changed the result")
     return bad
 
@@ -163,3 +167,32 @@ def test_pack_checks_shapes_and_kinds():
         lay.pack({"n": 2}, K=np.eye(2), on=True, code=1.5)
     with pytest.raises(ValueError, match="kind must be one of"):
         Block("x", (), "bool")
+
+
+def test_robots_state_their_capabilities():
+    from manipctl.control.visual import Camera, VisualArm
+
+    arm = mc.TwoLinkArm()
+    assert arm.has("inverse_kinematics") and arm.has("planar_links") and not arm.has("depth")
+    panda = mc.UrdfRobot.from_example("panda")
+    assert panda.has("joint_limits") and not panda.has("inverse_kinematics")
+    cam = Camera.looking_at((0.2, 0.15, 0.0), 0.55, np.radians(55.0))
+    vis = VisualArm(arm, cam)
+    assert vis.has("depth") and vis.has("back_project") and not vis.has("planar_links")
+    with pytest.raises(InputError, match="^capability: expected one of"):
+        arm.has("fly")
+
+
+def test_no_capability_probes_in_the_source():
+    """Robots are asked (robot.has), never probed: no hasattr on a robot in src/."""
+    import re
+    from pathlib import Path
+
+    src = Path(mc.__file__).parent
+    probes = [
+        f"{p.relative_to(src)}:{i}"
+        for p in src.rglob("*.py")
+        for i, line in enumerate(p.read_text().splitlines(), 1)
+        if re.search(r"hasattr\((plant|robot|model|arm|jh|self\.model)\b", line)
+    ]
+    assert probes == []

@@ -152,7 +152,8 @@ def plot_path(res, plant, path, title="End-effector path", snapshots: int = 6):
         idx = np.unique(np.concatenate([[0], idx]))
     else:  # a run that stopped at once: the start only
         idx = np.array([0])
-    for k, i in enumerate(idx if hasattr(plant, "l1") else []):  # snapshots of the two-link arm
+    planar = plant is not None and plant.has("planar_links")
+    for k, i in enumerate(idx if planar else []):  # snapshots of the two-link arm
         q = res.q[i]
         elbow = np.array([plant.l1 * np.cos(q[0]), plant.l1 * np.sin(q[0])])
         tip = plant.fkine(q)
@@ -164,7 +165,7 @@ def plot_path(res, plant, path, title="End-effector path", snapshots: int = 6):
     else:
         ax.plot(*res.pos_d[-1], "r*", ms=12, label="$x_d$")
     ax.plot(*res.x[0], "ks", ms=6, label="$x(0)$")
-    if hasattr(plant, "l1"):
+    if plant is not None and plant.has("planar_links"):
         reach = plant.l1 + plant.l2
         ax.set_xlim(-reach * 1.05, reach * 1.05)
         ax.set_ylim(-reach * 1.05, reach * 1.05)

@@ -38,6 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .robots.base import KernelRobot
 from .scenarios import ScenarioError, load_scenario, number, parse_sim, vector
 
 TARGETS = ("plant", "model", "controller", "jacobian")
@@ -227,7 +228,7 @@ def design(spec: SweepSpec) -> list[dict]:
 def _base_value(sc, v: Vary):
     if v.target == "jacobian":  # a parameter of the law's estimated Jacobian (a robot)
         jh = sc.controller_args.get("jacobian")
-        if jh is None or not hasattr(jh, v.name):
+        if not (isinstance(jh, KernelRobot) and v.name in jh.param_names):
             raise ScenarioError(f"sweep.vary: {sc.name} has no Ĵ parameter {v.name!r}")
         return getattr(jh, v.name)
     if v.target == "controller":
@@ -237,7 +238,7 @@ def _base_value(sc, v: Vary):
             )
         return sc.controller_args[v.name]
     robot = sc.plant if v.target == "plant" else sc.model
-    if not hasattr(robot, v.name):
+    if v.name not in robot.param_names:
         raise ScenarioError(f"sweep.vary: the {v.target} of {sc.name} has no parameter {v.name!r}")
     return getattr(robot, v.name)
 
@@ -265,7 +266,7 @@ def run_one(spec: SweepSpec, row: dict) -> dict:
         if jac_changes:  # only the Jacobian matters: keep each lc within its new link
             jh = gains["jacobian"]
             for name, lc in (("l1", "lc1"), ("l2", "lc2")):
-                if name in jac_changes and hasattr(jh, lc):
+                if name in jac_changes and lc in jh.param_names:
                     jac_changes.setdefault(lc, min(getattr(jh, lc), jac_changes[name]))
             gains["jacobian"] = jh.replace(**jac_changes)
         sc = dataclasses.replace(

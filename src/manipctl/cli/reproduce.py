@@ -40,7 +40,6 @@ def run(args) -> int:
 
     from ..plots import scenario_figures
     from ..report import write_report
-    from ..robots.two_link import TwoLinkArm
     from ..runner import run_scenario
     from ..scenarios import builtin_names, load_scenario
 
@@ -62,7 +61,7 @@ def run(args) -> int:
                 res = run_scenario(sc, _cache=cache, **overrides)
                 scenarios[name], results[name] = sc, res
                 d = res.save(out / sc.name)
-                plant = sc.plant if isinstance(sc.plant, TwoLinkArm) else None  # arm snapshots
+                plant = sc.plant if sc.plant.has("planar_links") else None  # arm snapshots
                 pending[name] = pool.submit(scenario_figures, res, plant, d, sc.figures)
                 progress.advance(task)
             progress.update(task, description="reproduce: figures")

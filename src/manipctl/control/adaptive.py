@@ -117,18 +117,19 @@ RW_KEY, RW_Y, RW_V, RW_W, RW_TAU = DESIRED_REGRESSOR_LAYOUT.work_index("key", "Y
 @njit(cache=True, inline="always")
 def _project(theta, tau, gains, a, out):
     """out <- tau projected (smooth box, see the module docstring), with the box of
-    the adaptation group whose first header index is ``a``."""
+    the adaptation group whose first header index is ``a``. (Read by offset, not
+    through views: a view costs reference counting on every call of a hot helper.)"""
     p = theta.shape[0]
     on = flag(gains, a + A_ON)
-    lower = vec(gains, gains, a + A_LOWER)
-    upper = vec(gains, gains, a + A_UPPER)
-    width = vec(gains, gains, a + A_EPS)
+    o_lo = start(gains, a + A_LOWER)
+    o_hi = start(gains, a + A_UPPER)
+    o_eps = start(gains, a + A_EPS)
     for i in range(p):
         d = tau[i]
         if on:
-            lo = lower[i]
-            hi = upper[i]
-            eps = width[i]
+            lo = gains[o_lo + i]
+            hi = gains[o_hi + i]
+            eps = gains[o_eps + i]
             if d > 0.0:
                 c = 2.0 * (theta[i] - (hi - eps)) / eps
             elif d < 0.0:
@@ -146,11 +147,11 @@ def _project(theta, tau, gains, a, out):
 def _minus_L_times(gains, a, v, out):
     """out <- -L v with the L (p, p) of the adaptation group at header index ``a``."""
     p = v.shape[0]
-    L = vec(gains, gains, a + A_L)
+    o = start(gains, a + A_L)
     for i in range(p):
         acc = 0.0
         for j in range(p):
-            acc += L[i * p + j] * v[j]
+            acc += gains[o + i * p + j] * v[j]
         out[i] = -acc
 
 
@@ -186,7 +187,7 @@ def adaptive_gravity_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz)
     kind = integer(gains, G_SAT)
     level = scalar(gains, G_LEVEL)
     key = vec(work, gains, GW_KEY)
-    Z = mat(work, gains, GW_Z, n)
+    Z = mat(work, gains, GW_Z, n, p)
     v = vec(work, gains, GW_V)
     w = vec(work, gains, GW_W)
     tau = vec(work, gains, GW_TAU)
@@ -262,12 +263,12 @@ def slotine_li_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
     """Eq. 46: u = -Ks s + Y(q, dq, dq_r, ddq_r) theta^; Eq. 47: theta^' = -L Y^T s."""
     n = q.shape[0]
     p = z.shape[0]
-    Ks = vec(gains, gains, S_KS)
+    oKs = start(gains, S_KS)
     dq_r = vec(work, gains, SW_DQR)
     ddq_r = vec(work, gains, SW_DDQR)
     s = vec(work, gains, SW_S)
     w = vec(work, gains, SW_W)
-    Y = mat(work, gains, SW_Y, n)
+    Y = mat(work, gains, SW_Y, n, p)
     _sliding(q, dq, ref, scalar(gains, S_LAM), dq_r, ddq_r, s)
     model[kt.REGRESSOR](q, dq, dq_r, ddq_r, mp, Y)  # Eq. 45
     for i in range(n):
@@ -275,7 +276,7 @@ def slotine_li_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
         for j in range(p):
             acc += Y[i, j] * z[j]
         for j in range(n):
-            acc -= Ks[i * n + j] * s[j]
+            acc -= gains[oKs + i * n + j] * s[j]
         u[i] = acc  # Eq. 46
     for j in range(p):
         acc = 0.0
@@ -320,7 +321,7 @@ def desired_regressor_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz
     level = scalar(gains, R_LEVEL)
     k = 3 * n
     key = vec(work, gains, RW_KEY)
-    Y = mat(work, gains, RW_Y, n)
+    Y = mat(work, gains, RW_Y, n, p)
     v = vec(work, gains, RW_V)
     w = vec(work, gains, RW_W)
     tau = vec(work, gains, RW_TAU)
@@ -450,6 +451,27 @@ class AdaptationBlock:
     projection: Projection | None
     z0: np.ndarray
 
+    def metrics(self, name: str, hat, true, dz) -> dict:
+        """Parameter error and projection activity of the estimate ``name`` from its
+        recorded values ``hat`` (N, p) and rates ``dz`` (N, p), for metrics.json."""
+        true = np.asarray(true, dtype=float)
+        if true.shape != hat.shape[1:]:
+            return {f"{name}_final": hat[-1].tolist()}
+        rel = np.abs(hat - true) / np.maximum(np.abs(true), 1e-12)
+        out = {
+            f"{name}_final": hat[-1].tolist(),
+            f"{name}_true": true.tolist(),
+            "parameter_error_relative_final": rel[-1].tolist(),
+            "parameter_error_relative_max_final": float(rel[-1].max()),
+        }
+        if self.projection is not None:
+            act = self.projection.active(hat, dz)
+            out["projection"] = self.projection.as_dict()
+            out["projection_active_fraction"] = float(np.mean(np.any(act, axis=1)))
+            out["projection_active_fraction_per_parameter"] = np.mean(act, axis=0).tolist()
+            out["projection_inside_bounds"] = bool(np.all(self.projection.inside(hat)))
+        return out
+
     def blocks(self, suffix: str = "") -> dict:
         p = self.z0.size
         box = _no_projection(p, suffix) if self.projection is None else self.projection.blocks(suffix)
@@ -493,7 +515,7 @@ class AdaptiveController(Controller):
         and returns the adaptation group's blocks for ``_pack``."""
         if hat0 is None:
             hat0 = getattr(self.model, self.truth_attr)  # the model's own values
-        blk = adaptation_block(self.estimate, L, hat0, projection, p)
+        blk = self.adaptation = adaptation_block(self.estimate, L, hat0, projection, p)
         self.L, self.Linv, self.projection = blk.L, blk.Linv, blk.projection
         self.state_names = ((self.estimate, p),)
         self.z0 = blk.z0
@@ -525,23 +547,9 @@ class AdaptiveController(Controller):
     def metrics(self, result, plant) -> dict:
         """Parameter error and projection activity, for metrics.json."""
         hat = result.states[self.estimate]
-        true = np.asarray(getattr(plant, self.truth_attr), dtype=float)
-        if true.shape != hat.shape[1:]:
-            return {f"{self.estimate}_final": hat[-1].tolist()}
-        rel = np.abs(hat - true) / np.maximum(np.abs(true), 1e-12)
-        out = {
-            f"{self.estimate}_final": hat[-1].tolist(),
-            f"{self.estimate}_true": true.tolist(),
-            "parameter_error_relative_final": rel[-1].tolist(),
-            "parameter_error_relative_max_final": float(rel[-1].max()),
-        }
-        if self.projection is not None:
-            act = self.projection.active(hat, result.dz)
-            out["projection"] = self.projection.as_dict()
-            out["projection_active_fraction"] = float(np.mean(np.any(act, axis=1)))
-            out["projection_active_fraction_per_parameter"] = np.mean(act, axis=0).tolist()
-            out["projection_inside_bounds"] = bool(np.all(self.projection.inside(hat)))
-        return out
+        return self.adaptation.metrics(
+            self.estimate, hat, getattr(plant, self.truth_attr), result.dz
+        )
 
     def describe(self) -> dict:
         d = super().describe()

@@ -31,7 +31,6 @@ from ..errors import InputError
 from .adaptive import (
     A_L,
     A_LOWER,
-    AdaptiveController,
     _minus_L_times,
     _parameter_error,
     _project,
@@ -220,11 +219,11 @@ def adaptive_jacobian_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz
     tk = vec(work, gains, KW_TK)
     wd = vec(work, gains, KW_WD)
     td = vec(work, gains, KW_TD)
-    Jh = mat(work, gains, KW_JH, m)
-    Yk = mat(work, gains, KW_YK, m)
-    Y = mat(work, gains, KW_Y, n)
     pk = wk.shape[0]
     pd = wd.shape[0]
+    Jh = mat(work, gains, KW_JH, m, n)
+    Yk = mat(work, gains, KW_YK, m, pk)
+    Y = mat(work, gains, KW_Y, n, pd)
     thk = z[:pk]
     thd = z[pk:]
 
@@ -303,7 +302,7 @@ def adaptive_jacobian_lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth)
     return v + _parameter_error(z[pk:], truth[pk:], gains, K_LD)
 
 
-class AdaptiveJacobian(AdaptiveController):
+class AdaptiveJacobian(Controller):
     """Adaptive Jacobian tracking, Eq. 90-92 (module docstring).
 
     Parameters
@@ -349,7 +348,7 @@ class AdaptiveJacobian(AdaptiveController):
         nullspace_center=None,
         nullspace_weights=None,
     ):
-        Controller.__init__(self, model)
+        super().__init__(model)
         n, m = model.n, model.m
         if n < m:
             raise InputError(f"model: needs n >= m joints; this robot has n = {n}, m = {m}")
@@ -430,7 +429,11 @@ def _nullspace_setup(model, gain, center, weights) -> np.ndarray:
     if not (math.isfinite(k) and k >= 0):
         raise InputError(f"nullspace_gain: expected a number >= 0 (1/s), got {gain!r}")
     if center is None or weights is None:
-        lo, hi = getattr(model, "joint_limits", lambda: (np.full(n, -np.pi), np.full(n, np.pi)))()
+        lo, hi = (
+            model.joint_limits()
+            if model.has("joint_limits")
+            else (np.full(n, -np.pi), np.full(n, np.pi))
+        )
         lo, hi = np.asarray(lo, float), np.asarray(hi, float)
         finite = np.isfinite(lo) & np.isfinite(hi) & (hi > lo)
         mid = np.where(finite, 0.5 * (lo + hi), 0.0)

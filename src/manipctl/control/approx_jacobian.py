@@ -40,10 +40,10 @@ from .. import kernel_types as kt
 from ..errors import InputError
 from ..robots.base import KernelRobot
 from .adaptive import (
-    AdaptiveController,
     _minus_L_times,
     _no_projection,
     _project,
+    adaptation_block,
     adaptation_blocks,
 )
 from .base import Controller, gain_matrix, positive_scalar
@@ -190,9 +190,9 @@ def approx_jacobian_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
     tau = vec(work, gains, JW_TAU)
     rhs = vec(work, gains, JW_RHS)
     sol = vec(work, gains, JW_SOL)
-    Jh = mat(work, gains, JW_JH, m)
-    A = mat(work, gains, JW_A, m)
-    Z = mat(work, gains, JW_Z, n)
+    Jh = mat(work, gains, JW_JH, m, n)
+    A = mat(work, gains, JW_A, m, m)
+    Z = mat(work, gains, JW_Z, n, p)
 
     model[kt.JACOBIAN](q, vec(gains, gains, J_JAC), Jh)  # Ĵ(q) with its own parameters
     # f = Kp s(x~) (+ Kv x~' with task damping); rhs keeps s(x~)
@@ -319,6 +319,7 @@ class ModelWithJacobian(KernelRobot):
         self.source = source
         self.n, self.m = base.n, base.m
         self.p_d, self.p_k, self.p_g = base.p_d, base.p_k, base.p_g
+        self.capabilities, self.param_names = base.capabilities, base.param_names
         self.params = base.params
         kernels = list(base.kernels)
         kernels[kt.JACOBIAN] = source.kernel
@@ -340,7 +341,7 @@ class ModelWithJacobian(KernelRobot):
         return f"ModelWithJacobian({self.base!r})"
 
 
-class ApproxJacobian(AdaptiveController):
+class ApproxJacobian(Controller):
     """The approximate-Jacobian regulator family (module docstring).
 
     Parameters
@@ -366,8 +367,6 @@ class ApproxJacobian(AdaptiveController):
     layout = APPROX_JACOBIAN_LAYOUT
     space = "task"
     needs_measurement = True
-    estimate = "phi_hat"
-    truth_attr = "gravity_params"
     equation = "Eq. 55"
     name = "approx-jacobian"
 
@@ -387,7 +386,7 @@ class ApproxJacobian(AdaptiveController):
         phi_hat0=None,
         projection=None,
     ):
-        Controller.__init__(self, model)
+        super().__init__(model)
         n, m = model.n, model.m
         if damping not in ("task", "joint"):
             raise InputError(f"damping: expected 'task' or 'joint', got {damping!r}")
@@ -407,13 +406,20 @@ class ApproxJacobian(AdaptiveController):
             if L is None:
                 raise InputError("L: missing adaptation gain for adaptive gravity")
             self.alpha = positive_scalar("alpha", 1.0 if alpha is None else alpha)
-            tail = self._adaptation(L, phi_hat0, projection, p)
+            hat0 = model.gravity_params if phi_hat0 is None else phi_hat0
+            # composition: the adaptation is a part, shared with the adaptive laws
+            self.adaptation = adaptation_block("phi_hat", L, hat0, projection, p)
+            self.L, self.Linv = self.adaptation.L, self.adaptation.Linv
+            self.projection = self.adaptation.projection
+            self.state_names = (("phi_hat", p),)
+            self.z0 = self.adaptation.z0
+            tail = self.adaptation.blocks()
         else:
             for name, val in (("L", L), ("alpha", alpha), ("phi_hat0", phi_hat0)):
                 if val is not None:
                     raise InputError(f"{name}: only used with gravity = 'adaptive'")
             self.alpha = 0.0
-            self.projection = None
+            self.adaptation = self.projection = None
             tail = {"L": np.zeros((0, 0)), "Linv": np.zeros((0, 0)), **_no_projection(0)}
         dims = {"n": n, "m": m, "p": p, "kv": self.Kv.shape[0], "nJ": self.source.params.size}
         self._pack(
@@ -436,13 +442,17 @@ class ApproxJacobian(AdaptiveController):
         return true if true.shape == self.z0.shape else None
 
     def metrics(self, result, plant) -> dict:
-        out = super().metrics(result, plant) if self.nz else {}
+        out = {}
+        if self.adaptation is not None:
+            hat = result.states["phi_hat"]
+            out = self.adaptation.metrics("phi_hat", hat, plant.gravity_params, result.dz)
         out["jacobian_error_gamma"] = jacobian_gamma(plant, self.model, result.q)
         return out
 
     def describe(self) -> dict:
-        d = Controller.describe(self)
+        d = super().describe()
         d.update(
+            projection=None if self.projection is None else self.projection.as_dict(),
             damping=self.damping,
             gravity=self.gravity_mode,
             update=self.update if self.nz else None,

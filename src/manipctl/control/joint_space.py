@@ -194,7 +194,6 @@ class PIDGravity(PID):
 
 
 def _same_gravity(model, plant) -> bool:
-    try:
-        return bool(np.allclose(model.gravity_params, plant.gravity_params, rtol=1e-12, atol=0))
-    except (AttributeError, ValueError):  # another robot class: not comparable
-        return False
+    a, b = np.asarray(model.gravity_params), np.asarray(plant.gravity_params)
+    # another robot class may parameterize gravity otherwise: then not comparable
+    return a.shape == b.shape and bool(np.allclose(a, b, rtol=1e-12, atol=0))

@@ -11,7 +11,7 @@ shape, kind), and everything else is derived from that declaration:
   order, plus one end each. A block's *index* into that header is a module constant
   derived from the declaration (``KP, KV = PD.gains_index("Kp", "Kv")``), and the
   compiled helpers below turn an index into a view: ``vec(gains, gains, KP)``,
-  ``mat(work, gains, W_Y, n)``, ``scalar(gains, ALPHA)``, ``flag(gains, DESIRED)``.
+  ``mat(work, gains, W_Y, n, p)``, ``scalar(gains, ALPHA)``, ``flag(gains, DESIRED)``.
 
 So no offset is ever computed by hand, in Python or in a kernel, and
 ``tests/test_layout.py`` checks every law against its declaration (buffers padded
@@ -159,11 +159,10 @@ def vec(buf, gains, i):
 
 
 @njit(cache=True, inline="always")
-def mat(buf, gains, i, rows):
-    """Block i of ``buf`` as a (rows, size / rows) C-order view."""
+def mat(buf, gains, i, rows, cols):
+    """Block i of ``buf`` as a (rows, cols) C-order view (its declared shape)."""
     a = int(gains[i])
-    b = int(gains[i + 1])
-    return buf[a:b].reshape((rows, (b - a) // rows))
+    return buf[a : a + rows * cols].reshape((rows, cols))
 
 
 @njit(cache=True, inline="always")

@@ -31,7 +31,7 @@ def task_pd_gravity_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
     m = x.shape[0]
     Kp = vec(gains, gains, KP)
     Kv = vec(gains, gains, KV)
-    J = mat(work, gains, W_J, m)  # scratch: nothing allocated per call
+    J = mat(work, gains, W_J, m, n)  # scratch: nothing allocated per call
     model[kt.JACOBIAN](q, mp, J)
     model[kt.GRAVITY](q, mp, u)
     for i in range(m):

@@ -56,7 +56,6 @@ from ..robots.two_link import KERNELS as ARM_KERNELS
 from ..robots.two_link import L1, L2, TwoLinkArm
 from .adaptive import (
     A_L,
-    AdaptiveController,
     _parameter_error,
     adaptation_block,
     adaptation_blocks,
@@ -189,6 +188,7 @@ class VisualArm(KernelRobot):
 
     n = 2
     m = 2
+    capabilities = frozenset({"back_project", "depth"})
 
     def __init__(self, arm: TwoLinkArm, camera: Camera):
         if not isinstance(arm, TwoLinkArm):
@@ -478,7 +478,7 @@ def visual_lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth):
     return v
 
 
-class VisualServo(AdaptiveController):
+class VisualServo(Controller):
     """Vision-based adaptive Jacobian tracking with uncertain depth, Eq. 101-104.
 
     Parameters
@@ -522,7 +522,7 @@ class VisualServo(AdaptiveController):
     ):
         if not isinstance(model, VisualArm):
             raise InputError("model: expected a VisualArm (the arm and its camera model)")
-        Controller.__init__(self, model)
+        super().__init__(model)
         self.Kp = gain_matrix("Kp", Kp, 2)
         self.Kv = gain_matrix("Kv", Kv, 2)
         self.alpha = positive_scalar("alpha", alpha)

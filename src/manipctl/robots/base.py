@@ -53,6 +53,17 @@ class Robot(Protocol):
     def gravity_params(self) -> np.ndarray: ...  # (p_g,)
 
 
+#: what a robot may offer beyond the Robot contract; each robot states its own in
+#: ``capabilities`` (never probed with hasattr):
+CAPABILITIES = {
+    "inverse_kinematics": "closed-form x -> q (inverse_kinematics(x, elbow), reachable(x))",
+    "planar_links": "a planar arm with link lengths l1, l2 (the arm drawings)",
+    "back_project": "an image point -> q (back_project(pixel)), for a camera's view of the arm",
+    "depth": "the camera depth of the tip (depth(q))",
+    "joint_limits": "joint_limits() -> (lower (n,), upper (n,)) rad",
+}
+
+
 def _vec(name: str, value, size: int) -> np.ndarray:
     arr = np.ascontiguousarray(value, dtype=np.float64)
     if arr.shape != (size,):
@@ -77,6 +88,18 @@ class KernelRobot:
     params: np.ndarray
     #: True when every kernel is numba-compiled (the simulator can run it natively).
     compiled: bool = True
+    #: the optional abilities of this robot (keys of ``CAPABILITIES``)
+    capabilities: frozenset = frozenset()
+    #: the physical parameters ``replace`` accepts by name (e.g. "m1"); may be empty
+    param_names: tuple = ()
+
+    def has(self, capability: str) -> bool:
+        """Whether this robot offers ``capability`` (one of ``CAPABILITIES``)."""
+        if capability not in CAPABILITIES:
+            raise InputError(
+                f"capability: expected one of {', '.join(CAPABILITIES)}, got {capability!r}"
+            )
+        return capability in self.capabilities
 
     # -- dynamics ---------------------------------------------------------------
     def inertia(self, q) -> np.ndarray:

@@ -186,6 +186,9 @@ class TwoLinkArm(KernelRobot):
     >>> wrong = arm.scaled(1.1, ["m1", "m2", "l1", "l2"])  # the "measured" model
     """
 
+    capabilities = frozenset({"inverse_kinematics", "planar_links"})
+    param_names = PARAM_NAMES
+
     m1: float = 5.0
     m2: float = 5.0
     l1: float = 0.2

@@ -95,6 +95,8 @@ class BaseParameters:
 class UrdfRobot(KernelRobot):
     """A Robot from a URDF. Use :meth:`from_urdf` or :meth:`from_example`."""
 
+    capabilities = frozenset({"joint_limits"})
+
     def __init__(self, params: np.ndarray, n: int, m: int, names: tuple, info: dict):
         self.params = params
         self.n, self.m = n, m

@@ -42,6 +42,7 @@ from ..control.saturation import KINDS as SATURATIONS
 from ..control.visual import Camera, VisualArm, VisualServo
 from ..errors import InputError
 from ..references import Reference
+from ..robots.base import Robot
 from ..robots.two_link import PARAM_NAMES, TwoLinkArm
 from ..sensors import Sensor
 from ..simulate import MODES
@@ -301,8 +302,8 @@ class Scenario:
     title: str
     description: str
     figures: str
-    plant: TwoLinkArm
-    model: TwoLinkArm
+    plant: Robot  #: the true arm (TwoLinkArm, UrdfRobot, VisualArm, ...)
+    model: Robot  #: the controller's model of it
     law: str
     controller_args: dict
     reference: Reference
@@ -595,7 +596,7 @@ def _parse_rest(doc: dict, name: str, plant, model, source: str) -> Scenario:
         if pos not in ref_t:
             raise ScenarioError(f"reference.{pos}: missing set-point for a {space}-space law")
         value = vector(f"reference.{pos}", ref_t[pos], size)
-        if space == "task" and hasattr(plant, "reachable") and not plant.reachable(value):
+        if space == "task" and plant.has("inverse_kinematics") and not plant.reachable(value):
             raise ScenarioError(
                 f"reference.x_d: {value.tolist()} is out of reach of the plant "
                 f"(|x| must lie in [{abs(plant.l1 - plant.l2):g}, {plant.l1 + plant.l2:g}] m)"
@@ -640,7 +641,7 @@ def _parse_rest(doc: dict, name: str, plant, model, source: str) -> Scenario:
     if "q0" in init_t:
         q0 = vector("initial.q0", init_t["q0"], plant.n)
         initial["q0"] = q0.tolist()
-    elif hasattr(plant, "back_project"):  # a pixel: the ray to the arm's plane, elbow up
+    elif plant.has("back_project"):  # a pixel: the ray to the arm's plane, elbow up
         x0 = vector("initial.x0", init_t["x0"], plant.m)
         try:
             q0 = plant.back_project(x0)
@@ -650,7 +651,7 @@ def _parse_rest(doc: dict, name: str, plant, model, source: str) -> Scenario:
             ) from None
         initial.update(x0=x0.tolist(), elbow="up", q0=q0.tolist())
     else:
-        if not hasattr(plant, "inverse_kinematics"):
+        if not plant.has("inverse_kinematics"):
             raise ScenarioError(
                 "initial.x0: this robot has no closed-form inverse kinematics; give q0"
             )
@@ -667,7 +668,7 @@ def _parse_rest(doc: dict, name: str, plant, model, source: str) -> Scenario:
             ) from None
         initial.update(x0=x0.tolist(), elbow=elbow, q0=q0.tolist())
     dq0 = vector("initial.dq0", init_t["dq0"], plant.n) if "dq0" in init_t else np.zeros(plant.n)
-    if hasattr(plant, "depth"):
+    if plant.has("depth"):
         for label, robot in (("camera", plant), ("model.camera", model)):
             if not robot.depth(q0) > 0:
                 raise ScenarioError(
