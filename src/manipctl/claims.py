@@ -68,6 +68,12 @@ def _rms(e: np.ndarray) -> float:
     return float(np.sqrt(np.mean(e**2)))
 
 
+def _not_evaluated(out: dict, threshold, note: str) -> dict:
+    """A claim that the run cannot decide: no value, not passed, and why."""
+    out.update(value=None, threshold=threshold, passed=False, note=note)
+    return out
+
+
 def evaluate_claim(claim: dict, scenario, result: SimResult, others: dict) -> dict:
     """Evaluate one claim; ``others`` maps scenario names to their SimResults."""
     kind = claim["kind"]
@@ -141,13 +147,7 @@ def evaluate_claim(claim: dict, scenario, result: SimResult, others: dict) -> di
         e = _window(result, claim["window"])
         out.update(window=claim["window"], statistic=claim["statistic"], relation="<")
         if e is None:
-            out.update(
-                value=None,
-                threshold=claim["threshold"],
-                passed=False,
-                note="the run ended before the window",
-            )
-            return out
+            return _not_evaluated(out, claim["threshold"], "the run ended before the window")
         v = float(e.max()) if claim["statistic"] == "max" else _rms(e)
         out.update(value=v, threshold=claim["threshold"], passed=v < claim["threshold"])
         return out
@@ -155,10 +155,7 @@ def evaluate_claim(claim: dict, scenario, result: SimResult, others: dict) -> di
         late, early = _window(result, claim["window"]), _window(result, claim["than"])
         out.update(window=claim["window"], than=claim["than"], relation="<")
         if late is None or early is None:
-            out.update(
-                value=None, threshold=None, passed=False, note="the run ended before the window"
-            )
-            return out
+            return _not_evaluated(out, None, "the run ended before the window")
         v, thr = _rms(late), _rms(early)
         out.update(value=v, threshold=thr, passed=v < thr)
         return out
@@ -174,13 +171,7 @@ def evaluate_claim(claim: dict, scenario, result: SimResult, others: dict) -> di
     if kind == "parameters_converge":
         rel = result.metrics.get("parameter_error_relative_max_final")
         if rel is None:
-            out.update(
-                value=None,
-                threshold=claim["threshold"],
-                passed=False,
-                note="the law has no parameter estimate",
-            )
-            return out
+            return _not_evaluated(out, claim["threshold"], "the law has no parameter estimate")
         relation = claim.get("relation", "<")
         below = rel < claim["threshold"]
         out.update(

@@ -303,12 +303,19 @@ def _stages(A, C, t, y, h, L, W, f):
     f(t + C[s] h, y + h sum_{j<s} A[s, j] K[j]), with W.K[0] given. The last
     stage's state is left in W.y_stage."""
     K, y_stage = W.K, W.y_stage
+    ny = y.shape[0]
     for s in range(1, C.shape[0]):
-        for i in range(y.shape[0]):
-            acc = 0.0
-            for j in range(s):
-                acc += A[s, j] * K[j, i]
-            y_stage[i] = y[i] + h * acc
+        # sum_j A[s, j] K[j] accumulated in y_stage, term by term in j (the same sum,
+        # in the same order, as an inner loop over j; this order vectorizes over i)
+        a = A[s, 0]
+        for i in range(ny):
+            y_stage[i] = a * K[0, i]
+        for j in range(1, s):
+            a = A[s, j]
+            for i in range(ny):
+                y_stage[i] += a * K[j, i]
+        for i in range(ny):
+            y_stage[i] = y[i] + h * y_stage[i]
         f(t + C[s] * h, y_stage, L, W, K[s])
 
 

@@ -72,6 +72,8 @@ def run(args) -> int:
     from ..robots import TwoLinkArm
     from ..robots.checks import check_properties, random_two_link_arm
 
+    if args.tip and not args.robot:
+        raise InputError("--tip: names the tip frame of --robot URDF; give --robot too")
     if args.random_arms < 0:
         raise InputError(f"--random-arms: expected an integer >= 0, got {args.random_arms}")
     rng = np.random.default_rng(args.seed)

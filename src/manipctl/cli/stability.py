@@ -75,6 +75,8 @@ def run(args) -> int:
     lo, hi = args.q2
     if not lo < hi:
         raise InputError(f"--q2: expected MIN < MAX, got {lo:g} {hi:g}")
+    if hi > np.pi:
+        raise InputError(f"--q2: |q2| is an angle in [0, pi] rad, got MAX = {hi:g}")
     region = st.Region(q2_abs=(lo, hi))
     plant = TwoLinkArm()
     out = Path(args.out)

@@ -107,6 +107,18 @@ def _nullspace(q, gains, psi, dpsi, dq):
         dpsi[i] = -k * w[i] * dq[i]
 
 
+@njit(cache=True, inline="always")
+def _gram(Jh, A):
+    """A <- Ĵ Ĵ^T (m, m)."""
+    m, n = Jh.shape
+    for i in range(m):
+        for j in range(m):
+            acc = 0.0
+            for k in range(n):
+                acc += Jh[i, k] * Jh[j, k]
+            A[i, j] = acc
+
+
 @njit(cache=True)
 def _reference_rates(q, dq, x, dx, ref, thk, dthk, alpha, model, mp, gains, Jh, dqr, ddqr):
     """dq_r (Eq. 83, or Eq. 105 when n > m) and its exact derivative ddq_r (Eq. 84).
@@ -163,12 +175,7 @@ def _reference_rates(q, dq, x, dx, ref, thk, dthk, alpha, model, mp, gains, Jh, 
             a2 += Jd[i, j] * psi[j] + Jh[i, j] * dpsi[j]
         r[i] = xr[i] - a1
         dr[i] = xrr[i] - a2
-    for i in range(m):
-        for j in range(m):
-            acc = 0.0
-            for k in range(n):
-                acc += Jh[i, k] * Jh[j, k]
-            A[i, j] = acc
+    _gram(Jh, A)
     w = np.empty(m)
     ok = lu_solve(A.copy(), r.copy(), m, w)
     for k in range(n):
@@ -185,13 +192,7 @@ def _reference_rates(q, dq, x, dx, ref, thk, dthk, alpha, model, mp, gains, Jh, 
                 dA += Jd[i, k] * Jh[j, k] + Jh[i, k] * Jd[j, k]
             acc -= dA * w[j]
         rhs[i] = acc
-    for i in range(m):
-        for j in range(m):
-            acc = 0.0
-            for k in range(n):
-                acc += Jh[i, k] * Jh[j, k]
-            A[i, j] = acc
-    ok = lu_solve(A, rhs, m, sol) and ok
+    ok = lu_solve(A, rhs, m, sol) and ok  # A is still Ĵ Ĵ^T: the first solve used a copy
     for k in range(n):
         acc = dpsi[k]
         for i in range(m):

@@ -1,0 +1,75 @@
+"""One bad-input error: InputError (a ValueError), wherever the input is checked."""
+
+import numpy as np
+import pytest
+
+import manipctl as mc
+from manipctl.errors import InputError, ScenarioError, UrdfError
+from manipctl.realtime import StepController
+from manipctl.robots.urdf import UrdfRobot
+from manipctl.scenarios import load_scenario, parse_scenario
+
+ARM = mc.TwoLinkArm()
+REF = mc.Reference.setpoint([1.0, 0.5])
+
+
+def test_one_class_under_every_name():
+    assert ScenarioError is InputError and UrdfError is InputError
+    assert mc.ScenarioError is InputError
+    assert issubclass(InputError, ValueError)
+
+
+@pytest.mark.parametrize(
+    "call,field",
+    [
+        (lambda: mc.TwoLinkArm(m1=-1.0), "m1"),
+        (lambda: mc.PDGravity(ARM, -1.0, 5.0), "Kp"),
+        (lambda: mc.SlotineLi(ARM, 5.0, -1.0, 1.0), "lambda"),
+        (lambda: mc.simulate(ARM, mc.PDGravity(ARM, 10, 5), REF, q0=[0.0], t_final=1), "q0"),
+        (lambda: mc.simulate(ARM, mc.PDGravity(ARM, 10, 5), REF, q0=[0, 0], t_final=1,
+                             mode="zoh", rate_hz=-5), "rate_hz"),  # fmt: skip
+        (lambda: StepController(mc.PDGravity(ARM, 10, 5), REF).step(0.0, np.zeros(3), np.zeros(3)), "q"),
+        (lambda: StepController(mc.PDGravity(ARM, 10, 5), REF, rate_hz=0), "rate_hz"),
+        (lambda: UrdfRobot.from_example("kuka"), "robot"),
+        (lambda: load_scenario("no-such-scenario"), "scenario"),
+        (lambda: parse_scenario({"name": "x", "plant": {"m1": 0}}), "plant.m1"),
+        (lambda: ARM.has("teleport"), "capability"),
+    ],
+)
+def test_api_bad_input_is_an_input_error_naming_the_field(call, field):
+    with pytest.raises(InputError) as info:
+        call()
+    msg = str(info.value)
+    assert msg.startswith(f"{field}:") and "\n" not in msg, msg
+
+
+def test_step_api_wrong_shape_is_an_error_not_a_fault():
+    step = StepController(mc.PDGravity(ARM, 10, 5), REF)
+    with pytest.raises(InputError, match=r"^q: expected 2 joint positions"):
+        step.step(0.0, np.zeros(3), np.zeros(3))
+    assert step.faults["missing"] == 0  # not logged as a sensor fault
+    step.step(0.0, None, None)  # a missing sample still is one
+    assert step.faults["missing"] == 1
+
+
+@pytest.mark.parametrize(
+    "argv,field",
+    [
+        (["stability", "--q2", "1.0", "10"], "--q2"),
+        (["check", "--tip", "tool0"], "--tip"),
+        (["check", "--robot", "kuka"], "--robot"),
+        (["run", "pd-gravity", "--mode", "euler"], "argument --mode"),
+        (["sweep", "robustness", "--out", "x", "--dask", "ftp://a"], "--dask"),
+    ],
+)
+def test_cli_bad_input_is_one_line_naming_the_flag(argv, field, capsys, tmp_path, monkeypatch):
+    from manipctl.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    try:
+        code = main(argv)
+    except SystemExit as exc:  # argparse's own errors exit through the parser
+        code = exc.code
+    err = capsys.readouterr().err.strip()
+    assert code == 2
+    assert len(err.splitlines()) == 1 and err.startswith(f"manipctl: error: {field}"), err
