@@ -73,3 +73,52 @@ def test_cli_bad_input_is_one_line_naming_the_flag(argv, field, capsys, tmp_path
     err = capsys.readouterr().err.strip()
     assert code == 2
     assert len(err.splitlines()) == 1 and err.startswith(f"manipctl: error: {field}"), err
+
+
+# -- defects of the hardening issue, each with its regression test ------------------
+
+
+@pytest.mark.parametrize(
+    "call,field",
+    [
+        (lambda: mc.Reference.setpoint("abc"), "value"),
+        (lambda: mc.Reference([0.0, 0.0], terms=[([0.2, 0.2], [0.0, 0.0], [0.0, 0.0])]),
+         "terms[0].omega"),  # fmt: skip
+        (lambda: mc.Reference([0.0, 0.0], slope=[1, 2, 3]), "slope"),
+        (lambda: ARM.scaled(1.1, ["m9"]), "names"),
+        (lambda: mc.simulate(ARM, mc.PDGravity(ARM, 10, 5), None, q0=[0, 0], t_final=1), "reference"),
+    ],
+)
+def test_api_defects_name_their_argument(call, field):
+    with pytest.raises(InputError) as info:
+        call()
+    assert str(info.value).startswith(f"{field}:"), str(info.value)
+
+
+def _scenario(**over):
+    doc = {
+        "name": "x",
+        "plant": {},
+        "controller": {"law": "pd-gravity", "Kp": 10, "Kv": 5},
+        "reference": {"kind": "trig", "offset": [0.1, 0.1],
+                      "terms": [{"amp": [0.2, 0.2], "omega": [1.0, 1.0]}]},  # fmt: skip
+        "initial": {"q0": [0.0, 0.0]},
+        "simulation": {"t_final": 1.0},
+    }
+    doc.update(over)
+    return doc
+
+
+def test_trig_term_without_omega_is_refused_not_dropped():
+    sc = parse_scenario(_scenario())
+    assert np.ptp([sc.reference(t)[0] for t in np.linspace(0, 6, 50)]) > 0.3  # the term is there
+    bad = _scenario(reference={"kind": "trig", "offset": [0.1, 0.1], "terms": [{"amp": [0.2, 0.2]}]})
+    with pytest.raises(InputError, match=r"^reference\.terms\[0\]\.omega: missing"):
+        parse_scenario(bad)
+
+
+@pytest.mark.parametrize("name", ["../../x", "a/b", ".hidden", "c:\\\\x"])
+def test_scenario_names_cannot_leave_the_output_folder(name):
+    with pytest.raises(InputError, match=r"^name: expected a plain file name"):
+        parse_scenario(_scenario(name=name))
+    assert parse_scenario(_scenario(name="my run@mujoco")).name == "my run@mujoco"

@@ -45,6 +45,18 @@ def trig_reference(t, rp, out):
             out[2 * k + i] -= a * w * w * s
 
 
+def _numbers(name: str, value, size: int | None = None) -> np.ndarray:
+    """``value`` as float64 (broadcast to ``size``), or InputError naming ``name``."""
+    try:
+        arr = np.asarray(value, dtype=float)
+        if size is not None:
+            arr = np.broadcast_to(arr, (size,)) if arr.ndim == 0 else arr.reshape(size)
+    except (TypeError, ValueError):
+        want = "numbers" if size is None else f"{size} numbers"
+        raise InputError(f"{name}: expected {want}, got {value!r}") from None
+    return np.ascontiguousarray(arr, dtype=float)
+
+
 class Reference:
     """A desired position (set-point or trajectory) in joint or task space.
 
@@ -59,14 +71,25 @@ class Reference:
     kernel = staticmethod(trig_reference)
 
     def __init__(self, offset, slope=None, terms=(), space: str = "joint", label: str = ""):
-        offset = np.atleast_1d(np.asarray(offset, dtype=float))
+        if space not in ("joint", "task"):
+            raise InputError(f"space: expected 'joint' or 'task', got {space!r}")
+        offset = _numbers("offset", offset).reshape(-1)
         k = offset.shape[0]
-        slope = np.zeros(k) if slope is None else np.asarray(slope, dtype=float).reshape(k)
+        if k == 0:
+            raise InputError("offset: expected at least one coordinate")
+        slope = np.zeros(k) if slope is None else _numbers("slope", slope, k)
         parts = [np.array([k, len(terms)], dtype=float), offset, slope]
-        for amp, omega, phase in terms:
-            parts += [
-                np.broadcast_to(np.asarray(v, dtype=float), (k,)) for v in (amp, omega, phase)
-            ]
+        for i, term in enumerate(terms):
+            if len(term) != 3:
+                raise InputError(f"terms[{i}]: expected (amp, omega, phase)")
+            amp, omega, phase = (_numbers(f"terms[{i}].{n}", v, k)
+                                 for n, v in zip(("amp", "omega", "phase"), term, strict=True))  # fmt: skip
+            if np.any((amp != 0) & (omega == 0)):
+                raise InputError(
+                    f"terms[{i}].omega: an amplitude needs a frequency (rad/s); omega = 0 "
+                    "would make the term the constant amp sin(phase)"
+                )
+            parts += [amp, omega, phase]
         self.params = np.ascontiguousarray(np.concatenate(parts))
         self.k = k
         self.space = space
@@ -83,8 +106,8 @@ class Reference:
 
     @classmethod
     def setpoint(cls, value, space: str = "joint") -> Reference:
-        """A constant desired position."""
-        return cls(value, space=space, label="set-point")
+        """A constant desired position ``value`` (k,) rad or m."""
+        return cls(_numbers("value", value).reshape(-1), space=space, label="set-point")
 
     @classmethod
     def eq107(cls) -> Reference:

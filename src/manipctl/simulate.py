@@ -111,6 +111,8 @@ def simulate(
         raise InputError(f"plant: expected a Robot, got {type(plant).__name__}")
     if not isinstance(controller, Controller):
         raise InputError(f"controller: expected a Controller, got {type(controller).__name__}")
+    if not isinstance(reference, Reference):
+        raise InputError(f"reference: expected a Reference, got {type(reference).__name__}")
     if not (plant.compiled and controller.model.compiled):
         raise InputError("plant: the compiled simulator needs robots with compiled kernels")
     n, m = plant.n, plant.m

@@ -5,7 +5,7 @@ from __future__ import annotations
 from rich.table import Table
 
 from ..errors import InputError
-from .common import EXIT_FAILED, EXIT_OK, console, positive_int
+from .common import EXIT_FAILED, EXIT_OK, console, option, positive_int
 
 #: the robots --robot names besides a URDF path (robots.urdf.EXAMPLES and the chapter's arm)
 TWO_LINK_URDF = "two-link-urdf"
@@ -21,10 +21,11 @@ def add(sub) -> None:
         "regressor identities) at random states, on the chapter's arm and on random valid arms. "
         "Prints the worst residuals; exits 1 if any identity fails.",
     )
-    c.add_argument(
+    option(
+        c,
         "--states",
+        positive_int,
         metavar="N",
-        type=positive_int("--states"),
         default=200,
         help="random states per arm (default: 200)",
     )

@@ -29,38 +29,34 @@ class Parser(argparse.ArgumentParser):
         raise SystemExit(EXIT_BAD_INPUT)
 
 
-def positive_float(name):
-    """An argparse type: a finite number > 0, or one line naming the flag."""
+def _checked(name, convert, what):
+    """An argparse type: ``convert(text)`` finite and > 0, or one line naming the flag."""
 
     def parse(text):
         try:
-            v = float(text)
+            v = convert(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(
-                f"{name}: expected a positive number, got {text!r}"
-            ) from None
-        if not v > 0 or v == float("inf"):
-            raise argparse.ArgumentTypeError(f"{name}: expected a positive number, got {text!r}")
+            v = None
+        if v is None or not (0 < v < float("inf")):
+            raise argparse.ArgumentTypeError(f"{name}: expected {what}, got {text!r}")
         return v
 
     return parse
+
+
+def positive_float(name):
+    """An argparse type: a finite number > 0."""
+    return _checked(name, float, "a positive number")
 
 
 def positive_int(name):
-    """An argparse type: an integer >= 1, or one line naming the flag."""
+    """An argparse type: an integer >= 1."""
+    return _checked(name, int, "a positive integer")
 
-    def parse(text):
-        try:
-            v = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(
-                f"{name}: expected a positive integer, got {text!r}"
-            ) from None
-        if v < 1:
-            raise argparse.ArgumentTypeError(f"{name}: expected a positive integer, got {text!r}")
-        return v
 
-    return parse
+def option(parser, flag: str, kind, help: str, **kw) -> None:
+    """An option whose value ``kind`` (positive_float, positive_int) checks, named by its flag."""
+    parser.add_argument(flag, type=kind(flag), help=help, **kw)
 
 
 def add_out(parser, *, required: bool = False, help: str | None = None) -> None:
@@ -69,7 +65,10 @@ def add_out(parser, *, required: bool = False, help: str | None = None) -> None:
         parser.add_argument("--out", metavar="DIR", required=True, help=help)
     else:
         parser.add_argument(
-            "--out", metavar="DIR", default="results", help=help or "output folder (default: results)"
+            "--out",
+            metavar="DIR",
+            default="results",
+            help=help or "output folder (default: results)",
         )
 
 

@@ -11,6 +11,7 @@ from .common import (
     claims_table,
     console,
     expects_failure,
+    option,
     positive_float,
     progress_bar,
 )
@@ -24,10 +25,11 @@ def add(sub) -> None:
         "with every figure and one claims table, and print that table.",
     )
     add_out(rep)
-    rep.add_argument(
+    option(
+        rep,
         "--t-final",
+        positive_float,
         metavar="T",
-        type=positive_float("--t-final"),
         help="override every scenario's simulated time (s); claims at later times then fail",
     )
     rep.set_defaults(func=run)

@@ -13,6 +13,7 @@ from .common import (
     claims_table,
     console,
     expects_failure,
+    option,
     positive_float,
     save,
 )
@@ -31,10 +32,11 @@ def add(sub) -> None:
         help="a built-in name (see `manipctl list`) or a .toml path",
     )
     add_out(r)
-    r.add_argument(
+    option(
+        r,
         "--t-final",
+        positive_float,
         metavar="T",
-        type=positive_float("--t-final"),
         help="simulated time in s (default: the scenario's)",
     )
     r.add_argument("--mode", choices=MODES, help="integrator (default: the scenario's)")
@@ -45,10 +47,11 @@ def add(sub) -> None:
         help="the plant: the scenario's own (default), the chapter's arm from its URDF, or "
         "MuJoCo with the shipped MJCF (a digital controller at --rate-hz)",
     )
-    r.add_argument(
+    option(
+        r,
         "--rate-hz",
+        positive_float,
         metavar="HZ",
-        type=positive_float("--rate-hz"),
         help="controller rate for --mode rk4/zoh and --plant mujoco (default: 1000)",
     )
     r.add_argument("--no-plots", action="store_true", help="skip the figures")

@@ -12,6 +12,7 @@ from .common import (
     EXIT_OK,
     add_out,
     console,
+    option,
     positive_float,
     positive_int,
     progress_bar,
@@ -30,23 +31,20 @@ def add(sub) -> None:
         "each built-in Ĵ. Exits 1 if a run that the condition calls stable fails.",
     )
     add_out(st)
-    st.add_argument(
-        "--kv",
-        type=positive_float("--kv"),
-        default=50.0,
-        help="k_v in N s/m (default: 50)",
-    )
-    st.add_argument(
+    option(st, "--kv", positive_float, default=50.0, help="k_v in N s/m (default: 50)")
+    option(
+        st,
         "--grid-a",
+        positive_int,
         metavar="N",
-        type=positive_int("--grid-a"),
         default=30,
         help="gains ratios a, log-spaced over [0.1, 20] (default: 30)",
     )
-    st.add_argument(
+    option(
+        st,
         "--grid-e",
+        positive_int,
         metavar="N",
-        type=positive_int("--grid-e"),
         default=40,
         help="length errors e over [0, 1.2] (default: 40); N_a x N_e runs in all",
     )

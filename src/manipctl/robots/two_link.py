@@ -253,6 +253,9 @@ class TwoLinkArm(KernelRobot):
         multiplied by ``factor`` (Figs. 15-19 use 1.1 on m1, m2, l1, l2)."""
         if isinstance(names, str):
             names = [names]
+        for k in names:
+            if k not in PARAM_NAMES:
+                raise InputError(f"names: unknown parameter {k!r}; expected some of {', '.join(PARAM_NAMES)}")
         return self.replace(**{k: getattr(self, k) * float(factor) for k in names})
 
     def as_dict(self) -> dict:

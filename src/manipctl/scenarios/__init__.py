@@ -15,6 +15,7 @@ from __future__ import annotations
 import ast
 import math
 import operator
+import re
 import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
@@ -388,6 +389,9 @@ def parse_scenario(doc: dict, source: str = "") -> Scenario:
     name = doc.get("name", Path(source).stem if source else "scenario")
     if not isinstance(name, str) or not name:
         raise ScenarioError("name: expected a non-empty string")
+    if re.search(r"[/\\\x00]", name) or name.startswith("."):
+        # the results go to DIR/NAME: a name must not leave DIR
+        raise ScenarioError(f"name: expected a plain file name (no folders, no leading dot), got {name!r}")
     for key in ("title", "description", "figures", "notes"):
         if key in doc and not isinstance(doc[key], str):
             raise ScenarioError(f"{key}: expected a string")
@@ -624,6 +628,12 @@ def _parse_rest(doc: dict, name: str, plant, model, source: str) -> Scenario:
                     f"reference.terms[{i}]: expected a table with amp, omega, phase"
                 )
             _unknown(f"reference.terms[{i}]", term, {"amp", "omega", "phase"})
+            for key in ("amp", "omega"):
+                if key not in term:
+                    raise ScenarioError(
+                        f"reference.terms[{i}].{key}: missing; a term is amp sin(omega t + phase)"
+                        " (phase defaults to 0)"
+                    )
             terms.append(
                 tuple(
                     vector(f"reference.terms[{i}].{k}", term.get(k, [0.0] * size), size)
