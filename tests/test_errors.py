@@ -122,3 +122,45 @@ def test_scenario_names_cannot_leave_the_output_folder(name):
     with pytest.raises(InputError, match=r"^name: expected a plain file name"):
         parse_scenario(_scenario(name=name))
     assert parse_scenario(_scenario(name="my run@mujoco")).name == "my run@mujoco"
+
+
+@pytest.mark.parametrize("kind", ["file", "under-a-file", "proc"])
+def test_bad_out_is_one_line_before_any_work(kind, tmp_path, capsys):
+    from manipctl.cli import main
+
+    if kind == "file":
+        out = tmp_path / "taken"
+        out.write_text("x")
+    elif kind == "under-a-file":
+        (tmp_path / "f").write_text("x")
+        out = tmp_path / "f" / "sub"
+    else:
+        out = "/proc/manipctl-cannot-write-here"
+    assert main(["run", "pd-gravity", "--out", str(out), "--no-plots"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and err.startswith("manipctl: error: --out:"), err
+
+
+def test_each_plant_and_mode_gets_its_own_folder(tmp_path):
+    from manipctl.cli import main
+
+    args = ["--out", str(tmp_path), "--no-plots", "--t-final", "0.5"]
+    assert main(["run", "pd-gravity", *args]) == 1  # the 20 s claims cannot hold at 0.5 s
+    assert main(["run", "pd-gravity", "--mode", "zoh", *args]) == 1
+    names = sorted(p.name for p in tmp_path.iterdir())
+    assert names == ["pd-gravity", "pd-gravity@zoh"]
+    import json
+
+    assert json.loads((tmp_path / "pd-gravity@zoh" / "metrics.json").read_text())["info"]["mode"] == "zoh"
+
+
+def test_save_replaces_both_files_and_leaves_no_temporaries(tmp_path):
+    res = mc.simulate(ARM, mc.PDGravity(ARM, 10, 5), REF, q0=[0, 0], t_final=0.2)
+    d = res.save(tmp_path / "run")
+    first = (d / "metrics.json").read_text()
+    res2 = mc.simulate(ARM, mc.PDGravity(ARM, 20, 5), REF, q0=[0, 0], t_final=0.3)
+    res2.save(d)
+    assert (d / "metrics.json").read_text() != first
+    with np.load(d / "trajectory.npz") as z:
+        assert z["t"].shape == (31,)  # the new run's, beside the new metrics
+    assert sorted(p.name for p in d.iterdir()) == ["metrics.json", "trajectory.npz"]

@@ -9,10 +9,13 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from .errors import InputError
 
 
 @dataclass
@@ -97,10 +100,21 @@ class SimResult:
         return out
 
     def save(self, directory) -> Path:
-        """Write ``trajectory.npz`` and ``metrics.json`` into ``directory``."""
-        path = Path(directory)
-        path.mkdir(parents=True, exist_ok=True)
-        np.savez_compressed(path / "trajectory.npz", **self.arrays())
+        """Write ``trajectory.npz`` and ``metrics.json`` into ``directory``.
+
+        Both are written to temporary files first and renamed into place, the
+        trajectory before the metrics, so that a run killed while saving never
+        leaves a new file beside a stale one from an earlier run: either both are
+        the new run's, or the old metrics.json is gone too. A ``directory`` that
+        cannot be made (an existing file, no permission) is an ``InputError``."""
+        path = output_folder(directory)
+        stale = path / "metrics.json"
+        if stale.exists():
+            stale.unlink()  # from here on, no metrics.json belongs to an old run
+        tmp = path / ".trajectory.npz.tmp"
+        with open(tmp, "wb") as fh:
+            np.savez_compressed(fh, **self.arrays())
+        os.replace(tmp, path / "trajectory.npz")
         doc = {
             "name": self.name,
             "status": self.status,
@@ -108,8 +122,25 @@ class SimResult:
             **_jsonable(self.metrics),
             "info": _jsonable(self.info),
         }
-        (path / "metrics.json").write_text(json.dumps(doc, indent=2, allow_nan=False) + "\n")
+        tmp = path / ".metrics.json.tmp"
+        tmp.write_text(json.dumps(doc, indent=2, allow_nan=False) + "\n")
+        os.replace(tmp, stale)
         return path
+
+
+def output_folder(directory) -> Path:
+    """``directory`` made (with its parents), or an ``InputError`` naming it."""
+    path = Path(directory)
+    if path.exists() and not path.is_dir():
+        raise InputError(f"--out: {str(path)!r} is a file, expected a folder")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        probe = path / ".write-test"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        raise InputError(f"--out: cannot write into {str(path)!r}: {exc.strerror or exc}") from None
+    return path
 
 
 def _jsonable(obj):

@@ -106,9 +106,10 @@ def claims_table(results: dict) -> tuple[Table, bool]:
     return t, ok
 
 
-def save(res, scenario, out: Path, plots: bool) -> dict:
-    """Write DIR/NAME (trajectory, metrics) and, with ``plots``, the scenario's figures."""
+def save(res, scenario, out: Path, plots: bool, folder: str | None = None) -> dict:
+    """Write DIR/FOLDER (default the scenario's name: trajectory, metrics) and, with
+    ``plots``, the scenario's figures."""
     from ..plots import scenario_figures
 
-    d = res.save(out / scenario.name)
+    d = res.save(out / (folder or scenario.name))
     return scenario_figures(res, scenario.plant, d, scenario.figures) if plots else {}

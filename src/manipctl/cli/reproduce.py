@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 from .common import (
     EXIT_FAILED,
     EXIT_OK,
@@ -42,10 +40,11 @@ def run(args) -> int:
 
     from ..plots import scenario_figures
     from ..report import write_report
+    from ..results import output_folder
     from ..runner import run_scenario
     from ..scenarios import builtin_names, load_scenario
 
-    out = Path(args.out)
+    out = output_folder(args.out)
     names = builtin_names()
     overrides = {"t_final": args.t_final} if args.t_final else {}
     cache: dict = {}

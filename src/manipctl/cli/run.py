@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 from ..runner import PLANTS
 from ..simulate import MODES
 from .common import (
@@ -59,16 +57,20 @@ def add(sub) -> None:
 
 
 def run(args) -> int:
+    from ..results import output_folder
     from ..runner import run_scenario
     from ..scenarios import load_scenario
 
+    out = output_folder(args.out)  # before any work: a bad --out is one line, not a lost run
     scenario = load_scenario(args.scenario)
     overrides = {"t_final": args.t_final, "mode": args.mode, "rate_hz": args.rate_hz}
     overrides = {k: v for k, v in overrides.items() if v is not None}
     res = run_scenario(scenario, plant=args.plant, **overrides)
-    out = Path(args.out)
-    save(res, scenario, out, not args.no_plots)
-    console.print(f"{scenario.name}: {res.status}: {res.message}; wrote {out / scenario.name}")
+    # each plant and mode its own folder: pd-gravity, pd-gravity@mujoco, pd-gravity@zoh
+    tag = "@".join(v for v in (args.plant if args.plant != PLANTS[0] else None, args.mode) if v)
+    folder = f"{scenario.name}@{tag}" if tag else scenario.name
+    save(res, scenario, out, not args.no_plots, folder=folder)
+    console.print(f"{scenario.name}: {res.status}: {res.message}; wrote {out / folder}")
     table, ok = claims_table({scenario.name: res})
     console.print(table)
     return EXIT_OK if ok and (res.ok or expects_failure(res)) else EXIT_FAILED

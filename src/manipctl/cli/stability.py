@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 from rich.table import Table
 
 from ..errors import InputError
@@ -77,8 +75,9 @@ def run(args) -> int:
         raise InputError(f"--q2: |q2| is an angle in [0, pi] rad, got MAX = {hi:g}")
     region = st.Region(q2_abs=(lo, hi))
     plant = TwoLinkArm()
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    from ..results import output_folder
+
+    out = output_folder(args.out)
 
     # the γ of every built-in Ĵ, and what the condition says at its gains
     t = Table(
