@@ -72,8 +72,15 @@ def test_run_user_file_with_integral_state(tmp_path):
         assert z["integral"].shape == (z["t"].shape[0], 2)
 
 
-def test_t_final_override_makes_late_claims_fail(tmp_path):
-    assert main(["run", "pd-gravity", "--out", str(tmp_path), "--t-final", "2"]) == 1
+def test_t_final_override_leaves_late_claims_not_evaluated(tmp_path, capsys):
+    """A claim whose time lies beyond a shortened run neither holds nor fails it."""
+    assert main(["run", "pd-gravity", "--out", str(tmp_path), "--t-final", "2"]) == 0
+    out = capsys.readouterr().out
+    assert "not evaluated: the run ends at 2 s" in out and "NO" not in out
+    m = json.loads((tmp_path / "pd-gravity" / "metrics.json").read_text())
+    late = [c for c in m["claims"].values() if c["passed"] is None]
+    assert late and all(c["note"].startswith("not evaluated") for c in late)
+    assert m["claims_not_evaluated"] == len(late) and m["all_claims_passed"]
 
 
 def test_reproduce_writes_report(tmp_path, capsys):

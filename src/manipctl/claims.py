@@ -68,6 +68,41 @@ def _rms(e: np.ndarray) -> float:
     return float(np.sqrt(np.mean(e**2)))
 
 
+#: claims read at the end of the scenario's own run (its t_final)
+END_OF_RUN = ("steady_state_below", "parameters_converge", "offset_matches_root", "compare")
+
+
+def needed_time(claim: dict, scenario) -> float | None:
+    """The latest time (s) a claim reads, or None for claims any run length decides
+    (status, V, bounds, divergence)."""
+    kind = claim["kind"]
+    if kind == "error_below":
+        return float(claim.get("at", scenario.sim["t_final"]))
+    if kind == "error_window":
+        return float(claim["window"][1])
+    if kind == "error_shrinks":
+        return float(max(claim["window"][1], claim["than"][1]))
+    if kind in END_OF_RUN:
+        return float(scenario.sim["t_final"])
+    return None
+
+
+def beyond_the_run(claim: dict, scenario, result: SimResult) -> dict | None:
+    """The record of a claim that a completed but shorter run (e.g. ``--t-final``)
+    cannot decide: ``passed`` None and why. None when the run reaches the claim."""
+    need = needed_time(claim, scenario)
+    end = float(result.t[-1])
+    if need is None or result.status != "ok" or end >= need - 1e-9 * max(1.0, need):
+        return None
+    return {
+        "kind": claim["kind"],
+        "value": None,
+        "threshold": claim.get("threshold"),
+        "passed": None,
+        "note": f"not evaluated: the run ends at {end:g} s, the claim needs {need:g} s",
+    }
+
+
 def _not_evaluated(out: dict, threshold, note: str) -> dict:
     """A claim that the run cannot decide: no value, not passed, and why."""
     out.update(value=None, threshold=threshold, passed=False, note=note)

@@ -14,7 +14,8 @@ def _fmt(v) -> str:
 
 
 def claim_rows(results: dict) -> list[tuple]:
-    """(scenario, claim, value, threshold, passed) for every claim of every result."""
+    """(scenario, claim, value, threshold, passed) for every claim of every result;
+    passed is None for a claim the run was too short to evaluate."""
     rows = []
     for name, res in results.items():
         claims = res.metrics.get("claims", {})
@@ -32,7 +33,7 @@ def claim_rows(results: dict) -> list[tuple]:
                     cname,
                     _fmt(c.get("value")),
                     f"{rel} {_fmt(thr)}" if thr is not None else "-",
-                    bool(c["passed"]),
+                    None if c["passed"] is None else bool(c["passed"]),
                 )
             )
     return rows
@@ -55,9 +56,10 @@ def write_report(directory, results: dict, figures: dict, scenarios: dict) -> Pa
         "|---|---|---|---|---|",
     ]
     for row in claim_rows(results):
-        lines.append(
-            f"| {row[0]} | {row[1]} | {row[2]} | {row[3]} | {'yes' if row[4] else '**NO**'} |"
+        verdict = "not evaluated (the run ended first)" if row[4] is None else (
+            "yes" if row[4] else "**NO**"
         )
+        lines.append(f"| {row[0]} | {row[1]} | {row[2]} | {row[3]} | {verdict} |")
     lines.append("")
     for name, res in results.items():
         sc = scenarios[name]

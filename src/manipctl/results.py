@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -128,16 +129,26 @@ class SimResult:
         return path
 
 
-def output_folder(directory) -> Path:
-    """``directory`` made (with its parents), or an ``InputError`` naming it."""
+def output_folder(directory, create: bool = True) -> Path:
+    """``directory`` made (with its parents), or an ``InputError`` naming it. With
+    ``create=False`` only checks that it could be made and written (nothing is
+    created: the CLI checks --out before any work, and bad input leaves no folder)."""
     path = Path(directory)
     if path.exists() and not path.is_dir():
         raise InputError(f"--out: {str(path)!r} is a file, expected a folder")
+    anchor = path
+    while not anchor.exists():
+        anchor = anchor.parent
+    if not anchor.is_dir():
+        raise InputError(f"--out: {str(path)!r} lies under the file {str(anchor)!r}")
+    try:  # a real try (root passes os.access even where the kernel says no, e.g. /proc)
+        os.rmdir(tempfile.mkdtemp(prefix=".manipctl-", dir=anchor))
+    except OSError as exc:
+        raise InputError(f"--out: cannot write into {str(anchor)!r}: {exc.strerror or exc}") from None
+    if not create:
+        return path
     try:
         path.mkdir(parents=True, exist_ok=True)
-        probe = path / ".write-test"
-        probe.write_bytes(b"")
-        probe.unlink()
     except OSError as exc:
         raise InputError(f"--out: cannot write into {str(path)!r}: {exc.strerror or exc}") from None
     return path

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .claims import evaluate_claim
+from .claims import beyond_the_run, evaluate_claim
 from .results import SimResult
 from .scenarios import SIM_KEYS, Scenario, ScenarioError, load_scenario, parse_sim
 from .simulate import simulate
@@ -134,9 +134,16 @@ def run_scenario(
                 _sibling(scenario, claim["other"]), _cache=cache, plant=plant, **overrides
             )
     res.metrics["claims"] = {
-        c["name"]: evaluate_claim(c, scenario, res, others) for c in scenario.claims
+        c["name"]: beyond_the_run(c, scenario, res) or evaluate_claim(c, scenario, res, others)
+        for c in scenario.claims
     }
-    res.metrics["all_claims_passed"] = all(c["passed"] for c in res.metrics["claims"].values())
+    # a claim the run was too short to decide (passed None) neither holds nor fails
+    res.metrics["all_claims_passed"] = all(
+        c["passed"] is not False for c in res.metrics["claims"].values()
+    )
+    res.metrics["claims_not_evaluated"] = sum(
+        c["passed"] is None for c in res.metrics["claims"].values()
+    )
     return res
 
 

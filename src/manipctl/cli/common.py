@@ -100,7 +100,12 @@ def claims_table(results: dict) -> tuple[Table, bool]:
     for col in ("claim", "value", "threshold", "passed"):
         t.add_column(col)
     ok = True
+    notes = {(n, c): v.get("note", "") for n, r in results.items()
+             for c, v in r.metrics.get("claims", {}).items()}  # fmt: skip
     for row in claim_rows(results):
+        if row[4] is None:  # the run ended before the claim's time: neither yes nor NO
+            t.add_row(row[0], row[1], row[2], row[3], f"[yellow]{notes[(row[0], row[1])]}[/]")
+            continue
         ok &= row[4]
         t.add_row(row[0], row[1], row[2], row[3], "[green]yes[/]" if row[4] else "[red]NO[/]")
     return t, ok

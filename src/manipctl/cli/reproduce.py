@@ -28,7 +28,8 @@ def add(sub) -> None:
         "--t-final",
         positive_float,
         metavar="T",
-        help="override every scenario's simulated time (s); claims at later times then fail",
+        help="override every scenario's simulated time (s); claims at later times are "
+        "shown as not evaluated",
     )
     rep.set_defaults(func=run)
 
@@ -44,7 +45,7 @@ def run(args) -> int:
     from ..runner import run_scenario
     from ..scenarios import builtin_names, load_scenario
 
-    out = output_folder(args.out)
+    out = output_folder(args.out, create=False)
     names = builtin_names()
     overrides = {"t_final": args.t_final} if args.t_final else {}
     cache: dict = {}

@@ -61,7 +61,7 @@ def run(args) -> int:
     from ..runner import run_scenario
     from ..scenarios import load_scenario
 
-    out = output_folder(args.out)  # before any work: a bad --out is one line, not a lost run
+    out = output_folder(args.out, create=False)  # before any work: a bad --out is one line, not a lost run
     scenario = load_scenario(args.scenario)
     overrides = {"t_final": args.t_final, "mode": args.mode, "rate_hz": args.rate_hz}
     overrides = {k: v for k, v in overrides.items() if v is not None}
