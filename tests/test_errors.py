@@ -145,8 +145,8 @@ def test_each_plant_and_mode_gets_its_own_folder(tmp_path):
     from manipctl.cli import main
 
     args = ["--out", str(tmp_path), "--no-plots", "--t-final", "0.5"]
-    assert main(["run", "pd-gravity", *args]) == 1  # the 20 s claims cannot hold at 0.5 s
-    assert main(["run", "pd-gravity", "--mode", "zoh", *args]) == 1
+    assert main(["run", "pd-gravity", *args]) == 0  # the 20 s claims: not evaluated at 0.5 s
+    assert main(["run", "pd-gravity", "--mode", "zoh", *args]) == 0
     names = sorted(p.name for p in tmp_path.iterdir())
     assert names == ["pd-gravity", "pd-gravity@zoh"]
     import json
@@ -164,3 +164,26 @@ def test_save_replaces_both_files_and_leaves_no_temporaries(tmp_path):
     with np.load(d / "trajectory.npz") as z:
         assert z["t"].shape == (31,)  # the new run's, beside the new metrics
     assert sorted(p.name for p in d.iterdir()) == ["metrics.json", "trajectory.npz"]
+
+
+@pytest.mark.parametrize(
+    "kwargs,field",
+    [
+        ({"t_final": 1e9}, "t_final"),  # 1e11 samples: refused before any allocation
+        ({"t_final": 1e5, "mode": "zoh", "rate_hz": 1e9, "dt_out": 1e-3}, "t_final"),
+        ({"t_final": 20.0, "mode": "zoh", "rate_hz": 1e9, "dt_out": 0.01}, "rate_hz"),
+    ],
+)
+def test_runs_too_large_are_refused_up_front(kwargs, field):
+    # refused from the sizes alone: without the check the first would need ~1e12 bytes
+    # and the last 2e10 controller periods
+    with pytest.raises(InputError, match=rf"^{field}: "):
+        mc.simulate(ARM, mc.PDGravity(ARM, 10, 5), REF, q0=[0, 0], **kwargs)
+
+
+def test_cli_refuses_a_huge_t_final_in_one_line(tmp_path, capsys):
+    from manipctl.cli import main
+
+    assert main(["run", "pd-gravity", "--t-final", "1e7", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and err.startswith("manipctl: error: t_final:"), err

@@ -148,7 +148,8 @@ def simulate_batch(
                 f"{name}: every member must share the same kernels (robot class, law, reference kind)"
             )
     t_final = float(t_final)
-    t_grid = ig.output_grid(t_final, dt_out)
+    ny_all = 2 * n + int(np.size(ctrls[0].z0))
+    t_grid = ig.output_grid(t_final, dt_out, B * (ny_all + 1))  # T (B, N) and Y (B, N, ny)
     n_out = t_grid.size - 1
     c0 = ctrls[0]
     m = plants[0].m if c0.needs_measurement else 0

@@ -656,18 +656,34 @@ def evaluate_outputs(L, W, lyap, truth, T, Y, count, U, X, DX, REF, DZ, V):
         V[k] = lyap(T[k], W.q, W.dq, W.x, W.dx, W.z, W.ref, L.gains, L.plant, L.pp, truth)
 
 
-def output_grid(t_final: float, dt_out: float) -> np.ndarray:
-    """The recorded grid 0, dt_out, ..., t_final, or ``ValueError`` naming the field.
-    (Shared by simulate, simulate_batch and the MuJoCo loop.)"""
+#: the most bytes the recorded arrays of one run may take (the run is refused before
+#: any work beyond it: raise dt_out or shorten t_final)
+MAX_RECORD_BYTES = 2**30
+#: the most controller periods of one fixed-step run (about minutes of compute)
+MAX_FIXED_STEPS = 200_000_000
+
+
+def output_grid(t_final: float, dt_out: float, floats_per_sample: int = 0) -> np.ndarray:
+    """The recorded grid 0, dt_out, ..., t_final, or ``InputError`` naming the field:
+    also when the recorded arrays (``floats_per_sample`` float64 per sample) would
+    exceed ``MAX_RECORD_BYTES``. (Shared by simulate, simulate_batch and the MuJoCo loop.)"""
     if not (math.isfinite(dt_out) and dt_out > 0):
         raise InputError(f"dt_out: expected a positive number of seconds, got {dt_out}")
+    samples = t_final / dt_out
+    size = 8.0 * samples * max(floats_per_sample, 1)
+    if size > MAX_RECORD_BYTES:
+        raise InputError(
+            f"t_final: {t_final:g} s at dt_out = {dt_out:g} s is {samples:.3g} samples "
+            f"(~{size / 2**30:.3g} GiB recorded, at most {MAX_RECORD_BYTES / 2**30:g}); "
+            "raise dt_out or shorten the run"
+        )
     n_out = int(round(t_final / dt_out))
     if n_out < 1 or abs(n_out * dt_out - t_final) > 1e-9 * max(1.0, t_final):
         raise InputError(f"t_final: {t_final} s is not a whole number of dt_out = {dt_out} s")
     return np.linspace(0.0, t_final, n_out + 1)
 
 
-def controller_rate(rate_hz: float, dt_out: float) -> tuple[float, int]:
+def controller_rate(rate_hz: float, dt_out: float, t_final: float | None = None) -> tuple[float, int]:
     """(h, every): the controller period 1/rate_hz and the periods per recorded
     sample, or ``ValueError`` naming the field (shared by simulate's fixed-step
     modes, the MuJoCo loop and StepController)."""
@@ -680,6 +696,11 @@ def controller_rate(rate_hz: float, dt_out: float) -> tuple[float, int]:
     h = 1.0 / rate_hz
     if dt_out is None:
         return h, 1
+    if t_final is not None and t_final * rate_hz > MAX_FIXED_STEPS:
+        raise InputError(
+            f"rate_hz: {rate_hz:g} Hz over {t_final:g} s is {t_final * rate_hz:.3g} controller "
+            f"periods, at most {MAX_FIXED_STEPS:.3g}; lower the rate or shorten the run"
+        )
     every = int(round(dt_out / h))
     if every < 1 or abs(every * h - dt_out) > 1e-9 * dt_out:
         raise InputError(

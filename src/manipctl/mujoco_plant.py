@@ -152,8 +152,8 @@ def simulate_mujoco(
         raise InputError(f"plant: expected a MujocoPlant, got {type(plant).__name__}")
     n = plant.n
     twin = plant.twin
-    h, every = ig.controller_rate(rate_hz, dt_out)
-    n_out = ig.output_grid(float(t_final), dt_out).size - 1
+    h, every = ig.controller_rate(rate_hz, dt_out, float(t_final))
+    n_out = ig.output_grid(float(t_final), dt_out, 4 * plant.n + controller.nz).size - 1
     q0 = np.ascontiguousarray(q0, dtype=float).reshape(n)
     dq0 = np.zeros(n) if dq0 is None else np.ascontiguousarray(dq0, dtype=float).reshape(n)
     model, data = plant.model, plant.data

@@ -137,7 +137,9 @@ def simulate(
     ny = y0.size
     nref = 3 * k
 
-    t_grid = ig.output_grid(t_final, dt_out)
+    # y, u, x, dx, the reference, dz and V at every sample, twice (the run and its copy)
+    per_sample = 2 * (ny + n + 2 * m + nref + controller.nz + 2)
+    t_grid = ig.output_grid(t_final, dt_out, per_sample)
     T = np.zeros(t_grid.size + 1)
     Y = np.zeros((t_grid.size + 1, ny))
 
@@ -170,7 +172,7 @@ def simulate(
         )
         info.update(rtol=rtol, atol=atol, h_max=hm, n_steps=n_steps, n_rejected=n_rej)
     else:
-        h, every = ig.controller_rate(rate_hz, dt_out)
+        h, every = ig.controller_rate(rate_hz, dt_out, t_final)
         if int(substeps) < 1:
             raise InputError(f"substeps: expected an integer >= 1, got {substeps}")
         fixed = (*args, h, int(substeps), every, float(bound), T, Y)
