@@ -187,3 +187,25 @@ def test_cli_refuses_a_huge_t_final_in_one_line(tmp_path, capsys):
     assert main(["run", "pd-gravity", "--t-final", "1e7", "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and err.startswith("manipctl: error: t_final:"), err
+
+
+def test_an_estimate_that_starts_at_the_truth_is_warned_and_V_metrics_stay_finite(tmp_path, capsys):
+    """No [model] section and no theta_hat0: adaptation starts from the true values.
+    Started on the trajectory (Eq. 107 at t = 0), V(0) = 0 and stays ~0."""
+    import json
+
+    from manipctl.cli import main
+
+    path = tmp_path / "truth.toml"
+    path.write_text(
+        'name = "truth"\n[plant]\n[controller]\nlaw = "slotine-li"\nKs = 10\nlambda = 5\nL = 1.0\n'
+        '[reference]\nkind = "eq107"\n[initial]\nq0 = [0.1, 0.3]\ndq0 = [0.3, 0.1]\n'
+        "[simulation]\nt_final = 0.5\n"
+    )
+    assert main(["run", str(path), "--out", str(tmp_path / "o"), "--no-plots"]) == 0
+    err = capsys.readouterr().err
+    assert "warning: the initial estimate (theta_hat) equals the plant's true parameters" in err
+    m = json.loads((tmp_path / "o" / "truth" / "metrics.json").read_text())
+    assert m["info"]["warnings"] and m["V0"] < 1e-30  # round-off of the Eq. 107 start
+    # relative to the largest |V| of the run, never to V(0) = 0 (which gave 8.6e278)
+    assert m["V_max_increase_relative"] is not None and 0.0 <= m["V_max_increase_relative"] <= 1.0

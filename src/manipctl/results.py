@@ -212,5 +212,8 @@ def compute_metrics(res: SimResult, steady_fraction: float = 0.1) -> dict:
         m["V0"] = float(res.V[0])
         m["V_final"] = float(res.V[-1])
         m["V_max_increase"] = float(max(dV.max(), 0.0))
-        m["V_max_increase_relative"] = float(max(dV.max(), 0.0) / max(abs(res.V[0]), 1e-300))
+        # relative to the largest |V| of the run: V(0) may be 0 (an estimate that starts
+        # at the truth, at rest on the target), which would make the ratio meaningless
+        rise, scale = float(max(dV.max(), 0.0)), float(np.abs(res.V).max())
+        m["V_max_increase_relative"] = rise / scale if scale > 0 else (0.0 if rise == 0 else None)
     return m

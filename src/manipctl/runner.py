@@ -82,6 +82,23 @@ def _with_plant(scenario: Scenario, plant) -> Scenario:
     return dataclasses.replace(scenario, plant=plant)
 
 
+def _warnings(scenario: Scenario, controller) -> list[str]:
+    """What a user should know before trusting the run (shown by the CLI, kept in
+    metrics.json)."""
+    out = []
+    truth = controller.lyapunov_truth(scenario.plant) if controller.nz else None
+    if truth is not None and np.size(truth) == controller.nz and np.allclose(
+        controller.z0, truth, rtol=1e-12, atol=0
+    ):
+        names = ", ".join(name for name, _ in controller.state_names)
+        out.append(
+            f"the initial estimate ({names}) equals the plant's true parameters, so adaptation "
+            "has nothing to learn: the default estimate is the controller model's parameters; "
+            "give a [model] section or an initial estimate (theta_hat0, phi_hat0, ...)"
+        )
+    return out
+
+
 def _annotate(res: SimResult, scenario: Scenario, controller) -> SimResult:
     res.info.update(
         scenario=scenario.name,
@@ -92,6 +109,9 @@ def _annotate(res: SimResult, scenario: Scenario, controller) -> SimResult:
         gains={k: _plain(v) for k, v in scenario.controller_args.items()},
         initial=scenario.initial or {"q0": scenario.q0.tolist()},
     )
+    warnings = _warnings(scenario, controller)
+    if warnings:
+        res.info["warnings"] = warnings
     if scenario.random:
         res.info["random_initial_estimates"] = scenario.random
         res.metrics["seed"] = scenario.seed

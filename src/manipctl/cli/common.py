@@ -23,6 +23,11 @@ def error(message: str) -> None:
     print(f"manipctl: error: {' '.join(message.split())}", file=sys.stderr)
 
 
+def warn(message: str) -> None:
+    """Something the user should know: one plain line on stderr."""
+    print(f"manipctl: warning: {' '.join(message.split())}", file=sys.stderr)
+
+
 class Parser(argparse.ArgumentParser):
     def error(self, message):  # one line and exit 2, as for every bad input
         error(f"{message} (see {self.prog} --help)")

@@ -14,6 +14,7 @@ from .common import (
     option,
     positive_float,
     save,
+    warn,
 )
 
 
@@ -71,6 +72,8 @@ def run(args) -> int:
     folder = f"{scenario.name}@{tag}" if tag else scenario.name
     save(res, scenario, out, not args.no_plots, folder=folder)
     console.print(f"{scenario.name}: {res.status}: {res.message}; wrote {out / folder}")
+    for w in res.info.get("warnings", []):
+        warn(w)
     table, ok = claims_table({scenario.name: res})
     console.print(table)
     return EXIT_OK if ok and (res.ok or expects_failure(res)) else EXIT_FAILED
