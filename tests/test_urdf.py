@@ -253,7 +253,11 @@ def _urdf(joint_type, child_inertia=True, axis="0 0 1"):
     [
         ("floating base", _urdf("floating"), "floating base"),
         ("prismatic", _urdf("prismatic"), "is prismatic"),
-        ("no inertia", _urdf("revolute", child_inertia=False), "has no inertia"),
+        ("all massless", _urdf("revolute", child_inertia=False), "every link has mass 0"),
+        ("negative mass", _urdf("revolute").replace('mass value="1"', 'mass value="-1"'),
+         "has mass -1 kg, expected >= 0"),  # fmt: skip
+        ("impossible inertia", _urdf("revolute").replace('izz="0.01"', 'izz="0.05"'),
+         "impossible inertia"),  # fmt: skip
     ],
 )
 def test_bad_urdfs_one_line(tmp_path, label, text, message):

@@ -92,6 +92,30 @@ class BaseParameters:
     singular_values: np.ndarray
 
 
+def _check_bodies(model, names) -> None:
+    """Each moving body (fixed joints merged) physically possible: mass >= 0 and its
+    rotational inertia about the centre of mass positive semi-definite with the
+    triangle inequalities; and not every body massless."""
+    masses = []
+    for j in range(1, model.njoints):
+        inert = model.inertias[j]
+        mass = float(inert.mass)
+        joint = names[j - 1] if j - 1 < len(names) else str(j)
+        if not (math.isfinite(mass) and mass >= 0):
+            raise UrdfError(f"urdf: the link moved by joint {joint!r} has mass {mass:g} kg, expected >= 0")
+        w = np.linalg.eigvalsh(0.5 * (np.asarray(inert.inertia) + np.asarray(inert.inertia).T))
+        tol = 1e-12 * max(1.0, float(np.abs(w).max()))
+        if not np.all(np.isfinite(w)) or w[0] < -tol or w[2] > w[0] + w[1] + tol:
+            raise UrdfError(
+                f"urdf: the link moved by joint {joint!r} has an impossible inertia "
+                f"(principal moments {', '.join(f'{v:.3g}' for v in w)} kg m^2: expected >= 0 "
+                "and each at most the sum of the other two)"
+            )
+        masses.append(mass)
+    if not any(m > 0 for m in masses):
+        raise UrdfError("urdf: every link has mass 0 kg: there is nothing to simulate")
+
+
 class UrdfRobot(KernelRobot):
     """A Robot from a URDF. Use :meth:`from_urdf` or :meth:`from_example`."""
 
@@ -234,6 +258,7 @@ class UrdfRobot(KernelRobot):
             I = np.asarray(inert.inertia)
             p[o + 20 : o + 26] = [I[0, 0], I[0, 1], I[1, 1], I[0, 2], I[1, 2], I[2, 2]]
         p[chain.HDR + chain.STRIDE * n :] = d
+        _check_bodies(model, names)
         robot = cls(p, n, m, names, {"source": source, "tip": tip, "task": task})
         robot._check_inertia()
         robot._pin_model = model
