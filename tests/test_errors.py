@@ -115,6 +115,10 @@ def test_trig_term_without_omega_is_refused_not_dropped():
     bad = _scenario(reference={"kind": "trig", "offset": [0.1, 0.1], "terms": [{"amp": [0.2, 0.2]}]})
     with pytest.raises(InputError, match=r"^reference\.terms\[0\]\.omega: missing"):
         parse_scenario(bad)
+    zero = _scenario(reference={"kind": "trig", "offset": [0.1, 0.1],
+                                "terms": [{"amp": [0.2, 0.2], "omega": [0.0, 1.0]}]})  # fmt: skip
+    with pytest.raises(InputError, match=r"^reference\.terms\[0\]\.omega: an amplitude needs"):
+        parse_scenario(zero)
 
 
 @pytest.mark.parametrize("name", ["../../x", "a/b", ".hidden", "c:\\\\x"])

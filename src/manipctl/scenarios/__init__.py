@@ -640,7 +640,10 @@ def _parse_rest(doc: dict, name: str, plant, model, source: str) -> Scenario:
                     for k in ("amp", "omega", "phase")
                 )
             )
-        reference = Reference(offset, slope=slope, terms=terms, space=space, label="trig")
+        try:
+            reference = Reference(offset, slope=slope, terms=terms, space=space, label="trig")
+        except InputError as exc:  # Reference names its argument: give the file's path
+            raise InputError(f"reference.{exc}") from None
 
     # initial state
     init_t = _table(doc, "initial")
