@@ -276,17 +276,14 @@ def test_bad_input_through_the_real_command(tmp_path):
         assert len(proc.stderr.strip().splitlines()) == 1 and "Traceback" not in proc.stderr
 
 
-def test_help_on_each_command():
-    for args in (
-        ["--help"],
-        ["run", "--help"],
-        ["reproduce", "--help"],
-        ["check", "--help"],
-        ["list", "--help"],
-        ["sweep", "--help"],
-        ["stability", "--help"],
-    ):
-        proc = subprocess.run(
-            [sys.executable, "-m", "manipctl.cli", *args], capture_output=True, text=True
-        )
-        assert proc.returncode == 0 and "usage: manipctl" in proc.stdout
+def test_help_on_each_command(capsys):
+    # the real entry point once (a fresh interpreter), then every subcommand in-process
+    proc = subprocess.run(
+        [sys.executable, "-m", "manipctl.cli", "--help"], capture_output=True, text=True
+    )
+    assert proc.returncode == 0 and "usage: manipctl" in proc.stdout
+    for command in ("run", "reproduce", "check", "list", "sweep", "stability"):
+        with pytest.raises(SystemExit) as info:
+            main([command, "--help"])
+        out = capsys.readouterr().out
+        assert info.value.code == 0 and out.startswith(f"usage: manipctl {command}"), out
