@@ -379,3 +379,15 @@ def test_every_law_runs_unchanged_on_urdf_arms(robots, name):
         r, ctrl, mc.Reference.setpoint(xd, space="task"), q0=q0, t_final=10, rtol=1e-8, atol=1e-8
     )
     assert res.ok and res.metrics["final_error"] < 1e-4, res.metrics["final_error"]
+
+
+def test_urdfdom_complaints_become_part_of_the_one_line(tmp_path, capfd):
+    """urdfdom prints its own lines on file descriptor 2: they are captured, and the
+    first one ends up in manipctl's single error line."""
+    p = _write(tmp_path, "nolimit", _urdf("revolute").replace("<limit", "<nolimit"))
+    with pytest.raises(UrdfError) as info:
+        UrdfRobot.from_urdf(p, tip="tool")
+    msg = str(info.value)
+    assert "\n" not in msg and "does not specify limits" in msg, msg
+    out, err = capfd.readouterr()
+    assert err == "" and out == ""

@@ -21,7 +21,11 @@ fingers.
 
 from __future__ import annotations
 
+import contextlib
 import math
+import os
+import sys
+import tempfile
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -92,6 +96,24 @@ class BaseParameters:
     singular_values: np.ndarray
 
 
+@contextlib.contextmanager
+def _captured_stderr():
+    """Capture what C/C++ code writes to file descriptor 2 (urdfdom's parser prints
+    its complaints there); yields a function that returns the captured text."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile(mode="w+b") as tmp:
+        os.dup2(tmp.fileno(), 2)
+        text = []
+        try:
+            yield lambda: "".join(text)
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+        tmp.seek(0)
+        text.append(tmp.read().decode(errors="replace"))
+
+
 def _check_bodies(model, names) -> None:
     """Each moving body (fixed joints merged) physically possible: mass >= 0 and its
     rotational inertia about the centre of mass positive semi-definite with the
@@ -153,10 +175,16 @@ class UrdfRobot(KernelRobot):
         p = Path(path)
         if not p.is_file():
             raise UrdfError(f"urdf: no such file {str(p)!r}")
-        try:
-            model = pin.buildModelFromUrdf(str(p))
-        except Exception as exc:  # noqa: BLE001 - Pinocchio's parser errors are varied
-            raise UrdfError(f"urdf: {p.name} cannot be read: {str(exc).splitlines()[0]}") from None
+        with _captured_stderr() as said:  # urdfdom writes its own lines to fd 2
+            try:
+                model = pin.buildModelFromUrdf(str(p))
+                error = None
+            except Exception as exc:  # noqa: BLE001 - Pinocchio's parser errors are varied
+                error = str(exc).splitlines()[0]
+        if error is not None:
+            why = said().strip().splitlines()
+            detail = f" ({why[0].removeprefix('Error:').strip()})" if why else ""
+            raise UrdfError(f"urdf: {p.name} cannot be read: {error}{detail}")
         if lock:
             ids = []
             for name in lock:
