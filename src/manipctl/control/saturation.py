@@ -65,12 +65,15 @@ class Saturation:
     level: float = 0.1
 
     def __post_init__(self):
-        if self.kind not in KINDS:
+        if not (isinstance(self.kind, str) and self.kind in KINDS):
             raise InputError(
                 f"saturation: {self.kind!r} does not meet Definition 1 (Eq. 54); "
                 f"expected one of {', '.join(KINDS)}"
             )
-        lv = float(self.level)
+        try:
+            lv = float(self.level)
+        except (TypeError, ValueError):
+            lv = math.nan
         if not (math.isfinite(lv) and lv > 0):
             raise InputError(
                 f"level: expected a positive saturation level, got {self.level!r} "

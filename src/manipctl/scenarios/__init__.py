@@ -207,6 +207,12 @@ def _eval_expr(node):
     raise ValueError
 
 
+def _one_of(value, options) -> bool:
+    """Whether ``value`` is one of the names ``options`` (a list or a table typed
+    where a name belongs is simply not one)."""
+    return isinstance(value, str) and value in options
+
+
 def number(field_name: str, value) -> float:
     """A finite float from a TOML number or a ``pi`` expression string."""
     if isinstance(value, bool):
@@ -399,7 +405,7 @@ def parse_scenario(doc: dict, source: str = "") -> Scenario:
     # plant
     plant_t = _table(doc, "plant")
     robot = plant_t.get("robot", "two-link")
-    if robot not in ROBOTS and robot not in URDF_ROBOTS:
+    if not _one_of(robot, ROBOTS) and not _one_of(robot, URDF_ROBOTS):
         raise ScenarioError(
             f"plant.robot: expected one of {', '.join([*ROBOTS, *URDF_ROBOTS])}, got {robot!r}"
         )
@@ -489,7 +495,7 @@ def _parse_model(model_t: dict, plant):
         if not isinstance(names, list) or not all(isinstance(x, str) for x in names):
             raise ScenarioError("model.scale_names: expected a list of parameter names")
         for x in names:
-            if x not in PARAM_NAMES:
+            if not _one_of(x, PARAM_NAMES):
                 raise ScenarioError(
                     f"model.scale_names: unknown parameter {x!r}; expected some of {', '.join(PARAM_NAMES)}"
                 )
@@ -505,7 +511,7 @@ def _parse_rest(doc: dict, name: str, plant, model, source: str) -> Scenario:
     # controller
     ctrl_t = _table(doc, "controller")
     law = ctrl_t.get("law")
-    if law not in LAWS:
+    if not _one_of(law, LAWS):
         raise ScenarioError(f"controller.law: expected one of {', '.join(LAWS)}, got {law!r}")
     cls, required, optional = LAWS[law][:3]
     _unknown("controller", ctrl_t, {"law", *required, *optional})
@@ -548,7 +554,10 @@ def _parse_rest(doc: dict, name: str, plant, model, source: str) -> Scenario:
             args["theta_k_hat0"] = th
             continue
         elif k == "theta_d_hat0_scale":
-            args["theta_d_hat0"] = number(field_name, v) * np.asarray(model.dynamic_params)
+            scale = number(field_name, v)
+            if not 0 < abs(scale) < 1e100:
+                raise ScenarioError(f"{field_name}: expected a factor of moderate size, got {scale:g}")
+            args["theta_d_hat0"] = scale * np.asarray(model.dynamic_params)
             continue
         elif k == "theta_hat_uniform":
             lo_hi = vector(field_name, v, 2)
@@ -557,7 +566,7 @@ def _parse_rest(doc: dict, name: str, plant, model, source: str) -> Scenario:
             random_init["uniform"] = lo_hi.tolist()
             continue
         elif k == "saturation":
-            if v not in SATURATIONS:
+            if not _one_of(v, SATURATIONS):
                 raise ScenarioError(
                     f"{field_name}: expected one of {', '.join(SATURATIONS)}, got {v!r}"
                 )
@@ -589,7 +598,7 @@ def _parse_rest(doc: dict, name: str, plant, model, source: str) -> Scenario:
     # reference
     ref_t = _table(doc, "reference")
     kind = ref_t.get("kind", "setpoint")
-    if kind not in REFERENCES:
+    if not _one_of(kind, REFERENCES):
         raise ScenarioError(
             f"reference.kind: expected one of {', '.join(REFERENCES)}, got {kind!r}"
         )
@@ -670,7 +679,7 @@ def _parse_rest(doc: dict, name: str, plant, model, source: str) -> Scenario:
             )
         x0 = vector("initial.x0", init_t["x0"], plant.m)
         elbow = init_t.get("elbow", "up")
-        if elbow not in ("up", "down"):
+        if not _one_of(elbow, ("up", "down")):
             raise ScenarioError(f"initial.elbow: expected 'up' or 'down', got {elbow!r}")
         try:
             q0 = plant.inverse_kinematics(x0, elbow=elbow)
@@ -766,7 +775,7 @@ def parse_sim(sim_t: dict, prefix: str = "simulation") -> dict:
                 raise ScenarioError(f"{prefix}.{k}: expected an integer >= 1, got {v!r}")
             sim[k] = v
     if "mode" in sim_t:
-        if sim_t["mode"] not in MODES:
+        if not _one_of(sim_t["mode"], MODES):
             raise ScenarioError(
                 f"{prefix}.mode: expected one of {', '.join(MODES)}, got {sim_t['mode']!r}"
             )
@@ -779,7 +788,7 @@ def parse_claim(prefix: str, c) -> dict:
     if not isinstance(c, dict):
         raise ScenarioError(f"{prefix}: expected a table")
     kind = c.get("kind")
-    if kind not in CLAIM_KINDS:
+    if not _one_of(kind, CLAIM_KINDS):
         raise ScenarioError(
             f"{prefix}.kind: expected one of {', '.join(CLAIM_KINDS)}, got {kind!r}"
         )
@@ -830,12 +839,12 @@ def parse_claim(prefix: str, c) -> dict:
         raise ScenarioError(f"{prefix}.than: missing the earlier [start, end] s")
     if kind == "parameters_converge":
         rel = c.get("relation", "<")
-        if rel not in ("<", ">"):
+        if not _one_of(rel, ("<", ">")):
             raise ScenarioError(f"{prefix}.relation: expected '<' or '>', got {rel!r}")
         out["relation"] = rel
     if kind == "error_window":
         stat = c.get("statistic", "max")
-        if stat not in ("max", "rms"):
+        if not _one_of(stat, ("max", "rms")):
             raise ScenarioError(f"{prefix}.statistic: expected 'max' or 'rms', got {stat!r}")
         out["statistic"] = stat
     if kind == "compare":
@@ -844,11 +853,11 @@ def parse_claim(prefix: str, c) -> dict:
         for k in ("metric", "other", "relation"):
             if k not in c:
                 raise ScenarioError(f"{prefix}.{k}: missing for claim 'compare'")
-        if c["metric"] not in METRICS:
+        if not _one_of(c["metric"], METRICS):
             raise ScenarioError(
                 f"{prefix}.metric: expected one of {', '.join(METRICS)}, got {c['metric']!r}"
             )
-        if c["relation"] not in ("<", ">"):
+        if not _one_of(c["relation"], ("<", ">")):
             raise ScenarioError(f"{prefix}.relation: expected '<' or '>', got {c['relation']!r}")
         if not isinstance(c["other"], str):
             raise ScenarioError(f"{prefix}.other: expected a scenario name")

@@ -1,0 +1,94 @@
+"""Random mutations of the shipped scenario files: each either loads or fails with
+one InputError line that names a field. Nothing else may escape (no TypeError,
+KeyError, AttributeError...): that is the promise of the loader to a user typing a
+file by hand."""
+
+import copy
+import math
+import re
+import tomllib
+from importlib import resources
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from manipctl.errors import InputError
+from manipctl.scenarios import builtin_names, parse_scenario
+
+FILES = {
+    name: tomllib.loads((resources.files("manipctl") / "scenarios" / f"{name}.toml").read_text())
+    for name in builtin_names()
+}
+
+#: values a user might type where something else was meant
+ODD = st.sampled_from(
+    [None, "", "abc", "pi/0", -1, 0, 1e308, -1e308, math.nan, math.inf, True, [], [1], [1, 2, 3],
+     [[1, 2], [3]], {}, {"x": 1}, [-1.0, -1.0], "1e999"]  # fmt: skip
+)
+
+
+def _paths(doc, prefix=()):
+    """Every (path, value) in a TOML document, tables and arrays included."""
+    out = []
+    if isinstance(doc, dict):
+        for k, v in doc.items():
+            out.append((prefix + (k,), v))
+            out += _paths(v, prefix + (k,))
+    elif isinstance(doc, list):
+        for i, v in enumerate(doc):
+            out.append((prefix + (i,), v))
+            out += _paths(v, prefix + (i,))
+    return out
+
+
+def _set(doc, path, value, delete=False):
+    node = doc
+    for k in path[:-1]:
+        node = node[k]
+    if delete:
+        if isinstance(node, dict):
+            del node[path[-1]]
+        else:
+            node.pop(path[-1])
+    else:
+        node[path[-1]] = value
+
+
+@st.composite
+def mutated(draw):
+    name = draw(st.sampled_from(sorted(FILES)))
+    doc = copy.deepcopy(FILES[name])
+    for _ in range(draw(st.integers(1, 3))):
+        paths = _paths(doc)
+        if not paths:
+            break
+        path, _ = draw(st.sampled_from(paths))
+        action = draw(st.sampled_from(["replace", "delete", "unknown"]))
+        if action == "delete":
+            _set(doc, path, None, delete=True)
+        elif action == "unknown" and isinstance(doc.get(path[0]), dict):
+            doc[path[0]]["no_such_key"] = 1
+        else:
+            _set(doc, path, copy.deepcopy(draw(ODD)))  # never share a mutable sample
+    return name, doc
+
+
+FIELD = re.compile(r"^[A-Za-z_\-][\w\-]*(\[\d+\])?([.\w\[\]\-]*)?:|^[\w\-.]+\.toml:|^scenario:")
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(mutated())
+def test_a_mutated_scenario_loads_or_names_a_field(case):
+    name, doc = case
+    try:
+        parse_scenario(doc, source=f"{name}.toml")
+    except InputError as exc:
+        msg = str(exc)
+        assert "\n" not in msg, msg
+        assert FIELD.match(msg), msg
+
+
+@pytest.mark.parametrize("name", sorted(FILES))
+def test_every_shipped_file_still_loads(name):
+    assert parse_scenario(copy.deepcopy(FILES[name]), source=f"{name}.toml").name == name
