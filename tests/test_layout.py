@@ -8,6 +8,7 @@ whose declaration is one block too small.
 
 import numpy as np
 import pytest
+from numba import njit
 
 import manipctl as mc
 from manipctl import kernel_types as kt
@@ -60,11 +61,17 @@ def _state(ctrl, sc, seed=0):
     return 0.3, q, dq, x, dx, z, ref
 
 
+@njit
+def _law(law, model, t, q, dq, x, dx, z, ref, gains, mp, work, u, dz):
+    # one compiled caller for every law: they share one signature (kt.LAW_SIG)
+    law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz)
+
+
 def _call(ctrl, state, gains, work):
     n = ctrl.model.n
     u, dz = np.empty(n), np.empty(ctrl.nz)
-    law = kt.bound_law(ctrl.law_kernel, ctrl.model.kernels)
-    law(*state, gains, ctrl.model.params, work, u, dz)
+    law = kt.pointer(ctrl.law_kernel, kt.LAW_SIG)
+    _law(law, kt.model_pointers(ctrl.model.kernels), *state, gains, ctrl.model.params, work, u, dz)
     return u, dz
 
 
@@ -74,19 +81,16 @@ def layout_violations(ctrl, state) -> list[str]:
     gains = ctrl.gains
     if gains.size != ctrl.layout.gains_size(ctrl.dims):
         bad.append(f"gains has {gains.size} floats, the layout declares {ctrl.layout.gains_size(ctrl.dims)}")
-    try:
-        exact_u, exact_dz = _call(ctrl, state, gains, np.full(ctrl.work_size, np.nan))
-    except ValueError as exc:  # e.g. a view reshaped beyond the buffer's end
-        bad.append(f"the kernel needs more than its declared buffers ({exc})")
-        exact_u = exact_dz = None
-    padded = np.concatenate([gains, np.full(PAD, np.nan)])
-    work = np.full(ctrl.work_size + PAD, np.nan)
-    u, dz = _call(ctrl, state, padded, work)
+    # the scratch is always padded (a kernel that reshapes past a short buffer cannot
+    # raise through a function pointer); the gains once exact, once padded
+    works = [np.full(ctrl.work_size + PAD, np.nan) for _ in range(2)]
+    exact_u, exact_dz = _call(ctrl, state, gains, works[0])
+    u, dz = _call(ctrl, state, np.concatenate([gains, np.full(PAD, np.nan)]), works[1])
     if not (np.all(np.isfinite(u)) and np.all(np.isfinite(dz))):
         bad.append("NaN reached u or dz: the kernel reads past its declared blocks")
-    if not np.all(np.isnan(work[ctrl.work_size :])):
+    if not all(np.all(np.isnan(w[ctrl.work_size :])) for w in works):
         bad.append("the kernel wrote past its declared scratch space")
-    if exact_u is not None and not (np.array_equal(u, exact_u) and np.array_equal(dz, exact_dz)):
+    if not (np.array_equal(u, exact_u) and np.array_equal(dz, exact_dz)):
         bad.append("padding changed the result")
     return bad
 
