@@ -229,23 +229,35 @@ def _forward_dynamics(L, W):
 
 
 @njit(cache=True, inline="always")
-def _measure(y, L, W):
-    """Unpack y into W.q, W.dq, W.z and take the true measurement x = h(q),
-    dx = J(q) dq (skipped by a workspace with m = 0: laws that do not read x)."""
+def _unpack(y, L, W):
+    """W.q, W.dq, W.z <- the blocks of y."""
     n = L.n
     for i in range(n):
         W.q[i] = y[i]
         W.dq[i] = y[n + i]
     for i in range(W.z.shape[0]):
         W.z[i] = y[2 * n + i]
+
+
+@njit(cache=True, inline="always")
+def _task_velocity(L, W):
+    """W.dx <- J(q) dq with the plant's Jacobian at W.q (J into W.J)."""
+    L.plant[kt.JACOBIAN](W.q, L.pp, W.J)
+    for i in range(W.x.shape[0]):
+        s = 0.0
+        for j in range(L.n):
+            s += W.J[i, j] * W.dq[j]
+        W.dx[i] = s
+
+
+@njit(cache=True, inline="always")
+def _measure(y, L, W):
+    """Unpack y into W.q, W.dq, W.z and take the true measurement x = h(q),
+    dx = J(q) dq (skipped by a workspace with m = 0: laws that do not read x)."""
+    _unpack(y, L, W)
     if W.x.shape[0] > 0:
         L.plant[kt.FKINE](W.q, L.pp, W.x)
-        L.plant[kt.JACOBIAN](W.q, L.pp, W.J)
-        for i in range(W.x.shape[0]):
-            s = 0.0
-            for j in range(n):
-                s += W.J[i, j] * W.dq[j]
-            W.dx[i] = s
+        _task_velocity(L, W)
 
 
 @njit(cache=True, inline="always")
@@ -470,14 +482,9 @@ def _rk4_step(t, y, h, L, W, f):
 def _sense(k, y, L, W, sensor, noise, hist, sb):
     """Sample k of the sensor (module sensors): W.q, W.dq, W.z unpacked from y and
     W.x, W.dx what the sensor reports (delayed, noisy, the chosen velocity estimate)."""
-    n = L.n
-    q, dq, x, dx = W.q, W.dq, W.x, W.dx
+    q, x, dx = W.q, W.x, W.dx
     m = x.shape[0]
-    for i in range(n):
-        q[i] = y[i]
-        dq[i] = y[n + i]
-    for i in range(W.z.shape[0]):
-        W.z[i] = y[2 * n + i]
+    _unpack(y, L, W)
     delay = int(sensor[0])
     kind = int(sensor[1])
     a = sensor[2]
@@ -488,12 +495,7 @@ def _sense(k, y, L, W, sensor, noise, hist, sb):
     for i in range(m):  # ... and what the sensor reports: delayed, noisy
         x[i] = hist[(k - delay) % D, i] + noise[k, i]  # before sample 0: x(0)
     if kind == 0:
-        L.plant[kt.JACOBIAN](q, L.pp, W.J)
-        for i in range(m):
-            s = 0.0
-            for j in range(n):
-                s += W.J[i, j] * dq[j]
-            dx[i] = s
+        _task_velocity(L, W)  # the true velocity (the position is the sensor's)
     else:
         T = sb[3 * m]
         for i in range(m):

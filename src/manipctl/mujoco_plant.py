@@ -26,7 +26,7 @@ from .errors import InputError
 from .realtime import StepController
 from .references import Reference
 from .robots.base import KernelRobot
-from .simulate import record
+from .simulate import record, recorded_floats
 
 INTEGRATORS = ("RK4", "Euler", "implicit", "implicitfast")
 
@@ -153,7 +153,7 @@ def simulate_mujoco(
     n = plant.n
     twin = plant.twin
     h, every = ig.controller_rate(rate_hz, dt_out, float(t_final))
-    n_out = ig.output_grid(float(t_final), dt_out, 4 * plant.n + controller.nz).size - 1
+    n_out = ig.output_grid(float(t_final), dt_out, recorded_floats(twin, controller)).size - 1
     q0 = np.ascontiguousarray(q0, dtype=float).reshape(n)
     dq0 = np.zeros(n) if dq0 is None else np.ascontiguousarray(dq0, dtype=float).reshape(n)
     model, data = plant.model, plant.data

@@ -33,6 +33,13 @@ def _state(name, value, n):
     return arr
 
 
+def recorded_floats(plant, controller) -> int:
+    """float64 per recorded sample of one run: t, y, u, x, dx, the reference, dz and
+    V, twice (the integrator's arrays and the SimResult's copies)."""
+    n, m, nz = plant.n, plant.m, controller.nz
+    return 2 * (2 + 2 * n + nz + n + 2 * m + 3 * controller.reference_size() + nz)
+
+
 def loop_pieces(plant, controller, reference) -> ig.Loop:
     """The closed-loop bundle every compiled loop takes: the plant's and the
     controller's model kernels with their parameters, the law with its gains, the
@@ -137,9 +144,7 @@ def simulate(
     ny = y0.size
     nref = 3 * k
 
-    # y, u, x, dx, the reference, dz and V at every sample, twice (the run and its copy)
-    per_sample = 2 * (ny + n + 2 * m + nref + controller.nz + 2)
-    t_grid = ig.output_grid(t_final, dt_out, per_sample)
+    t_grid = ig.output_grid(t_final, dt_out, recorded_floats(plant, controller))
     T = np.zeros(t_grid.size + 1)
     Y = np.zeros((t_grid.size + 1, ny))
 

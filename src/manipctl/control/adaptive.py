@@ -502,6 +502,18 @@ def adaptation_block(name: str, L, hat0, projection, p: int, L_name: str = "L") 
     return AdaptationBlock(Lm, Linv, proj, np.ascontiguousarray(arr))
 
 
+def attach_adaptation(controller, estimate: str, L, hat0, projection, p: int) -> dict:
+    """Give ``controller`` one adapted vector named ``estimate`` (its state): sets
+    ``adaptation``, ``L``, ``Linv``, ``projection``, ``state_names`` and ``z0``, and
+    returns the adaptation group's blocks for ``_pack``. (Composition: any
+    Controller can hold one, not only an AdaptiveController.)"""
+    blk = controller.adaptation = adaptation_block(estimate, L, hat0, projection, p)
+    controller.L, controller.Linv, controller.projection = blk.L, blk.Linv, blk.projection
+    controller.state_names = ((estimate, p),)
+    controller.z0 = blk.z0
+    return blk.blocks()
+
+
 class AdaptiveController(Controller):
     """Shared set-up of the adaptive laws: the adaptation gain L, the estimate's
     initial value and the projection. Subclasses set ``estimate`` (the state's name)
@@ -515,11 +527,7 @@ class AdaptiveController(Controller):
         and returns the adaptation group's blocks for ``_pack``."""
         if hat0 is None:
             hat0 = getattr(self.model, self.truth_attr)  # the model's own values
-        blk = self.adaptation = adaptation_block(self.estimate, L, hat0, projection, p)
-        self.L, self.Linv, self.projection = blk.L, blk.Linv, blk.projection
-        self.state_names = ((self.estimate, p),)
-        self.z0 = blk.z0
-        return blk.blocks()
+        return attach_adaptation(self, self.estimate, L, hat0, projection, p)
 
     def _pd_head(self, Kp, Kv, alpha, saturation, level) -> dict:
         """Validate the PD part shared by Eq. 37-38 and Eq. 52-53 and return its

@@ -43,8 +43,8 @@ from .adaptive import (
     _minus_L_times,
     _no_projection,
     _project,
-    adaptation_block,
     adaptation_blocks,
+    attach_adaptation,
 )
 from .base import Controller, gain_matrix, positive_scalar
 from .layout import Block, LawLayout, flag, integer, mat, scalar, start, vec
@@ -408,12 +408,7 @@ class ApproxJacobian(Controller):
             self.alpha = positive_scalar("alpha", 1.0 if alpha is None else alpha)
             hat0 = model.gravity_params if phi_hat0 is None else phi_hat0
             # composition: the adaptation is a part, shared with the adaptive laws
-            self.adaptation = adaptation_block("phi_hat", L, hat0, projection, p)
-            self.L, self.Linv = self.adaptation.L, self.adaptation.Linv
-            self.projection = self.adaptation.projection
-            self.state_names = (("phi_hat", p),)
-            self.z0 = self.adaptation.z0
-            tail = self.adaptation.blocks()
+            tail = attach_adaptation(self, "phi_hat", L, hat0, projection, p)
         else:
             for name, val in (("L", L), ("alpha", alpha), ("phi_hat0", phi_hat0)):
                 if val is not None:
