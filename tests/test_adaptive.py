@@ -320,7 +320,7 @@ def test_projection_helper():
     [
         (lambda: SlotineLi(ARM, Ks=[[15, 1], [0, 15]], lam=10, L=50), "Ks"),
         (lambda: SlotineLi(ARM, Ks=[15, -1], lam=10, L=50), "Ks"),
-        (lambda: SlotineLi(ARM, Ks=15, lam=-10, L=50), "lambda"),
+        (lambda: SlotineLi(ARM, Ks=15, lam=-10, L=50), "lam"),
         (lambda: SlotineLi(ARM, Ks=15, lam=10, L=np.diag([1, 1, 1, 1, 1, 1, -1.0])), "L"),
         (lambda: SlotineLi(ARM, Ks=15, lam=10, L=[1, 2, 3]), "L"),
         (lambda: SlotineLi(ARM, Ks=15, lam=10, L=50, theta_hat0=np.zeros(6)), "theta_hat0"),

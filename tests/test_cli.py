@@ -181,7 +181,7 @@ BAD_TASK = [
 
 ADAPTIVE = (
     GOOD.replace('law = "pd-gravity"', 'law = "slotine-li"')
-    .replace("Kp = 10\nKv = 5", "Ks = 15\nlambda = 10\nL = 50\ntheta_hat0 = [0, 0, 0, 0, 0, 0, 0]")
+    .replace("Kp = 10\nKv = 5", "Ks = 15\nlam = 10\nL = 50\ntheta_hat0 = [0, 0, 0, 0, 0, 0, 0]")
     .replace('kind = "setpoint"\nq_d = ["pi/2", "pi/3"]', 'kind = "eq107"')
 )
 BOUNDS = (
@@ -193,13 +193,13 @@ BAD_ADAPTIVE = [
         lambda s: s.replace("Ks = 15", "Ks = [[15, 1], [0, 15]]"),
         "controller.Ks",
     ),
-    ("negative lambda", lambda s: s.replace("lambda = 10", "lambda = -10"), "controller.lambda"),
+    ("negative lam", lambda s: s.replace("lam = 10", "lam = -10"), "controller.lam"),
     (
         "non-positive-definite L",
         lambda s: s.replace("L = 50", "L = [50, 50, 50, 50, 50, 50, 0]"),
         "controller.L",
     ),
-    ("missing lambda", lambda s: s.replace("lambda = 10\n", ""), "controller.lambda"),
+    ("missing lam", lambda s: s.replace("lam = 10\n", ""), "controller.lam"),
     (
         "theta_hat0 of wrong length",
         lambda s: s.replace("[0, 0, 0, 0, 0, 0, 0]", "[0, 0, 0, 0, 0, 0]"),
@@ -282,7 +282,7 @@ def test_help_on_each_command(capsys):
         [sys.executable, "-m", "manipctl.cli", "--help"], capture_output=True, text=True
     )
     assert proc.returncode == 0 and "usage: manipctl" in proc.stdout
-    for command in ("run", "reproduce", "check", "list", "sweep", "stability"):
+    for command in ("run", "reproduce", "check", "list", "sweep", "stability", "schema"):
         with pytest.raises(SystemExit) as info:
             main([command, "--help"])
         out = capsys.readouterr().out

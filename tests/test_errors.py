@@ -24,7 +24,7 @@ def test_one_class_under_every_name():
     [
         (lambda: mc.TwoLinkArm(m1=-1.0), "m1"),
         (lambda: mc.PDGravity(ARM, -1.0, 5.0), "Kp"),
-        (lambda: mc.SlotineLi(ARM, 5.0, -1.0, 1.0), "lambda"),
+        (lambda: mc.SlotineLi(ARM, 5.0, -1.0, 1.0), "lam"),
         (lambda: mc.simulate(ARM, mc.PDGravity(ARM, 10, 5), REF, q0=[0.0], t_final=1), "q0"),
         (lambda: mc.simulate(ARM, mc.PDGravity(ARM, 10, 5), REF, q0=[0, 0], t_final=1,
                              mode="zoh", rate_hz=-5), "rate_hz"),  # fmt: skip
@@ -202,7 +202,7 @@ def test_an_estimate_that_starts_at_the_truth_is_warned_and_V_metrics_stay_finit
 
     path = tmp_path / "truth.toml"
     path.write_text(
-        'name = "truth"\n[plant]\n[controller]\nlaw = "slotine-li"\nKs = 10\nlambda = 5\nL = 1.0\n'
+        'name = "truth"\n[plant]\n[controller]\nlaw = "slotine-li"\nKs = 10\nlam = 5\nL = 1.0\n'
         '[reference]\nkind = "eq107"\n[initial]\nq0 = [0.1, 0.3]\ndq0 = [0.3, 0.1]\n'
         "[simulation]\nt_final = 0.5\n"
     )

@@ -1,40 +1,24 @@
-"""The claims of scenarios.md as numbers: each returns {passed, value, threshold}.
+"""The claims of scenarios.md as numbers: one class per claim kind.
 
-Claim kinds (the ``kind`` key of a ``[[claims]]`` table):
+A ``[[claims]]`` table of a scenario file is one of the classes below, chosen by
+its ``kind`` key; each holds its parameters (validated with the rest of the file)
+and its :meth:`Claim.evaluate`, which returns a record ``{kind, passed, value,
+threshold, ...}``. ``passed`` is None for a claim the run was too short to decide
+(see :meth:`Claim.beyond`), which neither holds nor fails.
 
-- ``error_below``: the error norm ``|q - q_d|`` (rad) or ``|x - x_d|`` (m) at time
-  ``at`` (default: the end of the run) is below ``threshold``.
-- ``offset_matches_root``: the final offset equals the root of
-  ``Kp q~ = g^(q_d + q~) - g(q_d + q~)`` (:func:`manipctl.analysis.setpoint_offset`)
-  to ``threshold`` rad (max over joints).
-- ``compare``: ``metric(this) relation factor * metric(other)``, where ``other`` is
-  another scenario run with the same overrides.
-- ``lyapunov_nonincreasing``: V never rises between samples by more than
-  ``relative_tolerance * V(0)``.
-- ``status_ok``: the run completed without diverging.
-- ``error_window``: the ``statistic`` (``max`` or ``rms``) of the error norm over
-  the samples in ``window = [start, end]`` s is below ``threshold``.
-- ``error_shrinks``: the RMS error norm over ``window`` is below the RMS over the
-  earlier window ``than``.
-- ``steady_state_below``: the largest error norm over the last 10 % of the run
-  (the ``steady_state_error`` metric) is below ``threshold``.
-- ``parameters_converge``: every entry of the adaptive estimate ends within
-  ``threshold`` (a fraction) of the true parameter; with ``relation = ">"``, the
-  claim is the opposite (some entry ends farther than that: Remark 5).
-- ``estimate_within_bounds``: the estimate stays inside the projection bounds at
-  every sample.
-- ``diverges``: the run does not hold: it ends early (diverged, singular, ...), or
-  its largest error over ``window`` exceeds ``threshold``. A scenario with this
-  claim shows a failure on purpose (e.g. a sensor without its filter), so its
-  ending early is not itself a failure.
+Error norms are ``|q - q_d|`` (rad) for joint-space laws and ``|x - x_d|`` (m)
+for task-space laws.
 """
 
 from __future__ import annotations
 
+from typing import ClassVar, Literal
+
 import numpy as np
+from pydantic import Field
 
 from .analysis import setpoint_offset
-from .errors import InputError
+from .fileformat import FileModel, NonNegative, Positive, Text, Window, tagged
 from .results import SimResult
 
 #: metrics that a ``compare`` claim can use: name -> function of a SimResult
@@ -68,173 +52,277 @@ def _rms(e: np.ndarray) -> float:
     return float(np.sqrt(np.mean(e**2)))
 
 
-#: claims read at the end of the scenario's own run (its t_final)
-END_OF_RUN = ("steady_state_below", "parameters_converge", "offset_matches_root", "compare")
+class Claim(FileModel):
+    """One claim of a scenario: its ``kind``, an optional ``name`` (the key of its
+    record in metrics.json; default: the kind) and its parameters."""
+
+    kind: str
+    name: Text | None = Field(None, description="the claim's label (default: its kind)")
+    #: whether the claim reads the end of the scenario's own run (its t_final)
+    at_end: ClassVar[bool] = False
+
+    @property
+    def label(self) -> str:
+        return self.name or self.kind
+
+    def needed_time(self, scenario) -> float | None:
+        """The latest time (s) the claim reads, or None when any run length decides
+        it (status, V, bounds, divergence)."""
+        return float(scenario.sim["t_final"]) if self.at_end else None
+
+    def beyond(self, scenario, result: SimResult) -> dict | None:
+        """The record of a claim that a completed but shorter run (``--t-final``)
+        cannot decide: ``passed`` None and why; None when the run reaches it."""
+        need = self.needed_time(scenario)
+        end = float(result.t[-1])
+        if need is None or result.status != "ok" or end >= need - 1e-9 * max(1.0, need):
+            return None
+        return {
+            "kind": self.kind,
+            "value": None,
+            "threshold": getattr(self, "threshold", None),
+            "passed": None,
+            "note": f"not evaluated: the run ends at {end:g} s, the claim needs {need:g} s",
+        }
+
+    def record(self, scenario, result: SimResult, others: dict) -> dict:
+        """:meth:`beyond` if the run is too short, else :meth:`evaluate`."""
+        return self.beyond(scenario, result) or self.evaluate(scenario, result, others)
+
+    def evaluate(self, scenario, result: SimResult, others: dict) -> dict:
+        """``{kind, passed, value, threshold, ...}``; ``others`` maps the names of
+        other scenarios (``compare``) to their results."""
+        raise NotImplementedError
+
+    def _out(self, **fields) -> dict:
+        return {"kind": self.kind, **fields}
+
+    def _undecided(self, threshold, note: str, **fields) -> dict:
+        """A claim the run cannot decide: no value, not passed, and why."""
+        return self._out(**fields, value=None, threshold=threshold, passed=False, note=note)
 
 
-def needed_time(claim: dict, scenario) -> float | None:
-    """The latest time (s) a claim reads, or None for claims any run length decides
-    (status, V, bounds, divergence)."""
-    kind = claim["kind"]
-    if kind == "error_below":
-        return float(claim.get("at", scenario.sim["t_final"]))
-    if kind == "error_window":
-        return float(claim["window"][1])
-    if kind == "error_shrinks":
-        return float(max(claim["window"][1], claim["than"][1]))
-    if kind in END_OF_RUN:
-        return float(scenario.sim["t_final"])
-    return None
+class StatusOk(Claim):
+    """The run completed without diverging."""
+
+    kind: Literal["status_ok"]
+
+    def evaluate(self, scenario, result, others):
+        return self._out(value=result.status, threshold="ok", passed=result.status == "ok")
 
 
-def beyond_the_run(claim: dict, scenario, result: SimResult) -> dict | None:
-    """The record of a claim that a completed but shorter run (e.g. ``--t-final``)
-    cannot decide: ``passed`` None and why. None when the run reaches the claim."""
-    need = needed_time(claim, scenario)
-    end = float(result.t[-1])
-    if need is None or result.status != "ok" or end >= need - 1e-9 * max(1.0, need):
-        return None
-    return {
-        "kind": claim["kind"],
-        "value": None,
-        "threshold": claim.get("threshold"),
-        "passed": None,
-        "note": f"not evaluated: the run ends at {end:g} s, the claim needs {need:g} s",
-    }
+class ErrorBelow(Claim):
+    """The error norm at time ``at`` (default: the end of the run) is below ``threshold``."""
 
+    kind: Literal["error_below"]
+    threshold: Positive = Field(description="the bound on the error norm (rad or m)")
+    at: NonNegative | None = Field(None, description="the time (s); default: t_final")
 
-def _not_evaluated(out: dict, threshold, note: str) -> dict:
-    """A claim that the run cannot decide: no value, not passed, and why."""
-    out.update(value=None, threshold=threshold, passed=False, note=note)
-    return out
+    def needed_time(self, scenario):
+        return float(self.at if self.at is not None else scenario.sim["t_final"])
 
-
-def evaluate_claim(claim: dict, scenario, result: SimResult, others: dict) -> dict:
-    """Evaluate one claim; ``others`` maps scenario names to their SimResults."""
-    kind = claim["kind"]
-    out = {"kind": kind}
-    if kind == "status_ok":
-        out.update(value=result.status, threshold="ok", passed=result.status == "ok")
-        return out
-    if kind == "error_below":
-        at = claim.get("at", scenario.sim["t_final"])
-        out["at"] = at
-        err = np.linalg.norm(result.error, axis=1)
+    def evaluate(self, scenario, result, others):
+        at = self.needed_time(scenario)
         idx = np.nonzero(np.abs(result.t - at) <= 1e-9 * max(1.0, at))[0]
         if result.status != "ok" or idx.size == 0:
-            out.update(
-                value=None,
-                threshold=claim["threshold"],
-                passed=False,
-                note=f"the run has no sample at t = {at:g} s",
-            )
-            return out
-        v = float(err[idx[0]])
-        out.update(value=v, threshold=claim["threshold"], passed=v < claim["threshold"])
-        return out
-    if kind == "offset_matches_root":
-        ctrl = scenario.controller()
+            return self._undecided(self.threshold, f"the run has no sample at t = {at:g} s", at=at)
+        v = float(np.linalg.norm(result.error[idx[0]]))
+        return self._out(at=at, value=v, threshold=self.threshold, passed=v < self.threshold)
+
+
+class OffsetMatchesRoot(Claim):
+    """The final offset equals the root of ``Kp q~ = g^(q_d + q~) - g(q_d + q~)``
+    (:func:`manipctl.analysis.setpoint_offset`) to ``threshold`` rad (max over joints)."""
+
+    kind: Literal["offset_matches_root"]
+    threshold: Positive = Field(description="the bound on |offset - root| (rad)")
+    at_end: ClassVar[bool] = True
+
+    def evaluate(self, scenario, result, others):
         root = setpoint_offset(
             scenario.plant,
             scenario.model,
-            ctrl.Kp,
+            scenario.controller().Kp,
             scenario.reference(0.0)[: scenario.plant.n],
             desired_gravity=scenario.law == "pd-desired-gravity",
         )
         offset = result.error[-1]
         v = float(np.abs(offset - root).max())
-        out.update(
+        return self._out(
             value=v,
-            threshold=claim["threshold"],
-            passed=result.ok and v < claim["threshold"],
+            threshold=self.threshold,
+            passed=result.ok and v < self.threshold,
             root=root.tolist(),
             offset=offset.tolist(),
         )
-        return out
-    if kind == "compare":
-        other = others.get(claim["other"])
+
+
+class Compare(Claim):
+    """``metric(this) relation factor * metric(other)``, where ``other`` is another
+    scenario run with the same overrides."""
+
+    kind: Literal["compare"]
+    metric: Literal[tuple(METRICS)] = Field(description=f"one of {', '.join(METRICS)}")
+    other: Text = Field(description="the other scenario (a file beside this one or a built-in)")
+    relation: Literal["<", ">"] = Field(description="'<' or '>'")
+    factor: Positive = Field(1.0, description="the factor on the other's metric")
+    at_end: ClassVar[bool] = True
+
+    def evaluate(self, scenario, result, others):
+        other = others.get(self.other)
         if other is None:
-            out.update(
-                value=None, threshold=None, passed=False, note=f"{claim['other']} was not run"
-            )
-            return out
-        a = METRICS[claim["metric"]](result)
-        b = claim["factor"] * METRICS[claim["metric"]](other)
-        passed = a < b if claim["relation"] == "<" else a > b
-        out.update(
+            return self._undecided(None, f"{self.other} was not run")
+        a = METRICS[self.metric](result)
+        b = self.factor * METRICS[self.metric](other)
+        passed = a < b if self.relation == "<" else a > b
+        return self._out(
             value=a,
             threshold=b,
-            relation=claim["relation"],
-            other=claim["other"],
-            metric=claim["metric"],
+            relation=self.relation,
+            other=self.other,
+            metric=self.metric,
             passed=bool(passed and result.ok and other.ok),
         )
-        return out
-    if kind == "lyapunov_nonincreasing":
+
+
+class LyapunovNonincreasing(Claim):
+    """V never rises between samples by more than ``relative_tolerance * V(0)``."""
+
+    kind: Literal["lyapunov_nonincreasing"]
+    relative_tolerance: Positive = Field(1e-6, description="the allowed rise, relative to V(0)")
+
+    def evaluate(self, scenario, result, others):
         if result.V is None:
-            out.update(value=None, threshold=None, passed=False, note="the law has no V")
-            return out
-        tol = claim["relative_tolerance"] * abs(float(result.V[0]))
+            return self._undecided(None, "the law has no V")
+        tol = self.relative_tolerance * abs(float(result.V[0]))
         v = float(max(np.diff(result.V).max(initial=0.0), 0.0))
-        out.update(value=v, threshold=tol, passed=bool(v <= tol))
-        return out
-    if kind == "error_window":
-        e = _window(result, claim["window"])
-        out.update(window=claim["window"], statistic=claim["statistic"], relation="<")
+        return self._out(value=v, threshold=tol, passed=bool(v <= tol))
+
+
+class ErrorWindow(Claim):
+    """The ``statistic`` (``max`` or ``rms``) of the error norm over the samples in
+    ``window = [start, end]`` s is below ``threshold``."""
+
+    kind: Literal["error_window"]
+    window: Window = Field(description="[start, end] s")
+    threshold: Positive = Field(description="the bound on the statistic (rad or m)")
+    statistic: Literal["max", "rms"] = Field("max", description="'max' or 'rms'")
+
+    def needed_time(self, scenario):
+        return float(self.window[1])
+
+    def evaluate(self, scenario, result, others):
+        e = _window(result, self.window)
+        fields = dict(window=self.window, statistic=self.statistic, relation="<")
         if e is None:
-            return _not_evaluated(out, claim["threshold"], "the run ended before the window")
-        v = float(e.max()) if claim["statistic"] == "max" else _rms(e)
-        out.update(value=v, threshold=claim["threshold"], passed=v < claim["threshold"])
-        return out
-    if kind == "error_shrinks":
-        late, early = _window(result, claim["window"]), _window(result, claim["than"])
-        out.update(window=claim["window"], than=claim["than"], relation="<")
+            return self._undecided(self.threshold, "the run ended before the window", **fields)
+        v = float(e.max()) if self.statistic == "max" else _rms(e)
+        return self._out(**fields, value=v, threshold=self.threshold, passed=v < self.threshold)
+
+
+class ErrorShrinks(Claim):
+    """The RMS error norm over ``window`` is below the RMS over the earlier window ``than``."""
+
+    kind: Literal["error_shrinks"]
+    window: Window = Field(description="the later [start, end] s")
+    than: Window = Field(description="the earlier [start, end] s")
+
+    def needed_time(self, scenario):
+        return float(max(self.window[1], self.than[1]))
+
+    def evaluate(self, scenario, result, others):
+        late, early = _window(result, self.window), _window(result, self.than)
+        fields = dict(window=self.window, than=self.than, relation="<")
         if late is None or early is None:
-            return _not_evaluated(out, None, "the run ended before the window")
+            return self._undecided(None, "the run ended before the window", **fields)
         v, thr = _rms(late), _rms(early)
-        out.update(value=v, threshold=thr, passed=v < thr)
-        return out
-    if kind == "steady_state_below":
+        return self._out(**fields, value=v, threshold=thr, passed=v < thr)
+
+
+class SteadyStateBelow(Claim):
+    """The largest error norm over the last 10 % of the run (the
+    ``steady_state_error`` metric) is below ``threshold``."""
+
+    kind: Literal["steady_state_below"]
+    threshold: Positive = Field(description="the bound on the error norm (rad or m)")
+    at_end: ClassVar[bool] = True
+
+    def evaluate(self, scenario, result, others):
         v = result.metrics["steady_state_error"]
-        out.update(
-            value=v,
-            threshold=claim["threshold"],
-            relation="<",
-            passed=bool(result.ok and v < claim["threshold"]),
-        )
-        return out
-    if kind == "parameters_converge":
+        passed = bool(result.ok and v < self.threshold)
+        return self._out(value=v, threshold=self.threshold, relation="<", passed=passed)
+
+
+class ParametersConverge(Claim):
+    """Every entry of the adaptive estimate ends within ``threshold`` (a fraction)
+    of the true parameter; with ``relation = ">"`` the claim is the opposite (some
+    entry ends farther than that: Remark 5)."""
+
+    kind: Literal["parameters_converge"]
+    threshold: Positive = Field(description="the relative error of every entry (a fraction)")
+    relation: Literal["<", ">"] = Field("<", description="'<' (converge) or '>' (do not)")
+    at_end: ClassVar[bool] = True
+
+    def evaluate(self, scenario, result, others):
         rel = result.metrics.get("parameter_error_relative_max_final")
         if rel is None:
-            return _not_evaluated(out, claim["threshold"], "the law has no parameter estimate")
-        relation = claim.get("relation", "<")
-        below = rel < claim["threshold"]
-        out.update(
-            value=rel,
-            threshold=claim["threshold"],
-            relation=relation,
-            passed=bool(result.ok and (below if relation == "<" else not below)),
-        )
-        return out
-    if kind == "estimate_within_bounds":
+            return self._undecided(self.threshold, "the law has no parameter estimate")
+        below = rel < self.threshold
+        passed = bool(result.ok and (below if self.relation == "<" else not below))
+        return self._out(value=rel, threshold=self.threshold, relation=self.relation, passed=passed)
+
+
+class EstimateWithinBounds(Claim):
+    """The estimate stays inside the projection bounds at every sample."""
+
+    kind: Literal["estimate_within_bounds"]
+
+    def evaluate(self, scenario, result, others):
         inside = result.metrics.get("projection_inside_bounds")
         if inside is None:
-            out.update(value=None, threshold=None, passed=False, note="the law has no projection")
-            return out
-        out.update(
+            return self._undecided(None, "the law has no projection")
+        return self._out(
             value="inside" if inside else "outside",
             threshold="inside",
             relation="=",
             passed=bool(inside),
         )
-        return out
-    if kind == "diverges":
-        out.update(window=claim["window"], relation=">")
+
+
+class Diverges(Claim):
+    """The run does not hold: it ends early (diverged, singular, ...), or its largest
+    error over ``window`` exceeds ``threshold``. A scenario with this claim shows a
+    failure on purpose (e.g. a sensor without its filter), so its ending early is
+    not itself a failure."""
+
+    kind: Literal["diverges"]
+    window: Window = Field(description="[start, end] s")
+    threshold: Positive = Field(description="the error norm it exceeds (rad or m)")
+
+    def evaluate(self, scenario, result, others):
+        fields = dict(window=self.window, relation=">")
         if result.status != "ok":
-            out.update(value=result.status, threshold=claim["threshold"], passed=True)
-            return out
-        e = _window(result, claim["window"])
-        v = float(e.max())
-        out.update(value=v, threshold=claim["threshold"], passed=v > claim["threshold"])
-        return out
-    raise InputError(f"claims: unknown kind {kind!r}")
+            return self._out(**fields, value=result.status, threshold=self.threshold, passed=True)
+        v = float(_window(result, self.window).max())
+        return self._out(**fields, value=v, threshold=self.threshold, passed=v > self.threshold)
+
+
+#: claim kind -> class (the ``kind`` key of a ``[[claims]]`` table)
+KINDS = {
+    c.model_fields["kind"].annotation.__args__[0]: c
+    for c in (
+        ErrorBelow,
+        ErrorWindow,
+        ErrorShrinks,
+        SteadyStateBelow,
+        ParametersConverge,
+        EstimateWithinBounds,
+        Diverges,
+        OffsetMatchesRoot,
+        Compare,
+        LyapunovNonincreasing,
+        StatusOk,
+    )
+}
+#: a [[claims]] table: one of the kinds
+AnyClaim = tagged("kind", KINDS)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .claims import beyond_the_run, evaluate_claim
+from .claims import Compare
 from .results import SimResult
 from .scenarios import SIM_KEYS, Scenario, ScenarioError, load_scenario, parse_sim
 from .simulate import simulate
@@ -85,7 +85,7 @@ def _with_plant(scenario: Scenario, plant) -> Scenario:
 def _warnings(scenario: Scenario, controller) -> list[str]:
     """What a user should know before trusting the run (shown by the CLI, kept in
     metrics.json)."""
-    out = []
+    out = list(scenario.notices)
     truth = controller.lyapunov_truth(scenario.plant) if controller.nz else None
     if truth is not None and np.size(truth) == controller.nz and np.allclose(
         controller.z0, truth, rtol=1e-12, atol=0
@@ -149,14 +149,11 @@ def run_scenario(
     cache[key] = res
     others = {}
     for claim in scenario.claims:
-        if claim["kind"] == "compare" and claim["other"] not in others:
-            others[claim["other"]] = run_scenario(
-                _sibling(scenario, claim["other"]), _cache=cache, plant=plant, **overrides
+        if isinstance(claim, Compare) and claim.other not in others:
+            others[claim.other] = run_scenario(
+                _sibling(scenario, claim.other), _cache=cache, plant=plant, **overrides
             )
-    res.metrics["claims"] = {
-        c["name"]: beyond_the_run(c, scenario, res) or evaluate_claim(c, scenario, res, others)
-        for c in scenario.claims
-    }
+    res.metrics["claims"] = {c.label: c.record(scenario, res, others) for c in scenario.claims}
     # a claim the run was too short to decide (passed None) neither holds nor fails
     res.metrics["all_claims_passed"] = all(
         c["passed"] is not False for c in res.metrics["claims"].values()

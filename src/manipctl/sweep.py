@@ -31,15 +31,18 @@ import itertools
 import json
 import math
 import os
-import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
+from typing import Annotated, Literal
 
 import numpy as np
+from pydantic import Field, model_validator
 
+from .fileformat import Count, FileModel, Number, Seed, Text, Vector, fail, validate
 from .robots.base import KernelRobot
-from .scenarios import ScenarioError, load_scenario, number, parse_sim, vector
+from .scenarios import ScenarioError, load_scenario, read_toml
+from .scenarios.schema import SimulationSettings
 
 TARGETS = ("plant", "model", "controller", "jacobian")
 METRIC_NAMES = (
@@ -49,19 +52,56 @@ METRIC_NAMES = (
     "settling_time_2pct",
     "V_max_increase",
 )
+DEFAULT_METRICS = ("final_error", "steady_state_error", "peak_abs_u")
 
 
-@dataclass
-class Vary:
-    target: str
-    name: str
-    grid: list | None = None
-    relative: float | None = None
-    uniform: tuple | None = None
+class Vary(FileModel):
+    """One ``[[vary]]`` table: a parameter or gain and how it varies: a ``grid`` of
+    values, a ``relative`` spread (a factor drawn uniformly in 1 +- relative) or a
+    ``uniform`` [low, high] draw."""
+
+    target: Literal[TARGETS] = Field(description=f"what it changes: {', '.join(TARGETS)}")
+    name: Text = Field(description="a parameter (m1, l2, ...) or gain (Kp, ...) name")
+    grid: list[Number] | None = Field(None, description="the values, one run set each")
+    relative: Number | None = Field(None, description="a spread in (0, 1): factors 1 +- relative")
+    uniform: Vector | None = Field(None, description="[low, high]: values drawn uniformly")
+
+    @model_validator(mode="after")
+    def _one_kind(self):
+        kinds = [k for k in ("grid", "relative", "uniform") if getattr(self, k) is not None]
+        if len(kinds) != 1:
+            raise fail("vary", "give exactly one of grid, relative or uniform")
+        if self.grid is not None and not self.grid:
+            raise fail("vary", "expected a list of numbers", "grid")
+        if self.relative is not None and not 0 < self.relative < 1:
+            raise fail("vary", "expected a fraction in (0, 1)", "relative")
+        if self.uniform is not None and not (len(self.uniform) == 2 and self.uniform[0] < self.uniform[1]):
+            raise fail("vary", "expected [low, high] with low < high", "uniform")
+        return self
 
     @property
     def column(self) -> str:
         return f"{self.target}.{self.name}"
+
+
+class SweepFile(FileModel):
+    """A sweep: base scenarios, the parameters that vary, how many runs, what to keep."""
+
+    name: Text | None = Field(None, description="the sweep's name (default: the file's stem)")
+    description: Text | None = Field(None, description="what the sweep shows")
+    scenarios: Annotated[list[Text], Field(min_length=1)] = Field(
+        description="base scenarios (built-in names or files beside this one)"
+    )
+    runs: Count = Field(1, description="random draws per grid point")
+    seed: Seed = Field(0, description="seed of every draw")
+    chunk_size: Count = Field(25, description="runs per chunk file (the unit of restart)")
+    metrics: list[Literal[METRIC_NAMES]] = Field(
+        list(DEFAULT_METRICS), description=f"metrics to keep: some of {', '.join(METRIC_NAMES)}"
+    )
+    simulation: SimulationSettings | None = Field(
+        None, description="overrides of every base scenario's [simulation]"
+    )
+    vary: Annotated[list[Vary], Field(min_length=1)] = Field(description="[[vary]] tables")
 
 
 @dataclass
@@ -72,9 +112,7 @@ class SweepSpec:
     runs: int = 1
     seed: int = 0
     chunk_size: int = 25
-    metrics: list = field(
-        default_factory=lambda: ["final_error", "steady_state_error", "peak_abs_u"]
-    )
+    metrics: list = field(default_factory=lambda: list(DEFAULT_METRICS))
     sim: dict = field(default_factory=dict)
     description: str = ""
     source: str = ""
@@ -84,7 +122,7 @@ class SweepSpec:
             k: getattr(self, k)
             for k in ("name", "scenarios", "runs", "seed", "chunk_size", "metrics", "sim")
         }
-        doc["vary"] = [v.__dict__ for v in self.vary]
+        doc["vary"] = [v.model_dump() for v in self.vary]
         return hashlib.sha256(json.dumps(doc, sort_keys=True, default=str).encode()).hexdigest()[
             :16
         ]
@@ -105,89 +143,14 @@ def load_sweep(name_or_path) -> SweepSpec:
                 f"sweep: no such file or built-in sweep {str(name_or_path)!r}; built-in: {', '.join(builtin_sweeps())}"
             )
         p = cand
-    try:
-        doc = tomllib.loads(p.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{p.name}: not valid TOML: {exc}") from None
-    allowed = {
-        "name",
-        "description",
-        "scenarios",
-        "runs",
-        "seed",
-        "chunk_size",
-        "metrics",
-        "simulation",
-        "vary",
-    }
-    for k in doc:
-        if k not in allowed:
-            raise ScenarioError(
-                f"sweep.{k}: unknown key; expected one of {', '.join(sorted(allowed))}"
-            )
-    scen = doc.get("scenarios")
-    if not isinstance(scen, list) or not scen or not all(isinstance(s, str) for s in scen):
-        raise ScenarioError("sweep.scenarios: expected a list of scenario names")
-    for s in scen:
-        _sibling_scenario(p, s)  # validates
-    for k in ("runs", "seed", "chunk_size"):
-        v = doc.get(k, {"runs": 1, "seed": 0, "chunk_size": 25}[k])
-        if isinstance(v, bool) or not isinstance(v, int) or v < (0 if k == "seed" else 1):
-            raise ScenarioError(
-                f"sweep.{k}: expected an integer >= {0 if k == 'seed' else 1}, got {v!r}"
-            )
-    metrics = doc.get("metrics", ["final_error", "steady_state_error", "peak_abs_u"])
-    for m in metrics:
-        if m not in METRIC_NAMES:
-            raise ScenarioError(
-                f"sweep.metrics: unknown metric {m!r}; expected some of {', '.join(METRIC_NAMES)}"
-            )
-    vary = []
-    raw = doc.get("vary", [])
-    if not isinstance(raw, list) or not raw:
-        raise ScenarioError("sweep.vary: expected at least one [[vary]] table")
-    for i, v in enumerate(raw):
-        f = f"sweep.vary[{i}]"
-        if not isinstance(v, dict):
-            raise ScenarioError(f"{f}: expected a table")
-        for k in v:
-            if k not in ("target", "name", "grid", "relative", "uniform"):
-                raise ScenarioError(
-                    f"{f}.{k}: unknown key; expected target, name, grid, relative or uniform"
-                )
-        if v.get("target") not in TARGETS:
-            raise ScenarioError(
-                f"{f}.target: expected one of {', '.join(TARGETS)}, got {v.get('target')!r}"
-            )
-        if not isinstance(v.get("name"), str):
-            raise ScenarioError(f"{f}.name: expected a parameter or gain name")
-        kinds = [k for k in ("grid", "relative", "uniform") if k in v]
-        if len(kinds) != 1:
-            raise ScenarioError(f"{f}: give exactly one of grid, relative or uniform")
-        item = Vary(v["target"], v["name"])
-        if "grid" in v:
-            if not isinstance(v["grid"], list) or not v["grid"]:
-                raise ScenarioError(f"{f}.grid: expected a list of numbers")
-            item.grid = [number(f"{f}.grid[{j}]", x) for j, x in enumerate(v["grid"])]
-        elif "relative" in v:
-            item.relative = number(f"{f}.relative", v["relative"])
-            if not 0 < item.relative < 1:
-                raise ScenarioError(f"{f}.relative: expected a fraction in (0, 1)")
-        else:
-            lo, hi = vector(f"{f}.uniform", v["uniform"], 2)
-            if not lo < hi:
-                raise ScenarioError(f"{f}.uniform: expected [low, high] with low < high")
-            item.uniform = (float(lo), float(hi))
-        vary.append(item)
-    sim = (
-        parse_sim(doc.get("simulation", {}), prefix="sweep.simulation")
-        if "simulation" in doc
-        else {}
-    )
+    f = validate(SweepFile, read_toml(p), prefix="sweep")
+    for name in f.scenarios:
+        _sibling_scenario(p, name)  # validates
     spec = SweepSpec(
-        name=doc.get("name", p.stem), scenarios=scen, vary=vary, runs=doc.get("runs", 1),
-        seed=doc.get("seed", 0), chunk_size=doc.get("chunk_size", 25), metrics=metrics, sim=sim,
-        description=doc.get("description", ""), source=str(p),
+        name=f.name or p.stem, scenarios=list(f.scenarios), vary=list(f.vary), runs=f.runs,
+        seed=f.seed, chunk_size=f.chunk_size, metrics=list(f.metrics),
+        sim=f.simulation.settings() if f.simulation is not None else {},
+        description=f.description or "", source=str(p),
     )  # fmt: skip
     design(spec)  # validates the names against the scenarios
     return spec

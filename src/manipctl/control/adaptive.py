@@ -667,7 +667,7 @@ class SlotineLi(AdaptiveController):
         n = model.n
         p = len(model.dynamic_params)
         self.Ks = gain_matrix("Ks", Ks, n)
-        self.lam = positive_scalar("lambda", lam)
+        self.lam = positive_scalar("lam", lam)
         tail = self._adaptation(L, theta_hat0, projection, p)
         self._pack({"n": n, "p": p}, Ks=self.Ks, lam=self.lam, **tail)
 

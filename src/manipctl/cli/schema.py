@@ -1,0 +1,32 @@
+"""manipctl schema: the JSON Schema (or the reference page) of a file format."""
+
+from __future__ import annotations
+
+import json
+import sys
+
+from .common import EXIT_OK
+
+
+def add(sub) -> None:
+    from ..formats import FORMATS
+
+    p = sub.add_parser(
+        "schema",
+        help="print the JSON Schema of the scenario or sweep file format",
+        description="Print the JSON Schema of a file format (for editors' completion and "
+        "checking), or with --markdown its reference page (docs/formats/).",
+    )
+    p.add_argument("format", choices=list(FORMATS), help="which file format")
+    p.add_argument("--markdown", action="store_true", help="the reference page instead")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from ..formats import json_schema, markdown
+
+    if args.markdown:
+        sys.stdout.write(markdown(args.format))
+    else:
+        sys.stdout.write(json.dumps(json_schema(args.format), indent=2) + "\n")
+    return EXIT_OK

@@ -1,0 +1,371 @@
+"""The scenario file format as pydantic models: what each table holds.
+
+:class:`ScenarioFile` is the whole file. The controller table is one of the
+laws of :data:`LAWS` (a discriminated union on ``law``), the reference one of
+the reference kinds (on ``kind``), the plant one of the robots (on ``robot``),
+each claim one of :data:`manipctl.claims.KINDS`. These models check the types,
+the names and what a field can hold by itself (a positive number, a window);
+what depends on the robot (vector lengths, reach, positive definite gains) is
+checked when the scenario is built, by :func:`manipctl.scenarios.parse_scenario`
+and the classes it calls. ``manipctl schema scenario`` prints the JSON Schema.
+"""
+
+from __future__ import annotations
+
+import re
+from typing import Annotated, Literal
+
+from pydantic import AfterValidator, Field, create_model, model_validator
+
+from .. import control
+from ..claims import AnyClaim
+from ..control.saturation import KINDS as SATURATIONS
+from ..control.visual import VisualServo
+from ..errors import InputError
+from ..fileformat import (
+    Count,
+    FileModel,
+    Flag,
+    Gain,
+    Number,
+    Positive,
+    Seed,
+    Text,
+    Vector,
+    fail,
+    tagged,
+)
+from ..robots.two_link import PARAM_NAMES, TwoLinkArm
+from ..sensors import DERIVATIVES
+from ..simulate import MODES
+
+#: Table 1's parameters, in the file's units
+_PARAM_HELP = {
+    "m1": "link 1 mass (kg)",
+    "m2": "link 2 mass (kg)",
+    "l1": "link 1 length (m)",
+    "l2": "link 2 length (m)",
+    "lc1": "link 1 centre of mass from joint 1 (m)",
+    "lc2": "link 2 centre of mass from joint 2 (m)",
+    "d1": "joint 1 viscous damping (N m s/rad)",
+    "d2": "joint 2 viscous damping (N m s/rad)",
+    "g": "gravity (m/s^2)",
+}
+_PARAMS = {k: (Number | None, Field(None, description=_PARAM_HELP[k])) for k in PARAM_NAMES}
+
+#: the two-link arm's parameters, each optional (default: Table 1)
+ArmParameters = create_model(
+    "ArmParameters",
+    __base__=FileModel,
+    __doc__="Parameters of the two-link arm (Table 1); those left out keep their value.",
+    **_PARAMS,
+)
+
+
+class TwoLinkPlant(ArmParameters):
+    """The chapter's two-link arm (Table 1, Appendix 2), parameters optional."""
+
+    robot: Literal["two-link"] = Field("two-link", description="the robot")
+
+    @model_validator(mode="after")
+    def _physical(self):
+        """The parameters make an arm (positive masses, centres of mass on the links...)."""
+        try:
+            TwoLinkArm(**{k: v for k, v in self.given().items() if k != "robot"})
+        except InputError as exc:
+            key, _, msg = str(exc).partition(": ")
+            raise fail("arm", msg, key if key in PARAM_NAMES else None) from None
+        return self
+
+#: URDF robots shipped by the ``urdf`` extra
+URDF_ROBOTS = ("two-link-urdf", "panda", "ur5")
+
+
+class UrdfPlant(FileModel):
+    """A URDF arm: the chapter's arm from its URDF, or Panda / UR5 of
+    example-robot-data (the ``urdf`` extra)."""
+
+    robot: Literal[URDF_ROBOTS] = Field(description="the robot")
+
+
+Plant = tagged(
+    "robot",
+    {"two-link": TwoLinkPlant, **{r: UrdfPlant for r in URDF_ROBOTS}},
+    default="two-link",
+)
+
+
+class Camera(FileModel):
+    """A pinhole camera seeing the arm's plane: ``f`` and ``principal_point``, and
+    either its pose ``R``, ``t`` (world to camera) or ``target``, ``distance`` and
+    ``tilt``."""
+
+    f: Positive | None = Field(None, description="focal length (px)")
+    principal_point: Vector | None = Field(None, description="[u0, v0] (px)")
+    R: list[Vector] | None = Field(None, description="world-to-camera rotation (3 x 3)")
+    t: Vector | None = Field(None, description="world-to-camera translation (m, 3)")
+    target: Vector | None = Field(None, description="the point looked at (m, 3)")
+    distance: Positive | None = Field(None, description="distance to the target (m)")
+    tilt: Number | None = Field(None, description="tilt from the plane normal (rad)")
+
+
+Model = create_model(
+    "Model",
+    __base__=ArmParameters,
+    __doc__="The controller's model of a two-link plant: the plant's parameters, "
+    "changed (m1 = ...) or scaled (scale and scale_names), and its camera guess.",
+    scale=(Number | None, Field(None, description="factor on the parameters in scale_names")),
+    scale_names=(
+        list[Literal[PARAM_NAMES]] | None,
+        Field(None, description=f"parameters to scale: some of {', '.join(PARAM_NAMES)}"),
+    ),
+    camera=(Camera | None, Field(None, description="the camera the law believes in")),
+)
+
+
+class Projection(FileModel):
+    """Box bounds on an estimate (the projection of Eq. 50)."""
+
+    lower: Vector = Field(description="lower bounds, one per parameter")
+    upper: Vector = Field(description="upper bounds, one per parameter")
+    layer: Number | None = Field(None, description="width of the smooth layer (relative)")
+
+
+def _low_high(v: list) -> list:
+    if len(v) != 2 or not v[0] < v[1]:
+        raise fail("interval", f"expected [low, high] with low < high, got {v}")
+    return v
+
+
+def _moderate(v: float) -> float:
+    if not 0 < abs(v) < 1e100:
+        raise fail("factor", f"expected a factor of moderate size, got {v:g}")
+    return v
+
+
+#: every controller key: (type, description); a law takes some of them
+GAINS = {
+    "Kp": (Gain, "position gain: a number, a diagonal (list) or a symmetric positive definite matrix"),
+    "Ki": (Gain, "integral gain: a number, a diagonal or a matrix"),
+    "Kv": (Gain, "velocity gain: a number, a diagonal or a matrix"),
+    "Ks": (Gain, "gain on the sliding variable s: a number, a diagonal or a matrix"),
+    "lam": (Positive, "lambda of Eq. 39 (1/s); also read as 'lambda'"),
+    "L": (Gain, "adaptation gain: a number, a diagonal or a matrix"),
+    "alpha": (Gain, "weight of the position error in the update (1/s)"),
+    "saturation": (Literal[tuple(SATURATIONS)], f"s(.) of the law: {', '.join(SATURATIONS)}"),
+    "level": (Gain, "the saturation level gamma (rad or m)"),
+    "phi_hat0": (Vector, "initial gravity-parameter estimate (default: the model's)"),
+    "theta_hat0": (Vector, "initial parameter estimate (default: the model's)"),
+    "projection": (Projection, "bounds on the estimate"),
+    "desired": (Flag, "gravity regressor at q_d instead of q"),
+    "jacobian": (ArmParameters, "the arm parameters of the law's estimated Jacobian"),
+    "Lk": (Gain, "kinematic adaptation gain"),
+    "Ld": (Gain, "dynamic adaptation gain"),
+    "Lz": (Gain, "depth adaptation gain"),
+    "Lk_scale": (Gain, "scale of the kinematic adaptation gain"),
+    "Lz_scale": (Gain, "scale of the depth adaptation gain"),
+    "theta_k_hat0": (Vector, "initial kinematic estimate (default: the model's)"),
+    "theta_d_hat0": (Vector, "initial dynamic estimate (default: the model's)"),
+    "projection_k": (Projection, "bounds on the kinematic estimate"),
+    "projection_d": (Projection, "bounds on the dynamic estimate"),
+    "theta_hat_uniform": (
+        Annotated[Vector, AfterValidator(_low_high)],
+        "[low, high]: draw both initial estimates uniformly (with seed)",
+    ),
+    "seed": (Seed, "seed of theta_hat_uniform's draw"),
+    "theta_k_hat0_tip_error": (Vector, "error of the initial tool offset estimate (m, 3)"),
+    "theta_d_hat0_scale": (
+        Annotated[Number, AfterValidator(_moderate)],
+        "initial dynamic estimate as a factor on the model's",
+    ),
+    "nullspace_gain": (Gain, "gain of the null-space motion"),
+    "adapt_depth": (Flag, "adapt the depth parameters (false: the model's depth)"),
+    "depth_floor": (Vector, "[floor, width, sharpness] of the depth barrier"),
+}
+_SAT = ("saturation", "level")
+_GRAVITY = ("alpha", *_SAT, "phi_hat0", "projection")
+#: law name -> (class, required keys, optional keys, fixed constructor arguments)
+LAWS = {
+    "pd-gravity": (control.PDGravity, ("Kp", "Kv"), (), {}),
+    "pd-desired-gravity": (control.PDDesiredGravity, ("Kp", "Kv"), (), {}),
+    "pid": (control.PID, ("Kp", "Ki", "Kv"), (), {}),
+    "saturated-pid": (control.SaturatedPID, ("Kp", "Ki", "Kv"), _SAT, {}),
+    "pid-gravity": (control.PIDGravity, ("Kp", "Ki", "Kv"), (), {}),
+    "task-pd-gravity": (control.TaskPDGravity, ("Kp", "Kv"), (), {}),
+    "adaptive-gravity": (control.AdaptiveGravity, ("Kp", "Kv", "L"), (*_GRAVITY, "desired"), {}),
+    "slotine-li": (control.SlotineLi, ("Ks", "lam", "L"), ("theta_hat0", "projection"), {}),
+    "desired-regressor": (
+        control.DesiredRegressor,
+        ("Kp", "Kv", "L"),
+        ("alpha", *_SAT, "theta_hat0", "projection"),
+        {},
+    ),
+    "approx-jacobian": (control.ApproxJacobianPD, ("Kp", "Kv", "jacobian"), _SAT, {}),
+    "approx-jacobian-joint-damping": (
+        control.ApproxJacobianJointDamping,
+        ("Kp", "Kv", "jacobian"),
+        _SAT,
+        {},
+    ),
+    "approx-jacobian-adaptive-gravity-inverse": (
+        control.ApproxJacobianInverse,
+        ("Kp", "Kv", "jacobian", "L"),
+        _GRAVITY,
+        {},
+    ),
+    "approx-jacobian-adaptive-gravity": (
+        control.ApproxJacobianTranspose,
+        ("Kp", "Kv", "jacobian", "L"),
+        _GRAVITY,
+        {},
+    ),
+    "approx-jacobian-adaptive-gravity-joint-damped": (
+        control.ApproxJacobianTranspose,
+        ("Kp", "Kv", "jacobian", "L"),
+        _GRAVITY,
+        {"damping": "joint"},
+    ),
+    "adaptive-jacobian": (
+        control.AdaptiveJacobian,
+        ("Kp", "Kv", "alpha", "Lk", "Ld"),
+        ("theta_k_hat0", "theta_d_hat0", "projection_k", "projection_d", "theta_hat_uniform",
+         "seed", "theta_k_hat0_tip_error", "theta_d_hat0_scale", "nullspace_gain"),  # fmt: skip
+        {},
+    ),
+    "visual-servo": (
+        VisualServo,
+        ("Kp", "Kv", "alpha", "Ld"),
+        ("Lk", "Lz", "Lk_scale", "Lz_scale", "adapt_depth", "depth_floor"),
+        {},
+    ),
+}
+#: laws whose Kv damps the joints (n x n); elsewhere Kv is sized like Kp
+JOINT_KV = {"approx-jacobian-joint-damping", "approx-jacobian-adaptive-gravity-joint-damped"}
+#: gains sized by the robot (n in joint space, m in task space)
+SIZED_GAINS = ("Kp", "Ki", "Kv", "Ks")
+
+
+def _law_model(law: str, cls, required, optional):
+    fields = {"law": (Literal[law], Field(description="the control law"))}
+    for k in required:
+        kind, what = GAINS[k]
+        fields[k] = (kind, Field(description=what))
+    for k in optional:
+        kind, what = GAINS[k]
+        fields[k] = (kind | None, Field(None, description=what))
+    name = "".join(w.capitalize() for w in re.split(r"[-_]", law)) + "Law"
+    doc = f"law = {law!r}: " + (cls.__doc__ or law).strip().splitlines()[0].rstrip(":")
+    return create_model(name, __base__=FileModel, __doc__=doc, **fields)
+
+
+#: law name -> its controller table
+LAW_MODELS = {law: _law_model(law, *entry[:3]) for law, entry in LAWS.items()}
+Controller = tagged("law", LAW_MODELS)
+
+
+class Setpoint(FileModel):
+    """A constant set-point: ``q_d`` (rad) for a joint-space law, ``x_d`` (m) for a
+    task-space law."""
+
+    kind: Literal["setpoint"] = Field("setpoint", description="the reference kind")
+    q_d: Vector | None = Field(None, description="joint set-point (rad)")
+    x_d: Vector | None = Field(None, description="task set-point (m, or px for vision)")
+
+
+class Eq107(FileModel):
+    """The chapter's joint trajectory of Eq. 107."""
+
+    kind: Literal["eq107"] = Field(description="the reference kind")
+
+
+class Eq108(FileModel):
+    """The chapter's task trajectory of Eq. 108."""
+
+    kind: Literal["eq108"] = Field(description="the reference kind")
+
+
+class Term(FileModel):
+    """One term amp sin(omega t + phase), per coordinate."""
+
+    amp: Vector = Field(description="amplitudes (rad or m)")
+    omega: Vector = Field(description="angular frequencies (rad/s)")
+    phase: Vector | None = Field(None, description="phases (rad; default 0)")
+
+
+class Trig(FileModel):
+    """offset + slope t + the sum of the terms."""
+
+    kind: Literal["trig"] = Field(description="the reference kind")
+    offset: Vector = Field(description="the constant part (rad or m)")
+    slope: Vector | None = Field(None, description="a ramp (rad/s or m/s)")
+    terms: list[Term] = Field([], description="sine terms")
+
+
+Reference = tagged(
+    "kind", {"setpoint": Setpoint, "eq107": Eq107, "eq108": Eq108, "trig": Trig}, "setpoint"
+)
+
+
+class Initial(FileModel):
+    """The initial state: ``q0`` (rad), or ``x0`` (m, or px for vision) solved for q0."""
+
+    q0: Vector | None = Field(None, description="initial joint positions (rad)")
+    x0: Vector | None = Field(None, description="initial task position, instead of q0")
+    elbow: Literal["up", "down"] = Field("up", description="the inverse-kinematics branch for x0")
+    dq0: Vector | None = Field(None, description="initial joint velocities (rad/s; default 0)")
+
+
+class SimulationSettings(FileModel):
+    """Simulation settings, each optional (the keyword arguments of ``simulate``)."""
+
+    t_final: Positive | None = Field(None, description="duration (s)")
+    mode: Literal[MODES] | None = Field(None, description=f"the integrator: {', '.join(MODES)}")
+    rtol: Positive | None = Field(None, description="relative tolerance (adaptive mode)")
+    atol: Positive | None = Field(None, description="absolute tolerance (adaptive mode)")
+    dt_out: Positive | None = Field(None, description="output sample period (s)")
+    rate_hz: Positive | None = Field(None, description="controller rate (zoh and rk4 modes, Hz)")
+    substeps: Count | None = Field(None, description="RK4 steps per controller period")
+    bound: Positive | None = Field(None, description="divergence bound on |state|")
+    max_steps: Count | None = Field(None, description="step budget of the adaptive integrator")
+
+    def settings(self) -> dict:
+        return self.given()
+
+
+class Simulation(SimulationSettings):
+    """The [simulation] table of a scenario: ``t_final`` and optional settings."""
+
+    t_final: Positive = Field(description="duration (s)")
+
+
+class SensorTable(FileModel):
+    """The task-space sensor of a digital controller (:class:`manipctl.Sensor`)."""
+
+    sigma: Number | None = Field(None, description="noise standard deviation (m)")
+    delay: Seed | None = Field(None, description="delay in whole samples")
+    derivative: Literal[tuple(DERIVATIVES)] | None = Field(
+        None, description=f"velocity estimate: {', '.join(DERIVATIVES)}"
+    )
+    cutoff: Positive | None = Field(None, description="filter cut-off (rad/s)")
+    seed: Seed | None = Field(None, description="noise seed")
+
+
+class ScenarioFile(FileModel):
+    """A scenario: a plant, the controller's model of it, a law with its gains, a
+    reference, an initial state, simulation settings and the claims the run must
+    satisfy."""
+
+    name: Text | None = Field(None, description="the run's name (default: the file's stem)")
+    title: Text | None = Field(None, description="a one-line title")
+    description: Text | None = Field(None, description="what the scenario shows")
+    figures: Text | None = Field(None, description="the chapter's figures it reproduces")
+    notes: Text | None = Field(None, description="remarks shown in the report")
+    plant: Plant = Field(description="the true arm ([plant] robot = ...)")
+    model: Model | None = Field(None, description="the controller's model (default: the plant)")
+    camera: Camera | None = Field(None, description="a camera: the task space is the image")
+    controller: Controller = Field(description="the law and its gains ([controller] law = ...)")
+    reference: Reference = Field(description="the desired motion")
+    initial: Initial = Field(description="the initial state")
+    simulation: Simulation = Field(description="how to simulate ([simulation] t_final = ...)")
+    sensor: SensorTable | None = Field(None, description="a task-space sensor (mode = 'zoh')")
+    claims: list[AnyClaim] = Field([], description="what the run must show ([[claims]])")
