@@ -11,6 +11,7 @@ import manipctl as mc
 from manipctl import kernel_types as kt
 from manipctl.cli import main
 from manipctl.control.visual import Camera, VisualArm, VisualServo, wrong_camera_models
+from manipctl.errors import InputError
 from manipctl.runner import run_scenario
 from manipctl.scenarios import load_scenario
 
@@ -239,7 +240,109 @@ def test_eight_wrong_cameras_with_and_without_depth_adaptation():
     assert summary[True][np.isfinite(summary[True])].max() < 0.5
 
 
+# -- a redundant arm: three joints watched in the image ------------------------------------
+#
+# The law takes its sizes from its model (p_d = 33, p_k = 18, p_z = 7 here) and uses
+# dq_r = Ĵ^T (Ĵ Ĵ^T)^-1 ẑ dx_r with its exact derivative. The URDF arm's dynamics
+# regressor depends on its geometry (the chapter's two-link regressor carries the
+# lengths inside theta_d), so the model has the true lengths, wrong masses and a wrong
+# camera; the kinematic-camera and depth parameters adapt from that camera.
+
+LINKS = [0.2, 0.15, 0.1]
+Q3 = np.array([0.9, -1.2, -0.6])
+
+
+@pytest.fixture(scope="module")
+def three_joints():
+    from manipctl.robots.urdf import UrdfRobot
+
+    cam = Camera.looking_at([0.2, 0.15, 0], 0.55, math.radians(55), 400, 320, 240)
+    guess = Camera.looking_at([0.2, 0.15, 0], 0.77, math.radians(33), 280, 345, 220)
+    plant = VisualArm(UrdfRobot.planar(LINKS), cam)
+    model = VisualArm(UrdfRobot.planar(LINKS, masses=[4, 6, 3]), guess)
+    ref = mc.Reference([330, 230], terms=[([50, 50], [2 * math.pi / 15] * 2, [math.pi / 2, 0])],
+                       space="task")  # fmt: skip
+    ctrl = VisualServo(model, Kp=1e-2, Kv=2e-3, alpha=5, Ld=np.full(model.p_d, 0.5), Lk_scale=0.3,
+                       Lz_scale=0.3)  # fmt: skip
+    return plant, model, ref, ctrl
+
+
+def test_three_joint_camera_model(three_joints):
+    plant, _, _, _ = three_joints
+    assert (plant.n, plant.p_k, plant.p_z) == (3, 18, 7)
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        q, dq = Q3 + rng.normal(scale=0.3, size=3), rng.normal(size=3)
+        x, xdot = plant.fkine(q), plant.jacobian(q) @ dq
+        # the tip in the camera frame, from the links directly
+        sig = np.cumsum(q)
+        p = np.array([np.sum(np.multiply(LINKS, np.cos(sig))), np.sum(np.multiply(LINKS, np.sin(sig))), 0])
+        Pc = plant.camera.R @ p + plant.camera.t
+        assert np.allclose(x, [400 * Pc[0] / Pc[2] + 320, 400 * Pc[1] / Pc[2] + 240], atol=1e-9)
+        assert plant.depth(q) == pytest.approx(Pc[2], abs=1e-14)
+        d = lambda h: (plant.fkine(q + h * dq) - plant.fkine(q - h * dq)) / (2 * h)  # noqa: B023, E731
+        assert np.abs((4 * d(5e-5) - d(1e-4)) / 3 - xdot).max() <= 1e-8 * max(1.0, np.abs(xdot).max())
+        Z = plant.depth(q)
+        assert np.allclose(plant.depth_regressor(q, xdot) @ plant.depth_params, Z * xdot, atol=1e-9)
+        assert np.allclose(plant.kinematic_regressor_at(x, q, dq) @ plant.kinematic_params, Z * xdot,
+                           atol=1e-9)  # fmt: skip
+
+
+def test_three_joint_dV_closed_form(three_joints):
+    """dV/dt = -s^T D s - Ddx^T Kv Ddx - alpha Dx^T Kp Dx with the pseudo-inverse
+    reference: it holds only if ddq_r is the exact derivative of dq_r."""
+    plant, model, ref, ctrl = three_joints
+    pp = kt.model_pointers(plant.kernels)
+    truth = ctrl.lyapunov_truth(plant)
+    pd = model.p_d
+    rng = np.random.default_rng(3)
+
+    def V(t, y):
+        q, dq, z = y[:3], y[3:6], y[6:]
+        x, dx = plant.fkine(q), plant.jacobian(q) @ dq
+        return ctrl.lyapunov_kernel(t, q, dq, x, dx, z, ref(t), ctrl.gains, pp, plant.params, truth)
+
+    for _ in range(6):
+        t = rng.uniform(0, 15)
+        q, dq = Q3 + rng.normal(scale=0.1, size=3), rng.normal(scale=0.3, size=3)
+        z = ctrl.z0 + rng.normal(scale=0.01, size=ctrl.nz) * np.abs(ctrl.z0)
+        x, dx = plant.fkine(q), plant.jacobian(q) @ dq
+        u, dz = ctrl.law(t, q, dq, x, dx, z, ref(t))
+        y = np.concatenate([q, dq, z])
+        f = np.concatenate([dq, plant.forward_dynamics(q, dq, u), dz])
+        d = lambda h: (V(t + h, y + h * f) - V(t - h, y - h * f)) / (2 * h)  # noqa: B023, E731
+        got = (4 * d(1e-6) - d(2e-6)) / 3
+        r = ref(t)
+        ex, edx = x - r[:2], dx - r[2:4]
+        sig = np.cumsum(q)
+        zh = np.concatenate([np.cos(sig), np.sin(sig), [1.0]]) @ z[pd + 18 :]
+        Jh = np.column_stack([plant.kinematic_regressor_at(x, q, e) @ z[pd : pd + 18] for e in np.eye(3)])
+        s = dq - np.linalg.pinv(Jh) @ (zh * (r[2:4] - ctrl.alpha * ex))
+        expected = -s @ plant.damping(q) @ s - edx @ ctrl.Kv @ edx - ctrl.alpha * ex @ ctrl.Kp @ ex
+        assert got == pytest.approx(expected, rel=1e-6), (got, expected)
+
+
+def test_three_joint_arm_tracks_the_circle(three_joints):
+    plant, _, ref, ctrl = three_joints
+    r = mc.simulate(plant, ctrl, ref, q0=Q3, t_final=30, rtol=1e-8, atol=1e-8)
+    e = np.linalg.norm(r.error, axis=1)
+    assert r.ok and e[0] > 150  # starts 158 px off the circle
+    assert e[r.t >= 25].max() < 1.0  # measured 0.58 px
+    assert np.diff(r.V).max() <= 1e-6 * r.V[0]  # V never rises (measured: falls at every sample)
+    assert ctrl.estimated_depth(r).min() > 0.2  # the depth floor (0.15 m) never acts
+
+
 # -- bad input -----------------------------------------------------------------------------
+
+
+def test_visual_arm_needs_a_planar_arm():
+    from manipctl.robots.urdf import UrdfRobot
+
+    cam = Camera.looking_at([0.2, 0.15, 0], 0.55, 1.0)
+    with pytest.raises(InputError, match=r"^arm: the visual model needs a planar arm"):
+        VisualArm(UrdfRobot.two_link(), cam)  # a URDF arm in the x-z plane: not planar_links
+    with pytest.raises(InputError, match=r"^initial\.x0: this arm has no closed-form"):
+        VisualArm(UrdfRobot.planar(LINKS), cam).back_project([320, 240])
 
 
 def test_bad_camera_input():

@@ -24,6 +24,7 @@ from .control import (
     TaskPDGravity,
 )
 from .control.saturation import Saturation
+from .errors import InputError
 from .references import Reference
 from .results import SimResult
 from .robots import KernelRobot, Robot, TwoLinkArm
@@ -86,4 +87,5 @@ __all__ = [
     "run_scenario",
     "load_scenario",
     "ScenarioError",
+    "InputError",
 ]

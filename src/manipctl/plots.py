@@ -153,11 +153,11 @@ def plot_path(res, plant, path, title="End-effector path", snapshots: int = 6):
     else:  # a run that stopped at once: the start only
         idx = np.array([0])
     planar = plant is not None and plant.has("planar_links")
-    for k, i in enumerate(idx if planar else []):  # snapshots of the two-link arm
-        q = res.q[i]
-        elbow = np.array([plant.l1 * np.cos(q[0]), plant.l1 * np.sin(q[0])])
-        tip = plant.fkine(q)
-        pts = np.array([[0, 0], elbow, tip])
+    lengths = plant.link_lengths() if planar else np.zeros(0)
+    for k, i in enumerate(idx if planar else []):  # snapshots of the planar arm
+        sig = np.cumsum(res.q[i])
+        links = lengths[:, None] * np.column_stack([np.cos(sig), np.sin(sig)])  # (n, 2) m
+        pts = np.vstack([[0.0, 0.0], np.cumsum(links, axis=0)])  # base, joints, tip
         shade = 0.25 + 0.65 * k / max(1, len(idx) - 1)
         ax.plot(pts[:, 0], pts[:, 1], "-o", color=str(1 - shade), ms=3, lw=2)
     if np.ptp(res.pos_d, axis=0).max() > 0:  # a trajectory (Fig. 29): its path, dashed
@@ -165,8 +165,8 @@ def plot_path(res, plant, path, title="End-effector path", snapshots: int = 6):
     else:
         ax.plot(*res.pos_d[-1], "r*", ms=12, label="$x_d$")
     ax.plot(*res.x[0], "ks", ms=6, label="$x(0)$")
-    if plant is not None and plant.has("planar_links"):
-        reach = plant.l1 + plant.l2
+    if planar:
+        reach = float(lengths.sum())
         ax.set_xlim(-reach * 1.05, reach * 1.05)
         ax.set_ylim(-reach * 1.05, reach * 1.05)
     ax.set_aspect("equal")

@@ -144,6 +144,26 @@ def _project(theta, tau, gains, a, out):
 
 
 @njit(cache=True, inline="always")
+def _times(Y, theta, out):
+    """out <- Y theta (the regressor torque of Property 4)."""
+    for i in range(Y.shape[0]):
+        acc = 0.0
+        for j in range(Y.shape[1]):
+            acc += Y[i, j] * theta[j]
+        out[i] = acc
+
+
+@njit(cache=True, inline="always")
+def _transpose_times(Y, v, out):
+    """out <- Y^T v (the direction of every gradient update)."""
+    for j in range(Y.shape[1]):
+        acc = 0.0
+        for i in range(Y.shape[0]):
+            acc += Y[i, j] * v[i]
+        out[j] = acc
+
+
+@njit(cache=True, inline="always")
 def _minus_L_times(gains, a, v, out):
     """out <- -L v with the L (p, p) of the adaptation group at header index ``a``."""
     p = v.shape[0]
@@ -271,18 +291,13 @@ def slotine_li_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
     Y = mat(work, gains, SW_Y, n, p)
     _sliding(q, dq, ref, scalar(gains, S_LAM), dq_r, ddq_r, s)
     model[kt.REGRESSOR](q, dq, dq_r, ddq_r, mp, Y)  # Eq. 45
+    _times(Y, z, u)
     for i in range(n):
-        acc = 0.0
-        for j in range(p):
-            acc += Y[i, j] * z[j]
+        acc = u[i]
         for j in range(n):
             acc -= gains[oKs + i * n + j] * s[j]
         u[i] = acc  # Eq. 46
-    for j in range(p):
-        acc = 0.0
-        for i in range(n):
-            acc += Y[i, j] * s[i]
-        w[j] = acc  # Y^T s
+    _transpose_times(Y, s, w)  # Y^T s
     _minus_L_times(gains, S_L, w, dz)  # Eq. 47 (dz holds the raw update)
     for j in range(p):
         w[j] = dz[j]
@@ -329,19 +344,14 @@ def desired_regressor_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz
         model[kt.REGRESSOR](ref[:n], ref[n : k - n], ref[n : k - n], ref[k - n : k], mp, Y)
         for i in range(k):
             key[i] = ref[i]
+    _times(Y, z, u)
     for i in range(n):
-        acc = 0.0
-        for j in range(p):
-            acc += Y[i, j] * z[j]
+        acc = u[i]
         for j in range(n):
             acc -= Kp[i * n + j] * (q[j] - ref[j]) + Kv[i * n + j] * (dq[j] - ref[n + j])
         u[i] = acc  # Eq. 52
         v[i] = dq[i] - ref[n + i] + alpha * saturate(kind, level, q[i] - ref[i])
-    for j in range(p):
-        acc = 0.0
-        for i in range(n):
-            acc += Y[i, j] * v[i]
-        w[j] = acc
+    _transpose_times(Y, v, w)
     _minus_L_times(gains, R_L, w, tau)  # Eq. 53
     _project(z, tau, gains, R_L, dz)
 

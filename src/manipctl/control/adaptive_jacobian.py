@@ -34,6 +34,8 @@ from .adaptive import (
     _minus_L_times,
     _parameter_error,
     _project,
+    _times,
+    _transpose_times,
     adaptation_block,
     adaptation_blocks,
 )
@@ -253,19 +255,14 @@ def adaptive_jacobian_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz
     for i in range(n):
         s[i] = dq[i] - dqr[i]  # Eq. 85
     model[kt.REGRESSOR](q, dq, dqr, ddqr, mp, Y)  # Eq. 89
+    _times(Y, thd, u)
     for k in range(n):
-        acc = 0.0
-        for j in range(pd):
-            acc += Y[k, j] * thd[j]
+        acc = u[k]
         for i in range(m):
             acc -= Jh[i, k] * f[i]
         u[k] = acc  # Eq. 90
     # Eq. 92: theta_d^' = -L_d Y^T s, then the projection
-    for j in range(pd):
-        acc = 0.0
-        for k in range(n):
-            acc += Y[k, j] * s[k]
-        wd[j] = acc
+    _transpose_times(Y, s, wd)
     _minus_L_times(gains, K_LD, wd, td)
     _project(thd, td, gains, K_LD, dz[pk:])
     if not ok:

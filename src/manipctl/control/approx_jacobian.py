@@ -326,10 +326,20 @@ class ModelWithJacobian(KernelRobot):
         self.kernels = tuple(kernels)
         self.compiled = base.compiled
 
-    def __getattr__(self, name):
-        if name in ("base", "source"):
-            raise AttributeError(name)
-        return getattr(self.base, name)
+    @property
+    def dynamic_params(self):
+        return self.base.dynamic_params
+
+    @property
+    def kinematic_params(self):
+        return self.base.kinematic_params
+
+    @property
+    def gravity_params(self):
+        return self.base.gravity_params
+
+    def as_dict(self) -> dict:
+        return self.base.as_dict()
 
     def jacobian(self, q) -> np.ndarray:
         """Ĵ(q) (m, n)."""

@@ -1,39 +1,54 @@
 """Vision-based adaptive Jacobian tracking with uncertain depth (Eq. 97-104,
-Cheah et al. 2007/2010), for the chapter's arm seen by a pinhole camera.
+Cheah et al. 2007/2010), for a planar n-link arm seen by a pinhole camera.
 
-Camera and arm (``shared/spec/vision.md``). The arm's tip p(q) = [L1 c1 + L2 c12,
-L1 s1 + L2 s12, 0] lies in the world plane z_w = 0; the camera maps a world point
-to P_c = R p + t and to pixels x = [u, v] = [f X / Z + u0, f Y / Z + v0]. Then
+Camera and arm (``shared/spec/vision.md``, written there for the chapter's two
+links). The tip p(q) = sum_i L_i [c_i, s_i, 0], with c_i = cos(sigma_i), s_i =
+sin(sigma_i) and sigma_i = q_1 + ... + q_i, lies in the world plane z_w = 0; the
+camera maps a world point to P_c = R p + t and to pixels x = [u, v] = [f X / Z +
+u0, f Y / Z + v0]. Then
 
     dx/dt = Z^-1 L(x) J_m(q) dq                                   (Eq. 97)
     Z = r3^T p + t3,  L = [[f, 0, u0 - u], [0, f, v0 - v]],  J_m = R dp/dq.
 
-Linear parameterizations (Eq. 99, 100), with w(q, v) = [-s1 v1, -s12 v12, c1 v1, c12 v12]:
+Linear parameterizations (Eq. 99, 100), with omega_i(v) = v_1 + ... + v_i and
+w(q, v) = [-s_i omega_i (n), c_i omega_i (n)] (2n):
 
-    Z(q) = y_z(q)^T theta_z,  y_z = [c1, c12, s1, s12, 1],
-    theta_z = [r31 L1, r31 L2, r32 L1, r32 L2, t3]           (depth row, lengths)
-    Z dx/dt = Y_z theta_z,  Y_z = dx/dt y_z^T                  (2 x 5, Eq. 99)
-    L(x) J_m v = Y_k(x, q, v) theta_k,  Y_k = [[w, 0, -u w], [0, w, -v w]]  (2 x 12)
-    theta_k = [a_1 L_1, a_1 L_2, a_2 L_1, a_2 L_2, b_1 L_1, ..., r31 L1, ..., r32 L2]
-    a_i = f r1i + u0 r3i, b_i = f r2i + v0 r3i       (intrinsics, rotation, lengths)
+    Z(q) = y_z(q)^T theta_z,  y_z = [c_1..c_n, s_1..s_n, 1],
+    theta_z = [r31 L_i (n), r32 L_i (n), t3]                   (2n + 1)
+    Z dx/dt = Y_z theta_z,  Y_z = dx/dt y_z^T                  (2 x (2n + 1), Eq. 99)
+    L(x) J_m v = Y_k(x, q, v) theta_k,  Y_k = [[w, 0, -u w], [0, w, -v w]]  (2 x 6n)
+    theta_k = [a_1 L_i, a_2 L_i, b_1 L_i, b_2 L_i, r31 L_i, r32 L_i]  (6n, each over i)
+    a_j = f r1j + u0 r3j, b_j = f r2j + v0 r3j       (intrinsics, rotation, lengths)
 
-The controller (Eq. 101-104), with Ĵ v := Y_k(x, q, v) theta_k^ and ẑ = y_z^T theta_z^:
+For two links these are the 12 and 5 parameters of vision.md.
+
+The controller (Eq. 101-104), with Ĵ v := Y_k(x, q, v) theta_k^ (2 x n) and
+ẑ = y_z^T theta_z^:
 
     Dx = x - x_d, dx_r = dx_d - alpha Dx, ddx_r = ddx_d - alpha Ddx
-    dq_r = Ĵ^-1 ẑ dx_r  (the image-space reference: our choice, documented in vision.md)
-    ddq_r = Ĵ^-1 [ẑ' dx_r + ẑ ddx_r - Ydot_k(dq_r) theta_k^ - Y_k(dq_r) theta_k^']
+    dq_r = Ĵ^+ ẑ dx_r  (the image-space reference: our choice, documented in vision.md)
     s = dq - dq_r, e = Kp Dx + Kv Ddx
     u = -Ĵ^T ẑ^-1 e + Y_d(q, dq, dq_r, ddq_r) theta_d^           (Eq. 101)
     theta_d^' = -L_d Y_d^T s                                    (Eq. 102)
     theta_k^' = +L_k Y_k(x, q, dq)^T ẑ^-1 e                     (Eq. 103)
     theta_z^' = -L_z Y_z^T ẑ^-1 e  (+ the depth floor)          (Eq. 104)
 
+Ĵ^+ is Ĵ^-1 for two joints and Ĵ^T (Ĵ Ĵ^T)^-1 for a redundant arm (n > 2). Either
+way Ĵ dq_r = ẑ dx_r, which is all the proof uses, and ddq_r is the exact time
+derivative of dq_r: with r = ẑ dx_r, y = (Ĵ Ĵ^T)^-1 r and Ĵ' = dĴ/dt,
+
+    ddq_r = Ĵ^+ (r' - Ĵ' dq_r) + (I - Ĵ^+ Ĵ) Ĵ'^T y,
+
+whose last term vanishes when Ĵ is square. Ĵ' v = Ydot_k(v) theta_k^ + Y_k(v)
+theta_k^' for a held v.
+
 With Ĵ s = ẑ (Ddx + alpha Dx) - Y_k Dtheta_k + Y_z Dtheta_z, the Lyapunov function
 
     V = 1/2 s^T M s + 1/2 Dtheta_d^T L_d^-1 Dtheta_d + 1/2 Dtheta_k^T L_k^-1 Dtheta_k
       + 1/2 Dtheta_z^T L_z^-1 Dtheta_z + 1/2 Dx^T (Kp + alpha Kv) Dx
 
-has dV/dt = -s^T D s - Ddx^T Kv Ddx - alpha Dx^T Kp Dx (tests/test_visual.py).
+has dV/dt = -s^T D s - Ddx^T Kv Ddx - alpha Dx^T Kp Dx (tests/test_visual.py, for
+two and three joints).
 
 Depth floor (vision.md, pitfall 1): law 104 can drive ẑ to zero in a transient.
 The update gets + lam L_z y_z with lam = sigma(ẑ) [max(0, -y_z^T tau) + k_z (z_min
@@ -52,11 +67,13 @@ from numba import njit
 from .. import kernel_types as kt
 from ..errors import InputError
 from ..robots.base import KernelRobot
-from ..robots.two_link import KERNELS as ARM_KERNELS
-from ..robots.two_link import L1, L2, TwoLinkArm
+from ..robots.two_link import TwoLinkArm
 from .adaptive import (
     A_L,
+    _minus_L_times,
     _parameter_error,
+    _times,
+    _transpose_times,
     adaptation_block,
     adaptation_blocks,
 )
@@ -64,55 +81,75 @@ from .approx_jacobian import SINGULAR_FLAG, lu_solve
 from .base import Controller, gain_matrix, half_quadratic, kinetic, positive_scalar
 from .layout import Block, LawLayout, flag, scalar, start, vec
 
-# camera parameters, appended to the arm's 9: [f, u0, v0, R (9, row-major), t (3)]
-CAM = 9
+#: the camera block, appended to the arm's parameters after its n link lengths:
+#: [..., L_1..L_n, f, u0, v0, R (9, row-major), t (3), n]
 N_CAM = 15
 
 
 @njit(cache=True, inline="always")
-def _camera_point(q, p, Pc):
-    """P_c = R p(q) + t for the tip."""
-    x = p[L1] * math.cos(q[0]) + p[L2] * math.cos(q[0] + q[1])
-    y = p[L1] * math.sin(q[0]) + p[L2] * math.sin(q[0] + q[1])
+def _blocks(p):
+    """(n, offset of the link lengths, offset of the camera) in a VisualArm's params."""
+    n = int(p[p.shape[0] - 1])
+    cam = p.shape[0] - 1 - N_CAM
+    return n, cam - n, cam
+
+
+@njit(cache=True, inline="always")
+def _camera_point(q, p, Pc, dp):
+    """P_c = R p(q) + t for the tip, and dp/dq (2, n) of the planar tip."""
+    n, lo, cam = _blocks(p)
+    x = 0.0
+    y = 0.0
+    sig = 0.0
+    c = np.empty(n)
+    s = np.empty(n)
+    for i in range(n):
+        sig += q[i]
+        c[i] = math.cos(sig)
+        s[i] = math.sin(sig)
+        x += p[lo + i] * c[i]
+        y += p[lo + i] * s[i]
+    # dp/dq_j = sum_{i >= j} L_i [-s_i, c_i]: a suffix sum from the tip
+    ax = 0.0
+    ay = 0.0
+    for i in range(n - 1, -1, -1):
+        ax -= p[lo + i] * s[i]
+        ay += p[lo + i] * c[i]
+        dp[0, i] = ax
+        dp[1, i] = ay
     for a in range(3):
-        Pc[a] = p[CAM + 3 + 3 * a] * x + p[CAM + 3 + 3 * a + 1] * y + p[CAM + 12 + a]
+        Pc[a] = p[cam + 3 + 3 * a] * x + p[cam + 3 + 3 * a + 1] * y + p[cam + 12 + a]
 
 
 @njit(kt.Q_P_VEC, cache=True, error_model="numpy")
 def visual_fkine(q, p, x):
     """The tip's image x = [u, v] (px)."""
     Pc = np.empty(3)
-    _camera_point(q, p, Pc)
-    x[0] = p[CAM] * Pc[0] / Pc[2] + p[CAM + 1]
-    x[1] = p[CAM] * Pc[1] / Pc[2] + p[CAM + 2]
+    dp = np.empty((2, q.shape[0]))
+    _camera_point(q, p, Pc, dp)
+    _, _, cam = _blocks(p)
+    x[0] = p[cam] * Pc[0] / Pc[2] + p[cam + 1]
+    x[1] = p[cam] * Pc[1] / Pc[2] + p[cam + 2]
 
 
 @njit(kt.Q_P_MAT, cache=True, error_model="numpy")
 def visual_jacobian(q, p, J):
-    """Eq. 97: J_I = Z^-1 L(x) J_m(q) (px/rad)."""
+    """Eq. 97: J_I = Z^-1 L(x) J_m(q) (px/rad), (2, n)."""
+    n = q.shape[0]
     Pc = np.empty(3)
-    _camera_point(q, p, Pc)
-    f, u0, v0 = p[CAM], p[CAM + 1], p[CAM + 2]
+    dp = np.empty((2, n))
+    _camera_point(q, p, Pc, dp)
+    _, _, cam = _blocks(p)
+    f, u0, v0 = p[cam], p[cam + 1], p[cam + 2]
     Z = Pc[2]
     u = f * Pc[0] / Z + u0
     v = f * Pc[1] / Z + v0
-    s1, c1 = math.sin(q[0]), math.cos(q[0])
-    s12, c12 = math.sin(q[0] + q[1]), math.cos(q[0] + q[1])
-    dp = np.empty((2, 2))  # dp/dq (x, y rows)
-    dp[0, 0] = -p[L1] * s1 - p[L2] * s12
-    dp[0, 1] = -p[L2] * s12
-    dp[1, 0] = p[L1] * c1 + p[L2] * c12
-    dp[1, 1] = p[L2] * c12
-    Jm = np.empty((3, 2))
-    for a in range(3):
-        for j in range(2):
-            Jm[a, j] = p[CAM + 3 + 3 * a] * dp[0, j] + p[CAM + 3 + 3 * a + 1] * dp[1, j]
-    for j in range(2):
-        J[0, j] = (f * Jm[0, j] + (u0 - u) * Jm[2, j]) / Z
-        J[1, j] = (f * Jm[1, j] + (v0 - v) * Jm[2, j]) / Z
-
-
-VISUAL_KERNELS = ARM_KERNELS[:4] + (visual_fkine, visual_jacobian) + ARM_KERNELS[6:]
+    for j in range(n):
+        jm = np.empty(3)
+        for a in range(3):
+            jm[a] = p[cam + 3 + 3 * a] * dp[0, j] + p[cam + 3 + 3 * a + 1] * dp[1, j]
+        J[0, j] = (f * jm[0] + (u0 - u) * jm[2]) / Z
+        J[1, j] = (f * jm[1] + (v0 - v) * jm[2]) / Z
 
 
 def rotation_check(R, name="camera.R") -> np.ndarray:
@@ -154,19 +191,22 @@ class Camera:
         R = np.vstack([xc, yc, zc])
         return cls(f, u0, v0, R, -R @ C)
 
+
     def pack(self) -> np.ndarray:
         return np.concatenate([[self.f, self.u0, self.v0], self.R.ravel(), self.t])
 
-    def theta_z(self, l1, l2) -> np.ndarray:
-        r31, r32 = self.R[2, 0], self.R[2, 1]
-        return np.array([r31 * l1, r31 * l2, r32 * l1, r32 * l2, self.t[2]])
+    def theta_z(self, lengths) -> np.ndarray:
+        """theta_z (2n + 1,) of Eq. 99 for link lengths (n,) m."""
+        L = np.asarray(lengths, dtype=float)
+        return np.concatenate([self.R[2, 0] * L, self.R[2, 1] * L, [self.t[2]]])
 
-    def theta_k(self, l1, l2) -> np.ndarray:
+    def theta_k(self, lengths) -> np.ndarray:
+        """theta_k (6n,) of Eq. 100 for link lengths (n,) m."""
         R, f, u0, v0 = self.R, self.f, self.u0, self.v0
-        a = [f * R[0, i] + u0 * R[2, i] for i in range(2)]
-        b = [f * R[1, i] + v0 * R[2, i] for i in range(2)]
-        r3 = [R[2, i] for i in range(2)]
-        return np.array([c * L for grp in (a, b, r3) for c in grp for L in (l1, l2)])
+        a = [f * R[0, j] + u0 * R[2, j] for j in range(2)]
+        b = [f * R[1, j] + v0 * R[2, j] for j in range(2)]
+        r3 = [R[2, j] for j in range(2)]
+        return np.array([c * L for grp in (a, b, r3) for c in grp for L in lengths])
 
     def as_dict(self) -> dict:
         return {
@@ -179,31 +219,38 @@ class Camera:
 
 
 class VisualArm(KernelRobot):
-    """The chapter's arm seen by a camera: the task space is the tip's image (px).
+    """A planar arm seen by a camera: the task space is the tip's image (px).
 
-    Dynamics, regressors: the arm's (``TwoLinkArm``). ``fkine`` is the pixel
-    position, ``jacobian`` the image Jacobian of Eq. 97. ``kinematic_params`` are
-    theta_k of Eq. 100 (12) and ``depth_params`` theta_z of Eq. 99 (5).
+    ``arm`` is any robot with the ``planar_links`` capability (its tip moves in
+    the world plane z_w = 0, joints about z: the chapter's :class:`TwoLinkArm`, or
+    :meth:`UrdfRobot.planar`). Dynamics and regressors are the arm's. ``fkine`` is
+    the pixel position, ``jacobian`` the image Jacobian of Eq. 97 (2, n).
+    ``kinematic_params`` are theta_k of Eq. 100 (6n) and ``depth_params`` theta_z of
+    Eq. 99 (2n + 1).
     """
 
-    n = 2
     m = 2
-    capabilities = frozenset({"back_project", "depth"})
 
-    def __init__(self, arm: TwoLinkArm, camera: Camera):
-        if not isinstance(arm, TwoLinkArm):
-            raise InputError("arm: the visual model is written for the chapter's two-link arm")
+    def __init__(self, arm, camera: Camera):
+        if not (isinstance(arm, KernelRobot) and arm.has("planar_links")):
+            raise InputError(
+                "arm: the visual model needs a planar arm (a robot with the 'planar_links' "
+                "capability: TwoLinkArm or UrdfRobot.planar)"
+            )
         self.arm, self.camera = arm, camera
-        self.params = np.concatenate([arm.params, camera.pack()])
-        self.kernels = VISUAL_KERNELS
-        self.p_d, self.p_k, self.p_g = 7, 12, 2
-
-    def __getattr__(self, name):
-        if name in ("arm", "camera"):
-            raise AttributeError(name)
-        if name in ("l1", "l2", "reachable", "inverse_kinematics"):
-            raise AttributeError(name)  # the task space is the image, not the plane
-        return getattr(self.arm, name)
+        self.n = arm.n
+        self.lengths = np.asarray(arm.link_lengths(), dtype=float)
+        self.params = np.concatenate([arm.params, self.lengths, camera.pack(), [arm.n]])
+        kernels = list(arm.kernels)
+        kernels[kt.FKINE], kernels[kt.JACOBIAN] = visual_fkine, visual_jacobian
+        self.kernels = tuple(kernels)
+        self.p_d, self.p_g = arm.p_d, arm.p_g
+        self.p_k = 6 * self.n
+        self.p_z = 2 * self.n + 1
+        # the image is the task space: the arm's plane-space abilities do not carry over
+        self.capabilities = frozenset(
+            {"depth", *(("back_project",) if arm.has("inverse_kinematics") else ())}
+        )
 
     @property
     def dynamic_params(self):
@@ -215,33 +262,35 @@ class VisualArm(KernelRobot):
 
     @property
     def kinematic_params(self):
-        return self.camera.theta_k(self.arm.l1, self.arm.l2)
+        return self.camera.theta_k(self.lengths)
 
     @property
     def depth_params(self):
-        return self.camera.theta_z(self.arm.l1, self.arm.l2)
+        return self.camera.theta_z(self.lengths)
 
     def depth(self, q) -> float:
         """Z(q) (m): the tip's depth in the camera frame, y_z(q)^T theta_z (Eq. 99)."""
-        return float(_yz(np.asarray(q, dtype=float)) @ self.depth_params)
+        return float(_yz(np.ascontiguousarray(q, dtype=float)) @ self.depth_params)
 
     def kinematic_regressor(self, q, dq):  # Eq. 100 needs x: see kinematic_regressor_at
         raise NotImplementedError("VisualArm: use kinematic_regressor_at(x, q, v) (it needs x)")
 
     def kinematic_regressor_at(self, x, q, v) -> np.ndarray:
-        """Y_k(x, q, v) (2, 12) of Eq. 100: L(x) J_m(q) v = Y_k theta_k (the law's kernel)."""
-        Y = np.empty((2, 12))
+        """Y_k(x, q, v) (2, 6n) of Eq. 100: L(x) J_m(q) v = Y_k theta_k (the law's kernel)."""
+        Y = np.empty((2, self.p_k))
         f = np.ascontiguousarray
         _yk_into(f(x, float), f(q, float), f(v, float), Y)
         return Y
 
     def depth_regressor(self, q, dx) -> np.ndarray:
-        """Y_z(q, dx) (2, 5) of Eq. 99: Z(q) dx = Y_z theta_z."""
-        return np.outer(dx, _yz(np.asarray(q, dtype=float)))
+        """Y_z(q, dx) (2, 2n + 1) of Eq. 99: Z(q) dx = Y_z theta_z."""
+        return np.outer(dx, _yz(np.ascontiguousarray(q, dtype=float)))
 
     def back_project(self, pixel) -> np.ndarray:
         """The joint angles (elbow up) that put the tip at ``pixel``: the ray meets
         the plane z_w = 0, then the arm's inverse kinematics."""
+        if not self.has("back_project"):
+            raise InputError("initial.x0: this arm has no closed-form inverse kinematics; give q0")
         c = self.camera
         d_cam = np.array([(pixel[0] - c.u0) / c.f, (pixel[1] - c.v0) / c.f, 1.0])
         C = -c.R.T @ c.t
@@ -251,14 +300,13 @@ class VisualArm(KernelRobot):
         return self.arm.inverse_kinematics(p[:2], elbow="up")
 
     def as_dict(self) -> dict:
-        return {"robot": "two-link + camera", **self.arm.as_dict(), "camera": self.camera.as_dict()}
+        return {"robot": "planar arm + camera", **self.arm.as_dict(), "camera": self.camera.as_dict()}
 
 
 # ------------------------------------------------------------------------------
 # the law
 #
-# z = [theta_d (7), theta_k (12), theta_z (5)]
-PD, PK, PZ = 7, 12, 5
+# z = [theta_d (pd), theta_k (pk = 6n), theta_z (pz = 2n + 1)]
 VISUAL_LAYOUT = LawLayout(
     gains=[
         Block("alpha"),
@@ -280,50 +328,165 @@ V_ALPHA, V_ADAPT, V_ZMIN, V_EPS, V_KZ, V_KP, V_KV, V_LD, V_LK, V_LZ = VISUAL_LAY
 VW_SINGULAR = VISUAL_LAYOUT.work_index("singular")
 
 
+def visual_sizes(n: int) -> tuple[int, int]:
+    """(p_k, p_z) of an n-joint planar arm: 6n and 2n + 1."""
+    return 6 * n, 2 * n + 1
+
+
 @njit(cache=True)
 def _yz(q):
-    """y_z(q) of Eq. 99: Z = y_z^T theta_z."""
-    return np.array(
-        [math.cos(q[0]), math.cos(q[0] + q[1]), math.sin(q[0]), math.sin(q[0] + q[1]), 1.0]
-    )
+    """y_z(q) of Eq. 99 (2n + 1,): Z = y_z^T theta_z."""
+    n = q.shape[0]
+    out = np.empty(2 * n + 1)
+    sig = 0.0
+    for i in range(n):
+        sig += q[i]
+        out[i] = math.cos(sig)
+        out[n + i] = math.sin(sig)
+    out[2 * n] = 1.0
+    return out
+
+
+@njit(cache=True, inline="always")
+def _w(q, v, w, wdot, dq):
+    """w(q, v) (2n) of the module docstring, and its rate with v held (wdot, when
+    dq is given): w = [-s_i omega_i, c_i omega_i], omega_i = v_1 + ... + v_i."""
+    n = q.shape[0]
+    sig = 0.0
+    om = 0.0
+    Om = 0.0
+    for i in range(n):
+        sig += q[i]
+        om += v[i]
+        Om += dq[i]
+        si, ci = math.sin(sig), math.cos(sig)
+        w[i] = -si * om
+        w[n + i] = ci * om
+        wdot[i] = -ci * Om * om
+        wdot[n + i] = -si * Om * om
 
 
 @njit(cache=True, inline="always")
 def _yk_into(x, q, v, Y):
-    s1, c1 = math.sin(q[0]), math.cos(q[0])
-    s12, c12 = math.sin(q[0] + q[1]), math.cos(q[0] + q[1])
-    w0, w1, w2, w3 = -s1 * v[0], -s12 * (v[0] + v[1]), c1 * v[0], c12 * (v[0] + v[1])
+    """Y_k(x, q, v) (2, 6n) of Eq. 100."""
+    n = q.shape[0]
+    w = np.empty(2 * n)
+    wdot = np.empty(2 * n)
+    _w(q, v, w, wdot, v)
     for r in range(2):
-        for c in range(12):
+        for c in range(6 * n):
             Y[r, c] = 0.0
-    Y[0, 0], Y[0, 1], Y[0, 2], Y[0, 3] = w0, w1, w2, w3
-    Y[1, 4], Y[1, 5], Y[1, 6], Y[1, 7] = w0, w1, w2, w3
-    for k, wk in enumerate((w0, w1, w2, w3)):
-        Y[0, 8 + k] = -x[0] * wk
-        Y[1, 8 + k] = -x[1] * wk
+    for k in range(2 * n):
+        Y[0, k] = w[k]
+        Y[1, 2 * n + k] = w[k]
+        Y[0, 4 * n + k] = -x[0] * w[k]
+        Y[1, 4 * n + k] = -x[1] * w[k]
+
+
+@njit(cache=True, inline="always")
+def _minus_jhat_dot_v(x, dx, q, dq, v, thk, dthk, acc):
+    """acc -= Ĵ' v, where Ĵ' v = Y_k(v) theta_k^' + Ydot_k(v) theta_k^ for a held v.
+
+    Row i of Y_k(x, q, v) theta is w . theta[2n i : 2n (i + 1)] - x_i w . theta[4n:6n];
+    its rate with v held is w' . theta[2n i : ..] - (dx_i w + x_i w') . theta[4n:6n]."""
+    n = q.shape[0]
+    w = np.empty(2 * n)
+    wdot = np.empty(2 * n)
+    _w(q, v, w, wdot, dq)
+    for i in range(2):
+        a = acc[i]
+        for k in range(2 * n):
+            a -= w[k] * dthk[2 * n * i + k]
+        for k in range(2 * n):
+            a -= (-x[i] * w[k]) * dthk[4 * n + k]
+        for k in range(2 * n):
+            a -= wdot[k] * thk[2 * n * i + k] - (dx[i] * w[k] + x[i] * wdot[k]) * thk[4 * n + k]
+        acc[i] = a
+
+
+@njit(cache=True)
+def _reference_velocity(Jh, zh, dzh, xr, xrr, x, dx, q, dq, thk, dthk, dqr, ddqr):
+    """dq_r = Ĵ^+ ẑ dx_r and its exact derivative ddq_r (module docstring); False
+    where Ĵ (or Ĵ Ĵ^T) is singular."""
+    n = q.shape[0]
+    r = np.empty(2)
+    for i in range(2):
+        r[i] = zh * xr[i]
+    r2 = np.empty(2)
+    for i in range(2):
+        r2[i] = dzh * xr[i] + zh * xrr[i]  # r'
+    if n == 2:  # square: dq_r = Ĵ^-1 r, ddq_r = Ĵ^-1 (r' - Ĵ' dq_r)
+        A = Jh.copy()
+        ok = lu_solve(A, r, 2, dqr)
+        _minus_jhat_dot_v(x, dx, q, dq, dqr, thk, dthk, r2)
+        A = Jh.copy()
+        return lu_solve(A, r2, 2, ddqr) and ok
+    # redundant: Ĵ^+ = Ĵ^T G^-1, G = Ĵ Ĵ^T (2 x 2)
+    G = np.empty((2, 2))
+    for i in range(2):
+        for k in range(2):
+            acc = 0.0
+            for j in range(n):
+                acc += Jh[i, j] * Jh[k, j]
+            G[i, k] = acc
+    y = np.empty(2)
+    A = G.copy()
+    ok = lu_solve(A, r, 2, y)
+    for j in range(n):
+        dqr[j] = Jh[0, j] * y[0] + Jh[1, j] * y[1]
+    # Ĵ' as a matrix: its columns are Ĵ' e_j
+    Jd = np.empty((2, n))
+    e = np.zeros(n)
+    jd = np.empty(2)
+    for j in range(n):
+        e[j] = 1.0
+        jd[0], jd[1] = 0.0, 0.0
+        _minus_jhat_dot_v(x, dx, q, dq, e, thk, dthk, jd)
+        e[j] = 0.0
+        Jd[0, j], Jd[1, j] = -jd[0], -jd[1]
+    # b = Ĵ'^T y; ddq_r = Ĵ^+ (r' - Ĵ' dq_r - Ĵ b) + b
+    b = np.empty(n)
+    for j in range(n):
+        b[j] = Jd[0, j] * y[0] + Jd[1, j] * y[1]
+    for i in range(2):
+        for j in range(n):
+            r2[i] -= Jd[i, j] * dqr[j] + Jh[i, j] * b[j]
+    y2 = np.empty(2)
+    A = G.copy()
+    ok = lu_solve(A, r2, 2, y2) and ok
+    for j in range(n):
+        ddqr[j] = Jh[0, j] * y2[0] + Jh[1, j] * y2[1] + b[j]
+    return ok
 
 
 @njit(cache=True)
 def _visual_core(q, dq, x, dx, z, ref, gains, model, mp, u, dz, want_u):
-    """Everything of Eq. 101-104; returns (ok, ẑ, s (2,)). gains: VISUAL_LAYOUT."""
+    """Everything of Eq. 101-104; returns (ok, ẑ, s (n,)). gains: VISUAL_LAYOUT."""
+    n = q.shape[0]
+    pk, pz = 6 * n, 2 * n + 1
+    pd = z.shape[0] - pk - pz
     alpha = scalar(gains, V_ALPHA)
     adapt = flag(gains, V_ADAPT)
     zmin, eps, kz = scalar(gains, V_ZMIN), scalar(gains, V_EPS), scalar(gains, V_KZ)
     Kp = vec(gains, gains, V_KP)
     Kv = vec(gains, gains, V_KV)
-    Ld = vec(gains, gains, V_LD + A_L)
     Lk = vec(gains, gains, V_LK + A_L)
     Lz = vec(gains, gains, V_LZ + A_L)
-    thd = z[:PD]
-    thk = z[PD : PD + PK]
-    thz = z[PD + PK :]
-    s1, c1 = math.sin(q[0]), math.cos(q[0])
-    s12, c12 = math.sin(q[0] + q[1]), math.cos(q[0] + q[1])
+    thd = z[:pd]
+    thk = z[pd : pd + pk]
+    thz = z[pd + pk :]
     yz = _yz(q)
-    w12 = dq[0] + dq[1]
-    dyz = np.array([-s1 * dq[0], -s12 * w12, c1 * dq[0], c12 * w12, 0.0])
+    dyz = np.empty(pz)  # d y_z / dt
+    sig = 0.0
+    Om = 0.0
+    for i in range(n):
+        sig += q[i]
+        Om += dq[i]
+        dyz[i] = -math.sin(sig) * Om
+        dyz[n + i] = math.cos(sig) * Om
+    dyz[2 * n] = 0.0
     zh = 0.0
-    for i in range(PZ):
+    for i in range(pz):
         zh += yz[i] * thz[i]
     e = np.empty(2)
     ex = np.empty(2)
@@ -340,59 +503,59 @@ def _visual_core(q, dq, x, dx, z, ref, gains, model, mp, u, dz, want_u):
     for i in range(2):
         ez[i] = e[i] / zh
     # Eq. 103: theta_k^' = L_k Y_k(x, q, dq)^T ẑ^-1 e
-    Yk = np.empty((2, PK))
+    Yk = np.empty((2, pk))
     _yk_into(x, q, dq, Yk)
-    dthk = dz[PD : PD + PK]
-    for a in range(PK):
+    dthk = dz[pd : pd + pk]
+    for a in range(pk):
         acc = 0.0
-        for b in range(PK):
+        for b in range(pk):
             yb = Yk[0, b] * ez[0] + Yk[1, b] * ez[1]
-            acc += Lk[a * PK + b] * yb
+            acc += Lk[a * pk + b] * yb
         dthk[a] = acc
     # Eq. 104 with the depth floor: theta_z^' = -L_z Y_z^T ẑ^-1 e, Y_z = dx y_z^T
-    dthz = dz[PD + PK :]
+    dthz = dz[pd + pk :]
     if adapt:
         g = dx[0] * ez[0] + dx[1] * ez[1]
-        for a in range(PZ):
+        for a in range(pz):
             acc = 0.0
-            for b in range(PZ):
-                acc += Lz[a * PZ + b] * yz[b]
+            for b in range(pz):
+                acc += Lz[a * pz + b] * yz[b]
             dthz[a] = -acc * g
         # the floor (module docstring)
         lo = zmin + eps
         if zh < lo + eps:
             r = (lo + eps - zh) / eps
-            sig = 1.0 if r >= 1.0 else r * r * (3.0 - 2.0 * r)
+            sg = 1.0 if r >= 1.0 else r * r * (3.0 - 2.0 * r)
             ytau = 0.0
             yLy = 0.0
-            Ly = np.empty(PZ)
-            for a in range(PZ):
+            Ly = np.empty(pz)
+            for a in range(pz):
                 acc = 0.0
-                for b in range(PZ):
-                    acc += Lz[a * PZ + b] * yz[b]
+                for b in range(pz):
+                    acc += Lz[a * pz + b] * yz[b]
                 Ly[a] = acc
                 ytau += yz[a] * dthz[a]
                 yLy += yz[a] * acc
-            lam = sig * (max(0.0, -ytau) + kz * max(0.0, lo - zh)) / yLy
-            for a in range(PZ):
+            lam = sg * (max(0.0, -ytau) + kz * max(0.0, lo - zh)) / yLy
+            for a in range(pz):
                 dthz[a] += lam * Ly[a]
     else:
-        for a in range(PZ):
+        for a in range(pz):
             dthz[a] = 0.0
     dzh = 0.0
-    for i in range(PZ):
+    for i in range(pz):
         dzh += dyz[i] * thz[i] + yz[i] * dthz[i]
-    # Ĵ (2 x 2): columns Y_k(x, q, e_j) theta_k
-    Jh = np.empty((2, 2))
-    ev = np.zeros(2)
-    Ytmp = np.empty((2, PK))
-    for j in range(2):
-        ev[0] = 1.0 if j == 0 else 0.0
-        ev[1] = 1.0 if j == 1 else 0.0
+    # Ĵ (2 x n): columns Y_k(x, q, e_j) theta_k
+    Jh = np.empty((2, n))
+    ev = np.zeros(n)
+    Ytmp = np.empty((2, pk))
+    for j in range(n):
+        ev[j] = 1.0
         _yk_into(x, q, ev, Ytmp)
+        ev[j] = 0.0
         for i in range(2):
             acc = 0.0
-            for k in range(PK):
+            for k in range(pk):
                 acc += Ytmp[i, k] * thk[k]
             Jh[i, j] = acc
     xr = np.empty(2)
@@ -400,50 +563,21 @@ def _visual_core(q, dq, x, dx, z, ref, gains, model, mp, u, dz, want_u):
     for i in range(2):
         xr[i] = ref[2 + i] - alpha * ex[i]
         xrr[i] = ref[4 + i] - alpha * edx[i]
-    A = Jh.copy()
-    rhs = np.empty(2)
-    for i in range(2):
-        rhs[i] = zh * xr[i]
-    dqr = np.empty(2)
-    ok = lu_solve(A, rhs, 2, dqr)  # dq_r = Ĵ^-1 ẑ dx_r
-    # ddq_r = Ĵ^-1 [ẑ' dx_r + ẑ ddx_r - Ydot_k(dq_r) theta_k - Y_k(dq_r) theta_k']
-    _yk_into(x, q, dqr, Ytmp)
-    # Ydot_k(v): d/dt of Y_k(x, q, v) with v held: w' and the measured dx
-    wdot = np.array([-c1 * dq[0] * dqr[0], -c12 * w12 * (dqr[0] + dqr[1]),
-                     -s1 * dq[0] * dqr[0], -s12 * w12 * (dqr[0] + dqr[1])])  # fmt: skip
-    wv = np.array([-s1 * dqr[0], -s12 * (dqr[0] + dqr[1]), c1 * dqr[0], c12 * (dqr[0] + dqr[1])])
-    # rows of Y_k(x, q, v) theta: w . theta[4 i : 4 i + 4] - x_i w . theta[8:12]; their
-    # rate with v held: w' . theta[4 i : ..] - (dx_i w + x_i w') . theta[8:12]
-    r2 = np.empty(2)
-    for i in range(2):
-        acc = dzh * xr[i] + zh * xrr[i]
-        for k in range(PK):
-            acc -= Ytmp[i, k] * dthk[k]
-        for k in range(4):
-            acc -= wdot[k] * thk[4 * i + k] - (dx[i] * wv[k] + x[i] * wdot[k]) * thk[8 + k]
-        r2[i] = acc
-    A = Jh.copy()
-    ddqr = np.empty(2)
-    ok = lu_solve(A, r2, 2, ddqr) and ok
-    s = np.empty(2)
-    for i in range(2):
+    dqr = np.empty(n)
+    ddqr = np.empty(n)
+    ok = _reference_velocity(Jh, zh, dzh, xr, xrr, x, dx, q, dq, thk, dthk, dqr, ddqr)
+    s = np.empty(n)
+    for i in range(n):
         s[i] = dq[i] - dqr[i]
     if want_u:
-        Y = np.empty((2, PD))
+        Y = np.empty((n, pd))
         model[kt.REGRESSOR](q, dq, dqr, ddqr, mp, Y)
-        for k in range(2):
-            acc = 0.0
-            for j in range(PD):
-                acc += Y[k, j] * thd[j]
-            acc -= Jh[0, k] * ez[0] + Jh[1, k] * ez[1]
-            u[k] = acc  # Eq. 101
-        dthd = dz[:PD]
-        for a in range(PD):
-            acc = 0.0
-            for b in range(PD):
-                yb = Y[0, b] * s[0] + Y[1, b] * s[1]
-                acc += Ld[a * PD + b] * yb
-            dthd[a] = -acc  # Eq. 102
+        _times(Y, thd, u)
+        for k in range(n):
+            u[k] -= Jh[0, k] * ez[0] + Jh[1, k] * ez[1]  # Eq. 101
+        w = np.empty(pd)
+        _transpose_times(Y, s, w)
+        _minus_L_times(gains, V_LD, w, dz[:pd])  # Eq. 102
     return ok and zh > 0.0, zh, s
 
 
@@ -453,7 +587,7 @@ def visual_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
     ok, zh, s = _visual_core(q, dq, x, dx, z, ref, gains, model, mp, u, dz, True)
     if not ok:
         work[start(gains, VW_SINGULAR)] = 1.0
-        for k in range(2):
+        for k in range(q.shape[0]):
             u[k] = math.nan
 
 
@@ -461,20 +595,23 @@ def visual_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
 def visual_lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth):
     """V of the module docstring, with the true M and parameters (truth = [theta_d,
     theta_k, theta_z]); without depth adaptation the theta_z term is left out."""
+    n = q.shape[0]
+    pk, pz = 6 * n, 2 * n + 1
+    pd = z.shape[0] - pk - pz
     alpha = scalar(gains, V_ALPHA)
     adapt = flag(gains, V_ADAPT)
-    u = np.empty(2)
-    dz = np.empty(PD + PK + PZ)
+    u = np.empty(n)
+    dz = np.empty(z.shape[0])
     ok, zh, s = _visual_core(q, dq, x, dx, z, ref, gains, plant, pp, u, dz, False)
     if not ok:
         return math.nan
     v = kinetic(plant, pp, q, s)
     v += half_quadratic(x, ref, gains, start(gains, V_KP))
     v += alpha * half_quadratic(x, ref, gains, start(gains, V_KV))
-    v += _parameter_error(z[:PD], truth[:PD], gains, V_LD)
-    v += _parameter_error(z[PD : PD + PK], truth[PD : PD + PK], gains, V_LK)
+    v += _parameter_error(z[:pd], truth[:pd], gains, V_LD)
+    v += _parameter_error(z[pd : pd + pk], truth[pd : pd + pk], gains, V_LK)
     if adapt:  # without depth adaptation the theta_z term is not part of V
-        v += _parameter_error(z[PD + PK :], truth[PD + PK :], gains, V_LZ)
+        v += _parameter_error(z[pd + pk :], truth[pd + pk :], gains, V_LZ)
     return v
 
 
@@ -485,16 +622,18 @@ class VisualServo(Controller):
     ----------
     model : VisualArm
         The controller's guess: its camera and link lengths give theta_k^(0) and
-        theta_z^(0); its dynamics are not used beyond the regressor structure.
+        theta_z^(0); its dynamics are not used beyond the regressor structure. The
+        sizes follow from it: n joints, p_d dynamic parameters (7 for the chapter's
+        arm), p_k = 6n and p_z = 2n + 1.
     Kp, Kv : (2, 2) or scalar, N m / px^2 and N m s / px^2 (in pixels Kp is about 1e-2).
     alpha : 1/s.
-    Ld (7), Lk (12), Lz (5) : adaptation gains (scalars, diagonals or matrices).
-    theta_d_hat0 : (7,), default zeros (the dynamics start unknown).
+    Ld (p_d), Lk (p_k), Lz (p_z) : adaptation gains (scalars, diagonals or matrices).
+    theta_d_hat0 : (p_d,), default zeros (the dynamics start unknown).
     adapt_depth : False keeps ẑ's parameters fixed at the guess (the fixed-depth
         adaptive Jacobian controller, for comparison: then V is not a Lyapunov function).
     depth_floor : (z_min, eps, k_z) m, m, 1/s of the floor projection, or None to turn it off.
 
-    State: ``theta_d_hat`` (7), ``theta_k_hat`` (12), ``theta_z_hat`` (5).
+    State: ``theta_d_hat`` (p_d), ``theta_k_hat`` (p_k), ``theta_z_hat`` (p_z).
     """
 
     law_kernel = staticmethod(visual_law)
@@ -534,22 +673,23 @@ class VisualServo(Controller):
             if len(floor) != 3 or not (floor[0] > 0 and floor[1] > 0 and floor[2] >= 0):
                 raise InputError("depth_floor: expected (z_min > 0 m, eps > 0 m, k_z >= 0 1/s)")
         self.depth_floor = depth_floor
-        d0 = np.zeros(PD) if theta_d_hat0 is None else theta_d_hat0
+        n, pd = model.n, model.p_d
+        pk, pz = visual_sizes(n)
+        d0 = np.zeros(pd) if theta_d_hat0 is None else theta_d_hat0
         # vision.md, pitfall 4: L = gamma diag(sigma^2), sigma the size of each group of the guess
-        Lk = _grouped(
-            "Lk", Lk, Lk_scale, model.kinematic_params, (slice(0, 4), slice(4, 8), slice(8, 12))
-        )
-        Lz = _grouped("Lz", Lz, Lz_scale, model.depth_params, (slice(0, 4), slice(4, 5)))
-        self.dyn = adaptation_block("theta_d_hat", Ld, d0, None, PD, "Ld")
-        self.kin = adaptation_block("theta_k_hat", Lk, model.kinematic_params, None, PK, "Lk")
-        self.dep = adaptation_block("theta_z_hat", Lz, model.depth_params, None, PZ, "Lz")
+        Lk = _grouped("Lk", Lk, Lk_scale, model.kinematic_params,
+                      (slice(0, 2 * n), slice(2 * n, 4 * n), slice(4 * n, 6 * n)))  # fmt: skip
+        Lz = _grouped("Lz", Lz, Lz_scale, model.depth_params, (slice(0, 2 * n), slice(2 * n, pz)))
+        self.dyn = adaptation_block("theta_d_hat", Ld, d0, None, pd, "Ld")
+        self.kin = adaptation_block("theta_k_hat", Lk, model.kinematic_params, None, pk, "Lk")
+        self.dep = adaptation_block("theta_z_hat", Lz, model.depth_params, None, pz, "Lz")
         if not model.depth_params[-1] > 0:
             raise InputError("model: the camera guess puts the arm behind the camera")
         self.projection = None
-        self.state_names = (("theta_d_hat", PD), ("theta_k_hat", PK), ("theta_z_hat", PZ))
+        self.state_names = (("theta_d_hat", pd), ("theta_k_hat", pk), ("theta_z_hat", pz))
         self.z0 = np.ascontiguousarray(np.concatenate([self.dyn.z0, self.kin.z0, self.dep.z0]))
         self._pack(
-            {"m": 2, "pd": PD, "pk": PK, "pz": PZ},
+            {"m": 2, "pd": pd, "pk": pk, "pz": pz},
             alpha=self.alpha,
             adapt_depth=self.adapt_depth,
             z_min=floor[0],

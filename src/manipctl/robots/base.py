@@ -57,7 +57,8 @@ class Robot(Protocol):
 #: ``capabilities`` (never probed with hasattr):
 CAPABILITIES = {
     "inverse_kinematics": "closed-form x -> q (inverse_kinematics(x, elbow), reachable(x))",
-    "planar_links": "a planar arm with link lengths l1, l2 (the arm drawings)",
+    "planar_links": "a planar arm in the world x-y plane, joints about z: link_lengths() (n,) m "
+    "(the arm drawings, the camera model of the visual law)",
     "back_project": "an image point -> q (back_project(pixel)), for a camera's view of the arm",
     "depth": "the camera depth of the tip (depth(q))",
     "joint_limits": "joint_limits() -> (lower (n,), upper (n,)) rad",

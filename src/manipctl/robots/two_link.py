@@ -293,6 +293,10 @@ class TwoLinkArm(KernelRobot):
         )
 
     # -- kinematics -----------------------------------------------------------------
+    def link_lengths(self) -> np.ndarray:
+        """[l1, l2] m (the ``planar_links`` capability)."""
+        return np.array([self.l1, self.l2])
+
     def inverse_kinematics(self, x, elbow: str = "up") -> np.ndarray:
         """Joint angles q (2,) rad that put the tip at x (2,) m.
 

@@ -213,6 +213,56 @@ class UrdfRobot(KernelRobot):
         return cls.from_urdf(path, tip="tip", task="xz")
 
     @classmethod
+    def planar(cls, lengths, masses=None, damping=1.0, g: float = 9.81) -> UrdfRobot:
+        """A planar arm of len(lengths) links in the world x-y plane, joints about z,
+        gravity g along -y (like the chapter's arm): each link a thin rod of its
+        length (m) and mass (kg, default 5 per link), its centre of mass at
+        mid-length; the task space is the tip's [x, y]. It has the
+        ``planar_links`` capability (``link_lengths()``), so a camera can watch it
+        (:class:`manipctl.control.visual.VisualArm`)."""
+        L = np.asarray(lengths, dtype=float).reshape(-1)
+        n = L.size
+        M = np.full(n, 5.0) if masses is None else np.asarray(masses, dtype=float).reshape(-1)
+        if n < 1 or not np.all(np.isfinite(L)) or np.any(L <= 0):
+            raise UrdfError(f"lengths: expected positive link lengths (m), got {L.tolist()}")
+        if M.shape != (n,) or not np.all(np.isfinite(M)) or np.any(M <= 0):
+            raise UrdfError(f"masses: expected {n} positive masses (kg), got {M.tolist()}")
+        text = ['<robot name="planar">', '<link name="base"/>']
+        parent, offset = "base", 0.0
+        for i in range(n):
+            mass, length = float(M[i]), float(L[i])  # plain floats: repr writes the number
+            izz = mass * length**2 / 12
+            text += [
+                f'<joint name="j{i + 1}" type="revolute"><parent link="{parent}"/>'
+                f'<child link="link{i + 1}"/><origin xyz="{offset!r} 0 0"/><axis xyz="0 0 1"/>'
+                '<limit lower="-3.14159" upper="3.14159" effort="1000" velocity="100"/></joint>',
+                f'<link name="link{i + 1}"><inertial><origin xyz="{length / 2!r} 0 0"/>'
+                f'<mass value="{mass!r}"/><inertia ixx="{izz * 1e-3!r}" ixy="0" ixz="0" '
+                f'iyy="{izz!r}" iyz="0" izz="{izz!r}"/></inertial></link>',
+            ]
+            parent, offset = f"link{i + 1}", length
+        text += [
+            f'<joint name="tip_joint" type="fixed"><parent link="{parent}"/><child link="tip"/>'
+            f'<origin xyz="{offset!r} 0 0"/></joint>',
+            '<link name="tip"/>',
+            "</robot>",
+        ]
+        with tempfile.TemporaryDirectory() as folder:
+            path = Path(folder) / f"planar{n}.urdf"
+            path.write_text("\n".join(text))
+            robot = cls.from_urdf(path, tip="tip", task="xy", damping=damping, gravity=(0, -g, 0))
+        robot.info["source"] = f"UrdfRobot.planar({L.tolist()}, masses={M.tolist()})"
+        robot.capabilities = cls.capabilities | {"planar_links"}
+        robot._lengths = L
+        return robot
+
+    def link_lengths(self) -> np.ndarray:
+        """(n,) m of a planar arm (the ``planar_links`` capability)."""
+        if not self.has("planar_links"):
+            raise InputError("capability: this URDF robot is not a planar arm (see UrdfRobot.planar)")
+        return self._lengths.copy()
+
+    @classmethod
     def _from_model(cls, model, tip, task, damping, gravity, source) -> UrdfRobot:
         n = model.njoints - 1
         if n < 1:
