@@ -95,28 +95,33 @@ def _blocks(p):
 
 
 @njit(cache=True, inline="always")
-def _camera_point(q, p, Pc, dp):
-    """P_c = R p(q) + t for the tip, and dp/dq (2, n) of the planar tip."""
-    n, lo, cam = _blocks(p)
+def _tip(q, p, dp, want_dp):
+    """The planar tip (x, y) = sum_i L_i [c_i, s_i], and (if ``want_dp``) dp/dq
+    (2, n) into dp: dp/dq_j = sum_{i >= j} L_i [-s_i, c_i]."""
+    n, lo, _ = _blocks(p)
     x = 0.0
     y = 0.0
     sig = 0.0
-    c = np.empty(n)
-    s = np.empty(n)
+    if want_dp:
+        for j in range(n):
+            dp[0, j] = 0.0
+            dp[1, j] = 0.0
     for i in range(n):
         sig += q[i]
-        c[i] = math.cos(sig)
-        s[i] = math.sin(sig)
-        x += p[lo + i] * c[i]
-        y += p[lo + i] * s[i]
-    # dp/dq_j = sum_{i >= j} L_i [-s_i, c_i]: a suffix sum from the tip
-    ax = 0.0
-    ay = 0.0
-    for i in range(n - 1, -1, -1):
-        ax -= p[lo + i] * s[i]
-        ay += p[lo + i] * c[i]
-        dp[0, i] = ax
-        dp[1, i] = ay
+        ci, si = math.cos(sig), math.sin(sig)
+        x += p[lo + i] * ci
+        y += p[lo + i] * si
+        if want_dp:
+            for j in range(i + 1):
+                dp[0, j] -= p[lo + i] * si
+                dp[1, j] += p[lo + i] * ci
+    return x, y
+
+
+@njit(cache=True, inline="always")
+def _camera_point(p, x, y, Pc):
+    """P_c = R [x, y, 0] + t."""
+    _, _, cam = _blocks(p)
     for a in range(3):
         Pc[a] = p[cam + 3 + 3 * a] * x + p[cam + 3 + 3 * a + 1] * y + p[cam + 12 + a]
 
@@ -125,8 +130,8 @@ def _camera_point(q, p, Pc, dp):
 def visual_fkine(q, p, x):
     """The tip's image x = [u, v] (px)."""
     Pc = np.empty(3)
-    dp = np.empty((2, q.shape[0]))
-    _camera_point(q, p, Pc, dp)
+    px, py = _tip(q, p, Pc.reshape(1, 3), False)
+    _camera_point(p, px, py, Pc)
     _, _, cam = _blocks(p)
     x[0] = p[cam] * Pc[0] / Pc[2] + p[cam + 1]
     x[1] = p[cam] * Pc[1] / Pc[2] + p[cam + 2]
@@ -137,19 +142,20 @@ def visual_jacobian(q, p, J):
     """Eq. 97: J_I = Z^-1 L(x) J_m(q) (px/rad), (2, n)."""
     n = q.shape[0]
     Pc = np.empty(3)
-    dp = np.empty((2, n))
-    _camera_point(q, p, Pc, dp)
+    px, py = _tip(q, p, J, True)  # J holds dp/dq until it is overwritten column by column
+    _camera_point(p, px, py, Pc)
     _, _, cam = _blocks(p)
     f, u0, v0 = p[cam], p[cam + 1], p[cam + 2]
     Z = Pc[2]
     u = f * Pc[0] / Z + u0
     v = f * Pc[1] / Z + v0
     for j in range(n):
-        jm = np.empty(3)
-        for a in range(3):
-            jm[a] = p[cam + 3 + 3 * a] * dp[0, j] + p[cam + 3 + 3 * a + 1] * dp[1, j]
-        J[0, j] = (f * jm[0] + (u0 - u) * jm[2]) / Z
-        J[1, j] = (f * jm[1] + (v0 - v) * jm[2]) / Z
+        d0, d1 = J[0, j], J[1, j]
+        j0 = p[cam + 3] * d0 + p[cam + 4] * d1
+        j1 = p[cam + 6] * d0 + p[cam + 7] * d1
+        j2 = p[cam + 9] * d0 + p[cam + 10] * d1
+        J[0, j] = (f * j0 + (u0 - u) * j2) / Z
+        J[1, j] = (f * j1 + (v0 - v) * j2) / Z
 
 
 def rotation_check(R, name="camera.R") -> np.ndarray:
@@ -279,7 +285,7 @@ class VisualArm(KernelRobot):
         """Y_k(x, q, v) (2, 6n) of Eq. 100: L(x) J_m(q) v = Y_k theta_k (the law's kernel)."""
         Y = np.empty((2, self.p_k))
         f = np.ascontiguousarray
-        _yk_into(f(x, float), f(q, float), f(v, float), Y)
+        _yk_into(f(x, float), _yz(f(q, float)), f(v, float), Y)
         return Y
 
     def depth_regressor(self, q, dx) -> np.ndarray:
@@ -348,67 +354,75 @@ def _yz(q):
 
 
 @njit(cache=True, inline="always")
-def _w(q, v, w, wdot, dq):
-    """w(q, v) (2n) of the module docstring, and its rate with v held (wdot, when
-    dq is given): w = [-s_i omega_i, c_i omega_i], omega_i = v_1 + ... + v_i."""
-    n = q.shape[0]
-    sig = 0.0
-    om = 0.0
-    Om = 0.0
-    for i in range(n):
-        sig += q[i]
-        om += v[i]
-        Om += dq[i]
-        si, ci = math.sin(sig), math.cos(sig)
-        w[i] = -si * om
-        w[n + i] = ci * om
-        wdot[i] = -ci * Om * om
-        wdot[n + i] = -si * Om * om
+def _w(yz, n, part, i, om, Om):
+    """Entry ``part * n + i`` of w(q, v) of the module docstring and its rate with v
+    held, from yz = y_z(q) (it holds c_i and s_i), omega_i = v_1 + ... + v_i and
+    Omega_i, the same sum of dq: w = [-s_i omega_i, c_i omega_i] (part 0, 1),
+    w' = [-c_i Omega_i omega_i, -s_i Omega_i omega_i]."""
+    ci, si = yz[i], yz[n + i]
+    if part == 0:
+        return -si * om, -ci * Om * om
+    return ci * om, -si * Om * om
 
 
 @njit(cache=True, inline="always")
-def _yk_into(x, q, v, Y):
-    """Y_k(x, q, v) (2, 6n) of Eq. 100."""
-    n = q.shape[0]
-    w = np.empty(2 * n)
-    wdot = np.empty(2 * n)
-    _w(q, v, w, wdot, v)
-    for r in range(2):
-        for c in range(6 * n):
-            Y[r, c] = 0.0
-    for k in range(2 * n):
-        Y[0, k] = w[k]
-        Y[1, 2 * n + k] = w[k]
-        Y[0, 4 * n + k] = -x[0] * w[k]
-        Y[1, 4 * n + k] = -x[1] * w[k]
+def _yk_into(x, yz, v, Y):
+    """Y_k(x, q, v) (2, 6n) of Eq. 100, with yz = y_z(q)."""
+    n = v.shape[0]
+    for c in range(2 * n):
+        Y[0, 2 * n + c] = 0.0
+        Y[1, c] = 0.0
+    for part in range(2):
+        om = 0.0
+        for i in range(n):
+            om += v[i]
+            w, _ = _w(yz, n, part, i, om, 0.0)
+            k = part * n + i
+            Y[0, k] = w
+            Y[1, 2 * n + k] = w
+            Y[0, 4 * n + k] = -x[0] * w
+            Y[1, 4 * n + k] = -x[1] * w
 
 
 @njit(cache=True, inline="always")
-def _minus_jhat_dot_v(x, dx, q, dq, v, thk, dthk, acc):
+def _minus_jhat_dot_v(x, dx, yz, dq, v, thk, dthk, acc):
     """acc -= Ĵ' v, where Ĵ' v = Y_k(v) theta_k^' + Ydot_k(v) theta_k^ for a held v.
 
-    Row i of Y_k(x, q, v) theta is w . theta[2n i : 2n (i + 1)] - x_i w . theta[4n:6n];
-    its rate with v held is w' . theta[2n i : ..] - (dx_i w + x_i w') . theta[4n:6n]."""
-    n = q.shape[0]
-    w = np.empty(2 * n)
-    wdot = np.empty(2 * n)
-    _w(q, v, w, wdot, dq)
-    for i in range(2):
-        a = acc[i]
-        for k in range(2 * n):
-            a -= w[k] * dthk[2 * n * i + k]
-        for k in range(2 * n):
-            a -= (-x[i] * w[k]) * dthk[4 * n + k]
-        for k in range(2 * n):
-            a -= wdot[k] * thk[2 * n * i + k] - (dx[i] * w[k] + x[i] * wdot[k]) * thk[4 * n + k]
-        acc[i] = a
+    Row r of Y_k(x, q, v) theta is w . theta[2n r : 2n (r + 1)] - x_r w . theta[4n:6n];
+    its rate with v held is w' . theta[2n r : ..] - (dx_r w + x_r w') . theta[4n:6n].
+    The sums run over the entries k = part n + i of w in order."""
+    n = v.shape[0]
+    for r in range(2):
+        a = acc[r]
+        for part in range(2):
+            om = 0.0
+            for i in range(n):
+                om += v[i]
+                w, _ = _w(yz, n, part, i, om, 0.0)
+                a -= w * dthk[2 * n * r + part * n + i]
+        for part in range(2):
+            om = 0.0
+            for i in range(n):
+                om += v[i]
+                w, _ = _w(yz, n, part, i, om, 0.0)
+                a -= (-x[r] * w) * dthk[4 * n + part * n + i]
+        for part in range(2):
+            om = 0.0
+            Om = 0.0
+            for i in range(n):
+                om += v[i]
+                Om += dq[i]
+                w, wd = _w(yz, n, part, i, om, Om)
+                k = part * n + i
+                a -= wd * thk[2 * n * r + k] - (dx[r] * w + x[r] * wd) * thk[4 * n + k]
+        acc[r] = a
 
 
-@njit(cache=True)
-def _reference_velocity(Jh, zh, dzh, xr, xrr, x, dx, q, dq, thk, dthk, dqr, ddqr):
+@njit(cache=True, inline="always")
+def _reference_velocity(Jh, zh, dzh, xr, xrr, x, dx, yz, dq, thk, dthk, dqr, ddqr):
     """dq_r = Ĵ^+ ẑ dx_r and its exact derivative ddq_r (module docstring); False
     where Ĵ (or Ĵ Ĵ^T) is singular."""
-    n = q.shape[0]
+    n = dq.shape[0]
     r = np.empty(2)
     for i in range(2):
         r[i] = zh * xr[i]
@@ -418,7 +432,7 @@ def _reference_velocity(Jh, zh, dzh, xr, xrr, x, dx, q, dq, thk, dthk, dqr, ddqr
     if n == 2:  # square: dq_r = Ĵ^-1 r, ddq_r = Ĵ^-1 (r' - Ĵ' dq_r)
         A = Jh.copy()
         ok = lu_solve(A, r, 2, dqr)
-        _minus_jhat_dot_v(x, dx, q, dq, dqr, thk, dthk, r2)
+        _minus_jhat_dot_v(x, dx, yz, dq, dqr, thk, dthk, r2)
         A = Jh.copy()
         return lu_solve(A, r2, 2, ddqr) and ok
     # redundant: Ĵ^+ = Ĵ^T G^-1, G = Ĵ Ĵ^T (2 x 2)
@@ -441,7 +455,7 @@ def _reference_velocity(Jh, zh, dzh, xr, xrr, x, dx, q, dq, thk, dthk, dqr, ddqr
     for j in range(n):
         e[j] = 1.0
         jd[0], jd[1] = 0.0, 0.0
-        _minus_jhat_dot_v(x, dx, q, dq, e, thk, dthk, jd)
+        _minus_jhat_dot_v(x, dx, yz, dq, e, thk, dthk, jd)
         e[j] = 0.0
         Jd[0, j], Jd[1, j] = -jd[0], -jd[1]
     # b = Ĵ'^T y; ddq_r = Ĵ^+ (r' - Ĵ' dq_r - Ĵ b) + b
@@ -477,13 +491,11 @@ def _visual_core(q, dq, x, dx, z, ref, gains, model, mp, u, dz, want_u):
     thz = z[pd + pk :]
     yz = _yz(q)
     dyz = np.empty(pz)  # d y_z / dt
-    sig = 0.0
     Om = 0.0
     for i in range(n):
-        sig += q[i]
         Om += dq[i]
-        dyz[i] = -math.sin(sig) * Om
-        dyz[n + i] = math.cos(sig) * Om
+        dyz[i] = -yz[n + i] * Om
+        dyz[n + i] = yz[i] * Om
     dyz[2 * n] = 0.0
     zh = 0.0
     for i in range(pz):
@@ -504,7 +516,7 @@ def _visual_core(q, dq, x, dx, z, ref, gains, model, mp, u, dz, want_u):
         ez[i] = e[i] / zh
     # Eq. 103: theta_k^' = L_k Y_k(x, q, dq)^T ẑ^-1 e
     Yk = np.empty((2, pk))
-    _yk_into(x, q, dq, Yk)
+    _yk_into(x, yz, dq, Yk)
     dthk = dz[pd : pd + pk]
     for a in range(pk):
         acc = 0.0
@@ -551,7 +563,7 @@ def _visual_core(q, dq, x, dx, z, ref, gains, model, mp, u, dz, want_u):
     Ytmp = np.empty((2, pk))
     for j in range(n):
         ev[j] = 1.0
-        _yk_into(x, q, ev, Ytmp)
+        _yk_into(x, yz, ev, Ytmp)
         ev[j] = 0.0
         for i in range(2):
             acc = 0.0
@@ -565,7 +577,7 @@ def _visual_core(q, dq, x, dx, z, ref, gains, model, mp, u, dz, want_u):
         xrr[i] = ref[4 + i] - alpha * edx[i]
     dqr = np.empty(n)
     ddqr = np.empty(n)
-    ok = _reference_velocity(Jh, zh, dzh, xr, xrr, x, dx, q, dq, thk, dthk, dqr, ddqr)
+    ok = _reference_velocity(Jh, zh, dzh, xr, xrr, x, dx, yz, dq, thk, dthk, dqr, ddqr)
     s = np.empty(n)
     for i in range(n):
         s[i] = dq[i] - dqr[i]
