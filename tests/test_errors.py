@@ -63,6 +63,46 @@ def test_step_api_wrong_shape_is_an_error_not_a_fault():
     ],
 )
 def test_cli_bad_input_is_one_line_naming_the_flag(argv, field, capsys, tmp_path, monkeypatch):
+    _one_line_naming(argv, field, capsys, tmp_path, monkeypatch)
+
+
+#: flags a user could mistype, command by command: (argv, what the one line starts with)
+FLAGS = [
+    (["run", "pd-gravity", "--t-final", "0"], "argument --t-final"),
+    (["run", "pd-gravity", "--t-final", "abc"], "argument --t-final"),
+    (["run", "pd-gravity", "--t-final", "nan"], "argument --t-final"),
+    (["run", "pd-gravity", "--t-final", "inf"], "argument --t-final"),
+    (["run", "pd-gravity", "--rate-hz", "0"], "argument --rate-hz"),
+    (["run", "pd-gravity", "--rate-hz", "-1e3"], "argument --rate-hz"),
+    (["run", "pd-gravity", "--plant", "gazebo"], "argument --plant"),
+    (["run", "pd-gravity", "--mode", "zoh", "--rate-hz", "1e9"], "rate_hz"),
+    (["run", "pd-gravity", "--t-final", "1e9"], "t_final"),
+    (["run", "no-such-scenario"], "scenario"),
+    (["run", "nowhere/file.toml"], "scenario"),
+    (["run", "adaptive-tracking", "--plant", "mujoco", "--t-final", "1e9"], "rate_hz"),
+    (["run", "visual-tracking-uncertain-depth", "--plant", "urdf"], "plant"),
+    (["reproduce", "--t-final", "-2"], "argument --t-final"),
+    (["check", "--states", "0"], "argument --states"),
+    (["check", "--random-arms", "-1"], "--random-arms"),
+    (["check", "--states", "many"], "argument --states"),
+    (["check", "--robot", "nowhere.urdf", "--tip", "tool0"], "urdf"),
+    (["sweep", "no-such-sweep", "--out", "o"], "sweep"),
+    (["stability", "--kv", "-5"], "argument --kv"),
+    (["stability", "--grid-a", "0"], "argument --grid-a"),
+    (["stability", "--q2", "2.0", "1.0"], "--q2"),
+    (["stability", "--q2", "a", "b"], "argument --q2"),
+    (["schema", "robot"], "argument format"),
+    (["list", "--all"], "unrecognized arguments"),
+]
+
+
+@pytest.mark.parametrize("argv,field", FLAGS, ids=[" ".join(a) for a, _ in FLAGS])
+def test_cli_flags_corpus(argv, field, capsys, tmp_path, monkeypatch):
+    _one_line_naming(argv, field, capsys, tmp_path, monkeypatch)
+    assert sorted(p.name for p in tmp_path.iterdir()) == []  # nothing written for bad input
+
+
+def _one_line_naming(argv, field, capsys, tmp_path, monkeypatch):
     from manipctl.cli import main
 
     monkeypatch.chdir(tmp_path)

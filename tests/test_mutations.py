@@ -92,3 +92,74 @@ def test_a_mutated_scenario_loads_or_names_a_field(case):
 @pytest.mark.parametrize("name", sorted(FILES))
 def test_every_shipped_file_still_loads(name):
     assert parse_scenario(copy.deepcopy(FILES[name]), source=f"{name}.toml").name == name
+
+
+# -- sweep files ----------------------------------------------------------------------
+
+SWEEPS = {
+    name: tomllib.loads((resources.files("manipctl") / "sweeps" / f"{name}.toml").read_text())
+    for name in ("gain-tradeoff", "robustness", "fig7-empirical")
+}
+
+
+@st.composite
+def mutated_sweep(draw):
+    name = draw(st.sampled_from(sorted(SWEEPS)))
+    doc = copy.deepcopy(SWEEPS[name])
+    for _ in range(draw(st.integers(1, 3))):
+        paths = _paths(doc)
+        path, _ = draw(st.sampled_from(paths))
+        action = draw(st.sampled_from(["replace", "delete", "unknown"]))
+        if action == "delete":
+            _set(doc, path, None, delete=True)
+        elif action == "unknown":
+            doc["no_such_key"] = 1
+        else:
+            _set(doc, path, copy.deepcopy(draw(ODD)))
+    return name, doc
+
+
+def _toml(doc) -> str:
+    """A small TOML writer for the sweep documents (tables, arrays of tables, values)."""
+    import json
+
+    def value(v):
+        if isinstance(v, bool):
+            return "true" if v else "false"
+        if isinstance(v, float) and not math.isfinite(v):
+            return "nan" if math.isnan(v) else ("inf" if v > 0 else "-inf")
+        if isinstance(v, list):
+            return "[" + ", ".join(value(x) for x in v) + "]"
+        if isinstance(v, dict):
+            return "{" + ", ".join(f"{json.dumps(k)} = {value(x)}" for k, x in v.items()) + "}"
+        return json.dumps(v)
+
+    return "\n".join(f"{json.dumps(k)} = {value(v)}" for k, v in doc.items() if v is not None) + "\n"
+
+
+SWEEP_FIELD = re.compile(r"^sweep(\.[\w\[\]\-.]+)?:|^[\w\-.]+\.toml:|^scenario:|^[\w\-.\[\]]+:")
+
+
+@settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(mutated_sweep())
+def test_a_mutated_sweep_loads_or_names_a_field(case):
+    import tempfile
+    from pathlib import Path
+
+    from manipctl.sweep import load_sweep
+
+    name, doc = case
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder) / f"{name}.toml"
+        path.write_text(_toml(doc))
+        try:
+            load_sweep(path)
+        except InputError as exc:
+            msg = str(exc)
+            assert "\n" not in msg and SWEEP_FIELD.match(msg), msg
+        assert sorted(p.name for p in Path(folder).iterdir()) == [path.name]  # wrote nothing
+
+
+def test_the_toml_writer_round_trips_the_shipped_sweeps():
+    for doc in SWEEPS.values():
+        assert tomllib.loads(_toml(doc)) == doc

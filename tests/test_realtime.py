@@ -2,7 +2,6 @@
 limits, no allocation, and the 1 kHz MuJoCo example against fixed-step simulation."""
 
 import runpy
-import tracemalloc
 from pathlib import Path
 
 import numpy as np
@@ -79,16 +78,75 @@ def test_task_space_law_needs_its_measurement():
     assert np.array_equal(u, u_ref)
 
 
-def test_no_allocation_in_the_hot_path():
+NRT_PROBE = """
+import numpy as np
+from numba import njit
+from numba.core.runtime import rtsys
+import manipctl as mc
+from manipctl.realtime import StepController
+
+@njit
+def drive(step, t0, n, h, q, dq, x, dx, buf, gains, mp, rp, lay):
+    faults = 0
+    for k in range(1, n + 1):
+        faults += step(t0 + k * h, q, dq, x, dx, True, buf, gains, mp, rp, lay)
+    return faults
+
+arm = mc.TwoLinkArm()
+wrong = arm.scaled(1.1, ["m1", "m2", "l1", "l2"])
+joint, task = mc.Reference.eq107(), mc.Reference.setpoint([0.1, 0.3], space="task")
+laws = {
+    "pid-gravity": (mc.PIDGravity(wrong, Kp=10, Ki=2, Kv=5), joint),
+    "slotine-li": (mc.SlotineLi(wrong, Ks=15, lam=10, L=50, theta_hat0=np.zeros(7)), joint),
+    "adaptive-gravity": (mc.AdaptiveGravity(wrong, Kp=10, Kv=5, L=1.0), joint),
+    "task-pd-gravity": (mc.TaskPDGravity(wrong, Kp=1000, Kv=100), task),
+    "approx-jacobian": (mc.ApproxJacobianPD(wrong, Kp=1000, Kv=100, jacobian=wrong), task),
+    "{broken}": (mc.AdaptiveJacobian(wrong, Kp=800, Kv=80, alpha=2, Lk=5, Ld=5), mc.Reference.eq108()),
+}
+q, dq = np.array([0.3, 0.1]), np.array([0.2, -0.1])
+x, dx = arm.fkine(q), arm.jacobian(q) @ dq
+for name, (ctrl, ref) in laws.items():
+    s = StepController(ctrl, ref, rate_hz=1000)
+    args = (s._buf, s._gains, s._mp, s._rp, s._lay)
+    counts, t0, faults = [], 0.0, 0
+    for n in (10, 1000, 3000):  # the first call compiles; then 1000 and 3000 steps
+        before = rtsys.get_allocation_stats().alloc
+        faults += drive(s._step, t0, n, 1e-3, q, dq, x, dx, *args)
+        counts.append(rtsys.get_allocation_stats().alloc - before)
+        t0 += n * 1e-3  # time goes on: every step runs the law (no watchdog fault)
+    print(name, counts[1], counts[2], faults)
+"""
+
+
+@pytest.mark.parametrize("broken", ["adaptive-jacobian"])
+def test_no_allocation_in_the_hot_path(broken):
+    """NRT statistics over compiled loops of 1000 and 3000 steps: the count does not
+    grow with the steps for the laws that claim no allocation (control/base.py). The
+    adaptive-Jacobian law, which still allocates its temporaries, is the control: its
+    count must grow, or the probe would not see an allocation at all."""
+    import os
+    import subprocess
+    import sys
+
+    env = dict(os.environ, NUMBA_NRT_STATS="1")
+    out = subprocess.run([sys.executable, "-c", NRT_PROBE.replace("{broken}", broken)],
+                         capture_output=True, text=True, env=env, check=True).stdout  # fmt: skip
+    counts = {line.split()[0]: tuple(map(int, line.split()[1:])) for line in out.splitlines()}
+    assert len(counts) == 6, out
+    for name, (n1000, n3000, faults) in counts.items():
+        assert faults == 0, name  # every step ran the law
+        if name == broken:
+            assert n3000 > n1000 + 1000, (name, n1000, n3000)  # grows with the steps
+        else:
+            assert n3000 == n1000, (name, n1000, n3000)  # a constant: the call, not the steps
+
+
+def test_step_returns_the_same_buffer():
     sc = StepController(_pid(), REF)
     q, dq = np.array([0.3, 0.1]), np.zeros(2)
     out = sc.step(0.0, q, dq)
-    tracemalloc.start()
-    for k in range(1, 5001):
+    for k in range(1, 100):
         assert sc.step(k * 1e-3, q, dq) is out  # the same buffer, every step
-    current, peak = tracemalloc.get_traced_memory()
-    tracemalloc.stop()
-    assert peak < 2000, peak  # no arrays: a few Python floats at most
 
 
 def test_bad_step_setup():

@@ -9,6 +9,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
@@ -87,6 +88,49 @@ def test_dask_local_cluster_gives_the_same_table(tmp_path):
     assert _table(tmp_path / "dask") == _table(tmp_path / "inproc")
 
 
+def test_dask_scheduler_and_worker_processes_give_the_same_table(tmp_path):
+    """--dask tcp://HOST:PORT with a real `dask scheduler` and `dask worker`, each its
+    own process (as on a cluster), against the in-process table."""
+    import socket
+
+    with socket.socket() as probe:  # a free port for the scheduler
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    address = f"tcp://127.0.0.1:{port}"
+    dask = str(Path(sys.executable).with_name("dask"))
+    env = dict(os.environ, DASK_DISTRIBUTED__WORKER__DAEMON="False")
+    procs = [subprocess.Popen([dask, "scheduler", "--host", "127.0.0.1", "--port", str(port),
+                               "--no-dashboard"], env=env, stdout=subprocess.DEVNULL,
+                              stderr=subprocess.DEVNULL)]  # fmt: skip
+    try:
+        procs.append(subprocess.Popen([dask, "worker", address, "--nworkers", "1", "--nthreads", "1",
+                                       "--no-dashboard"], env=env, stdout=subprocess.DEVNULL,
+                                      stderr=subprocess.DEVNULL))  # fmt: skip
+        from distributed import Client
+
+        deadline = time.time() + 120
+        while True:  # wait for the worker to join
+            try:
+                with Client(address, timeout=5) as c:
+                    if c.scheduler_info()["workers"]:
+                        break
+            except OSError:
+                pass
+            assert time.time() < deadline, "the dask worker did not join in 120 s"
+            time.sleep(1)
+        spec = _spec(tmp_path, runs=2, chunk=2)
+        assert main(["sweep", str(spec), "--out", str(tmp_path / "tcp"), "--dask", address]) == 0
+        with Client(address, timeout=10) as c:  # the chunks ran there, not in this process
+            prefixes = c.run_on_scheduler(lambda dask_scheduler: list(dask_scheduler.task_prefixes))
+        assert "run_chunk" in prefixes, prefixes
+    finally:
+        for p in reversed(procs):
+            p.terminate()
+            p.wait(timeout=30)
+    run_sweep(load_sweep(spec), tmp_path / "inproc")
+    assert _table(tmp_path / "tcp") == _table(tmp_path / "inproc")
+
+
 def test_shipped_specs_run(tmp_path, capsys):
     assert set(builtin_sweeps()) == {"gain-tradeoff", "robustness", "fig7-empirical"}
     assert main(["sweep", "gain-tradeoff", "--out", str(tmp_path / "g")]) == 0
@@ -101,8 +145,9 @@ def test_shipped_specs_run(tmp_path, capsys):
     kps = sorted(by_kp)
     assert all(by_kp[a][0] > by_kp[b][0] for a, b in zip(kps, kps[1:], strict=False))
     assert by_kp[kps[-1]][1] > by_kp[kps[0]][1]
-    assert (tmp_path / "g" / "heat_pd-gravity-mismatch_steady_state_error.png").is_file()
-    assert (tmp_path / "g" / "report.md").is_file()
+    _has_a_picture(tmp_path / "g" / "heat_pd-gravity-mismatch_steady_state_error.png")
+    report = (tmp_path / "g" / "report.md").read_text()
+    assert "heat_pd-gravity-mismatch_steady_state_error.png" in report and "| pd-gravity-mismatch |" in report
     # the other two shipped specs run whole
     s = run_sweep(load_sweep("robustness"), tmp_path / "r")
     pd, sl = s["by_scenario"]["pd-gravity-mismatch"], s["by_scenario"]["slotine-li-setpoint"]
@@ -111,10 +156,23 @@ def test_shipped_specs_run(tmp_path, capsys):
         sl["steady_state_error"]["max"] < 1e-3 < pd["steady_state_error"]["median"]
     )  # no offset left
     s = run_sweep(load_sweep("fig7-empirical"), tmp_path / "f")
-    assert (
-        s["runs"] == 48
-        and (tmp_path / "f" / "heat_approx-jacobian-setpoint_final_error.png").is_file()
-    )
+    assert s["runs"] == 48
+    _has_a_picture(tmp_path / "f" / "heat_approx-jacobian-setpoint_final_error.png")
+    for png in (tmp_path / "r").glob("*.png"):  # the robustness histograms
+        _has_a_picture(png)
+    assert len(list((tmp_path / "r").glob("*.png"))) >= 2
+
+
+def _has_a_picture(path):
+    """The figure opens and is not blank: a real image with many colours (a heat map
+    or histogram draws a gradient and bars; an empty axes is white and one grey)."""
+    import matplotlib.image
+
+    img = matplotlib.image.imread(path)
+    assert img.ndim == 3 and img.shape[0] > 200 and img.shape[1] > 200, img.shape
+    colours = np.unique((img[..., :3] * 255).astype(np.uint8).reshape(-1, 3), axis=0)
+    assert len(colours) > 50, (path.name, len(colours))
+    assert img[..., :3].std() > 0.05, path.name
 
 
 def test_reusing_a_folder_for_another_sweep_is_refused(tmp_path):

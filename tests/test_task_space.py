@@ -364,11 +364,19 @@ def test_bad_task_space_files_one_line_exit_2(tmp_path, capsys, base, old, new, 
 
 
 def test_good_task_space_files_run(tmp_path):
+    """Both files run to their end: exit 0 (no claims, no divergence), status ok, and the
+    task error shrinks over the half second."""
+    import json
+
     for text in (BASE, APPROX):
         p = tmp_path / "s.toml"
         p.write_text(text)
-        assert main(["run", str(p), "--out", str(tmp_path / "o")]) in (0, 1)
-        assert (tmp_path / "o" / "mine" / "trajectory.npz").exists()
+        assert main(["run", str(p), "--out", str(tmp_path / "o"), "--no-plots"]) == 0
+        m = json.loads((tmp_path / "o" / "mine" / "metrics.json").read_text())
+        assert m["status"] == "ok" and m["t_final"] == pytest.approx(0.5)
+        with np.load(tmp_path / "o" / "mine" / "trajectory.npz") as z:
+            e = np.linalg.norm(z["x"] - z["x_d"], axis=1)
+        assert e[-1] < 0.5 * e[0], (e[0], e[-1])
 
 
 def test_adaptive_jacobian_over_seeds_0_to_19():

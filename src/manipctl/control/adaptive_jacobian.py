@@ -152,10 +152,10 @@ def _reference_rates(q, dq, x, dx, ref, thk, dthk, alpha, model, mp, gains, Jh, 
             for k in range(pk):
                 acc += Ykd[i, k] * thk[k] + Yk[i, k] * dthk[k]
             Jd[i, j] = acc
-    A = np.empty((m, m))
-    rhs = np.empty(m)
-    sol = np.empty(m)
     if n == m:
+        A = np.empty((m, m))
+        rhs = np.empty(m)
+        sol = np.empty(m)
         ok = pinv_apply(Jh, xr, A, rhs, sol, dqr)
         for i in range(m):
             acc = 0.0
@@ -167,6 +167,23 @@ def _reference_rates(q, dq, x, dx, ref, thk, dthk, alpha, model, mp, gains, Jh, 
     psi = np.empty(n)
     dpsi = np.empty(n)
     _nullspace(q, gains, psi, dpsi, dq)
+    return pinv_rates(Jh, Jd, xr, xrr, psi, dpsi, dqr, ddqr)
+
+
+@njit(cache=True, inline="always")
+def pinv_rates(Jh, Jd, xr, xrr, psi, dpsi, dqr, ddqr):
+    """The redundant reference velocity (Eq. 105) and its exact derivative, for any
+    law with an estimated Jacobian Ĵ (m, n), n > m, and its rate Jd = dĴ/dt:
+
+        dq_r = Ĵ^T A^-1 (x_r - Ĵ psi) + psi,  A = Ĵ Ĵ^T,
+
+    with x_r (m,) and its rate xrr, psi (n,) and its rate dpsi. With w = A^-1 r,
+    r = x_r - Ĵ psi: ddq_r = dĴ^T w + Ĵ^T A^-1 (dr - dA w) + dpsi, where
+    dr = xrr - dĴ psi - Ĵ dpsi and dA = dĴ Ĵ^T + Ĵ dĴ^T. False where A is singular."""
+    m, n = Jh.shape
+    A = np.empty((m, m))
+    rhs = np.empty(m)
+    sol = np.empty(m)
     r = np.empty(m)
     dr = np.empty(m)
     for i in range(m):

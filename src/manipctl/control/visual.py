@@ -39,7 +39,8 @@ derivative of dq_r: with r = ẑ dx_r, y = (Ĵ Ĵ^T)^-1 r and Ĵ' = dĴ/dt,
 
     ddq_r = Ĵ^+ (r' - Ĵ' dq_r) + (I - Ĵ^+ Ĵ) Ĵ'^T y,
 
-whose last term vanishes when Ĵ is square. Ĵ' v = Ydot_k(v) theta_k^ + Y_k(v)
+whose last term vanishes when Ĵ is square. The redundant case is Eq. 105's reference
+with psi = 0, computed by the adaptive-Jacobian law's own ``pinv_rates``. Ĵ' v = Ydot_k(v) theta_k^ + Y_k(v)
 theta_k^' for a held v.
 
 With Ĵ s = ẑ (Ddx + alpha Dx) - Y_k Dtheta_k + Y_z Dtheta_z, the Lyapunov function
@@ -77,6 +78,7 @@ from .adaptive import (
     adaptation_block,
     adaptation_blocks,
 )
+from .adaptive_jacobian import pinv_rates
 from .approx_jacobian import SINGULAR_FLAG, lu_solve
 from .base import Controller, gain_matrix, half_quadratic, kinetic, positive_scalar
 from .layout import Block, LawLayout, flag, scalar, start, vec
@@ -435,20 +437,7 @@ def _reference_velocity(Jh, zh, dzh, xr, xrr, x, dx, yz, dq, thk, dthk, dqr, ddq
         _minus_jhat_dot_v(x, dx, yz, dq, dqr, thk, dthk, r2)
         A = Jh.copy()
         return lu_solve(A, r2, 2, ddqr) and ok
-    # redundant: Ĵ^+ = Ĵ^T G^-1, G = Ĵ Ĵ^T (2 x 2)
-    G = np.empty((2, 2))
-    for i in range(2):
-        for k in range(2):
-            acc = 0.0
-            for j in range(n):
-                acc += Jh[i, j] * Jh[k, j]
-            G[i, k] = acc
-    y = np.empty(2)
-    A = G.copy()
-    ok = lu_solve(A, r, 2, y)
-    for j in range(n):
-        dqr[j] = Jh[0, j] * y[0] + Jh[1, j] * y[1]
-    # Ĵ' as a matrix: its columns are Ĵ' e_j
+    # redundant: the pseudo-inverse reference of Eq. 105 with psi = 0, given Ĵ'
     Jd = np.empty((2, n))
     e = np.zeros(n)
     jd = np.empty(2)
@@ -458,19 +447,8 @@ def _reference_velocity(Jh, zh, dzh, xr, xrr, x, dx, yz, dq, thk, dthk, dqr, ddq
         _minus_jhat_dot_v(x, dx, yz, dq, e, thk, dthk, jd)
         e[j] = 0.0
         Jd[0, j], Jd[1, j] = -jd[0], -jd[1]
-    # b = Ĵ'^T y; ddq_r = Ĵ^+ (r' - Ĵ' dq_r - Ĵ b) + b
-    b = np.empty(n)
-    for j in range(n):
-        b[j] = Jd[0, j] * y[0] + Jd[1, j] * y[1]
-    for i in range(2):
-        for j in range(n):
-            r2[i] -= Jd[i, j] * dqr[j] + Jh[i, j] * b[j]
-    y2 = np.empty(2)
-    A = G.copy()
-    ok = lu_solve(A, r2, 2, y2) and ok
-    for j in range(n):
-        ddqr[j] = Jh[0, j] * y2[0] + Jh[1, j] * y2[1] + b[j]
-    return ok
+    zero = np.zeros(n)
+    return pinv_rates(Jh, Jd, r, r2, zero, zero, dqr, ddqr)
 
 
 @njit(cache=True)

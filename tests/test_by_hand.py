@@ -1,0 +1,169 @@
+"""Laws, dynamics and Lyapunov functions recomputed by hand, away from the states
+where they are trivial: M, C, g from the hand regressor (tests/hand.py, Example 2)
+instead of the kernels; PD + gravity, the saturated PID (tanh and flat) and Kelly's
+adaptive gravity at random states with dq != 0; V of Eq. 22 and Eq. 30; and what the
+projection does to dV/dt."""
+
+import math
+
+import numpy as np
+import pytest
+
+import manipctl as mc
+from hand import gravity_regressor_by_hand, regressor_by_hand  # the tests' own formulas
+from manipctl import kernel_types as kt
+from manipctl.control.adaptive import AdaptiveGravity, SlotineLi
+
+ARM = mc.TwoLinkArm()
+THETA = ARM.dynamic_params
+PHI = ARM.gravity_params
+KP = np.array([[12.0, 2.0], [2.0, 8.0]])  # symmetric positive definite, not diagonal
+KV = np.array([[5.0, 1.0], [1.0, 4.0]])
+RNG = np.random.default_rng(11)
+STATES = [(RNG.uniform(-3, 3, 2), RNG.normal(size=2), RNG.uniform(-2, 2, 2)) for _ in range(25)]
+
+
+def _M(q):
+    """M(q) from the hand regressor: Y(q, 0, 0, e_j) theta = M e_j + g."""
+    g = regressor_by_hand(q, np.zeros(2), np.zeros(2), np.zeros(2)) @ THETA
+    return np.column_stack([regressor_by_hand(q, np.zeros(2), np.zeros(2), e) @ THETA - g
+                            for e in np.eye(2)])  # fmt: skip
+
+
+def _bias(q, dq):
+    """C(q, dq) dq + D dq + g(q) from the hand regressor."""
+    return regressor_by_hand(q, dq, dq, np.zeros(2)) @ THETA
+
+
+def _tip(q, arm=ARM):
+    return np.array([arm.l1 * math.cos(q[0]) + arm.l2 * math.cos(q[0] + q[1]),
+                     arm.l1 * math.sin(q[0]) + arm.l2 * math.sin(q[0] + q[1])])  # fmt: skip
+
+
+def test_forward_dynamics_against_the_hand_model():
+    """Eq. 3 solved with the hand M and bias: not the kernels' own M, C, g."""
+    for q, dq, _ in STATES:
+        u = RNG.normal(scale=20, size=2)
+        ddq = np.linalg.solve(_M(q), u - _bias(q, dq))
+        assert np.allclose(ARM.forward_dynamics(q, dq, u), ddq, rtol=1e-12, atol=1e-12)
+        assert np.allclose(ARM.inverse_dynamics(q, dq, ddq), u, rtol=1e-12, atol=1e-11)
+
+
+def test_pd_gravity_at_random_states():
+    """Eq. 20: u = -Kv dq - Kp (q - q_d) + g^(q), with full gain matrices, away from rest."""
+    wrong = ARM.scaled(1.1, ["m1", "m2", "l1", "l2"])
+    ctrl = mc.PDGravity(wrong, KP, KV)
+    for q, dq, qd in STATES:
+        ref = [*qd, 0, 0, 0, 0]
+        u, _ = ctrl.law(0.0, q, dq, [0, 0], [0, 0], [], ref)
+        g_hat = gravity_regressor_by_hand(q) @ wrong.gravity_params
+        assert np.allclose(u, -KV @ dq - KP @ (q - qd) + g_hat, rtol=1e-13, atol=1e-12)
+
+
+def _s(kind, level, e):
+    if kind == "tanh":
+        return level * np.tanh(e / level)
+    inside = np.abs(e) < level
+    return np.where(inside, e - e * np.abs(e) / (2 * level), np.sign(e) * level / 2)
+
+
+@pytest.mark.parametrize("kind", ["tanh", "flat"])
+def test_saturated_pid_torque_and_integral(kind):
+    """Eq. 36: u = -Kv dq - Kp q~ - Ki z, z' = s(q~), for both saturations; the flat
+    one both inside its level and beyond it (where s is exactly +-level/2)."""
+    Ki = np.array([[3.0, 0.5], [0.5, 2.0]])
+    ctrl = mc.SaturatedPID(ARM, KP, Ki, KV, saturation=kind, level=0.3)
+    beyond = 0
+    for q, dq, qd in STATES:
+        z = RNG.normal(size=2)
+        e = q - qd
+        u, dz = ctrl.law(0.0, q, dq, [0, 0], [0, 0], z, [*qd, 0, 0, 0, 0])
+        assert np.allclose(u, -KV @ dq - KP @ e - Ki @ z, rtol=1e-13, atol=1e-12)
+        assert np.allclose(dz, _s(kind, 0.3, e), rtol=1e-13, atol=1e-14)
+        beyond += int(np.any(np.abs(e) > 0.3))
+    assert beyond > 5  # the saturated branch was exercised
+
+
+def test_flat_saturation_inside_an_adaptive_law():
+    """Eq. 38 with the flat s(.): phi^' = -L Z^T (dq + alpha s(q~))."""
+    ctrl = AdaptiveGravity(ARM, KP, KV, L=[4.0, 3.0], alpha=2.0, saturation="flat", level=0.2)
+    for q, dq, qd in STATES[:10]:
+        z = PHI + RNG.normal(size=2)
+        u, dz = ctrl.law(0.0, q, dq, [0, 0], [0, 0], z, [*qd, 0, 0, 0, 0])
+        Z = gravity_regressor_by_hand(q)
+        assert np.allclose(u, -KV @ dq - KP @ (q - qd) + Z @ z, rtol=1e-13, atol=1e-12)
+        assert np.allclose(dz, -np.diag([4.0, 3.0]) @ Z.T @ (dq + 2.0 * _s("flat", 0.2, q - qd)),
+                           rtol=1e-13, atol=1e-12)  # fmt: skip
+
+
+def test_kelly_variant_with_motion():
+    """Kelly's variant (Z at q_d) with dq != 0: u = -Kp q~ - Kv dq + Z(q_d) phi^ and
+    phi^' = -L Z(q_d)^T (dq + alpha s(q~))."""
+    ctrl = AdaptiveGravity(ARM, KP, KV, L=[4.0, 3.0], alpha=1.5, level=0.3, desired=True)
+    for q, dq, qd in STATES[:10]:
+        z = PHI * RNG.uniform(0.5, 1.5, 2)
+        u, dz = ctrl.law(0.0, q, dq, [0, 0], [0, 0], z, [*qd, 0, 0, 0, 0])
+        Zd = gravity_regressor_by_hand(qd)
+        assert np.allclose(u, -KP @ (q - qd) - KV @ dq + Zd @ z, rtol=1e-13, atol=1e-12)
+        assert np.allclose(dz, -np.diag([4.0, 3.0]) @ Zd.T @ (dq + 1.5 * _s("tanh", 0.3, q - qd)),
+                           rtol=1e-13, atol=1e-12)  # fmt: skip
+
+
+def _V(ctrl, q, dq, z, ref):
+    x, dx = ARM.fkine(q), ARM.jacobian(q) @ dq
+    pp = kt.model_pointers(ARM.kernels)
+    truth = ctrl.lyapunov_truth(ARM)
+    return ctrl.lyapunov_kernel(0.0, q, dq, x, dx, z, ref, ctrl.gains, pp, ARM.params,
+                                np.zeros(0) if truth is None else truth)  # fmt: skip
+
+
+def test_V_of_eq_22_by_hand():
+    """V = 1/2 dq^T M(q) dq + 1/2 q~^T Kp q~ with the hand M."""
+    ctrl = mc.PDGravity(ARM, KP, KV)
+    for q, dq, qd in STATES:
+        e = q - qd
+        expected = 0.5 * dq @ _M(q) @ dq + 0.5 * e @ KP @ e
+        assert _V(ctrl, q, dq, np.zeros(0), np.array([*qd, 0, 0, 0, 0])) == pytest.approx(expected, rel=1e-13)
+
+
+def test_V_of_eq_30_by_hand():
+    """V = 1/2 dq^T M(q) dq + 1/2 x~^T Kp x~, x from the arm's geometry by hand."""
+    ctrl = mc.TaskPDGravity(ARM, 100 * KP, 10 * KV)
+    for q, dq, _ in STATES:
+        xd = np.array([0.1, 0.25])
+        ex = _tip(q) - xd
+        expected = 0.5 * dq @ _M(q) @ dq + 0.5 * ex @ (100 * KP) @ ex
+        assert _V(ctrl, q, dq, np.zeros(0), np.array([*xd, 0, 0, 0, 0])) == pytest.approx(expected, rel=1e-13)
+
+
+def test_projection_only_lowers_dV():
+    """Remark 6: with theta inside the bounds, the projected update changes dV/dt by
+    (theta^ - theta)^T L^-1 (proj(tau) - tau) <= 0. Checked on Slotine-Li at estimates
+    inside the boundary layer, where the projection acts: dV/dt = -s^T (Ks + D) s plus
+    that term, and the term is negative where the update points outwards."""
+    from test_adaptive import _closed_loop_dV
+
+    L = np.array([50.0, 40.0, 30.0, 20.0, 10.0, 5.0, 60.0])
+    lo, hi = 0.5 * THETA, 1.5 * THETA
+    proj = SlotineLi(ARM, Ks=[15, 12], lam=10, L=L,
+                     projection={"lower": lo, "upper": hi, "layer": 0.1})  # fmt: skip
+    free = SlotineLi(ARM, Ks=[15, 12], lam=10, L=L)
+    ref = mc.Reference.eq107()
+    acted = 0
+    for _ in range(40):
+        t = RNG.uniform(0, 10)
+        q, dq = RNG.normal(size=(2, 2))
+        z = np.where(RNG.random(7) < 0.5, lo, hi) + RNG.uniform(-0.04, 0.04, 7) * (hi - lo)
+        z = np.clip(z, lo, hi)  # in the outer layer of the box
+        r = ref(t)
+        x, dx = ARM.fkine(q), ARM.jacobian(q) @ dq
+        _, dz = proj.law(t, q, dq, x, dx, z, r)
+        _, tau = free.law(t, q, dq, x, dx, z, r)
+        extra = (z - THETA) @ ((dz - tau) / L)
+        assert extra <= 1e-12  # the projection never raises dV/dt
+        acted += int(extra < -1e-9)
+        s = dq - r[2:4] + 10 * (q - r[:2])
+        expected = -s @ (ARM.damping(q) + np.diag([15.0, 12.0])) @ s + extra
+        got = _closed_loop_dV(proj, ARM, ref, t, q, dq, z)
+        assert got == pytest.approx(expected, rel=1e-6, abs=1e-6)
+    assert acted > 10  # the projection was active in most of the draws

@@ -1,0 +1,180 @@
+"""Every claim kind can fail: each is evaluated on hand-made results whose answer is
+known, once where it must hold and once where it must not. Every "all claims hold"
+test elsewhere trusts these classes. And compute_metrics against hand-computed values."""
+
+import numpy as np
+import pytest
+
+from manipctl.analysis import setpoint_offset
+from manipctl.claims import KINDS
+from manipctl.fileformat import validate
+from manipctl.results import SimResult, compute_metrics
+from manipctl.scenarios import load_scenario
+
+T = np.linspace(0.0, 10.0, 101)  # 0.1 s samples
+E = np.exp(-T)  # an error norm that halves every 0.69 s: e(t) = exp(-t) rad
+
+
+def _result(err=E, t=T, V=None, status="ok", u=None, metrics=None) -> SimResult:
+    """A joint-space run whose error is [err, 0] rad (q_d = 0)."""
+    n = t.size
+    q = np.column_stack([err, np.zeros(n)])
+    zero = np.zeros((n, 2))
+    res = SimResult(t=t, q=q, dq=zero, u=zero if u is None else u, x=zero, dx=zero, pos_d=zero,
+                    vel_d=zero, acc_d=zero, space="joint", V=V, status=status)  # fmt: skip
+    res.metrics = compute_metrics(res)
+    res.metrics.update(metrics or {})
+    return res
+
+
+SC = load_scenario("pd-gravity")  # t_final = 20 s: the claims that read the end use it
+
+
+class _Sc:  # a scenario whose run ends at 10 s, like the results above
+    sim = {"t_final": 10.0}
+
+
+def _claim(**table):
+    return validate(KINDS[table["kind"]], table)
+
+
+def _passed(claim, res, scenario=_Sc, others=None) -> bool:
+    return claim.evaluate(scenario, res, others or {})["passed"]
+
+
+def test_error_below():
+    at5 = float(np.exp(-5.0))
+    assert _passed(_claim(kind="error_below", at=5, threshold=1.01 * at5), _result())
+    assert not _passed(_claim(kind="error_below", at=5, threshold=0.99 * at5), _result())
+    assert not _passed(_claim(kind="error_below", at=5.05, threshold=1.0), _result())  # no sample
+    # default: the end of the run (10 s)
+    assert _passed(_claim(kind="error_below", threshold=1.01 * E[-1]), _result())
+    assert not _passed(_claim(kind="error_below", threshold=0.99 * E[-1]), _result())
+
+
+def test_error_window_max_and_rms():
+    w = (T >= 2) & (T <= 4)
+    mx, rms = E[w].max(), float(np.sqrt(np.mean(E[w] ** 2)))
+    for stat, v in (("max", mx), ("rms", rms)):
+        ok = _claim(kind="error_window", window=[2, 4], statistic=stat, threshold=1.01 * v)
+        bad = _claim(kind="error_window", window=[2, 4], statistic=stat, threshold=0.99 * v)
+        assert _passed(ok, _result()) and not _passed(bad, _result())
+    assert rms < 0.99 * mx  # the two statistics differ here, so each is really read
+    # a window past the end of the run cannot hold
+    assert not _passed(_claim(kind="error_window", window=[9, 12], threshold=1.0), _result())
+
+
+def test_error_shrinks():
+    assert _passed(_claim(kind="error_shrinks", window=[5, 10], than=[0, 5]), _result())
+    assert not _passed(_claim(kind="error_shrinks", window=[0, 5], than=[5, 10]), _result())
+
+
+def test_steady_state_below():
+    last = E[T >= 9.0].max()  # the last 10 % of the run
+    assert _passed(_claim(kind="steady_state_below", threshold=1.01 * last), _result())
+    assert not _passed(_claim(kind="steady_state_below", threshold=0.99 * last), _result())
+    assert not _passed(_claim(kind="steady_state_below", threshold=1.0), _result(status="diverged"))
+
+
+def test_parameters_converge_both_relations():
+    res = _result(metrics={"parameter_error_relative_max_final": 0.03})
+    assert _passed(_claim(kind="parameters_converge", threshold=0.05), res)
+    assert not _passed(_claim(kind="parameters_converge", threshold=0.02), res)
+    assert _passed(_claim(kind="parameters_converge", threshold=0.02, relation=">"), res)
+    assert not _passed(_claim(kind="parameters_converge", threshold=0.05, relation=">"), res)
+    assert not _passed(_claim(kind="parameters_converge", threshold=0.05), _result())  # no estimate
+
+
+def test_estimate_within_bounds():
+    claim = _claim(kind="estimate_within_bounds")
+    assert _passed(claim, _result(metrics={"projection_inside_bounds": True}))
+    assert not _passed(claim, _result(metrics={"projection_inside_bounds": False}))
+    assert not _passed(claim, _result())  # no projection
+
+
+def test_diverges():
+    late = _result(err=np.exp(T - 5.0))  # grows: 1 rad at 5 s, 148 rad at 10 s
+    assert _passed(_claim(kind="diverges", window=[5, 10], threshold=100), late)
+    assert not _passed(_claim(kind="diverges", window=[5, 10], threshold=200), late)
+    assert not _passed(_claim(kind="diverges", window=[0, 10], threshold=1.5), _result())
+    assert _passed(_claim(kind="diverges", window=[0, 10], threshold=1e9), _result(status="diverged"))
+
+
+def test_offset_matches_root():
+    sc = load_scenario("pd-gravity-mismatch")
+    q_d = sc.reference(0.0)[:2]
+    root = setpoint_offset(sc.plant, sc.model, sc.controller().Kp, q_d)
+    t = np.linspace(0, sc.sim["t_final"], 11)
+
+    def ending_at(offset):
+        res = _result(err=np.zeros(t.size), t=t)
+        res.q[-1] = offset  # q - q_d with q_d = 0 in the hand-made run
+        return res
+
+    claim = _claim(kind="offset_matches_root", threshold=1e-6)
+    assert np.abs(root).max() > 1e-3  # a real offset, not zero
+    assert _passed(claim, ending_at(root + 5e-7), sc)
+    assert not _passed(claim, ending_at(root + 2e-6), sc)
+
+
+def test_compare():
+    small, large = _result(), _result(err=2 * E)
+    claim = _claim(kind="compare", metric="final_error", other="b", relation="<")
+    assert _passed(claim, small, others={"b": large})
+    assert not _passed(claim, large, others={"b": small})
+    assert not _passed(claim, small, others={})  # the other was not run
+    factor = _claim(kind="compare", metric="final_error", other="b", relation="<", factor=0.4)
+    assert not _passed(factor, small, others={"b": large})  # 1 < 0.4 * 2 is false
+    flipped = _claim(kind="compare", metric="peak_abs_u", other="b", relation=">")
+    u = np.ones((T.size, 2))
+    assert _passed(flipped, _result(u=3 * u), others={"b": _result(u=u)})
+
+
+def test_lyapunov_nonincreasing():
+    claim = _claim(kind="lyapunov_nonincreasing", relative_tolerance=1e-6)
+    falling = np.exp(-2 * T)
+    assert _passed(claim, _result(V=falling))
+    bump = falling.copy()
+    bump[50] = bump[49] + 1e-5  # a rise of 1e-5 V(0) between two samples: ten times the tolerance
+    assert not _passed(claim, _result(V=bump))
+    assert not _passed(claim, _result())  # no V
+
+
+def test_status_ok():
+    claim = _claim(kind="status_ok")
+    assert _passed(claim, _result())
+    assert not _passed(claim, _result(status="diverged"))
+
+
+def test_every_kind_has_its_test_here():
+    tests = [name for name in globals() if name.startswith("test_")]
+    missing = [k for k in KINDS if not any(t == f"test_{k}" or t.startswith(f"test_{k}_") for t in tests)]
+    assert not missing, missing
+
+
+def test_claims_beyond_a_shorter_run_are_not_evaluated():
+    short = _result()  # ends at 10 s; pd-gravity's own run is 20 s
+    rec = _claim(kind="steady_state_below", threshold=1.0).record(SC, short, {})
+    assert rec["passed"] is None and "not evaluated" in rec["note"]
+    rec = _claim(kind="error_below", at=5, threshold=1.0).record(SC, short, {})
+    assert rec["passed"] is True  # 5 s lies inside the run
+
+
+# -- compute_metrics against hand computation ------------------------------------------
+
+
+def test_compute_metrics_by_hand():
+    t = np.linspace(0.0, 10.0, 11)  # 1 s samples
+    err = np.array([1.0, 0.5, 0.3, 0.03, 0.01, 0.021, 0.005, 0.004, 0.003, 0.002, 0.001])
+    u = np.column_stack([np.arange(11.0), -2 * np.arange(11.0)])
+    V = np.array([5.0, 4.0, 4.5, 3.0, 2.0, 1.0, 1.0, 0.5, 0.4, 0.3, 0.2])
+    m = _result(err=err, t=t, u=u, V=V).metrics
+    assert m["final_error"] == 0.001 and m["t_final"] == 10.0
+    assert m["final_error_vector"] == [0.001, 0.0]
+    assert m["steady_state_error"] == 0.002  # the samples in [9, 10] s: max(0.002, 0.001)
+    assert m["peak_abs_u"] == [10.0, 20.0]
+    assert m["settling_time_2pct"] == 6.0  # 0.021 at 5 s is the last sample above 2 % of e(0)
+    assert m["V0"] == 5.0 and m["V_final"] == 0.2
+    assert m["V_max_increase"] == 0.5  # 4.0 -> 4.5
+    assert m["V_max_increase_relative"] == pytest.approx(0.5 / 5.0)
+    assert m["error_unit"] == "rad"
