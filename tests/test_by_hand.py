@@ -21,6 +21,8 @@ KP = np.array([[12.0, 2.0], [2.0, 8.0]])  # symmetric positive definite, not dia
 KV = np.array([[5.0, 1.0], [1.0, 4.0]])
 RNG = np.random.default_rng(11)
 STATES = [(RNG.uniform(-3, 3, 2), RNG.normal(size=2), RNG.uniform(-2, 2, 2)) for _ in range(25)]
+#: states near their set-point (|q - q_d| ~ 0.15 rad): inside a saturation's level
+NEAR = [(qd + RNG.normal(scale=0.15, size=2), dq, qd) for _, dq, qd in STATES]
 
 
 def _M(q):
@@ -73,21 +75,22 @@ def test_saturated_pid_torque_and_integral(kind):
     one both inside its level and beyond it (where s is exactly +-level/2)."""
     Ki = np.array([[3.0, 0.5], [0.5, 2.0]])
     ctrl = mc.SaturatedPID(ARM, KP, Ki, KV, saturation=kind, level=0.3)
-    beyond = 0
-    for q, dq, qd in STATES:
+    beyond = inside = 0
+    for q, dq, qd in STATES + NEAR:
         z = RNG.normal(size=2)
         e = q - qd
         u, dz = ctrl.law(0.0, q, dq, [0, 0], [0, 0], z, [*qd, 0, 0, 0, 0])
         assert np.allclose(u, -KV @ dq - KP @ e - Ki @ z, rtol=1e-13, atol=1e-12)
         assert np.allclose(dz, _s(kind, 0.3, e), rtol=1e-13, atol=1e-14)
-        beyond += int(np.any(np.abs(e) > 0.3))
-    assert beyond > 5  # the saturated branch was exercised
+        beyond += int(np.sum(np.abs(e) > 0.3))
+        inside += int(np.sum(np.abs(e) < 0.3))
+    assert beyond > 10 and inside > 10  # both branches of s(.) were exercised
 
 
 def test_flat_saturation_inside_an_adaptive_law():
     """Eq. 38 with the flat s(.): phi^' = -L Z^T (dq + alpha s(q~))."""
     ctrl = AdaptiveGravity(ARM, KP, KV, L=[4.0, 3.0], alpha=2.0, saturation="flat", level=0.2)
-    for q, dq, qd in STATES[:10]:
+    for q, dq, qd in STATES[:10] + NEAR[:10]:  # beyond the level and inside it
         z = PHI + RNG.normal(size=2)
         u, dz = ctrl.law(0.0, q, dq, [0, 0], [0, 0], z, [*qd, 0, 0, 0, 0])
         Z = gravity_regressor_by_hand(q)
@@ -167,3 +170,51 @@ def test_projection_only_lowers_dV():
         got = _closed_loop_dV(proj, ARM, ref, t, q, dq, z)
         assert got == pytest.approx(expected, rel=1e-6, abs=1e-6)
     assert acted > 10  # the projection was active in most of the draws
+
+
+def test_eq_105_redundant_law_by_hand():
+    """The redundant adaptive-Jacobian law on a 3-joint planar arm (m = 2) against
+    NumPy: dq_r = Ĵ^+ dx_r + (I - Ĵ^+ Ĵ) psi (Eq. 105, psi = -k W (q - c)) built from
+    the robot's regressors, ddq_r by a central difference of that dq_r along the flow,
+    then u (Eq. 90), both updates (Eq. 91-92) and dV/dt (Eq. 96, which Eq. 105 keeps)."""
+    from manipctl.robots.urdf import UrdfRobot
+    from test_adaptive import _closed_loop_dV
+
+    arm = UrdfRobot.planar([0.3, 0.25, 0.2])
+    k, c, w = 2.0, np.array([0.3, -0.5, 0.4]), np.array([1.0, 0.5, 2.0])
+    ctrl = mc.AdaptiveJacobian(arm, Kp=200, Kv=30, alpha=2, Lk=3, Ld=2, nullspace_gain=k,
+                               nullspace_center=c, nullspace_weights=w)  # fmt: skip
+    ref = mc.Reference([0.3, 0.2], terms=[([0.05, 0.05], [1.0, 1.0], [0.0, 1.5])], space="task")
+    pk = arm.p_k
+    alpha, Kp, Kv = 2.0, 200.0 * np.eye(2), 30.0 * np.eye(2)
+
+    def dqr_of(t, q, z):
+        thk = z[:pk]
+        r = ref(t)
+        Jh = np.column_stack([arm.kinematic_regressor(q, e) @ thk for e in np.eye(3)])
+        xr = r[2:4] - alpha * (arm.fkine(q) - r[:2])
+        Jp = np.linalg.pinv(Jh)
+        return Jp @ xr + (np.eye(3) - Jp @ Jh) @ (-k * w * (q - c)), Jh
+
+    for _ in range(5):
+        t = RNG.uniform(0, 6)
+        q, dq = np.array([0.4, 0.9, 0.6]) + RNG.normal(scale=0.2, size=3), RNG.normal(scale=0.3, size=3)
+        z = ctrl.z0 * (1 + 0.05 * RNG.normal(size=ctrl.nz))
+        x, dx = arm.fkine(q), arm.jacobian(q) @ dq
+        r = ref(t)
+        u, dz = ctrl.law(t, q, dq, x, dx, z, r)
+        ddq = arm.forward_dynamics(q, dq, u)
+        h = 1e-6
+        ddqr = (dqr_of(t + h, q + h * dq, z + h * dz)[0] - dqr_of(t - h, q - h * dq, z - h * dz)[0]) / (2 * h)
+        dqr, Jh = dqr_of(t, q, z)
+        ex, edx = x - r[:2], dx - r[2:4]
+        f = Kv @ edx + Kp @ ex
+        s = dq - dqr
+        Y = arm.regressor(q, dq, dqr, ddqr)
+        u_hand = -Jh.T @ f + Y @ z[pk:]
+        assert np.allclose(u, u_hand, rtol=1e-6, atol=1e-6 * np.abs(u).max()), (u, u_hand)
+        assert np.allclose(dz[:pk], 3.0 * arm.kinematic_regressor(q, dq).T @ f, rtol=1e-12, atol=1e-10)
+        assert np.allclose(dz[pk:], -2.0 * Y.T @ s, rtol=1e-6, atol=1e-6 * np.abs(dz[pk:]).max())
+        expected = -s @ arm.damping(q) @ s - edx @ Kv @ edx - alpha * ex @ Kp @ ex
+        assert _closed_loop_dV(ctrl, arm, ref, t, q, dq, z) == pytest.approx(expected, rel=1e-5)
+        assert not np.allclose(ddq, 0)  # (a state in motion)

@@ -67,6 +67,8 @@ def test_error_window_max_and_rms():
 def test_error_shrinks():
     assert _passed(_claim(kind="error_shrinks", window=[5, 10], than=[0, 5]), _result())
     assert not _passed(_claim(kind="error_shrinks", window=[0, 5], than=[5, 10]), _result())
+    slow = _result(err=1.0 + 0.01 * T)  # grows by 5 % over the run: the later window is larger
+    assert not _passed(_claim(kind="error_shrinks", window=[5, 10], than=[0, 5]), slow)
 
 
 def test_steady_state_below():

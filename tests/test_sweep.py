@@ -9,7 +9,6 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
@@ -164,15 +163,16 @@ def test_shipped_specs_run(tmp_path, capsys):
 
 
 def _has_a_picture(path):
-    """The figure opens and is not blank: a real image with many colours (a heat map
-    or histogram draws a gradient and bars; an empty axes is white and one grey)."""
+    """The figure opens and shows data: a heat map's cells or a histogram's bars are
+    coloured, while axes, ticks and text are white, grey or black. So at least 2 % of
+    the pixels must be coloured (channels differing by more than 0.2); an empty
+    axes with its labels has none."""
     import matplotlib.image
 
-    img = matplotlib.image.imread(path)
+    img = matplotlib.image.imread(path)[..., :3]
     assert img.ndim == 3 and img.shape[0] > 200 and img.shape[1] > 200, img.shape
-    colours = np.unique((img[..., :3] * 255).astype(np.uint8).reshape(-1, 3), axis=0)
-    assert len(colours) > 50, (path.name, len(colours))
-    assert img[..., :3].std() > 0.05, path.name
+    coloured = (img.max(axis=2) - img.min(axis=2)) > 0.2
+    assert coloured.mean() > 0.02, (path.name, float(coloured.mean()))
 
 
 def test_reusing_a_folder_for_another_sweep_is_refused(tmp_path):
