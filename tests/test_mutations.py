@@ -15,6 +15,7 @@ from hypothesis import strategies as st
 
 from manipctl.errors import InputError
 from manipctl.scenarios import builtin_names, parse_scenario
+from manipctl.sweep import builtin_sweeps
 
 FILES = {
     name: tomllib.loads((resources.files("manipctl") / "scenarios" / f"{name}.toml").read_text())
@@ -56,9 +57,11 @@ def _set(doc, path, value, delete=False):
 
 
 @st.composite
-def mutated(draw):
-    name = draw(st.sampled_from(sorted(FILES)))
-    doc = copy.deepcopy(FILES[name])
+def mutated(draw, files=FILES):
+    """One of ``files``, with 1-3 random edits: a value replaced by an odd one, a key
+    or entry deleted, or an unknown key added (to the edited section, or the top)."""
+    name = draw(st.sampled_from(sorted(files)))
+    doc = copy.deepcopy(files[name])
     for _ in range(draw(st.integers(1, 3))):
         paths = _paths(doc)
         if not paths:
@@ -67,8 +70,9 @@ def mutated(draw):
         action = draw(st.sampled_from(["replace", "delete", "unknown"]))
         if action == "delete":
             _set(doc, path, None, delete=True)
-        elif action == "unknown" and isinstance(doc.get(path[0]), dict):
-            doc[path[0]]["no_such_key"] = 1
+        elif action == "unknown":
+            section = doc.get(path[0])
+            (section if isinstance(section, dict) else doc)["no_such_key"] = 1
         else:
             _set(doc, path, copy.deepcopy(draw(ODD)))  # never share a mutable sample
     return name, doc
@@ -98,25 +102,8 @@ def test_every_shipped_file_still_loads(name):
 
 SWEEPS = {
     name: tomllib.loads((resources.files("manipctl") / "sweeps" / f"{name}.toml").read_text())
-    for name in ("gain-tradeoff", "robustness", "fig7-empirical")
+    for name in builtin_sweeps()
 }
-
-
-@st.composite
-def mutated_sweep(draw):
-    name = draw(st.sampled_from(sorted(SWEEPS)))
-    doc = copy.deepcopy(SWEEPS[name])
-    for _ in range(draw(st.integers(1, 3))):
-        paths = _paths(doc)
-        path, _ = draw(st.sampled_from(paths))
-        action = draw(st.sampled_from(["replace", "delete", "unknown"]))
-        if action == "delete":
-            _set(doc, path, None, delete=True)
-        elif action == "unknown":
-            doc["no_such_key"] = 1
-        else:
-            _set(doc, path, copy.deepcopy(draw(ODD)))
-    return name, doc
 
 
 def _toml(doc) -> str:
@@ -141,7 +128,7 @@ SWEEP_FIELD = re.compile(r"^sweep(\.[\w\[\]\-.]+)?:|^[\w\-.]+\.toml:|^scenario:|
 
 
 @settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(mutated_sweep())
+@given(mutated(SWEEPS))
 def test_a_mutated_sweep_loads_or_names_a_field(case):
     import tempfile
     from pathlib import Path

@@ -291,27 +291,17 @@ def test_three_joint_camera_model(three_joints):
 def test_three_joint_dV_closed_form(three_joints):
     """dV/dt = -s^T D s - Ddx^T Kv Ddx - alpha Dx^T Kp Dx with the pseudo-inverse
     reference: it holds only if ddq_r is the exact derivative of dq_r."""
+    from test_adaptive import _closed_loop_dV  # dV/dt along the flow, by a central difference
+
     plant, model, ref, ctrl = three_joints
-    pp = kt.model_pointers(plant.kernels)
-    truth = ctrl.lyapunov_truth(plant)
     pd = model.p_d
     rng = np.random.default_rng(3)
-
-    def V(t, y):
-        q, dq, z = y[:3], y[3:6], y[6:]
-        x, dx = plant.fkine(q), plant.jacobian(q) @ dq
-        return ctrl.lyapunov_kernel(t, q, dq, x, dx, z, ref(t), ctrl.gains, pp, plant.params, truth)
-
     for _ in range(6):
         t = rng.uniform(0, 15)
         q, dq = Q3 + rng.normal(scale=0.1, size=3), rng.normal(scale=0.3, size=3)
         z = ctrl.z0 + rng.normal(scale=0.01, size=ctrl.nz) * np.abs(ctrl.z0)
         x, dx = plant.fkine(q), plant.jacobian(q) @ dq
-        u, dz = ctrl.law(t, q, dq, x, dx, z, ref(t))
-        y = np.concatenate([q, dq, z])
-        f = np.concatenate([dq, plant.forward_dynamics(q, dq, u), dz])
-        d = lambda h: (V(t + h, y + h * f) - V(t - h, y - h * f)) / (2 * h)  # noqa: B023, E731
-        got = (4 * d(1e-6) - d(2e-6)) / 3
+        got = _closed_loop_dV(ctrl, plant, ref, t, q, dq, z)
         r = ref(t)
         ex, edx = x - r[:2], dx - r[2:4]
         sig = np.cumsum(q)

@@ -218,19 +218,14 @@ def adaptive_gravity_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz)
                 key[i] = ref[i]
     else:
         model[kt.GRAVITY_REGRESSOR](q, mp, Z)
+    _times(Z, z, u)  # Z phi^
     for i in range(n):
-        acc = 0.0
-        for j in range(p):
-            acc += Z[i, j] * z[j]  # Z phi^
+        acc = u[i]
         for j in range(n):
             acc -= Kp[i * n + j] * (q[j] - ref[j]) + Kv[i * n + j] * dq[j]
         u[i] = acc  # Eq. 37
         v[i] = dq[i] + alpha * saturate(kind, level, q[i] - ref[i])
-    for j in range(p):
-        acc = 0.0
-        for i in range(n):
-            acc += Z[i, j] * v[i]
-        w[j] = acc  # Z^T (dq + alpha s(q~))
+    _transpose_times(Z, v, w)  # Z^T (dq + alpha s(q~))
     _minus_L_times(gains, G_L, w, tau)  # Eq. 38
     _project(z, tau, gains, G_L, dz)
 

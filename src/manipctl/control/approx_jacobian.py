@@ -43,6 +43,8 @@ from .adaptive import (
     _minus_L_times,
     _no_projection,
     _project,
+    _times,
+    _transpose_times,
     adaptation_blocks,
     attach_adaptation,
 )
@@ -207,11 +209,7 @@ def approx_jacobian_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
         f[i] = acc
     if adaptive:
         model[kt.GRAVITY_REGRESSOR](q, mp, Z)
-        for i in range(n):
-            acc = 0.0
-            for j in range(p):
-                acc += Z[i, j] * z[j]
-            u[i] = acc  # Z phi^ (Eq. 70, 75)
+        _times(Z, z, u)  # Z phi^ (Eq. 70, 75)
     else:
         model[kt.GRAVITY](q, mp, u)  # g(q) (Eq. 55, 74)
     for k in range(n):
@@ -242,11 +240,7 @@ def approx_jacobian_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
                 u[k] = math.nan
     for k in range(n):
         v[k] = dq[k] + alpha * y[k]
-    for j in range(p):
-        acc = 0.0
-        for i in range(n):
-            acc += Z[i, j] * v[i]
-        w[j] = acc
+    _transpose_times(Z, v, w)
     _minus_L_times(gains, J_L, w, tau)  # Eq. 71 / 76
     _project(z, tau, gains, J_L, dz)
 
