@@ -298,7 +298,7 @@ def test_projection_helper():
 
     p = Projection.make({"lower": [0.0, 0.0], "upper": [1.0, 1.0], "layer": 0.1}, 2)
     group = LawLayout(gains=adaptation_blocks())  # the declaration every adaptive law uses
-    g = group.pack({"p": 2}, L=np.eye(2), Linv=np.eye(2), **p.blocks())
+    g = group.pack({"p": 2}, L=np.eye(2), Linv=np.eye(2), diagonal=True, **p.blocks())
     # deep inside: unchanged
     assert np.allclose(proj(np.array([0.5, 0.5]), np.array([3.0, -2.0]), g), [3.0, -2.0])
     # at the upper bound pushing out: stopped; pulling in: unchanged
@@ -308,7 +308,8 @@ def test_projection_helper():
     # at the lower bound pushing out: stopped; at 0.07, c = 2 (0.1 - 0.07) / 0.1 = 0.6
     assert np.allclose(proj(np.array([0.0, 0.07]), np.array([-1.0, -1.0]), g), [0.0, -0.4])
     # off: unchanged
-    off = group.pack({"p": 2}, L=np.eye(2), Linv=np.eye(2), **_no_projection(2))
+    off = group.pack({"p": 2}, L=np.eye(2), Linv=np.eye(2), diagonal=True,
+                       **_no_projection(2))
     assert np.allclose(proj(np.array([5.0, -5.0]), np.array([1.0, -1.0]), off), [1.0, -1.0])
 
 

@@ -101,7 +101,8 @@ laws = {
     "adaptive-gravity": (mc.AdaptiveGravity(wrong, Kp=10, Kv=5, L=1.0), joint),
     "task-pd-gravity": (mc.TaskPDGravity(wrong, Kp=1000, Kv=100), task),
     "approx-jacobian": (mc.ApproxJacobianPD(wrong, Kp=1000, Kv=100, jacobian=wrong), task),
-    "{broken}": (mc.AdaptiveJacobian(wrong, Kp=800, Kv=80, alpha=2, Lk=5, Ld=5), mc.Reference.eq108()),
+    "adaptive-jacobian": (mc.AdaptiveJacobian(wrong, Kp=800, Kv=80, alpha=2, Lk=5, Ld=5),
+                          mc.Reference.eq108()),
 }
 q, dq = np.array([0.3, 0.1]), np.array([0.2, -0.1])
 x, dx = arm.fkine(q), arm.jacobian(q) @ dq
@@ -118,27 +119,23 @@ for name, (ctrl, ref) in laws.items():
 """
 
 
-@pytest.mark.parametrize("broken", ["adaptive-jacobian"])
-def test_no_allocation_in_the_hot_path(broken):
-    """NRT statistics over compiled loops of 1000 and 3000 steps: the count does not
-    grow with the steps for the laws that claim no allocation (control/base.py). The
-    adaptive-Jacobian law, which still allocates its temporaries, is the control: its
-    count must grow, or the probe would not see an allocation at all."""
+def test_no_allocation_in_the_hot_path():
+    """NRT statistics over compiled loops of 1000 and 3000 steps of the whole step
+    path (watchdog, law, torque limits): the count does not grow with the steps.
+    (tests/test_allocation.py covers every law and model kernel, and shows with an
+    allocating kernel that such a count does see allocations.)"""
     import os
     import subprocess
     import sys
 
     env = dict(os.environ, NUMBA_NRT_STATS="1")
-    out = subprocess.run([sys.executable, "-c", NRT_PROBE.replace("{broken}", broken)],
-                         capture_output=True, text=True, env=env, check=True).stdout  # fmt: skip
+    out = subprocess.run([sys.executable, "-c", NRT_PROBE], capture_output=True, text=True,
+                         env=env, check=True).stdout  # fmt: skip
     counts = {line.split()[0]: tuple(map(int, line.split()[1:])) for line in out.splitlines()}
     assert len(counts) == 6, out
     for name, (n1000, n3000, faults) in counts.items():
         assert faults == 0, name  # every step ran the law
-        if name == broken:
-            assert n3000 > n1000 + 1000, (name, n1000, n3000)  # grows with the steps
-        else:
-            assert n3000 == n1000, (name, n1000, n3000)  # a constant: the call, not the steps
+        assert n3000 == n1000, (name, n1000, n3000)  # a constant: the call, not the steps
 
 
 def test_step_returns_the_same_buffer():

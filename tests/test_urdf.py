@@ -305,7 +305,7 @@ def test_redundant_ddq_r_is_the_derivative_of_dq_r():
     """Eq. 105 on the Panda: the kernel's q_r'' against a central difference of q_r'
     recomputed in NumPy (pseudo-inverse and null-space projector) along a run."""
     from manipctl import kernel_types as kt
-    from manipctl.control.adaptive_jacobian import _reference_rates
+    from manipctl.control.adaptive_jacobian import _reference_rates, rates_scratch
 
     sc = load_scenario("panda-adaptive-jacobian")
     ctrl = sc.controller()
@@ -333,7 +333,8 @@ def test_redundant_ddq_r_is_the_derivative_of_dq_r():
         ok = _reference_rates(
             res.q[k], res.dq[k], res.x[k], res.dx[k],
             np.concatenate([res.pos_d[k], res.vel_d[k], res.acc_d[k]]),
-            thk, np.ascontiguousarray(res.dz[k, :pk]), 2.0, mp, r.params, ctrl.gains, Jh, a, b,
+            thk, np.ascontiguousarray(res.dz[k, :pk]), 2.0, mp, r.kernel_params(), ctrl.gains,
+            np.empty(rates_scratch(m, n, pk)), Jh, a, b,
         )  # fmt: skip
         assert ok
         assert np.allclose(a, dq_r(k), atol=1e-10)

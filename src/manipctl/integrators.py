@@ -214,18 +214,9 @@ _FAST = {"cache": True, "error_model": "numpy", "_nrt": False}
 
 @njit(cache=True, inline="always")
 def _forward_dynamics(L, W):
-    """Eq. 3 solved for W.ddq with the plant's own model at W.q, W.dq and torque W.u."""
-    q, dq, M, C, D, b = W.q, W.dq, W.M, W.C, W.D, W.b
-    L.plant[kt.INERTIA](q, L.pp, M)
-    L.plant[kt.CORIOLIS](q, dq, L.pp, C)
-    L.plant[kt.DAMPING](q, L.pp, D)
-    L.plant[kt.GRAVITY](q, L.pp, b)
-    for i in range(L.n):
-        s = W.u[i] - b[i]
-        for j in range(L.n):
-            s -= (C[i, j] + D[i, j]) * dq[j]
-        b[i] = s
-    _solve_spd(M, b, W.ddq)
+    """Eq. 3 solved for W.ddq by the plant's own kernel at W.q, W.dq and torque W.u
+    (NaN where M is not positive definite: the step then fails as diverged)."""
+    L.plant[kt.FORWARD_DYNAMICS](W.q, W.dq, W.u, L.pp, W.ddq)
 
 
 @njit(cache=True, inline="always")

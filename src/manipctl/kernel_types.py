@@ -11,7 +11,7 @@ All kernels write their results into output arguments (the last ones) instead of
 returning new arrays: nothing is allocated per call, which is what a 1 kHz hardware
 loop and a batch of ten thousand runs need.
 
-A robot model is a tuple of ten function pointers, indexed by the constants below::
+A robot model is a tuple of thirteen function pointers, indexed by the constants below::
 
     model[INERTIA](q, p, M)                       M  (n, n)   kg m^2
     model[CORIOLIS](q, dq, p, C)                  C  (n, n)   Christoffel form (Eq. 6)
@@ -23,6 +23,15 @@ A robot model is a tuple of ten function pointers, indexed by the constants belo
     model[KINEMATIC_REGRESSOR](q, dq, p, Y_k)     Y_k (m, p_k) Eq. 16/19
     model[GRAVITY_REGRESSOR](q, p, Z)             Z  (n, p_g)  Eq. 69
     model[KINEMATIC_REGRESSOR_DOT](q, dq, v, p, W) W (m, p_k) d/dt Y_k(q, v) along dq, v fixed
+    model[FORWARD_DYNAMICS](q, dq, u, p, ddq)     ddq (n,)   Eq. 3 solved for ddq
+    model[BIAS](q, dq, p, h)                      h  (n,)     C(q, dq) dq + D dq + g(q)
+    model[REGRESSOR_PRODUCTS](q, dq, dq_r, ddq_r, theta, s, p, tau, w)
+                                  tau = Y theta (n,), w = Y^T s (p_d,): Eq. 45 without Y
+
+The last three are what a simulator and the adaptive laws need per step; a robot
+with recursive dynamics (:mod:`manipctl.robots.chain`) computes them in O(n)
+passes without forming M, C or Y, and a robot with closed forms (the two-link
+arm) computes them from those.
 
 ``p`` is the robot's own parameter vector (for the two-link arm, Table 1).
 """
@@ -57,12 +66,18 @@ REGRESSOR = 6
 KINEMATIC_REGRESSOR = 7
 GRAVITY_REGRESSOR = 8
 KINEMATIC_REGRESSOR_DOT = 9
+FORWARD_DYNAMICS = 10
+BIAS = 11
+REGRESSOR_PRODUCTS = 12
 
 Q_P_MAT = types.void(vec, vec, mat)  # inertia, damping, jacobian, gravity_regressor
 Q_DQ_P_MAT = types.void(vec, vec, vec, mat)  # coriolis, kinematic_regressor
 Q_P_VEC = types.void(vec, vec, vec)  # gravity, fkine
 REGRESSOR_SIG = types.void(vec, vec, vec, vec, vec, mat)
 Q_DQ_V_P_MAT = types.void(vec, vec, vec, vec, mat)  # kinematic_regressor_dot
+Q_DQ_U_P_VEC = types.void(vec, vec, vec, vec, vec)  # forward_dynamics
+Q_DQ_P_VEC = types.void(vec, vec, vec, vec)  # bias
+REGRESSOR_PRODUCTS_SIG = types.void(vec, vec, vec, vec, vec, vec, vec, vec, vec)
 
 MODEL_SIGNATURES = (
     Q_P_MAT,  # INERTIA
@@ -75,6 +90,9 @@ MODEL_SIGNATURES = (
     Q_DQ_P_MAT,  # KINEMATIC_REGRESSOR
     Q_P_MAT,  # GRAVITY_REGRESSOR
     Q_DQ_V_P_MAT,  # KINEMATIC_REGRESSOR_DOT
+    Q_DQ_U_P_VEC,  # FORWARD_DYNAMICS
+    Q_DQ_P_VEC,  # BIAS
+    REGRESSOR_PRODUCTS_SIG,  # REGRESSOR_PRODUCTS
 )
 MODEL = types.Tuple([types.FunctionType(s) for s in MODEL_SIGNATURES])
 
@@ -142,7 +160,7 @@ def pointer(kernel, sig) -> KernelPointer:
 
 
 def model_pointers(kernels) -> tuple:
-    """The ten model kernels of a robot as pointers (see the module docstring)."""
+    """The model kernels of a robot as pointers (see the module docstring)."""
     return tuple(pointer(k, s) for k, s in zip(kernels, MODEL_SIGNATURES, strict=True))
 
 
@@ -165,7 +183,7 @@ def bound_law(law, kernels):
     if hit is not None:
         return hit[0]
     K = tuple(kernels)
-    k0, k1, k2, k3, k4, k5, k6, k7, k8, k9 = K
+    k0, k1, k2, k3, k4, k5, k6, k7, k8, k9, k10, k11, k12 = K
 
     @njit(error_model="numpy")
     def call(t, q, dq, x, dx, z, ref, gains, mp, work, u, dz):
@@ -178,7 +196,7 @@ def bound_law(law, kernels):
             z,
             ref,
             gains,
-            (k0, k1, k2, k3, k4, k5, k6, k7, k8, k9),
+            (k0, k1, k2, k3, k4, k5, k6, k7, k8, k9, k10, k11, k12),
             mp,
             work,
             u,

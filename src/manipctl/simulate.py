@@ -47,9 +47,9 @@ def loop_pieces(plant, controller, reference) -> ig.Loop:
     f = np.ascontiguousarray  # the types ig.LOOP declares
     return ig.Loop(
         kt.model_pointers(plant.kernels),
-        f(plant.params, float),
+        plant.kernel_params(),  # private copies: the kernels' scratch lives there
         kt.model_pointers(controller.model.kernels),
-        f(controller.model.params, float),
+        controller.model.kernel_params(),
         kt.pointer(controller.law_kernel, kt.LAW_SIG),
         f(controller.gains, float),
         kt.pointer(reference.kernel, kt.REFERENCE_SIG),

@@ -42,11 +42,13 @@ from .saturation import Saturation, saturate, saturate_integral
 
 def adaptation_blocks(suffix: str = "", size: str = "p") -> list[Block]:
     """The gains blocks of one adapted vector of ``size`` parameters: its gain L, L^-1
-    (for V) and its projection box (on, lower, upper, eps), in this order; a kernel
-    reaches them from the group's first index (``A_L``, ... below)."""
+    (for V), whether L is diagonal (then -L v costs O(p)) and its projection box
+    (on, lower, upper, eps), in this order; a kernel reaches them from the group's
+    first index (``A_L``, ... below)."""
     return [
         Block(f"L{suffix}", (size, size)),
         Block(f"Linv{suffix}", (size, size)),
+        Block(f"diagonal{suffix}", (), "flag"),
         Block(f"projection{suffix}", (), "flag"),
         Block(f"lower{suffix}", (size,)),
         Block(f"upper{suffix}", (size,)),
@@ -55,9 +57,9 @@ def adaptation_blocks(suffix: str = "", size: str = "p") -> list[Block]:
 
 
 #: positions of the blocks inside one adaptation group (derived from its declaration)
-A_L, A_LINV, A_ON, A_LOWER, A_UPPER, A_EPS = LawLayout(gains=adaptation_blocks()).gains_index(
-    "L", "Linv", "projection", "lower", "upper", "eps"
-)
+A_L, A_LINV, A_DIAG, A_ON, A_LOWER, A_UPPER, A_EPS = LawLayout(
+    gains=adaptation_blocks()
+).gains_index("L", "Linv", "diagonal", "projection", "lower", "upper", "eps")
 
 #: the PD part shared by Eq. 37-38 and Eq. 52-53
 PD_HEAD = [
@@ -85,7 +87,6 @@ SLOTINE_LI_LAYOUT = LawLayout(
         Block("ddq_r", ("n",)),
         Block("s", ("n",)),
         Block("w", ("p",)),
-        Block("Y", ("n", "p")),
     ],
 )
 DESIRED_REGRESSOR_LAYOUT = LawLayout(
@@ -103,7 +104,7 @@ G_KP, G_KV, G_ALPHA, G_SAT, G_LEVEL, G_DESIRED, G_L = ADAPTIVE_GRAVITY_LAYOUT.ga
 )
 GW_KEY, GW_Z, GW_V, GW_W, GW_TAU = ADAPTIVE_GRAVITY_LAYOUT.work_index("key", "Z", "v", "w", "tau")
 S_KS, S_LAM, S_L = SLOTINE_LI_LAYOUT.gains_index("Ks", "lam", "L")
-SW_DQR, SW_DDQR, SW_S, SW_W, SW_Y = SLOTINE_LI_LAYOUT.work_index("dq_r", "ddq_r", "s", "w", "Y")
+SW_DQR, SW_DDQR, SW_S, SW_W = SLOTINE_LI_LAYOUT.work_index("dq_r", "ddq_r", "s", "w")
 R_KP, R_KV, R_ALPHA, R_SAT, R_LEVEL, R_L = DESIRED_REGRESSOR_LAYOUT.gains_index(
     "Kp", "Kv", "alpha", "saturation", "level", "L"
 )
@@ -164,15 +165,27 @@ def _transpose_times(Y, v, out):
 
 
 @njit(cache=True, inline="always")
-def _minus_L_times(gains, a, v, out):
-    """out <- -L v with the L (p, p) of the adaptation group at header index ``a``."""
+def L_times(gains, a, v, out, sign):
+    """out <- sign L v with the L (p, p) of the adaptation group at header index
+    ``a``: O(p) when the group says L is diagonal (the same numbers: the dense sum
+    adds only zeros to L_ii v_i), else the dense product."""
     p = v.shape[0]
     o = start(gains, a + A_L)
+    if flag(gains, a + A_DIAG):
+        for i in range(p):
+            out[i] = sign * (gains[o + i * p + i] * v[i])
+        return
     for i in range(p):
         acc = 0.0
         for j in range(p):
             acc += gains[o + i * p + j] * v[j]
-        out[i] = -acc
+        out[i] = sign * acc
+
+
+@njit(cache=True, inline="always")
+def _minus_L_times(gains, a, v, out):
+    """out <- -L v with the L (p, p) of the adaptation group at header index ``a``."""
+    L_times(gains, a, v, out, -1.0)
 
 
 @njit(cache=True, inline="always")
@@ -283,16 +296,14 @@ def slotine_li_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
     ddq_r = vec(work, gains, SW_DDQR)
     s = vec(work, gains, SW_S)
     w = vec(work, gains, SW_W)
-    Y = mat(work, gains, SW_Y, n, p)
     _sliding(q, dq, ref, scalar(gains, S_LAM), dq_r, ddq_r, s)
-    model[kt.REGRESSOR](q, dq, dq_r, ddq_r, mp, Y)  # Eq. 45
-    _times(Y, z, u)
+    # Eq. 45: u = Y theta^ and w = Y^T s, without forming Y (O(n) passes on a chain)
+    model[kt.REGRESSOR_PRODUCTS](q, dq, dq_r, ddq_r, z, s, mp, u, w)
     for i in range(n):
         acc = u[i]
         for j in range(n):
             acc -= gains[oKs + i * n + j] * s[j]
         u[i] = acc  # Eq. 46
-    _transpose_times(Y, s, w)  # Y^T s
     _minus_L_times(gains, S_L, w, dz)  # Eq. 47 (dz holds the raw update)
     for j in range(p):
         w[j] = dz[j]
@@ -480,7 +491,8 @@ class AdaptationBlock:
     def blocks(self, suffix: str = "") -> dict:
         p = self.z0.size
         box = _no_projection(p, suffix) if self.projection is None else self.projection.blocks(suffix)
-        return {f"L{suffix}": self.L, f"Linv{suffix}": self.Linv, **box}
+        return {f"L{suffix}": self.L, f"Linv{suffix}": self.Linv,
+                f"diagonal{suffix}": _is_diagonal(self.L), **box}  # fmt: skip
 
 
 def adaptation_block(name: str, L, hat0, projection, p: int, L_name: str = "L") -> AdaptationBlock:

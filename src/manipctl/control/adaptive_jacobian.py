@@ -29,13 +29,11 @@ from numba import njit
 from .. import kernel_types as kt
 from ..errors import InputError
 from .adaptive import (
-    A_L,
     A_LOWER,
+    L_times,
     _minus_L_times,
     _parameter_error,
     _project,
-    _times,
-    _transpose_times,
     adaptation_block,
     adaptation_blocks,
 )
@@ -67,7 +65,7 @@ ADAPTIVE_JACOBIAN_LAYOUT = LawLayout(
         Block("td", ("pd",)),
         Block("Jh", ("m", "n")),
         Block("Yk", ("m", "pk")),
-        Block("Y", ("n", "pd")),
+        Block("rates", ("nr",)),  # _reference_rates' scratch: rates_scratch(m, n, pk)
     ],
 )
 K_ALPHA, K_KP, K_KV, K_LK, K_LD, K_NK, K_NC, K_NW = ADAPTIVE_JACOBIAN_LAYOUT.gains_index(
@@ -75,8 +73,8 @@ K_ALPHA, K_KP, K_KV, K_LK, K_LD, K_NK, K_NC, K_NW = ADAPTIVE_JACOBIAN_LAYOUT.gai
 )
 K_LOWER_K = K_LK + A_LOWER  # a (pk,) block: the size of theta_k^
 (KW_SINGULAR, KW_F, KW_DQR, KW_DDQR, KW_S, KW_E, KW_WK, KW_TK, KW_WD, KW_TD, KW_JH, KW_YK,
- KW_Y) = ADAPTIVE_JACOBIAN_LAYOUT.work_index(
-    "singular", "f", "dq_r", "ddq_r", "s", "e", "wk", "tk", "wd", "td", "Jh", "Yk", "Y"
+ KW_RATES) = ADAPTIVE_JACOBIAN_LAYOUT.work_index(
+    "singular", "f", "dq_r", "ddq_r", "s", "e", "wk", "tk", "wd", "td", "Jh", "Yk", "rates"
 )  # fmt: skip
 
 
@@ -121,27 +119,54 @@ def _gram(Jh, A):
             A[i, j] = acc
 
 
+@njit(cache=True, inline="always")
+def pinv_scratch(m):
+    """Floats of scratch :func:`pinv_rates` needs for an m-row Ĵ."""
+    return 2 * m * m + 5 * m
+
+
+@njit(cache=True, inline="always")
+def rates_scratch(m, n, pk):
+    """Floats of scratch :func:`_reference_rates` needs (the work block "rates")."""
+    return 2 * m + m * n + 2 * m * pk + 3 * n + pinv_scratch(m)
+
+
+@njit(cache=True, inline="always")
+def _take(scr, o, size):
+    """(the view scr[o:o + size], o + size): carving a scratch vector in order."""
+    return scr[o : o + size], o + size
+
+
 @njit(cache=True)
-def _reference_rates(q, dq, x, dx, ref, thk, dthk, alpha, model, mp, gains, Jh, dqr, ddqr):
+def _reference_rates(q, dq, x, dx, ref, thk, dthk, alpha, model, mp, gains, scr, Jh, dqr, ddqr):
     """dq_r (Eq. 83, or Eq. 105 when n > m) and its exact derivative ddq_r (Eq. 84).
 
     Square: dq_r = Ĵ^-1 dx_r, ddq_r = Ĵ^-1 (ddx_r - dĴ/dt dq_r).
     Redundant: dq_r = Ĵ^T A^-1 (dx_r - Ĵ psi) + psi with A = Ĵ Ĵ^T, so with
     w = A^-1 r, r = dx_r - Ĵ psi: ddq_r = dĴ^T w + Ĵ^T A^-1 (dr - dA w) + dpsi,
     dr = ddx_r - dĴ psi - Ĵ dpsi, dA = dĴ Ĵ^T + Ĵ dĴ^T.
+    ``scr`` holds ``rates_scratch(m, n, pk)`` floats (nothing is allocated).
     Returns False when Ĵ (or A) is singular."""
     m, n = Jh.shape
     pk = thk.shape[0]
-    xr = np.empty(m)
-    xrr = np.empty(m)
+    xr, o = _take(scr, 0, m)
+    xrr, o = _take(scr, o, m)
+    jd, o = _take(scr, o, m * n)
+    yk, o = _take(scr, o, m * pk)
+    ykd, o = _take(scr, o, m * pk)
+    e, o = _take(scr, o, n)
+    psi, o = _take(scr, o, n)
+    dpsi, o = _take(scr, o, n)
+    rest = scr[o:]
+    Jd = jd.reshape((m, n))
+    Yk = yk.reshape((m, pk))
+    Ykd = ykd.reshape((m, pk))
     for i in range(m):
         xr[i] = ref[m + i] - alpha * (x[i] - ref[i])  # Eq. 78
         xrr[i] = ref[2 * m + i] - alpha * (dx[i] - ref[m + i])  # Eq. 79
     # dĴ/dt, column by column: d/dt (Ĵ e_j) = Ydot_k(q, dq; e_j) theta_k + Y_k(q, e_j) theta_k'
-    Jd = np.empty((m, n))
-    Yk = np.empty((m, pk))
-    Ykd = np.empty((m, pk))
-    e = np.zeros(n)
+    for i in range(n):
+        e[i] = 0.0
     for j in range(n):
         e[j] = 1.0
         model[kt.KINEMATIC_REGRESSOR_DOT](q, dq, e, mp, Ykd)
@@ -153,9 +178,10 @@ def _reference_rates(q, dq, x, dx, ref, thk, dthk, alpha, model, mp, gains, Jh, 
                 acc += Ykd[i, k] * thk[k] + Yk[i, k] * dthk[k]
             Jd[i, j] = acc
     if n == m:
-        A = np.empty((m, m))
-        rhs = np.empty(m)
-        sol = np.empty(m)
+        a, o = _take(rest, 0, m * m)
+        rhs, o = _take(rest, o, m)
+        sol, o = _take(rest, o, m)
+        A = a.reshape((m, m))
         ok = pinv_apply(Jh, xr, A, rhs, sol, dqr)
         for i in range(m):
             acc = 0.0
@@ -164,14 +190,12 @@ def _reference_rates(q, dq, x, dx, ref, thk, dthk, alpha, model, mp, gains, Jh, 
             xrr[i] -= acc
         ok = pinv_apply(Jh, xrr, A, rhs, sol, ddqr) and ok
         return ok
-    psi = np.empty(n)
-    dpsi = np.empty(n)
     _nullspace(q, gains, psi, dpsi, dq)
-    return pinv_rates(Jh, Jd, xr, xrr, psi, dpsi, dqr, ddqr)
+    return pinv_rates(Jh, Jd, xr, xrr, psi, dpsi, dqr, ddqr, rest)
 
 
 @njit(cache=True, inline="always")
-def pinv_rates(Jh, Jd, xr, xrr, psi, dpsi, dqr, ddqr):
+def pinv_rates(Jh, Jd, xr, xrr, psi, dpsi, dqr, ddqr, scr):
     """The redundant reference velocity (Eq. 105) and its exact derivative, for any
     law with an estimated Jacobian Ĵ (m, n), n > m, and its rate Jd = dĴ/dt:
 
@@ -179,24 +203,32 @@ def pinv_rates(Jh, Jd, xr, xrr, psi, dpsi, dqr, ddqr):
 
     with x_r (m,) and its rate xrr, psi (n,) and its rate dpsi. With w = A^-1 r,
     r = x_r - Ĵ psi: ddq_r = dĴ^T w + Ĵ^T A^-1 (dr - dA w) + dpsi, where
-    dr = xrr - dĴ psi - Ĵ dpsi and dA = dĴ Ĵ^T + Ĵ dĴ^T. False where A is singular."""
+    dr = xrr - dĴ psi - Ĵ dpsi and dA = dĴ Ĵ^T + Ĵ dĴ^T. ``scr`` holds
+    ``pinv_scratch(m)`` floats. False where A is singular."""
     m, n = Jh.shape
-    A = np.empty((m, m))
-    rhs = np.empty(m)
-    sol = np.empty(m)
-    r = np.empty(m)
-    dr = np.empty(m)
+    a, o = _take(scr, 0, m * m)
+    a2, o = _take(scr, o, m * m)
+    rhs, o = _take(scr, o, m)
+    sol, o = _take(scr, o, m)
+    r, o = _take(scr, o, m)
+    dr, o = _take(scr, o, m)
+    w, o = _take(scr, o, m)
+    A = a.reshape((m, m))
+    A2 = a2.reshape((m, m))
     for i in range(m):
         a1 = 0.0
-        a2 = 0.0
+        a2_ = 0.0
         for j in range(n):
             a1 += Jh[i, j] * psi[j]
-            a2 += Jd[i, j] * psi[j] + Jh[i, j] * dpsi[j]
+            a2_ += Jd[i, j] * psi[j] + Jh[i, j] * dpsi[j]
         r[i] = xr[i] - a1
-        dr[i] = xrr[i] - a2
+        dr[i] = xrr[i] - a2_
     _gram(Jh, A)
-    w = np.empty(m)
-    ok = lu_solve(A.copy(), r.copy(), m, w)
+    for i in range(m):  # the first solve works on copies of A and r
+        sol[i] = r[i]
+        for j in range(m):
+            A2[i, j] = A[i, j]
+    ok = lu_solve(A2, sol, m, w)
     for k in range(n):
         acc = psi[k]
         for i in range(m):
@@ -229,7 +261,6 @@ def adaptive_jacobian_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz
     alpha = scalar(gains, K_ALPHA)
     Kp = vec(gains, gains, K_KP)
     Kv = vec(gains, gains, K_KV)
-    Lk = vec(gains, gains, K_LK + A_L)
     f = vec(work, gains, KW_F)
     dqr = vec(work, gains, KW_DQR)
     ddqr = vec(work, gains, KW_DDQR)
@@ -240,10 +271,8 @@ def adaptive_jacobian_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz
     wd = vec(work, gains, KW_WD)
     td = vec(work, gains, KW_TD)
     pk = wk.shape[0]
-    pd = wd.shape[0]
     Jh = mat(work, gains, KW_JH, m, n)
     Yk = mat(work, gains, KW_YK, m, pk)
-    Y = mat(work, gains, KW_Y, n, pd)
     thk = z[:pk]
     thd = z[pk:]
 
@@ -261,25 +290,21 @@ def adaptive_jacobian_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz
         for i in range(m):
             acc += Yk[i, k] * f[i]
         wk[k] = acc
-    for k in range(pk):
-        acc = 0.0
-        for j in range(pk):
-            acc += Lk[k * pk + j] * wk[j]
-        tk[k] = acc
+    L_times(gains, K_LK, wk, tk, 1.0)
     _project(thk, tk, gains, K_LK, dz[:pk])
     # Eq. 83-84 (Eq. 105 when redundant)
-    ok = _reference_rates(q, dq, x, dx, ref, thk, dz[:pk], alpha, model, mp, gains, Jh, dqr, ddqr)
+    ok = _reference_rates(q, dq, x, dx, ref, thk, dz[:pk], alpha, model, mp, gains,
+                          vec(work, gains, KW_RATES), Jh, dqr, ddqr)  # fmt: skip
     for i in range(n):
         s[i] = dq[i] - dqr[i]  # Eq. 85
-    model[kt.REGRESSOR](q, dq, dqr, ddqr, mp, Y)  # Eq. 89
-    _times(Y, thd, u)
+    # Eq. 89: Y theta_d^ and Y^T s without forming Y
+    model[kt.REGRESSOR_PRODUCTS](q, dq, dqr, ddqr, thd, s, mp, u, wd)
     for k in range(n):
         acc = u[k]
         for i in range(m):
             acc -= Jh[i, k] * f[i]
         u[k] = acc  # Eq. 90
     # Eq. 92: theta_d^' = -L_d Y^T s, then the projection
-    _transpose_times(Y, s, wd)
     _minus_L_times(gains, K_LD, wd, td)
     _project(thd, td, gains, K_LD, dz[pk:])
     if not ok:
@@ -303,8 +328,9 @@ def adaptive_jacobian_lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth)
     _jhat(q, z[:pk], plant, pp, e, Yk, Jh)
     dqr = np.empty(n)
     ddqr = np.empty(n)  # not needed for V: theta_k^' is passed as zero
+    scr = np.empty(rates_scratch(m, n, pk))  # V is a monitor, not the hot path
     if not _reference_rates(
-        q, dq, x, dx, ref, z[:pk], np.zeros(pk), alpha, plant, pp, gains, Jh, dqr, ddqr
+        q, dq, x, dx, ref, z[:pk], np.zeros(pk), alpha, plant, pp, gains, scr, Jh, dqr, ddqr
     ):
         return math.nan
     s = np.empty(n)
@@ -382,7 +408,7 @@ class AdaptiveJacobian(Controller):
             model, nullspace_gain, nullspace_center, nullspace_weights
         )
         self._pack(
-            {"n": n, "m": m, "pk": pk, "pd": pd},
+            {"n": n, "m": m, "pk": pk, "pd": pd, "nr": rates_scratch(m, n, pk)},
             alpha=self.alpha,
             Kp=self.Kp,
             Kv=self.Kv,

@@ -419,7 +419,8 @@ class ApproxJacobian(Controller):
                     raise InputError(f"{name}: only used with gravity = 'adaptive'")
             self.alpha = 0.0
             self.adaptation = self.projection = None
-            tail = {"L": np.zeros((0, 0)), "Linv": np.zeros((0, 0)), **_no_projection(0)}
+            tail = {"L": np.zeros((0, 0)), "Linv": np.zeros((0, 0)), "diagonal": True,
+                    **_no_projection(0)}
         dims = {"n": n, "m": m, "p": p, "kv": self.Kv.shape[0], "nJ": self.source.params.size}
         self._pack(
             dims,

@@ -71,14 +71,13 @@ from ..robots.base import KernelRobot
 from ..robots.two_link import TwoLinkArm
 from .adaptive import (
     A_L,
+    L_times,
     _minus_L_times,
     _parameter_error,
-    _times,
-    _transpose_times,
     adaptation_block,
     adaptation_blocks,
 )
-from .adaptive_jacobian import pinv_rates
+from .adaptive_jacobian import _take, pinv_rates, pinv_scratch
 from .approx_jacobian import SINGULAR_FLAG, lu_solve
 from .base import Controller, gain_matrix, half_quadratic, kinetic, positive_scalar
 from .layout import Block, LawLayout, flag, scalar, start, vec
@@ -121,36 +120,36 @@ def _tip(q, p, dp, want_dp):
 
 
 @njit(cache=True, inline="always")
-def _camera_point(p, x, y, Pc):
-    """P_c = R [x, y, 0] + t."""
+def _camera_point(p, x, y):
+    """P_c = R [x, y, 0] + t (three numbers)."""
     _, _, cam = _blocks(p)
-    for a in range(3):
-        Pc[a] = p[cam + 3 + 3 * a] * x + p[cam + 3 + 3 * a + 1] * y + p[cam + 12 + a]
+    return (
+        p[cam + 3] * x + p[cam + 4] * y + p[cam + 12],
+        p[cam + 6] * x + p[cam + 7] * y + p[cam + 13],
+        p[cam + 9] * x + p[cam + 10] * y + p[cam + 14],
+    )
 
 
 @njit(kt.Q_P_VEC, cache=True, error_model="numpy")
 def visual_fkine(q, p, x):
     """The tip's image x = [u, v] (px)."""
-    Pc = np.empty(3)
-    px, py = _tip(q, p, Pc.reshape(1, 3), False)
-    _camera_point(p, px, py, Pc)
+    px, py = _tip(q, p, x.reshape(1, 2), False)  # (dp not wanted: x is not touched)
+    c0, c1, c2 = _camera_point(p, px, py)
     _, _, cam = _blocks(p)
-    x[0] = p[cam] * Pc[0] / Pc[2] + p[cam + 1]
-    x[1] = p[cam] * Pc[1] / Pc[2] + p[cam + 2]
+    x[0] = p[cam] * c0 / c2 + p[cam + 1]
+    x[1] = p[cam] * c1 / c2 + p[cam + 2]
 
 
 @njit(kt.Q_P_MAT, cache=True, error_model="numpy")
 def visual_jacobian(q, p, J):
     """Eq. 97: J_I = Z^-1 L(x) J_m(q) (px/rad), (2, n)."""
     n = q.shape[0]
-    Pc = np.empty(3)
     px, py = _tip(q, p, J, True)  # J holds dp/dq until it is overwritten column by column
-    _camera_point(p, px, py, Pc)
+    c0, c1, Z = _camera_point(p, px, py)
     _, _, cam = _blocks(p)
     f, u0, v0 = p[cam], p[cam + 1], p[cam + 2]
-    Z = Pc[2]
-    u = f * Pc[0] / Z + u0
-    v = f * Pc[1] / Z + v0
+    u = f * c0 / Z + u0
+    v = f * c1 / Z + v0
     for j in range(n):
         d0, d1 = J[0, j], J[1, j]
         j0 = p[cam + 3] * d0 + p[cam + 4] * d1
@@ -328,12 +327,12 @@ VISUAL_LAYOUT = LawLayout(
         *adaptation_blocks("_k", "pk"),
         *adaptation_blocks("_z", "pz"),
     ],
-    work=[Block("singular", ())],
+    work=[Block("singular", ()), Block("core", ("nc",))],  # core: visual_scratch(n, p_d)
 )
 V_ALPHA, V_ADAPT, V_ZMIN, V_EPS, V_KZ, V_KP, V_KV, V_LD, V_LK, V_LZ = VISUAL_LAYOUT.gains_index(
     "alpha", "adapt_depth", "z_min", "eps", "k_z", "Kp", "Kv", "L_d", "L_k", "L_z"
 )
-VW_SINGULAR = VISUAL_LAYOUT.work_index("singular")
+VW_SINGULAR, VW_CORE = VISUAL_LAYOUT.work_index("singular", "core")
 
 
 def visual_sizes(n: int) -> tuple[int, int]:
@@ -341,18 +340,32 @@ def visual_sizes(n: int) -> tuple[int, int]:
     return 6 * n, 2 * n + 1
 
 
-@njit(cache=True)
-def _yz(q):
-    """y_z(q) of Eq. 99 (2n + 1,): Z = y_z^T theta_z."""
+@njit(cache=True, inline="always")
+def _yz_into(q, out):
+    """out <- y_z(q) of Eq. 99 (2n + 1,): Z = y_z^T theta_z."""
     n = q.shape[0]
-    out = np.empty(2 * n + 1)
     sig = 0.0
     for i in range(n):
         sig += q[i]
         out[i] = math.cos(sig)
         out[n + i] = math.sin(sig)
     out[2 * n] = 1.0
+
+
+@njit(cache=True)
+def _yz(q):
+    """y_z(q) of Eq. 99 (2n + 1,), a new array (for Python and the monitors)."""
+    out = np.empty(2 * q.shape[0] + 1)
+    _yz_into(q, out)
     return out
+
+
+@njit(cache=True, inline="always")
+def visual_scratch(n, pd):
+    """Floats of scratch :func:`_visual_core` needs (the work block "core")."""
+    pk, pz = 6 * n, 2 * n + 1
+    return 3 * pz + 12 + 2 * 2 * pk + pk + 2 * n + 4 * n + pd + 8 + 2 * n + n + n + 2 + (
+        pinv_scratch(2))  # fmt: skip
 
 
 @njit(cache=True, inline="always")
@@ -421,39 +434,53 @@ def _minus_jhat_dot_v(x, dx, yz, dq, v, thk, dthk, acc):
 
 
 @njit(cache=True, inline="always")
-def _reference_velocity(Jh, zh, dzh, xr, xrr, x, dx, yz, dq, thk, dthk, dqr, ddqr):
+def _copy_2x2(Jh, A):
+    for i in range(2):
+        for j in range(2):
+            A[i, j] = Jh[i, j]
+
+
+@njit(cache=True, inline="always")
+def _reference_velocity(Jh, zh, dzh, xr, xrr, x, dx, yz, dq, thk, dthk, dqr, ddqr, scr):
     """dq_r = Ĵ^+ ẑ dx_r and its exact derivative ddq_r (module docstring); False
-    where Ĵ (or Ĵ Ĵ^T) is singular."""
+    where Ĵ (or Ĵ Ĵ^T) is singular. ``scr``: 8 + 4n + pinv_scratch(2) floats."""
     n = dq.shape[0]
-    r = np.empty(2)
+    r, o = _take(scr, 0, 2)
+    r2, o = _take(scr, o, 2)
+    a, o = _take(scr, o, 4)
+    A = a.reshape((2, 2))
     for i in range(2):
         r[i] = zh * xr[i]
-    r2 = np.empty(2)
     for i in range(2):
         r2[i] = dzh * xr[i] + zh * xrr[i]  # r'
     if n == 2:  # square: dq_r = Ĵ^-1 r, ddq_r = Ĵ^-1 (r' - Ĵ' dq_r)
-        A = Jh.copy()
+        _copy_2x2(Jh, A)
         ok = lu_solve(A, r, 2, dqr)
         _minus_jhat_dot_v(x, dx, yz, dq, dqr, thk, dthk, r2)
-        A = Jh.copy()
+        _copy_2x2(Jh, A)
         return lu_solve(A, r2, 2, ddqr) and ok
     # redundant: the pseudo-inverse reference of Eq. 105 with psi = 0, given Ĵ'
-    Jd = np.empty((2, n))
-    e = np.zeros(n)
-    jd = np.empty(2)
+    jdm, o = _take(scr, o, 2 * n)
+    e, o = _take(scr, o, n)
+    zero, o = _take(scr, o, n)
+    jd, o = _take(scr, o, 2)
+    Jd = jdm.reshape((2, n))
+    for j in range(n):
+        e[j] = 0.0
+        zero[j] = 0.0
     for j in range(n):
         e[j] = 1.0
         jd[0], jd[1] = 0.0, 0.0
         _minus_jhat_dot_v(x, dx, yz, dq, e, thk, dthk, jd)
         e[j] = 0.0
         Jd[0, j], Jd[1, j] = -jd[0], -jd[1]
-    zero = np.zeros(n)
-    return pinv_rates(Jh, Jd, r, r2, zero, zero, dqr, ddqr)
+    return pinv_rates(Jh, Jd, r, r2, zero, zero, dqr, ddqr, scr[o:])
 
 
 @njit(cache=True)
-def _visual_core(q, dq, x, dx, z, ref, gains, model, mp, u, dz, want_u):
-    """Everything of Eq. 101-104; returns (ok, ẑ, s (n,)). gains: VISUAL_LAYOUT."""
+def _visual_core(q, dq, x, dx, z, ref, gains, model, mp, u, dz, want_u, scr):
+    """Everything of Eq. 101-104; returns (ok, ẑ, s (n,)). gains: VISUAL_LAYOUT;
+    ``scr`` holds ``visual_scratch(n, p_d)`` floats (nothing is allocated)."""
     n = q.shape[0]
     pk, pz = 6 * n, 2 * n + 1
     pd = z.shape[0] - pk - pz
@@ -462,13 +489,33 @@ def _visual_core(q, dq, x, dx, z, ref, gains, model, mp, u, dz, want_u):
     zmin, eps, kz = scalar(gains, V_ZMIN), scalar(gains, V_EPS), scalar(gains, V_KZ)
     Kp = vec(gains, gains, V_KP)
     Kv = vec(gains, gains, V_KV)
-    Lk = vec(gains, gains, V_LK + A_L)
     Lz = vec(gains, gains, V_LZ + A_L)
     thd = z[:pd]
     thk = z[pd : pd + pk]
     thz = z[pd + pk :]
-    yz = _yz(q)
-    dyz = np.empty(pz)  # d y_z / dt
+    yz, o = _take(scr, 0, pz)
+    dyz, o = _take(scr, o, pz)  # d y_z / dt
+    Ly, o = _take(scr, o, pz)
+    e, o = _take(scr, o, 2)
+    ex, o = _take(scr, o, 2)
+    edx, o = _take(scr, o, 2)
+    ez, o = _take(scr, o, 2)
+    xr, o = _take(scr, o, 2)
+    xrr, o = _take(scr, o, 2)
+    yk, o = _take(scr, o, 2 * pk)
+    ytmp, o = _take(scr, o, 2 * pk)
+    yke, o = _take(scr, o, pk)
+    jh, o = _take(scr, o, 2 * n)
+    ev, o = _take(scr, o, n)
+    dqr, o = _take(scr, o, n)
+    ddqr, o = _take(scr, o, n)
+    s, o = _take(scr, o, n)
+    w, o = _take(scr, o, pd)
+    rest = scr[o:]
+    Yk = yk.reshape((2, pk))
+    Ytmp = ytmp.reshape((2, pk))
+    Jh = jh.reshape((2, n))
+    _yz_into(q, yz)
     Om = 0.0
     for i in range(n):
         Om += dq[i]
@@ -478,9 +525,6 @@ def _visual_core(q, dq, x, dx, z, ref, gains, model, mp, u, dz, want_u):
     zh = 0.0
     for i in range(pz):
         zh += yz[i] * thz[i]
-    e = np.empty(2)
-    ex = np.empty(2)
-    edx = np.empty(2)
     for i in range(2):
         ex[i] = x[i] - ref[i]
         edx[i] = dx[i] - ref[2 + i]
@@ -489,19 +533,14 @@ def _visual_core(q, dq, x, dx, z, ref, gains, model, mp, u, dz, want_u):
             Kp[2 * i] * ex[0] + Kp[2 * i + 1] * ex[1]
             + Kv[2 * i] * edx[0] + Kv[2 * i + 1] * edx[1]
         )  # fmt: skip
-    ez = np.empty(2)
     for i in range(2):
         ez[i] = e[i] / zh
     # Eq. 103: theta_k^' = L_k Y_k(x, q, dq)^T ẑ^-1 e
-    Yk = np.empty((2, pk))
     _yk_into(x, yz, dq, Yk)
     dthk = dz[pd : pd + pk]
-    for a in range(pk):
-        acc = 0.0
-        for b in range(pk):
-            yb = Yk[0, b] * ez[0] + Yk[1, b] * ez[1]
-            acc += Lk[a * pk + b] * yb
-        dthk[a] = acc
+    for b in range(pk):
+        yke[b] = Yk[0, b] * ez[0] + Yk[1, b] * ez[1]
+    L_times(gains, V_LK, yke, dthk, 1.0)
     # Eq. 104 with the depth floor: theta_z^' = -L_z Y_z^T ẑ^-1 e, Y_z = dx y_z^T
     dthz = dz[pd + pk :]
     if adapt:
@@ -518,7 +557,6 @@ def _visual_core(q, dq, x, dx, z, ref, gains, model, mp, u, dz, want_u):
             sg = 1.0 if r >= 1.0 else r * r * (3.0 - 2.0 * r)
             ytau = 0.0
             yLy = 0.0
-            Ly = np.empty(pz)
             for a in range(pz):
                 acc = 0.0
                 for b in range(pz):
@@ -536,9 +574,8 @@ def _visual_core(q, dq, x, dx, z, ref, gains, model, mp, u, dz, want_u):
     for i in range(pz):
         dzh += dyz[i] * thz[i] + yz[i] * dthz[i]
     # Ĵ (2 x n): columns Y_k(x, q, e_j) theta_k
-    Jh = np.empty((2, n))
-    ev = np.zeros(n)
-    Ytmp = np.empty((2, pk))
+    for j in range(n):
+        ev[j] = 0.0
     for j in range(n):
         ev[j] = 1.0
         _yk_into(x, yz, ev, Ytmp)
@@ -548,25 +585,17 @@ def _visual_core(q, dq, x, dx, z, ref, gains, model, mp, u, dz, want_u):
             for k in range(pk):
                 acc += Ytmp[i, k] * thk[k]
             Jh[i, j] = acc
-    xr = np.empty(2)
-    xrr = np.empty(2)
     for i in range(2):
         xr[i] = ref[2 + i] - alpha * ex[i]
         xrr[i] = ref[4 + i] - alpha * edx[i]
-    dqr = np.empty(n)
-    ddqr = np.empty(n)
-    ok = _reference_velocity(Jh, zh, dzh, xr, xrr, x, dx, yz, dq, thk, dthk, dqr, ddqr)
-    s = np.empty(n)
+    ok = _reference_velocity(Jh, zh, dzh, xr, xrr, x, dx, yz, dq, thk, dthk, dqr, ddqr, rest)
     for i in range(n):
         s[i] = dq[i] - dqr[i]
     if want_u:
-        Y = np.empty((n, pd))
-        model[kt.REGRESSOR](q, dq, dqr, ddqr, mp, Y)
-        _times(Y, thd, u)
+        # Y theta_d^ and Y^T s without forming Y
+        model[kt.REGRESSOR_PRODUCTS](q, dq, dqr, ddqr, thd, s, mp, u, w)
         for k in range(n):
             u[k] -= Jh[0, k] * ez[0] + Jh[1, k] * ez[1]  # Eq. 101
-        w = np.empty(pd)
-        _transpose_times(Y, s, w)
         _minus_L_times(gains, V_LD, w, dz[:pd])  # Eq. 102
     return ok and zh > 0.0, zh, s
 
@@ -574,7 +603,8 @@ def _visual_core(q, dq, x, dx, z, ref, gains, model, mp, u, dz, want_u):
 @njit(kt.LAW_SIG, cache=True, error_model="numpy")
 def visual_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
     """Eq. 101-104 (module docstring)."""
-    ok, zh, s = _visual_core(q, dq, x, dx, z, ref, gains, model, mp, u, dz, True)
+    ok, zh, s = _visual_core(q, dq, x, dx, z, ref, gains, model, mp, u, dz, True,
+                             vec(work, gains, VW_CORE))  # fmt: skip
     if not ok:
         work[start(gains, VW_SINGULAR)] = 1.0
         for k in range(q.shape[0]):
@@ -592,7 +622,8 @@ def visual_lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth):
     adapt = flag(gains, V_ADAPT)
     u = np.empty(n)
     dz = np.empty(z.shape[0])
-    ok, zh, s = _visual_core(q, dq, x, dx, z, ref, gains, plant, pp, u, dz, False)
+    scr = np.empty(visual_scratch(n, pd))  # V is a monitor, not the hot path
+    ok, zh, s = _visual_core(q, dq, x, dx, z, ref, gains, plant, pp, u, dz, False, scr)
     if not ok:
         return math.nan
     v = kinetic(plant, pp, q, s)
@@ -679,7 +710,7 @@ class VisualServo(Controller):
         self.state_names = (("theta_d_hat", pd), ("theta_k_hat", pk), ("theta_z_hat", pz))
         self.z0 = np.ascontiguousarray(np.concatenate([self.dyn.z0, self.kin.z0, self.dep.z0]))
         self._pack(
-            {"m": 2, "pd": pd, "pk": pk, "pz": pz},
+            {"m": 2, "pd": pd, "pk": pk, "pz": pz, "nc": visual_scratch(model.n, pd)},
             alpha=self.alpha,
             adapt_depth=self.adapt_depth,
             z_min=floor[0],

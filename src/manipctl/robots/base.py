@@ -5,7 +5,7 @@ A robot has ``n`` joints and ``m`` task coordinates. Its dynamics (Eq. 3) are::
     M(q) ddq + C(q, dq) dq + D(q) dq + g(q) = u
 
 Every method takes NumPy arrays (anything ``np.asarray`` accepts) and returns new
-arrays. ``KernelRobot`` implements all of them on top of the ten compiled model
+arrays. ``KernelRobot`` implements all of them on top of the thirteen compiled model
 kernels listed in :mod:`manipctl.kernel_types`, so the NumPy face of a robot and
 the compiled simulator share one implementation of every equation.
 
@@ -42,6 +42,8 @@ class Robot(Protocol):
     def kinematic_regressor_dot(self, q, dq, v) -> np.ndarray: ...  # -> (m, p_k)
     def forward_dynamics(self, q, dq, u) -> np.ndarray: ...  # -> ddq (n,) rad/s^2
     def inverse_dynamics(self, q, dq, ddq) -> np.ndarray: ...  # -> u (n,) N m
+    def bias(self, q, dq) -> np.ndarray: ...  # -> C dq + D dq + g (n,) N m
+    def regressor_products(self, q, dq, dq_r, ddq_r, theta, s) -> tuple: ...  # Y theta, Y^T s
 
     @property
     def dynamic_params(self) -> np.ndarray: ...  # (p_d,)
@@ -94,6 +96,12 @@ class KernelRobot:
     #: the physical parameters ``replace`` accepts by name (e.g. "m1"); may be empty
     param_names: tuple = ()
 
+    def kernel_params(self) -> np.ndarray:
+        """A private copy of ``params`` for one simulation, batch member or step
+        controller: a robot may keep its kernels' scratch space at the end of its
+        parameters (:mod:`manipctl.robots.chain`), so two loops never share one."""
+        return np.array(self.params, dtype=np.float64)
+
     def has(self, capability: str) -> bool:
         """Whether this robot offers ``capability`` (one of ``CAPABILITIES``)."""
         if capability not in CAPABILITIES:
@@ -128,12 +136,31 @@ class KernelRobot:
         return out
 
     def forward_dynamics(self, q, dq, u) -> np.ndarray:
-        """Joint acceleration ddq (n,) rad/s^2 from Eq. 3 for torque u (n,) N m."""
-        q = _vec("q", q, self.n)
-        dq = _vec("dq", dq, self.n)
-        u = _vec("u", u, self.n)
-        rhs = u - (self.coriolis(q, dq) + self.damping(q)) @ dq - self.gravity(q)
-        return np.linalg.solve(self.inertia(q), rhs)
+        """Joint acceleration ddq (n,) rad/s^2 from Eq. 3 for torque u (n,) N m (the
+        simulator's own kernel: the articulated-body algorithm for a URDF arm)."""
+        out = np.empty(self.n)
+        self.kernels[kt.FORWARD_DYNAMICS](
+            _vec("q", q, self.n), _vec("dq", dq, self.n), _vec("u", u, self.n), self.params, out
+        )
+        return out
+
+    def bias(self, q, dq) -> np.ndarray:
+        """C(q, dq) dq + D dq + g(q), (n,) N m: the torque at zero acceleration."""
+        out = np.empty(self.n)
+        self.kernels[kt.BIAS](_vec("q", q, self.n), _vec("dq", dq, self.n), self.params, out)
+        return out
+
+    def regressor_products(self, q, dq, dq_r, ddq_r, theta, s) -> tuple[np.ndarray, np.ndarray]:
+        """(Y theta (n,), Y^T s (p_d,)) with Y = regressor(q, dq, dq_r, ddq_r), Eq. 45,
+        computed without Y (what the adaptive laws use)."""
+        tau = np.empty(self.n)
+        w = np.empty(self.p_d)
+        self.kernels[kt.REGRESSOR_PRODUCTS](
+            _vec("q", q, self.n), _vec("dq", dq, self.n), _vec("dq_r", dq_r, self.n),
+            _vec("ddq_r", ddq_r, self.n), _vec("theta", theta, self.p_d), _vec("s", s, self.n),
+            self.params, tau, w,
+        )  # fmt: skip
+        return tau, w
 
     def inverse_dynamics(self, q, dq, ddq) -> np.ndarray:
         """Torque u (n,) N m that produces ddq (n,) rad/s^2 at (q, dq), Eq. 3."""

@@ -1,22 +1,48 @@
-"""Compiled rigid-body kernels for a tree of revolute joints (any URDF arm).
+"""Compiled O(n) recursive dynamics for a tree of revolute joints (any URDF arm).
 
-The chain is a flat parameter vector (see :func:`pack_chain`); every kernel of the
-Robot contract is computed from one world-frame Newton-Euler recursion:
+Every quantity is a spatial vector in world coordinates about the world origin
+(Featherstone 2008, Ch. 2): a motion ``(omega, v_O)`` and a force ``(n_O, f)``.
+In one common frame a child needs no coordinate transform from its parent, so
+each algorithm is a few lines over the parent array. Joint j is a revolute joint
+about the world line through ``o_j`` with direction ``z_j``: its motion subspace
+is ``S_j = (z_j, o_j x z_j)``.
 
-- g(q) = RNEA(q, 0, 0) with gravity; C(q, u) u = RNEA(q, u, 0) without gravity;
-- M e_j = RNEA(q, 0, e_j) without gravity (column by column);
-- the Christoffel C (Eq. 6), whose C(q, u) w is symmetric in (u, w), column by
-  column by polarization: C(q, u) e_j = [h(u + s e_j) - h(u - s e_j)] / (4 s) with
-  h(v) = C(q, v) v;
-- the Slotine-Li regressor Y(q, dq, dq_r, ddq_r) (Eq. 45) in the standard
-  parameters (10 per body: m, m c (3), I about the joint origin (6), in the joint
-  frame, Pinocchio's order xx, xy, yy, xz, yz, zz) plus one viscous coefficient per
-  joint, by the same polarization:
-  Y = [Y_h(dq + dq_r) - Y_h(dq - dq_r)] / 4 + Y_a(ddq_r) + Y_g + diag(dq_r),
-  where Y_h(v) is the regressor of h(v), Y_a(a) of M a and Y_g of g.
+The algorithms (each one forward-kinematics sweep, then O(n) passes):
 
-Joint j rotates about ``axis_j`` (in its own frame) after the fixed placement
-``(R_j, t_j)`` from its parent's frame.
+- forward dynamics by the articulated-body algorithm, joint damping in the bias
+  (``chain_forward_dynamics``; Featherstone 2008, Table 7.1 in a common frame);
+- the bias C(q, dq) dq + D dq + g(q) in one Newton-Euler pass (``chain_bias``);
+- M(q) by the composite-rigid-body algorithm (``chain_inertia``);
+- the Christoffel C (Eq. 6) column by column from one *bilinear* Newton-Euler pass:
+  every product of two velocities in the recursion, ``v x S_j dq_j`` and
+  ``v x* I v``, is replaced by its symmetric bilinear form in (u, w), which gives
+  B(u, w) = C(q, u) w with C(q, u) w = C(q, w) u (Christoffel's C: Property 2,
+  Mdot - 2 C skew, holds);
+- the Slotine-Li torque Y(q, dq, dq_r, ddq_r) theta (Eq. 45) in the same bilinear
+  pass with u = dq, w = dq_r, the joint accelerations ddq_r, gravity, and the
+  inertias built from theta (Niemeyer & Slotine 1991: no regressor is formed);
+- Y^T s in one more pass: (Y^T s)_j = sigma_j^T df_j/dtheta_j with sigma_j the
+  spatial velocity of body j under joint rates s (forward), so the adaptive update
+  -L Y^T s needs no n x 11 n matrix (``chain_regressor_products``);
+- the explicit regressor Y (row k = (Y^T e_k)^T) and the gravity regressor, kept
+  for checks, identification and base parameters;
+- the kinematic regressor Y_k (Eq. 16) and its time derivative in closed form.
+
+Parameters (10 per body, Pinocchio's standard order): m, h = m c (3), the
+rotational inertia about the joint origin (xx, xy, yy, xz, yz, zz), all in the
+joint frame, then one viscous coefficient per joint; theta may be an estimate
+(non-physical: the recursions are linear in it).
+
+Scratch: the kernels allocate nothing. The parameter vector ``p`` ends with the
+kernels' own scratch space (``scratch_size(n)`` floats, located by the header
+entry ``SCR``), so a kernel's caller gives the scratch with the parameters: every
+simulation, batch member and step controller holds its own copy of ``p``
+(``KernelRobot.kernel_params``), and no kernel keeps anything there between calls.
+
+Layout of ``p``::
+
+    header (HDR) | per joint STRIDE: parent, R (9), t (3), axis (3), m, c (3), I_com (6)
+    | damping (n) | base columns (NBASE) | theta of the plant (11 n) | scratch
 """
 
 from __future__ import annotations
@@ -28,293 +54,542 @@ from numba import njit
 
 from .. import kernel_types as kt
 
-HDR = 22  # header size (see pack_chain)
-STRIDE = 26  # per joint: parent, R (9), t (3), axis (3), m, c (3), I_com (6)
 # header entries
-N, TASK, AX0, AX1, TIP, REGMODE, NBASE = range(7)
-GRAV = 7  # 3
-TIP_T = 10  # 3
-TIP_R = 13  # 9
+N, TASK, AX0, AX1, TIP, REGMODE, NBASE, THETA, SCR = range(9)
+GRAV = 9  # 3
+TIP_T = 12  # 3
+TIP_R = 15  # 9
+HDR = 24
+STRIDE = 26  # per joint: parent, R (9), t (3), axis (3), m, c (3), I_com (6)
+
+# scratch slots: (name, floats per joint), then FIXED floats
+_SLOTS = (
+    ("RW", 9), ("OW", 3), ("ZW", 3), ("SJ", 6), ("V1", 6), ("V2", 6), ("AC", 6),
+    ("FC", 6), ("SG", 6), ("IA", 36), ("PA", 6), ("UU", 6), ("DD", 1), ("UJ", 1),
+    ("CJ", 6), ("TH", 11), ("WF", 11), ("OM", 3), ("OD", 3), ("OQ", 3), ("E", 1), ("Z", 1), ("QK", 1),
+)  # fmt: skip
+_AT = {}
+_o = 0
+for _name, _w in _SLOTS:
+    _AT[_name] = _o
+    _o += _w
+PER_JOINT = _o
+FIXED = 24  # two spatial temporaries, and the flag of the kinematics in the scratch
+KINEMATICS_VALID = FIXED - 1  # 1.0 once the scratch holds the kinematics of q = QK
+(S_RW, S_OW, S_ZW, S_SJ, S_V1, S_V2, S_AC, S_FC, S_SG, S_IA, S_PA, S_UU, S_DD, S_UJ, S_CJ,
+ S_TH, S_WF, S_OM, S_OD, S_OQ, S_EV, S_ZV, S_QK) = (_AT[k] for k, _ in _SLOTS)  # fmt: skip
+
+
+def scratch_size(n: int) -> int:
+    """Floats of scratch the kernels need for an n-joint chain."""
+    return PER_JOINT * n + FIXED
+
+
+def finish(core: np.ndarray, n: int, independent=()) -> np.ndarray:
+    """The full parameter vector from its first HDR + STRIDE n + n entries (header,
+    joints, damping): the base columns (``independent``; none for the standard
+    parameters), the plant's theta (11 n) and zeroed scratch."""
+    core = np.asarray(core, dtype=float)[: HDR + STRIDE * n + n]
+    idx = np.asarray(independent, dtype=float).reshape(-1)
+    th = np.empty(11 * n)
+    for j in range(n):
+        o = HDR + STRIDE * j
+        m, c, I6 = core[o + 16], core[o + 17 : o + 20], core[o + 20 : o + 26]
+        Ic = np.array([[I6[0], I6[1], I6[3]], [I6[1], I6[2], I6[4]], [I6[3], I6[4], I6[5]]])
+        Io = Ic + m * (c @ c * np.eye(3) - np.outer(c, c))  # parallel axis
+        th[10 * j : 10 * j + 10] = [m, *(m * c), Io[0, 0], Io[0, 1], Io[1, 1], Io[0, 2],
+                                    Io[1, 2], Io[2, 2]]  # fmt: skip
+    th[10 * n :] = core[HDR + STRIDE * n :]
+    p = np.concatenate([core, idx, th, np.zeros(scratch_size(n))])
+    p[REGMODE] = 1.0 if idx.size else 0.0
+    p[NBASE] = idx.size
+    p[THETA] = core.size + idx.size
+    p[SCR] = core.size + idx.size + th.size
+    return p  # zeroed scratch: the kinematics flag (KINEMATICS_VALID) is off
+
+
+# --- views into the scratch ------------------------------------------------------
+@njit(cache=True, inline="always")
+def _rows(p, slot, n, width):
+    a = int(p[SCR]) + slot * n
+    return p[a : a + width * n].reshape((n, width))
+
+
+@njit(cache=True, inline="always")
+def _vector(p, slot, n, size):
+    a = int(p[SCR]) + slot * n
+    return p[a : a + size]
+
+
+@njit(cache=True, inline="always")
+def _fixed(p, n, k, size):
+    """Fixed scratch (after the per-joint slots) at k."""
+    a = int(p[SCR]) + PER_JOINT * n + k
+    return p[a : a + size]
+
+
+@njit(cache=True, inline="always")
+def _parent(p, j):
+    return int(p[HDR + STRIDE * j])
 
 
 @njit(cache=True)
-def _fk(q, p, Rw, ow, zw):
-    """World rotation, origin and axis of every joint frame."""
+def _fk(q, p):
+    """World rotation (RW, row-major), origin (OW), axis (ZW) and motion subspace
+    S_j = (z_j, o_j x z_j) (SJ) of every joint frame; skipped when the scratch
+    already holds them for this q (QK), so the kernels of one law evaluation share
+    one forward-kinematics sweep."""
     n = q.shape[0]
+    key = _vector(p, S_QK, n, n)
+    valid = _fixed(p, n, KINEMATICS_VALID, 1)
+    same = valid[0] == 1.0
+    for j in range(n):
+        if not key[j] == q[j]:  # NaN never matches
+            same = False
+            key[j] = q[j]
+    if same:
+        return
+    valid[0] = 1.0
+    Rw = _rows(p, S_RW, n, 9)
+    ow = _rows(p, S_OW, n, 3)
+    zw = _rows(p, S_ZW, n, 3)
+    S = _rows(p, S_SJ, n, 6)
     for j in range(n):
         o = HDR + STRIDE * j
         par = int(p[o])
-        # R0 = R_parent @ R_place; origin = o_parent + R_parent @ t
+        # R0 = R_parent R_place (into Rw[j]); o_j = o_parent + R_parent t
         for a in range(3):
-            acc_o = 0.0
-            for b in range(3):
-                rp = (1.0 if a == b else 0.0) if par < 0 else Rw[par, a, b]
-                acc_o += rp * p[o + 10 + b]
-            ow[j, a] = (0.0 if par < 0 else ow[par, a]) + acc_o
-        R0 = np.empty((3, 3))
-        for a in range(3):
-            for b in range(3):
-                acc = 0.0
-                for c in range(3):
-                    rp = (1.0 if a == c else 0.0) if par < 0 else Rw[par, a, c]
-                    acc += rp * p[o + 1 + 3 * c + b]
-                R0[a, b] = acc
+            if par < 0:
+                ow[j, a] = p[o + 10 + a]
+                for b in range(3):
+                    Rw[j, 3 * a + b] = p[o + 1 + 3 * a + b]
+            else:
+                acc = ow[par, a]
+                for b in range(3):
+                    acc += Rw[par, 3 * a + b] * p[o + 10 + b]
+                ow[j, a] = acc
+                for b in range(3):
+                    acc = 0.0
+                    for c in range(3):
+                        acc += Rw[par, 3 * a + c] * p[o + 1 + 3 * c + b]
+                    Rw[j, 3 * a + b] = acc
         ax, ay, az = p[o + 13], p[o + 14], p[o + 15]
         cq = math.cos(q[j])
         sq = math.sin(q[j])
         vq = 1.0 - cq
-        Rq = np.empty((3, 3))  # Rodrigues
-        Rq[0, 0] = cq + ax * ax * vq
-        Rq[0, 1] = ax * ay * vq - az * sq
-        Rq[0, 2] = ax * az * vq + ay * sq
-        Rq[1, 0] = ay * ax * vq + az * sq
-        Rq[1, 1] = cq + ay * ay * vq
-        Rq[1, 2] = ay * az * vq - ax * sq
-        Rq[2, 0] = az * ax * vq - ay * sq
-        Rq[2, 1] = az * ay * vq + ax * sq
-        Rq[2, 2] = cq + az * az * vq
+        # Rodrigues
+        q00 = cq + ax * ax * vq
+        q01 = ax * ay * vq - az * sq
+        q02 = ax * az * vq + ay * sq
+        q10 = ay * ax * vq + az * sq
+        q11 = cq + ay * ay * vq
+        q12 = ay * az * vq - ax * sq
+        q20 = az * ax * vq - ay * sq
+        q21 = az * ay * vq + ax * sq
+        q22 = cq + az * az * vq
         for a in range(3):
-            zw[j, a] = R0[a, 0] * ax + R0[a, 1] * ay + R0[a, 2] * az
-            for b in range(3):
-                Rw[j, a, b] = R0[a, 0] * Rq[0, b] + R0[a, 1] * Rq[1, b] + R0[a, 2] * Rq[2, b]
+            r0 = Rw[j, 3 * a]
+            r1 = Rw[j, 3 * a + 1]
+            r2 = Rw[j, 3 * a + 2]
+            zw[j, a] = r0 * ax + r1 * ay + r2 * az
+            Rw[j, 3 * a] = r0 * q00 + r1 * q10 + r2 * q20
+            Rw[j, 3 * a + 1] = r0 * q01 + r1 * q11 + r2 * q21
+            Rw[j, 3 * a + 2] = r0 * q02 + r1 * q12 + r2 * q22
+        S[j, 0] = zw[j, 0]
+        S[j, 1] = zw[j, 1]
+        S[j, 2] = zw[j, 2]
+        S[j, 3] = ow[j, 1] * zw[j, 2] - ow[j, 2] * zw[j, 1]
+        S[j, 4] = ow[j, 2] * zw[j, 0] - ow[j, 0] * zw[j, 2]
+        S[j, 5] = ow[j, 0] * zw[j, 1] - ow[j, 1] * zw[j, 0]
+
+
+# --- spatial algebra -----------------------------------------------------------------
+@njit(cache=True, inline="always")
+def _crm_add(v, m, scale, out):
+    """out += scale (v x m) for motions v, m (6,)."""
+    out[0] += scale * (v[1] * m[2] - v[2] * m[1])
+    out[1] += scale * (v[2] * m[0] - v[0] * m[2])
+    out[2] += scale * (v[0] * m[1] - v[1] * m[0])
+    out[3] += scale * (v[1] * m[5] - v[2] * m[4] + v[4] * m[2] - v[5] * m[1])
+    out[4] += scale * (v[2] * m[3] - v[0] * m[5] + v[5] * m[0] - v[3] * m[2])
+    out[5] += scale * (v[0] * m[4] - v[1] * m[3] + v[3] * m[1] - v[4] * m[0])
 
 
 @njit(cache=True, inline="always")
-def _cross(a, b, out):
-    out[0] = a[1] * b[2] - a[2] * b[1]
-    out[1] = a[2] * b[0] - a[0] * b[2]
-    out[2] = a[0] * b[1] - a[1] * b[0]
+def _crf_add(v, f, scale, out):
+    """out += scale (v x* f) for a motion v and a force f (6,)."""
+    out[0] += scale * (v[1] * f[2] - v[2] * f[1] + v[4] * f[5] - v[5] * f[4])
+    out[1] += scale * (v[2] * f[0] - v[0] * f[2] + v[5] * f[3] - v[3] * f[5])
+    out[2] += scale * (v[0] * f[1] - v[1] * f[0] + v[3] * f[4] - v[4] * f[3])
+    out[3] += scale * (v[1] * f[5] - v[2] * f[4])
+    out[4] += scale * (v[2] * f[3] - v[0] * f[5])
+    out[5] += scale * (v[0] * f[4] - v[1] * f[3])
+
+
+@njit(cache=True, inline="always")
+def _dot6(a, b):
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3] + a[4] * b[4] + a[5] * b[5]
+
+
+@njit(cache=True, inline="always")
+def _local(R, r, x):
+    """A motion x at the world origin, at the joint origin r in the joint frame R:
+    (R^T omega, R^T (v_O + omega x r))."""
+    wx, wy, wz = x[0], x[1], x[2]
+    vx = x[3] + wy * r[2] - wz * r[1]
+    vy = x[4] + wz * r[0] - wx * r[2]
+    vz = x[5] + wx * r[1] - wy * r[0]
+    return (
+        R[0] * wx + R[3] * wy + R[6] * wz,
+        R[1] * wx + R[4] * wy + R[7] * wz,
+        R[2] * wx + R[5] * wy + R[8] * wz,
+        R[0] * vx + R[3] * vy + R[6] * vz,
+        R[1] * vx + R[4] * vy + R[7] * vz,
+        R[2] * vx + R[5] * vy + R[8] * vz,
+    )
+
+
+@njit(cache=True, inline="always")
+def _inertia_times(th, k, R, r, x, out, scale):
+    """out += scale I x: the spatial inertia of the body with parameters th[k:k+10]
+    (local, about its joint origin r, frame R) times the motion x (world origin)."""
+    w0, w1, w2, l0, l1, l2 = _local(R, r, x)
+    m = th[k]
+    h0, h1, h2 = th[k + 1], th[k + 2], th[k + 3]
+    Ixx, Ixy, Iyy, Ixz, Iyz, Izz = th[k + 4], th[k + 5], th[k + 6], th[k + 7], th[k + 8], th[k + 9]
+    L0 = Ixx * w0 + Ixy * w1 + Ixz * w2 + h1 * l2 - h2 * l1  # I w + h x v
+    L1 = Ixy * w0 + Iyy * w1 + Iyz * w2 + h2 * l0 - h0 * l2
+    L2 = Ixz * w0 + Iyz * w1 + Izz * w2 + h0 * l1 - h1 * l0
+    P0 = m * l0 - (h1 * w2 - h2 * w1)  # m v - h x w
+    P1 = m * l1 - (h2 * w0 - h0 * w2)
+    P2 = m * l2 - (h0 * w1 - h1 * w0)
+    f0 = R[0] * P0 + R[1] * P1 + R[2] * P2
+    f1 = R[3] * P0 + R[4] * P1 + R[5] * P2
+    f2 = R[6] * P0 + R[7] * P1 + R[8] * P2
+    n0 = R[0] * L0 + R[1] * L1 + R[2] * L2 + r[1] * f2 - r[2] * f1  # about the origin
+    n1 = R[3] * L0 + R[4] * L1 + R[5] * L2 + r[2] * f0 - r[0] * f2
+    n2 = R[6] * L0 + R[7] * L1 + R[8] * L2 + r[0] * f1 - r[1] * f0
+    out[0] += scale * n0
+    out[1] += scale * n1
+    out[2] += scale * n2
+    out[3] += scale * f0
+    out[4] += scale * f1
+    out[5] += scale * f2
+
+
+@njit(cache=True, inline="always")
+def _grad_add(R, r, x, y, scale, out, k):
+    """out[k:k+10] += scale d(x^T I y)/d theta for the body at (R, r): the regressor
+    of the pairing of two motions x, y through the body's inertia."""
+    a0, a1, a2, b0, b1, b2 = _local(R, r, x)
+    c0, c1, c2, d0, d1, d2 = _local(R, r, y)
+    out[k] += scale * (b0 * d0 + b1 * d1 + b2 * d2)
+    # h: v_y x w_x + v_x x w_y
+    out[k + 1] += scale * (d1 * a2 - d2 * a1 + b1 * c2 - b2 * c1)
+    out[k + 2] += scale * (d2 * a0 - d0 * a2 + b2 * c0 - b0 * c2)
+    out[k + 3] += scale * (d0 * a1 - d1 * a0 + b0 * c1 - b1 * c0)
+    out[k + 4] += scale * (a0 * c0)
+    out[k + 5] += scale * (a0 * c1 + a1 * c0)
+    out[k + 6] += scale * (a1 * c1)
+    out[k + 7] += scale * (a0 * c2 + a2 * c0)
+    out[k + 8] += scale * (a1 * c2 + a2 * c1)
+    out[k + 9] += scale * (a2 * c2)
+
+
+# --- the passes ----------------------------------------------------------------------
+@njit(cache=True)
+def _motion(p, n, u, w, acc, grav):
+    """Forward: V1 = velocities under u, V2 under w, AC the accelerations of the
+    bilinear Newton-Euler recursion: a_j = a_p + S_j acc_j + 1/2 (V1_j x S_j w_j +
+    V2_j x S_j u_j), a_base = (0, -g) when ``grav``. With u = w it is Newton-Euler."""
+    S = _rows(p, S_SJ, n, 6)
+    A1 = _rows(p, S_V1, n, 6)
+    A2 = _rows(p, S_V2, n, 6)
+    A = _rows(p, S_AC, n, 6)
+    for j in range(n):
+        par = _parent(p, j)
+        for k in range(6):
+            if par < 0:
+                A1[j, k] = S[j, k] * u[j]
+                A2[j, k] = S[j, k] * w[j]
+                A[j, k] = S[j, k] * acc[j]
+                if grav and k >= 3:
+                    A[j, k] -= p[GRAV + k - 3]
+            else:
+                A1[j, k] = A1[par, k] + S[j, k] * u[j]
+                A2[j, k] = A2[par, k] + S[j, k] * w[j]
+                A[j, k] = A[par, k] + S[j, k] * acc[j]
+        _crm_add(A1[j], S[j], 0.5 * w[j], A[j])
+        _crm_add(A2[j], S[j], 0.5 * u[j], A[j])
 
 
 @njit(cache=True)
-def _kin(p, v, acc, grav, ow, zw, om, omd, ao):
-    """Angular velocity, angular acceleration and origin acceleration of every body
-    (world frame) for joint rates v and accelerations acc; gravity as a base
-    acceleration of -g when ``grav``."""
-    n = v.shape[0]
-    t1 = np.empty(3)
-    t2 = np.empty(3)
-    r = np.empty(3)
+def _forces(p, n, th, damp, w, tau):
+    """Backward, after ``_motion``: f_j = I_j a_j + 1/2 (V1 x* I V2 + V2 x* I V1),
+    tau_j = S_j . (sum of f over the subtree of j) (+ theta_d_j w_j when ``damp``),
+    with the inertias of th (11 n: 10 per body, then damping)."""
+    Rw = _rows(p, S_RW, n, 9)
+    ow = _rows(p, S_OW, n, 3)
+    S = _rows(p, S_SJ, n, 6)
+    A1 = _rows(p, S_V1, n, 6)
+    A2 = _rows(p, S_V2, n, 6)
+    A = _rows(p, S_AC, n, 6)
+    F = _rows(p, S_FC, n, 6)
+    t1 = _fixed(p, n, 0, 6)
     for j in range(n):
-        par = int(p[HDR + STRIDE * j])
-        if par < 0:
-            for a in range(3):
-                om[j, a] = zw[j, a] * v[j]
-                omd[j, a] = zw[j, a] * acc[j]
-                ao[j, a] = -p[GRAV + a] if grav else 0.0
-            continue
-        for a in range(3):
-            r[a] = ow[j, a] - ow[par, a]
-        # omega_dot_j = omega_dot_p + acc_j z_j + v_j (omega_p x z_j)
-        _cross(om[par], zw[j], t1)
-        for a in range(3):
-            omd[j, a] = omd[par, a] + acc[j] * zw[j, a] + v[j] * t1[a]
-            om[j, a] = om[par, a] + zw[j, a] * v[j]
-        # a_o_j = a_o_p + omega_dot_p x r + omega_p x (omega_p x r)
-        _cross(omd[par], r, t1)
-        _cross(om[par], r, t2)
-        for a in range(3):
-            ao[j, a] = ao[par, a] + t1[a]
-        _cross(om[par], t2, t1)
-        for a in range(3):
-            ao[j, a] += t1[a]
-
-
-@njit(cache=True)
-def _rnea(q, v, acc, p, grav, tau, Rw, ow, zw):
-    """Newton-Euler in the world frame: tau = M acc + C(q, v) v (+ g if grav)."""
-    n = q.shape[0]
-    om = np.empty((n, 3))
-    omd = np.empty((n, 3))
-    ao = np.empty((n, 3))
-    _kin(p, v, acc, grav, ow, zw, om, omd, ao)
-    F = np.zeros((n, 3))
-    Nm = np.zeros((n, 3))  # moment about the joint origin o_j
-    c = np.empty(3)
-    ac = np.empty(3)
-    t1 = np.empty(3)
-    t2 = np.empty(3)
-    Iw = np.empty((3, 3))
-    Iom = np.empty(3)
-    for j in range(n):
-        o = HDR + STRIDE * j
-        m = p[o + 16]
-        for a in range(3):
-            c[a] = Rw[j, a, 0] * p[o + 17] + Rw[j, a, 1] * p[o + 18] + Rw[j, a, 2] * p[o + 19]
-        # a_c = a_o + omega_dot x c + omega x (omega x c)
-        _cross(omd[j], c, t1)
-        _cross(om[j], c, t2)
-        _cross(om[j], t2, ac)
-        for a in range(3):
-            ac[a] += ao[j, a] + t1[a]
-        # I_w = R I_com R^T
-        I6 = p[o + 20 : o + 26]  # xx, xy, yy, xz, yz, zz
-        Il = np.empty((3, 3))
-        Il[0, 0] = I6[0]
-        Il[0, 1] = I6[1]
-        Il[1, 0] = I6[1]
-        Il[1, 1] = I6[2]
-        Il[0, 2] = I6[3]
-        Il[2, 0] = I6[3]
-        Il[1, 2] = I6[4]
-        Il[2, 1] = I6[4]
-        Il[2, 2] = I6[5]
-        for a in range(3):
-            for b in range(3):
-                acc_ = 0.0
-                for k in range(3):
-                    for l_ in range(3):
-                        acc_ += Rw[j, a, k] * Il[k, l_] * Rw[j, b, l_]
-                Iw[a, b] = acc_
-        for a in range(3):
-            Iom[a] = Iw[a, 0] * om[j, 0] + Iw[a, 1] * om[j, 1] + Iw[a, 2] * om[j, 2]
-        _cross(om[j], Iom, t1)
-        for a in range(3):
-            f = m * ac[a]
-            F[j, a] += f
-            Nm[j, a] += Iw[a, 0] * omd[j, 0] + Iw[a, 1] * omd[j, 1] + Iw[a, 2] * omd[j, 2] + t1[a]
-        # moment of the com force about o_j
-        for a in range(3):
-            t2[a] = m * ac[a]
-        _cross(c, t2, t1)
-        for a in range(3):
-            Nm[j, a] += t1[a]
-    r = np.empty(3)
+        f = F[j]
+        for k in range(6):
+            f[k] = 0.0
+        _inertia_times(th, 10 * j, Rw[j], ow[j], A[j], f, 1.0)
+        for k in range(6):
+            t1[k] = 0.0
+        _inertia_times(th, 10 * j, Rw[j], ow[j], A2[j], t1, 1.0)
+        _crf_add(A1[j], t1, 0.5, f)
+        for k in range(6):
+            t1[k] = 0.0
+        _inertia_times(th, 10 * j, Rw[j], ow[j], A1[j], t1, 1.0)
+        _crf_add(A2[j], t1, 0.5, f)
     for j in range(n - 1, -1, -1):
-        tau[j] = zw[j, 0] * Nm[j, 0] + zw[j, 1] * Nm[j, 1] + zw[j, 2] * Nm[j, 2]
-        par = int(p[HDR + STRIDE * j])
+        tau[j] = _dot6(S[j], F[j])
+        if damp:
+            tau[j] += th[10 * n + j] * w[j]
+        par = _parent(p, j)
         if par >= 0:
-            for a in range(3):
-                r[a] = ow[j, a] - ow[par, a]
-            _cross(r, F[j], t1)
-            for a in range(3):
-                F[par, a] += F[j, a]
-                Nm[par, a] += Nm[j, a] + t1[a]
+            for k in range(6):
+                F[par, k] += F[j, k]
 
 
 @njit(cache=True)
-def _regressor_add(p, om, omd, ao, Rw, ow, zw, scale, Y):
-    """Y[k, 10 j + c] += scale * z_k . (N_c + (o_j - o_k) x f_c) for the unit
-    wrench (f_c, N_c about o_j) of body j's parameter c, over the ancestors k of j."""
-    n = om.shape[0]
-    f = np.empty((10, 3))
-    Nm = np.empty((10, 3))
-    e = np.empty(3)
-    t1 = np.empty(3)
-    t2 = np.empty(3)
-    Ie = np.empty((3, 3))
-    r = np.empty(3)
-    Iom = np.empty(3)
+def _transpose_pass(p, n, s, w, out):
+    """After ``_motion``: out (11 n) = Y^T s, the regressor of s^T tau:
+    per body sigma_j^T f_j with sigma_j = sigma_p + S_j s_j, i.e.
+    grad(sigma, a) - 1/2 grad(V1 x sigma, V2) - 1/2 grad(V2 x sigma, V1), then the
+    damping columns s_j w_j."""
+    Rw = _rows(p, S_RW, n, 9)
+    ow = _rows(p, S_OW, n, 3)
+    S = _rows(p, S_SJ, n, 6)
+    A1 = _rows(p, S_V1, n, 6)
+    A2 = _rows(p, S_V2, n, 6)
+    A = _rows(p, S_AC, n, 6)
+    G = _rows(p, S_SG, n, 6)
+    t1 = _fixed(p, n, 0, 6)
     for j in range(n):
-        # m: f = a_o, N = 0
-        for a in range(3):
-            f[0, a] = ao[j, a]
-            Nm[0, a] = 0.0
-        # m c_k: c_w = R e_k; f = omd x c_w + om x (om x c_w); N = c_w x a_o
-        for k in range(3):
-            for a in range(3):
-                e[a] = Rw[j, a, k]
-            _cross(omd[j], e, t1)
-            _cross(om[j], e, t2)
-            _cross(om[j], t2, r)
-            for a in range(3):
-                f[1 + k, a] = t1[a] + r[a]
-            _cross(e, ao[j], t1)
-            for a in range(3):
-                Nm[1 + k, a] = t1[a]
-        # inertia about o_j, element basis (xx, xy, yy, xz, yz, zz): N = I_w omd + om x (I_w om)
-        for c in range(6):
-            ia = (0, 0, 1, 0, 1, 2)[c]
-            ib = (0, 1, 1, 2, 2, 2)[c]
-            for a in range(3):
-                for b in range(3):
-                    # R (E_ab + E_ba (off-diagonal)) R^T
-                    v_ = Rw[j, a, ia] * Rw[j, b, ib]
-                    if ia != ib:
-                        v_ += Rw[j, a, ib] * Rw[j, b, ia]
-                    Ie[a, b] = v_
-            for a in range(3):
-                Iom[a] = Ie[a, 0] * om[j, 0] + Ie[a, 1] * om[j, 1] + Ie[a, 2] * om[j, 2]
-            _cross(om[j], Iom, t1)
-            for a in range(3):
-                f[4 + c, a] = 0.0
-                Nm[4 + c, a] = (
-                    Ie[a, 0] * omd[j, 0] + Ie[a, 1] * omd[j, 1] + Ie[a, 2] * omd[j, 2] + t1[a]
-                )
-        k = j
-        while k >= 0:
-            for a in range(3):
-                r[a] = ow[j, a] - ow[k, a]
-            for c in range(10):
-                _cross(r, f[c], t1)
-                acc = 0.0
-                for a in range(3):
-                    acc += zw[k, a] * (Nm[c, a] + t1[a])
-                Y[k, 10 * j + c] += scale * acc
-            k = int(p[HDR + STRIDE * k])
+        par = _parent(p, j)
+        for k in range(6):
+            G[j, k] = (0.0 if par < 0 else G[par, k]) + S[j, k] * s[j]
+        for k in range(10):
+            out[10 * j + k] = 0.0
+        _grad_add(Rw[j], ow[j], G[j], A[j], 1.0, out, 10 * j)
+        for k in range(6):
+            t1[k] = 0.0
+        _crm_add(A1[j], G[j], 1.0, t1)
+        _grad_add(Rw[j], ow[j], t1, A2[j], -0.5, out, 10 * j)
+        for k in range(6):
+            t1[k] = 0.0
+        _crm_add(A2[j], G[j], 1.0, t1)
+        _grad_add(Rw[j], ow[j], t1, A1[j], -0.5, out, 10 * j)
+    for j in range(n):
+        out[10 * n + j] = s[j] * w[j]
 
 
-@njit(cache=True)
-def _geometry(q, p):
+@njit(cache=True, inline="always")
+def _theta(p, n):
+    """The plant's own theta (11 n) in p."""
+    a = int(p[THETA])
+    return p[a : a + 11 * n]
+
+
+@njit(cache=True, inline="always")
+def _zeros(p, n):
+    z = _vector(p, S_ZV, n, n)
+    for i in range(n):
+        z[i] = 0.0
+    return z
+
+
+@njit(cache=True, inline="always")
+def _full_theta(p, n, theta):
+    """theta in the regressor's parameters (standard, or base) as standard
+    parameters with the same torque: the base ones scattered onto their columns."""
+    if int(p[REGMODE]) == 0:
+        return theta
+    th = _vector(p, S_TH, n, 11 * n)
+    for i in range(11 * n):
+        th[i] = 0.0
+    o = HDR + STRIDE * n + n
+    for c in range(int(p[NBASE])):
+        th[int(p[o + c])] = theta[c]
+    return th
+
+
+@njit(cache=True, inline="always")
+def _gather(p, n, full, out):
+    """out <- the regressor's columns (standard, or base) of a full (11 n) row."""
+    if int(p[REGMODE]) == 0:
+        for c in range(11 * n):
+            out[c] = full[c]
+    else:
+        o = HDR + STRIDE * n + n
+        for c in range(int(p[NBASE])):
+            out[c] = full[int(p[o + c])]
+
+
+# --- the Robot contract ----------------------------------------------------------
+@njit(kt.Q_DQ_U_P_VEC, cache=True, error_model="numpy")
+def chain_forward_dynamics(q, dq, u, p, ddq):
+    """Eq. 3 solved for ddq by the articulated-body algorithm (world frame)."""
     n = q.shape[0]
-    Rw = np.empty((n, 3, 3))
-    ow = np.empty((n, 3))
-    zw = np.empty((n, 3))
-    _fk(q, p, Rw, ow, zw)
-    return Rw, ow, zw
+    _fk(q, p)
+    Rw = _rows(p, S_RW, n, 9)
+    ow = _rows(p, S_OW, n, 3)
+    S = _rows(p, S_SJ, n, 6)
+    V = _rows(p, S_V1, n, 6)
+    A = _rows(p, S_AC, n, 6)
+    c = _rows(p, S_CJ, n, 6)
+    IA = _rows(p, S_IA, n, 36)
+    pA = _rows(p, S_PA, n, 6)
+    U = _rows(p, S_UU, n, 6)
+    Dd = _vector(p, S_DD, n, n)
+    uu = _vector(p, S_UJ, n, n)
+    th = _theta(p, n)
+    e = _fixed(p, n, 0, 6)
+    t1 = _fixed(p, n, 6, 6)
+    for j in range(n):
+        par = _parent(p, j)
+        for k in range(6):
+            V[j, k] = (0.0 if par < 0 else V[par, k]) + S[j, k] * dq[j]
+            c[j, k] = 0.0
+            pA[j, k] = 0.0
+        _crm_add(V[j], S[j], dq[j], c[j])  # v_j x S_j dq_j
+        for col in range(6):  # I_j, column by column
+            for k in range(6):
+                e[k] = 1.0 if k == col else 0.0
+                t1[k] = 0.0
+            _inertia_times(th, 10 * j, Rw[j], ow[j], e, t1, 1.0)
+            for k in range(6):
+                IA[j, 6 * k + col] = t1[k]
+        for k in range(6):
+            t1[k] = 0.0
+        _inertia_times(th, 10 * j, Rw[j], ow[j], V[j], t1, 1.0)
+        _crf_add(V[j], t1, 1.0, pA[j])  # v x* I v
+    for j in range(n - 1, -1, -1):
+        Ij = IA[j]
+        for k in range(6):
+            acc = 0.0
+            for l_ in range(6):
+                acc += Ij[6 * k + l_] * S[j, l_]
+            U[j, k] = acc
+        Dd[j] = _dot6(S[j], U[j])
+        uu[j] = u[j] - th[10 * n + j] * dq[j] - _dot6(S[j], pA[j])
+        par = _parent(p, j)
+        if par >= 0:
+            inv = 1.0 / Dd[j]
+            for k in range(6):
+                acc = pA[j, k] + U[j, k] * uu[j] * inv
+                for l_ in range(6):
+                    Ia = Ij[6 * k + l_] - U[j, k] * U[j, l_] * inv
+                    IA[par, 6 * k + l_] += Ia
+                    acc += Ia * c[j, l_]
+                pA[par, k] += acc
+    for j in range(n):
+        par = _parent(p, j)
+        for k in range(6):
+            if par < 0:
+                A[j, k] = c[j, k] - (p[GRAV + k - 3] if k >= 3 else 0.0)
+            else:
+                A[j, k] = A[par, k] + c[j, k]
+        ddq[j] = (uu[j] - _dot6(U[j], A[j])) / Dd[j]
+        for k in range(6):
+            A[j, k] += S[j, k] * ddq[j]
+
+
+@njit(kt.Q_DQ_P_VEC, cache=True, error_model="numpy")
+def chain_bias(q, dq, p, h):
+    """h = C(q, dq) dq + D dq + g(q): one Newton-Euler pass."""
+    n = q.shape[0]
+    _fk(q, p)
+    _motion(p, n, dq, dq, _zeros(p, n), True)
+    _forces(p, n, _theta(p, n), True, dq, h)
 
 
 @njit(kt.Q_P_VEC, cache=True, error_model="numpy")
 def chain_gravity(q, p, g):
-    Rw, ow, zw = _geometry(q, p)
-    z = np.zeros(q.shape[0])
-    _rnea(q, z, z, p, True, g, Rw, ow, zw)
+    n = q.shape[0]
+    _fk(q, p)
+    z = _zeros(p, n)
+    _motion(p, n, z, z, z, True)
+    _forces(p, n, _theta(p, n), False, z, g)
+
+
+@njit(cache=True, inline="always")
+def _related(p, i, j):
+    """Whether i is j, an ancestor or a descendant of j."""
+    a, b = (i, j) if i < j else (j, i)  # a parent's index is below its child's
+    while b > a:
+        b = _parent(p, b)
+    return b == a
 
 
 @njit(kt.Q_P_MAT, cache=True, error_model="numpy")
 def chain_inertia(q, p, M):
+    """M(q) by the composite-rigid-body algorithm."""
     n = q.shape[0]
-    Rw, ow, zw = _geometry(q, p)
-    z = np.zeros(n)
-    e = np.zeros(n)
-    col = np.empty(n)
+    _fk(q, p)
+    Rw = _rows(p, S_RW, n, 9)
+    ow = _rows(p, S_OW, n, 3)
+    S = _rows(p, S_SJ, n, 6)
+    Ic = _rows(p, S_IA, n, 36)
+    th = _theta(p, n)
+    e = _fixed(p, n, 0, 6)
+    t1 = _fixed(p, n, 6, 6)
     for j in range(n):
-        e[j] = 1.0
-        _rnea(q, z, e, p, False, col, Rw, ow, zw)
-        e[j] = 0.0
-        for i in range(n):
-            M[i, j] = col[i]
-    for i in range(n):  # symmetric to round-off: make it exact
-        for j in range(i + 1, n):
-            s = 0.5 * (M[i, j] + M[j, i])
-            M[i, j] = s
-            M[j, i] = s
+        for col in range(6):
+            for k in range(6):
+                e[k] = 1.0 if k == col else 0.0
+                t1[k] = 0.0
+            _inertia_times(th, 10 * j, Rw[j], ow[j], e, t1, 1.0)
+            for k in range(6):
+                Ic[j, 6 * k + col] = t1[k]
+    for j in range(n - 1, -1, -1):
+        for k in range(6):
+            acc = 0.0
+            for l_ in range(6):
+                acc += Ic[j, 6 * k + l_] * S[j, l_]
+            t1[k] = acc  # the composite inertia of the subtree times S_j
+        i = j
+        while i >= 0:
+            v = _dot6(S[i], t1)
+            M[i, j] = v
+            M[j, i] = v
+            i = _parent(p, i)
+        par = _parent(p, j)
+        if par >= 0:
+            for k in range(36):
+                Ic[par, k] += Ic[j, k]
+    for i in range(n):  # entries outside the ancestor lines (branching trees)
+        for j in range(n):
+            if not _related(p, i, j):
+                M[i, j] = 0.0
 
 
 @njit(kt.Q_DQ_P_MAT, cache=True, error_model="numpy")
 def chain_coriolis(q, dq, p, C):
-    """The Christoffel C (Eq. 6), column by column by polarization."""
+    """The Christoffel C (Eq. 6): column j = B(dq, e_j) of the bilinear pass."""
     n = q.shape[0]
-    Rw, ow, zw = _geometry(q, p)
-    z = np.zeros(n)
-    vp = np.empty(n)
-    vm = np.empty(n)
-    hp = np.empty(n)
-    hm = np.empty(n)
-    s = 0.0
+    _fk(q, p)
+    z = _zeros(p, n)
+    e = _vector(p, S_EV, n, n)
+    col = _vector(p, S_UJ, n, n)
+    th = _theta(p, n)
     for i in range(n):
-        s += dq[i] * dq[i]
-    s = max(1.0, math.sqrt(s))
+        e[i] = 0.0
     for j in range(n):
+        e[j] = 1.0
+        _motion(p, n, dq, e, z, False)
+        _forces(p, n, th, False, e, col)
+        e[j] = 0.0
         for i in range(n):
-            vp[i] = dq[i]
-            vm[i] = dq[i]
-        vp[j] += s
-        vm[j] -= s
-        _rnea(q, vp, z, p, False, hp, Rw, ow, zw)
-        _rnea(q, vm, z, p, False, hm, Rw, ow, zw)
-        for i in range(n):
-            C[i, j] = (hp[i] - hm[i]) / (4.0 * s)
+            C[i, j] = col[i]
 
 
 @njit(kt.Q_P_MAT, cache=True, error_model="numpy")
@@ -327,204 +602,205 @@ def chain_damping(q, p, D):
         D[i, i] = p[o + i]
 
 
-@njit(cache=True)
-def _tip(p, Rw, ow, x3):
-    """The tip frame's origin (world) and its joint index."""
-    tj = int(p[TIP])
-    for a in range(3):
-        if tj < 0:
-            x3[a] = p[TIP_T + a]
-        else:
-            x3[a] = (
-                ow[tj, a]
-                + Rw[tj, a, 0] * p[TIP_T]
-                + Rw[tj, a, 1] * p[TIP_T + 1]
-                + Rw[tj, a, 2] * p[TIP_T + 2]
-            )
-    return tj
-
-
-@njit(cache=True, inline="always")
-def _select_rows(p, A3, out):
-    if int(p[TASK]) == 0:
-        for a in range(3):
-            for b in range(A3.shape[1]):
-                out[a, b] = A3[a, b]
-    else:
-        for b in range(A3.shape[1]):
-            out[0, b] = A3[int(p[AX0]), b]
-            out[1, b] = A3[int(p[AX1]), b]
-
-
-@njit(cache=True, inline="always")
-def _select_columns(p, n, Yf, Y):
+@njit(kt.REGRESSOR_PRODUCTS_SIG, cache=True, error_model="numpy")
+def chain_regressor_products(q, dq, dq_r, ddq_r, theta, s, p, tau, w):
+    """tau = Y(q, dq, dq_r, ddq_r) theta (one bilinear Newton-Euler pass with the
+    inertias of theta) and w = Y^T s (one more pass), Eq. 45, without Y."""
+    n = q.shape[0]
+    _fk(q, p)
+    _motion(p, n, dq, dq_r, ddq_r, True)
+    _forces(p, n, _full_theta(p, n, theta), True, dq_r, tau)
     if int(p[REGMODE]) == 0:
-        for i in range(Yf.shape[0]):
-            for c in range(Yf.shape[1]):
-                Y[i, c] = Yf[i, c]
+        _transpose_pass(p, n, s, dq_r, w)
     else:
-        o = HDR + STRIDE * n + n
-        for c in range(int(p[NBASE])):
-            src = int(p[o + c])
-            for i in range(Yf.shape[0]):
-                Y[i, c] = Yf[i, src]
+        full = _vector(p, S_WF, n, 11 * n)
+        _transpose_pass(p, n, s, dq_r, full)
+        _gather(p, n, full, w)
+
+
+@njit(kt.REGRESSOR_SIG, cache=True, error_model="numpy")
+def chain_regressor(q, dq, dq_r, ddq_r, p, Y):
+    """Eq. 45: row k of Y is (Y^T e_k)^T (standard or base parameters)."""
+    n = q.shape[0]
+    _fk(q, p)
+    _motion(p, n, dq, dq_r, ddq_r, True)
+    e = _vector(p, S_EV, n, n)
+    full = _vector(p, S_WF, n, 11 * n)
+    for i in range(n):
+        e[i] = 0.0
+    for k in range(n):
+        e[k] = 1.0
+        _transpose_pass(p, n, e, dq_r, full)
+        e[k] = 0.0
+        _gather(p, n, full, Y[k])
+
+
+@njit(kt.Q_P_MAT, cache=True, error_model="numpy")
+def chain_gravity_regressor(q, p, Z):
+    """Z (n, 4 n): g = Z phi with phi = (m, m c) of every body."""
+    n = q.shape[0]
+    _fk(q, p)
+    z = _zeros(p, n)
+    _motion(p, n, z, z, z, True)
+    e = _vector(p, S_EV, n, n)
+    full = _vector(p, S_WF, n, 11 * n)
+    for i in range(n):
+        e[i] = 0.0
+    for k in range(n):
+        e[k] = 1.0
+        _transpose_pass(p, n, e, z, full)
+        e[k] = 0.0
+        for j in range(n):
+            for c in range(4):
+                Z[k, 4 * j + c] = full[10 * j + c]
+
+
+# --- kinematics ----------------------------------------------------------------------
+@njit(cache=True, inline="always")
+def _tip(p, n):
+    """The tip's world position (3 scalars) and its joint (after ``_fk``)."""
+    tj = int(p[TIP])
+    if tj < 0:
+        return p[TIP_T], p[TIP_T + 1], p[TIP_T + 2], tj
+    Rw = _rows(p, S_RW, n, 9)
+    ow = _rows(p, S_OW, n, 3)
+    t0, t1, t2 = p[TIP_T], p[TIP_T + 1], p[TIP_T + 2]
+    x0 = ow[tj, 0] + Rw[tj, 0] * t0 + Rw[tj, 1] * t1 + Rw[tj, 2] * t2
+    x1 = ow[tj, 1] + Rw[tj, 3] * t0 + Rw[tj, 4] * t1 + Rw[tj, 5] * t2
+    x2 = ow[tj, 2] + Rw[tj, 6] * t0 + Rw[tj, 7] * t1 + Rw[tj, 8] * t2
+    return x0, x1, x2, tj
+
+
+@njit(cache=True, inline="always")
+def _task_rows(p):
+    """The world axes of the task coordinates (3 for position, else 2)."""
+    if int(p[TASK]) == 0:
+        return 0, 1, 2
+    return int(p[AX0]), int(p[AX1]), -1
 
 
 @njit(kt.Q_P_VEC, cache=True, error_model="numpy")
 def chain_fkine(q, p, x):
-    Rw, ow, zw = _geometry(q, p)
-    x3 = np.empty(3)
-    _tip(p, Rw, ow, x3)
-    if int(p[TASK]) == 0:
-        for a in range(3):
-            x[a] = x3[a]
-    else:
-        x[0] = x3[int(p[AX0])]
-        x[1] = x3[int(p[AX1])]
+    n = q.shape[0]
+    _fk(q, p)
+    x0, x1, x2, _ = _tip(p, n)
+    r0, r1, r2 = _task_rows(p)
+    for i, a in enumerate((r0, r1, r2)):
+        if a >= 0:
+            x[i] = x0 if a == 0 else (x1 if a == 1 else x2)
 
 
 @njit(kt.Q_P_MAT, cache=True, error_model="numpy")
 def chain_jacobian(q, p, J):
     n = q.shape[0]
-    Rw, ow, zw = _geometry(q, p)
-    x3 = np.empty(3)
-    tj = _tip(p, Rw, ow, x3)
-    J3 = np.zeros((3, n))
-    r = np.empty(3)
-    t1 = np.empty(3)
+    _fk(q, p)
+    ow = _rows(p, S_OW, n, 3)
+    zw = _rows(p, S_ZW, n, 3)
+    x0, x1, x2, tj = _tip(p, n)
+    rows = _task_rows(p)
+    m = J.shape[0]
+    for i in range(m):
+        for j in range(n):
+            J[i, j] = 0.0
     k = tj
     while k >= 0:
-        for a in range(3):
-            r[a] = x3[a] - ow[k, a]
-        _cross(zw[k], r, t1)
-        for a in range(3):
-            J3[a, k] = t1[a]
-        k = int(p[HDR + STRIDE * k])
-    _select_rows(p, J3, J)
-
-
-@njit(kt.REGRESSOR_SIG, cache=True, error_model="numpy")
-def chain_regressor(q, dq, dq_r, ddq_r, p, Y):
-    """Eq. 45 for the chain (module docstring); in the base parameters when the
-    header says so (the columns listed after the damping)."""
-    n = q.shape[0]
-    Rw, ow, zw = _geometry(q, p)
-    pf = 11 * n
-    Yf = np.zeros((n, pf))
-    om = np.empty((n, 3))
-    omd = np.empty((n, 3))
-    ao = np.empty((n, 3))
-    z = np.zeros(n)
-    v = np.empty(n)
-    for i in range(n):
-        v[i] = dq[i] + dq_r[i]
-    _kin(p, v, z, False, ow, zw, om, omd, ao)
-    _regressor_add(p, om, omd, ao, Rw, ow, zw, 0.25, Yf)
-    for i in range(n):
-        v[i] = dq[i] - dq_r[i]
-    _kin(p, v, z, False, ow, zw, om, omd, ao)
-    _regressor_add(p, om, omd, ao, Rw, ow, zw, -0.25, Yf)
-    _kin(p, z, ddq_r, True, ow, zw, om, omd, ao)
-    _regressor_add(p, om, omd, ao, Rw, ow, zw, 1.0, Yf)
-    for i in range(n):
-        Yf[i, 10 * n + i] = dq_r[i]
-    _select_columns(p, n, Yf, Y)
-
-
-@njit(kt.Q_P_MAT, cache=True, error_model="numpy")
-def chain_gravity_regressor(q, p, Z):
-    """Z (n, 4 n): g = Z phi with phi = (m, m c) of every body (the inertia and
-    damping columns of the regressor vanish at rest)."""
-    n = q.shape[0]
-    Rw, ow, zw = _geometry(q, p)
-    Yf = np.zeros((n, 10 * n))
-    om = np.empty((n, 3))
-    omd = np.empty((n, 3))
-    ao = np.empty((n, 3))
-    z = np.zeros(n)
-    _kin(p, z, z, True, ow, zw, om, omd, ao)
-    _regressor_add(p, om, omd, ao, Rw, ow, zw, 1.0, Yf)
-    for i in range(n):
-        for j in range(n):
-            for c in range(4):
-                Z[i, 4 * j + c] = Yf[i, 10 * j + c]
+        d0, d1, d2 = x0 - ow[k, 0], x1 - ow[k, 1], x2 - ow[k, 2]
+        c = (zw[k, 1] * d2 - zw[k, 2] * d1, zw[k, 2] * d0 - zw[k, 0] * d2,
+             zw[k, 0] * d1 - zw[k, 1] * d0)  # fmt: skip
+        for i in range(m):
+            J[i, k] = c[rows[i]]
+        k = _parent(p, k)
 
 
 @njit(cache=True)
-def _kin_columns(q, v, p, Rw, ow, zw, Y3):
-    """Y3 (3, 3 (n + 1)): tip velocity = Y3 theta_k, theta_k = [t_1 .. t_n, t_tip]
-    (each translation in its parent frame): column block i = [omega_i(v)]x R_par(i)."""
-    n = q.shape[0]
-    om = np.empty((n, 3))
-    omd = np.empty((n, 3))
-    ao = np.empty((n, 3))
-    z = np.zeros(n)
-    _kin(p, v, z, False, ow, zw, om, omd, ao)
-    for a in range(3):
-        for b in range(Y3.shape[1]):
-            Y3[a, b] = 0.0
+def _omegas(p, n, v, Om):
+    """Om_j = the angular velocity of frame j under joint rates v."""
+    zw = _rows(p, S_ZW, n, 3)
+    for j in range(n):
+        par = _parent(p, j)
+        for a in range(3):
+            Om[j, a] = (0.0 if par < 0 else Om[par, a]) + zw[j, a] * v[j]
+
+
+@njit(cache=True, inline="always")
+def _kinematic_blocks(p, n, Yk, dot):
+    """Y_k (Eq. 16) or, with ``dot``, d/dt Y_k along dq (after ``_omegas`` into OM
+    (of v), OQ (of dq) and OD (the rate of OM)): the block of the translation t_i
+    (in the frame f = parent of joint i, or the tip joint for the tip offset) is
+    [omega_f]x R_f, and its rate [omega_f']x R_f + [omega_f]x [omega_f(dq)]x R_f."""
+    Rw = _rows(p, S_RW, n, 9)
+    Om = _rows(p, S_OM, n, 3)
+    Oq = _rows(p, S_OQ, n, 3)
+    Od = _rows(p, S_OD, n, 3)
+    rows = _task_rows(p)
+    m = Yk.shape[0]
+    for i in range(m):
+        for b in range(Yk.shape[1]):
+            Yk[i, b] = 0.0
     tj = int(p[TIP])
-    e = np.empty(3)
-    t1 = np.empty(3)
-    # the chain from the tip to the base: joint k's placement t_k is expressed in its
-    # parent's frame, which moves with omega of the parent
     k = tj
-    blk = n  # the tip offset, in the tip joint's frame
+    blk = n
     frame = tj
     while True:
         if frame >= 0:
             for b in range(3):
-                for a in range(3):
-                    e[a] = Rw[frame, a, b]
-                _cross(om[frame], e, t1)
-                for a in range(3):
-                    Y3[a, 3 * blk + b] = t1[a]
+                e0, e1, e2 = Rw[frame, b], Rw[frame, 3 + b], Rw[frame, 6 + b]  # R_f e_b
+                w0, w1, w2 = Om[frame, 0], Om[frame, 1], Om[frame, 2]
+                c0 = w1 * e2 - w2 * e1
+                c1 = w2 * e0 - w0 * e2
+                c2 = w0 * e1 - w1 * e0
+                if dot:
+                    g0, g1, g2 = Oq[frame, 0], Oq[frame, 1], Oq[frame, 2]
+                    r0 = g1 * e2 - g2 * e1  # omega(dq) x R e_b
+                    r1 = g2 * e0 - g0 * e2
+                    r2 = g0 * e1 - g1 * e0
+                    a0, a1, a2 = Od[frame, 0], Od[frame, 1], Od[frame, 2]
+                    c0 = a1 * e2 - a2 * e1 + w1 * r2 - w2 * r1
+                    c1 = a2 * e0 - a0 * e2 + w2 * r0 - w0 * r2
+                    c2 = a0 * e1 - a1 * e0 + w0 * r1 - w1 * r0
+                c = (c0, c1, c2)
+                for i in range(m):
+                    Yk[i, 3 * blk + b] = c[rows[i]]
         if k < 0:
             break
         blk = k
-        frame = int(p[HDR + STRIDE * k])
+        frame = _parent(p, k)
         k = frame
 
 
 @njit(kt.Q_DQ_P_MAT, cache=True, error_model="numpy")
 def chain_kinematic_regressor(q, dq, p, Yk):
+    """Y_k(q, v = dq) (m, 3 (n + 1)): J(q) v = Y_k theta_k, theta_k the joint
+    translations (each in its parent's frame) and the tip offset."""
     n = q.shape[0]
-    Rw, ow, zw = _geometry(q, p)
-    Y3 = np.empty((3, 3 * (n + 1)))
-    _kin_columns(q, dq, p, Rw, ow, zw, Y3)
-    _select_rows(p, Y3, Yk)
+    _fk(q, p)
+    _omegas(p, n, dq, _rows(p, S_OM, n, 3))
+    _kinematic_blocks(p, n, Yk, False)
 
 
 @njit(kt.Q_DQ_V_P_MAT, cache=True, error_model="numpy")
 def chain_kinematic_regressor_dot(q, dq, v, p, W):
-    """d/dt Y_k(q, v) along dq, by a central difference in q of step 1e-6 scaled
-    by |dq| (Y_k is smooth; the error is O(1e-12) relative)."""
+    """d/dt Y_k(q, v) along dq, v held, in closed form: omega_j(v)' =
+    omega_p(v)' + (omega_j(dq) x z_j) v_j and R_f' = [omega_f(dq)]x R_f."""
     n = q.shape[0]
-    s = 0.0
-    for i in range(n):
-        s += dq[i] * dq[i]
-    s = math.sqrt(s)
-    m = W.shape[0]
-    if s == 0.0:
-        for a in range(m):
-            for b in range(W.shape[1]):
-                W[a, b] = 0.0
-        return
-    h = 1e-6 / s
-    qp = np.empty(n)
-    qm = np.empty(n)
-    for i in range(n):
-        qp[i] = q[i] + h * dq[i]
-        qm[i] = q[i] - h * dq[i]
-    Yp = np.empty((m, W.shape[1]))
-    Ym = np.empty((m, W.shape[1]))
-    chain_kinematic_regressor(qp, v, p, Yp)
-    chain_kinematic_regressor(qm, v, p, Ym)
-    for a in range(m):
-        for b in range(W.shape[1]):
-            W[a, b] = (Yp[a, b] - Ym[a, b]) / (2.0 * h)
+    _fk(q, p)
+    zw = _rows(p, S_ZW, n, 3)
+    Om = _rows(p, S_OM, n, 3)
+    Oq = _rows(p, S_OQ, n, 3)
+    Od = _rows(p, S_OD, n, 3)
+    _omegas(p, n, v, Om)
+    _omegas(p, n, dq, Oq)
+    for j in range(n):
+        par = _parent(p, j)
+        c0 = Oq[j, 1] * zw[j, 2] - Oq[j, 2] * zw[j, 1]
+        c1 = Oq[j, 2] * zw[j, 0] - Oq[j, 0] * zw[j, 2]
+        c2 = Oq[j, 0] * zw[j, 1] - Oq[j, 1] * zw[j, 0]
+        for a, ca in enumerate((c0, c1, c2)):
+            Od[j, a] = (0.0 if par < 0 else Od[par, a]) + ca * v[j]
+    _kinematic_blocks(p, n, W, True)
 
 
+#: the model kernels in kernel_types order
 KERNELS = (
     chain_inertia,
     chain_coriolis,
@@ -536,4 +812,7 @@ KERNELS = (
     chain_kinematic_regressor,
     chain_gravity_regressor,
     chain_kinematic_regressor_dot,
+    chain_forward_dynamics,
+    chain_bias,
+    chain_regressor_products,
 )

@@ -26,26 +26,31 @@ PARAM_NAMES = ("m1", "m2", "l1", "l2", "lc1", "lc2", "d1", "d2", "g")
 M1, M2, L1, L2, LC1, LC2, D1, D2, G = range(9)
 
 
-@njit(kt.Q_P_MAT, cache=True, error_model="numpy")
-def _inertia(q, p, M):
-    # Eq. 113
+@njit(cache=True, inline="always")
+def _M(q, p):
+    # Eq. 113: (M11, M12, M22)
     h = p[M2] * p[L1] * p[LC2]
     c2 = math.cos(q[1])
     m22 = 4.0 / 3.0 * p[M2] * p[LC2] ** 2
-    M[0, 0] = 4.0 / 3.0 * p[M1] * p[LC1] ** 2 + m22 + p[M2] * p[L1] ** 2 + 2.0 * h * c2
-    M[0, 1] = m22 + h * c2
+    return 4.0 / 3.0 * p[M1] * p[LC1] ** 2 + m22 + p[M2] * p[L1] ** 2 + 2.0 * h * c2, m22 + h * c2, m22
+
+
+@njit(kt.Q_P_MAT, cache=True, error_model="numpy")
+def _inertia(q, p, M):
+    M[0, 0], M[0, 1], M[1, 1] = _M(q, p)
     M[1, 0] = M[0, 1]
-    M[1, 1] = m22
+
+
+@njit(cache=True, inline="always")
+def _C(q, dq, p):
+    # Eq. 114 (Christoffel form, Eq. 6): (C11, C12, C21, C22)
+    h = p[M2] * p[L1] * p[LC2] * math.sin(q[1])
+    return -h * dq[1], -h * (dq[0] + dq[1]), h * dq[0], 0.0
 
 
 @njit(kt.Q_DQ_P_MAT, cache=True, error_model="numpy")
 def _coriolis(q, dq, p, C):
-    # Eq. 114 (Christoffel form, Eq. 6)
-    h = p[M2] * p[L1] * p[LC2] * math.sin(q[1])
-    C[0, 0] = -h * dq[1]
-    C[0, 1] = -h * (dq[0] + dq[1])
-    C[1, 0] = h * dq[0]
-    C[1, 1] = 0.0
+    C[0, 0], C[0, 1], C[1, 0], C[1, 1] = _C(q, dq, p)
 
 
 @njit(kt.Q_P_MAT, cache=True, error_model="numpy")
@@ -57,12 +62,19 @@ def _damping(q, p, D):
     D[1, 1] = p[D2]
 
 
-@njit(kt.Q_P_VEC, cache=True, error_model="numpy")
-def _gravity(q, p, g):
+@njit(cache=True, inline="always")
+def _g(q, p):
     # Eq. 115
     c12 = math.cos(q[0] + q[1])
-    g[0] = (p[M1] * p[LC1] + p[M2] * p[L1]) * p[G] * math.cos(q[0]) + p[M2] * p[LC2] * p[G] * c12
-    g[1] = p[M2] * p[LC2] * p[G] * c12
+    return (
+        (p[M1] * p[LC1] + p[M2] * p[L1]) * p[G] * math.cos(q[0]) + p[M2] * p[LC2] * p[G] * c12,
+        p[M2] * p[LC2] * p[G] * c12,
+    )
+
+
+@njit(kt.Q_P_VEC, cache=True, error_model="numpy")
+def _gravity(q, p, g):
+    g[0], g[1] = _g(q, p)
 
 
 @njit(kt.Q_P_VEC, cache=True, error_model="numpy")
@@ -85,28 +97,95 @@ def _jacobian(q, p, J):
     J[1, 1] = p[L2] * c12
 
 
-@njit(kt.REGRESSOR_SIG, cache=True, error_model="numpy")
-def _regressor(q, dq, dq_r, ddq_r, p, Y):
-    # Example 2 in the Slotine-Li form of Eq. 45:
+@njit(cache=True, inline="always")
+def _Y(q, dq, dq_r, ddq_r):
+    # Example 2 in the Slotine-Li form of Eq. 45, row by row (2 x 7):
     # Y(q, dq, dq_r, ddq_r) theta_d = M ddq_r + C(q, dq) dq_r + D dq_r + g
     c1 = math.cos(q[0])
     c2 = math.cos(q[1])
     s2 = math.sin(q[1])
     c12 = math.cos(q[0] + q[1])
-    Y[0, 0] = ddq_r[0]
-    Y[0, 1] = ddq_r[1]
-    Y[0, 2] = c2 * (2.0 * ddq_r[0] + ddq_r[1]) - s2 * (dq[1] * dq_r[0] + (dq[0] + dq[1]) * dq_r[1])
-    Y[0, 3] = dq_r[0]
-    Y[0, 4] = 0.0
-    Y[0, 5] = c1
-    Y[0, 6] = c12
-    Y[1, 0] = 0.0
-    Y[1, 1] = ddq_r[0] + ddq_r[1]
-    Y[1, 2] = c2 * ddq_r[0] + s2 * dq[0] * dq_r[0]
-    Y[1, 3] = 0.0
-    Y[1, 4] = dq_r[1]
-    Y[1, 5] = 0.0
-    Y[1, 6] = c12
+    return (
+        ddq_r[0],
+        ddq_r[1],
+        c2 * (2.0 * ddq_r[0] + ddq_r[1]) - s2 * (dq[1] * dq_r[0] + (dq[0] + dq[1]) * dq_r[1]),
+        dq_r[0],
+        0.0,
+        c1,
+        c12,
+        0.0,
+        ddq_r[0] + ddq_r[1],
+        c2 * ddq_r[0] + s2 * dq[0] * dq_r[0],
+        0.0,
+        dq_r[1],
+        0.0,
+        c12,
+    )
+
+
+@njit(kt.REGRESSOR_SIG, cache=True, error_model="numpy")
+def _regressor(q, dq, dq_r, ddq_r, p, Y):
+    y = _Y(q, dq, dq_r, ddq_r)
+    for i in range(2):
+        for j in range(7):
+            Y[i, j] = y[7 * i + j]
+
+
+@njit(kt.REGRESSOR_PRODUCTS_SIG, cache=True, error_model="numpy")
+def _regressor_products(q, dq, dq_r, ddq_r, theta, s, p, tau, w):
+    # tau = Y theta, w = Y^T s from the closed-form Y (no matrix stored)
+    y = _Y(q, dq, dq_r, ddq_r)
+    for i in range(2):
+        acc = 0.0
+        for j in range(7):
+            acc += y[7 * i + j] * theta[j]
+        tau[i] = acc
+    for j in range(7):
+        acc = 0.0
+        acc += y[j] * s[0]
+        acc += y[7 + j] * s[1]
+        w[j] = acc
+
+
+@njit(kt.Q_DQ_U_P_VEC, cache=True, error_model="numpy")
+def _forward_dynamics(q, dq, u, p, ddq):
+    # Eq. 3 solved for ddq: b = u - g - (C + D) dq, then M ddq = b by Cholesky
+    # (the same operations, in the same order, as the integrators' generic solve)
+    m11, m12, m22 = _M(q, p)
+    c11, c12, c21, c22 = _C(q, dq, p)
+    g1, g2 = _g(q, p)
+    b1 = u[0] - g1
+    b1 -= (c11 + p[D1]) * dq[0]
+    b1 -= (c12 + 0.0) * dq[1]
+    b2 = u[1] - g2
+    b2 -= (c21 + 0.0) * dq[0]
+    b2 -= (c22 + p[D2]) * dq[1]
+    if not m11 > 0.0:
+        ddq[0] = math.nan
+        ddq[1] = math.nan
+        return
+    l11 = math.sqrt(m11)
+    l21 = m12 / l11
+    s = m22 - l21 * l21
+    if not s > 0.0:
+        ddq[0] = math.nan
+        ddq[1] = math.nan
+        return
+    l22 = math.sqrt(s)
+    w1 = b1 / l11
+    w2 = (b2 - l21 * w1) / l22
+    x2 = w2 / l22
+    ddq[1] = x2
+    ddq[0] = (w1 - l21 * x2) / l11
+
+
+@njit(kt.Q_DQ_P_VEC, cache=True, error_model="numpy")
+def _bias(q, dq, p, h):
+    # C(q, dq) dq + D dq + g
+    c11, c12, c21, c22 = _C(q, dq, p)
+    g1, g2 = _g(q, p)
+    h[0] = (c11 + p[D1]) * dq[0] + c12 * dq[1] + g1
+    h[1] = c21 * dq[0] + (c22 + p[D2]) * dq[1] + g2
 
 
 @njit(kt.Q_DQ_P_MAT, cache=True, error_model="numpy")
@@ -158,6 +237,9 @@ KERNELS = (
     _kinematic_regressor,
     _gravity_regressor,
     _kinematic_regressor_dot,
+    _forward_dynamics,
+    _bias,
+    _regressor_products,
 )
 
 

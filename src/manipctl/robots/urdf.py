@@ -313,7 +313,7 @@ class UrdfRobot(KernelRobot):
         if d.shape != (n,) or not np.all(np.isfinite(d)) or np.any(d < 0):
             raise UrdfError(f"damping: expected {n} non-negative numbers (N m s/rad)")
         g = np.asarray(gravity, dtype=float).reshape(3)
-        p = np.zeros(chain.HDR + chain.STRIDE * n + n)
+        p = np.zeros(chain.HDR + chain.STRIDE * n + n)  # the rest: chain.finish
         p[chain.N] = n
         p[chain.TASK] = mode
         p[chain.AX0] = ax0
@@ -337,6 +337,7 @@ class UrdfRobot(KernelRobot):
             p[o + 20 : o + 26] = [I[0, 0], I[0, 1], I[1, 1], I[0, 2], I[1, 2], I[2, 2]]
         p[chain.HDR + chain.STRIDE * n :] = d
         _check_bodies(model, names)
+        p = chain.finish(p, n)
         robot = cls(p, n, m, names, {"source": source, "tip": tip, "task": task})
         robot._check_inertia()
         robot._pin_model = model
@@ -357,6 +358,15 @@ class UrdfRobot(KernelRobot):
                 )
 
     # -- parameters -------------------------------------------------------------
+    def _core(self) -> np.ndarray:
+        """A copy of the header, the joints and the damping (chain.finish adds the rest)."""
+        return np.array(self.params[: chain.HDR + chain.STRIDE * self.n + self.n])
+
+    def _independent(self) -> np.ndarray:
+        """The base columns (empty for the standard parameters)."""
+        o = chain.HDR + chain.STRIDE * self.n + self.n
+        return np.array(self.params[o : o + int(self.params[chain.NBASE])])
+
     def _joint(self, j):
         o = chain.HDR + chain.STRIDE * j
         return self.params[o : o + chain.STRIDE]
@@ -432,20 +442,14 @@ class UrdfRobot(KernelRobot):
     def with_base_parameters(self, **kw) -> UrdfRobot:
         """The same robot whose regressor is Y_b and whose dynamic_params are theta_b."""
         base = self.base_parameters(**kw)
-        p = np.concatenate(
-            [np.array(self.params[: chain.HDR + chain.STRIDE * self.n + self.n]), base.independent]
-        )
-        p[chain.REGMODE] = 1
-        p[chain.NBASE] = base.rank
+        p = chain.finish(self._core(), self.n, base.independent)
         r = UrdfRobot(p, self.n, self.m, self.joint_names, dict(self.info, parameters="base"))
         r._pin_model = self._pin_model
         r._base = base
         return r
 
     def with_standard_parameters(self) -> UrdfRobot:
-        p = np.array(self.params[: chain.HDR + chain.STRIDE * self.n + self.n])
-        p[chain.REGMODE] = 0
-        p[chain.NBASE] = 0
+        p = chain.finish(self._core(), self.n)
         r = UrdfRobot(p, self.n, self.m, self.joint_names, dict(self.info, parameters="standard"))
         r._pin_model = self._pin_model
         return r
@@ -456,11 +460,12 @@ class UrdfRobot(KernelRobot):
         th = np.asarray(theta_k, dtype=float).reshape(-1)
         if th.shape != (self.p_k,) or not np.all(np.isfinite(th)):
             raise InputError(f"theta_k: expected {self.p_k} finite numbers (m)")
-        p = np.array(self.params)
+        p = self._core()
         for j in range(self.n):
             o = chain.HDR + chain.STRIDE * j
             p[o + 10 : o + 13] = th[3 * j : 3 * j + 3]
         p[chain.TIP_T : chain.TIP_T + 3] = th[-3:]
+        p = chain.finish(p, self.n, self._independent())
         r = UrdfRobot(p, self.n, self.m, self.joint_names, dict(self.info, kinematics="replaced"))
         r._pin_model = self._pin_model
         if self.params[chain.REGMODE] == 1:
@@ -469,9 +474,10 @@ class UrdfRobot(KernelRobot):
 
     def replace_damping(self, damping) -> UrdfRobot:
         """A copy with other joint damping (N m s/rad)."""
-        p = np.array(self.params)
+        p = self._core()
         o = chain.HDR + chain.STRIDE * self.n
         p[o : o + self.n] = np.broadcast_to(np.asarray(damping, float), (self.n,))
+        p = chain.finish(p, self.n, self._independent())
         r = UrdfRobot(p, self.n, self.m, self.joint_names, self.info)
         r._pin_model = self._pin_model
         if self.params[chain.REGMODE] == 1:
