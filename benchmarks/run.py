@@ -199,9 +199,12 @@ def main(argv=None) -> int:
         )
     console.print(table)
     console.print(f"geometric-mean ratio: {np.exp(np.mean(np.log(ratios))):.0f}x (target >= 50x)")
-    import panda  # the URDF robot against NumPy + Pinocchio
+    import panda  # one Panda law call against NumPy + Pinocchio
 
     panda.main()
+    import real_arms  # issue 12: the Panda and UR5 at full speed, batches, sweeps, reproduce
+
+    real_arms.main()
     import field  # batch throughput and the step API
 
     field.main()

@@ -54,6 +54,25 @@ def test_design_is_fixed_by_the_seed(tmp_path):
     assert all(0.8 <= r["plant.m1"] <= 1.2 for r in a)  # factors within +-20 %
 
 
+def test_a_batched_chunk_equals_the_runs_one_by_one():
+    """A chunk's members that share a base scenario run as one simulate_batch; every
+    metric equals the one-by-one run's to the bit (same integrator, same kernels),
+    for both laws of the robustness sweep, an invalid draw included."""
+    from manipctl.sweep import run_chunk
+
+    spec = load_sweep("robustness")
+    rows = design(spec)
+    picked = rows[:5] + rows[-5:]  # both base scenarios
+    assert {r["scenario"] for r in picked} == set(spec.scenarios)
+    bad = dict(picked[0], run=-1, **{spec.vary[0].column: -1.0})  # a negative mass
+    picked.append(bad)
+    one = run_chunk(spec, picked, batch=False)
+    many = run_chunk(spec, picked, batch=True)
+    assert json.dumps(one) == json.dumps(many)  # (NaN != NaN: compare the text)
+    assert many[-1]["status"].startswith("invalid: ")
+    assert all(r["status"] == "ok" for r in many[:-1])
+
+
 def test_kill_9_then_resume_gives_the_same_table(tmp_path):
     spec = _spec(tmp_path, runs=40, chunk=8, t_final=20.0)  # 160 runs, 20 chunks
     whole = tmp_path / "whole"

@@ -144,7 +144,12 @@ def load_sweep(name_or_path) -> SweepSpec:
             )
         p = cand
     f = validate(SweepFile, read_toml(p), prefix="sweep")
-    for name in f.scenarios:
+    for i, name in enumerate(f.scenarios):
+        if not name or name in (".", "..") or any(c in name for c in "/\\\0"):
+            raise ScenarioError(
+                f"sweep.scenarios[{i}]: expected a scenario name (built-in, or a file beside "
+                f"this one, without a path), got {name!r}"
+            )
         _sibling_scenario(p, name)  # validates
     spec = SweepSpec(
         name=f.name or p.stem, scenarios=list(f.scenarios), vary=list(f.vary), runs=f.runs,
@@ -206,11 +211,10 @@ def _base_value(sc, v: Vary):
     return getattr(robot, v.name)
 
 
-def run_one(spec: SweepSpec, row: dict) -> dict:
-    """Simulate one row of the design and return it with its metrics."""
+def _prepare(spec: SweepSpec, row: dict):
+    """The row's scenario with its drawn values and its controller, or the row
+    marked invalid (a draw the scenario refuses: kept, with the reason)."""
     import dataclasses
-
-    from .runner import simulate_scenario
 
     sc = _sibling_scenario(Path(spec.source or "."), row["scenario"])
     plant_changes, model_changes, jac_changes, gains = {}, {}, {}, dict(sc.controller_args)
@@ -238,22 +242,99 @@ def run_one(spec: SweepSpec, row: dict) -> dict:
             model=sc.model.replace(**model_changes) if model_changes else sc.model,
             controller_args=gains,
         )
-        res = simulate_scenario(sc, **spec.sim)
-        out = dict(row, status=res.status)
-        for mname in spec.metrics:
-            val = res.metrics.get(mname)
-            if mname == "peak_abs_u":
-                val = float(max(val))
-            out[mname] = float("nan") if val is None else float(val)
-    except (ValueError, ScenarioError) as exc:  # an invalid draw: keep the row, say why
-        out = dict(row, status=f"invalid: {str(exc)[:80]}")
-        for mname in spec.metrics:
-            out[mname] = float("nan")
+        return sc, sc.controller(), None
+    except (ValueError, ScenarioError) as exc:
+        return None, None, _invalid(spec, row, exc)
+
+
+def _invalid(spec: SweepSpec, row: dict, exc) -> dict:
+    out = dict(row, status=f"invalid: {str(exc)[:80]}")
+    for mname in spec.metrics:
+        out[mname] = float("nan")
     return out
 
 
-def run_chunk(spec: SweepSpec, rows: list) -> list:
-    return [run_one(spec, r) for r in rows]
+def _measured(spec: SweepSpec, row: dict, res) -> dict:
+    out = dict(row, status=res.status)
+    for mname in spec.metrics:
+        val = res.metrics.get(mname)
+        if mname == "peak_abs_u":
+            val = float(max(val))
+        out[mname] = float("nan") if val is None else float(val)
+    return out
+
+
+def run_one(spec: SweepSpec, row: dict) -> dict:
+    """Simulate one row of the design and return it with its metrics."""
+    from .runner import simulate_scenario
+
+    sc, _, bad = _prepare(spec, row)
+    if bad is not None:
+        return bad
+    try:
+        return _measured(spec, row, simulate_scenario(sc, **spec.sim))
+    except (ValueError, ScenarioError) as exc:
+        return _invalid(spec, row, exc)
+
+
+#: the settings simulate_batch takes (the adaptive-step integrator)
+BATCH_SETTINGS = ("t_final", "rtol", "atol", "dt_out", "h_max", "max_steps", "bound")
+
+
+def _batchable(sc, controller, settings: dict) -> bool:
+    """Whether a run can go through simulate_batch: the adaptive integrator, no
+    sensor, and no law solve that reports "singular" (batch members do not)."""
+    return (
+        settings.get("mode", "adaptive") == "adaptive"
+        and set(settings) <= {"mode", *BATCH_SETTINGS}
+        and sc.sensor is None
+        and controller.singular_flag is None
+    )
+
+
+def run_chunk(spec: SweepSpec, rows: list, batch: bool = True) -> list:
+    """The rows of one chunk with their metrics. The members of one base scenario
+    (one law, one robot class, one reference kind) run as one compiled batch
+    (``simulate_batch``), the rest one by one; both give the same numbers."""
+    from .batch import simulate_batch
+    from .errors import InputError
+    from .runner import _settings
+
+    out: list = [None] * len(rows)
+    groups: dict = {}
+    for i, row in enumerate(rows):
+        sc, ctrl, bad = _prepare(spec, row)
+        if bad is not None:
+            out[i] = bad
+            continue
+        try:
+            settings = _settings(sc, spec.sim)
+        except (ValueError, ScenarioError) as exc:
+            out[i] = _invalid(spec, row, exc)
+            continue
+        if batch and _batchable(sc, ctrl, settings):
+            key = (row["scenario"], tuple(sorted((k, str(v)) for k, v in settings.items())))
+            groups.setdefault(key, []).append((i, sc, ctrl, settings))
+        else:
+            out[i] = run_one(spec, row)
+    for members in groups.values():
+        settings = members[0][3]
+        try:
+            br = simulate_batch(
+                [sc.plant for _, sc, _, _ in members],
+                [c for _, _, c, _ in members],
+                [sc.reference for _, sc, _, _ in members],
+                q0=np.stack([sc.q0 for _, sc, _, _ in members]),
+                dq0=np.stack([sc.dq0 for _, sc, _, _ in members]),
+                **{k: v for k, v in settings.items() if k in BATCH_SETTINGS},
+            )
+        except InputError:  # members that cannot share one batch: one by one
+            for i, *_ in members:
+                out[i] = run_one(spec, rows[i])
+            continue
+        for b, (i, *_) in enumerate(members):
+            out[i] = _measured(spec, rows[i], br.result(b))
+    return out
 
 
 def _write_table(rows: list, path: Path) -> Path:
