@@ -108,14 +108,19 @@ def loop_1khz(name, T=10.0, h=1e-3):
 
 
 def latency(ctrl, ref, q, n=20_000):
+    """Median and p99 of StepController.step (us) with q, dq and the task-space
+    measurement given; every step must run the law (no watchdog fault)."""
     sc = StepController(ctrl, ref, rate_hz=1000)
-    dq = np.zeros_like(q)
+    robot = ctrl.model
+    dq = np.full_like(q, 0.1)
+    x, dx = robot.fkine(q), robot.jacobian(q) @ dq
     ts = np.empty(n)
     clock = time.perf_counter
     for k in range(n):
         t0 = clock()
-        sc.step(k * 1e-3, q, dq)
+        sc.step(k * 1e-3, q, dq, x, dx)
         ts[k] = clock() - t0
+    assert not any(sc.faults.values()), sc.faults  # the law ran at every step
     return np.median(ts) * 1e6, np.percentile(ts, 99) * 1e6
 
 

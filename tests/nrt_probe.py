@@ -75,6 +75,12 @@ def drive_regressor(N, k, q, dq, a, b, p, out):
 
 
 @njit
+def drive_estimated_jacobian(N, k, q, dq, a, b, p, Jh, Jd):
+    for _ in range(N):
+        k(q, dq, a, b, p, Jh, Jd)
+
+
+@njit
 def drive_products(N, k, q, dq, a, b, th, s, p, tau, w):
     for _ in range(N):
         k(q, dq, a, b, th, s, p, tau, w)
@@ -98,6 +104,7 @@ def model_calls(robot, kernels=None):
     q, dq, v, a, b, s = (np.ascontiguousarray(x) for x in rng.uniform(-1, 1, (6, n)))
     p = robot.kernel_params()
     th = np.ascontiguousarray(robot.dynamic_params)
+    thk = np.ascontiguousarray(robot.kinematic_params)
     ptr = [kt.pointer(k, sig) for k, sig in zip(kernels, kt.MODEL_SIGNATURES, strict=True)]
     nn, mn = np.empty((n, n)), np.empty((m, n))
     calls = {
@@ -125,6 +132,9 @@ def model_calls(robot, kernels=None):
             N, ptr[kt.REGRESSOR_PRODUCTS], q, dq, a, b, th, s, p, np.empty(n),
             np.empty(robot.p_d),
         ),  # fmt: skip
+        "estimated_jacobian": lambda N: drive_estimated_jacobian(
+            N, ptr[kt.ESTIMATED_JACOBIAN], q, dq, thk, thk, p, mn, np.empty((m, n))
+        ),
     }
     return calls
 

@@ -96,6 +96,15 @@ def test_kernels_against_the_polarization_oracles(robots, name):
         assert close(Yk, oracle(r, kt.KINEMATIC_REGRESSOR, q, dq, shape=Yk.shape))
         W = r.kinematic_regressor_dot(q, dq, u)
         assert close(W, oracle(r, kt.KINEMATIC_REGRESSOR_DOT, q, dq, u, shape=W.shape), 1e-7)
+        # Ĵ(q, theta_k) and its rate in one sweep: Y_k(q, e_j) theta_k and
+        # Ydot_k(q, dq; e_j) theta_k + Y_k(q, e_j) theta_k', column by column
+        thk = r.kinematic_params * (1 + 0.2 * np.sin(np.arange(r.p_k)))
+        dthk = np.cos(np.arange(r.p_k))
+        Jh, Jd = r.estimated_jacobian(q, dq, thk, dthk)
+        E = np.eye(n)
+        assert close(Jh, np.column_stack([r.kinematic_regressor(q, e) @ thk for e in E]))
+        assert close(Jd, np.column_stack([r.kinematic_regressor_dot(q, dq, e) @ thk
+                                          + r.kinematic_regressor(q, e) @ dthk for e in E]))  # fmt: skip
         # and the closed form is the derivative (Richardson-extrapolated difference)
         def yk(h, q=q, dq=dq, u=u):
             return r.kinematic_regressor(q + h * dq, u)
@@ -150,7 +159,7 @@ def test_one_pass_products(robots, name, base):
 
 
 def test_the_two_link_closed_forms_keep_their_numbers():
-    """The two-link arm's three new kernels come from its closed forms: forward
+    """The two-link arm's new kernels come from its closed forms: forward
     dynamics equals the solve of Eq. 3 with its M, C, D, g; the products equal Y theta
     and Y^T s of Example 2 exactly (the same sums in the same order)."""
     import manipctl as mc
@@ -166,6 +175,14 @@ def test_the_two_link_closed_forms_keep_their_numbers():
         tau, w = arm.regressor_products(q, dq, dqr, ddqr, theta, s)
         assert np.array_equal(tau, [sum(Y[i, j] * theta[j] for j in range(7)) for i in range(2)])
         assert np.array_equal(w, [Y[0, j] * s[0] + Y[1, j] * s[1] for j in range(7)])
+        thk, dthk = rng.normal(size=(2, 2))
+        Jh, Jd = arm.estimated_jacobian(q, dq, thk, dthk)
+        for j, e in enumerate(np.eye(2)):
+            Yk, W = arm.kinematic_regressor(q, e), arm.kinematic_regressor_dot(q, dq, e)
+            assert np.array_equal(Jh[:, j], [Yk[i, 0] * thk[0] + Yk[i, 1] * thk[1] for i in range(2)])
+            assert np.array_equal(Jd[:, j], [(W[i, 0] * thk[0] + Yk[i, 0] * dthk[0])
+                                             + (W[i, 1] * thk[1] + Yk[i, 1] * dthk[1])
+                                             for i in range(2)])  # fmt: skip
 
 
 def test_scratch_is_private_and_kinematics_are_shared(robots):
@@ -201,7 +218,7 @@ def test_no_law_or_model_kernel_allocates():
     rows = {line.split()[0]: tuple(map(int, line.split()[1:])) for line in out.splitlines()}
     laws = [k for k in rows if k.startswith("law:")]
     models = [k for k in rows if k.startswith("model:")]
-    assert len(models) == 3 * 13 and len(laws) >= 30, sorted(rows)
+    assert len(models) == 3 * 14 and len(laws) >= 30, sorted(rows)
     for name in laws + models:
         a, b = rows[name]
         assert a == b and a < 20, (name, a, b)  # a constant: the call, not the steps

@@ -304,7 +304,6 @@ def test_panda_adaptive_jacobian_scenarios():
 def test_redundant_ddq_r_is_the_derivative_of_dq_r():
     """Eq. 105 on the Panda: the kernel's q_r'' against a central difference of q_r'
     recomputed in NumPy (pseudo-inverse and null-space projector) along a run."""
-    from manipctl import kernel_types as kt
     from manipctl.control.adaptive_jacobian import _reference_rates, rates_scratch
 
     sc = load_scenario("panda-adaptive-jacobian")
@@ -322,19 +321,17 @@ def test_redundant_ddq_r_is_the_derivative_of_dq_r():
         Jp = np.linalg.pinv(Jh)
         return Jp @ xr + (np.eye(n) - Jp @ Jh) @ psi
 
-    mp = kt.model_pointers(r.kernels)
     worst = scale = 0.0
     for k in range(50, res.t.size - 1, 200):
         fd = (dq_r(k + 1) - dq_r(k - 1)) / (res.t[k + 1] - res.t[k - 1])
-        Jh, a, b = np.empty((m, n)), np.empty(n), np.empty(n)
+        a, b = np.empty(n), np.empty(n)
         thk = np.ascontiguousarray(res.theta_k_hat[k])
-        for i, e in enumerate(np.eye(n)):
-            Jh[:, i] = r.kinematic_regressor(res.q[k], e) @ thk
+        Jh, Jd = r.estimated_jacobian(res.q[k], res.dq[k], thk, res.dz[k, :pk])
+        for i, e in enumerate(np.eye(n)):  # Ĵ is Y_k(q, e_i) theta_k, column by column
+            assert np.allclose(Jh[:, i], r.kinematic_regressor(res.q[k], e) @ thk, atol=1e-14)
         ok = _reference_rates(
-            res.q[k], res.dq[k], res.x[k], res.dx[k],
-            np.concatenate([res.pos_d[k], res.vel_d[k], res.acc_d[k]]),
-            thk, np.ascontiguousarray(res.dz[k, :pk]), 2.0, mp, r.kernel_params(), ctrl.gains,
-            np.empty(rates_scratch(m, n, pk)), Jh, a, b,
+            res.x[k], res.dx[k], np.concatenate([res.pos_d[k], res.vel_d[k], res.acc_d[k]]), 2.0,
+            res.q[k], res.dq[k], ctrl.gains, np.empty(rates_scratch(m, n)), Jh, Jd, a, b,
         )  # fmt: skip
         assert ok
         assert np.allclose(a, dq_r(k), atol=1e-10)

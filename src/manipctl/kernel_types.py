@@ -27,8 +27,11 @@ A robot model is a tuple of thirteen function pointers, indexed by the constants
     model[BIAS](q, dq, p, h)                      h  (n,)     C(q, dq) dq + D dq + g(q)
     model[REGRESSOR_PRODUCTS](q, dq, dq_r, ddq_r, theta, s, p, tau, w)
                                   tau = Y theta (n,), w = Y^T s (p_d,): Eq. 45 without Y
+    model[ESTIMATED_JACOBIAN](q, dq, theta_k, dtheta_k, p, Jh, Jd)
+                                  Jh = Ĵ(q, theta_k) (m, n) with Ĵ v = Y_k(q, v) theta_k,
+                                  Jd = dĴ/dt along dq with theta_k' = dtheta_k (Eq. 84)
 
-The last three are what a simulator and the adaptive laws need per step; a robot
+The last four are what a simulator and the adaptive laws need per step; a robot
 with recursive dynamics (:mod:`manipctl.robots.chain`) computes them in O(n)
 passes without forming M, C or Y, and a robot with closed forms (the two-link
 arm) computes them from those.
@@ -69,6 +72,7 @@ KINEMATIC_REGRESSOR_DOT = 9
 FORWARD_DYNAMICS = 10
 BIAS = 11
 REGRESSOR_PRODUCTS = 12
+ESTIMATED_JACOBIAN = 13
 
 Q_P_MAT = types.void(vec, vec, mat)  # inertia, damping, jacobian, gravity_regressor
 Q_DQ_P_MAT = types.void(vec, vec, vec, mat)  # coriolis, kinematic_regressor
@@ -78,6 +82,7 @@ Q_DQ_V_P_MAT = types.void(vec, vec, vec, vec, mat)  # kinematic_regressor_dot
 Q_DQ_U_P_VEC = types.void(vec, vec, vec, vec, vec)  # forward_dynamics
 Q_DQ_P_VEC = types.void(vec, vec, vec, vec)  # bias
 REGRESSOR_PRODUCTS_SIG = types.void(vec, vec, vec, vec, vec, vec, vec, vec, vec)
+ESTIMATED_JACOBIAN_SIG = types.void(vec, vec, vec, vec, vec, mat, mat)
 
 MODEL_SIGNATURES = (
     Q_P_MAT,  # INERTIA
@@ -93,6 +98,7 @@ MODEL_SIGNATURES = (
     Q_DQ_U_P_VEC,  # FORWARD_DYNAMICS
     Q_DQ_P_VEC,  # BIAS
     REGRESSOR_PRODUCTS_SIG,  # REGRESSOR_PRODUCTS
+    ESTIMATED_JACOBIAN_SIG,  # ESTIMATED_JACOBIAN
 )
 MODEL = types.Tuple([types.FunctionType(s) for s in MODEL_SIGNATURES])
 
@@ -183,7 +189,7 @@ def bound_law(law, kernels):
     if hit is not None:
         return hit[0]
     K = tuple(kernels)
-    k0, k1, k2, k3, k4, k5, k6, k7, k8, k9, k10, k11, k12 = K
+    k0, k1, k2, k3, k4, k5, k6, k7, k8, k9, k10, k11, k12, k13 = K
 
     @njit(error_model="numpy")
     def call(t, q, dq, x, dx, z, ref, gains, mp, work, u, dz):
@@ -196,7 +202,7 @@ def bound_law(law, kernels):
             z,
             ref,
             gains,
-            (k0, k1, k2, k3, k4, k5, k6, k7, k8, k9, k10, k11, k12),
+            (k0, k1, k2, k3, k4, k5, k6, k7, k8, k9, k10, k11, k12, k13),
             mp,
             work,
             u,

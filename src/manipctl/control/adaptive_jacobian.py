@@ -58,41 +58,24 @@ ADAPTIVE_JACOBIAN_LAYOUT = LawLayout(
         Block("dq_r", ("n",)),
         Block("ddq_r", ("n",)),
         Block("s", ("n",)),
-        Block("e", ("n",)),
         Block("wk", ("pk",)),
         Block("tk", ("pk",)),
         Block("wd", ("pd",)),
         Block("td", ("pd",)),
         Block("Jh", ("m", "n")),
         Block("Yk", ("m", "pk")),
-        Block("rates", ("nr",)),  # _reference_rates' scratch: rates_scratch(m, n, pk)
+        Block("Jd", ("m", "n")),  # dĴ/dt
+        Block("rates", ("nr",)),  # _reference_rates' scratch: rates_scratch(m, n)
     ],
 )
 K_ALPHA, K_KP, K_KV, K_LK, K_LD, K_NK, K_NC, K_NW = ADAPTIVE_JACOBIAN_LAYOUT.gains_index(
     "alpha", "Kp", "Kv", "L_k", "L_d", "nullspace_gain", "nullspace_center", "nullspace_weights"
 )
 K_LOWER_K = K_LK + A_LOWER  # a (pk,) block: the size of theta_k^
-(KW_SINGULAR, KW_F, KW_DQR, KW_DDQR, KW_S, KW_E, KW_WK, KW_TK, KW_WD, KW_TD, KW_JH, KW_YK,
+(KW_SINGULAR, KW_F, KW_DQR, KW_DDQR, KW_S, KW_WK, KW_TK, KW_WD, KW_TD, KW_JH, KW_YK, KW_JD,
  KW_RATES) = ADAPTIVE_JACOBIAN_LAYOUT.work_index(
-    "singular", "f", "dq_r", "ddq_r", "s", "e", "wk", "tk", "wd", "td", "Jh", "Yk", "rates"
+    "singular", "f", "dq_r", "ddq_r", "s", "wk", "tk", "wd", "td", "Jh", "Yk", "Jd", "rates"
 )  # fmt: skip
-
-
-@njit(cache=True, inline="always")
-def _jhat(q, thk, model, mp, e, Yk, Jh):
-    """Ĵ(q, theta_k^) column by column from the kinematic regressor."""
-    m, n = Jh.shape
-    pk = thk.shape[0]
-    for j in range(n):
-        for i in range(n):
-            e[i] = 0.0
-        e[j] = 1.0
-        model[kt.KINEMATIC_REGRESSOR](q, e, mp, Yk)
-        for i in range(m):
-            acc = 0.0
-            for k in range(pk):
-                acc += Yk[i, k] * thk[k]
-            Jh[i, j] = acc
 
 
 @njit(cache=True, inline="always")
@@ -126,9 +109,9 @@ def pinv_scratch(m):
 
 
 @njit(cache=True, inline="always")
-def rates_scratch(m, n, pk):
+def rates_scratch(m, n):
     """Floats of scratch :func:`_reference_rates` needs (the work block "rates")."""
-    return 2 * m + m * n + 2 * m * pk + 3 * n + pinv_scratch(m)
+    return 2 * m + 2 * n + pinv_scratch(m)
 
 
 @njit(cache=True, inline="always")
@@ -138,45 +121,25 @@ def _take(scr, o, size):
 
 
 @njit(cache=True)
-def _reference_rates(q, dq, x, dx, ref, thk, dthk, alpha, model, mp, gains, scr, Jh, dqr, ddqr):
-    """dq_r (Eq. 83, or Eq. 105 when n > m) and its exact derivative ddq_r (Eq. 84).
+def _reference_rates(x, dx, ref, alpha, q, dq, gains, scr, Jh, Jd, dqr, ddqr):
+    """dq_r (Eq. 83, or Eq. 105 when n > m) and its exact derivative ddq_r (Eq. 84),
+    from Ĵ and its rate Jd = dĴ/dt (the model's ESTIMATED_JACOBIAN kernel).
 
     Square: dq_r = Ĵ^-1 dx_r, ddq_r = Ĵ^-1 (ddx_r - dĴ/dt dq_r).
     Redundant: dq_r = Ĵ^T A^-1 (dx_r - Ĵ psi) + psi with A = Ĵ Ĵ^T, so with
     w = A^-1 r, r = dx_r - Ĵ psi: ddq_r = dĴ^T w + Ĵ^T A^-1 (dr - dA w) + dpsi,
     dr = ddx_r - dĴ psi - Ĵ dpsi, dA = dĴ Ĵ^T + Ĵ dĴ^T.
-    ``scr`` holds ``rates_scratch(m, n, pk)`` floats (nothing is allocated).
+    ``scr`` holds ``rates_scratch(m, n)`` floats (nothing is allocated).
     Returns False when Ĵ (or A) is singular."""
     m, n = Jh.shape
-    pk = thk.shape[0]
     xr, o = _take(scr, 0, m)
     xrr, o = _take(scr, o, m)
-    jd, o = _take(scr, o, m * n)
-    yk, o = _take(scr, o, m * pk)
-    ykd, o = _take(scr, o, m * pk)
-    e, o = _take(scr, o, n)
     psi, o = _take(scr, o, n)
     dpsi, o = _take(scr, o, n)
     rest = scr[o:]
-    Jd = jd.reshape((m, n))
-    Yk = yk.reshape((m, pk))
-    Ykd = ykd.reshape((m, pk))
     for i in range(m):
         xr[i] = ref[m + i] - alpha * (x[i] - ref[i])  # Eq. 78
         xrr[i] = ref[2 * m + i] - alpha * (dx[i] - ref[m + i])  # Eq. 79
-    # dĴ/dt, column by column: d/dt (Ĵ e_j) = Ydot_k(q, dq; e_j) theta_k + Y_k(q, e_j) theta_k'
-    for i in range(n):
-        e[i] = 0.0
-    for j in range(n):
-        e[j] = 1.0
-        model[kt.KINEMATIC_REGRESSOR_DOT](q, dq, e, mp, Ykd)
-        model[kt.KINEMATIC_REGRESSOR](q, e, mp, Yk)
-        e[j] = 0.0
-        for i in range(m):
-            acc = 0.0
-            for k in range(pk):
-                acc += Ykd[i, k] * thk[k] + Yk[i, k] * dthk[k]
-            Jd[i, j] = acc
     if n == m:
         a, o = _take(rest, 0, m * m)
         rhs, o = _take(rest, o, m)
@@ -265,7 +228,6 @@ def adaptive_jacobian_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz
     dqr = vec(work, gains, KW_DQR)
     ddqr = vec(work, gains, KW_DDQR)
     s = vec(work, gains, KW_S)
-    e = vec(work, gains, KW_E)
     wk = vec(work, gains, KW_WK)
     tk = vec(work, gains, KW_TK)
     wd = vec(work, gains, KW_WD)
@@ -273,10 +235,10 @@ def adaptive_jacobian_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz
     pk = wk.shape[0]
     Jh = mat(work, gains, KW_JH, m, n)
     Yk = mat(work, gains, KW_YK, m, pk)
+    Jd = mat(work, gains, KW_JD, m, n)
     thk = z[:pk]
     thd = z[pk:]
 
-    _jhat(q, thk, model, mp, e, Yk, Jh)
     for i in range(m):
         acc = 0.0
         for j in range(m):
@@ -292,9 +254,10 @@ def adaptive_jacobian_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz
         wk[k] = acc
     L_times(gains, K_LK, wk, tk, 1.0)
     _project(thk, tk, gains, K_LK, dz[:pk])
-    # Eq. 83-84 (Eq. 105 when redundant)
-    ok = _reference_rates(q, dq, x, dx, ref, thk, dz[:pk], alpha, model, mp, gains,
-                          vec(work, gains, KW_RATES), Jh, dqr, ddqr)  # fmt: skip
+    # Ĵ(q, theta_k^) and dĴ/dt (with theta_k^'), then Eq. 83-84 (Eq. 105 when redundant)
+    model[kt.ESTIMATED_JACOBIAN](q, dq, thk, dz[:pk], mp, Jh, Jd)
+    ok = _reference_rates(x, dx, ref, alpha, q, dq, gains, vec(work, gains, KW_RATES), Jh, Jd,
+                          dqr, ddqr)  # fmt: skip
     for i in range(n):
         s[i] = dq[i] - dqr[i]  # Eq. 85
     # Eq. 89: Y theta_d^ and Y^T s without forming Y
@@ -323,15 +286,12 @@ def adaptive_jacobian_lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth)
     pk = vec(gains, gains, K_LOWER_K).shape[0]
     alpha = scalar(gains, K_ALPHA)
     Jh = np.empty((m, n))
-    Yk = np.empty((m, pk))
-    e = np.empty(n)
-    _jhat(q, z[:pk], plant, pp, e, Yk, Jh)
+    Jd = np.empty((m, n))
+    plant[kt.ESTIMATED_JACOBIAN](q, dq, z[:pk], np.zeros(pk), pp, Jh, Jd)
     dqr = np.empty(n)
     ddqr = np.empty(n)  # not needed for V: theta_k^' is passed as zero
-    scr = np.empty(rates_scratch(m, n, pk))  # V is a monitor, not the hot path
-    if not _reference_rates(
-        q, dq, x, dx, ref, z[:pk], np.zeros(pk), alpha, plant, pp, gains, scr, Jh, dqr, ddqr
-    ):
+    scr = np.empty(rates_scratch(m, n))  # V is a monitor, not the hot path
+    if not _reference_rates(x, dx, ref, alpha, q, dq, gains, scr, Jh, Jd, dqr, ddqr):
         return math.nan
     s = np.empty(n)
     for i in range(n):
@@ -408,7 +368,7 @@ class AdaptiveJacobian(Controller):
             model, nullspace_gain, nullspace_center, nullspace_weights
         )
         self._pack(
-            {"n": n, "m": m, "pk": pk, "pd": pd, "nr": rates_scratch(m, n, pk)},
+            {"n": n, "m": m, "pk": pk, "pd": pd, "nr": rates_scratch(m, n)},
             alpha=self.alpha,
             Kp=self.Kp,
             Kv=self.Kv,

@@ -5,7 +5,7 @@ A robot has ``n`` joints and ``m`` task coordinates. Its dynamics (Eq. 3) are::
     M(q) ddq + C(q, dq) dq + D(q) dq + g(q) = u
 
 Every method takes NumPy arrays (anything ``np.asarray`` accepts) and returns new
-arrays. ``KernelRobot`` implements all of them on top of the thirteen compiled model
+arrays. ``KernelRobot`` implements all of them on top of the fourteen compiled model
 kernels listed in :mod:`manipctl.kernel_types`, so the NumPy face of a robot and
 the compiled simulator share one implementation of every equation.
 
@@ -39,11 +39,23 @@ class Robot(Protocol):
     def regressor(self, q, dq, dq_r, ddq_r) -> np.ndarray: ...  # -> (n, p_d)
     def kinematic_regressor(self, q, dq) -> np.ndarray: ...  # -> (m, p_k)
     def gravity_regressor(self, q) -> np.ndarray: ...  # -> (n, p_g)
+    def estimated_jacobian(self, q, dq, theta_k, dtheta_k) -> tuple[np.ndarray, np.ndarray]:
+        """(Ĵ (m, n), dĴ/dt (m, n)) for kinematic parameters ``theta_k`` (p_k,) moving
+        at ``dtheta_k``: Ĵ v = Y_k(q, v) theta_k, and the rate along dq (Eq. 84)."""
+        Jh = np.empty((self.m, self.n))
+        Jd = np.empty((self.m, self.n))
+        self.kernels[kt.ESTIMATED_JACOBIAN](
+            _vec("q", q, self.n), _vec("dq", dq, self.n), _vec("theta_k", theta_k, self.p_k),
+            _vec("dtheta_k", dtheta_k, self.p_k), self.params, Jh, Jd,
+        )  # fmt: skip
+        return Jh, Jd
+
     def kinematic_regressor_dot(self, q, dq, v) -> np.ndarray: ...  # -> (m, p_k)
     def forward_dynamics(self, q, dq, u) -> np.ndarray: ...  # -> ddq (n,) rad/s^2
     def inverse_dynamics(self, q, dq, ddq) -> np.ndarray: ...  # -> u (n,) N m
     def bias(self, q, dq) -> np.ndarray: ...  # -> C dq + D dq + g (n,) N m
     def regressor_products(self, q, dq, dq_r, ddq_r, theta, s) -> tuple: ...  # Y theta, Y^T s
+    def estimated_jacobian(self, q, dq, theta_k, dtheta_k) -> tuple: ...  # Ĵ, dĴ/dt
 
     @property
     def dynamic_params(self) -> np.ndarray: ...  # (p_d,)
@@ -212,6 +224,17 @@ class KernelRobot:
         out = np.empty((self.n, self.p_g))
         self.kernels[kt.GRAVITY_REGRESSOR](_vec("q", q, self.n), self.params, out)
         return out
+
+    def estimated_jacobian(self, q, dq, theta_k, dtheta_k) -> tuple[np.ndarray, np.ndarray]:
+        """(Ĵ (m, n), dĴ/dt (m, n)) for kinematic parameters ``theta_k`` (p_k,) moving
+        at ``dtheta_k``: Ĵ v = Y_k(q, v) theta_k, and the rate along dq (Eq. 84)."""
+        Jh = np.empty((self.m, self.n))
+        Jd = np.empty((self.m, self.n))
+        self.kernels[kt.ESTIMATED_JACOBIAN](
+            _vec("q", q, self.n), _vec("dq", dq, self.n), _vec("theta_k", theta_k, self.p_k),
+            _vec("dtheta_k", dtheta_k, self.p_k), self.params, Jh, Jd,
+        )  # fmt: skip
+        return Jh, Jd
 
     def kinematic_regressor_dot(self, q, dq, v) -> np.ndarray:
         """d/dt Y_k(q, v) (m, p_k) along dq with v held (1/s times Y_k's units):

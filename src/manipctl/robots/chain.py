@@ -54,6 +54,12 @@ from numba import njit
 
 from .. import kernel_types as kt
 
+#: compiled without numba's reference counting: these kernels cannot allocate (the
+#: compiler refuses), and the views into the scratch cost no atomic incref/decref
+_FAST = {"cache": True, "_nrt": False}
+_INLINE = {"cache": True, "inline": "always", "_nrt": False}
+_KERNEL = {"cache": True, "error_model": "numpy", "_nrt": False}
+
 # header entries
 N, TASK, AX0, AX1, TIP, REGMODE, NBASE, THETA, SCR = range(9)
 GRAV = 9  # 3
@@ -109,31 +115,31 @@ def finish(core: np.ndarray, n: int, independent=()) -> np.ndarray:
 
 
 # --- views into the scratch ------------------------------------------------------
-@njit(cache=True, inline="always")
+@njit(**_INLINE)
 def _rows(p, slot, n, width):
     a = int(p[SCR]) + slot * n
     return p[a : a + width * n].reshape((n, width))
 
 
-@njit(cache=True, inline="always")
+@njit(**_INLINE)
 def _vector(p, slot, n, size):
     a = int(p[SCR]) + slot * n
     return p[a : a + size]
 
 
-@njit(cache=True, inline="always")
+@njit(**_INLINE)
 def _fixed(p, n, k, size):
     """Fixed scratch (after the per-joint slots) at k."""
     a = int(p[SCR]) + PER_JOINT * n + k
     return p[a : a + size]
 
 
-@njit(cache=True, inline="always")
+@njit(**_INLINE)
 def _parent(p, j):
     return int(p[HDR + STRIDE * j])
 
 
-@njit(cache=True)
+@njit(**_FAST)
 def _fk(q, p):
     """World rotation (RW, row-major), origin (OW), axis (ZW) and motion subspace
     S_j = (z_j, o_j x z_j) (SJ) of every joint frame; skipped when the scratch
@@ -204,7 +210,7 @@ def _fk(q, p):
 
 
 # --- spatial algebra -----------------------------------------------------------------
-@njit(cache=True, inline="always")
+@njit(**_INLINE)
 def _crm_add(v, m, scale, out):
     """out += scale (v x m) for motions v, m (6,)."""
     out[0] += scale * (v[1] * m[2] - v[2] * m[1])
@@ -215,7 +221,7 @@ def _crm_add(v, m, scale, out):
     out[5] += scale * (v[0] * m[4] - v[1] * m[3] + v[3] * m[1] - v[4] * m[0])
 
 
-@njit(cache=True, inline="always")
+@njit(**_INLINE)
 def _crf_add(v, f, scale, out):
     """out += scale (v x* f) for a motion v and a force f (6,)."""
     out[0] += scale * (v[1] * f[2] - v[2] * f[1] + v[4] * f[5] - v[5] * f[4])
@@ -226,12 +232,12 @@ def _crf_add(v, f, scale, out):
     out[5] += scale * (v[0] * f[4] - v[1] * f[3])
 
 
-@njit(cache=True, inline="always")
+@njit(**_INLINE)
 def _dot6(a, b):
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3] + a[4] * b[4] + a[5] * b[5]
 
 
-@njit(cache=True, inline="always")
+@njit(**_INLINE)
 def _local(R, r, x):
     """A motion x at the world origin, at the joint origin r in the joint frame R:
     (R^T omega, R^T (v_O + omega x r))."""
@@ -249,7 +255,7 @@ def _local(R, r, x):
     )
 
 
-@njit(cache=True, inline="always")
+@njit(**_INLINE)
 def _inertia_times(th, k, R, r, x, out, scale):
     """out += scale I x: the spatial inertia of the body with parameters th[k:k+10]
     (local, about its joint origin r, frame R) times the motion x (world origin)."""
@@ -277,7 +283,59 @@ def _inertia_times(th, k, R, r, x, out, scale):
     out[5] += scale * f2
 
 
-@njit(cache=True, inline="always")
+@njit(**_INLINE)
+def _world_inertia(th, k, R, r, out):
+    """out (36, row-major 6 x 6) <- the spatial inertia at the world origin of the
+    body with parameters th[k:k+10] (local, about its joint origin r, frame R):
+    [[I_O, [h_O]x], [-[h_O]x, m 1]] with h_w = R h, I_w = R I R^T about r, and
+    h_O = h_w + m r, I_O = I_w + (2 h_w.r + m r.r) 1 - r h_w^T - h_w r^T - m r r^T."""
+    m = th[k]
+    h0, h1, h2 = th[k + 1], th[k + 2], th[k + 3]
+    Ixx, Ixy, Iyy, Ixz, Iyz, Izz = th[k + 4], th[k + 5], th[k + 6], th[k + 7], th[k + 8], th[k + 9]
+    hw0 = R[0] * h0 + R[1] * h1 + R[2] * h2
+    hw1 = R[3] * h0 + R[4] * h1 + R[5] * h2
+    hw2 = R[6] * h0 + R[7] * h1 + R[8] * h2
+    r0, r1, r2 = r[0], r[1], r[2]
+    diag = 2.0 * (hw0 * r0 + hw1 * r1 + hw2 * r2) + m * (r0 * r0 + r1 * r1 + r2 * r2)
+    for a in range(3):
+        # row a of I R^T: (I R^T)[b, a] = sum_c I[b, c] R[a, c]
+        ra0, ra1, ra2 = R[3 * a], R[3 * a + 1], R[3 * a + 2]
+        t0 = Ixx * ra0 + Ixy * ra1 + Ixz * ra2
+        t1 = Ixy * ra0 + Iyy * ra1 + Iyz * ra2
+        t2 = Ixz * ra0 + Iyz * ra1 + Izz * ra2
+        ha = hw0 if a == 0 else (hw1 if a == 1 else hw2)
+        rr = r0 if a == 0 else (r1 if a == 1 else r2)
+        for b in range(a, 3):
+            Iw = R[3 * b] * t0 + R[3 * b + 1] * t1 + R[3 * b + 2] * t2
+            hb = hw0 if b == 0 else (hw1 if b == 1 else hw2)
+            rb = r0 if b == 0 else (r1 if b == 1 else r2)
+            v = Iw - rr * hb - ha * rb - m * rr * rb
+            if a == b:
+                v += diag
+            out[6 * a + b] = v
+            out[6 * b + a] = v
+    g0, g1, g2 = hw0 + m * r0, hw1 + m * r1, hw2 + m * r2  # h_O
+    # [h_O]x (top right) and -[h_O]x = [h_O]x^T (bottom left)
+    out[3], out[4], out[5] = 0.0, -g2, g1
+    out[9], out[10], out[11] = g2, 0.0, -g0
+    out[15], out[16], out[17] = -g1, g0, 0.0
+    out[18], out[19], out[20] = 0.0, g2, -g1
+    out[24], out[25], out[26] = -g2, 0.0, g0
+    out[30], out[31], out[32] = g1, -g0, 0.0
+    for a in range(3):
+        for b in range(3):
+            out[6 * (3 + a) + 3 + b] = m if a == b else 0.0
+
+
+@njit(**_INLINE)
+def _times36(A, x, out):
+    """out <- A x for A (36, row-major 6 x 6)."""
+    for a in range(6):
+        out[a] = (A[6 * a] * x[0] + A[6 * a + 1] * x[1] + A[6 * a + 2] * x[2]
+                  + A[6 * a + 3] * x[3] + A[6 * a + 4] * x[4] + A[6 * a + 5] * x[5])  # fmt: skip
+
+
+@njit(**_INLINE)
 def _grad_add(R, r, x, y, scale, out, k):
     """out[k:k+10] += scale d(x^T I y)/d theta for the body at (R, r): the regressor
     of the pairing of two motions x, y through the body's inertia."""
@@ -297,11 +355,16 @@ def _grad_add(R, r, x, y, scale, out, k):
 
 
 # --- the passes ----------------------------------------------------------------------
-@njit(cache=True)
-def _motion(p, n, u, w, acc, grav):
+#: what the velocities of a pass are: two (bilinear), one (u = w: Newton-Euler) or none
+BILINEAR, QUADRATIC, STATIC = 0, 1, 2
+
+
+@njit(**_FAST)
+def _motion(p, n, u, w, acc, grav, kind):
     """Forward: V1 = velocities under u, V2 under w, AC the accelerations of the
     bilinear Newton-Euler recursion: a_j = a_p + S_j acc_j + 1/2 (V1_j x S_j w_j +
-    V2_j x S_j u_j), a_base = (0, -g) when ``grav``. With u = w it is Newton-Euler."""
+    V2_j x S_j u_j), a_base = (0, -g) when ``grav``. With u = w (``kind`` QUADRATIC)
+    it is Newton-Euler; STATIC: no velocity terms at all (u = w = 0)."""
     S = _rows(p, S_SJ, n, 6)
     A1 = _rows(p, S_V1, n, 6)
     A2 = _rows(p, S_V2, n, 6)
@@ -319,12 +382,15 @@ def _motion(p, n, u, w, acc, grav):
                 A1[j, k] = A1[par, k] + S[j, k] * u[j]
                 A2[j, k] = A2[par, k] + S[j, k] * w[j]
                 A[j, k] = A[par, k] + S[j, k] * acc[j]
-        _crm_add(A1[j], S[j], 0.5 * w[j], A[j])
-        _crm_add(A2[j], S[j], 0.5 * u[j], A[j])
+        if kind == QUADRATIC:
+            _crm_add(A1[j], S[j], u[j], A[j])
+        elif kind == BILINEAR:
+            _crm_add(A1[j], S[j], 0.5 * w[j], A[j])
+            _crm_add(A2[j], S[j], 0.5 * u[j], A[j])
 
 
-@njit(cache=True)
-def _forces(p, n, th, damp, w, tau):
+@njit(**_FAST)
+def _forces(p, n, th, damp, w, tau, kind):
     """Backward, after ``_motion``: f_j = I_j a_j + 1/2 (V1 x* I V2 + V2 x* I V1),
     tau_j = S_j . (sum of f over the subtree of j) (+ theta_d_j w_j when ``damp``),
     with the inertias of th (11 n: 10 per body, then damping)."""
@@ -341,9 +407,14 @@ def _forces(p, n, th, damp, w, tau):
         for k in range(6):
             f[k] = 0.0
         _inertia_times(th, 10 * j, Rw[j], ow[j], A[j], f, 1.0)
+        if kind == STATIC:
+            continue
         for k in range(6):
             t1[k] = 0.0
         _inertia_times(th, 10 * j, Rw[j], ow[j], A2[j], t1, 1.0)
+        if kind == QUADRATIC:
+            _crf_add(A1[j], t1, 1.0, f)
+            continue
         _crf_add(A1[j], t1, 0.5, f)
         for k in range(6):
             t1[k] = 0.0
@@ -359,7 +430,7 @@ def _forces(p, n, th, damp, w, tau):
                 F[par, k] += F[j, k]
 
 
-@njit(cache=True)
+@njit(**_FAST)
 def _transpose_pass(p, n, s, w, out):
     """After ``_motion``: out (11 n) = Y^T s, the regressor of s^T tau:
     per body sigma_j^T f_j with sigma_j = sigma_p + S_j s_j, i.e.
@@ -392,14 +463,14 @@ def _transpose_pass(p, n, s, w, out):
         out[10 * n + j] = s[j] * w[j]
 
 
-@njit(cache=True, inline="always")
+@njit(**_INLINE)
 def _theta(p, n):
     """The plant's own theta (11 n) in p."""
     a = int(p[THETA])
     return p[a : a + 11 * n]
 
 
-@njit(cache=True, inline="always")
+@njit(**_INLINE)
 def _zeros(p, n):
     z = _vector(p, S_ZV, n, n)
     for i in range(n):
@@ -407,7 +478,7 @@ def _zeros(p, n):
     return z
 
 
-@njit(cache=True, inline="always")
+@njit(**_INLINE)
 def _full_theta(p, n, theta):
     """theta in the regressor's parameters (standard, or base) as standard
     parameters with the same torque: the base ones scattered onto their columns."""
@@ -422,7 +493,7 @@ def _full_theta(p, n, theta):
     return th
 
 
-@njit(cache=True, inline="always")
+@njit(**_INLINE)
 def _gather(p, n, full, out):
     """out <- the regressor's columns (standard, or base) of a full (11 n) row."""
     if int(p[REGMODE]) == 0:
@@ -435,7 +506,7 @@ def _gather(p, n, full, out):
 
 
 # --- the Robot contract ----------------------------------------------------------
-@njit(kt.Q_DQ_U_P_VEC, cache=True, error_model="numpy")
+@njit(kt.Q_DQ_U_P_VEC, **_KERNEL)
 def chain_forward_dynamics(q, dq, u, p, ddq):
     """Eq. 3 solved for ddq by the articulated-body algorithm (world frame)."""
     n = q.shape[0]
@@ -452,7 +523,6 @@ def chain_forward_dynamics(q, dq, u, p, ddq):
     Dd = _vector(p, S_DD, n, n)
     uu = _vector(p, S_UJ, n, n)
     th = _theta(p, n)
-    e = _fixed(p, n, 0, 6)
     t1 = _fixed(p, n, 6, 6)
     for j in range(n):
         par = _parent(p, j)
@@ -461,16 +531,8 @@ def chain_forward_dynamics(q, dq, u, p, ddq):
             c[j, k] = 0.0
             pA[j, k] = 0.0
         _crm_add(V[j], S[j], dq[j], c[j])  # v_j x S_j dq_j
-        for col in range(6):  # I_j, column by column
-            for k in range(6):
-                e[k] = 1.0 if k == col else 0.0
-                t1[k] = 0.0
-            _inertia_times(th, 10 * j, Rw[j], ow[j], e, t1, 1.0)
-            for k in range(6):
-                IA[j, 6 * k + col] = t1[k]
-        for k in range(6):
-            t1[k] = 0.0
-        _inertia_times(th, 10 * j, Rw[j], ow[j], V[j], t1, 1.0)
+        _world_inertia(th, 10 * j, Rw[j], ow[j], IA[j])
+        _times36(IA[j], V[j], t1)
         _crf_add(V[j], t1, 1.0, pA[j])  # v x* I v
     for j in range(n - 1, -1, -1):
         Ij = IA[j]
@@ -503,25 +565,25 @@ def chain_forward_dynamics(q, dq, u, p, ddq):
             A[j, k] += S[j, k] * ddq[j]
 
 
-@njit(kt.Q_DQ_P_VEC, cache=True, error_model="numpy")
+@njit(kt.Q_DQ_P_VEC, **_KERNEL)
 def chain_bias(q, dq, p, h):
     """h = C(q, dq) dq + D dq + g(q): one Newton-Euler pass."""
     n = q.shape[0]
     _fk(q, p)
-    _motion(p, n, dq, dq, _zeros(p, n), True)
-    _forces(p, n, _theta(p, n), True, dq, h)
+    _motion(p, n, dq, dq, _zeros(p, n), True, QUADRATIC)
+    _forces(p, n, _theta(p, n), True, dq, h, QUADRATIC)
 
 
-@njit(kt.Q_P_VEC, cache=True, error_model="numpy")
+@njit(kt.Q_P_VEC, **_KERNEL)
 def chain_gravity(q, p, g):
     n = q.shape[0]
     _fk(q, p)
     z = _zeros(p, n)
-    _motion(p, n, z, z, z, True)
-    _forces(p, n, _theta(p, n), False, z, g)
+    _motion(p, n, z, z, z, True, STATIC)
+    _forces(p, n, _theta(p, n), False, z, g, STATIC)
 
 
-@njit(cache=True, inline="always")
+@njit(**_INLINE)
 def _related(p, i, j):
     """Whether i is j, an ancestor or a descendant of j."""
     a, b = (i, j) if i < j else (j, i)  # a parent's index is below its child's
@@ -530,7 +592,7 @@ def _related(p, i, j):
     return b == a
 
 
-@njit(kt.Q_P_MAT, cache=True, error_model="numpy")
+@njit(kt.Q_P_MAT, **_KERNEL)
 def chain_inertia(q, p, M):
     """M(q) by the composite-rigid-body algorithm."""
     n = q.shape[0]
@@ -540,16 +602,9 @@ def chain_inertia(q, p, M):
     S = _rows(p, S_SJ, n, 6)
     Ic = _rows(p, S_IA, n, 36)
     th = _theta(p, n)
-    e = _fixed(p, n, 0, 6)
     t1 = _fixed(p, n, 6, 6)
     for j in range(n):
-        for col in range(6):
-            for k in range(6):
-                e[k] = 1.0 if k == col else 0.0
-                t1[k] = 0.0
-            _inertia_times(th, 10 * j, Rw[j], ow[j], e, t1, 1.0)
-            for k in range(6):
-                Ic[j, 6 * k + col] = t1[k]
+        _world_inertia(th, 10 * j, Rw[j], ow[j], Ic[j])
     for j in range(n - 1, -1, -1):
         for k in range(6):
             acc = 0.0
@@ -572,7 +627,7 @@ def chain_inertia(q, p, M):
                 M[i, j] = 0.0
 
 
-@njit(kt.Q_DQ_P_MAT, cache=True, error_model="numpy")
+@njit(kt.Q_DQ_P_MAT, **_KERNEL)
 def chain_coriolis(q, dq, p, C):
     """The Christoffel C (Eq. 6): column j = B(dq, e_j) of the bilinear pass."""
     n = q.shape[0]
@@ -585,14 +640,14 @@ def chain_coriolis(q, dq, p, C):
         e[i] = 0.0
     for j in range(n):
         e[j] = 1.0
-        _motion(p, n, dq, e, z, False)
-        _forces(p, n, th, False, e, col)
+        _motion(p, n, dq, e, z, False, BILINEAR)
+        _forces(p, n, th, False, e, col, BILINEAR)
         e[j] = 0.0
         for i in range(n):
             C[i, j] = col[i]
 
 
-@njit(kt.Q_P_MAT, cache=True, error_model="numpy")
+@njit(kt.Q_P_MAT, **_KERNEL)
 def chain_damping(q, p, D):
     n = q.shape[0]
     o = HDR + STRIDE * n
@@ -602,14 +657,14 @@ def chain_damping(q, p, D):
         D[i, i] = p[o + i]
 
 
-@njit(kt.REGRESSOR_PRODUCTS_SIG, cache=True, error_model="numpy")
+@njit(kt.REGRESSOR_PRODUCTS_SIG, **_KERNEL)
 def chain_regressor_products(q, dq, dq_r, ddq_r, theta, s, p, tau, w):
     """tau = Y(q, dq, dq_r, ddq_r) theta (one bilinear Newton-Euler pass with the
     inertias of theta) and w = Y^T s (one more pass), Eq. 45, without Y."""
     n = q.shape[0]
     _fk(q, p)
-    _motion(p, n, dq, dq_r, ddq_r, True)
-    _forces(p, n, _full_theta(p, n, theta), True, dq_r, tau)
+    _motion(p, n, dq, dq_r, ddq_r, True, BILINEAR)
+    _forces(p, n, _full_theta(p, n, theta), True, dq_r, tau, BILINEAR)
     if int(p[REGMODE]) == 0:
         _transpose_pass(p, n, s, dq_r, w)
     else:
@@ -618,12 +673,12 @@ def chain_regressor_products(q, dq, dq_r, ddq_r, theta, s, p, tau, w):
         _gather(p, n, full, w)
 
 
-@njit(kt.REGRESSOR_SIG, cache=True, error_model="numpy")
+@njit(kt.REGRESSOR_SIG, **_KERNEL)
 def chain_regressor(q, dq, dq_r, ddq_r, p, Y):
     """Eq. 45: row k of Y is (Y^T e_k)^T (standard or base parameters)."""
     n = q.shape[0]
     _fk(q, p)
-    _motion(p, n, dq, dq_r, ddq_r, True)
+    _motion(p, n, dq, dq_r, ddq_r, True, BILINEAR)
     e = _vector(p, S_EV, n, n)
     full = _vector(p, S_WF, n, 11 * n)
     for i in range(n):
@@ -635,13 +690,13 @@ def chain_regressor(q, dq, dq_r, ddq_r, p, Y):
         _gather(p, n, full, Y[k])
 
 
-@njit(kt.Q_P_MAT, cache=True, error_model="numpy")
+@njit(kt.Q_P_MAT, **_KERNEL)
 def chain_gravity_regressor(q, p, Z):
     """Z (n, 4 n): g = Z phi with phi = (m, m c) of every body."""
     n = q.shape[0]
     _fk(q, p)
     z = _zeros(p, n)
-    _motion(p, n, z, z, z, True)
+    _motion(p, n, z, z, z, True, STATIC)
     e = _vector(p, S_EV, n, n)
     full = _vector(p, S_WF, n, 11 * n)
     for i in range(n):
@@ -656,7 +711,7 @@ def chain_gravity_regressor(q, p, Z):
 
 
 # --- kinematics ----------------------------------------------------------------------
-@njit(cache=True, inline="always")
+@njit(**_INLINE)
 def _tip(p, n):
     """The tip's world position (3 scalars) and its joint (after ``_fk``)."""
     tj = int(p[TIP])
@@ -671,7 +726,7 @@ def _tip(p, n):
     return x0, x1, x2, tj
 
 
-@njit(cache=True, inline="always")
+@njit(**_INLINE)
 def _task_rows(p):
     """The world axes of the task coordinates (3 for position, else 2)."""
     if int(p[TASK]) == 0:
@@ -679,7 +734,7 @@ def _task_rows(p):
     return int(p[AX0]), int(p[AX1]), -1
 
 
-@njit(kt.Q_P_VEC, cache=True, error_model="numpy")
+@njit(kt.Q_P_VEC, **_KERNEL)
 def chain_fkine(q, p, x):
     n = q.shape[0]
     _fk(q, p)
@@ -690,7 +745,7 @@ def chain_fkine(q, p, x):
             x[i] = x0 if a == 0 else (x1 if a == 1 else x2)
 
 
-@njit(kt.Q_P_MAT, cache=True, error_model="numpy")
+@njit(kt.Q_P_MAT, **_KERNEL)
 def chain_jacobian(q, p, J):
     n = q.shape[0]
     _fk(q, p)
@@ -712,7 +767,7 @@ def chain_jacobian(q, p, J):
         k = _parent(p, k)
 
 
-@njit(cache=True)
+@njit(**_FAST)
 def _omegas(p, n, v, Om):
     """Om_j = the angular velocity of frame j under joint rates v."""
     zw = _rows(p, S_ZW, n, 3)
@@ -722,7 +777,7 @@ def _omegas(p, n, v, Om):
             Om[j, a] = (0.0 if par < 0 else Om[par, a]) + zw[j, a] * v[j]
 
 
-@njit(cache=True, inline="always")
+@njit(**_INLINE)
 def _kinematic_blocks(p, n, Yk, dot):
     """Y_k (Eq. 16) or, with ``dot``, d/dt Y_k along dq (after ``_omegas`` into OM
     (of v), OQ (of dq) and OD (the rate of OM)): the block of the translation t_i
@@ -768,7 +823,7 @@ def _kinematic_blocks(p, n, Yk, dot):
         k = frame
 
 
-@njit(kt.Q_DQ_P_MAT, cache=True, error_model="numpy")
+@njit(kt.Q_DQ_P_MAT, **_KERNEL)
 def chain_kinematic_regressor(q, dq, p, Yk):
     """Y_k(q, v = dq) (m, 3 (n + 1)): J(q) v = Y_k theta_k, theta_k the joint
     translations (each in its parent's frame) and the tip offset."""
@@ -778,7 +833,7 @@ def chain_kinematic_regressor(q, dq, p, Yk):
     _kinematic_blocks(p, n, Yk, False)
 
 
-@njit(kt.Q_DQ_V_P_MAT, cache=True, error_model="numpy")
+@njit(kt.Q_DQ_V_P_MAT, **_KERNEL)
 def chain_kinematic_regressor_dot(q, dq, v, p, W):
     """d/dt Y_k(q, v) along dq, v held, in closed form: omega_j(v)' =
     omega_p(v)' + (omega_j(dq) x z_j) v_j and R_f' = [omega_f(dq)]x R_f."""
@@ -800,6 +855,80 @@ def chain_kinematic_regressor_dot(q, dq, v, p, W):
     _kinematic_blocks(p, n, W, True)
 
 
+@njit(kt.ESTIMATED_JACOBIAN_SIG, **_KERNEL)
+def chain_estimated_jacobian(q, dq, thk, dthk, p, Jh, Jd):
+    """Ĵ(q, theta_k) and its rate in closed form, one sweep. The rotations do not
+    depend on the translations theta_k, so Ĵ is the geometric Jacobian of the chain
+    with translations theta_k: column j = z_j x (x^ - o^_j) on the tip's path, with
+    o^_j = o^_p + R_p t^_j and x^ = o^_tip + R_tip t^_tip. Its rate along dq (and
+    theta_k' = dthk): z_j' x (x^ - o^_j) + z_j x (x^' - o^_j'), z_j' = omega_j x z_j,
+    o^_j' = o^_p' + omega_p x (R_p t^_j) + R_p t^_j'. (This is Y_k(q, e_j) theta_k
+    and Ydot_k(q, dq; e_j) theta_k + Y_k(q, e_j) theta_k', Eq. 84, without Y_k.)"""
+    n = q.shape[0]
+    _fk(q, p)
+    Rw = _rows(p, S_RW, n, 9)
+    zw = _rows(p, S_ZW, n, 3)
+    Oq = _rows(p, S_OQ, n, 3)
+    P = _rows(p, S_OM, n, 3)  # o^_j
+    Pd = _rows(p, S_OD, n, 3)  # o^_j'
+    _omegas(p, n, dq, Oq)
+    for j in range(n):
+        par = _parent(p, j)
+        for a in range(3):
+            if par < 0:
+                P[j, a] = thk[3 * j + a]
+                Pd[j, a] = dthk[3 * j + a]
+            else:
+                r = 0.0
+                rd = 0.0
+                for b in range(3):
+                    r += Rw[par, 3 * a + b] * thk[3 * j + b]
+                    rd += Rw[par, 3 * a + b] * dthk[3 * j + b]
+                P[j, a] = P[par, a] + r
+                Pd[j, a] = Pd[par, a] + rd
+        if par >= 0:  # + omega_p x (R_p t^_j), with R_p t^_j = o^_j - o^_p
+            d0, d1, d2 = P[j, 0] - P[par, 0], P[j, 1] - P[par, 1], P[j, 2] - P[par, 2]
+            w0, w1, w2 = Oq[par, 0], Oq[par, 1], Oq[par, 2]
+            Pd[j, 0] += w1 * d2 - w2 * d1
+            Pd[j, 1] += w2 * d0 - w0 * d2
+            Pd[j, 2] += w0 * d1 - w1 * d0
+    tj = int(p[TIP])
+    t0, t1, t2 = thk[3 * n], thk[3 * n + 1], thk[3 * n + 2]
+    u0, u1, u2 = dthk[3 * n], dthk[3 * n + 1], dthk[3 * n + 2]
+    if tj < 0:
+        x0, x1, x2, y0, y1, y2 = t0, t1, t2, u0, u1, u2
+    else:
+        R = Rw[tj]
+        d0 = R[0] * t0 + R[1] * t1 + R[2] * t2  # R_tip t^_tip
+        d1 = R[3] * t0 + R[4] * t1 + R[5] * t2
+        d2 = R[6] * t0 + R[7] * t1 + R[8] * t2
+        w0, w1, w2 = Oq[tj, 0], Oq[tj, 1], Oq[tj, 2]
+        x0, x1, x2 = P[tj, 0] + d0, P[tj, 1] + d1, P[tj, 2] + d2
+        y0 = Pd[tj, 0] + R[0] * u0 + R[1] * u1 + R[2] * u2 + w1 * d2 - w2 * d1
+        y1 = Pd[tj, 1] + R[3] * u0 + R[4] * u1 + R[5] * u2 + w2 * d0 - w0 * d2
+        y2 = Pd[tj, 2] + R[6] * u0 + R[7] * u1 + R[8] * u2 + w0 * d1 - w1 * d0
+    rows = _task_rows(p)
+    m = Jh.shape[0]
+    for i in range(m):
+        for j in range(n):
+            Jh[i, j] = 0.0
+            Jd[i, j] = 0.0
+    k = tj
+    while k >= 0:
+        d0, d1, d2 = x0 - P[k, 0], x1 - P[k, 1], x2 - P[k, 2]
+        e0, e1, e2 = y0 - Pd[k, 0], y1 - Pd[k, 1], y2 - Pd[k, 2]
+        z0, z1, z2 = zw[k, 0], zw[k, 1], zw[k, 2]
+        w0, w1, w2 = Oq[k, 0], Oq[k, 1], Oq[k, 2]
+        g0, g1, g2 = w1 * z2 - w2 * z1, w2 * z0 - w0 * z2, w0 * z1 - w1 * z0  # z_k'
+        c = (z1 * d2 - z2 * d1, z2 * d0 - z0 * d2, z0 * d1 - z1 * d0)
+        cd = (g1 * d2 - g2 * d1 + z1 * e2 - z2 * e1, g2 * d0 - g0 * d2 + z2 * e0 - z0 * e2,
+              g0 * d1 - g1 * d0 + z0 * e1 - z1 * e0)  # fmt: skip
+        for i in range(m):
+            Jh[i, k] = c[rows[i]]
+            Jd[i, k] = cd[rows[i]]
+        k = _parent(p, k)
+
+
 #: the model kernels in kernel_types order
 KERNELS = (
     chain_inertia,
@@ -815,4 +944,5 @@ KERNELS = (
     chain_forward_dynamics,
     chain_bias,
     chain_regressor_products,
+    chain_estimated_jacobian,
 )

@@ -226,6 +226,32 @@ def _kinematic_regressor_dot(q, dq, v, p, W):
     W[1, 1] = -s12 * w12 * v12
 
 
+@njit(kt.ESTIMATED_JACOBIAN_SIG, cache=True, error_model="numpy")
+def _estimated_jacobian(q, dq, thk, dthk, p, Jh, Jd):
+    # Ĵ e_j = Y_k(q, e_j) theta_k and its rate Ydot_k(q, dq; e_j) theta_k + Y_k(q, e_j)
+    # theta_k' (Eq. 19, 84), column by column, the sums in the order k = 0, 1
+    s1 = math.sin(q[0])
+    c1 = math.cos(q[0])
+    s12 = math.sin(q[0] + q[1])
+    c12 = math.cos(q[0] + q[1])
+    w12 = dq[0] + dq[1]
+    for j in range(2):
+        e0 = 1.0 if j == 0 else 0.0
+        e1 = 1.0 - e0
+        v12 = e0 + e1
+        y = (-s1 * e0, -s12 * v12, c1 * e0, c12 * v12)
+        yd = (-c1 * dq[0] * e0, -c12 * w12 * v12, -s1 * dq[0] * e0, -s12 * w12 * v12)
+        for i in range(2):
+            acc = 0.0
+            acc += y[2 * i] * thk[0]
+            acc += y[2 * i + 1] * thk[1]
+            Jh[i, j] = acc
+            acc = 0.0
+            acc += yd[2 * i] * thk[0] + y[2 * i] * dthk[0]
+            acc += yd[2 * i + 1] * thk[1] + y[2 * i + 1] * dthk[1]
+            Jd[i, j] = acc
+
+
 KERNELS = (
     _inertia,
     _coriolis,
@@ -240,6 +266,7 @@ KERNELS = (
     _forward_dynamics,
     _bias,
     _regressor_products,
+    _estimated_jacobian,
 )
 
 
