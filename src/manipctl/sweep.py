@@ -211,12 +211,18 @@ def _base_value(sc, v: Vary):
     return getattr(robot, v.name)
 
 
-def _prepare(spec: SweepSpec, row: dict):
+def _prepare(spec: SweepSpec, row: dict, bases: dict | None = None):
     """The row's scenario with its drawn values and its controller, or the row
-    marked invalid (a draw the scenario refuses: kept, with the reason)."""
+    marked invalid (a draw the scenario refuses: kept, with the reason). ``bases``
+    caches the loaded base scenarios (they are immutable) across a chunk's rows."""
     import dataclasses
 
-    sc = _sibling_scenario(Path(spec.source or "."), row["scenario"])
+    name = row["scenario"]
+    if bases is None or name not in bases:
+        sc = _sibling_scenario(Path(spec.source or "."), name)
+        if bases is not None:
+            bases[name] = sc
+    sc = bases[name] if bases is not None else sc
     plant_changes, model_changes, jac_changes, gains = {}, {}, {}, dict(sc.controller_args)
     for v in spec.vary:
         val = row[v.column]
@@ -302,8 +308,9 @@ def run_chunk(spec: SweepSpec, rows: list, batch: bool = True) -> list:
 
     out: list = [None] * len(rows)
     groups: dict = {}
+    bases: dict = {}  # each base scenario read once per chunk
     for i, row in enumerate(rows):
-        sc, ctrl, bad = _prepare(spec, row)
+        sc, ctrl, bad = _prepare(spec, row, bases)
         if bad is not None:
             out[i] = bad
             continue

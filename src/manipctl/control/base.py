@@ -155,8 +155,12 @@ class Controller:
 
     @property
     def work_size(self) -> int:
-        """Floats of scratch space the law needs (the ``work`` argument), from its layout."""
-        return self.layout.work_size(self.dims)
+        """Floats of scratch space the law needs (the ``work`` argument), from its layout
+        (computed once per ``dims``: a Python-level law call asks for it every time)."""
+        cached = self.__dict__.get("_work_size")
+        if cached is None or cached[0] is not self.dims:
+            cached = self.__dict__["_work_size"] = (self.dims, self.layout.work_size(self.dims))
+        return cached[1]
 
     def work_offset(self, name: str) -> int:
         """Where the work block ``name`` starts (e.g. a flag the caller reads after a run)."""
