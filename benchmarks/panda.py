@@ -10,6 +10,7 @@ import statistics
 import time
 
 import numpy as np
+
 from real_arms import numpy_pinocchio, setup
 
 

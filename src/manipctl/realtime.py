@@ -82,8 +82,14 @@ def _build(controller: Controller, reference: Reference):
     period = ig.controller_period
 
     @njit(error_model="numpy")
-    def step(t, q, dq, x, dx, have_x, buf, gains, mp, rp, lay):
-        # lay: the settings of STEP_LAYOUT, buf: its buffer blocks
+    def step(t, q, dq, x, dx, have_x, state):
+        # state: [5 cuts | the settings of STEP_LAYOUT | its buffer | gains | model
+        # params | reference params] (one argument: each costs a dispatch from Python)
+        lay = state[int(state[0]) : int(state[1])]
+        buf = state[int(state[1]) : int(state[2])]
+        gains = state[int(state[2]) : int(state[3])]
+        mp = state[int(state[3]) : int(state[4])]
+        rp = state[int(state[4]) :]
         z = vec(buf, lay, B_Z)
         u = vec(buf, lay, B_U)
         dz = vec(buf, lay, B_DZ)
@@ -164,18 +170,20 @@ class StepController:
         self.n, self.h = n, h
         dims = {"n": n, "nz": controller.nz, "nw": controller.work_size,
                 "nref": 3 * controller.reference_size()}  # fmt: skip
-        self._lay = STEP_LAYOUT.pack(dims, needs_x=controller.needs_measurement, h=self.h,
-                                     late=late_factor, t_last=np.nan, u_max=lim)  # fmt: skip
-        self._buf = np.zeros(STEP_LAYOUT.work_size(dims))
+        lay = STEP_LAYOUT.pack(dims, needs_x=controller.needs_measurement, h=self.h,
+                               late=late_factor, t_last=np.nan, u_max=lim)  # fmt: skip
+        parts = [lay, np.zeros(STEP_LAYOUT.work_size(dims)), controller.gains,
+                 controller.model.kernel_params(), reference.params]  # fmt: skip
+        cuts = 5 + np.cumsum([0] + [a.size for a in parts[:-1]])
+        #: the step kernel's one argument; the pieces below are views into it
+        self._state = np.concatenate([cuts.astype(float), *map(np.ravel, parts)])
+        self._lay, self._buf, self._gains, self._mp, self._rp = (
+            self._state[a : a + part.size] for a, part in zip(cuts, parts, strict=True)
+        )
         blocks = {k: self._buf[a:b] for k, (a, b) in STEP_LAYOUT.offsets(dims)[1].items()}
         self._u, self._z, self._work, self._qgood = (blocks[k] for k in ("u", "z", "work", "q_good"))
         self._t_last = STEP_LAYOUT.offsets(dims)[0]["t_last"][0]
         self._empty = np.zeros(controller.model.m)
-        self._gains, self._mp, self._rp = (
-            controller.gains,
-            controller.model.kernel_params(),  # its own copy (the kernels' scratch)
-            reference.params,
-        )
         self._step = _compile(controller, reference)
         self.faults = {name: 0 for name in FAULTS.values()}
         self.last_fault = None
@@ -184,19 +192,7 @@ class StepController:
 
     def _warm(self):
         z = self._empty
-        self._step(
-            0.0,
-            self._qgood,
-            self._qgood,
-            z,
-            z,
-            False,
-            self._buf,
-            self._gains,
-            self._mp,
-            self._rp,
-            self._lay,
-        )
+        self._step(0.0, self._qgood, self._qgood, z, z, False, self._state)
         self.reset(self._qgood.copy(), np.zeros(self.n))
 
     @property
@@ -222,10 +218,10 @@ class StepController:
                              f"{len(q)} and {len(dq)}")  # fmt: skip
         if q is None or dq is None:
             code = self._step(float(t), self._empty[:0], self._empty[:0], self._empty, self._empty,
-                              False, self._buf, self._gains, self._mp, self._rp, self._lay)  # fmt: skip
+                              False, self._state)  # fmt: skip
         else:
             code = self._step(float(t), q, dq, x if have else self._empty, dx if have else self._empty,
-                              have, self._buf, self._gains, self._mp, self._rp, self._lay)  # fmt: skip
+                              have, self._state)  # fmt: skip
         if code:
             name = FAULTS[code]
             self.faults[name] += 1

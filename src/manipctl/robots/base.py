@@ -39,17 +39,6 @@ class Robot(Protocol):
     def regressor(self, q, dq, dq_r, ddq_r) -> np.ndarray: ...  # -> (n, p_d)
     def kinematic_regressor(self, q, dq) -> np.ndarray: ...  # -> (m, p_k)
     def gravity_regressor(self, q) -> np.ndarray: ...  # -> (n, p_g)
-    def estimated_jacobian(self, q, dq, theta_k, dtheta_k) -> tuple[np.ndarray, np.ndarray]:
-        """(Ĵ (m, n), dĴ/dt (m, n)) for kinematic parameters ``theta_k`` (p_k,) moving
-        at ``dtheta_k``: Ĵ v = Y_k(q, v) theta_k, and the rate along dq (Eq. 84)."""
-        Jh = np.empty((self.m, self.n))
-        Jd = np.empty((self.m, self.n))
-        self.kernels[kt.ESTIMATED_JACOBIAN](
-            _vec("q", q, self.n), _vec("dq", dq, self.n), _vec("theta_k", theta_k, self.p_k),
-            _vec("dtheta_k", dtheta_k, self.p_k), self.params, Jh, Jd,
-        )  # fmt: skip
-        return Jh, Jd
-
     def kinematic_regressor_dot(self, q, dq, v) -> np.ndarray: ...  # -> (m, p_k)
     def forward_dynamics(self, q, dq, u) -> np.ndarray: ...  # -> ddq (n,) rad/s^2
     def inverse_dynamics(self, q, dq, ddq) -> np.ndarray: ...  # -> u (n,) N m
