@@ -284,10 +284,25 @@ def _thinned(res, max_points: int = 3000):
 
 
 def scenario_figures(res, plant, directory, figures: str = "") -> dict[str, Path]:
-    """All figures of one scenario run into ``directory``; returns name -> path."""
-    res = _thinned(res)
+    """All figures of one scenario run into ``directory``; returns name -> path.
+
+    Figures are a pure function of the run: when ``directory`` already holds them
+    for an identical run (same arrays, same arm, same plotting code: the
+    fingerprint in ``figures.json``), they are kept, not drawn again."""
+    from .figcache import cached_figures, digest, stamp_figures
+
     d = Path(directory)
     d.mkdir(parents=True, exist_ok=True)
+    key = digest(res, plant, figures)
+    hit = cached_figures(d, key)
+    if hit is not None:
+        return hit
+    out = _draw_figures(_thinned(res), plant, d, figures)
+    stamp_figures(d, key, out)
+    return out
+
+
+def _draw_figures(res, plant, d: Path, figures: str) -> dict[str, Path]:
     tag = (f" (Fig. {figures})" if figures[:1].isdigit() else f" ({figures})") if figures else ""
     out = {"errors": plot_errors(res, d / "errors.png", f"{res.name}: position error{tag}")}
     tracking = res.space == "joint" and np.ptp(res.pos_d, axis=0).max() > 0

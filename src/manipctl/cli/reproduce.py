@@ -37,9 +37,9 @@ def add(sub) -> None:
 def run(args) -> int:
     import multiprocessing
     import os
-    from concurrent.futures import ProcessPoolExecutor
+    from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
 
-    from ..plots import scenario_figures
+    from ..figcache import cached_figures, digest
     from ..report import write_report
     from ..results import output_folder
     from ..runner import run_scenario
@@ -55,18 +55,31 @@ def run(args) -> int:
         # figures are most of the time: draw them in worker processes while the next
         # scenarios simulate
         workers = max(1, min(4, os.cpu_count() or 1))
-        pending = {}
-        with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+        pending, saved = {}, []
+        # saving compresses the arrays (zlib runs without the GIL): a thread does it
+        # while the next scenario simulates
+        with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool, \
+                ThreadPoolExecutor(1) as saver:  # fmt: skip
             for name in names:
                 progress.update(task, description=f"reproduce: {name}")
                 sc = load_scenario(name)
                 res = run_scenario(sc, _cache=cache, **overrides)
                 scenarios[name], results[name] = sc, res
-                d = res.save(out / sc.name)
+                d = out / sc.name
+                saved.append(saver.submit(res.save, d))
                 plant = sc.plant if sc.plant.has("planar_links") else None  # arm snapshots
-                pending[name] = pool.submit(scenario_figures, res, plant, d, sc.figures)
+                # figures of an identical run are kept (figcache): no plotting, no worker
+                hit = cached_figures(d, digest(res, plant, sc.figures))
+                if hit is not None:
+                    figures[name] = hit
+                else:
+                    from ..plots import scenario_figures
+
+                    pending[name] = pool.submit(scenario_figures, res, plant, d, sc.figures)
                 progress.advance(task)
             progress.update(task, description="reproduce: figures")
+            for fut in saved:
+                fut.result()  # a save that failed raises here
             for name, fut in pending.items():
                 figures[name] = fut.result()
     report = write_report(out, results, figures, scenarios)

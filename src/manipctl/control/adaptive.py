@@ -190,8 +190,17 @@ def _minus_L_times(gains, a, v, out):
 
 @njit(cache=True, inline="always")
 def _parameter_error(z, truth, gains, a):
-    """1/2 (theta - theta^)^T L^-1 (theta - theta^) with the group at index ``a``."""
-    return half_quadratic(z, truth, gains, start(gains, a + A_LINV))
+    """1/2 (theta - theta^)^T L^-1 (theta - theta^) with the group at index ``a``:
+    O(p) when L (so L^-1) is diagonal, the same terms as the dense sum without its
+    zeros."""
+    o = start(gains, a + A_LINV)
+    if not flag(gains, a + A_DIAG):
+        return half_quadratic(z, truth, gains, o)
+    p = z.shape[0]
+    e = 0.0
+    for i in range(p):
+        e += 0.5 * (truth[i] - z[i]) * gains[o + i * p + i] * (truth[i] - z[i])
+    return e
 
 
 @njit(cache=True, inline="always")

@@ -464,7 +464,8 @@ class ApproxJacobian(Controller):
 def jacobian_gamma(plant, jhat_model, qs) -> float:
     """max over the states ``qs`` (N, n) of ||J^T(q) - Ĵ^T(q)|| (spectral norm, Eq. 56)."""
     qs = np.atleast_2d(qs)
-    return float(max(np.linalg.norm(plant.jacobian(q) - jhat_model.jacobian(q), 2) for q in qs))
+    D = np.stack([plant.jacobian(q) - jhat_model.jacobian(q) for q in qs])
+    return float(np.linalg.svd(D, compute_uv=False)[:, 0].max())  # the largest singular values
 
 
 class ApproxJacobianPD(ApproxJacobian):
