@@ -30,7 +30,7 @@ from .simulate import record
 
 @njit(parallel=True, cache=True)
 def _run_batch(plant, PP, ctrl, MP, law, G, ref_fn, RP, n, m, nref, Y0, t_out, rtol, atol, h_max,
-               max_steps, bound, T, Y, S, Wv, WJ, WM, K7):  # fmt: skip
+               max_steps, bound, T, Y, S, Wv, WJ, K7):  # fmt: skip
     B = Y0.shape[0]
     ny = Y0.shape[1]
     for b in prange(B):
@@ -38,8 +38,7 @@ def _run_batch(plant, PP, ctrl, MP, law, G, ref_fn, RP, n, m, nref, Y0, t_out, r
         W = ig.Work(
             Wv[b, 0, :n], Wv[b, 1, :n], Wv[b, 2, : ny - 2 * n], Wv[b, 3, :nref],
             Wv[b, 4, :m], Wv[b, 5, :m], WJ[b], Wv[b, 6, :n], Wv[b, 7, : ny - 2 * n],
-            WM[b, 0], WM[b, 1], WM[b, 2], Wv[b, 8, :n], Wv[b, 9, :n],
-            K7[b], Wv[b, 10, :ny], Wv[b, 11, :ny], Wv[b, 12, :],
+            Wv[b, 8, :n], K7[b], Wv[b, 9, :ny], Wv[b, 10, :ny], Wv[b, 11, :],
         )  # fmt: skip
         st, count, steps, rej = ig.integrate_adaptive(
             L, W, Y0[b], t_out, rtol, atol, h_max, max_steps, bound, T[b], Y[b]
@@ -160,10 +159,9 @@ def simulate_batch(
     if not np.all(np.isfinite(Y0)):
         raise InputError("q0: expected finite initial states")
     width = max(ny, nref, m, n, c0.work_size, 1)
-    Wv = np.zeros((B, 13, width))
-    Wv[:, 12, :] = np.nan  # the law's scratch (row 12) starts as NaN, as in simulate
+    Wv = np.zeros((B, 12, width))
+    Wv[:, 11, :] = np.nan  # the law's scratch (row 11) starts as NaN, as in simulate
     WJ = np.zeros((B, m, n))
-    WM = np.zeros((B, 3, n, n))
     K7 = np.zeros((B, 7, ny))
     T = np.zeros((B, n_out + 2))
     Y = np.zeros((B, n_out + 2, ny))
@@ -175,7 +173,7 @@ def simulate_batch(
         kt.pointer(refs[0].kernel, kt.REFERENCE_SIG), _stack("reference params", [r.params for r in refs]),
         n, m, nref, Y0, t_grid, float(rtol), float(atol),
         float(math.inf if h_max is None else h_max), int(max_steps), float(bound),
-        T, Y, S, Wv, WJ, WM, K7,
+        T, Y, S, Wv, WJ, K7,
     )  # fmt: skip
     status = [ig.STATUS[int(s)] for s in S[:, 0]]
     info = {"mode": "adaptive", "t_final": t_final, "dt_out": dt_out, "rtol": rtol, "atol": atol,

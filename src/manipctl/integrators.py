@@ -131,11 +131,7 @@ class Work(NamedTuple):
     J: np.ndarray  #: (m, n)
     u: np.ndarray  #: (n,) the law's torque
     dz: np.ndarray  #: (nz,)
-    M: np.ndarray  #: (n, n) forward dynamics
-    C: np.ndarray  #: (n, n)
-    D: np.ndarray  #: (n, n)
-    b: np.ndarray  #: (n,)
-    ddq: np.ndarray  #: (n,)
+    ddq: np.ndarray  #: (n,) the plant's acceleration (its FORWARD_DYNAMICS kernel)
     K: np.ndarray  #: (7, ny) the Runge-Kutta stages
     y: np.ndarray  #: (ny,) the current state
     y_stage: np.ndarray  #: (ny,) a stage's state (the proposed step after the last stage)
@@ -143,7 +139,7 @@ class Work(NamedTuple):
 
 
 WORK = types.NamedTuple(
-    (kt.vec,) * 6 + (kt.mat, kt.vec, kt.vec) + (kt.mat,) * 3 + (kt.vec, kt.vec)
+    (kt.vec,) * 6 + (kt.mat, kt.vec, kt.vec, kt.vec)
     + (kt.mat, kt.vec, kt.vec, kt.vec),
     Work,
 )  # fmt: skip
@@ -167,46 +163,10 @@ def workspace(n: int, m: int, nref: int, ny: int, nw: int = 0) -> Work:
     e = np.empty
     nz = ny - 2 * n
     return Work(
-        e(n), e(n), e(nz), e(nref), e(m), e(m), e((m, n)), e(n), e(nz),
-        e((n, n)), e((n, n)), e((n, n)), e(n), e(n),
+        e(n), e(n), e(nz), e(nref), e(m), e(m), e((m, n)), e(n), e(nz), e(n),
         e((7, ny)), e(ny), e(ny),
         np.full(nw, np.nan),  # NaN: a law's cache key never matches at the start
     )  # fmt: skip
-
-
-@njit(cache=True, error_model="numpy", inline="always")
-def _solve_spd(A, b, out):
-    """Solve A out = b for symmetric positive definite A (n, n), in place on A.
-
-    Returns False (and NaNs in ``out``) if A is not positive definite.
-    """
-    n = A.shape[0]
-    for j in range(n):
-        s = A[j, j]
-        for k in range(j):
-            s -= A[j, k] * A[j, k]
-        if not s > 0.0:
-            for i in range(n):
-                out[i] = np.nan
-            return False
-        d = math.sqrt(s)
-        A[j, j] = d
-        for i in range(j + 1, n):
-            s = A[i, j]
-            for k in range(j):
-                s -= A[i, k] * A[j, k]
-            A[i, j] = s / d
-    for i in range(n):  # L w = b
-        s = b[i]
-        for k in range(i):
-            s -= A[i, k] * out[k]
-        out[i] = s / A[i, i]
-    for i in range(n - 1, -1, -1):  # L^T out = w
-        s = out[i]
-        for k in range(i + 1, n):
-            s -= A[k, i] * out[k]
-        out[i] = s / A[i, i]
-    return True
 
 
 _FAST = {"cache": True, "error_model": "numpy", "_nrt": False}

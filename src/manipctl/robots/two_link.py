@@ -149,8 +149,9 @@ def _regressor_products(q, dq, dq_r, ddq_r, theta, s, p, tau, w):
 
 @njit(kt.Q_DQ_U_P_VEC, cache=True, error_model="numpy")
 def _forward_dynamics(q, dq, u, p, ddq):
-    # Eq. 3 solved for ddq: b = u - g - (C + D) dq, then M ddq = b by Cholesky
-    # (the same operations, in the same order, as the integrators' generic solve)
+    # Eq. 3 solved for ddq: b = u - g - (C + D) dq, then M ddq = b by Cholesky, the
+    # same operations in the same order as the generic M, C, D, g solve the
+    # integrators used before this kernel existed (so every two-link run is unchanged)
     m11, m12, m22 = _M(q, p)
     c11, c12, c21, c22 = _C(q, dq, p)
     g1, g2 = _g(q, p)
