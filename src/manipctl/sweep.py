@@ -217,12 +217,11 @@ def _prepare(spec: SweepSpec, row: dict, bases: dict | None = None):
     caches the loaded base scenarios (they are immutable) across a chunk's rows."""
     import dataclasses
 
+    bases = {} if bases is None else bases
     name = row["scenario"]
-    if bases is None or name not in bases:
-        sc = _sibling_scenario(Path(spec.source or "."), name)
-        if bases is not None:
-            bases[name] = sc
-    sc = bases[name] if bases is not None else sc
+    if name not in bases:
+        bases[name] = _sibling_scenario(Path(spec.source or "."), name)
+    sc = bases[name]
     plant_changes, model_changes, jac_changes, gains = {}, {}, {}, dict(sc.controller_args)
     for v in spec.vary:
         val = row[v.column]
@@ -272,11 +271,14 @@ def _measured(spec: SweepSpec, row: dict, res) -> dict:
 
 def run_one(spec: SweepSpec, row: dict) -> dict:
     """Simulate one row of the design and return it with its metrics."""
+    sc, _, bad = _prepare(spec, row)
+    return bad if bad is not None else _simulated(spec, row, sc)
+
+
+def _simulated(spec: SweepSpec, row: dict, sc) -> dict:
+    """The row with the metrics of its prepared scenario, simulated alone."""
     from .runner import simulate_scenario
 
-    sc, _, bad = _prepare(spec, row)
-    if bad is not None:
-        return bad
     try:
         return _measured(spec, row, simulate_scenario(sc, **spec.sim))
     except (ValueError, ScenarioError) as exc:
@@ -323,7 +325,7 @@ def run_chunk(spec: SweepSpec, rows: list, batch: bool = True) -> list:
             key = (row["scenario"], tuple(sorted((k, str(v)) for k, v in settings.items())))
             groups.setdefault(key, []).append((i, sc, ctrl, settings))
         else:
-            out[i] = run_one(spec, row)
+            out[i] = _simulated(spec, row, sc)
     for members in groups.values():
         settings = members[0][3]
         try:
@@ -336,8 +338,8 @@ def run_chunk(spec: SweepSpec, rows: list, batch: bool = True) -> list:
                 **{k: v for k, v in settings.items() if k in BATCH_SETTINGS},
             )
         except InputError:  # members that cannot share one batch: one by one
-            for i, *_ in members:
-                out[i] = run_one(spec, rows[i])
+            for i, sc, *_ in members:
+                out[i] = _simulated(spec, rows[i], sc)
             continue
         for b, (i, *_) in enumerate(members):
             out[i] = _measured(spec, rows[i], br.result(b))
