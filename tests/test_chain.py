@@ -14,21 +14,9 @@ import pytest
 
 from manipctl import kernel_types as kt
 from manipctl.robots import chain_oracle
-from manipctl.robots.urdf import UrdfRobot
 
-FIXED = Path(__file__).parent / "data" / "fixed_middle.urdf"
 NAMES = ["two-link", "ur5", "panda", "fixed-middle"]
 TOL = 1e-10
-
-
-@pytest.fixture(scope="module")
-def robots():
-    return {
-        "two-link": UrdfRobot.two_link(),
-        "ur5": UrdfRobot.from_example("ur5"),
-        "panda": UrdfRobot.from_example("panda"),
-        "fixed-middle": UrdfRobot.from_urdf(FIXED, tip="tool"),
-    }
 
 
 def close(a, b, tol=TOL):

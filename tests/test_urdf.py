@@ -20,16 +20,6 @@ DATA = Path(__file__).parent / "data"
 FIXED = DATA / "fixed_middle.urdf"
 
 
-@pytest.fixture(scope="module")
-def robots():
-    return {
-        "two-link": UrdfRobot.two_link(),
-        "ur5": UrdfRobot.from_example("ur5"),
-        "panda": UrdfRobot.from_example("panda"),
-        "fixed-middle": UrdfRobot.from_urdf(FIXED, tip="tool"),
-    }
-
-
 @pytest.mark.parametrize("name", ["two-link", "ur5", "panda", "fixed-middle"])
 def test_properties_at_50_states(robots, name):
     rep = check_properties(robots[name], 50, seed=3)
