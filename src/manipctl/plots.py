@@ -283,17 +283,18 @@ def _thinned(res, max_points: int = 3000):
     )
 
 
-def scenario_figures(res, plant, directory, figures: str = "") -> dict[str, Path]:
+def scenario_figures(res, plant, directory, figures: str = "", key: str | None = None) -> dict[str, Path]:
     """All figures of one scenario run into ``directory``; returns name -> path.
 
     Figures are a pure function of the run: when ``directory`` already holds them
     for an identical run (same arrays, same arm, same plotting code: the
-    fingerprint in ``figures.json``), they are kept, not drawn again."""
+    fingerprint in ``figures.json``), they are kept, not drawn again. ``key`` is
+    that fingerprint when the caller has computed it already."""
     from .figcache import cached_figures, digest, stamp_figures
 
     d = Path(directory)
     d.mkdir(parents=True, exist_ok=True)
-    key = digest(res, plant, figures)
+    key = digest(res, plant, figures) if key is None else key
     hit = cached_figures(d, key)
     if hit is not None:
         return hit

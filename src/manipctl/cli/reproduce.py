@@ -69,13 +69,14 @@ def run(args) -> int:
                 saved.append(saver.submit(res.save, d))
                 plant = sc.plant if sc.plant.has("planar_links") else None  # arm snapshots
                 # figures of an identical run are kept (figcache): no plotting, no worker
-                hit = cached_figures(d, digest(res, plant, sc.figures))
+                key = digest(res, plant, sc.figures)
+                hit = cached_figures(d, key)
                 if hit is not None:
                     figures[name] = hit
                 else:
                     from ..plots import scenario_figures
 
-                    pending[name] = pool.submit(scenario_figures, res, plant, d, sc.figures)
+                    pending[name] = pool.submit(scenario_figures, res, plant, d, sc.figures, key)
                 progress.advance(task)
             progress.update(task, description="reproduce: figures")
             for fut in saved:
