@@ -160,3 +160,47 @@ def test_reference_space_must_match():
             q0=Q0,
             t_final=1,
         )
+
+
+@pytest.mark.parametrize("mode", ["adaptive", "zoh"])
+def test_progress_reports_the_fraction_and_changes_nothing(mode, pd_runs):
+    """simulate(progress=...) runs the compiled loop on a worker thread: the result is
+    bit-identical, and the fractions it reports rise from 0 to 1."""
+    seen = []
+    arm = mc.TwoLinkArm()
+    res = mc.simulate(
+        arm, mc.PDGravity(arm, 10, 5), mc.Reference.setpoint(QD), q0=Q0, t_final=20,
+        mode=mode, rate_hz=1000, progress=seen.append,
+    )  # fmt: skip
+    base = pd_runs["adaptive" if mode == "adaptive" else "zoh_1k"]
+    assert np.array_equal(res.t, base.t) and np.array_equal(res.q, base.q)
+    assert np.array_equal(res.u, base.u)
+    assert seen and seen[-1] == 1.0 and all(0.0 <= f <= 1.0 for f in seen)
+    assert seen == sorted(seen)
+
+
+def test_progress_follows_the_samples_written():
+    """The watcher reads how far T has been filled while the integrator runs (here a
+    slow stand-in that writes one sample every 0.15 s)."""
+    import time
+
+    from manipctl.simulate import _watched
+
+    T = np.zeros(6)
+
+    def slow(T):
+        for i in range(1, 5):
+            time.sleep(0.15)
+            T[i] = 2.0 * i
+        return "done"
+
+    seen = []
+    assert _watched(seen.append, T, 8.0, slow, T) == "done"
+    assert any(0.0 < f < 1.0 for f in seen), seen  # seen while it ran, not only at the end
+    assert seen[-1] == 1.0 and sorted(seen) == seen
+
+    def broken(T):
+        raise RuntimeError("inside")
+
+    with pytest.raises(RuntimeError, match="inside"):
+        _watched(seen.append, T, 8.0, broken, T)  # an error in the worker reaches the caller

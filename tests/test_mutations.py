@@ -93,6 +93,40 @@ def test_a_mutated_scenario_loads_or_names_a_field(case):
         assert FIELD.match(msg), msg
 
 
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(mutated())
+def test_a_mutated_scenario_that_loads_runs_to_a_status_inside_out(case):
+    """What loads also runs: to a status (never an exception other than a one-line
+    InputError naming a field), and its files land in --out and nowhere else. The
+    run is cut to 0.2 s of simulated time (its own t_final is bounded by the
+    loader's output estimate), so this suite finishing is the check that none hangs."""
+    import tempfile
+    from pathlib import Path
+
+    from manipctl.cli.common import save
+    from manipctl.integrators import STATUS
+    from manipctl.runner import run_scenario
+
+    name, doc = case
+    try:
+        scenario = parse_scenario(doc, source=f"{name}.toml")
+    except InputError:
+        return  # the test above checks the message
+    with tempfile.TemporaryDirectory() as root:
+        out = Path(root) / "out"
+        try:
+            res = run_scenario(scenario, t_final=min(scenario.sim["t_final"], 0.2))
+        except InputError as exc:
+            msg = str(exc)
+            assert "\n" not in msg and FIELD.match(msg), msg
+            return
+        assert res.status in set(STATUS.values()) | {"singular"}, res.status
+        assert res.t.size >= 1 and res.t[0] == 0.0
+        save(res, scenario, out, plots=False)
+        written = [p for p in Path(root).rglob("*") if p.is_file()]
+        assert written and all(p.is_relative_to(out / scenario.name) for p in written), written
+
+
 @pytest.mark.parametrize("name", sorted(FILES))
 def test_every_shipped_file_still_loads(name):
     assert parse_scenario(copy.deepcopy(FILES[name]), source=f"{name}.toml").name == name

@@ -170,6 +170,9 @@ def workspace(n: int, m: int, nref: int, ny: int, nw: int = 0) -> Work:
 
 
 _FAST = {"cache": True, "error_model": "numpy", "_nrt": False}
+# the four entry points release the GIL, so simulate(progress=...) can watch T_out
+# fill from another thread while they run
+_ENTRY = {**_FAST, "nogil": True}
 
 
 @njit(cache=True, inline="always")
@@ -312,7 +315,7 @@ _SIM_RET = types.UniTuple(kt.i8, 4)
 ADAPTIVE_SIG = _SIM_RET(LOOP, WORK, kt.vec, kt.vec, kt.f8, kt.f8, kt.f8, kt.i8, kt.f8, kt.vec, kt.mat)
 
 
-@njit(ADAPTIVE_SIG, **_FAST)
+@njit(ADAPTIVE_SIG, **_ENTRY)
 def integrate_adaptive(L, W, y0, t_out, rtol, atol, h_max, max_steps, bound, T_out, Y_out):
     """Dormand-Prince 5(4) from y0 over the grid t_out (module docstring)."""
     ny = y0.shape[0]
@@ -539,7 +542,7 @@ def _fixed(L, W, y0, t_out, h, substeps, every, bound, T_out, Y_out, hold,
 FIXED_SIG = _SIM_RET(LOOP, WORK, kt.vec, kt.vec, kt.f8, kt.i8, kt.i8, kt.f8, kt.vec, kt.mat)
 
 
-@njit(FIXED_SIG, **_FAST)
+@njit(FIXED_SIG, **_ENTRY)
 def integrate_rk4(L, W, y0, t_out, h, substeps, every, bound, T_out, Y_out):
     """Fixed-step RK4 of the whole closed loop, step h; a sample every ``every``
     steps. (``substeps`` is unused here; the signature is shared with zoh.)"""
@@ -547,7 +550,7 @@ def integrate_rk4(L, W, y0, t_out, h, substeps, every, bound, T_out, Y_out):
                   *_NO_SENSOR(W, Y_out))  # fmt: skip
 
 
-@njit(FIXED_SIG, **_FAST)
+@njit(FIXED_SIG, **_ENTRY)
 def integrate_zoh(L, W, y0, t_out, h, substeps, every, bound, T_out, Y_out):
     """Sample-and-hold at period h: one :func:`controller_period` per sample, u
     held, the plant by ``substeps`` RK4 steps."""
@@ -567,7 +570,7 @@ SENSOR_SIG = _SIM_RET(
 )
 
 
-@njit(SENSOR_SIG, **_FAST)
+@njit(SENSOR_SIG, **_ENTRY)
 def integrate_zoh_sensor(L, W, y0, t_out, h, substeps, every, bound, T_out, Y_out,
                          sensor, noise, hist, sb, U_rec, XM, DXM):  # fmt: skip
     """Sample-and-hold at period h with the law fed by a sensor (module sensors):

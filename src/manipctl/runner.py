@@ -28,8 +28,11 @@ def _settings(scenario: Scenario, overrides: dict) -> dict:
 PLANTS = ("builtin", "urdf", "mujoco")
 
 
-def simulate_scenario(scenario: Scenario, plant: str = "builtin", **overrides) -> SimResult:
+def simulate_scenario(
+    scenario: Scenario, plant: str = "builtin", progress=None, **overrides
+) -> SimResult:
     """Simulate a loaded scenario (no claims). Overrides: simulation settings.
+    ``progress``: called with the fraction simulated (see :func:`simulate`).
 
     ``plant``: "builtin" (the scenario's), "urdf" (the chapter's arm from its
     URDF, :class:`~manipctl.robots.urdf.UrdfRobot`) or "mujoco" (MuJoCo with the
@@ -60,7 +63,7 @@ def simulate_scenario(scenario: Scenario, plant: str = "builtin", **overrides) -
         kw = {k: v for k, v in settings.items() if k in allowed}
         res = simulate_mujoco(
             mp, controller, scenario.reference, q0=scenario.q0, dq0=scenario.dq0,
-            name=scenario.name, **kw,
+            name=scenario.name, progress=progress, **kw,
         )  # fmt: skip
         return _annotate(res, scenario, controller)
     res = simulate(  # simulate checks its inputs (InputError) before it runs
@@ -71,6 +74,7 @@ def simulate_scenario(scenario: Scenario, plant: str = "builtin", **overrides) -
         dq0=scenario.dq0,
         name=scenario.name,
         sensor=scenario.sensor,
+        progress=progress,
         **settings,
     )
     return _annotate(res, scenario, controller)
@@ -130,7 +134,12 @@ def _plain(v):
 
 
 def run_scenario(
-    name_or_path, *, _cache: dict | None = None, plant: str = "builtin", **overrides
+    name_or_path,
+    *,
+    _cache: dict | None = None,
+    plant: str = "builtin",
+    progress=None,
+    **overrides,
 ) -> SimResult:
     """Load, simulate and check a scenario (a built-in name, a TOML path, or a
     :class:`Scenario` already loaded).
@@ -138,14 +147,15 @@ def run_scenario(
     ``overrides`` are simulation settings, e.g. ``t_final=5`` or ``mode="zoh"``.
     The result's ``metrics["claims"]`` holds name -> {passed, value, threshold}.
     Scenarios that a ``compare`` claim refers to are run too, with the same
-    overrides.
+    overrides. ``progress`` (the fraction simulated, see :func:`simulate`) follows
+    the main run only.
     """
     cache = {} if _cache is None else _cache
     scenario = name_or_path if isinstance(name_or_path, Scenario) else load_scenario(name_or_path)
     key = (scenario.source, plant, tuple(sorted(overrides.items())))
     if key in cache:
         return cache[key]
-    res = simulate_scenario(scenario, plant=plant, **overrides)
+    res = simulate_scenario(scenario, plant=plant, progress=progress, **overrides)
     cache[key] = res
     others = {}
     for claim in scenario.claims:

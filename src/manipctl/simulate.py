@@ -9,6 +9,8 @@ sample computed before the state stopped being finite or left its bound.
 from __future__ import annotations
 
 import math
+import threading
+from collections.abc import Callable
 
 import numpy as np
 
@@ -78,6 +80,7 @@ def simulate(
     bound: float = 1e6,
     name: str = "",
     sensor: Sensor | None = None,
+    progress: Callable[[float], None] | None = None,
 ) -> SimResult:
     """Simulate the closed loop from t = 0 to ``t_final``.
 
@@ -109,6 +112,10 @@ def simulate(
         Measure x with noise, delay and a velocity estimate (``mode="zoh"`` only,
         task-space laws only). The recorded ``u`` is then the applied torque, and
         ``extra`` holds ``x_measured`` and ``dx_measured``.
+    progress : callable, optional
+        Called with the fraction of ``t_final`` simulated so far (0 to 1), about ten
+        times a second while the compiled loop runs (on a worker thread), and with 1
+        at the end. The results are the same with or without it.
 
     Returns
     -------
@@ -165,7 +172,11 @@ def simulate(
     args = (loop_pieces(plant, controller, reference), W, y0, t_grid)
     if mode == "adaptive":
         hm = float(np.inf if h_max is None else h_max)
-        status, count, n_steps, n_rej = ig.integrate_adaptive(
+        status, count, n_steps, n_rej = _watched(
+            progress,
+            T,
+            t_final,
+            ig.integrate_adaptive,
             *args,
             float(rtol),
             float(atol),
@@ -188,7 +199,11 @@ def simulate(
             U_rec = np.full((T.shape[0], n), np.nan)
             XM = np.full((T.shape[0], m), np.nan)
             DXM = np.full((T.shape[0], m), np.nan)
-            status, count, n_steps, n_rej = ig.integrate_zoh_sensor(
+            status, count, n_steps, n_rej = _watched(
+                progress,
+                T,
+                t_final,
+                ig.integrate_zoh_sensor,
                 *fixed,
                 sensor.pack(h),
                 sensor.noise(n_samples, m),
@@ -201,7 +216,7 @@ def simulate(
             info["sensor"] = sensor.as_dict()
         else:
             fn = ig.integrate_rk4 if mode == "rk4" else ig.integrate_zoh
-            status, count, n_steps, n_rej = fn(*fixed)
+            status, count, n_steps, n_rej = _watched(progress, T, t_final, fn, *fixed)
         info.update(rate_hz=rate_hz, substeps=int(substeps), n_steps=n_steps)
 
     T = T[:count].copy()
@@ -225,6 +240,34 @@ def simulate(
             float(np.sqrt(np.mean(dv**2))) if dv.size else None
         )
     return res
+
+
+def _watched(progress, T, t_final, fn, *args):
+    """``fn(*args)``; with ``progress``, on a worker thread (the integrators release
+    the GIL) while this one reports how far T (zero beyond the samples written) has
+    got, about ten times a second."""
+    if progress is None:
+        return fn(*args)
+    out: dict = {}
+
+    def work():
+        try:
+            out["result"] = fn(*args)
+        except BaseException as e:  # handed back to the caller below
+            out["error"] = e
+
+    worker = threading.Thread(target=work, name="manipctl-simulate", daemon=True)
+    worker.start()
+    i = 0
+    while worker.is_alive():
+        worker.join(0.1)
+        while i + 1 < T.shape[0] and T[i + 1] > 0.0:
+            i += 1
+        progress(min(float(T[i]) / t_final, 1.0))
+    if "error" in out:
+        raise out["error"]
+    progress(1.0)
+    return out["result"]
 
 
 def record(

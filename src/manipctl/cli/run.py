@@ -13,6 +13,7 @@ from .common import (
     expects_failure,
     option,
     positive_float,
+    progress_bar,
     save,
     warn,
 )
@@ -66,7 +67,15 @@ def run(args) -> int:
     scenario = load_scenario(args.scenario)
     overrides = {"t_final": args.t_final, "mode": args.mode, "rate_hz": args.rate_hz}
     overrides = {k: v for k, v in overrides.items() if v is not None}
-    res = run_scenario(scenario, plant=args.plant, **overrides)
+    with progress_bar(" s") as bar:
+        t_final = overrides.get("t_final", scenario.sim["t_final"])
+        task = bar.add_task(f"simulate {scenario.name}", total=t_final)
+        res = run_scenario(
+            scenario,
+            plant=args.plant,
+            progress=lambda f: bar.update(task, completed=round(f * t_final, 2)),
+            **overrides,
+        )
     # each plant and mode its own folder: pd-gravity, pd-gravity@mujoco, pd-gravity@zoh
     tag = "@".join(v for v in (args.plant if args.plant != PLANTS[0] else None, args.mode) if v)
     folder = f"{scenario.name}@{tag}" if tag else scenario.name
