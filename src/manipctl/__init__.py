@@ -4,25 +4,8 @@ The public surface: robots, controllers, references, the simulator and scenarios
 """
 
 from . import kernel_types as _kernel_types  # noqa: F401  (silences numba's notice first)
-from .control import (
-    PID,
-    AdaptiveGravity,
-    AdaptiveJacobian,
-    ApproxJacobianInverse,
-    ApproxJacobianJointDamping,
-    ApproxJacobianPD,
-    ApproxJacobianTranspose,
-    Controller,
-    DesiredRegressor,
-    JacobianKernel,
-    PDDesiredGravity,
-    PDGravity,
-    PIDGravity,
-    Projection,
-    SaturatedPID,
-    SlotineLi,
-    TaskPDGravity,
-)
+from .control import *  # noqa: F403  (every law: manipctl.control.__all__)
+from .control import __all__ as _laws
 from .control.saturation import Saturation
 from .errors import InputError
 from .references import Reference
@@ -34,20 +17,20 @@ from .scenarios import ScenarioError, load_scenario
 from .sensors import Sensor
 from .simulate import simulate
 
+#: imported only when first used (MuJoCo, the batch runner, the hardware loop)
+_LAZY = {
+    "MujocoPlant": ".mujoco_plant",
+    "simulate_mujoco": ".mujoco_plant",
+    "simulate_batch": ".batch",
+    "StepController": ".realtime",
+}
 
-def __getattr__(name):  # MuJoCo is imported only when asked for
-    if name in ("MujocoPlant", "simulate_mujoco"):
-        from . import mujoco_plant
 
-        return getattr(mujoco_plant, name)
-    if name == "simulate_batch":
-        from .batch import simulate_batch
+def __getattr__(name):
+    if name in _LAZY:
+        import importlib
 
-        return simulate_batch
-    if name == "StepController":
-        from .realtime import StepController
-
-        return StepController
+        return getattr(importlib.import_module(_LAZY[name], __name__), name)
     raise AttributeError(f"module 'manipctl' has no attribute {name!r}")
 
 
@@ -58,27 +41,8 @@ __all__ = [
     "KernelRobot",
     "TwoLinkArm",
     "UrdfRobot",
-    "MujocoPlant",
-    "simulate_mujoco",
-    "simulate_batch",
-    "StepController",
-    "Controller",
-    "PDGravity",
-    "PDDesiredGravity",
-    "PID",
-    "SaturatedPID",
-    "PIDGravity",
-    "TaskPDGravity",
-    "AdaptiveGravity",
-    "SlotineLi",
-    "DesiredRegressor",
-    "Projection",
-    "ApproxJacobianPD",
-    "ApproxJacobianInverse",
-    "ApproxJacobianJointDamping",
-    "ApproxJacobianTranspose",
-    "JacobianKernel",
-    "AdaptiveJacobian",
+    *_LAZY,
+    *_laws,
     "Saturation",
     "Sensor",
     "Reference",

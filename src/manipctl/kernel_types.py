@@ -73,6 +73,20 @@ FORWARD_DYNAMICS = 10
 BIAS = 11
 REGRESSOR_PRODUCTS = 12
 ESTIMATED_JACOBIAN = 13
+#: the model kernels' names in slot order (a robot module names its kernels
+#: PREFIX + name: see ``model_kernels``)
+MODEL_KERNELS = (
+    "inertia", "coriolis", "damping", "gravity", "fkine", "jacobian", "regressor",
+    "kinematic_regressor", "gravity_regressor", "kinematic_regressor_dot",
+    "forward_dynamics", "bias", "regressor_products", "estimated_jacobian",
+)  # fmt: skip
+assert all(globals()[name.upper()] == slot for slot, name in enumerate(MODEL_KERNELS))
+
+
+def model_kernels(namespace: dict, prefix: str, count: int = len(MODEL_KERNELS)) -> tuple:
+    """A robot's kernel tuple in slot order: ``namespace[prefix + name]`` for the
+    first ``count`` names of MODEL_KERNELS (e.g. ``model_kernels(globals(), "chain_")``)."""
+    return tuple(namespace[prefix + name] for name in MODEL_KERNELS[:count])
 
 Q_P_MAT = types.void(vec, vec, mat)  # inertia, damping, jacobian, gravity_regressor
 Q_DQ_P_MAT = types.void(vec, vec, vec, mat)  # coriolis, kinematic_regressor

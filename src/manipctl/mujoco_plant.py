@@ -130,21 +130,10 @@ class MujocoPlant:
         return f"MujocoPlant({self.source!r}, integrator={self.integrator!r})"
 
 
-def simulate_mujoco(
-    plant: MujocoPlant,
-    controller: Controller,
-    reference: Reference,
-    *,
-    q0,
-    dq0=None,
-    z0=None,
-    t_final: float,
-    rate_hz: float = 1000.0,
-    dt_out: float = 0.01,
-    bound: float = 1e6,
-    name: str = "",
-    progress=None,
-) -> object:
+def simulate_mujoco(plant: MujocoPlant, controller: Controller, reference: Reference, *, q0,
+                    dq0=None, z0=None, t_final: float, rate_hz: float = 1000.0,
+                    dt_out: float = 0.01, bound: float = 1e6, name: str = "",
+                    progress=None) -> object:  # fmt: skip
     """The closed loop with MuJoCo as the plant (module docstring); see ``simulate``
     for the arguments. Returns a SimResult whose ``info["plant"]`` is "mujoco"."""
     mj = _mujoco()

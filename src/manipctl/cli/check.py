@@ -5,7 +5,7 @@ from __future__ import annotations
 from rich.table import Table
 
 from ..errors import InputError
-from .common import EXIT_FAILED, EXIT_OK, console, option, positive_int
+from .common import EXIT_FAILED, EXIT_OK, command, console, option, positive_int
 
 #: the robots --robot names besides a URDF path (robots.urdf.EXAMPLES and the chapter's arm)
 TWO_LINK_URDF = "two-link-urdf"
@@ -14,8 +14,10 @@ TWO_LINK_URDF = "two-link-urdf"
 def add(sub) -> None:
     from ..robots.urdf import EXAMPLES
 
-    c = sub.add_parser(
+    c = command(
+        sub,
         "check",
+        run,
         help="check Properties 1-4 of the arm numerically",
         description="Verify Properties 1-4 (M symmetric positive definite, Mdot - 2C skew, the "
         "regressor identities) at random states, on the chapter's arm and on random valid arms. "
@@ -44,7 +46,6 @@ def add(sub) -> None:
         "(needs --tip); also prints its standard and base parameter counts p and p_b",
     )
     c.add_argument("--tip", metavar="FRAME", help="the tip frame of a URDF given by path")
-    c.set_defaults(func=run)
 
 
 def _robot(args):

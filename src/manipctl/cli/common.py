@@ -59,6 +59,19 @@ def positive_int(name):
     return _checked(name, int, "a positive integer")
 
 
+def command(sub, name: str, run, help: str, description: str):
+    """The parser of one subcommand (``help`` in ``manipctl --help``, ``description``
+    in its own), which calls ``run(args)``."""
+    parser = sub.add_parser(name, help=help, description=description)
+    parser.set_defaults(func=run)
+    return parser
+
+
+def add_t_final(parser, help: str) -> None:
+    """The --t-final T option (a positive number of simulated seconds)."""
+    option(parser, "--t-final", positive_float, metavar="T", help=help)
+
+
 def option(parser, flag: str, kind, help: str, **kw) -> None:
     """An option whose value ``kind`` (positive_float, positive_int) checks, named by its flag."""
     parser.add_argument(flag, type=kind(flag), help=help, **kw)
@@ -94,6 +107,19 @@ def progress_bar(unit: str = "", *extra, transient: bool = True) -> Progress:
 def expects_failure(res) -> bool:
     """Whether the scenario claims that this run diverges (a ``diverges`` claim)."""
     return any(c.get("kind") == "diverges" for c in res.metrics.get("claims", {}).values())
+
+
+def print_claims(results: dict, *after: str) -> int:
+    """Print the claims table of ``results`` (name -> SimResult), then the lines
+    ``after``; the exit code: EXIT_OK when every claim holds (or could not be
+    evaluated) and every run ended as it should (ok, or diverged where a claim
+    says it diverges), else EXIT_FAILED."""
+    table, ok = claims_table(results)
+    console.print(table)
+    for line in after:
+        console.print(line)
+    done = all(r.ok or expects_failure(r) for r in results.values())
+    return EXIT_OK if ok and done else EXIT_FAILED
 
 
 def claims_table(results: dict) -> tuple[Table, bool]:

@@ -4,16 +4,17 @@ from __future__ import annotations
 
 from rich.table import Table
 
-from .common import EXIT_OK, console
+from .common import EXIT_OK, command, console
 
 
 def add(sub) -> None:
-    p = sub.add_parser(
+    command(
+        sub,
         "list",
+        run,
         help="list the built-in scenarios",
         description="List the built-in scenarios with their law and chapter figures.",
     )
-    p.set_defaults(func=run)
 
 
 def run(args) -> int:

@@ -2,36 +2,24 @@
 
 from __future__ import annotations
 
-from .common import (
-    EXIT_FAILED,
-    EXIT_OK,
-    add_out,
-    claims_table,
-    console,
-    expects_failure,
-    option,
-    positive_float,
-    progress_bar,
-)
+from .common import add_out, add_t_final, command, print_claims, progress_bar
 
 
 def add(sub) -> None:
-    rep = sub.add_parser(
+    rep = command(
+        sub,
         "reproduce",
+        run,
         help="run every built-in scenario and write a report",
         description="Run every built-in scenario, write DIR/NAME/ for each and DIR/report.md "
         "with every figure and one claims table, and print that table.",
     )
     add_out(rep)
-    option(
+    add_t_final(
         rep,
-        "--t-final",
-        positive_float,
-        metavar="T",
-        help="override every scenario's simulated time (s); claims at later times are "
+        "override every scenario's simulated time (s); claims at later times are "
         "shown as not evaluated",
     )
-    rep.set_defaults(func=run)
 
 
 def run(args) -> int:
@@ -84,8 +72,4 @@ def run(args) -> int:
             for name, fut in pending.items():
                 figures[name] = fut.result()
     report = write_report(out, results, figures, scenarios)
-    table, ok = claims_table(results)
-    console.print(table)
-    console.print(f"wrote {report}")
-    done = all(r.ok or expects_failure(r) for r in results.values())
-    return EXIT_OK if ok and done else EXIT_FAILED
+    return print_claims(results, f"wrote {report}")

@@ -5,14 +5,13 @@ from __future__ import annotations
 from ..runner import PLANTS
 from ..simulate import MODES
 from .common import (
-    EXIT_FAILED,
-    EXIT_OK,
     add_out,
-    claims_table,
+    add_t_final,
+    command,
     console,
-    expects_failure,
     option,
     positive_float,
+    print_claims,
     progress_bar,
     save,
     warn,
@@ -20,8 +19,10 @@ from .common import (
 
 
 def add(sub) -> None:
-    r = sub.add_parser(
+    r = command(
+        sub,
         "run",
+        run,
         help="run one scenario and check its claims",
         description="Run a built-in scenario or a TOML file. Writes DIR/NAME/trajectory.npz, "
         "metrics.json and PNG figures, prints the claims table.",
@@ -32,12 +33,9 @@ def add(sub) -> None:
         help="a built-in name (see `manipctl list`) or a .toml path",
     )
     add_out(r)
-    option(
+    add_t_final(
         r,
-        "--t-final",
-        positive_float,
-        metavar="T",
-        help="simulated time in s (default: the scenario's)",
+        "simulated time in s (default: the scenario's)",
     )
     r.add_argument("--mode", choices=MODES, help="integrator (default: the scenario's)")
     r.add_argument(
@@ -55,7 +53,6 @@ def add(sub) -> None:
         help="controller rate for --mode rk4/zoh and --plant mujoco (default: 1000)",
     )
     r.add_argument("--no-plots", action="store_true", help="skip the figures")
-    r.set_defaults(func=run)
 
 
 def run(args) -> int:
@@ -83,6 +80,4 @@ def run(args) -> int:
     console.print(f"{scenario.name}: {res.status}: {res.message}; wrote {out / folder}")
     for w in res.info.get("warnings", []):
         warn(w)
-    table, ok = claims_table({scenario.name: res})
-    console.print(table)
-    return EXIT_OK if ok and (res.ok or expects_failure(res)) else EXIT_FAILED
+    return print_claims({scenario.name: res})

@@ -5,21 +5,22 @@ from __future__ import annotations
 import json
 import sys
 
-from .common import EXIT_OK
+from .common import EXIT_OK, command
 
 
 def add(sub) -> None:
     from ..formats import FORMATS
 
-    p = sub.add_parser(
+    p = command(
+        sub,
         "schema",
+        run,
         help="print the JSON Schema of the scenario or sweep file format",
         description="Print the JSON Schema of a file format (for editors' completion and "
         "checking), or with --markdown its reference page (docs/formats/).",
     )
     p.add_argument("format", choices=list(FORMATS), help="which file format")
     p.add_argument("--markdown", action="store_true", help="the reference page instead")
-    p.set_defaults(func=run)
 
 
 def run(args) -> int:

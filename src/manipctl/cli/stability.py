@@ -9,6 +9,7 @@ from .common import (
     EXIT_FAILED,
     EXIT_OK,
     add_out,
+    command,
     console,
     option,
     positive_float,
@@ -18,8 +19,10 @@ from .common import (
 
 
 def add(sub) -> None:
-    st = sub.add_parser(
+    st = command(
+        sub,
         "stability",
+        run,
         help="the approximate-Jacobian stability condition: Fig. 7 with a simulated overlay",
         description="Compute the constants of Eq. 56-68 over the region Ω, draw Fig. 7 (the "
         "allowable Jacobian error γ against the gains ratio a, K_v = k_v I, K_p = a k_v I) for the "
@@ -54,7 +57,6 @@ def add(sub) -> None:
         default=(1.0, 2.2),
         help="the region Ω: |q2| in [MIN, MAX] rad, q1 free (default: 1.0 2.2)",
     )
-    st.set_defaults(func=run)
 
 
 def run(args) -> int:

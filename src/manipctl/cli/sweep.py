@@ -6,7 +6,7 @@ from rich.progress import TextColumn
 from rich.table import Table
 
 from ..errors import InputError
-from .common import EXIT_OK, add_out, console, progress_bar
+from .common import EXIT_OK, add_out, command, console, progress_bar
 
 #: where --dask may point besides a tcp:// address
 DASK_LOCAL = "local"
@@ -15,8 +15,10 @@ DASK_LOCAL = "local"
 def add(sub) -> None:
     from ..sweep import builtin_sweeps
 
-    sw = sub.add_parser(
+    sw = command(
+        sub,
         "sweep",
+        run,
         help="many runs over parameter distributions and gain grids, resumable",
         description=f"Run a sweep spec (a built-in name: {', '.join(builtin_sweeps())}; or a "
         "TOML path). Writes DIR/chunks/ as it goes (atomically: a killed sweep resumes where it "
@@ -31,7 +33,6 @@ def add(sub) -> None:
         help=f"run the chunks on dask: '{DASK_LOCAL}' (a LocalCluster of 2 workers) or "
         "tcp://HOST:PORT",
     )
-    sw.set_defaults(func=run)
 
 
 def run(args) -> int:

@@ -99,15 +99,15 @@ DESIRED_REGRESSOR_LAYOUT = LawLayout(
         Block("tau", ("p",)),
     ],
 )
-G_KP, G_KV, G_ALPHA, G_SAT, G_LEVEL, G_DESIRED, G_L = ADAPTIVE_GRAVITY_LAYOUT.gains_index(
-    "Kp", "Kv", "alpha", "saturation", "level", "desired", "L"
+#: the PD head's blocks: the first five of both layouts that start with it
+H_KP, H_KV, H_ALPHA, H_SAT, H_LEVEL = LawLayout(gains=PD_HEAD).gains_index(
+    "Kp", "Kv", "alpha", "saturation", "level"
 )
+G_DESIRED, G_L = ADAPTIVE_GRAVITY_LAYOUT.gains_index("desired", "L")
 GW_KEY, GW_Z, GW_V, GW_W, GW_TAU = ADAPTIVE_GRAVITY_LAYOUT.work_index("key", "Z", "v", "w", "tau")
 S_KS, S_LAM, S_L = SLOTINE_LI_LAYOUT.gains_index("Ks", "lam", "L")
 SW_DQR, SW_DDQR, SW_S, SW_W = SLOTINE_LI_LAYOUT.work_index("dq_r", "ddq_r", "s", "w")
-R_KP, R_KV, R_ALPHA, R_SAT, R_LEVEL, R_L = DESIRED_REGRESSOR_LAYOUT.gains_index(
-    "Kp", "Kv", "alpha", "saturation", "level", "L"
-)
+R_L = DESIRED_REGRESSOR_LAYOUT.gains_index("L")
 RW_KEY, RW_Y, RW_V, RW_W, RW_TAU = DESIRED_REGRESSOR_LAYOUT.work_index("key", "Y", "v", "w", "tau")
 
 
@@ -145,23 +145,15 @@ def _project(theta, tau, gains, a, out):
 
 
 @njit(cache=True, inline="always")
-def _times(Y, theta, out):
-    """out <- Y theta (the regressor torque of Property 4)."""
-    for i in range(Y.shape[0]):
+def _times(Y, v, out, transpose=False):
+    """out <- Y v (the regressor torque of Property 4), or with ``transpose``
+    Y^T v (the direction of every gradient update)."""
+    rows, cols = (Y.shape[1], Y.shape[0]) if transpose else (Y.shape[0], Y.shape[1])
+    for i in range(rows):
         acc = 0.0
-        for j in range(Y.shape[1]):
-            acc += Y[i, j] * theta[j]
+        for j in range(cols):
+            acc += (Y[j, i] if transpose else Y[i, j]) * v[j]
         out[i] = acc
-
-
-@njit(cache=True, inline="always")
-def _transpose_times(Y, v, out):
-    """out <- Y^T v (the direction of every gradient update)."""
-    for j in range(Y.shape[1]):
-        acc = 0.0
-        for i in range(Y.shape[0]):
-            acc += Y[i, j] * v[i]
-        out[j] = acc
 
 
 @njit(cache=True, inline="always")
@@ -216,23 +208,44 @@ def _same(a, b, k):
 # adaptive gravity, Eq. 37-38 (gains and work: ADAPTIVE_GRAVITY_LAYOUT)
 
 
+@njit(cache=True, inline="always")
+def _pd_head(gains):
+    """Kp, Kv (flat n x n), alpha, the saturation's kind and level of ``PD_HEAD``."""
+    return (vec(gains, gains, H_KP), vec(gains, gains, H_KV), scalar(gains, H_ALPHA),
+            integer(gains, H_SAT), scalar(gains, H_LEVEL))  # fmt: skip
+
+
+@njit(cache=True, inline="always")
+def _pd_adaptive(q, dq, ref, gains, R, z, v, w, tau, u, dz, a, tracking):
+    """The PD + regressor law of Eq. 37-38 (``tracking`` off: e' = dq) and of Eq.
+    52-53 (on: e' = dq - dq_d), with the regressor R (n, p) given:
+    u = -Kp q~ - Kv e' + R theta^ and theta^' = -L R^T (e' + alpha s(q~)), projected,
+    with the adaptation group at ``a``."""
+    n = q.shape[0]
+    Kp, Kv, alpha, kind, level = _pd_head(gains)
+    _times(R, z, u)  # R theta^
+    for i in range(n):
+        acc = u[i]
+        for j in range(n):
+            de = dq[j] - ref[n + j] if tracking else dq[j]
+            acc -= Kp[i * n + j] * (q[j] - ref[j]) + Kv[i * n + j] * de
+        u[i] = acc  # Eq. 37 / 52
+        v[i] = (dq[i] - ref[n + i] if tracking else dq[i]) + alpha * saturate(
+            kind, level, q[i] - ref[i]
+        )
+    _times(R, v, w, True)  # R^T (e' + alpha s(q~))
+    _minus_L_times(gains, a, w, tau)  # Eq. 38 / 53
+    _project(z, tau, gains, a, dz)
+
+
 @njit(kt.LAW_SIG, cache=True, error_model="numpy")
 def adaptive_gravity_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
     """Eq. 37: u = -Kv dq - Kp q~ + Z(q) phi^; Eq. 38: phi^' = -L Z^T (dq + alpha s(q~)).
 
     With ``desired`` set, Z is evaluated at q_d (Kelly 1993), cached on q_d."""
     n = q.shape[0]
-    p = z.shape[0]
-    Kp = vec(gains, gains, G_KP)
-    Kv = vec(gains, gains, G_KV)
-    alpha = scalar(gains, G_ALPHA)
-    kind = integer(gains, G_SAT)
-    level = scalar(gains, G_LEVEL)
     key = vec(work, gains, GW_KEY)
-    Z = mat(work, gains, GW_Z, n, p)
-    v = vec(work, gains, GW_V)
-    w = vec(work, gains, GW_W)
-    tau = vec(work, gains, GW_TAU)
+    Z = mat(work, gains, GW_Z, n, z.shape[0])
     if flag(gains, G_DESIRED):
         if not _same(ref, key, n):  # Z(q_d) depends on the reference only
             model[kt.GRAVITY_REGRESSOR](ref[:n], mp, Z)
@@ -240,16 +253,8 @@ def adaptive_gravity_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz)
                 key[i] = ref[i]
     else:
         model[kt.GRAVITY_REGRESSOR](q, mp, Z)
-    _times(Z, z, u)  # Z phi^
-    for i in range(n):
-        acc = u[i]
-        for j in range(n):
-            acc -= Kp[i * n + j] * (q[j] - ref[j]) + Kv[i * n + j] * dq[j]
-        u[i] = acc  # Eq. 37
-        v[i] = dq[i] + alpha * saturate(kind, level, q[i] - ref[i])
-    _transpose_times(Z, v, w)  # Z^T (dq + alpha s(q~))
-    _minus_L_times(gains, G_L, w, tau)  # Eq. 38
-    _project(z, tau, gains, G_L, dz)
+    _pd_adaptive(q, dq, ref, gains, Z, z, vec(work, gains, GW_V), vec(work, gains, GW_W),
+                 vec(work, gains, GW_TAU), u, dz, G_L, False)  # fmt: skip
 
 
 @njit(kt.LYAPUNOV_SIG, cache=True, error_model="numpy")
@@ -261,11 +266,7 @@ def adaptive_gravity_lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth):
     Kp, Kv, D: dV/dt = -dq^T (D + Kv) dq - alpha s^T Kp q~ + alpha dq^T S'(q~) M dq
     + alpha s^T C^T(q, dq) dq, which is <= 0 for alpha small enough."""
     n = q.shape[0]
-    Kp = vec(gains, gains, G_KP)
-    Kv = vec(gains, gains, G_KV)
-    alpha = scalar(gains, G_ALPHA)
-    kind = integer(gains, G_SAT)
-    level = scalar(gains, G_LEVEL)
+    Kp, Kv, alpha, kind, level = _pd_head(gains)
     M = np.empty((n, n))
     D = np.empty((n, n))
     plant[kt.INERTIA](q, pp, M)
@@ -287,12 +288,16 @@ def adaptive_gravity_lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth):
 
 
 @njit(cache=True, inline="always")
-def _sliding(q, dq, ref, lam, dq_r, ddq_r, s):
+def _sliding(q, dq, ref, gains, work):
+    """dq_r, ddq_r and s of Eq. 39-40, in their work blocks (SLOTINE_LI_LAYOUT)."""
     n = q.shape[0]
+    lam = scalar(gains, S_LAM)
+    dq_r, ddq_r, s = vec(work, gains, SW_DQR), vec(work, gains, SW_DDQR), vec(work, gains, SW_S)
     for i in range(n):
         dq_r[i] = ref[n + i] - lam * (q[i] - ref[i])  # Eq. 39
         ddq_r[i] = ref[2 * n + i] - lam * (dq[i] - ref[n + i])  # its derivative
         s[i] = dq[i] - dq_r[i]  # Eq. 40
+    return dq_r, ddq_r, s
 
 
 @njit(kt.LAW_SIG, cache=True, error_model="numpy")
@@ -301,11 +306,8 @@ def slotine_li_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
     n = q.shape[0]
     p = z.shape[0]
     oKs = start(gains, S_KS)
-    dq_r = vec(work, gains, SW_DQR)
-    ddq_r = vec(work, gains, SW_DDQR)
-    s = vec(work, gains, SW_S)
     w = vec(work, gains, SW_W)
-    _sliding(q, dq, ref, scalar(gains, S_LAM), dq_r, ddq_r, s)
+    dq_r, ddq_r, s = _sliding(q, dq, ref, gains, work)
     # Eq. 45: u = Y theta^ and w = Y^T s, without forming Y (O(n) passes on a chain)
     model[kt.REGRESSOR_PRODUCTS](q, dq, dq_r, ddq_r, z, s, mp, u, w)
     for i in range(n):
@@ -343,32 +345,15 @@ def desired_regressor_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz
     ``work``, so the stages that share a time (and a hardware loop that passes a
     precomputed reference) skip the regressor."""
     n = q.shape[0]
-    p = z.shape[0]
-    Kp = vec(gains, gains, R_KP)
-    Kv = vec(gains, gains, R_KV)
-    alpha = scalar(gains, R_ALPHA)
-    kind = integer(gains, R_SAT)
-    level = scalar(gains, R_LEVEL)
     k = 3 * n
     key = vec(work, gains, RW_KEY)
-    Y = mat(work, gains, RW_Y, n, p)
-    v = vec(work, gains, RW_V)
-    w = vec(work, gains, RW_W)
-    tau = vec(work, gains, RW_TAU)
+    Y = mat(work, gains, RW_Y, n, z.shape[0])
     if not _same(ref, key, k):
         model[kt.REGRESSOR](ref[:n], ref[n : k - n], ref[n : k - n], ref[k - n : k], mp, Y)
         for i in range(k):
             key[i] = ref[i]
-    _times(Y, z, u)
-    for i in range(n):
-        acc = u[i]
-        for j in range(n):
-            acc -= Kp[i * n + j] * (q[j] - ref[j]) + Kv[i * n + j] * (dq[j] - ref[n + j])
-        u[i] = acc  # Eq. 52
-        v[i] = dq[i] - ref[n + i] + alpha * saturate(kind, level, q[i] - ref[i])
-    _transpose_times(Y, v, w)
-    _minus_L_times(gains, R_L, w, tau)  # Eq. 53
-    _project(z, tau, gains, R_L, dz)
+    _pd_adaptive(q, dq, ref, gains, Y, z, vec(work, gains, RW_V), vec(work, gains, RW_W),
+                 vec(work, gains, RW_TAU), u, dz, R_L, True)  # fmt: skip
 
 
 # ---------------------------------------------------------------------------------
@@ -555,22 +540,17 @@ class AdaptiveController(Controller):
             hat0 = getattr(self.model, self.truth_attr)  # the model's own values
         return attach_adaptation(self, self.estimate, L, hat0, projection, p)
 
-    def _pd_head(self, Kp, Kv, alpha, saturation, level) -> dict:
-        """Validate the PD part shared by Eq. 37-38 and Eq. 52-53 and return its
-        blocks (``PD_HEAD``)."""
+    def _pd_adaptation(self, p, Kp, Kv, L, alpha, saturation, level, hat0, projection, **extra):
+        """Validate and pack the PD head shared by Eq. 37-38 and Eq. 52-53
+        (``PD_HEAD``), the blocks in ``extra`` and the adaptation of p parameters."""
         n = self.model.n
-        self.Kp = gain_matrix("Kp", Kp, n)
-        self.Kv = gain_matrix("Kv", Kv, n)
+        head = self._gains(n, Kp=Kp, Kv=Kv)
         self.alpha = positive_scalar("alpha", alpha)
         self.sat = Saturation(saturation, level)  # Definition 1, or a one-line error
         self.saturation, self.level = self.sat.kind, self.sat.level
-        return {
-            "Kp": self.Kp,
-            "Kv": self.Kv,
-            "alpha": self.alpha,
-            "saturation": self.sat.code,
-            "level": self.sat.level,
-        }
+        head.update(alpha=self.alpha, saturation=self.sat.code, level=self.sat.level)
+        tail = self._adaptation(L, hat0, projection, p)
+        self._pack({"n": n, "p": p}, **head, **extra, **tail)
 
     def lyapunov_truth(self, plant) -> np.ndarray | None:
         """The plant's true parameters, or None when they are not in the law's
@@ -625,26 +605,12 @@ class AdaptiveGravity(AdaptiveController):
     estimate = "phi_hat"
     truth_attr = "gravity_params"
 
-    def __init__(
-        self,
-        model,
-        Kp,
-        Kv,
-        L,
-        alpha=1.0,
-        saturation: str = "tanh",
-        level: float = 0.1,
-        phi_hat0=None,
-        projection=None,
-        desired: bool = False,
-    ):
+    def __init__(self, model, Kp, Kv, L, alpha=1.0, saturation: str = "tanh",
+                 level: float = 0.1, phi_hat0=None, projection=None, desired: bool = False):  # fmt: skip
         super().__init__(model)
-        n = model.n
-        p = len(model.gravity_params)
         self.desired = bool(desired)
-        head = self._pd_head(Kp, Kv, alpha, saturation, level)
-        tail = self._adaptation(L, phi_hat0, projection, p)
-        self._pack({"n": n, "p": p}, **head, desired=self.desired, **tail)
+        self._pd_adaptation(len(model.gravity_params), Kp, Kv, L, alpha, saturation, level,
+                            phi_hat0, projection, desired=self.desired)  # fmt: skip
         if self.desired:
             self.lyapunov_kernel = None
             self.equation = "Eq. 37-38 with Z(q_d)"
@@ -727,24 +693,11 @@ class DesiredRegressor(AdaptiveController):
     equation = "Eq. 52-53"
     name = "desired-regressor"
 
-    def __init__(
-        self,
-        model,
-        Kp,
-        Kv,
-        L,
-        alpha=1.0,
-        saturation: str = "tanh",
-        level: float = 0.1,
-        theta_hat0=None,
-        projection=None,
-    ):
+    def __init__(self, model, Kp, Kv, L, alpha=1.0, saturation: str = "tanh",
+                 level: float = 0.1, theta_hat0=None, projection=None):  # fmt: skip
         super().__init__(model)
-        n = model.n
-        p = len(model.dynamic_params)
-        head = self._pd_head(Kp, Kv, alpha, saturation, level)
-        tail = self._adaptation(L, theta_hat0, projection, p)
-        self._pack({"n": n, "p": p}, **head, **tail)
+        self._pd_adaptation(len(model.dynamic_params), Kp, Kv, L, alpha, saturation, level,
+                            theta_hat0, projection)  # fmt: skip
 
     def regressor_table(self, reference, t) -> np.ndarray:
         """Y_d at the times ``t`` (N,) s: (N, n, p), computed off-line."""

@@ -38,7 +38,7 @@ from .adaptive import (
     adaptation_blocks,
 )
 from .approx_jacobian import SINGULAR_FLAG, lu_solve, pinv_apply
-from .base import Controller, gain_matrix, half_quadratic, kinetic, positive_scalar
+from .base import Controller, half_quadratic, kinetic, positive_scalar
 from .layout import Block, LawLayout, mat, scalar, start, vec
 
 ADAPTIVE_JACOBIAN_LAYOUT = LawLayout(
@@ -228,10 +228,9 @@ def adaptive_jacobian_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz
     dqr = vec(work, gains, KW_DQR)
     ddqr = vec(work, gains, KW_DDQR)
     s = vec(work, gains, KW_S)
-    wk = vec(work, gains, KW_WK)
-    tk = vec(work, gains, KW_TK)
-    wd = vec(work, gains, KW_WD)
-    td = vec(work, gains, KW_TD)
+    # the two updates' directions and raw rates (theta_k: wk, tk; theta_d: wd, td)
+    wk, tk = vec(work, gains, KW_WK), vec(work, gains, KW_TK)
+    wd, td = vec(work, gains, KW_WD), vec(work, gains, KW_TD)
     pk = wk.shape[0]
     Jh = mat(work, gains, KW_JH, m, n)
     Yk = mat(work, gains, KW_YK, m, pk)
@@ -333,29 +332,15 @@ class AdaptiveJacobian(Controller):
     equation = "Eq. 90-92"
     name = "adaptive-jacobian"
 
-    def __init__(
-        self,
-        model,
-        Kp,
-        Kv,
-        alpha,
-        Lk,
-        Ld,
-        theta_k_hat0=None,
-        theta_d_hat0=None,
-        projection_k=None,
-        projection_d=None,
-        nullspace_gain=0.0,
-        nullspace_center=None,
-        nullspace_weights=None,
-    ):
+    def __init__(self, model, Kp, Kv, alpha, Lk, Ld, theta_k_hat0=None, theta_d_hat0=None,
+                 projection_k=None, projection_d=None, nullspace_gain=0.0,
+                 nullspace_center=None, nullspace_weights=None):  # fmt: skip
         super().__init__(model)
         n, m = model.n, model.m
         if n < m:
             raise InputError(f"model: needs n >= m joints; this robot has n = {n}, m = {m}")
         pk, pd = len(model.kinematic_params), len(model.dynamic_params)
-        self.Kp = gain_matrix("Kp", Kp, m)
-        self.Kv = gain_matrix("Kv", Kv, m)
+        self._gains(m, Kp=Kp, Kv=Kv)
         self.alpha = positive_scalar("alpha", alpha)
         k0 = model.kinematic_params if theta_k_hat0 is None else theta_k_hat0
         d0 = model.dynamic_params if theta_d_hat0 is None else theta_d_hat0

@@ -44,7 +44,6 @@ from .adaptive import (
     _no_projection,
     _project,
     _times,
-    _transpose_times,
     adaptation_blocks,
     attach_adaptation,
 )
@@ -240,7 +239,7 @@ def approx_jacobian_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
                 u[k] = math.nan
     for k in range(n):
         v[k] = dq[k] + alpha * y[k]
-    _transpose_times(Z, v, w)
+    _times(Z, v, w, True)
     _minus_L_times(gains, J_L, w, tau)  # Eq. 71 / 76
     _project(z, tau, gains, J_L, dz)
 
@@ -496,19 +495,8 @@ class ApproxJacobianInverse(ApproxJacobian):
     equation = "Eq. 70-71"
     name = "approx-jacobian-adaptive-gravity-inverse"
 
-    def __init__(
-        self,
-        model,
-        Kp,
-        Kv,
-        jacobian,
-        L,
-        alpha=1.0,
-        saturation="tanh",
-        level=0.1,
-        phi_hat0=None,
-        projection=None,
-    ):
+    def __init__(self, model, Kp, Kv, jacobian, L, alpha=1.0, saturation="tanh", level=0.1,
+                 phi_hat0=None, projection=None):  # fmt: skip
         super().__init__(
             model, Kp, Kv, jacobian, saturation, level, "task", "adaptive", "inverse",
             L, alpha, phi_hat0, projection,
@@ -526,20 +514,8 @@ class ApproxJacobianTranspose(ApproxJacobian):
     equation = "Eq. 75-76"
     name = "approx-jacobian-adaptive-gravity"
 
-    def __init__(
-        self,
-        model,
-        Kp,
-        Kv,
-        jacobian,
-        L,
-        alpha=1.0,
-        saturation="tanh",
-        level=0.1,
-        phi_hat0=None,
-        projection=None,
-        damping="task",
-    ):
+    def __init__(self, model, Kp, Kv, jacobian, L, alpha=1.0, saturation="tanh", level=0.1,
+                 phi_hat0=None, projection=None, damping="task"):  # fmt: skip
         super().__init__(
             model, Kp, Kv, jacobian, saturation, level, damping, "adaptive", "transpose",
             L, alpha, phi_hat0, projection,

@@ -148,6 +148,14 @@ class Controller:
         self.state_names: tuple[tuple[str, int], ...] = ()
         self.z0 = np.zeros(0)
 
+    def _gains(self, size: int, **given) -> dict:
+        """Validate every gain in ``given`` (name -> scalar, (size,) or (size, size):
+        symmetric positive definite), keep each as an attribute, and return them as
+        blocks for ``_pack``."""
+        out = {name: gain_matrix(name, value, size) for name, value in given.items()}
+        self.__dict__.update(out)
+        return out
+
     def _pack(self, dims: dict, **blocks) -> None:
         """Pack ``gains`` from the layout (sizes ``dims``, e.g. {"n": 2, "p": 7})."""
         self.dims = dict(dims)

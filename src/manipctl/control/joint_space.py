@@ -10,7 +10,7 @@ import numpy as np
 from numba import njit
 
 from .. import kernel_types as kt
-from .base import Controller, gain_matrix, half_quadratic, kinetic, positive_scalar
+from .base import Controller, half_quadratic, kinetic, positive_scalar
 from .layout import Block, LawLayout, integer, scalar, start, vec
 from .saturation import Saturation, saturate
 
@@ -117,10 +117,7 @@ class PDGravity(Controller):
 
     def __init__(self, model, Kp, Kv):
         super().__init__(model)
-        n = model.n
-        self.Kp = gain_matrix("Kp", Kp, n)
-        self.Kv = gain_matrix("Kv", Kv, n)
-        self._pack({"n": n}, Kp=self.Kp, Kv=self.Kv)
+        self._pack({"n": model.n}, **self._gains(model.n, Kp=Kp, Kv=Kv))
 
     def lyapunov_valid(self, plant) -> bool:
         # Eq. 25 needs g^ = g; otherwise V of Eq. 22 may rise.
@@ -154,9 +151,7 @@ class PID(Controller):
     def __init__(self, model, Kp, Ki, Kv, saturation: str | None = None, level: float = 1.0):
         super().__init__(model)
         n = model.n
-        self.Kp = gain_matrix("Kp", Kp, n)
-        self.Ki = gain_matrix("Ki", Ki, n)
-        self.Kv = gain_matrix("Kv", Kv, n)
+        self._gains(n, Kp=Kp, Ki=Ki, Kv=Kv)
         if saturation is None:  # the integral of q~ itself (Eq. 35)
             kind = -1
             self.level = positive_scalar("level", level)

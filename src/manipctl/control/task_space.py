@@ -10,7 +10,7 @@ import numpy as np
 from numba import njit
 
 from .. import kernel_types as kt
-from .base import Controller, gain_matrix, half_quadratic, kinetic
+from .base import Controller, half_quadratic, kinetic
 from .joint_space import _same_gravity
 from .layout import Block, LawLayout, mat, start, vec
 
@@ -72,10 +72,7 @@ class TaskPDGravity(Controller):
 
     def __init__(self, model, Kp, Kv):
         super().__init__(model)
-        m = model.m
-        self.Kp = gain_matrix("Kp", Kp, m)
-        self.Kv = gain_matrix("Kv", Kv, m)
-        self._pack({"n": model.n, "m": m}, Kp=self.Kp, Kv=self.Kv)
+        self._pack({"n": model.n, "m": model.m}, **self._gains(model.m, Kp=Kp, Kv=Kv))
 
     def lyapunov_valid(self, plant) -> bool:
         try:

@@ -79,7 +79,7 @@ from .adaptive import (
 )
 from .adaptive_jacobian import _take, pinv_rates, pinv_scratch
 from .approx_jacobian import SINGULAR_FLAG, lu_solve
-from .base import Controller, gain_matrix, half_quadratic, kinetic, positive_scalar
+from .base import Controller, half_quadratic, kinetic, positive_scalar
 from .layout import Block, LawLayout, flag, scalar, start, vec
 
 #: the camera block, appended to the arm's parameters after its n link lengths:
@@ -665,26 +665,13 @@ class VisualServo(Controller):
     name = "visual-servo"
     layout = VISUAL_LAYOUT
 
-    def __init__(
-        self,
-        model,
-        Kp,
-        Kv,
-        alpha,
-        Ld,
-        Lk=None,
-        Lz=None,
-        theta_d_hat0=None,
-        adapt_depth: bool = True,
-        depth_floor=(0.10, 0.05, 5.0),
-        Lk_scale=None,
-        Lz_scale=None,
-    ):
+    def __init__(self, model, Kp, Kv, alpha, Ld, Lk=None, Lz=None, theta_d_hat0=None,
+                 adapt_depth: bool = True, depth_floor=(0.10, 0.05, 5.0), Lk_scale=None,
+                 Lz_scale=None):  # fmt: skip
         if not isinstance(model, VisualArm):
             raise InputError("model: expected a VisualArm (the arm and its camera model)")
         super().__init__(model)
-        self.Kp = gain_matrix("Kp", Kp, 2)
-        self.Kv = gain_matrix("Kv", Kv, 2)
+        self._gains(2, Kp=Kp, Kv=Kv)  # on the image plane (pixels)
         self.alpha = positive_scalar("alpha", alpha)
         self.adapt_depth = bool(adapt_depth)
         if depth_floor is None:

@@ -135,6 +135,33 @@ def _fixed(p, n, k, size):
 
 
 @njit(**_INLINE)
+def _frames(p, n):
+    """The kinematics in the scratch (after ``_fk``): every joint frame's world
+    rotation (n, 9), origin (n, 3), axis (n, 3) and motion subspace (n, 6)."""
+    return _rows(p, S_RW, n, 9), _rows(p, S_OW, n, 3), _rows(p, S_ZW, n, 3), _rows(p, S_SJ, n, 6)
+
+
+@njit(**_INLINE)
+def _pass_rows(p, n):
+    """The rows of one Newton-Euler pass (n, 6 each): the velocities V1 and V2, the
+    accelerations, the forces and the velocities under s (``_transpose_pass``)."""
+    return (_rows(p, S_V1, n, 6), _rows(p, S_V2, n, 6), _rows(p, S_AC, n, 6),
+            _rows(p, S_FC, n, 6), _rows(p, S_SG, n, 6))  # fmt: skip
+
+
+@njit(**_INLINE)
+def _rate_rows(p, n):
+    """Angular velocities (n, 3 each) under v and dq, and the rate of the first."""
+    return _rows(p, S_OM, n, 3), _rows(p, S_OQ, n, 3), _rows(p, S_OD, n, 3)
+
+
+@njit(**_INLINE)
+def _clear(v):
+    for k in range(v.shape[0]):
+        v[k] = 0.0
+
+
+@njit(**_INLINE)
 def _parent(p, j):
     return int(p[HDR + STRIDE * j])
 
@@ -156,10 +183,7 @@ def _fk(q, p):
     if same:
         return
     valid[0] = 1.0
-    Rw = _rows(p, S_RW, n, 9)
-    ow = _rows(p, S_OW, n, 3)
-    zw = _rows(p, S_ZW, n, 3)
-    S = _rows(p, S_SJ, n, 6)
+    Rw, ow, zw, S = _frames(p, n)
     for j in range(n):
         o = HDR + STRIDE * j
         par = int(p[o])
@@ -365,10 +389,8 @@ def _motion(p, n, u, w, acc, grav, kind):
     bilinear Newton-Euler recursion: a_j = a_p + S_j acc_j + 1/2 (V1_j x S_j w_j +
     V2_j x S_j u_j), a_base = (0, -g) when ``grav``. With u = w (``kind`` QUADRATIC)
     it is Newton-Euler; STATIC: no velocity terms at all (u = w = 0)."""
-    S = _rows(p, S_SJ, n, 6)
-    A1 = _rows(p, S_V1, n, 6)
-    A2 = _rows(p, S_V2, n, 6)
-    A = _rows(p, S_AC, n, 6)
+    S = _frames(p, n)[3]
+    A1, A2, A, _, _ = _pass_rows(p, n)
     for j in range(n):
         par = _parent(p, j)
         for k in range(6):
@@ -394,30 +416,22 @@ def _forces(p, n, th, damp, w, tau, kind):
     """Backward, after ``_motion``: f_j = I_j a_j + 1/2 (V1 x* I V2 + V2 x* I V1),
     tau_j = S_j . (sum of f over the subtree of j) (+ theta_d_j w_j when ``damp``),
     with the inertias of th (11 n: 10 per body, then damping)."""
-    Rw = _rows(p, S_RW, n, 9)
-    ow = _rows(p, S_OW, n, 3)
-    S = _rows(p, S_SJ, n, 6)
-    A1 = _rows(p, S_V1, n, 6)
-    A2 = _rows(p, S_V2, n, 6)
-    A = _rows(p, S_AC, n, 6)
-    F = _rows(p, S_FC, n, 6)
+    Rw, ow, _, S = _frames(p, n)
+    A1, A2, A, F, _ = _pass_rows(p, n)
     t1 = _fixed(p, n, 0, 6)
     for j in range(n):
         f = F[j]
-        for k in range(6):
-            f[k] = 0.0
+        _clear(f)
         _inertia_times(th, 10 * j, Rw[j], ow[j], A[j], f, 1.0)
         if kind == STATIC:
             continue
-        for k in range(6):
-            t1[k] = 0.0
+        _clear(t1)
         _inertia_times(th, 10 * j, Rw[j], ow[j], A2[j], t1, 1.0)
         if kind == QUADRATIC:
             _crf_add(A1[j], t1, 1.0, f)
             continue
         _crf_add(A1[j], t1, 0.5, f)
-        for k in range(6):
-            t1[k] = 0.0
+        _clear(t1)
         _inertia_times(th, 10 * j, Rw[j], ow[j], A1[j], t1, 1.0)
         _crf_add(A2[j], t1, 0.5, f)
     for j in range(n - 1, -1, -1):
@@ -436,27 +450,19 @@ def _transpose_pass(p, n, s, w, out):
     per body sigma_j^T f_j with sigma_j = sigma_p + S_j s_j, i.e.
     grad(sigma, a) - 1/2 grad(V1 x sigma, V2) - 1/2 grad(V2 x sigma, V1), then the
     damping columns s_j w_j."""
-    Rw = _rows(p, S_RW, n, 9)
-    ow = _rows(p, S_OW, n, 3)
-    S = _rows(p, S_SJ, n, 6)
-    A1 = _rows(p, S_V1, n, 6)
-    A2 = _rows(p, S_V2, n, 6)
-    A = _rows(p, S_AC, n, 6)
-    G = _rows(p, S_SG, n, 6)
+    Rw, ow, _, S = _frames(p, n)
+    A1, A2, A, _, G = _pass_rows(p, n)
     t1 = _fixed(p, n, 0, 6)
     for j in range(n):
         par = _parent(p, j)
         for k in range(6):
             G[j, k] = (0.0 if par < 0 else G[par, k]) + S[j, k] * s[j]
-        for k in range(10):
-            out[10 * j + k] = 0.0
+        _clear(out[10 * j : 10 * j + 10])
         _grad_add(Rw[j], ow[j], G[j], A[j], 1.0, out, 10 * j)
-        for k in range(6):
-            t1[k] = 0.0
+        _clear(t1)
         _crm_add(A1[j], G[j], 1.0, t1)
         _grad_add(Rw[j], ow[j], t1, A2[j], -0.5, out, 10 * j)
-        for k in range(6):
-            t1[k] = 0.0
+        _clear(t1)
         _crm_add(A2[j], G[j], 1.0, t1)
         _grad_add(Rw[j], ow[j], t1, A1[j], -0.5, out, 10 * j)
     for j in range(n):
@@ -473,8 +479,16 @@ def _theta(p, n):
 @njit(**_INLINE)
 def _zeros(p, n):
     z = _vector(p, S_ZV, n, n)
-    for i in range(n):
-        z[i] = 0.0
+    _clear(z)
+    return z
+
+
+@njit(**_INLINE)
+def _static(q, p, n):
+    """The kinematics of q and a pass at rest (gravity only); returns the zeros."""
+    _fk(q, p)
+    z = _zeros(p, n)
+    _motion(p, n, z, z, z, True, STATIC)
     return z
 
 
@@ -485,8 +499,7 @@ def _full_theta(p, n, theta):
     if int(p[REGMODE]) == 0:
         return theta
     th = _vector(p, S_TH, n, 11 * n)
-    for i in range(11 * n):
-        th[i] = 0.0
+    _clear(th)
     o = HDR + STRIDE * n + n
     for c in range(int(p[NBASE])):
         th[int(p[o + c])] = theta[c]
@@ -511,11 +524,8 @@ def chain_forward_dynamics(q, dq, u, p, ddq):
     """Eq. 3 solved for ddq by the articulated-body algorithm (world frame)."""
     n = q.shape[0]
     _fk(q, p)
-    Rw = _rows(p, S_RW, n, 9)
-    ow = _rows(p, S_OW, n, 3)
-    S = _rows(p, S_SJ, n, 6)
-    V = _rows(p, S_V1, n, 6)
-    A = _rows(p, S_AC, n, 6)
+    Rw, ow, _, S = _frames(p, n)
+    V, _, A, _, _ = _pass_rows(p, n)
     c = _rows(p, S_CJ, n, 6)
     IA = _rows(p, S_IA, n, 36)
     pA = _rows(p, S_PA, n, 6)
@@ -577,10 +587,7 @@ def chain_bias(q, dq, p, h):
 @njit(kt.Q_P_VEC, **_KERNEL)
 def chain_gravity(q, p, g):
     n = q.shape[0]
-    _fk(q, p)
-    z = _zeros(p, n)
-    _motion(p, n, z, z, z, True, STATIC)
-    _forces(p, n, _theta(p, n), False, z, g, STATIC)
+    _forces(p, n, _theta(p, n), False, _static(q, p, n), g, STATIC)
 
 
 @njit(**_INLINE)
@@ -597,9 +604,7 @@ def chain_inertia(q, p, M):
     """M(q) by the composite-rigid-body algorithm."""
     n = q.shape[0]
     _fk(q, p)
-    Rw = _rows(p, S_RW, n, 9)
-    ow = _rows(p, S_OW, n, 3)
-    S = _rows(p, S_SJ, n, 6)
+    Rw, ow, _, S = _frames(p, n)
     Ic = _rows(p, S_IA, n, 36)
     th = _theta(p, n)
     t1 = _fixed(p, n, 6, 6)
@@ -673,41 +678,40 @@ def chain_regressor_products(q, dq, dq_r, ddq_r, theta, s, p, tau, w):
         _gather(p, n, full, w)
 
 
+@njit(**_FAST)
+def _rows_by_transpose(p, n, w, Y, gravity):
+    """After ``_motion``: row k of the regressor is (Y^T e_k)^T, one transpose pass
+    per joint. ``gravity``: the (m, m c) columns of every body (Z, n x 4 n); else
+    the regressor's own columns (standard or base)."""
+    e = _vector(p, S_EV, n, n)
+    full = _vector(p, S_WF, n, 11 * n)
+    _clear(e)
+    for k in range(n):
+        e[k] = 1.0
+        _transpose_pass(p, n, e, w, full)
+        e[k] = 0.0
+        if not gravity:
+            _gather(p, n, full, Y[k])
+            continue
+        for j in range(n):
+            for c in range(4):
+                Y[k, 4 * j + c] = full[10 * j + c]
+
+
 @njit(kt.REGRESSOR_SIG, **_KERNEL)
 def chain_regressor(q, dq, dq_r, ddq_r, p, Y):
     """Eq. 45: row k of Y is (Y^T e_k)^T (standard or base parameters)."""
     n = q.shape[0]
     _fk(q, p)
     _motion(p, n, dq, dq_r, ddq_r, True, BILINEAR)
-    e = _vector(p, S_EV, n, n)
-    full = _vector(p, S_WF, n, 11 * n)
-    for i in range(n):
-        e[i] = 0.0
-    for k in range(n):
-        e[k] = 1.0
-        _transpose_pass(p, n, e, dq_r, full)
-        e[k] = 0.0
-        _gather(p, n, full, Y[k])
+    _rows_by_transpose(p, n, dq_r, Y, False)
 
 
 @njit(kt.Q_P_MAT, **_KERNEL)
 def chain_gravity_regressor(q, p, Z):
     """Z (n, 4 n): g = Z phi with phi = (m, m c) of every body."""
     n = q.shape[0]
-    _fk(q, p)
-    z = _zeros(p, n)
-    _motion(p, n, z, z, z, True, STATIC)
-    e = _vector(p, S_EV, n, n)
-    full = _vector(p, S_WF, n, 11 * n)
-    for i in range(n):
-        e[i] = 0.0
-    for k in range(n):
-        e[k] = 1.0
-        _transpose_pass(p, n, e, z, full)
-        e[k] = 0.0
-        for j in range(n):
-            for c in range(4):
-                Z[k, 4 * j + c] = full[10 * j + c]
+    _rows_by_transpose(p, n, _static(q, p, n), Z, True)
 
 
 # --- kinematics ----------------------------------------------------------------------
@@ -717,8 +721,7 @@ def _tip(p, n):
     tj = int(p[TIP])
     if tj < 0:
         return p[TIP_T], p[TIP_T + 1], p[TIP_T + 2], tj
-    Rw = _rows(p, S_RW, n, 9)
-    ow = _rows(p, S_OW, n, 3)
+    Rw, ow, _, _ = _frames(p, n)
     t0, t1, t2 = p[TIP_T], p[TIP_T + 1], p[TIP_T + 2]
     x0 = ow[tj, 0] + Rw[tj, 0] * t0 + Rw[tj, 1] * t1 + Rw[tj, 2] * t2
     x1 = ow[tj, 1] + Rw[tj, 3] * t0 + Rw[tj, 4] * t1 + Rw[tj, 5] * t2
@@ -749,8 +752,7 @@ def chain_fkine(q, p, x):
 def chain_jacobian(q, p, J):
     n = q.shape[0]
     _fk(q, p)
-    ow = _rows(p, S_OW, n, 3)
-    zw = _rows(p, S_ZW, n, 3)
+    _, ow, zw, _ = _frames(p, n)
     x0, x1, x2, tj = _tip(p, n)
     rows = _task_rows(p)
     m = J.shape[0]
@@ -770,7 +772,7 @@ def chain_jacobian(q, p, J):
 @njit(**_FAST)
 def _omegas(p, n, v, Om):
     """Om_j = the angular velocity of frame j under joint rates v."""
-    zw = _rows(p, S_ZW, n, 3)
+    zw = _frames(p, n)[2]
     for j in range(n):
         par = _parent(p, j)
         for a in range(3):
@@ -783,10 +785,8 @@ def _kinematic_blocks(p, n, Yk, dot):
     (of v), OQ (of dq) and OD (the rate of OM)): the block of the translation t_i
     (in the frame f = parent of joint i, or the tip joint for the tip offset) is
     [omega_f]x R_f, and its rate [omega_f']x R_f + [omega_f]x [omega_f(dq)]x R_f."""
-    Rw = _rows(p, S_RW, n, 9)
-    Om = _rows(p, S_OM, n, 3)
-    Oq = _rows(p, S_OQ, n, 3)
-    Od = _rows(p, S_OD, n, 3)
+    Rw = _frames(p, n)[0]
+    Om, Oq, Od = _rate_rows(p, n)
     rows = _task_rows(p)
     m = Yk.shape[0]
     for i in range(m):
@@ -829,7 +829,7 @@ def chain_kinematic_regressor(q, dq, p, Yk):
     translations (each in its parent's frame) and the tip offset."""
     n = q.shape[0]
     _fk(q, p)
-    _omegas(p, n, dq, _rows(p, S_OM, n, 3))
+    _omegas(p, n, dq, _rate_rows(p, n)[0])
     _kinematic_blocks(p, n, Yk, False)
 
 
@@ -839,10 +839,8 @@ def chain_kinematic_regressor_dot(q, dq, v, p, W):
     omega_p(v)' + (omega_j(dq) x z_j) v_j and R_f' = [omega_f(dq)]x R_f."""
     n = q.shape[0]
     _fk(q, p)
-    zw = _rows(p, S_ZW, n, 3)
-    Om = _rows(p, S_OM, n, 3)
-    Oq = _rows(p, S_OQ, n, 3)
-    Od = _rows(p, S_OD, n, 3)
+    zw = _frames(p, n)[2]
+    Om, Oq, Od = _rate_rows(p, n)
     _omegas(p, n, v, Om)
     _omegas(p, n, dq, Oq)
     for j in range(n):
@@ -866,11 +864,8 @@ def chain_estimated_jacobian(q, dq, thk, dthk, p, Jh, Jd):
     and Ydot_k(q, dq; e_j) theta_k + Y_k(q, e_j) theta_k', Eq. 84, without Y_k.)"""
     n = q.shape[0]
     _fk(q, p)
-    Rw = _rows(p, S_RW, n, 9)
-    zw = _rows(p, S_ZW, n, 3)
-    Oq = _rows(p, S_OQ, n, 3)
-    P = _rows(p, S_OM, n, 3)  # o^_j
-    Pd = _rows(p, S_OD, n, 3)  # o^_j'
+    Rw, _, zw, _ = _frames(p, n)
+    P, Oq, Pd = _rate_rows(p, n)  # o^_j, omega_j(dq), o^_j'
     _omegas(p, n, dq, Oq)
     for j in range(n):
         par = _parent(p, j)
@@ -930,19 +925,4 @@ def chain_estimated_jacobian(q, dq, thk, dthk, p, Jh, Jd):
 
 
 #: the model kernels in kernel_types order
-KERNELS = (
-    chain_inertia,
-    chain_coriolis,
-    chain_damping,
-    chain_gravity,
-    chain_fkine,
-    chain_jacobian,
-    chain_regressor,
-    chain_kinematic_regressor,
-    chain_gravity_regressor,
-    chain_kinematic_regressor_dot,
-    chain_forward_dynamics,
-    chain_bias,
-    chain_regressor_products,
-    chain_estimated_jacobian,
-)
+KERNELS = kt.model_kernels(globals(), "chain_")

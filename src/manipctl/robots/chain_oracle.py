@@ -26,7 +26,19 @@ import numpy as np
 from numba import njit
 
 from .. import kernel_types as kt
-from .chain import AX0, AX1, GRAV, HDR, NBASE, REGMODE, STRIDE, TASK, TIP, TIP_T
+from .chain import (
+    AX0,
+    AX1,
+    GRAV,
+    HDR,
+    NBASE,
+    REGMODE,
+    STRIDE,
+    TASK,
+    TIP,
+    TIP_T,
+    chain_damping,  # noqa: F401  (a read of the damping: nothing to check)
+)
 
 
 @njit(cache=True)
@@ -309,16 +321,6 @@ def chain_coriolis(q, dq, p, C):
             C[i, j] = (hp[i] - hm[i]) / (4.0 * s)
 
 
-@njit(kt.Q_P_MAT, cache=True, error_model="numpy")
-def chain_damping(q, p, D):
-    n = q.shape[0]
-    o = HDR + STRIDE * n
-    for i in range(n):
-        for j in range(n):
-            D[i, j] = 0.0
-        D[i, i] = p[o + i]
-
-
 @njit(cache=True)
 def _tip(p, Rw, ow, x3):
     """The tip frame's origin (world) and its joint index."""
@@ -518,15 +520,4 @@ def chain_kinematic_regressor_dot(q, dq, v, p, W):
 
 
 #: the oracles by model slot (kernel_types: INERTIA .. KINEMATIC_REGRESSOR_DOT)
-ORACLES = (
-    chain_inertia,
-    chain_coriolis,
-    chain_damping,
-    chain_gravity,
-    chain_fkine,
-    chain_jacobian,
-    chain_regressor,
-    chain_kinematic_regressor,
-    chain_gravity_regressor,
-    chain_kinematic_regressor_dot,
-)
+ORACLES = kt.model_kernels(globals(), "chain_", 10)

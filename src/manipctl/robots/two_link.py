@@ -161,14 +161,10 @@ def _forward_dynamics(q, dq, u, p, ddq):
     b2 = u[1] - g2
     b2 -= (c21 + 0.0) * dq[0]
     b2 -= (c22 + p[D2]) * dq[1]
-    if not m11 > 0.0:
-        ddq[0] = math.nan
-        ddq[1] = math.nan
-        return
-    l11 = math.sqrt(m11)
+    l11 = math.sqrt(m11)  # NaN (error_model numpy) or 0 where m11 <= 0: caught below
     l21 = m12 / l11
     s = m22 - l21 * l21
-    if not s > 0.0:
+    if not (m11 > 0.0 and s > 0.0):  # M not positive definite: NaN stops the run
         ddq[0] = math.nan
         ddq[1] = math.nan
         return
@@ -253,22 +249,7 @@ def _estimated_jacobian(q, dq, thk, dthk, p, Jh, Jd):
             Jd[i, j] = acc
 
 
-KERNELS = (
-    _inertia,
-    _coriolis,
-    _damping,
-    _gravity,
-    _fkine,
-    _jacobian,
-    _regressor,
-    _kinematic_regressor,
-    _gravity_regressor,
-    _kinematic_regressor_dot,
-    _forward_dynamics,
-    _bias,
-    _regressor_products,
-    _estimated_jacobian,
-)
+KERNELS = kt.model_kernels(globals(), "_")
 
 
 @dataclass(frozen=True, eq=True)
