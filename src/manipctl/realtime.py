@@ -90,12 +90,9 @@ def _build(controller: Controller, reference: Reference):
         gains = state[int(state[2]) : int(state[3])]
         mp = state[int(state[3]) : int(state[4])]
         rp = state[int(state[4]) :]
-        z = vec(buf, lay, B_Z)
-        u = vec(buf, lay, B_U)
-        dz = vec(buf, lay, B_DZ)
-        work = vec(buf, lay, B_WORK)
-        ref = vec(buf, lay, B_REF)
-        qgood = vec(buf, lay, B_QGOOD)
+        # the law's state, output and scratch; the reference; the last good sample
+        z, u, dz = vec(buf, lay, B_Z), vec(buf, lay, B_U), vec(buf, lay, B_DZ)
+        work, ref, qgood = vec(buf, lay, B_WORK), vec(buf, lay, B_REF), vec(buf, lay, B_QGOOD)
         n = u.shape[0]
         h = scalar(lay, S_H)
         late = scalar(lay, S_LATE)

@@ -221,13 +221,10 @@ def adaptive_jacobian_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz
     z = [theta_k^ (pk), theta_d^ (pd)]; gains and work: ADAPTIVE_JACOBIAN_LAYOUT."""
     n = q.shape[0]
     m = x.shape[0]
-    alpha = scalar(gains, K_ALPHA)
-    Kp = vec(gains, gains, K_KP)
-    Kv = vec(gains, gains, K_KV)
-    f = vec(work, gains, KW_F)
-    dqr = vec(work, gains, KW_DQR)
-    ddqr = vec(work, gains, KW_DDQR)
-    s = vec(work, gains, KW_S)
+    alpha, Kp, Kv = scalar(gains, K_ALPHA), vec(gains, gains, K_KP), vec(gains, gains, K_KV)
+    # the task force Kv x~' + Kp x~ and the sliding variables of Eq. 83-85
+    f, s = vec(work, gains, KW_F), vec(work, gains, KW_S)
+    dqr, ddqr = vec(work, gains, KW_DQR), vec(work, gains, KW_DDQR)
     # the two updates' directions and raw rates (theta_k: wk, tk; theta_d: wd, td)
     wk, tk = vec(work, gains, KW_WK), vec(work, gains, KW_TK)
     wd, td = vec(work, gains, KW_WD), vec(work, gains, KW_TD)

@@ -38,7 +38,7 @@ from numba import njit
 
 from .. import kernel_types as kt
 from ..errors import InputError
-from ..robots.base import KernelRobot
+from ..robots.base import KernelRobot, delegated
 from .adaptive import (
     _minus_L_times,
     _no_projection,
@@ -176,21 +176,15 @@ def approx_jacobian_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
     n = q.shape[0]
     m = x.shape[0]
     p = z.shape[0]
-    joint = flag(gains, J_JOINT)
-    adaptive = flag(gains, J_ADAPTIVE)
+    # the variant (module docstring) and its gains
+    joint, adaptive = flag(gains, J_JOINT), flag(gains, J_ADAPTIVE)
     transpose = flag(gains, J_TRANSPOSE)
-    kind = integer(gains, J_SAT)
-    level = scalar(gains, J_LEVEL)
-    alpha = scalar(gains, J_ALPHA)
-    Kp = vec(gains, gains, J_KP)
-    Kv = vec(gains, gains, J_KV)
-    f = vec(work, gains, JW_F)
-    y = vec(work, gains, JW_Y)
-    v = vec(work, gains, JW_V)
-    w = vec(work, gains, JW_W)
-    tau = vec(work, gains, JW_TAU)
-    rhs = vec(work, gains, JW_RHS)
-    sol = vec(work, gains, JW_SOL)
+    kind, level = integer(gains, J_SAT), scalar(gains, J_LEVEL)
+    alpha, Kp, Kv = scalar(gains, J_ALPHA), vec(gains, gains, J_KP), vec(gains, gains, J_KV)
+    # scratch: task force, the update's direction and rate, Ĵ's solve
+    f, y, v = vec(work, gains, JW_F), vec(work, gains, JW_Y), vec(work, gains, JW_V)
+    w, tau = vec(work, gains, JW_W), vec(work, gains, JW_TAU)
+    rhs, sol = vec(work, gains, JW_RHS), vec(work, gains, JW_SOL)
     Jh = mat(work, gains, JW_JH, m, n)
     A = mat(work, gains, JW_A, m, m)
     Z = mat(work, gains, JW_Z, n, p)
@@ -319,17 +313,9 @@ class ModelWithJacobian(KernelRobot):
         self.kernels = tuple(kernels)
         self.compiled = base.compiled
 
-    @property
-    def dynamic_params(self):
-        return self.base.dynamic_params
-
-    @property
-    def kinematic_params(self):
-        return self.base.kinematic_params
-
-    @property
-    def gravity_params(self):
-        return self.base.gravity_params
+    dynamic_params = delegated("base", "dynamic_params")
+    kinematic_params = delegated("base", "kinematic_params")
+    gravity_params = delegated("base", "gravity_params")
 
     def as_dict(self) -> dict:
         return self.base.as_dict()

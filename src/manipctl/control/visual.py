@@ -67,7 +67,7 @@ from numba import njit
 
 from .. import kernel_types as kt
 from ..errors import InputError
-from ..robots.base import KernelRobot
+from ..robots.base import KernelRobot, delegated
 from ..robots.two_link import TwoLinkArm
 from .adaptive import (
     A_L,
@@ -259,13 +259,8 @@ class VisualArm(KernelRobot):
             {"depth", *(("back_project",) if arm.has("inverse_kinematics") else ())}
         )
 
-    @property
-    def dynamic_params(self):
-        return self.arm.dynamic_params
-
-    @property
-    def gravity_params(self):
-        return self.arm.gravity_params
+    dynamic_params = delegated("arm", "dynamic_params")
+    gravity_params = delegated("arm", "gravity_params")
 
     @property
     def kinematic_params(self):

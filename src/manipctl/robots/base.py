@@ -68,6 +68,12 @@ CAPABILITIES = {
 }
 
 
+def delegated(holder: str, name: str) -> property:
+    """A read-only attribute forwarded to ``self.<holder>.<name>`` (for robots that
+    wrap another: the approximate-Jacobian model, the arm behind a camera)."""
+    return property(lambda self: getattr(getattr(self, holder), name), doc=f"{holder}.{name}")
+
+
 def _vec(name: str, value, size: int) -> np.ndarray:
     arr = np.ascontiguousarray(value, dtype=np.float64)
     if arr.shape != (size,):

@@ -225,26 +225,12 @@ def parse_scenario(doc: dict, source: str = "") -> Scenario:
             raise ScenarioError(f"sensor: law {law!r} does not read the task-space measurement")
 
     sc = Scenario(
-        name=name,
-        title=f.title or name,
-        description=f.description or "",
-        figures=f.figures or "",
-        plant=plant,
-        model=model,
-        law=law,
-        controller_args=args,
-        reference=reference,
-        q0=q0,
-        dq0=dq0,
-        sim=sim,
+        name=name, title=f.title or name, description=f.description or "",
+        figures=f.figures or "", notes=f.notes or "", source=source, notices=notices,
+        plant=plant, model=model, law=law, controller_args=args, reference=reference,
+        q0=q0, dq0=dq0, initial=initial, random=random_init, sim=sim, sensor=sensor,
         claims=list(f.claims),
-        source=source,
-        notes=f.notes or "",
-        initial=initial,
-        random=random_init,
-        sensor=sensor,
-        notices=notices,
-    )
+    )  # fmt: skip
     sc.controller()  # validates the gains (positive definite, ...)
     return sc
 
