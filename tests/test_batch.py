@@ -66,3 +66,21 @@ def test_batch_refuses_mixed_kernels_and_bad_shapes():
         simulate_batch(
             [ARM] * 3, mc.PDGravity(ARM, Kp=1, Kv=1), REF, q0=np.zeros((2, 2)), t_final=1
         )
+
+
+@pytest.mark.parametrize("law", ["slotine-li", "pd-gravity"])
+def test_results_in_one_parallel_pass_equal_results_one_by_one(law):
+    """BatchResult.results() runs the output pass (u, x, dz, V) for every member at
+    once; each member is bit-identical to result(b) (record's own pass)."""
+    arm = mc.TwoLinkArm()
+    plants = [arm.scaled(f, ["m1", "m2"]) for f in np.linspace(0.8, 1.2, 5)]
+    ctrl = mc.SlotineLi(arm, Ks=20, lam=5, L=1.0) if law == "slotine-li" else mc.PDGravity(arm, 10, 5)
+    br = simulate_batch(plants, ctrl, mc.Reference.setpoint([np.pi / 2, np.pi / 3]),
+                        q0=np.tile([np.pi / 4, np.pi / 6], (5, 1)), t_final=3)  # fmt: skip
+    together, alone = br.results(), [br.result(b) for b in range(5)]
+    for a, b in zip(together, alone, strict=True):
+        for field in ("t", "q", "dq", "u", "x", "dx", "dz", "pos_d", "vel_d"):
+            assert np.array_equal(getattr(a, field), getattr(b, field)), field
+        assert a.V is not None and b.V is not None  # both laws have V (Eq. 22, Eq. 49)
+        assert np.array_equal(a.V, b.V)
+        assert a.metrics["final_error"] == b.metrics["final_error"]

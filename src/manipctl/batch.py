@@ -25,7 +25,19 @@ from . import kernel_types as kt
 from .control.base import Controller
 from .errors import InputError
 from .references import Reference
-from .simulate import record
+from .simulate import lyapunov_of, output_arrays, record
+
+
+@njit(cache=True, inline="always")
+def _member(b, plant, PP, ctrl, MP, law, G, ref_fn, RP, n, m, nref, ny, Wv, WJ, K7):
+    """Member b's closed loop and workspace: views into the stacked arrays."""
+    L = ig.Loop(plant, PP[b], ctrl, MP[b], law, G[b], ref_fn, RP[b], n)
+    W = ig.Work(
+        Wv[b, 0, :n], Wv[b, 1, :n], Wv[b, 2, : ny - 2 * n], Wv[b, 3, :nref],
+        Wv[b, 4, :m], Wv[b, 5, :m], WJ[b], Wv[b, 6, :n], Wv[b, 7, : ny - 2 * n],
+        Wv[b, 8, :n], K7[b], Wv[b, 9, :ny], Wv[b, 10, :ny], Wv[b, 11, :],
+    )  # fmt: skip
+    return L, W
 
 
 @njit(parallel=True, cache=True)
@@ -34,12 +46,7 @@ def _run_batch(plant, PP, ctrl, MP, law, G, ref_fn, RP, n, m, nref, Y0, t_out, r
     B = Y0.shape[0]
     ny = Y0.shape[1]
     for b in prange(B):
-        L = ig.Loop(plant, PP[b], ctrl, MP[b], law, G[b], ref_fn, RP[b], n)
-        W = ig.Work(
-            Wv[b, 0, :n], Wv[b, 1, :n], Wv[b, 2, : ny - 2 * n], Wv[b, 3, :nref],
-            Wv[b, 4, :m], Wv[b, 5, :m], WJ[b], Wv[b, 6, :n], Wv[b, 7, : ny - 2 * n],
-            Wv[b, 8, :n], K7[b], Wv[b, 9, :ny], Wv[b, 10, :ny], Wv[b, 11, :],
-        )  # fmt: skip
+        L, W = _member(b, plant, PP, ctrl, MP, law, G, ref_fn, RP, n, m, nref, ny, Wv, WJ, K7)
         st, count, steps, rej = ig.integrate_adaptive(
             L, W, Y0[b], t_out, rtol, atol, h_max, max_steps, bound, T[b], Y[b]
         )
@@ -47,6 +54,18 @@ def _run_batch(plant, PP, ctrl, MP, law, G, ref_fn, RP, n, m, nref, Y0, t_out, r
         S[b, 1] = count
         S[b, 2] = steps
         S[b, 3] = rej
+
+
+@njit(parallel=True, cache=True)
+def _outputs_batch(plant, PP, ctrl, MP, law, G, ref_fn, RP, n, m, nref, lyap, TR, T, Y, C,
+                   Wv, WJ, K7, U, X, DX, REF, DZ, V):  # fmt: skip
+    """The output pass of ``simulate.record`` (ig.evaluate_outputs) for every member
+    at once, in parallel: the same numbers, member by member."""
+    ny = Y.shape[2]
+    for b in prange(Y.shape[0]):
+        L, W = _member(b, plant, PP, ctrl, MP, law, G, ref_fn, RP, n, m, nref, ny, Wv, WJ, K7)
+        ig.evaluate_outputs(L, W, lyap, TR[b], T[b], Y[b], C[b], U[b], X[b], DX[b], REF[b],
+                            DZ[b], V[b])  # fmt: skip
 
 
 @dataclass
@@ -81,7 +100,39 @@ class BatchResult:
                       self.y[b, :c].copy(), self.status[b], info, f"member {b}", self.info["bound"])  # fmt: skip
 
     def results(self) -> list:
-        return [self.result(b) for b in range(len(self))]
+        """Every member as a SimResult, the output pass run for all of them at once
+        (in parallel; the same numbers as ``result(b)`` one by one)."""
+        B = len(self)
+        infos = [dict(self.info, member=b, n_steps=int(self.n_steps[b])) for b in range(B)]
+        ctrls = self.controllers
+        vs = [lyapunov_of(p, c, i) for p, c, i in zip(self.plants, ctrls, infos, strict=True)]
+        kinds = {(h, id(c.lyapunov_kernel), t.shape) for (h, _, t), c in zip(vs, ctrls, strict=True)}
+        if len(kinds) != 1:  # members whose V differs in kind: one by one
+            return [self.result(b) for b in range(B)]
+        p0, c0 = self.plants[0], self.controllers[0]
+        n, m, nref, ny = p0.n, p0.m, 3 * c0.reference_size(), self.y.shape[2]
+        N = self.t.shape[1]
+        arrays = output_arrays(p0, c0, N, (B,))
+        Wv = np.zeros((B, 12, max(ny, nref, m, n, c0.work_size, 1)))
+        Wv[:, 11, :] = np.nan  # the law's scratch starts as NaN, as in record
+        _outputs_batch(
+            kt.model_pointers(p0.kernels), _stack("plant params", [p.params for p in self.plants]),
+            kt.model_pointers(c0.model.kernels),
+            _stack("model params", [c.model.params for c in self.controllers]),
+            kt.pointer(c0.law_kernel, kt.LAW_SIG), _stack("gains", [c.gains for c in self.controllers]),
+            kt.pointer(self.references[0].kernel, kt.REFERENCE_SIG),
+            _stack("reference params", [r.params for r in self.references]),
+            n, m, nref, vs[0][1], _stack("truth", [t for _, _, t in vs]), self.t, self.y,
+            self.count.astype(np.int64), Wv, np.zeros((B, m, n)), np.zeros((B, 7, ny)), *arrays,
+        )  # fmt: skip
+        out = []
+        for b in range(B):
+            c = int(self.count[b])
+            mine = (vs[b][0], *(a[b, :c].copy() for a in arrays))
+            out.append(record(self.plants[b], self.controllers[b], self.references[b],
+                              self.t[b, :c].copy(), self.y[b, :c].copy(), self.status[b], infos[b],
+                              f"member {b}", self.info["bound"], outputs=mine))  # fmt: skip
+        return out
 
 
 def _stack(name, arrays):

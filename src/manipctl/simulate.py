@@ -270,46 +270,53 @@ def _watched(progress, T, t_final, fn, *args):
     return out["result"]
 
 
-def record(
-    plant, controller, reference, T, Y, status_name, info, name, bound, U_applied=None, extra=None
-) -> SimResult:
-    """The SimResult of recorded states: one compiled pass recomputes the reference,
-    the true measurement, u, dz and V (with the true ``plant``) at every sample.
-    ``U_applied`` replaces u where the applied torque differs (a sensor)."""
-    n, m = plant.n, plant.m
-    k = controller.reference_size()
-    nref = 3 * k
-    count = T.shape[0]
-    ny = Y.shape[1]
-    U = np.empty((count, n))
-    X = np.empty((count, m))
-    DX = np.empty((count, m))
-    REF = np.empty((count, nref))
-    DZ = np.empty((count, controller.nz))
-    V = np.empty(count)
+def lyapunov_of(plant, controller, info: dict):
+    """(whether V is evaluated, its kernel pointer, the plant's true parameters):
+    V needs the law's kernel and the plant's parameters in the law's
+    parameterization (else ``info`` says why it is not evaluated)."""
     has_V = controller.lyapunov_kernel is not None
     truth = controller.lyapunov_truth(plant) if has_V else np.zeros(0)
     if truth is None:  # the plant's parameters are not in the controller's parameterization
         has_V = False
         info["lyapunov"] = "not evaluated: the plant's true parameters do not match the law's"
         truth = np.zeros(0)
-    truth = np.ascontiguousarray(truth, dtype=float)
     lyap = kt.pointer(controller.lyapunov_kernel if has_V else ig.no_lyapunov, kt.LYAPUNOV_SIG)
-    ig.evaluate_outputs(
-        loop_pieces(plant, controller, reference),
-        ig.workspace(n, m, nref, ny, controller.work_size),
-        lyap,
-        truth,
-        T,
-        Y,
-        count,
-        U,
-        X,
-        DX,
-        REF,
-        DZ,
-        V,
-    )
+    return has_V, lyap, np.ascontiguousarray(truth, dtype=float)
+
+
+def output_arrays(plant, controller, count: int, batch: tuple = ()) -> tuple:
+    """The arrays the output pass fills (``batch`` prepends member axes): U (n),
+    X and DX (m), the reference (3 k), dz (nz) and V, ``count`` samples each."""
+    e = np.empty
+    lead = (*batch, count)
+    k3 = 3 * controller.reference_size()
+    return (e((*lead, plant.n)), e((*lead, plant.m)), e((*lead, plant.m)), e((*lead, k3)),
+            e((*lead, controller.nz)), e(lead))  # fmt: skip
+
+
+def record(
+    plant, controller, reference, T, Y, status_name, info, name, bound, U_applied=None,
+    extra=None, outputs=None,
+) -> SimResult:  # fmt: skip
+    """The SimResult of recorded states: one compiled pass recomputes the reference,
+    the true measurement, u, dz and V (with the true ``plant``) at every sample.
+    ``U_applied`` replaces u where the applied torque differs (a sensor).
+    ``outputs``: (has_V, U, X, DX, REF, DZ, V) already computed by that pass (a
+    batch runs it for all its members at once)."""
+    n, m = plant.n, plant.m
+    k = controller.reference_size()
+    count = T.shape[0]
+    if outputs is None:
+        has_V, lyap, truth = lyapunov_of(plant, controller, info)
+        arrays = output_arrays(plant, controller, count)
+        ig.evaluate_outputs(
+            loop_pieces(plant, controller, reference),
+            ig.workspace(n, m, 3 * k, Y.shape[1], controller.work_size),
+            lyap, truth, T, Y, count, *arrays,
+        )  # fmt: skip
+    else:
+        has_V, *arrays = outputs
+    U, X, DX, REF, DZ, V = arrays
     if not has_V:
         V = None
     if U_applied is not None:

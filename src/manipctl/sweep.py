@@ -241,13 +241,20 @@ def _prepare(spec: SweepSpec, row: dict, bases: dict | None = None):
                 if name in jac_changes and lc in jh.param_names:
                     jac_changes.setdefault(lc, min(getattr(jh, lc), jac_changes[name]))
             gains["jacobian"] = jh.replace(**jac_changes)
+        same_law = not {"model", "jacobian", "controller"} & {v.target for v in spec.vary}
         sc = dataclasses.replace(
             sc,
             plant=sc.plant.replace(**plant_changes) if plant_changes else sc.plant,
             model=sc.model.replace(**model_changes) if model_changes else sc.model,
             controller_args=gains,
         )
-        return sc, sc.controller(), None
+        if not same_law:
+            return sc, sc.controller(), None
+        # only the plant varies: the law is the base scenario's (controllers are not
+        # changed by a run), built and validated once per chunk
+        if (name, "controller") not in bases:
+            bases[name, "controller"] = sc.controller()
+        return sc, bases[name, "controller"], None
     except (ValueError, ScenarioError) as exc:
         return None, None, _invalid(spec, row, exc)
 
@@ -341,8 +348,8 @@ def run_chunk(spec: SweepSpec, rows: list, batch: bool = True) -> list:
             for i, sc, *_ in members:
                 out[i] = _simulated(spec, rows[i], sc)
             continue
-        for b, (i, *_) in enumerate(members):
-            out[i] = _measured(spec, rows[i], br.result(b))
+        for (i, *_), res in zip(members, br.results(), strict=True):
+            out[i] = _measured(spec, rows[i], res)
     return out
 
 
