@@ -214,7 +214,8 @@ def _base_value(sc, v: Vary):
 def _prepare(spec: SweepSpec, row: dict, bases: dict | None = None):
     """The row's scenario with its drawn values and its controller, or the row
     marked invalid (a draw the scenario refuses: kept, with the reason). ``bases``
-    caches the loaded base scenarios (they are immutable) across a chunk's rows."""
+    caches the loaded base scenarios (they are immutable) across a chunk's rows,
+    and their controllers where the sweep varies only the plant."""
     import dataclasses
 
     bases = {} if bases is None else bases
