@@ -23,6 +23,7 @@ _LAZY = {
     "simulate_mujoco": ".mujoco_plant",
     "simulate_batch": ".batch",
     "StepController": ".realtime",
+    "load_sweep_results": ".sweep",
 }
 
 

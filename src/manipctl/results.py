@@ -96,9 +96,66 @@ class SimResult:
         }
         out.update(self.states)
         out.update(self.extra)
+        if self.dz is not None:
+            out["dz"] = self.dz
         if self.V is not None:
             out["V"] = self.V
         return out
+
+    def _layout(self) -> dict:
+        """What ``load`` needs to tell the arrays apart (kept in metrics.json)."""
+        return {"space": self.space, "states": list(self.states), "extra": list(self.extra)}
+
+    @classmethod
+    def load(cls, directory) -> SimResult:
+        """The run that :meth:`save` wrote into ``directory`` (DIR/NAME): its arrays,
+        states, V, dz, status, message, metrics and info. Values saved as JSON come
+        back as JSON gives them (lists, and None where a metric was NaN or inf).
+        A missing or foreign folder is an ``InputError`` naming it."""
+        path = Path(directory)
+        traj, meta = path / "trajectory.npz", path / "metrics.json"
+        for f in (traj, meta):
+            if not f.is_file():
+                raise InputError(f"directory: {str(path)!r} has no {f.name} (not a saved run)")
+        doc = json.loads(meta.read_text())
+        layout = doc.pop("layout", None)
+        if layout is None:
+            raise InputError(f"directory: {str(meta)!r} was written by an older manipctl "
+                             "(no layout): run it again")  # fmt: skip
+        with np.load(traj) as z:
+            a = {k: z[k] for k in z.files}
+        d = "q" if layout["space"] == "joint" else "x"
+        info = doc.pop("info", {})
+        name, status, message = doc.pop("name", ""), doc.pop("status", "ok"), doc.pop("message", "")
+        return cls(
+            t=a["t"], q=a["q"], dq=a["dq"], u=a["u"], x=a["x"], dx=a["dx"],
+            pos_d=a[f"{d}_d"], vel_d=a[f"d{d}_d"], acc_d=a[f"dd{d}_d"], space=layout["space"],
+            states={k: a[k] for k in layout["states"]}, dz=a.get("dz"), V=a.get("V"),
+            status=status, message=message, metrics=doc, info=info, name=name,
+            extra={k: a[k] for k in layout["extra"]},
+        )  # fmt: skip
+
+    def to_pandas(self):
+        """A tidy pandas DataFrame: one row per sample, one column per scalar
+        variable (``t``, ``q1`` .. ``qn``, ``dq1`` .., ``u1`` .., ``x1`` .., ``dx1`` ..,
+        the reference ``q_d1`` .. (or ``x_d1`` ..), each controller state ``theta_hat1``
+        .., ``dz1`` .. and ``V``), numbered from 1. Needs pandas (the ``sweep`` extra)."""
+        try:
+            import pandas as pd
+        except ImportError:  # pragma: no cover - pandas is in the sweep extra
+            raise InputError("to_pandas: needs pandas (pip install manipctl[sweep])") from None
+        cols: dict = {"t": self.t}
+        for key, arr in self.arrays().items():
+            if key == "t":
+                continue
+            arr = np.asarray(arr)
+            if arr.ndim == 1:
+                cols[key] = arr
+            else:
+                flat = arr.reshape(arr.shape[0], -1)
+                for j in range(flat.shape[1]):
+                    cols[f"{key}{j + 1}"] = flat[:, j]
+        return pd.DataFrame(cols)
 
     def save(self, directory) -> Path:
         """Write ``trajectory.npz`` and ``metrics.json`` into ``directory``.
@@ -122,6 +179,7 @@ class SimResult:
             "message": self.message,
             **_jsonable(self.metrics),
             "info": _jsonable(self.info),
+            "layout": self._layout(),
         }
         tmp = path / ".metrics.json.tmp"
         tmp.write_text(json.dumps(doc, indent=2, allow_nan=False) + "\n")

@@ -39,6 +39,7 @@ from typing import Annotated, Literal
 import numpy as np
 from pydantic import Field, model_validator
 
+from .errors import InputError
 from .fileformat import Count, FileModel, Number, Seed, Text, Vector, fail, validate
 from .robots.base import KernelRobot
 from .scenarios import ScenarioError, load_scenario, read_toml
@@ -313,7 +314,6 @@ def run_chunk(spec: SweepSpec, rows: list, batch: bool = True) -> list:
     (one law, one robot class, one reference kind) run as one compiled batch
     (``simulate_batch``), the rest one by one; both give the same numbers."""
     from .batch import simulate_batch
-    from .errors import InputError
     from .runner import _settings
 
     out: list = [None] * len(rows)
@@ -400,6 +400,25 @@ def table_ext() -> str:
         return ".parquet"
     except ImportError:  # pragma: no cover
         return ".csv"
+
+
+def load_sweep_results(directory):
+    """The table of a finished sweep in ``directory`` (``runs.parquet``, or
+    ``runs.csv`` where it was written without pyarrow) as a pandas DataFrame: one
+    row per run, with its design values, status and metrics. ``df.attrs["summary"]``
+    holds ``summary.json``. A folder without a finished sweep is an InputError."""
+    import pandas as pd
+
+    path = Path(directory)
+    if (path / "runs.parquet").is_file():
+        df = pd.read_parquet(path / "runs.parquet")
+    elif (path / "runs.csv").is_file():
+        df = pd.read_csv(path / "runs.csv")
+    else:
+        raise InputError(f"directory: {str(path)!r} has no runs.parquet (not a finished sweep)")
+    summary = path / "summary.json"
+    df.attrs["summary"] = json.loads(summary.read_text()) if summary.is_file() else {}
+    return df
 
 
 def run_sweep(spec: SweepSpec, out, dask: str | None = None, progress=None) -> dict:
