@@ -26,7 +26,7 @@ def test_api_example_runs(tmp_path, monkeypatch):
 
 def test_new_controller_recipe_runs(tmp_path, monkeypatch):
     # as a user would: the recipe saved as a module (numba's cache needs a file)
-    (tmp_path / "my_controller.py").write_text(_blocks()[1])
+    (tmp_path / "my_controller.py").write_text(_blocks()[2])
     monkeypatch.syspath_prepend(str(tmp_path))
     import my_controller
 
@@ -37,3 +37,13 @@ def test_new_controller_recipe_runs(tmp_path, monkeypatch):
     assert np.allclose(u, -10 * (q - ref[:2]) + arm.gravity(q))
     res = mc.simulate(arm, ctrl, mc.Reference.setpoint(ref[:2]), q0=q, t_final=1)
     assert res.status == "ok" and res.u.shape == (101, 2)
+
+
+def test_plain_python_law_recipe_runs():
+    ns: dict = {}
+    exec(_blocks()[1], ns)
+    res = ns["res"]
+    assert res.status == "ok" and "python_law" in res.info
+    # the exact model: e'' + 20 e' + 100 e = 0 from e(0) = -q_d, so after 5 s
+    # |e| ~ 51 t exp(-10 t) |e(0)|, far below 1e-12 rad
+    assert np.abs(res.error[-1]).max() < 1e-12

@@ -179,6 +179,11 @@ def simulate_batch(
 
     plants = as_list("plants", plants, object)
     ctrls = as_list("controllers", controllers, Controller)
+    if not all(c.batchable for c in ctrls):
+        raise InputError(
+            "controllers: a law in Python (or one with a V in Python) runs one run at a time "
+            "(simulate); PythonController(compile=True) without lyapunov can join a batch"
+        )
     refs = as_list("references", references, Reference)
     n = plants[0].n
     dq0 = np.zeros_like(q0) if dq0 is None else np.atleast_2d(np.asarray(dq0, dtype=float))

@@ -182,6 +182,7 @@ class StepController:
         self._t_last = STEP_LAYOUT.offsets(dims)[0]["t_last"][0]
         self._empty = np.zeros(controller.model.m)
         self._step = _compile(controller, reference)
+        self._python = controller.speed_note is not None
         self.faults = {name: 0 for name in FAULTS.values()}
         self.last_fault = None
         self.reset(np.zeros(n), np.zeros(n))
@@ -190,7 +191,14 @@ class StepController:
     def _warm(self):
         z = self._empty
         self._step(0.0, self._qgood, self._qgood, z, z, False, self._state)
+        self._raise_law_error()
         self.reset(self._qgood.copy(), np.zeros(self.n))
+
+    def _raise_law_error(self):
+        if self._python:
+            err = self.controller.take_error()
+            if err is not None:  # a law in Python raised: a programming error
+                raise err
 
     @property
     def z(self) -> np.ndarray:
@@ -219,6 +227,8 @@ class StepController:
         else:
             code = self._step(float(t), q, dq, x if have else self._empty, dx if have else self._empty,
                               have, self._state)  # fmt: skip
+        if self._python:  # (checked here: a method call per step costs the built-in laws)
+            self._raise_law_error()
         if code:
             name = FAULTS[code]
             self.faults[name] += 1

@@ -219,6 +219,7 @@ def simulate(
             status, count, n_steps, n_rej = _watched(progress, T, t_final, fn, *fixed)
         info.update(rate_hz=rate_hz, substeps=int(substeps), n_steps=n_steps)
 
+    _raise_law_error(controller)
     T = T[:count].copy()
     Y = Y[:count].copy()
     status_name = ig.STATUS[status]
@@ -229,9 +230,12 @@ def simulate(
     if sensor is not None:  # what the controller saw and applied, not the ideal law
         U_applied = U_rec[:count].copy()
         extra = {"x_measured": XM[:count].copy(), "dx_measured": DXM[:count].copy()}
+    if controller.speed_note:
+        info["python_law"] = controller.speed_note
     res = record(
         plant, controller, reference, T, Y, status_name, info, name, bound, U_applied, extra
     )
+    _raise_law_error(controller)  # from the output pass
     if sensor is not None:
         res.metrics["sensor"] = sensor.as_dict()
         ok_rows = np.all(np.isfinite(extra["dx_measured"]), axis=1)
@@ -240,6 +244,17 @@ def simulate(
             float(np.sqrt(np.mean(dv**2))) if dv.size else None
         )
     return res
+
+
+def _raise_law_error(controller) -> None:
+    """Raise what a law in Python raised inside the compiled loop (which stopped
+    at that call): an InputError as it is, anything else with the law's name."""
+    err = controller.take_error()
+    if err is None:
+        return
+    if isinstance(err, InputError):
+        raise err
+    raise RuntimeError(f"law: {controller.name} raised {type(err).__name__}: {err}") from err
 
 
 def _watched(progress, T, t_final, fn, *args):

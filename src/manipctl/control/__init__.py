@@ -12,6 +12,7 @@ from .approx_jacobian import (
 )
 from .base import Controller
 from .joint_space import PID, PDDesiredGravity, PDGravity, PIDGravity, SaturatedPID
+from .python_law import PythonController, python_law
 from .task_space import TaskPDGravity
 
 __all__ = [
@@ -33,4 +34,6 @@ __all__ = [
     "ApproxJacobianTranspose",
     "JacobianKernel",
     "AdaptiveJacobian",
+    "PythonController",
+    "python_law",
 ]

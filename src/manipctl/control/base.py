@@ -136,6 +136,10 @@ class Controller:
     needs_measurement: bool = False
     equation: str = ""
     name: str = ""
+    #: whether simulate_batch may run it (its members run in parallel threads)
+    batchable: bool = True
+    #: a line for results when the law is slow by nature (a law in Python)
+    speed_note: str | None = None
 
     def __init__(self, model: KernelRobot):
         if not isinstance(model, KernelRobot):
@@ -227,6 +231,11 @@ class Controller:
             dz,
         )
         return u, dz
+
+    def take_error(self) -> BaseException | None:
+        """An exception the law raised during the last run, cleared (a law in Python
+        can raise; a compiled law cannot: None)."""
+        return None
 
     def metrics(self, result, plant) -> dict:
         """Law-specific entries for metrics.json (default: none)."""

@@ -1,0 +1,342 @@
+"""Laws written in plain Python: ``PythonController`` (and the ``python_law``
+decorator).
+
+A user writes
+
+    def law(t, q, dq, ref, model, z):
+        ...
+        return u, dz
+
+with NumPy, where ``ref`` is the reference at t as a (3, k) array ``[pos_d, vel_d,
+acc_d]`` (the rows the built-in laws read from their flat ``ref``), ``model`` the
+controller's Robot (its NumPy methods: ``model.gravity(q)``, ``model.inertia(q)``,
+...) and ``z`` the law's own state (empty when it has none); ``dz`` is its rate.
+An optional ``lyapunov(t, q, dq, ref, plant, z) -> float`` is evaluated with the
+true plant, like the built-in laws' V.
+
+The function runs inside the one compiled closed loop, unchanged: the law kernel
+of a PythonController is a small compiled function whose body calls back into
+Python (numba's object mode, with the GIL), so ``simulate`` in every mode,
+``StepController`` and the claims take it like any built-in law. That costs a
+Python call per law evaluation (microseconds rather than the built-in laws'
+fractions of one); a result's ``info["python_law"]`` says so.
+
+With ``compile=True`` the function is compiled by numba instead, into the same
+fast path as the built-in laws; then ``model`` is a compiled view of the robot's
+kernels with the same method names (``inertia``, ``coriolis``, ``damping``,
+``gravity``, ``fkine``, ``jacobian``, ``regressor``, ``bias``,
+``forward_dynamics``), so one function body serves both.
+
+An exception raised by the function, or a ``u`` or ``dz`` of the wrong shape,
+stops the run at that call (the compiled loop cannot carry a Python exception):
+``simulate`` then raises it, with the law's name, instead of returning a result.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+from numba import njit, objmode, types
+from numba.core.extending import overload_method
+from numba.experimental import structref
+
+from .. import kernel_types as kt
+from ..errors import InputError
+from .base import Controller
+from .layout import Block, LawLayout, integer
+
+#: the gains of a Python law: the robot's sizes its compiled model view needs
+PYTHON_LAYOUT = LawLayout(gains=[Block("m", (), "int"), Block("p", (), "int")])
+P_M, P_P = PYTHON_LAYOUT.gains_index("m", "p")
+
+# -- the Python side of the callback -----------------------------------------------
+
+#: key -> the controller whose law a compiled kernel calls back (kept alive here)
+_REGISTRY: dict[int, PythonController] = {}
+_KEYS = itertools.count(1)
+
+
+def _run_law(key, t, q, dq, z, ref, u, dz):
+    ctrl = _REGISTRY[key]
+    if ctrl._error is not None:
+        u[:] = np.nan
+        return
+    try:
+        uu, dzz = ctrl.function(t, q.copy(), dq.copy(), ref.reshape(3, -1).copy(), ctrl.model,
+                                z.copy())  # fmt: skip
+        uu = np.asarray(uu, dtype=float)
+        dzz = np.asarray(dzz, dtype=float).reshape(-1)
+        if uu.shape != u.shape or dzz.shape != dz.shape:
+            raise InputError(
+                f"law: {ctrl.name} returned u of shape {uu.shape} and dz of shape {dzz.shape}, "
+                f"expected {u.shape} and {dz.shape}"
+            )
+        u[:] = uu
+        dz[:] = dzz
+    except BaseException as exc:  # handed to simulate: the compiled loop cannot raise it
+        ctrl._error = exc
+        u[:] = np.nan
+        dz[:] = np.nan
+
+
+def _run_lyapunov(key, t, q, dq, z, ref):
+    ctrl = _REGISTRY[key]
+    plant = ctrl._plant
+    if plant is None or ctrl._error is not None:
+        return np.nan
+    try:
+        return float(ctrl.lyapunov(t, q.copy(), dq.copy(), ref.reshape(3, -1).copy(), plant,
+                                   z.copy()))  # fmt: skip
+    except BaseException as exc:
+        ctrl._error = exc
+        return np.nan
+
+
+def _callback_kernels(key):
+    """The law and V kernels of one PythonController: compiled shells that call
+    back into Python (object mode) with the controller's registry key."""
+
+    @njit(kt.LAW_SIG)
+    def law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
+        with objmode():
+            _run_law(key, t, q, dq, z, ref, u, dz)
+
+    @njit(kt.LYAPUNOV_SIG)
+    def lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth):
+        with objmode(v="float64"):
+            v = _run_lyapunov(key, t, q, dq, z, ref)
+        return v
+
+    return law, lyapunov
+
+
+# -- the compiled side: a robot view with the NumPy method names --------------------
+
+
+@structref.register
+class CompiledModelType(types.StructRef):
+    pass
+
+
+class CompiledModel(structref.StructRefProxy):
+    """The controller's robot inside a compiled law: its kernels and parameters,
+    with the Robot protocol's method names (each allocates its result)."""
+
+    def __new__(cls, kernels, params, m, p):
+        return structref.StructRefProxy.__new__(cls, kernels, params, m, p)
+
+
+structref.define_proxy(CompiledModel, CompiledModelType, ["kernels", "params", "m", "p"])
+
+
+@overload_method(CompiledModelType, "inertia")
+def _inertia(self, q):
+    def impl(self, q):
+        out = np.empty((q.shape[0], q.shape[0]))
+        self.kernels[kt.INERTIA](q, self.params, out)
+        return out
+
+    return impl
+
+
+@overload_method(CompiledModelType, "damping")
+def _damping(self, q):
+    def impl(self, q):
+        out = np.empty((q.shape[0], q.shape[0]))
+        self.kernels[kt.DAMPING](q, self.params, out)
+        return out
+
+    return impl
+
+
+@overload_method(CompiledModelType, "gravity")
+def _gravity(self, q):
+    def impl(self, q):
+        out = np.empty(q.shape[0])
+        self.kernels[kt.GRAVITY](q, self.params, out)
+        return out
+
+    return impl
+
+
+@overload_method(CompiledModelType, "coriolis")
+def _coriolis(self, q, dq):
+    def impl(self, q, dq):
+        out = np.empty((q.shape[0], q.shape[0]))
+        self.kernels[kt.CORIOLIS](q, dq, self.params, out)
+        return out
+
+    return impl
+
+
+@overload_method(CompiledModelType, "bias")
+def _bias(self, q, dq):
+    def impl(self, q, dq):
+        out = np.empty(q.shape[0])
+        self.kernels[kt.BIAS](q, dq, self.params, out)
+        return out
+
+    return impl
+
+
+@overload_method(CompiledModelType, "forward_dynamics")
+def _forward(self, q, dq, u):
+    def impl(self, q, dq, u):
+        out = np.empty(q.shape[0])
+        self.kernels[kt.FORWARD_DYNAMICS](q, dq, u, self.params, out)
+        return out
+
+    return impl
+
+
+@overload_method(CompiledModelType, "fkine")
+def _fkine(self, q):
+    def impl(self, q):
+        out = np.empty(self.m)
+        self.kernels[kt.FKINE](q, self.params, out)
+        return out
+
+    return impl
+
+
+@overload_method(CompiledModelType, "jacobian")
+def _jacobian(self, q):
+    def impl(self, q):
+        out = np.empty((self.m, q.shape[0]))
+        self.kernels[kt.JACOBIAN](q, self.params, out)
+        return out
+
+    return impl
+
+
+@overload_method(CompiledModelType, "regressor")
+def _regressor(self, q, dq, dq_r, ddq_r):
+    def impl(self, q, dq, dq_r, ddq_r):
+        out = np.empty((q.shape[0], self.p))
+        self.kernels[kt.REGRESSOR](q, dq, dq_r, ddq_r, self.params, out)
+        return out
+
+    return impl
+
+
+def _compiled_kernel(function):
+    """The law kernel of ``compile=True``: the user's function compiled by numba,
+    called with a CompiledModel and ``ref`` as (3, k)."""
+    user = njit(function)
+
+    @njit(kt.LAW_SIG)
+    def law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
+        view = CompiledModel(model, mp, integer(gains, P_M), integer(gains, P_P))
+        uu, dzz = user(t, q, dq, ref.reshape((3, ref.shape[0] // 3)), view, z)
+        for i in range(u.shape[0]):
+            u[i] = uu[i]
+        for i in range(dz.shape[0]):
+            dz[i] = dzz[i]
+
+    return law
+
+
+# -- the controller ------------------------------------------------------------------
+
+
+class PythonController(Controller):
+    """A law in plain Python, run by the simulator, batch-free (see the module
+    docstring for what the function receives).
+
+    Parameters
+    ----------
+    law : callable ``(t, q, dq, ref, model, z) -> (u (n,) N m, dz (nz,))``
+        ``ref`` is (3, k): pos_d, vel_d, acc_d (k = n in joint space, m in task
+        space); ``model`` is the ``model`` below (a compiled view with
+        ``compile=True``).
+    model : Robot
+        The controller's own model of the arm.
+    z0 : (nz,), optional
+        The initial state of the law (default: none).
+    state_name : str
+        The name of z in results (``result.<state_name>``).
+    lyapunov : callable ``(t, q, dq, ref, plant, z) -> float``, optional
+        V, evaluated with the true plant at every recorded sample.
+    space : "joint" or "task"
+        The space of the reference.
+    compile : bool
+        Compile ``law`` with numba (it must be numba-compatible) into the built-in
+        laws' fast path instead of calling Python (``lyapunov`` stays Python).
+    name : str, optional
+        The law's name in results (default: the function's name).
+    """
+
+    equation = "a law in Python"
+    layout = PYTHON_LAYOUT
+
+    def __init__(self, law, model, z0=None, state_name="z", lyapunov=None, space="joint",
+                 compile=False, name=None):  # fmt: skip
+        super().__init__(model)
+        if not callable(law):
+            raise InputError(f"law: expected a function (t, q, dq, ref, model, z) -> (u, dz), "
+                             f"got {type(law).__name__}")  # fmt: skip
+        if lyapunov is not None and not callable(lyapunov):
+            raise InputError(f"lyapunov: expected a function or None, got {type(lyapunov).__name__}")
+        if space not in ("joint", "task"):
+            raise InputError(f"space: expected 'joint' or 'task', got {space!r}")
+        self.function, self.lyapunov, self.space = law, lyapunov, space
+        self.compiled_law = bool(compile)
+        self.name = name or getattr(law, "__name__", "python-law")
+        z0 = np.zeros(0) if z0 is None else np.asarray(z0, dtype=float).reshape(-1)
+        if not np.all(np.isfinite(z0)):
+            raise InputError("z0: expected finite numbers")
+        self.z0 = np.ascontiguousarray(z0)
+        self.state_names = ((str(state_name), self.z0.size),) if self.z0.size else ()
+        self._error: BaseException | None = None
+        self._plant = None
+        self.key = next(_KEYS)
+        _REGISTRY[self.key] = self
+        law_kernel, lyapunov_kernel = _callback_kernels(self.key)
+        self.law_kernel = _compiled_kernel(law) if compile else law_kernel
+        self.lyapunov_kernel = lyapunov_kernel if lyapunov is not None else None
+        self._pack({}, m=model.m, p=len(model.dynamic_params))
+        #: a batch runs its members in parallel threads: only a compiled law without
+        #: a Python V can join one
+        self.batchable = bool(compile) and lyapunov is None
+
+    def lyapunov_truth(self, plant) -> np.ndarray:
+        # V is a Python function of the plant itself: keep it for the callback
+        self._plant = plant
+        return np.zeros(0)
+
+    def take_error(self) -> BaseException | None:
+        """The exception the function raised during the last run (cleared)."""
+        err, self._error = self._error, None
+        return err
+
+    @property
+    def speed_note(self) -> str | None:
+        if self.compiled_law:
+            return None
+        return ("the law runs in Python (a callback from the compiled loop per evaluation): "
+                "expect microseconds per call; compile=True compiles a numba-compatible law")  # fmt: skip
+
+    def law(self, t, q, dq, x, dx, z, ref):
+        u, dz = super().law(t, q, dq, x, dx, z, ref)
+        err = self.take_error()
+        if err is not None:
+            raise err
+        return u, dz
+
+    def describe(self) -> dict:
+        d = super().describe()
+        d["python"] = "compiled by numba" if self.compiled_law else "called back from Python"
+        return d
+
+
+def python_law(model=None, **kw):
+    """Decorator form: ``@python_law(model=arm, z0=...)`` over ``def law(t, q, dq,
+    ref, model, z)`` gives ``PythonController(law, model, **kw)``."""
+
+    def wrap(fn):
+        if model is None:
+            raise InputError("model: python_law needs model=the controller's Robot")
+        return PythonController(fn, model, **kw)
+
+    return wrap

@@ -1,0 +1,145 @@
+"""Laws in plain Python (PythonController): the same closed loop, the same numbers
+as the compiled law they restate, in every mode, the step API and errors that
+name the law."""
+
+import math
+
+import numpy as np
+import pytest
+
+import manipctl as mc
+from manipctl.errors import InputError
+
+ARM = mc.TwoLinkArm()
+Q0 = [math.pi / 4, math.pi / 6]
+QD = [math.pi / 2, math.pi / 3]
+REF = mc.Reference.setpoint(QD)
+
+
+def pd_gravity(t, q, dq, ref, model, z):
+    """Eq. 20 in NumPy: the same operations in the same order as the kernel."""
+    return -10.0 * (q - ref[0]) - 5.0 * dq + model.gravity(q), np.zeros(0)
+
+
+@pytest.mark.parametrize("compile", [False, True])
+@pytest.mark.parametrize("mode", ["adaptive", "zoh", "rk4"])
+def test_a_python_law_is_the_compiled_law_to_the_bit(mode, compile):
+    law = mc.PythonController(pd_gravity, ARM, compile=compile)
+    mine = mc.simulate(ARM, law, REF, q0=Q0, t_final=5, mode=mode)
+    built_in = mc.simulate(ARM, mc.PDGravity(ARM, 10, 5), REF, q0=Q0, t_final=5, mode=mode)
+    assert mine.status == "ok"
+    assert np.array_equal(mine.q, built_in.q) and np.array_equal(mine.u, built_in.u)
+    # it says that it is slow, unless compiled
+    assert ("python_law" in mine.info) is (not compile)
+    assert law.describe()["python"] == ("compiled by numba" if compile else
+                                        "called back from Python")  # fmt: skip
+
+
+def test_state_dz_and_v_in_python():
+    """z integrates dz (here dz = e, the integral of the error), results carry z by
+    its name, and V is the function evaluated at every recorded sample."""
+
+    def pi_gravity(t, q, dq, ref, model, z):
+        e = q - ref[0]
+        return -10.0 * e - 5.0 * dq - 2.0 * z + model.gravity(q), e
+
+    def energy(t, q, dq, ref, plant, z):
+        return 0.5 * dq @ plant.inertia(q) @ dq
+
+    ctrl = mc.PythonController(pi_gravity, ARM, z0=[0.1, -0.1], state_name="integral",
+                               lyapunov=energy)  # fmt: skip
+    res = mc.simulate(ARM, ctrl, REF, q0=Q0, t_final=3)
+    assert res.status == "ok" and res.integral.shape == (res.t.size, 2)
+    assert np.array_equal(res.integral[0], [0.1, -0.1])
+    e = res.q - np.asarray(QD)
+    # z(t) - z(0) = integral of e: the trapezoid rule on the 10 ms grid, to its error
+    trap = np.concatenate([[0.0], np.cumsum(0.5 * (e[1:, 0] + e[:-1, 0]) * np.diff(res.t))])
+    assert np.abs(res.integral[:, 0] - 0.1 - trap).max() < 1e-4
+    assert np.allclose(res.dz, e, rtol=0, atol=1e-15)
+    expected = [0.5 * dq @ ARM.inertia(q) @ dq for q, dq in zip(res.q, res.dq, strict=True)]
+    assert np.allclose(res.V, expected, rtol=1e-14, atol=1e-15)
+
+
+def test_the_step_api_runs_a_python_law():
+    step = mc.StepController(mc.PythonController(pd_gravity, ARM), REF)
+    built_in = mc.StepController(mc.PDGravity(ARM, 10, 5), REF)
+    for t in (0.0, 0.001, 0.002):
+        q, dq = np.array(Q0) + t, np.array([0.1, -0.2])
+        assert np.array_equal(step.step(t, q, dq), built_in.step(t, q, dq))
+
+
+def test_computed_torque_compiles_with_the_robot_methods():
+    """One function body for Python and numba: M, C, D and g by the method names."""
+
+    def computed_torque(t, q, dq, ref, model, z):
+        e, de = q - ref[0], dq - ref[1]
+        a = ref[2] - 25.0 * e - 10.0 * de
+        return model.inertia(q) @ a + (model.coriolis(q, dq) + model.damping(q)) @ dq + model.gravity(
+            q
+        ), np.zeros(0)  # fmt: skip
+
+    track = mc.Reference([0.5, 0.5], terms=[([0.3, 0.2], [1.0, 1.5], [0.0, 0.0])])
+    runs = [mc.simulate(ARM, mc.PythonController(computed_torque, ARM, compile=c), track,
+                        q0=[0.5, 0.5], t_final=4) for c in (False, True)]  # fmt: skip
+    assert all(r.status == "ok" for r in runs)
+    assert np.abs(runs[0].q - runs[1].q).max() < 1e-12  # BLAS vs NumPy matmul: round-off
+    # the exact model: e'' + 10 e' + 25 e = 0, e(0) = 0, e'(0) = -dq_d(0), so
+    # e(t) = e'(0) t exp(-5 t) (a critically damped error, by hand)
+    r = runs[1]
+    by_hand = -r.vel_d[0] * (r.t * np.exp(-5.0 * r.t))[:, None]
+    assert np.abs(r.error - by_hand).max() < 1e-8
+
+
+def test_what_the_function_raises_stops_the_run_and_names_the_law():
+    def breaks_at_one_second(t, q, dq, ref, model, z):
+        if t > 1.0:
+            raise ZeroDivisionError("boom")
+        return -10.0 * (q - ref[0]), np.zeros(0)
+
+    with pytest.raises(RuntimeError, match=r"^law: breaks_at_one_second raised ZeroDivisionError"):
+        mc.simulate(ARM, mc.PythonController(breaks_at_one_second, ARM), REF, q0=Q0, t_final=3)
+
+    def three_torques(t, q, dq, ref, model, z):
+        return np.zeros(3), np.zeros(0)
+
+    ctrl = mc.PythonController(three_torques, ARM)
+    with pytest.raises(InputError, match=r"^law: three_torques returned u of shape \(3,\)"):
+        mc.simulate(ARM, ctrl, REF, q0=Q0, t_final=1)
+    with pytest.raises(InputError, match=r"^law: three_torques returned u"):
+        mc.StepController(ctrl, REF)  # its first (warm-up) step
+
+
+@pytest.mark.parametrize(
+    ("call", "field"),
+    [
+        (lambda: mc.PythonController("pd", ARM), "law"),
+        (lambda: mc.PythonController(pd_gravity, "arm"), "model"),
+        (lambda: mc.PythonController(pd_gravity, ARM, space="image"), "space"),
+        (lambda: mc.PythonController(pd_gravity, ARM, z0=[math.nan]), "z0"),
+        (lambda: mc.PythonController(pd_gravity, ARM, lyapunov=3), "lyapunov"),
+        (lambda: mc.simulate_batch(ARM, mc.PythonController(pd_gravity, ARM), REF,
+                                   q0=[Q0, Q0], t_final=1), "controllers"),  # fmt: skip
+    ],
+)
+def test_bad_python_law_input_names_the_argument(call, field):
+    with pytest.raises(InputError, match=rf"^{field}:"):
+        call()
+
+
+def test_a_compiled_python_law_joins_a_batch():
+    law = mc.PythonController(pd_gravity, ARM, compile=True)
+    plants = [ARM.scaled(f, ["m1"]) for f in (0.9, 1.0, 1.1)]
+    br = mc.simulate_batch(plants, law, REF, q0=[Q0] * 3, t_final=2)
+    for b, plant in enumerate(plants):
+        alone = mc.simulate(plant, mc.PDGravity(ARM, 10, 5), REF, q0=Q0, t_final=2)
+        assert np.array_equal(br.result(b).q, alone.q)
+
+
+def test_the_decorator_form():
+    @mc.python_law(model=ARM)
+    def pd(t, q, dq, ref, model, z):
+        return pd_gravity(t, q, dq, ref, model, z)
+
+    assert isinstance(pd, mc.PythonController) and pd.name == "pd"
+    assert np.array_equal(mc.simulate(ARM, pd, REF, q0=Q0, t_final=1).q,
+                          mc.simulate(ARM, mc.PDGravity(ARM, 10, 5), REF, q0=Q0, t_final=1).q)  # fmt: skip
