@@ -17,13 +17,14 @@ import numpy as np
 #: the stamp beside a scenario's figures: their fingerprint and file names
 FIGURES_STAMP = "figures.json"
 PLOTS = Path(__file__).with_name("plots.py")
+ANIMATE = Path(__file__).with_name("animate.py")  # the chapter experiments' animations
 
 
 def digest(res, plant, figures: str) -> str:
     """The fingerprint of everything a scenario's figures are drawn from: every
     array and entry of the result, the arm, the figure tag, the plotting code
-    (``plots.py``) and matplotlib's version."""
-    h = hashlib.sha256(PLOTS.read_bytes())
+    (``plots.py``, ``animate.py``) and matplotlib's version."""
+    h = hashlib.sha256(PLOTS.read_bytes() + ANIMATE.read_bytes())
     h.update(f"{metadata.version('matplotlib')}|{figures}|{plant!r}".encode())
 
     def add(value):

@@ -342,4 +342,12 @@ def _draw_figures(res, plant, d: Path, figures: str) -> dict[str, Path]:
         out[f"{name}_error"] = plot_parameter_error(
             res, name, true, d / f"{name}_error.png", f"{res.name}: relative error of {name}"
         )
+    if figures[:1].isdigit() and plant is not None and plant.has("planar_links"):
+        from .animate import animate  # a chapter experiment: the arm moving
+
+        out["animation"] = animate(res, d, robot=plant, max_frames=ANIMATION_FRAMES)["gif"]
     return out
+
+
+#: frames of the animation of each chapter experiment (``reproduce``)
+ANIMATION_FRAMES = 80

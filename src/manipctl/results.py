@@ -135,6 +135,14 @@ class SimResult:
             extra={k: a[k] for k in layout["extra"]},
         )  # fmt: skip
 
+    def animate(self, directory, robot=None, fps: int = 20, max_frames: int = 200) -> dict:
+        """Write ``directory``/animation.gif (and .mp4 with ffmpeg) of the arm
+        moving; ``robot`` is the plant (default: the scenario's). See
+        :mod:`manipctl.animate`."""
+        from .animate import animate
+
+        return animate(self, directory, robot=robot, fps=fps, max_frames=max_frames)
+
     def to_pandas(self):
         """A tidy pandas DataFrame: one row per sample, one column per scalar
         variable (``t``, ``q1`` .. ``qn``, ``dq1`` .., ``u1`` .., ``x1`` .., ``dx1`` ..,

@@ -749,6 +749,18 @@ def chain_fkine(q, p, x):
 
 
 @njit(kt.Q_P_MAT, **_KERNEL)
+def chain_points(q, p, X):
+    """X (n + 1, 3) m: every joint's world origin, then the tip (a skeleton to draw)."""
+    n = q.shape[0]
+    _fk(q, p)
+    ow = _frames(p, n)[1]
+    for j in range(n):
+        for a in range(3):
+            X[j, a] = ow[j, a]
+    X[n, 0], X[n, 1], X[n, 2], _ = _tip(p, n)
+
+
+@njit(kt.Q_P_MAT, **_KERNEL)
 def chain_jacobian(q, p, J):
     n = q.shape[0]
     _fk(q, p)

@@ -256,6 +256,13 @@ class UrdfRobot(KernelRobot):
         robot._lengths = L
         return robot
 
+    def skeleton(self, q) -> np.ndarray:
+        """(n + 1, 3) m: the world origins of the joints at q, then the tip."""
+        q = np.ascontiguousarray(q, dtype=float)
+        out = np.empty((self.n + 1, 3))
+        chain.chain_points(q, self.kernel_params(), out)
+        return out
+
     def link_lengths(self) -> np.ndarray:
         """(n,) m of a planar arm (the ``planar_links`` capability)."""
         if not self.has("planar_links"):

@@ -1,0 +1,53 @@
+"""See the arm move: animations of the three kinds of robot, from the API and the CLI."""
+
+import numpy as np
+import pytest
+from PIL import Image
+
+import manipctl as mc
+from manipctl.cli import main
+from manipctl.errors import InputError
+from manipctl.runner import run_scenario
+
+
+def _frames(path):
+    im = Image.open(path)
+    out = []
+    for i in range(im.n_frames):
+        im.seek(i)
+        out.append(np.asarray(im.convert("RGB"), dtype=float))
+    return out
+
+
+@pytest.mark.parametrize(
+    "name", ["pd-gravity", "visual-tracking-uncertain-depth", "panda-adaptive-jacobian"]
+)
+def test_a_run_animates_and_the_arm_moves(name, tmp_path):
+    res = run_scenario(name, t_final=1.0)
+    out = res.animate(tmp_path, max_frames=6)
+    frames = _frames(out["gif"])
+    assert len(frames) == 6 and out["gif"].parent == tmp_path
+    first, last = frames[0], frames[-1]
+    assert first.std() > 10  # a picture, not a blank
+    assert np.abs(first - last).mean() > 0.1  # the arm (and the time label) moved
+    assert not list(tmp_path.glob(".*tmp*"))  # written atomically
+
+
+def test_the_cli_animates_a_saved_run(tmp_path, capsys):
+    assert main(["run", "pd-gravity", "--out", str(tmp_path), "--no-plots", "--t-final", "1"]) in (0, 1)
+    assert main(["animate", str(tmp_path / "pd-gravity"), "--max-frames", "4"]) == 0
+    assert len(_frames(tmp_path / "pd-gravity" / "animation.gif")) == 4
+    assert main(["animate", str(tmp_path / "nothing-here")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith("manipctl: error: directory:") and "has no trajectory.npz" in err[-1]
+
+
+def test_a_run_from_python_needs_its_robot(tmp_path):
+    arm = mc.TwoLinkArm()
+    res = mc.simulate(arm, mc.PDGravity(arm, 10, 5), mc.Reference.setpoint([1.0, 0.5]),
+                      q0=[0.0, 0.0], t_final=0.5)  # fmt: skip
+    with pytest.raises(InputError, match=r"^robot: this run names no scenario"):
+        res.animate(tmp_path)
+    assert len(_frames(res.animate(tmp_path, robot=arm, max_frames=3)["gif"])) == 3
+    with pytest.raises(InputError, match=r"^max_frames:"):
+        res.animate(tmp_path, robot=arm, max_frames=1)
