@@ -45,7 +45,8 @@ runs = {
 for name, res in runs.items():
     late = res.t >= 5.0
     how = "called back from Python" if "python_law" in res.info else "compiled"
-    print(f"{name:28s} max |e| over [5, 10] s: {np.abs(res.error[late]).max():.2e} rad ({how})")
+    print(f"{name:28s} max |e| over [5, 10] s: {np.abs(res.error[late]).max():.2e} rad, "
+          f"peak |u|: {np.abs(res.u).max():.3g} N m ({how})")  # fmt: skip
 
 # %%
 # The wrong payload leaves computed torque with an error of tenths of a radian (its

@@ -27,9 +27,10 @@ def test_a_run_animates_and_the_arm_moves(name, tmp_path):
     out = res.animate(tmp_path, max_frames=6)
     frames = _frames(out["gif"])
     assert len(frames) == 6 and out["gif"].parent == tmp_path
-    first, last = frames[0], frames[-1]
-    assert first.std() > 10  # a picture, not a blank
-    assert np.abs(first - last).mean() > 0.1  # the arm (and the time label) moved
+    assert frames[0].std() > 10  # a picture, not a blank
+    for a, b in zip(frames[:-1], frames[1:], strict=True):  # each frame new (the time label)
+        assert np.abs(a - b).max() > 0
+    assert np.abs(frames[0] - frames[-1]).mean() > 0.1  # and the arm moved
     assert not list(tmp_path.glob(".*tmp*"))  # written atomically
 
 

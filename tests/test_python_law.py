@@ -143,3 +143,22 @@ def test_the_decorator_form():
     assert isinstance(pd, mc.PythonController) and pd.name == "pd"
     assert np.array_equal(mc.simulate(ARM, pd, REF, q0=Q0, t_final=1).q,
                           mc.simulate(ARM, mc.PDGravity(ARM, 10, 5), REF, q0=Q0, t_final=1).q)  # fmt: skip
+
+
+def test_a_python_law_and_its_compiled_twin_agree_on_the_panda(robots):
+    panda = robots["panda"]
+    q0 = np.array([0.0, -0.5, 0.0, -2.0, 0.0, 1.5, 0.8])
+    track = mc.Reference(q0, terms=[(0.1 * np.ones(7), np.linspace(0.8, 1.4, 7), np.zeros(7))])
+
+    def computed_torque(t, q, dq, ref, model, z):
+        e, de = q - ref[0], dq - ref[1]
+        a = ref[2] - 100.0 * e - 20.0 * de
+        return model.inertia(q) @ a + model.bias(q, dq), np.zeros(0)
+
+    runs = [mc.simulate(panda, mc.PythonController(computed_torque, panda, compile=c), track,
+                        q0=q0, t_final=0.5) for c in (False, True)]  # fmt: skip
+    assert all(r.status == "ok" for r in runs)
+    assert np.abs(runs[0].q - runs[1].q).max() < 1e-9
+    # the exact model: e'' + 20 e' + 100 e = 0, e(0) = 0, e'(0) = -dq_d(0)
+    r = runs[1]
+    assert np.abs(r.error + r.vel_d[0] * (r.t * np.exp(-10.0 * r.t))[:, None]).max() < 1e-8

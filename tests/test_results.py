@@ -8,7 +8,7 @@ import pytest
 
 import manipctl as mc
 from manipctl.errors import InputError
-from manipctl.results import SimResult
+from manipctl.results import SimResult, _jsonable
 from manipctl.runner import run_scenario
 
 
@@ -34,9 +34,9 @@ def test_load_round_trips_what_save_wrote(saved):
     for k in res.states:
         assert np.array_equal(back.states[k], res.states[k])
         assert np.array_equal(getattr(back, k), res.states[k])  # by name, as before saving
-    assert back.metrics["final_error"] == res.metrics["final_error"]
-    assert back.metrics["claims"].keys() == res.metrics["claims"].keys()
-    assert back.info["law"] == res.info["law"]
+    # metrics and info as JSON keeps them (tuples as lists, NaN as None): equal as such
+    assert back.metrics == _jsonable(res.metrics) and back.info == _jsonable(res.info)
+    assert back.extra.keys() == res.extra.keys()
     # a loaded run is a run: its error and its own metrics recomputed agree
     assert np.array_equal(back.error, res.error)
     assert mc.results.compute_metrics(back)["steady_state_error"] == res.metrics["steady_state_error"]
