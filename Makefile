@@ -2,20 +2,21 @@
 #   make demo   creates .venv, installs manipctl with every extra, runs `manipctl reproduce`
 #   make test   ruff + the whole pytest suite (installs first)
 #   make bench  speed against baselines measured in the same run
+#   make docs   the documentation site into docs/_build/html (the gallery run; warnings are errors)
 PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 OUT    ?= results
 
-.PHONY: demo test lint bench install clean clean-cache
+.PHONY: demo test lint bench docs install clean clean-cache
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 
 $(STAMP): $(BIN)/python pyproject.toml
-	$(BIN)/python -m pip install --quiet -e ".[urdf,mujoco,sweep,dev]"
+	$(BIN)/python -m pip install --quiet -e ".[urdf,mujoco,sweep,docs,dev]"
 	touch $(STAMP)
 
 install: $(STAMP)
@@ -32,8 +33,11 @@ test: lint
 bench: $(STAMP)
 	$(BIN)/python benchmarks/run.py
 
+docs: $(STAMP)
+	$(BIN)/sphinx-build -b html -W --keep-going docs docs/_build/html
+
 clean: clean-cache
-	rm -rf $(VENV) results build src/*.egg-info
+	rm -rf $(VENV) results build src/*.egg-info docs/_build docs/auto_examples
 
 # numba's on-disk caches (they do not see edits to helpers in other files)
 clean-cache:

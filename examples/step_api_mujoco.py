@@ -1,4 +1,6 @@
-"""The real-time step API at 1 kHz against MuJoCo as a stand-in robot.
+"""
+The step API against MuJoCo as a stand-in robot
+===============================================
 
 The loop a hardware driver would run: read q, dq, call ``step``, apply u for one
 period. MuJoCo plays the robot (the shipped MJCF of the chapter's arm); the result

@@ -159,11 +159,21 @@ def simulate_batch(
 ) -> BatchResult:
     """Simulate B closed loops in parallel (adaptive step, as ``simulate``'s default).
 
-    plants, controllers, references : a list of B each, or one object shared by all.
+    Members run independently: one diverging member ends with its own status and
+    does not change the others' results.
+
+    Parameters
+    ----------
+    plants, controllers, references : a list of B each, or one object shared by all
         They must share their kernels (one robot class, one law, one reference kind).
-    q0, dq0 : (B, n) rad, rad/s (dq0 defaults to zero).
-    Other arguments as in ``simulate``. Members run independently: one diverging
-    member ends with its own status and does not change the others' results.
+    q0, dq0 : (B, n) rad, rad/s
+        dq0 defaults to zero.
+    t_final, rtol, atol, dt_out, h_max, max_steps, bound
+        As in ``simulate``.
+
+    Returns
+    -------
+    BatchResult
     """
     q0 = np.atleast_2d(np.asarray(q0, dtype=float))
     B = q0.shape[0]

@@ -107,7 +107,7 @@ def simulate(
     substeps : RK4 steps of the plant per sample in ``zoh`` mode.
     h_max : s, largest adaptive step (default: unlimited; dense output fills the grid).
     max_steps : adaptive steps (accepted + rejected) before giving up.
-    bound : the run is ``diverged`` once any |y_i| exceeds it.
+    bound : the run is ``diverged`` once any ``|y_i|`` exceeds it.
     sensor : :class:`manipctl.sensors.Sensor`, optional
         Measure x with noise, delay and a velocity estimate (``mode="zoh"`` only,
         task-space laws only). The recorded ``u`` is then the applied torque, and

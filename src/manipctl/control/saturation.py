@@ -87,7 +87,7 @@ class Saturation:
 
     @property
     def s_max(self) -> float:
-        """The saturated value s_i of Definition 1 (|s| < s_max for tanh)."""
+        """The saturated value s_i of Definition 1 (``|s| < s_max`` for tanh)."""
         return self.level if self.kind == "tanh" else 0.5 * self.level
 
     @property
@@ -111,7 +111,7 @@ class Saturation:
 
         - ``d`` = inf phi / s(phi) (both kinds: 1, the slope at 0);
         - ``d_bar`` = sup phi / s(phi) = phi_max / s(phi_max) (phi / s grows with
-          |phi|, without bound: no saturating s has a d_bar on all of R, so the
+          ``|phi|``, without bound: no saturating s has a d_bar on all of R, so the
           range is part of the answer);
         - ``c_bar`` = inf S(phi) / s(phi)^2 (both kinds: 1/2, reached as phi -> 0).
 

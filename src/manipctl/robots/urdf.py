@@ -419,7 +419,7 @@ class UrdfRobot(KernelRobot):
         self, samples: int = 60, seed: int = 0, tol: float | None = None
     ) -> BaseParameters:
         """Base parameters by QR with column pivoting (Gautier 1990) on regressors
-        stacked at ``samples`` random states; ``tol`` on |R_ii| / |R_00| defaults
+        stacked at ``samples`` random states; ``tol`` on ``|R_ii| / |R_00|`` defaults
         to ``1e3 * eps * rows``."""
         import scipy.linalg
 
