@@ -2,6 +2,7 @@
 #   make demo   creates .venv, installs manipctl with every extra, runs `manipctl reproduce`
 #   make test   ruff + the whole pytest suite (installs first)
 #   make bench  speed against baselines measured in the same run
+#   make dist   sdist and wheel into dist/
 #   make docs   the documentation site into docs/_build/html (the gallery run; warnings are errors)
 PYTHON ?= python3
 VENV   := .venv
@@ -9,7 +10,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 OUT    ?= results
 
-.PHONY: demo test lint bench docs install clean clean-cache
+.PHONY: demo test lint bench docs dist install clean clean-cache
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -33,11 +34,14 @@ test: lint
 bench: $(STAMP)
 	$(BIN)/python benchmarks/run.py
 
+dist: $(STAMP)
+	$(BIN)/python -m build --outdir dist
+
 docs: $(STAMP)
 	$(BIN)/sphinx-build -b html -W --keep-going docs docs/_build/html
 
 clean: clean-cache
-	rm -rf $(VENV) results build src/*.egg-info docs/_build docs/auto_examples
+	rm -rf $(VENV) results build dist src/*.egg-info docs/_build docs/auto_examples
 
 # numba's on-disk caches (they do not see edits to helpers in other files)
 clean-cache:
