@@ -14,7 +14,7 @@ import numpy as np
 
 import manipctl as mc
 from manipctl.batch import simulate_batch
-from real_arms import latency
+from real_arms import latency, rk4_held
 
 
 def batch(B=10_000, T=20.0):
@@ -82,12 +82,7 @@ def pd_gravity_field(T=20.0, rate=1000.0):
         q, dq = q0.copy(), np.zeros(2)
         for _ in range(int(T * rate)):
             u = law(q, dq)
-            k1q, k1v = dq, f(q, dq, u)
-            k2q, k2v = dq + 0.5 * h * k1v, f(q + 0.5 * h * k1q, dq + 0.5 * h * k1v, u)
-            k3q, k3v = dq + 0.5 * h * k2v, f(q + 0.5 * h * k2q, dq + 0.5 * h * k2v, u)
-            k4q, k4v = dq + h * k3v, f(q + h * k3q, dq + h * k3v, u)
-            q = q + h / 6 * (k1q + 2 * k2q + 2 * k3q + k4q)
-            dq = dq + h / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
+            q, dq = rk4_held(f, q, dq, u, h)
 
     urdf = mc.UrdfRobot.two_link()
     model = urdf._pin_model

@@ -46,6 +46,15 @@ def setup(name):
     return r, ref, ctrl, Ks
 
 
+def rk4_held(f, q, dq, u, h):
+    """One RK4 step of q'' = f(q, dq, u) with u held (the baselines' plant step)."""
+    k1q, k1v = dq, f(q, dq, u)
+    k2q, k2v = dq + 0.5 * h * k1v, f(q + 0.5 * h * k1q, dq + 0.5 * h * k1v, u)
+    k3q, k3v = dq + 0.5 * h * k2v, f(q + 0.5 * h * k2q, dq + 0.5 * h * k2v, u)
+    k4q, k4v = dq + h * k3v, f(q + h * k3q, dq + h * k3v, u)
+    return q + h / 6 * (k1q + 2 * k2q + 2 * k3q + k4q), dq + h / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
+
+
 def numpy_pinocchio(r, Ks, lam, L):
     """The Slotine-Li loop a user would write with NumPy and Pinocchio."""
     model = r._pin_model
@@ -88,12 +97,7 @@ def loop_1khz(name, T=10.0, h=1e-3, rounds=3):
         traj = [qq.copy()]
         for k in range(int(round(T / h))):
             u, dth = law(k * h, qq, vv, th, ref)
-            k1q, k1v = vv, f(qq, vv, u)
-            k2q, k2v = vv + 0.5 * h * k1v, f(qq + 0.5 * h * k1q, vv + 0.5 * h * k1v, u)
-            k3q, k3v = vv + 0.5 * h * k2v, f(qq + 0.5 * h * k2q, vv + 0.5 * h * k2v, u)
-            k4q, k4v = vv + h * k3v, f(qq + h * k3q, vv + h * k3v, u)
-            qq = qq + h / 6 * (k1q + 2 * k2q + 2 * k3q + k4q)
-            vv = vv + h / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
+            qq, vv = rk4_held(f, qq, vv, u, h)
             th = th + h * dth
             traj.append(qq.copy())
         return np.array(traj)

@@ -35,6 +35,7 @@ stops the run at that call (the compiled loop cannot carry a Python exception):
 from __future__ import annotations
 
 import itertools
+import weakref
 
 import numpy as np
 from numba import njit, objmode, types
@@ -52,8 +53,9 @@ P_M, P_P = PYTHON_LAYOUT.gains_index("m", "p")
 
 # -- the Python side of the callback -----------------------------------------------
 
-#: key -> the controller whose law a compiled kernel calls back (kept alive here)
-_REGISTRY: dict[int, PythonController] = {}
+#: key -> the controller whose law a compiled kernel calls back (held weakly: the
+#: controller holds its kernels, so a kernel never outlives its entry)
+_REGISTRY: weakref.WeakValueDictionary[int, PythonController] = weakref.WeakValueDictionary()
 _KEYS = itertools.count(1)
 
 
@@ -130,34 +132,31 @@ class CompiledModel(structref.StructRefProxy):
 structref.define_proxy(CompiledModel, CompiledModelType, ["kernels", "params", "m", "p"])
 
 
-@overload_method(CompiledModelType, "inertia")
-def _inertia(self, q):
-    def impl(self, q):
-        out = np.empty((q.shape[0], q.shape[0]))
-        self.kernels[kt.INERTIA](q, self.params, out)
-        return out
+def _q_method(name: str, slot: int, matrix: bool) -> None:
+    """``model.<name>(q)``: the kernel in ``slot`` into a new (n, n) or (n,) array."""
 
-    return impl
+    @overload_method(CompiledModelType, name)
+    def method(self, q):
+        if matrix:
+
+            def impl(self, q):
+                out = np.empty((q.shape[0], q.shape[0]))
+                self.kernels[slot](q, self.params, out)
+                return out
+
+        else:
+
+            def impl(self, q):
+                out = np.empty(q.shape[0])
+                self.kernels[slot](q, self.params, out)
+                return out
+
+        return impl
 
 
-@overload_method(CompiledModelType, "damping")
-def _damping(self, q):
-    def impl(self, q):
-        out = np.empty((q.shape[0], q.shape[0]))
-        self.kernels[kt.DAMPING](q, self.params, out)
-        return out
-
-    return impl
-
-
-@overload_method(CompiledModelType, "gravity")
-def _gravity(self, q):
-    def impl(self, q):
-        out = np.empty(q.shape[0])
-        self.kernels[kt.GRAVITY](q, self.params, out)
-        return out
-
-    return impl
+_q_method("inertia", kt.INERTIA, True)
+_q_method("damping", kt.DAMPING, True)
+_q_method("gravity", kt.GRAVITY, False)
 
 
 @overload_method(CompiledModelType, "coriolis")
