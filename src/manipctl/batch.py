@@ -219,7 +219,8 @@ def simulate_batch(
     c0 = ctrls[0]
     m = plants[0].m if c0.needs_measurement else 0
     nref = 3 * c0.reference_size()
-    Z0 = _stack("controllers z0", [np.asarray(c.z0, float) for c in ctrls])
+    Z0 = _stack("controllers z0", [np.asarray(c.initial_state(q0[b], dq0[b]), float)
+                                   for b, c in enumerate(ctrls)])  # fmt: skip
     Y0 = np.ascontiguousarray(np.concatenate([q0, dq0, Z0], axis=1))
     ny = Y0.shape[1]
     if not np.all(np.isfinite(Y0)):

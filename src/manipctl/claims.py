@@ -30,7 +30,28 @@ METRICS = {
     "error_at_30s": lambda r: _error_at(r, 30.0),
     "nullspace_cost_mean": lambda r: r.metrics["nullspace_cost_mean"],
     "rms_last_5s": lambda r: r.metrics["rms_last_5s"],
+    "parameter_convergence_time_2pct": lambda r: convergence_time(r, 0.02),
 }
+
+
+def convergence_time(result: SimResult, threshold: float) -> float:
+    """The first time (s) from which every entry of the adaptive estimate stays
+    within ``threshold`` (a fraction) of its true value to the end of the run; inf
+    if it never settles, NaN if the run has no estimate with a known truth."""
+    for name, hat in result.states.items():
+        true = result.metrics.get(f"{name}_true")
+        if true is None:
+            continue
+        true = np.asarray(true, dtype=float)
+        if hat.shape[1:] != true.shape:
+            continue
+        rel = (np.abs(hat - true) / np.maximum(np.abs(true), 1e-12)).max(axis=1)
+        outside = np.nonzero(rel >= threshold)[0]
+        if outside.size == 0:
+            return float(result.t[0])
+        k = int(outside[-1]) + 1
+        return float(result.t[k]) if k < result.t.size else float("inf")
+    return float("nan")
 
 
 def _error_at(result: SimResult, at: float) -> float:
@@ -272,6 +293,27 @@ class ParametersConverge(Claim):
         return self._out(value=rel, threshold=self.threshold, relation=self.relation, passed=passed)
 
 
+class ParametersConvergeBy(Claim):
+    """Every entry of the adaptive estimate is within ``threshold`` (a fraction) of
+    its true value from some time on, and that time is before ``before`` s; the
+    record's value is the time."""
+
+    kind: Literal["parameters_converge_by"]
+    threshold: Positive = Field(description="the relative error of every entry (a fraction)")
+    before: Positive = Field(description="the time (s) by which the estimate must settle")
+
+    def needed_time(self, scenario):
+        return float(scenario.sim["t_final"])
+
+    def evaluate(self, scenario, result, others):
+        t = convergence_time(result, self.threshold)
+        if np.isnan(t):
+            return self._undecided(self.before, "the law has no parameter estimate")
+        return self._out(value=t if np.isfinite(t) else "never", threshold=self.before,
+                         relation="<", within=self.threshold,
+                         passed=bool(result.ok and t < self.before))  # fmt: skip
+
+
 class EstimateWithinBounds(Claim):
     """The estimate stays inside the projection bounds at every sample."""
 
@@ -316,6 +358,7 @@ KINDS = {
         ErrorShrinks,
         SteadyStateBelow,
         ParametersConverge,
+        ParametersConvergeBy,
         EstimateWithinBounds,
         Diverges,
         OffsetMatchesRoot,

@@ -206,9 +206,11 @@ class StepController:
         return self._z.copy()
 
     def reset(self, q0, dq0, z0=None):
-        """Start again: z = z0 (default the controller's), the watchdog cleared."""
+        """Start again: z = z0 (default ``controller.initial_state(q0, dq0)``), the
+        watchdog cleared."""
         self._work[:] = np.nan
-        self._z[:] = self.controller.z0 if z0 is None else np.asarray(z0, float)
+        self._z[:] = (self.controller.initial_state(np.asarray(q0, float), np.asarray(dq0, float))
+                      if z0 is None else np.asarray(z0, float))  # fmt: skip
         self._qgood[:] = np.asarray(q0, dtype=float)
         self._lay[self._t_last] = np.nan  # no previous step
         self.faults = {name: 0 for name in FAULTS.values()}

@@ -95,7 +95,8 @@ def simulate(
     q0, dq0 : (n,) rad, rad/s
         Initial joint state (dq0 defaults to zero).
     z0 : (nz,), optional
-        Initial controller state; defaults to ``controller.z0``.
+        Initial controller state; defaults to ``controller.initial_state(q0, dq0)``
+        (``controller.z0`` for every law whose state does not filter measurements).
     t_final : s
     mode : "adaptive" | "rk4" | "zoh"
         ``adaptive``: Dormand-Prince 5(4), the accurate default. ``rk4``: fixed-step
@@ -146,7 +147,7 @@ def simulate(
         raise InputError(f"t_final: expected a positive number of seconds, got {t_final}")
     q0 = _state("q0", q0, n)
     dq0 = np.zeros(n) if dq0 is None else _state("dq0", dq0, n)
-    z0 = controller.z0 if z0 is None else _state("z0", z0, controller.nz)
+    z0 = controller.initial_state(q0, dq0) if z0 is None else _state("z0", z0, controller.nz)
     y0 = np.ascontiguousarray(np.concatenate([q0, dq0, z0]))
     ny = y0.size
     nref = 3 * k

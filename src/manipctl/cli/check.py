@@ -48,7 +48,8 @@ def add(sub) -> None:
     c.add_argument("--tip", metavar="FRAME", help="the tip frame of a URDF given by path")
 
 
-def _robot(args):
+def robot_from_args(args):
+    """The robot --robot (and --tip) name."""
     from ..robots.urdf import EXAMPLES, UrdfRobot
 
     if args.robot == TWO_LINK_URDF:
@@ -81,7 +82,7 @@ def run(args) -> int:
     rng = np.random.default_rng(args.seed)
     base = None
     if args.robot:
-        robot = _robot(args)
+        robot = robot_from_args(args)
         arms = [(args.robot, robot)]
         base = robot.base_parameters()
     else:

@@ -11,6 +11,7 @@ from .approx_jacobian import (
     JacobianKernel,
 )
 from .base import Controller
+from .composite import CompositeAdaptive
 from .joint_space import PID, PDDesiredGravity, PDGravity, PIDGravity, SaturatedPID
 from .python_law import PythonController, python_law
 from .task_space import TaskPDGravity
@@ -26,6 +27,7 @@ __all__ = [
     "AdaptiveGravity",
     "SlotineLi",
     "DesiredRegressor",
+    "CompositeAdaptive",
     "Projection",
     "ApproxJacobian",
     "ApproxJacobianPD",

@@ -290,9 +290,16 @@ def adaptive_gravity_lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth):
 @njit(cache=True, inline="always")
 def _sliding(q, dq, ref, gains, work):
     """dq_r, ddq_r and s of Eq. 39-40, in their work blocks (SLOTINE_LI_LAYOUT)."""
+    return sliding_at(q, dq, ref, gains, work, S_LAM, SW_DQR, SW_DDQR, SW_S)
+
+
+@njit(cache=True, inline="always")
+def sliding_at(q, dq, ref, gains, work, i_lam, i_dqr, i_ddqr, i_s):
+    """dq_r, ddq_r and s of Eq. 39-40 with lambda and the three work blocks at the
+    given header indices (any law that builds on Slotine-Li's sliding variable)."""
     n = q.shape[0]
-    lam = scalar(gains, S_LAM)
-    dq_r, ddq_r, s = vec(work, gains, SW_DQR), vec(work, gains, SW_DDQR), vec(work, gains, SW_S)
+    lam = scalar(gains, i_lam)
+    dq_r, ddq_r, s = vec(work, gains, i_dqr), vec(work, gains, i_ddqr), vec(work, gains, i_s)
     for i in range(n):
         dq_r[i] = ref[n + i] - lam * (q[i] - ref[i])  # Eq. 39
         ddq_r[i] = ref[2 * n + i] - lam * (dq[i] - ref[n + i])  # its derivative

@@ -183,6 +183,11 @@ class Controller:
         """Size of the controller's own state z."""
         return int(sum(size for _, size in self.state_names))
 
+    def initial_state(self, q0, dq0) -> np.ndarray:
+        """The controller state z at t = 0 for the initial arm state (q0, dq0): ``z0``
+        unless a law's filters start from the measurements (the composite law)."""
+        return self.z0
+
     def reference_size(self) -> int:
         """Size k of one block of the reference: n in joint space, m in task space."""
         return self.model.n if self.space == "joint" else self.model.m

@@ -65,6 +65,7 @@ CAPABILITIES = {
     "back_project": "an image point -> q (back_project(pixel)), for a camera's view of the arm",
     "depth": "the camera depth of the tip (depth(q))",
     "joint_limits": "joint_limits() -> (lower (n,), upper (n,)) rad",
+    "velocity_limits": "velocity_limits() -> (n,) rad/s",
 }
 
 

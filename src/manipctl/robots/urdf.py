@@ -141,7 +141,7 @@ def _check_bodies(model, names) -> None:
 class UrdfRobot(KernelRobot):
     """A Robot from a URDF. Use :meth:`from_urdf` or :meth:`from_example`."""
 
-    capabilities = frozenset({"joint_limits"})
+    capabilities = frozenset({"joint_limits", "velocity_limits"})
 
     def __init__(self, params: np.ndarray, n: int, m: int, names: tuple, info: dict):
         self.params = params
@@ -202,9 +202,30 @@ class UrdfRobot(KernelRobot):
         if name not in EXAMPLES:
             raise UrdfError(f"robot: expected one of {', '.join(EXAMPLES)}, got {name!r}")
         rel, tip, lock = EXAMPLES[name]
-        return cls.from_urdf(
+        robot = cls.from_urdf(
             example_robot_data_dir() / rel, tip=tip, task=task, damping=damping, lock=lock
         )
+        robot.info["example"] = name
+        return robot
+
+    @property
+    def spec(self) -> dict:
+        """What rebuilds this robot's structure (:meth:`from_spec`): the example's name,
+        or the URDF path with its tip, task and locked joints."""
+        if "example" in self.info:
+            return {"example": self.info["example"], "task": self.info["task"]}
+        keys = ("source", "tip", "task", "lock")
+        return {k: self.info[k] for k in keys if k in self.info}
+
+    @classmethod
+    def from_spec(cls, spec: dict) -> UrdfRobot:
+        """The robot a :attr:`spec` describes."""
+        if not isinstance(spec, dict) or not ("example" in spec or "source" in spec):
+            raise UrdfError(f"robot: expected an example name or a URDF source, got {spec!r}")
+        if "example" in spec:
+            return cls.from_example(spec["example"], task=spec.get("task", "position"))
+        return cls.from_urdf(spec["source"], tip=spec.get("tip", ""),
+                             task=spec.get("task", "position"), lock=spec.get("lock", ()))  # fmt: skip
 
     @classmethod
     def two_link(cls) -> UrdfRobot:
@@ -413,6 +434,46 @@ class UrdfRobot(KernelRobot):
         """(lower, upper) rad from the URDF (infinite for continuous joints)."""
         m = self._pin_model
         return np.asarray(m.lowerPositionLimit), np.asarray(m.upperPositionLimit)
+
+    def velocity_limits(self) -> np.ndarray:
+        """(n,) rad/s from the URDF's <limit velocity> (inf where it states none)."""
+        v = np.asarray(self._pin_model.velocityLimit, dtype=float)
+        return np.where(v > 0, v, np.inf)
+
+    def with_standard_params(self, theta) -> UrdfRobot:
+        """A copy whose bodies and damping are the standard parameters ``theta``
+        (11 n: per body m, m c, I about the joint origin; then the damping), e.g. an
+        identified estimate. Every mass must be positive and every inertia about the
+        centre of mass positive definite (a physical body); the kernels, the
+        regressor and ``dynamic_params`` all follow."""
+        th = np.asarray(theta, dtype=float).reshape(-1)
+        if th.shape != (11 * self.n,) or not np.all(np.isfinite(th)):
+            raise InputError(f"theta: expected {11 * self.n} finite standard parameters")
+        p = self._core()
+        for j in range(self.n):
+            m, h, I6 = th[10 * j], th[10 * j + 1 : 10 * j + 4], th[10 * j + 4 : 10 * j + 10]
+            if not m > 0:
+                raise InputError(f"theta: body {j + 1} ({self.joint_names[j]}): mass {m!r} is not positive")
+            c = h / m
+            Io = np.array([[I6[0], I6[1], I6[3]], [I6[1], I6[2], I6[4]], [I6[3], I6[4], I6[5]]])
+            Ic = Io - m * (c @ c * np.eye(3) - np.outer(c, c))
+            if np.linalg.eigvalsh(Ic).min() <= 0:
+                raise InputError(
+                    f"theta: body {j + 1} ({self.joint_names[j]}): the inertia about its centre "
+                    "of mass is not positive definite"
+                )
+            o = chain.HDR + chain.STRIDE * j
+            p[o + 16], p[o + 17 : o + 20] = m, c
+            p[o + 20 : o + 26] = [Ic[0, 0], Ic[0, 1], Ic[1, 1], Ic[0, 2], Ic[1, 2], Ic[2, 2]]
+        o = chain.HDR + chain.STRIDE * self.n
+        p[o : o + self.n] = th[10 * self.n :]
+        p = chain.finish(p, self.n, self._independent())
+        r = UrdfRobot(p, self.n, self.m, self.joint_names, dict(self.info, inertia="replaced"))
+        r._pin_model = self._pin_model
+        r.capabilities = self.capabilities
+        if self.params[chain.REGMODE] == 1:
+            r._base = self._base
+        return r
 
     # -- base parameters --------------------------------------------------------
     def base_parameters(

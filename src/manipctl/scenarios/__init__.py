@@ -144,7 +144,24 @@ def read_toml(path: Path) -> dict:
 def load_scenario(name_or_path) -> Scenario:
     """Read and validate a scenario (a built-in name or a TOML path)."""
     path = scenario_path(name_or_path)
-    return parse_scenario(read_toml(path), source=str(path))
+    return parse_scenario(_included(read_toml(path), path), source=str(path))
+
+
+def _included(doc: dict, path: Path) -> dict:
+    """``[reference] kind = "file"`` replaced by that file's [reference] table."""
+    ref = doc.get("reference")
+    if not (isinstance(ref, dict) and ref.get("kind") == "file" and isinstance(ref.get("path"), str)):
+        return doc
+    extra = set(ref) - {"kind", "path"}
+    if extra:
+        raise ScenarioError(f"reference.{sorted(extra)[0]}: a file reference takes only path")
+    target = (path.parent / ref["path"]).resolve()
+    if not target.is_file():
+        raise ScenarioError(f"reference.path: no such file {str(target)!r}")
+    table = read_toml(target).get("reference")
+    if not isinstance(table, dict) or table.get("kind") == "file":
+        raise ScenarioError(f"reference.path: {target.name} has no [reference] table of its own")
+    return dict(doc, reference=table)
 
 
 # -- sizes: what the file format cannot know before the robot is built ---------------
@@ -386,6 +403,10 @@ def _reference(r, plant, space: str) -> Reference:
         if space == "task" and plant.has("inverse_kinematics") and not plant.reachable(value):
             raise _out_of_reach(plant, value, "reference.x_d")
         return Reference.setpoint(value, space=space)
+    if r.kind == "file":
+        raise ScenarioError(
+            "reference.path: a file reference is read with the scenario file (load_scenario)"
+        )
     if r.kind in ("eq107", "eq108"):
         want = "joint" if r.kind == "eq107" else "task"
         if want != space:

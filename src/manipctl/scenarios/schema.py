@@ -151,6 +151,8 @@ GAINS = {
     "Ks": (Gain, "gain on the sliding variable s: a number, a diagonal or a matrix"),
     "lam": (Positive, "lambda of Eq. 39 (1/s); also read as 'lambda'"),
     "L": (Gain, "adaptation gain: a number, a diagonal or a matrix"),
+    "lam_f": (Positive, "bandwidth of the composite law's torque filter (1/s)"),
+    "R": (Gain, "weight of the composite law's prediction error: a number, a diagonal or a matrix"),
     "alpha": (Gain, "weight of the position error in the update (1/s)"),
     "saturation": (Literal[tuple(SATURATIONS)], f"s(.) of the law: {', '.join(SATURATIONS)}"),
     "level": (Gain, "the saturation level gamma (rad or m)"),
@@ -194,6 +196,12 @@ LAWS = {
     "task-pd-gravity": (control.TaskPDGravity, ("Kp", "Kv"), (), {}),
     "adaptive-gravity": (control.AdaptiveGravity, ("Kp", "Kv", "L"), (*_GRAVITY, "desired"), {}),
     "slotine-li": (control.SlotineLi, ("Ks", "lam", "L"), ("theta_hat0", "projection"), {}),
+    "composite-adaptive": (
+        control.CompositeAdaptive,
+        ("Ks", "lam", "L"),
+        ("lam_f", "R", "theta_hat0", "projection"),
+        {},
+    ),
     "desired-regressor": (
         control.DesiredRegressor,
         ("Kp", "Kv", "L"),
@@ -242,7 +250,7 @@ LAWS = {
 #: laws whose Kv damps the joints (n x n); elsewhere Kv is sized like Kp
 JOINT_KV = {"approx-jacobian-joint-damping", "approx-jacobian-adaptive-gravity-joint-damped"}
 #: gains sized by the robot (n in joint space, m in task space)
-SIZED_GAINS = ("Kp", "Ki", "Kv", "Ks")
+SIZED_GAINS = ("Kp", "Ki", "Kv", "Ks", "R")
 
 
 def _law_model(law: str, cls, required, optional):
@@ -301,8 +309,18 @@ class Trig(FileModel):
     terms: list[Term] = Field([], description="sine terms")
 
 
+class FileReference(FileModel):
+    """The ``[reference]`` table of another TOML file (e.g. an excitation written by
+    ``manipctl excite``), its path relative to the scenario's folder."""
+
+    kind: Literal["file"] = Field(description="the reference kind")
+    path: str = Field(description="a TOML file with a [reference] table")
+
+
 Reference = tagged(
-    "kind", {"setpoint": Setpoint, "eq107": Eq107, "eq108": Eq108, "trig": Trig}, "setpoint"
+    "kind",
+    {"setpoint": Setpoint, "eq107": Eq107, "eq108": Eq108, "trig": Trig, "file": FileReference},
+    "setpoint",
 )
 
 
