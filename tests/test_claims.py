@@ -87,6 +87,20 @@ def test_parameters_converge_both_relations():
     assert not _passed(_claim(kind="parameters_converge", threshold=0.05), _result())  # no estimate
 
 
+def test_parameters_converge_by_reads_the_settling_time():
+    # theta^ = 1 + exp(-t) against theta = 1: within 2 % once exp(-t) < 0.02, t > 3.91 s
+    res = _result(metrics={"theta_hat_true": [1.0, 2.0]})
+    res.states = {"theta_hat": np.column_stack([1 + np.exp(-T), 2 * (1 + 0.5 * np.exp(-T))])}
+    rec = _claim(kind="parameters_converge_by", threshold=0.02, before=4.5).evaluate(_Sc, res, {})
+    assert rec["passed"] and rec["value"] == pytest.approx(4.0)  # the first sample after 3.91 s
+    assert not _passed(_claim(kind="parameters_converge_by", threshold=0.02, before=3.9), res)
+    # a late excursion resets the time: settled means staying within from then on
+    res.states["theta_hat"][80, 0] = 1.5
+    rec = _claim(kind="parameters_converge_by", threshold=0.02, before=8.0).evaluate(_Sc, res, {})
+    assert not rec["passed"] and rec["value"] == pytest.approx(8.1)
+    assert not _passed(_claim(kind="parameters_converge_by", threshold=0.02, before=9), _result())
+
+
 def test_estimate_within_bounds():
     claim = _claim(kind="estimate_within_bounds")
     assert _passed(claim, _result(metrics={"projection_inside_bounds": True}))

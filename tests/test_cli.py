@@ -282,7 +282,8 @@ def test_help_on_each_command(capsys):
         [sys.executable, "-m", "manipctl.cli", "--help"], capture_output=True, text=True
     )
     assert proc.returncode == 0 and "usage: manipctl" in proc.stdout
-    for command in ("run", "reproduce", "check", "list", "sweep", "stability", "schema"):
+    for command in ("run", "reproduce", "check", "list", "sweep", "stability", "schema", "excite",
+                    "identify", "compare", "animate"):
         with pytest.raises(SystemExit) as info:
             main([command, "--help"])
         out = capsys.readouterr().out

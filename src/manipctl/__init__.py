@@ -24,6 +24,11 @@ _LAZY = {
     "simulate_batch": ".batch",
     "StepController": ".realtime",
     "load_sweep_results": ".sweep",
+    "identify": ".identification",
+    "load_identified": ".identification",
+    "design_excitation": ".identification",
+    "Recording": ".identification",
+    "compare": ".comparison",
 }
 
 

@@ -51,6 +51,8 @@ __all__ = [
     "Limits",
     "Excitation",
     "design_excitation",
+    "random_excitation",
+    "shipped_excitation",
     "Recording",
     "simulate_experiment",
     "Identification",
@@ -297,6 +299,17 @@ class Excitation:
         return FourierTrajectory(float(ex["omega"]), q0, a, b)
 
 
+def shipped_excitation(name: str) -> FourierTrajectory:
+    """The excitation shipped for an example robot ("panda", "ur5"): what
+    ``manipctl excite --robot NAME`` writes with its defaults (seed 0)."""
+    from importlib import resources
+
+    path = Path(str(resources.files("manipctl") / "excitations" / f"{name}.toml"))
+    if not path.is_file():
+        raise InputError(f"excitation: none shipped for {name!r} (write one with manipctl excite)")
+    return Excitation.read(path)
+
+
 def _random_coefficients(rng, n: int, harmonics: int) -> tuple[np.ndarray, np.ndarray]:
     return rng.standard_normal((n, harmonics)), rng.standard_normal((n, harmonics))
 
@@ -382,9 +395,8 @@ def design_excitation(
         )  # fmt: skip
         x0 = res.x if res.fun <= objective(x0) else x0
     best = traj_of(x0)
-    name = robot.info.get("source", "") if hasattr(robot, "info") else ""
-    return Excitation(best, limits, cond_of(best), random_cond, samples, iterations,
-                      Path(str(name)).stem)  # fmt: skip
+    name = Path(robot.info.get("source", "")).stem if isinstance(robot, UrdfRobot) else type(robot).__name__
+    return Excitation(best, limits, cond_of(best), random_cond, samples, iterations, name)
 
 
 def random_excitation(robot, *, harmonics=5, period=10.0, limits=None, seed=0):

@@ -1,0 +1,241 @@
+"""Several controllers on one task, side by side (``manipctl compare``).
+
+The first scenario sets the task: the plant, the reference, the initial state and
+the simulation settings. Every other scenario brings its controller (built on its
+own model, so a wrong model stays wrong) and runs on that task; a plain-Python law
+(:class:`manipctl.PythonController`, or any Controller) joins the same way. A
+scenario whose own plant, reference and initial state are the task's has its claims
+evaluated on its run; for the others the claims column says "other task".
+
+The table (per controller): RMS and max tracking error over each window, peak |u|
+over joints and time, RMS torque ``sqrt(mean_t |u|^2)``, control energy
+``integral |u|^2 dt`` (trapezoid over the samples), and the claims held.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .control import Controller
+from .errors import InputError
+
+__all__ = ["Comparison", "compare", "load_law"]
+
+
+@dataclass
+class Comparison:
+    """``rows``: one dict per controller (label, law, task, the numbers, claims);
+    ``results``: label -> SimResult; ``windows``: the error windows (s)."""
+
+    task: str
+    windows: list
+    rows: list = field(default_factory=list)
+    results: dict = field(default_factory=dict)
+
+    def table(self) -> tuple[list[str], list[list[str]]]:
+        """The header and rows of the table, as text."""
+        head = ["controller", "law"]
+        for a, b in self.windows:
+            head += [f"RMS error [{a:g}, {b:g}] s", f"max error [{a:g}, {b:g}] s"]
+        head += ["peak abs(u) (N m)", "RMS torque (N m)", "energy (N^2 m^2 s)", "claims"]
+        out = []
+        for r in self.rows:
+            line = [r["label"], r["law"]]
+            for w in r["windows"]:
+                line += [f"{w['rms']:.3g}", f"{w['max']:.3g}"]
+            line += [f"{r['peak_abs_u']:.4g}", f"{r['rms_u']:.4g}", f"{r['energy']:.4g}",
+                     r["claims_text"]]  # fmt: skip
+            out.append(line)
+        return head, out
+
+    def markdown(self) -> str:
+        head, rows = self.table()
+        unit = next(iter(self.results.values())).metrics.get("error_unit", "")
+        lines = [
+            f"# Comparison on the task of {self.task}",
+            "",
+            f"Errors are the norm of the tracking error ({unit}); every controller ran on the "
+            f"plant, reference and initial state of {self.task}.",
+            "",
+            "| " + " | ".join(head) + " |",
+            "|" + "---|" * len(head),
+        ]
+        lines += ["| " + " | ".join(r) + " |" for r in rows]
+        lines += ["", "![tracking error](errors.png)", "", "![torques](torques.png)", ""]
+        return "\n".join(lines)
+
+    def save(self, directory) -> Path:
+        """report.md, comparison.json, errors.png and torques.png in ``directory``, and
+        every run in ``directory/runs/LABEL`` (:meth:`SimResult.load` reads it back)."""
+        d = Path(directory)
+        d.mkdir(parents=True, exist_ok=True)
+        for r in self.rows:
+            r["run"] = f"runs/{_folder(r['label'])}"
+            self.results[r["label"]].save(d / r["run"])
+        (d / "report.md").write_text(self.markdown())
+        (d / "comparison.json").write_text(json.dumps(
+            {"task": self.task, "windows": self.windows,
+             "rows": [{k: v for k, v in r.items() if k != "claims_text"} for r in self.rows]},
+            indent=1, default=_plain))  # fmt: skip
+        self._figures(d)
+        return d
+
+    def _figures(self, d: Path) -> None:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        fig, ax = plt.subplots(figsize=(8, 3.5))
+        for label, res in self.results.items():
+            en = np.linalg.norm(res.error, axis=1)
+            ax.semilogy(res.t, np.maximum(en, 1e-16), lw=1, label=label)
+        ax.set_xlabel("t (s)")
+        ax.set_ylabel(f"|error| ({next(iter(self.results.values())).metrics.get('error_unit', '')})")
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        fig.savefig(d / "errors.png", dpi=90)
+        plt.close(fig)
+        n = next(iter(self.results.values())).u.shape[1]
+        fig, axes = plt.subplots(n, 1, figsize=(8, 1.8 * n), sharex=True, squeeze=False)
+        for label, res in self.results.items():
+            for j in range(n):
+                axes[j, 0].plot(res.t, res.u[:, j], lw=0.8, label=label)
+        for j in range(n):
+            axes[j, 0].set_ylabel(f"u{j + 1} (N m)")
+        axes[0, 0].legend(fontsize=8)
+        axes[-1, 0].set_xlabel("t (s)")
+        fig.tight_layout()
+        fig.savefig(d / "torques.png", dpi=90)
+        plt.close(fig)
+
+
+def _folder(label: str) -> str:
+    """A label as a folder name (letters, digits, - _ . kept)."""
+    return "".join(c if c.isalnum() or c in "-_." else "_" for c in label).strip("._") or "run"
+
+
+def _plain(v):
+    return v.tolist() if isinstance(v, np.ndarray) else float(v)
+
+
+def row_numbers(res, windows) -> dict:
+    """The table's numbers for one run (see the module docstring)."""
+    en = np.linalg.norm(res.error, axis=1)
+    out = []
+    for a, b in windows:
+        sel = (res.t >= a - 1e-12) & (res.t <= b + 1e-12)
+        if not np.any(sel):
+            out.append({"window": [a, b], "rms": math.nan, "max": math.nan})
+            continue
+        out.append({"window": [a, b], "rms": float(np.sqrt(np.mean(en[sel] ** 2))),
+                    "max": float(en[sel].max())})  # fmt: skip
+    u2 = np.sum(res.u**2, axis=1)
+    return {
+        "windows": out,
+        "peak_abs_u": float(np.abs(res.u).max()),
+        "rms_u": float(np.sqrt(np.mean(u2))),
+        "energy": float(np.sum(0.5 * (u2[1:] + u2[:-1]) * np.diff(res.t))),
+    }
+
+
+def _same_task(a, b) -> bool:
+    def same(x, y):
+        return np.array_equal(np.asarray(x), np.asarray(y))
+
+    return (type(a.plant) is type(b.plant) and same(a.plant.params, b.plant.params)
+            and same(a.reference.params, b.reference.params) and a.reference.space == b.reference.space
+            and same(a.q0, b.q0) and same(a.dq0, b.dq0) and a.sensor is None and b.sensor is None)  # fmt: skip
+
+
+def load_law(spec: str, model) -> tuple[str, Controller]:
+    """``FILE.py:NAME``: NAME in that file is a Controller, or a function of the
+    task's model that returns one (e.g. a :class:`manipctl.PythonController`)."""
+    path, sep, name = spec.rpartition(":")
+    if not sep or not path.endswith(".py") or not name.isidentifier():
+        raise InputError(f"--law: expected FILE.py:NAME, got {spec!r}")
+    p = Path(path)
+    if not p.is_file():
+        raise InputError(f"--law: no such file {path!r}")
+    mod_spec = importlib.util.spec_from_file_location(f"manipctl_law_{p.stem}", p)
+    module = importlib.util.module_from_spec(mod_spec)
+    mod_spec.loader.exec_module(module)
+    obj = getattr(module, name, None)
+    if obj is None:
+        raise InputError(f"--law: {path} defines no {name!r}")
+    ctrl = obj if isinstance(obj, Controller) else obj(model) if callable(obj) else None
+    if not isinstance(ctrl, Controller):
+        raise InputError(f"--law: {name} in {path} is not a Controller or a function returning one")
+    return f"{name} ({p.name})", ctrl
+
+
+def compare(scenarios, *, laws=(), windows=None, t_final=None, progress=None) -> Comparison:
+    """Run every scenario's controller, and every ``(label, Controller)`` of ``laws``,
+    on the task of the first scenario (names, paths or loaded Scenarios).
+
+    windows : list of (start, end) s for the error columns; default the whole run
+        and its second half. t_final : shortens (or lengthens) the task's run.
+    progress : called with (label) before each run.
+    """
+    from .runner import run_scenario
+    from .scenarios import Scenario, load_scenario
+    from .simulate import simulate
+
+    scs = [s if isinstance(s, Scenario) else load_scenario(s) for s in scenarios]
+    if not scs:
+        raise InputError("scenarios: expected at least one scenario (the first sets the task)")
+    task = scs[0]
+    sim = dict(task.sim)
+    if t_final is not None:
+        sim["t_final"] = float(t_final)
+    T = sim["t_final"]
+    windows = [(0.0, T), (T / 2, T)] if windows is None else [tuple(map(float, w)) for w in windows]
+    for a, b in windows:
+        if not (0 <= a < b <= T):
+            raise InputError(f"--window: expected 0 <= start < end <= {T:g} s, got {a:g},{b:g}")
+    out = Comparison(task.name, [list(w) for w in windows])
+    entries = []
+    for sc in scs:
+        if sc.space != task.space:
+            raise InputError(f"{sc.name}: its law is {sc.space}-space, the task of {task.name} "
+                             f"is {task.space}-space")  # fmt: skip
+        if sc.plant.n != task.plant.n:
+            raise InputError(f"{sc.name}: its arm has {sc.plant.n} joints, the task's {task.plant.n}")
+        entries.append((sc.name, sc, sc.controller()))
+    for label, ctrl in laws:
+        if ctrl.model.n != task.plant.n or ctrl.space != task.space:
+            raise InputError(f"{label}: expected a {task.space}-space law for {task.plant.n} joints")
+        entries.append((label, None, ctrl))
+    labels = [e[0] for e in entries]
+    if len(set(labels)) != len(labels):
+        raise InputError("scenarios: each controller appears once (a scenario was given twice)")
+    for label, sc, ctrl in entries:
+        if progress is not None:
+            progress(label)
+        if sc is not None and _same_task(sc, task):
+            res = run_scenario(sc, t_final=T) if t_final is not None or sc.sim["t_final"] != T \
+                else run_scenario(sc)  # fmt: skip
+            claims = res.metrics.get("claims", {})
+            held = sum(c["passed"] is True for c in claims.values())
+            undecided = sum(c["passed"] is None for c in claims.values())
+            text = f"{held}/{len(claims)} held" + (f" ({undecided} not evaluated)" if undecided else "")
+            same = True
+        else:
+            kw = {k: v for k, v in sim.items()}
+            res = simulate(task.plant, ctrl, task.reference, q0=task.q0, dq0=task.dq0,
+                           name=label, sensor=task.sensor, **kw)  # fmt: skip
+            claims, text, same = None, "other task" if sc is not None else "none (a law)", False
+        row = {"label": label, "law": ctrl.name or type(ctrl).__name__, "same_task": same,
+               "status": res.status, "claims": claims, "claims_text": text,
+               **row_numbers(res, windows)}  # fmt: skip
+        if res.status != "ok":
+            row["claims_text"] = f"{res.status}; " + text
+        out.rows.append(row)
+        out.results[label] = res
+    return out
