@@ -70,6 +70,27 @@ def _api_page() -> str:
             lines += [f".. autofunction:: {name}", ""]
         else:
             lines += [f".. autodata:: {name}", ""]
+    import manipctl.identification as ident
+
+    lines += [
+        "Identification",
+        "--------------",
+        "",
+        "``manipctl.identification`` (``manipctl.identification.__all__``): excitation design,",
+        "recorded data, the estimate and its use as a model (``identify``, ``load_identified``,",
+        "``design_excitation`` and ``Recording`` are above, as ``manipctl`` names).",
+        "",
+        ".. currentmodule:: manipctl.identification",
+        "",
+    ]
+    for name in ident.__all__:
+        if name in manipctl.__all__:  # documented above as manipctl.NAME
+            continue
+        obj = getattr(ident, name)
+        if inspect.isclass(obj):
+            lines += [f".. autoclass:: {name}", "   :members:", ""]
+        elif callable(obj):
+            lines += [f".. autofunction:: {name}", ""]
     return "\n".join(lines) + "\n"
 
 

@@ -208,3 +208,44 @@ def test_bad_arrays_name_the_field():
 
         ident.identify(ident.Recording.from_arrays(t, np.zeros((20, 2)), np.zeros((20, 2))),
                        mc.TwoLinkArm())  # fmt: skip
+
+
+def test_a_scenario_tracks_the_shipped_excitation_through_a_file_reference(tmp_path):
+    """[reference] kind = "file" reads an excitation written by manipctl excite."""
+    from importlib import resources
+
+    from manipctl.runner import run_scenario
+    from manipctl.scenarios import read_toml
+
+    src = resources.files("manipctl") / "excitations" / "ur5.toml"
+    (tmp_path / "traj.toml").write_text(src.read_text())
+    ex = read_toml(tmp_path / "traj.toml")["excitation"]
+    (tmp_path / "ur5-excite.toml").write_text(f"""
+name = "ur5-excite"
+[plant]
+robot = "ur5"
+[controller]
+law = "slotine-li"
+Ks = 20
+lam = 10
+L = 0.01
+[reference]
+kind = "file"
+path = "traj.toml"
+[initial]
+q0 = {ex["q_start"]}
+dq0 = {ex["dq_start"]}
+[simulation]
+t_final = 0.5
+[[claims]]
+kind = "error_below"
+threshold = 1e-6
+""")
+    res = run_scenario(tmp_path / "ur5-excite.toml")
+    assert res.status == "ok" and res.metrics["all_claims_passed"], res.metrics["claims"]
+    q, _, _ = ident.Excitation.read(tmp_path / "traj.toml").evaluate(res.t)
+    assert np.abs(res.pos_d - q).max() < 1e-12
+    # a file reference that points nowhere is one line naming the field
+    (tmp_path / "traj.toml").unlink()
+    with pytest.raises(InputError, match="reference.path"):
+        run_scenario(tmp_path / "ur5-excite.toml")

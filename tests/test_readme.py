@@ -24,9 +24,17 @@ def test_api_example_runs(tmp_path, monkeypatch):
     assert (tmp_path / "out" / "mine" / "trajectory.npz").is_file()
 
 
+def test_identification_example_runs():
+    ns: dict = {"mc": mc}
+    exec(next(b for b in _blocks() if "mc.identify(" in b), ns)
+    assert ns["found"].cond < 1e3 and ns["found"].rel_std.min() < 1e-3
+    assert ns["model"].n == 6 and ns["ctrl"].name == "composite-adaptive"
+    assert [r["label"] for r in ns["table"].rows] == ["adaptive-tracking-pe", "composite-adaptive-pe"]
+
+
 def test_new_controller_recipe_runs(tmp_path, monkeypatch):
     # as a user would: the recipe saved as a module (numba's cache needs a file)
-    (tmp_path / "my_controller.py").write_text(_blocks()[2])
+    (tmp_path / "my_controller.py").write_text(next(b for b in _blocks() if "class PGravity" in b))
     monkeypatch.syspath_prepend(str(tmp_path))
     import my_controller
 
@@ -41,7 +49,7 @@ def test_new_controller_recipe_runs(tmp_path, monkeypatch):
 
 def test_plain_python_law_recipe_runs():
     ns: dict = {}
-    exec(_blocks()[1], ns)
+    exec(next(b for b in _blocks() if "PythonController" in b and "class PGravity" not in b), ns)
     res = ns["res"]
     assert res.status == "ok" and "python_law" in res.info
     # the exact model: e'' + 20 e' + 100 e = 0 from e(0) = -q_d, so after 5 s

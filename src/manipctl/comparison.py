@@ -7,7 +7,7 @@ own model, so a wrong model stays wrong) and runs on that task; a plain-Python l
 scenario whose own plant, reference and initial state are the task's has its claims
 evaluated on its run; for the others the claims column says "other task".
 
-The table (per controller): RMS and max tracking error over each window, peak |u|
+The table (per controller): RMS and max tracking error over each window, peak abs(u)
 over joints and time, RMS torque ``sqrt(mean_t |u|^2)``, control energy
 ``integral |u|^2 dt`` (trapezoid over the samples), and the claims held.
 """
@@ -179,9 +179,14 @@ def compare(scenarios, *, laws=(), windows=None, t_final=None, progress=None) ->
     """Run every scenario's controller, and every ``(label, Controller)`` of ``laws``,
     on the task of the first scenario (names, paths or loaded Scenarios).
 
-    windows : list of (start, end) s for the error columns; default the whole run
-        and its second half. t_final : shortens (or lengthens) the task's run.
-    progress : called with (label) before each run.
+    Parameters
+    ----------
+    windows : list of (start, end) s
+        The error columns; default the whole run and its second half.
+    t_final : float, optional
+        Shortens (or lengthens) the task's run.
+    progress : callable, optional
+        Called with the label before each run.
     """
     from .runner import run_scenario
     from .scenarios import Scenario, load_scenario

@@ -162,7 +162,7 @@ class FourierTrajectory:
 @dataclass(frozen=True)
 class Limits:
     """Joint limits an excitation must respect: position (lower, upper) rad,
-    |velocity| rad/s and |acceleration| rad/s^2, each (n,)."""
+    velocity magnitude rad/s and acceleration magnitude rad/s^2, each (n,)."""
 
     lower: np.ndarray
     upper: np.ndarray
@@ -648,7 +648,7 @@ class Identification:
     names : the base parameters, each named by the standard parameter whose column
         it keeps (it also carries the dependent ones: ``beta = K theta``)
     beta, std : (p_b,), the weighted-least-squares estimate and its standard deviation
-    rel_std : (p_b,), std / |beta|
+    rel_std : (p_b,), std / abs(beta)
     cond : condition number of the weighted base regressor of the data
     sigma : (n,) N m, each joint's residual standard deviation (its weight is 1/sigma)
     phi : (11 n,) or None, the physically consistent standard parameters
