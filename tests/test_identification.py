@@ -151,13 +151,15 @@ def test_identify_cli_writes_the_report_and_a_csv_round_trips(ur5, tmp_path, cap
     back = ident.Recording.from_csv(tmp_path / "data.csv")
     assert np.array_equal(back.q, meas.q) and np.array_equal(back.u, meas.u)
     val.to_csv(tmp_path / "val.csv")
+    # (the consistent fit is the API test's; here the command, the CSVs and the report)
     code = main(["identify", str(tmp_path / "data.csv"), "--robot", "ur5", "--validate",
-                 str(tmp_path / "val.csv"), "--out", str(tmp_path / "out")])  # fmt: skip
+                 str(tmp_path / "val.csv"), "--no-consistent", "--out", str(tmp_path / "out")])  # fmt: skip
     assert code == 0
     out = capsys.readouterr().out
     assert "base parameters" in out and "RMS torque error" in out
     report = (tmp_path / "out" / "report.md").read_text()
     assert "| base parameter |" in report and "validation.png" in report
+    assert not (tmp_path / "out" / "identified.json").read_text().count("standard_consistent")
     assert (tmp_path / "out" / "validation.png").stat().st_size > 1000
 
 

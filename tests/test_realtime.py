@@ -98,9 +98,6 @@ joint, task = mc.Reference.eq107(), mc.Reference.setpoint([0.1, 0.3], space="tas
 laws = {
     "pid-gravity": (mc.PIDGravity(wrong, Kp=10, Ki=2, Kv=5), joint),
     "slotine-li": (mc.SlotineLi(wrong, Ks=15, lam=10, L=50, theta_hat0=np.zeros(7)), joint),
-    "adaptive-gravity": (mc.AdaptiveGravity(wrong, Kp=10, Kv=5, L=1.0), joint),
-    "task-pd-gravity": (mc.TaskPDGravity(wrong, Kp=1000, Kv=100), task),
-    "approx-jacobian": (mc.ApproxJacobianPD(wrong, Kp=1000, Kv=100, jacobian=wrong), task),
     "adaptive-jacobian": (mc.AdaptiveJacobian(wrong, Kp=800, Kv=80, alpha=2, Lk=5, Ld=5),
                           mc.Reference.eq108()),
 }
@@ -122,8 +119,10 @@ for name, (ctrl, ref) in laws.items():
 def test_no_allocation_in_the_hot_path():
     """NRT statistics over compiled loops of 1000 and 3000 steps of the whole step
     path (watchdog, law, torque limits): the count does not grow with the steps.
-    (tests/test_allocation.py covers every law and model kernel, and shows with an
-    allocating kernel that such a count does see allocations.)"""
+    Three laws (a PID with its integral state, an adaptive law, a task-space law with
+    its measurement) exercise every branch of the step path; the laws themselves are
+    all covered by tests/test_chain.py::test_no_law_or_model_kernel_allocates, which
+    also shows with an allocating kernel that such a count does see allocations."""
     import os
     import subprocess
     import sys
@@ -132,7 +131,7 @@ def test_no_allocation_in_the_hot_path():
     out = subprocess.run([sys.executable, "-c", NRT_PROBE], capture_output=True, text=True,
                          env=env, check=True).stdout  # fmt: skip
     counts = {line.split()[0]: tuple(map(int, line.split()[1:])) for line in out.splitlines()}
-    assert len(counts) == 6, out
+    assert len(counts) == 3, out
     for name, (n1000, n3000, faults) in counts.items():
         assert faults == 0, name  # every step ran the law
         assert n3000 == n1000, (name, n1000, n3000)  # a constant: the call, not the steps

@@ -384,17 +384,19 @@ def test_adaptive_jacobian_over_seeds_0_to_19():
     distribution is in docs/architecture.md)."""
     sc = mc.load_scenario("adaptive-jacobian-tracking")
     q0 = sc.q0
-    late = []
+    ctrls = []
     for seed in range(20):
         rng = np.random.default_rng(seed)  # as the loader draws them: theta_k^ first
         k0, d0 = rng.uniform(0, 10, 2), rng.uniform(0, 10, 7)
         if seed == 0:
             assert np.array_equal(k0, sc.controller().z0[:2])
-        ctrl = AdaptiveJacobian(
+        ctrls.append(AdaptiveJacobian(
             ARM, Kp=800, Kv=80, alpha=2, Lk=5, Ld=5, theta_k_hat0=k0, theta_d_hat0=d0
-        )
-        r = mc.simulate(ARM, ctrl, mc.Reference.eq108(), q0=q0, t_final=40, max_steps=5_000_000)
-        late.append(np.linalg.norm(r.error[r.t >= 30], axis=1).max() if r.ok else np.inf)
-    late = np.array(late)
+        ))  # fmt: skip
+    # one batch (both cores; test_batch shows a member equals its single run)
+    runs = mc.simulate_batch(ARM, ctrls, mc.Reference.eq108(), q0=np.tile(q0, (20, 1)),
+                             t_final=40, max_steps=5_000_000).results()  # fmt: skip
+    late = np.array([np.linalg.norm(r.error[r.t >= 30], axis=1).max() if r.ok else np.inf
+                     for r in runs])  # fmt: skip
     assert np.median(late) < 0.01
     assert np.all(late < 0.01)  # measured: every seed, worst 9.0 mm
