@@ -46,12 +46,18 @@ def run(args) -> int:
         pending, saved = {}, []
         # saving compresses the arrays (zlib runs without the GIL): a thread does it
         # while the next scenario simulates
+        # the integrators release the GIL: one simulating thread per core (at most 4);
+        # every run is independent, so the results are those of one thread
+        def simulated(name):
+            sc = load_scenario(name)
+            return sc, run_scenario(sc, _cache=cache, **overrides)
+
         with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool, \
-                ThreadPoolExecutor(1) as saver:  # fmt: skip
-            for name in names:
+                ThreadPoolExecutor(1) as saver, ThreadPoolExecutor(workers) as sims:  # fmt: skip
+            runs = [sims.submit(simulated, name) for name in names]
+            for name, fut in zip(names, runs, strict=True):
                 progress.update(task, description=f"reproduce: {name}")
-                sc = load_scenario(name)
-                res = run_scenario(sc, _cache=cache, **overrides)
+                sc, res = fut.result()
                 scenarios[name], results[name] = sc, res
                 d = out / sc.name
                 saved.append(saver.submit(res.save, d))
