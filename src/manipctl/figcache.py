@@ -6,6 +6,7 @@ not import matplotlib, so that check costs no plotting import."""
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import json
 import os
@@ -20,12 +21,19 @@ PLOTS = Path(__file__).with_name("plots.py")
 ANIMATE = Path(__file__).with_name("animate.py")  # the chapter experiments' animations
 
 
+@functools.lru_cache(maxsize=1)
+def _code_stamp() -> bytes:
+    """The plotting code and matplotlib's version (read once per process: asking
+    importlib.metadata costs tens of milliseconds a call)."""
+    return PLOTS.read_bytes() + ANIMATE.read_bytes() + metadata.version("matplotlib").encode()
+
+
 def digest(res, plant, figures: str) -> str:
     """The fingerprint of everything a scenario's figures are drawn from: every
     array and entry of the result, the arm, the figure tag, the plotting code
     (``plots.py``, ``animate.py``) and matplotlib's version."""
-    h = hashlib.sha256(PLOTS.read_bytes() + ANIMATE.read_bytes())
-    h.update(f"{metadata.version('matplotlib')}|{figures}|{plant!r}".encode())
+    h = hashlib.sha256(_code_stamp())
+    h.update(f"|{figures}|{plant!r}".encode())
 
     def add(value):
         if isinstance(value, np.ndarray):
