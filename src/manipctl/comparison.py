@@ -224,8 +224,7 @@ def compare(scenarios, *, laws=(), windows=None, t_final=None, progress=None) ->
         if progress is not None:
             progress(label)
         if sc is not None and _same_task(sc, task):
-            res = run_scenario(sc, t_final=T) if t_final is not None or sc.sim["t_final"] != T \
-                else run_scenario(sc)  # fmt: skip
+            res = run_scenario(sc, **sim)  # the task's settings, so every row is alike
             claims = res.metrics.get("claims", {})
             held = sum(c["passed"] is True for c in claims.values())
             undecided = sum(c["passed"] is None for c in claims.values())

@@ -205,6 +205,12 @@ def _positive(name: str, value, n: int) -> np.ndarray:
     return v
 
 
+def _limits_grid(period: float, harmonics: int) -> np.ndarray:
+    """Where the limits are checked: 128 points per cycle of the highest harmonic,
+    so a peak between two points is missed by at most 1 - cos(pi / 128) = 3e-4 of it."""
+    return np.linspace(0.0, period, 128 * harmonics, endpoint=False)
+
+
 def _fit_limits(traj: FourierTrajectory, limits: Limits, grid: np.ndarray) -> FourierTrajectory:
     """Each joint's coefficients scaled so the trajectory (about its q0, which must lie
     inside the limits) touches its tightest limit on ``grid`` (one period) and stays
@@ -321,7 +327,7 @@ def design_excitation(
     period: float = 10.0,
     limits: Limits | None = None,
     samples: int = 60,
-    iterations: int = 40,
+    iterations: int = 30,
     starts: int = 8,
     random_trials: int = 20,
     seed: int = 0,
@@ -352,7 +358,7 @@ def design_excitation(
     limits = Limits.of(robot) if limits is None else limits
     base = robot.with_base_parameters() if isinstance(robot, UrdfRobot) else robot
     n, omega = robot.n, 2 * math.pi / period
-    grid = np.linspace(0.0, period, 4 * 8 * harmonics * 4, endpoint=False)  # limits check
+    grid = _limits_grid(period, harmonics)
     pts = np.linspace(0.0, period, samples, endpoint=False)
     rng = np.random.default_rng(seed)
 
@@ -405,9 +411,9 @@ def random_excitation(robot, *, harmonics=5, period=10.0, limits=None, seed=0):
     limits = Limits.of(robot) if limits is None else limits
     rng = np.random.default_rng(seed)
     a, b = _random_coefficients(rng, robot.n, harmonics)
-    grid = np.linspace(0.0, period, 4 * 8 * harmonics * 4, endpoint=False)
     center = 0.5 * (limits.lower + limits.upper)
-    return _fit_limits(FourierTrajectory(2 * math.pi / period, center, a, b), limits, grid)
+    return _fit_limits(FourierTrajectory(2 * math.pi / period, center, a, b), limits,
+                       _limits_grid(period, harmonics))  # fmt: skip
 
 
 # --- data -----------------------------------------------------------------------------
@@ -452,7 +458,8 @@ class Recording:
             if bad.size:
                 row = int(bad[0][0])
                 col = f"{name}{int(bad[0][1]) + 1}" if v.ndim == 2 else name
-                raise InputError(f"{source}: {col}: not a finite number at sample {row} (t row {row})")
+                raise InputError(f"{source}: {col}: not a finite number at sample {row} "
+                                 f"(t = {t[row]:g} s)")  # fmt: skip
         if t.shape[0] < 10:
             raise InputError(f"{source}: t: expected at least 10 samples, got {t.shape[0]}")
         d = np.diff(t)
