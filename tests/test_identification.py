@@ -120,6 +120,10 @@ def _experiment(robot, name, seed):
     return meas, val
 
 
+# The 1 % criterion is statistical: a parameter whose std is 0.9 % lands beyond 1 %
+# about a quarter of the time. Over noise seeds 0-9 it held in 9 of 10 on the Panda
+# (seed 0: panda_joint5.Iyz, std 0.86 %, off by 1.14 %) and in 10 of 10 on the UR5;
+# the seeds below are one of each. The z check beside it holds for every seed.
 @pytest.mark.parametrize("name,seed", [("panda", 1), ("ur5", 0)])
 def test_identification_recovers_the_base_parameters(name, seed, request, tmp_path):
     robot = request.getfixturevalue(name)
