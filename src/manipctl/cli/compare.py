@@ -25,9 +25,10 @@ def add(sub) -> None:
         run,
         help="run several controllers on one task and tabulate them",
         description="The first SCENARIO sets the task (plant, reference, initial state, settings); "
-        "every SCENARIO's controller and every --law runs on it. Writes OUT/compare/report.md: one "
+        "every SCENARIO's controller and every --law runs on it. Writes DIR/compare/report.md: one "
         "table (RMS and max tracking error per window, peak and RMS torque, control energy, the "
-        "claims of the scenarios whose own task it is) and overlaid error and torque plots.",
+        "claims of the scenarios whose own task it is), overlaid error and torque plots, "
+        "comparison.json and every run under DIR/compare/runs/.",
     )
     c.add_argument("scenarios", nargs="+", metavar="SCENARIO", help="built-in names or TOML files")
     c.add_argument("--law", action="append", default=[], metavar="FILE.py:NAME",
