@@ -8,6 +8,7 @@ quantization), then every base parameter with a relative standard deviation belo
 the consistent estimate).
 """
 
+import json
 import math
 
 import numpy as np
@@ -165,6 +166,15 @@ def test_identify_cli_writes_the_report_and_a_csv_round_trips(ur5, tmp_path, cap
     assert "| base parameter |" in report and "validation.png" in report
     assert not (tmp_path / "out" / "identified.json").read_text().count("standard_consistent")
     assert (tmp_path / "out" / "validation.png").stat().st_size > 1000
+    # without --validate, the end of the data is held out of the fit and predicted
+    code = main(["identify", str(tmp_path / "data.csv"), "--robot", "ur5", "--holdout", "0.3",
+                 "--no-consistent", "--out", str(tmp_path / "held")])  # fmt: skip
+    assert code == 0
+    report = (tmp_path / "held" / "report.md").read_text()
+    assert "held out of the fit" in report and "RMS error" in report
+    held = json.loads((tmp_path / "held" / "identified.json").read_text())
+    assert held["samples"] < 0.75 * json.loads((tmp_path / "out" / "identified.json").read_text())["samples"]
+    assert main(["identify", str(tmp_path / "data.csv"), "--robot", "ur5", "--holdout", "0.7"]) == 2
 
 
 def _csv(path, header, rows):

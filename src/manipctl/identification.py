@@ -761,6 +761,7 @@ def identify(
     decimate: int | None = None,
     consistent: bool = True,
     validation=None,
+    holdout: float = 0.0,
     prior=None,
 ) -> Identification:
     """Identify ``robot``'s base parameters from ``data`` (a Recording, or a path to
@@ -779,6 +780,8 @@ def identify(
     consistent : also fit the physically consistent estimate (log-Cholesky)
     validation : a Recording or path; its predicted-against-measured torque error
         goes into ``Identification.validation``
+    holdout : a fraction in [0, 0.5): the last part of ``data`` kept out of the fit
+        and validated on instead (when no ``validation`` is given)
     prior : (11 n,) standard parameters that start (and weakly regularize) the
         consistent fit; default one 1 kg body with 0.01 kg m^2 per link
     """
@@ -791,6 +794,19 @@ def identify(
         raise InputError(
             f"robot: {robot!r} has {robot.n} joints, the data {rec.source} has {rec.n} (q1..q{rec.n})"
         )
+    if not (isinstance(holdout, (int, float)) and 0 <= holdout < 0.5):
+        raise InputError(f"holdout: expected a fraction in [0, 0.5), got {holdout!r}")
+    if holdout > 0 and validation is None:
+        cut = int(round((1 - holdout) * len(rec.t)))
+        part = lambda a, sl: None if a is None else a[sl]  # noqa: E731
+        held = slice(cut, None)
+        validation = Recording.from_arrays(rec.t[held], rec.q[held], rec.u[held],
+                                           part(rec.dq, held),
+                                           source=f"{rec.source} (its last {100 * holdout:g} %, "
+                                           "held out of the fit)")  # fmt: skip
+        fit = slice(0, cut)
+        rec = Recording.from_arrays(rec.t[fit], rec.q[fit], rec.u[fit], part(rec.dq, fit),
+                                    source=rec.source)  # fmt: skip
     full = robot.with_standard_parameters()
     base = full.base_parameters()
     q, dq, ddq, u = derivatives(rec, cutoff_hz, order)

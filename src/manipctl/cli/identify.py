@@ -58,13 +58,18 @@ def add(sub) -> None:
         "low-pass, differentiate, and estimate the base parameters by weighted least squares "
         "(with their relative standard deviations and the regressor's condition number) and a "
         "physically consistent estimate (log-Cholesky: every mass positive, every inertia "
-        "physical). --out DIR writes identified.json (read back by mc.load_identified), "
-        "report.md and, with --validate, predicted against measured torque.",
+        "physical). --out DIR writes identified.json (read back by mc.load_identified) and "
+        "report.md with the torque predicted against the measured one on --validate data, or on "
+        "the last --holdout of the data, which the fit then leaves out.",
     )
     i.add_argument("data", metavar="RUN_OR_CSV", help="a saved run's folder or a CSV file")
     _robot_options(i, "the arm whose parameters are identified (its joint count must match)")
     i.add_argument("--validate", metavar="RUN_OR_CSV",
-                   help="other data to predict (default: none; the report then has no validation)")  # fmt: skip
+                   help="other data to predict, e.g. another trajectory (default: the last "
+                   "--holdout of the data, kept out of the fit)")  # fmt: skip
+    i.add_argument("--holdout", type=float, default=0.25, metavar="F",
+                   help="without --validate: the fraction at the end of the data held out of the "
+                   "fit and predicted (default 0.25; 0 fits everything and predicts nothing)")  # fmt: skip
     option(i, "--cutoff", positive_float, metavar="HZ", default=10.0,
            help="low-pass cut-off in Hz (default 10)")  # fmt: skip
     i.add_argument("--no-consistent", action="store_true",
@@ -112,7 +117,7 @@ def run_identify(args) -> int:
     robot = robot_from_args(args)
     val = Recording.load(args.validate) if args.validate else None
     res = identify(data, robot, cutoff_hz=args.cutoff, consistent=not args.no_consistent,
-                   validation=val)  # fmt: skip
+                   validation=val, holdout=0.0 if val is not None else args.holdout)  # fmt: skip
     good = int(np.sum(res.rel_std < 0.01))
     console.print(
         f"{args.robot}: {len(res.beta)} base parameters from {res.samples} samples "
@@ -124,7 +129,7 @@ def run_identify(args) -> int:
             if key in res.validation:
                 e = res.validation[key]["relative_rms_error"]
                 console.print(f"  {key} estimate: RMS torque error {100 * e:.3g} % of the RMS torque "
-                              f"on {args.validate}")  # fmt: skip
+                              f"on {res.validation['source']}")  # fmt: skip
     if args.out:
         d = res.save(args.out)
         write_report(res, d)
