@@ -231,9 +231,8 @@ def compare(scenarios, *, laws=(), windows=None, t_final=None, progress=None) ->
             text = f"{held}/{len(claims)} held" + (f" ({undecided} not evaluated)" if undecided else "")
             same = True
         else:
-            kw = {k: v for k, v in sim.items()}
             res = simulate(task.plant, ctrl, task.reference, q0=task.q0, dq0=task.dq0,
-                           name=label, sensor=task.sensor, **kw)  # fmt: skip
+                           name=label, sensor=task.sensor, **sim)  # fmt: skip
             claims, text, same = None, "other task" if sc is not None else "none (a law)", False
         row = {"label": label, "law": ctrl.name or type(ctrl).__name__, "same_task": same,
                "status": res.status, "claims": claims, "claims_text": text,

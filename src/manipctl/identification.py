@@ -417,6 +417,12 @@ def random_excitation(robot, *, harmonics=5, period=10.0, limits=None, seed=0):
 
 
 # --- data -----------------------------------------------------------------------------
+def _columns(n: int, with_dq: bool) -> list[str]:
+    """The CSV header: t, q1..qn, u1..un, then dq1..dqn when recorded."""
+    names = ["t", *(f"q{i}" for i in range(1, n + 1)), *(f"u{i}" for i in range(1, n + 1))]
+    return names + [f"dq{i}" for i in range(1, n + 1)] if with_dq else names
+
+
 @dataclass(frozen=True)
 class Recording:
     """Recorded joint data: t (N,) s, q (N, n) rad, u (N, n) N m, dq (N, n) rad/s or
@@ -432,6 +438,17 @@ class Recording:
     @property
     def n(self) -> int:
         return self.q.shape[1]
+
+    @property
+    def dt(self) -> float:
+        """The sampling period (s), the mean spacing of t."""
+        return float(np.mean(np.diff(self.t)))
+
+    def part(self, samples: slice, source: str | None = None) -> Recording:
+        """The samples ``samples`` of this recording (checked like any other)."""
+        dq = None if self.dq is None else self.dq[samples]
+        return Recording.from_arrays(self.t[samples], self.q[samples], self.u[samples], dq,
+                                     source=self.source if source is None else source)  # fmt: skip
 
     @classmethod
     def from_arrays(cls, t, q, u, dq=None, source: str = "data") -> Recording:
@@ -486,17 +503,11 @@ class Recording:
         n = sum(1 for h in header if h.startswith("q") and h[1:].isdigit())
         if n == 0:
             raise InputError(f"{path}: header: no columns q1..qn")
-        want = ["t", *(f"q{i}" for i in range(1, n + 1)), *(f"u{i}" for i in range(1, n + 1))]
+        has_dq = any(h.startswith("dq") for h in header)
+        want = _columns(n, has_dq)
         missing = [w for w in want if w not in header]
         if missing:
             raise InputError(f"{path}: header: missing columns {', '.join(missing)}")
-        has_dq = any(h.startswith("dq") for h in header)
-        if has_dq:
-            dq_names = [f"dq{i}" for i in range(1, n + 1)]
-            missing = [w for w in dq_names if w not in header]
-            if missing:
-                raise InputError(f"{path}: header: missing columns {', '.join(missing)}")
-            want += dq_names
         idx = [header.index(w) for w in want]
         data = np.empty((len(rows) - 1, len(want)))
         for r, row in enumerate(rows[1:], start=2):
@@ -535,11 +546,8 @@ class Recording:
 
     def to_csv(self, path) -> None:
         """Write ``t, q1..qn, u1..un`` (and ``dq1..dqn``) with 17 significant digits."""
-        n = self.n
         cols = [self.t[:, None], self.q, self.u] + ([self.dq] if self.dq is not None else [])
-        head = ["t", *(f"q{i}" for i in range(1, n + 1)), *(f"u{i}" for i in range(1, n + 1))]
-        if self.dq is not None:
-            head += [f"dq{i}" for i in range(1, n + 1)]
+        head = _columns(self.n, self.dq is not None)
         np.savetxt(path, np.hstack(cols), delimiter=",", header=",".join(head), comments="",
                    fmt="%.17g")  # fmt: skip
 
@@ -680,11 +688,14 @@ class Identification:
     validation: dict | None = None
     validation_series: dict = field(default_factory=dict)
 
+    def base_regressor(self, q, dq, ddq) -> np.ndarray:
+        """The base regressor stacked at N samples: (N n, p_b)."""
+        return stacked_regressor(self.robot.with_standard_parameters(), q, dq, ddq)[:, self.independent]
+
     def predict(self, q, dq, ddq, consistent: bool = False) -> np.ndarray:
         """Torque (N, n) N m that the estimate predicts at the samples."""
-        W = stacked_regressor(self.robot.with_standard_parameters(), q, dq, ddq)
         beta = self.beta_consistent if consistent else self.beta
-        return (W[:, self.independent] @ beta).reshape(-1, self.robot.n)
+        return (self.base_regressor(q, dq, ddq) @ beta).reshape(-1, self.robot.n)
 
     def robot_model(self):
         """A copy of the robot carrying the physically consistent estimate (every
@@ -737,7 +748,7 @@ def derivatives(rec: Recording, cutoff_hz: float = 10.0, order: int = 4):
     recorded dq is filtered and differentiated once."""
     import scipy.signal
 
-    dt = float(np.mean(np.diff(rec.t)))
+    dt = rec.dt
     fs = 1.0 / dt
     if not (0 < cutoff_hz < 0.5 * fs):
         raise InputError(
@@ -749,6 +760,15 @@ def derivatives(rec: Recording, cutoff_hz: float = 10.0, order: int = 4):
     dq = filt(rec.dq) if rec.dq is not None else np.gradient(q, dt, axis=0, edge_order=2)
     ddq = np.gradient(dq, dt, axis=0, edge_order=2)
     return q, dq, ddq, filt(rec.u)
+
+
+def _prepared(rec: Recording, cutoff_hz: float, order: int, trim: float, step: int = 1):
+    """(t, q, dq, ddq, u) of ``rec`` filtered and differentiated (:func:`derivatives`),
+    ``trim`` s dropped at both ends (the filter's edges), every ``step``-th sample."""
+    q, dq, ddq, u = derivatives(rec, cutoff_hz, order)
+    edge = int(round(trim / rec.dt))
+    keep = slice(edge, len(rec.t) - edge, step)
+    return rec.t[keep], q[keep], dq[keep], ddq[keep], u[keep]
 
 
 def identify(
@@ -798,23 +818,13 @@ def identify(
         raise InputError(f"holdout: expected a fraction in [0, 0.5), got {holdout!r}")
     if holdout > 0 and validation is None:
         cut = int(round((1 - holdout) * len(rec.t)))
-        part = lambda a, sl: None if a is None else a[sl]  # noqa: E731
-        held = slice(cut, None)
-        validation = Recording.from_arrays(rec.t[held], rec.q[held], rec.u[held],
-                                           part(rec.dq, held),
-                                           source=f"{rec.source} (its last {100 * holdout:g} %, "
-                                           "held out of the fit)")  # fmt: skip
-        fit = slice(0, cut)
-        rec = Recording.from_arrays(rec.t[fit], rec.q[fit], rec.u[fit], part(rec.dq, fit),
-                                    source=rec.source)  # fmt: skip
+        validation = rec.part(slice(cut, None), source=f"{rec.source} (its last "
+                              f"{100 * holdout:g} %, held out of the fit)")  # fmt: skip
+        rec = rec.part(slice(0, cut))
     full = robot.with_standard_parameters()
     base = full.base_parameters()
-    q, dq, ddq, u = derivatives(rec, cutoff_hz, order)
-    dt = float(np.mean(np.diff(rec.t)))
-    k = decimate if decimate is not None else max(1, int(round(1.0 / (2 * cutoff_hz * dt))))
-    edge = int(round(trim / dt))
-    keep = slice(edge, len(rec.t) - edge, k)
-    q, dq, ddq, u = q[keep], dq[keep], ddq[keep], u[keep]
+    k = decimate if decimate is not None else max(1, int(round(1.0 / (2 * cutoff_hz * rec.dt))))
+    _, q, dq, ddq, u = _prepared(rec, cutoff_hz, order, trim, k)
     N, n = q.shape
     if N * n <= base.rank:
         raise InputError(f"data: {N} samples after trimming and decimation; need more than "
@@ -900,25 +910,22 @@ def validate(ident: Identification, data, *, cutoff_hz=10.0, order=4, trim=0.5) 
     rec = data if isinstance(data, Recording) else Recording.load(data)
     if rec.n != ident.robot.n:
         raise InputError(f"validation: the data has {rec.n} joints, the robot {ident.robot.n}")
-    q, dq, ddq, u = derivatives(rec, cutoff_hz, order)
-    dt = float(np.mean(np.diff(rec.t)))
-    edge = int(round(trim / dt))
-    keep = slice(edge, len(rec.t) - edge)
-    q, dq, ddq, u = q[keep], dq[keep], ddq[keep], u[keep]
+    t, q, dq, ddq, u = _prepared(rec, cutoff_hz, order, trim)
     out = {"source": rec.source, "samples": int(q.shape[0])}
     rms = np.sqrt(np.mean(u**2, axis=0))
-    for key, cons in (("base", False), ("consistent", True)):
-        if cons and ident.beta_consistent is None:
+    W = ident.base_regressor(q, dq, ddq)  # once, for both estimates
+    predicted = None
+    for key, beta in (("base", ident.beta), ("consistent", ident.beta_consistent)):
+        if beta is None:
             continue
-        e = ident.predict(q, dq, ddq, consistent=cons) - u
+        predicted = (W @ beta).reshape(u.shape)
+        e = predicted - u
         out[key] = {
             "relative_rms_error": float(np.sqrt(np.mean(e**2)) / np.sqrt(np.mean(u**2))),
             "relative_rms_error_per_joint": (np.sqrt(np.mean(e**2, axis=0)) / rms).tolist(),
         }
-    ident.validation_series = {
-        "t": rec.t[keep], "measured": u,
-        "predicted": ident.predict(q, dq, ddq, consistent=ident.beta_consistent is not None),
-    }  # fmt: skip
+    # the series shown: the consistent estimate's where there is one (the last above)
+    ident.validation_series = {"t": t, "measured": u, "predicted": predicted}
     return out
 
 

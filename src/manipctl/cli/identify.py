@@ -78,6 +78,8 @@ def add(sub) -> None:
 
 
 def run_excite(args) -> int:
+    import numpy as np
+
     from ..identification import Limits, design_excitation
     from .check import robot_from_args
 
@@ -100,7 +102,7 @@ def run_excite(args) -> int:
     out.write_text(dataclasses.replace(ex, robot=args.robot).toml())
     console.print(
         f"{args.robot}: cond {ex.cond:.4g} over {ex.samples} points of one {args.period:g} s "
-        f"period; random Fourier series in the same limits: median {ex.improvement * ex.cond:.4g} "
+        f"period; random Fourier series in the same limits: median {np.median(ex.random_cond):.4g} "
         f"(min {ex.random_cond.min():.4g}, {len(ex.random_cond)} series): {ex.improvement:.2f}x "
         f"better. Wrote {out}"
     )
