@@ -73,13 +73,14 @@ class Comparison:
     def save(self, directory) -> Path:
         """report.md, comparison.json, errors.png and torques.png in ``directory``, and
         every run in ``directory/runs/LABEL`` (:meth:`SimResult.load` reads it back)."""
-        d = Path(directory)
-        d.mkdir(parents=True, exist_ok=True)
+        from .results import output_folder, write_atomic
+
+        d = output_folder(directory)
         for r in self.rows:
             r["run"] = f"runs/{_folder(r['label'])}"
             self.results[r["label"]].save(d / r["run"])
-        (d / "report.md").write_text(self.markdown())
-        (d / "comparison.json").write_text(json.dumps(
+        write_atomic(d / "report.md", self.markdown())
+        write_atomic(d / "comparison.json", json.dumps(
             {"task": self.task, "windows": self.windows,
              "rows": [{k: v for k, v in r.items() if k != "claims_text"} for r in self.rows]},
             indent=1, default=_plain))  # fmt: skip

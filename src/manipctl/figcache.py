@@ -9,7 +9,6 @@ import dataclasses
 import functools
 import hashlib
 import json
-import os
 from importlib import metadata
 from pathlib import Path
 
@@ -67,7 +66,7 @@ def cached_figures(directory, key: str) -> dict[str, Path] | None:
 
 def stamp_figures(directory, key: str, figures: dict) -> None:
     """Record (atomically) that ``figures`` (name -> path) were drawn for ``key``."""
-    stamp = Path(directory) / FIGURES_STAMP
-    tmp = stamp.with_name(FIGURES_STAMP + ".tmp")
-    tmp.write_text(json.dumps({"digest": key, "figures": {k: Path(p).name for k, p in figures.items()}}))
-    os.replace(tmp, stamp)
+    from .results import write_atomic
+
+    write_atomic(Path(directory) / FIGURES_STAMP,
+                 json.dumps({"digest": key, "figures": {k: Path(p).name for k, p in figures.items()}}))  # fmt: skip

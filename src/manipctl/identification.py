@@ -729,11 +729,12 @@ class Identification:
 
     def save(self, directory) -> Path:
         """Write ``identified.json`` (everything :func:`load_identified` needs)."""
-        d = Path(directory)
-        d.mkdir(parents=True, exist_ok=True)
+        from .results import output_folder, write_atomic
+
+        d = output_folder(directory)
         doc = dict(self.summary(), robot_spec=self.settings.get("robot_spec"),
                    K=self.K.tolist(), independent=self.independent.tolist())  # fmt: skip
-        (d / "identified.json").write_text(json.dumps(doc, indent=1))
+        write_atomic(d / "identified.json", json.dumps(doc, indent=1))
         return d
 
 

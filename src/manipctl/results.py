@@ -189,10 +189,18 @@ class SimResult:
             "info": _jsonable(self.info),
             "layout": self._layout(),
         }
-        tmp = path / ".metrics.json.tmp"
-        tmp.write_text(json.dumps(doc, indent=2, allow_nan=False) + "\n")
-        os.replace(tmp, stale)
+        write_atomic(stale, json.dumps(doc, indent=2, allow_nan=False) + "\n")
         return path
+
+
+def write_atomic(path, text: str) -> Path:
+    """Write ``text`` to ``path`` through a temporary file beside it and a rename, so
+    a process killed while writing leaves the old file or the new one, never half."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+    return path
 
 
 def output_folder(directory, create: bool = True) -> Path:

@@ -41,6 +41,7 @@ from pydantic import Field, model_validator
 
 from .errors import InputError
 from .fileformat import Count, FileModel, Number, Seed, Text, Vector, fail, validate
+from .results import write_atomic
 from .robots.base import KernelRobot
 from .scenarios import ScenarioError, load_scenario, read_toml
 from .scenarios.schema import SimulationSettings
@@ -436,11 +437,8 @@ def run_sweep(spec: SweepSpec, out, dask: str | None = None, progress=None) -> d
                 f"--out: {out} holds another sweep (fingerprint {old.get('fingerprint')}); use a new folder"
             )
     else:
-        tmp = meta.with_name("design.json.tmp")
-        tmp.write_text(
-            json.dumps({"fingerprint": fp, "spec": spec.source, "runs": len(rows)}, indent=1)
-        )
-        os.replace(tmp, meta)
+        write_atomic(meta, json.dumps({"fingerprint": fp, "spec": spec.source, "runs": len(rows)},
+                                      indent=1))  # fmt: skip
     ext = table_ext()
     size = spec.chunk_size
     chunks = [rows[i : i + size] for i in range(0, len(rows), size)]
@@ -480,9 +478,8 @@ def run_sweep(spec: SweepSpec, out, dask: str | None = None, progress=None) -> d
     table.sort(key=lambda r: r["run"])
     _write_table(table, out / f"runs{ext}")
     summary = summarize(spec, table)
-    tmp = out / "summary.json.tmp"
-    tmp.write_text(json.dumps(summary, indent=1, allow_nan=False, default=_json_default) + "\n")
-    os.replace(tmp, out / "summary.json")
+    write_atomic(out / "summary.json",
+                 json.dumps(summary, indent=1, allow_nan=False, default=_json_default) + "\n")  # fmt: skip
     figs = sweep_figures(spec, table, out)
     _report(spec, summary, figs, out)
     return summary

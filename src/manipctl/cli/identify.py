@@ -81,6 +81,7 @@ def run_excite(args) -> int:
     import numpy as np
 
     from ..identification import Limits, design_excitation
+    from ..results import output_folder, write_atomic
     from .check import robot_from_args
 
     if not 0 <= args.margin < 0.5:
@@ -98,8 +99,7 @@ def run_excite(args) -> int:
             iterations=args.iterations, seed=args.seed,
             progress=lambda f: bar.update(task, completed=round(f * args.iterations)),
         )  # fmt: skip
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(dataclasses.replace(ex, robot=args.robot).toml())
+    write_atomic(output_folder(out.parent) / out.name, dataclasses.replace(ex, robot=args.robot).toml())
     console.print(
         f"{args.robot}: cond {ex.cond:.4g} over {ex.samples} points of one {args.period:g} s "
         f"period; random Fourier series in the same limits: median {np.median(ex.random_cond):.4g} "
@@ -143,6 +143,8 @@ def write_report(res, d: Path) -> None:
     """report.md: the estimates with their statistics, and the validation figure."""
     import numpy as np
 
+    from ..results import write_atomic
+
     lines = [
         "# Identified parameters",
         "",
@@ -181,6 +183,6 @@ def write_report(res, d: Path) -> None:
                 e = v[key]["relative_rms_error"]
                 lines.append(f"- {key} estimate: RMS error {100 * e:.3g} % of the RMS torque")
         lines += ["", "![predicted against measured torque](validation.png)"]
-        (d / "validation.json").write_text(json.dumps(res.validation, indent=1))
-    (d / "report.md").write_text("\n".join(lines) + "\n")
+        write_atomic(d / "validation.json", json.dumps(res.validation, indent=1))
+    write_atomic(d / "report.md", "\n".join(lines) + "\n")
 
