@@ -99,6 +99,7 @@ def run_excite(args) -> int:
             iterations=args.iterations, seed=args.seed,
             progress=lambda f: bar.update(task, completed=round(f * args.iterations)),
         )  # fmt: skip
+        bar.update(task, completed=args.iterations)  # (the search may converge sooner)
     write_atomic(output_folder(out.parent) / out.name, dataclasses.replace(ex, robot=args.robot).toml())
     console.print(
         f"{args.robot}: cond {ex.cond:.4g} over {ex.samples} points of one {args.period:g} s "
