@@ -9,6 +9,7 @@ import pytest
 from matplotlib import image
 
 from manipctl.cli import main
+from manipctl.scenarios import builtin_names
 
 GOOD = """
 name = "mine"
@@ -91,6 +92,14 @@ def test_reproduce_writes_report(tmp_path, capsys):
         assert f"![{name} errors]({name}/errors.png)" in report
     assert image.imread(tmp_path / "task-pd-gravity" / "path.png").shape[0] > 300
     assert "claims" in capsys.readouterr().out
+    # the scenarios run slowest first, but the report keeps their own order; the wall
+    # times that order the next reproduce into this folder are kept beside it
+    names = builtin_names()
+    heads = [line[3:].split(":")[0] for line in report.splitlines() if line.startswith("## ")]
+    assert [h for h in heads if h in names] == names
+    took = json.loads((tmp_path / ".timings.json").read_text())
+    assert sorted(took) == sorted(names) and all(v >= 0 for v in took.values())
+    assert max(took.values()) > 0.01
 
 
 def test_check_passes(capsys):

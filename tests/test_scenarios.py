@@ -136,3 +136,69 @@ def test_recorded_torque_recomputed_by_hand(runs, name):
     # and the integral state really is the integral of q~ (PID)
     if "integral" in r.states:
         assert np.allclose(r.dz, r.q - r.pos_d, atol=1e-12)
+
+
+def _pair(tmp_path, a, b, kp):
+    """Scenario ``a`` with a compare claim on ``b`` (a file beside it)."""
+    (tmp_path / f"{a}.toml").write_text(f"""
+name = "{a}"
+[plant]
+robot = "two-link"
+[controller]
+law = "pd-gravity"
+Kp = {kp}
+Kv = 20
+[reference]
+kind = "setpoint"
+q_d = [0.5, 0.5]
+[initial]
+q0 = [0.0, 0.0]
+[simulation]
+t_final = 2.0
+[[claims]]
+name = "peak torque compared with {b}"
+kind = "compare"
+metric = "peak_abs_u"
+relation = "{'>' if kp > 50 else '<'}"
+other = "{b}"
+""")
+    return tmp_path / f"{a}.toml"
+
+
+def test_threads_sharing_a_cache_run_each_scenario_once_and_never_wait_on_each_other(
+    tmp_path, monkeypatch
+):
+    """reproduce simulates in threads with one cache: a scenario another thread is
+    running is waited for, not simulated again, and two scenarios whose claims name
+    each other (a cycle) both finish."""
+    import threading
+    import time
+    from concurrent.futures import ThreadPoolExecutor
+
+    from manipctl import runner
+
+    calls, lock = [], threading.Lock()
+    real = runner.simulate_scenario
+
+    def counted(scenario, **kw):
+        with lock:
+            calls.append(scenario.name)
+        time.sleep(0.5 if scenario.name == "soft" else 0.0)  # stiff needs soft in flight
+        return real(scenario, **kw)
+
+    monkeypatch.setattr(runner, "simulate_scenario", counted)
+    paths = [_pair(tmp_path, "stiff", "soft", 100), _pair(tmp_path, "soft", "stiff", 10)]
+    cache: dict = {}
+    with ThreadPoolExecutor(2) as pool:
+        runs = [pool.submit(runner.run_scenario, p, _cache=cache) for p in paths * 2]
+        results = [f.result(timeout=120) for f in runs]
+    assert sorted(calls) == ["soft", "stiff"]  # four requests, two simulations
+    for res in results:
+        (claim,) = res.metrics["claims"].values()
+        assert claim["passed"] is True and res.metrics["all_claims_passed"]
+    assert all(isinstance(v, runner.SimResult) for v in cache.values())
+    # a run that raises leaves nothing behind: the next request runs it again
+    monkeypatch.setattr(runner, "simulate_scenario", lambda *a, **k: 1 / 0)
+    with pytest.raises(ZeroDivisionError):
+        runner.run_scenario(paths[0], _cache=cache, t_final=1.0)
+    assert len(cache) == 2

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import threading
+
 import numpy as np
 
 from .claims import Compare
@@ -133,6 +135,22 @@ def _plain(v):
     return np.asarray(v).tolist()
 
 
+class _Running:
+    """A cache entry while a scenario runs in another thread: ``simulated`` is set once
+    the run exists (all a compare claim reads of it), ``done`` once its claims are in."""
+
+    def __init__(self):
+        self.simulated, self.done = threading.Event(), threading.Event()
+        self.result: SimResult | None = None
+        self.error: BaseException | None = None
+
+    def wait(self, complete: bool) -> SimResult:
+        (self.done if complete else self.simulated).wait()
+        if self.error is not None:
+            raise self.error
+        return self.result
+
+
 def run_scenario(
     name_or_path,
     *,
@@ -148,29 +166,52 @@ def run_scenario(
     The result's ``metrics["claims"]`` holds name -> {passed, value, threshold}.
     Scenarios that a ``compare`` claim refers to are run too, with the same
     overrides. ``progress`` (the fraction simulated, see :func:`simulate`) follows
-    the main run only.
+    the main run only. Threads may share ``_cache``: a scenario that another thread
+    is running is waited for, not run twice.
     """
-    cache = {} if _cache is None else _cache
+    return _run(name_or_path, {} if _cache is None else _cache, plant, progress, overrides, True)
+
+
+def _run(name_or_path, cache: dict, plant: str, progress, overrides: dict, complete: bool):
     scenario = name_or_path if isinstance(name_or_path, Scenario) else load_scenario(name_or_path)
     key = (scenario.source, plant, tuple(sorted(overrides.items())))
-    if key in cache:
-        return cache[key]
-    res = simulate_scenario(scenario, plant=plant, progress=progress, **overrides)
+    mine = _Running()
+    hit = cache.setdefault(key, mine)  # atomic: one thread runs each key
+    if hit is not mine:
+        # another thread's run: a compare claim needs only its simulation (so two
+        # scenarios that compare with each other cannot wait on each other)
+        return hit.wait(complete) if isinstance(hit, _Running) else hit
+    try:
+        res = simulate_scenario(scenario, plant=plant, progress=progress, **overrides)
+    except BaseException as exc:
+        del cache[key]
+        mine.error = exc
+        mine.simulated.set()
+        mine.done.set()
+        raise
+    mine.result = res
+    mine.simulated.set()
+    try:
+        others = {}
+        for claim in scenario.claims:
+            if isinstance(claim, Compare) and claim.other not in others:
+                others[claim.other] = _run(_sibling(scenario, claim.other), cache, plant, None,
+                                           overrides, False)  # fmt: skip
+        res.metrics["claims"] = {c.label: c.record(scenario, res, others) for c in scenario.claims}
+        # a claim the run was too short to decide (passed None) neither holds nor fails
+        res.metrics["all_claims_passed"] = all(
+            c["passed"] is not False for c in res.metrics["claims"].values()
+        )
+        res.metrics["claims_not_evaluated"] = sum(
+            c["passed"] is None for c in res.metrics["claims"].values()
+        )
+    except BaseException as exc:
+        del cache[key]
+        mine.error = exc
+        mine.done.set()
+        raise
     cache[key] = res
-    others = {}
-    for claim in scenario.claims:
-        if isinstance(claim, Compare) and claim.other not in others:
-            others[claim.other] = run_scenario(
-                _sibling(scenario, claim.other), _cache=cache, plant=plant, **overrides
-            )
-    res.metrics["claims"] = {c.label: c.record(scenario, res, others) for c in scenario.claims}
-    # a claim the run was too short to decide (passed None) neither holds nor fails
-    res.metrics["all_claims_passed"] = all(
-        c["passed"] is not False for c in res.metrics["claims"].values()
-    )
-    res.metrics["claims_not_evaluated"] = sum(
-        c["passed"] is None for c in res.metrics["claims"].values()
-    )
+    mine.done.set()
     return res
 
 

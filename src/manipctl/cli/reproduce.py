@@ -22,14 +22,32 @@ def add(sub) -> None:
     )
 
 
+#: wall seconds per scenario of the last reproduce into a folder (it orders the next)
+TIMINGS = ".timings.json"
+
+
+def _timings(out) -> dict:
+    import json
+
+    try:
+        doc = json.loads((out / TIMINGS).read_text())
+    except (OSError, ValueError):
+        return {}
+    if not isinstance(doc, dict):
+        return {}
+    return {k: float(v) for k, v in doc.items() if isinstance(v, (int, float))}
+
+
 def run(args) -> int:
+    import json
     import multiprocessing
     import os
-    from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
+    import time
+    from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor, as_completed
 
     from ..figcache import cached_figures, digest
     from ..report import write_report
-    from ..results import output_folder
+    from ..results import output_folder, write_atomic
     from ..runner import run_scenario
     from ..scenarios import builtin_names, load_scenario
 
@@ -44,18 +62,28 @@ def run(args) -> int:
         # scenarios simulate
         workers = max(1, min(4, os.cpu_count() or 1))
         pending, saved = {}, []
-        # saving compresses the arrays (zlib runs without the GIL): a thread does it
+        # saving writes the arrays (file I/O runs without the GIL): a thread does it
         # while the next scenario simulates
         # the integrators release the GIL: one simulating thread per core (at most 4);
         # every run is independent, so the results are those of one thread
-        def simulated(name):
-            sc = load_scenario(name)
-            return sc, run_scenario(sc, _cache=cache, **overrides)
+        def simulated(sc):
+            t0 = time.perf_counter()
+            res = run_scenario(sc, _cache=cache, **overrides)
+            took[sc.name] = round(time.perf_counter() - t0, 4)
+            return sc, res
 
+        # the slowest first (the last reproduce's wall times, kept in the output folder;
+        # else the longest simulated time), so the short runs fill the end. The shared
+        # cache waits for a scenario another thread is running instead of rerunning it.
+        loaded = {name: load_scenario(name) for name in names}
+        took, before = {}, _timings(out)
+        order = sorted(names, key=lambda n: (-before.get(n, 0.0),
+                                             -(args.t_final or loaded[n].sim.get("t_final", 0.0))))  # fmt: skip
         with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool, \
                 ThreadPoolExecutor(1) as saver, ThreadPoolExecutor(workers) as sims:  # fmt: skip
-            runs = [sims.submit(simulated, name) for name in names]
-            for name, fut in zip(names, runs, strict=True):
+            runs = {sims.submit(simulated, loaded[name]): name for name in order}
+            for fut in as_completed(runs):  # each saved and checked as soon as it is done
+                name = runs[fut]
                 progress.update(task, description=f"reproduce: {name}")
                 sc, res = fut.result()
                 scenarios[name], results[name] = sc, res
@@ -77,5 +105,9 @@ def run(args) -> int:
                 fut.result()  # a save that failed raises here
             for name, fut in pending.items():
                 figures[name] = fut.result()
+    if not args.t_final:
+        write_atomic(out / TIMINGS, json.dumps(took, indent=1) + "\n")
+    # the report in the scenarios' own order, whatever order they ran in
+    results, figures, scenarios = ({n: d[n] for n in names} for d in (results, figures, scenarios))
     report = write_report(out, results, figures, scenarios)
     return print_claims(results, f"wrote {report}")
