@@ -179,7 +179,7 @@ class SimResult:
             stale.unlink()  # from here on, no metrics.json belongs to an old run
         tmp = path / ".trajectory.npz.tmp"
         with open(tmp, "wb") as fh:
-            np.savez(fh, **self.arrays())  # (float64 trajectories deflate only to ~60 %)
+            np.savez(fh, **self.arrays())  # uncompressed: float64 deflates only to 60-80 %
         os.replace(tmp, path / "trajectory.npz")
         doc = {
             "name": self.name,
