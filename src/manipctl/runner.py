@@ -183,15 +183,8 @@ def _run(name_or_path, cache: dict, plant: str, progress, overrides: dict, compl
         return hit.wait(complete) if isinstance(hit, _Running) else hit
     try:
         res = simulate_scenario(scenario, plant=plant, progress=progress, **overrides)
-    except BaseException as exc:
-        del cache[key]
-        mine.error = exc
+        mine.result = res
         mine.simulated.set()
-        mine.done.set()
-        raise
-    mine.result = res
-    mine.simulated.set()
-    try:
         others = {}
         for claim in scenario.claims:
             if isinstance(claim, Compare) and claim.other not in others:
@@ -205,9 +198,10 @@ def _run(name_or_path, cache: dict, plant: str, progress, overrides: dict, compl
         res.metrics["claims_not_evaluated"] = sum(
             c["passed"] is None for c in res.metrics["claims"].values()
         )
-    except BaseException as exc:
+    except BaseException as exc:  # in the run or its claims: waiters see it, no entry stays
         del cache[key]
         mine.error = exc
+        mine.simulated.set()
         mine.done.set()
         raise
     cache[key] = res
