@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
+from numba import njit
 
 import manipctl as mc
 from manipctl.batch import simulate_batch
@@ -159,6 +160,46 @@ def step_api():
     base = rows[0][1]
     print(f"  (Slotine-Li / PD + gravity: {rows[1][1] / base:.2f}, adaptive Jacobian / PD + "
           f"gravity: {rows[2][1] / base:.2f}, same run)")  # fmt: skip
+    step_floor(r)
+
+
+def _median_call(f, *args, n=20_000):
+    ts = np.empty(n)
+    clock = time.perf_counter
+    for k in range(n):
+        t0 = clock()
+        f(*args)
+        ts[k] = clock() - t0
+    return float(np.median(ts)) * 1e6
+
+
+@njit(nogil=True)
+def _empty_step(t, q, dq, x, dx, have_x, state):
+    return 0
+
+
+def step_floor(r):
+    """What any Slotine-Li step on the Panda must cost here: the call from Python
+    into compiled code (an empty function with the step kernel's 7 arguments), and
+    Y theta plus Y^T s, each at least one Newton-Euler pass, timed as Pinocchio's
+    C++ rnea (the Panda's call minus a 1-joint model's call: the binding's own cost)."""
+    q = np.zeros(r.n)
+    e = np.zeros(3)
+    _empty_step(0.0, q, q, e, e, True, q)
+    call = _median_call(_empty_step, 0.0, q, q, e, e, True, q)
+    model = r._pin_model
+    data = model.createData()
+    one = pin.Model()
+    j = one.addJoint(0, pin.JointModelRZ(), pin.SE3.Identity(), "j")
+    one.appendBodyToJoint(j, pin.Inertia.Random(), pin.SE3.Identity())
+    one_data = one.createData()
+    z1 = np.zeros(1)
+    rng = np.random.default_rng(0)
+    qq, vv, aa = (rng.standard_normal(r.n) for _ in range(3))
+    rnea = _median_call(pin.rnea, model, data, qq, vv, aa) - _median_call(pin.rnea, one, one_data, z1, z1, z1)
+    print(f"  floor of a Slotine-Li step here: the Python-to-compiled call {call:.2f} us + 2 "
+          f"Newton-Euler passes at Pinocchio's C++ speed (2 x {rnea:.2f} us) = "
+          f"{call + 2 * rnea:.2f} us (the 4 us target is below it)")  # fmt: skip
 
 
 def rhs_cost():

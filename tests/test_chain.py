@@ -212,3 +212,44 @@ def test_no_law_or_model_kernel_allocates():
         assert a == b and a < 20, (name, a, b)  # a constant: the call, not the steps
     a, b = rows["control:oracle-regressor"]
     assert b - a >= 2000, (a, b)  # grows by at least one allocation per call
+
+
+def _returns_an_array(ty) -> bool:
+    from numba import types
+
+    if isinstance(ty, types.Array):
+        return True
+    return isinstance(ty, types.BaseTuple) and any(_returns_an_array(t) for t in ty.types)
+
+
+def test_no_kernel_without_reference_counting_returns_an_array():
+    """A function compiled with ``_nrt=False`` that returns an array to a caller with
+    reference counting hands over a reference it never took: the caller frees the
+    memory while it is still in use (docs/architecture.md). Every such function of
+    manipctl compiled by a run of each shipped scenario's law (0.05 s) returns none."""
+    import importlib
+    import pkgutil
+
+    from numba.core.registry import CPUDispatcher
+
+    import manipctl
+    from manipctl.runner import simulate_scenario
+    from manipctl.scenarios import builtin_names, load_scenario
+
+    for name in builtin_names():
+        simulate_scenario(load_scenario(name), t_final=0.05)
+    checked = []
+    for info in pkgutil.walk_packages(manipctl.__path__, "manipctl."):
+        if info.name.endswith("__main__"):
+            continue  # runs the CLI
+        module = importlib.import_module(info.name)
+        for attr, obj in vars(module).items():
+            if not isinstance(obj, CPUDispatcher) or obj.__module__ != info.name:
+                continue
+            opts = obj.targetoptions
+            if opts.get("_nrt", True) or opts.get("inline", "never") == "always":
+                continue
+            for sig, res in obj.overloads.items():
+                checked.append(attr)
+                assert not _returns_an_array(res.signature.return_type), (info.name, attr, sig)
+    assert len(set(checked)) >= 20, sorted(set(checked))  # the laws, models and helpers

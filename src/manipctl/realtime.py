@@ -81,7 +81,9 @@ def _build(controller: Controller, reference: Reference):
     grav = k3
     period = ig.controller_period
 
-    @njit(error_model="numpy")
+    # no reference counting (as the integrators): the views of state cost nothing, and
+    # the compiler refuses an allocation here
+    @njit(error_model="numpy", _nrt=False)
     def step(t, q, dq, x, dx, have_x, state):
         # state: [5 cuts | the settings of STEP_LAYOUT | its buffer | gains | model
         # params | reference params] (one argument: each costs a dispatch from Python)

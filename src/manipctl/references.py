@@ -22,7 +22,7 @@ from . import kernel_types as kt
 from .errors import InputError
 
 
-@njit(kt.REFERENCE_SIG, cache=True, error_model="numpy")
+@njit(kt.REFERENCE_SIG, cache=True, error_model="numpy", _nrt=False)
 def trig_reference(t, rp, out):
     # rp = [k, n_terms, offset (k), slope (k), (amp (k), omega (k), phase (k)) * n_terms]
     k = int(rp[0])

@@ -238,7 +238,7 @@ def _pd_adaptive(q, dq, ref, gains, R, z, v, w, tau, u, dz, a, tracking):
     _project(z, tau, gains, a, dz)
 
 
-@njit(kt.LAW_SIG, cache=True, error_model="numpy")
+@njit(kt.LAW_SIG, cache=True, error_model="numpy", _nrt=False)
 def adaptive_gravity_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
     """Eq. 37: u = -Kv dq - Kp q~ + Z(q) phi^; Eq. 38: phi^' = -L Z^T (dq + alpha s(q~)).
 
@@ -307,7 +307,7 @@ def sliding_at(q, dq, ref, gains, work, i_lam, i_dqr, i_ddqr, i_s):
     return dq_r, ddq_r, s
 
 
-@njit(kt.LAW_SIG, cache=True, error_model="numpy")
+@njit(kt.LAW_SIG, cache=True, error_model="numpy", _nrt=False)
 def slotine_li_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
     """Eq. 46: u = -Ks s + Y(q, dq, dq_r, ddq_r) theta^; Eq. 47: theta^' = -L Y^T s."""
     n = q.shape[0]
@@ -343,7 +343,7 @@ def slotine_li_lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth):
 # desired-trajectory regressor, Eq. 52-53 (gains and work: DESIRED_REGRESSOR_LAYOUT)
 
 
-@njit(kt.LAW_SIG, cache=True, error_model="numpy")
+@njit(kt.LAW_SIG, cache=True, error_model="numpy", _nrt=False)
 def desired_regressor_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
     """Eq. 52: u = -Kp q~ - Kv q~' + Y_d(q_d, dq_d, ddq_d) theta^;
     Eq. 53: theta^' = -L Y_d^T (q~' + alpha s(q~)).

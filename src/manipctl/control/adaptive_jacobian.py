@@ -215,7 +215,7 @@ def pinv_rates(Jh, Jd, xr, xrr, psi, dpsi, dqr, ddqr, scr):
     return ok
 
 
-@njit(kt.LAW_SIG, cache=True, error_model="numpy")
+@njit(kt.LAW_SIG, cache=True, error_model="numpy", _nrt=False)
 def adaptive_jacobian_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
     """Eq. 90-92 with Eq. 78-85 (Eq. 105 for n > m; module docstring).
     z = [theta_k^ (pk), theta_d^ (pd)]; gains and work: ADAPTIVE_JACOBIAN_LAYOUT."""

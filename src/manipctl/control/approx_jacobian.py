@@ -169,7 +169,7 @@ APPROX_JACOBIAN_LAYOUT = LawLayout(
 )  # fmt: skip
 
 
-@njit(kt.LAW_SIG, cache=True, error_model="numpy")
+@njit(kt.LAW_SIG, cache=True, error_model="numpy", _nrt=False)
 def approx_jacobian_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
     """Eq. 55 / 70-71 / 74 / 75-76 (see the module docstring for the options; gains
     and work: APPROX_JACOBIAN_LAYOUT)."""

@@ -108,7 +108,7 @@ def _filter_regressors(q, dq, model, mp, YA, YB, YM, Y2, zero, unit):
             Y2[k, j] -= acc  # (C^T dq)_k = dq^T C e_k
 
 
-@njit(kt.LAW_SIG, cache=True, error_model="numpy")
+@njit(kt.LAW_SIG, cache=True, error_model="numpy", _nrt=False)
 def composite_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
     """u = -Ks s + Y theta^; theta^' = -L (Y^T s + W^T R (W theta^ - tau_f)), and the
     filters W_a, W_b, tau_f (see the module docstring)."""

@@ -40,14 +40,14 @@ def _pd_terms(q, dq, ref, Kp, Kv, u):
         u[i] -= acc
 
 
-@njit(kt.LAW_SIG, cache=True, error_model="numpy")
+@njit(kt.LAW_SIG, cache=True, error_model="numpy", _nrt=False)
 def pd_gravity_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
     """PD plus gravity, Eq. 20: u = -Kv dq - Kp q~ + g^(q) (gains: PD_LAYOUT)."""
     model[kt.GRAVITY](q, mp, u)  # g^(q) from the controller's own model
     _pd_terms(q, dq, ref, vec(gains, gains, KP), vec(gains, gains, KV), u)  # Eq. 20
 
 
-@njit(kt.LAW_SIG, cache=True, error_model="numpy")
+@njit(kt.LAW_SIG, cache=True, error_model="numpy", _nrt=False)
 def pd_desired_gravity_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
     """PD plus desired gravity, Eq. 34: u = -Kv dq - Kp q~ + g^(q_d) (gains: PD_LAYOUT)."""
     n = q.shape[0]
@@ -61,7 +61,7 @@ def pd_lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth):
     return kinetic(plant, pp, q, dq) + half_quadratic(q, ref, gains, start(gains, KP))
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _pid(q, dq, z, ref, gains, model, mp, u, dz, with_gravity):
     # gains: PID_LAYOUT; a saturation code < 0 means the integral of q~ itself
     n = q.shape[0]
@@ -83,13 +83,13 @@ def _pid(q, dq, z, ref, gains, model, mp, u, dz, with_gravity):
         dz[i] = e if kind < 0 else saturate(kind, level, e)
 
 
-@njit(kt.LAW_SIG, cache=True, error_model="numpy")
+@njit(kt.LAW_SIG, cache=True, error_model="numpy", _nrt=False)
 def pid_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
     """PID, Eq. 35: u = -Kv dq - Kp q~ - Ki int q~ dt. z = int q~ dt."""
     _pid(q, dq, z, ref, gains, model, mp, u, dz, False)  # Eq. 35 (Eq. 36 when saturated)
 
 
-@njit(kt.LAW_SIG, cache=True, error_model="numpy")
+@njit(kt.LAW_SIG, cache=True, error_model="numpy", _nrt=False)
 def pid_gravity_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
     """PID plus gravity, Eq. 106: u = -Kv dq - Kp q~ - Ki int q~ dt + g^(q)."""
     _pid(q, dq, z, ref, gains, model, mp, u, dz, True)  # Eq. 106

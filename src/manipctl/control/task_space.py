@@ -21,7 +21,7 @@ KP, KV = TASK_PD_LAYOUT.gains_index("Kp", "Kv")
 W_J = TASK_PD_LAYOUT.work_index("J")
 
 
-@njit(kt.LAW_SIG, cache=True, error_model="numpy")
+@njit(kt.LAW_SIG, cache=True, error_model="numpy", _nrt=False)
 def task_pd_gravity_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
     """Task-space PD plus gravity, Eq. 28 (corrected): u = -J^T (Kv x~' + Kp x~) + g^(q).
 

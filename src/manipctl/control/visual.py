@@ -130,7 +130,7 @@ def _camera_point(p, x, y):
     )
 
 
-@njit(kt.Q_P_VEC, cache=True, error_model="numpy")
+@njit(kt.Q_P_VEC, cache=True, error_model="numpy", _nrt=False)
 def visual_fkine(q, p, x):
     """The tip's image x = [u, v] (px)."""
     px, py = _tip(q, p, x.reshape(1, 2), False)  # (dp not wanted: x is not touched)
@@ -140,7 +140,7 @@ def visual_fkine(q, p, x):
     x[1] = p[cam] * c1 / c2 + p[cam + 2]
 
 
-@njit(kt.Q_P_MAT, cache=True, error_model="numpy")
+@njit(kt.Q_P_MAT, cache=True, error_model="numpy", _nrt=False)
 def visual_jacobian(q, p, J):
     """Eq. 97: J_I = Z^-1 L(x) J_m(q) (px/rad), (2, n)."""
     n = q.shape[0]

@@ -35,7 +35,7 @@ def _M(q, p):
     return 4.0 / 3.0 * p[M1] * p[LC1] ** 2 + m22 + p[M2] * p[L1] ** 2 + 2.0 * h * c2, m22 + h * c2, m22
 
 
-@njit(kt.Q_P_MAT, cache=True, error_model="numpy")
+@njit(kt.Q_P_MAT, cache=True, error_model="numpy", _nrt=False)
 def _inertia(q, p, M):
     M[0, 0], M[0, 1], M[1, 1] = _M(q, p)
     M[1, 0] = M[0, 1]
@@ -48,12 +48,12 @@ def _C(q, dq, p):
     return -h * dq[1], -h * (dq[0] + dq[1]), h * dq[0], 0.0
 
 
-@njit(kt.Q_DQ_P_MAT, cache=True, error_model="numpy")
+@njit(kt.Q_DQ_P_MAT, cache=True, error_model="numpy", _nrt=False)
 def _coriolis(q, dq, p, C):
     C[0, 0], C[0, 1], C[1, 0], C[1, 1] = _C(q, dq, p)
 
 
-@njit(kt.Q_P_MAT, cache=True, error_model="numpy")
+@njit(kt.Q_P_MAT, cache=True, error_model="numpy", _nrt=False)
 def _damping(q, p, D):
     # Eq. 4: D = diag(D11, D22)
     D[0, 0] = p[D1]
@@ -72,19 +72,19 @@ def _g(q, p):
     )
 
 
-@njit(kt.Q_P_VEC, cache=True, error_model="numpy")
+@njit(kt.Q_P_VEC, cache=True, error_model="numpy", _nrt=False)
 def _gravity(q, p, g):
     g[0], g[1] = _g(q, p)
 
 
-@njit(kt.Q_P_VEC, cache=True, error_model="numpy")
+@njit(kt.Q_P_VEC, cache=True, error_model="numpy", _nrt=False)
 def _fkine(q, p, x):
     # Eq. 17
     x[0] = p[L1] * math.cos(q[0]) + p[L2] * math.cos(q[0] + q[1])
     x[1] = p[L1] * math.sin(q[0]) + p[L2] * math.sin(q[0] + q[1])
 
 
-@njit(kt.Q_P_MAT, cache=True, error_model="numpy")
+@njit(kt.Q_P_MAT, cache=True, error_model="numpy", _nrt=False)
 def _jacobian(q, p, J):
     # Eq. 18
     s1 = math.sin(q[0])
@@ -123,7 +123,7 @@ def _Y(q, dq, dq_r, ddq_r):
     )
 
 
-@njit(kt.REGRESSOR_SIG, cache=True, error_model="numpy")
+@njit(kt.REGRESSOR_SIG, cache=True, error_model="numpy", _nrt=False)
 def _regressor(q, dq, dq_r, ddq_r, p, Y):
     y = _Y(q, dq, dq_r, ddq_r)
     for i in range(2):
@@ -131,7 +131,7 @@ def _regressor(q, dq, dq_r, ddq_r, p, Y):
             Y[i, j] = y[7 * i + j]
 
 
-@njit(kt.REGRESSOR_PRODUCTS_SIG, cache=True, error_model="numpy")
+@njit(kt.REGRESSOR_PRODUCTS_SIG, cache=True, error_model="numpy", _nrt=False)
 def _regressor_products(q, dq, dq_r, ddq_r, theta, s, p, tau, w):
     # tau = Y theta, w = Y^T s from the closed-form Y (no matrix stored)
     y = _Y(q, dq, dq_r, ddq_r)
@@ -147,7 +147,7 @@ def _regressor_products(q, dq, dq_r, ddq_r, theta, s, p, tau, w):
         w[j] = acc
 
 
-@njit(kt.Q_DQ_U_P_VEC, cache=True, error_model="numpy")
+@njit(kt.Q_DQ_U_P_VEC, cache=True, error_model="numpy", _nrt=False)
 def _forward_dynamics(q, dq, u, p, ddq):
     # Eq. 3 solved for ddq: b = u - g - (C + D) dq, then M ddq = b by Cholesky, the
     # same operations in the same order as the generic M, C, D, g solve the
@@ -176,7 +176,7 @@ def _forward_dynamics(q, dq, u, p, ddq):
     ddq[0] = (w1 - l21 * x2) / l11
 
 
-@njit(kt.Q_DQ_P_VEC, cache=True, error_model="numpy")
+@njit(kt.Q_DQ_P_VEC, cache=True, error_model="numpy", _nrt=False)
 def _bias(q, dq, p, h):
     # C(q, dq) dq + D dq + g
     c11, c12, c21, c22 = _C(q, dq, p)
@@ -185,7 +185,7 @@ def _bias(q, dq, p, h):
     h[1] = c21 * dq[0] + (c22 + p[D2]) * dq[1] + g2
 
 
-@njit(kt.Q_DQ_P_MAT, cache=True, error_model="numpy")
+@njit(kt.Q_DQ_P_MAT, cache=True, error_model="numpy", _nrt=False)
 def _kinematic_regressor(q, dq, p, Yk):
     # Eq. 19: Y_k(q, dq) [L1, L2] = J(q) dq
     s1 = math.sin(q[0])
@@ -198,7 +198,7 @@ def _kinematic_regressor(q, dq, p, Yk):
     Yk[1, 1] = c12 * (dq[0] + dq[1])
 
 
-@njit(kt.Q_P_MAT, cache=True, error_model="numpy")
+@njit(kt.Q_P_MAT, cache=True, error_model="numpy", _nrt=False)
 def _gravity_regressor(q, p, Z):
     # Example 4: Z(q) phi = g(q)
     c12 = math.cos(q[0] + q[1])
@@ -208,7 +208,7 @@ def _gravity_regressor(q, p, Z):
     Z[1, 1] = c12
 
 
-@njit(kt.Q_DQ_V_P_MAT, cache=True, error_model="numpy")
+@njit(kt.Q_DQ_V_P_MAT, cache=True, error_model="numpy", _nrt=False)
 def _kinematic_regressor_dot(q, dq, v, p, W):
     # d/dt of Y_k(q, v) (Eq. 19) along dq, with v held: used by the d/dt J^-1 of Eq. 84
     s1 = math.sin(q[0])
@@ -223,7 +223,7 @@ def _kinematic_regressor_dot(q, dq, v, p, W):
     W[1, 1] = -s12 * w12 * v12
 
 
-@njit(kt.ESTIMATED_JACOBIAN_SIG, cache=True, error_model="numpy")
+@njit(kt.ESTIMATED_JACOBIAN_SIG, cache=True, error_model="numpy", _nrt=False)
 def _estimated_jacobian(q, dq, thk, dthk, p, Jh, Jd):
     # Ĵ e_j = Y_k(q, e_j) theta_k and its rate Ydot_k(q, dq; e_j) theta_k + Y_k(q, e_j)
     # theta_k' (Eq. 19, 84), column by column, the sums in the order k = 0, 1
