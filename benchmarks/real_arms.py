@@ -3,7 +3,9 @@ measured in the same run.
 
 1. Panda and UR5 Slotine-Li, 10 s at 1 kHz (sample-and-hold, RK4 on the plant)
    against the NumPy + Pinocchio loop (``aba`` plant, Pinocchio's regressor in the law).
-2. The Panda step API (Slotine-Li, adaptive Jacobian): median and p99 per step.
+2. The Panda step API (Slotine-Li, adaptive Jacobian): median and p99 per step, and
+   the floor of any Slotine-Li step here (the call from Python, two Newton-Euler
+   passes at Pinocchio's C++ speed).
 3. One Panda closed-loop right-hand side (plant + Slotine-Li law) per evaluation,
    beside Pinocchio's ``aba`` and ``rnea`` per call from Python.
 4. A 7-DOF ``simulate_batch`` (1000 Panda runs) against the same runs one by one.
@@ -182,7 +184,8 @@ def step_floor(r):
     """What any Slotine-Li step on the Panda must cost here: the call from Python
     into compiled code (an empty function with the step kernel's 7 arguments), and
     Y theta plus Y^T s, each at least one Newton-Euler pass, timed as Pinocchio's
-    C++ rnea (the Panda's call minus a 1-joint model's call: the binding's own cost)."""
+    C++ rnea (the Panda's call minus a 1-joint model's call, which is the binding's
+    own cost and one joint's work: so a little under the truth, as a floor should be)."""
     q = np.zeros(r.n)
     e = np.zeros(3)
     _empty_step(0.0, q, q, e, e, True, q)
@@ -197,9 +200,11 @@ def step_floor(r):
     rng = np.random.default_rng(0)
     qq, vv, aa = (rng.standard_normal(r.n) for _ in range(3))
     rnea = _median_call(pin.rnea, model, data, qq, vv, aa) - _median_call(pin.rnea, one, one_data, z1, z1, z1)
+    floor = call + 2 * rnea
+    side = "below" if floor > 4.0 else "above"
     print(f"  floor of a Slotine-Li step here: the Python-to-compiled call {call:.2f} us + 2 "
-          f"Newton-Euler passes at Pinocchio's C++ speed (2 x {rnea:.2f} us) = "
-          f"{call + 2 * rnea:.2f} us (the 4 us target is below it)")  # fmt: skip
+          f"Newton-Euler passes at Pinocchio's C++ speed (2 x {rnea:.2f} us) = {floor:.2f} us "
+          f"(the 4 us target is {side} it by {abs(4.0 - floor):.2f} us)")  # fmt: skip
 
 
 def rhs_cost():
