@@ -2,8 +2,9 @@
 
 Every robot model, control law, Lyapunov function and reference is a plain
 ``@njit(SIGNATURE, cache=True, error_model="numpy")`` function with one of the signatures below
-(the built-in laws, models and references add ``_nrt=False``: no reference counting,
-so no allocation; docs/architecture.md, "Three details matter for speed").
+(the built-in laws but the visual one, the models and the references add ``_nrt=False``:
+no reference counting, so no allocation; docs/architecture.md, "Three details matter
+for speed").
 The closed-loop integrators take them as *first-class function pointers*
 (``numba.types.FunctionType``), so one cached, compiled integrator serves every
 combination of plant, controller and reference, and a new law needs no
