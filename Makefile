@@ -1,6 +1,8 @@
 # manipctl: the two commands of the quick start, plus benchmarks.
 #   make demo   creates .venv, installs manipctl with every extra, runs `manipctl reproduce`
 #   make test   ruff + the whole pytest suite (installs first)
+#   make test-fast  ruff + the suite without the tests marked slow (the inner loop)
+#   make warmup the kernels compiled ahead of time (manipctl warmup --all)
 #   make bench  speed against baselines measured in the same run
 #   make dist   sdist and wheel into dist/
 #   make docs   the documentation site into docs/_build/html (the gallery run; warnings are errors)
@@ -10,7 +12,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 OUT    ?= results
 
-.PHONY: demo test lint bench docs dist install clean clean-cache
+.PHONY: demo test test-fast warmup lint bench docs dist install clean clean-cache
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -30,6 +32,12 @@ lint: $(STAMP)
 
 test: lint
 	$(BIN)/python -m pytest -q -n 2 --dist loadfile
+
+test-fast: lint
+	$(BIN)/python -m pytest -q -n 2 --dist loadfile -m "not slow"
+
+warmup: $(STAMP)
+	$(BIN)/manipctl warmup --all
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/run.py

@@ -208,6 +208,9 @@ def main(argv=None) -> int:
     import field  # batch throughput and the step API
 
     field.main()
+    import cold  # the first run of each law family with an empty numba cache, beside warm
+
+    cold.main(["--quick"] if quick else [])
     return 0
 
 

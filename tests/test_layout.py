@@ -11,6 +11,7 @@ import pytest
 from numba import njit
 
 import manipctl as mc
+from manipctl import integrators as ig
 from manipctl import kernel_types as kt
 from manipctl.control.joint_space import PD_LAYOUT, PID_LAYOUT
 from manipctl.control.layout import Block, LawLayout
@@ -67,11 +68,12 @@ def _law(law, model, t, q, dq, x, dx, z, ref, gains, mp, work, u, dz):
     law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz)
 
 
-def _call(ctrl, state, gains, work):
+def _call(ctrl, state, gains, work, slots=kt.ALL_SLOTS):
     n = ctrl.model.n
     u, dz = np.empty(n), np.empty(ctrl.nz)
     law = kt.pointer(ctrl.law_kernel, kt.LAW_SIG)
-    _law(law, kt.model_pointers(ctrl.model.kernels), *state, gains, ctrl.model.params, work, u, dz)
+    model = kt.model_pointers(ctrl.model.kernels, slots)
+    _law(law, model, *state, gains, ctrl.model.params, work, u, dz)
     return u, dz
 
 
@@ -111,6 +113,41 @@ def test_every_law_keeps_to_its_declaration(name, ctrl, sc):
             v_exact = ctrl.lyapunov_kernel(*args[:7], ctrl.gains, *args[8:])
             v_pad = ctrl.lyapunov_kernel(*args[:7], padded, *args[8:])
             assert np.isfinite(v_exact) and v_pad == v_exact
+
+
+@pytest.mark.parametrize("name,ctrl,sc", CASES, ids=[c[0] for c in CASES])
+def test_every_law_declares_the_model_kernels_it_calls(name, ctrl, sc):
+    """A run compiles only the model kernels a law and its V declare (kernel(uses=));
+    the other slots hold stand-ins that write NaN. With only the declared slots,
+    the law and V give exactly what they give with the whole model."""
+    state = _state(ctrl, sc)
+    work = [np.full(ctrl.work_size, np.nan) for _ in range(2)]
+    plant_slots, model_slots = ctrl.kernel_slots()
+    assert model_slots != kt.ALL_SLOTS, "a built-in law declares what it calls"
+    full = _call(ctrl, state, ctrl.gains, work[0])
+    declared = _call(ctrl, state, ctrl.gains, work[1], model_slots)
+    for a, b in zip(full, declared, strict=True):
+        assert np.all(np.isfinite(b)) and np.array_equal(a, b)
+    if ctrl.lyapunov_kernel is not None and sc is not None:
+        truth = ctrl.lyapunov_truth(sc.plant)
+        if truth is not None:
+            truth = np.ascontiguousarray(truth, float)
+            v = [ctrl.lyapunov_kernel(*state, ctrl.gains, kt.model_pointers(sc.plant.kernels, s),
+                                      sc.plant.params, truth)
+                 for s in (kt.ALL_SLOTS, ig.PLANT_SLOTS | plant_slots)]  # fmt: skip
+            assert np.isfinite(v[1]) and v[0] == v[1]
+
+
+def test_an_undeclared_model_kernel_gives_nan():
+    """The check above can fail: PD + gravity with its gravity slot left out."""
+    arm = mc.TwoLinkArm()
+    ctrl = mc.PDGravity(arm, 10, 5)
+    state = (0.0, np.array([0.3, 0.2]), np.array([0.1, -0.1]), arm.fkine([0.3, 0.2]),
+             np.zeros(2), np.zeros(0), np.array([1.0, 0.5, 0, 0, 0, 0]))  # fmt: skip
+    u, _ = _call(ctrl, state, ctrl.gains, np.zeros(0), kt.slots("inertia"))
+    assert np.all(np.isnan(u))
+    u, _ = _call(ctrl, state, ctrl.gains, np.zeros(0), kt.slots("gravity"))
+    assert np.all(np.isfinite(u))
 
 
 def test_every_builtin_law_has_a_declaration():

@@ -12,13 +12,15 @@ from .references import Reference
 from .results import SimResult
 from .robots import KernelRobot, Robot, TwoLinkArm
 from .robots.urdf import UrdfRobot
-from .runner import run_scenario
-from .scenarios import ScenarioError, load_scenario
 from .sensors import Sensor
 from .simulate import simulate
 
-#: imported only when first used (MuJoCo, the batch runner, the hardware loop)
+#: imported only when first used (the scenario files and their pydantic models, MuJoCo,
+#: the batch runner, the hardware loop): ``import manipctl`` stays well under a second
 _LAZY = {
+    "run_scenario": ".runner",
+    "load_scenario": ".scenarios",
+    "ScenarioError": ".scenarios",
     "MujocoPlant": ".mujoco_plant",
     "simulate_mujoco": ".mujoco_plant",
     "simulate_batch": ".batch",
@@ -54,8 +56,5 @@ __all__ = [
     "Reference",
     "SimResult",
     "simulate",
-    "run_scenario",
-    "load_scenario",
-    "ScenarioError",
     "InputError",
 ]

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-from scipy.optimize import root
 
 
 def setpoint_offset(plant, model, Kp, q_d, *, desired_gravity: bool = False, tol: float = 1e-14):
@@ -26,6 +25,8 @@ def setpoint_offset(plant, model, Kp, q_d, *, desired_gravity: bool = False, tol
     -------
     (n,) rad, the offset. Raises ``RuntimeError`` if no root is found.
     """
+    from scipy.optimize import root  # here: SciPy's optimizers cost 0.5 s at import
+
     q_d = np.asarray(q_d, dtype=float)
     n = q_d.size
     Kp = np.asarray(Kp, dtype=float) * (np.eye(n) if np.ndim(Kp) == 0 else 1.0)

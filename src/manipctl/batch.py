@@ -18,17 +18,17 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit, prange
+from numba import prange
 
 from . import integrators as ig
 from . import kernel_types as kt
 from .control.base import Controller
 from .errors import InputError
 from .references import Reference
-from .simulate import lyapunov_of, output_arrays, record
+from .simulate import loop_models, lyapunov_of, output_arrays, record
 
 
-@njit(cache=True, inline="always")
+@kt.jit(cache=True, inline="always")
 def _member(b, plant, PP, ctrl, MP, law, G, ref_fn, RP, n, m, nref, ny, Wv, WJ, K7):
     """Member b's closed loop and workspace: views into the stacked arrays."""
     L = ig.Loop(plant, PP[b], ctrl, MP[b], law, G[b], ref_fn, RP[b], n)
@@ -40,7 +40,7 @@ def _member(b, plant, PP, ctrl, MP, law, G, ref_fn, RP, n, m, nref, ny, Wv, WJ, 
     return L, W
 
 
-@njit(parallel=True, cache=True)
+@kt.jit(parallel=True, cache=True)
 def _run_batch(plant, PP, ctrl, MP, law, G, ref_fn, RP, n, m, nref, Y0, t_out, rtol, atol, h_max,
                max_steps, bound, T, Y, S, Wv, WJ, K7):  # fmt: skip
     B = Y0.shape[0]
@@ -56,7 +56,7 @@ def _run_batch(plant, PP, ctrl, MP, law, G, ref_fn, RP, n, m, nref, Y0, t_out, r
         S[b, 3] = rej
 
 
-@njit(parallel=True, cache=True)
+@kt.jit(parallel=True, cache=True)
 def _outputs_batch(plant, PP, ctrl, MP, law, G, ref_fn, RP, n, m, nref, lyap, TR, T, Y, C,
                    Wv, WJ, K7, U, X, DX, REF, DZ, V):  # fmt: skip
     """The output pass of ``simulate.record`` (ig.evaluate_outputs) for every member
@@ -115,9 +115,10 @@ class BatchResult:
         arrays = output_arrays(p0, c0, N, (B,))
         Wv = np.zeros((B, 12, max(ny, nref, m, n, c0.work_size, 1)))
         Wv[:, 11, :] = np.nan  # the law's scratch starts as NaN, as in record
+        plant_model, ctrl_model = loop_models(p0, c0)
         _outputs_batch(
-            kt.model_pointers(p0.kernels), _stack("plant params", [p.params for p in self.plants]),
-            kt.model_pointers(c0.model.kernels),
+            plant_model, _stack("plant params", [p.params for p in self.plants]),
+            ctrl_model,
             _stack("model params", [c.model.params for c in self.controllers]),
             kt.pointer(c0.law_kernel, kt.LAW_SIG), _stack("gains", [c.gains for c in self.controllers]),
             kt.pointer(self.references[0].kernel, kt.REFERENCE_SIG),
@@ -233,9 +234,10 @@ def simulate_batch(
     T = np.zeros((B, n_out + 2))
     Y = np.zeros((B, n_out + 2, ny))
     S = np.zeros((B, 4), dtype=np.int64)
+    plant_model, ctrl_model = loop_models(plants[0], c0)
     _run_batch(
-        kt.model_pointers(plants[0].kernels), _stack("plant params", [p.params for p in plants]),
-        kt.model_pointers(c0.model.kernels), _stack("model params", [c.model.params for c in ctrls]),
+        plant_model, _stack("plant params", [p.params for p in plants]),
+        ctrl_model, _stack("model params", [c.model.params for c in ctrls]),
         kt.pointer(c0.law_kernel, kt.LAW_SIG), _stack("gains", [c.gains for c in ctrls]),
         kt.pointer(refs[0].kernel, kt.REFERENCE_SIG), _stack("reference params", [r.params for r in refs]),
         n, m, nref, Y0, t_grid, float(rtol), float(atol),

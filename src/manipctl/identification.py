@@ -41,7 +41,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from numba import njit
 
 from . import kernel_types as kt
 from .errors import InputError
@@ -66,7 +65,7 @@ STANDARD_NAMES = ("m", "mx", "my", "mz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz
 
 
 # --- the stacked regressor, compiled -------------------------------------------------
-@njit(
+@kt.kernel(
     kt.types.void(
         kt.types.FunctionType(kt.REGRESSOR_SIG), kt.mat, kt.mat, kt.mat, kt.vec, kt.mat
     ),

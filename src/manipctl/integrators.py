@@ -43,7 +43,7 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit, types
+from numba import types
 from numba.extending import typeof_impl
 
 from . import kernel_types as kt
@@ -89,6 +89,10 @@ RK4_A = np.array(
     [[0.0, 0.0, 0.0, 0.0], [0.5, 0.0, 0.0, 0.0], [0.0, 0.5, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]]
 )
 RK4_B = np.array([1 / 6, 1 / 3, 1 / 3, 1 / 6])
+
+
+#: the plant's model kernels that the loops call (the Lyapunov function may add more)
+PLANT_SLOTS = kt.slots("forward_dynamics", "fkine", "jacobian")
 
 
 # --- the two bundles ----------------------------------------------------------
@@ -175,14 +179,14 @@ _FAST = {"cache": True, "error_model": "numpy", "_nrt": False}
 _ENTRY = {**_FAST, "nogil": True}
 
 
-@njit(cache=True, inline="always")
+@kt.jit(cache=True, inline="always")
 def _forward_dynamics(L, W):
     """Eq. 3 solved for W.ddq by the plant's own kernel at W.q, W.dq and torque W.u
     (NaN where M is not positive definite: the step then fails as diverged)."""
     L.plant[kt.FORWARD_DYNAMICS](W.q, W.dq, W.u, L.pp, W.ddq)
 
 
-@njit(cache=True, inline="always")
+@kt.jit(cache=True, inline="always")
 def _unpack(y, L, W):
     """W.q, W.dq, W.z <- the blocks of y."""
     n = L.n
@@ -193,7 +197,7 @@ def _unpack(y, L, W):
         W.z[i] = y[2 * n + i]
 
 
-@njit(cache=True, inline="always")
+@kt.jit(cache=True, inline="always")
 def _task_velocity(L, W):
     """W.dx <- J(q) dq with the plant's Jacobian at W.q (J into W.J)."""
     L.plant[kt.JACOBIAN](W.q, L.pp, W.J)
@@ -204,7 +208,7 @@ def _task_velocity(L, W):
         W.dx[i] = s
 
 
-@njit(cache=True, inline="always")
+@kt.jit(cache=True, inline="always")
 def _measure(y, L, W):
     """Unpack y into W.q, W.dq, W.z and take the true measurement x = h(q),
     dx = J(q) dq (skipped by a workspace with m = 0: laws that do not read x)."""
@@ -214,7 +218,7 @@ def _measure(y, L, W):
         _task_velocity(L, W)
 
 
-@njit(cache=True, inline="always")
+@kt.jit(cache=True, inline="always")
 def _law_at(t, y, L, W):
     """The reference and the law at (t, y): W.u and W.dz filled."""
     _measure(y, L, W)
@@ -222,7 +226,7 @@ def _law_at(t, y, L, W):
     L.law(t, W.q, W.dq, W.x, W.dx, W.z, W.ref, L.gains, L.ctrl, L.mp, W.w, W.u, W.dz)
 
 
-@njit(cache=True, inline="always")
+@kt.jit(cache=True, inline="always")
 def controller_period(t, h, q, dq, x, dx, z, law, ctrl, mp, gains, ref_fn, rp, ref, w, u, dz):
     """One period of a digital controller (a periodic discrete update): the
     reference at t, the law on the measurement (q, dq, x, dx), and z advanced by
@@ -235,7 +239,7 @@ def controller_period(t, h, q, dq, x, dx, z, law, ctrl, mp, gains, ref_fn, rp, r
         z[i] += h * dz[i]
 
 
-@njit(cache=True, inline="always")
+@kt.kernel(None, **_FAST)  # a call, not inlined: the adaptive loop calls it at three places
 def _closed_loop(t, y, L, W, dy):
     """dy/dt of the closed loop: [dq, ddq (Eq. 3), dz (the law)]."""
     n = L.n
@@ -248,7 +252,7 @@ def _closed_loop(t, y, L, W, dy):
         dy[2 * n + i] = W.dz[i]
 
 
-@njit(cache=True, inline="always")
+@kt.kernel(None, **_FAST)
 def _held_plant(t, y, L, W, dy):
     """dy/dt with u (W.u) held and z frozen (sample-and-hold)."""
     n = L.n
@@ -263,7 +267,7 @@ def _held_plant(t, y, L, W, dy):
         dy[i] = 0.0
 
 
-@njit(cache=True, inline="always")
+@kt.jit(cache=True, inline="always")
 def _stages(A, C, t, y, h, L, W, f):
     """Stages 1.. of an explicit Runge-Kutta tableau (A, C) of dy/dt = f: W.K[s] =
     f(t + C[s] h, y + h sum_{j<s} A[s, j] K[j]), with W.K[0] given. The last
@@ -285,14 +289,14 @@ def _stages(A, C, t, y, h, L, W, f):
         f(t + C[s] * h, y_stage, L, W, K[s])
 
 
-@njit(cache=True, inline="always")
+@kt.jit(cache=True, inline="always")
 def _copy(src, dst):
     """dst[:] = src, written out: slice assignment needs numba's runtime."""
     for i in range(src.shape[0]):
         dst[i] = src[i]
 
 
-@njit(cache=True, inline="always")
+@kt.jit(cache=True, inline="always")
 def _out_of_bounds(y, bound):
     for i in range(y.shape[0]):
         v = y[i]
@@ -301,7 +305,7 @@ def _out_of_bounds(y, bound):
     return False
 
 
-@njit(cache=True, inline="always")
+@kt.jit(cache=True, inline="always")
 def _rms_norm(v, y, rtol, atol):
     """sqrt(mean((v_i / (atol + rtol |y_i|))^2))."""
     acc = 0.0
@@ -315,7 +319,7 @@ _SIM_RET = types.UniTuple(kt.i8, 4)
 ADAPTIVE_SIG = _SIM_RET(LOOP, WORK, kt.vec, kt.vec, kt.f8, kt.f8, kt.f8, kt.i8, kt.f8, kt.vec, kt.mat)
 
 
-@njit(ADAPTIVE_SIG, **_ENTRY)
+@kt.kernel(ADAPTIVE_SIG, **_ENTRY)
 def integrate_adaptive(L, W, y0, t_out, rtol, atol, h_max, max_steps, bound, T_out, Y_out):
     """Dormand-Prince 5(4) from y0 over the grid t_out (module docstring)."""
     ny = y0.shape[0]
@@ -417,7 +421,7 @@ def integrate_adaptive(L, W, y0, t_out, rtol, atol, h_max, max_steps, bound, T_o
     return status, count, n_steps, n_rej
 
 
-@njit(cache=True, inline="always")
+@kt.jit(cache=True, inline="always")
 def _rk4_step(t, y, h, L, W, f):
     """One RK4 step of dy/dt = f in place on y (the RK4 tableau): f is
     :func:`_closed_loop` (the law at every stage) or :func:`_held_plant`
@@ -432,7 +436,7 @@ def _rk4_step(t, y, h, L, W, f):
         y[i] += h * acc
 
 
-@njit(cache=True, inline="always")
+@kt.jit(cache=True, inline="always")
 def _sense(k, y, L, W, sensor, noise, hist, sb):
     """Sample k of the sensor (module sensors): W.q, W.dq, W.z unpacked from y and
     W.x, W.dx what the sensor reports (delayed, noisy, the chosen velocity estimate)."""
@@ -466,14 +470,14 @@ def _sense(k, y, L, W, sensor, noise, hist, sb):
                     dx[i] = sb[2 * m + i]
 
 
-@njit(cache=True, inline="always")
+@kt.jit(cache=True, inline="always")
 def _NO_SENSOR(W, Y_out):
     """Stand-ins for the sensor arrays of :func:`_fixed` when there is no sensor
     (never read; this code may not allocate)."""
     return W.ref, Y_out, Y_out, W.ref, Y_out, Y_out, Y_out
 
 
-@njit(**_FAST)
+@kt.kernel(None, **_FAST)  # hold, use_sensor: runtime flags, one compilation
 def _fixed(L, W, y0, t_out, h, substeps, every, bound, T_out, Y_out, hold,
            use_sensor, sensor, noise, hist, sb, U_rec, XM, DXM):  # fmt: skip
     """The fixed-step loop of all three schemes. ``hold``: one
@@ -542,7 +546,7 @@ def _fixed(L, W, y0, t_out, h, substeps, every, bound, T_out, Y_out, hold,
 FIXED_SIG = _SIM_RET(LOOP, WORK, kt.vec, kt.vec, kt.f8, kt.i8, kt.i8, kt.f8, kt.vec, kt.mat)
 
 
-@njit(FIXED_SIG, **_ENTRY)
+@kt.kernel(FIXED_SIG, **_ENTRY)
 def integrate_rk4(L, W, y0, t_out, h, substeps, every, bound, T_out, Y_out):
     """Fixed-step RK4 of the whole closed loop, step h; a sample every ``every``
     steps. (``substeps`` is unused here; the signature is shared with zoh.)"""
@@ -550,7 +554,7 @@ def integrate_rk4(L, W, y0, t_out, h, substeps, every, bound, T_out, Y_out):
                   *_NO_SENSOR(W, Y_out))  # fmt: skip
 
 
-@njit(FIXED_SIG, **_ENTRY)
+@kt.kernel(FIXED_SIG, **_ENTRY)
 def integrate_zoh(L, W, y0, t_out, h, substeps, every, bound, T_out, Y_out):
     """Sample-and-hold at period h: one :func:`controller_period` per sample, u
     held, the plant by ``substeps`` RK4 steps."""
@@ -570,7 +574,7 @@ SENSOR_SIG = _SIM_RET(
 )
 
 
-@njit(SENSOR_SIG, **_ENTRY)
+@kt.kernel(SENSOR_SIG, **_ENTRY)
 def integrate_zoh_sensor(L, W, y0, t_out, h, substeps, every, bound, T_out, Y_out,
                          sensor, noise, hist, sb, U_rec, XM, DXM):  # fmt: skip
     """Sample-and-hold at period h with the law fed by a sensor (module sensors):
@@ -583,7 +587,7 @@ def integrate_zoh_sensor(L, W, y0, t_out, h, substeps, every, bound, T_out, Y_ou
                   sensor, noise, hist, sb, U_rec, XM, DXM)  # fmt: skip
 
 
-@njit(kt.LYAPUNOV_SIG, cache=True, error_model="numpy")
+@kt.kernel(kt.LYAPUNOV_SIG, uses=(), cache=True, error_model="numpy")
 def no_lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth):
     """Stand-in for a controller without a Lyapunov function."""
     return np.nan
@@ -593,7 +597,7 @@ OUTPUTS_SIG = types.void(LOOP, WORK, kt.LYAPUNOV, kt.vec, kt.vec, kt.mat, kt.i8,
                          kt.mat, kt.mat, kt.mat, kt.mat, kt.mat, kt.vec)  # fmt: skip
 
 
-@njit(OUTPUTS_SIG, **_FAST)
+@kt.kernel(OUTPUTS_SIG, **_FAST)
 def evaluate_outputs(L, W, lyap, truth, T, Y, count, U, X, DX, REF, DZ, V):
     """At each recorded sample, recompute the reference, the true measurement, the
     torque and dz (the law at the recorded state, so u is exactly consistent), and

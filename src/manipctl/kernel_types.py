@@ -1,10 +1,12 @@
-"""The numba signatures of the compiled contracts.
+"""The numba signatures of the compiled contracts, and the one way a kernel declares its own.
 
 Every robot model, control law, Lyapunov function and reference is a plain
-``@njit(SIGNATURE, cache=True, error_model="numpy")`` function with one of the signatures below
-(the built-in laws but the visual one, the models and the references add ``_nrt=False``:
-no reference counting, so no allocation; docs/architecture.md, "Three details matter
-for speed").
+``@kernel(SIGNATURE, cache=True, error_model="numpy")`` function with one of the signatures
+below (the built-in laws but the visual one, the models and the references add
+``_nrt=False``: no reference counting, so no allocation; docs/architecture.md, "Three
+details matter for speed"). :func:`kernel` records the signature and compiles it the
+first time the kernel is needed (a pointer, a call, a caller being compiled), into
+numba's on-disk cache: importing manipctl compiles nothing.
 The closed-loop integrators take them as *first-class function pointers*
 (``numba.types.FunctionType``), so one cached, compiled integrator serves every
 combination of plant, controller and reference, and a new law needs no
@@ -44,10 +46,18 @@ arm) computes them from those.
 
 from __future__ import annotations
 
+import math
+import os
+import sys
+import threading
 import warnings
+from contextlib import contextmanager
 
-from numba import types
+from numba import njit, types
+from numba.core import event
+from numba.core.compiler_lock import global_compiler_lock
 from numba.core.errors import NumbaExperimentalFeatureWarning
+from numba.core.registry import CPUDispatcher
 from numba.core.types.function_type import WrapperAddressProtocol
 from numba.experimental.function_type import _get_wrapper_address
 from numba.extending import typeof_impl
@@ -55,6 +65,183 @@ from numba.extending import typeof_impl
 # First-class function types are marked experimental in numba, but they are the
 # mechanism that lets one cached integrator call any kernel; silence the notice.
 warnings.filterwarnings("ignore", category=NumbaExperimentalFeatureWarning)
+
+
+# --- declared kernels, compiled on first use ---------------------------------------
+class LazyCacheDispatcher(CPUDispatcher):
+    """numba's dispatcher with ``cache=True`` taking effect at the first compilation:
+    numba opens (and creates) its cache folder when a function is decorated, so
+    ``import manipctl`` would write into an empty cache without compiling anything."""
+
+    def compile(self, sig):
+        if self.__dict__.get("_cache_later"):
+            with global_compiler_lock:
+                if self.__dict__.get("_cache_later"):
+                    self.enable_caching()
+                    self._cache_later = False
+        return super().compile(sig)
+
+
+def jit(**options):
+    """``@njit(**options)`` whose ``cache=True`` opens numba's on-disk cache at the
+    first compilation, not at import (every compiled function of the package)."""
+    cache = bool(options.pop("cache", False))
+
+    def wrap(fn):
+        disp = njit(**options)(fn)
+        disp.__class__ = LazyCacheDispatcher
+        disp._cache_later = cache
+        return disp
+
+    return wrap
+
+
+class DeclaredKernel(LazyCacheDispatcher):
+    """A numba dispatcher whose one signature is declared at decoration and compiled
+    the first time it is needed: called from Python, typed by a caller being
+    compiled, or asked for its address (:func:`pointer`). It then behaves exactly as
+    ``@njit(SIG)``: that signature only (a literal or an int argument is converted to
+    it, never a specialization of its own), loaded from numba's on-disk cache when
+    it is there."""
+
+    def ensure_compiled(self, args=None):
+        """Compile (or load from the cache) the declared signature; returns self. A
+        helper declared without one (``kernel(None)``) takes ``args``, its first
+        caller's argument types with literals widened."""
+        if not self._can_compile:
+            return self
+        with global_compiler_lock:  # threads: one compiles, the others then find it done
+            if self._can_compile:
+                sig = self.declared_signature
+                if sig is None:
+                    if args is None:
+                        return self  # typed by its first caller
+                    sig = tuple(types.unliteral(a) for a in args)
+                self.compile(sig)
+                self.disable_compile()
+        return self
+
+    def get_call_template(self, args, kws):  # a compiled caller types a call to this
+        if self._can_compile and self.declared_signature is None:
+            args = self._compiler.fold_argument_types(args, kws)[1]
+            kws = {}
+        self.ensure_compiled(args)
+        return super().get_call_template(args, kws)
+
+    def get_compile_result(self, sig):  # a function pointer's address
+        self.ensure_compiled()
+        return super().get_compile_result(sig)
+
+    def _compile_for_args(self, *args, **kws):  # the first call from Python
+        if self.declared_signature is None:  # a helper called from Python first
+            with global_compiler_lock:
+                if not self._can_compile:
+                    return self  # another thread compiled it meanwhile
+                entry = super()._compile_for_args(*args, **kws)
+                self.disable_compile()
+            return entry
+        self.ensure_compiled()
+        # numba calls what this returns; compilation is now off, so calling the
+        # dispatcher again runs the declared signature (or raises numba's TypeError)
+        return self
+
+
+#: every declared kernel, in the order of its module's import (``compile_all``)
+DECLARED: list = []
+
+
+def kernel(sig, uses=None, **options):
+    """``@kernel(SIG, cache=True, ...)``: ``@njit(SIG, **options)`` compiled on first use.
+
+    ``sig`` is a numba signature (e.g. :data:`LAW_SIG`); ``options`` are numba's jit
+    options. The kernel compiles its one declared signature when it is first needed
+    and never another, so a flag passed as a literal ``True`` converts to the
+    declared ``boolean`` instead of compiling a copy of the function.
+
+    ``uses``: for a law or a Lyapunov function, the model kernels it calls (names of
+    ``MODEL_KERNELS``, with those of every helper it calls): a run compiles those and
+    fills the other slots of the model tuple with :func:`unused_kernel` stand-ins.
+    Undeclared (``None``): every slot.
+
+    ``sig=None`` declares a compiled helper (called only from other kernels) whose
+    one signature is its first caller's argument types, literals widened: a flag
+    passed as ``True`` by one caller and ``False`` by another is one compilation with
+    a runtime branch, not two copies."""
+
+    if sig is None:  # never a function pointer: no C entry point to build
+        options = {"no_cfunc_wrapper": True, **options}
+
+    cache = bool(options.pop("cache", False))
+
+    def wrap(fn):
+        disp = njit(**options)(fn)
+        disp.__class__ = DeclaredKernel
+        disp._cache_later = cache
+        disp.declared_signature = sig
+        disp.model_slots = ALL_SLOTS if uses is None else slots(*uses)
+        if sig is not None:
+            DECLARED.append(disp)
+        return disp
+
+    return wrap
+
+
+def compile_all(progress=None) -> int:
+    """Compile (or load from the cache) every declared kernel of the imported modules;
+    returns how many. ``progress(i, total, name)`` is called before each."""
+    todo = list(DECLARED)
+    for i, disp in enumerate(todo):
+        if progress is not None:
+            progress(i, len(todo), f"{disp.py_func.__module__}.{disp.py_func.__qualname__}")
+        disp.ensure_compiled()
+    return len(todo)
+
+
+# --- saying so when a run compiles --------------------------------------------------
+_local = threading.local()
+_noticed: set = set()
+_notice_lock = threading.Lock()
+
+
+@contextmanager
+def first_use(what: str):
+    """Inside, the first kernel that numba actually compiles (not loaded from its
+    cache) prints one line on stderr naming ``what`` (e.g. "Slotine-Li"), once per
+    process and ``what``. ``MANIPCTL_QUIET_COMPILE=1`` silences it."""
+    previous = getattr(_local, "what", None)
+    _local.what = what
+    try:
+        yield
+    finally:
+        _local.what = previous
+
+
+class _CompileListener(event.Listener):
+    def on_start(self, ev):
+        if os.environ.get("MANIPCTL_QUIET_COMPILE"):
+            return
+        what = getattr(_local, "what", None)
+        module = getattr(ev.data["dispatcher"].py_func, "__module__", None) or ""
+        if what is None and not module.startswith("manipctl"):
+            return  # someone else's function, compiled outside a manipctl run
+        with _notice_lock:
+            if what in _noticed:
+                return
+            _noticed.add(what)
+        kernels = f"the {what} kernels for their first run" if what else "kernels on first use"
+        print(
+            f"manipctl: compiling {kernels} (once per install: numba caches them on disk; "
+            "`manipctl warmup --all` compiles everything ahead)...",
+            file=sys.stderr,
+            flush=True,
+        )
+
+    def on_end(self, ev):
+        pass
+
+
+event.register("numba:compile", _CompileListener())
+
 
 f8 = types.float64
 i8 = types.int64
@@ -90,6 +277,15 @@ def model_kernels(namespace: dict, prefix: str, count: int = len(MODEL_KERNELS))
     """A robot's kernel tuple in slot order: ``namespace[prefix + name]`` for the
     first ``count`` names of MODEL_KERNELS (e.g. ``model_kernels(globals(), "chain_")``)."""
     return tuple(namespace[prefix + name] for name in MODEL_KERNELS[:count])
+
+#: every slot of the model tuple
+ALL_SLOTS = frozenset(range(len(MODEL_KERNELS)))
+
+
+def slots(*names: str) -> frozenset:
+    """The slots of the model kernels named (names of ``MODEL_KERNELS``)."""
+    return frozenset(MODEL_KERNELS.index(name) for name in names)
+
 
 Q_P_MAT = types.void(vec, vec, mat)  # inertia, damping, jacobian, gravity_regressor
 Q_DQ_P_MAT = types.void(vec, vec, vec, mat)  # coriolis, kinematic_regressor
@@ -182,9 +378,94 @@ def pointer(kernel, sig) -> KernelPointer:
     return ptr
 
 
-def model_pointers(kernels) -> tuple:
-    """The model kernels of a robot as pointers (see the module docstring)."""
-    return tuple(pointer(k, s) for k, s in zip(kernels, MODEL_SIGNATURES, strict=True))
+def model_pointers(kernels, used=ALL_SLOTS) -> tuple:
+    """The model kernels of a robot as pointers (see the module docstring): those of
+    the slots in ``used``; every other slot holds the stand-in of
+    :func:`unused_kernel`, so a run compiles only the kernels it calls."""
+    return tuple(
+        pointer(k if slot in used else unused_kernel(sig), sig)
+        for slot, (k, sig) in enumerate(zip(kernels, MODEL_SIGNATURES, strict=True))
+    )
+
+
+@jit(cache=True, inline="always", _nrt=False)
+def _nan_vec(out):
+    for i in range(out.shape[0]):
+        out[i] = math.nan
+
+
+@jit(cache=True, inline="always", _nrt=False)
+def _nan_mat(out):
+    for i in range(out.shape[0]):
+        for j in range(out.shape[1]):
+            out[i, j] = math.nan
+
+
+_UNUSED_OPTIONS = {"cache": True, "_nrt": False}
+
+
+@kernel(Q_P_MAT, **_UNUSED_OPTIONS)
+def _unused_q_p_mat(q, p, out):
+    _nan_mat(out)
+
+
+@kernel(Q_DQ_P_MAT, **_UNUSED_OPTIONS)
+def _unused_q_dq_p_mat(q, dq, p, out):
+    _nan_mat(out)
+
+
+@kernel(Q_P_VEC, **_UNUSED_OPTIONS)
+def _unused_q_p_vec(q, p, out):
+    _nan_vec(out)
+
+
+@kernel(REGRESSOR_SIG, **_UNUSED_OPTIONS)
+def _unused_regressor(q, dq, dq_r, ddq_r, p, out):
+    _nan_mat(out)
+
+
+@kernel(Q_DQ_V_P_MAT, **_UNUSED_OPTIONS)
+def _unused_q_dq_v_p_mat(q, dq, v, p, out):
+    _nan_mat(out)
+
+
+@kernel(Q_DQ_U_P_VEC, **_UNUSED_OPTIONS)
+def _unused_q_dq_u_p_vec(q, dq, u, p, out):
+    _nan_vec(out)
+
+
+@kernel(Q_DQ_P_VEC, **_UNUSED_OPTIONS)
+def _unused_q_dq_p_vec(q, dq, p, out):
+    _nan_vec(out)
+
+
+@kernel(REGRESSOR_PRODUCTS_SIG, **_UNUSED_OPTIONS)
+def _unused_regressor_products(q, dq, dq_r, ddq_r, theta, s, p, tau, w):
+    _nan_vec(tau)
+    _nan_vec(w)
+
+
+@kernel(ESTIMATED_JACOBIAN_SIG, **_UNUSED_OPTIONS)
+def _unused_estimated_jacobian(q, dq, thk, dthk, p, Jh, Jd):
+    _nan_mat(Jh)
+    _nan_mat(Jd)
+
+
+_UNUSED = {
+    Q_P_MAT: _unused_q_p_mat, Q_DQ_P_MAT: _unused_q_dq_p_mat, Q_P_VEC: _unused_q_p_vec,
+    REGRESSOR_SIG: _unused_regressor, Q_DQ_V_P_MAT: _unused_q_dq_v_p_mat,
+    Q_DQ_U_P_VEC: _unused_q_dq_u_p_vec, Q_DQ_P_VEC: _unused_q_dq_p_vec,
+    REGRESSOR_PRODUCTS_SIG: _unused_regressor_products,
+    ESTIMATED_JACOBIAN_SIG: _unused_estimated_jacobian,
+}  # fmt: skip
+
+
+def unused_kernel(sig):
+    """The stand-in for a model slot that a run does not call: it writes NaN into
+    its outputs, so a law that calls a kernel it did not declare (``kernel(uses=)``)
+    diverges at once instead of reading stale numbers (every built-in law is
+    checked against the full model in tests/test_layout.py)."""
+    return _UNUSED[sig]
 
 
 _BOUND: dict = {}
@@ -199,8 +480,6 @@ def bound_law(law, kernels):
     bound in, a call costs about a microsecond. One compilation (a fraction of a
     second) per (law, robot kernels), kept for the process; not cached on disk.
     """
-    from numba import njit
-
     key = (id(law), tuple(id(k) for k in kernels))
     hit = _BOUND.get(key)
     if hit is not None:

@@ -27,7 +27,8 @@ import numpy as np
 from numba import njit
 
 from . import integrators as ig
-from .control.base import Controller
+from . import kernel_types as kt
+from .control.base import Controller, law_label
 from .control.layout import Block, LawLayout, flag, scalar, start, vec
 from .errors import InputError
 from .references import Reference
@@ -183,12 +184,13 @@ class StepController:
         self._u, self._z, self._work, self._qgood = (blocks[k] for k in ("u", "z", "work", "q_good"))
         self._t_last = STEP_LAYOUT.offsets(dims)[0]["t_last"][0]
         self._empty = np.zeros(controller.model.m)
-        self._step = _compile(controller, reference)
         self._python = controller.speed_note is not None
         self.faults = {name: 0 for name in FAULTS.values()}
         self.last_fault = None
-        self.reset(np.zeros(n), np.zeros(n))
-        self._warm()
+        with kt.first_use(f"{law_label(controller)} step"):  # compiled here, never in the loop
+            self._step = _compile(controller, reference)
+            self.reset(np.zeros(n), np.zeros(n))
+            self._warm()
 
     def _warm(self):
         z = self._empty

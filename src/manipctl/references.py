@@ -16,13 +16,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
 from . import kernel_types as kt
 from .errors import InputError
 
 
-@njit(kt.REFERENCE_SIG, cache=True, error_model="numpy", _nrt=False)
+@kt.kernel(kt.REFERENCE_SIG, cache=True, error_model="numpy", _nrt=False)
 def trig_reference(t, rp, out):
     # rp = [k, n_terms, offset (k), slope (k), (amp (k), omega (k), phase (k)) * n_terms]
     k = int(rp[0])

@@ -16,7 +16,7 @@ import numpy as np
 
 from . import integrators as ig
 from . import kernel_types as kt
-from .control.base import Controller
+from .control.base import Controller, law_label
 from .errors import InputError
 from .references import Reference
 from .results import SimResult, compute_metrics
@@ -42,15 +42,26 @@ def recorded_floats(plant, controller) -> int:
     return 2 * (2 + 2 * n + nz + n + 2 * m + 3 * controller.reference_size() + nz)
 
 
+def loop_models(plant, controller) -> tuple:
+    """(the plant's, the controller model's) kernel tuples as pointers, with the slots
+    the loop, the law and V call (``Controller.kernel_slots``; the rest stand-ins)."""
+    plant_slots, model_slots = controller.kernel_slots()
+    return (
+        kt.model_pointers(plant.kernels, ig.PLANT_SLOTS | plant_slots),
+        kt.model_pointers(controller.model.kernels, model_slots),
+    )
+
+
 def loop_pieces(plant, controller, reference) -> ig.Loop:
     """The closed-loop bundle every compiled loop takes: the plant's and the
     controller's model kernels with their parameters, the law with its gains, the
     reference with its parameters, and n."""
     f = np.ascontiguousarray  # the types ig.LOOP declares
+    plant_model, ctrl_model = loop_models(plant, controller)
     return ig.Loop(
-        kt.model_pointers(plant.kernels),
+        plant_model,
         plant.kernel_params(),  # private copies: the kernels' scratch lives there
-        kt.model_pointers(controller.model.kernels),
+        ctrl_model,
         controller.model.kernel_params(),
         kt.pointer(controller.law_kernel, kt.LAW_SIG),
         f(controller.gains, float),
@@ -122,6 +133,16 @@ def simulate(
     -------
     SimResult
     """
+    with kt.first_use(law_label(controller)):  # the first run that compiles says so
+        return _simulate(plant, controller, reference, q0=q0, dq0=dq0, z0=z0, t_final=t_final,
+                         mode=mode, rtol=rtol, atol=atol, dt_out=dt_out, rate_hz=rate_hz,
+                         substeps=substeps, h_max=h_max, max_steps=max_steps, bound=bound,
+                         name=name, sensor=sensor, progress=progress)  # fmt: skip
+
+
+def _simulate(plant, controller, reference, *, q0, dq0, z0, t_final, mode, rtol, atol, dt_out,
+              rate_hz, substeps, h_max, max_steps, bound, name, sensor, progress) -> SimResult:  # fmt: skip
+    """:func:`simulate`'s body (its arguments checked here)."""
     if not isinstance(plant, KernelRobot):
         raise InputError(f"plant: expected a Robot, got {type(plant).__name__}")
     if not isinstance(controller, Controller):

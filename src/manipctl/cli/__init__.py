@@ -15,14 +15,14 @@ import argparse
 import sys
 
 from ..errors import InputError
-from . import animate, check, compare, identify, reproduce, run, schema, stability, sweep
+from . import animate, check, compare, identify, reproduce, run, schema, stability, sweep, warmup
 from . import list as list_
 from .common import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, Parser, err_console, error
 
 __all__ = ["main", "build_parser", "EXIT_OK", "EXIT_FAILED", "EXIT_BAD_INPUT"]
 
 #: the subcommands, in the order --help lists them
-COMMANDS = (list_, run, reproduce, animate, compare, check, identify, sweep, stability, schema)
+COMMANDS = (list_, run, reproduce, animate, compare, check, identify, sweep, stability, schema, warmup)
 
 
 def build_parser() -> argparse.ArgumentParser:

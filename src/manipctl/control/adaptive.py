@@ -28,7 +28,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
 from .. import kernel_types as kt
 from ..errors import InputError
@@ -115,7 +114,7 @@ RW_KEY, RW_Y, RW_V, RW_W, RW_TAU = DESIRED_REGRESSOR_LAYOUT.work_index("key", "Y
 # shared compiled pieces
 
 
-@njit(cache=True, inline="always")
+@kt.kernel(None, cache=True, error_model="numpy", _nrt=False)  # a call: compiled once
 def _project(theta, tau, gains, a, out):
     """out <- tau projected (smooth box, see the module docstring), with the box of
     the adaptation group whose first header index is ``a``. (Read by offset, not
@@ -144,7 +143,7 @@ def _project(theta, tau, gains, a, out):
         out[i] = d
 
 
-@njit(cache=True, inline="always")
+@kt.jit(cache=True, inline="always")
 def _times(Y, v, out, transpose=False):
     """out <- Y v (the regressor torque of Property 4), or with ``transpose``
     Y^T v (the direction of every gradient update)."""
@@ -156,7 +155,7 @@ def _times(Y, v, out, transpose=False):
         out[i] = acc
 
 
-@njit(cache=True, inline="always")
+@kt.jit(cache=True, inline="always")
 def L_times(gains, a, v, out, sign):
     """out <- sign L v with the L (p, p) of the adaptation group at header index
     ``a``: O(p) when the group says L is diagonal (the same numbers: the dense sum
@@ -174,13 +173,13 @@ def L_times(gains, a, v, out, sign):
         out[i] = sign * acc
 
 
-@njit(cache=True, inline="always")
+@kt.jit(cache=True, inline="always")
 def _minus_L_times(gains, a, v, out):
     """out <- -L v with the L (p, p) of the adaptation group at header index ``a``."""
     L_times(gains, a, v, out, -1.0)
 
 
-@njit(cache=True, inline="always")
+@kt.jit(cache=True, inline="always")
 def _parameter_error(z, truth, gains, a):
     """1/2 (theta - theta^)^T L^-1 (theta - theta^) with the group at index ``a``:
     O(p) when L (so L^-1) is diagonal, the same terms as the dense sum without its
@@ -195,7 +194,7 @@ def _parameter_error(z, truth, gains, a):
     return e
 
 
-@njit(cache=True, inline="always")
+@kt.jit(cache=True, inline="always")
 def _same(a, b, k):
     """Whether a[:k] == b[:k] exactly (NaN never matches)."""
     for i in range(k):
@@ -208,14 +207,14 @@ def _same(a, b, k):
 # adaptive gravity, Eq. 37-38 (gains and work: ADAPTIVE_GRAVITY_LAYOUT)
 
 
-@njit(cache=True, inline="always")
+@kt.jit(cache=True, inline="always")
 def _pd_head(gains):
     """Kp, Kv (flat n x n), alpha, the saturation's kind and level of ``PD_HEAD``."""
     return (vec(gains, gains, H_KP), vec(gains, gains, H_KV), scalar(gains, H_ALPHA),
             integer(gains, H_SAT), scalar(gains, H_LEVEL))  # fmt: skip
 
 
-@njit(cache=True, inline="always")
+@kt.kernel(None, cache=True, error_model="numpy", _nrt=False)  # a call: compiled once
 def _pd_adaptive(q, dq, ref, gains, R, z, v, w, tau, u, dz, a, tracking):
     """The PD + regressor law of Eq. 37-38 (``tracking`` off: e' = dq) and of Eq.
     52-53 (on: e' = dq - dq_d), with the regressor R (n, p) given:
@@ -238,7 +237,7 @@ def _pd_adaptive(q, dq, ref, gains, R, z, v, w, tau, u, dz, a, tracking):
     _project(z, tau, gains, a, dz)
 
 
-@njit(kt.LAW_SIG, cache=True, error_model="numpy", _nrt=False)
+@kt.kernel(kt.LAW_SIG, uses=("gravity_regressor",), cache=True, error_model="numpy", _nrt=False)
 def adaptive_gravity_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
     """Eq. 37: u = -Kv dq - Kp q~ + Z(q) phi^; Eq. 38: phi^' = -L Z^T (dq + alpha s(q~)).
 
@@ -257,7 +256,7 @@ def adaptive_gravity_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz)
                  vec(work, gains, GW_TAU), u, dz, G_L, False)  # fmt: skip
 
 
-@njit(kt.LYAPUNOV_SIG, cache=True, error_model="numpy")
+@kt.kernel(kt.LYAPUNOV_SIG, uses=("inertia", "damping"), cache=True, error_model="numpy")
 def adaptive_gravity_lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth):
     """V = 1/2 dq^T M dq + 1/2 q~^T Kp q~ + alpha s(q~)^T M dq
          + alpha sum_i (Kv_ii + D_ii) S(q~_i) + 1/2 dphi^T L^-1 dphi,
@@ -287,13 +286,13 @@ def adaptive_gravity_lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth):
 # Slotine-Li, Eq. 39-47 (gains and work: SLOTINE_LI_LAYOUT)
 
 
-@njit(cache=True, inline="always")
+@kt.jit(cache=True, inline="always")
 def _sliding(q, dq, ref, gains, work):
     """dq_r, ddq_r and s of Eq. 39-40, in their work blocks (SLOTINE_LI_LAYOUT)."""
     return sliding_at(q, dq, ref, gains, work, S_LAM, SW_DQR, SW_DDQR, SW_S)
 
 
-@njit(cache=True, inline="always")
+@kt.jit(cache=True, inline="always")
 def sliding_at(q, dq, ref, gains, work, i_lam, i_dqr, i_ddqr, i_s):
     """dq_r, ddq_r and s of Eq. 39-40 with lambda and the three work blocks at the
     given header indices (any law that builds on Slotine-Li's sliding variable)."""
@@ -307,7 +306,7 @@ def sliding_at(q, dq, ref, gains, work, i_lam, i_dqr, i_ddqr, i_s):
     return dq_r, ddq_r, s
 
 
-@njit(kt.LAW_SIG, cache=True, error_model="numpy", _nrt=False)
+@kt.kernel(kt.LAW_SIG, uses=("regressor_products",), cache=True, error_model="numpy", _nrt=False)
 def slotine_li_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
     """Eq. 46: u = -Ks s + Y(q, dq, dq_r, ddq_r) theta^; Eq. 47: theta^' = -L Y^T s."""
     n = q.shape[0]
@@ -328,7 +327,7 @@ def slotine_li_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
     _project(z, w, gains, S_L, dz)
 
 
-@njit(kt.LYAPUNOV_SIG, cache=True, error_model="numpy")
+@kt.kernel(kt.LYAPUNOV_SIG, uses=("inertia",), cache=True, error_model="numpy")
 def slotine_li_lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth):
     """Eq. 49: V = 1/2 s^T M(q) s + 1/2 dtheta^T L^-1 dtheta, with the true M and theta."""
     n = q.shape[0]
@@ -343,7 +342,7 @@ def slotine_li_lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth):
 # desired-trajectory regressor, Eq. 52-53 (gains and work: DESIRED_REGRESSOR_LAYOUT)
 
 
-@njit(kt.LAW_SIG, cache=True, error_model="numpy", _nrt=False)
+@kt.kernel(kt.LAW_SIG, uses=("regressor",), cache=True, error_model="numpy", _nrt=False)
 def desired_regressor_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
     """Eq. 52: u = -Kp q~ - Kv q~' + Y_d(q_d, dq_d, ddq_d) theta^;
     Eq. 53: theta^' = -L Y_d^T (q~' + alpha s(q~)).

@@ -24,7 +24,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
 from .. import kernel_types as kt
 from ..errors import InputError
@@ -78,7 +77,7 @@ K_LOWER_K = K_LK + A_LOWER  # a (pk,) block: the size of theta_k^
 )  # fmt: skip
 
 
-@njit(cache=True, inline="always")
+@kt.kernel(None, cache=True, error_model="numpy", _nrt=False)  # a call: compiled once
 def _nullspace(q, gains, psi, dpsi, dq):
     """psi = -k grad h(q), h = 1/2 sum_i w_i (q_i - mid_i)^2 (Eq. 105), and its rate."""
     n = q.shape[0]
@@ -90,7 +89,7 @@ def _nullspace(q, gains, psi, dpsi, dq):
         dpsi[i] = -k * w[i] * dq[i]
 
 
-@njit(cache=True, inline="always")
+@kt.kernel(None, cache=True, error_model="numpy", _nrt=False)  # a call: compiled once
 def _gram(Jh, A):
     """A <- Ĵ Ĵ^T (m, m)."""
     m, n = Jh.shape
@@ -102,25 +101,25 @@ def _gram(Jh, A):
             A[i, j] = acc
 
 
-@njit(cache=True, inline="always")
+@kt.jit(cache=True, inline="always")
 def pinv_scratch(m):
     """Floats of scratch :func:`pinv_rates` needs for an m-row Ĵ."""
     return 2 * m * m + 5 * m
 
 
-@njit(cache=True, inline="always")
+@kt.jit(cache=True, inline="always")
 def rates_scratch(m, n):
     """Floats of scratch :func:`_reference_rates` needs (the work block "rates")."""
     return 2 * m + 2 * n + pinv_scratch(m)
 
 
-@njit(cache=True, inline="always")
+@kt.jit(cache=True, inline="always")
 def _take(scr, o, size):
     """(the view scr[o:o + size], o + size): carving a scratch vector in order."""
     return scr[o : o + size], o + size
 
 
-@njit(cache=True)
+@kt.kernel(None, cache=True)
 def _reference_rates(x, dx, ref, alpha, q, dq, gains, scr, Jh, Jd, dqr, ddqr):
     """dq_r (Eq. 83, or Eq. 105 when n > m) and its exact derivative ddq_r (Eq. 84),
     from Ĵ and its rate Jd = dĴ/dt (the model's ESTIMATED_JACOBIAN kernel).
@@ -157,7 +156,7 @@ def _reference_rates(x, dx, ref, alpha, q, dq, gains, scr, Jh, Jd, dqr, ddqr):
     return pinv_rates(Jh, Jd, xr, xrr, psi, dpsi, dqr, ddqr, rest)
 
 
-@njit(cache=True, inline="always")
+@kt.kernel(None, cache=True, error_model="numpy", _nrt=False)  # a call: compiled once
 def pinv_rates(Jh, Jd, xr, xrr, psi, dpsi, dqr, ddqr, scr):
     """The redundant reference velocity (Eq. 105) and its exact derivative, for any
     law with an estimated Jacobian Ĵ (m, n), n > m, and its rate Jd = dĴ/dt:
@@ -215,7 +214,11 @@ def pinv_rates(Jh, Jd, xr, xrr, psi, dpsi, dqr, ddqr, scr):
     return ok
 
 
-@njit(kt.LAW_SIG, cache=True, error_model="numpy", _nrt=False)
+@kt.kernel(
+    kt.LAW_SIG,
+    uses=("kinematic_regressor", "estimated_jacobian", "regressor_products"),
+    cache=True, error_model="numpy", _nrt=False,
+)
 def adaptive_jacobian_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
     """Eq. 90-92 with Eq. 78-85 (Eq. 105 for n > m; module docstring).
     z = [theta_k^ (pk), theta_d^ (pd)]; gains and work: ADAPTIVE_JACOBIAN_LAYOUT."""
@@ -272,7 +275,7 @@ def adaptive_jacobian_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz
             u[k] = math.nan
 
 
-@njit(kt.LYAPUNOV_SIG, cache=True, error_model="numpy")
+@kt.kernel(kt.LYAPUNOV_SIG, uses=("estimated_jacobian", "inertia"), cache=True, error_model="numpy")
 def adaptive_jacobian_lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth):
     """Eq. 94: V = 1/2 s^T M s + 1/2 dtheta_d^T L_d^-1 dtheta_d
     + 1/2 dtheta_k^T L_k^-1 dtheta_k + 1/2 x~^T (Kp + alpha Kv) x~ (true M, theta),

@@ -34,7 +34,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
 from .. import kernel_types as kt
 from ..errors import InputError
@@ -58,7 +57,7 @@ SINGULAR_TOL = 1e-9
 SINGULAR_FLAG = "singular"
 
 
-@njit(cache=True, inline="always")
+@kt.kernel(None, cache=True, error_model="numpy", _nrt=False)  # a call: compiled once
 def lu_solve(A, b, k, x):
     """Solve A[:k, :k] x = b[:k] by Gaussian elimination with partial pivoting, in
     place (A and b are overwritten). Returns False when a pivot falls below
@@ -101,7 +100,7 @@ def lu_solve(A, b, k, x):
     return True
 
 
-@njit(cache=True, inline="always")
+@kt.kernel(None, cache=True, error_model="numpy", _nrt=False)  # a call: compiled once
 def pinv_apply(Jh, v, A, rhs, w, out):
     """out (n) <- Ĵ^+ v: Ĵ^-1 v for n = m, Ĵ^T (Ĵ Ĵ^T)^-1 v for n > m. A (m, m),
     rhs, w (m) are scratch. Returns False if the solve is singular."""
@@ -169,7 +168,11 @@ APPROX_JACOBIAN_LAYOUT = LawLayout(
 )  # fmt: skip
 
 
-@njit(kt.LAW_SIG, cache=True, error_model="numpy", _nrt=False)
+@kt.kernel(
+    kt.LAW_SIG,
+    uses=("gravity", "gravity_regressor", "jacobian"),
+    cache=True, error_model="numpy", _nrt=False,
+)
 def approx_jacobian_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
     """Eq. 55 / 70-71 / 74 / 75-76 (see the module docstring for the options; gains
     and work: APPROX_JACOBIAN_LAYOUT)."""

@@ -31,7 +31,6 @@ evaluated with the true plant; ``truth`` is what ``lyapunov_truth(plant)`` retur
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
 from .. import kernel_types as kt
 from ..errors import InputError
@@ -39,7 +38,7 @@ from ..robots.base import KernelRobot
 from .layout import LawLayout
 
 
-@njit(cache=True, inline="always")
+@kt.jit(cache=True, inline="always")
 def kinetic(plant, pp, q, v):
     """1/2 v^T M(q) v with the plant's own M (the first term of every V here)."""
     n = q.shape[0]
@@ -52,7 +51,7 @@ def kinetic(plant, pp, q, v):
     return e
 
 
-@njit(cache=True, inline="always")
+@kt.jit(cache=True, inline="always")
 def half_quadratic(a, b, K, o):
     """1/2 (b - a)^T K (b - a) for the first len(a) entries, with K (p, p) stored
     row-major at K[o:] (a gain, or an L^-1 for a parameter error)."""
@@ -62,6 +61,11 @@ def half_quadratic(a, b, K, o):
         for j in range(p):
             e += 0.5 * (b[i] - a[i]) * K[o + i * p + j] * (b[j] - a[j])
     return e
+
+
+def law_label(controller) -> str:
+    """How the first-run notice (``kernel_types.first_use``) names a controller's kernels."""
+    return getattr(controller, "name", "") or type(controller).__name__
 
 
 def gain_matrix(name: str, value, n: int, *, allow_zero: bool = False) -> np.ndarray:
@@ -207,6 +211,17 @@ class Controller:
             out[name] = z[..., i : i + size]
             i += size
         return out
+
+    def kernel_slots(self) -> tuple[frozenset, frozenset]:
+        """(the plant's, the model's) model-kernel slots that the Lyapunov function and
+        the law call (their ``kernel(uses=...)``; every slot where undeclared): a run
+        compiles only those (``kernel_types.model_pointers``)."""
+        every = kt.ALL_SLOTS
+        model = getattr(self.law_kernel, "model_slots", every)
+        plant = frozenset()
+        if self.lyapunov_kernel is not None:
+            plant = getattr(self.lyapunov_kernel, "model_slots", every)
+        return plant, model
 
     def law(self, t, q, dq, x, dx, z, ref):
         """Evaluate the compiled law once: returns ``(u (n,) N m, dz (nz,))``.

@@ -41,7 +41,6 @@ the same persistently exciting reference.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
 from .. import kernel_types as kt
 from ..errors import InputError
@@ -82,7 +81,7 @@ CW_YA, CW_YB, CW_YM, CW_Y2, CW_ZERO, CW_UNIT, CW_E, CW_RE, CW_TAU = COMPOSITE_LA
 )
 
 
-@njit(cache=True, inline="always")
+@kt.kernel(None, cache=True, error_model="numpy", _nrt=False)  # a call: compiled once
 def _filter_regressors(q, dq, model, mp, YA, YB, YM, Y2, zero, unit):
     """YM = Y_M(q, dq) (M dq = YM theta) and Y2 = Y_2(q, dq) (-C^T dq + D dq + g)."""
     n, p = YM.shape
@@ -108,7 +107,11 @@ def _filter_regressors(q, dq, model, mp, YA, YB, YM, Y2, zero, unit):
             Y2[k, j] -= acc  # (C^T dq)_k = dq^T C e_k
 
 
-@njit(kt.LAW_SIG, cache=True, error_model="numpy", _nrt=False)
+@kt.kernel(
+    kt.LAW_SIG,
+    uses=("regressor_products", "regressor"),
+    cache=True, error_model="numpy", _nrt=False,
+)
 def composite_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
     """u = -Ks s + Y theta^; theta^' = -L (Y^T s + W^T R (W theta^ - tau_f)), and the
     filters W_a, W_b, tau_f (see the module docstring)."""
@@ -161,7 +164,7 @@ def composite_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
         dz[of + i] = lam_f * (u[i] - z[of + i])
 
 
-@njit(kt.LYAPUNOV_SIG, cache=True, error_model="numpy")
+@kt.kernel(kt.LYAPUNOV_SIG, uses=("inertia",), cache=True, error_model="numpy")
 def composite_lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth):
     """Eq. 49 over the estimate (the filters carry no energy):
     V = 1/2 s^T M s + 1/2 dtheta^T L^-1 dtheta."""

@@ -7,7 +7,6 @@ Gains are full (n, n) matrices, declared in ``PD_LAYOUT`` and ``PID_LAYOUT``.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
 from .. import kernel_types as kt
 from .base import Controller, half_quadratic, kinetic, positive_scalar
@@ -29,7 +28,7 @@ PID_LAYOUT = LawLayout(
 I_KP, I_KI, I_KV, I_SAT, I_LEVEL = PID_LAYOUT.gains_index("Kp", "Ki", "Kv", "saturation", "level")
 
 
-@njit(cache=True, inline="always")
+@kt.jit(cache=True, inline="always")
 def _pd_terms(q, dq, ref, Kp, Kv, u):
     """u <- u - Kp (q - q_d) - Kv dq, with Kp, Kv flat (n*n,) row-major."""
     n = q.shape[0]
@@ -40,14 +39,14 @@ def _pd_terms(q, dq, ref, Kp, Kv, u):
         u[i] -= acc
 
 
-@njit(kt.LAW_SIG, cache=True, error_model="numpy", _nrt=False)
+@kt.kernel(kt.LAW_SIG, uses=("gravity",), cache=True, error_model="numpy", _nrt=False)
 def pd_gravity_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
     """PD plus gravity, Eq. 20: u = -Kv dq - Kp q~ + g^(q) (gains: PD_LAYOUT)."""
     model[kt.GRAVITY](q, mp, u)  # g^(q) from the controller's own model
     _pd_terms(q, dq, ref, vec(gains, gains, KP), vec(gains, gains, KV), u)  # Eq. 20
 
 
-@njit(kt.LAW_SIG, cache=True, error_model="numpy", _nrt=False)
+@kt.kernel(kt.LAW_SIG, uses=("gravity",), cache=True, error_model="numpy", _nrt=False)
 def pd_desired_gravity_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
     """PD plus desired gravity, Eq. 34: u = -Kv dq - Kp q~ + g^(q_d) (gains: PD_LAYOUT)."""
     n = q.shape[0]
@@ -55,13 +54,13 @@ def pd_desired_gravity_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, d
     _pd_terms(q, dq, ref, vec(gains, gains, KP), vec(gains, gains, KV), u)  # Eq. 34
 
 
-@njit(kt.LYAPUNOV_SIG, cache=True, error_model="numpy")
+@kt.kernel(kt.LYAPUNOV_SIG, uses=("inertia",), cache=True, error_model="numpy")
 def pd_lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth):
     """Eq. 22: V = 1/2 dq^T M(q) dq + 1/2 q~^T Kp q~, with the true M."""
     return kinetic(plant, pp, q, dq) + half_quadratic(q, ref, gains, start(gains, KP))
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@kt.kernel(None, cache=True, error_model="numpy", _nrt=False)  # with_gravity: a runtime flag
 def _pid(q, dq, z, ref, gains, model, mp, u, dz, with_gravity):
     # gains: PID_LAYOUT; a saturation code < 0 means the integral of q~ itself
     n = q.shape[0]
@@ -83,13 +82,13 @@ def _pid(q, dq, z, ref, gains, model, mp, u, dz, with_gravity):
         dz[i] = e if kind < 0 else saturate(kind, level, e)
 
 
-@njit(kt.LAW_SIG, cache=True, error_model="numpy", _nrt=False)
+@kt.kernel(kt.LAW_SIG, uses=(), cache=True, error_model="numpy", _nrt=False)
 def pid_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
     """PID, Eq. 35: u = -Kv dq - Kp q~ - Ki int q~ dt. z = int q~ dt."""
     _pid(q, dq, z, ref, gains, model, mp, u, dz, False)  # Eq. 35 (Eq. 36 when saturated)
 
 
-@njit(kt.LAW_SIG, cache=True, error_model="numpy", _nrt=False)
+@kt.kernel(kt.LAW_SIG, uses=("gravity",), cache=True, error_model="numpy", _nrt=False)
 def pid_gravity_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
     """PID plus gravity, Eq. 106: u = -Kv dq - Kp q~ - Ki int q~ dt + g^(q)."""
     _pid(q, dq, z, ref, gains, model, mp, u, dz, True)  # Eq. 106

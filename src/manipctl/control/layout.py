@@ -30,8 +30,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
+from .. import kernel_types as kt
 from ..errors import InputError
 
 KINDS = ("float", "int", "flag")
@@ -152,38 +152,38 @@ class LawLayout:
 
 
 # --- the kernels' side -----------------------------------------------------------
-@njit(cache=True, inline="always")
+@kt.jit(cache=True, inline="always")
 def vec(buf, gains, i):
     """Block i of ``buf`` (gains or work) as a 1-D view, located by the gains header."""
     return buf[int(gains[i]) : int(gains[i + 1])]
 
 
-@njit(cache=True, inline="always")
+@kt.jit(cache=True, inline="always")
 def mat(buf, gains, i, rows, cols):
     """Block i of ``buf`` as a (rows, cols) C-order view (its declared shape)."""
     a = int(gains[i])
     return buf[a : a + rows * cols].reshape((rows, cols))
 
 
-@njit(cache=True, inline="always")
+@kt.jit(cache=True, inline="always")
 def scalar(gains, i):
     """A scalar gains block."""
     return gains[int(gains[i])]
 
 
-@njit(cache=True, inline="always")
+@kt.jit(cache=True, inline="always")
 def integer(gains, i):
     """An "int" gains block (e.g. a saturation code)."""
     return int(gains[int(gains[i])])
 
 
-@njit(cache=True, inline="always")
+@kt.jit(cache=True, inline="always")
 def flag(gains, i):
     """A "flag" gains block: True where packed from True (1.0)."""
     return gains[int(gains[i])] == 1.0
 
 
-@njit(cache=True, inline="always")
+@kt.jit(cache=True, inline="always")
 def start(gains, i):
     """Where block i starts in its buffer (for helpers that read a flat gain, e.g. a
     row-major matrix, at an offset)."""

@@ -18,8 +18,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
+from .. import kernel_types as kt
 from ..errors import InputError
 
 TANH = 0
@@ -27,7 +27,7 @@ FLAT = 1
 KINDS = {"tanh": TANH, "flat": FLAT}
 
 
-@njit(cache=True, error_model="numpy")
+@kt.jit(cache=True, error_model="numpy")
 def saturate(kind, level, phi):
     if kind == TANH:
         return level * math.tanh(phi / level)
@@ -37,7 +37,7 @@ def saturate(kind, level, phi):
     return phi - phi * a / (2.0 * level)
 
 
-@njit(cache=True, error_model="numpy")
+@kt.jit(cache=True, error_model="numpy")
 def saturate_integral(kind, level, phi):
     """S(phi) = int_0^phi s(sigma) d sigma >= 0 (the potential of s, used by V)."""
     a = abs(phi)

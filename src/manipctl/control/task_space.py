@@ -7,7 +7,6 @@ The reference is task-space: ``ref = [x_d (m), dx_d (m), ddx_d (m)]`` in metres.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
 from .. import kernel_types as kt
 from .base import Controller, half_quadratic, kinetic
@@ -21,7 +20,7 @@ KP, KV = TASK_PD_LAYOUT.gains_index("Kp", "Kv")
 W_J = TASK_PD_LAYOUT.work_index("J")
 
 
-@njit(kt.LAW_SIG, cache=True, error_model="numpy", _nrt=False)
+@kt.kernel(kt.LAW_SIG, uses=("gravity", "jacobian"), cache=True, error_model="numpy", _nrt=False)
 def task_pd_gravity_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
     """Task-space PD plus gravity, Eq. 28 (corrected): u = -J^T (Kv x~' + Kp x~) + g^(q).
 
@@ -42,7 +41,7 @@ def task_pd_gravity_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
             u[k] -= J[i, k] * f  # Eq. 28: -J^T f
 
 
-@njit(kt.LYAPUNOV_SIG, cache=True, error_model="numpy")
+@kt.kernel(kt.LYAPUNOV_SIG, uses=("inertia",), cache=True, error_model="numpy")
 def task_pd_lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth):
     """Eq. 30: V = 1/2 dq^T M(q) dq + 1/2 x~^T Kp x~, with the true M."""
     return kinetic(plant, pp, q, dq) + half_quadratic(x, ref, gains, start(gains, KP))

@@ -63,7 +63,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
 from .. import kernel_types as kt
 from ..errors import InputError
@@ -87,7 +86,7 @@ from .layout import Block, LawLayout, flag, scalar, start, vec
 N_CAM = 15
 
 
-@njit(cache=True, inline="always")
+@kt.jit(cache=True, inline="always")
 def _blocks(p):
     """(n, offset of the link lengths, offset of the camera) in a VisualArm's params."""
     n = int(p[p.shape[0] - 1])
@@ -95,7 +94,7 @@ def _blocks(p):
     return n, cam - n, cam
 
 
-@njit(cache=True, inline="always")
+@kt.jit(cache=True, inline="always")
 def _tip(q, p, dp, want_dp):
     """The planar tip (x, y) = sum_i L_i [c_i, s_i], and (if ``want_dp``) dp/dq
     (2, n) into dp: dp/dq_j = sum_{i >= j} L_i [-s_i, c_i]."""
@@ -119,7 +118,7 @@ def _tip(q, p, dp, want_dp):
     return x, y
 
 
-@njit(cache=True, inline="always")
+@kt.jit(cache=True, inline="always")
 def _camera_point(p, x, y):
     """P_c = R [x, y, 0] + t (three numbers)."""
     _, _, cam = _blocks(p)
@@ -130,7 +129,7 @@ def _camera_point(p, x, y):
     )
 
 
-@njit(kt.Q_P_VEC, cache=True, error_model="numpy", _nrt=False)
+@kt.kernel(kt.Q_P_VEC, cache=True, error_model="numpy", _nrt=False)
 def visual_fkine(q, p, x):
     """The tip's image x = [u, v] (px)."""
     px, py = _tip(q, p, x.reshape(1, 2), False)  # (dp not wanted: x is not touched)
@@ -140,7 +139,7 @@ def visual_fkine(q, p, x):
     x[1] = p[cam] * c1 / c2 + p[cam + 2]
 
 
-@njit(kt.Q_P_MAT, cache=True, error_model="numpy", _nrt=False)
+@kt.kernel(kt.Q_P_MAT, cache=True, error_model="numpy", _nrt=False)
 def visual_jacobian(q, p, J):
     """Eq. 97: J_I = Z^-1 L(x) J_m(q) (px/rad), (2, n)."""
     n = q.shape[0]
@@ -335,7 +334,7 @@ def visual_sizes(n: int) -> tuple[int, int]:
     return 6 * n, 2 * n + 1
 
 
-@njit(cache=True, inline="always")
+@kt.jit(cache=True, inline="always")
 def _yz_into(q, out):
     """out <- y_z(q) of Eq. 99 (2n + 1,): Z = y_z^T theta_z."""
     n = q.shape[0]
@@ -347,7 +346,7 @@ def _yz_into(q, out):
     out[2 * n] = 1.0
 
 
-@njit(cache=True)
+@kt.jit(cache=True)
 def _yz(q):
     """y_z(q) of Eq. 99 (2n + 1,), a new array (for Python and the monitors)."""
     out = np.empty(2 * q.shape[0] + 1)
@@ -355,7 +354,7 @@ def _yz(q):
     return out
 
 
-@njit(cache=True, inline="always")
+@kt.jit(cache=True, inline="always")
 def visual_scratch(n, pd):
     """Floats of scratch :func:`_visual_core` needs (the work block "core")."""
     pk, pz = 6 * n, 2 * n + 1
@@ -363,7 +362,7 @@ def visual_scratch(n, pd):
         pinv_scratch(2))  # fmt: skip
 
 
-@njit(cache=True, inline="always")
+@kt.jit(cache=True, inline="always")
 def _w(yz, n, part, i, om, Om):
     """Entry ``part * n + i`` of w(q, v) of the module docstring and its rate with v
     held, from yz = y_z(q) (it holds c_i and s_i), omega_i = v_1 + ... + v_i and
@@ -375,7 +374,7 @@ def _w(yz, n, part, i, om, Om):
     return ci * om, -si * Om * om
 
 
-@njit(cache=True, inline="always")
+@kt.kernel(None, cache=True, error_model="numpy", _nrt=False)  # a call: compiled once
 def _yk_into(x, yz, v, Y):
     """Y_k(x, q, v) (2, 6n) of Eq. 100, with yz = y_z(q)."""
     n = v.shape[0]
@@ -394,7 +393,7 @@ def _yk_into(x, yz, v, Y):
             Y[1, 4 * n + k] = -x[1] * w
 
 
-@njit(cache=True, inline="always")
+@kt.kernel(None, cache=True, error_model="numpy", _nrt=False)  # a call: compiled once
 def _minus_jhat_dot_v(x, dx, yz, dq, v, thk, dthk, acc):
     """acc -= Ĵ' v, where Ĵ' v = Y_k(v) theta_k^' + Ydot_k(v) theta_k^ for a held v.
 
@@ -428,14 +427,14 @@ def _minus_jhat_dot_v(x, dx, yz, dq, v, thk, dthk, acc):
         acc[r] = a
 
 
-@njit(cache=True, inline="always")
+@kt.jit(cache=True, inline="always")
 def _copy_2x2(Jh, A):
     for i in range(2):
         for j in range(2):
             A[i, j] = Jh[i, j]
 
 
-@njit(cache=True, inline="always")
+@kt.kernel(None, cache=True, error_model="numpy", _nrt=False)  # a call: compiled once
 def _reference_velocity(Jh, zh, dzh, xr, xrr, x, dx, yz, dq, thk, dthk, dqr, ddqr, scr):
     """dq_r = Ĵ^+ ẑ dx_r and its exact derivative ddq_r (module docstring); False
     where Ĵ (or Ĵ Ĵ^T) is singular. ``scr``: 8 + 4n + pinv_scratch(2) floats."""
@@ -472,7 +471,7 @@ def _reference_velocity(Jh, zh, dzh, xr, xrr, x, dx, yz, dq, thk, dthk, dqr, ddq
     return pinv_rates(Jh, Jd, r, r2, zero, zero, dqr, ddqr, scr[o:])
 
 
-@njit(cache=True)
+@kt.kernel(None, cache=True)  # want_u: a runtime flag, one compilation
 def _visual_core(q, dq, x, dx, z, ref, gains, model, mp, u, dz, want_u, scr):
     """Everything of Eq. 101-104; returns (ok, ẑ, s (n,)). gains: VISUAL_LAYOUT;
     ``scr`` holds ``visual_scratch(n, p_d)`` floats (nothing is allocated)."""
@@ -595,7 +594,7 @@ def _visual_core(q, dq, x, dx, z, ref, gains, model, mp, u, dz, want_u, scr):
     return ok and zh > 0.0, zh, s
 
 
-@njit(kt.LAW_SIG, cache=True, error_model="numpy")
+@kt.kernel(kt.LAW_SIG, uses=("regressor_products",), cache=True, error_model="numpy")
 def visual_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
     """Eq. 101-104 (module docstring)."""
     ok, zh, s = _visual_core(q, dq, x, dx, z, ref, gains, model, mp, u, dz, True,
@@ -606,7 +605,7 @@ def visual_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
             u[k] = math.nan
 
 
-@njit(kt.LYAPUNOV_SIG, cache=True, error_model="numpy")
+@kt.kernel(kt.LYAPUNOV_SIG, uses=("inertia", "regressor_products"), cache=True, error_model="numpy")
 def visual_lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth):
     """V of the module docstring, with the true M and parameters (truth = [theta_d,
     theta_k, theta_z]); without depth adaptation the theta_z term is left out."""

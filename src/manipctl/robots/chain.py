@@ -50,7 +50,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
 from .. import kernel_types as kt
 
@@ -115,33 +114,33 @@ def finish(core: np.ndarray, n: int, independent=()) -> np.ndarray:
 
 
 # --- views into the scratch ------------------------------------------------------
-@njit(**_INLINE)
+@kt.jit(**_INLINE)
 def _rows(p, slot, n, width):
     a = int(p[SCR]) + slot * n
     return p[a : a + width * n].reshape((n, width))
 
 
-@njit(**_INLINE)
+@kt.jit(**_INLINE)
 def _vector(p, slot, n, size):
     a = int(p[SCR]) + slot * n
     return p[a : a + size]
 
 
-@njit(**_INLINE)
+@kt.jit(**_INLINE)
 def _fixed(p, n, k, size):
     """Fixed scratch (after the per-joint slots) at k."""
     a = int(p[SCR]) + PER_JOINT * n + k
     return p[a : a + size]
 
 
-@njit(**_INLINE)
+@kt.jit(**_INLINE)
 def _frames(p, n):
     """The kinematics in the scratch (after ``_fk``): every joint frame's world
     rotation (n, 9), origin (n, 3), axis (n, 3) and motion subspace (n, 6)."""
     return _rows(p, S_RW, n, 9), _rows(p, S_OW, n, 3), _rows(p, S_ZW, n, 3), _rows(p, S_SJ, n, 6)
 
 
-@njit(**_INLINE)
+@kt.jit(**_INLINE)
 def _pass_rows(p, n):
     """The rows of one Newton-Euler pass (n, 6 each): the velocities V1 and V2, the
     accelerations, the forces and the velocities under s (``_transpose_pass``)."""
@@ -149,24 +148,24 @@ def _pass_rows(p, n):
             _rows(p, S_FC, n, 6), _rows(p, S_SG, n, 6))  # fmt: skip
 
 
-@njit(**_INLINE)
+@kt.jit(**_INLINE)
 def _rate_rows(p, n):
     """Angular velocities (n, 3 each) under v and dq, and the rate of the first."""
     return _rows(p, S_OM, n, 3), _rows(p, S_OQ, n, 3), _rows(p, S_OD, n, 3)
 
 
-@njit(**_INLINE)
+@kt.jit(**_INLINE)
 def _clear(v):
     for k in range(v.shape[0]):
         v[k] = 0.0
 
 
-@njit(**_INLINE)
+@kt.jit(**_INLINE)
 def _parent(p, j):
     return int(p[HDR + STRIDE * j])
 
 
-@njit(**_FAST)
+@kt.kernel(None, **_FAST)
 def _fk(q, p):
     """World rotation (RW, row-major), origin (OW), axis (ZW) and motion subspace
     S_j = (z_j, o_j x z_j) (SJ) of every joint frame; skipped when the scratch
@@ -234,7 +233,7 @@ def _fk(q, p):
 
 
 # --- spatial algebra -----------------------------------------------------------------
-@njit(**_INLINE)
+@kt.jit(**_INLINE)
 def _crm_add(v, m, scale, out):
     """out += scale (v x m) for motions v, m (6,)."""
     out[0] += scale * (v[1] * m[2] - v[2] * m[1])
@@ -245,7 +244,7 @@ def _crm_add(v, m, scale, out):
     out[5] += scale * (v[0] * m[4] - v[1] * m[3] + v[3] * m[1] - v[4] * m[0])
 
 
-@njit(**_INLINE)
+@kt.jit(**_INLINE)
 def _crf_add(v, f, scale, out):
     """out += scale (v x* f) for a motion v and a force f (6,)."""
     out[0] += scale * (v[1] * f[2] - v[2] * f[1] + v[4] * f[5] - v[5] * f[4])
@@ -256,12 +255,12 @@ def _crf_add(v, f, scale, out):
     out[5] += scale * (v[0] * f[4] - v[1] * f[3])
 
 
-@njit(**_INLINE)
+@kt.jit(**_INLINE)
 def _dot6(a, b):
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3] + a[4] * b[4] + a[5] * b[5]
 
 
-@njit(**_INLINE)
+@kt.jit(**_INLINE)
 def _local(R, r, x):
     """A motion x at the world origin, at the joint origin r in the joint frame R:
     (R^T omega, R^T (v_O + omega x r))."""
@@ -279,7 +278,7 @@ def _local(R, r, x):
     )
 
 
-@njit(**_INLINE)
+@kt.kernel(None, **_KERNEL)  # a call: compiled once
 def _inertia_times(th, k, R, r, x, out, scale):
     """out += scale I x: the spatial inertia of the body with parameters th[k:k+10]
     (local, about its joint origin r, frame R) times the motion x (world origin)."""
@@ -307,7 +306,7 @@ def _inertia_times(th, k, R, r, x, out, scale):
     out[5] += scale * f2
 
 
-@njit(**_INLINE)
+@kt.kernel(None, **_KERNEL)  # a call: compiled once
 def _world_inertia(th, k, R, r, out):
     """out (36, row-major 6 x 6) <- the spatial inertia at the world origin of the
     body with parameters th[k:k+10] (local, about its joint origin r, frame R):
@@ -351,7 +350,7 @@ def _world_inertia(th, k, R, r, out):
             out[6 * (3 + a) + 3 + b] = m if a == b else 0.0
 
 
-@njit(**_INLINE)
+@kt.jit(**_INLINE)
 def _times36(A, x, out):
     """out <- A x for A (36, row-major 6 x 6)."""
     for a in range(6):
@@ -359,7 +358,7 @@ def _times36(A, x, out):
                   + A[6 * a + 3] * x[3] + A[6 * a + 4] * x[4] + A[6 * a + 5] * x[5])  # fmt: skip
 
 
-@njit(**_INLINE)
+@kt.kernel(None, **_KERNEL)  # a call: compiled once
 def _grad_add(R, r, x, y, scale, out, k):
     """out[k:k+10] += scale d(x^T I y)/d theta for the body at (R, r): the regressor
     of the pairing of two motions x, y through the body's inertia."""
@@ -383,7 +382,7 @@ def _grad_add(R, r, x, y, scale, out, k):
 BILINEAR, QUADRATIC, STATIC = 0, 1, 2
 
 
-@njit(**_FAST)
+@kt.kernel(None, **_FAST)  # one compilation: its flags are runtime values
 def _motion(p, n, u, w, acc, grav, kind):
     """Forward: V1 = velocities under u, V2 under w, AC the accelerations of the
     bilinear Newton-Euler recursion: a_j = a_p + S_j acc_j + 1/2 (V1_j x S_j w_j +
@@ -411,7 +410,7 @@ def _motion(p, n, u, w, acc, grav, kind):
             _crm_add(A2[j], S[j], 0.5 * u[j], A[j])
 
 
-@njit(**_FAST)
+@kt.kernel(None, **_FAST)  # one compilation: its flags are runtime values
 def _forces(p, n, th, damp, w, tau, kind):
     """Backward, after ``_motion``: f_j = I_j a_j + 1/2 (V1 x* I V2 + V2 x* I V1),
     tau_j = S_j . (sum of f over the subtree of j) (+ theta_d_j w_j when ``damp``),
@@ -444,7 +443,7 @@ def _forces(p, n, th, damp, w, tau, kind):
                 F[par, k] += F[j, k]
 
 
-@njit(**_FAST)
+@kt.kernel(None, **_FAST)
 def _transpose_pass(p, n, s, w, out):
     """After ``_motion``: out (11 n) = Y^T s, the regressor of s^T tau:
     per body sigma_j^T f_j with sigma_j = sigma_p + S_j s_j, i.e.
@@ -469,21 +468,21 @@ def _transpose_pass(p, n, s, w, out):
         out[10 * n + j] = s[j] * w[j]
 
 
-@njit(**_INLINE)
+@kt.jit(**_INLINE)
 def _theta(p, n):
     """The plant's own theta (11 n) in p."""
     a = int(p[THETA])
     return p[a : a + 11 * n]
 
 
-@njit(**_INLINE)
+@kt.jit(**_INLINE)
 def _zeros(p, n):
     z = _vector(p, S_ZV, n, n)
     _clear(z)
     return z
 
 
-@njit(**_INLINE)
+@kt.jit(**_INLINE)
 def _static(q, p, n):
     """The kinematics of q and a pass at rest (gravity only); returns the zeros."""
     _fk(q, p)
@@ -492,7 +491,7 @@ def _static(q, p, n):
     return z
 
 
-@njit(**_INLINE)
+@kt.jit(**_INLINE)
 def _full_theta(p, n, theta):
     """theta in the regressor's parameters (standard, or base) as standard
     parameters with the same torque: the base ones scattered onto their columns."""
@@ -506,7 +505,7 @@ def _full_theta(p, n, theta):
     return th
 
 
-@njit(**_INLINE)
+@kt.jit(**_INLINE)
 def _gather(p, n, full, out):
     """out <- the regressor's columns (standard, or base) of a full (11 n) row."""
     if int(p[REGMODE]) == 0:
@@ -519,7 +518,7 @@ def _gather(p, n, full, out):
 
 
 # --- the Robot contract ----------------------------------------------------------
-@njit(kt.Q_DQ_U_P_VEC, **_KERNEL)
+@kt.kernel(kt.Q_DQ_U_P_VEC, **_KERNEL)
 def chain_forward_dynamics(q, dq, u, p, ddq):
     """Eq. 3 solved for ddq by the articulated-body algorithm (world frame)."""
     n = q.shape[0]
@@ -575,7 +574,7 @@ def chain_forward_dynamics(q, dq, u, p, ddq):
             A[j, k] += S[j, k] * ddq[j]
 
 
-@njit(kt.Q_DQ_P_VEC, **_KERNEL)
+@kt.kernel(kt.Q_DQ_P_VEC, **_KERNEL)
 def chain_bias(q, dq, p, h):
     """h = C(q, dq) dq + D dq + g(q): one Newton-Euler pass."""
     n = q.shape[0]
@@ -584,13 +583,13 @@ def chain_bias(q, dq, p, h):
     _forces(p, n, _theta(p, n), True, dq, h, QUADRATIC)
 
 
-@njit(kt.Q_P_VEC, **_KERNEL)
+@kt.kernel(kt.Q_P_VEC, **_KERNEL)
 def chain_gravity(q, p, g):
     n = q.shape[0]
     _forces(p, n, _theta(p, n), False, _static(q, p, n), g, STATIC)
 
 
-@njit(**_INLINE)
+@kt.jit(**_INLINE)
 def _related(p, i, j):
     """Whether i is j, an ancestor or a descendant of j."""
     a, b = (i, j) if i < j else (j, i)  # a parent's index is below its child's
@@ -599,7 +598,7 @@ def _related(p, i, j):
     return b == a
 
 
-@njit(kt.Q_P_MAT, **_KERNEL)
+@kt.kernel(kt.Q_P_MAT, **_KERNEL)
 def chain_inertia(q, p, M):
     """M(q) by the composite-rigid-body algorithm."""
     n = q.shape[0]
@@ -632,7 +631,7 @@ def chain_inertia(q, p, M):
                 M[i, j] = 0.0
 
 
-@njit(kt.Q_DQ_P_MAT, **_KERNEL)
+@kt.kernel(kt.Q_DQ_P_MAT, **_KERNEL)
 def chain_coriolis(q, dq, p, C):
     """The Christoffel C (Eq. 6): column j = B(dq, e_j) of the bilinear pass."""
     n = q.shape[0]
@@ -652,7 +651,7 @@ def chain_coriolis(q, dq, p, C):
             C[i, j] = col[i]
 
 
-@njit(kt.Q_P_MAT, **_KERNEL)
+@kt.kernel(kt.Q_P_MAT, **_KERNEL)
 def chain_damping(q, p, D):
     n = q.shape[0]
     o = HDR + STRIDE * n
@@ -662,7 +661,7 @@ def chain_damping(q, p, D):
         D[i, i] = p[o + i]
 
 
-@njit(kt.REGRESSOR_PRODUCTS_SIG, **_KERNEL)
+@kt.kernel(kt.REGRESSOR_PRODUCTS_SIG, **_KERNEL)
 def chain_regressor_products(q, dq, dq_r, ddq_r, theta, s, p, tau, w):
     """tau = Y(q, dq, dq_r, ddq_r) theta (one bilinear Newton-Euler pass with the
     inertias of theta) and w = Y^T s (one more pass), Eq. 45, without Y."""
@@ -678,7 +677,7 @@ def chain_regressor_products(q, dq, dq_r, ddq_r, theta, s, p, tau, w):
         _gather(p, n, full, w)
 
 
-@njit(**_FAST)
+@kt.kernel(None, **_FAST)  # one compilation: its flags are runtime values
 def _rows_by_transpose(p, n, w, Y, gravity):
     """After ``_motion``: row k of the regressor is (Y^T e_k)^T, one transpose pass
     per joint. ``gravity``: the (m, m c) columns of every body (Z, n x 4 n); else
@@ -698,7 +697,7 @@ def _rows_by_transpose(p, n, w, Y, gravity):
                 Y[k, 4 * j + c] = full[10 * j + c]
 
 
-@njit(kt.REGRESSOR_SIG, **_KERNEL)
+@kt.kernel(kt.REGRESSOR_SIG, **_KERNEL)
 def chain_regressor(q, dq, dq_r, ddq_r, p, Y):
     """Eq. 45: row k of Y is (Y^T e_k)^T (standard or base parameters)."""
     n = q.shape[0]
@@ -707,7 +706,7 @@ def chain_regressor(q, dq, dq_r, ddq_r, p, Y):
     _rows_by_transpose(p, n, dq_r, Y, False)
 
 
-@njit(kt.Q_P_MAT, **_KERNEL)
+@kt.kernel(kt.Q_P_MAT, **_KERNEL)
 def chain_gravity_regressor(q, p, Z):
     """Z (n, 4 n): g = Z phi with phi = (m, m c) of every body."""
     n = q.shape[0]
@@ -715,7 +714,7 @@ def chain_gravity_regressor(q, p, Z):
 
 
 # --- kinematics ----------------------------------------------------------------------
-@njit(**_INLINE)
+@kt.jit(**_INLINE)
 def _tip(p, n):
     """The tip's world position (3 scalars) and its joint (after ``_fk``)."""
     tj = int(p[TIP])
@@ -729,7 +728,7 @@ def _tip(p, n):
     return x0, x1, x2, tj
 
 
-@njit(**_INLINE)
+@kt.jit(**_INLINE)
 def _task_rows(p):
     """The world axes of the task coordinates (3 for position, else 2)."""
     if int(p[TASK]) == 0:
@@ -737,7 +736,7 @@ def _task_rows(p):
     return int(p[AX0]), int(p[AX1]), -1
 
 
-@njit(kt.Q_P_VEC, **_KERNEL)
+@kt.kernel(kt.Q_P_VEC, **_KERNEL)
 def chain_fkine(q, p, x):
     n = q.shape[0]
     _fk(q, p)
@@ -748,7 +747,7 @@ def chain_fkine(q, p, x):
             x[i] = x0 if a == 0 else (x1 if a == 1 else x2)
 
 
-@njit(kt.Q_P_MAT, **_KERNEL)
+@kt.kernel(kt.Q_P_MAT, **_KERNEL)
 def chain_points(q, p, X):
     """X (n + 1, 3) m: every joint's world origin, then the tip (a skeleton to draw)."""
     n = q.shape[0]
@@ -760,7 +759,7 @@ def chain_points(q, p, X):
     X[n, 0], X[n, 1], X[n, 2], _ = _tip(p, n)
 
 
-@njit(kt.Q_P_MAT, **_KERNEL)
+@kt.kernel(kt.Q_P_MAT, **_KERNEL)
 def chain_jacobian(q, p, J):
     n = q.shape[0]
     _fk(q, p)
@@ -781,7 +780,7 @@ def chain_jacobian(q, p, J):
         k = _parent(p, k)
 
 
-@njit(**_FAST)
+@kt.kernel(None, **_FAST)
 def _omegas(p, n, v, Om):
     """Om_j = the angular velocity of frame j under joint rates v."""
     zw = _frames(p, n)[2]
@@ -791,7 +790,7 @@ def _omegas(p, n, v, Om):
             Om[j, a] = (0.0 if par < 0 else Om[par, a]) + zw[j, a] * v[j]
 
 
-@njit(**_INLINE)
+@kt.kernel(None, **_KERNEL)  # a call: compiled once
 def _kinematic_blocks(p, n, Yk, dot):
     """Y_k (Eq. 16) or, with ``dot``, d/dt Y_k along dq (after ``_omegas`` into OM
     (of v), OQ (of dq) and OD (the rate of OM)): the block of the translation t_i
@@ -835,7 +834,7 @@ def _kinematic_blocks(p, n, Yk, dot):
         k = frame
 
 
-@njit(kt.Q_DQ_P_MAT, **_KERNEL)
+@kt.kernel(kt.Q_DQ_P_MAT, **_KERNEL)
 def chain_kinematic_regressor(q, dq, p, Yk):
     """Y_k(q, v = dq) (m, 3 (n + 1)): J(q) v = Y_k theta_k, theta_k the joint
     translations (each in its parent's frame) and the tip offset."""
@@ -845,7 +844,7 @@ def chain_kinematic_regressor(q, dq, p, Yk):
     _kinematic_blocks(p, n, Yk, False)
 
 
-@njit(kt.Q_DQ_V_P_MAT, **_KERNEL)
+@kt.kernel(kt.Q_DQ_V_P_MAT, **_KERNEL)
 def chain_kinematic_regressor_dot(q, dq, v, p, W):
     """d/dt Y_k(q, v) along dq, v held, in closed form: omega_j(v)' =
     omega_p(v)' + (omega_j(dq) x z_j) v_j and R_f' = [omega_f(dq)]x R_f."""
@@ -865,7 +864,7 @@ def chain_kinematic_regressor_dot(q, dq, v, p, W):
     _kinematic_blocks(p, n, W, True)
 
 
-@njit(kt.ESTIMATED_JACOBIAN_SIG, **_KERNEL)
+@kt.kernel(kt.ESTIMATED_JACOBIAN_SIG, **_KERNEL)
 def chain_estimated_jacobian(q, dq, thk, dthk, p, Jh, Jd):
     """Ĵ(q, theta_k) and its rate in closed form, one sweep. The rotations do not
     depend on the translations theta_k, so Ĵ is the geometric Jacobian of the chain

@@ -23,7 +23,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
 from .. import kernel_types as kt
 from .chain import (
@@ -41,7 +40,7 @@ from .chain import (
 )
 
 
-@njit(cache=True)
+@kt.jit(cache=True)
 def _fk(q, p, Rw, ow, zw):
     """World rotation, origin and axis of every joint frame."""
     n = q.shape[0]
@@ -83,14 +82,14 @@ def _fk(q, p, Rw, ow, zw):
                 Rw[j, a, b] = R0[a, 0] * Rq[0, b] + R0[a, 1] * Rq[1, b] + R0[a, 2] * Rq[2, b]
 
 
-@njit(cache=True, inline="always")
+@kt.jit(cache=True, inline="always")
 def _cross(a, b, out):
     out[0] = a[1] * b[2] - a[2] * b[1]
     out[1] = a[2] * b[0] - a[0] * b[2]
     out[2] = a[0] * b[1] - a[1] * b[0]
 
 
-@njit(cache=True)
+@kt.jit(cache=True)
 def _kin(p, v, acc, grav, ow, zw, om, omd, ao):
     """Angular velocity, angular acceleration and origin acceleration of every body
     (world frame) for joint rates v and accelerations acc; gravity as a base
@@ -124,7 +123,7 @@ def _kin(p, v, acc, grav, ow, zw, om, omd, ao):
             ao[j, a] += t1[a]
 
 
-@njit(cache=True)
+@kt.jit(cache=True)
 def _rnea(q, v, acc, p, grav, tau, Rw, ow, zw):
     """Newton-Euler in the world frame: tau = M acc + C(q, v) v (+ g if grav)."""
     n = q.shape[0]
@@ -196,7 +195,7 @@ def _rnea(q, v, acc, p, grav, tau, Rw, ow, zw):
                 Nm[par, a] += Nm[j, a] + t1[a]
 
 
-@njit(cache=True)
+@kt.jit(cache=True)
 def _regressor_add(p, om, omd, ao, Rw, ow, zw, scale, Y):
     """Y[k, 10 j + c] += scale * z_k . (N_c + (o_j - o_k) x f_c) for the unit
     wrench (f_c, N_c about o_j) of body j's parameter c, over the ancestors k of j."""
@@ -258,7 +257,7 @@ def _regressor_add(p, om, omd, ao, Rw, ow, zw, scale, Y):
             k = int(p[HDR + STRIDE * k])
 
 
-@njit(cache=True)
+@kt.jit(cache=True)
 def _geometry(q, p):
     n = q.shape[0]
     Rw = np.empty((n, 3, 3))
@@ -268,14 +267,14 @@ def _geometry(q, p):
     return Rw, ow, zw
 
 
-@njit(kt.Q_P_VEC, cache=True, error_model="numpy")
+@kt.kernel(kt.Q_P_VEC, cache=True, error_model="numpy")
 def chain_gravity(q, p, g):
     Rw, ow, zw = _geometry(q, p)
     z = np.zeros(q.shape[0])
     _rnea(q, z, z, p, True, g, Rw, ow, zw)
 
 
-@njit(kt.Q_P_MAT, cache=True, error_model="numpy")
+@kt.kernel(kt.Q_P_MAT, cache=True, error_model="numpy")
 def chain_inertia(q, p, M):
     n = q.shape[0]
     Rw, ow, zw = _geometry(q, p)
@@ -295,7 +294,7 @@ def chain_inertia(q, p, M):
             M[j, i] = s
 
 
-@njit(kt.Q_DQ_P_MAT, cache=True, error_model="numpy")
+@kt.kernel(kt.Q_DQ_P_MAT, cache=True, error_model="numpy")
 def chain_coriolis(q, dq, p, C):
     """The Christoffel C (Eq. 6), column by column by polarization."""
     n = q.shape[0]
@@ -321,7 +320,7 @@ def chain_coriolis(q, dq, p, C):
             C[i, j] = (hp[i] - hm[i]) / (4.0 * s)
 
 
-@njit(cache=True)
+@kt.jit(cache=True)
 def _tip(p, Rw, ow, x3):
     """The tip frame's origin (world) and its joint index."""
     tj = int(p[TIP])
@@ -338,7 +337,7 @@ def _tip(p, Rw, ow, x3):
     return tj
 
 
-@njit(cache=True, inline="always")
+@kt.jit(cache=True, inline="always")
 def _select_rows(p, A3, out):
     if int(p[TASK]) == 0:
         for a in range(3):
@@ -350,7 +349,7 @@ def _select_rows(p, A3, out):
             out[1, b] = A3[int(p[AX1]), b]
 
 
-@njit(cache=True, inline="always")
+@kt.jit(cache=True, inline="always")
 def _select_columns(p, n, Yf, Y):
     if int(p[REGMODE]) == 0:
         for i in range(Yf.shape[0]):
@@ -364,7 +363,7 @@ def _select_columns(p, n, Yf, Y):
                 Y[i, c] = Yf[i, src]
 
 
-@njit(kt.Q_P_VEC, cache=True, error_model="numpy")
+@kt.kernel(kt.Q_P_VEC, cache=True, error_model="numpy")
 def chain_fkine(q, p, x):
     Rw, ow, zw = _geometry(q, p)
     x3 = np.empty(3)
@@ -377,7 +376,7 @@ def chain_fkine(q, p, x):
         x[1] = x3[int(p[AX1])]
 
 
-@njit(kt.Q_P_MAT, cache=True, error_model="numpy")
+@kt.kernel(kt.Q_P_MAT, cache=True, error_model="numpy")
 def chain_jacobian(q, p, J):
     n = q.shape[0]
     Rw, ow, zw = _geometry(q, p)
@@ -397,7 +396,7 @@ def chain_jacobian(q, p, J):
     _select_rows(p, J3, J)
 
 
-@njit(kt.REGRESSOR_SIG, cache=True, error_model="numpy")
+@kt.kernel(kt.REGRESSOR_SIG, cache=True, error_model="numpy")
 def chain_regressor(q, dq, dq_r, ddq_r, p, Y):
     """Eq. 45 for the chain (module docstring); in the base parameters when the
     header says so (the columns listed after the damping)."""
@@ -425,7 +424,7 @@ def chain_regressor(q, dq, dq_r, ddq_r, p, Y):
     _select_columns(p, n, Yf, Y)
 
 
-@njit(kt.Q_P_MAT, cache=True, error_model="numpy")
+@kt.kernel(kt.Q_P_MAT, cache=True, error_model="numpy")
 def chain_gravity_regressor(q, p, Z):
     """Z (n, 4 n): g = Z phi with phi = (m, m c) of every body (the inertia and
     damping columns of the regressor vanish at rest)."""
@@ -444,7 +443,7 @@ def chain_gravity_regressor(q, p, Z):
                 Z[i, 4 * j + c] = Yf[i, 10 * j + c]
 
 
-@njit(cache=True)
+@kt.jit(cache=True)
 def _kin_columns(q, v, p, Rw, ow, zw, Y3):
     """Y3 (3, 3 (n + 1)): tip velocity = Y3 theta_k, theta_k = [t_1 .. t_n, t_tip]
     (each translation in its parent frame): column block i = [omega_i(v)]x R_par(i)."""
@@ -480,7 +479,7 @@ def _kin_columns(q, v, p, Rw, ow, zw, Y3):
         k = frame
 
 
-@njit(kt.Q_DQ_P_MAT, cache=True, error_model="numpy")
+@kt.kernel(kt.Q_DQ_P_MAT, cache=True, error_model="numpy")
 def chain_kinematic_regressor(q, dq, p, Yk):
     n = q.shape[0]
     Rw, ow, zw = _geometry(q, p)
@@ -489,7 +488,7 @@ def chain_kinematic_regressor(q, dq, p, Yk):
     _select_rows(p, Y3, Yk)
 
 
-@njit(kt.Q_DQ_V_P_MAT, cache=True, error_model="numpy")
+@kt.kernel(kt.Q_DQ_V_P_MAT, cache=True, error_model="numpy")
 def chain_kinematic_regressor_dot(q, dq, v, p, W):
     """d/dt Y_k(q, v) along dq, by a central difference in q of step 1e-6 scaled
     by |dq| (Y_k is smooth; the error is O(1e-12) relative)."""

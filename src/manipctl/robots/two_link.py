@@ -16,7 +16,6 @@ from dataclasses import dataclass, field, fields
 from dataclasses import replace as _dc_replace
 
 import numpy as np
-from numba import njit
 
 from .. import kernel_types as kt
 from ..errors import InputError
@@ -26,7 +25,7 @@ PARAM_NAMES = ("m1", "m2", "l1", "l2", "lc1", "lc2", "d1", "d2", "g")
 M1, M2, L1, L2, LC1, LC2, D1, D2, G = range(9)
 
 
-@njit(cache=True, inline="always")
+@kt.jit(cache=True, inline="always")
 def _M(q, p):
     # Eq. 113: (M11, M12, M22)
     h = p[M2] * p[L1] * p[LC2]
@@ -35,25 +34,25 @@ def _M(q, p):
     return 4.0 / 3.0 * p[M1] * p[LC1] ** 2 + m22 + p[M2] * p[L1] ** 2 + 2.0 * h * c2, m22 + h * c2, m22
 
 
-@njit(kt.Q_P_MAT, cache=True, error_model="numpy", _nrt=False)
+@kt.kernel(kt.Q_P_MAT, cache=True, error_model="numpy", _nrt=False)
 def _inertia(q, p, M):
     M[0, 0], M[0, 1], M[1, 1] = _M(q, p)
     M[1, 0] = M[0, 1]
 
 
-@njit(cache=True, inline="always")
+@kt.jit(cache=True, inline="always")
 def _C(q, dq, p):
     # Eq. 114 (Christoffel form, Eq. 6): (C11, C12, C21, C22)
     h = p[M2] * p[L1] * p[LC2] * math.sin(q[1])
     return -h * dq[1], -h * (dq[0] + dq[1]), h * dq[0], 0.0
 
 
-@njit(kt.Q_DQ_P_MAT, cache=True, error_model="numpy", _nrt=False)
+@kt.kernel(kt.Q_DQ_P_MAT, cache=True, error_model="numpy", _nrt=False)
 def _coriolis(q, dq, p, C):
     C[0, 0], C[0, 1], C[1, 0], C[1, 1] = _C(q, dq, p)
 
 
-@njit(kt.Q_P_MAT, cache=True, error_model="numpy", _nrt=False)
+@kt.kernel(kt.Q_P_MAT, cache=True, error_model="numpy", _nrt=False)
 def _damping(q, p, D):
     # Eq. 4: D = diag(D11, D22)
     D[0, 0] = p[D1]
@@ -62,7 +61,7 @@ def _damping(q, p, D):
     D[1, 1] = p[D2]
 
 
-@njit(cache=True, inline="always")
+@kt.jit(cache=True, inline="always")
 def _g(q, p):
     # Eq. 115
     c12 = math.cos(q[0] + q[1])
@@ -72,19 +71,19 @@ def _g(q, p):
     )
 
 
-@njit(kt.Q_P_VEC, cache=True, error_model="numpy", _nrt=False)
+@kt.kernel(kt.Q_P_VEC, cache=True, error_model="numpy", _nrt=False)
 def _gravity(q, p, g):
     g[0], g[1] = _g(q, p)
 
 
-@njit(kt.Q_P_VEC, cache=True, error_model="numpy", _nrt=False)
+@kt.kernel(kt.Q_P_VEC, cache=True, error_model="numpy", _nrt=False)
 def _fkine(q, p, x):
     # Eq. 17
     x[0] = p[L1] * math.cos(q[0]) + p[L2] * math.cos(q[0] + q[1])
     x[1] = p[L1] * math.sin(q[0]) + p[L2] * math.sin(q[0] + q[1])
 
 
-@njit(kt.Q_P_MAT, cache=True, error_model="numpy", _nrt=False)
+@kt.kernel(kt.Q_P_MAT, cache=True, error_model="numpy", _nrt=False)
 def _jacobian(q, p, J):
     # Eq. 18
     s1 = math.sin(q[0])
@@ -97,7 +96,7 @@ def _jacobian(q, p, J):
     J[1, 1] = p[L2] * c12
 
 
-@njit(cache=True, inline="always")
+@kt.jit(cache=True, inline="always")
 def _Y(q, dq, dq_r, ddq_r):
     # Example 2 in the Slotine-Li form of Eq. 45, row by row (2 x 7):
     # Y(q, dq, dq_r, ddq_r) theta_d = M ddq_r + C(q, dq) dq_r + D dq_r + g
@@ -123,7 +122,7 @@ def _Y(q, dq, dq_r, ddq_r):
     )
 
 
-@njit(kt.REGRESSOR_SIG, cache=True, error_model="numpy", _nrt=False)
+@kt.kernel(kt.REGRESSOR_SIG, cache=True, error_model="numpy", _nrt=False)
 def _regressor(q, dq, dq_r, ddq_r, p, Y):
     y = _Y(q, dq, dq_r, ddq_r)
     for i in range(2):
@@ -131,7 +130,7 @@ def _regressor(q, dq, dq_r, ddq_r, p, Y):
             Y[i, j] = y[7 * i + j]
 
 
-@njit(kt.REGRESSOR_PRODUCTS_SIG, cache=True, error_model="numpy", _nrt=False)
+@kt.kernel(kt.REGRESSOR_PRODUCTS_SIG, cache=True, error_model="numpy", _nrt=False)
 def _regressor_products(q, dq, dq_r, ddq_r, theta, s, p, tau, w):
     # tau = Y theta, w = Y^T s from the closed-form Y (no matrix stored)
     y = _Y(q, dq, dq_r, ddq_r)
@@ -147,7 +146,7 @@ def _regressor_products(q, dq, dq_r, ddq_r, theta, s, p, tau, w):
         w[j] = acc
 
 
-@njit(kt.Q_DQ_U_P_VEC, cache=True, error_model="numpy", _nrt=False)
+@kt.kernel(kt.Q_DQ_U_P_VEC, cache=True, error_model="numpy", _nrt=False)
 def _forward_dynamics(q, dq, u, p, ddq):
     # Eq. 3 solved for ddq: b = u - g - (C + D) dq, then M ddq = b by Cholesky, the
     # same operations in the same order as the generic M, C, D, g solve the
@@ -176,7 +175,7 @@ def _forward_dynamics(q, dq, u, p, ddq):
     ddq[0] = (w1 - l21 * x2) / l11
 
 
-@njit(kt.Q_DQ_P_VEC, cache=True, error_model="numpy", _nrt=False)
+@kt.kernel(kt.Q_DQ_P_VEC, cache=True, error_model="numpy", _nrt=False)
 def _bias(q, dq, p, h):
     # C(q, dq) dq + D dq + g
     c11, c12, c21, c22 = _C(q, dq, p)
@@ -185,7 +184,7 @@ def _bias(q, dq, p, h):
     h[1] = c21 * dq[0] + (c22 + p[D2]) * dq[1] + g2
 
 
-@njit(kt.Q_DQ_P_MAT, cache=True, error_model="numpy", _nrt=False)
+@kt.kernel(kt.Q_DQ_P_MAT, cache=True, error_model="numpy", _nrt=False)
 def _kinematic_regressor(q, dq, p, Yk):
     # Eq. 19: Y_k(q, dq) [L1, L2] = J(q) dq
     s1 = math.sin(q[0])
@@ -198,7 +197,7 @@ def _kinematic_regressor(q, dq, p, Yk):
     Yk[1, 1] = c12 * (dq[0] + dq[1])
 
 
-@njit(kt.Q_P_MAT, cache=True, error_model="numpy", _nrt=False)
+@kt.kernel(kt.Q_P_MAT, cache=True, error_model="numpy", _nrt=False)
 def _gravity_regressor(q, p, Z):
     # Example 4: Z(q) phi = g(q)
     c12 = math.cos(q[0] + q[1])
@@ -208,7 +207,7 @@ def _gravity_regressor(q, p, Z):
     Z[1, 1] = c12
 
 
-@njit(kt.Q_DQ_V_P_MAT, cache=True, error_model="numpy", _nrt=False)
+@kt.kernel(kt.Q_DQ_V_P_MAT, cache=True, error_model="numpy", _nrt=False)
 def _kinematic_regressor_dot(q, dq, v, p, W):
     # d/dt of Y_k(q, v) (Eq. 19) along dq, with v held: used by the d/dt J^-1 of Eq. 84
     s1 = math.sin(q[0])
@@ -223,7 +222,7 @@ def _kinematic_regressor_dot(q, dq, v, p, W):
     W[1, 1] = -s12 * w12 * v12
 
 
-@njit(kt.ESTIMATED_JACOBIAN_SIG, cache=True, error_model="numpy", _nrt=False)
+@kt.kernel(kt.ESTIMATED_JACOBIAN_SIG, cache=True, error_model="numpy", _nrt=False)
 def _estimated_jacobian(q, dq, thk, dthk, p, Jh, Jd):
     # Ĵ e_j = Y_k(q, e_j) theta_k and its rate Ydot_k(q, dq; e_j) theta_k + Y_k(q, e_j)
     # theta_k' (Eq. 19, 84), column by column, the sums in the order k = 0, 1

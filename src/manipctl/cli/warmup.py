@@ -1,0 +1,84 @@
+"""manipctl warmup: compile ahead of time what runs would compile on first use."""
+
+from __future__ import annotations
+
+import importlib
+import time
+
+from .common import EXIT_OK, command, console, progress_bar
+
+#: the modules whose declared kernels ``--all`` compiles (every law, robot model,
+#: reference, integrator and the identification kernel)
+KERNEL_MODULES = (
+    "manipctl.control",
+    "manipctl.robots.two_link",
+    "manipctl.robots.chain",
+    "manipctl.references",
+    "manipctl.integrators",
+    "manipctl.identification",
+)
+
+
+def add(sub) -> None:
+    r = command(
+        sub,
+        "warmup",
+        run,
+        help="compile the kernels ahead of time (once per install)",
+        description="Compile ahead of time what a first run would compile (numba keeps "
+        "it in its on-disk cache, e.g. for a Docker image or a lab machine before a "
+        "robot session). Without --all: everything the built-in scenarios run (each "
+        "simulated for one output sample). With --all: also every declared kernel of "
+        "every law, robot and integrator, and the batch runner.",
+    )
+    r.add_argument(
+        "--all",
+        action="store_true",
+        help="also every declared kernel and the batch runner (what tests and sweeps use)",
+    )
+
+
+def run(args) -> int:
+    from ..runner import run_scenario
+    from ..scenarios import builtin_names, load_scenario
+
+    start = time.perf_counter()
+    names = builtin_names()
+    with progress_bar(" scenarios") as bar:
+        task = bar.add_task("warm up", total=len(names))
+        for name in names:
+            bar.update(task, description=f"warm up {name}")
+            scenario = load_scenario(name)
+            # one output sample: every kernel of the run, none of its simulated time
+            run_scenario(scenario, t_final=scenario.sim["dt_out"])
+            bar.advance(task)
+    count = 0
+    if args.all:
+        from .. import kernel_types as kt
+
+        for module in KERNEL_MODULES:
+            importlib.import_module(module)
+        with progress_bar(" kernels") as bar:
+            task = bar.add_task("compile", total=len(kt.DECLARED))
+
+            def tick(i, total, name):
+                bar.update(task, completed=i, description=f"compile {name.split('.')[-1]}")
+
+            count = kt.compile_all(tick)
+            _batch()
+    what = f"{len(names)} scenarios" + (f" and {count} declared kernels" if args.all else "")
+    console.print(f"warmup: {what} compiled or found in the cache in {time.perf_counter() - start:.1f} s")
+    return EXIT_OK
+
+
+def _batch() -> None:
+    """A two-member batch of the chapter's arm: the batch runner's own kernels."""
+    import numpy as np
+
+    from .. import PDGravity, Reference, TwoLinkArm
+    from ..batch import simulate_batch
+
+    arm = TwoLinkArm()
+    ctrl = PDGravity(arm, Kp=10.0, Kv=5.0)
+    ref = Reference.setpoint([0.5, 0.2])
+    simulate_batch(arm, ctrl, ref, q0=np.zeros((2, 2)), t_final=0.01).results()
