@@ -84,6 +84,7 @@ def test_t_final_override_leaves_late_claims_not_evaluated(tmp_path, capsys):
     assert m["claims_not_evaluated"] == len(late) and m["all_claims_passed"]
 
 
+@pytest.mark.slow
 def test_reproduce_writes_report(tmp_path, capsys):
     assert main(["reproduce", "--out", str(tmp_path)]) == 0
     report = (tmp_path / "report.md").read_text()

@@ -16,6 +16,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 import manipctl as mc  # noqa: E402
 
+pytestmark = pytest.mark.slow  # the gallery examples and the docs build (make test-fast leaves it out)
+
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPTS = sorted((ROOT / "examples").glob("plot_*.py"))
 

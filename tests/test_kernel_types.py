@@ -109,3 +109,24 @@ def test_kernel_slots_come_from_the_declarations():
     assert plant_slots == kt.slots("inertia")
     with pytest.raises(ValueError):
         kt.slots("no such kernel")
+
+
+def test_a_helper_process_fills_the_cache(tmp_path):
+    """kernel_types.prepare's helper: manipctl.compile_worker compiles the kernels it
+    is given into numba's on-disk cache, where another process finds them without
+    compiling."""
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}
+    done = subprocess.run(
+        [sys.executable, "-m", "manipctl.compile_worker", "manipctl.references:trig_reference"],
+        env=env, capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert any(p.suffix == ".nbc" for p in tmp_path.rglob("*"))
+    found = _python(
+        """
+        from manipctl import kernel_types as kt, references
+        print(kt._from_cache(references.trig_reference), references.trig_reference._can_compile)
+        """,
+        tmp_path,
+    )
+    assert found.stdout.split() == ["True", "False"], found.stderr

@@ -81,6 +81,7 @@ def mutated(draw, files=FILES):
 FIELD = re.compile(r"^[A-Za-z_\-][\w\-]*(\[\d+\])?([.\w\[\]\-]*)?:|^[\w\-.]+\.toml:|^scenario:")
 
 
+@pytest.mark.slow
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(mutated())
 def test_a_mutated_scenario_loads_or_names_a_field(case):
@@ -93,6 +94,7 @@ def test_a_mutated_scenario_loads_or_names_a_field(case):
         assert FIELD.match(msg), msg
 
 
+@pytest.mark.slow
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(mutated())
 def test_a_mutated_scenario_that_loads_runs_to_a_status_inside_out(case):
@@ -161,6 +163,7 @@ def _toml(doc) -> str:
 SWEEP_FIELD = re.compile(r"^sweep(\.[\w\[\]\-.]+)?:|^[\w\-.]+\.toml:|^scenario:|^[\w\-.\[\]]+:")
 
 
+@pytest.mark.slow
 @settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(mutated(SWEEPS))
 def test_a_mutated_sweep_loads_or_names_a_field(case):

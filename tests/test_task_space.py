@@ -379,6 +379,7 @@ def test_good_task_space_files_run(tmp_path):
         assert e[-1] < 0.5 * e[0], (e[0], e[-1])
 
 
+@pytest.mark.slow
 def test_adaptive_jacobian_over_seeds_0_to_19():
     """The median over seeds 0-19 of the max error over [30, 40] s is below 1 cm (the
     distribution is in docs/architecture.md)."""

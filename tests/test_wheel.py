@@ -18,6 +18,10 @@ import sysconfig
 import venv
 from pathlib import Path
 
+import pytest
+
+pytestmark = pytest.mark.slow  # the wheel: built and installed into a fresh environment (make test-fast leaves it out)
+
 ROOT = Path(__file__).resolve().parents[1]
 
 

@@ -48,6 +48,7 @@ from __future__ import annotations
 
 import math
 import os
+import subprocess
 import sys
 import threading
 import warnings
@@ -195,6 +196,91 @@ def compile_all(progress=None) -> int:
             progress(i, len(todo), f"{disp.py_func.__module__}.{disp.py_func.__qualname__}")
         disp.ensure_compiled()
     return len(todo)
+
+
+# --- two processes compile a cold run ----------------------------------------------
+#: helper processes at once (``MANIPCTL_COMPILE_JOBS`` sets the total, this process
+#: included; 1 turns the helper off)
+_HELPERS = threading.BoundedSemaphore(
+    max(1, int(os.environ.get("MANIPCTL_COMPILE_JOBS", os.cpu_count() or 1)) - 1)
+)
+#: a helper pays for its own start (about a second): fewer kernels are compiled here
+HELPER_MIN_KERNELS = 4
+
+
+def _name(disp) -> str | None:
+    """"module:qualname" of a module-level kernel (what a helper process can import)."""
+    f = disp.py_func
+    module = sys.modules.get(f.__module__ or "")
+    if module is None or getattr(module, f.__qualname__, None) is not disp:
+        return None
+    return f"{f.__module__}:{f.__qualname__}"
+
+
+def _from_cache(disp) -> bool:
+    """Load the declared signature from numba's on-disk cache only (never compile)."""
+    with global_compiler_lock:
+        if not disp._can_compile:
+            return True
+        if disp.__dict__.get("_cache_later"):
+            disp.enable_caching()
+            disp._cache_later = False
+        cres = disp._cache.load_overload(disp.declared_signature, disp.targetctx)
+        if cres is None:
+            return False
+        disp.targetctx.insert_user_function(cres.entry_point, cres.fndesc, [cres.library])
+        disp.add_overload(cres)
+        disp.disable_compile()
+        return True
+
+
+def prepare(mine, theirs=()) -> None:
+    """Compile (or load from the cache) the declared kernels a run needs, before it
+    needs them: ``mine`` here, ``theirs`` in a helper process where four or more
+    kernels in all are not in numba's cache and a core is free. The helper
+    (``manipctl.compile_worker``) compiles ``theirs`` in order; this process, once
+    ``mine`` are done, takes ``theirs`` from the end, loading from the cache what the
+    helper has finished, so the two meet in the middle. Give the groups kernels that
+    share no compiled helpers (the robot's kernels in one, the law's and the loop's in
+    the other), or both would compile them. Without a helper (one core,
+    ``MANIPCTL_COMPILE_JOBS=1``, another helper running) this process compiles all."""
+
+    def declared(ks):
+        return [k for k in dict.fromkeys(ks)
+                if isinstance(k, DeclaredKernel) and k.declared_signature is not None]  # fmt: skip
+
+    mine = [k for k in declared(mine) if not _from_cache(k)]
+    theirs = [k for k in declared(theirs) if k not in mine and not _from_cache(k)]
+    names = [_name(k) for k in theirs]
+    helper = None
+    if theirs and len(mine) + len(theirs) >= HELPER_MIN_KERNELS and all(names) \
+            and _HELPERS.acquire(blocking=False):  # fmt: skip
+        try:
+            helper = subprocess.Popen(
+                [sys.executable, "-m", "manipctl.compile_worker", *names],
+                stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                env={**os.environ, "MANIPCTL_QUIET_COMPILE": "1"},
+            )  # fmt: skip
+        except OSError:
+            _HELPERS.release()
+            helper = None
+    try:
+        for k in [*mine, *reversed(theirs)]:
+            if not _from_cache(k):  # the helper may have compiled it meanwhile
+                k.ensure_compiled()
+    finally:
+        if helper is not None:
+            try:  # what it has left is in the cache now: it ends by itself, or is at
+                helper.wait(timeout=2)  # most one kernel into work done here too
+            except subprocess.TimeoutExpired:
+                helper.terminate()
+                try:
+                    helper.wait(timeout=30)
+                except subprocess.TimeoutExpired:
+                    helper.kill()
+                    helper.wait()
+            finally:
+                _HELPERS.release()
 
 
 # --- saying so when a run compiles --------------------------------------------------
@@ -378,14 +464,21 @@ def pointer(kernel, sig) -> KernelPointer:
     return ptr
 
 
+def slot_kernels(kernels, used=ALL_SLOTS) -> tuple:
+    """A robot's model kernels for the slots in ``used``, the stand-in of
+    :func:`unused_kernel` in every other slot."""
+    return tuple(
+        k if slot in used else unused_kernel(sig)
+        for slot, (k, sig) in enumerate(zip(kernels, MODEL_SIGNATURES, strict=True))
+    )
+
+
 def model_pointers(kernels, used=ALL_SLOTS) -> tuple:
     """The model kernels of a robot as pointers (see the module docstring): those of
     the slots in ``used``; every other slot holds the stand-in of
     :func:`unused_kernel`, so a run compiles only the kernels it calls."""
-    return tuple(
-        pointer(k if slot in used else unused_kernel(sig), sig)
-        for slot, (k, sig) in enumerate(zip(kernels, MODEL_SIGNATURES, strict=True))
-    )
+    ks = slot_kernels(kernels, used)
+    return tuple(pointer(k, sig) for k, sig in zip(ks, MODEL_SIGNATURES, strict=True))
 
 
 @jit(cache=True, inline="always", _nrt=False)

@@ -52,6 +52,27 @@ def loop_models(plant, controller) -> tuple:
     )
 
 
+def run_kernels(plant, controller, reference, integrator) -> tuple[list, list]:
+    """Every compiled kernel one run calls, in two groups that share no compiled
+    helpers (``kernel_types.prepare`` compiles them on two cores): the model kernels
+    of the slots used (the stand-ins of the others) and the reference; the integrator,
+    the output pass, the law and V."""
+    plant_slots, model_slots = controller.kernel_slots()
+    has_V = controller.lyapunov_kernel is not None
+    robot = [
+        *kt.slot_kernels(plant.kernels, ig.PLANT_SLOTS | plant_slots),
+        *kt.slot_kernels(controller.model.kernels, model_slots),
+        reference.kernel,
+    ]
+    loop = [
+        integrator,
+        ig.evaluate_outputs,
+        controller.law_kernel,
+        controller.lyapunov_kernel if has_V else ig.no_lyapunov,
+    ]
+    return robot, loop
+
+
 def loop_pieces(plant, controller, reference) -> ig.Loop:
     """The closed-loop bundle every compiled loop takes: the plant's and the
     controller's model kernels with their parameters, the law with its gains, the
@@ -191,6 +212,13 @@ def _simulate(plant, controller, reference, *, q0, dq0, z0, t_final, mode, rtol,
     m_measured = m if controller.needs_measurement else 0
     info: dict = {"mode": mode, "t_final": t_final, "dt_out": dt_out}
     W = ig.workspace(n, m_measured, nref, ny, controller.work_size)
+    if mode == "adaptive":
+        integrator = ig.integrate_adaptive
+    elif sensor is not None:
+        integrator = ig.integrate_zoh_sensor
+    else:
+        integrator = ig.integrate_rk4 if mode == "rk4" else ig.integrate_zoh
+    kt.prepare(*run_kernels(plant, controller, reference, integrator))
     args = (loop_pieces(plant, controller, reference), W, y0, t_grid)
     if mode == "adaptive":
         hm = float(np.inf if h_max is None else h_max)
@@ -198,7 +226,7 @@ def _simulate(plant, controller, reference, *, q0, dq0, z0, t_final, mode, rtol,
             progress,
             T,
             t_final,
-            ig.integrate_adaptive,
+            integrator,
             *args,
             float(rtol),
             float(atol),
@@ -225,7 +253,7 @@ def _simulate(plant, controller, reference, *, q0, dq0, z0, t_final, mode, rtol,
                 progress,
                 T,
                 t_final,
-                ig.integrate_zoh_sensor,
+                integrator,
                 *fixed,
                 sensor.pack(h),
                 sensor.noise(n_samples, m),
@@ -237,8 +265,7 @@ def _simulate(plant, controller, reference, *, q0, dq0, z0, t_final, mode, rtol,
             )
             info["sensor"] = sensor.as_dict()
         else:
-            fn = ig.integrate_rk4 if mode == "rk4" else ig.integrate_zoh
-            status, count, n_steps, n_rej = _watched(progress, T, t_final, fn, *fixed)
+            status, count, n_steps, n_rej = _watched(progress, T, t_final, integrator, *fixed)
         info.update(rate_hz=rate_hz, substeps=int(substeps), n_steps=n_steps)
 
     _raise_law_error(controller)

@@ -145,7 +145,9 @@ def claims_table(results: dict) -> tuple[Table, bool]:
 def save(res, scenario, out: Path, plots: bool, folder: str | None = None) -> dict:
     """Write DIR/FOLDER (default the scenario's name: trajectory, metrics) and, with
     ``plots``, the scenario's figures."""
-    from ..plots import scenario_figures
-
     d = res.save(out / (folder or scenario.name))
-    return scenario_figures(res, scenario.plant, d, scenario.figures) if plots else {}
+    if not plots:
+        return {}
+    from ..plots import scenario_figures  # matplotlib: only where a figure is drawn
+
+    return scenario_figures(res, scenario.plant, d, scenario.figures)
