@@ -239,7 +239,7 @@ def controller_period(t, h, q, dq, x, dx, z, law, ctrl, mp, gains, ref_fn, rp, r
         z[i] += h * dz[i]
 
 
-@kt.kernel(None, **_FAST)  # a call, not inlined: the adaptive loop calls it at three places
+@kt.jit(cache=True, inline="always")  # the hot path: a call would copy L and W each time
 def _closed_loop(t, y, L, W, dy):
     """dy/dt of the closed loop: [dq, ddq (Eq. 3), dz (the law)]."""
     n = L.n
@@ -253,6 +253,14 @@ def _closed_loop(t, y, L, W, dy):
 
 
 @kt.kernel(None, **_FAST)
+def _closed_loop_once(t, y, L, W, dy):
+    """:func:`_closed_loop` as a call, for the adaptive loop's two evaluations outside
+    its step loop (the first derivative and the initial-step probe): inlined there, it
+    would be compiled twice more for two calls per run."""
+    _closed_loop(t, y, L, W, dy)
+
+
+@kt.jit(cache=True, inline="always")
 def _held_plant(t, y, L, W, dy):
     """dy/dt with u (W.u) held and z frozen (sample-and-hold)."""
     n = L.n
@@ -335,7 +343,7 @@ def integrate_adaptive(L, W, y0, t_out, rtol, atol, h_max, max_steps, bound, T_o
         return OK, count, 0, 0
     if _out_of_bounds(y, bound):
         return DIVERGED, count, 0, 0
-    _closed_loop(t, y, L, W, K[0])
+    _closed_loop_once(t, y, L, W, K[0])
 
     # initial step (Hairer, Norsett & Wanner, II.4)
     d0 = _rms_norm(y, y, rtol, atol)
@@ -344,7 +352,7 @@ def integrate_adaptive(L, W, y0, t_out, rtol, atol, h_max, max_steps, bound, T_o
     h = min(h, h_max, t_end - t)
     for i in range(ny):
         W.y_stage[i] = y[i] + h * K[0, i]
-    _closed_loop(t + h, W.y_stage, L, W, K[1])
+    _closed_loop_once(t + h, W.y_stage, L, W, K[1])
     d2 = 0.0
     for i in range(ny):
         d2 += ((K[1, i] - K[0, i]) / (atol + rtol * abs(y[i]))) ** 2
@@ -477,7 +485,7 @@ def _NO_SENSOR(W, Y_out):
     return W.ref, Y_out, Y_out, W.ref, Y_out, Y_out, Y_out
 
 
-@kt.kernel(None, **_FAST)  # hold, use_sensor: runtime flags, one compilation
+@kt.jit(cache=True, inline="always")  # the body of _held and _whole, one each
 def _fixed(L, W, y0, t_out, h, substeps, every, bound, T_out, Y_out, hold,
            use_sensor, sensor, noise, hist, sb, U_rec, XM, DXM):  # fmt: skip
     """The fixed-step loop of all three schemes. ``hold``: one
@@ -543,6 +551,15 @@ def _fixed(L, W, y0, t_out, h, substeps, every, bound, T_out, Y_out, hold,
     return status, count, done, 0
 
 
+@kt.kernel(None, **_FAST)  # use_sensor: a runtime flag (zoh with and without a sensor)
+def _held(L, W, y0, t_out, h, substeps, every, bound, T_out, Y_out,
+          use_sensor, sensor, noise, hist, sb, U_rec, XM, DXM):  # fmt: skip
+    """:func:`_fixed` for a digital controller (u held over the period): one
+    compilation for ``integrate_zoh`` and ``integrate_zoh_sensor``."""
+    return _fixed(L, W, y0, t_out, h, substeps, every, bound, T_out, Y_out, True,
+                  use_sensor, sensor, noise, hist, sb, U_rec, XM, DXM)  # fmt: skip
+
+
 FIXED_SIG = _SIM_RET(LOOP, WORK, kt.vec, kt.vec, kt.f8, kt.i8, kt.i8, kt.f8, kt.vec, kt.mat)
 
 
@@ -550,16 +567,17 @@ FIXED_SIG = _SIM_RET(LOOP, WORK, kt.vec, kt.vec, kt.f8, kt.i8, kt.i8, kt.f8, kt.
 def integrate_rk4(L, W, y0, t_out, h, substeps, every, bound, T_out, Y_out):
     """Fixed-step RK4 of the whole closed loop, step h; a sample every ``every``
     steps. (``substeps`` is unused here; the signature is shared with zoh.)"""
+    sensor, noise, hist, sb, U_rec, XM, DXM = _NO_SENSOR(W, Y_out)  # (inlining takes no *args)
     return _fixed(L, W, y0, t_out, h, 1, every, bound, T_out, Y_out, False, False,
-                  *_NO_SENSOR(W, Y_out))  # fmt: skip
+                  sensor, noise, hist, sb, U_rec, XM, DXM)  # fmt: skip
 
 
 @kt.kernel(FIXED_SIG, **_ENTRY)
 def integrate_zoh(L, W, y0, t_out, h, substeps, every, bound, T_out, Y_out):
     """Sample-and-hold at period h: one :func:`controller_period` per sample, u
     held, the plant by ``substeps`` RK4 steps."""
-    return _fixed(L, W, y0, t_out, h, substeps, every, bound, T_out, Y_out, True, False,
-                  *_NO_SENSOR(W, Y_out))  # fmt: skip
+    return _held(L, W, y0, t_out, h, substeps, every, bound, T_out, Y_out, False,
+                 *_NO_SENSOR(W, Y_out))  # fmt: skip
 
 
 SENSOR_SIG = _SIM_RET(
@@ -583,7 +601,7 @@ def integrate_zoh_sensor(L, W, y0, t_out, h, substeps, every, bound, T_out, Y_ou
 
     ``hist`` must hold the initial position in every row, and ``sb`` =
     [x(0) (m), v(0) (m), v(0) (m), h]."""
-    return _fixed(L, W, y0, t_out, h, substeps, every, bound, T_out, Y_out, True, True,
+    return _held(L, W, y0, t_out, h, substeps, every, bound, T_out, Y_out, True,
                   sensor, noise, hist, sb, U_rec, XM, DXM)  # fmt: skip
 
 

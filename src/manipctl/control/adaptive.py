@@ -114,7 +114,7 @@ RW_KEY, RW_Y, RW_V, RW_W, RW_TAU = DESIRED_REGRESSOR_LAYOUT.work_index("key", "Y
 # shared compiled pieces
 
 
-@kt.kernel(None, cache=True, error_model="numpy", _nrt=False)  # a call: compiled once
+@kt.jit(cache=True, inline="always")  # every adaptive law's hot path
 def _project(theta, tau, gains, a, out):
     """out <- tau projected (smooth box, see the module docstring), with the box of
     the adaptation group whose first header index is ``a``. (Read by offset, not
@@ -214,7 +214,7 @@ def _pd_head(gains):
             integer(gains, H_SAT), scalar(gains, H_LEVEL))  # fmt: skip
 
 
-@kt.kernel(None, cache=True, error_model="numpy", _nrt=False)  # a call: compiled once
+@kt.jit(cache=True, inline="always")  # every adaptive law's hot path
 def _pd_adaptive(q, dq, ref, gains, R, z, v, w, tau, u, dz, a, tracking):
     """The PD + regressor law of Eq. 37-38 (``tracking`` off: e' = dq) and of Eq.
     52-53 (on: e' = dq - dq_d), with the regressor R (n, p) given:

@@ -77,7 +77,7 @@ K_LOWER_K = K_LK + A_LOWER  # a (pk,) block: the size of theta_k^
 )  # fmt: skip
 
 
-@kt.kernel(None, cache=True, error_model="numpy", _nrt=False)  # a call: compiled once
+@kt.jit(cache=True, inline="always")
 def _nullspace(q, gains, psi, dpsi, dq):
     """psi = -k grad h(q), h = 1/2 sum_i w_i (q_i - mid_i)^2 (Eq. 105), and its rate."""
     n = q.shape[0]
@@ -89,7 +89,7 @@ def _nullspace(q, gains, psi, dpsi, dq):
         dpsi[i] = -k * w[i] * dq[i]
 
 
-@kt.kernel(None, cache=True, error_model="numpy", _nrt=False)  # a call: compiled once
+@kt.jit(cache=True, inline="always")
 def _gram(Jh, A):
     """A <- Ĵ Ĵ^T (m, m)."""
     m, n = Jh.shape

@@ -57,7 +57,7 @@ SINGULAR_TOL = 1e-9
 SINGULAR_FLAG = "singular"
 
 
-@kt.kernel(None, cache=True, error_model="numpy", _nrt=False)  # a call: compiled once
+@kt.jit(cache=True, inline="always")
 def lu_solve(A, b, k, x):
     """Solve A[:k, :k] x = b[:k] by Gaussian elimination with partial pivoting, in
     place (A and b are overwritten). Returns False when a pivot falls below
@@ -100,7 +100,7 @@ def lu_solve(A, b, k, x):
     return True
 
 
-@kt.kernel(None, cache=True, error_model="numpy", _nrt=False)  # a call: compiled once
+@kt.jit(cache=True, inline="always")
 def pinv_apply(Jh, v, A, rhs, w, out):
     """out (n) <- Ĵ^+ v: Ĵ^-1 v for n = m, Ĵ^T (Ĵ Ĵ^T)^-1 v for n > m. A (m, m),
     rhs, w (m) are scratch. Returns False if the solve is singular."""

@@ -374,7 +374,7 @@ def _w(yz, n, part, i, om, Om):
     return ci * om, -si * Om * om
 
 
-@kt.kernel(None, cache=True, error_model="numpy", _nrt=False)  # a call: compiled once
+@kt.jit(cache=True, inline="always")
 def _yk_into(x, yz, v, Y):
     """Y_k(x, q, v) (2, 6n) of Eq. 100, with yz = y_z(q)."""
     n = v.shape[0]
@@ -393,7 +393,7 @@ def _yk_into(x, yz, v, Y):
             Y[1, 4 * n + k] = -x[1] * w
 
 
-@kt.kernel(None, cache=True, error_model="numpy", _nrt=False)  # a call: compiled once
+@kt.jit(cache=True, inline="always")
 def _minus_jhat_dot_v(x, dx, yz, dq, v, thk, dthk, acc):
     """acc -= Ĵ' v, where Ĵ' v = Y_k(v) theta_k^' + Ydot_k(v) theta_k^ for a held v.
 

@@ -278,7 +278,7 @@ def _local(R, r, x):
     )
 
 
-@kt.kernel(None, **_KERNEL)  # a call: compiled once
+@kt.jit(**_INLINE)  # inlined: the passes call it per joint (a call costs 10-20 %)
 def _inertia_times(th, k, R, r, x, out, scale):
     """out += scale I x: the spatial inertia of the body with parameters th[k:k+10]
     (local, about its joint origin r, frame R) times the motion x (world origin)."""
@@ -306,7 +306,7 @@ def _inertia_times(th, k, R, r, x, out, scale):
     out[5] += scale * f2
 
 
-@kt.kernel(None, **_KERNEL)  # a call: compiled once
+@kt.jit(**_INLINE)  # inlined: the passes call it per joint (a call costs 10-20 %)
 def _world_inertia(th, k, R, r, out):
     """out (36, row-major 6 x 6) <- the spatial inertia at the world origin of the
     body with parameters th[k:k+10] (local, about its joint origin r, frame R):
@@ -358,7 +358,7 @@ def _times36(A, x, out):
                   + A[6 * a + 3] * x[3] + A[6 * a + 4] * x[4] + A[6 * a + 5] * x[5])  # fmt: skip
 
 
-@kt.kernel(None, **_KERNEL)  # a call: compiled once
+@kt.jit(**_INLINE)  # inlined: the passes call it per joint (a call costs 10-20 %)
 def _grad_add(R, r, x, y, scale, out, k):
     """out[k:k+10] += scale d(x^T I y)/d theta for the body at (R, r): the regressor
     of the pairing of two motions x, y through the body's inertia."""
@@ -790,7 +790,7 @@ def _omegas(p, n, v, Om):
             Om[j, a] = (0.0 if par < 0 else Om[par, a]) + zw[j, a] * v[j]
 
 
-@kt.kernel(None, **_KERNEL)  # a call: compiled once
+@kt.jit(**_INLINE)  # inlined: the passes call it per joint (a call costs 10-20 %)
 def _kinematic_blocks(p, n, Yk, dot):
     """Y_k (Eq. 16) or, with ``dot``, d/dt Y_k along dq (after ``_omegas`` into OM
     (of v), OQ (of dq) and OD (the rate of OM)): the block of the translation t_i
