@@ -30,10 +30,14 @@ demo: $(STAMP)
 lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks examples
 
+# the kernels compiled first, once, on both cores (the two test workers would each
+# compile what they meet first); warm, that is a few seconds of loading
 test: lint
+	$(BIN)/manipctl warmup --all
 	$(BIN)/python -m pytest -q -n 2 --dist loadfile
 
 test-fast: lint
+	$(BIN)/manipctl warmup --all
 	$(BIN)/python -m pytest -q -n 2 --dist loadfile -m "not slow"
 
 warmup: $(STAMP)

@@ -71,8 +71,9 @@ def test_every_declared_kernel_compiles_once():
     for module in (*KERNEL_MODULES, "manipctl.robots.chain_oracle"):
         importlib.import_module(module)
     seen = []
-    count = kt.compile_all(lambda i, total, name: seen.append(name))
-    assert count == len(kt.DECLARED) == len(seen) >= 60
+    count = kt.compile_all(lambda i, total, name: seen.append((i, total)))
+    assert count == len(kt.DECLARED) >= 60
+    assert seen[-1] == (count, count) and [i for i, _ in seen] == sorted(i for i, _ in seen)
     for disp in kt.DECLARED:
         assert len(disp.overloads) == 1, disp
         assert not disp._can_compile, disp

@@ -59,6 +59,7 @@ def test_setpoint_scenarios_on_mujoco(name):
     assert r.info["plant"]["robot"] == "mujoco"
 
 
+@pytest.mark.slow
 def test_adaptive_tracking_on_mujoco():
     """Slotine-Li as a digital controller: at 1 kHz it diverges (in MuJoCo and in
     manipctl's own sample-and-hold alike); at 10 kHz it meets every claim."""

@@ -116,6 +116,7 @@ for name, (ctrl, ref) in laws.items():
 """
 
 
+@pytest.mark.slow
 def test_no_allocation_in_the_hot_path():
     """NRT statistics over compiled loops of 1000 and 3000 steps of the whole step
     path (watchdog, law, torque limits): the count does not grow with the steps.

@@ -73,6 +73,7 @@ def test_a_batched_chunk_equals_the_runs_one_by_one():
     assert all(r["status"] == "ok" for r in many[:-1])
 
 
+@pytest.mark.slow
 def test_kill_9_then_resume_gives_the_same_table(tmp_path):
     spec = _spec(tmp_path, runs=40, chunk=8, t_final=20.0)  # 160 runs, 20 chunks
     whole = tmp_path / "whole"
@@ -99,6 +100,7 @@ def test_kill_9_then_resume_gives_the_same_table(tmp_path):
     assert _table(killed) == _table(whole)
 
 
+@pytest.mark.slow
 def test_dask_local_cluster_gives_the_same_table(tmp_path):
     spec = load_sweep(_spec(tmp_path, runs=3, chunk=3))
     run_sweep(spec, tmp_path / "inproc")
@@ -106,6 +108,7 @@ def test_dask_local_cluster_gives_the_same_table(tmp_path):
     assert _table(tmp_path / "dask") == _table(tmp_path / "inproc")
 
 
+@pytest.mark.slow
 def test_dask_scheduler_and_worker_processes_give_the_same_table(tmp_path):
     """--dask tcp://HOST:PORT with a real `dask scheduler` and `dask worker`, each its
     own process (as on a cluster), against the in-process table."""

@@ -189,12 +189,24 @@ def kernel(sig, uses=None, **options):
 
 def compile_all(progress=None) -> int:
     """Compile (or load from the cache) every declared kernel of the imported modules;
-    returns how many. ``progress(i, total, name)`` is called before each."""
+    returns how many. ``progress(i, total, name)`` is called as they are done. On two
+    cores the robots' kernels and the laws' and loops' compile in two processes
+    (:func:`prepare`)."""
     todo = list(DECLARED)
-    for i, disp in enumerate(todo):
-        if progress is not None:
-            progress(i, len(todo), f"{disp.py_func.__module__}.{disp.py_func.__qualname__}")
-        disp.ensure_compiled()
+    robots = [d for d in todo if ".robots." in (d.py_func.__module__ or "")]
+    rest = [d for d in todo if d not in robots]
+    if progress is None:
+        prepare(robots, rest)
+    else:  # in slices, so the bar moves (each slice on two cores where it pays)
+        done = 0
+        for a in range(0, max(len(robots), len(rest)), 8):
+            part = robots[a : a + 8], rest[a : a + 8]
+            progress(done, len(todo), _name(part[0][0] if part[0] else part[1][0]) or "")
+            prepare(*part)
+            done += len(part[0]) + len(part[1])
+        progress(done, len(todo), "")
+    for disp in todo:
+        disp.ensure_compiled()  # anything prepare could not name
     return len(todo)
 
 

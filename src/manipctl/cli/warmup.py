@@ -28,32 +28,19 @@ def add(sub) -> None:
         description="Compile ahead of time what a first run would compile (numba keeps "
         "it in its on-disk cache, e.g. for a Docker image or a lab machine before a "
         "robot session). Without --all: everything the built-in scenarios run (each "
-        "simulated for one output sample). With --all: also every declared kernel of "
-        "every law, robot and integrator, and the batch runner.",
+        "simulated for one output sample). With --all: every declared kernel of every "
+        "law, robot, reference and integrator (a superset), and the batch runner.",
     )
     r.add_argument(
         "--all",
         action="store_true",
-        help="also every declared kernel and the batch runner (what tests and sweeps use)",
+        help="every declared kernel and the batch runner (what tests and sweeps use)",
     )
 
 
 def run(args) -> int:
-    from ..runner import run_scenario
-    from ..scenarios import builtin_names, load_scenario
-
     start = time.perf_counter()
-    names = builtin_names()
-    with progress_bar(" scenarios") as bar:
-        task = bar.add_task("warm up", total=len(names))
-        for name in names:
-            bar.update(task, description=f"warm up {name}")
-            scenario = load_scenario(name)
-            # one output sample: every kernel of the run, none of its simulated time
-            run_scenario(scenario, t_final=scenario.sim["dt_out"])
-            bar.advance(task)
-    count = 0
-    if args.all:
+    if args.all:  # every declared kernel covers every scenario's
         from .. import kernel_types as kt
 
         for module in KERNEL_MODULES:
@@ -62,11 +49,25 @@ def run(args) -> int:
             task = bar.add_task("compile", total=len(kt.DECLARED))
 
             def tick(i, total, name):
-                bar.update(task, completed=i, description=f"compile {name.split('.')[-1]}")
+                bar.update(task, completed=i, description=f"compile {name.split(':')[-1]}")
 
             count = kt.compile_all(tick)
             _batch()
-    what = f"{len(names)} scenarios" + (f" and {count} declared kernels" if args.all else "")
+        what = f"{count} declared kernels and the batch runner"
+    else:
+        from ..runner import run_scenario
+        from ..scenarios import builtin_names, load_scenario
+
+        names = builtin_names()
+        with progress_bar(" scenarios") as bar:
+            task = bar.add_task("warm up", total=len(names))
+            for name in names:
+                bar.update(task, description=f"warm up {name}")
+                scenario = load_scenario(name)
+                # one output sample: every kernel of the run, none of its simulated time
+                run_scenario(scenario, t_final=scenario.sim["dt_out"])
+                bar.advance(task)
+        what = f"the kernels of {len(names)} scenarios"
     console.print(f"warmup: {what} compiled or found in the cache in {time.perf_counter() - start:.1f} s")
     return EXIT_OK
 
