@@ -9,7 +9,7 @@ import numpy as np
 from .claims import Compare
 from .results import SimResult
 from .scenarios import SIM_KEYS, Scenario, ScenarioError, load_scenario, parse_sim
-from .simulate import simulate
+from .simulate import integrator_for, run_kernels, simulate
 
 OVERRIDABLE = tuple(sorted(SIM_KEYS))  # every [simulation] key can be overridden
 
@@ -80,6 +80,14 @@ def simulate_scenario(
         **settings,
     )
     return _annotate(res, scenario, controller)
+
+
+def scenario_kernels(scenario: Scenario, **overrides) -> tuple[list, list]:
+    """The compiled kernels a run of ``scenario`` calls, as ``simulate.run_kernels``
+    groups them (``kernel_types.prepare`` compiles many scenarios' at once)."""
+    mode = _settings(scenario, overrides).get("mode", "adaptive")
+    integrator = integrator_for(mode, scenario.sensor is not None)
+    return run_kernels(scenario.plant, scenario.controller(), scenario.reference, integrator)
 
 
 def _with_plant(scenario: Scenario, plant) -> Scenario:

@@ -52,6 +52,15 @@ def loop_models(plant, controller) -> tuple:
     )
 
 
+def integrator_for(mode: str, sensor: bool):
+    """The compiled loop of a mode ("adaptive", "rk4", "zoh"; zoh with a sensor)."""
+    if mode == "adaptive":
+        return ig.integrate_adaptive
+    if sensor:
+        return ig.integrate_zoh_sensor
+    return ig.integrate_rk4 if mode == "rk4" else ig.integrate_zoh
+
+
 def run_kernels(plant, controller, reference, integrator) -> tuple[list, list]:
     """Every compiled kernel one run calls, in two groups that share no compiled
     helpers (``kernel_types.prepare`` compiles them on two cores): the model kernels
@@ -212,12 +221,7 @@ def _simulate(plant, controller, reference, *, q0, dq0, z0, t_final, mode, rtol,
     m_measured = m if controller.needs_measurement else 0
     info: dict = {"mode": mode, "t_final": t_final, "dt_out": dt_out}
     W = ig.workspace(n, m_measured, nref, ny, controller.work_size)
-    if mode == "adaptive":
-        integrator = ig.integrate_adaptive
-    elif sensor is not None:
-        integrator = ig.integrate_zoh_sensor
-    else:
-        integrator = ig.integrate_rk4 if mode == "rk4" else ig.integrate_zoh
+    integrator = integrator_for(mode, sensor is not None)
     kt.prepare(*run_kernels(plant, controller, reference, integrator))
     args = (loop_pieces(plant, controller, reference), W, y0, t_grid)
     if mode == "adaptive":
