@@ -1,5 +1,5 @@
 # manipctl: the two commands of the quick start, plus benchmarks.
-#   make demo   creates .venv, installs manipctl with every extra, runs `manipctl reproduce`
+#   make demo   creates .venv, installs manipctl with the URDF extra, runs `manipctl reproduce`
 #   make test   ruff + the whole pytest suite (installs first)
 #   make test-fast  ruff + the suite without the tests marked slow (the inner loop)
 #   make warmup the kernels compiled ahead of time (manipctl warmup --all)
@@ -10,6 +10,9 @@ PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
+# make demo needs only the URDF extra (the Panda and UR5 scenarios); make test, bench,
+# docs and dist install every extra (which also satisfies the demo)
+DEMO_STAMP := $(VENV)/.installed-demo
 OUT    ?= results
 
 .PHONY: demo test test-fast warmup lint bench docs dist install clean clean-cache
@@ -20,11 +23,15 @@ $(BIN)/python:
 
 $(STAMP): $(BIN)/python pyproject.toml
 	$(BIN)/python -m pip install --quiet -e ".[urdf,mujoco,sweep,docs,dev]"
-	touch $(STAMP)
+	touch $(STAMP) $(DEMO_STAMP)
+
+$(DEMO_STAMP): $(BIN)/python pyproject.toml
+	$(BIN)/python -m pip install --quiet -e ".[urdf]"
+	touch $(DEMO_STAMP)
 
 install: $(STAMP)
 
-demo: $(STAMP)
+demo: $(DEMO_STAMP)
 	$(BIN)/manipctl reproduce --out $(OUT)
 
 lint: $(STAMP)
