@@ -231,6 +231,8 @@ def _name(disp) -> str | None:
 
 def _from_cache(disp) -> bool:
     """Load the declared signature from numba's on-disk cache only (never compile)."""
+    if not disp._can_compile:
+        return True  # done: no lock (another thread may hold it for a compilation)
     with global_compiler_lock:
         if not disp._can_compile:
             return True
