@@ -74,27 +74,35 @@ class LazyCacheDispatcher(CPUDispatcher):
     numba opens (and creates) its cache folder when a function is decorated, so
     ``import manipctl`` would write into an empty cache without compiling anything."""
 
-    def compile(self, sig):
+    def open_cache(self):
+        """Turn on the ``cache=True`` of the decoration (once; numba creates its
+        cache folder here)."""
         if self.__dict__.get("_cache_later"):
             with global_compiler_lock:
                 if self.__dict__.get("_cache_later"):
                     self.enable_caching()
                     self._cache_later = False
+
+    def compile(self, sig):
+        self.open_cache()
         return super().compile(sig)
+
+
+def _dispatcher(fn, cls, options: dict):
+    """``njit(**options)(fn)`` as a ``cls`` (a LazyCacheDispatcher) whose ``cache``
+    option waits for the first compilation."""
+    options = dict(options)
+    cache = bool(options.pop("cache", False))
+    disp = njit(**options)(fn)
+    disp.__class__ = cls
+    disp._cache_later = cache
+    return disp
 
 
 def jit(**options):
     """``@njit(**options)`` whose ``cache=True`` opens numba's on-disk cache at the
     first compilation, not at import (every compiled function of the package)."""
-    cache = bool(options.pop("cache", False))
-
-    def wrap(fn):
-        disp = njit(**options)(fn)
-        disp.__class__ = LazyCacheDispatcher
-        disp._cache_later = cache
-        return disp
-
-    return wrap
+    return lambda fn: _dispatcher(fn, LazyCacheDispatcher, options)
 
 
 class DeclaredKernel(LazyCacheDispatcher):
@@ -172,12 +180,8 @@ def kernel(sig, uses=None, **options):
     if sig is None:  # never a function pointer: no C entry point to build
         options = {"no_cfunc_wrapper": True, **options}
 
-    cache = bool(options.pop("cache", False))
-
     def wrap(fn):
-        disp = njit(**options)(fn)
-        disp.__class__ = DeclaredKernel
-        disp._cache_later = cache
+        disp = _dispatcher(fn, DeclaredKernel, options)
         disp.declared_signature = sig
         disp.model_slots = ALL_SLOTS if uses is None else slots(*uses)
         if sig is not None:
@@ -236,9 +240,7 @@ def _from_cache(disp) -> bool:
     with global_compiler_lock:
         if not disp._can_compile:
             return True
-        if disp.__dict__.get("_cache_later"):
-            disp.enable_caching()
-            disp._cache_later = False
+        disp.open_cache()
         cres = disp._cache.load_overload(disp.declared_signature, disp.targetctx)
         if cres is None:
             return False

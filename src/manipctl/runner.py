@@ -90,6 +90,15 @@ def scenario_kernels(scenario: Scenario, **overrides) -> tuple[list, list]:
     return run_kernels(scenario.plant, scenario.controller(), scenario.reference, integrator)
 
 
+def prepare_scenarios(scenarios, **overrides) -> None:
+    """Compile (or load) every kernel that runs of ``scenarios`` call, at once, on two
+    cores where numba would compile (``kernel_types.prepare``)."""
+    from . import kernel_types as kt
+
+    groups = [scenario_kernels(sc, **overrides) for sc in scenarios]
+    kt.prepare([k for g in groups for k in g[0]], [k for g in groups for k in g[1]])
+
+
 def _with_plant(scenario: Scenario, plant) -> Scenario:
     import dataclasses
 

@@ -42,12 +42,19 @@ def recorded_floats(plant, controller) -> int:
     return 2 * (2 + 2 * n + nz + n + 2 * m + 3 * controller.reference_size() + nz)
 
 
+def loop_slots(controller) -> tuple[frozenset, frozenset]:
+    """(the plant's, the controller model's) model-kernel slots a run calls: the
+    loop's and V's on the plant, the law's on its model (``Controller.kernel_slots``)."""
+    plant_slots, model_slots = controller.kernel_slots()
+    return ig.PLANT_SLOTS | plant_slots, model_slots
+
+
 def loop_models(plant, controller) -> tuple:
     """(the plant's, the controller model's) kernel tuples as pointers, with the slots
-    the loop, the law and V call (``Controller.kernel_slots``; the rest stand-ins)."""
-    plant_slots, model_slots = controller.kernel_slots()
+    of :func:`loop_slots` (stand-ins in the others)."""
+    plant_slots, model_slots = loop_slots(controller)
     return (
-        kt.model_pointers(plant.kernels, ig.PLANT_SLOTS | plant_slots),
+        kt.model_pointers(plant.kernels, plant_slots),
         kt.model_pointers(controller.model.kernels, model_slots),
     )
 
@@ -66,10 +73,10 @@ def run_kernels(plant, controller, reference, integrator) -> tuple[list, list]:
     helpers (``kernel_types.prepare`` compiles them on two cores): the model kernels
     of the slots used (the stand-ins of the others) and the reference; the integrator,
     the output pass, the law and V."""
-    plant_slots, model_slots = controller.kernel_slots()
+    plant_slots, model_slots = loop_slots(controller)
     has_V = controller.lyapunov_kernel is not None
     robot = [
-        *kt.slot_kernels(plant.kernels, ig.PLANT_SLOTS | plant_slots),
+        *kt.slot_kernels(plant.kernels, plant_slots),
         *kt.slot_kernels(controller.model.kernels, model_slots),
         reference.kernel,
     ]
@@ -163,16 +170,6 @@ def simulate(
     -------
     SimResult
     """
-    with kt.first_use(law_label(controller)):  # the first run that compiles says so
-        return _simulate(plant, controller, reference, q0=q0, dq0=dq0, z0=z0, t_final=t_final,
-                         mode=mode, rtol=rtol, atol=atol, dt_out=dt_out, rate_hz=rate_hz,
-                         substeps=substeps, h_max=h_max, max_steps=max_steps, bound=bound,
-                         name=name, sensor=sensor, progress=progress)  # fmt: skip
-
-
-def _simulate(plant, controller, reference, *, q0, dq0, z0, t_final, mode, rtol, atol, dt_out,
-              rate_hz, substeps, h_max, max_steps, bound, name, sensor, progress) -> SimResult:  # fmt: skip
-    """:func:`simulate`'s body (its arguments checked here)."""
     if not isinstance(plant, KernelRobot):
         raise InputError(f"plant: expected a Robot, got {type(plant).__name__}")
     if not isinstance(controller, Controller):
@@ -222,7 +219,8 @@ def _simulate(plant, controller, reference, *, q0, dq0, z0, t_final, mode, rtol,
     info: dict = {"mode": mode, "t_final": t_final, "dt_out": dt_out}
     W = ig.workspace(n, m_measured, nref, ny, controller.work_size)
     integrator = integrator_for(mode, sensor is not None)
-    kt.prepare(*run_kernels(plant, controller, reference, integrator))
+    with kt.first_use(law_label(controller)):  # everything the run compiles, said once
+        kt.prepare(*run_kernels(plant, controller, reference, integrator))
     args = (loop_pieces(plant, controller, reference), W, y0, t_grid)
     if mode == "adaptive":
         hm = float(np.inf if h_max is None else h_max)

@@ -76,15 +76,13 @@ def run(args) -> int:
         # else the longest simulated time), so the short runs fill the end. The shared
         # cache waits for a scenario another thread is running instead of rerunning it.
         loaded = {name: load_scenario(name) for name in names}
-        # every scenario's kernels first, at once, on two cores (kernel_types.prepare):
-        # simulating threads would each compile what they meet first, the same kernel
-        # in two processes at times; warm, this only loads them from the cache
-        from .. import kernel_types as kt
-        from ..runner import scenario_kernels
+        # every scenario's kernels first, at once, on two cores: simulating threads
+        # would each compile what they meet first, the same kernel in two processes at
+        # times; warm, this only loads them from the cache
+        from ..runner import prepare_scenarios
 
-        groups = [scenario_kernels(loaded[n], **overrides) for n in names]
         progress.update(task, description="reproduce: compiling (first run only)")
-        kt.prepare([k for g in groups for k in g[0]], [k for g in groups for k in g[1]])
+        prepare_scenarios(loaded.values(), **overrides)
         took, before = {}, _timings(out)
         order = sorted(names, key=lambda n: (-before.get(n, 0.0),
                                              -(args.t_final or loaded[n].sim.get("t_final", 0.0))))  # fmt: skip

@@ -27,8 +27,8 @@ def add(sub) -> None:
         help="compile the kernels ahead of time (once per install)",
         description="Compile ahead of time what a first run would compile (numba keeps "
         "it in its on-disk cache, e.g. for a Docker image or a lab machine before a "
-        "robot session). Without --all: everything the built-in scenarios run (each "
-        "simulated for one output sample). With --all: every declared kernel of every "
+        "robot session). Without --all: every kernel the built-in scenarios run (what "
+        "reproduce needs). With --all: every declared kernel of every "
         "law, robot, reference and integrator (a superset), and the batch runner.",
     )
     r.add_argument(
@@ -54,19 +54,14 @@ def run(args) -> int:
             count = kt.compile_all(tick)
             _batch()
         what = f"{count} declared kernels and the batch runner"
-    else:
-        from ..runner import run_scenario
+    else:  # what reproduce compiles first
+        from ..runner import prepare_scenarios
         from ..scenarios import builtin_names, load_scenario
 
         names = builtin_names()
-        with progress_bar(" scenarios") as bar:
-            task = bar.add_task("warm up", total=len(names))
-            for name in names:
-                bar.update(task, description=f"warm up {name}")
-                scenario = load_scenario(name)
-                # one output sample: every kernel of the run, none of its simulated time
-                run_scenario(scenario, t_final=scenario.sim["dt_out"])
-                bar.advance(task)
+        with progress_bar() as bar:
+            bar.add_task(f"compile the kernels of {len(names)} scenarios", total=None)
+            prepare_scenarios(load_scenario(name) for name in names)
         what = f"the kernels of {len(names)} scenarios"
     console.print(f"warmup: {what} compiled or found in the cache in {time.perf_counter() - start:.1f} s")
     return EXIT_OK
