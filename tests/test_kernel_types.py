@@ -44,6 +44,34 @@ def test_import_compiles_nothing(tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
+def test_a_warm_run_leaves_scipy_linalg_unimported():
+    """numba's first target refresh asks for ``scipy.linalg.cython_blas``; kernel_types
+    loads that extension alone, not the 0.5 s package. BLAS in compiled code still
+    works, and a later ``import scipy.linalg`` is the whole package with that module."""
+    out = subprocess.run(
+        [sys.executable, "-c", textwrap.dedent(
+            """
+            import sys
+            import numpy as np
+            from numba import njit
+            import manipctl as mc
+            arm = mc.TwoLinkArm()
+            mc.simulate(arm, mc.PDGravity(arm, 10, 5), mc.Reference.setpoint([0.5, 0.2]),
+                        q0=[0, 0], t_final=0.01)
+            print("linalg" if "scipy.linalg" in sys.modules else "no-linalg")
+            blas = njit(lambda a, b: (a @ b, np.linalg.solve(a, b)))
+            y, x = blas(2.0 * np.eye(3), np.ones(3))
+            print(float(y.sum()), float(x.sum()))
+            import scipy.linalg
+            print(scipy.linalg.cython_blas is sys.modules["scipy.linalg.cython_blas"],
+                  float(scipy.linalg.solve(2.0 * np.eye(2), np.ones(2)).sum()))
+            """)],
+        capture_output=True, text=True, timeout=600, env={**os.environ, "MANIPCTL_QUIET_COMPILE": "1"},
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["no-linalg", "6.0", "1.5", "True", "1.0"], out.stdout
+
+
 @pytest.mark.slow
 def test_the_first_run_says_it_compiles(tmp_path):
     """A cold run prints one line naming the law; a second process finds the kernels

@@ -246,7 +246,7 @@ class FileModel(BaseModel):
     """A table of a manipctl file: typed fields, no unknown keys, every required
     key named with what it holds (its description) when it is missing."""
 
-    model_config = ConfigDict(extra="forbid", strict=True, frozen=True)
+    model_config = ConfigDict(extra="forbid", strict=True, frozen=True, defer_build=True)
     @model_validator(mode="before")
     @classmethod
     def _keys(cls, data):

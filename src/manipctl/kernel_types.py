@@ -68,6 +68,63 @@ from numba.extending import typeof_impl
 warnings.filterwarnings("ignore", category=NumbaExperimentalFeatureWarning)
 
 
+# --- numba's first target refresh without scipy.linalg ------------------------------
+class _BindCythonBlas:
+    """A one-shot import hook: when ``scipy.linalg`` is imported after
+    :func:`_preload_cython_blas`, bind the preloaded ``cython_blas`` to it as the
+    import system would have."""
+
+    def find_spec(self, name, path=None, target=None):
+        if name != "scipy.linalg":
+            return None
+        import importlib.machinery
+
+        sys.meta_path.remove(self)
+        spec = importlib.machinery.PathFinder.find_spec(name, path)
+        if spec is not None and spec.loader is not None:
+            exec_module = spec.loader.exec_module
+
+            def exec_then_bind(module):
+                exec_module(module)
+                module.cython_blas = sys.modules["scipy.linalg.cython_blas"]
+
+            spec.loader.exec_module = exec_then_bind
+        return spec
+
+
+_BLAS_ONCE = threading.Lock()
+
+
+def _preload_cython_blas() -> None:
+    """Load ``scipy.linalg.cython_blas`` (8 ms) without the package ``scipy.linalg``
+    (0.5 s here: it pulls in SciPy's array-API layer). numba's first target refresh,
+    when it loads a cached kernel or compiles one, imports numba.np.arraymath, which
+    checks for BLAS by importing ``scipy.linalg.cython_blas``; that import, and the
+    BLAS calls of compiled code, need only the extension module itself. A later
+    ``import scipy.linalg`` loads the package as usual (with this same module)."""
+    with _BLAS_ONCE:
+        if "scipy.linalg" in sys.modules or "scipy.linalg.cython_blas" in sys.modules:
+            return
+        try:
+            import glob
+            import importlib.machinery
+            import importlib.util
+
+            import scipy
+
+            name = "scipy.linalg.cython_blas"
+            found = glob.glob(os.path.join(scipy.__path__[0], "linalg", "cython_blas.*"))
+            files = [f for f in found if f.endswith(tuple(importlib.machinery.EXTENSION_SUFFIXES))]
+            loader = importlib.machinery.ExtensionFileLoader(name, files[0])
+            spec = importlib.util.spec_from_file_location(name, files[0], loader=loader)
+            module = importlib.util.module_from_spec(spec)
+            loader.exec_module(module)
+        except Exception:  # noqa: BLE001 (any layout but SciPy's usual: numba imports it)
+            return
+        sys.modules[name] = module
+        sys.meta_path.insert(0, _BindCythonBlas())
+
+
 # --- declared kernels, compiled on first use ---------------------------------------
 class LazyCacheDispatcher(CPUDispatcher):
     """numba's dispatcher with ``cache=True`` taking effect at the first compilation:
@@ -77,6 +134,7 @@ class LazyCacheDispatcher(CPUDispatcher):
     def open_cache(self):
         """Turn on the ``cache=True`` of the decoration (once; numba creates its
         cache folder here)."""
+        _preload_cython_blas()
         if self.__dict__.get("_cache_later"):
             with global_compiler_lock:
                 if self.__dict__.get("_cache_later"):

@@ -12,6 +12,7 @@ Exit codes: 0 every claim holds; 1 a claim failed or a run diverged; 2 bad input
 from __future__ import annotations
 
 import argparse
+import gc
 import sys
 
 from ..errors import InputError
@@ -19,7 +20,7 @@ from . import animate, check, compare, identify, reproduce, run, schema, stabili
 from . import list as list_
 from .common import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, Parser, err_console, error
 
-__all__ = ["main", "build_parser", "EXIT_OK", "EXIT_FAILED", "EXIT_BAD_INPUT"]
+__all__ = ["main", "console", "build_parser", "EXIT_OK", "EXIT_FAILED", "EXIT_BAD_INPUT"]
 
 #: the subcommands, in the order --help lists them
 COMMANDS = (list_, run, reproduce, animate, compare, check, identify, sweep, stability, schema, warmup)
@@ -50,5 +51,15 @@ def main(argv=None) -> int:
         return 130
 
 
+def console() -> int:
+    """The ``manipctl`` console script: :func:`main`, then no final garbage collection.
+    Python's exit collects every object left, and numba's compiler and cache leave
+    enough to take 0.3-0.4 s, a fifth of a warm run; what a command wrote is closed
+    by then, so the objects are frozen out of that collection instead (``gc.freeze``)."""
+    code = main()
+    gc.freeze()
+    return code
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(console())
