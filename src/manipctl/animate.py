@@ -55,8 +55,8 @@ def animate(res, directory, robot=None, fps: int = 20, max_frames: int = 200) ->
     import matplotlib.pyplot as plt
     from matplotlib.animation import FFMpegWriter, FuncAnimation
 
-    from .results import output_folder
     from .robots.urdf import UrdfRobot
+    from .writers import output_folder
 
     if not (isinstance(fps, int) and fps > 0):
         raise InputError(f"fps: expected a positive integer, got {fps!r}")

@@ -88,8 +88,12 @@ class Claim(FileModel):
 
     def needed_time(self, scenario) -> float | None:
         """The latest time (s) the claim reads, or None when any run length decides
-        it (status, V, bounds, divergence)."""
-        return float(scenario.sim["t_final"]) if self.at_end else None
+        it (status, V, bounds). A claim with a ``window`` reads up to its end: a
+        shorter run leaves it not evaluated (:meth:`beyond`), whatever its kind."""
+        if self.at_end:
+            return float(scenario.sim["t_final"])
+        ends = [w[1] for w in (getattr(self, "window", None), getattr(self, "than", None)) if w]
+        return float(max(ends)) if ends else None
 
     def beyond(self, scenario, result: SimResult) -> dict | None:
         """The record of a claim that a completed but shorter run (``--t-final``)
@@ -345,7 +349,10 @@ class Diverges(Claim):
         fields = dict(window=self.window, relation=">")
         if result.status != "ok":
             return self._out(**fields, value=result.status, threshold=self.threshold, passed=True)
-        v = float(_window(result, self.window).max())
+        e = _window(result, self.window)
+        if e is None or e.size == 0:
+            return self._undecided(self.threshold, "no samples in the window", **fields)
+        v = float(e.max())
         return self._out(**fields, value=v, threshold=self.threshold, passed=v > self.threshold)
 
 

@@ -14,7 +14,6 @@ over joints and time, RMS torque ``sqrt(mean_t |u|^2)``, control energy
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import math
 from dataclasses import dataclass, field
@@ -23,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from .control import Controller
-from .errors import InputError
+from .errors import InputError, numbers
 
 __all__ = ["Comparison", "compare", "load_law"]
 
@@ -73,7 +72,7 @@ class Comparison:
     def save(self, directory) -> Path:
         """report.md, comparison.json, errors.png and torques.png in ``directory``, and
         every run in ``directory/runs/LABEL`` (:meth:`SimResult.load` reads it back)."""
-        from .results import output_folder, write_atomic
+        from .writers import output_folder, write_atomic
 
         d = output_folder(directory)
         for r in self.rows:
@@ -164,13 +163,21 @@ def load_law(spec: str, model) -> tuple[str, Controller]:
     p = Path(path)
     if not p.is_file():
         raise InputError(f"--law: no such file {path!r}")
-    mod_spec = importlib.util.spec_from_file_location(f"manipctl_law_{p.stem}", p)
-    module = importlib.util.module_from_spec(mod_spec)
-    mod_spec.loader.exec_module(module)
+    from .readers import describe, import_file, line_in
+
+    module = import_file(p, "--law")
     obj = getattr(module, name, None)
     if obj is None:
         raise InputError(f"--law: {path} defines no {name!r}")
-    ctrl = obj if isinstance(obj, Controller) else obj(model) if callable(obj) else None
+    ctrl = obj
+    if not isinstance(obj, Controller) and callable(obj):
+        try:
+            ctrl = obj(model)
+        except InputError as exc:
+            raise InputError(f"--law: {name} in {path}: {exc}") from None
+        except Exception as exc:  # noqa: BLE001 (the user's code: one line, with its line)
+            raise InputError(f"--law: {name} in {p}:{line_in(exc, p)} raised {describe(exc)} "
+                             "when given the task's model") from None  # fmt: skip
     if not isinstance(ctrl, Controller):
         raise InputError(f"--law: {name} in {path} is not a Controller or a function returning one")
     return f"{name} ({p.name})", ctrl
@@ -201,7 +208,10 @@ def compare(scenarios, *, laws=(), windows=None, t_final=None, progress=None) ->
     if t_final is not None:
         sim["t_final"] = float(t_final)
     T = sim["t_final"]
-    windows = [(0.0, T), (T / 2, T)] if windows is None else [tuple(map(float, w)) for w in windows]
+    if windows is not None:
+        windows = [tuple(numbers(f"windows[{i}]", w, 2, "[start, end] in seconds"))
+                   for i, w in enumerate(windows)]  # fmt: skip
+    windows = [(0.0, T), (T / 2, T)] if windows is None else windows
     for a, b in windows:
         if not (0 <= a < b <= T):
             raise InputError(f"--window: expected 0 <= start < end <= {T:g} s, got {a:g},{b:g}")

@@ -34,7 +34,6 @@ coefficient per joint (N m s/rad).
 
 from __future__ import annotations
 
-import csv
 import json
 import math
 from dataclasses import dataclass, field
@@ -43,7 +42,7 @@ from pathlib import Path
 import numpy as np
 
 from . import kernel_types as kt
-from .errors import InputError
+from .errors import InputError, number
 
 __all__ = [
     "FourierTrajectory",
@@ -354,6 +353,11 @@ def design_excitation(
         raise InputError(f"iterations: expected an integer >= 0, got {iterations!r}")
     if not (isinstance(period, (int, float)) and math.isfinite(period) and period > 0):
         raise InputError(f"period: expected a positive number of seconds, got {period!r}")
+    from .readers import check_count
+
+    # the limits grid holds 128 points per harmonic, each of every joint's harmonics
+    check_count(128 * harmonics * harmonics * robot.n, "harmonics")
+    check_count(samples * robot.n * max(1, len(getattr(robot, "dynamic_params", ()))), "samples")
     limits = Limits.of(robot) if limits is None else limits
     base = robot.with_base_parameters() if isinstance(robot, UrdfRobot) else robot
     n, omega = robot.n, 2 * math.pi / period
@@ -407,6 +411,13 @@ def design_excitation(
 def random_excitation(robot, *, harmonics=5, period=10.0, limits=None, seed=0):
     """A random Fourier series scaled into ``limits``: the baseline a designed
     excitation is compared against, and a validation trajectory."""
+    from .readers import check_count
+
+    if not isinstance(harmonics, int) or isinstance(harmonics, bool) or harmonics < 1:
+        raise InputError(f"harmonics: expected a positive integer, got {harmonics!r}")
+    if not (isinstance(period, (int, float)) and math.isfinite(period) and period > 0):
+        raise InputError(f"period: expected a positive number of seconds, got {period!r}")
+    check_count(128 * harmonics * harmonics * robot.n, "harmonics")
     limits = Limits.of(robot) if limits is None else limits
     rng = np.random.default_rng(seed)
     a, b = _random_coefficients(rng, robot.n, harmonics)
@@ -453,8 +464,13 @@ class Recording:
     def from_arrays(cls, t, q, u, dq=None, source: str = "data") -> Recording:
         """Checks every array: ``u`` and ``dq`` (N, n) like ``q``, t increasing and
         equally spaced (to 1 %), no NaN or inf; an InputError names the field."""
-        t = np.asarray(t, dtype=float).reshape(-1)
-        q = np.atleast_2d(np.asarray(q, dtype=float))
+        try:
+            t = np.asarray(t, dtype=float).reshape(-1)
+            q = np.atleast_2d(np.asarray(q, dtype=float))
+            u = np.asarray(u, dtype=float)
+            dq = None if dq is None else np.asarray(dq, dtype=float)
+        except (TypeError, ValueError):
+            raise InputError(f"{source}: t, q, u and dq: expected arrays of numbers") from None
         if q.ndim != 2 or q.shape[0] != t.shape[0]:
             raise InputError(f"{source}: q: expected shape ({t.shape[0]}, n) like t, got {q.shape}")
         arrays = {"t": t, "q": q}
@@ -488,15 +504,10 @@ class Recording:
     @classmethod
     def from_csv(cls, path) -> Recording:
         """A CSV with the header ``t, q1..qn, u1..un`` (optionally ``dq1..dqn``)."""
+        from . import readers
+
         path = Path(path)
-        try:
-            with open(path, newline="") as fh:
-                rows = list(csv.reader(fh))
-        except OSError as exc:
-            raise InputError(f"{path}: cannot read ({exc.strerror})") from None
-        if not rows:
-            raise InputError(f"{path}: empty file; expected a header t, q1..qn, u1..un")
-        header = [h.strip() for h in rows[0]]
+        header, rows = readers.read_csv(path, "a CSV with the header t, q1..qn, u1..un")
         if "t" not in header:
             raise InputError(f"{path}: header: column t is missing (expected t, q1..qn, u1..un)")
         n = sum(1 for h in header if h.startswith("q") and h[1:].isdigit())
@@ -508,12 +519,8 @@ class Recording:
         if missing:
             raise InputError(f"{path}: header: missing columns {', '.join(missing)}")
         idx = [header.index(w) for w in want]
-        data = np.empty((len(rows) - 1, len(want)))
-        for r, row in enumerate(rows[1:], start=2):
-            if len(row) != len(header):
-                raise InputError(
-                    f"{path}: line {r}: expected {len(header)} values like the header, got {len(row)}"
-                )
+        data = np.empty((len(rows), len(want)))
+        for r, row in enumerate(rows, start=2):
             for c, i in enumerate(idx):
                 try:
                     data[r - 2, c] = float(row[i])
@@ -728,7 +735,7 @@ class Identification:
 
     def save(self, directory) -> Path:
         """Write ``identified.json`` (everything :func:`load_identified` needs)."""
-        from .results import output_folder, write_atomic
+        from .writers import output_folder, write_atomic
 
         d = output_folder(directory)
         doc = dict(self.summary(), robot_spec=self.settings.get("robot_spec"),
@@ -755,6 +762,14 @@ def derivatives(rec: Recording, cutoff_hz: float = 10.0, order: int = 4):
             f"cutoff: expected a frequency between 0 and the Nyquist {0.5 * fs:g} Hz, got {cutoff_hz!r}"
         )
     sos = scipy.signal.butter(order, cutoff_hz, fs=fs, output="sos")
+    # sosfiltfilt's default padding: the data must be longer than it
+    zeros = min(int((sos[:, 2] == 0).sum()), int((sos[:, 5] == 0).sum()))
+    padlen = 3 * (2 * len(sos) + 1 - zeros)
+    if len(rec.t) <= padlen:
+        raise InputError(
+            f"{rec.source}: t: the order-{order} zero-phase filter needs more than {padlen} "
+            f"samples, got {len(rec.t)}"
+        )
     filt = lambda x: scipy.signal.sosfiltfilt(sos, x, axis=0)  # noqa: E731
     q = filt(rec.q)
     dq = filt(rec.dq) if rec.dq is not None else np.gradient(q, dt, axis=0, edge_order=2)
@@ -767,6 +782,11 @@ def _prepared(rec: Recording, cutoff_hz: float, order: int, trim: float, step: i
     ``trim`` s dropped at both ends (the filter's edges), every ``step``-th sample."""
     q, dq, ddq, u = derivatives(rec, cutoff_hz, order)
     edge = int(round(trim / rec.dt))
+    if len(rec.t) - 2 * edge < 2:
+        raise InputError(
+            f"{rec.source}: t: {len(rec.t)} samples ({rec.t[-1] - rec.t[0]:g} s) leave nothing once "
+            f"the filter's edges ({trim:g} s at each end) are dropped; expected a longer recording"
+        )
     keep = slice(edge, len(rec.t) - edge, step)
     return rec.t[keep], q[keep], dq[keep], ddq[keep], u[keep]
 
@@ -816,6 +836,15 @@ def identify(
         )
     if not (isinstance(holdout, (int, float)) and 0 <= holdout < 0.5):
         raise InputError(f"holdout: expected a fraction in [0, 0.5), got {holdout!r}")
+    cutoff_hz = number("cutoff_hz", cutoff_hz, "a frequency in Hz")
+    trim = number("trim", trim, "seconds dropped at each end")
+    if trim < 0:
+        raise InputError(f"trim: expected seconds >= 0, got {trim}")
+    if decimate is not None and (not isinstance(decimate, (int, np.integer)) or isinstance(decimate, bool)
+                                 or decimate < 1):  # fmt: skip
+        raise InputError(f"decimate: expected a positive integer (keep every k-th sample), got {decimate!r}")
+    if not (isinstance(order, (int, np.integer)) and 1 <= order <= 12):
+        raise InputError(f"order: expected the filter's order, an integer in 1..12, got {order!r}")
     if holdout > 0 and validation is None:
         cut = int(round((1 - holdout) * len(rec.t)))
         validation = rec.part(slice(cut, None), source=f"{rec.source} (its last "
@@ -913,6 +942,10 @@ def validate(ident: Identification, data, *, cutoff_hz=10.0, order=4, trim=0.5) 
     t, q, dq, ddq, u = _prepared(rec, cutoff_hz, order, trim)
     out = {"source": rec.source, "samples": int(q.shape[0])}
     rms = np.sqrt(np.mean(u**2, axis=0))
+    if not np.all(rms > 0):
+        j = int(np.argmin(rms > 0)) + 1
+        raise InputError(f"{rec.source}: u{j}: the measured torque is zero over the validation "
+                         "samples; a relative error needs torque to compare with")  # fmt: skip
     W = ident.base_regressor(q, dq, ddq)  # once, for both estimates
     predicted = None
     for key, beta in (("base", ident.beta), ("consistent", ident.beta_consistent)):
@@ -936,15 +969,22 @@ def load_identified(directory, robot=None):
     path = Path(directory) / "identified.json"
     if not path.is_file():
         raise InputError(f"{directory}: no identified.json (write one with manipctl identify --out)")
+    from . import readers
+
+    doc = readers.read_json(path, "identified parameters")
+    values = readers.field(doc, "standard_consistent", list, path, "a list of numbers")
     try:
-        doc = json.loads(path.read_text())
-        phi = np.asarray(doc["standard_consistent"], dtype=float)
-    except (ValueError, KeyError):
-        raise InputError(f"{path}: expected the standard_consistent parameters") from None
+        phi = np.asarray(values, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(f"{path}: standard_consistent: expected a list of numbers") from None
+    if phi.ndim != 1 or not np.all(np.isfinite(phi)):
+        raise InputError(f"{path}: standard_consistent: expected a flat list of finite numbers")
     if robot is None:
         from .robots.urdf import UrdfRobot
 
         spec = doc.get("robot_spec") or {}
+        if not isinstance(spec, dict):
+            raise InputError(f"{path}: robot_spec: expected an object, got {type(spec).__name__}")
         robot = UrdfRobot.from_spec(spec)
     if phi.shape != (11 * robot.n,):
         raise InputError(f"{path}: standard_consistent: expected {11 * robot.n} numbers for {robot!r}")

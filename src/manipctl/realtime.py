@@ -30,7 +30,7 @@ from . import integrators as ig
 from . import kernel_types as kt
 from .control.base import Controller, law_label
 from .control.layout import Block, LawLayout, flag, scalar, start, vec
-from .errors import InputError
+from .errors import InputError, numbers
 from .references import Reference
 
 OK, MISSING, NONFINITE, LATE = 0, 1, 2, 3
@@ -223,6 +223,16 @@ class StepController:
     def step(self, t: float, q, dq, x=None, dx=None) -> np.ndarray:
         """u (n,) N m for the measurement at time t (s); see the module docstring."""
         have = x is not None and dx is not None
+        if q is not None and dq is not None:  # lists, ints, strings: converted or one line
+            if type(q) is not np.ndarray or q.dtype != np.float64:
+                q = numbers("q", q)
+            if type(dq) is not np.ndarray or dq.dtype != np.float64:
+                dq = numbers("dq", dq)
+        if have:
+            if type(x) is not np.ndarray or x.dtype != np.float64:
+                x = numbers("x", x)
+            if type(dx) is not np.ndarray or dx.dtype != np.float64:
+                dx = numbers("dx", dx)
         if q is not None and dq is not None and (len(q) != self.n or len(dq) != self.n):
             # a wrong shape is a programming error, not a sensor fault
             raise InputError(f"q: expected {self.n} joint positions and velocities, got "

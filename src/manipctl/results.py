@@ -9,14 +9,14 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from . import readers
 from .errors import InputError
+from .writers import output_folder, run_folder, write_atomic  # noqa: F401 (write_atomic: the old home)
 
 
 @dataclass
@@ -111,28 +111,50 @@ class SimResult:
         """The run that :meth:`save` wrote into ``directory`` (DIR/NAME): its arrays,
         states, V, dz, status, message, metrics and info. Values saved as JSON come
         back as JSON gives them (lists, and None where a metric was NaN or inf).
-        A missing or foreign folder is an ``InputError`` naming it."""
+        A missing or foreign folder, a truncated or corrupt file, a missing field or
+        arrays that disagree in length are an ``InputError`` naming the file and
+        the field (read by :mod:`manipctl.readers`)."""
         path = Path(directory)
         traj, meta = path / "trajectory.npz", path / "metrics.json"
+        if path.exists() and not path.is_dir():
+            raise InputError(f"directory: {str(path)!r} is a file, not a saved run's folder")
         for f in (traj, meta):
             if not f.is_file():
                 raise InputError(f"directory: {str(path)!r} has no {f.name} (not a saved run)")
-        doc = json.loads(meta.read_text())
-        layout = doc.pop("layout", None)
-        if layout is None:
+        doc = readers.read_json(meta, "a saved run's metrics")
+        if not isinstance(doc, dict):
+            raise InputError(f"{meta}: expected a JSON object, got {type(doc).__name__}")
+        if "layout" not in doc:
             raise InputError(f"directory: {str(meta)!r} was written by an older manipctl "
                              "(no layout): run it again")  # fmt: skip
-        with np.load(traj) as z:
-            a = {k: z[k] for k in z.files}
-        d = "q" if layout["space"] == "joint" else "x"
+        layout = readers.field(doc, "layout", dict, meta)
+        space = readers.field(layout, "space", str, meta, '"joint" or "task"')
+        if space not in ("joint", "task"):
+            raise InputError(f'{meta}: layout.space: expected "joint" or "task", got {space!r}')
+        names = {}
+        for key in ("states", "extra"):
+            names[key] = readers.field(layout, key, list, meta, "a list of array names")
+            if not all(isinstance(k, str) for k in names[key]):
+                raise InputError(f"{meta}: layout.{key}: expected a list of array names")
+        d = "q" if space == "joint" else "x"
+        required = ["t", "q", "dq", "u", "x", "dx", f"{d}_d", f"d{d}_d", f"dd{d}_d",
+                    *names["states"], *names["extra"]]  # fmt: skip
+        a = readers.read_npz(traj, required, "a saved trajectory")
+        _check_trajectory(a, traj)
         info = doc.pop("info", {})
+        if not isinstance(info, dict):
+            raise InputError(f"{meta}: info: expected an object, got {type(info).__name__}")
+        for key in ("name", "status", "message"):
+            if key in doc:
+                readers.field(doc, key, str, meta)
+        doc.pop("layout")
         name, status, message = doc.pop("name", ""), doc.pop("status", "ok"), doc.pop("message", "")
         return cls(
             t=a["t"], q=a["q"], dq=a["dq"], u=a["u"], x=a["x"], dx=a["dx"],
-            pos_d=a[f"{d}_d"], vel_d=a[f"d{d}_d"], acc_d=a[f"dd{d}_d"], space=layout["space"],
-            states={k: a[k] for k in layout["states"]}, dz=a.get("dz"), V=a.get("V"),
+            pos_d=a[f"{d}_d"], vel_d=a[f"d{d}_d"], acc_d=a[f"dd{d}_d"], space=space,
+            states={k: a[k] for k in names["states"]}, dz=a.get("dz"), V=a.get("V"),
             status=status, message=message, metrics=doc, info=info, name=name,
-            extra={k: a[k] for k in layout["extra"]},
+            extra={k: a[k] for k in names["extra"]},
         )  # fmt: skip
 
     def animate(self, directory, robot=None, fps: int = 20, max_frames: int = 200) -> dict:
@@ -165,22 +187,16 @@ class SimResult:
                     cols[f"{key}{j + 1}"] = flat[:, j]
         return pd.DataFrame(cols)
 
-    def save(self, directory) -> Path:
-        """Write ``trajectory.npz`` and ``metrics.json`` into ``directory``.
-
-        Both are written to temporary files first and renamed into place, the
-        trajectory before the metrics, so that a run killed while saving never
-        leaves a new file beside a stale one from an earlier run: either both are
-        the new run's, or the old metrics.json is gone too. A ``directory`` that
-        cannot be made (an existing file, no permission) is an ``InputError``."""
-        path = output_folder(directory)
-        stale = path / "metrics.json"
-        if stale.exists():
-            stale.unlink()  # from here on, no metrics.json belongs to an old run
-        tmp = path / ".trajectory.npz.tmp"
-        with open(tmp, "wb") as fh:
-            np.savez(fh, **self.arrays())  # uncompressed: float64 deflates only to 60-80 %
-        os.replace(tmp, path / "trajectory.npz")
+    def save(self, directory, also=None) -> Path:
+        """Write ``trajectory.npz`` and ``metrics.json`` into the folder ``directory``,
+        whole: into a temporary sibling that then replaces ``directory``
+        (:func:`manipctl.writers.run_folder`), so two processes saving the same run
+        leave one complete run, and a run killed while saving or a full disk leaves
+        the previous one as it was. ``also(folder)``, if given, writes more files
+        (figures) into the new folder before it takes its place. Files of the old
+        folder that the new run does not write are carried over. A ``directory``
+        that cannot be made (an existing file, no permission, a full disk) is an
+        ``InputError``."""
         doc = {
             "name": self.name,
             "status": self.status,
@@ -189,43 +205,34 @@ class SimResult:
             "info": _jsonable(self.info),
             "layout": self._layout(),
         }
-        write_atomic(stale, json.dumps(doc, indent=2, allow_nan=False) + "\n")
-        return path
+        text = json.dumps(doc, indent=2, allow_nan=False) + "\n"
+        final = Path(directory)
+        output_folder(final.parent)
+        with run_folder(final) as tmp:
+            with open(tmp / "trajectory.npz", "wb") as fh:
+                np.savez(fh, **self.arrays())  # uncompressed: float64 deflates only to 60-80 %
+            (tmp / "metrics.json").write_text(text)
+            if also is not None:
+                also(tmp)
+        return final
 
 
-def write_atomic(path, text: str) -> Path:
-    """Write ``text`` to ``path`` through a temporary file beside it and a rename, so
-    a process killed while writing leaves the old file or the new one, never half."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
-    return path
-
-
-def output_folder(directory, create: bool = True) -> Path:
-    """``directory`` made (with its parents), or an ``InputError`` naming it. With
-    ``create=False`` only checks that it could be made and written (nothing is
-    created: the CLI checks --out before any work, and bad input leaves no folder)."""
-    path = Path(directory)
-    if path.exists() and not path.is_dir():
-        raise InputError(f"--out: {str(path)!r} is a file, expected a folder")
-    anchor = path
-    while not anchor.exists():
-        anchor = anchor.parent
-    if not anchor.is_dir():
-        raise InputError(f"--out: {str(path)!r} lies under the file {str(anchor)!r}")
-    try:  # a real try (root passes os.access even where the kernel says no, e.g. /proc)
-        os.rmdir(tempfile.mkdtemp(prefix=".manipctl-", dir=anchor))
-    except OSError as exc:
-        raise InputError(f"--out: cannot write into {str(anchor)!r}: {exc.strerror or exc}") from None
-    if not create:
-        return path
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise InputError(f"--out: cannot write into {str(path)!r}: {exc.strerror or exc}") from None
-    return path
+def _check_trajectory(a: dict, path) -> None:
+    """The arrays of a saved run agree: one sample per entry of t along the first
+    axis, t increasing, q, dq and u of one joint count."""
+    t = a["t"]
+    if t.ndim != 1 or t.shape[0] == 0:
+        raise InputError(f"{path}: t: expected a non-empty 1-D array of times, got shape {t.shape}")
+    N = t.shape[0]
+    for k, v in a.items():
+        if v.ndim == 0 or v.shape[0] != N:
+            raise InputError(f"{path}: {k}: expected {N} samples like t, got shape {v.shape}")
+    if N > 1 and not np.all(np.diff(t) > 0):
+        raise InputError(f"{path}: t: expected increasing times")
+    n = a["q"].shape[1] if a["q"].ndim == 2 else None
+    for k in ("q", "dq", "u"):
+        if a[k].ndim != 2 or a[k].shape[1] != n:
+            raise InputError(f"{path}: {k}: expected shape ({N}, n) like q, got {a[k].shape}")
 
 
 def _jsonable(obj):

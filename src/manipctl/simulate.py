@@ -11,13 +11,14 @@ from __future__ import annotations
 import math
 import threading
 from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 
 from . import integrators as ig
 from . import kernel_types as kt
 from .control.base import Controller, law_label
-from .errors import InputError
+from .errors import InputError, LawError, number, numbers
 from .references import Reference
 from .results import SimResult, compute_metrics
 from .robots.base import KernelRobot
@@ -27,12 +28,7 @@ MODES = ("adaptive", "rk4", "zoh")
 
 
 def _state(name, value, n):
-    arr = np.ascontiguousarray(value, dtype=float).reshape(-1)
-    if arr.shape != (n,):
-        raise InputError(f"{name}: expected {n} numbers, got {np.size(value)}")
-    if not np.all(np.isfinite(arr)):
-        raise InputError(f"{name}: expected finite numbers")
-    return arr
+    return np.ascontiguousarray(numbers(name, value, n))
 
 
 def recorded_floats(plant, controller) -> int:
@@ -190,12 +186,22 @@ def simulate(
         raise InputError(f"reference: expected {k} coordinates, got {reference.k}")
     if mode not in MODES:
         raise InputError(f"mode: expected one of {', '.join(MODES)}, got {mode!r}")
-    t_final = float(t_final)
+    t_final = number("t_final", t_final, "a positive number of seconds")
+    dt_out = number("dt_out", dt_out, "a positive number of seconds")
+    rtol, atol = number("rtol", rtol, "a tolerance"), number("atol", atol, "a tolerance")
+    bound = number("bound", bound, "a positive number") if bound != math.inf else bound
+    if h_max is not None and h_max != math.inf:
+        h_max = number("h_max", h_max, "a positive number of seconds")
+    if not isinstance(max_steps, (int, np.integer)) or isinstance(max_steps, bool) or max_steps < 1:
+        raise InputError(f"max_steps: expected a positive integer, got {max_steps!r}")
+    if not isinstance(substeps, (int, np.integer)) or isinstance(substeps, bool):
+        raise InputError(f"substeps: expected an integer >= 1, got {substeps!r}")
     if not (math.isfinite(t_final) and t_final > 0):
         raise InputError(f"t_final: expected a positive number of seconds, got {t_final}")
     q0 = _state("q0", q0, n)
     dq0 = np.zeros(n) if dq0 is None else _state("dq0", dq0, n)
     z0 = controller.initial_state(q0, dq0) if z0 is None else _state("z0", z0, controller.nz)
+    controller.check_first_call(plant, reference, q0, dq0, z0)
     y0 = np.ascontiguousarray(np.concatenate([q0, dq0, z0]))
     ny = y0.size
     nref = 3 * k
@@ -305,7 +311,18 @@ def _raise_law_error(controller) -> None:
         return
     if isinstance(err, InputError):
         raise err
-    raise RuntimeError(f"law: {controller.name} raised {type(err).__name__}: {err}") from err
+    raise law_error(controller.name, err) from err
+
+
+def law_error(name: str, err: BaseException) -> LawError:
+    """``law: NAME raised Type: message (file.py:line)``: where in the user's code."""
+    import traceback
+
+    frames = [f for f in traceback.extract_tb(err.__traceback__)
+              if "/manipctl/" not in f.filename.replace("\\", "/")]  # fmt: skip
+    where = f" ({Path(frames[-1].filename).name}:{frames[-1].lineno})" if frames else ""
+    msg = " ".join(str(err).split())
+    return LawError(f"law: {name} raised {type(err).__name__}: {msg}{where}")
 
 
 def _watched(progress, T, t_final, fn, *args):

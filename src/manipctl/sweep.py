@@ -41,10 +41,11 @@ from pydantic import Field, model_validator
 
 from .errors import InputError
 from .fileformat import Count, FileModel, Number, Seed, Text, Vector, fail, validate
-from .results import write_atomic
+from .readers import read_json
 from .robots.base import KernelRobot
 from .scenarios import ScenarioError, load_scenario, read_toml
 from .scenarios.schema import SimulationSettings
+from .writers import write_atomic
 
 TARGETS = ("plant", "model", "controller", "jacobian")
 METRIC_NAMES = (
@@ -147,6 +148,11 @@ def load_sweep(name_or_path) -> SweepSpec:
         p = cand
     f = validate(SweepFile, read_toml(p), prefix="sweep")
     for i, name in enumerate(f.scenarios):
+        if name in f.scenarios[:i]:
+            raise ScenarioError(
+                f"sweep.scenarios[{i}]: {name!r} is listed twice (at {f.scenarios.index(name)} too); "
+                "expected each scenario once (runs sets the repetitions)"
+            )
         if not name or name in (".", "..") or any(c in name for c in "/\\\0"):
             raise ScenarioError(
                 f"sweep.scenarios[{i}]: expected a scenario name (built-in, or a file beside "
@@ -377,21 +383,19 @@ def _write_table(rows: list, path: Path) -> Path:
 
 
 def _read_table(path: Path) -> list:
-    if path.suffix == ".parquet":
-        import pyarrow.parquet as pq
+    """A chunk or runs table (:func:`manipctl.readers.read_table`), each row checked
+    to have its run number."""
+    from .readers import read_table
 
-        return pq.read_table(path).to_pylist()
-    import csv
-
-    with open(path, newline="") as fh:
-        return [{k: _num(v) for k, v in r.items()} for r in csv.DictReader(fh)]
-
-
-def _num(v):
+    again = "; delete it to run its chunk again" if path.name.startswith("chunk-") else ""
     try:
-        return float(v) if "." in v or "e" in v or v in ("nan", "inf", "-inf") else int(v)
-    except ValueError:
-        return v
+        rows = read_table(path)
+    except ScenarioError as exc:
+        raise ScenarioError(f"{exc}{again}") from None
+    for r in rows:
+        if not isinstance(r.get("run"), int):
+            raise ScenarioError(f"{path}: run: expected a run number in every row{again}")
+    return rows
 
 
 def table_ext() -> str:
@@ -411,32 +415,26 @@ def load_sweep_results(directory):
     import pandas as pd
 
     path = Path(directory)
-    if (path / "runs.parquet").is_file():
-        df = pd.read_parquet(path / "runs.parquet")
-    elif (path / "runs.csv").is_file():
-        df = pd.read_csv(path / "runs.csv")
+    table = next((path / f for f in ("runs.parquet", "runs.csv") if (path / f).is_file()), None)
+    if table is not None:
+        df = pd.DataFrame(_read_table(table))
     else:
         raise InputError(f"directory: {str(path)!r} has no runs.parquet (not a finished sweep)")
     summary = path / "summary.json"
-    df.attrs["summary"] = json.loads(summary.read_text()) if summary.is_file() else {}
+    df.attrs["summary"] = read_json(summary, "a sweep summary") if summary.is_file() else {}
     return df
 
 
 def run_sweep(spec: SweepSpec, out, dask: str | None = None, progress=None) -> dict:
     """Run (or finish) a sweep into ``out``; returns the summary."""
+    check_resume(spec, out, dask)  # before any work
     out = Path(out)
     chunks_dir = out / "chunks"
     chunks_dir.mkdir(parents=True, exist_ok=True)
     rows = design(spec)
     fp = spec.fingerprint()
     meta = out / "design.json"
-    if meta.is_file():
-        old = json.loads(meta.read_text())
-        if old.get("fingerprint") != fp:
-            raise ScenarioError(
-                f"--out: {out} holds another sweep (fingerprint {old.get('fingerprint')}); use a new folder"
-            )
-    else:
+    if not meta.is_file():
         write_atomic(meta, json.dumps({"fingerprint": fp, "spec": spec.source, "runs": len(rows)},
                                       indent=1))  # fmt: skip
     ext = table_ext()
@@ -460,7 +458,14 @@ def run_sweep(spec: SweepSpec, out, dask: str | None = None, progress=None) -> d
             if dask == "local"
             else None
         )
-        client = Client(cluster if cluster is not None else dask)
+        try:
+            client = Client(cluster if cluster is not None else dask, timeout=5)
+        except Exception as exc:  # noqa: BLE001 (what answers may not speak dask's protocol)
+            if cluster is not None:
+                cluster.close()
+                raise
+            raise InputError(f"--dask: {dask!r} answers but is not a dask scheduler "
+                             f"({type(exc).__name__}: {' '.join(str(exc).split())[:120]})") from None  # fmt: skip
         try:
             futures = {client.submit(run_chunk, spec, chunks[i], pure=False): i for i in todo}
             for fut in as_completed(futures):
@@ -483,6 +488,60 @@ def run_sweep(spec: SweepSpec, out, dask: str | None = None, progress=None) -> d
     figs = sweep_figures(spec, table, out)
     _report(spec, summary, figs, out)
     return summary
+
+
+def check_resume(spec: SweepSpec, out, dask: str | None = None) -> None:
+    """What ``run_sweep(spec, out, dask)`` reads before it runs, checked: a ``dask``
+    scheduler address that answers, and in a folder being resumed, its design (the
+    same sweep) and every chunk written so far (readable tables). Each problem is
+    one InputError line naming the file."""
+    if dask and dask != "local":
+        _check_scheduler(dask)
+    out = Path(out)
+    meta = out / "design.json"
+    if not meta.is_file():
+        return
+    old = read_json(meta, "a sweep's design")
+    if not isinstance(old, dict) or not isinstance(old.get("fingerprint"), str):
+        raise ScenarioError(f"{meta}: fingerprint: missing; expected the design of a sweep "
+                            "(not a sweep folder, or damaged: use a new folder)")  # fmt: skip
+    if old["fingerprint"] != spec.fingerprint():
+        raise ScenarioError(
+            f"--out: {out} holds another sweep (fingerprint {old['fingerprint']}); use a new folder"
+        )
+    chunks = out / "chunks"
+    if chunks.is_dir():
+        for f in sorted(chunks.glob("chunk-*")):
+            if f.name.endswith(".tmp"):
+                continue
+            _read_table(f)
+
+
+def _check_scheduler(address: str, timeout: float = 5.0) -> None:
+    """``--dask ADDRESS`` (``tcp://host:port`` or ``host:port``) parsed and reached
+    within ``timeout`` s before any work: a malformed address or a refused or
+    silent port is one InputError line naming it."""
+    import socket
+    from urllib.parse import urlsplit
+
+    text = address if "://" in address else f"tcp://{address}"
+    try:
+        parts = urlsplit(text)
+        host, port = parts.hostname, parts.port
+    except ValueError as exc:
+        raise InputError(f"--dask: {address!r} is not an address ({exc}); expected "
+                         "tcp://HOST:PORT or local") from None  # fmt: skip
+    if parts.scheme not in ("tcp", "tls") or not host or port is None or parts.path not in ("", "/"):
+        raise InputError(f"--dask: {address!r} is not an address; expected tcp://HOST:PORT or local")
+    try:
+        with socket.create_connection((host, port), timeout=timeout):
+            pass
+    except TimeoutError:
+        raise InputError(f"--dask: no answer from {host}:{port} within {timeout:g} s "
+                         "(is a dask scheduler running there?)") from None  # fmt: skip
+    except OSError as exc:
+        raise InputError(f"--dask: cannot connect to {host}:{port}: {exc.strerror or exc} "
+                         "(is a dask scheduler running there?)") from None  # fmt: skip
 
 
 def _report(spec: SweepSpec, summary: dict, figs: list, out: Path) -> Path:

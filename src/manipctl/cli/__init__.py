@@ -13,9 +13,11 @@ from __future__ import annotations
 
 import argparse
 import gc
+import os
 import sys
 
 from ..errors import InputError
+from ..writers import MACHINE_ERRORS
 from . import animate, check, compare, identify, reproduce, run, schema, stability, sweep, warmup
 from . import list as list_
 from .common import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, Parser, err_console, error
@@ -40,15 +42,38 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
+    if sys.stdout is None:  # started with stdout closed (cmd >&-)
+        error("stdout is closed: expected somewhere to write (a file, a pipe, a terminal)")
+        return EXIT_BAD_INPUT
     args = build_parser().parse_args(argv)
     try:
-        return args.func(args)
+        code = args.func(args)
+        sys.stdout.flush()  # a full or closed stdout fails here, inside the one error path
+        return code
     except InputError as exc:  # bad input; anything else is a bug and shows its traceback
         error(str(exc))
+        return EXIT_BAD_INPUT
+    except OSError as exc:  # the machine's (a full disk or stdout, a closed pipe), not a bug
+        if exc.errno not in MACHINE_ERRORS and not isinstance(exc, BrokenPipeError):
+            raise
+        _drop_stdout()
+        where = f"{exc.filename}: " if exc.filename else "writing the output: "
+        error(f"{where}{exc.strerror or exc}")
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         err_console.print("manipctl: interrupted")
         return 130
+
+
+def _drop_stdout() -> None:
+    """Point stdout at /dev/null: what it still buffers can no longer be written,
+    and Python would report that again at exit."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError):
+        pass
 
 
 def console() -> int:

@@ -14,7 +14,7 @@ from rich.table import Table
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 
 # piped output gets 120 columns (rich would use 80 and wrap the claims table)
-console = Console(highlight=False, width=None if sys.stdout.isatty() else 120)
+console = Console(highlight=False, width=None if sys.stdout is not None and sys.stdout.isatty() else 120)
 err_console = Console(stderr=True, highlight=False)
 
 
@@ -145,9 +145,14 @@ def claims_table(results: dict) -> tuple[Table, bool]:
 def save(res, scenario, out: Path, plots: bool, folder: str | None = None) -> dict:
     """Write DIR/FOLDER (default the scenario's name: trajectory, metrics) and, with
     ``plots``, the scenario's figures."""
-    d = res.save(out / (folder or scenario.name))
-    if not plots:
-        return {}
-    from ..plots import scenario_figures  # matplotlib: only where a figure is drawn
+    final = out / (folder or scenario.name)
+    figures: dict = {}
 
-    return scenario_figures(res, scenario.plant, d, scenario.figures)
+    def draw(tmp):  # into the new folder, before it replaces the old one
+        from ..plots import scenario_figures  # matplotlib: only where a figure is drawn
+
+        drawn = scenario_figures(res, scenario.plant, tmp, scenario.figures)
+        figures.update({k: final / Path(p).name for k, p in drawn.items()})
+
+    res.save(final, also=draw if plots else None)
+    return figures

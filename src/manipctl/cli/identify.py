@@ -81,7 +81,7 @@ def run_excite(args) -> int:
     import numpy as np
 
     from ..identification import Limits, design_excitation
-    from ..results import output_folder, write_atomic
+    from ..writers import output_folder, write_atomic
     from .check import robot_from_args
 
     if not 0 <= args.margin < 0.5:
@@ -144,7 +144,7 @@ def write_report(res, d: Path) -> None:
     """report.md: the estimates with their statistics, and the validation figure."""
     import numpy as np
 
-    from ..results import write_atomic
+    from ..writers import write_atomic
 
     lines = [
         "# Identified parameters",

@@ -47,9 +47,9 @@ def run(args) -> int:
 
     from ..figcache import cached_figures, digest
     from ..report import write_report
-    from ..results import output_folder, write_atomic
     from ..runner import run_scenario
     from ..scenarios import builtin_names, load_scenario
+    from ..writers import output_folder, write_atomic
 
     out = output_folder(args.out, create=False)
     names = builtin_names()
@@ -61,11 +61,23 @@ def run(args) -> int:
         # figures are most of the time: draw them in worker processes while the next
         # scenarios simulate
         workers = max(1, min(4, os.cpu_count() or 1))
-        pending, saved = {}, []
+        pending = {}
         # saving writes the arrays (file I/O runs without the GIL): a thread does it
         # while the next scenario simulates
         # the integrators release the GIL: one simulating thread per core (at most 4);
         # every run is independent, so the results are those of one thread
+        def save_then_draw(res, d, plant, tag, key):
+            """Save the run (the folder replaced whole), then its figures: kept where
+            the old folder had them for an identical run (figcache: carried over by
+            the save), else drawn by a worker process (a future)."""
+            res.save(d)
+            hit = cached_figures(d, key)
+            if hit is not None:
+                return hit
+            from ..plots import scenario_figures
+
+            return pool.submit(scenario_figures, res, plant, d, tag, key)
+
         def simulated(sc):
             t0 = time.perf_counter()
             res = run_scenario(sc, _cache=cache, **overrides)
@@ -94,24 +106,14 @@ def run(args) -> int:
                 progress.update(task, description=f"reproduce: {name}")
                 sc, res = fut.result()
                 scenarios[name], results[name] = sc, res
-                d = out / sc.name
-                saved.append(saver.submit(res.save, d))
                 plant = sc.plant if sc.plant.has("planar_links") else None  # arm snapshots
-                # figures of an identical run are kept (figcache): no plotting, no worker
                 key = digest(res, plant, sc.figures)
-                hit = cached_figures(d, key)
-                if hit is not None:
-                    figures[name] = hit
-                else:
-                    from ..plots import scenario_figures
-
-                    pending[name] = pool.submit(scenario_figures, res, plant, d, sc.figures, key)
+                pending[name] = saver.submit(save_then_draw, res, out / sc.name, plant, sc.figures, key)
                 progress.advance(task)
             progress.update(task, description="reproduce: figures")
-            for fut in saved:
-                fut.result()  # a save that failed raises here
             for name, fut in pending.items():
-                figures[name] = fut.result()
+                drawn = fut.result()  # a save that failed raises here
+                figures[name] = drawn if isinstance(drawn, dict) else drawn.result()
     if not args.t_final:
         write_atomic(out / TIMINGS, json.dumps(took, indent=1) + "\n")
     # the report in the scenarios' own order, whatever order they ran in

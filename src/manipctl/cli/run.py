@@ -56,9 +56,9 @@ def add(sub) -> None:
 
 
 def run(args) -> int:
-    from ..results import output_folder
     from ..runner import run_scenario
     from ..scenarios import load_scenario
+    from ..writers import output_folder
 
     out = output_folder(args.out, create=False)  # before any work: a bad --out is one line, not a lost run
     scenario = load_scenario(args.scenario)

@@ -77,7 +77,7 @@ def run(args) -> int:
         raise InputError(f"--q2: |q2| is an angle in [0, pi] rad, got MAX = {hi:g}")
     region = st.Region(q2_abs=(lo, hi))
     plant = TwoLinkArm()
-    from ..results import output_folder
+    from ..writers import output_folder
 
     out = output_folder(args.out)
 

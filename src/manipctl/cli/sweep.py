@@ -36,11 +36,12 @@ def add(sub) -> None:
 
 
 def run(args) -> int:
-    from ..sweep import load_sweep, run_sweep
+    from ..sweep import check_resume, load_sweep, run_sweep
 
     if args.dask is not None and args.dask != DASK_LOCAL and not args.dask.startswith("tcp://"):
         raise InputError(f"--dask: expected '{DASK_LOCAL}' or tcp://HOST:PORT, got {args.dask!r}")
     spec = load_sweep(args.spec)
+    check_resume(spec, args.out, args.dask)  # before the progress bar: a bad folder is one line
     with progress_bar(" runs", TextColumn("{task.fields[rate]}"), transient=False) as progress:
         task = progress.add_task(f"sweep {spec.name}", total=None, rate="")
 

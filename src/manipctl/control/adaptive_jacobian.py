@@ -26,7 +26,7 @@ import math
 import numpy as np
 
 from .. import kernel_types as kt
-from ..errors import InputError
+from ..errors import InputError, number, numbers
 from .adaptive import (
     A_LOWER,
     L_times,
@@ -411,8 +411,8 @@ class AdaptiveJacobian(Controller):
 def _nullspace_setup(model, gain, center, weights) -> np.ndarray:
     """[k, centre (n), weights (n)] for Eq. 105."""
     n = model.n
-    k = float(gain)
-    if not (math.isfinite(k) and k >= 0):
+    k = number("nullspace_gain", gain, "a number >= 0 (1/s)")
+    if k < 0:
         raise InputError(f"nullspace_gain: expected a number >= 0 (1/s), got {gain!r}")
     if center is None or weights is None:
         lo, hi = (
@@ -426,11 +426,9 @@ def _nullspace_setup(model, gain, center, weights) -> np.ndarray:
         wgt = np.where(finite, 1.0 / np.where(finite, hi - lo, 1.0) ** 2, 0.0)
         center = mid if center is None else center
         weights = wgt if weights is None else weights
-    c = np.asarray(center, dtype=float).reshape(-1)
-    w = np.asarray(weights, dtype=float).reshape(-1)
-    if c.shape != (n,) or w.shape != (n,):
-        raise InputError(f"nullspace_center: expected {n} numbers (and {n} weights)")
-    if np.any(w < 0) or not np.all(np.isfinite(np.concatenate([c, w]))):
+    c = numbers("nullspace_center", center, n)
+    w = numbers("nullspace_weights", weights, n)
+    if np.any(w < 0):
         raise InputError("nullspace_weights: expected finite numbers >= 0")
     return np.concatenate([[k], c, w])
 

@@ -192,6 +192,10 @@ class Controller:
         unless a law's filters start from the measurements (the composite law)."""
         return self.z0
 
+    def check_first_call(self, plant, reference, q0, dq0, z0) -> None:
+        """Checked before a run's first step (``simulate``); the built-in laws are
+        checked at construction, a law in Python here (:class:`PythonController`)."""
+
     def reference_size(self) -> int:
         """Size k of one block of the reference: n in joint space, m in task space."""
         return self.model.n if self.space == "joint" else self.model.m

@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import itertools
 import weakref
+from pathlib import Path
 
 import numpy as np
 from numba import njit, objmode, types
@@ -219,20 +220,75 @@ def _regressor(self, q, dq, dq_r, ddq_r):
     return impl
 
 
-def _compiled_kernel(function):
+def _wrong_shapes(key, nu, ndz, n, nz):
+    """Called back (object mode) when a compiled law returns the wrong sizes: the
+    same error as the Python path's, raised by ``simulate`` after the loop stops."""
+    ctrl = _REGISTRY[key]
+    if ctrl._error is None:
+        ctrl._error = InputError(
+            f"law: {ctrl.name} returned u of {nu} values and dz of {ndz}, expected {n} and {nz}"
+        )
+
+
+def _typing_error(name: str, exc) -> InputError:
+    """numba's TypingError as one line: the law, where, and the construct numba
+    rejected (its first message, without the pipeline's "Failed in" lines)."""
+    import re
+
+    lines = [re.sub(r"\x1b\[[0-9;]*m", "", ln).strip() for ln in str(exc).splitlines()]
+    lines = [ln for ln in lines if ln]
+    body = [ln for ln in lines if not ln.startswith(("Failed in", "During:"))]
+    what = body[0] if body else "numba could not compile it"
+    if what.endswith(":") and len(body) > 1:
+        what = f"{what} {body[1].lstrip('>').strip()}"
+    where = "?"
+    for ln in lines:
+        m = re.match(r'File "(.+)", line (\d+)', ln)
+        if m and not m.group(1).endswith("python_law.py"):
+            where = f"{Path(m.group(1)).name}:{m.group(2)}"
+            break
+    if len(what) > 200:
+        what = what[:197] + "..."
+    return InputError(
+        f"law: {name} cannot be compiled by numba (compile=True) at {where}: {what}; "
+        "compile=False runs it in Python"
+    )
+
+
+def _compiled_kernel(function, key, name):
     """The law kernel of ``compile=True``: the user's function compiled by numba,
-    called with a CompiledModel and ``ref`` as (3, k)."""
+    called with a CompiledModel and ``ref`` as (3, k). The sizes of u and dz it
+    returns are checked at every call (a wrong size stops the run with an error);
+    numba's typing errors become one InputError line."""
+    from numba.core.errors import NumbaError
+
     user = njit(function)
 
-    @njit(kt.LAW_SIG)
+    @njit
     def law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
         view = CompiledModel(model, mp, integer(gains, P_M), integer(gains, P_P))
         uu, dzz = user(t, q, dq, ref.reshape((3, ref.shape[0] // 3)), view, z)
+        uu = np.asarray(uu).ravel()
+        dzz = np.asarray(dzz).ravel()
+        if uu.shape[0] != u.shape[0] or dzz.shape[0] != dz.shape[0]:
+            nu, ndz, n, nz = uu.shape[0], dzz.shape[0], u.shape[0], dz.shape[0]
+            with objmode():
+                _wrong_shapes(key, nu, ndz, n, nz)
+            for i in range(u.shape[0]):
+                u[i] = np.nan
+            for i in range(dz.shape[0]):
+                dz[i] = np.nan
+            return
         for i in range(u.shape[0]):
             u[i] = uu[i]
         for i in range(dz.shape[0]):
             dz[i] = dzz[i]
 
+    try:
+        law.compile(kt.LAW_SIG)
+    except NumbaError as exc:
+        raise _typing_error(name, exc) from None
+    law.disable_compile()
     return law
 
 
@@ -292,7 +348,7 @@ class PythonController(Controller):
         self.key = next(_KEYS)
         _REGISTRY[self.key] = self
         law_kernel, lyapunov_kernel = _callback_kernels(self.key)
-        self.law_kernel = _compiled_kernel(law) if compile else law_kernel
+        self.law_kernel = _compiled_kernel(law, self.key, self.name) if compile else law_kernel
         self.lyapunov_kernel = lyapunov_kernel if lyapunov is not None else None
         self._pack({}, m=model.m, p=len(model.dynamic_params))
         #: a batch runs its members in parallel threads: only a compiled law without
@@ -322,6 +378,18 @@ class PythonController(Controller):
         if err is not None:
             raise err
         return u, dz
+
+    def check_first_call(self, plant, reference, q0, dq0, z0) -> None:
+        """The law evaluated once at t = 0 on the initial state, before the run: u and
+        dz of the right sizes (every path) and finite (a law that cannot give a
+        torque at its first call has a bug, not a diverging run)."""
+        x = plant.fkine(q0)
+        dx = plant.jacobian(q0) @ dq0
+        u, dz = self.law(0.0, q0, dq0, x, dx, z0, reference(0.0))
+        for what, v in (("u", u), ("dz", dz)):
+            if not np.all(np.isfinite(v)):
+                raise InputError(f"law: {self.name} returned a non-finite {what} at its first call "
+                                 f"(t = 0, the initial state): {np.array2string(v, precision=4)}")  # fmt: skip
 
     def describe(self) -> dict:
         d = super().describe()

@@ -19,7 +19,6 @@ Numbers may be written as TOML numbers or as short expressions in ``pi``, e.g.
 from __future__ import annotations
 
 import re
-import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -132,13 +131,11 @@ def scenario_path(name_or_path) -> Path:
 
 
 def read_toml(path: Path) -> dict:
-    """A TOML file as a dict, or one InputError line naming the file."""
-    try:
-        return tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{path.name}: not valid TOML: {exc}") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ScenarioError(f"{path.name}: cannot read: {exc}") from None
+    """A TOML file as a dict, or one InputError line naming the file
+    (:func:`manipctl.readers.read_toml`)."""
+    from .. import readers
+
+    return readers.read_toml(path, "a TOML file", shown=Path(path).name)
 
 
 def load_scenario(name_or_path) -> Scenario:
