@@ -223,16 +223,6 @@ class StepController:
     def step(self, t: float, q, dq, x=None, dx=None) -> np.ndarray:
         """u (n,) N m for the measurement at time t (s); see the module docstring."""
         have = x is not None and dx is not None
-        if q is not None and dq is not None:  # lists, ints, strings: converted or one line
-            if type(q) is not np.ndarray or q.dtype != np.float64:
-                q = numbers("q", q)
-            if type(dq) is not np.ndarray or dq.dtype != np.float64:
-                dq = numbers("dq", dq)
-        if have:
-            if type(x) is not np.ndarray or x.dtype != np.float64:
-                x = numbers("x", x)
-            if type(dx) is not np.ndarray or dx.dtype != np.float64:
-                dx = numbers("dx", dx)
         if q is not None and dq is not None and (len(q) != self.n or len(dq) != self.n):
             # a wrong shape is a programming error, not a sensor fault
             raise InputError(f"q: expected {self.n} joint positions and velocities, got "
@@ -241,8 +231,13 @@ class StepController:
             code = self._step(float(t), self._empty[:0], self._empty[:0], self._empty, self._empty,
                               False, self._state)  # fmt: skip
         else:
-            code = self._step(float(t), q, dq, x if have else self._empty, dx if have else self._empty,
-                              have, self._state)  # fmt: skip
+            try:
+                code = self._step(float(t), q, dq, x if have else self._empty,
+                                  dx if have else self._empty, have, self._state)  # fmt: skip
+            except Exception:  # noqa: BLE001 (not float arrays: lists, ints, strings; off the hot path)
+                q, dq = numbers("q", q), numbers("dq", dq)
+                x, dx = (numbers("x", x), numbers("dx", dx)) if have else (self._empty, self._empty)
+                code = self._step(float(t), q, dq, x, dx, have, self._state)
         if self._python:  # (checked here: a method call per step costs the built-in laws)
             self._raise_law_error()
         if code:
