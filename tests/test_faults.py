@@ -467,3 +467,9 @@ def test_random_excitation_checks_its_harmonics():
 
     with pytest.raises(InputError, match=r"^harmonics: expected a positive integer"):
         random_excitation(mc.UrdfRobot.two_link(), harmonics=0)
+
+
+def test_a_stability_grid_too_large_is_refused_before_work(tmp_path, capsys):
+    assert main(["stability", "--out", str(tmp_path / "s"), "--grid-a", "100000", "--grid-e", "100000"]) == 2
+    assert "--grid-a x --grid-e: would need 1e+10 runs; at most 1e+06" in _one_line(capsys)
+    assert not (tmp_path / "s").exists()

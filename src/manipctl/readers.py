@@ -274,9 +274,10 @@ def check_count(count, what: str, limit: int = MAX_FLOATS, unit: str = "floats")
     before any work: larger is an InputError naming the option and the size."""
     count = int(count)
     if count > limit:
-        gib = count * 8 / 2**30
-        raise InputError(
-            f"{what}: would need {count:.3g} {unit} ({gib:.3g} GiB); at most {limit:.3g} "
-            f"{unit} ({limit * 8 / 2**30:.3g} GiB): choose a smaller value"
-        )
+        if unit == "floats":
+            raise InputError(
+                f"{what}: would need {count:.3g} {unit} ({count * 8 / 2**30:.3g} GiB); at most "
+                f"{limit:.3g} {unit} ({limit * 8 / 2**30:.3g} GiB): choose a smaller value"
+            )
+        raise InputError(f"{what}: would need {count:.3g} {unit}; at most {limit:.3g}: choose a smaller value")
     return count

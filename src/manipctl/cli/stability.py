@@ -67,9 +67,12 @@ def run(args) -> int:
     from .. import stability as st
     from ..control.approx_jacobian import ApproxJacobian
     from ..plots import plot_fig7
+    from ..readers import check_count
     from ..robots import TwoLinkArm
     from ..scenarios import builtin_names, load_scenario
 
+    #: a grid of simulated runs takes about 5 ms a run on one core: a million is hours
+    check_count(args.grid_a * args.grid_e, "--grid-a x --grid-e", limit=10**6, unit="runs")
     lo, hi = args.q2
     if not lo < hi:
         raise InputError(f"--q2: expected MIN < MAX, got {lo:g} {hi:g}")
