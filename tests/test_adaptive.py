@@ -150,7 +150,7 @@ def _closed_loop_dV(ctrl, plant, reference, t, q, dq, z, h=1e-6):
 
     def V(t, q, dq, z):
         x, dx = plant.fkine(q), plant.jacobian(q) @ dq
-        return lyap(t, q, dq, x, dx, z, reference(t), ctrl.gains, pp, plant.params, truth)
+        return lyap(t, q, dq, x, dx, z, reference(t), ctrl.gains, pp, plant.make_data(), truth)
 
     x, dx = plant.fkine(q), plant.jacobian(q) @ dq
     u, dz = ctrl.law(t, q, dq, x, dx, z, reference(t))
@@ -241,7 +241,7 @@ def test_desired_regressor_u_update_and_cache():
         u_fresh, dz_fresh = ctrl.law(t, q, dq, np.zeros(2), np.zeros(2), z, r)
         u, dz = np.empty(2), np.empty(7)
         ctrl.law_kernel(
-            t, q, dq, np.zeros(2), np.zeros(2), z, r, ctrl.gains, mp, ARM.params, work, u, dz
+            t, q, dq, np.zeros(2), np.zeros(2), z, r, ctrl.gains, mp, ARM.make_data(), work, u, dz
         )
         assert np.allclose(u, u_hand, atol=1e-10) and np.allclose(dz, dz_hand, atol=1e-10)
         assert np.array_equal(u, u_fresh) and np.array_equal(dz, dz_fresh)

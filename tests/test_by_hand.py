@@ -116,7 +116,7 @@ def _V(ctrl, q, dq, z, ref):
     x, dx = ARM.fkine(q), ARM.jacobian(q) @ dq
     pp = kt.model_pointers(ARM.kernels)
     truth = ctrl.lyapunov_truth(ARM)
-    return ctrl.lyapunov_kernel(0.0, q, dq, x, dx, z, ref, ctrl.gains, pp, ARM.params,
+    return ctrl.lyapunov_kernel(0.0, q, dq, x, dx, z, ref, ctrl.gains, pp, ARM.make_data(),
                                 np.zeros(0) if truth is None else truth)  # fmt: skip
 
 

@@ -73,7 +73,7 @@ def _call(ctrl, state, gains, work, slots=kt.ALL_SLOTS):
     u, dz = np.empty(n), np.empty(ctrl.nz)
     law = kt.pointer(ctrl.law_kernel, kt.LAW_SIG)
     model = kt.model_pointers(ctrl.model.kernels, slots)
-    _law(law, model, *state, gains, ctrl.model.params, work, u, dz)
+    _law(law, model, *state, gains, ctrl.model.make_data(), work, u, dz)
     return u, dz
 
 
@@ -109,7 +109,7 @@ def test_every_law_keeps_to_its_declaration(name, ctrl, sc):
         if truth is not None:
             padded = np.concatenate([ctrl.gains, np.full(PAD, np.nan)])
             pp = kt.model_pointers(sc.plant.kernels)
-            args = (*state, None, pp, sc.plant.params, np.ascontiguousarray(truth, float))
+            args = (*state, None, pp, sc.plant.make_data(), np.ascontiguousarray(truth, float))
             v_exact = ctrl.lyapunov_kernel(*args[:7], ctrl.gains, *args[8:])
             v_pad = ctrl.lyapunov_kernel(*args[:7], padded, *args[8:])
             assert np.isfinite(v_exact) and v_pad == v_exact
@@ -133,7 +133,7 @@ def test_every_law_declares_the_model_kernels_it_calls(name, ctrl, sc):
         if truth is not None:
             truth = np.ascontiguousarray(truth, float)
             v = [ctrl.lyapunov_kernel(*state, ctrl.gains, kt.model_pointers(sc.plant.kernels, s),
-                                      sc.plant.params, truth)
+                                      sc.plant.make_data(), truth)
                  for s in (kt.ALL_SLOTS, ig.PLANT_SLOTS | plant_slots)]  # fmt: skip
             assert np.isfinite(v[1]) and v[0] == v[1]
 

@@ -223,7 +223,7 @@ def test_adaptive_jacobian_dV_is_eq_96():
     def V(t, y):
         q, dq, z = y[:2], y[2:4], y[4:]
         x, dx = ARM.fkine(q), ARM.jacobian(q) @ dq
-        return ctrl.lyapunov_kernel(t, q, dq, x, dx, z, ref(t), ctrl.gains, pp, ARM.params, truth)
+        return ctrl.lyapunov_kernel(t, q, dq, x, dx, z, ref(t), ctrl.gains, pp, ARM.make_data(), truth)
 
     for _ in range(10):
         t = rng.uniform(0, 10)

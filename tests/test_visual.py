@@ -178,7 +178,7 @@ def test_dV_closed_form():
     def V(t, y):
         q, dq, z = y[:2], y[2:4], y[4:]
         x, dx = plant.fkine(q), plant.jacobian(q) @ dq
-        return ctrl.lyapunov_kernel(t, q, dq, x, dx, z, ref(t), ctrl.gains, pp, plant.params, truth)
+        return ctrl.lyapunov_kernel(t, q, dq, x, dx, z, ref(t), ctrl.gains, pp, plant.make_data(), truth)
 
     for _ in range(8):
         t = rng.uniform(0, 15)

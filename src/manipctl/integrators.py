@@ -55,6 +55,10 @@ MAX_STEPS = 2
 STEP_UNDERFLOW = 3
 STATUS = {OK: "ok", DIVERGED: "diverged", MAX_STEPS: "max_steps", STEP_UNDERFLOW: "step_underflow"}
 
+#: the integration modes of ``simulate`` (module docstring): adaptive Dormand-Prince,
+#: fixed-step RK4 with the law at every stage, a digital controller (sample and hold)
+MODES = ("adaptive", "rk4", "zoh")
+
 # --- tableaux -----------------------------------------------------------------
 # Dormand-Prince 5(4). Row 6 of A is the 5th-order solution (first same as last).
 DP_C = np.array([0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0, 1.0])

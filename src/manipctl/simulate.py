@@ -24,7 +24,7 @@ from .results import SimResult, compute_metrics
 from .robots.base import KernelRobot
 from .sensors import Sensor
 
-MODES = ("adaptive", "rk4", "zoh")
+MODES = ig.MODES
 
 
 def _state(name, value, n):

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
+from ..integrators import MODES
 from ..runner import PLANTS
-from ..simulate import MODES
 from .common import (
     add_out,
     add_t_final,

@@ -270,7 +270,7 @@ def jacobian_source(jacobian, model) -> JacobianKernel:
                 raise InputError("jacobian: expected a robot with compiled kernels")
             src = JacobianKernel(
                 jacobian.kernels[kt.JACOBIAN],
-                np.asarray(jacobian.params, dtype=float),
+                jacobian.make_data(),  # its own data: the kernel may write scratch into it
                 (jacobian.m, jacobian.n),
             )
         elif callable(jacobian):

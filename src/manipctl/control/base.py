@@ -249,7 +249,7 @@ class Controller:
             f(z, float),
             f(ref, float),
             self.gains,
-            self.model.params,
+            self.model.thread_data(),
             work,
             u,
             dz,

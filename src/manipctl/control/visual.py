@@ -66,7 +66,7 @@ import numpy as np
 
 from .. import kernel_types as kt
 from ..errors import InputError
-from ..robots.base import KernelRobot, delegated
+from ..robots.base import KernelRobot, delegated, frozen
 from ..robots.two_link import TwoLinkArm
 from .adaptive import (
     A_L,
@@ -246,7 +246,7 @@ class VisualArm(KernelRobot):
         self.arm, self.camera = arm, camera
         self.n = arm.n
         self.lengths = np.asarray(arm.link_lengths(), dtype=float)
-        self.params = np.concatenate([arm.params, self.lengths, camera.pack(), [arm.n]])
+        self.params = frozen(np.concatenate([arm.params, self.lengths, camera.pack(), [arm.n]]))
         kernels = list(arm.kernels)
         kernels[kt.FKINE], kernels[kt.JACOBIAN] = visual_fkine, visual_jacobian
         self.kernels = tuple(kernels)

@@ -15,6 +15,7 @@ controller gets a wrong model of the plant.
 
 from __future__ import annotations
 
+import threading
 from typing import Protocol, runtime_checkable
 
 import numpy as np
@@ -82,6 +83,14 @@ def _vec(name: str, value, size: int) -> np.ndarray:
     return arr
 
 
+def frozen(params) -> np.ndarray:
+    """``params`` as a read-only float64 vector of its own: a robot's model, which
+    nothing writes (the kernels' scratch lives in each loop's :meth:`make_data`)."""
+    p = np.array(params, dtype=np.float64).reshape(-1)
+    p.flags.writeable = False
+    return p
+
+
 class KernelRobot:
     """A robot whose model is a tuple of compiled kernels plus a parameter vector.
 
@@ -104,11 +113,30 @@ class KernelRobot:
     #: the physical parameters ``replace`` accepts by name (e.g. "m1"); may be empty
     param_names: tuple = ()
 
-    def kernel_params(self) -> np.ndarray:
-        """A private copy of ``params`` for one simulation, batch member or step
-        controller: a robot may keep its kernels' scratch space at the end of its
-        parameters (:mod:`manipctl.robots.chain`), so two loops never share one."""
+    def make_data(self) -> np.ndarray:
+        """The data of one loop: a private, writable copy of ``params`` (the model,
+        read-only), which the kernels take as their ``p`` and may use as scratch
+        (:mod:`manipctl.robots.chain` keeps its kinematics there). Every simulation,
+        batch member, step controller and thread takes its own; two never share one.
+        (Pinocchio's Model and Data, with the data holding the model's numbers.)"""
         return np.array(self.params, dtype=np.float64)
+
+    #: the name loops used before make_data
+    kernel_params = make_data
+
+    def thread_data(self) -> np.ndarray:
+        """This thread's data (:meth:`make_data`, made at its first call), for the
+        NumPy methods below: the robot itself is never written, and two threads
+        calling it never share scratch."""
+        cache = self.__dict__.get("_data_by_thread")
+        if cache is None:
+            cache = {}
+            object.__setattr__(self, "_data_by_thread", cache)  # (frozen dataclasses too)
+        tid = threading.get_ident()
+        data = cache.get(tid)
+        if data is None:
+            data = cache[tid] = self.make_data()
+        return data
 
     def has(self, capability: str) -> bool:
         """Whether this robot offers ``capability`` (one of ``CAPABILITIES``)."""
@@ -122,25 +150,25 @@ class KernelRobot:
     def inertia(self, q) -> np.ndarray:
         """Inertia matrix M(q), (n, n) kg m^2, for q (n,) rad."""
         out = np.empty((self.n, self.n))
-        self.kernels[kt.INERTIA](_vec("q", q, self.n), self.params, out)
+        self.kernels[kt.INERTIA](_vec("q", q, self.n), self.thread_data(), out)
         return out
 
     def coriolis(self, q, dq) -> np.ndarray:
         """Coriolis and centripetal matrix C(q, dq), (n, n), Christoffel form (Eq. 6)."""
         out = np.empty((self.n, self.n))
-        self.kernels[kt.CORIOLIS](_vec("q", q, self.n), _vec("dq", dq, self.n), self.params, out)
+        self.kernels[kt.CORIOLIS](_vec("q", q, self.n), _vec("dq", dq, self.n), self.thread_data(), out)
         return out
 
     def damping(self, q) -> np.ndarray:
         """Viscous damping matrix D(q), (n, n) N m s/rad."""
         out = np.empty((self.n, self.n))
-        self.kernels[kt.DAMPING](_vec("q", q, self.n), self.params, out)
+        self.kernels[kt.DAMPING](_vec("q", q, self.n), self.thread_data(), out)
         return out
 
     def gravity(self, q) -> np.ndarray:
         """Gravity torque g(q), (n,) N m."""
         out = np.empty(self.n)
-        self.kernels[kt.GRAVITY](_vec("q", q, self.n), self.params, out)
+        self.kernels[kt.GRAVITY](_vec("q", q, self.n), self.thread_data(), out)
         return out
 
     def forward_dynamics(self, q, dq, u) -> np.ndarray:
@@ -148,14 +176,14 @@ class KernelRobot:
         simulator's own kernel: the articulated-body algorithm for a URDF arm)."""
         out = np.empty(self.n)
         self.kernels[kt.FORWARD_DYNAMICS](
-            _vec("q", q, self.n), _vec("dq", dq, self.n), _vec("u", u, self.n), self.params, out
+            _vec("q", q, self.n), _vec("dq", dq, self.n), _vec("u", u, self.n), self.thread_data(), out
         )
         return out
 
     def bias(self, q, dq) -> np.ndarray:
         """C(q, dq) dq + D dq + g(q), (n,) N m: the torque at zero acceleration."""
         out = np.empty(self.n)
-        self.kernels[kt.BIAS](_vec("q", q, self.n), _vec("dq", dq, self.n), self.params, out)
+        self.kernels[kt.BIAS](_vec("q", q, self.n), _vec("dq", dq, self.n), self.thread_data(), out)
         return out
 
     def regressor_products(self, q, dq, dq_r, ddq_r, theta, s) -> tuple[np.ndarray, np.ndarray]:
@@ -166,7 +194,7 @@ class KernelRobot:
         self.kernels[kt.REGRESSOR_PRODUCTS](
             _vec("q", q, self.n), _vec("dq", dq, self.n), _vec("dq_r", dq_r, self.n),
             _vec("ddq_r", ddq_r, self.n), _vec("theta", theta, self.p_d), _vec("s", s, self.n),
-            self.params, tau, w,
+            self.thread_data(), tau, w,
         )  # fmt: skip
         return tau, w
 
@@ -183,13 +211,13 @@ class KernelRobot:
     def fkine(self, q) -> np.ndarray:
         """Task-space position x = h(q), (m,) m (Eq. 13)."""
         out = np.empty(self.m)
-        self.kernels[kt.FKINE](_vec("q", q, self.n), self.params, out)
+        self.kernels[kt.FKINE](_vec("q", q, self.n), self.thread_data(), out)
         return out
 
     def jacobian(self, q) -> np.ndarray:
         """Jacobian J(q), (m, n), with dx = J dq (Eq. 14)."""
         out = np.empty((self.m, self.n))
-        self.kernels[kt.JACOBIAN](_vec("q", q, self.n), self.params, out)
+        self.kernels[kt.JACOBIAN](_vec("q", q, self.n), self.thread_data(), out)
         return out
 
     # -- regressors -------------------------------------------------------------
@@ -202,7 +230,7 @@ class KernelRobot:
             _vec("dq", dq, self.n),
             _vec("dq_r", dq_r, self.n),
             _vec("ddq_r", ddq_r, self.n),
-            self.params,
+            self.thread_data(),
             out,
         )
         return out
@@ -211,14 +239,14 @@ class KernelRobot:
         """Kinematic regressor Y_k (m, p_k), Eq. 16: ``Y_k @ kinematic_params = J dq``."""
         out = np.empty((self.m, self.p_k))
         self.kernels[kt.KINEMATIC_REGRESSOR](
-            _vec("q", q, self.n), _vec("dq", dq, self.n), self.params, out
+            _vec("q", q, self.n), _vec("dq", dq, self.n), self.thread_data(), out
         )
         return out
 
     def gravity_regressor(self, q) -> np.ndarray:
         """Gravity regressor Z (n, p_g), Eq. 69: ``Z @ gravity_params = g(q)``."""
         out = np.empty((self.n, self.p_g))
-        self.kernels[kt.GRAVITY_REGRESSOR](_vec("q", q, self.n), self.params, out)
+        self.kernels[kt.GRAVITY_REGRESSOR](_vec("q", q, self.n), self.thread_data(), out)
         return out
 
     def estimated_jacobian(self, q, dq, theta_k, dtheta_k) -> tuple[np.ndarray, np.ndarray]:
@@ -228,7 +256,7 @@ class KernelRobot:
         Jd = np.empty((self.m, self.n))
         self.kernels[kt.ESTIMATED_JACOBIAN](
             _vec("q", q, self.n), _vec("dq", dq, self.n), _vec("theta_k", theta_k, self.p_k),
-            _vec("dtheta_k", dtheta_k, self.p_k), self.params, Jh, Jd,
+            _vec("dtheta_k", dtheta_k, self.p_k), self.thread_data(), Jh, Jd,
         )  # fmt: skip
         return Jh, Jd
 
@@ -238,6 +266,6 @@ class KernelRobot:
         for a constant v and theta_k (the d/dt J^-1 of Eq. 84)."""
         out = np.empty((self.m, self.p_k))
         self.kernels[kt.KINEMATIC_REGRESSOR_DOT](
-            _vec("q", q, self.n), _vec("dq", dq, self.n), _vec("v", v, self.n), self.params, out
+            _vec("q", q, self.n), _vec("dq", dq, self.n), _vec("v", v, self.n), self.thread_data(), out
         )
         return out

@@ -19,7 +19,7 @@ import numpy as np
 
 from .. import kernel_types as kt
 from ..errors import InputError
-from .base import KernelRobot
+from .base import KernelRobot, frozen
 
 PARAM_NAMES = ("m1", "m2", "l1", "l2", "lc1", "lc2", "d1", "d2", "g")
 M1, M2, L1, L2, LC1, LC2, D1, D2, G = range(9)
@@ -324,8 +324,7 @@ class TwoLinkArm(KernelRobot):
                 raise InputError(
                     f"{name}: damping must be >= 0 N m s/rad, got {getattr(self, name)}"
                 )
-        p = np.array([getattr(self, k) for k in PARAM_NAMES], dtype=np.float64)
-        object.__setattr__(self, "params", p)
+        object.__setattr__(self, "params", frozen([getattr(self, k) for k in PARAM_NAMES]))
 
     # -- models -------------------------------------------------------------------
     def replace(self, **changes) -> TwoLinkArm:

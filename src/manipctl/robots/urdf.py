@@ -34,7 +34,7 @@ import numpy as np
 
 from ..errors import InputError
 from . import chain
-from .base import KernelRobot
+from .base import KernelRobot, frozen
 
 _REVOLUTE = {"JointModelRX": (1, 0, 0), "JointModelRY": (0, 1, 0), "JointModelRZ": (0, 0, 1)}
 _CONTINUOUS = {
@@ -144,7 +144,7 @@ class UrdfRobot(KernelRobot):
     capabilities = frozenset({"joint_limits", "velocity_limits"})
 
     def __init__(self, params: np.ndarray, n: int, m: int, names: tuple, info: dict):
-        self.params = params
+        self.params = params = frozen(params)
         self.n, self.m = n, m
         self.p_d = 11 * n if params[chain.REGMODE] == 0 else int(params[chain.NBASE])
         self.p_k = 3 * (n + 1)

@@ -35,9 +35,9 @@ from ..fileformat import (
     fail,
     tagged,
 )
+from ..integrators import MODES
 from ..robots.two_link import PARAM_NAMES, TwoLinkArm
 from ..sensors import DERIVATIVES
-from ..simulate import MODES
 
 #: Table 1's parameters, in the file's units
 _PARAM_HELP = {
