@@ -65,7 +65,12 @@ GRAV = 9  # 3
 TIP_T = 12  # 3
 TIP_R = 15  # 9
 HDR = 24
-STRIDE = 26  # per joint: parent, R (9), t (3), axis (3), m, c (3), I_com (6)
+#: the fields of one joint's block, named once: its parent joint (-1 for the base),
+#: the joint frame's rotation R (9, row-major) and translation t (3) in the parent's
+#: frame, the joint axis (3, unit), the body's mass, its centre of mass c (3) and its
+#: rotational inertia about c (6: xx, xy, yy, xz, yz, zz), all in the joint frame
+J_PARENT, J_R, J_T, J_AXIS, J_MASS, J_COM, J_INERTIA = 0, 1, 10, 13, 16, 17, 20
+STRIDE = 26  # floats per joint: the fields above
 
 # scratch slots: (name, floats per joint), then FIXED floats
 _SLOTS = (
@@ -99,7 +104,7 @@ def finish(core: np.ndarray, n: int, independent=()) -> np.ndarray:
     th = np.empty(11 * n)
     for j in range(n):
         o = HDR + STRIDE * j
-        m, c, I6 = core[o + 16], core[o + 17 : o + 20], core[o + 20 : o + 26]
+        m, c, I6 = core[o + J_MASS], core[o + J_COM : o + J_COM + 3], core[o + J_INERTIA : o + J_INERTIA + 6]
         Ic = np.array([[I6[0], I6[1], I6[3]], [I6[1], I6[2], I6[4]], [I6[3], I6[4], I6[5]]])
         Io = Ic + m * (c @ c * np.eye(3) - np.outer(c, c))  # parallel axis
         th[10 * j : 10 * j + 10] = [m, *(m * c), Io[0, 0], Io[0, 1], Io[1, 1], Io[0, 2],
@@ -162,7 +167,7 @@ def _clear(v):
 
 @kt.jit(**_INLINE)
 def _parent(p, j):
-    return int(p[HDR + STRIDE * j])
+    return int(p[HDR + STRIDE * j + J_PARENT])
 
 
 @kt.kernel(None, **_FAST)
@@ -185,24 +190,24 @@ def _fk(q, p):
     Rw, ow, zw, S = _frames(p, n)
     for j in range(n):
         o = HDR + STRIDE * j
-        par = int(p[o])
+        par = int(p[o + J_PARENT])
         # R0 = R_parent R_place (into Rw[j]); o_j = o_parent + R_parent t
         for a in range(3):
             if par < 0:
-                ow[j, a] = p[o + 10 + a]
+                ow[j, a] = p[o + J_T + a]
                 for b in range(3):
-                    Rw[j, 3 * a + b] = p[o + 1 + 3 * a + b]
+                    Rw[j, 3 * a + b] = p[o + J_R + 3 * a + b]
             else:
                 acc = ow[par, a]
                 for b in range(3):
-                    acc += Rw[par, 3 * a + b] * p[o + 10 + b]
+                    acc += Rw[par, 3 * a + b] * p[o + J_T + b]
                 ow[j, a] = acc
                 for b in range(3):
                     acc = 0.0
                     for c in range(3):
-                        acc += Rw[par, 3 * a + c] * p[o + 1 + 3 * c + b]
+                        acc += Rw[par, 3 * a + c] * p[o + J_R + 3 * c + b]
                     Rw[j, 3 * a + b] = acc
-        ax, ay, az = p[o + 13], p[o + 14], p[o + 15]
+        ax, ay, az = p[o + J_AXIS], p[o + J_AXIS + 1], p[o + J_AXIS + 2]
         cq = math.cos(q[j])
         sq = math.sin(q[j])
         vq = 1.0 - cq

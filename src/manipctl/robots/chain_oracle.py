@@ -30,6 +30,13 @@ from .chain import (
     AX1,
     GRAV,
     HDR,
+    J_AXIS,
+    J_COM,
+    J_INERTIA,
+    J_MASS,
+    J_PARENT,
+    J_R,
+    J_T,
     NBASE,
     REGMODE,
     STRIDE,
@@ -46,13 +53,13 @@ def _fk(q, p, Rw, ow, zw):
     n = q.shape[0]
     for j in range(n):
         o = HDR + STRIDE * j
-        par = int(p[o])
+        par = int(p[o + J_PARENT])
         # R0 = R_parent @ R_place; origin = o_parent + R_parent @ t
         for a in range(3):
             acc_o = 0.0
             for b in range(3):
                 rp = (1.0 if a == b else 0.0) if par < 0 else Rw[par, a, b]
-                acc_o += rp * p[o + 10 + b]
+                acc_o += rp * p[o + J_T + b]
             ow[j, a] = (0.0 if par < 0 else ow[par, a]) + acc_o
         R0 = np.empty((3, 3))
         for a in range(3):
@@ -60,9 +67,9 @@ def _fk(q, p, Rw, ow, zw):
                 acc = 0.0
                 for c in range(3):
                     rp = (1.0 if a == c else 0.0) if par < 0 else Rw[par, a, c]
-                    acc += rp * p[o + 1 + 3 * c + b]
+                    acc += rp * p[o + J_R + 3 * c + b]
                 R0[a, b] = acc
-        ax, ay, az = p[o + 13], p[o + 14], p[o + 15]
+        ax, ay, az = p[o + J_AXIS], p[o + J_AXIS + 1], p[o + J_AXIS + 2]
         cq = math.cos(q[j])
         sq = math.sin(q[j])
         vq = 1.0 - cq
@@ -99,7 +106,7 @@ def _kin(p, v, acc, grav, ow, zw, om, omd, ao):
     t2 = np.empty(3)
     r = np.empty(3)
     for j in range(n):
-        par = int(p[HDR + STRIDE * j])
+        par = int(p[HDR + STRIDE * j + J_PARENT])
         if par < 0:
             for a in range(3):
                 om[j, a] = zw[j, a] * v[j]
@@ -141,9 +148,9 @@ def _rnea(q, v, acc, p, grav, tau, Rw, ow, zw):
     Iom = np.empty(3)
     for j in range(n):
         o = HDR + STRIDE * j
-        m = p[o + 16]
+        m = p[o + J_MASS]
         for a in range(3):
-            c[a] = Rw[j, a, 0] * p[o + 17] + Rw[j, a, 1] * p[o + 18] + Rw[j, a, 2] * p[o + 19]
+            c[a] = Rw[j, a, 0] * p[o + J_COM] + Rw[j, a, 1] * p[o + J_COM + 1] + Rw[j, a, 2] * p[o + J_COM + 2]
         # a_c = a_o + omega_dot x c + omega x (omega x c)
         _cross(omd[j], c, t1)
         _cross(om[j], c, t2)
@@ -151,7 +158,7 @@ def _rnea(q, v, acc, p, grav, tau, Rw, ow, zw):
         for a in range(3):
             ac[a] += ao[j, a] + t1[a]
         # I_w = R I_com R^T
-        I6 = p[o + 20 : o + 26]  # xx, xy, yy, xz, yz, zz
+        I6 = p[o + J_INERTIA : o + J_INERTIA + 6]  # xx, xy, yy, xz, yz, zz
         Il = np.empty((3, 3))
         Il[0, 0] = I6[0]
         Il[0, 1] = I6[1]
@@ -185,7 +192,7 @@ def _rnea(q, v, acc, p, grav, tau, Rw, ow, zw):
     r = np.empty(3)
     for j in range(n - 1, -1, -1):
         tau[j] = zw[j, 0] * Nm[j, 0] + zw[j, 1] * Nm[j, 1] + zw[j, 2] * Nm[j, 2]
-        par = int(p[HDR + STRIDE * j])
+        par = int(p[HDR + STRIDE * j + J_PARENT])
         if par >= 0:
             for a in range(3):
                 r[a] = ow[j, a] - ow[par, a]

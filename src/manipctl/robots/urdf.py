@@ -354,15 +354,15 @@ class UrdfRobot(KernelRobot):
             o = chain.HDR + chain.STRIDE * (j - 1)
             pl = model.jointPlacements[j]
             inert = model.inertias[j]
-            p[o] = model.parents[j] - 1
-            p[o + 1 : o + 10] = pl.rotation.ravel()
-            p[o + 10 : o + 13] = pl.translation
+            p[o + chain.J_PARENT] = model.parents[j] - 1
+            p[o + chain.J_R : o + chain.J_R + 9] = pl.rotation.ravel()
+            p[o + chain.J_T : o + chain.J_T + 3] = pl.translation
             a = np.asarray(axes[j - 1], dtype=float)
-            p[o + 13 : o + 16] = a / np.linalg.norm(a)
-            p[o + 16] = inert.mass
-            p[o + 17 : o + 20] = inert.lever
+            p[o + chain.J_AXIS : o + chain.J_AXIS + 3] = a / np.linalg.norm(a)
+            p[o + chain.J_MASS] = inert.mass
+            p[o + chain.J_COM : o + chain.J_COM + 3] = inert.lever
             I = np.asarray(inert.inertia)
-            p[o + 20 : o + 26] = [I[0, 0], I[0, 1], I[1, 1], I[0, 2], I[1, 2], I[2, 2]]
+            p[o + chain.J_INERTIA : o + chain.J_INERTIA + 6] = [I[0, 0], I[0, 1], I[1, 1], I[0, 2], I[1, 2], I[2, 2]]
         p[chain.HDR + chain.STRIDE * n :] = d
         _check_bodies(model, names)
         p = chain.finish(p, n)
@@ -463,8 +463,9 @@ class UrdfRobot(KernelRobot):
                     "of mass is not positive definite"
                 )
             o = chain.HDR + chain.STRIDE * j
-            p[o + 16], p[o + 17 : o + 20] = m, c
-            p[o + 20 : o + 26] = [Ic[0, 0], Ic[0, 1], Ic[1, 1], Ic[0, 2], Ic[1, 2], Ic[2, 2]]
+            p[o + chain.J_MASS], p[o + chain.J_COM : o + chain.J_COM + 3] = m, c
+            p[o + chain.J_INERTIA : o + chain.J_INERTIA + 6] = [Ic[0, 0], Ic[0, 1], Ic[1, 1],
+                                                                Ic[0, 2], Ic[1, 2], Ic[2, 2]]  # fmt: skip
         o = chain.HDR + chain.STRIDE * self.n
         p[o : o + self.n] = th[10 * self.n :]
         p = chain.finish(p, self.n, self._independent())
@@ -531,7 +532,7 @@ class UrdfRobot(KernelRobot):
         p = self._core()
         for j in range(self.n):
             o = chain.HDR + chain.STRIDE * j
-            p[o + 10 : o + 13] = th[3 * j : 3 * j + 3]
+            p[o + chain.J_T : o + chain.J_T + 3] = th[3 * j : 3 * j + 3]
         p[chain.TIP_T : chain.TIP_T + 3] = th[-3:]
         p = chain.finish(p, self.n, self._independent())
         r = UrdfRobot(p, self.n, self.m, self.joint_names, dict(self.info, kinematics="replaced"))
