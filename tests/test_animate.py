@@ -43,12 +43,20 @@ def test_the_cli_animates_a_saved_run(tmp_path, capsys):
     assert err[-1].startswith("manipctl: error: directory:") and "has no trajectory.npz" in err[-1]
 
 
-def test_a_run_from_python_needs_its_robot(tmp_path):
+def test_a_run_draws_its_own_plant_and_a_loaded_one_needs_it(tmp_path):
+    """Drawing takes a robot, never a scenario: a run carries the plant it was
+    simulated with; a run loaded from disk does not (robot= or mc.robot_of)."""
     arm = mc.TwoLinkArm()
     res = mc.simulate(arm, mc.PDGravity(arm, 10, 5), mc.Reference.setpoint([1.0, 0.5]),
                       q0=[0.0, 0.0], t_final=0.5)  # fmt: skip
+    assert res.plant is arm
+    assert len(_frames(res.animate(tmp_path / "a", max_frames=3)["gif"])) == 3
+    loaded = mc.SimResult.load(res.save(tmp_path / "run"))
+    assert loaded.plant is None
+    with pytest.raises(InputError, match=r"^robot: this run carries no plant"):
+        loaded.animate(tmp_path)
     with pytest.raises(InputError, match=r"^robot: this run names no scenario"):
-        res.animate(tmp_path)
-    assert len(_frames(res.animate(tmp_path, robot=arm, max_frames=3)["gif"])) == 3
+        mc.robot_of(loaded)
+    assert len(_frames(loaded.animate(tmp_path, robot=arm, max_frames=3)["gif"])) == 3
     with pytest.raises(InputError, match=r"^max_frames:"):
         res.animate(tmp_path, robot=arm, max_frames=1)

@@ -20,6 +20,7 @@ from .simulate import simulate
 _LAZY = {
     "run_scenario": ".runner",
     "load_scenario": ".scenarios",
+    "robot_of": ".scenarios",
     "ScenarioError": ".scenarios",
     "MujocoPlant": ".mujoco_plant",
     "simulate_mujoco": ".mujoco_plant",

@@ -29,26 +29,12 @@ def _planar_points(lengths, q) -> np.ndarray:
     return np.vstack([np.zeros(2), np.cumsum(steps, axis=0)])
 
 
-def robot_of(res):
-    """The plant a result was simulated with, from the scenario its info names (a
-    built-in name or a TOML path); an InputError when it names none."""
-    from .scenarios import load_scenario
-
-    source = res.info.get("source") or res.info.get("scenario")
-    if not source:
-        raise InputError(
-            "robot: this run names no scenario (simulated from Python): pass robot=the plant"
-        )
-    try:
-        return load_scenario(source).plant
-    except InputError:
-        return load_scenario(res.info["scenario"]).plant
-
-
 def animate(res, directory, robot=None, fps: int = 20, max_frames: int = 200) -> dict:
     """Write ``directory``/animation.gif (and animation.mp4 with ffmpeg) of the run
-    ``res`` (a SimResult); ``robot`` is its plant (default: the scenario's, see
-    :func:`robot_of`). Returns {"gif": path, ("mp4": path)}."""
+    ``res`` (a SimResult); ``robot`` is its plant (default: ``res.plant``, the
+    robot it was simulated with). Drawing takes a robot, never a scenario: a run
+    loaded from disk has no plant, and ``manipctl.robot_of(res)`` (the scenarios
+    layer) rebuilds a scenario run's. Returns {"gif": path, ("mp4": path)}."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -62,7 +48,10 @@ def animate(res, directory, robot=None, fps: int = 20, max_frames: int = 200) ->
         raise InputError(f"fps: expected a positive integer, got {fps!r}")
     if not (isinstance(max_frames, int) and max_frames >= 2):
         raise InputError(f"max_frames: expected an integer >= 2, got {max_frames!r}")
-    robot = robot_of(res) if robot is None else robot
+    robot = getattr(res, "plant", None) if robot is None else robot
+    if robot is None:
+        raise InputError("robot: this run carries no plant (a run loaded from disk): pass "
+                         "robot=the plant, e.g. manipctl.robot_of(result) for a scenario's run")  # fmt: skip
     if robot.n != res.q.shape[1]:
         raise InputError(f"robot: it has {robot.n} joints, the run {res.q.shape[1]}")
     folder = output_folder(directory)

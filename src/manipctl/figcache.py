@@ -46,6 +46,8 @@ def digest(res, plant, figures: str) -> str:
             h.update(json.dumps(value, sort_keys=True, default=repr).encode())
 
     for f in dataclasses.fields(res):
+        if f.name == "plant":  # the arm is in the digest above (its repr)
+            continue
         h.update(f.name.encode())
         add(getattr(res, f.name))
     return h.hexdigest()

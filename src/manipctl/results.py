@@ -40,6 +40,9 @@ class SimResult:
     extra : dict name -> (N, ...), further recorded arrays (e.g. with a sensor,
         ``x_measured`` and ``dx_measured``: what the controller saw; ``u`` is then
         the torque it applied)
+    plant : the Robot it was simulated with (what :meth:`animate` draws); not
+        saved: a loaded run has None (``manipctl.robot_of(result)`` rebuilds a
+        scenario run's plant)
     """
 
     t: np.ndarray
@@ -61,6 +64,7 @@ class SimResult:
     info: dict = field(default_factory=dict)
     name: str = ""
     extra: dict = field(default_factory=dict)
+    plant: object = field(default=None, repr=False, compare=False)
 
     @property
     def ok(self) -> bool:
@@ -159,8 +163,9 @@ class SimResult:
 
     def animate(self, directory, robot=None, fps: int = 20, max_frames: int = 200) -> dict:
         """Write ``directory``/animation.gif (and .mp4 with ffmpeg) of the arm
-        moving; ``robot`` is the plant (default: the scenario's). See
-        :mod:`manipctl.animate`."""
+        moving; ``robot`` is the plant (default: :attr:`plant`, the one it was
+        simulated with; a loaded run needs it given, e.g. ``mc.robot_of(result)``).
+        See :mod:`manipctl.animate`."""
         from .animate import animate
 
         return animate(self, directory, robot=robot, fps=fps, max_frames=max_frames)

@@ -424,6 +424,7 @@ def record(
         info=info,
         name=name,
         extra=extra or {},
+        plant=plant,
     )
     res.metrics = compute_metrics(res)
     res.metrics.update(controller.metrics(res, plant))

@@ -30,8 +30,9 @@ def add(sub) -> None:
 
 def run(args) -> int:
     from ..results import SimResult
+    from ..scenarios import robot_of
 
     res = SimResult.load(args.run_dir)
-    out = res.animate(args.run_dir, fps=args.fps, max_frames=max(2, args.max_frames))
+    out = res.animate(args.run_dir, robot=robot_of(res), fps=args.fps, max_frames=max(2, args.max_frames))
     console.print(f"{res.name}: wrote {', '.join(str(p) for p in out.values())}")
     return EXIT_OK

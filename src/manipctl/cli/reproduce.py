@@ -39,6 +39,7 @@ def _timings(out) -> dict:
 
 
 def run(args) -> int:
+    import dataclasses
     import json
     import multiprocessing
     import os
@@ -76,7 +77,8 @@ def run(args) -> int:
                 return hit
             from ..plots import scenario_figures
 
-            return pool.submit(scenario_figures, res, plant, d, tag, key)
+            # (the worker gets the arrays; the plant it draws is passed, or none)
+            return pool.submit(scenario_figures, dataclasses.replace(res, plant=None), plant, d, tag, key)
 
         def simulated(sc):
             t0 = time.perf_counter()

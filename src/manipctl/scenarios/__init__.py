@@ -138,6 +138,23 @@ def read_toml(path: Path) -> dict:
     return readers.read_toml(path, "a TOML file", shown=Path(path).name)
 
 
+def robot_of(result):
+    """The plant a saved run was simulated with, rebuilt from the scenario its info
+    names (a built-in name or a TOML path); an InputError when it names none."""
+    info = getattr(result, "info", None) or {}
+    source = info.get("source") or info.get("scenario")
+    if not source:
+        raise ScenarioError(
+            "robot: this run names no scenario (simulated from Python): pass robot=the plant"
+        )
+    try:
+        return load_scenario(source).plant
+    except ScenarioError:
+        if not info.get("scenario"):
+            raise
+        return load_scenario(info["scenario"]).plant
+
+
 def load_scenario(name_or_path) -> Scenario:
     """Read and validate a scenario (a built-in name or a TOML path)."""
     path = scenario_path(name_or_path)
