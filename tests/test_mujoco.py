@@ -82,7 +82,7 @@ def test_cli_plant_mujoco(tmp_path, capsys):
         main(["run", "pd-gravity", "--plant", "mujoco", "--out", str(tmp_path), "--no-plots"]) == 0
     )
     assert (
-        main(["run", "panda-adaptive-jacobian", "--plant", "mujoco", "--out", str(tmp_path)]) == 2
+        main(["run", "adaptive-jacobian-tracking-noisy", "--plant", "mujoco", "--out", str(tmp_path)]) == 2
     )
     assert "--plant mujoco runs the chapter's arm" in capsys.readouterr().err
 

@@ -153,7 +153,7 @@ def test_dask_scheduler_and_worker_processes_give_the_same_table(tmp_path):
 
 
 def test_shipped_specs_run(tmp_path, capsys):
-    assert set(builtin_sweeps()) == {"gain-tradeoff", "robustness", "fig7-empirical"}
+    assert set(builtin_sweeps()) == {"gain-tradeoff", "robustness", "fig7-empirical", "panda-robustness"}
     assert main(["sweep", "gain-tradeoff", "--out", str(tmp_path / "g")]) == 0
     s = json.loads((tmp_path / "g" / "summary.json").read_text())
     rows = _table(tmp_path / "g")

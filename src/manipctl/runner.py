@@ -38,8 +38,9 @@ def simulate_scenario(
 
     ``plant``: "builtin" (the scenario's), "urdf" (the chapter's arm from its
     URDF, :class:`~manipctl.robots.urdf.UrdfRobot`) or "mujoco" (MuJoCo with the
-    shipped MJCF, a digital controller at ``rate_hz``); the last two need the
-    scenario's plant to be Table 1's arm.
+    shipped MJCF, or a URDF arm's own URDF as MuJoCo reads it; a digital controller
+    at ``rate_hz``); "urdf" needs the scenario's plant to be Table 1's arm, and
+    neither takes a sensor.
     """
     settings = _settings(scenario, overrides)
     controller = scenario.controller()
@@ -47,20 +48,30 @@ def simulate_scenario(
         raise ScenarioError(f"plant: expected one of {', '.join(PLANTS)}, got {plant!r}")
     if plant != "builtin":
         from .robots.two_link import TwoLinkArm
-
-        if scenario.plant != TwoLinkArm() or scenario.sensor is not None:
-            raise ScenarioError(
-                f"plant: --plant {plant} runs the chapter's arm (Table 1, no sensor); "
-                f"{scenario.name} has another plant"
-            )
-    if plant == "urdf":
         from .robots.urdf import UrdfRobot
 
+        urdf_arm = isinstance(scenario.plant, UrdfRobot) and "source" in scenario.plant.info
+        if scenario.sensor is not None or not (
+            scenario.plant == TwoLinkArm() or (plant == "mujoco" and urdf_arm)
+        ):
+            raise ScenarioError(
+                f"plant: --plant {plant} runs the chapter's arm (Table 1, no sensor)"
+                + (" or, for mujoco, an arm from a URDF" if plant == "mujoco" else "")
+                + f"; {scenario.name} has another plant"
+            )
+    if plant == "urdf":
         scenario = _with_plant(scenario, UrdfRobot.two_link())
     if plant == "mujoco":
         from .mujoco_plant import MujocoPlant, simulate_mujoco
 
-        mp = MujocoPlant.two_link()
+        # the chapter's arm from its MJCF; any other URDF arm as MuJoCo reads its URDF
+        if urdf_arm:
+            import tempfile
+
+            with tempfile.TemporaryDirectory(prefix="manipctl-mujoco-") as d:  # read once, then gone
+                mp = MujocoPlant.from_urdf_robot(scenario.plant, workdir=d)
+        else:
+            mp = MujocoPlant.two_link()
         allowed = {"t_final", "dt_out", "rate_hz", "bound"}
         kw = {k: v for k, v in settings.items() if k in allowed}
         res = simulate_mujoco(

@@ -43,7 +43,8 @@ def add(sub) -> None:
         choices=PLANTS,
         default=PLANTS[0],
         help="the plant: the scenario's own (default), the chapter's arm from its URDF, or "
-        "MuJoCo with the shipped MJCF (a digital controller at --rate-hz)",
+        "MuJoCo (the chapter's arm from the shipped MJCF, a URDF arm such as the Panda from "
+        "its URDF; a digital controller at --rate-hz)",
     )
     option(
         r,

@@ -24,6 +24,7 @@ from __future__ import annotations
 import contextlib
 import math
 import os
+import re
 import sys
 import tempfile
 from dataclasses import dataclass
@@ -136,6 +137,22 @@ def _check_bodies(model, names) -> None:
         masses.append(mass)
     if not any(m > 0 for m in masses):
         raise UrdfError("urdf: every link has mass 0 kg: there is nothing to simulate")
+
+
+#: the named parameters of one body (UrdfRobot.param_names), and where each lives
+_BODY_FIELDS = ("m", "cx", "cy", "cz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz", "d")
+_BODY_NAME = re.compile(r"^(m|cx|cy|cz|Ixx|Ixy|Iyy|Ixz|Iyz|Izz|d)([1-9][0-9]*)$")
+_BODY_OFFSET = {
+    "m": chain.J_MASS, "cx": chain.J_COM, "cy": chain.J_COM + 1, "cz": chain.J_COM + 2,
+    **{k: chain.J_INERTIA + i for i, k in enumerate(("Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz"))},
+}  # fmt: skip
+
+
+def _param_index(field: str, j: int, n: int) -> int:
+    """The index in the parameter vector of body j's (0-based) named field."""
+    if field == "d":
+        return chain.HDR + chain.STRIDE * n + j
+    return chain.HDR + chain.STRIDE * j + _BODY_OFFSET[field]
 
 
 class UrdfRobot(KernelRobot):
@@ -405,7 +422,8 @@ class UrdfRobot(KernelRobot):
         out = []
         for j in range(self.n):
             blk = self._joint(j)
-            m, c, I6 = blk[16], blk[17:20], blk[20:26]
+            m = blk[chain.J_MASS]
+            c, I6 = blk[chain.J_COM : chain.J_COM + 3], blk[chain.J_INERTIA : chain.J_INERTIA + 6]
             Ic = np.array([[I6[0], I6[1], I6[3]], [I6[1], I6[2], I6[4]], [I6[3], I6[4], I6[5]]])
             Io = Ic + m * (c @ c * np.eye(3) - np.outer(c, c))  # parallel axis
             out += [m, *(m * c), Io[0, 0], Io[0, 1], Io[1, 1], Io[0, 2], Io[1, 2], Io[2, 2]]
@@ -468,13 +486,74 @@ class UrdfRobot(KernelRobot):
                                                                 Ic[0, 2], Ic[1, 2], Ic[2, 2]]  # fmt: skip
         o = chain.HDR + chain.STRIDE * self.n
         p[o : o + self.n] = th[10 * self.n :]
-        p = chain.finish(p, self.n, self._independent())
+        return self._rebuilt(p)
+
+    def _rebuilt(self, core) -> UrdfRobot:
+        """This arm with the header, joints and damping ``core`` (its structure:
+        the Pinocchio model, the capabilities and the base parameters carry over)."""
+        p = chain.finish(core, self.n, self._independent())
         r = UrdfRobot(p, self.n, self.m, self.joint_names, dict(self.info, inertia="replaced"))
         r._pin_model = self._pin_model
         r.capabilities = self.capabilities
         if self.params[chain.REGMODE] == 1:
             r._base = self._base
         return r
+
+    # -- parameters by name (what scenarios' mismatches and sweeps vary) ----------
+    @property
+    def param_names(self) -> tuple:
+        """Per body j = 1..n (the link its joint j moves), in the joint's frame:
+        ``m{j}`` kg, its centre of mass ``cx{j} cy{j} cz{j}`` m, its rotational inertia
+        about that centre ``Ixx{j} Ixy{j} Iyy{j} Ixz{j} Iyz{j} Izz{j}`` kg m^2, and the
+        joint's viscous damping ``d{j}`` N m s/rad."""
+        return tuple(f"{f}{j}" for j in range(1, self.n + 1) for f in _BODY_FIELDS)
+
+    def __getattr__(self, name):  # the named parameters above, e.g. panda.m7
+        found = _BODY_NAME.match(name)
+        params = self.__dict__.get("params")
+        if found is None or params is None or not 1 <= int(found.group(2)) <= self.__dict__["n"]:
+            raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+        return float(params[_param_index(found.group(1), int(found.group(2)) - 1, self.n)])
+
+    def replace(self, **changes) -> UrdfRobot:
+        """A copy with some body parameters changed by name (:attr:`param_names`),
+        e.g. ``panda.replace(m7=1.2, Izz7=0.02)``: every mass stays positive, every
+        inertia about its centre of mass positive definite, every damping >= 0."""
+        names = set(self.param_names)
+        p = self._core()
+        for key, value in changes.items():
+            if key not in names:
+                raise InputError(f"{key}: unknown parameter of this {self.n}-joint URDF arm; expected "
+                                 f"m1..m{self.n}, cx1.., Ixx1.., d1.. (UrdfRobot.param_names)")  # fmt: skip
+            try:
+                v = float(value)
+            except (TypeError, ValueError):
+                raise InputError(f"{key}: expected a number, got {value!r}") from None
+            if not math.isfinite(v):
+                raise InputError(f"{key}: expected a finite number, got {v}")
+            found = _BODY_NAME.match(key)
+            p[_param_index(found.group(1), int(found.group(2)) - 1, self.n)] = v
+        for j in range(self.n):
+            o = chain.HDR + chain.STRIDE * j
+            if not p[o + chain.J_MASS] > 0:
+                raise InputError(f"m{j + 1}: expected a positive mass (kg), got {p[o + chain.J_MASS]:g}")
+            I6 = p[o + chain.J_INERTIA : o + chain.J_INERTIA + 6]
+            Ic = np.array([[I6[0], I6[1], I6[3]], [I6[1], I6[2], I6[4]], [I6[3], I6[4], I6[5]]])
+            if np.linalg.eigvalsh(Ic).min() <= 0:
+                raise InputError(f"Ixx{j + 1}..Izz{j + 1}: the inertia of body {j + 1} about its centre "
+                                 "of mass is not positive definite")  # fmt: skip
+        damping = p[chain.HDR + chain.STRIDE * self.n :]
+        if np.any(damping < 0):
+            j = int(np.argmax(damping < 0)) + 1
+            raise InputError(f"d{j}: expected a damping >= 0 N m s/rad, got {damping[j - 1]:g}")
+        return self._rebuilt(p) if changes else self
+
+    def scaled(self, factor: float, names) -> UrdfRobot:
+        """Each named parameter multiplied by ``factor`` (a "measured" model)."""
+        if isinstance(names, str):
+            names = [names]
+        return self.replace(**{k: float(factor) * getattr(self, k) if k in self.param_names else None
+                               for k in names})  # fmt: skip
 
     # -- base parameters --------------------------------------------------------
     def base_parameters(
