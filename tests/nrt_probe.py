@@ -16,10 +16,10 @@ import numpy as np
 from numba import njit
 from numba.core.runtime import rtsys
 
+import chain_oracle  # the first (polarization) kernels, kept as the tests' oracle
 import manipctl as mc
 from manipctl import kernel_types as kt
 from manipctl.control.visual import Camera, VisualArm, VisualServo
-from manipctl.robots import chain_oracle
 from manipctl.robots.urdf import UrdfRobot
 from manipctl.scenarios import load_scenario
 

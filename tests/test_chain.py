@@ -1,5 +1,5 @@
 """The O(n) recursive kernels of robots/chain.py against Pinocchio and against the
-polarization kernels (robots/chain_oracle.py), at 50 random states on the two-link
+polarization kernels (tests/chain_oracle.py), at 50 random states on the two-link
 URDF, the UR5, the Panda and the fixed-joint test arm; Property 2 of the recursive
 C; the one-pass Y theta and Y^T s against the explicit regressor; no allocation."""
 
@@ -12,8 +12,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+import chain_oracle  # the first (polarization) kernels, kept as the tests' oracle
 from manipctl import kernel_types as kt
-from manipctl.robots import chain_oracle
 
 NAMES = ["two-link", "ur5", "panda", "fixed-middle"]
 TOL = 1e-10

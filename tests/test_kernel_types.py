@@ -96,7 +96,7 @@ def test_every_declared_kernel_compiles_once():
     """Every kernel of every law, robot, reference and integrator compiles (an error
     in a kernel that no other test calls still fails the suite), each for its one
     declared signature; helpers called with literal flags compile once too."""
-    for module in (*KERNEL_MODULES, "manipctl.robots.chain_oracle"):
+    for module in (*KERNEL_MODULES, "chain_oracle"):
         importlib.import_module(module)
     seen = []
     count = kt.compile_all(lambda i, total, name: seen.append((i, total)))

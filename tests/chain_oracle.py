@@ -24,8 +24,8 @@ import math
 
 import numpy as np
 
-from .. import kernel_types as kt
-from .chain import (
+from manipctl import kernel_types as kt
+from manipctl.robots.chain import (
     AX0,
     AX1,
     GRAV,
