@@ -12,10 +12,10 @@ SRC = ROOT / "src" / "manipctl"
 
 
 def declared_layers() -> list[tuple[str, list[str]]]:
-    """[(layer, [module prefixes])] from the ```layers block, lowest first."""
+    """[(layer, [module prefixes])] from the block headed "# layers", lowest first."""
     text = (ROOT / "docs" / "architecture.md").read_text()
-    block = re.search(r"```layers\n(.*?)```", text, re.S)
-    assert block, "docs/architecture.md has no ```layers block"
+    block = re.search(r"```text\n# layers[^\n]*\n(.*?)```", text, re.S)
+    assert block, "docs/architecture.md has no layers block"
     out = []
     for line in block.group(1).strip().splitlines():
         name, _, mods = line.partition(":")

@@ -8,8 +8,9 @@ import pytest
 
 import manipctl as mc
 from manipctl.errors import InputError
-from manipctl.results import SimResult, _jsonable
+from manipctl.results import SimResult
 from manipctl.runner import run_scenario
+from manipctl.writers import jsonable as _jsonable
 
 
 @pytest.fixture(scope="module", params=["adaptive-tracking", "task-pd-gravity"])

@@ -14,7 +14,6 @@ over joints and time, RMS torque ``sqrt(mean_t |u|^2)``, control energy
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -72,17 +71,16 @@ class Comparison:
     def save(self, directory) -> Path:
         """report.md, comparison.json, errors.png and torques.png in ``directory``, and
         every run in ``directory/runs/LABEL`` (:meth:`SimResult.load` reads it back)."""
-        from .writers import output_folder, write_atomic
+        from .writers import output_folder, write_atomic, write_json
 
         d = output_folder(directory)
         for r in self.rows:
             r["run"] = f"runs/{_folder(r['label'])}"
             self.results[r["label"]].save(d / r["run"])
         write_atomic(d / "report.md", self.markdown())
-        write_atomic(d / "comparison.json", json.dumps(
-            {"task": self.task, "windows": self.windows,
-             "rows": [{k: v for k, v in r.items() if k != "claims_text"} for r in self.rows]},
-            indent=1, default=_plain))  # fmt: skip
+        write_json(d / "comparison.json",
+                   {"task": self.task, "windows": self.windows,
+                    "rows": [{k: v for k, v in r.items() if k != "claims_text"} for r in self.rows]})  # fmt: skip
         self._figures(d)
         return d
 
@@ -119,10 +117,6 @@ class Comparison:
 def _folder(label: str) -> str:
     """A label as a folder name (letters, digits, - _ . kept)."""
     return "".join(c if c.isalnum() or c in "-_." else "_" for c in label).strip("._") or "run"
-
-
-def _plain(v):
-    return v.tolist() if isinstance(v, np.ndarray) else float(v)
 
 
 def row_numbers(res, windows) -> dict:

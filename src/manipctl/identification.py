@@ -34,7 +34,6 @@ coefficient per joint (N m s/rad).
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -735,12 +734,12 @@ class Identification:
 
     def save(self, directory) -> Path:
         """Write ``identified.json`` (everything :func:`load_identified` needs)."""
-        from .writers import output_folder, write_atomic
+        from .writers import output_folder, write_json
 
         d = output_folder(directory)
         doc = dict(self.summary(), robot_spec=self.settings.get("robot_spec"),
                    K=self.K.tolist(), independent=self.independent.tolist())  # fmt: skip
-        write_atomic(d / "identified.json", json.dumps(doc, indent=1))
+        write_json(d / "identified.json", doc)
         return d
 
 

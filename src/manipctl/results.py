@@ -8,7 +8,6 @@ reference ``pos_d, vel_d, acc_d (N, k)``, every controller state under its own n
 from __future__ import annotations
 
 import json
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -16,7 +15,7 @@ import numpy as np
 
 from . import readers
 from .errors import InputError
-from .writers import output_folder, run_folder, write_atomic  # noqa: F401 (write_atomic: the old home)
+from .writers import jsonable, output_folder, run_folder, write_atomic  # noqa: F401 (write_atomic: the old home)
 
 
 @dataclass
@@ -206,8 +205,8 @@ class SimResult:
             "name": self.name,
             "status": self.status,
             "message": self.message,
-            **_jsonable(self.metrics),
-            "info": _jsonable(self.info),
+            **jsonable(self.metrics),
+            "info": jsonable(self.info),
             "layout": self._layout(),
         }
         text = json.dumps(doc, indent=2, allow_nan=False) + "\n"
@@ -238,23 +237,6 @@ def _check_trajectory(a: dict, path) -> None:
     for k in ("q", "dq", "u"):
         if a[k].ndim != 2 or a[k].shape[1] != n:
             raise InputError(f"{path}: {k}: expected shape ({N}, n) like q, got {a[k].shape}")
-
-
-def _jsonable(obj):
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _jsonable(obj.tolist())
-    if isinstance(obj, (np.floating, float)):
-        v = float(obj)
-        return v if math.isfinite(v) else None
-    if isinstance(obj, (np.integer,)):
-        return int(obj)
-    if isinstance(obj, np.bool_):
-        return bool(obj)
-    return obj
 
 
 def settling_time(t: np.ndarray, err_norm: np.ndarray, fraction: float = 0.02) -> float | None:

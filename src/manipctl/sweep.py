@@ -45,7 +45,7 @@ from .readers import read_json
 from .robots.base import KernelRobot
 from .scenarios import ScenarioError, load_scenario, read_toml
 from .scenarios.schema import SimulationSettings
-from .writers import write_atomic
+from .writers import write_json
 
 TARGETS = ("plant", "model", "controller", "jacobian")
 METRIC_NAMES = (
@@ -435,8 +435,7 @@ def run_sweep(spec: SweepSpec, out, dask: str | None = None, progress=None) -> d
     fp = spec.fingerprint()
     meta = out / "design.json"
     if not meta.is_file():
-        write_atomic(meta, json.dumps({"fingerprint": fp, "spec": spec.source, "runs": len(rows)},
-                                      indent=1))  # fmt: skip
+        write_json(meta, {"fingerprint": fp, "spec": spec.source, "runs": len(rows)})
     ext = table_ext()
     size = spec.chunk_size
     chunks = [rows[i : i + size] for i in range(0, len(rows), size)]
@@ -483,8 +482,7 @@ def run_sweep(spec: SweepSpec, out, dask: str | None = None, progress=None) -> d
     table.sort(key=lambda r: r["run"])
     _write_table(table, out / f"runs{ext}")
     summary = summarize(spec, table)
-    write_atomic(out / "summary.json",
-                 json.dumps(summary, indent=1, allow_nan=False, default=_json_default) + "\n")  # fmt: skip
+    write_json(out / "summary.json", summary)
     figs = sweep_figures(spec, table, out)
     _report(spec, summary, figs, out)
     return summary
@@ -571,12 +569,6 @@ def _report(spec: SweepSpec, summary: dict, figs: list, out: Path) -> Path:
     p = out / "report.md"
     p.write_text("\n".join(lines))
     return p
-
-
-def _json_default(o):
-    if isinstance(o, float) and not math.isfinite(o):
-        return None
-    raise TypeError(type(o))
 
 
 def _finite(xs):

@@ -17,6 +17,8 @@ and the reason: one line, exit code 2 from the CLI.
 from __future__ import annotations
 
 import errno
+import json
+import math
 import os
 import secrets
 import shutil
@@ -31,7 +33,7 @@ try:  # POSIX; elsewhere two writers of one folder are not serialized
 except ImportError:  # pragma: no cover
     fcntl = None
 
-__all__ = ["write_atomic", "run_folder", "output_folder", "disk_error"]
+__all__ = ["write_atomic", "write_json", "jsonable", "run_folder", "output_folder", "disk_error"]
 
 #: errno values that are the machine's, not a bug: reported as one line
 MACHINE_ERRORS = {errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.EPERM, errno.EIO,
@@ -73,6 +75,37 @@ def write_atomic(path, text: str | bytes) -> Path:
             raise disk_error(path, exc) from None
         raise
     return path
+
+
+def jsonable(obj):
+    """``obj`` as JSON can hold it, the one conversion of the package: dicts (keys
+    as strings), lists and tuples, NumPy arrays and scalars, and NaN or inf as null
+    (JSON has no such numbers)."""
+    if isinstance(obj, dict):
+        return {str(k): jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [jsonable(v) for v in obj]
+    try:
+        import numpy as np
+    except ImportError:  # pragma: no cover
+        np = None
+    if np is not None and isinstance(obj, np.ndarray):
+        return jsonable(obj.tolist())
+    if np is not None and isinstance(obj, np.bool_):
+        return bool(obj)
+    if np is not None and isinstance(obj, np.integer):
+        return int(obj)
+    if isinstance(obj, float) or (np is not None and isinstance(obj, np.floating)):
+        v = float(obj)
+        return v if math.isfinite(v) else None
+    if isinstance(obj, Path):
+        return str(obj)
+    return obj
+
+
+def write_json(path, doc, indent: int = 1) -> Path:
+    """``doc`` (through :func:`jsonable`) as strict JSON into ``path``, atomically."""
+    return write_atomic(path, json.dumps(jsonable(doc), indent=indent, allow_nan=False) + "\n")
 
 
 @contextmanager

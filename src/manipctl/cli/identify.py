@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import json
 from pathlib import Path
 
 from ..errors import InputError
@@ -144,7 +143,7 @@ def write_report(res, d: Path) -> None:
     """report.md: the estimates with their statistics, and the validation figure."""
     import numpy as np
 
-    from ..writers import write_atomic
+    from ..writers import write_atomic, write_json
 
     lines = [
         "# Identified parameters",
@@ -184,6 +183,6 @@ def write_report(res, d: Path) -> None:
                 e = v[key]["relative_rms_error"]
                 lines.append(f"- {key} estimate: RMS error {100 * e:.3g} % of the RMS torque")
         lines += ["", "![predicted against measured torque](validation.png)"]
-        write_atomic(d / "validation.json", json.dumps(res.validation, indent=1))
+        write_json(d / "validation.json", res.validation)
     write_atomic(d / "report.md", "\n".join(lines) + "\n")
 

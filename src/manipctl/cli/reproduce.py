@@ -40,7 +40,6 @@ def _timings(out) -> dict:
 
 def run(args) -> int:
     import dataclasses
-    import json
     import multiprocessing
     import os
     import time
@@ -50,7 +49,7 @@ def run(args) -> int:
     from ..report import write_report
     from ..runner import run_scenario
     from ..scenarios import builtin_names, load_scenario
-    from ..writers import output_folder, write_atomic
+    from ..writers import output_folder, write_json
 
     out = output_folder(args.out, create=False)
     names = builtin_names()
@@ -117,7 +116,7 @@ def run(args) -> int:
                 drawn = fut.result()  # a save that failed raises here
                 figures[name] = drawn if isinstance(drawn, dict) else drawn.result()
     if not args.t_final:
-        write_atomic(out / TIMINGS, json.dumps(took, indent=1) + "\n")
+        write_json(out / TIMINGS, took)
     # the report in the scenarios' own order, whatever order they ran in
     results, figures, scenarios = ({n: d[n] for n in names} for d in (results, figures, scenarios))
     report = write_report(out, results, figures, scenarios)

@@ -60,7 +60,6 @@ def add(sub) -> None:
 
 
 def run(args) -> int:
-    import json
 
     import numpy as np
 
@@ -80,7 +79,7 @@ def run(args) -> int:
         raise InputError(f"--q2: |q2| is an angle in [0, pi] rad, got MAX = {hi:g}")
     region = st.Region(q2_abs=(lo, hi))
     plant = TwoLinkArm()
-    from ..writers import output_folder
+    from ..writers import output_folder, write_json
 
     out = output_folder(args.out)
 
@@ -135,7 +134,7 @@ def run(args) -> int:
         )  # fmt: skip
     data["builtin"] = builtin
     fig = plot_fig7(data, out / "fig7.png")
-    (out / "stability.json").write_text(json.dumps(data, indent=1) + "\n")
+    write_json(out / "stability.json", data)
     counts = data["counts"]
     console.print(
         f"{sum(counts.values())} runs: {counts['converged']} converged, {counts['slow']} slow, "
