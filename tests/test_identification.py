@@ -17,6 +17,7 @@ import pytest
 from manipctl import identification as ident
 from manipctl.cli import main
 from manipctl.errors import InputError
+from manipctl.identification import consistent  # the log-Cholesky room
 from manipctl.robots.urdf import UrdfRobot
 
 
@@ -48,11 +49,11 @@ def test_log_cholesky_is_physical_and_round_trips(panda, rng):
     assert ident.physically_consistent(phi, panda.n)
     for j in range(panda.n):
         link = phi[10 * j : 10 * j + 10]
-        xi = ident._chol_params(ident._pseudo_inertia(link))
-        assert np.allclose(ident._phi_link(xi), link, rtol=1e-10, atol=1e-14)
+        xi = consistent._chol_params(consistent._pseudo_inertia(link))
+        assert np.allclose(consistent._phi_link(xi), link, rtol=1e-10, atol=1e-14)
     # any xi is a physical body: mass > 0 and the inertia about the centre of mass PD
     for _ in range(20):
-        body = ident._phi_link(rng.standard_normal(10))
+        body = consistent._phi_link(rng.standard_normal(10))
         assert body[0] > 0 and ident.physically_consistent(np.concatenate([body, [0.0]]), 1)
     bad = phi.copy()
     bad[0] = -1.0
