@@ -212,13 +212,17 @@ class SimResult:
         text = json.dumps(doc, indent=2, allow_nan=False) + "\n"
         final = Path(directory)
         output_folder(final.parent)
-        with run_folder(final) as tmp:
+        with run_folder(final, carry=lambda name: name not in RUN_FILES) as tmp:
             with open(tmp / "trajectory.npz", "wb") as fh:
                 np.savez(fh, **self.arrays())  # uncompressed: float64 deflates only to 60-80 %
             (tmp / "metrics.json").write_text(text)
             if also is not None:
                 also(tmp)
         return final
+
+
+#: the files a saved run consists of (the rest of its folder is carried over)
+RUN_FILES = ("trajectory.npz", "metrics.json")
 
 
 def _check_trajectory(a: dict, path) -> None:

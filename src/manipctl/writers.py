@@ -130,6 +130,27 @@ def _locked(folder: Path):
         os.close(fd)  # releases the lock
 
 
+def _carry(final: Path, tmp: Path, carry) -> None:
+    """Copy what ``final`` holds (where ``carry(name)``) into ``tmp``; a folder that
+    another writer swaps away meanwhile leaves less to carry, never an error."""
+    try:
+        entries = list(final.iterdir()) if final.is_dir() else []
+    except FileNotFoundError:
+        return
+    for entry in entries:
+        if entry.name.startswith(".") or (carry is not None and not carry(entry.name)):
+            continue
+        try:
+            if entry.is_dir():
+                shutil.copytree(entry, tmp / entry.name, symlinks=True)
+            else:
+                shutil.copy2(entry, tmp / entry.name, follow_symlinks=False)
+        except FileNotFoundError:  # swapped away meanwhile
+            continue
+        except shutil.Error:  # part of a folder swapped away meanwhile
+            continue
+
+
 @contextmanager
 def run_folder(path, carry=None):
     """Write the folder ``path`` whole: the block writes into the yielded temporary
@@ -154,17 +175,7 @@ def run_folder(path, carry=None):
     tmp = parent / f".{final.name}.tmp-{token}"
     try:
         tmp.mkdir()
-        if final.is_dir():
-            for entry in final.iterdir():
-                if entry.name.startswith(".") or (carry is not None and not carry(entry.name)):
-                    continue
-                try:
-                    if entry.is_dir():
-                        shutil.copytree(entry, tmp / entry.name, symlinks=True)
-                    else:
-                        shutil.copy2(entry, tmp / entry.name, follow_symlinks=False)
-                except FileNotFoundError:  # another writer swapped it meanwhile
-                    continue
+        _carry(final, tmp, carry)
         yield tmp
     except BaseException as exc:
         _remove(tmp)
