@@ -473,3 +473,15 @@ def test_a_stability_grid_too_large_is_refused_before_work(tmp_path, capsys):
     assert main(["stability", "--out", str(tmp_path / "s"), "--grid-a", "100000", "--grid-e", "100000"]) == 2
     assert "--grid-a x --grid-e: would need 1e+10 runs; at most 1e+06" in _one_line(capsys)
     assert not (tmp_path / "s").exists()
+
+
+@pytest.mark.parametrize(
+    "kwargs,field",
+    [({"t_final": "long"}, "t_final"), ({"rtol": None}, "rtol"), ({"max_steps": 0}, "max_steps"),
+     ({"references": [REF, mc.Reference.setpoint([0.5, 0.2, 0.1])]}, "reference")],
+    ids=["t_final", "rtol", "max_steps", "a-member's-reference"],
+)  # fmt: skip
+def test_a_batch_checks_what_simulate_checks(kwargs, field):
+    args = {"plants": ARM, "controllers": _pd(), "references": REF, "q0": np.zeros((2, 2)), "t_final": 0.1}
+    with pytest.raises(InputError, match=rf"^{field}:"):
+        mc.simulate_batch(**{**args, **kwargs})

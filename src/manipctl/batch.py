@@ -25,7 +25,7 @@ from . import kernel_types as kt
 from .control.base import Controller
 from .errors import InputError
 from .references import Reference
-from .simulate import loop_models, lyapunov_of, output_arrays, record
+from .simulate import check_run, loop_models, lyapunov_of, output_arrays, record
 
 
 @kt.jit(cache=True, inline="always")
@@ -196,6 +196,11 @@ def simulate_batch(
             "(simulate); PythonController(compile=True) without lyapunov can join a batch"
         )
     refs = as_list("references", references, Reference)
+    for b in range(B):  # what simulate checks, for every member
+        checked = check_run(plants[b], ctrls[b], refs[b], t_final=t_final, dt_out=dt_out, rtol=rtol,
+                            atol=atol, h_max=h_max, max_steps=max_steps, bound=bound)  # fmt: skip
+    t_final, dt_out, rtol, atol, h_max, bound = (checked[k] for k in
+                                                 ("t_final", "dt_out", "rtol", "atol", "h_max", "bound"))  # fmt: skip
     n = plants[0].n
     dq0 = np.zeros_like(q0) if dq0 is None else np.atleast_2d(np.asarray(dq0, dtype=float))
     if q0.shape != (B, n) or dq0.shape != (B, n):
@@ -213,7 +218,6 @@ def simulate_batch(
             raise InputError(
                 f"{name}: every member must share the same kernels (robot class, law, reference kind)"
             )
-    t_final = float(t_final)
     ny_all = 2 * n + int(np.size(ctrls[0].z0))
     t_grid = ig.output_grid(t_final, dt_out, B * (ny_all + 1))  # T (B, N) and Y (B, N, ny)
     n_out = t_grid.size - 1

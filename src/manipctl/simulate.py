@@ -104,6 +104,49 @@ def loop_pieces(plant, controller, reference) -> ig.Loop:
     )
 
 
+def check_run(plant, controller, reference, *, mode="adaptive", t_final, dt_out=0.01, rtol=1e-10,
+              atol=1e-10, h_max=None, max_steps=20_000_000, bound=1e6, substeps=1) -> dict:
+    """The checks of one closed loop before it runs, shared by :func:`simulate` and
+    :func:`manipctl.batch.simulate_batch` (each member): the three pieces and their
+    sizes, the mode, and every setting as a number of the right kind. Returns the
+    settings as floats (``h_max`` None or a float); an InputError names the field."""
+    if not isinstance(plant, KernelRobot):
+        raise InputError(f"plant: expected a Robot, got {type(plant).__name__}")
+    if not isinstance(controller, Controller):
+        raise InputError(f"controller: expected a Controller, got {type(controller).__name__}")
+    if not isinstance(reference, Reference):
+        raise InputError(f"reference: expected a Reference, got {type(reference).__name__}")
+    if not (plant.compiled and controller.model.compiled):
+        raise InputError("plant: the compiled simulator needs robots with compiled kernels")
+    n = plant.n
+    if controller.model.n != n:
+        raise InputError(f"controller: its model has {controller.model.n} joints, the plant {n}")
+    if reference.space != controller.space:
+        raise InputError(
+            f"reference: a {reference.space}-space reference for a {controller.space}-space law"
+        )
+    k = controller.reference_size()
+    if reference.k != k:
+        raise InputError(f"reference: expected {k} coordinates, got {reference.k}")
+    if mode not in MODES:
+        raise InputError(f"mode: expected one of {', '.join(MODES)}, got {mode!r}")
+    out = {
+        "t_final": number("t_final", t_final, "a positive number of seconds"),
+        "dt_out": number("dt_out", dt_out, "a positive number of seconds"),
+        "rtol": number("rtol", rtol, "a tolerance"),
+        "atol": number("atol", atol, "a tolerance"),
+        "bound": number("bound", bound, "a positive number") if bound != math.inf else bound,
+        "h_max": None if h_max is None or h_max == math.inf else number("h_max", h_max, "a positive number of seconds"),
+    }  # fmt: skip
+    if not isinstance(max_steps, (int, np.integer)) or isinstance(max_steps, bool) or max_steps < 1:
+        raise InputError(f"max_steps: expected a positive integer, got {max_steps!r}")
+    if not isinstance(substeps, (int, np.integer)) or isinstance(substeps, bool):
+        raise InputError(f"substeps: expected an integer >= 1, got {substeps!r}")
+    if not out["t_final"] > 0:
+        raise InputError(f"t_final: expected a positive number of seconds, got {out['t_final']}")
+    return out
+
+
 def simulate(
     plant: KernelRobot,
     controller: Controller,
@@ -166,38 +209,12 @@ def simulate(
     -------
     SimResult
     """
-    if not isinstance(plant, KernelRobot):
-        raise InputError(f"plant: expected a Robot, got {type(plant).__name__}")
-    if not isinstance(controller, Controller):
-        raise InputError(f"controller: expected a Controller, got {type(controller).__name__}")
-    if not isinstance(reference, Reference):
-        raise InputError(f"reference: expected a Reference, got {type(reference).__name__}")
-    if not (plant.compiled and controller.model.compiled):
-        raise InputError("plant: the compiled simulator needs robots with compiled kernels")
-    n, m = plant.n, plant.m
-    if controller.model.n != n:
-        raise InputError(f"controller: its model has {controller.model.n} joints, the plant {n}")
-    if reference.space != controller.space:
-        raise InputError(
-            f"reference: a {reference.space}-space reference for a {controller.space}-space law"
-        )
-    k = controller.reference_size()
-    if reference.k != k:
-        raise InputError(f"reference: expected {k} coordinates, got {reference.k}")
-    if mode not in MODES:
-        raise InputError(f"mode: expected one of {', '.join(MODES)}, got {mode!r}")
-    t_final = number("t_final", t_final, "a positive number of seconds")
-    dt_out = number("dt_out", dt_out, "a positive number of seconds")
-    rtol, atol = number("rtol", rtol, "a tolerance"), number("atol", atol, "a tolerance")
-    bound = number("bound", bound, "a positive number") if bound != math.inf else bound
-    if h_max is not None and h_max != math.inf:
-        h_max = number("h_max", h_max, "a positive number of seconds")
-    if not isinstance(max_steps, (int, np.integer)) or isinstance(max_steps, bool) or max_steps < 1:
-        raise InputError(f"max_steps: expected a positive integer, got {max_steps!r}")
-    if not isinstance(substeps, (int, np.integer)) or isinstance(substeps, bool):
-        raise InputError(f"substeps: expected an integer >= 1, got {substeps!r}")
-    if not (math.isfinite(t_final) and t_final > 0):
-        raise InputError(f"t_final: expected a positive number of seconds, got {t_final}")
+    checked = check_run(plant, controller, reference, mode=mode, t_final=t_final, dt_out=dt_out,
+                        rtol=rtol, atol=atol, h_max=h_max, max_steps=max_steps, bound=bound,
+                        substeps=substeps)  # fmt: skip
+    t_final, dt_out, rtol, atol, h_max, bound = (checked[k] for k in
+                                                 ("t_final", "dt_out", "rtol", "atol", "h_max", "bound"))  # fmt: skip
+    n, m, k = plant.n, plant.m, controller.reference_size()
     q0 = _state("q0", q0, n)
     dq0 = np.zeros(n) if dq0 is None else _state("dq0", dq0, n)
     z0 = controller.initial_state(q0, dq0) if z0 is None else _state("z0", z0, controller.nz)
