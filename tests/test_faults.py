@@ -485,3 +485,11 @@ def test_a_batch_checks_what_simulate_checks(kwargs, field):
     args = {"plants": ARM, "controllers": _pd(), "references": REF, "q0": np.zeros((2, 2)), "t_final": 0.1}
     with pytest.raises(InputError, match=rf"^{field}:"):
         mc.simulate_batch(**{**args, **kwargs})
+
+
+def test_a_run_never_replaces_the_current_folder(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "mine.txt").write_text("keep")
+    with pytest.raises(InputError, match=r"cannot replace the current folder"):
+        _result(10, 1.0).save(".")
+    assert (tmp_path / "mine.txt").read_text() == "keep"

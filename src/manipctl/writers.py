@@ -163,7 +163,10 @@ def run_folder(path, carry=None):
     If the block raises (a full disk, an interruption), the temporary is removed and
     ``path`` is untouched. A reader that opens ``path`` during the swap (two
     renames) may find it missing for that instant, never half written."""
-    final = Path(path)
+    final = Path(path).absolute()
+    if final.name in ("", ".", "..") or final.resolve() == Path.cwd().resolve():
+        raise InputError(f"{path}: cannot replace the current folder (or a root) with a run; "
+                         "expected a folder for the run, e.g. results/NAME")  # fmt: skip
     parent = final.parent
     try:
         parent.mkdir(parents=True, exist_ok=True)
