@@ -56,7 +56,8 @@ def main(argv=None) -> int:
     except OSError as exc:  # the machine's (a full disk or stdout, a closed pipe), not a bug
         if exc.errno not in MACHINE_ERRORS and not isinstance(exc, BrokenPipeError):
             raise
-        _drop_stdout()
+        if not exc.filename:  # stdout itself (a file's error names the file)
+            _drop_stdout()
         where = f"{exc.filename}: " if exc.filename else "writing the output: "
         error(f"{where}{exc.strerror or exc}")
         return EXIT_BAD_INPUT
