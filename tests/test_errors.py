@@ -11,6 +11,7 @@ from manipctl.scenarios import load_scenario, parse_scenario
 
 ARM = mc.TwoLinkArm()
 REF = mc.Reference.setpoint([1.0, 0.5])
+PD = mc.PDGravity(ARM, 10, 5)
 
 
 def test_one_class_under_every_name():
@@ -34,6 +35,17 @@ def test_one_class_under_every_name():
         (lambda: load_scenario("no-such-scenario"), "scenario"),
         (lambda: parse_scenario({"name": "x", "plant": {"m1": 0}}), "plant.m1"),
         (lambda: ARM.has("teleport"), "capability"),
+        # the API's numbers (errors.number, errors.numbers): a string or None for a number
+        (lambda: mc.simulate(ARM, PD, REF, q0=["a", "b"], t_final=0.1), "q0"),
+        (lambda: mc.simulate(ARM, PD, REF, q0=[0, 0], dq0="fast", t_final=0.1), "dq0"),
+        (lambda: mc.simulate(ARM, PD, REF, q0=[0, 0], t_final="long"), "t_final"),
+        (lambda: mc.simulate(ARM, PD, REF, q0=[0, 0], t_final=0.1, rtol="tight"), "rtol"),
+        (lambda: mc.simulate(ARM, PD, REF, q0=[0, 0], t_final=0.1, dt_out=None), "dt_out"),
+        (lambda: mc.simulate(ARM, PD, REF, q0=[0, 0], t_final=0.1, max_steps=2.5), "max_steps"),
+        (lambda: mc.simulate(ARM, PD, REF, q0=[0, 0], t_final=0.1, mode="zoh", substeps="2"), "substeps"),
+        (lambda: StepController(PD, REF).step(0.0, ["a", "b"], [0, 0]), "q"),
+        (lambda: mc.compare(["pd-gravity"], windows=[(1.0,)]), "windows[0]"),
+        (lambda: mc.compare(["pd-gravity"], windows=["a"]), "windows[0]"),
     ],
 )
 def test_api_bad_input_is_an_input_error_naming_the_field(call, field):

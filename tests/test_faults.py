@@ -405,29 +405,6 @@ def _pd():
     return mc.PDGravity(ARM, 10, 5)
 
 
-@pytest.mark.parametrize(
-    "call,field",
-    [
-        (lambda: mc.simulate(ARM, _pd(), REF, q0=["a", "b"], t_final=0.1), "q0"),
-        (lambda: mc.simulate(ARM, _pd(), REF, q0=[0, 0], dq0="fast", t_final=0.1), "dq0"),
-        (lambda: mc.simulate(ARM, _pd(), REF, q0=[0, 0], t_final="long"), "t_final"),
-        (lambda: mc.simulate(ARM, _pd(), REF, q0=[0, 0], t_final=0.1, rtol="tight"), "rtol"),
-        (lambda: mc.simulate(ARM, _pd(), REF, q0=[0, 0], t_final=0.1, dt_out=None), "dt_out"),
-        (lambda: mc.simulate(ARM, _pd(), REF, q0=[0, 0], t_final=0.1, max_steps=2.5), "max_steps"),
-        (lambda: mc.simulate(ARM, _pd(), REF, q0=[0, 0], t_final=0.1, mode="zoh", substeps="2"), "substeps"),
-        (lambda: mc.StepController(_pd(), REF).step(0.0, ["a", "b"], [0, 0]), "q"),
-        (lambda: mc.compare(["pd-gravity"], windows=[(1.0,)]), "windows[0]"),
-        (lambda: mc.compare(["pd-gravity"], windows=["a"]), "windows[0]"),
-    ],
-    ids=["q0", "dq0", "t_final", "rtol", "dt_out", "max_steps", "substeps", "step-q", "window-short", "window-str"],
-)
-def test_a_wrong_number_at_the_api_names_its_field(call, field):
-    with pytest.raises(InputError) as info:
-        call()
-    msg = str(info.value)
-    assert msg.startswith(f"{field}:") and "\n" not in msg, msg
-
-
 def test_the_step_api_takes_lists_as_numbers():
     step = mc.StepController(_pd(), REF)
     assert np.array_equal(step.step(0.0, [0, 0], [0, 0]), step.step(0.0, np.zeros(2), np.zeros(2)))

@@ -36,7 +36,7 @@ def number(name: str, value, what: str = "a number") -> float:
             raise TypeError
         v = float(value)
     except (TypeError, ValueError):
-        raise InputError(f"{name}: expected {what}, got {_shown(value)}") from None
+        raise InputError(f"{name}: expected {what}, got {shown(value)}") from None
     if not math.isfinite(v):
         raise InputError(f"{name}: expected {what}, got {v}")
     return v
@@ -53,7 +53,7 @@ def numbers(name: str, value, n: int | None = None, what: str | None = None):
             raise TypeError
         arr = np.array(value, dtype=float).reshape(-1)
     except (TypeError, ValueError):
-        raise InputError(f"{name}: expected {want}, got {_shown(value)}") from None
+        raise InputError(f"{name}: expected {want}, got {shown(value)}") from None
     if n is not None and arr.shape != (n,):
         raise InputError(f"{name}: expected {want}, got {arr.size}")
     if not np.all(np.isfinite(arr)):
@@ -61,6 +61,7 @@ def numbers(name: str, value, n: int | None = None, what: str | None = None):
     return arr
 
 
-def _shown(value) -> str:
+def shown(value) -> str:
+    """``repr(value)``, cut to 40 characters: what an error line shows of a bad value."""
     text = repr(value)
     return text if len(text) <= 40 else text[:37] + "..."

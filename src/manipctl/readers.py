@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError
+from .errors import InputError, shown
 
 __all__ = [
     "read_bytes",
@@ -47,21 +47,17 @@ __all__ = [
 MAX_FLOATS = 2**31
 
 
-def _where(path) -> str:
-    return str(path)
-
-
 def read_bytes(path) -> bytes:
     """The bytes of ``path``; a missing, unreadable or non-regular file is an InputError."""
     p = Path(path)
     if not p.exists():
-        raise InputError(f"{_where(p)}: no such file")
+        raise InputError(f"{p}: no such file")
     if p.is_dir():
-        raise InputError(f"{_where(p)}: is a folder, expected a file")
+        raise InputError(f"{p}: is a folder, expected a file")
     try:
         return p.read_bytes()
     except OSError as exc:
-        raise InputError(f"{_where(p)}: cannot read ({exc.strerror or exc})") from None
+        raise InputError(f"{p}: cannot read ({exc.strerror or exc})") from None
 
 
 def read_text(path, what: str = "text") -> str:
@@ -70,13 +66,13 @@ def read_text(path, what: str = "text") -> str:
     and the byte, e.g. a CSV saved in Latin-1."""
     data = read_bytes(path)
     if b"\x00" in data[:65536]:
-        raise InputError(f"{_where(path)}: a binary file, expected {what} (UTF-8)")
+        raise InputError(f"{path}: a binary file, expected {what} (UTF-8)")
     try:
         text = data.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
         line = data[: exc.start].count(b"\n") + 1
         raise InputError(
-            f"{_where(path)}: line {line}: byte 0x{data[exc.start]:02x} is not UTF-8; "
+            f"{path}: line {line}: byte 0x{data[exc.start]:02x} is not UTF-8; "
             f"expected {what} in UTF-8 (re-save it as UTF-8)"
         ) from None
     return text
@@ -90,11 +86,11 @@ def read_json(path, what: str = "a JSON document"):
         return json.loads(text)
     except json.JSONDecodeError as exc:
         raise InputError(
-            f"{_where(path)}: line {exc.lineno} column {exc.colno}: not JSON ({exc.msg}); "
+            f"{path}: line {exc.lineno} column {exc.colno}: not JSON ({exc.msg}); "
             f"expected {what}"
         ) from None
     except RecursionError:
-        raise InputError(f"{_where(path)}: nested too deeply; expected {what}") from None
+        raise InputError(f"{path}: nested too deeply; expected {what}") from None
 
 
 def field(doc, key: str, kind, path, what: str | None = None):
@@ -102,9 +98,9 @@ def field(doc, key: str, kind, path, what: str | None = None):
     accepts ints too, never bools); missing or mistyped is an InputError naming
     ``path`` and ``key``."""
     if not isinstance(doc, dict):
-        raise InputError(f"{_where(path)}: expected a JSON object, got {type(doc).__name__}")
+        raise InputError(f"{path}: expected a JSON object, got {type(doc).__name__}")
     if key not in doc:
-        raise InputError(f"{_where(path)}: {key}: missing; expected {what or _kind_name(kind)}")
+        raise InputError(f"{path}: {key}: missing; expected {what or _kind_name(kind)}")
     value = doc[key]
     kinds = kind if isinstance(kind, tuple) else (kind,)
     if float in kinds:
@@ -115,8 +111,8 @@ def field(doc, key: str, kind, path, what: str | None = None):
         ok = isinstance(value, kinds)
     if not ok:
         raise InputError(
-            f"{_where(path)}: {key}: expected {what or _kind_name(kind)}, "
-            f"got {type(value).__name__} {_short(value)}"
+            f"{path}: {key}: expected {what or _kind_name(kind)}, "
+            f"got {type(value).__name__} {shown(value)}"
         )
     return value
 
@@ -126,11 +122,6 @@ def _kind_name(kind) -> str:
              int: "an integer", bool: "true or false", type(None): "null"}  # fmt: skip
     kinds = kind if isinstance(kind, tuple) else (kind,)
     return " or ".join(names.get(k, k.__name__) for k in kinds)
-
-
-def _short(value) -> str:
-    text = repr(value)
-    return text if len(text) <= 40 else text[:37] + "..."
 
 
 def read_npz(path, required=(), what: str = "arrays") -> dict[str, np.ndarray]:
@@ -144,17 +135,17 @@ def read_npz(path, required=(), what: str = "arrays") -> dict[str, np.ndarray]:
             for k in z.files:
                 a = z[k]
                 if a.dtype.kind not in "fiub":
-                    raise InputError(f"{_where(path)}: {k}: expected numbers, got {a.dtype} values")
+                    raise InputError(f"{path}: {k}: expected numbers, got {a.dtype} values")
                 arrays[k] = a
     except InputError:
         raise
     except (zipfile.BadZipFile, EOFError, OSError, ValueError, KeyError, zipfile.LargeZipFile) as exc:
         raise InputError(
-            f"{_where(path)}: not a readable .npz of {what} (truncated or another format: {exc})"
+            f"{path}: not a readable .npz of {what} (truncated or another format: {exc})"
         ) from None
     missing = [k for k in required if k not in arrays]
     if missing:
-        raise InputError(f"{_where(path)}: {missing[0]}: missing; expected the arrays {', '.join(required)}")
+        raise InputError(f"{path}: {missing[0]}: missing; expected the arrays {', '.join(required)}")
     return arrays
 
 
@@ -166,22 +157,22 @@ def read_csv(path, what: str = "a CSV table") -> tuple[list[str], list[list[str]
     try:
         rows = list(csv.reader(io.StringIO(text, newline="")))
     except csv.Error as exc:
-        raise InputError(f"{_where(path)}: not CSV ({exc}); expected {what}") from None
+        raise InputError(f"{path}: not CSV ({exc}); expected {what}") from None
     rows = [r for r in rows if r]  # blank lines
     if not rows:
-        raise InputError(f"{_where(path)}: empty file; expected {what} with a header")
+        raise InputError(f"{path}: empty file; expected {what} with a header")
     header = [h.strip() for h in rows[0]]
     seen: set = set()
     for h in header:
         if not h:
-            raise InputError(f"{_where(path)}: header: an empty column name")
+            raise InputError(f"{path}: header: an empty column name")
         if h in seen:
-            raise InputError(f"{_where(path)}: header: column {h} appears twice")
+            raise InputError(f"{path}: header: column {h} appears twice")
         seen.add(h)
     for r, row in enumerate(rows[1:], start=2):
         if len(row) != len(header):
             raise InputError(
-                f"{_where(path)}: line {r}: expected {len(header)} values like the header, got {len(row)}"
+                f"{path}: line {r}: expected {len(header)} values like the header, got {len(row)}"
             )
     return header, rows[1:]
 
@@ -194,11 +185,11 @@ def read_toml(path, what: str = "a TOML file", shown: str | None = None) -> dict
         text = read_text(path, what)
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"{shown or _where(path)}: not valid TOML: {exc}") from None
+        raise InputError(f"{shown or path}: not valid TOML: {exc}") from None
     except InputError as exc:
         if shown is None:
             raise
-        raise InputError(f"{shown}{str(exc)[len(_where(path)):]}") from None
+        raise InputError(f"{shown}{str(exc)[len(str(path)):]}") from None
 
 
 def read_table(path) -> list[dict]:
@@ -212,9 +203,9 @@ def read_table(path) -> list[dict]:
 
             return pq.read_table(p).to_pylist()
         except ImportError:  # pragma: no cover - pyarrow is in the sweep extra
-            raise InputError(f"{_where(p)}: needs pyarrow to read (pip install manipctl[sweep])") from None
+            raise InputError(f"{p}: needs pyarrow to read (pip install manipctl[sweep])") from None
         except Exception as exc:  # noqa: BLE001 (pyarrow raises ArrowInvalid, OSError, ...)
-            raise InputError(f"{_where(p)}: not a readable Parquet table ({exc})") from None
+            raise InputError(f"{p}: not a readable Parquet table ({exc})") from None
     header, rows = read_csv(p, "a table")
     return [{k: _num(v) for k, v in zip(header, r, strict=True)} for r in rows]
 

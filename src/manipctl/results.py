@@ -17,6 +17,9 @@ from . import readers
 from .errors import InputError
 from .writers import jsonable, output_folder, run_folder, write_atomic  # noqa: F401 (write_atomic: the old home)
 
+#: the files a saved run consists of (the rest of its folder is carried over)
+RUN_FILES = ("trajectory.npz", "metrics.json")
+
 
 @dataclass
 class SimResult:
@@ -118,7 +121,7 @@ class SimResult:
         arrays that disagree in length are an ``InputError`` naming the file and
         the field (read by :mod:`manipctl.readers`)."""
         path = Path(directory)
-        traj, meta = path / "trajectory.npz", path / "metrics.json"
+        traj, meta = (path / f for f in RUN_FILES)
         if path.exists() and not path.is_dir():
             raise InputError(f"directory: {str(path)!r} is a file, not a saved run's folder")
         for f in (traj, meta):
@@ -213,16 +216,13 @@ class SimResult:
         final = Path(directory)
         output_folder(final.parent)
         with run_folder(final, carry=lambda name: name not in RUN_FILES) as tmp:
-            with open(tmp / "trajectory.npz", "wb") as fh:
+            traj, meta = (tmp / f for f in RUN_FILES)
+            with open(traj, "wb") as fh:
                 np.savez(fh, **self.arrays())  # uncompressed: float64 deflates only to 60-80 %
-            (tmp / "metrics.json").write_text(text)
+            meta.write_text(text)
             if also is not None:
                 also(tmp)
         return final
-
-
-#: the files a saved run consists of (the rest of its folder is carried over)
-RUN_FILES = ("trajectory.npz", "metrics.json")
 
 
 def _check_trajectory(a: dict, path) -> None:

@@ -50,7 +50,7 @@ def run(args) -> int:
             speed = progress.tasks[0].speed
             progress.update(task, rate=f"{speed:.0f} runs/s" if speed else "")
 
-        summary = run_sweep(spec, args.out, dask=args.dask, progress=tick)
+        summary = run_sweep(spec, args.out, dask=args.dask, progress=tick, checked=True)
     t = Table(title=f"sweep {spec.name}: {summary['runs']} runs")
     t.add_column("scenario")
     t.add_column("status")

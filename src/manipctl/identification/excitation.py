@@ -265,20 +265,15 @@ def design_excitation(
     """
     import scipy.optimize
 
+    from ..readers import check_count
     from ..robots.urdf import UrdfRobot
 
-    for name, v in (("harmonics", harmonics), ("samples", samples), ("starts", starts),
-                    ("random_trials", random_trials)):  # fmt: skip
+    _check_series(robot, harmonics, period)
+    for name, v in (("samples", samples), ("starts", starts), ("random_trials", random_trials)):
         if not isinstance(v, int) or v < 1:
             raise InputError(f"{name}: expected a positive integer, got {v!r}")
     if not (isinstance(iterations, int) and iterations >= 0):
         raise InputError(f"iterations: expected an integer >= 0, got {iterations!r}")
-    if not (isinstance(period, (int, float)) and math.isfinite(period) and period > 0):
-        raise InputError(f"period: expected a positive number of seconds, got {period!r}")
-    from ..readers import check_count
-
-    # the limits grid holds 128 points per harmonic, each of every joint's harmonics
-    check_count(128 * harmonics * harmonics * robot.n, "harmonics")
     check_count(samples * robot.n * max(1, len(getattr(robot, "dynamic_params", ()))), "samples")
     limits = Limits.of(robot) if limits is None else limits
     base = robot.with_base_parameters() if isinstance(robot, UrdfRobot) else robot
@@ -330,9 +325,10 @@ def design_excitation(
     return Excitation(best, limits, cond_of(best), random_cond, samples, iterations, name)
 
 
-def random_excitation(robot, *, harmonics=5, period=10.0, limits=None, seed=0):
-    """A random Fourier series scaled into ``limits``: the baseline a designed
-    excitation is compared against, and a validation trajectory."""
+def _check_series(robot, harmonics, period) -> None:
+    """A Fourier series' settings (design_excitation and random_excitation): a
+    positive integer of harmonics, a positive period, and the limits grid (128
+    points per harmonic, each of every joint's harmonics) within check_count's limit."""
     from ..readers import check_count
 
     if not isinstance(harmonics, int) or isinstance(harmonics, bool) or harmonics < 1:
@@ -340,6 +336,12 @@ def random_excitation(robot, *, harmonics=5, period=10.0, limits=None, seed=0):
     if not (isinstance(period, (int, float)) and math.isfinite(period) and period > 0):
         raise InputError(f"period: expected a positive number of seconds, got {period!r}")
     check_count(128 * harmonics * harmonics * robot.n, "harmonics")
+
+
+def random_excitation(robot, *, harmonics=5, period=10.0, limits=None, seed=0):
+    """A random Fourier series scaled into ``limits``: the baseline a designed
+    excitation is compared against, and a validation trajectory."""
+    _check_series(robot, harmonics, period)
     limits = Limits.of(robot) if limits is None else limits
     rng = np.random.default_rng(seed)
     a, b = _random_coefficients(rng, robot.n, harmonics)

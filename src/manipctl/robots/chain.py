@@ -95,6 +95,17 @@ def scratch_size(n: int) -> int:
     return PER_JOINT * n + FIXED
 
 
+def inertia_matrix(six) -> np.ndarray:
+    """(3, 3) rotational inertia from its six stored entries (xx, xy, yy, xz, yz, zz)."""
+    xx, xy, yy, xz, yz, zz = six
+    return np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
+
+
+def inertia_six(I) -> list:
+    """The six stored entries (xx, xy, yy, xz, yz, zz) of a (3, 3) rotational inertia."""
+    return [I[0, 0], I[0, 1], I[1, 1], I[0, 2], I[1, 2], I[2, 2]]
+
+
 def finish(core: np.ndarray, n: int, independent=()) -> np.ndarray:
     """The full parameter vector from its first HDR + STRIDE n + n entries (header,
     joints, damping): the base columns (``independent``; none for the standard
@@ -105,10 +116,8 @@ def finish(core: np.ndarray, n: int, independent=()) -> np.ndarray:
     for j in range(n):
         o = HDR + STRIDE * j
         m, c, I6 = core[o + J_MASS], core[o + J_COM : o + J_COM + 3], core[o + J_INERTIA : o + J_INERTIA + 6]
-        Ic = np.array([[I6[0], I6[1], I6[3]], [I6[1], I6[2], I6[4]], [I6[3], I6[4], I6[5]]])
-        Io = Ic + m * (c @ c * np.eye(3) - np.outer(c, c))  # parallel axis
-        th[10 * j : 10 * j + 10] = [m, *(m * c), Io[0, 0], Io[0, 1], Io[1, 1], Io[0, 2],
-                                    Io[1, 2], Io[2, 2]]  # fmt: skip
+        Io = inertia_matrix(I6) + m * (c @ c * np.eye(3) - np.outer(c, c))  # parallel axis
+        th[10 * j : 10 * j + 10] = [m, *(m * c), *inertia_six(Io)]
     th[10 * n :] = core[HDR + STRIDE * n :]
     p = np.concatenate([core, idx, th, np.zeros(scratch_size(n))])
     p[REGMODE] = 1.0 if idx.size else 0.0

@@ -379,7 +379,7 @@ class UrdfRobot(KernelRobot):
             p[o + chain.J_MASS] = inert.mass
             p[o + chain.J_COM : o + chain.J_COM + 3] = inert.lever
             I = np.asarray(inert.inertia)
-            p[o + chain.J_INERTIA : o + chain.J_INERTIA + 6] = [I[0, 0], I[0, 1], I[1, 1], I[0, 2], I[1, 2], I[2, 2]]
+            p[o + chain.J_INERTIA : o + chain.J_INERTIA + 6] = chain.inertia_six(I)
         p[chain.HDR + chain.STRIDE * n :] = d
         _check_bodies(model, names)
         p = chain.finish(p, n)
@@ -418,17 +418,10 @@ class UrdfRobot(KernelRobot):
 
     @property
     def standard_params(self) -> np.ndarray:
-        """(11 n,): per body (m, m c, I_origin (6)), then the joint damping."""
-        out = []
-        for j in range(self.n):
-            blk = self._joint(j)
-            m = blk[chain.J_MASS]
-            c, I6 = blk[chain.J_COM : chain.J_COM + 3], blk[chain.J_INERTIA : chain.J_INERTIA + 6]
-            Ic = np.array([[I6[0], I6[1], I6[3]], [I6[1], I6[2], I6[4]], [I6[3], I6[4], I6[5]]])
-            Io = Ic + m * (c @ c * np.eye(3) - np.outer(c, c))  # parallel axis
-            out += [m, *(m * c), Io[0, 0], Io[0, 1], Io[1, 1], Io[0, 2], Io[1, 2], Io[2, 2]]
-        o = chain.HDR + chain.STRIDE * self.n
-        return np.concatenate([out, self.params[o : o + self.n]])
+        """(11 n,): per body (m, m c, I_origin (6)), then the joint damping: the
+        plant's theta that ``chain.finish`` computed into the parameter vector."""
+        o = int(self.params[chain.THETA])
+        return np.array(self.params[o : o + 11 * self.n])
 
     @property
     def dynamic_params(self) -> np.ndarray:
@@ -439,7 +432,7 @@ class UrdfRobot(KernelRobot):
 
     @property
     def kinematic_params(self) -> np.ndarray:
-        t = [self._joint(j)[10:13] for j in range(self.n)]
+        t = [self._joint(j)[chain.J_T : chain.J_T + 3] for j in range(self.n)]
         t.append(self.params[chain.TIP_T : chain.TIP_T + 3])
         return np.concatenate(t)
 
@@ -473,7 +466,7 @@ class UrdfRobot(KernelRobot):
             if not m > 0:
                 raise InputError(f"theta: body {j + 1} ({self.joint_names[j]}): mass {m!r} is not positive")
             c = h / m
-            Io = np.array([[I6[0], I6[1], I6[3]], [I6[1], I6[2], I6[4]], [I6[3], I6[4], I6[5]]])
+            Io = chain.inertia_matrix(I6)
             Ic = Io - m * (c @ c * np.eye(3) - np.outer(c, c))
             if np.linalg.eigvalsh(Ic).min() <= 0:
                 raise InputError(
@@ -482,8 +475,7 @@ class UrdfRobot(KernelRobot):
                 )
             o = chain.HDR + chain.STRIDE * j
             p[o + chain.J_MASS], p[o + chain.J_COM : o + chain.J_COM + 3] = m, c
-            p[o + chain.J_INERTIA : o + chain.J_INERTIA + 6] = [Ic[0, 0], Ic[0, 1], Ic[1, 1],
-                                                                Ic[0, 2], Ic[1, 2], Ic[2, 2]]  # fmt: skip
+            p[o + chain.J_INERTIA : o + chain.J_INERTIA + 6] = chain.inertia_six(Ic)
         o = chain.HDR + chain.STRIDE * self.n
         p[o : o + self.n] = th[10 * self.n :]
         return self._rebuilt(p)
@@ -538,7 +530,7 @@ class UrdfRobot(KernelRobot):
             if not p[o + chain.J_MASS] > 0:
                 raise InputError(f"m{j + 1}: expected a positive mass (kg), got {p[o + chain.J_MASS]:g}")
             I6 = p[o + chain.J_INERTIA : o + chain.J_INERTIA + 6]
-            Ic = np.array([[I6[0], I6[1], I6[3]], [I6[1], I6[2], I6[4]], [I6[3], I6[4], I6[5]]])
+            Ic = chain.inertia_matrix(I6)
             if np.linalg.eigvalsh(Ic).min() <= 0:
                 raise InputError(f"Ixx{j + 1}..Izz{j + 1}: the inertia of body {j + 1} about its centre "
                                  "of mass is not positive definite")  # fmt: skip

@@ -20,9 +20,11 @@ from .spec import (
 from .tables import _read_table, _write_table, table_ext
 
 
-def run_sweep(spec: SweepSpec, out, dask: str | None = None, progress=None) -> dict:
-    """Run (or finish) a sweep into ``out``; returns the summary."""
-    check_resume(spec, out, dask)  # before any work
+def run_sweep(spec: SweepSpec, out, dask: str | None = None, progress=None, checked: bool = False) -> dict:
+    """Run (or finish) a sweep into ``out``; returns the summary. ``checked``: the
+    caller has run :func:`check_resume` already (the CLI, before its progress bar)."""
+    if not checked:
+        check_resume(spec, out, dask)  # before any work
     out = Path(out)
     chunks_dir = out / "chunks"
     chunks_dir.mkdir(parents=True, exist_ok=True)
