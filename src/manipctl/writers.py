@@ -172,7 +172,7 @@ def run_folder(path, carry=None):
         parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise disk_error(parent, exc) from None
-    if final.exists() and not final.is_dir():
+    if final.is_file():  # (one test: exists-then-is_dir races with another writer's swap)
         raise InputError(f"{final}: is a file, expected a folder")
     token = f"{os.getpid()}-{secrets.token_hex(3)}"
     tmp = parent / f".{final.name}.tmp-{token}"
