@@ -1,5 +1,5 @@
 """The file formats' JSON Schema and their reference documentation, both generated
-from the pydantic models (:class:`manipctl.scenarios.schema.ScenarioFile`,
+from the pydantic models (:func:`manipctl.scenarios.schema.scenario_file`, with every registered law,
 :class:`manipctl.sweep.SweepFile`), so the docs cannot drift from the loader.
 
 ``manipctl schema scenario`` prints the JSON Schema (editors such as VS Code with
@@ -23,9 +23,9 @@ FORMATS = {
 
 def _model(name: str):
     if name == "scenario":
-        from .scenarios.schema import ScenarioFile
+        from .scenarios.schema import scenario_file
 
-        return ScenarioFile
+        return scenario_file()
     if name == "sweep":
         from .sweep import SweepFile
 

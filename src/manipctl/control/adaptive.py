@@ -33,6 +33,7 @@ from .. import kernel_types as kt
 from ..errors import InputError
 from .base import Controller, gain_matrix, half_quadratic, kinetic, positive_scalar
 from .layout import Block, LawLayout, flag, integer, mat, scalar, start, vec
+from .registry import law
 from .saturation import Saturation, saturate, saturate_integral
 
 # ---------------------------------------------------------------------------------
@@ -577,6 +578,11 @@ class AdaptiveController(Controller):
         return d
 
 
+@law(
+    "adaptive-gravity",
+    required=("Kp", "Kv", "L"),
+    optional=("alpha", "saturation", "level", "phi_hat0", "projection", "desired"),
+)
 class AdaptiveGravity(AdaptiveController):
     """Adaptive PD with a gravity regressor, Eq. 37-38 (Tomei 1991):
 
@@ -632,6 +638,7 @@ class AdaptiveGravity(AdaptiveController):
         )
 
 
+@law("slotine-li", required=("Ks", "lam", "L"), optional=("theta_hat0", "projection"))
 class SlotineLi(AdaptiveController):
     """Slotine-Li adaptive tracking, Eq. 39-47:
 
@@ -670,6 +677,11 @@ class SlotineLi(AdaptiveController):
         self._pack({"n": n, "p": p}, Ks=self.Ks, lam=self.lam, **tail)
 
 
+@law(
+    "desired-regressor",
+    required=("Kp", "Kv", "L"),
+    optional=("alpha", "saturation", "level", "theta_hat0", "projection"),
+)
 class DesiredRegressor(AdaptiveController):
     """Adaptive control with the desired-trajectory regressor, Eq. 52-53 (Arimoto 1996):
 

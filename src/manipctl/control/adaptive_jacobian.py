@@ -39,6 +39,7 @@ from .adaptive import (
 from .approx_jacobian import SINGULAR_FLAG, lu_solve, pinv_apply
 from .base import Controller, half_quadratic, kinetic, positive_scalar
 from .layout import Block, LawLayout, mat, scalar, start, vec
+from .registry import law
 
 ADAPTIVE_JACOBIAN_LAYOUT = LawLayout(
     gains=[
@@ -302,6 +303,13 @@ def adaptive_jacobian_lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth)
     return v + _parameter_error(z[pk:], truth[pk:], gains, K_LD)
 
 
+@law(
+    "adaptive-jacobian",
+    required=("Kp", "Kv", "alpha", "Lk", "Ld"),
+    optional=("theta_k_hat0", "theta_d_hat0", "projection_k", "projection_d",
+              "theta_hat_uniform", "seed", "theta_k_hat0_tip_error", "theta_d_hat0_scale",
+              "nullspace_gain"),
+)  # fmt: skip
 class AdaptiveJacobian(Controller):
     """Adaptive Jacobian tracking, Eq. 90-92 (module docstring).
 

@@ -48,7 +48,12 @@ from .adaptive import (
 )
 from .base import Controller, gain_matrix, positive_scalar
 from .layout import Block, LawLayout, flag, integer, mat, scalar, start, vec
+from .registry import law
 from .saturation import Saturation, saturate
+
+#: the keys of the adaptive-gravity members of the family (Eq. 70-76)
+_ADAPTIVE = ("Kp", "Kv", "jacobian", "L")
+_GRAVITY = ("alpha", "saturation", "level", "phi_hat0", "projection")
 
 #: |pivot| / max|A| below this counts as singular in the in-kernel solves
 SINGULAR_TOL = 1e-9
@@ -456,6 +461,7 @@ def jacobian_gamma(plant, jhat_model, qs) -> float:
     return float(np.linalg.svd(D, compute_uv=False)[:, 0].max())  # the largest singular values
 
 
+@law("approx-jacobian", required=("Kp", "Kv", "jacobian"), optional=("saturation", "level"))
 class ApproxJacobianPD(ApproxJacobian):
     """Eq. 55: ``u = -Ĵ^T (Kp s(x~) + Kv x~') + g(q)``, task-space damping."""
 
@@ -466,6 +472,12 @@ class ApproxJacobianPD(ApproxJacobian):
         super().__init__(model, Kp, Kv, jacobian, saturation, level)
 
 
+@law(
+    "approx-jacobian-joint-damping",
+    required=("Kp", "Kv", "jacobian"),
+    optional=("saturation", "level"),
+    sizes={"Kv": "joint"},
+)
 class ApproxJacobianJointDamping(ApproxJacobian):
     """Eq. 74 (Cheah et al. 2003): ``u = -Ĵ^T Kp s(x~) - Kv dq + g(q)``."""
 
@@ -476,6 +488,7 @@ class ApproxJacobianJointDamping(ApproxJacobian):
         super().__init__(model, Kp, Kv, jacobian, saturation, level, damping="joint")
 
 
+@law("approx-jacobian-adaptive-gravity-inverse", required=_ADAPTIVE, optional=_GRAVITY)
 class ApproxJacobianInverse(ApproxJacobian):
     """Eq. 70-71: ``u = -Ĵ^T (Kp s(x~) + Kv x~') + Z phi^``,
     ``phi^' = -L Z^T (dq + alpha Ĵ^+ s(x~))``. Stops with status ``singular``
@@ -492,6 +505,15 @@ class ApproxJacobianInverse(ApproxJacobian):
         )  # fmt: skip
 
 
+# (decorators apply from the bottom up: the plain name registers first)
+@law(
+    "approx-jacobian-adaptive-gravity-joint-damped",
+    required=_ADAPTIVE,
+    optional=_GRAVITY,
+    fixed={"damping": "joint"},
+    sizes={"Kv": "joint"},
+)
+@law("approx-jacobian-adaptive-gravity", required=_ADAPTIVE, optional=_GRAVITY)
 class ApproxJacobianTranspose(ApproxJacobian):
     """Eq. 75-76, no inverse Jacobian: ``phi^' = -L Z^T (dq + alpha Ĵ^T s(x~))`` and
 

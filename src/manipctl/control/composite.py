@@ -54,6 +54,7 @@ from .adaptive import (
 )
 from .base import gain_matrix, kinetic, positive_scalar
 from .layout import Block, LawLayout, mat, scalar, start, vec
+from .registry import law
 
 COMPOSITE_LAYOUT = LawLayout(
     gains=[Block("Ks", ("n", "n")), Block("lam"), *adaptation_blocks(), Block("lam_f"),
@@ -176,6 +177,11 @@ def composite_lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth):
     return kinetic(plant, pp, q, s) + _parameter_error(z[: truth.shape[0]], truth, gains, C_L)
 
 
+@law(
+    "composite-adaptive",
+    required=("Ks", "lam", "L"),
+    optional=("lam_f", "R", "theta_hat0", "projection"),
+)
 class CompositeAdaptive(AdaptiveController):
     """Composite adaptive tracking (Slotine & Li 1989): Slotine-Li's law with an
     update driven by both the tracking error and the filtered-torque prediction error:

@@ -11,6 +11,7 @@ import numpy as np
 from .. import kernel_types as kt
 from .base import Controller, half_quadratic, kinetic, positive_scalar
 from .layout import Block, LawLayout, integer, scalar, start, vec
+from .registry import law
 from .saturation import Saturation, saturate
 
 PD_LAYOUT = LawLayout(gains=[Block("Kp", ("n", "n")), Block("Kv", ("n", "n"))])
@@ -94,6 +95,7 @@ def pid_gravity_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
     _pid(q, dq, z, ref, gains, model, mp, u, dz, True)  # Eq. 106
 
 
+@law("pd-gravity", required=("Kp", "Kv"))
 class PDGravity(Controller):
     """PD plus gravity, Eq. 20: ``u = -Kv dq - Kp (q - q_d) + g^(q)``.
 
@@ -123,6 +125,7 @@ class PDGravity(Controller):
         return _same_gravity(self.model, plant)
 
 
+@law("pd-desired-gravity", required=("Kp", "Kv"))
 class PDDesiredGravity(PDGravity):
     """PD plus desired gravity, Eq. 34: ``u = -Kv dq - Kp (q - q_d) + g^(q_d)``.
 
@@ -135,6 +138,7 @@ class PDDesiredGravity(PDGravity):
     name = "pd-desired-gravity"
 
 
+@law("pid", required=("Kp", "Ki", "Kv"))
 class PID(Controller):
     """PID, Eq. 35: ``u = -Kv dq - Kp q~ - Ki int q~ dt`` (no gravity term).
 
@@ -165,6 +169,7 @@ class PID(Controller):
         self.z0 = np.zeros(n)
 
 
+@law("saturated-pid", required=("Kp", "Ki", "Kv"), optional=("saturation", "level"))
 class SaturatedPID(PID):
     """Saturated-integral PID, Eq. 36: ``u = -Kv dq - Kp q~ - Ki int s(q~) dt``.
 
@@ -179,6 +184,7 @@ class SaturatedPID(PID):
         super().__init__(model, Kp, Ki, Kv, saturation=saturation, level=level)
 
 
+@law("pid-gravity", required=("Kp", "Ki", "Kv"))
 class PIDGravity(PID):
     """PID plus gravity, Eq. 106: ``u = -Kv dq - Kp q~ - Ki int q~ dt + g^(q)``."""
 

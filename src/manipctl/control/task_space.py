@@ -12,6 +12,7 @@ from .. import kernel_types as kt
 from .base import Controller, half_quadratic, kinetic
 from .joint_space import _same_gravity
 from .layout import Block, LawLayout, mat, start, vec
+from .registry import law
 
 TASK_PD_LAYOUT = LawLayout(
     gains=[Block("Kp", ("m", "m")), Block("Kv", ("m", "m"))], work=[Block("J", ("m", "n"))]
@@ -47,6 +48,7 @@ def task_pd_lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth):
     return kinetic(plant, pp, q, dq) + half_quadratic(x, ref, gains, start(gains, KP))
 
 
+@law("task-pd-gravity", required=("Kp", "Kv"))
 class TaskPDGravity(Controller):
     """Task-space PD plus gravity, Eq. 28 with the sign of ERRATA.md::
 

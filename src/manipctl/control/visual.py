@@ -80,6 +80,7 @@ from .adaptive_jacobian import _take, pinv_rates, pinv_scratch
 from .approx_jacobian import SINGULAR_FLAG, lu_solve
 from .base import Controller, half_quadratic, kinetic, positive_scalar
 from .layout import Block, LawLayout, flag, scalar, start, vec
+from .registry import law
 
 #: the camera block, appended to the arm's parameters after its n link lengths:
 #: [..., L_1..L_n, f, u0, v0, R (9, row-major), t (3), n]
@@ -630,6 +631,11 @@ def visual_lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth):
     return v
 
 
+@law(
+    "visual-servo",
+    required=("Kp", "Kv", "alpha", "Ld"),
+    optional=("Lk", "Lz", "Lk_scale", "Lz_scale", "adapt_depth", "depth_floor"),
+)
 class VisualServo(Controller):
     """Vision-based adaptive Jacobian tracking with uncertain depth, Eq. 101-104.
 

@@ -6,7 +6,7 @@ satisfy. See ``pd-gravity.toml`` for a commented example, and
 ``docs/formats/scenario.md`` (generated from :mod:`.schema`) for every key.
 
 Loading is two steps. :func:`manipctl.fileformat.validate` checks the file
-against :class:`.schema.ScenarioFile` (types, names, ranges); then
+against :func:`.schema.scenario_file` (types, names, ranges); then
 :func:`parse_scenario` builds the robots, the reference and the initial state
 and checks what depends on the robot (vector lengths, reach, positive definite
 gains). Either step raises :class:`~manipctl.errors.InputError` with one line
@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..control import registry
 from ..control.visual import Camera, VisualArm
 from ..errors import InputError
 from ..fileformat import number, validate
@@ -33,7 +34,7 @@ from ..robots.base import Robot
 from ..robots.two_link import PARAM_NAMES, TwoLinkArm
 from ..sensors import Sensor
 from . import schema
-from .schema import JOINT_KV, LAWS, SIZED_GAINS, URDF_ROBOTS, ScenarioFile
+from .schema import SIZED_GAINS, URDF_ROBOTS, scenario_file
 
 #: a scenario file is invalid (the project's one bad-input error, manipctl.errors)
 ScenarioError = InputError
@@ -55,9 +56,15 @@ __all__ = [
     "builtin_names",
     "scenario_path",
     "number",
-    "LAWS",
     "ROBOTS",
 ]
+
+
+def __getattr__(name: str):
+    """``LAWS``: the registered laws now (name -> manipctl.control.registry.LawFile)."""
+    if name == "LAWS":
+        return registry.laws()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def _urdf(name: str):
@@ -93,7 +100,7 @@ class Scenario:
 
     @property
     def space(self) -> str:
-        return LAWS[self.law][0].space
+        return registry.law_file(self.law).space
 
     @property
     def seed(self) -> int | None:
@@ -101,9 +108,9 @@ class Scenario:
         return self.random.get("seed")
 
     def controller(self):
-        cls, _, _, fixed = LAWS[self.law]
+        entry = registry.law_file(self.law)
         try:
-            return cls(self.model, **self.controller_args, **fixed)
+            return entry.cls(self.model, **self.controller_args, **entry.fixed)
         except ValueError as exc:
             raise ScenarioError(f"controller.{exc}") from None
 
@@ -232,7 +239,11 @@ def parse_scenario(doc: dict, source: str = "") -> Scenario:
     """Validate a parsed TOML document into a :class:`Scenario`."""
     notices: list = []
     doc = _spelled(doc, notices)
-    f = validate(ScenarioFile, doc)
+    ctrl = doc.get("controller")
+    tag = ctrl.get("law") if isinstance(ctrl, dict) else None
+    # a law that is not registered yet may be a plugin's: find() loads the entry points
+    known = isinstance(tag, str) and registry.find(tag) is not None
+    f = validate(scenario_file(plugins=not known), doc)
     name = f.name if f.name is not None else (Path(source).stem if source else "scenario")
     if not name or re.search(r"[/\\\x00]", name) or name.startswith("."):
         # the results go to DIR/NAME: a name must not leave DIR
@@ -241,7 +252,7 @@ def parse_scenario(doc: dict, source: str = "") -> Scenario:
         )
     plant, model = _robots(f)
     law = f.controller.law
-    cls = LAWS[law][0]
+    cls = registry.law_file(law).cls
     args, random_init = _controller_args(f.controller, plant, model)
     reference = _reference(f.reference, plant, cls.space)
     q0, dq0, initial = _initial(f.initial, plant, model)
@@ -274,7 +285,7 @@ def _arm(section: str, params: dict, base: TwoLinkArm | None) -> TwoLinkArm:
         raise ScenarioError(f"{section}.{exc}") from None
 
 
-def _robots(f: ScenarioFile):
+def _robots(f):
     """The plant and the controller's model (with their camera, if any)."""
     if f.plant.robot in URDF_ROBOTS:
         if f.model is not None:
@@ -349,36 +360,60 @@ def _camera(field_name: str, t, base=None) -> Camera:
         raise InputError(f"{field_name}.{msg[len('camera.'):]}") from None
 
 
+def _jacobian(path, v, plant, model) -> dict:
+    if not isinstance(model, TwoLinkArm):
+        raise ScenarioError(f"{path}: wrong link lengths need the two-link arm")
+    return {"jacobian": _arm(path, v.given(), model)}
+
+
+def _tip_error(path, v, plant, model) -> dict:
+    th = np.array(model.kinematic_params, dtype=float)
+    if th.size < 3:
+        raise ScenarioError(f"{path}: the model has no tip translation")
+    th[-3:] += vector(path, v, 3)  # the tool offset (the last translation) is off by this
+    return {"theta_k_hat0": th}
+
+
+def _projection(key):
+    def convert(path, v, plant, model) -> dict:
+        return {key: {b: x if b == "layer" else np.array(x) for b, x in v.given().items()}}
+
+    return convert
+
+
+#: shared key -> how its validated value becomes constructor arguments
+#: (path, value, plant, model) -> {argument: value}; the other keys: sized gains by
+#: the law's space, strings and flags as they are, numbers and lists as floats
+CONVERT = {
+    "jacobian": _jacobian,
+    "depth_floor": lambda path, v, plant, model: {"depth_floor": tuple(vector(path, v, 3))},
+    "theta_k_hat0_tip_error": _tip_error,
+    "theta_d_hat0_scale": lambda path, v, plant, model: {
+        "theta_d_hat0": v * np.asarray(model.dynamic_params)
+    },
+    **{k: _projection(k) for k in ("projection", "projection_k", "projection_d")},
+}
+#: keys that set the random draw of the initial estimates: key -> its name in the record
+RANDOM_KEYS = {"seed": "seed", "theta_hat_uniform": "uniform"}
+
+
 def _controller_args(ctrl, plant, model) -> tuple[dict, dict]:
     """The law's constructor arguments from its table, and the random-draw record."""
-    law = ctrl.law
-    size = plant.n if LAWS[law][0].space == "joint" else plant.m
+    entry = registry.law_file(ctrl.law)
     args, random_init = {}, {}
     for k, v in ctrl.given().items():
         if k == "law":
             continue
         path = f"controller.{k}"
-        if k in SIZED_GAINS:
-            args[k] = gain(path, v, plant.n if (k == "Kv" and law in JOINT_KV) else size)
-        elif k == "jacobian":
-            if not isinstance(model, TwoLinkArm):
-                raise ScenarioError(f"{path}: wrong link lengths need the two-link arm")
-            args[k] = _arm(path, v.given(), model)
-        elif k == "depth_floor":
-            args[k] = tuple(vector(path, v, 3))
-        elif k in ("seed", "theta_hat_uniform"):
-            random_init["seed" if k == "seed" else "uniform"] = v
-        elif k == "theta_k_hat0_tip_error":
-            th = np.array(model.kinematic_params, dtype=float)
-            if th.size < 3:
-                raise ScenarioError(f"{path}: the model has no tip translation")
-            th[-3:] += vector(path, v, 3)  # the tool offset (the last translation) is off by this
-            args["theta_k_hat0"] = th
-        elif k == "theta_d_hat0_scale":
-            args["theta_d_hat0"] = v * np.asarray(model.dynamic_params)
-        elif k in ("projection", "projection_k", "projection_d"):
-            args[k] = {b: x if b == "layer" else np.array(x) for b, x in v.given().items()}
-        elif isinstance(v, (str, bool)):
+        own = k in entry.keys
+        if k in entry.sizes or (k in SIZED_GAINS and not own):
+            size = plant.n if entry.size_space(k) == "joint" else plant.m
+            args[k] = gain(path, v, size)
+        elif k in CONVERT and not own:
+            args.update(CONVERT[k](path, v, plant, model))
+        elif k in RANDOM_KEYS and not own:
+            random_init[RANDOM_KEYS[k]] = v
+        elif isinstance(v, (str, bool, int)):
             args[k] = v
         else:
             args[k] = _array(v)

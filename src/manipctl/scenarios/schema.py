@@ -1,7 +1,8 @@
 """The scenario file format as pydantic models: what each table holds.
 
-:class:`ScenarioFile` is the whole file. The controller table is one of the
-laws of :data:`LAWS` (a discriminated union on ``law``), the reference one of
+:func:`scenario_file` is the whole file. The controller table is one of the
+laws of the registry (:mod:`manipctl.control.registry`: each law declares its keys
+beside its class, and the union on ``law`` is made from them), the reference one of
 the reference kinds (on ``kind``), the plant one of the robots (on ``robot``),
 each claim one of :data:`manipctl.claims.KINDS`. These models check the types,
 the names and what a field can hold by itself (a positive number, a window);
@@ -12,15 +13,17 @@ and the classes it calls. ``manipctl schema scenario`` prints the JSON Schema.
 
 from __future__ import annotations
 
+import inspect
+import math
 import re
 from typing import Annotated, Literal
 
 from pydantic import AfterValidator, Field, create_model, model_validator
 
-from .. import control
 from ..claims import AnyClaim
+from ..control import registry
+from ..control.registry import LawFile
 from ..control.saturation import KINDS as SATURATIONS
-from ..control.visual import VisualServo
 from ..errors import InputError
 from ..fileformat import (
     Count,
@@ -184,91 +187,69 @@ GAINS = {
     "adapt_depth": (Flag, "adapt the depth parameters (false: the model's depth)"),
     "depth_floor": (Vector, "[floor, width, sharpness] of the depth barrier"),
 }
-_SAT = ("saturation", "level")
-_GRAVITY = ("alpha", *_SAT, "phi_hat0", "projection")
-#: law name -> (class, required keys, optional keys, fixed constructor arguments)
-LAWS = {
-    "pd-gravity": (control.PDGravity, ("Kp", "Kv"), (), {}),
-    "pd-desired-gravity": (control.PDDesiredGravity, ("Kp", "Kv"), (), {}),
-    "pid": (control.PID, ("Kp", "Ki", "Kv"), (), {}),
-    "saturated-pid": (control.SaturatedPID, ("Kp", "Ki", "Kv"), _SAT, {}),
-    "pid-gravity": (control.PIDGravity, ("Kp", "Ki", "Kv"), (), {}),
-    "task-pd-gravity": (control.TaskPDGravity, ("Kp", "Kv"), (), {}),
-    "adaptive-gravity": (control.AdaptiveGravity, ("Kp", "Kv", "L"), (*_GRAVITY, "desired"), {}),
-    "slotine-li": (control.SlotineLi, ("Ks", "lam", "L"), ("theta_hat0", "projection"), {}),
-    "composite-adaptive": (
-        control.CompositeAdaptive,
-        ("Ks", "lam", "L"),
-        ("lam_f", "R", "theta_hat0", "projection"),
-        {},
-    ),
-    "desired-regressor": (
-        control.DesiredRegressor,
-        ("Kp", "Kv", "L"),
-        ("alpha", *_SAT, "theta_hat0", "projection"),
-        {},
-    ),
-    "approx-jacobian": (control.ApproxJacobianPD, ("Kp", "Kv", "jacobian"), _SAT, {}),
-    "approx-jacobian-joint-damping": (
-        control.ApproxJacobianJointDamping,
-        ("Kp", "Kv", "jacobian"),
-        _SAT,
-        {},
-    ),
-    "approx-jacobian-adaptive-gravity-inverse": (
-        control.ApproxJacobianInverse,
-        ("Kp", "Kv", "jacobian", "L"),
-        _GRAVITY,
-        {},
-    ),
-    "approx-jacobian-adaptive-gravity": (
-        control.ApproxJacobianTranspose,
-        ("Kp", "Kv", "jacobian", "L"),
-        _GRAVITY,
-        {},
-    ),
-    "approx-jacobian-adaptive-gravity-joint-damped": (
-        control.ApproxJacobianTranspose,
-        ("Kp", "Kv", "jacobian", "L"),
-        _GRAVITY,
-        {"damping": "joint"},
-    ),
-    "adaptive-jacobian": (
-        control.AdaptiveJacobian,
-        ("Kp", "Kv", "alpha", "Lk", "Ld"),
-        ("theta_k_hat0", "theta_d_hat0", "projection_k", "projection_d", "theta_hat_uniform",
-         "seed", "theta_k_hat0_tip_error", "theta_d_hat0_scale", "nullspace_gain"),  # fmt: skip
-        {},
-    ),
-    "visual-servo": (
-        VisualServo,
-        ("Kp", "Kv", "alpha", "Ld"),
-        ("Lk", "Lz", "Lk_scale", "Lz_scale", "adapt_depth", "depth_floor"),
-        {},
-    ),
-}
-#: laws whose Kv damps the joints (n x n); elsewhere Kv is sized like Kp
-JOINT_KV = {"approx-jacobian-joint-damping", "approx-jacobian-adaptive-gravity-joint-damped"}
-#: gains sized by the robot (n in joint space, m in task space)
+#: gains sized by the robot (n in joint space, m in task space: the law's space, or
+#: the space its declaration names in ``sizes``)
 SIZED_GAINS = ("Kp", "Ki", "Kv", "Ks", "R")
 
+#: the kinds a law's own keys are declared with (manipctl.control.registry.KEY_KINDS)
+KEY_TYPES = {"number": Number, "positive": Positive, "gain": Gain, "vector": Vector,
+             "flag": Flag, "count": Count, "text": Text}  # fmt: skip
 
-def _law_model(law: str, cls, required, optional):
+
+def key_type(entry: LawFile, key: str) -> tuple:
+    """(type, meaning) of ``key`` in the law's table: the law's own declaration, else
+    the shared vocabulary :data:`GAINS`."""
+    if key in entry.keys:
+        kind, what = entry.keys[key]
+        return KEY_TYPES[kind], what
+    if key in GAINS:
+        return GAINS[key]
+    raise InputError(
+        f"law {entry.name!r} ({entry.cls.__module__}.{entry.cls.__qualname__}): key {key!r} is "
+        f"not a shared key ({', '.join(GAINS)}); declare it in keys={{{key!r}: (kind, meaning)}}"
+    )
+
+
+def _constructor_default(cls, key: str):
+    """The constructor's default for ``key`` where it is a plain value (shown in the
+    schema), else None."""
+    try:
+        param = inspect.signature(cls).parameters.get(key)
+    except (TypeError, ValueError):
+        return None
+    d = None if param is None else param.default
+    if isinstance(d, (bool, int, str)) or (isinstance(d, float) and math.isfinite(d)):
+        return d
+    return None
+
+
+_LAW_MODELS: dict = {}
+
+
+def law_model(entry: LawFile):
+    """The pydantic model of one law's ``[controller]`` table (made once per entry)."""
+    cached = _LAW_MODELS.get(entry.name)
+    if cached is not None and cached[0] is entry:
+        return cached[1]
+    law = entry.name
     fields = {"law": (Literal[law], Field(description="the control law"))}
-    for k in required:
-        kind, what = GAINS[k]
+    for k in entry.required:
+        kind, what = key_type(entry, k)
         fields[k] = (kind, Field(description=what))
-    for k in optional:
-        kind, what = GAINS[k]
-        fields[k] = (kind | None, Field(None, description=what))
+    for k in entry.optional:
+        kind, what = key_type(entry, k)
+        fields[k] = (kind | None, Field(_constructor_default(entry.cls, k), description=what))
     name = "".join(w.capitalize() for w in re.split(r"[-_]", law)) + "Law"
-    doc = f"law = {law!r}: " + (cls.__doc__ or law).strip().splitlines()[0].rstrip(":")
-    return create_model(name, __base__=FileModel, __doc__=doc, **fields)
+    doc = f"law = {law!r}: " + (entry.cls.__doc__ or law).strip().splitlines()[0].rstrip(":")
+    model = create_model(name, __base__=FileModel, __doc__=doc, **fields)
+    _LAW_MODELS[law] = (entry, model)
+    return model
 
 
-#: law name -> its controller table
-LAW_MODELS = {law: _law_model(law, *entry[:3]) for law, entry in LAWS.items()}
-Controller = tagged("law", LAW_MODELS)
+def law_models(plugins: bool = True) -> dict:
+    """law name -> its controller table, for every registered law (``plugins=False``:
+    without loading the entry points of plugins not loaded yet)."""
+    return {name: law_model(entry) for name, entry in registry.laws(plugins).items()}
 
 
 class Setpoint(FileModel):
@@ -368,22 +349,54 @@ class SensorTable(FileModel):
     seed: Seed | None = Field(None, description="noise seed")
 
 
-class ScenarioFile(FileModel):
-    """A scenario: a plant, the controller's model of it, a law with its gains, a
-    reference, an initial state, simulation settings and the claims the run must
-    satisfy."""
+def _scenario_fields(controller) -> dict:
+    """The fields of a scenario file, with ``controller`` the union of the laws' tables."""
+    return {
+        "name": (Text | None, Field(None, description="the run's name (default: the file's stem)")),
+        "title": (Text | None, Field(None, description="a one-line title")),
+        "description": (Text | None, Field(None, description="what the scenario shows")),
+        "figures": (Text | None, Field(None, description="the chapter's figures it reproduces")),
+        "notes": (Text | None, Field(None, description="remarks shown in the report")),
+        "plant": (Plant, Field(description="the true arm ([plant] robot = ...)")),
+        "model": (Model | None, Field(None, description="the controller's model (default: the plant)")),
+        "camera": (Camera | None, Field(None, description="a camera: the task space is the image")),
+        "controller": (controller, Field(description="the law and its gains ([controller] law = ...)")),
+        "reference": (Reference, Field(description="the desired motion")),
+        "initial": (Initial, Field(description="the initial state")),
+        "simulation": (Simulation, Field(description="how to simulate ([simulation] t_final = ...)")),
+        "sensor": (SensorTable | None, Field(None, description="a task-space sensor (mode = 'zoh')")),
+        "claims": (list[AnyClaim], Field([], description="what the run must show ([[claims]])")),
+    }  # fmt: skip
 
-    name: Text | None = Field(None, description="the run's name (default: the file's stem)")
-    title: Text | None = Field(None, description="a one-line title")
-    description: Text | None = Field(None, description="what the scenario shows")
-    figures: Text | None = Field(None, description="the chapter's figures it reproduces")
-    notes: Text | None = Field(None, description="remarks shown in the report")
-    plant: Plant = Field(description="the true arm ([plant] robot = ...)")
-    model: Model | None = Field(None, description="the controller's model (default: the plant)")
-    camera: Camera | None = Field(None, description="a camera: the task space is the image")
-    controller: Controller = Field(description="the law and its gains ([controller] law = ...)")
-    reference: Reference = Field(description="the desired motion")
-    initial: Initial = Field(description="the initial state")
-    simulation: Simulation = Field(description="how to simulate ([simulation] t_final = ...)")
-    sensor: SensorTable | None = Field(None, description="a task-space sensor (mode = 'zoh')")
-    claims: list[AnyClaim] = Field([], description="what the run must show ([[claims]])")
+
+_SCENARIO_FILE: dict = {}
+
+
+def scenario_file(plugins: bool = True):
+    """The model of a whole scenario file, for the laws registered now (remade when a
+    law registers: :func:`manipctl.control.registry.version`); ``plugins=False`` does
+    not load the plugins' entry points (the loader's fast path for shipped laws)."""
+    if plugins:
+        registry.laws()
+    version = registry.version()
+    if _SCENARIO_FILE.get("version") != version:
+        model = create_model(
+            "ScenarioFile",
+            __base__=FileModel,
+            __doc__="A scenario: a plant, the controller's model of it, a law with its gains, a "
+            "reference, an initial state, simulation settings and the claims the run must satisfy.",
+            **_scenario_fields(tagged("law", law_models(plugins=False))),
+        )
+        _SCENARIO_FILE.update(version=version, model=model)
+    return _SCENARIO_FILE["model"]
+
+
+def __getattr__(name: str):
+    """``ScenarioFile``, ``Controller`` and ``LAW_MODELS``: made from the registry now."""
+    if name == "ScenarioFile":
+        return scenario_file()
+    if name == "Controller":
+        return tagged("law", law_models())
+    if name == "LAW_MODELS":
+        return law_models()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
