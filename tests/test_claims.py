@@ -188,7 +188,7 @@ def test_compute_metrics_by_hand():
     assert m["final_error"] == 0.001 and m["t_final"] == 10.0
     assert m["final_error_vector"] == [0.001, 0.0]
     assert m["steady_state_error"] == 0.002  # the samples in [9, 10] s: max(0.002, 0.001)
-    assert m["peak_abs_u"] == [10.0, 20.0]
+    assert m["peak_abs_u"] == 20.0 and m["peak_abs_u_joints"] == [10.0, 20.0]
     assert m["settling_time_2pct"] == 6.0  # 0.021 at 5 s is the last sample above 2 % of e(0)
     assert m["V0"] == 5.0 and m["V_final"] == 0.2
     assert m["V_max_increase"] == 0.5  # 4.0 -> 4.5

@@ -44,7 +44,7 @@ def test_compare_three_scenarios_and_a_python_law(tmp_path, capsys):
     # the table's numbers against each run's own metrics, recomputed here from its arrays
     for r in rows.values():
         res = SimResult.load(d / r["run"])
-        assert r["peak_abs_u"] == max(res.metrics["peak_abs_u"])
+        assert r["peak_abs_u"] == res.metrics["peak_abs_u"] == max(res.metrics["peak_abs_u_joints"])
         # the last 10 % of the run is the window [3.6, 4]: the run's steady_state_error
         assert np.isclose(r["windows"][1]["max"], res.metrics["steady_state_error"], rtol=1e-12)
         en = np.linalg.norm(res.error, axis=1)

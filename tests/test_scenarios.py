@@ -63,7 +63,7 @@ def test_mismatch_offset_is_the_root():
 def test_high_gain_tradeoff(runs):
     lo, hi = runs["pd-gravity-mismatch"], runs["pd-gravity-high-gain"]
     assert hi.metrics["steady_state_error"] < 0.5 * lo.metrics["steady_state_error"]
-    assert max(hi.metrics["peak_abs_u"]) > 2 * max(lo.metrics["peak_abs_u"])
+    assert hi.metrics["peak_abs_u"] > 2 * lo.metrics["peak_abs_u"]
 
 
 def test_pid_offset_decays(runs):

@@ -17,47 +17,15 @@ from typing import ClassVar, Literal
 import numpy as np
 from pydantic import Field
 
+from . import metrics
 from .analysis import setpoint_offset
 from .fileformat import FileModel, NonNegative, Positive, Text, Window, tagged
 from .results import SimResult
 
-#: metrics that a ``compare`` claim can use: name -> function of a SimResult
-METRICS = {
-    "final_error": lambda r: r.metrics["final_error"],
-    "steady_state_error": lambda r: r.metrics["steady_state_error"],
-    "peak_abs_u": lambda r: float(max(r.metrics["peak_abs_u"])),
-    "error_at_10s": lambda r: _error_at(r, 10.0),
-    "error_at_30s": lambda r: _error_at(r, 30.0),
-    "nullspace_cost_mean": lambda r: r.metrics["nullspace_cost_mean"],
-    "rms_last_5s": lambda r: r.metrics["rms_last_5s"],
-    "parameter_convergence_time_2pct": lambda r: convergence_time(r, 0.02),
-}
-
-
-def convergence_time(result: SimResult, threshold: float) -> float:
-    """The first time (s) from which every entry of the adaptive estimate stays
-    within ``threshold`` (a fraction) of its true value to the end of the run; inf
-    if it never settles, NaN if the run has no estimate with a known truth."""
-    for name, hat in result.states.items():
-        true = result.metrics.get(f"{name}_true")
-        if true is None:
-            continue
-        true = np.asarray(true, dtype=float)
-        if hat.shape[1:] != true.shape:
-            continue
-        rel = (np.abs(hat - true) / np.maximum(np.abs(true), 1e-12)).max(axis=1)
-        outside = np.nonzero(rel >= threshold)[0]
-        if outside.size == 0:
-            return float(result.t[0])
-        k = int(outside[-1]) + 1
-        return float(result.t[k]) if k < result.t.size else float("inf")
-    return float("nan")
-
-
-def _error_at(result: SimResult, at: float) -> float:
-    """The error norm at the sample at ``at`` s (NaN if the run has none)."""
-    idx = np.nonzero(np.abs(result.t - at) <= 1e-9 * max(1.0, at))[0]
-    return float(np.linalg.norm(result.error[idx[0]])) if idx.size else float("nan")
+#: metrics that a ``compare`` claim can use: every metric of :mod:`manipctl.metrics`
+METRICS = metrics.METRICS
+#: the estimate's convergence time (the parameters_converge claim reads it)
+convergence_time = metrics.convergence_time
 
 
 def _window(result: SimResult, window) -> np.ndarray | None:
@@ -187,7 +155,9 @@ class Compare(Claim):
     scenario run with the same overrides."""
 
     kind: Literal["compare"]
-    metric: Literal[tuple(METRICS)] = Field(description=f"one of {', '.join(METRICS)}")
+    metric: Literal[metrics.names()] = Field(
+        description=f"a metric of manipctl.metrics: one of {', '.join(metrics.names())}"
+    )
     other: Text = Field(description="the other scenario (a file beside this one or a built-in)")
     relation: Literal["<", ">"] = Field(description="'<' or '>'")
     factor: Positive = Field(1.0, description="the factor on the other's metric")
@@ -197,8 +167,8 @@ class Compare(Claim):
         other = others.get(self.other)
         if other is None:
             return self._undecided(None, f"{self.other} was not run")
-        a = METRICS[self.metric](result)
-        b = self.factor * METRICS[self.metric](other)
+        a = metrics.value(self.metric, result)
+        b = self.factor * metrics.value(self.metric, other)
         passed = a < b if self.relation == "<" else a > b
         return self._out(
             value=a,

@@ -20,10 +20,15 @@ from pathlib import Path
 
 import numpy as np
 
+from . import metrics
 from .control import Controller
 from .errors import InputError, numbers
 
 __all__ = ["Comparison", "compare", "load_law"]
+
+#: the metrics (manipctl.metrics) of the table, after the error windows, and their heads
+TABLE_METRICS = ("peak_abs_u", "rms_u", "energy")
+_HEADS = {"peak_abs_u": "peak abs(u)", "rms_u": "RMS torque", "energy": "energy"}
 
 
 @dataclass
@@ -41,14 +46,13 @@ class Comparison:
         head = ["controller", "law"]
         for a, b in self.windows:
             head += [f"RMS error [{a:g}, {b:g}] s", f"max error [{a:g}, {b:g}] s"]
-        head += ["peak abs(u) (N m)", "RMS torque (N m)", "energy (N^2 m^2 s)", "claims"]
+        head += [f"{_HEADS[k]} ({metrics.unit(k)})" for k in TABLE_METRICS] + ["claims"]
         out = []
         for r in self.rows:
             line = [r["label"], r["law"]]
             for w in r["windows"]:
                 line += [f"{w['rms']:.3g}", f"{w['max']:.3g}"]
-            line += [f"{r['peak_abs_u']:.4g}", f"{r['rms_u']:.4g}", f"{r['energy']:.4g}",
-                     r["claims_text"]]  # fmt: skip
+            line += [f"{r[k]:.4g}" for k in TABLE_METRICS] + [r["claims_text"]]
             out.append(line)
         return head, out
 
@@ -130,13 +134,7 @@ def row_numbers(res, windows) -> dict:
             continue
         out.append({"window": [a, b], "rms": float(np.sqrt(np.mean(en[sel] ** 2))),
                     "max": float(en[sel].max())})  # fmt: skip
-    u2 = np.sum(res.u**2, axis=1)
-    return {
-        "windows": out,
-        "peak_abs_u": float(np.abs(res.u).max()),
-        "rms_u": float(np.sqrt(np.mean(u2))),
-        "energy": float(np.sum(0.5 * (u2[1:] + u2[:-1]) * np.diff(res.t))),
-    }
+    return {"windows": out, **{k: metrics.value(k, res) for k in TABLE_METRICS}}
 
 
 def _same_task(a, b) -> bool:

@@ -76,7 +76,7 @@ def write_report(directory, results: dict, figures: dict, scenarios: dict) -> Pa
             "",
             f"- status: {res.status} ({res.message})",
             f"- final error: {m['final_error']:.3g} {unit}; steady-state error: {m['steady_state_error']:.3g} {unit}",
-            f"- peak |u| per joint: {', '.join(f'{v:.3g}' for v in m['peak_abs_u'])} N m",
+            f"- peak |u| per joint: {', '.join(f'{v:.3g}' for v in _peaks(m))} N m",
             f"- 2 % settling time: {_fmt(m['settling_time_2pct'])} s",
         ]
         if "V_max_increase" in m:
@@ -91,3 +91,10 @@ def write_report(directory, results: dict, figures: dict, scenarios: dict) -> Pa
     path = d / "report.md"
     path.write_text("\n".join(lines) + "\n")
     return path
+
+
+def _peaks(m: dict) -> list:
+    """The per-joint peak |u| (a run saved before peak_abs_u became one number kept
+    its list under peak_abs_u)."""
+    joints = m.get("peak_abs_u_joints", m.get("peak_abs_u"))
+    return list(joints) if isinstance(joints, list) else [joints]

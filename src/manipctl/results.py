@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import readers
+from . import metrics, readers
 from .errors import InputError
 from .writers import jsonable, output_folder, run_folder, write_atomic  # noqa: F401 (write_atomic: the old home)
 
@@ -243,49 +243,27 @@ def _check_trajectory(a: dict, path) -> None:
             raise InputError(f"{path}: {k}: expected shape ({N}, n) like q, got {a[k].shape}")
 
 
-def settling_time(t: np.ndarray, err_norm: np.ndarray, fraction: float = 0.02) -> float | None:
-    """Earliest time after which ``err_norm`` stays within ``fraction`` of its
-    initial value until the end; None if it never settles (or starts at zero)."""
-    e0 = float(err_norm[0])
-    if not e0 > 0:
-        return None
-    outside = np.nonzero(err_norm > fraction * e0)[0]
-    if outside.size == 0:
-        return float(t[0])
-    last = outside[-1]
-    if last + 1 >= t.size:
-        return None
-    return float(t[last + 1])
-
-
-def compute_metrics(res: SimResult, steady_fraction: float = 0.1) -> dict:
-    """Final error, steady-state error, peak |u| per joint, 2 % settling time, and
-    the largest rise of V between samples.
-
-    ``steady_state_error`` is the largest error norm over the last
-    ``steady_fraction`` of the run.
-    """
+def compute_metrics(res: SimResult) -> dict:
+    """The run's metrics (:mod:`manipctl.metrics`: final and steady-state error, peak
+    |u|, 2 % settling time, the largest rise of V), with the per-joint peak |u|
+    (``peak_abs_u_joints``), the final error vector, and V's first and last values."""
     e = res.error
-    en = np.linalg.norm(e, axis=1)
-    t = res.t
-    tail = t >= t[-1] - steady_fraction * (t[-1] - t[0])
-    unit = "rad" if res.space == "joint" else "m"
     m = {
-        "error_unit": unit,
-        "t_final": float(t[-1]),
-        "final_error": float(en[-1]),
+        "error_unit": "rad" if res.space == "joint" else "m",
+        "t_final": float(res.t[-1]),
+        "final_error": metrics.value("final_error", res),
         "final_error_vector": e[-1].tolist(),
-        "steady_state_error": float(en[tail].max()),
-        "peak_abs_u": np.abs(res.u).max(axis=0).tolist(),
-        "settling_time_2pct": settling_time(t, en, 0.02),
+        "steady_state_error": metrics.value("steady_state_error", res),
+        "peak_abs_u": metrics.value("peak_abs_u", res),
+        "peak_abs_u_joints": np.abs(res.u).max(axis=0).tolist(),
+        "settling_time_2pct": metrics.METRICS["settling_time_2pct"].of(res),
     }
     if res.V is not None and res.V.size > 1:
-        dV = np.diff(res.V)
         m["V0"] = float(res.V[0])
         m["V_final"] = float(res.V[-1])
-        m["V_max_increase"] = float(max(dV.max(), 0.0))
+        m["V_max_increase"] = rise = metrics.value("V_max_increase", res)
         # relative to the largest |V| of the run: V(0) may be 0 (an estimate that starts
         # at the truth, at rest on the target), which would make the ratio meaningless
-        rise, scale = float(max(dV.max(), 0.0)), float(np.abs(res.V).max())
+        scale = float(np.abs(res.V).max())
         m["V_max_increase_relative"] = rise / scale if scale > 0 else (0.0 if rise == 0 else None)
     return m

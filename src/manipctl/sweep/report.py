@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import metrics
 from .spec import (
     SweepSpec,
 )
@@ -74,19 +75,20 @@ def sweep_figures(spec: SweepSpec, table: list, out: Path) -> list:
         m for m in ("steady_state_error", "final_error", "peak_abs_u") if m in spec.metrics
     ][:2]:
         fig, ax = plt.subplots(figsize=(6, 3.4))
+        errors = metrics.METRICS[mname].unit == metrics.ERROR_UNIT  # spread over decades
         for s in spec.scenarios:
             vals = _finite(r[mname] for r in table if r["scenario"] == s)
             if vals:
                 pos = [v for v in vals if v > 0]
                 bins = (
                     np.geomspace(min(pos), max(pos) * 1.0001, 30)
-                    if mname != "peak_abs_u" and pos
+                    if errors and pos
                     else 30
                 )
                 ax.hist(vals, bins=bins, alpha=0.6, label=s)
-        if mname != "peak_abs_u":
+        if errors:
             ax.set_xscale("log")
-        ax.set_xlabel(mname)
+        ax.set_xlabel(f"{mname} ({metrics.unit(mname)})")
         ax.set_ylabel("runs")
         ax.legend(fontsize=8)
         ax.set_title(f"{spec.name}: {mname}", fontsize=10)

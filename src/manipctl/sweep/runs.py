@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import metrics
 from ..errors import InputError
 from ..scenarios import ScenarioError
 from .spec import (
@@ -75,10 +76,7 @@ def _invalid(spec: SweepSpec, row: dict, exc) -> dict:
 def _measured(spec: SweepSpec, row: dict, res) -> dict:
     out = dict(row, status=res.status)
     for mname in spec.metrics:
-        val = res.metrics.get(mname)
-        if mname == "peak_abs_u":
-            val = float(max(val))
-        out[mname] = float("nan") if val is None else float(val)
+        out[mname] = metrics.value(mname, res)
     return out
 
 

@@ -14,19 +14,15 @@ from typing import Annotated, Literal
 import numpy as np
 from pydantic import Field, model_validator
 
+from .. import metrics
 from ..fileformat import Count, FileModel, Number, Seed, Text, Vector, fail, validate
 from ..robots.base import KernelRobot
 from ..scenarios import ScenarioError, load_scenario, read_toml
 from ..scenarios.schema import SimulationSettings
 
 TARGETS = ("plant", "model", "controller", "jacobian")
-METRIC_NAMES = (
-    "final_error",
-    "steady_state_error",
-    "peak_abs_u",
-    "settling_time_2pct",
-    "V_max_increase",
-)
+#: the metrics a sweep can keep: every metric of manipctl.metrics
+METRIC_NAMES = metrics.names()
 DEFAULT_METRICS = ("final_error", "steady_state_error", "peak_abs_u")
 
 
