@@ -24,7 +24,7 @@ data, _ = ident.simulate_experiment(ur5, ident.shipped_excitation("ur5"), t_fina
 other, _ = ident.simulate_experiment(ur5, ident.random_excitation(ur5, seed=5), t_final=10.0,
                                      seed=1)  # fmt: skip
 found = mc.identify(data, ur5, validation=other)
-true = ur5.with_standard_parameters().base_parameters().K @ ur5.standard_params
+true = ur5.parametrized("standard").base_parameters().K @ ur5.standard_params
 sure = found.rel_std < 0.01
 print(f"{len(found.beta)} base parameters, condition number {found.cond:.3g}; "
       f"{sure.sum()} with a relative std below 1 %, their worst error "

@@ -13,7 +13,7 @@ import numpy as np
 
 import manipctl as mc
 
-ur5 = mc.UrdfRobot.from_example("ur5").with_base_parameters()
+ur5 = mc.UrdfRobot.from_example("ur5").parametrized("base")
 q0 = np.array([0.0, -1.2, 1.4, -1.0, -1.5, 0.0])
 track = mc.Reference(q0, terms=[(0.2 * np.ones(6), np.linspace(0.8, 1.3, 6), np.zeros(6))])
 M = np.diag(ur5.inertia(q0))

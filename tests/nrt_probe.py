@@ -175,7 +175,7 @@ def laws():
     joint = mc.Reference(q0, terms=[(0.2 * np.ones(7), np.linspace(0.8, 1.4, 7), np.zeros(7))])
     task = mc.Reference.setpoint(r.fkine(q0) + 0.02, space="task")
     jh = r.replace_kinematics(1.1 * r.kinematic_params)
-    rb = r.with_base_parameters()
+    rb = r.parametrized("base")
     panda = {
         "pd-gravity": (mc.PDGravity(r, Kp=100 * M, Kv=20 * M), joint),
         "pd-desired-gravity": (mc.PDDesiredGravity(r, Kp=100 * M, Kv=20 * M), joint),
@@ -212,7 +212,7 @@ def main(argv) -> int:
     panda = UrdfRobot.from_example("panda")
     for name, call in model_calls(panda).items():
         rows[f"model:panda:{name}"] = count(call)
-    for name, call in model_calls(panda.with_base_parameters()).items():
+    for name, call in model_calls(panda.parametrized("base")).items():
         rows[f"model:panda-base:{name}"] = count(call)
     for name, call in laws().items():
         rows[f"law:{name}"] = count(call)

@@ -129,7 +129,7 @@ def test_one_pass_products(robots, name, base):
     """Y theta (one bilinear Newton-Euler pass with the inertias of theta) and Y^T s
     (one more pass) equal the explicit regressor's products, for estimates far from
     physical (random theta) and in the base parameters."""
-    r = robots[name].with_base_parameters() if base else robots[name]
+    r = robots[name].parametrized("base") if base else robots[name]
     rng = np.random.default_rng(11)
     for q, dq, dqr, ddqr, _ in states(r.n):
         theta = rng.normal(size=r.p_d)
@@ -240,8 +240,8 @@ def test_no_kernel_without_reference_counting_returns_an_array():
         simulate_scenario(load_scenario(name), t_final=0.05)
     checked = []
     for info in pkgutil.walk_packages(manipctl.__path__, "manipctl."):
-        if info.name.endswith("__main__"):
-            continue  # runs the CLI
+        if info.name.endswith("__main__") or info.name in ("manipctl.fileformat", "manipctl.formats"):
+            continue  # runs the CLI; deprecated aliases (they warn on import, test_names.py)
         module = importlib.import_module(info.name)
         for attr, obj in vars(module).items():
             if not isinstance(obj, CPUDispatcher) or obj.__module__ != info.name:

@@ -7,7 +7,7 @@ import pytest
 
 from manipctl.analysis import setpoint_offset
 from manipctl.claims import KINDS
-from manipctl.fileformat import validate
+from manipctl.filemodel import validate
 from manipctl.results import SimResult, compute_metrics
 from manipctl.scenarios import load_scenario
 
@@ -133,15 +133,15 @@ def test_offset_matches_root():
     assert not _passed(claim, ending_at(root + 2e-6), sc)
 
 
-def test_compare():
+def test_versus():
     small, large = _result(), _result(err=2 * E)
-    claim = _claim(kind="compare", metric="final_error", other="b", relation="<")
+    claim = _claim(kind="versus", metric="final_error", other="b", relation="<")
     assert _passed(claim, small, others={"b": large})
     assert not _passed(claim, large, others={"b": small})
     assert not _passed(claim, small, others={})  # the other was not run
-    factor = _claim(kind="compare", metric="final_error", other="b", relation="<", factor=0.4)
+    factor = _claim(kind="versus", metric="final_error", other="b", relation="<", factor=0.4)
     assert not _passed(factor, small, others={"b": large})  # 1 < 0.4 * 2 is false
-    flipped = _claim(kind="compare", metric="peak_abs_u", other="b", relation=">")
+    flipped = _claim(kind="versus", metric="peak_abs_u", other="b", relation=">")
     u = np.ones((T.size, 2))
     assert _passed(flipped, _result(u=3 * u), others={"b": _result(u=u)})
 

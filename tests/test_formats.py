@@ -13,8 +13,8 @@ import pytest
 
 from manipctl.cli import main
 from manipctl.errors import InputError
-from manipctl.formats import FORMATS, json_schema, markdown
 from manipctl.scenarios import builtin_names, parse_scenario
+from manipctl.schemas import FORMATS, json_schema, markdown
 from manipctl.sweep import builtin_sweeps
 
 DOCS = Path(__file__).resolve().parents[1] / "docs" / "formats"
@@ -83,7 +83,7 @@ def test_reference_docs_are_generated_from_the_schema(kind):
         (lambda d: d["controller"].update(Ks=[[1, 2], [3]]), "controller.Ks"),
         (lambda d: d["controller"].update(Ks=[15, "x"]), "controller.Ks[1]"),
         (lambda d: d["controller"].pop("law"), "controller.law: missing"),
-        (lambda d: d.update(claims=[{"kind": "compare", "metric": "final_error", "other": 5,
+        (lambda d: d.update(claims=[{"kind": "versus", "metric": "final_error", "other": 5,
                                      "relation": "<"}]), "claims[0].other"),  # fmt: skip
         (lambda d: d["claims"].append({"kind": "error_window", "window": [2, 1], "threshold": 1}),
          "claims[4].window"),  # fmt: skip

@@ -59,18 +59,18 @@ def test_log_cholesky_is_physical_and_round_trips(panda, rng):
     bad[0] = -1.0
     assert not ident.physically_consistent(bad, panda.n)
     with pytest.raises(InputError, match="mass"):
-        panda.with_standard_params(bad)
+        panda.replace_standard_params(bad)
 
 
 def test_a_robot_with_its_own_standard_parameters_is_the_same_robot(panda, rng):
-    same = panda.with_standard_params(panda.standard_params)
+    same = panda.replace_standard_params(panda.standard_params)
     for _ in range(5):
         q, dq = rng.uniform(-1, 1, (2, panda.n))
         assert np.allclose(same.inertia(q), panda.inertia(q), rtol=0, atol=1e-12)
         assert np.allclose(same.bias(q, dq), panda.bias(q, dq), rtol=0, atol=1e-11)
     heavier = panda.standard_params.copy()
     heavier[10 * 6 : 10 * 7] *= 2.0  # the last body twice as heavy (still physical)
-    assert not np.allclose(panda.with_standard_params(heavier).gravity(np.ones(7)),
+    assert not np.allclose(panda.replace_standard_params(heavier).gravity(np.ones(7)),
                            panda.gravity(np.ones(7)))  # fmt: skip
 
 
@@ -92,7 +92,7 @@ def test_the_shipped_excitation_beats_random_series_in_the_same_limits(name, req
     assert np.all(q >= limits.lower - 1e-3) and np.all(q <= limits.upper + 1e-3)
     assert np.all(np.abs(dq) <= limits.velocity * slack + 1e-3)
     assert np.all(np.abs(ddq) <= limits.acceleration * slack + 1e-2)
-    base = robot.with_base_parameters()
+    base = robot.parametrized("base")
     pts = np.linspace(0.0, tr.period, 60, endpoint=False)
 
     def cond(traj):
@@ -131,7 +131,7 @@ def test_identification_recovers_the_base_parameters(name, seed, request, tmp_pa
     robot = request.getfixturevalue(name)
     meas, val = _experiment(robot, name, seed)
     res = ident.identify(meas, robot, validation=val)
-    true = robot.with_standard_parameters().base_parameters().K @ robot.standard_params
+    true = robot.parametrized("standard").base_parameters().K @ robot.standard_params
     err = np.abs(res.beta - true) / np.abs(true)
     sure = res.rel_std < 0.01
     assert sure.sum() >= 15

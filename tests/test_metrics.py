@@ -10,7 +10,7 @@ from manipctl import metrics
 from manipctl.claims import KINDS
 from manipctl.comparison import TABLE_METRICS, row_numbers
 from manipctl.errors import InputError
-from manipctl.fileformat import validate
+from manipctl.filemodel import validate
 from manipctl.results import SimResult, compute_metrics
 from manipctl.sweep.runs import _measured
 from manipctl.sweep.spec import METRIC_NAMES, SweepSpec
@@ -82,7 +82,7 @@ def test_one_name_one_number_everywhere():
     assert set(METRIC_NAMES) == set(metrics.names())
     # a compare claim on each metric: a run against itself holds with relation "<=" only
     for name in ("final_error", "peak_abs_u", "rms_u", "energy"):
-        claim = validate(KINDS["compare"], {"kind": "compare", "metric": name, "other": "b",
+        claim = validate(KINDS["versus"], {"kind": "versus", "metric": name, "other": "b",
                                             "relation": "<", "factor": 1.0})  # fmt: skip
         rec = claim.evaluate(None, r, {"b": other})
         assert rec["passed"] is False and rec["value"] == metrics.value(name, r)
@@ -97,7 +97,7 @@ def test_an_unknown_metric_is_one_line():
         validate(schema.scenario_file(), {
             "plant": {"robot": "two-link"}, "controller": {"law": "pd-gravity", "Kp": 1.0, "Kv": 1.0},
             "reference": {"q_d": [0, 0]}, "initial": {"q0": [0, 0]}, "simulation": {"t_final": 1},
-            "claims": [{"kind": "compare", "metric": "speed", "other": "x"}]})  # fmt: skip
+            "claims": [{"kind": "versus", "metric": "speed", "other": "x"}]})  # fmt: skip
 
 
 def test_a_metric_is_declared_once():

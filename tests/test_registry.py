@@ -17,8 +17,8 @@ from manipctl.control import registry
 from manipctl.control.joint_space import PDGravity
 from manipctl.control.registry import law
 from manipctl.errors import InputError
-from manipctl.formats import json_schema, markdown
 from manipctl.scenarios import parse_scenario
+from manipctl.schemas import json_schema, markdown
 
 NAME = "test-scaled-pd"
 

@@ -157,7 +157,7 @@ q0 = [0.0, 0.0]
 t_final = 2.0
 [[claims]]
 name = "peak torque compared with {b}"
-kind = "compare"
+kind = "versus"
 metric = "peak_abs_u"
 relation = "{'>' if kp > 50 else '<'}"
 other = "{b}"

@@ -162,7 +162,7 @@ def test_base_parameters(robots):
         r = robots[name]
         ranks = {r.base_parameters(samples=s, seed=s).rank for s in (20, 40, 80)}
         assert len(ranks) == 1  # stable across sample sizes
-        b = r.with_base_parameters()
+        b = r.parametrized("base")
         counts[name] = (r.p_d, b.p_d)
         rng = np.random.default_rng(11)  # fresh states
         for _ in range(50):
@@ -181,7 +181,7 @@ def test_base_rank_against_example_2(robots):
     theta_7 = m2 lc2 g apart), the URDF knows them (both come from m2 c_x2); the URDF
     allows centres of mass off the link axes (m c_z of both links). So the spans share
     7 - 1 = 6 + the merged column, and together have rank 9."""
-    b = robots["two-link"].with_base_parameters()
+    b = robots["two-link"].parametrized("base")
     arm = mc.TwoLinkArm()
     A = np.random.default_rng(5).normal(size=(40, 4, 2))
     Yb = np.vstack([b.regressor(*a) for a in A])
@@ -199,7 +199,7 @@ def test_base_rank_against_example_2(robots):
 
 @pytest.mark.parametrize("params", ["standard", "base"])
 def test_slotine_li_on_the_panda(robots, params):
-    r = robots["panda"] if params == "standard" else robots["panda"].with_base_parameters()
+    r = robots["panda"] if params == "standard" else robots["panda"].parametrized("base")
     q0 = np.array([0, -0.5, 0, -2.0, 0, 1.5, 0.8])
     ref = mc.Reference(q0, terms=[(0.3 * np.ones(7), np.linspace(0.8, 1.6, 7), np.zeros(7))])
     c = SlotineLi(r, Ks=20, lam=5, L=1.0, theta_hat0=np.zeros(r.p_d))

@@ -19,10 +19,10 @@ from pydantic import Field
 
 from . import metrics
 from .analysis import setpoint_offset
-from .fileformat import FileModel, NonNegative, Positive, Text, Window, tagged
+from .filemodel import FileModel, NonNegative, Positive, Text, Window, tagged
 from .results import SimResult
 
-#: metrics that a ``compare`` claim can use: every metric of :mod:`manipctl.metrics`
+#: metrics that a ``versus`` claim can use: every metric of :mod:`manipctl.metrics`
 METRICS = metrics.METRICS
 #: the estimate's convergence time (the parameters_converge claim reads it)
 convergence_time = metrics.convergence_time
@@ -84,7 +84,7 @@ class Claim(FileModel):
 
     def evaluate(self, scenario, result: SimResult, others: dict) -> dict:
         """``{kind, passed, value, threshold, ...}``; ``others`` maps the names of
-        other scenarios (``compare``) to their results."""
+        other scenarios (``versus``) to their results."""
         raise NotImplementedError
 
     def _out(self, **fields) -> dict:
@@ -150,11 +150,12 @@ class OffsetMatchesRoot(Claim):
         )
 
 
-class Compare(Claim):
+class Versus(Claim):
     """``metric(this) relation factor * metric(other)``, where ``other`` is another
-    scenario run with the same overrides."""
+    scenario run with the same overrides. (Its first name, ``compare``, is still read,
+    with a notice: ``manipctl compare`` is another idea, several laws on one task.)"""
 
-    kind: Literal["compare"]
+    kind: Literal["versus"]
     metric: Literal[metrics.names()] = Field(
         description=f"a metric of manipctl.metrics: one of {', '.join(metrics.names())}"
     )
@@ -339,10 +340,14 @@ KINDS = {
         EstimateWithinBounds,
         Diverges,
         OffsetMatchesRoot,
-        Compare,
+        Versus,
         LyapunovNonincreasing,
         StatusOk,
     )
 }
 #: a [[claims]] table: one of the kinds
 AnyClaim = tagged("kind", KINDS)
+#: claim kind -> its first name, read with a notice (scenarios.SPELLINGS)
+OLD_KINDS = {"compare": "versus"}
+#: the old name of Versus
+Compare = Versus

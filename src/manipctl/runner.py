@@ -6,7 +6,7 @@ import threading
 
 import numpy as np
 
-from .claims import Compare
+from .claims import Versus
 from .results import SimResult
 from .scenarios import SIM_KEYS, Scenario, ScenarioError, load_scenario, parse_sim
 from .simulate import integrator_for, run_kernels, simulate
@@ -165,7 +165,7 @@ def _plain(v):
 
 class _Running:
     """A cache entry while a scenario runs in another thread: ``simulated`` is set once
-    the run exists (all a compare claim reads of it), ``done`` once its claims are in."""
+    the run exists (all a versus claim reads of it), ``done`` once its claims are in."""
 
     def __init__(self):
         self.simulated, self.done = threading.Event(), threading.Event()
@@ -192,7 +192,7 @@ def run_scenario(
 
     ``overrides`` are simulation settings, e.g. ``t_final=5`` or ``mode="zoh"``.
     The result's ``metrics["claims"]`` holds name -> {passed, value, threshold}.
-    Scenarios that a ``compare`` claim refers to are run too, with the same
+    Scenarios that a ``versus`` claim refers to are run too, with the same
     overrides. ``progress`` (the fraction simulated, see :func:`simulate`) follows
     the main run only. Threads may share ``_cache``: a scenario that another thread
     is running is waited for, not run twice.
@@ -206,8 +206,8 @@ def _run(name_or_path, cache: dict, plant: str, progress, overrides: dict, compl
     mine = _Running()
     hit = cache.setdefault(key, mine)  # atomic: one thread runs each key
     if hit is not mine:
-        # another thread's run: a compare claim needs only its simulation (so two
-        # scenarios that compare with each other cannot wait on each other)
+        # another thread's run: a versus claim needs only its simulation (so two
+        # scenarios that name each other in versus claims cannot wait on each other)
         return hit.wait(complete) if isinstance(hit, _Running) else hit
     try:
         res = simulate_scenario(scenario, plant=plant, progress=progress, **overrides)
@@ -215,7 +215,7 @@ def _run(name_or_path, cache: dict, plant: str, progress, overrides: dict, compl
         mine.simulated.set()
         others = {}
         for claim in scenario.claims:
-            if isinstance(claim, Compare) and claim.other not in others:
+            if isinstance(claim, Versus) and claim.other not in others:
                 others[claim.other] = _run(_sibling(scenario, claim.other), cache, plant, None,
                                            overrides, False)  # fmt: skip
         res.metrics["claims"] = {c.label: c.record(scenario, res, others) for c in scenario.claims}

@@ -9,7 +9,7 @@ from .common import EXIT_OK, command
 
 
 def add(sub) -> None:
-    from ..formats import FORMATS
+    from ..schemas import FORMATS
 
     p = command(
         sub,
@@ -24,7 +24,7 @@ def add(sub) -> None:
 
 
 def run(args) -> int:
-    from ..formats import json_schema, markdown
+    from ..schemas import json_schema, markdown
 
     if args.markdown:
         sys.stdout.write(markdown(args.format))

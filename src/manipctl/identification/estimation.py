@@ -60,7 +60,7 @@ class Identification:
 
     def base_regressor(self, q, dq, ddq) -> np.ndarray:
         """The base regressor stacked at N samples: (N n, p_b)."""
-        return stacked_regressor(self.robot.with_standard_parameters(), q, dq, ddq)[:, self.independent]
+        return stacked_regressor(self.robot.parametrized("standard"), q, dq, ddq)[:, self.independent]
 
     def predict(self, q, dq, ddq, consistent: bool = False) -> np.ndarray:
         """Torque (N, n) N m that the estimate predicts at the samples."""
@@ -72,7 +72,7 @@ class Identification:
         kernel: M, C, g, the regressor and the parameters the laws adapt)."""
         if self.phi is None:
             raise InputError("identification: no physically consistent estimate (consistent=False)")
-        return self.robot.with_standard_params(self.phi)
+        return self.robot.replace_standard_params(self.phi)
 
     def summary(self) -> dict:
         out = {
@@ -214,7 +214,7 @@ def identify(
         validation = rec.part(slice(cut, None), source=f"{rec.source} (its last "
                               f"{100 * holdout:g} %, held out of the fit)")  # fmt: skip
         rec = rec.part(slice(0, cut))
-    full = robot.with_standard_parameters()
+    full = robot.parametrized("standard")
     base = full.base_parameters()
     k = decimate if decimate is not None else max(1, int(round(1.0 / (2 * cutoff_hz * rec.dt))))
     _, q, dq, ddq, u = _prepared(rec, cutoff_hz, order, trim, k)
@@ -352,4 +352,4 @@ def load_identified(directory, robot=None):
         robot = UrdfRobot.from_spec(spec)
     if phi.shape != (11 * robot.n,):
         raise InputError(f"{path}: standard_consistent: expected {11 * robot.n} numbers for {robot!r}")
-    return robot.with_standard_params(phi)
+    return robot.replace_standard_params(phi)

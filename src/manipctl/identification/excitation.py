@@ -276,7 +276,7 @@ def design_excitation(
         raise InputError(f"iterations: expected an integer >= 0, got {iterations!r}")
     check_count(samples * robot.n * max(1, len(getattr(robot, "dynamic_params", ()))), "samples")
     limits = Limits.of(robot) if limits is None else limits
-    base = robot.with_base_parameters() if isinstance(robot, UrdfRobot) else robot
+    base = robot.parametrized("base") if isinstance(robot, UrdfRobot) else robot
     n, omega = robot.n, 2 * math.pi / period
     grid = _limits_grid(period, harmonics)
     pts = np.linspace(0.0, period, samples, endpoint=False)

@@ -451,7 +451,7 @@ class UrdfRobot(KernelRobot):
         v = np.asarray(self._pin_model.velocityLimit, dtype=float)
         return np.where(v > 0, v, np.inf)
 
-    def with_standard_params(self, theta) -> UrdfRobot:
+    def replace_standard_params(self, theta) -> UrdfRobot:
         """A copy whose bodies and damping are the standard parameters ``theta``
         (11 n: per body m, m c, I about the joint origin; then the damping), e.g. an
         identified estimate. Every mass must be positive and every inertia about the
@@ -556,7 +556,7 @@ class UrdfRobot(KernelRobot):
         to ``1e3 * eps * rows``."""
         import scipy.linalg
 
-        full = self if self.params[chain.REGMODE] == 0 else self.with_standard_parameters()
+        full = self if self.params[chain.REGMODE] == 0 else self.parametrized("standard")
         rng = np.random.default_rng(seed)
         W = np.vstack(
             [
@@ -579,20 +579,38 @@ class UrdfRobot(KernelRobot):
         order = np.argsort(piv[:r])  # rows in increasing column order
         return BaseParameters(r, indep, K[order], float(tol), samples, d)
 
-    def with_base_parameters(self, **kw) -> UrdfRobot:
-        """The same robot whose regressor is Y_b and whose dynamic_params are theta_b."""
-        base = self.base_parameters(**kw)
-        p = chain.finish(self._core(), self.n, base.independent)
-        r = UrdfRobot(p, self.n, self.m, self.joint_names, dict(self.info, parameters="base"))
+    def parametrized(self, kind: str, **kw) -> UrdfRobot:
+        """The same robot with its laws' parameter vector the ``"base"`` parameters
+        (regressor Y_b, ``dynamic_params`` theta_b; ``kw`` go to :meth:`base_parameters`)
+        or the ``"standard"`` ones (Y, theta: 11 n)."""
+        if kind == "base":
+            base = self.base_parameters(**kw)
+            p = chain.finish(self._core(), self.n, base.independent)
+        elif kind == "standard" and not kw:
+            base, p = None, chain.finish(self._core(), self.n)
+        else:
+            raise InputError(f"parametrized: expected 'base' or 'standard' (no options), got {kind!r}")
+        r = UrdfRobot(p, self.n, self.m, self.joint_names, dict(self.info, parameters=kind))
         r._pin_model = self._pin_model
-        r._base = base
+        if base is not None:
+            r._base = base
         return r
 
+    # -- the old names (one name per idea: replace_standard_params, parametrized) -----
+    def with_standard_params(self, theta) -> UrdfRobot:
+        """Deprecated: :meth:`replace_standard_params`."""
+        _deprecated("with_standard_params(theta)", "replace_standard_params(theta)")
+        return self.replace_standard_params(theta)
+
+    def with_base_parameters(self, **kw) -> UrdfRobot:
+        """Deprecated: :meth:`parametrized` ``("base")``."""
+        _deprecated("with_base_parameters()", 'parametrized("base")')
+        return self.parametrized("base", **kw)
+
     def with_standard_parameters(self) -> UrdfRobot:
-        p = chain.finish(self._core(), self.n)
-        r = UrdfRobot(p, self.n, self.m, self.joint_names, dict(self.info, parameters="standard"))
-        r._pin_model = self._pin_model
-        return r
+        """Deprecated: :meth:`parametrized` ``("standard")``."""
+        _deprecated("with_standard_parameters()", 'parametrized("standard")')
+        return self.parametrized("standard")
 
     def replace_kinematics(self, theta_k) -> UrdfRobot:
         """A copy whose chain translations (``kinematic_params``, 3 (n + 1) m) are
@@ -629,3 +647,9 @@ class UrdfRobot(KernelRobot):
 
     def __repr__(self):
         return f"UrdfRobot({self.info.get('source', '?')!r}, n={self.n}, m={self.m})"
+
+
+def _deprecated(old: str, new: str) -> None:
+    import warnings
+
+    warnings.warn(f"UrdfRobot.{old} is now UrdfRobot.{new}", DeprecationWarning, stacklevel=3)

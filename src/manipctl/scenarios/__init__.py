@@ -5,7 +5,7 @@ reference, an initial state, the simulation settings and the claims the run must
 satisfy. See ``pd-gravity.toml`` for a commented example, and
 ``docs/formats/scenario.md`` (generated from :mod:`.schema`) for every key.
 
-Loading is two steps. :func:`manipctl.fileformat.validate` checks the file
+Loading is two steps. :func:`manipctl.filemodel.validate` checks the file
 against :func:`.schema.scenario_file` (types, names, ranges); then
 :func:`parse_scenario` builds the robots, the reference and the initial state
 and checks what depends on the robot (vector lengths, reach, positive definite
@@ -28,7 +28,7 @@ import numpy as np
 from ..control import registry
 from ..control.visual import Camera, VisualArm
 from ..errors import InputError
-from ..fileformat import number, validate
+from ..filemodel import number, validate
 from ..references import Reference
 from ..robots.base import Robot
 from ..robots.two_link import PARAM_NAMES, TwoLinkArm
@@ -216,7 +216,9 @@ def _array(value):
 
 def _spelled(doc: dict, notices: list) -> dict:
     """The document with the format's spelling of each key (``lambda`` -> ``lam``):
-    the other spelling is accepted with a notice; both at once is an error."""
+    the other spelling is accepted with a notice; both at once is an error. A claim
+    kind's first name is read as its name now, with a notice."""
+    doc = {**doc, **_claim_kinds(doc, notices)}
     ctrl = doc.get("controller")
     if not isinstance(ctrl, dict):
         return doc
@@ -230,6 +232,26 @@ def _spelled(doc: dict, notices: list) -> dict:
                 f"and of the Python argument; write {new} = ..."
             )
     return {**doc, "controller": ctrl}
+
+
+def _claim_kinds(doc: dict, notices: list) -> dict:
+    """The claims with each claim kind's current name (``compare`` -> ``versus``)."""
+    from ..claims import OLD_KINDS
+
+    claims = doc.get("claims")
+    if not isinstance(claims, list):
+        return {}
+    out = []
+    for i, c in enumerate(claims):
+        new = OLD_KINDS.get(c.get("kind")) if isinstance(c, dict) else None
+        if new is not None:
+            notices.append(
+                f"claims[{i}].kind: {c['kind']!r} is read as {new!r}, the claim's name now "
+                f"(manipctl compare is another idea); write kind = {new!r}"
+            )
+            c = {**c, "kind": new}
+        out.append(c)
+    return {"claims": out}
 
 
 # -- the build ------------------------------------------------------------------------

@@ -25,7 +25,7 @@ from ..control import registry
 from ..control.registry import LawFile
 from ..control.saturation import KINDS as SATURATIONS
 from ..errors import InputError
-from ..fileformat import (
+from ..filemodel import (
     Count,
     FileModel,
     Flag,

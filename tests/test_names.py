@@ -1,0 +1,70 @@
+"""One name per idea: the renamed API still answers to its old names, with a
+DeprecationWarning (modules, methods) or a notice (a scenario file's claim kind)."""
+
+import importlib
+import sys
+import tomllib
+
+import numpy as np
+import pytest
+
+from manipctl.scenarios import parse_scenario
+
+
+@pytest.mark.parametrize("old, new", [("fileformat", "filemodel"), ("formats", "schemas")])
+def test_an_old_module_name_warns_and_forwards(old, new):
+    sys.modules.pop(f"manipctl.{old}", None)
+    with pytest.warns(DeprecationWarning, match=rf"manipctl\.{old} is now manipctl\.{new}"):
+        mod = importlib.import_module(f"manipctl.{old}")
+    target = importlib.import_module(f"manipctl.{new}")
+    name = "validate" if new == "filemodel" else "json_schema"
+    assert getattr(mod, name) is getattr(target, name)
+    with pytest.raises(AttributeError):
+        mod.no_such_name  # noqa: B018
+
+
+def test_the_standard_parameter_methods_have_one_name_each(robots):
+    ur5 = robots["ur5"]
+    theta = ur5.standard_params * 1.1
+    new = ur5.replace_standard_params(theta)
+    with pytest.warns(DeprecationWarning, match=r"with_standard_params\(theta\) is now .*replace_standard_params"):
+        old = ur5.with_standard_params(theta)
+    assert np.array_equal(new.params, old.params)
+    base = ur5.parametrized("base")
+    with pytest.warns(DeprecationWarning, match=r'parametrized\("base"\)'):
+        assert np.array_equal(ur5.with_base_parameters().params, base.params)
+    with pytest.warns(DeprecationWarning, match=r'parametrized\("standard"\)'):
+        assert np.array_equal(base.with_standard_parameters().params, base.parametrized("standard").params)
+    assert base.info["parameters"] == "base" and base.dynamic_params.size < ur5.standard_params.size
+    with pytest.raises(ValueError, match=r"^parametrized: expected 'base' or 'standard'"):
+        ur5.parametrized("minimal")
+
+
+SCENARIO = """
+[plant]
+robot = "two-link"
+[controller]
+law = "pd-gravity"
+Kp = 50.0
+Kv = 10.0
+[reference]
+q_d = [0.5, 0.2]
+[initial]
+q0 = [0.0, 0.0]
+[simulation]
+t_final = 1.0
+[[claims]]
+kind = "{kind}"
+metric = "final_error"
+other = "pd-gravity"
+relation = "<"
+"""
+
+
+def test_the_claim_compare_is_now_versus():
+    old = parse_scenario(tomllib.loads(SCENARIO.format(kind="compare")), "a.toml")
+    new = parse_scenario(tomllib.loads(SCENARIO.format(kind="versus")), "a.toml")
+    assert old.claims == new.claims and old.claims[0].kind == "versus"
+    assert new.notices == []
+    assert len(old.notices) == 1
+    assert old.notices[0].startswith("claims[0].kind: 'compare' is read as 'versus'")
