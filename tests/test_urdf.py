@@ -294,13 +294,13 @@ def test_panda_adaptive_jacobian_scenarios():
 def test_redundant_ddq_r_is_the_derivative_of_dq_r():
     """Eq. 105 on the Panda: the kernel's q_r'' against a central difference of q_r'
     recomputed in NumPy (pseudo-inverse and null-space projector) along a run."""
-    from manipctl.control.adaptive_jacobian import _reference_rates, rates_scratch
+    from manipctl.control.adaptive_jacobian import _reference_rates
 
     sc = load_scenario("panda-adaptive-jacobian")
     ctrl = sc.controller()
     res = simulate_scenario(sc, t_final=0.4, dt_out=2e-4)
     r = sc.plant
-    n, m, pk = r.n, r.m, r.p_k
+    n, pk = r.n, r.p_k
     c, w = ctrl.nullspace[1 : 1 + n], ctrl.nullspace[1 + n :]
 
     def dq_r(k):
@@ -321,7 +321,7 @@ def test_redundant_ddq_r_is_the_derivative_of_dq_r():
             assert np.allclose(Jh[:, i], r.kinematic_regressor(res.q[k], e) @ thk, atol=1e-14)
         ok = _reference_rates(
             res.x[k], res.dx[k], np.concatenate([res.pos_d[k], res.vel_d[k], res.acc_d[k]]), 2.0,
-            res.q[k], res.dq[k], ctrl.gains, np.empty(rates_scratch(m, n)), Jh, Jd, a, b,
+            res.q[k], res.dq[k], ctrl.gains, np.empty(ctrl.work_size), Jh, Jd, a, b,
         )  # fmt: skip
         assert ok
         assert np.allclose(a, dq_r(k), atol=1e-10)

@@ -32,7 +32,7 @@ import numpy as np
 from .. import kernel_types as kt
 from ..errors import InputError
 from .base import Controller, gain_matrix, half_quadratic, kinetic, positive_scalar
-from .layout import Block, LawLayout, flag, integer, mat, scalar, start, vec
+from .layout import Block, LawLayout, flag, integer, mat, reference, scalar, start, vec
 from .registry import law
 from .saturation import Saturation, saturate, saturate_integral
 
@@ -79,6 +79,7 @@ ADAPTIVE_GRAVITY_LAYOUT = LawLayout(
         Block("w", ("p",)),
         Block("tau", ("p",)),
     ],
+    state=[Block("phi_hat", ("p",))],
 )
 SLOTINE_LI_LAYOUT = LawLayout(
     gains=[Block("Ks", ("n", "n")), Block("lam"), *adaptation_blocks()],
@@ -88,6 +89,7 @@ SLOTINE_LI_LAYOUT = LawLayout(
         Block("s", ("n",)),
         Block("w", ("p",)),
     ],
+    state=[Block("theta_hat", ("p",))],
 )
 DESIRED_REGRESSOR_LAYOUT = LawLayout(
     gains=[*PD_HEAD, *adaptation_blocks()],
@@ -98,6 +100,7 @@ DESIRED_REGRESSOR_LAYOUT = LawLayout(
         Block("w", ("p",)),
         Block("tau", ("p",)),
     ],
+    state=[Block("theta_hat", ("p",))],
 )
 #: the PD head's blocks: the first five of both layouts that start with it
 H_KP, H_KV, H_ALPHA, H_SAT, H_LEVEL = LawLayout(gains=PD_HEAD).gains_index(
@@ -109,6 +112,10 @@ S_KS, S_LAM, S_L = SLOTINE_LI_LAYOUT.gains_index("Ks", "lam", "L")
 SW_DQR, SW_DDQR, SW_S, SW_W = SLOTINE_LI_LAYOUT.work_index("dq_r", "ddq_r", "s", "w")
 R_L = DESIRED_REGRESSOR_LAYOUT.gains_index("L")
 RW_KEY, RW_Y, RW_V, RW_W, RW_TAU = DESIRED_REGRESSOR_LAYOUT.work_index("key", "Y", "v", "w", "tau")
+#: the estimate: each law's one state block (a view of z, and of dz for its rate)
+G_PHI = ADAPTIVE_GRAVITY_LAYOUT.state_index("phi_hat")
+S_THETA = SLOTINE_LI_LAYOUT.state_index("theta_hat")
+R_THETA = DESIRED_REGRESSOR_LAYOUT.state_index("theta_hat")
 
 
 # ---------------------------------------------------------------------------------
@@ -181,17 +188,17 @@ def _minus_L_times(gains, a, v, out):
 
 
 @kt.jit(cache=True, inline="always")
-def _parameter_error(z, truth, gains, a):
+def _parameter_error(hat, truth, gains, a):
     """1/2 (theta - theta^)^T L^-1 (theta - theta^) with the group at index ``a``:
     O(p) when L (so L^-1) is diagonal, the same terms as the dense sum without its
     zeros."""
     o = start(gains, a + A_LINV)
     if not flag(gains, a + A_DIAG):
-        return half_quadratic(z, truth, gains, o)
-    p = z.shape[0]
+        return half_quadratic(hat, truth, gains, o)
+    p = hat.shape[0]
     e = 0.0
     for i in range(p):
-        e += 0.5 * (truth[i] - z[i]) * gains[o + i * p + i] * (truth[i] - z[i])
+        e += 0.5 * (truth[i] - hat[i]) * gains[o + i * p + i] * (truth[i] - hat[i])
     return e
 
 
@@ -216,26 +223,27 @@ def _pd_head(gains):
 
 
 @kt.jit(cache=True, inline="always")  # every adaptive law's hot path
-def _pd_adaptive(q, dq, ref, gains, R, z, v, w, tau, u, dz, a, tracking):
+def _pd_adaptive(q, dq, ref, gains, R, theta, v, w, tau, u, dtheta, a, tracking):
     """The PD + regressor law of Eq. 37-38 (``tracking`` off: e' = dq) and of Eq.
     52-53 (on: e' = dq - dq_d), with the regressor R (n, p) given:
     u = -Kp q~ - Kv e' + R theta^ and theta^' = -L R^T (e' + alpha s(q~)), projected,
     with the adaptation group at ``a``."""
     n = q.shape[0]
     Kp, Kv, alpha, kind, level = _pd_head(gains)
-    _times(R, z, u)  # R theta^
+    q_d, dq_d, _ = reference(ref, n)
+    _times(R, theta, u)  # R theta^
     for i in range(n):
         acc = u[i]
         for j in range(n):
-            de = dq[j] - ref[n + j] if tracking else dq[j]
-            acc -= Kp[i * n + j] * (q[j] - ref[j]) + Kv[i * n + j] * de
+            de = dq[j] - dq_d[j] if tracking else dq[j]
+            acc -= Kp[i * n + j] * (q[j] - q_d[j]) + Kv[i * n + j] * de
         u[i] = acc  # Eq. 37 / 52
-        v[i] = (dq[i] - ref[n + i] if tracking else dq[i]) + alpha * saturate(
-            kind, level, q[i] - ref[i]
+        v[i] = (dq[i] - dq_d[i] if tracking else dq[i]) + alpha * saturate(
+            kind, level, q[i] - q_d[i]
         )
     _times(R, v, w, True)  # R^T (e' + alpha s(q~))
     _minus_L_times(gains, a, w, tau)  # Eq. 38 / 53
-    _project(z, tau, gains, a, dz)
+    _project(theta, tau, gains, a, dtheta)
 
 
 @kt.kernel(kt.LAW_SIG, uses=("gravity_regressor",), cache=True, error_model="numpy", _nrt=False)
@@ -244,17 +252,19 @@ def adaptive_gravity_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz)
 
     With ``desired`` set, Z is evaluated at q_d (Kelly 1993), cached on q_d."""
     n = q.shape[0]
+    phi = vec(z, gains, G_PHI)
     key = vec(work, gains, GW_KEY)
-    Z = mat(work, gains, GW_Z, n, z.shape[0])
+    Z = mat(work, gains, GW_Z, n, phi.shape[0])
     if flag(gains, G_DESIRED):
-        if not _same(ref, key, n):  # Z(q_d) depends on the reference only
-            model[kt.GRAVITY_REGRESSOR](ref[:n], mp, Z)
+        q_d = reference(ref, n)[0]
+        if not _same(q_d, key, n):  # Z(q_d) depends on the reference only
+            model[kt.GRAVITY_REGRESSOR](q_d, mp, Z)
             for i in range(n):
-                key[i] = ref[i]
+                key[i] = q_d[i]
     else:
         model[kt.GRAVITY_REGRESSOR](q, mp, Z)
-    _pd_adaptive(q, dq, ref, gains, Z, z, vec(work, gains, GW_V), vec(work, gains, GW_W),
-                 vec(work, gains, GW_TAU), u, dz, G_L, False)  # fmt: skip
+    _pd_adaptive(q, dq, ref, gains, Z, phi, vec(work, gains, GW_V), vec(work, gains, GW_W),
+                 vec(work, gains, GW_TAU), u, vec(dz, gains, G_PHI), G_L, False)  # fmt: skip
 
 
 @kt.kernel(kt.LYAPUNOV_SIG, uses=("inertia", "damping"), cache=True, error_model="numpy")
@@ -271,16 +281,17 @@ def adaptive_gravity_lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth):
     D = np.empty((n, n))
     plant[kt.INERTIA](q, pp, M)
     plant[kt.DAMPING](q, pp, D)
+    q_d = reference(ref, n)[0]
     v = 0.0
     for i in range(n):
-        ei = q[i] - ref[i]
+        ei = q[i] - q_d[i]
         si = saturate(kind, level, ei)
         v += alpha * (Kv[i * n + i] + D[i, i]) * saturate_integral(kind, level, ei)
         for j in range(n):
-            ej = q[j] - ref[j]
+            ej = q[j] - q_d[j]
             v += 0.5 * dq[i] * M[i, j] * dq[j] + 0.5 * ei * Kp[i * n + j] * ej
             v += alpha * si * M[i, j] * dq[j]
-    return v + _parameter_error(z, truth, gains, G_L)
+    return v + _parameter_error(vec(z, gains, G_PHI), truth, gains, G_L)
 
 
 # ---------------------------------------------------------------------------------
@@ -300,9 +311,10 @@ def sliding_at(q, dq, ref, gains, work, i_lam, i_dqr, i_ddqr, i_s):
     n = q.shape[0]
     lam = scalar(gains, i_lam)
     dq_r, ddq_r, s = vec(work, gains, i_dqr), vec(work, gains, i_ddqr), vec(work, gains, i_s)
+    q_d, dq_d, ddq_d = reference(ref, n)
     for i in range(n):
-        dq_r[i] = ref[n + i] - lam * (q[i] - ref[i])  # Eq. 39
-        ddq_r[i] = ref[2 * n + i] - lam * (dq[i] - ref[n + i])  # its derivative
+        dq_r[i] = dq_d[i] - lam * (q[i] - q_d[i])  # Eq. 39
+        ddq_r[i] = ddq_d[i] - lam * (dq[i] - dq_d[i])  # its derivative
         s[i] = dq[i] - dq_r[i]  # Eq. 40
     return dq_r, ddq_r, s
 
@@ -311,21 +323,22 @@ def sliding_at(q, dq, ref, gains, work, i_lam, i_dqr, i_ddqr, i_s):
 def slotine_li_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
     """Eq. 46: u = -Ks s + Y(q, dq, dq_r, ddq_r) theta^; Eq. 47: theta^' = -L Y^T s."""
     n = q.shape[0]
-    p = z.shape[0]
+    theta, dtheta = vec(z, gains, S_THETA), vec(dz, gains, S_THETA)
+    p = theta.shape[0]
     oKs = start(gains, S_KS)
     w = vec(work, gains, SW_W)
     dq_r, ddq_r, s = _sliding(q, dq, ref, gains, work)
     # Eq. 45: u = Y theta^ and w = Y^T s, without forming Y (O(n) passes on a chain)
-    model[kt.REGRESSOR_PRODUCTS](q, dq, dq_r, ddq_r, z, s, mp, u, w)
+    model[kt.REGRESSOR_PRODUCTS](q, dq, dq_r, ddq_r, theta, s, mp, u, w)
     for i in range(n):
         acc = u[i]
         for j in range(n):
             acc -= gains[oKs + i * n + j] * s[j]
         u[i] = acc  # Eq. 46
-    _minus_L_times(gains, S_L, w, dz)  # Eq. 47 (dz holds the raw update)
+    _minus_L_times(gains, S_L, w, dtheta)  # Eq. 47 (dtheta holds the raw update)
     for j in range(p):
-        w[j] = dz[j]
-    _project(z, w, gains, S_L, dz)
+        w[j] = dtheta[j]
+    _project(theta, w, gains, S_L, dtheta)
 
 
 @kt.kernel(kt.LYAPUNOV_SIG, uses=("inertia",), cache=True, error_model="numpy")
@@ -334,9 +347,10 @@ def slotine_li_lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth):
     n = q.shape[0]
     lam = scalar(gains, S_LAM)
     s = np.empty(n)
+    q_d, dq_d, _ = reference(ref, n)
     for i in range(n):
-        s[i] = dq[i] - ref[n + i] + lam * (q[i] - ref[i])
-    return kinetic(plant, pp, q, s) + _parameter_error(z, truth, gains, S_L)
+        s[i] = dq[i] - dq_d[i] + lam * (q[i] - q_d[i])
+    return kinetic(plant, pp, q, s) + _parameter_error(vec(z, gains, S_THETA), truth, gains, S_L)
 
 
 # ---------------------------------------------------------------------------------
@@ -352,15 +366,17 @@ def desired_regressor_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz
     ``work``, so the stages that share a time (and a hardware loop that passes a
     precomputed reference) skip the regressor."""
     n = q.shape[0]
-    k = 3 * n
+    k = 3 * n  # the whole reference: Y_d is cached on it
+    theta = vec(z, gains, R_THETA)
     key = vec(work, gains, RW_KEY)
-    Y = mat(work, gains, RW_Y, n, z.shape[0])
+    Y = mat(work, gains, RW_Y, n, theta.shape[0])
     if not _same(ref, key, k):
-        model[kt.REGRESSOR](ref[:n], ref[n : k - n], ref[n : k - n], ref[k - n : k], mp, Y)
+        q_d, dq_d, ddq_d = reference(ref, n)
+        model[kt.REGRESSOR](q_d, dq_d, dq_d, ddq_d, mp, Y)
         for i in range(k):
             key[i] = ref[i]
-    _pd_adaptive(q, dq, ref, gains, Y, z, vec(work, gains, RW_V), vec(work, gains, RW_W),
-                 vec(work, gains, RW_TAU), u, dz, R_L, True)  # fmt: skip
+    _pd_adaptive(q, dq, ref, gains, Y, theta, vec(work, gains, RW_V), vec(work, gains, RW_W),
+                 vec(work, gains, RW_TAU), u, vec(dz, gains, R_THETA), R_L, True)  # fmt: skip
 
 
 # ---------------------------------------------------------------------------------

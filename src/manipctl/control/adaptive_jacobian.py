@@ -28,7 +28,6 @@ import numpy as np
 from .. import kernel_types as kt
 from ..errors import InputError, number, numbers
 from .adaptive import (
-    A_LOWER,
     L_times,
     _minus_L_times,
     _parameter_error,
@@ -38,8 +37,25 @@ from .adaptive import (
 )
 from .approx_jacobian import SINGULAR_FLAG, lu_solve, pinv_apply
 from .base import Controller, half_quadratic, kinetic, positive_scalar
-from .layout import Block, LawLayout, mat, scalar, start, vec
+from .layout import Block, LawLayout, mat, reference, scalar, start, vec
 from .registry import law
+
+
+def pinv_blocks(prefix: str = "pinv_") -> list:
+    """The scratch of :func:`pinv_rates` as work blocks, m the rows of Ĵ; a law lists
+    them in its layout and passes the header index of the first (``{prefix}A``)."""
+    return [Block(f"{prefix}A", ("m", "m")), Block(f"{prefix}A2", ("m", "m")),
+            *(Block(f"{prefix}{k}", ("m",)) for k in ("rhs", "sol", "r", "dr", "w"))]  # fmt: skip
+
+
+#: the places of pinv_rates' blocks in their group (from the declaration)
+P_A, P_A2, P_RHS, P_SOL, P_R, P_DR, P_W = (
+    i - LawLayout(work=pinv_blocks()).work_index("pinv_A")
+    for i in LawLayout(work=pinv_blocks()).work_index(
+        "pinv_A", "pinv_A2", "pinv_rhs", "pinv_sol", "pinv_r", "pinv_dr", "pinv_w"
+    )
+)
+
 
 ADAPTIVE_JACOBIAN_LAYOUT = LawLayout(
     gains=[
@@ -65,17 +81,26 @@ ADAPTIVE_JACOBIAN_LAYOUT = LawLayout(
         Block("Jh", ("m", "n")),
         Block("Yk", ("m", "pk")),
         Block("Jd", ("m", "n")),  # dĴ/dt
-        Block("rates", ("nr",)),  # _reference_rates' scratch: rates_scratch(m, n)
+        # _reference_rates: x_r, its rate, the null-space motion psi and its rate
+        Block("xr", ("m",)),
+        Block("xrr", ("m",)),
+        Block("psi", ("n",)),
+        Block("dpsi", ("n",)),
+        *pinv_blocks(),  # pinv_rates' scratch (and the square solve's)
     ],
+    state=[Block("theta_k_hat", ("pk",)), Block("theta_d_hat", ("pd",))],
 )
+KZ_K, KZ_D = ADAPTIVE_JACOBIAN_LAYOUT.state_index("theta_k_hat", "theta_d_hat")
 K_ALPHA, K_KP, K_KV, K_LK, K_LD, K_NK, K_NC, K_NW = ADAPTIVE_JACOBIAN_LAYOUT.gains_index(
     "alpha", "Kp", "Kv", "L_k", "L_d", "nullspace_gain", "nullspace_center", "nullspace_weights"
 )
-K_LOWER_K = K_LK + A_LOWER  # a (pk,) block: the size of theta_k^
 (KW_SINGULAR, KW_F, KW_DQR, KW_DDQR, KW_S, KW_WK, KW_TK, KW_WD, KW_TD, KW_JH, KW_YK, KW_JD,
- KW_RATES) = ADAPTIVE_JACOBIAN_LAYOUT.work_index(
-    "singular", "f", "dq_r", "ddq_r", "s", "wk", "tk", "wd", "td", "Jh", "Yk", "Jd", "rates"
+ KW_XR, KW_XRR, KW_PSI, KW_DPSI, KW_PINV) = ADAPTIVE_JACOBIAN_LAYOUT.work_index(
+    "singular", "f", "dq_r", "ddq_r", "s", "wk", "tk", "wd", "td", "Jh", "Yk", "Jd",
+    "xr", "xrr", "psi", "dpsi", "pinv_A",
 )  # fmt: skip
+#: the end of the work blocks in the header (a V monitor sizes a work buffer by it)
+KW_END = ADAPTIVE_JACOBIAN_LAYOUT.work_end_index()
 
 
 @kt.jit(cache=True, inline="always")
@@ -102,26 +127,8 @@ def _gram(Jh, A):
             A[i, j] = acc
 
 
-@kt.jit(cache=True, inline="always")
-def pinv_scratch(m):
-    """Floats of scratch :func:`pinv_rates` needs for an m-row Ĵ."""
-    return 2 * m * m + 5 * m
-
-
-@kt.jit(cache=True, inline="always")
-def rates_scratch(m, n):
-    """Floats of scratch :func:`_reference_rates` needs (the work block "rates")."""
-    return 2 * m + 2 * n + pinv_scratch(m)
-
-
-@kt.jit(cache=True, inline="always")
-def _take(scr, o, size):
-    """(the view scr[o:o + size], o + size): carving a scratch vector in order."""
-    return scr[o : o + size], o + size
-
-
 @kt.kernel(None, cache=True)
-def _reference_rates(x, dx, ref, alpha, q, dq, gains, scr, Jh, Jd, dqr, ddqr):
+def _reference_rates(x, dx, ref, alpha, q, dq, gains, work, Jh, Jd, dqr, ddqr):
     """dq_r (Eq. 83, or Eq. 105 when n > m) and its exact derivative ddq_r (Eq. 84),
     from Ĵ and its rate Jd = dĴ/dt (the model's ESTIMATED_JACOBIAN kernel).
 
@@ -129,22 +136,18 @@ def _reference_rates(x, dx, ref, alpha, q, dq, gains, scr, Jh, Jd, dqr, ddqr):
     Redundant: dq_r = Ĵ^T A^-1 (dx_r - Ĵ psi) + psi with A = Ĵ Ĵ^T, so with
     w = A^-1 r, r = dx_r - Ĵ psi: ddq_r = dĴ^T w + Ĵ^T A^-1 (dr - dA w) + dpsi,
     dr = ddx_r - dĴ psi - Ĵ dpsi, dA = dĴ Ĵ^T + Ĵ dĴ^T.
-    ``scr`` holds ``rates_scratch(m, n)`` floats (nothing is allocated).
-    Returns False when Ĵ (or A) is singular."""
+    Its scratch is the law's work blocks (ADAPTIVE_JACOBIAN_LAYOUT: nothing is
+    allocated). Returns False when Ĵ (or A) is singular."""
     m, n = Jh.shape
-    xr, o = _take(scr, 0, m)
-    xrr, o = _take(scr, o, m)
-    psi, o = _take(scr, o, n)
-    dpsi, o = _take(scr, o, n)
-    rest = scr[o:]
+    xr, xrr = vec(work, gains, KW_XR), vec(work, gains, KW_XRR)
+    psi, dpsi = vec(work, gains, KW_PSI), vec(work, gains, KW_DPSI)
+    x_d, dx_d, ddx_d = reference(ref, m)
     for i in range(m):
-        xr[i] = ref[m + i] - alpha * (x[i] - ref[i])  # Eq. 78
-        xrr[i] = ref[2 * m + i] - alpha * (dx[i] - ref[m + i])  # Eq. 79
-    if n == m:
-        a, o = _take(rest, 0, m * m)
-        rhs, o = _take(rest, o, m)
-        sol, o = _take(rest, o, m)
-        A = a.reshape((m, m))
+        xr[i] = dx_d[i] - alpha * (x[i] - x_d[i])  # Eq. 78
+        xrr[i] = ddx_d[i] - alpha * (dx[i] - dx_d[i])  # Eq. 79
+    if n == m:  # the square solve borrows pinv_rates' blocks
+        A = mat(work, gains, KW_PINV + P_A, m, m)
+        rhs, sol = vec(work, gains, KW_PINV + P_RHS), vec(work, gains, KW_PINV + P_SOL)
         ok = pinv_apply(Jh, xr, A, rhs, sol, dqr)
         for i in range(m):
             acc = 0.0
@@ -154,11 +157,11 @@ def _reference_rates(x, dx, ref, alpha, q, dq, gains, scr, Jh, Jd, dqr, ddqr):
         ok = pinv_apply(Jh, xrr, A, rhs, sol, ddqr) and ok
         return ok
     _nullspace(q, gains, psi, dpsi, dq)
-    return pinv_rates(Jh, Jd, xr, xrr, psi, dpsi, dqr, ddqr, rest)
+    return pinv_rates(Jh, Jd, xr, xrr, psi, dpsi, dqr, ddqr, work, gains, KW_PINV)
 
 
 @kt.kernel(None, cache=True, error_model="numpy", _nrt=False)  # a call: compiled once
-def pinv_rates(Jh, Jd, xr, xrr, psi, dpsi, dqr, ddqr, scr):
+def pinv_rates(Jh, Jd, xr, xrr, psi, dpsi, dqr, ddqr, work, gains, g):
     """The redundant reference velocity (Eq. 105) and its exact derivative, for any
     law with an estimated Jacobian Ĵ (m, n), n > m, and its rate Jd = dĴ/dt:
 
@@ -166,18 +169,13 @@ def pinv_rates(Jh, Jd, xr, xrr, psi, dpsi, dqr, ddqr, scr):
 
     with x_r (m,) and its rate xrr, psi (n,) and its rate dpsi. With w = A^-1 r,
     r = x_r - Ĵ psi: ddq_r = dĴ^T w + Ĵ^T A^-1 (dr - dA w) + dpsi, where
-    dr = xrr - dĴ psi - Ĵ dpsi and dA = dĴ Ĵ^T + Ĵ dĴ^T. ``scr`` holds
-    ``pinv_scratch(m)`` floats. False where A is singular."""
+    dr = xrr - dĴ psi - Ĵ dpsi and dA = dĴ Ĵ^T + Ĵ dĴ^T. Its scratch: the work
+    blocks of :func:`pinv_blocks`, the first at header index ``g``. False where A is
+    singular."""
     m, n = Jh.shape
-    a, o = _take(scr, 0, m * m)
-    a2, o = _take(scr, o, m * m)
-    rhs, o = _take(scr, o, m)
-    sol, o = _take(scr, o, m)
-    r, o = _take(scr, o, m)
-    dr, o = _take(scr, o, m)
-    w, o = _take(scr, o, m)
-    A = a.reshape((m, m))
-    A2 = a2.reshape((m, m))
+    A, A2 = mat(work, gains, g + P_A, m, m), mat(work, gains, g + P_A2, m, m)
+    rhs, sol = vec(work, gains, g + P_RHS), vec(work, gains, g + P_SOL)
+    r, dr, w = vec(work, gains, g + P_R), vec(work, gains, g + P_DR), vec(work, gains, g + P_W)
     for i in range(m):
         a1 = 0.0
         a2_ = 0.0
@@ -236,14 +234,15 @@ def adaptive_jacobian_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz
     Jh = mat(work, gains, KW_JH, m, n)
     Yk = mat(work, gains, KW_YK, m, pk)
     Jd = mat(work, gains, KW_JD, m, n)
-    thk = z[:pk]
-    thd = z[pk:]
+    thk, thd = vec(z, gains, KZ_K), vec(z, gains, KZ_D)
+    dthk, dthd = vec(dz, gains, KZ_K), vec(dz, gains, KZ_D)
+    x_d, dx_d, _ = reference(ref, m)
 
     for i in range(m):
         acc = 0.0
         for j in range(m):
-            acc += Kv[i * m + j] * (dx[j] - ref[m + j])
-            acc += Kp[i * m + j] * (x[j] - ref[j])
+            acc += Kv[i * m + j] * (dx[j] - dx_d[j])
+            acc += Kp[i * m + j] * (x[j] - x_d[j])
         f[i] = acc  # Kv x~' + Kp x~
     # Eq. 91: theta_k^' = L_k Y_k^T(q, dq) f, then the projection
     model[kt.KINEMATIC_REGRESSOR](q, dq, mp, Yk)
@@ -253,11 +252,10 @@ def adaptive_jacobian_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz
             acc += Yk[i, k] * f[i]
         wk[k] = acc
     L_times(gains, K_LK, wk, tk, 1.0)
-    _project(thk, tk, gains, K_LK, dz[:pk])
+    _project(thk, tk, gains, K_LK, dthk)
     # Ĵ(q, theta_k^) and dĴ/dt (with theta_k^'), then Eq. 83-84 (Eq. 105 when redundant)
-    model[kt.ESTIMATED_JACOBIAN](q, dq, thk, dz[:pk], mp, Jh, Jd)
-    ok = _reference_rates(x, dx, ref, alpha, q, dq, gains, vec(work, gains, KW_RATES), Jh, Jd,
-                          dqr, ddqr)  # fmt: skip
+    model[kt.ESTIMATED_JACOBIAN](q, dq, thk, dthk, mp, Jh, Jd)
+    ok = _reference_rates(x, dx, ref, alpha, q, dq, gains, work, Jh, Jd, dqr, ddqr)
     for i in range(n):
         s[i] = dq[i] - dqr[i]  # Eq. 85
     # Eq. 89: Y theta_d^ and Y^T s without forming Y
@@ -269,7 +267,7 @@ def adaptive_jacobian_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz
         u[k] = acc  # Eq. 90
     # Eq. 92: theta_d^' = -L_d Y^T s, then the projection
     _minus_L_times(gains, K_LD, wd, td)
-    _project(thd, td, gains, K_LD, dz[pk:])
+    _project(thd, td, gains, K_LD, dthd)
     if not ok:
         work[start(gains, KW_SINGULAR)] = 1.0
         for k in range(n):
@@ -283,15 +281,16 @@ def adaptive_jacobian_lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth)
     with s from the law's own dq_r (:func:`_reference_rates`)."""
     n = q.shape[0]
     m = x.shape[0]
-    pk = vec(gains, gains, K_LOWER_K).shape[0]
+    thk, thd = vec(z, gains, KZ_K), vec(z, gains, KZ_D)
+    pk = thk.shape[0]
     alpha = scalar(gains, K_ALPHA)
     Jh = np.empty((m, n))
     Jd = np.empty((m, n))
-    plant[kt.ESTIMATED_JACOBIAN](q, dq, z[:pk], np.zeros(pk), pp, Jh, Jd)
+    plant[kt.ESTIMATED_JACOBIAN](q, dq, thk, np.zeros(pk), pp, Jh, Jd)
     dqr = np.empty(n)
     ddqr = np.empty(n)  # not needed for V: theta_k^' is passed as zero
-    scr = np.empty(rates_scratch(m, n))  # V is a monitor, not the hot path
-    if not _reference_rates(x, dx, ref, alpha, q, dq, gains, scr, Jh, Jd, dqr, ddqr):
+    work = np.empty(int(gains[KW_END]))  # the law's work size: V is a monitor, not the hot path
+    if not _reference_rates(x, dx, ref, alpha, q, dq, gains, work, Jh, Jd, dqr, ddqr):
         return math.nan
     s = np.empty(n)
     for i in range(n):
@@ -299,8 +298,9 @@ def adaptive_jacobian_lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth)
     v = kinetic(plant, pp, q, s)
     v += half_quadratic(x, ref, gains, start(gains, K_KP))
     v += alpha * half_quadratic(x, ref, gains, start(gains, K_KV))
-    v += _parameter_error(z[:pk], truth[:pk], gains, K_LK)
-    return v + _parameter_error(z[pk:], truth[pk:], gains, K_LD)
+    # truth: [theta_k, theta_d], in the state's order (lyapunov_truth)
+    v += _parameter_error(thk, truth[:pk], gains, K_LK)
+    return v + _parameter_error(thd, truth[pk:], gains, K_LD)
 
 
 @law(
@@ -355,13 +355,12 @@ class AdaptiveJacobian(Controller):
         self.kin = adaptation_block("theta_k_hat", Lk, k0, projection_k, pk, "Lk")
         self.dyn = adaptation_block("theta_d_hat", Ld, d0, projection_d, pd, "Ld")
         self.projection = None
-        self.state_names = (("theta_k_hat", pk), ("theta_d_hat", pd))
         self.z0 = np.ascontiguousarray(np.concatenate([self.kin.z0, self.dyn.z0]))
         self.nullspace = _nullspace_setup(
             model, nullspace_gain, nullspace_center, nullspace_weights
         )
         self._pack(
-            {"n": n, "m": m, "pk": pk, "pd": pd, "nr": rates_scratch(m, n)},
+            {"n": n, "m": m, "pk": pk, "pd": pd},
             alpha=self.alpha,
             Kp=self.Kp,
             Kv=self.Kv,

@@ -47,7 +47,7 @@ from .adaptive import (
     attach_adaptation,
 )
 from .base import Controller, gain_matrix, positive_scalar
-from .layout import Block, LawLayout, flag, integer, mat, scalar, start, vec
+from .layout import Block, LawLayout, flag, integer, mat, reference, scalar, start, vec
 from .registry import law
 from .saturation import Saturation, saturate
 
@@ -159,6 +159,7 @@ APPROX_JACOBIAN_LAYOUT = LawLayout(
         Block("A", ("m", "m")),
         Block("Z", ("n", "p")),
     ],
+    state=[Block("phi_hat", ("p",))],  # p = 0 without adaptive gravity: no state
 )
 (J_JOINT, J_ADAPTIVE, J_TRANSPOSE, J_SAT, J_LEVEL, J_ALPHA, J_KP, J_KV, J_JAC, J_L) = (
     APPROX_JACOBIAN_LAYOUT.gains_index(
@@ -166,6 +167,7 @@ APPROX_JACOBIAN_LAYOUT = LawLayout(
         "jacobian", "L",
     )
 )  # fmt: skip
+J_PHI = APPROX_JACOBIAN_LAYOUT.state_index("phi_hat")
 (JW_SINGULAR, JW_F, JW_Y, JW_V, JW_W, JW_TAU, JW_RHS, JW_SOL, JW_JH, JW_A, JW_Z) = (
     APPROX_JACOBIAN_LAYOUT.work_index(
         "singular", "f", "y", "v", "w", "tau", "rhs", "sol", "Jh", "A", "Z"
@@ -183,7 +185,8 @@ def approx_jacobian_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
     and work: APPROX_JACOBIAN_LAYOUT)."""
     n = q.shape[0]
     m = x.shape[0]
-    p = z.shape[0]
+    phi = vec(z, gains, J_PHI)  # the gravity estimate (empty without adaptive gravity)
+    p = phi.shape[0]
     # the variant (module docstring) and its gains
     joint, adaptive = flag(gains, J_JOINT), flag(gains, J_ADAPTIVE)
     transpose = flag(gains, J_TRANSPOSE)
@@ -199,18 +202,19 @@ def approx_jacobian_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
 
     model[kt.JACOBIAN](q, vec(gains, gains, J_JAC), Jh)  # Ĵ(q) with its own parameters
     # f = Kp s(x~) (+ Kv x~' with task damping); rhs keeps s(x~)
+    x_d, dx_d, _ = reference(ref, m)
     for i in range(m):
-        rhs[i] = saturate(kind, level, x[i] - ref[i])
+        rhs[i] = saturate(kind, level, x[i] - x_d[i])
     for i in range(m):
         acc = 0.0
         for j in range(m):
             acc += Kp[i * m + j] * rhs[j]
             if not joint:
-                acc += Kv[i * m + j] * (dx[j] - ref[m + j])
+                acc += Kv[i * m + j] * (dx[j] - dx_d[j])
         f[i] = acc
     if adaptive:
         model[kt.GRAVITY_REGRESSOR](q, mp, Z)
-        _times(Z, z, u)  # Z phi^ (Eq. 70, 75)
+        _times(Z, phi, u)  # Z phi^ (Eq. 70, 75)
     else:
         model[kt.GRAVITY](q, mp, u)  # g(q) (Eq. 55, 74)
     for k in range(n):
@@ -243,7 +247,7 @@ def approx_jacobian_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
         v[k] = dq[k] + alpha * y[k]
     _times(Z, v, w, True)
     _minus_L_times(gains, J_L, w, tau)  # Eq. 71 / 76
-    _project(z, tau, gains, J_L, dz)
+    _project(phi, tau, gains, J_L, vec(dz, gains, J_PHI))
 
 
 @dataclass(frozen=True)

@@ -168,6 +168,8 @@ class Controller:
         """Pack ``gains`` from the layout (sizes ``dims``, e.g. {"n": 2, "p": 7})."""
         self.dims = dict(dims)
         self.gains = np.ascontiguousarray(self.layout.pack(self.dims, **blocks))
+        if self.layout.state:  # the state's blocks, from the declaration
+            self.state_names = self.layout.state_names(self.dims)
 
     @property
     def work_size(self) -> int:
@@ -207,6 +209,16 @@ class Controller:
     def lyapunov_valid(self, plant) -> bool:
         """Whether the chapter's proof of dV/dt <= 0 applies with this plant."""
         return self.lyapunov_kernel is not None
+
+    def state_vector(self, **blocks) -> np.ndarray:
+        """z from its declared blocks (``layout.state``): the given ones (name ->
+        values), the others zero."""
+        spans = self.layout.state_offsets(self.dims)
+        z = np.zeros(self.layout.state_size(self.dims))
+        for name, value in blocks.items():
+            a, b = spans[name]
+            z[a:b] = np.asarray(value, dtype=float).reshape(-1)
+        return z
 
     def split_state(self, z: np.ndarray) -> dict[str, np.ndarray]:
         """Split z (..., nz) into its named blocks."""

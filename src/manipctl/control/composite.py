@@ -53,7 +53,7 @@ from .adaptive import (
     sliding_at,
 )
 from .base import gain_matrix, kinetic, positive_scalar
-from .layout import Block, LawLayout, mat, scalar, start, vec
+from .layout import Block, LawLayout, mat, reference, scalar, start, vec
 from .registry import law
 
 COMPOSITE_LAYOUT = LawLayout(
@@ -74,9 +74,16 @@ COMPOSITE_LAYOUT = LawLayout(
         Block("Re", ("n",)),
         Block("tau", ("p",)),
     ],
+    state=[  # the estimate, then the filters of Y_M, Y_2 and u (lam_f / (s + lam_f))
+        Block("theta_hat", ("p",)),
+        Block("W_a", ("n", "p")),
+        Block("W_b", ("n", "p")),
+        Block("tau_f", ("n",)),
+    ],
 )
 C_KS, C_LAM, C_L, C_LAMF, C_R = COMPOSITE_LAYOUT.gains_index("Ks", "lam", "L", "lam_f", "R")
 CW_DQR, CW_DDQR, CW_S, CW_W = COMPOSITE_LAYOUT.work_index("dq_r", "ddq_r", "s", "w")
+C_THETA, C_WA, C_WB, C_TAUF = COMPOSITE_LAYOUT.state_index("theta_hat", "W_a", "W_b", "tau_f")
 CW_YA, CW_YB, CW_YM, CW_Y2, CW_ZERO, CW_UNIT, CW_E, CW_RE, CW_TAU = COMPOSITE_LAYOUT.work_index(
     "YA", "YB", "YM", "Y2", "zero", "unit", "e", "Re", "tau"
 )
@@ -117,9 +124,8 @@ def composite_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
     """u = -Ks s + Y theta^; theta^' = -L (Y^T s + W^T R (W theta^ - tau_f)), and the
     filters W_a, W_b, tau_f (see the module docstring)."""
     n = q.shape[0]
-    nz = z.shape[0]
-    p = (nz - n) // (2 * n + 1)
-    theta = z[:p]
+    theta = vec(z, gains, C_THETA)
+    p = theta.shape[0]
     oKs = start(gains, C_KS)
     w = vec(work, gains, CW_W)
     dq_r, ddq_r, s = sliding_at(q, dq, ref, gains, work, C_LAM, CW_DQR, CW_DDQR, CW_S)
@@ -135,15 +141,15 @@ def composite_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
                        vec(work, gains, CW_UNIT))  # fmt: skip
     lam_f = scalar(gains, C_LAMF)
     oR = start(gains, C_R)
-    oa, ob, of = p, p + n * p, p + 2 * n * p
+    Wa, Wb, tau_f = mat(z, gains, C_WA, n, p), mat(z, gains, C_WB, n, p), vec(z, gains, C_TAUF)
     e = vec(work, gains, CW_E)
     for i in range(n):  # W = lam_f (YM - W_a) + W_b (into YA), e = W theta^ - tau_f
         acc = 0.0
         for j in range(p):
-            wij = lam_f * (YM[i, j] - z[oa + i * p + j]) + z[ob + i * p + j]
+            wij = lam_f * (YM[i, j] - Wa[i, j]) + Wb[i, j]
             YA[i, j] = wij
             acc += wij * theta[j]
-        e[i] = acc - z[of + i]
+        e[i] = acc - tau_f[i]
     Re = vec(work, gains, CW_RE)
     for i in range(n):
         acc = 0.0
@@ -157,12 +163,13 @@ def composite_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
         w[j] = acc
     tau = vec(work, gains, CW_TAU)
     _minus_L_times(gains, C_L, w, tau)
-    _project(theta, tau, gains, C_L, dz)
+    _project(theta, tau, gains, C_L, vec(dz, gains, C_THETA))
+    dWa, dWb, dtau_f = mat(dz, gains, C_WA, n, p), mat(dz, gains, C_WB, n, p), vec(dz, gains, C_TAUF)
     for i in range(n):
         for j in range(p):
-            dz[oa + i * p + j] = lam_f * (YM[i, j] - z[oa + i * p + j])
-            dz[ob + i * p + j] = lam_f * (Y2[i, j] - z[ob + i * p + j])
-        dz[of + i] = lam_f * (u[i] - z[of + i])
+            dWa[i, j] = lam_f * (YM[i, j] - Wa[i, j])
+            dWb[i, j] = lam_f * (Y2[i, j] - Wb[i, j])
+        dtau_f[i] = lam_f * (u[i] - tau_f[i])
 
 
 @kt.kernel(kt.LYAPUNOV_SIG, uses=("inertia",), cache=True, error_model="numpy")
@@ -172,9 +179,10 @@ def composite_lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth):
     n = q.shape[0]
     lam = scalar(gains, C_LAM)
     s = np.empty(n)
+    q_d, dq_d, _ = reference(ref, n)
     for i in range(n):
-        s[i] = dq[i] - ref[n + i] + lam * (q[i] - ref[i])
-    return kinetic(plant, pp, q, s) + _parameter_error(z[: truth.shape[0]], truth, gains, C_L)
+        s[i] = dq[i] - dq_d[i] + lam * (q[i] - q_d[i])
+    return kinetic(plant, pp, q, s) + _parameter_error(vec(z, gains, C_THETA), truth, gains, C_L)
 
 
 @law(
@@ -224,12 +232,11 @@ class CompositeAdaptive(AdaptiveController):
         tail = self._adaptation(L, theta_hat0, projection, p)
         self._pack({"n": n, "p": p}, Ks=self.Ks, lam=self.lam, lam_f=self.lam_f, R=self.R, **tail)
         self.p = p
-        self.state_names = (("theta_hat", p), ("W_a", n * p), ("W_b", n * p), ("tau_f", n))
-        self.z0 = np.concatenate([self.adaptation.z0, np.zeros(2 * n * p + n)])
+        self.z0 = self.state_vector(theta_hat=self.adaptation.z0)  # the filters start at 0
 
     def initial_state(self, q0, dq0) -> np.ndarray:
         """z0 with W_a = Y_M(q0, dq0), so tau_f = W theta holds from t = 0."""
-        n, p = self.model.n, self.p
+        n = self.model.n
         q0 = np.asarray(q0, dtype=float)
         dq0 = np.asarray(dq0, dtype=float)
         if q0.shape != (n,) or dq0.shape != (n,):
@@ -237,7 +244,7 @@ class CompositeAdaptive(AdaptiveController):
         zero = np.zeros(n)
         YM = self.model.regressor(q0, zero, zero, dq0) - self.model.regressor(q0, zero, zero, zero)
         z = self.z0.copy()
-        z[p : p + n * p] = YM.ravel()
+        self.split_state(z)["W_a"][:] = YM.ravel()
         return z
 
     def lyapunov_truth(self, plant) -> np.ndarray | None:

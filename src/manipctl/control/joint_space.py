@@ -10,7 +10,7 @@ import numpy as np
 
 from .. import kernel_types as kt
 from .base import Controller, half_quadratic, kinetic, positive_scalar
-from .layout import Block, LawLayout, integer, scalar, start, vec
+from .layout import Block, LawLayout, integer, reference, scalar, start, vec
 from .registry import law
 from .saturation import Saturation, saturate
 
@@ -24,19 +24,22 @@ PID_LAYOUT = LawLayout(
         Block("Kv", ("n", "n")),
         Block("saturation", (), "int"),
         Block("level"),
-    ]
+    ],
+    state=[Block("integral", ("n",))],  # the integral of q~ (or of s(q~))
 )
 I_KP, I_KI, I_KV, I_SAT, I_LEVEL = PID_LAYOUT.gains_index("Kp", "Ki", "Kv", "saturation", "level")
+I_INTEGRAL = PID_LAYOUT.state_index("integral")
 
 
 @kt.jit(cache=True, inline="always")
 def _pd_terms(q, dq, ref, Kp, Kv, u):
     """u <- u - Kp (q - q_d) - Kv dq, with Kp, Kv flat (n*n,) row-major."""
     n = q.shape[0]
+    q_d = reference(ref, n)[0]
     for i in range(n):
         acc = 0.0
         for j in range(n):
-            acc += Kp[i * n + j] * (q[j] - ref[j]) + Kv[i * n + j] * dq[j]
+            acc += Kp[i * n + j] * (q[j] - q_d[j]) + Kv[i * n + j] * dq[j]
         u[i] -= acc
 
 
@@ -50,8 +53,7 @@ def pd_gravity_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
 @kt.kernel(kt.LAW_SIG, uses=("gravity",), cache=True, error_model="numpy", _nrt=False)
 def pd_desired_gravity_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
     """PD plus desired gravity, Eq. 34: u = -Kv dq - Kp q~ + g^(q_d) (gains: PD_LAYOUT)."""
-    n = q.shape[0]
-    model[kt.GRAVITY](ref[:n], mp, u)  # g^(q_d): computable off-line
+    model[kt.GRAVITY](reference(ref, q.shape[0])[0], mp, u)  # g^(q_d): computable off-line
     _pd_terms(q, dq, ref, vec(gains, gains, KP), vec(gains, gains, KV), u)  # Eq. 34
 
 
@@ -68,6 +70,8 @@ def _pid(q, dq, z, ref, gains, model, mp, u, dz, with_gravity):
     kind = integer(gains, I_SAT)
     level = scalar(gains, I_LEVEL)
     Ki = vec(gains, gains, I_KI)
+    integral, d_integral = vec(z, gains, I_INTEGRAL), vec(dz, gains, I_INTEGRAL)
+    q_d = reference(ref, n)[0]
     if with_gravity:
         model[kt.GRAVITY](q, mp, u)
     else:
@@ -77,10 +81,10 @@ def _pid(q, dq, z, ref, gains, model, mp, u, dz, with_gravity):
     for i in range(n):
         acc = 0.0
         for j in range(n):
-            acc += Ki[i * n + j] * z[j]
+            acc += Ki[i * n + j] * integral[j]
         u[i] -= acc  # - Ki * integral
-        e = q[i] - ref[i]
-        dz[i] = e if kind < 0 else saturate(kind, level, e)
+        e = q[i] - q_d[i]
+        d_integral[i] = e if kind < 0 else saturate(kind, level, e)
 
 
 @kt.kernel(kt.LAW_SIG, uses=(), cache=True, error_model="numpy", _nrt=False)
@@ -165,7 +169,6 @@ class PID(Controller):
         self._pack(
             {"n": n}, Kp=self.Kp, Ki=self.Ki, Kv=self.Kv, saturation=kind, level=self.level
         )
-        self.state_names = (("integral", n),)
         self.z0 = np.zeros(n)
 
 

@@ -12,6 +12,10 @@ shape, kind), and everything else is derived from that declaration:
   derived from the declaration (``KP, KV = PD.gains_index("Kp", "Kv")``), and the
   compiled helpers below turn an index into a view: ``vec(gains, gains, KP)``,
   ``mat(work, gains, W_Y, n, p)``, ``scalar(gains, ALPHA)``, ``flag(gains, DESIRED)``.
+  The controller's state z is declared the same way (``state=[Block(...)]``: the
+  law's ``state_names`` come from it), its blocks found through the same header
+  (``vec(z, gains, Z_THETA)``, and the same index for dz); the reference vector
+  ``[pos_d, vel_d, acc_d]`` is read through ``reference(ref, k)``.
 
 So no offset is ever computed by hand, in Python or in a kernel, and
 ``tests/test_layout.py`` checks every law against its declaration (buffers padded
@@ -67,13 +71,16 @@ def _dim(d, dims, name) -> int:
 class LawLayout:
     """The gains blocks and the work blocks of one law (module docstring)."""
 
-    def __init__(self, gains: list[Block] | tuple = (), work: list[Block] | tuple = ()):
+    def __init__(self, gains: list[Block] | tuple = (), work: list[Block] | tuple = (),
+                 state: list[Block] | tuple = ()):  # fmt: skip
         self.gains = tuple(gains)
         self.work = tuple(work)
-        names = [b.name for b in self.gains] + [f"work.{b.name}" for b in self.work]
+        self.state = tuple(state)
+        names = ([b.name for b in self.gains] + [f"work.{b.name}" for b in self.work]
+                 + [f"state.{b.name}" for b in self.state])  # fmt: skip
         if len(set(names)) != len(names):
             raise ValueError(f"LawLayout: repeated block names in {names}")
-        self.header_size = len(self.gains) + 1 + len(self.work) + 1
+        self.header_size = len(self.gains) + 1 + len(self.work) + 1 + len(self.state) + 1
 
     # -- what the kernels use ---------------------------------------------------
     def gains_index(self, *names: str):
@@ -86,6 +93,18 @@ class LawLayout:
         """Header indices of work blocks."""
         order = [b.name for b in self.work]
         base = len(self.gains) + 1
+        out = tuple(base + order.index(n) for n in names)
+        return out[0] if len(out) == 1 else out
+
+    def work_end_index(self) -> int:
+        """The header index that holds the work blocks' end: the law's work size,
+        readable in a kernel (``int(gains[i])``)."""
+        return len(self.gains) + 1 + len(self.work)
+
+    def state_index(self, *names: str):
+        """Header indices of the state blocks (views of z and of dz: ``vec(z, gains, i)``)."""
+        order = [b.name for b in self.state]
+        base = len(self.gains) + 1 + len(self.work) + 1
         out = tuple(base + order.index(n) for n in names)
         return out[0] if len(out) == 1 else out
 
@@ -102,6 +121,22 @@ class LawLayout:
             w[b.name] = (o, o + b.size(dims))
             o += b.size(dims)
         return g, w
+
+    def state_offsets(self, dims: dict) -> dict:
+        """{name: (start, stop)} of the state blocks in z."""
+        out, o = {}, 0
+        for b in self.state:
+            out[b.name] = (o, o + b.size(dims))
+            o += b.size(dims)
+        return out
+
+    def state_names(self, dims: dict) -> tuple:
+        """((name, size), ...) of the state blocks that are not empty: the law's
+        ``state_names`` (z is their concatenation, in this order)."""
+        return tuple((b.name, b.size(dims)) for b in self.state if b.size(dims) > 0)
+
+    def state_size(self, dims: dict) -> int:
+        return sum(b.size(dims) for b in self.state)
 
     def gains_size(self, dims: dict) -> int:
         g, _ = self.offsets(dims)
@@ -122,6 +157,7 @@ class LawLayout:
         out = np.empty(self.gains_size(dims))
         header = [start for start, _ in g.values()] + [self.gains_size(dims)]
         header += [start for start, _ in w.values()] + [self.work_size(dims)]
+        header += [start for start, _ in self.state_offsets(dims).values()] + [self.state_size(dims)]
         out[: self.header_size] = header
         for b in self.gains:
             start, stop = g[b.name]
@@ -148,7 +184,8 @@ class LawLayout:
     def describe(self, dims: dict) -> list[tuple[str, str, tuple, str]]:
         """(buffer, name, shape, kind) of every block, for docs and tests."""
         rows = [("gains", b.name, b.resolved_shape(dims), b.kind) for b in self.gains]
-        return rows + [("work", b.name, b.resolved_shape(dims), b.kind) for b in self.work]
+        rows += [("work", b.name, b.resolved_shape(dims), b.kind) for b in self.work]
+        return rows + [("state", b.name, b.resolved_shape(dims), b.kind) for b in self.state]
 
 
 # --- the kernels' side -----------------------------------------------------------
@@ -156,6 +193,13 @@ class LawLayout:
 def vec(buf, gains, i):
     """Block i of ``buf`` (gains or work) as a 1-D view, located by the gains header."""
     return buf[int(gains[i]) : int(gains[i + 1])]
+
+
+@kt.jit(cache=True, inline="always")
+def reference(ref, k):
+    """The reference's three blocks as views, ``ref = [pos_d, vel_d, acc_d]`` of k
+    coordinates each (n joints, or m task coordinates): (pos_d, vel_d, acc_d)."""
+    return ref[:k], ref[k : 2 * k], ref[2 * k : 3 * k]
 
 
 @kt.jit(cache=True, inline="always")

@@ -76,15 +76,26 @@ from .adaptive import (
     adaptation_block,
     adaptation_blocks,
 )
-from .adaptive_jacobian import _take, pinv_rates, pinv_scratch
+from .adaptive_jacobian import pinv_blocks, pinv_rates
 from .approx_jacobian import SINGULAR_FLAG, lu_solve
 from .base import Controller, half_quadratic, kinetic, positive_scalar
-from .layout import Block, LawLayout, flag, scalar, start, vec
+from .layout import Block, LawLayout, flag, mat, reference, scalar, start, vec
 from .registry import law
 
-#: the camera block, appended to the arm's parameters after its n link lengths:
-#: [..., L_1..L_n, f, u0, v0, R (9, row-major), t (3), n]
-N_CAM = 15
+#: the camera block (Camera.pack), appended to the arm's parameters after its n link
+#: lengths: [..., L_1..L_n, camera, n]; its fields in order, with their sizes
+CAMERA_FIELDS = (("f", 1), ("u0", 1), ("v0", 1), ("R", 9), ("t", 3))  # R row-major (3, 3)
+
+
+def _starts(fields) -> dict:
+    out, o = {}, 0
+    for name, size in fields:
+        out[name], o = o, o + size
+    return out
+
+
+CAM_F, CAM_U0, CAM_V0, CAM_R, CAM_T = _starts(CAMERA_FIELDS).values()
+N_CAM = sum(size for _, size in CAMERA_FIELDS)
 
 
 @kt.jit(cache=True, inline="always")
@@ -96,10 +107,19 @@ def _blocks(p):
 
 
 @kt.jit(cache=True, inline="always")
+def _camera(p):
+    """The camera of a VisualArm's params as named views: (f, u0, v0, R (3, 3), t (3,))."""
+    _, _, cam = _blocks(p)
+    R = p[cam + CAM_R : cam + CAM_R + 9].reshape((3, 3))
+    return p[cam + CAM_F], p[cam + CAM_U0], p[cam + CAM_V0], R, p[cam + CAM_T : cam + CAM_T + 3]
+
+
+@kt.jit(cache=True, inline="always")
 def _tip(q, p, dp, want_dp):
     """The planar tip (x, y) = sum_i L_i [c_i, s_i], and (if ``want_dp``) dp/dq
     (2, n) into dp: dp/dq_j = sum_{i >= j} L_i [-s_i, c_i]."""
     n, lo, _ = _blocks(p)
+    lengths = p[lo : lo + n]  # L_1..L_n
     x = 0.0
     y = 0.0
     sig = 0.0
@@ -110,23 +130,23 @@ def _tip(q, p, dp, want_dp):
     for i in range(n):
         sig += q[i]
         ci, si = math.cos(sig), math.sin(sig)
-        x += p[lo + i] * ci
-        y += p[lo + i] * si
+        x += lengths[i] * ci
+        y += lengths[i] * si
         if want_dp:
             for j in range(i + 1):
-                dp[0, j] -= p[lo + i] * si
-                dp[1, j] += p[lo + i] * ci
+                dp[0, j] -= lengths[i] * si
+                dp[1, j] += lengths[i] * ci
     return x, y
 
 
 @kt.jit(cache=True, inline="always")
 def _camera_point(p, x, y):
     """P_c = R [x, y, 0] + t (three numbers)."""
-    _, _, cam = _blocks(p)
+    R, t = _camera(p)[3:]
     return (
-        p[cam + 3] * x + p[cam + 4] * y + p[cam + 12],
-        p[cam + 6] * x + p[cam + 7] * y + p[cam + 13],
-        p[cam + 9] * x + p[cam + 10] * y + p[cam + 14],
+        R[0, 0] * x + R[0, 1] * y + t[0],
+        R[1, 0] * x + R[1, 1] * y + t[1],
+        R[2, 0] * x + R[2, 1] * y + t[2],
     )
 
 
@@ -135,9 +155,9 @@ def visual_fkine(q, p, x):
     """The tip's image x = [u, v] (px)."""
     px, py = _tip(q, p, x.reshape(1, 2), False)  # (dp not wanted: x is not touched)
     c0, c1, c2 = _camera_point(p, px, py)
-    _, _, cam = _blocks(p)
-    x[0] = p[cam] * c0 / c2 + p[cam + 1]
-    x[1] = p[cam] * c1 / c2 + p[cam + 2]
+    f, u0, v0 = _camera(p)[:3]
+    x[0] = f * c0 / c2 + u0
+    x[1] = f * c1 / c2 + v0
 
 
 @kt.kernel(kt.Q_P_MAT, cache=True, error_model="numpy", _nrt=False)
@@ -146,15 +166,14 @@ def visual_jacobian(q, p, J):
     n = q.shape[0]
     px, py = _tip(q, p, J, True)  # J holds dp/dq until it is overwritten column by column
     c0, c1, Z = _camera_point(p, px, py)
-    _, _, cam = _blocks(p)
-    f, u0, v0 = p[cam], p[cam + 1], p[cam + 2]
+    f, u0, v0, R, _ = _camera(p)
     u = f * c0 / Z + u0
     v = f * c1 / Z + v0
     for j in range(n):
         d0, d1 = J[0, j], J[1, j]
-        j0 = p[cam + 3] * d0 + p[cam + 4] * d1
-        j1 = p[cam + 6] * d0 + p[cam + 7] * d1
-        j2 = p[cam + 9] * d0 + p[cam + 10] * d1
+        j0 = R[0, 0] * d0 + R[0, 1] * d1
+        j1 = R[1, 0] * d0 + R[1, 1] * d1
+        j2 = R[2, 0] * d0 + R[2, 1] * d1
         J[0, j] = (f * j0 + (u0 - u) * j2) / Z
         J[1, j] = (f * j1 + (v0 - v) * j2) / Z
 
@@ -200,7 +219,9 @@ class Camera:
 
 
     def pack(self) -> np.ndarray:
-        return np.concatenate([[self.f, self.u0, self.v0], self.R.ravel(), self.t])
+        """The camera block of a VisualArm's params, in the order of CAMERA_FIELDS."""
+        fields = {"f": [self.f], "u0": [self.u0], "v0": [self.v0], "R": self.R.ravel(), "t": self.t}
+        return np.concatenate([fields[k] for k, _ in CAMERA_FIELDS])
 
     def theta_z(self, lengths) -> np.ndarray:
         """theta_z (2n + 1,) of Eq. 99 for link lengths (n,) m."""
@@ -308,7 +329,6 @@ class VisualArm(KernelRobot):
 # ------------------------------------------------------------------------------
 # the law
 #
-# z = [theta_d (pd), theta_k (pk = 6n), theta_z (pz = 2n + 1)]
 VISUAL_LAYOUT = LawLayout(
     gains=[
         Block("alpha"),
@@ -322,12 +342,47 @@ VISUAL_LAYOUT = LawLayout(
         *adaptation_blocks("_k", "pk"),
         *adaptation_blocks("_z", "pz"),
     ],
-    work=[Block("singular", ()), Block("core", ("nc",))],  # core: visual_scratch(n, p_d)
+    work=[
+        Block("singular", ()),
+        # _visual_core: y_z (Eq. 99), its rate, L_z y_z (the floor), the errors
+        Block("yz", ("pz",)),
+        Block("dyz", ("pz",)),
+        Block("Ly", ("pz",)),
+        *(Block(k, (2,)) for k in ("e", "ex", "edx", "ez", "xr", "xrr")),
+        Block("Yk", (2, "pk")),
+        Block("Ytmp", (2, "pk")),
+        Block("yke", ("pk",)),
+        Block("Jh", (2, "n")),
+        *(Block(k, ("n",)) for k in ("ev", "dq_r", "ddq_r", "s")),
+        Block("w", ("pd",)),
+        # _reference_velocity: r = ẑ x_r, its rate, the square solve, Ĵ' column by column
+        Block("r", (2,)),
+        Block("r2", (2,)),
+        Block("A", (2, 2)),
+        Block("Jd", (2, "n")),
+        Block("basis", ("n",)),
+        Block("zero", ("n",)),
+        Block("jd", (2,)),
+        *pinv_blocks(),  # m = 2
+    ],
+    state=[Block("theta_d_hat", ("pd",)), Block("theta_k_hat", ("pk",)),  # pk = 6n
+           Block("theta_z_hat", ("pz",))],  # pz = 2n + 1  # fmt: skip
 )
+VZ_D, VZ_K, VZ_Z = VISUAL_LAYOUT.state_index("theta_d_hat", "theta_k_hat", "theta_z_hat")
 V_ALPHA, V_ADAPT, V_ZMIN, V_EPS, V_KZ, V_KP, V_KV, V_LD, V_LK, V_LZ = VISUAL_LAYOUT.gains_index(
     "alpha", "adapt_depth", "z_min", "eps", "k_z", "Kp", "Kv", "L_d", "L_k", "L_z"
 )
-VW_SINGULAR, VW_CORE = VISUAL_LAYOUT.work_index("singular", "core")
+VW_SINGULAR = VISUAL_LAYOUT.work_index("singular")
+(VW_YZ, VW_DYZ, VW_LY, VW_E, VW_EX, VW_EDX, VW_EZ, VW_XR, VW_XRR, VW_YK, VW_YTMP, VW_YKE, VW_JH,
+ VW_EV, VW_DQR, VW_DDQR, VW_S, VW_W) = VISUAL_LAYOUT.work_index(
+    "yz", "dyz", "Ly", "e", "ex", "edx", "ez", "xr", "xrr", "Yk", "Ytmp", "yke", "Jh",
+    "ev", "dq_r", "ddq_r", "s", "w",
+)  # fmt: skip
+VW_R, VW_R2, VW_A, VW_JD, VW_BASIS, VW_ZERO, VW_JDV, VW_PINV = VISUAL_LAYOUT.work_index(
+    "r", "r2", "A", "Jd", "basis", "zero", "jd", "pinv_A"
+)
+#: the end of the work blocks in the header (a V monitor sizes a work buffer by it)
+VW_END = VISUAL_LAYOUT.work_end_index()
 
 
 def visual_sizes(n: int) -> tuple[int, int]:
@@ -353,14 +408,6 @@ def _yz(q):
     out = np.empty(2 * q.shape[0] + 1)
     _yz_into(q, out)
     return out
-
-
-@kt.jit(cache=True, inline="always")
-def visual_scratch(n, pd):
-    """Floats of scratch :func:`_visual_core` needs (the work block "core")."""
-    pk, pz = 6 * n, 2 * n + 1
-    return 3 * pz + 12 + 2 * 2 * pk + pk + 2 * n + 4 * n + pd + 8 + 2 * n + n + n + 2 + (
-        pinv_scratch(2))  # fmt: skip
 
 
 @kt.jit(cache=True, inline="always")
@@ -436,14 +483,12 @@ def _copy_2x2(Jh, A):
 
 
 @kt.kernel(None, cache=True, error_model="numpy", _nrt=False)  # a call: compiled once
-def _reference_velocity(Jh, zh, dzh, xr, xrr, x, dx, yz, dq, thk, dthk, dqr, ddqr, scr):
+def _reference_velocity(Jh, zh, dzh, xr, xrr, x, dx, yz, dq, thk, dthk, dqr, ddqr, work, gains):
     """dq_r = Ĵ^+ ẑ dx_r and its exact derivative ddq_r (module docstring); False
-    where Ĵ (or Ĵ Ĵ^T) is singular. ``scr``: 8 + 4n + pinv_scratch(2) floats."""
+    where Ĵ (or Ĵ Ĵ^T) is singular. Scratch: the law's work blocks (VISUAL_LAYOUT)."""
     n = dq.shape[0]
-    r, o = _take(scr, 0, 2)
-    r2, o = _take(scr, o, 2)
-    a, o = _take(scr, o, 4)
-    A = a.reshape((2, 2))
+    r, r2 = vec(work, gains, VW_R), vec(work, gains, VW_R2)
+    A = mat(work, gains, VW_A, 2, 2)
     for i in range(2):
         r[i] = zh * xr[i]
     for i in range(2):
@@ -455,11 +500,8 @@ def _reference_velocity(Jh, zh, dzh, xr, xrr, x, dx, yz, dq, thk, dthk, dqr, ddq
         _copy_2x2(Jh, A)
         return lu_solve(A, r2, 2, ddqr) and ok
     # redundant: the pseudo-inverse reference of Eq. 105 with psi = 0, given Ĵ'
-    jdm, o = _take(scr, o, 2 * n)
-    e, o = _take(scr, o, n)
-    zero, o = _take(scr, o, n)
-    jd, o = _take(scr, o, 2)
-    Jd = jdm.reshape((2, n))
+    Jd = mat(work, gains, VW_JD, 2, n)
+    e, zero, jd = vec(work, gains, VW_BASIS), vec(work, gains, VW_ZERO), vec(work, gains, VW_JDV)
     for j in range(n):
         e[j] = 0.0
         zero[j] = 0.0
@@ -469,47 +511,30 @@ def _reference_velocity(Jh, zh, dzh, xr, xrr, x, dx, yz, dq, thk, dthk, dqr, ddq
         _minus_jhat_dot_v(x, dx, yz, dq, e, thk, dthk, jd)
         e[j] = 0.0
         Jd[0, j], Jd[1, j] = -jd[0], -jd[1]
-    return pinv_rates(Jh, Jd, r, r2, zero, zero, dqr, ddqr, scr[o:])
+    return pinv_rates(Jh, Jd, r, r2, zero, zero, dqr, ddqr, work, gains, VW_PINV)
 
 
 @kt.kernel(None, cache=True)  # want_u: a runtime flag, one compilation
-def _visual_core(q, dq, x, dx, z, ref, gains, model, mp, u, dz, want_u, scr):
-    """Everything of Eq. 101-104; returns (ok, ẑ, s (n,)). gains: VISUAL_LAYOUT;
-    ``scr`` holds ``visual_scratch(n, p_d)`` floats (nothing is allocated)."""
+def _visual_core(q, dq, x, dx, z, ref, gains, model, mp, u, dz, want_u, work):
+    """Everything of Eq. 101-104; returns (ok, ẑ, s (n,)). gains, state and work:
+    VISUAL_LAYOUT (nothing is allocated)."""
     n = q.shape[0]
-    pk, pz = 6 * n, 2 * n + 1
-    pd = z.shape[0] - pk - pz
     alpha = scalar(gains, V_ALPHA)
     adapt = flag(gains, V_ADAPT)
     zmin, eps, kz = scalar(gains, V_ZMIN), scalar(gains, V_EPS), scalar(gains, V_KZ)
     Kp = vec(gains, gains, V_KP)
     Kv = vec(gains, gains, V_KV)
     Lz = vec(gains, gains, V_LZ + A_L)
-    thd = z[:pd]
-    thk = z[pd : pd + pk]
-    thz = z[pd + pk :]
-    yz, o = _take(scr, 0, pz)
-    dyz, o = _take(scr, o, pz)  # d y_z / dt
-    Ly, o = _take(scr, o, pz)
-    e, o = _take(scr, o, 2)
-    ex, o = _take(scr, o, 2)
-    edx, o = _take(scr, o, 2)
-    ez, o = _take(scr, o, 2)
-    xr, o = _take(scr, o, 2)
-    xrr, o = _take(scr, o, 2)
-    yk, o = _take(scr, o, 2 * pk)
-    ytmp, o = _take(scr, o, 2 * pk)
-    yke, o = _take(scr, o, pk)
-    jh, o = _take(scr, o, 2 * n)
-    ev, o = _take(scr, o, n)
-    dqr, o = _take(scr, o, n)
-    ddqr, o = _take(scr, o, n)
-    s, o = _take(scr, o, n)
-    w, o = _take(scr, o, pd)
-    rest = scr[o:]
-    Yk = yk.reshape((2, pk))
-    Ytmp = ytmp.reshape((2, pk))
-    Jh = jh.reshape((2, n))
+    thd, thk, thz = vec(z, gains, VZ_D), vec(z, gains, VZ_K), vec(z, gains, VZ_Z)
+    pk, pz = thk.shape[0], thz.shape[0]
+    yz, dyz, Ly = vec(work, gains, VW_YZ), vec(work, gains, VW_DYZ), vec(work, gains, VW_LY)
+    e, ex, edx = vec(work, gains, VW_E), vec(work, gains, VW_EX), vec(work, gains, VW_EDX)
+    ez, xr, xrr = vec(work, gains, VW_EZ), vec(work, gains, VW_XR), vec(work, gains, VW_XRR)
+    Yk, Ytmp = mat(work, gains, VW_YK, 2, pk), mat(work, gains, VW_YTMP, 2, pk)
+    yke, Jh = vec(work, gains, VW_YKE), mat(work, gains, VW_JH, 2, n)
+    ev, dqr, ddqr = vec(work, gains, VW_EV), vec(work, gains, VW_DQR), vec(work, gains, VW_DDQR)
+    s, w = vec(work, gains, VW_S), vec(work, gains, VW_W)
+    x_d, dx_d, ddx_d = reference(ref, 2)
     _yz_into(q, yz)
     Om = 0.0
     for i in range(n):
@@ -521,8 +546,8 @@ def _visual_core(q, dq, x, dx, z, ref, gains, model, mp, u, dz, want_u, scr):
     for i in range(pz):
         zh += yz[i] * thz[i]
     for i in range(2):
-        ex[i] = x[i] - ref[i]
-        edx[i] = dx[i] - ref[2 + i]
+        ex[i] = x[i] - x_d[i]
+        edx[i] = dx[i] - dx_d[i]
     for i in range(2):
         e[i] = (
             Kp[2 * i] * ex[0] + Kp[2 * i + 1] * ex[1]
@@ -532,12 +557,12 @@ def _visual_core(q, dq, x, dx, z, ref, gains, model, mp, u, dz, want_u, scr):
         ez[i] = e[i] / zh
     # Eq. 103: theta_k^' = L_k Y_k(x, q, dq)^T ẑ^-1 e
     _yk_into(x, yz, dq, Yk)
-    dthk = dz[pd : pd + pk]
+    dthk = vec(dz, gains, VZ_K)
     for b in range(pk):
         yke[b] = Yk[0, b] * ez[0] + Yk[1, b] * ez[1]
     L_times(gains, V_LK, yke, dthk, 1.0)
     # Eq. 104 with the depth floor: theta_z^' = -L_z Y_z^T ẑ^-1 e, Y_z = dx y_z^T
-    dthz = dz[pd + pk :]
+    dthz = vec(dz, gains, VZ_Z)
     if adapt:
         g = dx[0] * ez[0] + dx[1] * ez[1]
         for a in range(pz):
@@ -581,9 +606,9 @@ def _visual_core(q, dq, x, dx, z, ref, gains, model, mp, u, dz, want_u, scr):
                 acc += Ytmp[i, k] * thk[k]
             Jh[i, j] = acc
     for i in range(2):
-        xr[i] = ref[2 + i] - alpha * ex[i]
-        xrr[i] = ref[4 + i] - alpha * edx[i]
-    ok = _reference_velocity(Jh, zh, dzh, xr, xrr, x, dx, yz, dq, thk, dthk, dqr, ddqr, rest)
+        xr[i] = dx_d[i] - alpha * ex[i]
+        xrr[i] = ddx_d[i] - alpha * edx[i]
+    ok = _reference_velocity(Jh, zh, dzh, xr, xrr, x, dx, yz, dq, thk, dthk, dqr, ddqr, work, gains)
     for i in range(n):
         s[i] = dq[i] - dqr[i]
     if want_u:
@@ -591,15 +616,14 @@ def _visual_core(q, dq, x, dx, z, ref, gains, model, mp, u, dz, want_u, scr):
         model[kt.REGRESSOR_PRODUCTS](q, dq, dqr, ddqr, thd, s, mp, u, w)
         for k in range(n):
             u[k] -= Jh[0, k] * ez[0] + Jh[1, k] * ez[1]  # Eq. 101
-        _minus_L_times(gains, V_LD, w, dz[:pd])  # Eq. 102
+        _minus_L_times(gains, V_LD, w, vec(dz, gains, VZ_D))  # Eq. 102
     return ok and zh > 0.0, zh, s
 
 
 @kt.kernel(kt.LAW_SIG, uses=("regressor_products",), cache=True, error_model="numpy")
 def visual_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
     """Eq. 101-104 (module docstring)."""
-    ok, zh, s = _visual_core(q, dq, x, dx, z, ref, gains, model, mp, u, dz, True,
-                             vec(work, gains, VW_CORE))  # fmt: skip
+    ok, zh, s = _visual_core(q, dq, x, dx, z, ref, gains, model, mp, u, dz, True, work)
     if not ok:
         work[start(gains, VW_SINGULAR)] = 1.0
         for k in range(q.shape[0]):
@@ -611,23 +635,24 @@ def visual_lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth):
     """V of the module docstring, with the true M and parameters (truth = [theta_d,
     theta_k, theta_z]); without depth adaptation the theta_z term is left out."""
     n = q.shape[0]
-    pk, pz = 6 * n, 2 * n + 1
-    pd = z.shape[0] - pk - pz
     alpha = scalar(gains, V_ALPHA)
     adapt = flag(gains, V_ADAPT)
     u = np.empty(n)
     dz = np.empty(z.shape[0])
-    scr = np.empty(visual_scratch(n, pd))  # V is a monitor, not the hot path
-    ok, zh, s = _visual_core(q, dq, x, dx, z, ref, gains, plant, pp, u, dz, False, scr)
+    work = np.empty(int(gains[VW_END]))  # the law's work size: V is a monitor, not the hot path
+    ok, zh, s = _visual_core(q, dq, x, dx, z, ref, gains, plant, pp, u, dz, False, work)
     if not ok:
         return math.nan
     v = kinetic(plant, pp, q, s)
     v += half_quadratic(x, ref, gains, start(gains, V_KP))
     v += alpha * half_quadratic(x, ref, gains, start(gains, V_KV))
-    v += _parameter_error(z[:pd], truth[:pd], gains, V_LD)
-    v += _parameter_error(z[pd : pd + pk], truth[pd : pd + pk], gains, V_LK)
+    # truth: [theta_d, theta_k, theta_z], in the state's order (lyapunov_truth)
+    thd, thk, thz = vec(z, gains, VZ_D), vec(z, gains, VZ_K), vec(z, gains, VZ_Z)
+    pd, pk = thd.shape[0], thk.shape[0]
+    v += _parameter_error(thd, truth[:pd], gains, V_LD)
+    v += _parameter_error(thk, truth[pd : pd + pk], gains, V_LK)
     if adapt:  # without depth adaptation the theta_z term is not part of V
-        v += _parameter_error(z[pd + pk :], truth[pd + pk :], gains, V_LZ)
+        v += _parameter_error(thz, truth[pd + pk :], gains, V_LZ)
     return v
 
 
@@ -694,10 +719,9 @@ class VisualServo(Controller):
         if not model.depth_params[-1] > 0:
             raise InputError("model: the camera guess puts the arm behind the camera")
         self.projection = None
-        self.state_names = (("theta_d_hat", pd), ("theta_k_hat", pk), ("theta_z_hat", pz))
         self.z0 = np.ascontiguousarray(np.concatenate([self.dyn.z0, self.kin.z0, self.dep.z0]))
         self._pack(
-            {"m": 2, "pd": pd, "pk": pk, "pz": pz, "nc": visual_scratch(model.n, pd)},
+            {"n": model.n, "m": 2, "pd": pd, "pk": pk, "pz": pz},
             alpha=self.alpha,
             adapt_depth=self.adapt_depth,
             z_min=floor[0],
