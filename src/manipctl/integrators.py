@@ -48,6 +48,7 @@ from numba.extending import typeof_impl
 
 from . import kernel_types as kt
 from .errors import InputError
+from .sensors import SENSOR_A, SENSOR_DELAY, SENSOR_KIND, filter_state
 
 OK = 0
 DIVERGED = 1
@@ -191,14 +192,21 @@ def _forward_dynamics(L, W):
 
 
 @kt.jit(cache=True, inline="always")
+def loop_state(y, n):
+    """The closed loop's state ``y = [q (n), dq (n), z (nz)]`` (and its rate dy) as
+    three views: its one declaration."""
+    return y[:n], y[n : 2 * n], y[2 * n :]
+
+
+@kt.jit(cache=True, inline="always")
 def _unpack(y, L, W):
     """W.q, W.dq, W.z <- the blocks of y."""
-    n = L.n
-    for i in range(n):
-        W.q[i] = y[i]
-        W.dq[i] = y[n + i]
+    q, dq, z = loop_state(y, L.n)
+    for i in range(L.n):
+        W.q[i] = q[i]
+        W.dq[i] = dq[i]
     for i in range(W.z.shape[0]):
-        W.z[i] = y[2 * n + i]
+        W.z[i] = z[i]
 
 
 @kt.jit(cache=True, inline="always")
@@ -249,11 +257,12 @@ def _closed_loop(t, y, L, W, dy):
     n = L.n
     _law_at(t, y, L, W)
     _forward_dynamics(L, W)
+    dq, ddq, dz = loop_state(dy, n)
     for i in range(n):
-        dy[i] = W.dq[i]
-        dy[n + i] = W.ddq[i]
+        dq[i] = W.dq[i]
+        ddq[i] = W.ddq[i]
     for i in range(W.dz.shape[0]):
-        dy[2 * n + i] = W.dz[i]
+        dz[i] = W.dz[i]
 
 
 @kt.kernel(None, **_FAST)
@@ -268,15 +277,17 @@ def _closed_loop_once(t, y, L, W, dy):
 def _held_plant(t, y, L, W, dy):
     """dy/dt with u (W.u) held and z frozen (sample-and-hold)."""
     n = L.n
+    q, dq, _ = loop_state(y, n)
     for i in range(n):
-        W.q[i] = y[i]
-        W.dq[i] = y[n + i]
+        W.q[i] = q[i]
+        W.dq[i] = dq[i]
     _forward_dynamics(L, W)
+    rate_q, rate_dq, rate_z = loop_state(dy, n)
     for i in range(n):
-        dy[i] = W.dq[i]
-        dy[n + i] = W.ddq[i]
-    for i in range(2 * n, y.shape[0]):
-        dy[i] = 0.0
+        rate_q[i] = W.dq[i]
+        rate_dq[i] = W.ddq[i]
+    for i in range(rate_z.shape[0]):
+        rate_z[i] = 0.0
 
 
 @kt.jit(cache=True, inline="always")
@@ -455,9 +466,7 @@ def _sense(k, y, L, W, sensor, noise, hist, sb):
     q, x, dx = W.q, W.x, W.dx
     m = x.shape[0]
     _unpack(y, L, W)
-    delay = int(sensor[0])
-    kind = int(sensor[1])
-    a = sensor[2]
+    delay, kind, a = int(sensor[SENSOR_DELAY]), int(sensor[SENSOR_KIND]), sensor[SENSOR_A]
     D = delay + 1
     L.plant[kt.FKINE](q, L.pp, x)  # the true position now ...
     for i in range(m):
@@ -467,19 +476,19 @@ def _sense(k, y, L, W, sensor, noise, hist, sb):
     if kind == 0:
         _task_velocity(L, W)  # the true velocity (the position is the sensor's)
     else:
-        T = sb[3 * m]
+        last, v1, v2, T = filter_state(sb, m)
         for i in range(m):
-            raw = (x[i] - sb[i]) / T
-            sb[i] = x[i]
+            raw = (x[i] - last[i]) / T
+            last[i] = x[i]
             if kind == 1:
                 dx[i] = raw
             else:
-                sb[m + i] = a * sb[m + i] + (1.0 - a) * raw
+                v1[i] = a * v1[i] + (1.0 - a) * raw
                 if kind == 2:
-                    dx[i] = sb[m + i]
+                    dx[i] = v1[i]
                 else:
-                    sb[2 * m + i] = a * sb[2 * m + i] + (1.0 - a) * sb[m + i]
-                    dx[i] = sb[2 * m + i]
+                    v2[i] = a * v2[i] + (1.0 - a) * v1[i]
+                    dx[i] = v2[i]
 
 
 @kt.jit(cache=True, inline="always")
@@ -499,7 +508,6 @@ def _fixed(L, W, y0, t_out, h, substeps, every, bound, T_out, Y_out, hold,
     what it saw and applied is recorded at every output sample (the sensor arrays
     are not touched otherwise)."""
     n = L.n
-    ny = y0.shape[0]
     N = t_out.shape[0]
     y = W.y
     _copy(y0, y)
@@ -533,8 +541,9 @@ def _fixed(L, W, y0, t_out, h, substeps, every, bound, T_out, Y_out, hold,
             break
         done = k + 1
         if hold:
-            for i in range(2 * n, ny):
-                y[i] = W.z[i - 2 * n]  # z_{k+1}, held by the plant's sub-steps
+            z_next = loop_state(y, n)[2]
+            for i in range(z_next.shape[0]):
+                z_next[i] = W.z[i]  # z_{k+1}, held by the plant's sub-steps
             hs = h / substeps
             for s in range(substeps):
                 _rk4_step(t + s * hs, y, hs, L, W, _held_plant)
@@ -604,7 +613,7 @@ def integrate_zoh_sensor(L, W, y0, t_out, h, substeps, every, bound, T_out, Y_ou
     torque and the measurements are recorded at every output sample.
 
     ``hist`` must hold the initial position in every row, and ``sb`` =
-    [x(0) (m), v(0) (m), v(0) (m), h]."""
+    ``sensors.filter_start(x0, v0, h)``."""
     return _held(L, W, y0, t_out, h, substeps, every, bound, T_out, Y_out, True,
                   sensor, noise, hist, sb, U_rec, XM, DXM)  # fmt: skip
 

@@ -62,6 +62,20 @@ B_Z, B_U, B_DZ, B_WORK, B_REF, B_QGOOD = STEP_LAYOUT.work_index(
     "z", "u", "dz", "work", "ref", "q_good"
 )
 
+#: the step kernel's one argument: the pieces, each found through its header
+STATE_LAYOUT = LawLayout(
+    gains=[
+        Block("settings", ("nl",)),  # STEP_LAYOUT's gains
+        Block("buffer", ("nb",)),  # STEP_LAYOUT's work
+        Block("gains", ("ng",)),  # the law's gains
+        Block("model", ("nm",)),  # the model's kernel parameters
+        Block("reference", ("nr",)),  # the reference's parameters
+    ]
+)
+T_SETTINGS, T_BUFFER, T_GAINS, T_MODEL, T_REF = STATE_LAYOUT.gains_index(
+    "settings", "buffer", "gains", "model", "reference"
+)
+
 _COMPILED: dict = {}
 
 
@@ -86,13 +100,10 @@ def _build(controller: Controller, reference: Reference):
     # the compiler refuses an allocation here
     @njit(error_model="numpy", _nrt=False)
     def step(t, q, dq, x, dx, have_x, state):
-        # state: [5 cuts | the settings of STEP_LAYOUT | its buffer | gains | model
-        # params | reference params] (one argument: each costs a dispatch from Python)
-        lay = state[int(state[0]) : int(state[1])]
-        buf = state[int(state[1]) : int(state[2])]
-        gains = state[int(state[2]) : int(state[3])]
-        mp = state[int(state[3]) : int(state[4])]
-        rp = state[int(state[4]) :]
+        # state: STATE_LAYOUT, one argument (each costs a dispatch from Python)
+        lay, buf = vec(state, state, T_SETTINGS), vec(state, state, T_BUFFER)
+        gains, mp = vec(state, state, T_GAINS), vec(state, state, T_MODEL)
+        rp = vec(state, state, T_REF)
         # the law's state, output and scratch; the reference; the last good sample
         z, u, dz = vec(buf, lay, B_Z), vec(buf, lay, B_U), vec(buf, lay, B_DZ)
         work, ref, qgood = vec(buf, lay, B_WORK), vec(buf, lay, B_REF), vec(buf, lay, B_QGOOD)
@@ -172,13 +183,16 @@ class StepController:
                 "nref": 3 * controller.reference_size()}  # fmt: skip
         lay = STEP_LAYOUT.pack(dims, needs_x=controller.needs_measurement, h=self.h,
                                late=late_factor, t_last=np.nan, u_max=lim)  # fmt: skip
-        parts = [lay, np.zeros(STEP_LAYOUT.work_size(dims)), controller.gains,
-                 controller.model.kernel_params(), reference.params]  # fmt: skip
-        cuts = 5 + np.cumsum([0] + [a.size for a in parts[:-1]])
+        parts = {"settings": lay, "buffer": np.zeros(STEP_LAYOUT.work_size(dims)),
+                 "gains": controller.gains, "model": controller.model.kernel_params(),
+                 "reference": np.ravel(reference.params)}  # fmt: skip
+        sizes = {"nl": lay.size, "nb": parts["buffer"].size, "ng": controller.gains.size,
+                 "nm": parts["model"].size, "nr": parts["reference"].size}  # fmt: skip
         #: the step kernel's one argument; the pieces below are views into it
-        self._state = np.concatenate([cuts.astype(float), *map(np.ravel, parts)])
+        self._state = STATE_LAYOUT.pack(sizes, **parts)
+        views = STATE_LAYOUT.unpack(self._state, sizes)
         self._lay, self._buf, self._gains, self._mp, self._rp = (
-            self._state[a : a + part.size] for a, part in zip(cuts, parts, strict=True)
+            views[k] for k in ("settings", "buffer", "gains", "model", "reference")
         )
         blocks = {k: self._buf[a:b] for k, (a, b) in STEP_LAYOUT.offsets(dims)[1].items()}
         self._u, self._z, self._work, self._qgood = (blocks[k] for k in ("u", "z", "work", "q_good"))

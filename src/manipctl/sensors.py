@@ -25,9 +25,26 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from . import kernel_types as kt
 from .errors import InputError
 
 DERIVATIVES = {"true": 0, "difference": 1, "dirty1": 2, "dirty2": 3}
+#: the compiled loop's view of a sensor (:meth:`Sensor.pack`): these entries, in order
+SETTINGS = ("delay", "derivative", "a")
+SENSOR_DELAY, SENSOR_KIND, SENSOR_A = range(len(SETTINGS))
+
+
+def filter_start(x0, v0, period: float) -> np.ndarray:
+    """The velocity filters' state at t = 0 (see :func:`filter_state`): the last
+    sample x(0), both stages at the true v(0), and the sample period T."""
+    return np.concatenate([x0, v0, v0, [period]])
+
+
+@kt.jit(cache=True, inline="always")
+def filter_state(sb, m):
+    """The filters' state ``sb`` (``filter_start``) as (last sample (m,), first stage
+    (m,), second stage (m,), T): its one declaration, read by the compiled loop."""
+    return sb[:m], sb[m : 2 * m], sb[2 * m : 3 * m], sb[3 * m]
 
 
 @dataclass(frozen=True)
@@ -62,14 +79,10 @@ class Sensor:
         object.__setattr__(self, "cutoff", c)
 
     def pack(self, period: float) -> np.ndarray:
-        """[delay, derivative code, a = exp(-cutoff T)] for the compiled loop."""
-        return np.array(
-            [
-                float(self.delay),
-                float(DERIVATIVES[self.derivative]),
-                math.exp(-self.cutoff * period),
-            ]
-        )
+        """[delay, derivative code, a = exp(-cutoff T)] (SETTINGS) for the compiled loop."""
+        values = {"delay": float(self.delay), "derivative": float(DERIVATIVES[self.derivative]),
+                  "a": math.exp(-self.cutoff * period)}  # fmt: skip
+        return np.array([values[k] for k in SETTINGS])
 
     def noise(self, n_samples: int, m: int) -> np.ndarray:
         """(n_samples, m) m: the noise added at each sample."""

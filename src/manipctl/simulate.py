@@ -22,7 +22,7 @@ from .errors import InputError, LawError, number, numbers
 from .references import Reference
 from .results import SimResult, compute_metrics
 from .robots.base import KernelRobot
-from .sensors import Sensor
+from .sensors import Sensor, filter_start
 
 MODES = ig.MODES
 
@@ -283,7 +283,7 @@ def simulate(
                 sensor.pack(h),
                 sensor.noise(n_samples, m),
                 np.ascontiguousarray(np.tile(x0, (sensor.delay + 1, 1))),
-                np.concatenate([x0, v0, v0, [h]]),
+                filter_start(x0, v0, h),
                 U_rec,
                 XM,
                 DXM,

@@ -296,8 +296,8 @@ def adaptive_jacobian_lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth)
     for i in range(n):
         s[i] = dq[i] - dqr[i]  # Eq. 85
     v = kinetic(plant, pp, q, s)
-    v += half_quadratic(x, ref, gains, start(gains, K_KP))
-    v += alpha * half_quadratic(x, ref, gains, start(gains, K_KV))
+    v += half_quadratic(x, reference(ref, x.shape[0])[0], gains, start(gains, K_KP))
+    v += alpha * half_quadratic(x, reference(ref, x.shape[0])[0], gains, start(gains, K_KV))
     # truth: [theta_k, theta_d], in the state's order (lyapunov_truth)
     v += _parameter_error(thk, truth[:pk], gains, K_LK)
     return v + _parameter_error(thd, truth[pk:], gains, K_LD)

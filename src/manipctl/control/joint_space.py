@@ -60,7 +60,7 @@ def pd_desired_gravity_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, d
 @kt.kernel(kt.LYAPUNOV_SIG, uses=("inertia",), cache=True, error_model="numpy")
 def pd_lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth):
     """Eq. 22: V = 1/2 dq^T M(q) dq + 1/2 q~^T Kp q~, with the true M."""
-    return kinetic(plant, pp, q, dq) + half_quadratic(q, ref, gains, start(gains, KP))
+    return kinetic(plant, pp, q, dq) + half_quadratic(q, reference(ref, q.shape[0])[0], gains, start(gains, KP))
 
 
 @kt.kernel(None, cache=True, error_model="numpy", _nrt=False)  # with_gravity: a runtime flag

@@ -46,7 +46,7 @@ def task_pd_gravity_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
 @kt.kernel(kt.LYAPUNOV_SIG, uses=("inertia",), cache=True, error_model="numpy")
 def task_pd_lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth):
     """Eq. 30: V = 1/2 dq^T M(q) dq + 1/2 x~^T Kp x~, with the true M."""
-    return kinetic(plant, pp, q, dq) + half_quadratic(x, ref, gains, start(gains, KP))
+    return kinetic(plant, pp, q, dq) + half_quadratic(x, reference(ref, x.shape[0])[0], gains, start(gains, KP))
 
 
 @law("task-pd-gravity", required=("Kp", "Kv"))

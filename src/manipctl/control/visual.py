@@ -644,8 +644,8 @@ def visual_lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth):
     if not ok:
         return math.nan
     v = kinetic(plant, pp, q, s)
-    v += half_quadratic(x, ref, gains, start(gains, V_KP))
-    v += alpha * half_quadratic(x, ref, gains, start(gains, V_KV))
+    v += half_quadratic(x, reference(ref, x.shape[0])[0], gains, start(gains, V_KP))
+    v += alpha * half_quadratic(x, reference(ref, x.shape[0])[0], gains, start(gains, V_KV))
     # truth: [theta_d, theta_k, theta_z], in the state's order (lyapunov_truth)
     thd, thk, thz = vec(z, gains, VZ_D), vec(z, gains, VZ_K), vec(z, gains, VZ_Z)
     pd, pk = thd.shape[0], thk.shape[0]
