@@ -514,9 +514,10 @@ def _reference_velocity(Jh, zh, dzh, xr, xrr, x, dx, yz, dq, thk, dthk, dqr, ddq
     return pinv_rates(Jh, Jd, r, r2, zero, zero, dqr, ddqr, work, gains, VW_PINV)
 
 
-@kt.kernel(None, cache=True)  # want_u: a runtime flag, one compilation
+@kt.kernel(None, cache=True, _nrt=False)  # want_u: a runtime flag, one compilation; allocates nothing
 def _visual_core(q, dq, x, dx, z, ref, gains, model, mp, u, dz, want_u, work):
-    """Everything of Eq. 101-104; returns (ok, ẑ, s (n,)). gains, state and work:
+    """Everything of Eq. 101-104; returns (ok, ẑ), s (n,) left in its work block (a
+    kernel without reference counting returns no array). gains, state and work:
     VISUAL_LAYOUT (nothing is allocated)."""
     n = q.shape[0]
     alpha = scalar(gains, V_ALPHA)
@@ -617,13 +618,13 @@ def _visual_core(q, dq, x, dx, z, ref, gains, model, mp, u, dz, want_u, work):
         for k in range(n):
             u[k] -= Jh[0, k] * ez[0] + Jh[1, k] * ez[1]  # Eq. 101
         _minus_L_times(gains, V_LD, w, vec(dz, gains, VZ_D))  # Eq. 102
-    return ok and zh > 0.0, zh, s
+    return ok and zh > 0.0, zh
 
 
-@kt.kernel(kt.LAW_SIG, uses=("regressor_products",), cache=True, error_model="numpy")
+@kt.kernel(kt.LAW_SIG, uses=("regressor_products",), cache=True, error_model="numpy", _nrt=False)
 def visual_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
     """Eq. 101-104 (module docstring)."""
-    ok, zh, s = _visual_core(q, dq, x, dx, z, ref, gains, model, mp, u, dz, True, work)
+    ok, _ = _visual_core(q, dq, x, dx, z, ref, gains, model, mp, u, dz, True, work)
     if not ok:
         work[start(gains, VW_SINGULAR)] = 1.0
         for k in range(q.shape[0]):
@@ -640,7 +641,8 @@ def visual_lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth):
     u = np.empty(n)
     dz = np.empty(z.shape[0])
     work = np.empty(int(gains[VW_END]))  # the law's work size: V is a monitor, not the hot path
-    ok, zh, s = _visual_core(q, dq, x, dx, z, ref, gains, plant, pp, u, dz, False, work)
+    ok, _ = _visual_core(q, dq, x, dx, z, ref, gains, plant, pp, u, dz, False, work)
+    s = vec(work, gains, VW_S)
     if not ok:
         return math.nan
     v = kinetic(plant, pp, q, s)
