@@ -301,7 +301,7 @@ def test_redundant_ddq_r_is_the_derivative_of_dq_r():
     res = simulate_scenario(sc, t_final=0.4, dt_out=2e-4)
     r = sc.plant
     n, pk = r.n, r.p_k
-    c, w = ctrl.nullspace[1 : 1 + n], ctrl.nullspace[1 + n :]
+    c, w = ctrl.nullspace.center, ctrl.nullspace.weights
 
     def dq_r(k):
         thk = res.theta_k_hat[k]

@@ -22,6 +22,7 @@ proof needs Ĵ^-1).
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
@@ -366,9 +367,9 @@ class AdaptiveJacobian(Controller):
             Kv=self.Kv,
             **self.kin.blocks("_k"),
             **self.dyn.blocks("_d"),
-            nullspace_gain=self.nullspace[0],
-            nullspace_center=self.nullspace[1 : 1 + n],
-            nullspace_weights=self.nullspace[1 + n :],
+            nullspace_gain=self.nullspace.gain,
+            nullspace_center=self.nullspace.center,
+            nullspace_weights=self.nullspace.weights,
         )
         self.singular_flag = self.work_offset(SINGULAR_FLAG)
 
@@ -400,7 +401,7 @@ class AdaptiveJacobian(Controller):
                 out[f"{name}_projection_inside_bounds"] = bool(np.all(blk.projection.inside(hat)))
         if self.model.n > self.model.m:
             h = nullspace_cost(result.q, self.nullspace)
-            out["nullspace_gain"] = float(self.nullspace[0])
+            out["nullspace_gain"] = self.nullspace.gain
             out["nullspace_cost_mean"] = float(np.mean(h))
             out["nullspace_cost_final"] = float(h[-1])
         bounds = [k for k in out if k.endswith("_projection_inside_bounds")]
@@ -415,8 +416,16 @@ class AdaptiveJacobian(Controller):
         return d
 
 
-def _nullspace_setup(model, gain, center, weights) -> np.ndarray:
-    """[k, centre (n), weights (n)] for Eq. 105."""
+class Nullspace(NamedTuple):
+    """The null-space motion of Eq. 105: psi = -gain grad h, h = 1/2 sum_i w_i (q_i - c_i)^2."""
+
+    gain: float  #: 1/s
+    center: np.ndarray  #: c (n,) rad
+    weights: np.ndarray  #: w (n,) 1/rad^2
+
+
+def _nullspace_setup(model, gain, center, weights) -> Nullspace:
+    """The null-space motion for Eq. 105, checked (default: the joint ranges' middles)."""
     n = model.n
     k = number("nullspace_gain", gain, "a number >= 0 (1/s)")
     if k < 0:
@@ -437,11 +446,9 @@ def _nullspace_setup(model, gain, center, weights) -> np.ndarray:
     w = numbers("nullspace_weights", weights, n)
     if np.any(w < 0):
         raise InputError("nullspace_weights: expected finite numbers >= 0")
-    return np.concatenate([[k], c, w])
+    return Nullspace(float(k), c, w)
 
 
-def nullspace_cost(q, nullspace: np.ndarray) -> np.ndarray:
+def nullspace_cost(q, nullspace: Nullspace) -> np.ndarray:
     """h(q) = 1/2 sum_i w_i (q_i - c_i)^2 at each row of q (N, n)."""
-    n = q.shape[-1]
-    c, w = nullspace[1 : 1 + n], nullspace[1 + n : 1 + 2 * n]
-    return 0.5 * np.sum(w * (q - c) ** 2, axis=-1)
+    return 0.5 * np.sum(nullspace.weights * (q - nullspace.center) ** 2, axis=-1)
