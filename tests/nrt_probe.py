@@ -19,8 +19,9 @@ from numba.core.runtime import rtsys
 import chain_oracle  # the first (polarization) kernels, kept as the tests' oracle
 import manipctl as mc
 from manipctl import kernel_types as kt
-from manipctl.control.visual import Camera, VisualArm, VisualServo
+from manipctl.control.visual import VisualServo
 from manipctl.robots.urdf import UrdfRobot
+from manipctl.robots.visual_arm import Camera, VisualArm
 from manipctl.scenarios import load_scenario
 
 T = 0.3

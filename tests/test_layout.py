@@ -211,7 +211,7 @@ def test_pack_checks_shapes_and_kinds():
 
 
 def test_robots_state_their_capabilities():
-    from manipctl.control.visual import Camera, VisualArm
+    from manipctl.robots.visual_arm import Camera, VisualArm
 
     arm = mc.TwoLinkArm()
     assert arm.has("inverse_kinematics") and arm.has("planar_links") and not arm.has("depth")

@@ -10,8 +10,9 @@ import pytest
 import manipctl as mc
 from manipctl import kernel_types as kt
 from manipctl.cli import main
-from manipctl.control.visual import Camera, VisualArm, VisualServo, wrong_camera_models
+from manipctl.control.visual import VisualServo
 from manipctl.errors import InputError
+from manipctl.robots.visual_arm import Camera, VisualArm, wrong_camera_models
 from manipctl.runner import run_scenario
 from manipctl.scenarios import load_scenario
 

@@ -11,6 +11,7 @@ from .common import EXIT_OK, command, console, progress_bar
 #: reference, integrator and the identification kernel)
 KERNEL_MODULES = (
     "manipctl.control",
+    "manipctl.control.visual",
     "manipctl.robots.two_link",
     "manipctl.robots.chain",
     "manipctl.references",

@@ -28,7 +28,7 @@ import numpy as np
 
 from .. import kernel_types as kt
 from ..errors import InputError, number, numbers
-from .adaptive import (
+from .adaptation import (
     L_times,
     _minus_L_times,
     _parameter_error,

@@ -38,7 +38,7 @@ import numpy as np
 from .. import kernel_types as kt
 from ..errors import InputError
 from ..robots.base import KernelRobot, delegated
-from .adaptive import (
+from .adaptation import (
     _minus_L_times,
     _no_projection,
     _project,

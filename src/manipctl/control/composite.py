@@ -44,14 +44,8 @@ import numpy as np
 
 from .. import kernel_types as kt
 from ..errors import InputError
-from .adaptive import (
-    AdaptiveController,
-    _minus_L_times,
-    _parameter_error,
-    _project,
-    adaptation_blocks,
-    sliding_at,
-)
+from .adaptation import _minus_L_times, _parameter_error, _project, adaptation_blocks
+from .adaptive import AdaptiveController, sliding_at
 from .base import gain_matrix, kinetic, positive_scalar
 from .layout import Block, LawLayout, mat, reference, scalar, start, vec
 from .registry import law

@@ -257,7 +257,7 @@ class UrdfRobot(KernelRobot):
         length (m) and mass (kg, default 5 per link), its centre of mass at
         mid-length; the task space is the tip's [x, y]. It has the
         ``planar_links`` capability (``link_lengths()``), so a camera can watch it
-        (:class:`manipctl.control.visual.VisualArm`)."""
+        (:class:`manipctl.robots.visual_arm.VisualArm`)."""
         L = np.asarray(lengths, dtype=float).reshape(-1)
         n = L.size
         M = np.full(n, 5.0) if masses is None else np.asarray(masses, dtype=float).reshape(-1)

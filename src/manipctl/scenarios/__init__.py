@@ -26,12 +26,12 @@ from pathlib import Path
 import numpy as np
 
 from ..control import registry
-from ..control.visual import Camera, VisualArm
 from ..errors import InputError
 from ..filemodel import number, validate
 from ..references import Reference
 from ..robots.base import Robot
 from ..robots.two_link import PARAM_NAMES, TwoLinkArm
+from ..robots.visual_arm import Camera, VisualArm
 from ..sensors import Sensor
 from . import schema
 from .schema import SIZED_GAINS, URDF_ROBOTS, scenario_file
