@@ -194,19 +194,28 @@ def _forward_dynamics(L, W):
 @kt.jit(cache=True, inline="always")
 def loop_state(y, n):
     """The closed loop's state ``y = [q (n), dq (n), z (nz)]`` (and its rate dy) as
-    three views: its one declaration."""
-    return y[:n], y[n : 2 * n], y[2 * n :]
+    three views (see :func:`loop_starts`)."""
+    a, b, c = loop_starts(n)
+    return y[a:b], y[b:c], y[c:]
+
+
+@kt.jit(cache=True, inline="always")
+def loop_starts(n):
+    """Where q, dq and z start in the closed loop's state y (and its rate dy): its
+    one declaration. The hot paths index by these starts (a view costs more than
+    an index there)."""
+    return 0, n, 2 * n
 
 
 @kt.jit(cache=True, inline="always")
 def _unpack(y, L, W):
     """W.q, W.dq, W.z <- the blocks of y."""
-    q, dq, z = loop_state(y, L.n)
+    oq, odq, oz = loop_starts(L.n)
     for i in range(L.n):
-        W.q[i] = q[i]
-        W.dq[i] = dq[i]
+        W.q[i] = y[oq + i]
+        W.dq[i] = y[odq + i]
     for i in range(W.z.shape[0]):
-        W.z[i] = z[i]
+        W.z[i] = y[oz + i]
 
 
 @kt.jit(cache=True, inline="always")
@@ -257,12 +266,12 @@ def _closed_loop(t, y, L, W, dy):
     n = L.n
     _law_at(t, y, L, W)
     _forward_dynamics(L, W)
-    dq, ddq, dz = loop_state(dy, n)
+    oq, odq, oz = loop_starts(n)  # dy = [dq, ddq, dz]
     for i in range(n):
-        dq[i] = W.dq[i]
-        ddq[i] = W.ddq[i]
+        dy[oq + i] = W.dq[i]
+        dy[odq + i] = W.ddq[i]
     for i in range(W.dz.shape[0]):
-        dz[i] = W.dz[i]
+        dy[oz + i] = W.dz[i]
 
 
 @kt.kernel(None, **_FAST)
@@ -277,17 +286,16 @@ def _closed_loop_once(t, y, L, W, dy):
 def _held_plant(t, y, L, W, dy):
     """dy/dt with u (W.u) held and z frozen (sample-and-hold)."""
     n = L.n
-    q, dq, _ = loop_state(y, n)
+    oq, odq, oz = loop_starts(n)
     for i in range(n):
-        W.q[i] = q[i]
-        W.dq[i] = dq[i]
+        W.q[i] = y[oq + i]
+        W.dq[i] = y[odq + i]
     _forward_dynamics(L, W)
-    rate_q, rate_dq, rate_z = loop_state(dy, n)
     for i in range(n):
-        rate_q[i] = W.dq[i]
-        rate_dq[i] = W.ddq[i]
-    for i in range(rate_z.shape[0]):
-        rate_z[i] = 0.0
+        dy[oq + i] = W.dq[i]
+        dy[odq + i] = W.ddq[i]
+    for i in range(oz, y.shape[0]):
+        dy[i] = 0.0
 
 
 @kt.jit(cache=True, inline="always")
