@@ -37,7 +37,18 @@ from .adaptation import (  # noqa: F401 (the machinery's old home: its names sta
     attach_adaptation,
 )
 from .base import Controller, gain_matrix, kinetic, positive_scalar
-from .layout import Block, LawLayout, flag, integer, mat, reference, scalar, start, vec
+from .layout import (
+    Block,
+    LawLayout,
+    flag,
+    integer,
+    mat,
+    reference,
+    reference_starts,
+    scalar,
+    start,
+    vec,
+)
 from .registry import law
 from .saturation import Saturation, saturate, saturate_integral
 
@@ -134,16 +145,16 @@ def _pd_adaptive(q, dq, ref, gains, R, theta, v, w, tau, u, dtheta, a, tracking)
     with the adaptation group at ``a``."""
     n = q.shape[0]
     Kp, Kv, alpha, kind, level = _pd_head(gains)
-    q_d, dq_d, _ = reference(ref, n)
+    rp, rv, _ = reference_starts(n)
     _times(R, theta, u)  # R theta^
     for i in range(n):
         acc = u[i]
         for j in range(n):
-            de = dq[j] - dq_d[j] if tracking else dq[j]
-            acc -= Kp[i * n + j] * (q[j] - q_d[j]) + Kv[i * n + j] * de
+            de = dq[j] - ref[rv + j] if tracking else dq[j]
+            acc -= Kp[i * n + j] * (q[j] - ref[rp + j]) + Kv[i * n + j] * de
         u[i] = acc  # Eq. 37 / 52
-        v[i] = (dq[i] - dq_d[i] if tracking else dq[i]) + alpha * saturate(
-            kind, level, q[i] - q_d[i]
+        v[i] = (dq[i] - ref[rv + i] if tracking else dq[i]) + alpha * saturate(
+            kind, level, q[i] - ref[rp + i]
         )
     _times(R, v, w, True)  # R^T (e' + alpha s(q~))
     _minus_L_times(gains, a, w, tau)  # Eq. 38 / 53
@@ -160,11 +171,12 @@ def adaptive_gravity_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz)
     key = vec(work, gains, GW_KEY)
     Z = mat(work, gains, GW_Z, n, phi.shape[0])
     if flag(gains, G_DESIRED):
+        rp, _, _ = reference_starts(n)
         q_d = reference(ref, n)[0]
         if not _same(q_d, key, n):  # Z(q_d) depends on the reference only
             model[kt.GRAVITY_REGRESSOR](q_d, mp, Z)
             for i in range(n):
-                key[i] = q_d[i]
+                key[i] = ref[rp + i]
     else:
         model[kt.GRAVITY_REGRESSOR](q, mp, Z)
     _pd_adaptive(q, dq, ref, gains, Z, phi, vec(work, gains, GW_V), vec(work, gains, GW_W),
@@ -185,14 +197,14 @@ def adaptive_gravity_lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth):
     D = np.empty((n, n))
     plant[kt.INERTIA](q, pp, M)
     plant[kt.DAMPING](q, pp, D)
-    q_d = reference(ref, n)[0]
+    rp, _, _ = reference_starts(n)
     v = 0.0
     for i in range(n):
-        ei = q[i] - q_d[i]
+        ei = q[i] - ref[rp + i]
         si = saturate(kind, level, ei)
         v += alpha * (Kv[i * n + i] + D[i, i]) * saturate_integral(kind, level, ei)
         for j in range(n):
-            ej = q[j] - q_d[j]
+            ej = q[j] - ref[rp + j]
             v += 0.5 * dq[i] * M[i, j] * dq[j] + 0.5 * ei * Kp[i * n + j] * ej
             v += alpha * si * M[i, j] * dq[j]
     return v + _parameter_error(vec(z, gains, G_PHI), truth, gains, G_L)
@@ -215,10 +227,10 @@ def sliding_at(q, dq, ref, gains, work, i_lam, i_dqr, i_ddqr, i_s):
     n = q.shape[0]
     lam = scalar(gains, i_lam)
     dq_r, ddq_r, s = vec(work, gains, i_dqr), vec(work, gains, i_ddqr), vec(work, gains, i_s)
-    q_d, dq_d, ddq_d = reference(ref, n)
+    rp, rv, ra = reference_starts(n)
     for i in range(n):
-        dq_r[i] = dq_d[i] - lam * (q[i] - q_d[i])  # Eq. 39
-        ddq_r[i] = ddq_d[i] - lam * (dq[i] - dq_d[i])  # its derivative
+        dq_r[i] = ref[rv + i] - lam * (q[i] - ref[rp + i])  # Eq. 39
+        ddq_r[i] = ref[ra + i] - lam * (dq[i] - ref[rv + i])  # its derivative
         s[i] = dq[i] - dq_r[i]  # Eq. 40
     return dq_r, ddq_r, s
 
@@ -251,9 +263,9 @@ def slotine_li_lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth):
     n = q.shape[0]
     lam = scalar(gains, S_LAM)
     s = np.empty(n)
-    q_d, dq_d, _ = reference(ref, n)
+    rp, rv, _ = reference_starts(n)
     for i in range(n):
-        s[i] = dq[i] - dq_d[i] + lam * (q[i] - q_d[i])
+        s[i] = dq[i] - ref[rv + i] + lam * (q[i] - ref[rp + i])
     return kinetic(plant, pp, q, s) + _parameter_error(vec(z, gains, S_THETA), truth, gains, S_L)
 
 

@@ -38,7 +38,7 @@ from .adaptation import (
 )
 from .approx_jacobian import SINGULAR_FLAG, lu_solve, pinv_apply
 from .base import Controller, half_quadratic, kinetic, positive_scalar
-from .layout import Block, LawLayout, mat, reference, scalar, start, vec
+from .layout import Block, LawLayout, mat, reference, reference_starts, scalar, start, vec
 from .registry import law
 
 
@@ -142,10 +142,10 @@ def _reference_rates(x, dx, ref, alpha, q, dq, gains, work, Jh, Jd, dqr, ddqr):
     m, n = Jh.shape
     xr, xrr = vec(work, gains, KW_XR), vec(work, gains, KW_XRR)
     psi, dpsi = vec(work, gains, KW_PSI), vec(work, gains, KW_DPSI)
-    x_d, dx_d, ddx_d = reference(ref, m)
+    rp, rv, ra = reference_starts(m)
     for i in range(m):
-        xr[i] = dx_d[i] - alpha * (x[i] - x_d[i])  # Eq. 78
-        xrr[i] = ddx_d[i] - alpha * (dx[i] - dx_d[i])  # Eq. 79
+        xr[i] = ref[rv + i] - alpha * (x[i] - ref[rp + i])  # Eq. 78
+        xrr[i] = ref[ra + i] - alpha * (dx[i] - ref[rv + i])  # Eq. 79
     if n == m:  # the square solve borrows pinv_rates' blocks
         A = mat(work, gains, KW_PINV + P_A, m, m)
         rhs, sol = vec(work, gains, KW_PINV + P_RHS), vec(work, gains, KW_PINV + P_SOL)
@@ -237,13 +237,13 @@ def adaptive_jacobian_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz
     Jd = mat(work, gains, KW_JD, m, n)
     thk, thd = vec(z, gains, KZ_K), vec(z, gains, KZ_D)
     dthk, dthd = vec(dz, gains, KZ_K), vec(dz, gains, KZ_D)
-    x_d, dx_d, _ = reference(ref, m)
+    rp, rv, _ = reference_starts(m)
 
     for i in range(m):
         acc = 0.0
         for j in range(m):
-            acc += Kv[i * m + j] * (dx[j] - dx_d[j])
-            acc += Kp[i * m + j] * (x[j] - x_d[j])
+            acc += Kv[i * m + j] * (dx[j] - ref[rv + j])
+            acc += Kp[i * m + j] * (x[j] - ref[rp + j])
         f[i] = acc  # Kv x~' + Kp x~
     # Eq. 91: theta_k^' = L_k Y_k^T(q, dq) f, then the projection
     model[kt.KINEMATIC_REGRESSOR](q, dq, mp, Yk)

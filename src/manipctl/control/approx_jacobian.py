@@ -47,7 +47,17 @@ from .adaptation import (
     attach_adaptation,
 )
 from .base import Controller, gain_matrix, positive_scalar
-from .layout import Block, LawLayout, flag, integer, mat, reference, scalar, start, vec
+from .layout import (
+    Block,
+    LawLayout,
+    flag,
+    integer,
+    mat,
+    reference_starts,
+    scalar,
+    start,
+    vec,
+)
 from .registry import law
 from .saturation import Saturation, saturate
 
@@ -202,15 +212,15 @@ def approx_jacobian_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
 
     model[kt.JACOBIAN](q, vec(gains, gains, J_JAC), Jh)  # Ĵ(q) with its own parameters
     # f = Kp s(x~) (+ Kv x~' with task damping); rhs keeps s(x~)
-    x_d, dx_d, _ = reference(ref, m)
+    rp, rv, _ = reference_starts(m)
     for i in range(m):
-        rhs[i] = saturate(kind, level, x[i] - x_d[i])
+        rhs[i] = saturate(kind, level, x[i] - ref[rp + i])
     for i in range(m):
         acc = 0.0
         for j in range(m):
             acc += Kp[i * m + j] * rhs[j]
             if not joint:
-                acc += Kv[i * m + j] * (dx[j] - dx_d[j])
+                acc += Kv[i * m + j] * (dx[j] - ref[rv + j])
         f[i] = acc
     if adaptive:
         model[kt.GRAVITY_REGRESSOR](q, mp, Z)

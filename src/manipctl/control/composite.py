@@ -47,7 +47,7 @@ from ..errors import InputError
 from .adaptation import _minus_L_times, _parameter_error, _project, adaptation_blocks
 from .adaptive import AdaptiveController, sliding_at
 from .base import gain_matrix, kinetic, positive_scalar
-from .layout import Block, LawLayout, mat, reference, scalar, start, vec
+from .layout import Block, LawLayout, mat, reference_starts, scalar, start, vec
 from .registry import law
 
 COMPOSITE_LAYOUT = LawLayout(
@@ -135,12 +135,13 @@ def composite_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
                        vec(work, gains, CW_UNIT))  # fmt: skip
     lam_f = scalar(gains, C_LAMF)
     oR = start(gains, C_R)
-    Wa, Wb, tau_f = mat(z, gains, C_WA, n, p), mat(z, gains, C_WB, n, p), vec(z, gains, C_TAUF)
+    # the filter states, flat (n, p) blocks: element (i, j) at i * p + j
+    Wa, Wb, tau_f = vec(z, gains, C_WA), vec(z, gains, C_WB), vec(z, gains, C_TAUF)
     e = vec(work, gains, CW_E)
     for i in range(n):  # W = lam_f (YM - W_a) + W_b (into YA), e = W theta^ - tau_f
         acc = 0.0
         for j in range(p):
-            wij = lam_f * (YM[i, j] - Wa[i, j]) + Wb[i, j]
+            wij = lam_f * (YM[i, j] - Wa[i * p + j]) + Wb[i * p + j]
             YA[i, j] = wij
             acc += wij * theta[j]
         e[i] = acc - tau_f[i]
@@ -158,11 +159,11 @@ def composite_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
     tau = vec(work, gains, CW_TAU)
     _minus_L_times(gains, C_L, w, tau)
     _project(theta, tau, gains, C_L, vec(dz, gains, C_THETA))
-    dWa, dWb, dtau_f = mat(dz, gains, C_WA, n, p), mat(dz, gains, C_WB, n, p), vec(dz, gains, C_TAUF)
+    dWa, dWb, dtau_f = vec(dz, gains, C_WA), vec(dz, gains, C_WB), vec(dz, gains, C_TAUF)
     for i in range(n):
         for j in range(p):
-            dWa[i, j] = lam_f * (YM[i, j] - Wa[i, j])
-            dWb[i, j] = lam_f * (Y2[i, j] - Wb[i, j])
+            dWa[i * p + j] = lam_f * (YM[i, j] - Wa[i * p + j])
+            dWb[i * p + j] = lam_f * (Y2[i, j] - Wb[i * p + j])
         dtau_f[i] = lam_f * (u[i] - tau_f[i])
 
 
@@ -173,9 +174,9 @@ def composite_lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth):
     n = q.shape[0]
     lam = scalar(gains, C_LAM)
     s = np.empty(n)
-    q_d, dq_d, _ = reference(ref, n)
+    rp, rv, _ = reference_starts(n)
     for i in range(n):
-        s[i] = dq[i] - dq_d[i] + lam * (q[i] - q_d[i])
+        s[i] = dq[i] - ref[rv + i] + lam * (q[i] - ref[rp + i])
     return kinetic(plant, pp, q, s) + _parameter_error(vec(z, gains, C_THETA), truth, gains, C_L)
 
 

@@ -10,7 +10,7 @@ import numpy as np
 
 from .. import kernel_types as kt
 from .base import Controller, half_quadratic, kinetic, positive_scalar
-from .layout import Block, LawLayout, integer, reference, scalar, start, vec
+from .layout import Block, LawLayout, integer, reference, reference_starts, scalar, start, vec
 from .registry import law
 from .saturation import Saturation, saturate
 
@@ -35,11 +35,11 @@ I_INTEGRAL = PID_LAYOUT.state_index("integral")
 def _pd_terms(q, dq, ref, Kp, Kv, u):
     """u <- u - Kp (q - q_d) - Kv dq, with Kp, Kv flat (n*n,) row-major."""
     n = q.shape[0]
-    q_d = reference(ref, n)[0]
+    rp, _, _ = reference_starts(n)
     for i in range(n):
         acc = 0.0
         for j in range(n):
-            acc += Kp[i * n + j] * (q[j] - q_d[j]) + Kv[i * n + j] * dq[j]
+            acc += Kp[i * n + j] * (q[j] - ref[rp + j]) + Kv[i * n + j] * dq[j]
         u[i] -= acc
 
 
@@ -71,7 +71,7 @@ def _pid(q, dq, z, ref, gains, model, mp, u, dz, with_gravity):
     level = scalar(gains, I_LEVEL)
     Ki = vec(gains, gains, I_KI)
     integral, d_integral = vec(z, gains, I_INTEGRAL), vec(dz, gains, I_INTEGRAL)
-    q_d = reference(ref, n)[0]
+    rp, _, _ = reference_starts(n)
     if with_gravity:
         model[kt.GRAVITY](q, mp, u)
     else:
@@ -83,7 +83,7 @@ def _pid(q, dq, z, ref, gains, model, mp, u, dz, with_gravity):
         for j in range(n):
             acc += Ki[i * n + j] * integral[j]
         u[i] -= acc  # - Ki * integral
-        e = q[i] - q_d[i]
+        e = q[i] - ref[rp + i]
         d_integral[i] = e if kind < 0 else saturate(kind, level, e)
 
 

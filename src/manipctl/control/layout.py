@@ -15,7 +15,7 @@ shape, kind), and everything else is derived from that declaration:
   The controller's state z is declared the same way (``state=[Block(...)]``: the
   law's ``state_names`` come from it), its blocks found through the same header
   (``vec(z, gains, Z_THETA)``, and the same index for dz); the reference vector
-  ``[pos_d, vel_d, acc_d]`` is read through ``reference(ref, k)``.
+  ``[pos_d, vel_d, acc_d]`` is read by ``reference_starts(k)`` (or as views, ``reference``).
 
 So no offset is ever computed by hand, in Python or in a kernel, and
 ``tests/test_layout.py`` checks every law against its declaration (buffers padded
@@ -196,10 +196,20 @@ def vec(buf, gains, i):
 
 
 @kt.jit(cache=True, inline="always")
+def reference_starts(k):
+    """Where pos_d, vel_d and acc_d start in the reference ``ref = [pos_d, vel_d,
+    acc_d]`` of k coordinates each (n joints, or m task coordinates): its one
+    declaration. The laws index by these starts (``ref[rv + i]``): a view costs more
+    than an index on their hot paths."""
+    return 0, k, 2 * k
+
+
+@kt.jit(cache=True, inline="always")
 def reference(ref, k):
-    """The reference's three blocks as views, ``ref = [pos_d, vel_d, acc_d]`` of k
-    coordinates each (n joints, or m task coordinates): (pos_d, vel_d, acc_d)."""
-    return ref[:k], ref[k : 2 * k], ref[2 * k : 3 * k]
+    """The reference's three blocks as views (pos_d, vel_d, acc_d), for the calls that
+    take arrays (a regressor at q_d, ...); see :func:`reference_starts`."""
+    rp, rv, ra = reference_starts(k)
+    return ref[rp:rv], ref[rv:ra], ref[ra : ra + k]
 
 
 @kt.jit(cache=True, inline="always")

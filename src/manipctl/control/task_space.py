@@ -11,7 +11,7 @@ import numpy as np
 from .. import kernel_types as kt
 from .base import Controller, half_quadratic, kinetic
 from .joint_space import _same_gravity
-from .layout import Block, LawLayout, mat, reference, start, vec
+from .layout import Block, LawLayout, mat, reference, reference_starts, start, vec
 from .registry import law
 
 TASK_PD_LAYOUT = LawLayout(
@@ -34,11 +34,11 @@ def task_pd_gravity_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
     J = mat(work, gains, W_J, m, n)  # scratch: nothing allocated per call
     model[kt.JACOBIAN](q, mp, J)
     model[kt.GRAVITY](q, mp, u)
-    x_d, dx_d, _ = reference(ref, m)
+    rp, rv, _ = reference_starts(m)
     for i in range(m):
         f = 0.0  # f = Kv (dx - dx_d) + Kp (x - x_d)
         for j in range(m):
-            f += Kv[i * m + j] * (dx[j] - dx_d[j]) + Kp[i * m + j] * (x[j] - x_d[j])
+            f += Kv[i * m + j] * (dx[j] - ref[rv + j]) + Kp[i * m + j] * (x[j] - ref[rp + j])
         for k in range(n):
             u[k] -= J[i, k] * f  # Eq. 28: -J^T f
 

@@ -87,7 +87,7 @@ from .adaptation import (
 from .adaptive_jacobian import pinv_blocks, pinv_rates
 from .approx_jacobian import SINGULAR_FLAG, lu_solve
 from .base import Controller, half_quadratic, kinetic, positive_scalar
-from .layout import Block, LawLayout, flag, mat, reference, scalar, start, vec
+from .layout import Block, LawLayout, flag, mat, reference, reference_starts, scalar, start, vec
 from .registry import law
 
 # ------------------------------------------------------------------------------
@@ -243,7 +243,7 @@ def _visual_core(q, dq, x, dx, z, ref, gains, model, mp, u, dz, want_u, work):
     yke, Jh = vec(work, gains, VW_YKE), mat(work, gains, VW_JH, 2, n)
     ev, dqr, ddqr = vec(work, gains, VW_EV), vec(work, gains, VW_DQR), vec(work, gains, VW_DDQR)
     s, w = vec(work, gains, VW_S), vec(work, gains, VW_W)
-    x_d, dx_d, ddx_d = reference(ref, 2)
+    rp, rv, ra = reference_starts(2)
     _yz_into(q, yz)
     Om = 0.0
     for i in range(n):
@@ -255,8 +255,8 @@ def _visual_core(q, dq, x, dx, z, ref, gains, model, mp, u, dz, want_u, work):
     for i in range(pz):
         zh += yz[i] * thz[i]
     for i in range(2):
-        ex[i] = x[i] - x_d[i]
-        edx[i] = dx[i] - dx_d[i]
+        ex[i] = x[i] - ref[rp + i]
+        edx[i] = dx[i] - ref[rv + i]
     for i in range(2):
         e[i] = (
             Kp[2 * i] * ex[0] + Kp[2 * i + 1] * ex[1]
@@ -315,8 +315,8 @@ def _visual_core(q, dq, x, dx, z, ref, gains, model, mp, u, dz, want_u, work):
                 acc += Ytmp[i, k] * thk[k]
             Jh[i, j] = acc
     for i in range(2):
-        xr[i] = dx_d[i] - alpha * ex[i]
-        xrr[i] = ddx_d[i] - alpha * edx[i]
+        xr[i] = ref[rv + i] - alpha * ex[i]
+        xrr[i] = ref[ra + i] - alpha * edx[i]
     ok = _reference_velocity(Jh, zh, dzh, xr, xrr, x, dx, yz, dq, thk, dthk, dqr, ddqr, work, gains)
     for i in range(n):
         s[i] = dq[i] - dqr[i]
