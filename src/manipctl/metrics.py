@@ -31,7 +31,7 @@ import numpy as np
 
 from .errors import InputError
 
-__all__ = ["Metric", "METRICS", "metric", "value", "unit", "describe", "names", "settling_time"]
+__all__ = ["Metric", "METRICS", "Measured", "metric", "value", "unit", "describe", "names", "settling_time"]
 
 #: the unit that stands for the run's own error unit (rad, m or px)
 ERROR_UNIT = "error"
@@ -102,7 +102,20 @@ def describe() -> list[tuple[str, str, str]]:
 
 
 def _norm(result) -> np.ndarray:
-    return np.linalg.norm(result.error, axis=1)
+    """|e| per sample (a :class:`Measured` result holds it once)."""
+    cached = getattr(result, "error_norm", None)
+    return cached if cached is not None else np.linalg.norm(result.error, axis=1)
+
+
+class Measured:
+    """A result read once for several metrics: its arrays, its error (a property of
+    the result, computed on each read) and the error's norm per sample."""
+
+    def __init__(self, result):
+        self.t, self.u, self.V, self.space = result.t, result.u, result.V, result.space
+        self.metrics, self.states = result.metrics, result.states
+        self.error = result.error
+        self.error_norm = np.linalg.norm(self.error, axis=1)
 
 
 def settling_time(t: np.ndarray, err_norm: np.ndarray, fraction: float = 0.02) -> float | None:

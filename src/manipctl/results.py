@@ -247,21 +247,21 @@ def compute_metrics(res: SimResult) -> dict:
     """The run's metrics (:mod:`manipctl.metrics`: final and steady-state error, peak
     |u|, 2 % settling time, the largest rise of V), with the per-joint peak |u|
     (``peak_abs_u_joints``), the final error vector, and V's first and last values."""
-    e = res.error
+    once = metrics.Measured(res)  # the error and its norm, computed once
     m = {
         "error_unit": "rad" if res.space == "joint" else "m",
         "t_final": float(res.t[-1]),
-        "final_error": metrics.value("final_error", res),
-        "final_error_vector": e[-1].tolist(),
-        "steady_state_error": metrics.value("steady_state_error", res),
-        "peak_abs_u": metrics.value("peak_abs_u", res),
+        "final_error": metrics.value("final_error", once),
+        "final_error_vector": once.error[-1].tolist(),
+        "steady_state_error": metrics.value("steady_state_error", once),
+        "peak_abs_u": metrics.value("peak_abs_u", once),
         "peak_abs_u_joints": np.abs(res.u).max(axis=0).tolist(),
-        "settling_time_2pct": metrics.METRICS["settling_time_2pct"].of(res),
+        "settling_time_2pct": metrics.METRICS["settling_time_2pct"].of(once),
     }
     if res.V is not None and res.V.size > 1:
         m["V0"] = float(res.V[0])
         m["V_final"] = float(res.V[-1])
-        m["V_max_increase"] = rise = metrics.value("V_max_increase", res)
+        m["V_max_increase"] = rise = metrics.value("V_max_increase", once)
         # relative to the largest |V| of the run: V(0) may be 0 (an estimate that starts
         # at the truth, at rest on the target), which would make the ratio meaningless
         scale = float(np.abs(res.V).max())
