@@ -227,17 +227,7 @@ def simulate(
     T = np.zeros(t_grid.size + 1)
     Y = np.zeros((t_grid.size + 1, ny))
 
-    if sensor is not None:
-        if not isinstance(sensor, Sensor):
-            raise InputError(
-                f"sensor: expected a manipctl.sensors.Sensor, got {type(sensor).__name__}"
-            )
-        if mode != "zoh":
-            raise InputError(
-                f"sensor: a sensor needs mode = 'zoh' (a digital controller), got {mode!r}"
-            )
-        if not controller.needs_measurement:
-            raise InputError("sensor: this law does not read the task-space measurement")
+    _check_sensor(sensor, mode, controller)
     m_measured = m if controller.needs_measurement else 0
     info: dict = {"mode": mode, "t_final": t_final, "dt_out": dt_out}
     W = ig.workspace(n, m_measured, nref, ny, controller.work_size)
@@ -246,62 +236,80 @@ def simulate(
         kt.prepare(*run_kernels(plant, controller, reference, integrator))
     args = (loop_pieces(plant, controller, reference), W, y0, t_grid)
     if mode == "adaptive":
-        hm = float(np.inf if h_max is None else h_max)
-        status, count, n_steps, n_rej = _watched(
-            progress,
-            T,
-            t_final,
-            integrator,
-            *args,
-            float(rtol),
-            float(atol),
-            hm,
-            int(max_steps),
-            float(bound),
-            T,
-            Y,
-        )
-        info.update(rtol=rtol, atol=atol, h_max=hm, n_steps=n_steps, n_rejected=n_rej)
+        status, count, sensed = _run_adaptive(progress, T, Y, t_final, integrator, args, info,
+                                              rtol, atol, h_max, max_steps, bound)  # fmt: skip
     else:
-        h, every = ig.controller_rate(rate_hz, dt_out, t_final)
-        if int(substeps) < 1:
-            raise InputError(f"substeps: expected an integer >= 1, got {substeps}")
-        fixed = (*args, h, int(substeps), every, float(bound), T, Y)
-        if sensor is not None:
-            n_samples = (T.shape[0] - 2) * every + 1
-            x0 = plant.fkine(q0)
-            v0 = plant.jacobian(q0) @ dq0
-            U_rec = np.full((T.shape[0], n), np.nan)
-            XM = np.full((T.shape[0], m), np.nan)
-            DXM = np.full((T.shape[0], m), np.nan)
-            status, count, n_steps, n_rej = _watched(
-                progress,
-                T,
-                t_final,
-                integrator,
-                *fixed,
-                sensor.pack(h),
-                sensor.noise(n_samples, m),
-                np.ascontiguousarray(np.tile(x0, (sensor.delay + 1, 1))),
-                filter_start(x0, v0, h),
-                U_rec,
-                XM,
-                DXM,
-            )
-            info["sensor"] = sensor.as_dict()
-        else:
-            status, count, n_steps, n_rej = _watched(progress, T, t_final, integrator, *fixed)
-        info.update(rate_hz=rate_hz, substeps=int(substeps), n_steps=n_steps)
-
+        status, count, sensed = _run_fixed(progress, T, Y, t_final, integrator, args, info,
+                                           plant, q0, dq0, rate_hz, dt_out, substeps, bound,
+                                           sensor)  # fmt: skip
     _raise_law_error(controller)
-    T = T[:count].copy()
-    Y = Y[:count].copy()
+    return _result(plant, controller, reference, T[:count].copy(), Y[:count].copy(), status, W,
+                   info, name, bound, sensor, sensed, count)  # fmt: skip
+
+
+def _check_sensor(sensor, mode: str, controller) -> None:
+    """A sensor is a Sensor, for a digital controller (zoh) of a law that reads x."""
+    if sensor is None:
+        return
+    if not isinstance(sensor, Sensor):
+        raise InputError(f"sensor: expected a manipctl.sensors.Sensor, got {type(sensor).__name__}")
+    if mode != "zoh":
+        raise InputError(f"sensor: a sensor needs mode = 'zoh' (a digital controller), got {mode!r}")
+    if not controller.needs_measurement:
+        raise InputError("sensor: this law does not read the task-space measurement")
+
+
+def _run_adaptive(progress, T, Y, t_final, integrator, args, info, rtol, atol, h_max,
+                  max_steps, bound):  # fmt: skip
+    """The adaptive run: (status, samples written, None)."""
+    hm = float(np.inf if h_max is None else h_max)
+    status, count, n_steps, n_rej = _watched(
+        progress, T, t_final, integrator, *args, float(rtol), float(atol), hm,
+        int(max_steps), float(bound), T, Y,
+    )  # fmt: skip
+    info.update(rtol=rtol, atol=atol, h_max=hm, n_steps=n_steps, n_rejected=n_rej)
+    return status, count, None
+
+
+def _run_fixed(progress, T, Y, t_final, integrator, args, info, plant, q0, dq0, rate_hz,
+               dt_out, substeps, bound, sensor):  # fmt: skip
+    """The fixed-step run (rk4, zoh, zoh with a sensor): (status, samples written, the
+    sensor's records (applied u, measured x, dx) or None)."""
+    h, every = ig.controller_rate(rate_hz, dt_out, t_final)
+    if int(substeps) < 1:
+        raise InputError(f"substeps: expected an integer >= 1, got {substeps}")
+    fixed = (*args, h, int(substeps), every, float(bound), T, Y)
+    sensed = None
+    if sensor is not None:
+        n, m = plant.n, plant.m
+        n_samples = (T.shape[0] - 2) * every + 1
+        x0 = plant.fkine(q0)
+        v0 = plant.jacobian(q0) @ dq0
+        sensed = (np.full((T.shape[0], n), np.nan), np.full((T.shape[0], m), np.nan),
+                  np.full((T.shape[0], m), np.nan))  # fmt: skip
+        status, count, n_steps, n_rej = _watched(
+            progress, T, t_final, integrator, *fixed, sensor.pack(h),
+            sensor.noise(n_samples, m), np.ascontiguousarray(np.tile(x0, (sensor.delay + 1, 1))),
+            filter_start(x0, v0, h), *sensed,
+        )  # fmt: skip
+        info["sensor"] = sensor.as_dict()
+    else:
+        status, count, n_steps, n_rej = _watched(progress, T, t_final, integrator, *fixed)
+    info.update(rate_hz=rate_hz, substeps=int(substeps), n_steps=n_steps)
+    return status, count, sensed
+
+
+def _result(plant, controller, reference, T, Y, status, W, info, name, bound, sensor, sensed,
+            count) -> SimResult:  # fmt: skip
+    """The SimResult of a finished run: its status (a failed solve of Ĵ is "singular"),
+    what a sensor saw and applied, and the sensor's velocity error."""
     status_name = ig.STATUS[status]
     flag = controller.singular_flag
     if status != ig.OK and flag is not None and W.w[flag] == 1.0:
         status_name = "singular"  # the law's solve failed: Ĵ lost rank
     U_applied, extra = None, {}
-    if sensor is not None:  # what the controller saw and applied, not the ideal law
+    if sensed is not None:  # what the controller saw and applied, not the ideal law
+        U_rec, XM, DXM = sensed
         U_applied = U_rec[:count].copy()
         extra = {"x_measured": XM[:count].copy(), "dx_measured": DXM[:count].copy()}
     if controller.speed_note:
