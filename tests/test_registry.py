@@ -213,3 +213,29 @@ def test_a_broken_plugin_is_one_line_naming_it(tmp_path):
     assert len(lines) == 1 and "Traceback" not in out.stderr
     assert "manipctl.laws:plugin-pd (plugin_laws, from plugin-laws) failed to load" in lines[0]
     assert "ImportError: no such robot driver" in lines[0]
+
+
+def test_threads_that_load_at_once_see_every_law(tmp_path):
+    """The registry fills itself on first use; a thread per built-in scenario loading at once
+    (as reproduce may) all find their law (a fresh process: the registry empty)."""
+    code = textwrap.dedent('''
+        import threading
+        from manipctl.scenarios import builtin_names, load_scenario
+        names = builtin_names()
+        errors, start = [], threading.Barrier(len(names))
+        def load(name):
+            start.wait()
+            try:
+                load_scenario(name)
+            except Exception as exc:
+                errors.append(f"{name}: {exc}")
+        threads = [threading.Thread(target=load, args=(n,)) for n in names]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+        print("errors:", errors)
+    ''')
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert "errors: []" in out.stdout, out.stdout

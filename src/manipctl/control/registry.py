@@ -32,6 +32,7 @@ layer stays below the files layer.
 from __future__ import annotations
 
 import importlib
+import threading
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
@@ -114,6 +115,7 @@ class LawFile:
 
 _REGISTRY: dict[str, LawFile] = {}
 _STATE = {"version": 0, "loaded": False}
+_LOCK = threading.RLock()
 
 
 def law(name: str, required=(), optional=(), fixed=None, sizes=None, keys=None):
@@ -154,24 +156,27 @@ def _load(plugins: bool) -> None:
     """Import the shipped laws (once), and with ``plugins`` the entry points of
     ``manipctl.laws`` (once: scanning the installed distributions takes ~50 ms, so a
     run of a shipped law never does it)."""
-    if not _STATE["loaded"]:
-        _STATE["loaded"] = True
-        for mod in _BUILTIN:
-            importlib.import_module(mod)
-    if not plugins or _STATE.get("plugins"):
+    if _STATE["loaded"] and (not plugins or _STATE.get("plugins")):
         return
-    _STATE["plugins"] = True
-    from importlib.metadata import entry_points
+    with _LOCK:  # threads that load scenarios at once see the registry whole
+        if not _STATE["loaded"]:
+            for mod in _BUILTIN:
+                importlib.import_module(mod)
+            _STATE["loaded"] = True
+        if not plugins or _STATE.get("plugins"):
+            return
+        from importlib.metadata import entry_points
 
-    for ep in entry_points(group=ENTRY_POINTS):
-        try:
-            ep.load()
-        except Exception as exc:  # a broken plugin: one line naming it
-            dist = getattr(ep.dist, "name", None) or "?"
-            raise InputError(
-                f"entry point {ENTRY_POINTS}:{ep.name} ({ep.value}, from {dist}) failed to "
-                f"load: {type(exc).__name__}: {exc}"
-            ) from None
+        for ep in entry_points(group=ENTRY_POINTS):
+            try:
+                ep.load()
+            except Exception as exc:  # a broken plugin: one line naming it
+                dist = getattr(ep.dist, "name", None) or "?"
+                raise InputError(
+                    f"entry point {ENTRY_POINTS}:{ep.name} ({ep.value}, from {dist}) failed "
+                    f"to load: {type(exc).__name__}: {exc}"
+                ) from None
+        _STATE["plugins"] = True
 
 
 def laws(plugins: bool = True) -> dict[str, LawFile]:
