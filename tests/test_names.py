@@ -68,3 +68,11 @@ def test_the_claim_compare_is_now_versus():
     assert new.notices == []
     assert len(old.notices) == 1
     assert old.notices[0].startswith("claims[0].kind: 'compare' is read as 'versus'")
+
+
+@pytest.mark.parametrize("kind", [[], {"a": 1}, 3])
+def test_a_claim_kind_of_the_wrong_type_is_one_line(kind):
+    doc = tomllib.loads(SCENARIO.format(kind="versus"))
+    doc["claims"][0]["kind"] = kind
+    with pytest.raises(ValueError, match=r"^claims\[0\]"):
+        parse_scenario(doc, "a.toml")

@@ -192,7 +192,9 @@ def laws(plugins: bool = True) -> dict[str, LawFile]:
 
 def find(name) -> LawFile | None:
     """The law ``name``: a shipped or registered one, else one of the entry points
-    (loaded only then); None if there is none."""
+    (loaded only then); None if there is none (or ``name`` is not a string)."""
+    if not isinstance(name, str):
+        return None
     _load(False)
     if name not in _REGISTRY:
         _load(True)

@@ -243,7 +243,8 @@ def _claim_kinds(doc: dict, notices: list) -> dict:
         return {}
     out = []
     for i, c in enumerate(claims):
-        new = OLD_KINDS.get(c.get("kind")) if isinstance(c, dict) else None
+        kind = c.get("kind") if isinstance(c, dict) else None
+        new = OLD_KINDS.get(kind) if isinstance(kind, str) else None  # the schema checks the rest
         if new is not None:
             notices.append(
                 f"claims[{i}].kind: {c['kind']!r} is read as {new!r}, the claim's name now "
