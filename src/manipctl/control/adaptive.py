@@ -46,6 +46,7 @@ from .layout import (
     reference,
     reference_starts,
     scalar,
+    sole_state,
     start,
     vec,
 )
@@ -107,10 +108,13 @@ S_KS, S_LAM, S_L = SLOTINE_LI_LAYOUT.gains_index("Ks", "lam", "L")
 SW_DQR, SW_DDQR, SW_S, SW_W = SLOTINE_LI_LAYOUT.work_index("dq_r", "ddq_r", "s", "w")
 R_L = DESIRED_REGRESSOR_LAYOUT.gains_index("L")
 RW_KEY, RW_Y, RW_V, RW_W, RW_TAU = DESIRED_REGRESSOR_LAYOUT.work_index("key", "Y", "v", "w", "tau")
-#: the estimate: each law's one state block (a view of z, and of dz for its rate)
+#: the estimate: each law's one state block (the V monitors take it as a view of z)
 G_PHI = ADAPTIVE_GRAVITY_LAYOUT.state_index("phi_hat")
 S_THETA = SLOTINE_LI_LAYOUT.state_index("theta_hat")
-R_THETA = DESIRED_REGRESSOR_LAYOUT.state_index("theta_hat")
+# ... and the only one: the laws read z and write dz whole (no view on their hot path)
+sole_state(ADAPTIVE_GRAVITY_LAYOUT, "phi_hat")
+sole_state(SLOTINE_LI_LAYOUT, "theta_hat")
+sole_state(DESIRED_REGRESSOR_LAYOUT, "theta_hat")
 
 
 # ---------------------------------------------------------------------------------
@@ -167,7 +171,7 @@ def adaptive_gravity_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz)
 
     With ``desired`` set, Z is evaluated at q_d (Kelly 1993), cached on q_d."""
     n = q.shape[0]
-    phi = vec(z, gains, G_PHI)
+    phi = z  # phi_hat, the sole state block (sole_state above)
     key = vec(work, gains, GW_KEY)
     Z = mat(work, gains, GW_Z, n, phi.shape[0])
     if flag(gains, G_DESIRED):
@@ -180,7 +184,7 @@ def adaptive_gravity_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz)
     else:
         model[kt.GRAVITY_REGRESSOR](q, mp, Z)
     _pd_adaptive(q, dq, ref, gains, Z, phi, vec(work, gains, GW_V), vec(work, gains, GW_W),
-                 vec(work, gains, GW_TAU), u, vec(dz, gains, G_PHI), G_L, False)  # fmt: skip
+                 vec(work, gains, GW_TAU), u, dz, G_L, False)  # fmt: skip
 
 
 @kt.kernel(kt.LYAPUNOV_SIG, uses=("inertia", "damping"), cache=True, error_model="numpy")
@@ -239,7 +243,7 @@ def sliding_at(q, dq, ref, gains, work, i_lam, i_dqr, i_ddqr, i_s):
 def slotine_li_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
     """Eq. 46: u = -Ks s + Y(q, dq, dq_r, ddq_r) theta^; Eq. 47: theta^' = -L Y^T s."""
     n = q.shape[0]
-    theta, dtheta = vec(z, gains, S_THETA), vec(dz, gains, S_THETA)
+    theta, dtheta = z, dz  # theta_hat, the sole state block (sole_state above)
     p = theta.shape[0]
     oKs = start(gains, S_KS)
     w = vec(work, gains, SW_W)
@@ -283,7 +287,7 @@ def desired_regressor_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz
     precomputed reference) skip the regressor."""
     n = q.shape[0]
     k = 3 * n  # the whole reference: Y_d is cached on it
-    theta = vec(z, gains, R_THETA)
+    theta = z  # theta_hat, the sole state block (sole_state above)
     key = vec(work, gains, RW_KEY)
     Y = mat(work, gains, RW_Y, n, theta.shape[0])
     if not _same(ref, key, k):
@@ -292,7 +296,7 @@ def desired_regressor_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz
         for i in range(k):
             key[i] = ref[i]
     _pd_adaptive(q, dq, ref, gains, Y, theta, vec(work, gains, RW_V), vec(work, gains, RW_W),
-                 vec(work, gains, RW_TAU), u, vec(dz, gains, R_THETA), R_L, True)  # fmt: skip
+                 vec(work, gains, RW_TAU), u, dz, R_L, True)  # fmt: skip
 
 
 # ---------------------------------------------------------------------------------

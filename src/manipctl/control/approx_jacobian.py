@@ -55,6 +55,7 @@ from .layout import (
     mat,
     reference_starts,
     scalar,
+    sole_state,
     start,
     vec,
 )
@@ -177,7 +178,7 @@ APPROX_JACOBIAN_LAYOUT = LawLayout(
         "jacobian", "L",
     )
 )  # fmt: skip
-J_PHI = APPROX_JACOBIAN_LAYOUT.state_index("phi_hat")
+sole_state(APPROX_JACOBIAN_LAYOUT, "phi_hat")  # the law reads z and writes dz whole
 (JW_SINGULAR, JW_F, JW_Y, JW_V, JW_W, JW_TAU, JW_RHS, JW_SOL, JW_JH, JW_A, JW_Z) = (
     APPROX_JACOBIAN_LAYOUT.work_index(
         "singular", "f", "y", "v", "w", "tau", "rhs", "sol", "Jh", "A", "Z"
@@ -195,7 +196,7 @@ def approx_jacobian_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
     and work: APPROX_JACOBIAN_LAYOUT)."""
     n = q.shape[0]
     m = x.shape[0]
-    phi = vec(z, gains, J_PHI)  # the gravity estimate (empty without adaptive gravity)
+    phi = z  # phi_hat, the sole state block (empty without adaptive gravity)
     p = phi.shape[0]
     # the variant (module docstring) and its gains
     joint, adaptive = flag(gains, J_JOINT), flag(gains, J_ADAPTIVE)
@@ -257,7 +258,7 @@ def approx_jacobian_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
         v[k] = dq[k] + alpha * y[k]
     _times(Z, v, w, True)
     _minus_L_times(gains, J_L, w, tau)  # Eq. 71 / 76
-    _project(phi, tau, gains, J_L, vec(dz, gains, J_PHI))
+    _project(phi, tau, gains, J_L, dz)
 
 
 @dataclass(frozen=True)

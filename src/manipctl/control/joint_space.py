@@ -10,7 +10,17 @@ import numpy as np
 
 from .. import kernel_types as kt
 from .base import Controller, half_quadratic, kinetic, positive_scalar
-from .layout import Block, LawLayout, integer, reference, reference_starts, scalar, start, vec
+from .layout import (
+    Block,
+    LawLayout,
+    integer,
+    reference,
+    reference_starts,
+    scalar,
+    sole_state,
+    start,
+    vec,
+)
 from .registry import law
 from .saturation import Saturation, saturate
 
@@ -28,7 +38,7 @@ PID_LAYOUT = LawLayout(
     state=[Block("integral", ("n",))],  # the integral of q~ (or of s(q~))
 )
 I_KP, I_KI, I_KV, I_SAT, I_LEVEL = PID_LAYOUT.gains_index("Kp", "Ki", "Kv", "saturation", "level")
-I_INTEGRAL = PID_LAYOUT.state_index("integral")
+sole_state(PID_LAYOUT, "integral")  # the law reads z and writes dz whole
 
 
 @kt.jit(cache=True, inline="always")
@@ -70,7 +80,7 @@ def _pid(q, dq, z, ref, gains, model, mp, u, dz, with_gravity):
     kind = integer(gains, I_SAT)
     level = scalar(gains, I_LEVEL)
     Ki = vec(gains, gains, I_KI)
-    integral, d_integral = vec(z, gains, I_INTEGRAL), vec(dz, gains, I_INTEGRAL)
+    integral, d_integral = z, dz  # the sole state block (sole_state above)
     rp, _, _ = reference_starts(n)
     if with_gravity:
         model[kt.GRAVITY](q, mp, u)

@@ -188,6 +188,15 @@ class LawLayout:
         return rows + [("state", b.name, b.resolved_shape(dims), b.kind) for b in self.state]
 
 
+def sole_state(layout: LawLayout, name: str) -> None:
+    """Check, where a law's layout is declared, that ``name`` is its only state block:
+    its kernels then read z (and write dz) whole, which costs no view on the hot path
+    (two views cost 10-20 % of a 280 ns law)."""
+    names = [b.name for b in layout.state]
+    if names != [name]:
+        raise ValueError(f"sole_state: expected the one state block {name!r}, got {names}")
+
+
 # --- the kernels' side -----------------------------------------------------------
 @kt.jit(cache=True, inline="always")
 def vec(buf, gains, i):
