@@ -3,16 +3,6 @@
 Importing it warns once and forwards every name; it will be removed in a later release.
 """
 
-import warnings
+from ._renamed import renamed
 
-from . import schemas as _new
-
-warnings.warn(
-    "manipctl.formats is now manipctl.schemas (the old name will be removed in a later release)",
-    DeprecationWarning,
-    stacklevel=2,
-)
-
-
-def __getattr__(name: str):
-    return getattr(_new, name)
+__getattr__ = renamed("formats", "schemas")

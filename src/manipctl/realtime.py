@@ -186,8 +186,7 @@ class StepController:
         parts = {"settings": lay, "buffer": np.zeros(STEP_LAYOUT.work_size(dims)),
                  "gains": controller.gains, "model": controller.model.kernel_params(),
                  "reference": np.ravel(reference.params)}  # fmt: skip
-        sizes = {"nl": lay.size, "nb": parts["buffer"].size, "ng": controller.gains.size,
-                 "nm": parts["model"].size, "nr": parts["reference"].size}  # fmt: skip
+        sizes = {b.shape[0]: parts[b.name].size for b in STATE_LAYOUT.gains}  # nl, nb, ...
         #: the step kernel's one argument; the pieces below are views into it
         self._state = STATE_LAYOUT.pack(sizes, **parts)
         views = STATE_LAYOUT.unpack(self._state, sizes)

@@ -18,24 +18,19 @@ import math
 import numpy as np
 
 from .. import kernel_types as kt
+from ..control.layout import Block, LawLayout
 from ..errors import InputError
 from .base import KernelRobot, delegated, frozen
 from .two_link import TwoLinkArm
 
 #: the camera block (Camera.pack), appended to the arm's parameters after its n link
-#: lengths: [..., L_1..L_n, camera, n]; its fields in order, with their sizes
-CAMERA_FIELDS = (("f", 1), ("u0", 1), ("v0", 1), ("R", 9), ("t", 3))  # R row-major (3, 3)
-
-
-def _starts(fields) -> dict:
-    out, o = {}, 0
-    for name, size in fields:
-        out[name], o = o, o + size
-    return out
-
-
-CAM_F, CAM_U0, CAM_V0, CAM_R, CAM_T = _starts(CAMERA_FIELDS).values()
-N_CAM = sum(size for _, size in CAMERA_FIELDS)
+#: lengths: [..., L_1..L_n, camera, n]; its fields in order (R row-major)
+CAMERA_LAYOUT = LawLayout(
+    work=[Block("f"), Block("u0"), Block("v0"), Block("R", (3, 3)), Block("t", (3,))]
+)
+_CAMERA_SPANS = CAMERA_LAYOUT.offsets({})[1]  # name -> (start, stop) in the block
+CAM_F, CAM_U0, CAM_V0, CAM_R, CAM_T = (start for start, _ in _CAMERA_SPANS.values())
+N_CAM = CAMERA_LAYOUT.work_size({})
 
 
 @kt.jit(cache=True, inline="always")
@@ -159,9 +154,12 @@ class Camera:
 
 
     def pack(self) -> np.ndarray:
-        """The camera block of a VisualArm's params, in the order of CAMERA_FIELDS."""
-        fields = {"f": [self.f], "u0": [self.u0], "v0": [self.v0], "R": self.R.ravel(), "t": self.t}
-        return np.concatenate([fields[k] for k, _ in CAMERA_FIELDS])
+        """The camera block of a VisualArm's params (CAMERA_LAYOUT)."""
+        fields = {"f": self.f, "u0": self.u0, "v0": self.v0, "R": self.R.ravel(), "t": self.t}
+        out = np.empty(N_CAM)
+        for name, (a, b) in _CAMERA_SPANS.items():
+            out[a:b] = fields[name]
+        return out
 
     def theta_z(self, lengths) -> np.ndarray:
         """theta_z (2n + 1,) of Eq. 99 for link lengths (n,) m."""
