@@ -363,7 +363,7 @@ def _select_columns(p, n, Yf, Y):
             for c in range(Yf.shape[1]):
                 Y[i, c] = Yf[i, c]
     else:
-        o = HDR + STRIDE * n + n
+        o = HDR + STRIDE * n + 4 * n + 4  # after the core (chain.core_size)
         for c in range(int(p[NBASE])):
             src = int(p[o + c])
             for i in range(Yf.shape[0]):

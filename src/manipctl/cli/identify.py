@@ -73,6 +73,11 @@ def add(sub) -> None:
            help="low-pass cut-off in Hz (default 10)")  # fmt: skip
     i.add_argument("--no-consistent", action="store_true",
                    help="skip the physically consistent estimate")
+    i.add_argument("--friction", choices=("viscous", "coulomb"), default="viscous",
+                   help="the joint friction identified: viscous Fv dq (the default), or coulomb: "
+                   "also Fc tanh(dq / v_s), v_s = 0.05 rad/s")  # fmt: skip
+    i.add_argument("--armature", action="store_true",
+                   help="also identify each joint's rotor inertia (added to M's diagonal)")
     i.add_argument("--out", metavar="DIR", help="write identified.json, report.md and a figure")
 
 
@@ -119,7 +124,8 @@ def run_identify(args) -> int:
     robot = robot_from_args(args)
     val = Recording.load(args.validate) if args.validate else None
     res = identify(data, robot, cutoff_hz=args.cutoff, consistent=not args.no_consistent,
-                   validation=val, holdout=0.0 if val is not None else args.holdout)  # fmt: skip
+                   validation=val, holdout=0.0 if val is not None else args.holdout,
+                   friction=args.friction, armature=args.armature)  # fmt: skip
     good = int(np.sum(res.rel_std < 0.01))
     console.print(
         f"{args.robot}: {len(res.beta)} base parameters from {res.samples} samples "
@@ -159,6 +165,18 @@ def write_report(res, d: Path) -> None:
     cons = res.beta_consistent if res.beta_consistent is not None else [float("nan")] * len(res.beta)
     for nm, b, s, r, c in zip(res.names, res.beta, res.std, res.rel_std, cons, strict=True):
         lines.append(f"| {nm} | {b:.6g} | {s:.3g} | {100 * r:.3g} % | {c:.6g} |")
+    kinds = [k for k in ("viscous", "coulomb", "armature") if any(k in row or f"{k}_consistent" in row
+                                                                  for row in res.friction_table())]  # fmt: skip
+    units = {"viscous": "N m s/rad", "coulomb": "N m", "armature": "kg m^2"}
+    lines += ["", "## Joint friction", "",
+              "| joint | " + " | ".join(f"{k} ({units[k]}) | std | consistent" for k in kinds) + " |",
+              "|---|" + "---|---|---|" * len(kinds)]  # fmt: skip
+    for row in res.friction_table():
+        cells = []
+        for k in kinds:
+            cells += [f"{row[k]:.5g}" if k in row else "(combined)", f"{row[k + '_std']:.2g}" if k in row else "",
+                      f"{row[k + '_consistent']:.5g}" if k + "_consistent" in row else ""]  # fmt: skip
+        lines.append(f"| {row['joint']} | " + " | ".join(cells) + " |")
     if res.validation:
         import matplotlib
 

@@ -58,9 +58,26 @@ class Identification:
     validation: dict | None = None
     validation_series: dict = field(default_factory=dict)
 
+    @property
+    def columns(self) -> np.ndarray:
+        """(p,) where the standard parameters (phi) sit in the full row of 13 n: the
+        11 n, then the Coulomb (11 n + j) and rotor (12 n + j) columns identified."""
+        return self.robot._columns(self.friction == "coulomb", self.armature)
+
+    @property
+    def friction(self) -> str:
+        return self.settings.get("friction", "viscous")
+
+    @property
+    def armature(self) -> bool:
+        return bool(self.settings.get("armature", False))
+
+    def _standard_robot(self):
+        return self.robot.parametrized("standard", friction=self.friction == "coulomb", armature=self.armature)
+
     def base_regressor(self, q, dq, ddq) -> np.ndarray:
         """The base regressor stacked at N samples: (N n, p_b)."""
-        return stacked_regressor(self.robot.parametrized("standard"), q, dq, ddq)[:, self.independent]
+        return stacked_regressor(self._standard_robot(), q, dq, ddq)[:, self.independent]
 
     def predict(self, q, dq, ddq, consistent: bool = False) -> np.ndarray:
         """Torque (N, n) N m that the estimate predicts at the samples."""
@@ -72,7 +89,7 @@ class Identification:
         kernel: M, C, g, the regressor and the parameters the laws adapt)."""
         if self.phi is None:
             raise InputError("identification: no physically consistent estimate (consistent=False)")
-        return self.robot.replace_standard_params(self.phi)
+        return self.robot.replace_standard_params(self.phi, self.columns)
 
     def summary(self) -> dict:
         out = {
@@ -93,9 +110,35 @@ class Identification:
         }
         if self.phi is not None:
             out["standard_consistent"] = self.phi.tolist()
+            out["standard_columns"] = self.columns.tolist()
+        out["friction"] = self.friction_table()
         if self.validation is not None:
             out["validation"] = self.validation
         return out
+
+    def friction_table(self) -> list:
+        """Per joint: the viscous Fv (N m s/rad), and with ``friction="coulomb"`` the
+        Coulomb Fc (N m), with ``armature`` the rotor inertia (kg m^2), each with its
+        standard deviation where the base parameter is that column alone (else only
+        the consistent value), and the consistent estimate."""
+        n = self.robot.n
+        cols = self.columns
+        kinds = [("viscous", 10 * n)] + ([("coulomb", 11 * n)] if self.friction == "coulomb" else []) \
+            + ([("armature", 12 * n)] if self.armature else [])  # fmt: skip
+        rows = []
+        for j, joint in enumerate(self.robot.joint_names):
+            row = {"joint": joint}
+            for kind, start in kinds:
+                c = int(np.flatnonzero(cols == start + j)[0])  # its column among the standard ones
+                used = np.abs(self.K) > 1e-9
+                alone = np.flatnonzero(used[:, c] & (used.sum(axis=1) == 1))
+                if alone.size:
+                    b = int(alone[0])
+                    row[kind], row[f"{kind}_std"] = float(self.beta[b] / self.K[b, c]), float(self.std[b])
+                if self.phi is not None:
+                    row[f"{kind}_consistent"] = float(self.phi[c])
+            rows.append(row)
+        return rows
 
     def save(self, directory) -> Path:
         """Write ``identified.json`` (everything :func:`load_identified` needs)."""
@@ -108,9 +151,11 @@ class Identification:
         return d
 
 
-def _standard_names(robot) -> list[str]:
+def _standard_names(robot, friction: bool = False, armature: bool = False) -> list[str]:
     names = [f"{j}.{s}" for j in robot.joint_names for s in STANDARD_NAMES]
-    return names + [f"{j}.damping" for j in robot.joint_names]
+    names += [f"{j}.damping" for j in robot.joint_names]
+    names += [f"{j}.coulomb" for j in robot.joint_names] if friction else []
+    return names + ([f"{j}.armature" for j in robot.joint_names] if armature else [])
 
 
 def derivatives(rec: Recording, cutoff_hz: float = 10.0, order: int = 4):
@@ -167,6 +212,8 @@ def identify(
     validation=None,
     holdout: float = 0.0,
     prior=None,
+    friction: str = "viscous",
+    armature: bool = False,
 ) -> Identification:
     """Identify ``robot``'s base parameters from ``data`` (a Recording, or a path to
     a CSV or a saved run).
@@ -187,7 +234,11 @@ def identify(
     holdout : a fraction in [0, 0.5): the last part of ``data`` kept out of the fit
         and validated on instead (when no ``validation`` is given)
     prior : (11 n,) standard parameters that start (and weakly regularize) the
-        consistent fit; default one 1 kg body with 0.01 kg m^2 per link
+        consistent fit (with the friction, (p,) in the order of
+        ``Identification.columns``); default one 1 kg body with 0.01 kg m^2 per link
+    friction : "viscous" (each joint's Fv dq, the default) or "coulomb" (also its
+        Fc tanh(dq / v_s), v_s the robot's: ``robot.friction["v_s"]``)
+    armature : also each joint's rotor inertia (its column ddq_j)
     """
     from ..robots.urdf import UrdfRobot
 
@@ -198,6 +249,11 @@ def identify(
         raise InputError(
             f"robot: {robot!r} has {robot.n} joints, the data {rec.source} has {rec.n} (q1..q{rec.n})"
         )
+    if friction not in ("viscous", "coulomb"):
+        raise InputError(f"friction: expected 'viscous' or 'coulomb', got {friction!r}")
+    if not isinstance(armature, (bool, np.bool_)):
+        raise InputError(f"armature: expected true or false, got {armature!r}")
+    coulomb = friction == "coulomb"
     if not (isinstance(holdout, (int, float)) and 0 <= holdout < 0.5):
         raise InputError(f"holdout: expected a fraction in [0, 0.5), got {holdout!r}")
     cutoff_hz = number("cutoff_hz", cutoff_hz, "a frequency in Hz")
@@ -214,8 +270,8 @@ def identify(
         validation = rec.part(slice(cut, None), source=f"{rec.source} (its last "
                               f"{100 * holdout:g} %, held out of the fit)")  # fmt: skip
         rec = rec.part(slice(0, cut))
-    full = robot.parametrized("standard")
-    base = full.base_parameters()
+    full = robot.parametrized("standard", friction=coulomb, armature=armature)
+    base = robot.base_parameters(friction=coulomb, armature=armature)
     k = decimate if decimate is not None else max(1, int(round(1.0 / (2 * cutoff_hz * rec.dt))))
     _, q, dq, ddq, u = _prepared(rec, cutoff_hz, order, trim, k)
     N, n = q.shape
@@ -237,37 +293,41 @@ def identify(
     Rinv = np.linalg.inv(R)
     std = np.sqrt(s2 * np.sum(Rinv**2, axis=1))
     sv = np.linalg.svd(Ww, compute_uv=False)
-    names = [_standard_names(robot)[i] for i in base.independent]
+    names = [_standard_names(robot, coulomb, armature)[i] for i in base.independent]
     out = Identification(
         robot=robot, K=base.K, independent=base.independent, names=names, beta=beta, std=std,
         rel_std=std / np.maximum(np.abs(beta), 1e-300), cond=float(sv[0] / sv[-1]), sigma=sigma,
         phi=None, beta_consistent=None, samples=N,
         settings={"cutoff_hz": cutoff_hz, "order": order, "trim_s": trim, "decimate": k,
-                  "source": rec.source, "robot_spec": robot.spec},
+                  "source": rec.source, "robot_spec": robot.spec, "friction": friction,
+                  "armature": bool(armature)},
     )  # fmt: skip
     if consistent:
-        out.phi = _consistent(R / math.sqrt(s2), beta, base.K, n, prior)
+        out.phi = _consistent(R / math.sqrt(s2), beta, base.K, n, prior, base.K.shape[1])
         out.beta_consistent = base.K @ out.phi
     if validation is not None:
         out.validation = validate(out, validation, cutoff_hz=cutoff_hz, order=order, trim=trim)
     return out
 
 
-def _consistent(A, beta, K, n, prior):
-    """Standard parameters phi, every body's pseudo-inertia positive definite,
-    minimizing |A (K phi - beta)|^2 (the weighted data residual, to a constant)
-    plus a weak pull toward ``prior``."""
+def _consistent(A, beta, K, n, prior, p=None):
+    """Standard parameters phi (p: 10 per body, then p - 10 n friction or rotor
+    entries, each >= 0), every body's pseudo-inertia positive definite, minimizing
+    |A (K phi - beta)|^2 (the weighted data residual, to a constant) plus a weak
+    pull toward ``prior``."""
     import scipy.optimize
 
+    p = 11 * n if p is None else p
     if prior is None:
         prior = np.concatenate([np.tile([1.0, 0, 0, 0, 0.01, 0, 0.01, 0, 0, 0.01], n),
-                                np.zeros(n)])  # fmt: skip
+                                np.zeros(p - 10 * n)])  # fmt: skip
     prior = np.asarray(prior, dtype=float)
-    if prior.shape != (11 * n,) or not physically_consistent(prior, n):
-        raise InputError(f"prior: expected {11 * n} standard parameters of physical bodies")
+    if prior.shape != (p,) or not physically_consistent(prior, n) or np.any(prior[10 * n :] < 0):
+        raise InputError(f"prior: expected {p} standard parameters of physical bodies "
+                         "(the friction entries >= 0)")  # fmt: skip
     xi0 = np.concatenate([np.concatenate([_chol_params(_pseudo_inertia(prior[10 * j : 10 * j + 10]))
                                           for j in range(n)]),
-                          np.sqrt(np.maximum(prior[10 * n :], 0.0))])  # fmt: skip
+                          np.sqrt(np.maximum(prior[10 * n :], 1e-2))])  # fmt: skip (a zero start would stay)
     lam = 1e-6 * np.linalg.norm(A, 2)  # regularization: only the unidentifiable directions feel it
 
     def phi_of(xi):
@@ -275,7 +335,7 @@ def _consistent(A, beta, K, n, prior):
         return np.concatenate(links + [xi[10 * n :] ** 2])
 
     def jac_phi(xi):
-        D = np.zeros((11 * n, 11 * n))
+        D = np.zeros((p, p))
         for j in range(n):
             D[10 * j : 10 * j + 10, 10 * j : 10 * j + 10] = _phi_link_jacobian(xi[10 * j : 10 * j + 10])
         D[10 * n :, 10 * n :] = np.diag(2 * xi[10 * n :])
@@ -337,6 +397,7 @@ def load_identified(directory, robot=None):
 
     doc = readers.read_json(path, "identified parameters")
     values = readers.field(doc, "standard_consistent", list, path, "a list of numbers")
+    columns = doc.get("standard_columns")  # absent before friction: the standard 11 n
     try:
         phi = np.asarray(values, dtype=float)
     except (TypeError, ValueError):
@@ -350,6 +411,17 @@ def load_identified(directory, robot=None):
         if not isinstance(spec, dict):
             raise InputError(f"{path}: robot_spec: expected an object, got {type(spec).__name__}")
         robot = UrdfRobot.from_spec(spec)
-    if phi.shape != (11 * robot.n,):
+    if columns is not None:
+        try:
+            columns = np.asarray(columns, dtype=int)
+        except (TypeError, ValueError):
+            raise InputError(f"{path}: standard_columns: expected a list of integers") from None
+        if columns.shape != phi.shape:
+            raise InputError(f"{path}: standard_columns: expected {phi.size} integers, one per entry "
+                             "of standard_consistent")  # fmt: skip
+    elif phi.shape != (11 * robot.n,):
         raise InputError(f"{path}: standard_consistent: expected {11 * robot.n} numbers for {robot!r}")
-    return robot.replace_standard_params(phi)
+    try:
+        return robot.replace_standard_params(phi, columns)
+    except InputError as exc:
+        raise InputError(f"{path}: standard_consistent: {exc}") from None

@@ -156,7 +156,8 @@ def simulate_experiment(
 ) -> tuple[Recording, Recording]:
     """An identification experiment in simulation: the true ``robot`` tracks
     ``trajectory`` (a FourierTrajectory or a Reference) under Slotine-Li with its
-    exact model (so it tracks from the trajectory's start), sampled at ``rate_hz``.
+    exact model (so it tracks from the trajectory's start; with the arm's Coulomb and
+    rotor columns where it has them), sampled at ``rate_hz``.
 
     Returns (measured, exact): ``measured`` has Gaussian torque noise of
     ``torque_noise`` times each joint's RMS torque and encoder quantization of
@@ -172,7 +173,12 @@ def simulate_experiment(
     n = robot.n
     # gains scaled by the arm's own inertia: about 20 rad/s of bandwidth on every joint
     Ks = 20.0 * np.diag(robot.inertia(r0[:n]))
-    ctrl = SlotineLi(robot, Ks=np.diag(Ks), lam=20.0, L=1e-6, theta_hat0=robot.dynamic_params)
+    model = robot
+    fr = robot.friction if robot.has("friction") else None  # a URDF arm's Coulomb and rotor columns
+    if fr is not None and (np.any(fr["coulomb"] > 0) or np.any(fr["armature"] > 0)):
+        model = robot.parametrized("standard", friction=bool(np.any(fr["coulomb"] > 0)),
+                                   armature=bool(np.any(fr["armature"] > 0)))  # fmt: skip
+    ctrl = SlotineLi(model, Ks=np.diag(Ks), lam=20.0, L=1e-6, theta_hat0=model.dynamic_params)
     # continuous control (adaptive steps), sampled at rate_hz: u(t_k) is the torque at
     # t_k itself; a zero-order hold would lag the recorded torque by half a sample
     res = simulate(robot, ctrl, ref, q0=r0[:n], dq0=r0[n : 2 * n], t_final=t_final,

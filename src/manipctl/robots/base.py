@@ -43,7 +43,8 @@ class Robot(Protocol):
     def kinematic_regressor_dot(self, q, dq, v) -> np.ndarray: ...  # -> (m, p_k)
     def forward_dynamics(self, q, dq, u) -> np.ndarray: ...  # -> ddq (n,) rad/s^2
     def inverse_dynamics(self, q, dq, ddq) -> np.ndarray: ...  # -> u (n,) N m
-    def bias(self, q, dq) -> np.ndarray: ...  # -> C dq + D dq + g (n,) N m
+    def bias(self, q, dq) -> np.ndarray: ...  # -> C dq + D dq + g (+ dry friction) (n,) N m
+    def joint_friction(self, dq) -> np.ndarray: ...  # -> the dry friction (n,) N m
     def regressor_products(self, q, dq, dq_r, ddq_r, theta, s) -> tuple: ...  # Y theta, Y^T s
     def estimated_jacobian(self, q, dq, theta_k, dtheta_k) -> tuple: ...  # Ĵ, dĴ/dt
 
@@ -67,6 +68,8 @@ CAPABILITIES = {
     "depth": "the camera depth of the tip (depth(q))",
     "joint_limits": "joint_limits() -> (lower (n,), upper (n,)) rad",
     "velocity_limits": "velocity_limits() -> (n,) rad/s",
+    "friction": "joint friction and rotor inertia: friction (a dict of (n,) arrays), "
+    "with_friction(...), the Coulomb and rotor columns of parametrized(..., friction=, armature=)",
 }
 
 
@@ -198,13 +201,21 @@ class KernelRobot:
         )  # fmt: skip
         return tau, w
 
+    def joint_friction(self, dq) -> np.ndarray:
+        """(n,) N m: the dry (Coulomb, Stribeck) friction at dq; none on this robot
+        (:meth:`manipctl.robots.urdf.UrdfRobot.with_friction` gives an arm some)."""
+        _vec("dq", dq, self.n)
+        return np.zeros(self.n)
+
     def inverse_dynamics(self, q, dq, ddq) -> np.ndarray:
-        """Torque u (n,) N m that produces ddq (n,) rad/s^2 at (q, dq), Eq. 3."""
+        """Torque u (n,) N m that produces ddq (n,) rad/s^2 at (q, dq), Eq. 3 (with
+        the rotor inertia in M and the dry friction of :meth:`joint_friction`)."""
         q = _vec("q", q, self.n)
         dq = _vec("dq", dq, self.n)
         ddq = _vec("ddq", ddq, self.n)
         return (
             self.inertia(q) @ ddq + (self.coriolis(q, dq) + self.damping(q)) @ dq + self.gravity(q)
+            + self.joint_friction(dq)
         )
 
     # -- kinematics -------------------------------------------------------------

@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import InputError
+from ..errors import InputError, number
 from . import chain
 from .base import KernelRobot, frozen
 
@@ -95,6 +95,14 @@ class BaseParameters:
     tolerance: float
     samples: int
     singular_values: np.ndarray
+    #: (p,) where Y's columns sit in the full row of 13 n (10 per body, then Fv, Fc
+    #: and Ia per joint): the standard 11 n, then the Coulomb and rotor columns asked for
+    columns: np.ndarray | None = None
+
+    @property
+    def full_independent(self) -> np.ndarray:
+        """The kept columns as indices into the full row (what the kernels read)."""
+        return self.independent if self.columns is None else self.columns[self.independent]
 
 
 @contextlib.contextmanager
@@ -158,12 +166,13 @@ def _param_index(field: str, j: int, n: int) -> int:
 class UrdfRobot(KernelRobot):
     """A Robot from a URDF. Use :meth:`from_urdf` or :meth:`from_example`."""
 
-    capabilities = frozenset({"joint_limits", "velocity_limits"})
+    capabilities = frozenset({"joint_limits", "velocity_limits", "friction"})
 
     def __init__(self, params: np.ndarray, n: int, m: int, names: tuple, info: dict):
         self.params = params = frozen(params)
         self.n, self.m = n, m
         self.p_d = 11 * n if params[chain.REGMODE] == 0 else int(params[chain.NBASE])
+        self._base = None  # BaseParameters where the regressor's columns are the base ones
         self.p_k = 3 * (n + 1)
         self.p_g = 4 * n
         self.kernels = chain.KERNELS
@@ -185,6 +194,8 @@ class UrdfRobot(KernelRobot):
 
         task : "position" (m = 3) or two world axes such as "xz" (a planar arm, m = 2).
         damping : None (the URDF's <dynamics damping>), a number, or (n,) N m s/rad.
+            The URDF's ``<dynamics friction>`` is each joint's Coulomb level (N m);
+            :meth:`with_friction` sets any friction and the rotor inertia.
         gravity : (3,) m/s^2, the world gravity vector.
         lock : joint names to fix at 0 (e.g. gripper fingers).
         """
@@ -357,8 +368,11 @@ class UrdfRobot(KernelRobot):
             d = np.broadcast_to(np.asarray(damping, dtype=float), (n,)).copy()
         if d.shape != (n,) or not np.all(np.isfinite(d)) or np.any(d < 0):
             raise UrdfError(f"damping: expected {n} non-negative numbers (N m s/rad)")
+        fc = np.asarray(model.friction, dtype=float).reshape(-1)
+        if fc.shape != (n,) or not np.all(np.isfinite(fc)) or np.any(fc < 0):
+            raise UrdfError(f"urdf: <dynamics friction>: expected {n} non-negative numbers (N m)")
         g = np.asarray(gravity, dtype=float).reshape(3)
-        p = np.zeros(chain.HDR + chain.STRIDE * n + n)  # the rest: chain.finish
+        p = np.zeros(chain.core_size(n))  # the rest: chain.finish
         p[chain.N] = n
         p[chain.TASK] = mode
         p[chain.AX0] = ax0
@@ -380,7 +394,10 @@ class UrdfRobot(KernelRobot):
             p[o + chain.J_COM : o + chain.J_COM + 3] = inert.lever
             I = np.asarray(inert.inertia)
             p[o + chain.J_INERTIA : o + chain.J_INERTIA + 6] = chain.inertia_six(I)
-        p[chain.HDR + chain.STRIDE * n :] = d
+        p[chain.friction_at(n, chain.F_VISCOUS) :][:n] = d
+        p[chain.friction_at(n, chain.F_COULOMB) :][:n] = fc
+        p[chain.friction_settings(n) + chain.F_VS] = chain.V_S
+        p[chain.friction_settings(n) + chain.F_VST] = chain.V_STRIBECK
         _check_bodies(model, names)
         p = chain.finish(p, n)
         robot = cls(p, n, m, names, {"source": source, "tip": tip, "task": task})
@@ -404,13 +421,28 @@ class UrdfRobot(KernelRobot):
 
     # -- parameters -------------------------------------------------------------
     def _core(self) -> np.ndarray:
-        """A copy of the header, the joints and the damping (chain.finish adds the rest)."""
-        return np.array(self.params[: chain.HDR + chain.STRIDE * self.n + self.n])
+        """A copy of the header, the joints and the friction (chain.finish adds the rest)."""
+        return np.array(self.params[: chain.core_size(self.n)])
 
     def _independent(self) -> np.ndarray:
-        """The base columns (empty for the standard parameters)."""
-        o = chain.HDR + chain.STRIDE * self.n + self.n
+        """The regressor's columns in the full row (empty for the standard 11 n)."""
+        o = chain.core_size(self.n)
         return np.array(self.params[o : o + int(self.params[chain.NBASE])])
+
+    def _theta_full(self) -> np.ndarray:
+        """(13 n,) the plant's theta: 10 per body, then Fv, Fc and Ia per joint."""
+        o = int(self.params[chain.THETA])
+        return np.array(self.params[o : o + chain.NTH * self.n])
+
+    def _carry(self, r: UrdfRobot) -> UrdfRobot:
+        """r with this arm's structure: the Pinocchio model, capabilities, the base
+        parameters and the planar lengths."""
+        r._pin_model = self._pin_model
+        r.capabilities = self.capabilities
+        r._base = self._base
+        if "_lengths" in self.__dict__:
+            r._lengths = self._lengths
+        return r
 
     def _joint(self, j):
         o = chain.HDR + chain.STRIDE * j
@@ -425,10 +457,74 @@ class UrdfRobot(KernelRobot):
 
     @property
     def dynamic_params(self) -> np.ndarray:
-        theta = self.standard_params
+        """The regressor's parameters: the standard 11 n, those with the Coulomb (and
+        rotor) columns, or the base parameters K theta."""
         if self.params[chain.REGMODE] == 0:
-            return theta
-        return self._base.K @ theta
+            return self.standard_params
+        full = self._theta_full()
+        if self._base is None:  # standard columns with friction: a selection
+            return full[self._independent().astype(int)]
+        cols = self._base.columns
+        return self._base.K @ (full[:11 * self.n] if cols is None else full[cols])
+
+    # -- friction and rotor inertia ---------------------------------------------
+    @property
+    def friction(self) -> dict:
+        """Each joint's friction, tau_f = Fv dq + (Fc + Fs exp(-(dq/v_st)^2)) tanh(dq/v_s),
+        and rotor inertia: ``viscous`` Fv (n,) N m s/rad, ``coulomb`` Fc (n,) N m,
+        ``stribeck`` Fs (n,) N m (the breakaway torque is Fc + Fs), ``armature`` Ia (n,)
+        kg m^2 (added to M's diagonal), ``v_s`` and ``v_stribeck`` rad/s."""
+        n, p = self.n, self.params
+        f = {k: np.array(p[chain.friction_at(n, i) :][:n]) for k, i in
+             (("viscous", chain.F_VISCOUS), ("coulomb", chain.F_COULOMB),
+              ("armature", chain.F_ARMATURE), ("stribeck", chain.F_STRIBECK))}  # fmt: skip
+        s = chain.friction_settings(n)
+        return f | {"v_s": float(p[s + chain.F_VS]), "v_stribeck": float(p[s + chain.F_VST])}
+
+    def joint_friction(self, dq) -> np.ndarray:
+        """(n,) N m: the dry part of the friction, (Fc + Fs exp(-(dq/v_st)^2)) tanh(dq/v_s)
+        (the viscous part is ``damping(q) @ dq``)."""
+        f = self.friction
+        dq = np.asarray(dq, dtype=float)
+        if dq.shape != (self.n,):
+            raise InputError(f"dq: expected shape ({self.n},), got {dq.shape}")
+        level = f["coulomb"] + f["stribeck"] * np.exp(-((dq / f["v_stribeck"]) ** 2))
+        return level * np.tanh(dq / f["v_s"])
+
+    def with_friction(self, *, coulomb=None, viscous=None, armature=None, stribeck=None,
+                      v_s=None, v_stribeck=None) -> UrdfRobot:  # fmt: skip
+        """A copy with other friction or rotor inertia: each a number (every joint) or
+        (n,); what is not given stays. ``coulomb`` Fc N m, ``viscous`` Fv N m s/rad,
+        ``armature`` kg m^2 (reflected rotor inertia, MJCF's ``armature``),
+        ``stribeck`` Fs N m (the breakaway excess), ``v_s`` the smoothing velocity of
+        the sign (rad/s, default 0.05), ``v_stribeck`` rad/s (default 0.1). The
+        simulator, every mode, the batch, ``inverse_dynamics`` and the regressor's
+        Coulomb and rotor columns (:meth:`parametrized`) follow."""
+        n = self.n
+        p = self._core()
+        for key, value, field in (("coulomb", coulomb, chain.F_COULOMB), ("viscous", viscous, chain.F_VISCOUS),
+                                  ("armature", armature, chain.F_ARMATURE),
+                                  ("stribeck", stribeck, chain.F_STRIBECK)):  # fmt: skip
+            if value is None:
+                continue
+            try:
+                v = np.broadcast_to(np.asarray(value, dtype=float), (n,)).copy()
+            except (TypeError, ValueError):
+                raise InputError(f"friction.{key}: expected a number or {n} numbers, got {value!r}") from None
+            bad = ~np.isfinite(v) | (v < 0)
+            if bad.any():
+                j = int(np.argmax(bad))
+                raise InputError(f"friction.{key}: expected values >= 0, got {v[j]:g} at joint {j + 1}")
+            p[chain.friction_at(n, field) :][:n] = v
+        s = chain.friction_settings(n)
+        for key, value, k in (("v_s", v_s, chain.F_VS), ("v_stribeck", v_stribeck, chain.F_VST)):
+            if value is None:
+                continue
+            v = number(f"friction.{key}", value, "a velocity in rad/s")
+            if not v > 0:
+                raise InputError(f"friction.{key}: expected a velocity > 0 rad/s, got {v:g}")
+            p[s + k] = v
+        return self._rebuilt(p)
 
     @property
     def kinematic_params(self) -> np.ndarray:
@@ -451,15 +547,25 @@ class UrdfRobot(KernelRobot):
         v = np.asarray(self._pin_model.velocityLimit, dtype=float)
         return np.where(v > 0, v, np.inf)
 
-    def replace_standard_params(self, theta) -> UrdfRobot:
+    def replace_standard_params(self, theta, columns=None) -> UrdfRobot:
         """A copy whose bodies and damping are the standard parameters ``theta``
         (11 n: per body m, m c, I about the joint origin; then the damping), e.g. an
-        identified estimate. Every mass must be positive and every inertia about the
-        centre of mass positive definite (a physical body); the kernels, the
-        regressor and ``dynamic_params`` all follow."""
+        identified estimate; ``columns`` (indices into the full 13 n row, default the
+        first len(theta)) places further entries: 11 n + j is joint j's Coulomb level,
+        12 n + j its rotor inertia. Every mass must be positive and every inertia
+        about the centre of mass positive definite (a physical body), the friction
+        >= 0; the kernels, the regressor and ``dynamic_params`` all follow."""
         th = np.asarray(theta, dtype=float).reshape(-1)
-        if th.shape != (11 * self.n,) or not np.all(np.isfinite(th)):
-            raise InputError(f"theta: expected {11 * self.n} finite standard parameters")
+        n = self.n
+        cols = np.arange(th.size) if columns is None else np.asarray(columns, dtype=int).reshape(-1)
+        if (th.size < 11 * n or cols.shape != th.shape or not np.array_equal(cols[: 11 * n], np.arange(11 * n))
+                or np.any(cols >= chain.NTH * n) or not np.all(np.isfinite(th))):  # fmt: skip
+            raise InputError(f"theta: expected {11 * n} finite standard parameters (then Coulomb or "
+                             f"rotor entries, at most {chain.NTH * n} in all)")  # fmt: skip
+        extra = th[11 * n :]
+        if np.any(extra < 0):
+            raise InputError(f"theta: the friction and rotor entries must be >= 0, got {extra.min():g}")
+        th, more = th[: 11 * n], dict(zip(cols[11 * n :].tolist(), extra.tolist(), strict=True))
         p = self._core()
         for j in range(self.n):
             m, h, I6 = th[10 * j], th[10 * j + 1 : 10 * j + 4], th[10 * j + 4 : 10 * j + 10]
@@ -478,18 +584,16 @@ class UrdfRobot(KernelRobot):
             p[o + chain.J_INERTIA : o + chain.J_INERTIA + 6] = chain.inertia_six(Ic)
         o = chain.HDR + chain.STRIDE * self.n
         p[o : o + self.n] = th[10 * self.n :]
+        for c, v in more.items():  # 11 n + j: Coulomb, 12 n + j: rotor
+            p[chain.friction_at(n, chain.F_COULOMB) + c - 11 * n] = v
         return self._rebuilt(p)
 
     def _rebuilt(self, core) -> UrdfRobot:
-        """This arm with the header, joints and damping ``core`` (its structure:
+        """This arm with the header, joints and friction ``core`` (its structure:
         the Pinocchio model, the capabilities and the base parameters carry over)."""
         p = chain.finish(core, self.n, self._independent())
         r = UrdfRobot(p, self.n, self.m, self.joint_names, dict(self.info, inertia="replaced"))
-        r._pin_model = self._pin_model
-        r.capabilities = self.capabilities
-        if self.params[chain.REGMODE] == 1:
-            r._base = self._base
-        return r
+        return self._carry(r)
 
     # -- parameters by name (what scenarios' mismatches and sweeps vary) ----------
     @property
@@ -534,7 +638,7 @@ class UrdfRobot(KernelRobot):
             if np.linalg.eigvalsh(Ic).min() <= 0:
                 raise InputError(f"Ixx{j + 1}..Izz{j + 1}: the inertia of body {j + 1} about its centre "
                                  "of mass is not positive definite")  # fmt: skip
-        damping = p[chain.HDR + chain.STRIDE * self.n :]
+        damping = p[chain.friction_at(self.n, chain.F_VISCOUS) :][: self.n]
         if np.any(damping < 0):
             j = int(np.argmax(damping < 0)) + 1
             raise InputError(f"d{j}: expected a damping >= 0 N m s/rad, got {damping[j - 1]:g}")
@@ -548,15 +652,29 @@ class UrdfRobot(KernelRobot):
                                for k in names})  # fmt: skip
 
     # -- base parameters --------------------------------------------------------
+    def _columns(self, friction: bool, armature: bool) -> np.ndarray:
+        """The regressor's columns in the full row: the standard 11 n, then each
+        joint's Coulomb column sign(dq_j) (``friction``) and rotor column ddq_j
+        (``armature``)."""
+        n = self.n
+        parts = [np.arange(11 * n)]
+        if friction:
+            parts.append(np.arange(11 * n, 12 * n))
+        if armature:
+            parts.append(np.arange(12 * n, 13 * n))
+        return np.concatenate(parts)
+
     def base_parameters(
-        self, samples: int = 60, seed: int = 0, tol: float | None = None
-    ) -> BaseParameters:
+        self, samples: int = 60, seed: int = 0, tol: float | None = None, *,
+        friction: bool = False, armature: bool = False,
+    ) -> BaseParameters:  # fmt: skip
         """Base parameters by QR with column pivoting (Gautier 1990) on regressors
         stacked at ``samples`` random states; ``tol`` on ``|R_ii| / |R_00|`` defaults
-        to ``1e3 * eps * rows``."""
+        to ``1e3 * eps * rows``. ``friction`` and ``armature`` add the Coulomb and
+        rotor columns to the standard ones (:meth:`parametrized`)."""
         import scipy.linalg
 
-        full = self if self.params[chain.REGMODE] == 0 else self.parametrized("standard")
+        full = self.parametrized("standard", friction=friction, armature=armature)
         rng = np.random.default_rng(seed)
         W = np.vstack(
             [
@@ -577,23 +695,33 @@ class UrdfRobot(KernelRobot):
         K[np.arange(r), piv[:r]] = 1.0
         K[:, piv[r:]] = Kd
         order = np.argsort(piv[:r])  # rows in increasing column order
-        return BaseParameters(r, indep, K[order], float(tol), samples, d)
+        cols = self._columns(friction, armature) if (friction or armature) else None
+        return BaseParameters(r, indep, K[order], float(tol), samples, d, cols)
 
-    def parametrized(self, kind: str, **kw) -> UrdfRobot:
+    def parametrized(self, kind: str, *, friction: bool = False, armature: bool = False,
+                     **kw) -> UrdfRobot:  # fmt: skip
         """The same robot with its laws' parameter vector the ``"base"`` parameters
         (regressor Y_b, ``dynamic_params`` theta_b; ``kw`` go to :meth:`base_parameters`)
-        or the ``"standard"`` ones (Y, theta: 11 n)."""
+        or the ``"standard"`` ones (Y, theta: 11 n). ``friction`` adds each joint's
+        Coulomb column tanh(dq_j / v_s) (its parameter Fc_j), ``armature`` its rotor
+        column ddq_j (Ia_j): then an adaptive law adapts them with the rest, and
+        ``regressor @ dynamic_params`` is the inverse dynamics with that friction."""
+        for key, v in (("friction", friction), ("armature", armature)):
+            if not isinstance(v, (bool, np.bool_)):
+                raise InputError(f"parametrized: {key}: expected true or false, got {v!r}")
         if kind == "base":
-            base = self.base_parameters(**kw)
-            p = chain.finish(self._core(), self.n, base.independent)
+            base = self.base_parameters(friction=friction, armature=armature, **kw)
+            p = chain.finish(self._core(), self.n, base.full_independent)
         elif kind == "standard" and not kw:
-            base, p = None, chain.finish(self._core(), self.n)
+            extra = friction or armature
+            base, p = None, chain.finish(self._core(), self.n, self._columns(friction, armature) if extra else ())
         else:
             raise InputError(f"parametrized: expected 'base' or 'standard' (no options), got {kind!r}")
-        r = UrdfRobot(p, self.n, self.m, self.joint_names, dict(self.info, parameters=kind))
-        r._pin_model = self._pin_model
-        if base is not None:
-            r._base = base
+        info = dict(self.info, parameters=kind)
+        if friction or armature:
+            info["columns"] = [k for k, v in (("coulomb", friction), ("armature", armature)) if v]
+        r = self._carry(UrdfRobot(p, self.n, self.m, self.joint_names, info))
+        r._base = base
         return r
 
     # -- the old names (one name per idea: replace_standard_params, parametrized) -----
@@ -624,23 +752,15 @@ class UrdfRobot(KernelRobot):
             p[o + chain.J_T : o + chain.J_T + 3] = th[3 * j : 3 * j + 3]
         p[chain.TIP_T : chain.TIP_T + 3] = th[-3:]
         p = chain.finish(p, self.n, self._independent())
-        r = UrdfRobot(p, self.n, self.m, self.joint_names, dict(self.info, kinematics="replaced"))
-        r._pin_model = self._pin_model
-        if self.params[chain.REGMODE] == 1:
-            r._base = self._base
-        return r
+        return self._carry(UrdfRobot(p, self.n, self.m, self.joint_names, dict(self.info, kinematics="replaced")))
 
     def replace_damping(self, damping) -> UrdfRobot:
         """A copy with other joint damping (N m s/rad)."""
         p = self._core()
-        o = chain.HDR + chain.STRIDE * self.n
+        o = chain.friction_at(self.n, chain.F_VISCOUS)
         p[o : o + self.n] = np.broadcast_to(np.asarray(damping, float), (self.n,))
         p = chain.finish(p, self.n, self._independent())
-        r = UrdfRobot(p, self.n, self.m, self.joint_names, self.info)
-        r._pin_model = self._pin_model
-        if self.params[chain.REGMODE] == 1:
-            r._base = self._base
-        return r
+        return self._carry(UrdfRobot(p, self.n, self.m, self.joint_names, self.info))
 
     def as_dict(self) -> dict:
         return {"robot": "urdf", **self.info, "n": self.n, "m": self.m}

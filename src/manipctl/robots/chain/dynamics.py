@@ -3,15 +3,22 @@ bilinear pass, Y^T s) and the Robot contract's dynamics kernels."""
 
 from __future__ import annotations
 
+import math
+
 from ... import kernel_types as kt
 from .kinematics import _fk
 from .layout import (
     _FAST,
     _INLINE,
     _KERNEL,
+    F_COLS,
+    F_ON,
+    F_VS,
+    F_VST,
     GRAV,
     HDR,
     NBASE,
+    NTH,
     REGMODE,
     S_CJ,
     S_DD,
@@ -128,10 +135,42 @@ def _transpose_pass(p, n, s, w, out):
 
 @kt.jit(**_INLINE)
 def _theta(p, n):
-    """The plant's own theta (11 n) in p."""
+    """The plant's own theta (13 n) in p: 10 per body, then Fv, Fc and Ia per joint."""
     a = int(p[THETA])
-    return p[a : a + 11 * n]
+    return p[a : a + NTH * n]
 
+
+@kt.jit(**_INLINE)
+def _settings(p, n):
+    """Where the friction settings start (layout.friction_settings)."""
+    return HDR + STRIDE * n + 4 * n
+
+
+@kt.jit(**_INLINE)
+def _base_columns(p, n):
+    """Where the base columns start (after the core: layout.core_size)."""
+    return HDR + STRIDE * n + 4 * n + 4
+
+
+@kt.jit(**_INLINE)
+def _sign(p, n, v):
+    """sign(v) smoothed: tanh(v / v_s)."""
+    return math.tanh(v / p[_settings(p, n) + F_VS])
+
+
+@kt.jit(**_INLINE)
+def _dry(p, n, th, dq, tau):
+    """tau += the plant's dry friction: (Fc + Fs exp(-(dq / v_st)^2)) tanh(dq / v_s),
+    with Fc from th and the Stribeck excess Fs from the core."""
+    st = HDR + STRIDE * n + 3 * n
+    vst = p[_settings(p, n) + F_VST]
+    for j in range(n):
+        level = th[11 * n + j]
+        fs = p[st + j]
+        if fs != 0.0:
+            r = dq[j] / vst
+            level += fs * math.exp(-r * r)
+        tau[j] += level * _sign(p, n, dq[j])
 
 @kt.jit(**_INLINE)
 def _zeros(p, n):
@@ -155,9 +194,9 @@ def _full_theta(p, n, theta):
     parameters with the same torque: the base ones scattered onto their columns."""
     if int(p[REGMODE]) == 0:
         return theta
-    th = _vector(p, S_TH, n, 11 * n)
+    th = _vector(p, S_TH, n, NTH * n)
     _clear(th)
-    o = HDR + STRIDE * n + n
+    o = _base_columns(p, n)
     for c in range(int(p[NBASE])):
         th[int(p[o + c])] = theta[c]
     return th
@@ -170,7 +209,7 @@ def _gather(p, n, full, out):
         for c in range(11 * n):
             out[c] = full[c]
     else:
-        o = HDR + STRIDE * n + n
+        o = _base_columns(p, n)
         for c in range(int(p[NBASE])):
             out[c] = full[int(p[o + c])]
 
@@ -191,6 +230,10 @@ def chain_forward_dynamics(q, dq, u, p, ddq):
     uu = _vector(p, S_UJ, n, n)
     th = _theta(p, n)
     t1 = _fixed(p, n, 6, 6)
+    on = p[_settings(p, n) + F_ON] != 0.0
+    if on:  # the dry friction first, into uu (then uu = u - the rest)
+        _clear(uu)
+        _dry(p, n, th, dq, uu)
     for j in range(n):
         par = _parent(p, j)
         for k in range(6):
@@ -209,7 +252,11 @@ def chain_forward_dynamics(q, dq, u, p, ddq):
                 acc += Ij[6 * k + l_] * S[j, l_]
             U[j, k] = acc
         Dd[j] = _dot6(S[j], U[j])
-        uu[j] = u[j] - th[10 * n + j] * dq[j] - _dot6(S[j], pA[j])
+        if on:  # the rotor inertia on M's diagonal: D_j = S^T I^A S + Ia_j
+            Dd[j] += th[12 * n + j]
+            uu[j] = u[j] - th[10 * n + j] * dq[j] - _dot6(S[j], pA[j]) - uu[j]
+        else:
+            uu[j] = u[j] - th[10 * n + j] * dq[j] - _dot6(S[j], pA[j])
         par = _parent(p, j)
         if par >= 0:
             inv = 1.0 / Dd[j]
@@ -234,11 +281,14 @@ def chain_forward_dynamics(q, dq, u, p, ddq):
 
 @kt.kernel(kt.Q_DQ_P_VEC, **_KERNEL)
 def chain_bias(q, dq, p, h):
-    """h = C(q, dq) dq + D dq + g(q): one Newton-Euler pass."""
+    """h = C(q, dq) dq + D dq + g(q) (+ the dry friction): one Newton-Euler pass."""
     n = q.shape[0]
     _fk(q, p)
     _motion(p, n, dq, dq, _zeros(p, n), True, QUADRATIC)
-    _forces(p, n, _theta(p, n), True, dq, h, QUADRATIC)
+    th = _theta(p, n)
+    _forces(p, n, th, True, dq, h, QUADRATIC)
+    if p[_settings(p, n) + F_ON] != 0.0:
+        _dry(p, n, th, dq, h)
 
 
 @kt.kernel(kt.Q_P_VEC, **_KERNEL)
@@ -287,6 +337,9 @@ def chain_inertia(q, p, M):
         for j in range(n):
             if not _related(p, i, j):
                 M[i, j] = 0.0
+    if p[_settings(p, n) + F_ON] != 0.0:
+        for j in range(n):
+            M[j, j] += th[12 * n + j]  # the rotor inertia
 
 
 @kt.kernel(kt.Q_DQ_P_MAT, **_KERNEL)
@@ -326,27 +379,42 @@ def chain_regressor_products(q, dq, dq_r, ddq_r, theta, s, p, tau, w):
     n = q.shape[0]
     _fk(q, p)
     _motion(p, n, dq, dq_r, ddq_r, True, BILINEAR)
-    _forces(p, n, _full_theta(p, n, theta), True, dq_r, tau, BILINEAR)
+    th = _full_theta(p, n, theta)
+    _forces(p, n, th, True, dq_r, tau, BILINEAR)
     if int(p[REGMODE]) == 0:
         _transpose_pass(p, n, s, dq_r, w)
     else:
-        full = _vector(p, S_WF, n, 11 * n)
+        full = _vector(p, S_WF, n, NTH * n)
         _transpose_pass(p, n, s, dq_r, full)
+        if p[_settings(p, n) + F_COLS] != 0.0:  # Coulomb and rotor columns
+            for j in range(n):
+                sg = _sign(p, n, dq[j])
+                tau[j] += th[11 * n + j] * sg + th[12 * n + j] * ddq_r[j]
+                full[11 * n + j] = s[j] * sg
+                full[12 * n + j] = s[j] * ddq_r[j]
         _gather(p, n, full, w)
 
 
 @kt.kernel(None, **_FAST)  # one compilation: its flags are runtime values
-def _rows_by_transpose(p, n, w, Y, gravity):
+def _rows_by_transpose(p, n, dq, w, acc, Y, gravity):
     """After ``_motion``: row k of the regressor is (Y^T e_k)^T, one transpose pass
     per joint. ``gravity``: the (m, m c) columns of every body (Z, n x 4 n); else
-    the regressor's own columns (standard or base)."""
+    the regressor's own columns (standard or base; the Coulomb and rotor columns
+    sign(dq_k) and acc_k where it has them)."""
     e = _vector(p, S_EV, n, n)
-    full = _vector(p, S_WF, n, 11 * n)
+    full = _vector(p, S_WF, n, NTH * n)
     _clear(e)
+    cols = not gravity and p[_settings(p, n) + F_COLS] != 0.0
     for k in range(n):
         e[k] = 1.0
         _transpose_pass(p, n, e, w, full)
         e[k] = 0.0
+        if cols:
+            for j in range(n):
+                full[11 * n + j] = 0.0
+                full[12 * n + j] = 0.0
+            full[11 * n + k] = _sign(p, n, dq[k])
+            full[12 * n + k] = acc[k]
         if not gravity:
             _gather(p, n, full, Y[k])
             continue
@@ -361,13 +429,14 @@ def chain_regressor(q, dq, dq_r, ddq_r, p, Y):
     n = q.shape[0]
     _fk(q, p)
     _motion(p, n, dq, dq_r, ddq_r, True, BILINEAR)
-    _rows_by_transpose(p, n, dq_r, Y, False)
+    _rows_by_transpose(p, n, dq, dq_r, ddq_r, Y, False)
 
 
 @kt.kernel(kt.Q_P_MAT, **_KERNEL)
 def chain_gravity_regressor(q, p, Z):
     """Z (n, 4 n): g = Z phi with phi = (m, m c) of every body."""
     n = q.shape[0]
-    _rows_by_transpose(p, n, _static(q, p, n), Z, True)
+    z = _static(q, p, n)
+    _rows_by_transpose(p, n, z, z, z, Z, True)
 
 

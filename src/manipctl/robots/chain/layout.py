@@ -26,12 +26,25 @@ HDR = 24
 #: rotational inertia about c (6: xx, xy, yy, xz, yz, zz), all in the joint frame
 J_PARENT, J_R, J_T, J_AXIS, J_MASS, J_COM, J_INERTIA = 0, 1, 10, 13, 16, 17, 20
 STRIDE = 26  # floats per joint: the fields above
+#: after the joints, n floats each: the viscous coefficient Fv (N m s/rad), the Coulomb
+#: level Fc (N m), the rotor inertia Ia (kg m^2, reflected: added to M's diagonal) and
+#: the Stribeck excess Fs (N m: the breakaway torque is Fc + Fs)
+F_VISCOUS, F_COULOMB, F_ARMATURE, F_STRIBECK = range(4)
+#: then four settings: whether any of Fc, Ia, Fs is non-zero (the kernels skip the
+#: terms when not), the smoothing velocity v_s of sign(dq) ~ tanh(dq / v_s) (rad/s),
+#: the Stribeck velocity (rad/s), and whether the regressor has Coulomb or rotor columns
+F_ON, F_VS, F_VST, F_COLS = range(4)
+#: v_s by default: the width 1 / phi_2 of Gaz et al.'s (2019) fitted Panda friction
+#: sigmoids is 0.06-0.2 rad/s; 0.05 keeps the sign sharp below their narrowest
+V_S = 0.05
+V_STRIBECK = 0.1  # rad/s
+NTH = 13  # the full theta row per joint: 10 of its body, then Fv, Fc and Ia (3 n in all)
 
 # scratch slots: (name, floats per joint), then FIXED floats
 _SLOTS = (
     ("RW", 9), ("OW", 3), ("ZW", 3), ("SJ", 6), ("V1", 6), ("V2", 6), ("AC", 6),
     ("FC", 6), ("SG", 6), ("IA", 36), ("PA", 6), ("UU", 6), ("DD", 1), ("UJ", 1),
-    ("CJ", 6), ("TH", 11), ("WF", 11), ("OM", 3), ("OD", 3), ("OQ", 3), ("E", 1), ("Z", 1), ("QK", 1),
+    ("CJ", 6), ("TH", NTH), ("WF", NTH), ("OM", 3), ("OD", 3), ("OQ", 3), ("E", 1), ("Z", 1), ("QK", 1),
 )  # fmt: skip
 _AT = {}
 _o = 0
@@ -43,6 +56,21 @@ FIXED = 24  # two spatial temporaries, and the flag of the kinematics in the scr
 KINEMATICS_VALID = FIXED - 1  # 1.0 once the scratch holds the kinematics of q = QK
 (S_RW, S_OW, S_ZW, S_SJ, S_V1, S_V2, S_AC, S_FC, S_SG, S_IA, S_PA, S_UU, S_DD, S_UJ, S_CJ,
  S_TH, S_WF, S_OM, S_OD, S_OQ, S_EV, S_ZV, S_QK) = (_AT[k] for k, _ in _SLOTS)  # fmt: skip
+
+
+def friction_at(n: int, field: int) -> int:
+    """Where the n floats of a friction field (F_VISCOUS, ...) start in p."""
+    return HDR + STRIDE * n + field * n
+
+
+def friction_settings(n: int) -> int:
+    """Where the four friction settings (F_ON, F_VS, F_VST, F_COLS) start in p."""
+    return HDR + STRIDE * n + 4 * n
+
+
+def core_size(n: int) -> int:
+    """Floats of the header, the joints and the friction: what ``finish`` completes."""
+    return HDR + STRIDE * n + 4 * n + 4
 
 
 def scratch_size(n: int) -> int:
@@ -62,18 +90,31 @@ def inertia_six(I) -> list:
 
 
 def finish(core: np.ndarray, n: int, independent=()) -> np.ndarray:
-    """The full parameter vector from its first HDR + STRIDE n + n entries (header,
-    joints, damping): the base columns (``independent``; none for the standard
-    parameters), the plant's theta (11 n) and zeroed scratch."""
-    core = np.asarray(core, dtype=float)[: HDR + STRIDE * n + n]
+    """The full parameter vector from its first ``core_size(n)`` entries (header,
+    joints, friction; a shorter core, as before friction, gets none and the default
+    velocities): the base columns (``independent``, indices into the 13 n columns of
+    the full regressor; none for the standard parameters), the plant's theta (13 n)
+    and zeroed scratch."""
+    core = np.asarray(core, dtype=float)
+    if core.size < core_size(n):  # header, joints and damping only: no other friction
+        old = core[: HDR + STRIDE * n + n]
+        core = np.zeros(core_size(n))
+        core[: old.size] = old
+        core[friction_settings(n) + F_VS] = V_S
+        core[friction_settings(n) + F_VST] = V_STRIBECK
+    core = np.array(core[: core_size(n)])
     idx = np.asarray(independent, dtype=float).reshape(-1)
-    th = np.empty(11 * n)
+    th = np.empty(NTH * n)
     for j in range(n):
         o = HDR + STRIDE * j
         m, c, I6 = core[o + J_MASS], core[o + J_COM : o + J_COM + 3], core[o + J_INERTIA : o + J_INERTIA + 6]
         Io = inertia_matrix(I6) + m * (c @ c * np.eye(3) - np.outer(c, c))  # parallel axis
         th[10 * j : 10 * j + 10] = [m, *(m * c), *inertia_six(Io)]
-    th[10 * n :] = core[HDR + STRIDE * n :]
+    th[10 * n :] = core[HDR + STRIDE * n : HDR + STRIDE * n + 3 * n]  # Fv, Fc, Ia
+    s = friction_settings(n)
+    fields = core[friction_at(n, F_COULOMB) : s]  # Fc, Ia, Fs
+    core[s + F_ON] = 1.0 if np.any(fields != 0) else 0.0
+    core[s + F_COLS] = 1.0 if np.any(idx >= 11 * n) else 0.0
     p = np.concatenate([core, idx, th, np.zeros(scratch_size(n))])
     p[REGMODE] = 1.0 if idx.size else 0.0
     p[NBASE] = idx.size

@@ -1,0 +1,157 @@
+"""Joint friction and rotor inertia (issue 26): in the kernels (against Pinocchio's
+armature and the regressor's own identities), in identification (the issue's
+simulated Panda and UR5 data), and what bad input gets."""
+
+import json
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from manipctl import identification as ident
+from manipctl.cli import main
+from manipctl.errors import InputError
+from manipctl.robots.urdf import UrdfRobot
+
+#: the issue's sizes: Coulomb levels of 0.2-0.6 N m (Gaz et al. 2019), viscous alike
+PANDA_FC = [0.55, 0.45, 0.6, 0.5, 0.35, 0.3, 0.2]
+PANDA_FV = [0.6, 0.5, 0.55, 0.45, 0.3, 0.35, 0.2]
+UR5_FC = [0.6, 0.55, 0.5, 0.3, 0.25, 0.2]
+UR5_FV = [0.6, 0.55, 0.5, 0.3, 0.25, 0.2]
+
+
+@pytest.fixture(scope="module")
+def panda():
+    return UrdfRobot.from_example("panda")
+
+
+@pytest.fixture(scope="module")
+def ur5():
+    return UrdfRobot.from_example("ur5")
+
+
+def test_rotor_inertia_is_on_the_diagonal_as_in_pinocchio(panda, rng):
+    Ia = rng.uniform(0.05, 0.3, panda.n)
+    arm = panda.with_friction(armature=Ia, coulomb=0.4, stribeck=0.1)
+    model = pin.Model(panda._pin_model)  # a copy
+    model.armature = Ia
+    data = model.createData()
+    for _ in range(10):
+        q, dq, u = rng.uniform(-1, 1, (3, panda.n))
+        M = pin.crba(model, data, q)
+        M = np.triu(M) + np.triu(M, 1).T
+        assert np.allclose(arm.inertia(q), M, rtol=0, atol=1e-12)
+        assert np.allclose(arm.inertia(q) - panda.inertia(q), np.diag(Ia), rtol=0, atol=1e-13)
+        # the articulated-body algorithm with the rotor in D_j and the dry friction in
+        # the bias: forward dynamics inverts M ddq + bias
+        ddq = arm.forward_dynamics(q, dq, u)
+        assert np.allclose(arm.inertia(q) @ ddq + arm.bias(q, dq), u, rtol=0, atol=1e-12)
+        assert np.allclose(arm.inverse_dynamics(q, dq, ddq), u, rtol=0, atol=1e-12)
+        dry = arm.bias(q, dq) - panda.bias(q, dq)
+        assert np.allclose(dry, arm.joint_friction(dq), rtol=0, atol=1e-13)
+        level = 0.4 + 0.1 * np.exp(-((dq / 0.1) ** 2))
+        assert np.allclose(dry, level * np.tanh(dq / 0.05), rtol=0, atol=1e-13)
+        # the dry friction only dissipates
+        assert np.all(dry * dq >= 0)
+    # none by default: the same kernels' numbers as before
+    q, dq, u = rng.uniform(-1, 1, (3, panda.n))
+    assert np.array_equal(panda.with_friction().forward_dynamics(q, dq, u), panda.forward_dynamics(q, dq, u))
+
+
+@pytest.mark.parametrize("kind", ["standard", "base"])
+@pytest.mark.parametrize("armature", [False, True])
+def test_the_friction_columns_are_the_inverse_dynamics(panda, rng, kind, armature):
+    arm = panda.with_friction(coulomb=PANDA_FC, viscous=PANDA_FV, armature=0.1 if armature else 0.0)
+    model = arm.parametrized(kind, friction=True, armature=armature)
+    assert model.p_d == (11 + 1 + armature) * 7 if kind == "standard" else model.p_d < (12 + armature) * 7
+    for _ in range(5):
+        q, dq, ddq, dq_r, s = rng.uniform(-1, 1, (5, panda.n))
+        Y = model.regressor(q, dq, dq, ddq)
+        assert np.allclose(Y @ model.dynamic_params, arm.inverse_dynamics(q, dq, ddq), rtol=0, atol=1e-11)
+        # the adaptive laws' products equal the explicit regressor's (Coulomb column
+        # sign(dq) from the measured dq, rotor column ddq_r)
+        Y = model.regressor(q, dq, dq_r, ddq)
+        tau, w = model.regressor_products(q, dq, dq_r, ddq, model.dynamic_params, s)
+        assert np.allclose(tau, Y @ model.dynamic_params, rtol=0, atol=1e-11)
+        assert np.allclose(w, Y.T @ s, rtol=0, atol=1e-11)
+    # without the columns the laws see no friction (the standard 11 n, as before)
+    plain = arm.parametrized("standard")
+    assert plain.p_d == 77
+
+
+def test_the_urdf_friction_is_the_coulomb_level(tmp_path):
+    src = open(UrdfRobot.two_link().info["source"]).read()
+    assert src.count('<dynamics damping="1"/>') == 2 and "friction" not in src
+    path = tmp_path / "two_link_friction.urdf"
+    path.write_text(src.replace('<dynamics damping="1"/>', '<dynamics damping="0.3" friction="0.7"/>'))
+    arm = UrdfRobot.from_urdf(path, tip="tip", task="xz")
+    assert np.allclose(arm.friction["coulomb"], 0.7) and np.allclose(arm.friction["viscous"], 0.3)
+    assert np.allclose(arm.joint_friction(np.array([1.0, -1.0])), [0.7 * np.tanh(20), -0.7 * np.tanh(20)])
+
+
+@pytest.mark.parametrize("kw,field", [
+    ({"coulomb": -0.1}, "friction.coulomb: expected values >= 0"),
+    ({"viscous": [0.1] * 6 + [-1]}, "friction.viscous: expected values >= 0, got -1 at joint 7"),
+    ({"armature": "x"}, "friction.armature: expected a number or 7 numbers"),
+    ({"v_s": 0}, "friction.v_s: expected a velocity > 0"),
+    ({"coulomb": [0.1, 0.2]}, "friction.coulomb: expected a number or 7 numbers"),
+])  # fmt: skip
+def test_bad_friction_is_one_line_naming_the_field(panda, kw, field):
+    with pytest.raises(InputError, match=field.replace("(", r"\(")) as err:
+        panda.with_friction(**kw)
+    assert "\n" not in str(err.value)
+
+
+def _data(robot, name, fc, fv, seed=1):
+    plant = robot.with_friction(coulomb=fc, viscous=fv)
+    meas, _ = ident.simulate_experiment(plant, ident.shipped_excitation(name), t_final=20.0, seed=seed)
+    val, _ = ident.simulate_experiment(plant, ident.random_excitation(robot, seed=5), t_final=10.0,
+                                       seed=seed + 100)  # fmt: skip
+    return plant, meas, val
+
+
+@pytest.mark.parametrize("name", ["panda", "ur5"])
+def test_coulomb_identification_recovers_the_friction_and_predicts(name, request, tmp_path):
+    robot = request.getfixturevalue(name)
+    fc, fv = (PANDA_FC, PANDA_FV) if name == "panda" else (UR5_FC, UR5_FV)
+    plant, meas, val = _data(robot, name, fc, fv)
+    viscous = ident.identify(meas, robot, validation=val)
+    res = ident.identify(meas, robot, validation=val, friction="coulomb")
+    for row, c, v in zip(res.friction_table(), fc, fv, strict=True):
+        assert abs(row["coulomb"] / c - 1) < 0.05, row
+        assert abs(row["viscous"] / v - 1) < 0.05, row
+        assert row["coulomb_std"] < 0.02 * c  # and said with its standard deviation
+    for key in ("base", "consistent"):
+        per_joint = np.array(res.validation[key]["relative_rms_error_per_joint"])
+        assert res.validation[key]["relative_rms_error"] < 0.015 and per_joint.max() < 0.05
+    # viscous friction alone leaves the Coulomb part in the residual: some joint misses
+    # by more than 5 % of its RMS torque (the note gives the numbers)
+    assert max(viscous.validation["base"]["relative_rms_error_per_joint"]) > 0.05
+    assert viscous.validation["base"]["relative_rms_error"] > 3 * res.validation["base"]["relative_rms_error"]
+    # the identified robot carries the friction into inverse_dynamics
+    model = ident.load_identified(res.save(tmp_path / "id"))
+    assert np.allclose(model.friction["coulomb"], [r["coulomb_consistent"] for r in res.friction_table()])
+    q, dq, ddq = val.q[3000], np.full(robot.n, 0.3), np.zeros(robot.n)
+    truth = plant.inverse_dynamics(q, dq, ddq)
+    assert np.abs(model.inverse_dynamics(q, dq, ddq) - truth).max() < 0.05 * np.abs(truth).max()
+
+
+def test_identify_cli_friction_writes_the_table(ur5, tmp_path, capsys):
+    _, meas, val = _data(ur5, "ur5", UR5_FC, UR5_FV, seed=3)
+    meas.to_csv(tmp_path / "data.csv")
+    val.to_csv(tmp_path / "val.csv")
+    out = tmp_path / "id"
+    assert main(["identify", str(tmp_path / "data.csv"), "--robot", "ur5", "--validate",
+                 str(tmp_path / "val.csv"), "--friction", "coulomb", "--out", str(out)]) == 0  # fmt: skip
+    doc = json.loads((out / "identified.json").read_text())
+    assert [r["joint"] for r in doc["friction"]] == list(ur5.joint_names)
+    assert all(abs(r["coulomb"] / c - 1) < 0.05 for r, c in zip(doc["friction"], UR5_FC, strict=True))
+    assert "## Joint friction" in (out / "report.md").read_text()
+    capsys.readouterr()
+    # bad input: a friction kind, and data with another joint count
+    with pytest.raises(SystemExit) as exit_:
+        main(["identify", str(tmp_path / "data.csv"), "--robot", "ur5", "--friction", "dry"])
+    assert exit_.value.code == 2 and "--friction: invalid choice: 'dry'" in capsys.readouterr().err
+    assert main(["identify", str(tmp_path / "data.csv"), "--robot", "panda"]) == 2
+    err = capsys.readouterr().err
+    assert "7 joints" in err and "has 6" in err and err.count("\n") == 1
