@@ -155,3 +155,46 @@ def test_identify_cli_friction_writes_the_table(ur5, tmp_path, capsys):
     assert main(["identify", str(tmp_path / "data.csv"), "--robot", "panda"]) == 2
     err = capsys.readouterr().err
     assert "7 joints" in err and "has 6" in err and err.count("\n") == 1
+
+
+def test_slotine_li_with_friction_columns_tracks_5x_better_and_v_never_rises():
+    from manipctl.runner import run_scenario
+    from manipctl.scenarios import load_scenario
+
+    res = run_scenario("panda-friction-tracking")
+    claims = res.metrics["claims"]
+    assert all(c["passed"] for c in claims.values()), claims
+    versus = next(c for name, c in claims.items() if "5x" in name)  # threshold: 0.2 x the other's
+    assert versus["value"] < versus["threshold"] and versus["threshold"] > 0
+    assert np.diff(res.V).max() <= 1e-6 * np.abs(res.V).max()
+    sc = load_scenario("panda-friction-tracking")
+    # the law's truth is the plant in its columns: bodies, Fv, then Fc
+    truth = sc.plant.dynamic_params_like(sc.model)
+    assert truth.shape == (84,) and np.allclose(truth[70:], PANDA_FV + PANDA_FC)
+    cols = sc.model.friction_columns()
+    assert np.array_equal(cols, np.arange(70, 84))
+    hat = res.states["theta_hat"]
+    assert np.all(hat[:, cols] >= 0)  # the projection keeps the friction >= 0
+    # the Coulomb estimates approach the plant's: the error has fallen by more than half
+    err = np.abs(hat[:, 77:84] - PANDA_FC)
+    assert err[-1].sum() < 0.5 * err[0].sum()
+
+
+@pytest.mark.parametrize("change,message", [
+    ("coulomb = [0.55,", "plant.friction.coulomb: expected a number >= 0, or one per joint, got -0.55 at joint 1"),
+    ("columns = [\"coulomb\"]", "model.columns[0]: expected one of 'coulomb' or 'armature', got 'dry'"),
+    ("projection = { friction = [0, 5] }", "controller.projection.friction: expected [low, high] with low < high"),
+    ("L_friction = 50\n", "controller.L_friction: expected a positive number, got -1"),
+])  # fmt: skip
+def test_bad_friction_scenarios_are_one_line(tmp_path, capsys, change, message):
+    from importlib import resources
+
+    text = (resources.files("manipctl.scenarios") / "panda-friction-tracking.toml").read_text()
+    bad = {"coulomb = [0.55,": "coulomb = [-0.55,", "columns = [\"coulomb\"]": "columns = [\"dry\"]",
+           "projection = { friction = [0, 5] }": "projection = { friction = [5, 0] }",
+           "L_friction = 50\n": "L_friction = -1\n"}[change]  # fmt: skip
+    assert change in text
+    (tmp_path / "bad.toml").write_text(text.replace(change, bad, 1))
+    assert main(["run", str(tmp_path / "bad.toml"), "--no-plots", "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1

@@ -183,6 +183,13 @@ def _steady_state_error(r):
     return float(en[tail].max())
 
 
+@metric("rms_error_last_half", ERROR_UNIT, "the RMS of the error norm over the second half of the run")
+def _rms_error_last_half(r):
+    en, t = _norm(r), r.t
+    tail = t >= t[0] + 0.5 * (t[-1] - t[0])
+    return float(np.sqrt(np.mean(en[tail] ** 2)))
+
+
 @metric("peak_abs_u", "N m", "the largest |u_i| over every joint and sample")
 def _peak_abs_u(r):
     return float(np.abs(r.u).max())

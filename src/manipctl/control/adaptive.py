@@ -12,9 +12,12 @@ adaptive-Jacobian and visual laws.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .. import kernel_types as kt
+from ..errors import InputError
 from .adaptation import (  # noqa: F401 (the machinery's old home: its names stay importable)
     A_DIAG,
     A_EPS,
@@ -311,11 +314,43 @@ class AdaptiveController(Controller):
     estimate = "theta_hat"
     truth_attr = "dynamic_params"
 
-    def _adaptation(self, L, hat0, projection, p: int) -> dict:
+    def _adaptation(self, L, hat0, projection, p: int, L_friction=None) -> dict:
         """Validate the adaptation (L, the initial estimate, bounds): sets the state
-        and returns the adaptation group's blocks for ``_pack``."""
+        and returns the adaptation group's blocks for ``_pack``. ``L_friction`` (a
+        number) is the gain of the friction and rotor parameters, ``projection =
+        {"friction": [low, high]}`` bounds them alone (both on a URDF model's
+        ``friction_columns``; L then a number or a diagonal)."""
         if hat0 is None:
             hat0 = getattr(self.model, self.truth_attr)  # the model's own values
+        wants = L_friction is not None or (isinstance(projection, dict) and "friction" in projection)
+        if wants:
+            if self.truth_attr != "dynamic_params" or not self.model.has("friction"):
+                key = "L_friction" if L_friction is not None else "projection.friction"
+                raise InputError(f"{key}: the law's model has no friction parameters (a URDF arm's)")
+            cols = self.model.friction_columns()
+            self.friction_columns = cols
+        if L_friction is not None:
+            Lm = gain_matrix("L", L, p)
+            if not np.array_equal(Lm, np.diag(np.diag(Lm))):
+                raise InputError("L: with L_friction, expected a number or a diagonal (a list)")
+            diag = np.diag(Lm).copy()
+            diag[cols] = positive_scalar("L_friction", L_friction)
+            L = diag
+        if isinstance(projection, dict) and "friction" in projection:
+            extra = set(projection) - {"friction", "layer"}
+            if extra:
+                raise InputError(f"projection.{sorted(extra)[0]}: with friction, expected only layer")
+            try:
+                lo, hi = (float(x) for x in projection["friction"])
+            except (TypeError, ValueError):
+                raise InputError(f"projection.friction: expected [low, high], got {projection['friction']!r}") from None
+            if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+                raise InputError(f"projection.friction: expected [low, high] with low < high, got [{lo:g}, {hi:g}]")
+            # the other parameters: a box so wide that it never acts (its layer a
+            # fraction of its width, far from any parameter an arm has)
+            lower, upper = np.full(p, -FREE_BOUND), np.full(p, FREE_BOUND)
+            lower[cols], upper[cols] = lo, hi
+            projection = {"lower": lower, "upper": upper, "layer": projection.get("layer", 0.01)}
         return attach_adaptation(self, self.estimate, L, hat0, projection, p)
 
     def _pd_adaptation(self, p, Kp, Kv, L, alpha, saturation, level, hat0, projection, **extra):
@@ -330,18 +365,23 @@ class AdaptiveController(Controller):
         tail = self._adaptation(L, hat0, projection, p)
         self._pack({"n": n, "p": p}, **head, **extra, **tail)
 
+    def _truth(self, plant) -> np.ndarray:
+        """The plant's parameters in the law's: where the model's regressor has the
+        friction or rotor columns (a URDF arm's), the plant's in those same columns."""
+        if self.truth_attr == "dynamic_params" and plant.has("friction") and self.model.has("friction"):
+            return plant.dynamic_params_like(self.model)
+        return np.asarray(getattr(plant, self.truth_attr), dtype=float)
+
     def lyapunov_truth(self, plant) -> np.ndarray | None:
         """The plant's true parameters, or None when they are not in the law's
         parameterization (e.g. a URDF plant under a TwoLinkArm model)."""
-        true = np.ascontiguousarray(getattr(plant, self.truth_attr), dtype=float)
+        true = np.ascontiguousarray(self._truth(plant), dtype=float)
         return true if true.shape == self.z0.shape else None
 
     def metrics(self, result, plant) -> dict:
         """Parameter error and projection activity, for metrics.json."""
         hat = result.states[self.estimate]
-        return self.adaptation.metrics(
-            self.estimate, hat, getattr(plant, self.truth_attr), result.dz
-        )
+        return self.adaptation.metrics(self.estimate, hat, self._truth(plant), result.dz)
 
     def describe(self) -> dict:
         d = super().describe()
@@ -409,7 +449,13 @@ class AdaptiveGravity(AdaptiveController):
         )
 
 
-@law("slotine-li", required=("Ks", "lam", "L"), optional=("theta_hat0", "projection"))
+#: the bound of the parameters that ``projection = {"friction": [low, high]}`` leaves free
+FREE_BOUND = 1e6
+
+
+@law("slotine-li", required=("Ks", "lam", "L"), optional=("theta_hat0", "projection", "L_friction"),
+     keys={"L_friction": ("positive", "adaptation gain of the friction and rotor parameters "
+                          "(a URDF model's friction columns; default L)")})  # fmt: skip
 class SlotineLi(AdaptiveController):
     """Slotine-Li adaptive tracking, Eq. 39-47:
 
@@ -428,6 +474,9 @@ class SlotineLi(AdaptiveController):
     L : scalar, (p,) or (p, p), symmetric positive definite.
     theta_hat0 : (p,), optional.
     projection : None, :class:`Projection` or {"lower", "upper", "layer"}.
+        On a URDF model, {"friction": [low, high], "layer"} bounds only its friction and
+        rotor parameters (``model.friction_columns()``: Fc, Fv >= 0 with low = 0).
+    L_friction : optional number: the adaptation gain of those parameters (L the rest).
 
     State: ``theta_hat`` (p,) in the units of ``model.dynamic_params``.
     """
@@ -438,13 +487,13 @@ class SlotineLi(AdaptiveController):
     equation = "Eq. 46-47"
     name = "slotine-li"
 
-    def __init__(self, model, Ks, lam, L, theta_hat0=None, projection=None):
+    def __init__(self, model, Ks, lam, L, theta_hat0=None, projection=None, L_friction=None):
         super().__init__(model)
         n = model.n
         p = len(model.dynamic_params)
         self.Ks = gain_matrix("Ks", Ks, n)
         self.lam = positive_scalar("lam", lam)
-        tail = self._adaptation(L, theta_hat0, projection, p)
+        tail = self._adaptation(L, theta_hat0, projection, p, L_friction)
         self._pack({"n": n, "p": p}, Ks=self.Ks, lam=self.lam, **tail)
 
 

@@ -467,6 +467,89 @@ class UrdfRobot(KernelRobot):
         cols = self._base.columns
         return self._base.K @ (full[:11 * self.n] if cols is None else full[cols])
 
+    def dynamic_params_like(self, model: UrdfRobot) -> np.ndarray:
+        """This arm's parameters in ``model``'s regressor columns (the same joints
+        and structure): what an adaptive law on ``model`` should converge to."""
+        if not isinstance(model, UrdfRobot) or model.n != self.n:
+            raise InputError(f"model: expected a URDF arm of {self.n} joints, got {model!r}")
+        if model.params[chain.REGMODE] == 0:
+            return self.standard_params
+        full = self._theta_full()
+        if model._base is None:
+            return full[model._independent().astype(int)]
+        cols = model._base.columns
+        return model._base.K @ (full[: 11 * self.n] if cols is None else full[cols])
+
+    def friction_columns(self) -> np.ndarray:
+        """Indices into ``dynamic_params`` of the viscous, Coulomb and rotor
+        parameters (in base parameters: those kept alone), for gains and bounds of
+        their own (the adaptive laws' ``L_friction`` and ``projection.friction``)."""
+        n = self.n
+        if self.params[chain.REGMODE] == 0:
+            return np.arange(10 * n, 11 * n)
+        cols = self._independent().astype(int)
+        if self._base is None:
+            return np.flatnonzero(cols >= 10 * n)
+        K = np.abs(self._base.K) > 1e-9
+        return np.flatnonzero((cols >= 10 * n) & (K.sum(axis=1) == 1))
+
+    # -- payloads -----------------------------------------------------------------
+    def frame_placement(self, frame: str | None = None) -> tuple[int, np.ndarray, np.ndarray]:
+        """(j, R (3, 3), t (3,)) of a frame on a moving body: the joint j (0-based)
+        whose body carries it, and the frame's rotation and origin in that joint's
+        frame. Default: the tip frame."""
+        frame = self.info.get("tip") if frame is None else frame
+        m = self._pin_model
+        if not isinstance(frame, str) or not m.existFrame(frame):
+            raise InputError(f"frame: no frame named {frame!r} on {self!r}")
+        f = m.frames[m.getFrameId(frame)]
+        j = int(f.parentJoint) - 1
+        if j < 0:
+            raise InputError(f"frame: {frame!r} is on the fixed base; a payload needs a frame on a moving link")
+        return j, np.array(f.placement.rotation), np.array(f.placement.translation)
+
+    def payload_map(self, frame: str | None = None) -> tuple[int, np.ndarray]:
+        """(j, T): the 10 standard parameters of a payload in ``frame`` (m, m c, its
+        inertia about the frame's origin in the frame's axes: xx, xy, yy, xz, yz, zz)
+        become T @ those in joint j's frame (m, m c, about the joint origin), the
+        parameters of body j that the payload adds to. Linear, so T is built column by
+        column."""
+        j, R, t = self.frame_placement(frame)
+        T = np.empty((10, 10))
+        for k in range(10):
+            e = np.zeros(10)
+            e[k] = 1.0
+            T[:, k] = _moved(e, R, t)
+        return j, T
+
+    def with_payload(self, mass: float, com, inertia=None, frame: str | None = None) -> UrdfRobot:
+        """The arm carrying a rigid payload: ``mass`` kg, its centre of mass ``com``
+        (3,) m and ``inertia`` (3, 3) kg m^2 about that centre (default 0: a point
+        mass), both in ``frame``'s coordinates (default: the tip frame), added to the
+        body that carries the frame. Every kernel and every law's model follow."""
+        mass = number("payload.mass", mass, "a mass in kg")
+        if not mass > 0:
+            raise InputError(f"payload.mass: expected a mass > 0 kg, got {mass:g}")
+        c = np.asarray(com, dtype=float).reshape(-1) if com is not None else np.zeros(3)
+        if c.shape != (3,) or not np.all(np.isfinite(c)):
+            raise InputError(f"payload.com: expected 3 finite numbers (m), got {com!r}")
+        Ic = np.zeros((3, 3)) if inertia is None else np.asarray(inertia, dtype=float)
+        if Ic.shape != (3, 3) or not np.all(np.isfinite(Ic)) or not np.allclose(Ic, Ic.T, atol=1e-12):
+            raise InputError("payload.inertia: expected a symmetric 3 x 3 matrix (kg m^2)")
+        w = np.linalg.eigvalsh(Ic)
+        if w[0] < -1e-12 or w[2] > w[0] + w[1] + 1e-12:
+            raise InputError("payload.inertia: expected principal moments >= 0, each at most the sum of "
+                             f"the other two, got {', '.join(f'{x:.3g}' for x in w)}")  # fmt: skip
+        j, T = self.payload_map(frame)
+        Io = Ic + mass * (c @ c * np.eye(3) - np.outer(c, c))
+        phi = np.array([mass, *(mass * c), *chain.inertia_six(Io)])
+        th = self.standard_params
+        th[10 * j : 10 * j + 10] += T @ phi
+        r = self.replace_standard_params(th)
+        r.info = dict(r.info, payload={"frame": frame or self.info.get("tip"), "mass": mass,
+                                       "com": c.tolist(), "inertia": Ic.tolist()})  # fmt: skip
+        return r
+
     # -- friction and rotor inertia ---------------------------------------------
     @property
     def friction(self) -> dict:
@@ -767,6 +850,18 @@ class UrdfRobot(KernelRobot):
 
     def __repr__(self):
         return f"UrdfRobot({self.info.get('source', '?')!r}, n={self.n}, m={self.m})"
+
+
+def _moved(phi, R, t) -> np.ndarray:
+    """A body's 10 standard parameters (m, h, I about the origin; six entries) given
+    in a frame placed at (R, t) in joint coordinates, in the joint's: r = t + R rho
+    gives h_j = R h + m t and I_j = R I R^T + m (|t|^2 E - t t^T)
+    + 2 (t . R h) E - t (R h)^T - (R h) t^T."""
+    m, h, I = phi[0], phi[1:4], chain.inertia_matrix(phi[4:10])
+    Rh = R @ h
+    E = np.eye(3)
+    Ij = R @ I @ R.T + m * (t @ t * E - np.outer(t, t)) + 2 * (t @ Rh) * E - np.outer(t, Rh) - np.outer(Rh, t)
+    return np.array([m, *(Rh + m * t), *chain.inertia_six(Ij)])
 
 
 def _deprecated(old: str, new: str) -> None:

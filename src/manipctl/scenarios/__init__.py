@@ -311,11 +311,13 @@ def _arm(section: str, params: dict, base: TwoLinkArm | None) -> TwoLinkArm:
 def _robots(f):
     """The plant and the controller's model (with their camera, if any)."""
     if f.plant.robot in URDF_ROBOTS:
-        if f.model is not None:
-            raise ScenarioError(
-                "model: a URDF plant has no parameter overrides; give the law's initial estimates"
-            )
-        plant = model = _urdf(f.plant.robot)
+        plant = _urdf(f.plant.robot)
+        if f.plant.friction is not None:
+            try:
+                plant = plant.with_friction(**f.plant.friction.given())
+            except InputError as exc:
+                raise ScenarioError(f"plant.{exc}") from None
+        model = plant if f.model is None else _urdf_model(f.model, plant)
     else:
         plant = _arm("plant", f.plant.given(), None)
         model = plant if f.model is None else _model(f.model, plant)
@@ -329,9 +331,31 @@ def _robots(f):
     return plant, model
 
 
+def _urdf_model(m, plant):
+    """The controller's model of a URDF plant: the plant, without its friction
+    (``friction = false``), with the regressor's extra columns (``columns``)."""
+    given = m.given()
+    other = sorted(set(given) - {"friction", "columns"})
+    if other:
+        raise ScenarioError(f"model.{other[0]}: a URDF plant's model takes only friction and columns; "
+                            "give the law's initial estimates")  # fmt: skip
+    model = plant
+    if given.get("friction") is False:
+        fr = plant.friction
+        model = plant.with_friction(coulomb=0.0, viscous=0.0, stribeck=0.0, armature=fr["armature"])
+    cols = given.get("columns") or []
+    if cols:
+        model = model.parametrized("standard", friction="coulomb" in cols, armature="armature" in cols)
+    return model
+
+
 def _model(m, plant: TwoLinkArm) -> TwoLinkArm:
     """The controller's model of a two-link plant: the plant, changed or scaled."""
-    model = _arm("model", m.given(), plant)
+    for key in ("friction", "columns"):
+        if m.given().get(key) is not None:
+            raise ScenarioError(f"model.{key}: only a URDF plant's model has friction (plant.robot = "
+                                "'two-link-urdf' is the chapter's arm from its URDF)")  # fmt: skip
+    model = _arm("model", {k: v for k, v in m.given().items() if k not in ("friction", "columns")}, plant)
     if (m.scale is None) != (m.scale_names is None):
         raise ScenarioError("model.scale: 'scale' and 'scale_names' go together")
     if m.scale is not None:

@@ -18,7 +18,14 @@ import math
 import re
 from typing import Annotated, Literal
 
-from pydantic import AfterValidator, Field, create_model, model_validator
+from pydantic import (
+    AfterValidator,
+    BeforeValidator,
+    Field,
+    WithJsonSchema,
+    create_model,
+    model_validator,
+)
 
 from ..claims import AnyClaim
 from ..control import registry
@@ -35,6 +42,7 @@ from ..filemodel import (
     Seed,
     Text,
     Vector,
+    _number,
     fail,
     tagged,
 )
@@ -84,11 +92,51 @@ class TwoLinkPlant(ArmParameters):
 URDF_ROBOTS = ("two-link-urdf", "panda", "ur5")
 
 
+def _per_joint(v):
+    """A number >= 0 for every joint, or a list of them (one per joint)."""
+    values = v if isinstance(v, list) else [v]
+    out = []
+    for i, x in enumerate(values):
+        try:
+            y = _number(x)
+        except Exception:  # noqa: BLE001 - a pydantic error of its own: say it for the whole field
+            y = math.nan
+        if not (math.isfinite(y) and y >= 0):
+            where = f" at joint {i + 1}" if isinstance(v, list) else ""
+            raise fail("per_joint", f"expected a number >= 0, or one per joint, got {x!r}{where}")
+        out.append(y)
+    return out if isinstance(v, list) else out[0]
+
+
+#: a number >= 0 for every joint, or one per joint
+PerJoint = Annotated[
+    float | list[float],
+    BeforeValidator(_per_joint),
+    WithJsonSchema({"anyOf": [{"type": "number", "minimum": 0},
+                              {"type": "array", "items": {"type": "number", "minimum": 0}}],
+                    "description": "a number >= 0 for every joint, or one per joint"}),
+]  # fmt: skip
+
+
+class Friction(FileModel):
+    """Each joint's friction tau_f = Fv dq + (Fc + Fs exp(-(dq/v_st)^2)) tanh(dq/v_s)
+    and rotor inertia (each a number for every joint, or one per joint); what is
+    left out keeps the URDF's (its <dynamics damping friction>) or none."""
+
+    coulomb: PerJoint | None = Field(None, description="Coulomb level Fc (N m)")
+    viscous: PerJoint | None = Field(None, description="viscous coefficient Fv (N m s/rad)")
+    armature: PerJoint | None = Field(None, description="rotor inertia on M's diagonal (kg m^2)")
+    stribeck: PerJoint | None = Field(None, description="Stribeck excess Fs: breakaway Fc + Fs (N m)")
+    v_s: Positive | None = Field(None, description="smoothing velocity of sign(dq) (rad/s, default 0.05)")
+    v_stribeck: Positive | None = Field(None, description="Stribeck velocity (rad/s, default 0.1)")
+
+
 class UrdfPlant(FileModel):
     """A URDF arm: the chapter's arm from its URDF, or Panda / UR5 of
     example-robot-data (the ``urdf`` extra)."""
 
     robot: Literal[URDF_ROBOTS] = Field(description="the robot")
+    friction: Friction | None = Field(None, description="joint friction and rotor inertia")
 
 
 Plant = tagged(
@@ -123,15 +171,35 @@ Model = create_model(
         Field(None, description=f"parameters to scale: some of {', '.join(PARAM_NAMES)}"),
     ),
     camera=(Camera | None, Field(None, description="the camera the law believes in")),
+    friction=(Flag | None, Field(None, description="a URDF plant's model: whether it knows the "
+                                 "plant's friction (default true; false: none, the rotor inertia kept)")),
+    columns=(list[Literal["coulomb", "armature"]] | None,
+             Field(None, description="a URDF plant's model: the regressor's extra columns, Coulomb "
+                   "tanh(dq/v_s) and rotor ddq per joint (the adaptive laws adapt them)")),
 )
 
 
 class Projection(FileModel):
-    """Box bounds on an estimate (the projection of Eq. 50)."""
+    """Box bounds on an estimate (the projection of Eq. 50): lower and upper, or on a
+    URDF model only its friction and rotor parameters (friction = [low, high])."""
 
-    lower: Vector = Field(description="lower bounds, one per parameter")
-    upper: Vector = Field(description="upper bounds, one per parameter")
+    lower: Vector | None = Field(None, description="lower bounds, one per parameter")
+    upper: Vector | None = Field(None, description="upper bounds, one per parameter")
+    friction: Vector | None = Field(None, description="[low, high] of the friction parameters alone")
     layer: Number | None = Field(None, description="width of the smooth layer (relative)")
+
+    @model_validator(mode="after")
+    def _bounds(self):
+        if self.friction is not None:
+            if self.lower is not None or self.upper is not None:
+                raise fail("projection", "give lower and upper, or friction, not both", "friction")
+            if len(self.friction) != 2 or not self.friction[0] < self.friction[1]:
+                raise fail("interval", f"expected [low, high] with low < high, got {self.friction}", "friction")
+        else:
+            for k in ("lower", "upper"):
+                if getattr(self, k) is None:
+                    raise fail("projection", "missing bound (or friction = [low, high])", k)
+        return self
 
 
 def _low_high(v: list) -> list:
