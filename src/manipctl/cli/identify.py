@@ -78,6 +78,19 @@ def add(sub) -> None:
                    "also Fc tanh(dq / v_s), v_s = 0.05 rad/s")  # fmt: skip
     i.add_argument("--armature", action="store_true",
                    help="also identify each joint's rotor inertia (added to M's diagonal)")
+    i.add_argument("--payload", action="store_true",
+                   help="identify only a payload's 10 parameters at --frame on the known arm (its URDF, "
+                   "or --model): mass, centre of mass and inertia, physically consistent; --out writes "
+                   "payload.json")  # fmt: skip
+    i.add_argument("--model", metavar="DIR",
+                   help="with --payload: the arm's model from an earlier identify --out DIR (its "
+                   "identified.json, friction included) instead of the URDF's")  # fmt: skip
+    i.add_argument("--frame", metavar="FRAME",
+                   help="with --payload: the frame its values are given in (default: the robot's tip "
+                   "frame; Franka's setLoad wants the flange, panda_link8)")  # fmt: skip
+    i.add_argument("--export", choices=("ur", "franka"),
+                   help="with --payload: print the values as the vendor's API takes them (UR "
+                   "set_target_payload, Franka setLoad)")  # fmt: skip
     i.add_argument("--out", metavar="DIR", help="write identified.json, report.md and a figure")
 
 
@@ -120,8 +133,13 @@ def run_identify(args) -> int:
     from ..identification import Recording, identify
     from .check import robot_from_args
 
+    for key in ("model", "frame", "export"):
+        if getattr(args, key) is not None and not args.payload:
+            raise InputError(f"--{key}: goes with --payload")
     data = Recording.load(args.data)
     robot = robot_from_args(args)
+    if args.payload:
+        return _run_payload(args, data, robot)
     val = Recording.load(args.validate) if args.validate else None
     res = identify(data, robot, cutoff_hz=args.cutoff, consistent=not args.no_consistent,
                    validation=val, holdout=0.0 if val is not None else args.holdout,
@@ -142,6 +160,29 @@ def run_identify(args) -> int:
         d = res.save(args.out)
         write_report(res, d)
         console.print(f"wrote {d / 'identified.json'} and {d / 'report.md'}")
+    return EXIT_OK
+
+
+def _run_payload(args, data, robot) -> int:
+    import numpy as np
+
+    from ..identification import identify_payload, load_identified
+
+    if args.model:
+        robot = load_identified(args.model, robot)
+    pl = identify_payload(data, robot, frame=args.frame, cutoff_hz=args.cutoff)
+    c, cs = pl.com * 1000, pl.com_std * 1000
+    console.print(
+        f"{args.robot}: payload at {pl.frame} from {pl.samples} samples: mass {pl.mass:.4g} kg "
+        f"(std {pl.mass_std:.2g}), centre of mass [{', '.join(f'{x:.2f}' for x in c)}] mm "
+        f"(std [{', '.join(f'{x:.2g}' for x in cs)}]), inertia about it diag "
+        f"[{', '.join(f'{x:.3g}' for x in np.diag(pl.inertia))}] kg m^2; condition number {pl.cond:.4g}"
+    )
+    if args.export:
+        print(pl.export(args.export))
+    if args.out:
+        d = pl.save(args.out)
+        console.print(f"wrote {d / 'payload.json'}")
     return EXIT_OK
 
 

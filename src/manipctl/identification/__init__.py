@@ -27,9 +27,16 @@ Gautier 1990; Wensing et al. 2017), on the same regressor the adaptive laws use
 4. **Use** (:meth:`Identification.robot`, :func:`load_identified`): a Robot that
    carries the consistent estimate, so any law can take it as its model.
 
+5. **Friction** (``identify(..., friction="coulomb", armature=True)``): each joint's
+   Coulomb column tanh(dq_j / v_s) and rotor column ddq_j beside the viscous one.
+6. **Payload** (:func:`identify_payload`): on a known arm, only the 10 parameters
+   of a rigid body at its tip frame, physically consistent, with their standard
+   deviations (``payload.json``, and the vendors' forms by ``Payload.export``).
+
 Units: t s, q rad, dq rad/s, ddq rad/s^2, u N m; the standard parameters per body
 are Pinocchio's (m, m c (3), I about the joint origin (6)), then one viscous
-coefficient per joint (N m s/rad).
+coefficient per joint (N m s/rad), then (when identified) one Coulomb level (N m)
+and one rotor inertia (kg m^2) per joint.
 """
 
 from .consistent import physically_consistent
@@ -49,6 +56,7 @@ from .excitation import (
     random_excitation,
     shipped_excitation,
 )
+from .payload import Payload, identify_payload, load_payload
 from .recording import Recording, simulate_experiment
 from .regressor import stacked_regressor
 
@@ -69,4 +77,7 @@ __all__ = [
     "physically_consistent",
     "stacked_regressor",
     "STANDARD_NAMES",
+    "Payload",
+    "identify_payload",
+    "load_payload",
 ]

@@ -501,7 +501,8 @@ class UrdfRobot(KernelRobot):
         frame = self.info.get("tip") if frame is None else frame
         m = self._pin_model
         if not isinstance(frame, str) or not m.existFrame(frame):
-            raise InputError(f"frame: no frame named {frame!r} on {self!r}")
+            name = self.info.get("example") or Path(str(self.info.get("source", "?"))).name
+            raise InputError(f"frame: no frame named {frame!r} on {name}")
         f = m.frames[m.getFrameId(frame)]
         j = int(f.parentJoint) - 1
         if j < 0:
