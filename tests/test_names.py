@@ -36,7 +36,7 @@ def test_the_standard_parameter_methods_have_one_name_each(robots):
     with pytest.warns(DeprecationWarning, match=r'parametrized\("standard"\)'):
         assert np.array_equal(base.with_standard_parameters().params, base.parametrized("standard").params)
     assert base.info["parameters"] == "base" and base.dynamic_params.size < ur5.standard_params.size
-    with pytest.raises(ValueError, match=r"^parametrized: expected 'base' or 'standard'"):
+    with pytest.raises(ValueError, match=r"^parametrized: expected 'base', 'standard' .* or 'payload'"):
         ur5.parametrized("minimal")
 
 

@@ -133,3 +133,70 @@ def test_bad_payloads_name_the_field(panda):
 
         ident.identify_payload(ident.Recording.from_arrays(np.arange(100) * 1e-3, np.zeros((100, 2)),
                                                            np.zeros((100, 2))), TwoLinkArm())  # fmt: skip
+
+
+def test_the_payload_regressor_is_the_arm_carrying_it(panda, rng):
+    from manipctl.references import Reference
+
+    arm = panda.with_friction(coulomb=0.3, armature=0.1)  # the known arm's own friction stays in
+    carrying = arm.with_payload(MASS, COM, INERTIA)
+    model = arm.parametrized("payload")
+    assert model.p_d == 10 and np.array_equal(model.dynamic_params, np.zeros(10))
+    phi = carrying.dynamic_params_like(model)
+    assert np.allclose(phi[:4], [MASS, *(MASS * COM)])
+    full = carrying.parametrized("standard", friction=True, armature=True)
+    for _ in range(5):
+        q, dq, dq_r, ddq_r, s = rng.uniform(-1, 1, (5, panda.n))
+        tau, w = model.regressor_products(q, dq, dq_r, ddq_r, phi, s)
+        expected, _ = full.regressor_products(q, dq, dq_r, ddq_r, full.dynamic_params, s)
+        assert np.allclose(tau, expected, rtol=0, atol=1e-12)
+        Y = model.regressor(q, dq, dq_r, ddq_r)  # the payload's 10 columns (the arm's torque apart)
+        tau0, _ = model.regressor_products(q, dq, dq_r, ddq_r, np.zeros(10), s)
+        assert np.allclose(tau - tau0, Y @ phi, rtol=0, atol=1e-12)
+        assert np.allclose(w, Y.T @ s, rtol=0, atol=1e-12)
+    # the reference's clock shifted: r'(t) = r(t + t0)
+    ref = Reference(np.ones(3), slope=[0.1, 0, 0], terms=[([0.2, 0.1, 0.3], [1.0, 2.0, 0.5], [0, 1, 2])])
+    for t in (0.0, 0.37, 4.2):
+        assert np.allclose(ref.shifted(10.0)(t), ref(t + 10.0), rtol=0, atol=1e-12)
+
+
+def test_online_payload_adaptation_recovers_the_mass_and_the_tracking(tmp_path):
+    from manipctl.results import SimResult
+    from manipctl.runner import run_scenario
+
+    res = run_scenario("panda-payload-pickup")
+    claims = res.metrics["claims"]
+    assert all(c["passed"] for c in claims.values()), claims
+    hat = res.states["theta_hat"]
+    assert abs(hat[-1, 0] / 2.0 - 1) < 0.05
+    # one sample per grid time across the pickup; V jumps there and nowhere else
+    assert np.allclose(np.diff(res.t), 0.01)
+    (b,) = res.info["segment_starts"]
+    assert res.t[b] == pytest.approx(10.0)
+    rises = np.diff(res.V)
+    assert rises[b - 1] > 0 and np.delete(rises, b - 1).max() <= 1e-6 * res.V[0]
+    e = np.linalg.norm(res.q - res.pos_d, axis=1)
+    before = np.sqrt(np.mean(e[(res.t >= 5) & (res.t < 10)] ** 2))
+    after = np.sqrt(np.mean(e[res.t >= 25] ** 2))
+    peak = e[(res.t >= 10) & (res.t < 12)].max()
+    assert after < before < peak  # the pickup disturbs, the adaptation recovers
+    back = SimResult.load(res.save(tmp_path / "run"))
+    assert np.array_equal(back.t, res.t) and back.info["segment_starts"] == [b]
+
+
+@pytest.mark.parametrize("change,message", [
+    ("time = 10.0", "plant.pickup.time: expected a time before t_final = 30 s, got 40"),
+    ("mass = 2.0", "plant.pickup.mass: expected a positive number, got -2"),
+    ("com = [0.01, -0.01, 0.06]", "plant.pickup.com: expected 3 finite numbers"),
+])  # fmt: skip
+def test_bad_pickups_are_one_line(tmp_path, capsys, change, message):
+    from importlib import resources
+
+    text = (resources.files("manipctl.scenarios") / "panda-payload-pickup.toml").read_text()
+    bad = {"time = 10.0": "time = 40.0", "mass = 2.0": "mass = -2.0",
+           "com = [0.01, -0.01, 0.06]": "com = [0.01, 0.06]"}[change]  # fmt: skip
+    assert change in text
+    (tmp_path / "bad.toml").write_text(text.replace(change, bad, 1))
+    assert main(["run", str(tmp_path / "bad.toml"), "--no-plots", "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1

@@ -12,7 +12,7 @@ for task-space laws.
 
 from __future__ import annotations
 
-from typing import ClassVar, Literal
+from typing import Annotated, ClassVar, Literal
 
 import numpy as np
 from pydantic import Field
@@ -182,7 +182,9 @@ class Versus(Claim):
 
 
 class LyapunovNonincreasing(Claim):
-    """V never rises between samples by more than ``relative_tolerance * V(0)``."""
+    """V never rises between samples by more than ``relative_tolerance * V(0)``; in
+    a run of segments (a payload picked up) only within each, V's truth changing
+    where the next begins."""
 
     kind: Literal["lyapunov_nonincreasing"]
     relative_tolerance: Positive = Field(1e-6, description="the allowed rise, relative to V(0)")
@@ -191,7 +193,10 @@ class LyapunovNonincreasing(Claim):
         if result.V is None:
             return self._undecided(None, "the law has no V")
         tol = self.relative_tolerance * abs(float(result.V[0]))
-        v = float(max(np.diff(result.V).max(initial=0.0), 0.0))
+        rises = np.diff(result.V)
+        for start in result.info.get("segment_starts", []):  # sample indices where a segment begins
+            rises[int(start) - 1] = 0.0
+        v = float(max(rises.max(initial=0.0), 0.0))
         return self._out(value=v, threshold=tol, passed=bool(v <= tol))
 
 
@@ -257,12 +262,19 @@ class ParametersConverge(Claim):
     kind: Literal["parameters_converge"]
     threshold: Positive = Field(description="the relative error of every entry (a fraction)")
     relation: Literal["<", ">"] = Field("<", description="'<' (converge) or '>' (do not)")
+    entries: list[Annotated[int, Field(strict=True, ge=0)]] | None = Field(
+        None, description="only these entries of the estimate (0-based; default every one)")
     at_end: ClassVar[bool] = True
 
     def evaluate(self, scenario, result, others):
         rel = result.metrics.get("parameter_error_relative_max_final")
         if rel is None:
             return self._undecided(self.threshold, "the law has no parameter estimate")
+        if self.entries is not None:
+            each = result.metrics["parameter_error_relative_final"]
+            if max(self.entries) >= len(each):
+                return self._undecided(self.threshold, f"the estimate has {len(each)} entries")
+            rel = float(max(each[i] for i in self.entries))
         below = rel < self.threshold
         passed = bool(result.ok and (below if self.relation == "<" else not below))
         return self._out(value=rel, threshold=self.threshold, relation=self.relation, passed=passed)

@@ -97,6 +97,18 @@ class Reference:
         if not np.all(np.isfinite(self.params)):
             raise InputError("reference: expected finite numbers")
 
+    def shifted(self, t0: float) -> Reference:
+        """The same reference with its clock started at ``t0``: r'(t) = r(t + t0)
+        (a run that goes on from t0, e.g. after a payload is picked up)."""
+        k, nt = self.k, int(self.params[1])
+        offset, slope = self.params[2 : 2 + k], self.params[2 + k : 2 + 2 * k]
+        terms = []
+        for j in range(nt):
+            o = 2 + 2 * k + 3 * k * j
+            amp, omega, phase = (self.params[o + i * k : o + (i + 1) * k] for i in range(3))
+            terms.append((amp, omega, phase + omega * t0))
+        return Reference(offset + slope * t0, slope=slope, terms=terms, space=self.space, label=self.label)
+
     def __call__(self, t) -> np.ndarray:
         """``[pos_d, vel_d, acc_d]`` (3k,) at time t (s)."""
         out = np.empty(3 * self.k)

@@ -79,6 +79,8 @@ def simulate_scenario(
             name=scenario.name, progress=progress, **kw,
         )  # fmt: skip
         return _annotate(res, scenario, controller)
+    if scenario.pickup is not None:
+        return _annotate(_with_pickup(scenario, controller, settings, progress), scenario, controller)
     res = simulate(  # simulate checks its inputs (InputError) before it runs
         scenario.plant,
         controller,
@@ -91,6 +93,60 @@ def simulate_scenario(
         **settings,
     )
     return _annotate(res, scenario, controller)
+
+
+def _with_pickup(scenario: Scenario, controller, settings: dict, progress) -> SimResult:
+    """A run in two segments: the plant up to the pickup time, then the plant carrying
+    the payload, from the state reached (q, dq and the law's z: one continuous run of
+    the law), the reference's clock going on. The joined result keeps every sample
+    (the pickup instant once, from the second segment: its V has the new truth) and
+    says where the second segment starts (``info["segment_starts"]``)."""
+    from .results import compute_metrics
+
+    t_p, after = scenario.pickup
+    if float(settings["t_final"]) <= t_p:  # a shortened run ends before the pickup
+        return simulate(scenario.plant, controller, scenario.reference, q0=scenario.q0, dq0=scenario.dq0,
+                        name=scenario.name, progress=progress, **settings)  # fmt: skip
+    settings = dict(settings)
+    t_final = float(settings.pop("t_final"))
+    dt = float(settings.get("dt_out", 0.01))
+    if abs(round(t_p / dt) * dt - t_p) > 1e-9 * max(1.0, t_p):
+        raise ScenarioError(f"plant.pickup.time: expected a multiple of dt_out = {dt:g} s, got {t_p:g}")
+    def part(start, length):  # the progress of a segment as a fraction of the whole run
+        return None if progress is None else (lambda f: progress((start + f * length) / t_final))
+
+    first = simulate(scenario.plant, controller, scenario.reference, q0=scenario.q0, dq0=scenario.dq0,
+                     t_final=t_p, name=scenario.name, progress=part(0.0, t_p), **settings)  # fmt: skip
+    if first.status != "ok":
+        first.message += f" (before the pickup at {t_p:g} s)"
+        return first
+    z = np.concatenate([first.states[name][-1] for name, _ in controller.state_names]) if controller.nz else None
+    second = simulate(after, controller, scenario.reference.shifted(t_p), q0=first.q[-1], dq0=first.dq[-1],
+                      z0=z, t_final=t_final - t_p, name=scenario.name, progress=part(t_p, t_final - t_p),
+                      **settings)  # fmt: skip
+
+    def join(a, b):
+        return None if a is None else np.concatenate([a[:-1], b])
+
+    res = SimResult(
+        t=np.concatenate([first.t[:-1], second.t + t_p]), q=join(first.q, second.q), dq=join(first.dq, second.dq),
+        u=join(first.u, second.u), x=join(first.x, second.x), dx=join(first.dx, second.dx),
+        pos_d=join(first.pos_d, second.pos_d), vel_d=join(first.vel_d, second.vel_d),
+        acc_d=join(first.acc_d, second.acc_d), space=first.space,
+        states={k: join(v, second.states[k]) for k, v in first.states.items()},
+        dz=join(first.dz, second.dz), V=join(first.V, second.V), status=second.status,
+        message=second.message.replace(f"{t_final - t_p:g} s", f"{t_final:g} s")
+        + f" (a payload of {after.info['payload']['mass']:g} kg picked up at {t_p:g} s)",
+        info=dict(second.info, t_final=t_final, segment_starts=[len(first.t) - 1],
+                  pickup={"time": t_p, **after.info["payload"]}),
+        name=scenario.name, extra={k: join(v, second.extra[k]) for k, v in first.extra.items()},
+        plant=after,
+    )  # fmt: skip
+    res.metrics = compute_metrics(res)
+    res.metrics.update(controller.metrics(res, after))
+    if res.V is not None:
+        res.metrics["lyapunov_valid"] = controller.lyapunov_valid(after)
+    return res
 
 
 def scenario_kernels(scenario: Scenario, **overrides) -> tuple[list, list]:
@@ -120,7 +176,8 @@ def _warnings(scenario: Scenario, controller) -> list[str]:
     """What a user should know before trusting the run (shown by the CLI, kept in
     metrics.json)."""
     out = list(scenario.notices)
-    truth = controller.lyapunov_truth(scenario.plant) if controller.nz else None
+    plant = scenario.plant if scenario.pickup is None else scenario.pickup[1]  # what there is to learn
+    truth = controller.lyapunov_truth(plant) if controller.nz else None
     if truth is not None and np.size(truth) == controller.nz and np.allclose(
         controller.z0, truth, rtol=1e-12, atol=0
     ):

@@ -171,7 +171,8 @@ class UrdfRobot(KernelRobot):
     def __init__(self, params: np.ndarray, n: int, m: int, names: tuple, info: dict):
         self.params = params = frozen(params)
         self.n, self.m = n, m
-        self.p_d = 11 * n if params[chain.REGMODE] == 0 else int(params[chain.NBASE])
+        mode = params[chain.REGMODE]
+        self.p_d = 11 * n if mode == 0 else 10 if mode == chain.PAYLOAD else int(params[chain.NBASE])
         self._base = None  # BaseParameters where the regressor's columns are the base ones
         self.p_k = 3 * (n + 1)
         self.p_g = 4 * n
@@ -429,6 +430,11 @@ class UrdfRobot(KernelRobot):
         o = chain.core_size(self.n)
         return np.array(self.params[o : o + int(self.params[chain.NBASE])])
 
+    def _finish(self, core) -> np.ndarray:
+        """The parameter vector of ``core`` with this arm's regressor columns."""
+        payload = self.params[chain.REGMODE] == chain.PAYLOAD
+        return chain.finish(core, self.n, self._independent(), payload=payload)
+
     def _theta_full(self) -> np.ndarray:
         """(13 n,) the plant's theta: 10 per body, then Fv, Fc and Ia per joint."""
         o = int(self.params[chain.THETA])
@@ -458,9 +464,12 @@ class UrdfRobot(KernelRobot):
     @property
     def dynamic_params(self) -> np.ndarray:
         """The regressor's parameters: the standard 11 n, those with the Coulomb (and
-        rotor) columns, or the base parameters K theta."""
+        rotor) columns, the base parameters K theta, or a payload's 10 (none on the
+        arm the model knows: zeros)."""
         if self.params[chain.REGMODE] == 0:
             return self.standard_params
+        if self.params[chain.REGMODE] == chain.PAYLOAD:
+            return np.zeros(10)
         full = self._theta_full()
         if self._base is None:  # standard columns with friction: a selection
             return full[self._independent().astype(int)]
@@ -474,6 +483,8 @@ class UrdfRobot(KernelRobot):
             raise InputError(f"model: expected a URDF arm of {self.n} joints, got {model!r}")
         if model.params[chain.REGMODE] == 0:
             return self.standard_params
+        if model.params[chain.REGMODE] == chain.PAYLOAD:  # this arm's payload in the model's frame
+            return self.payload_params(model.info["payload_frame"])
         full = self._theta_full()
         if model._base is None:
             return full[model._independent().astype(int)]
@@ -487,6 +498,8 @@ class UrdfRobot(KernelRobot):
         n = self.n
         if self.params[chain.REGMODE] == 0:
             return np.arange(10 * n, 11 * n)
+        if self.params[chain.REGMODE] == chain.PAYLOAD:
+            return np.arange(0)
         cols = self._independent().astype(int)
         if self._base is None:
             return np.flatnonzero(cols >= 10 * n)
@@ -508,6 +521,21 @@ class UrdfRobot(KernelRobot):
         if j < 0:
             raise InputError(f"frame: {frame!r} is on the fixed base; a payload needs a frame on a moving link")
         return j, np.array(f.placement.rotation), np.array(f.placement.translation)
+
+    def payload_params(self, frame: str | None = None) -> np.ndarray:
+        """(10,) the payload this arm carries (:meth:`with_payload`) as parameters in
+        ``frame`` (m, m c, its inertia about the frame's origin); zeros without one."""
+        pl = self.info.get("payload")
+        if pl is None:
+            return np.zeros(10)
+        m, c, Ic = pl["mass"], np.asarray(pl["com"]), np.asarray(pl["inertia"])
+        Io = Ic + m * (c @ c * np.eye(3) - np.outer(c, c))
+        phi = np.array([m, *(m * c), *chain.inertia_six(Io)])
+        j, T = self.payload_map(pl["frame"])
+        k, Tm = self.payload_map(frame)
+        if k != j:
+            raise InputError(f"frame: {frame!r} is not on the body that carries the payload")
+        return np.linalg.solve(Tm, T @ phi)
 
     def payload_map(self, frame: str | None = None) -> tuple[int, np.ndarray]:
         """(j, T): the 10 standard parameters of a payload in ``frame`` (m, m c, its
@@ -675,7 +703,7 @@ class UrdfRobot(KernelRobot):
     def _rebuilt(self, core) -> UrdfRobot:
         """This arm with the header, joints and friction ``core`` (its structure:
         the Pinocchio model, the capabilities and the base parameters carry over)."""
-        p = chain.finish(core, self.n, self._independent())
+        p = self._finish(core)
         r = UrdfRobot(p, self.n, self.m, self.joint_names, dict(self.info, inertia="replaced"))
         return self._carry(r)
 
@@ -793,6 +821,17 @@ class UrdfRobot(KernelRobot):
         for key, v in (("friction", friction), ("armature", armature)):
             if not isinstance(v, (bool, np.bool_)):
                 raise InputError(f"parametrized: {key}: expected true or false, got {v!r}")
+        if kind == "payload":
+            extra = set(kw) - {"frame"}
+            if extra or friction or armature:
+                raise InputError("parametrized: 'payload' takes only frame= (the arm's own friction is known)")
+            frame = kw.get("frame") or self.info.get("tip")
+            j, T = self.payload_map(frame)
+            p = chain.finish(self._core(), self.n, [j, *T.ravel()], payload=True)
+            info = dict(self.info, parameters=kind, payload_frame=frame)
+            r = self._carry(UrdfRobot(p, self.n, self.m, self.joint_names, info))
+            r._base = None
+            return r
         if kind == "base":
             base = self.base_parameters(friction=friction, armature=armature, **kw)
             p = chain.finish(self._core(), self.n, base.full_independent)
@@ -800,7 +839,7 @@ class UrdfRobot(KernelRobot):
             extra = friction or armature
             base, p = None, chain.finish(self._core(), self.n, self._columns(friction, armature) if extra else ())
         else:
-            raise InputError(f"parametrized: expected 'base' or 'standard' (no options), got {kind!r}")
+            raise InputError(f"parametrized: expected 'base', 'standard' (no options) or 'payload', got {kind!r}")
         info = dict(self.info, parameters=kind)
         if friction or armature:
             info["columns"] = [k for k, v in (("coulomb", friction), ("armature", armature)) if v]
@@ -835,7 +874,7 @@ class UrdfRobot(KernelRobot):
             o = chain.HDR + chain.STRIDE * j
             p[o + chain.J_T : o + chain.J_T + 3] = th[3 * j : 3 * j + 3]
         p[chain.TIP_T : chain.TIP_T + 3] = th[-3:]
-        p = chain.finish(p, self.n, self._independent())
+        p = self._finish(p)
         return self._carry(UrdfRobot(p, self.n, self.m, self.joint_names, dict(self.info, kinematics="replaced")))
 
     def replace_damping(self, damping) -> UrdfRobot:
@@ -843,7 +882,7 @@ class UrdfRobot(KernelRobot):
         p = self._core()
         o = chain.friction_at(self.n, chain.F_VISCOUS)
         p[o : o + self.n] = np.broadcast_to(np.asarray(damping, float), (self.n,))
-        p = chain.finish(p, self.n, self._independent())
+        p = self._finish(p)
         return self._carry(UrdfRobot(p, self.n, self.m, self.joint_names, self.info))
 
     def as_dict(self) -> dict:

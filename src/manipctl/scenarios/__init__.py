@@ -97,6 +97,8 @@ class Scenario:
     sensor: object = None
     #: what the loader accepted but wants the user to know (an old spelling, ...)
     notices: list = field(default_factory=list)
+    #: a payload picked up during the run: (time s, the plant carrying it from then on)
+    pickup: tuple | None = None
 
     @property
     def space(self) -> str:
@@ -281,6 +283,9 @@ def parse_scenario(doc: dict, source: str = "") -> Scenario:
     q0, dq0, initial = _initial(f.initial, plant, model)
     sim = f.simulation.settings()
 
+    pickup = None
+    if getattr(f.plant, "pickup", None) is not None:
+        pickup = _pickup(f.plant.pickup, plant, sim)
     sensor = None
     if f.sensor is not None:
         sensor = Sensor(**f.sensor.given())
@@ -294,7 +299,7 @@ def parse_scenario(doc: dict, source: str = "") -> Scenario:
         figures=f.figures or "", notes=f.notes or "", source=source, notices=notices,
         plant=plant, model=model, law=law, controller_args=args, reference=reference,
         q0=q0, dq0=dq0, initial=initial, random=random_init, sim=sim, sensor=sensor,
-        claims=list(f.claims),
+        claims=list(f.claims), pickup=pickup,
     )  # fmt: skip
     sc.controller()  # validates the gains (positive definite, ...)
     return sc
@@ -331,14 +336,32 @@ def _robots(f):
     return plant, model
 
 
+def _pickup(v, plant, sim) -> tuple:
+    """(time, the plant carrying the payload from then on)."""
+    t_final = sim.get("t_final", 0.0)
+    if not v.time < t_final:
+        raise ScenarioError(f"plant.pickup.time: expected a time before t_final = {t_final:g} s, got {v.time:g}")
+    if sim.get("mode", "adaptive") != "adaptive":
+        raise ScenarioError("plant.pickup: runs in [simulation] mode = \"adaptive\" (continuous)")
+    try:
+        after = plant.with_payload(v.mass, v.com, v.inertia, frame=v.frame)
+    except InputError as exc:
+        raise ScenarioError(f"plant.pickup.{str(exc).removeprefix('payload.')}") from None
+    return float(v.time), after
+
+
 def _urdf_model(m, plant):
     """The controller's model of a URDF plant: the plant, without its friction
     (``friction = false``), with the regressor's extra columns (``columns``)."""
     given = m.given()
-    other = sorted(set(given) - {"friction", "columns"})
+    other = sorted(set(given) - {"friction", "columns", "payload"})
     if other:
-        raise ScenarioError(f"model.{other[0]}: a URDF plant's model takes only friction and columns; "
-                            "give the law's initial estimates")  # fmt: skip
+        raise ScenarioError(f"model.{other[0]}: a URDF plant's model takes only friction, columns and "
+                            "payload; give the law's initial estimates")  # fmt: skip
+    if given.get("payload"):
+        if given.get("columns"):
+            raise ScenarioError("model.columns: a payload's parameters have no friction columns")
+        return plant.parametrized("payload")
     model = plant
     if given.get("friction") is False:
         fr = plant.friction
@@ -351,11 +374,12 @@ def _urdf_model(m, plant):
 
 def _model(m, plant: TwoLinkArm) -> TwoLinkArm:
     """The controller's model of a two-link plant: the plant, changed or scaled."""
-    for key in ("friction", "columns"):
+    for key in ("friction", "columns", "payload"):
         if m.given().get(key) is not None:
             raise ScenarioError(f"model.{key}: only a URDF plant's model has friction (plant.robot = "
                                 "'two-link-urdf' is the chapter's arm from its URDF)")  # fmt: skip
-    model = _arm("model", {k: v for k, v in m.given().items() if k not in ("friction", "columns")}, plant)
+    model = _arm("model", {k: v for k, v in m.given().items() if k not in ("friction", "columns", "payload")},
+                 plant)  # fmt: skip
     if (m.scale is None) != (m.scale_names is None):
         raise ScenarioError("model.scale: 'scale' and 'scale_names' go together")
     if m.scale is not None:

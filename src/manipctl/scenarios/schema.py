@@ -131,12 +131,26 @@ class Friction(FileModel):
     v_stribeck: Positive | None = Field(None, description="Stribeck velocity (rad/s, default 0.1)")
 
 
+class Pickup(FileModel):
+    """A rigid payload the arm picks up at ``time``: the run goes on from there with
+    the arm carrying it (its mass, centre of mass and inertia about that centre, in
+    ``frame``, default the tip frame)."""
+
+    time: Positive = Field(description="when the payload is picked up (s; a sample of the output grid)")
+    mass: Positive = Field(description="its mass (kg)")
+    com: Vector = Field(description="its centre of mass in the frame (m, 3)")
+    inertia: list[Vector] | None = Field(None, description="its inertia about the centre of mass "
+                                         "(3 x 3 kg m^2, default 0: a point mass)")
+    frame: Text | None = Field(None, description="the frame (default: the robot's tip frame)")
+
+
 class UrdfPlant(FileModel):
     """A URDF arm: the chapter's arm from its URDF, or Panda / UR5 of
     example-robot-data (the ``urdf`` extra)."""
 
     robot: Literal[URDF_ROBOTS] = Field(description="the robot")
     friction: Friction | None = Field(None, description="joint friction and rotor inertia")
+    pickup: Pickup | None = Field(None, description="a payload picked up during the run")
 
 
 Plant = tagged(
@@ -173,6 +187,8 @@ Model = create_model(
     camera=(Camera | None, Field(None, description="the camera the law believes in")),
     friction=(Flag | None, Field(None, description="a URDF plant's model: whether it knows the "
                                  "plant's friction (default true; false: none, the rotor inertia kept)")),
+    payload=(Flag | None, Field(None, description="a URDF plant's model: the law's parameters are a "
+                                "payload's 10 at the tip frame, on the known arm (parametrized('payload'))")),
     columns=(list[Literal["coulomb", "armature"]] | None,
              Field(None, description="a URDF plant's model: the regressor's extra columns, Coulomb "
                    "tanh(dq/v_s) and rotor ddq per joint (the adaptive laws adapt them)")),

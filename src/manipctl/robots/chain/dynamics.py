@@ -45,6 +45,8 @@ from .spatial import _crf_add, _crm_add, _dot6, _grad_add, _inertia_times, _time
 # --- the passes ----------------------------------------------------------------------
 #: what the velocities of a pass are: two (bilinear), one (u = w: Newton-Euler) or none
 BILINEAR, QUADRATIC, STATIC = 0, 1, 2
+#: REGMODE of a payload's parameters on a known arm (0: standard, 1: a column list)
+PAYLOAD = 2
 
 
 @kt.kernel(None, **_FAST)  # one compilation: its flags are runtime values
@@ -190,13 +192,27 @@ def _static(q, p, n):
 
 @kt.jit(**_INLINE)
 def _full_theta(p, n, theta):
-    """theta in the regressor's parameters (standard, or base) as standard
-    parameters with the same torque: the base ones scattered onto their columns."""
-    if int(p[REGMODE]) == 0:
+    """theta in the regressor's parameters (standard, base, or a payload's) as
+    standard parameters with the same torque: the base ones scattered onto their
+    columns; a payload's added to the known arm's own (the body j = p[o] carrying its
+    frame gets T theta, T the 10 x 10 map after j)."""
+    mode = int(p[REGMODE])
+    if mode == 0:
         return theta
     th = _vector(p, S_TH, n, NTH * n)
-    _clear(th)
     o = _base_columns(p, n)
+    if mode == PAYLOAD:
+        own = _theta(p, n)
+        for c in range(NTH * n):
+            th[c] = own[c]
+        j = int(p[o])
+        for r in range(10):
+            acc = 0.0
+            for c in range(10):
+                acc += p[o + 1 + 10 * r + c] * theta[c]
+            th[10 * j + r] += acc
+        return th
+    _clear(th)
     for c in range(int(p[NBASE])):
         th[int(p[o + c])] = theta[c]
     return th
@@ -205,9 +221,18 @@ def _full_theta(p, n, theta):
 @kt.jit(**_INLINE)
 def _gather(p, n, full, out):
     """out <- the regressor's columns (standard, or base) of a full (11 n) row."""
-    if int(p[REGMODE]) == 0:
+    mode = int(p[REGMODE])
+    if mode == 0:
         for c in range(11 * n):
             out[c] = full[c]
+    elif mode == PAYLOAD:  # out = T^T (the 10 columns of body j)
+        o = _base_columns(p, n)
+        j = int(p[o])
+        for c in range(10):
+            acc = 0.0
+            for r in range(10):
+                acc += p[o + 1 + 10 * r + c] * full[10 * j + r]
+            out[c] = acc
     else:
         o = _base_columns(p, n)
         for c in range(int(p[NBASE])):
@@ -392,6 +417,9 @@ def chain_regressor_products(q, dq, dq_r, ddq_r, theta, s, p, tau, w):
                 tau[j] += th[11 * n + j] * sg + th[12 * n + j] * ddq_r[j]
                 full[11 * n + j] = s[j] * sg
                 full[12 * n + j] = s[j] * ddq_r[j]
+        elif int(p[REGMODE]) == PAYLOAD and p[_settings(p, n) + F_ON] != 0.0:
+            for j in range(n):  # the known arm's own dry friction and rotor inertia
+                tau[j] += th[11 * n + j] * _sign(p, n, dq[j]) + th[12 * n + j] * ddq_r[j]
         _gather(p, n, full, w)
 
 

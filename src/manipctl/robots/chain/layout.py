@@ -89,12 +89,13 @@ def inertia_six(I) -> list:
     return [I[0, 0], I[0, 1], I[1, 1], I[0, 2], I[1, 2], I[2, 2]]
 
 
-def finish(core: np.ndarray, n: int, independent=()) -> np.ndarray:
+def finish(core: np.ndarray, n: int, independent=(), payload: bool = False) -> np.ndarray:
     """The full parameter vector from its first ``core_size(n)`` entries (header,
     joints, friction; a shorter core, as before friction, gets none and the default
     velocities): the base columns (``independent``, indices into the 13 n columns of
     the full regressor; none for the standard parameters), the plant's theta (13 n)
-    and zeroed scratch."""
+    and zeroed scratch. ``payload``: ``independent`` is [j, T (10 x 10, row-major)],
+    the regressor's parameters a payload's on body j (REGMODE 2, see dynamics)."""
     core = np.asarray(core, dtype=float)
     if core.size < core_size(n):  # header, joints and damping only: no other friction
         old = core[: HDR + STRIDE * n + n]
@@ -114,9 +115,9 @@ def finish(core: np.ndarray, n: int, independent=()) -> np.ndarray:
     s = friction_settings(n)
     fields = core[friction_at(n, F_COULOMB) : s]  # Fc, Ia, Fs
     core[s + F_ON] = 1.0 if np.any(fields != 0) else 0.0
-    core[s + F_COLS] = 1.0 if np.any(idx >= 11 * n) else 0.0
+    core[s + F_COLS] = 1.0 if not payload and np.any(idx >= 11 * n) else 0.0
     p = np.concatenate([core, idx, th, np.zeros(scratch_size(n))])
-    p[REGMODE] = 1.0 if idx.size else 0.0
+    p[REGMODE] = 2.0 if payload else 1.0 if idx.size else 0.0
     p[NBASE] = idx.size
     p[THETA] = core.size + idx.size
     p[SCR] = core.size + idx.size + th.size
