@@ -198,3 +198,44 @@ def test_bad_friction_scenarios_are_one_line(tmp_path, capsys, change, message):
     assert main(["run", str(tmp_path / "bad.toml"), "--no-plots", "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err
     assert message in err and err.count("\n") == 1
+
+
+def test_mujoco_takes_the_friction_and_the_rotor_inertia(panda):
+    import mujoco as mj
+
+    from manipctl.mujoco_plant import MujocoPlant
+
+    arm = panda.with_friction(coulomb=0.5, viscous=0.1, armature=0.1)
+    mp = MujocoPlant.from_urdf_robot(arm)
+    assert np.allclose(mp.model.dof_frictionloss, 0.5) and np.allclose(mp.model.dof_armature, 0.1)
+    assert np.allclose(mp.model.dof_damping, 0.1)
+    q = np.array([0, -0.3, 0, -2.2, 0, 2.0, 0.8])
+    assert np.allclose(mp.inertia(q), arm.inertia(q), rtol=0, atol=1e-12)  # the rotor: the same model
+    # the dry friction: a different model (the docstring's numbers): under gravity held and
+    # 0.25 N m more on the wrist, manipctl's joint creeps at v_s artanh(0.5); MuJoCo's too, by
+    # its soft constraint, at another speed
+    m, d = mp.model, mp.data
+    d.qpos[:] = q
+    m.opt.timestep = 1e-3
+    speeds = []
+    for _ in range(2000):
+        d.qfrc_applied[:] = arm.gravity(d.qpos.copy()) + np.eye(7)[6] * 0.25
+        mj.mj_step(m, d)
+        speeds.append(d.qvel[6])
+    assert 0.01 < np.mean(speeds[-500:]) < 0.1
+    y, h = np.concatenate([q, np.zeros(7)]), 1e-3
+
+    def f(y):
+        u = arm.gravity(y[:7]) + np.eye(7)[6] * 0.25
+        return np.concatenate([y[7:], arm.forward_dynamics(y[:7], y[7:], u)])
+
+    for _ in range(2000):
+        k1 = f(y)
+        k2 = f(y + h / 2 * k1)
+        k3 = f(y + h / 2 * k2)
+        y = y + h / 6 * (k1 + 2 * k2 + 2 * k3 + f(y + h * k3))
+    # the creep: Fv dq + Fc tanh(dq / v_s) = 0.25
+    creep = y[13]
+    assert abs(0.1 * creep + 0.5 * np.tanh(creep / 0.05) - 0.25) < 1e-3
+    with pytest.raises(InputError, match="MuJoCo has no Stribeck"):
+        MujocoPlant.from_urdf_robot(arm.with_friction(stribeck=0.1))

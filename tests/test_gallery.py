@@ -15,6 +15,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 import manipctl as mc  # noqa: E402
+from manipctl import metrics  # noqa: E402
 
 pytestmark = pytest.mark.slow  # the gallery examples and the docs build (make test-fast leaves it out)
 
@@ -73,7 +74,19 @@ def _slotine_li(ns):
     assert claims and all(c["passed"] for c in claims.values()), claims
 
 
+def _friction(ns):
+    assert ns["errors"]["coulomb"].max() < 5.0 < ns["errors"]["viscous"].max()  # % of each joint's RMS torque
+    with_cols, without = (metrics.value("rms_error_last_half", r) for r in ns["runs"].values())
+    assert with_cols < 0.2 * without
+
+
+def _payload(ns):
+    assert abs(ns["pl"].mass / 1.5 - 1) < 0.02 and np.abs(ns["pl"].com - ns["tool"]["com"]).max() < 5e-3
+
+
 CHECKS = {
+    "plot_friction": _friction,
+    "plot_payload": _payload,
     "plot_computed_torque_vs_slotine_li": _computed_torque,
     "plot_pd_gravity": _pd_gravity,
     "plot_step_api": _step_api,

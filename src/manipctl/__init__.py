@@ -29,6 +29,8 @@ _LAZY = {
     "load_sweep_results": ".sweep",
     "identify": ".identification",
     "load_identified": ".identification",
+    "identify_payload": ".identification",
+    "load_payload": ".identification",
     "design_excitation": ".identification",
     "Recording": ".identification",
     "compare": ".comparison",

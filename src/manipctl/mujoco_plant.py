@@ -96,7 +96,27 @@ class MujocoPlant:
         d = Path(workdir or tempfile.mkdtemp(prefix="manipctl-mujoco-"))
         path = d / (Path(robot.info["source"]).stem + "_mujoco.urdf")
         path.write_text(text)
-        return cls(path, robot, integrator)
+        plant = cls(path, robot, integrator)
+        plant._map_friction(robot.friction)
+        return plant
+
+    def _map_friction(self, fr: dict) -> None:
+        """The twin's friction and rotor inertia in MuJoCo's terms: viscous Fv as
+        ``dof_damping``, the rotor inertia as ``dof_armature`` (both the same model as
+        manipctl's), and the Coulomb level Fc as ``dof_frictionloss``, which is *not*
+        the same model: MuJoCo's dry friction is a constraint force bounded by Fc,
+        made soft by its solver (``solref``, ``solimp``), where manipctl's is the
+        smooth Fc tanh(dq / v_s), under which a steady torque u < Fc lets a joint creep
+        at v_s artanh(u / Fc). Measured on the Panda's wrist (Fc = 0.5 N m, Fv = 0.1
+        N m s/rad, rotor 0.1 kg m^2, gravity held, 0.25 N m more, 1 ms steps, MuJoCo's
+        default solver settings): it creeps at 0.027 rad/s in manipctl (v_s = 0.05)
+        and at 0.047 rad/s in MuJoCo. A Stribeck excess has no MuJoCo counterpart
+        and is refused."""
+        if np.any(fr["stribeck"] != 0):
+            raise InputError("plant: MuJoCo has no Stribeck friction; set friction.stribeck = 0")
+        self.model.dof_damping[:] = fr["viscous"]
+        self.model.dof_armature[:] = fr["armature"]
+        self.model.dof_frictionloss[:] = fr["coulomb"]
 
     # -- the NumPy face MuJoCo can give ---------------------------------------
     def _set(self, q, dq=None):

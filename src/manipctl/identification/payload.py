@@ -37,13 +37,18 @@ from .regressor import stacked_regressor
 class Payload:
     """A payload estimate (:func:`identify_payload`).
 
-    frame : the frame its parameters are given in
-    mass : kg; com : (3,) m; inertia : (3, 3) kg m^2 about the centre of mass, in the
-        frame's axes (the physically consistent estimate)
-    mass_std, com_std, inertia_std : their standard deviations (from the weighted
-        least-squares covariance, to first order)
-    phi, phi_std : (10,) the least-squares parameters in the frame (m, m c, the inertia
-        about the frame's origin: xx, xy, yy, xz, yz, zz) and their standard deviations
+    Attributes
+    ----------
+    frame : str
+        the frame its parameters are given in
+    mass, com, inertia : float kg, (3,) m, (3, 3) kg m^2
+        the physically consistent estimate: the inertia about the centre of mass, in
+        the frame's axes
+    mass_std, com_std, inertia_std : float, (3,), (3, 3)
+        their standard deviations (the weighted least-squares covariance, to first order)
+    phi, phi_std : (10,)
+        the least-squares parameters in the frame (m, m c, the inertia about the
+        frame's origin: xx, xy, yy, xz, yz, zz) and their standard deviations
     """
 
     frame: str

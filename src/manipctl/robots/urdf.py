@@ -195,8 +195,8 @@ class UrdfRobot(KernelRobot):
 
         task : "position" (m = 3) or two world axes such as "xz" (a planar arm, m = 2).
         damping : None (the URDF's <dynamics damping>), a number, or (n,) N m s/rad.
-            The URDF's ``<dynamics friction>`` is each joint's Coulomb level (N m);
-            :meth:`with_friction` sets any friction and the rotor inertia.
+        The URDF's ``<dynamics friction>`` is each joint's Coulomb level (N m);
+        :meth:`with_friction` sets any friction and the rotor inertia.
         gravity : (3,) m/s^2, the world gravity vector.
         lock : joint names to fix at 0 (e.g. gripper fingers).
         """

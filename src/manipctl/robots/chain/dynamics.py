@@ -174,6 +174,7 @@ def _dry(p, n, th, dq, tau):
             level += fs * math.exp(-r * r)
         tau[j] += level * _sign(p, n, dq[j])
 
+
 @kt.jit(**_INLINE)
 def _zeros(p, n):
     z = _vector(p, S_ZV, n, n)
@@ -220,7 +221,8 @@ def _full_theta(p, n, theta):
 
 @kt.jit(**_INLINE)
 def _gather(p, n, full, out):
-    """out <- the regressor's columns (standard, or base) of a full (11 n) row."""
+    """out <- the regressor's columns (standard, a column list, or a payload's) of a
+    full (13 n) row."""
     mode = int(p[REGMODE])
     if mode == 0:
         for c in range(11 * n):
