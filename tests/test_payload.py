@@ -188,13 +188,15 @@ def test_online_payload_adaptation_recovers_the_mass_and_the_tracking(tmp_path):
     ("time = 10.0", "plant.pickup.time: expected a time before t_final = 30 s, got 40"),
     ("mass = 2.0", "plant.pickup.mass: expected a positive number, got -2"),
     ("com = [0.01, -0.01, 0.06]", "plant.pickup.com: expected 3 finite numbers"),
+    ("inertia = [[0.01, 0, 0]", "plant.pickup.inertia: expected a symmetric 3 x 3 matrix"),
 ])  # fmt: skip
 def test_bad_pickups_are_one_line(tmp_path, capsys, change, message):
     from importlib import resources
 
     text = (resources.files("manipctl.scenarios") / "panda-payload-pickup.toml").read_text()
     bad = {"time = 10.0": "time = 40.0", "mass = 2.0": "mass = -2.0",
-           "com = [0.01, -0.01, 0.06]": "com = [0.01, 0.06]"}[change]  # fmt: skip
+           "com = [0.01, -0.01, 0.06]": "com = [0.01, 0.06]",
+           "inertia = [[0.01, 0, 0]": "inertia = [[0.01, 0]"}[change]  # fmt: skip
     assert change in text
     (tmp_path / "bad.toml").write_text(text.replace(change, bad, 1))
     assert main(["run", str(tmp_path / "bad.toml"), "--no-plots", "--out", str(tmp_path / "out")]) == 2

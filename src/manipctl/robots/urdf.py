@@ -559,10 +559,16 @@ class UrdfRobot(KernelRobot):
         mass = number("payload.mass", mass, "a mass in kg")
         if not mass > 0:
             raise InputError(f"payload.mass: expected a mass > 0 kg, got {mass:g}")
-        c = np.asarray(com, dtype=float).reshape(-1) if com is not None else np.zeros(3)
+        try:
+            c = np.asarray(com, dtype=float).reshape(-1) if com is not None else np.zeros(3)
+        except (TypeError, ValueError):
+            c = np.zeros(0)
         if c.shape != (3,) or not np.all(np.isfinite(c)):
             raise InputError(f"payload.com: expected 3 finite numbers (m), got {com!r}")
-        Ic = np.zeros((3, 3)) if inertia is None else np.asarray(inertia, dtype=float)
+        try:
+            Ic = np.zeros((3, 3)) if inertia is None else np.asarray(inertia, dtype=float)
+        except (TypeError, ValueError):  # ragged rows
+            Ic = np.zeros(0)
         if Ic.shape != (3, 3) or not np.all(np.isfinite(Ic)) or not np.allclose(Ic, Ic.T, atol=1e-12):
             raise InputError("payload.inertia: expected a symmetric 3 x 3 matrix (kg m^2)")
         w = np.linalg.eigvalsh(Ic)
