@@ -625,6 +625,9 @@ _UNUSED = {
     REGRESSOR_PRODUCTS_SIG: _unused_regressor_products,
     ESTIMATED_JACOBIAN_SIG: _unused_estimated_jacobian,
 }  # fmt: skip
+#: the same, keyed by the identity of this module's signature constants (a run looks up
+#: 14 slots: by equality that cost about 0.2 ms a run, some 800 hashes of numba types)
+_UNUSED_BY_ID = {id(sig): _UNUSED[sig] for sig in MODEL_SIGNATURES}
 
 
 def unused_kernel(sig):
@@ -632,7 +635,8 @@ def unused_kernel(sig):
     its outputs, so a law that calls a kernel it did not declare (``kernel(uses=)``)
     diverges at once instead of reading stale numbers (every built-in law is
     checked against the full model in tests/test_layout.py)."""
-    return _UNUSED[sig]
+    k = _UNUSED_BY_ID.get(id(sig))  # by identity: hashing a numba signature hashes every type in it
+    return _UNUSED[sig] if k is None else k
 
 
 _BOUND: dict = {}

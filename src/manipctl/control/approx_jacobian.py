@@ -349,6 +349,15 @@ class ModelWithJacobian(KernelRobot):
         self.source.kernel(np.ascontiguousarray(q, dtype=float), self.source.params, out)
         return out
 
+    def jacobians(self, qs) -> np.ndarray:
+        """Ĵ at N states: (N, n) -> (N, m, n)."""
+        qs = np.ascontiguousarray(qs, dtype=float)
+        out = np.empty((qs.shape[0], self.m, self.n))
+        kern, params = self.source.kernel, self.source.params
+        for k in range(qs.shape[0]):
+            kern(qs[k], params, out[k])
+        return out
+
     def __repr__(self):
         return f"ModelWithJacobian({self.base!r})"
 
@@ -472,8 +481,15 @@ class ApproxJacobian(Controller):
 def jacobian_gamma(plant, jhat_model, qs) -> float:
     """max over the states ``qs`` (N, n) of ||J^T(q) - Ĵ^T(q)|| (spectral norm, Eq. 56)."""
     qs = np.atleast_2d(qs)
-    D = np.stack([plant.jacobian(q) - jhat_model.jacobian(q) for q in qs])
+    D = _jacobians(plant, qs) - _jacobians(jhat_model, qs)
     return float(np.linalg.svd(D, compute_uv=False)[:, 0].max())  # the largest singular values
+
+
+def _jacobians(robot, qs) -> np.ndarray:
+    """(N, m, n): a KernelRobot's in one pass (one data buffer, not one lookup a sample)."""
+    if isinstance(robot, KernelRobot):
+        return robot.jacobians(qs)
+    return np.stack([robot.jacobian(q) for q in qs])
 
 
 @law("approx-jacobian", required=("Kp", "Kv", "jacobian"), optional=("saturation", "level"))

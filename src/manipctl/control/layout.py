@@ -111,7 +111,15 @@ class LawLayout:
     # -- what Python uses -------------------------------------------------------
     def offsets(self, dims: dict) -> tuple[dict, dict]:
         """{name: (start, stop)} of the gains blocks (after the header) and of the
-        work blocks."""
+        work blocks (computed once per size: a run asks several times)."""
+        key = tuple(sorted(dims.items()))
+        cache = self.__dict__.setdefault("_offsets_by_size", {})
+        hit = cache.get(key)
+        if hit is None:
+            hit = cache[key] = self._offsets(dims)
+        return dict(hit[0]), dict(hit[1])
+
+    def _offsets(self, dims: dict) -> tuple[dict, dict]:
         g, o = {}, self.header_size
         for b in self.gains:
             g[b.name] = (o, o + b.size(dims))

@@ -231,6 +231,18 @@ class KernelRobot:
         self.kernels[kt.JACOBIAN](_vec("q", q, self.n), self.thread_data(), out)
         return out
 
+    def jacobians(self, qs) -> np.ndarray:
+        """J at N states: ``qs`` (N, n) rad -> (N, m, n), one data buffer for all (what
+        a metric over a recorded run needs: no per-sample lookups)."""
+        qs = np.ascontiguousarray(qs, dtype=np.float64)
+        if qs.ndim != 2 or qs.shape[1] != self.n:
+            raise InputError(f"qs: expected shape (N, {self.n}), got {qs.shape}")
+        out = np.empty((qs.shape[0], self.m, self.n))
+        data, jac = self.thread_data(), self.kernels[kt.JACOBIAN]
+        for k in range(qs.shape[0]):
+            jac(qs[k], data, out[k])
+        return out
+
     # -- regressors -------------------------------------------------------------
     def regressor(self, q, dq, dq_r, ddq_r) -> np.ndarray:
         """Slotine-Li regressor Y (n, p_d), Eq. 45:
