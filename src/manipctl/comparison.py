@@ -134,7 +134,8 @@ def row_numbers(res, windows) -> dict:
             continue
         out.append({"window": [a, b], "rms": float(np.sqrt(np.mean(en[sel] ** 2))),
                     "max": float(en[sel].max())})  # fmt: skip
-    return {"windows": out, **{k: metrics.value(k, res) for k in TABLE_METRICS}}
+    once = metrics.Measured(res)
+    return {"windows": out, **{k: metrics.value(k, once) for k in TABLE_METRICS}}
 
 
 def _same_task(a, b) -> bool:

@@ -75,8 +75,14 @@ def _invalid(spec: SweepSpec, row: dict, exc) -> dict:
 
 def _measured(spec: SweepSpec, row: dict, res) -> dict:
     out = dict(row, status=res.status)
+    once = None
     for mname in spec.metrics:
-        out[mname] = metrics.value(mname, res)
+        known = res.metrics.get(mname)  # what compute_metrics already read from the registry
+        if isinstance(known, float):
+            out[mname] = known
+            continue
+        once = metrics.Measured(res) if once is None else once  # the error once, not once a metric
+        out[mname] = metrics.value(mname, once)
     return out
 
 
