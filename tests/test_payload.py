@@ -202,3 +202,33 @@ def test_bad_pickups_are_one_line(tmp_path, capsys, change, message):
     assert main(["run", str(tmp_path / "bad.toml"), "--no-plots", "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err
     assert message in err and err.count("\n") == 1
+
+
+def test_two_payloads_are_recorded_as_one_body(panda, rng):
+    both = panda.with_payload(MASS, COM, INERTIA).with_payload(0.5, [0.0, 0.0, 0.02], frame="panda_link8")
+    rec = both.info["payload"]
+    assert rec["frame"] == "panda_link8" and rec["mass"] == pytest.approx(MASS + 0.5)
+    # the record is the truth a payload law on the bare arm converges to
+    model = panda.parametrized("payload", frame="panda_link8")
+    again = panda.with_payload(rec["mass"], rec["com"], rec["inertia"], frame="panda_link8")
+    q, dq, ddq = rng.uniform(-1, 1, (3, panda.n))
+    assert np.allclose(again.inverse_dynamics(q, dq, ddq), both.inverse_dynamics(q, dq, ddq), atol=1e-11)
+    assert np.allclose(both.dynamic_params_like(model), again.dynamic_params_like(model), atol=1e-12)
+    # new bodies drop the record: nothing says which part of them is a payload
+    assert "payload" not in both.replace_standard_params(both.standard_params).info
+
+
+def test_what_cannot_pick_up_a_payload_says_so(tmp_path, capsys):
+    import manipctl as mc
+
+    assert main(["run", "panda-payload-pickup", "--plant", "mujoco", "--no-plots", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "--plant mujoco does not pick up a payload mid-run" in err and err.strip().count("\n") == 0
+    with pytest.raises(InputError, match=r"compare runs every law on one plant"):
+        mc.compare(["panda-payload-pickup"])
+    # a sweep runs such a scenario one by one (simulate_scenario), never in a batch
+    from manipctl.scenarios import load_scenario
+    from manipctl.sweep.runs import _batchable
+
+    sc = load_scenario("panda-payload-pickup")
+    assert not _batchable(sc, sc.controller(), dict(sc.sim))

@@ -197,6 +197,9 @@ def compare(scenarios, *, laws=(), windows=None, t_final=None, progress=None) ->
     if not scs:
         raise InputError("scenarios: expected at least one scenario (the first sets the task)")
     task = scs[0]
+    if task.pickup is not None:
+        raise InputError(f"{task.name}: compare runs every law on one plant; this task picks up a payload "
+                         "mid-run ([plant.pickup]): run it with manipctl run")  # fmt: skip
     sim = dict(task.sim)
     if t_final is not None:
         sim["t_final"] = float(t_final)

@@ -59,6 +59,9 @@ def simulate_scenario(
                 + (" or, for mujoco, an arm from a URDF" if plant == "mujoco" else "")
                 + f"; {scenario.name} has another plant"
             )
+    if plant != "builtin" and scenario.pickup is not None:
+        raise ScenarioError(f"plant: --plant {plant} does not pick up a payload mid-run; {scenario.name} "
+                            "has [plant.pickup]")  # fmt: skip
     if plant == "urdf":
         scenario = _with_plant(scenario, UrdfRobot.two_link())
     if plant == "mujoco":

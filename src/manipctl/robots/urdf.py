@@ -575,14 +575,18 @@ class UrdfRobot(KernelRobot):
         if w[0] < -1e-12 or w[2] > w[0] + w[1] + 1e-12:
             raise InputError("payload.inertia: expected principal moments >= 0, each at most the sum of "
                              f"the other two, got {', '.join(f'{x:.3g}' for x in w)}")  # fmt: skip
+        frame = frame or self.info.get("tip")
         j, T = self.payload_map(frame)
         Io = Ic + mass * (c @ c * np.eye(3) - np.outer(c, c))
         phi = np.array([mass, *(mass * c), *chain.inertia_six(Io)])
         th = self.standard_params
         th[10 * j : 10 * j + 10] += T @ phi
+        if "payload" in self.info:  # a second payload: the record is the two as one body
+            phi = phi + self.payload_params(frame)
+            mass, c = float(phi[0]), phi[1:4] / phi[0]
+            Ic = chain.inertia_matrix(phi[4:10]) - mass * (c @ c * np.eye(3) - np.outer(c, c))
         r = self.replace_standard_params(th)
-        r.info = dict(r.info, payload={"frame": frame or self.info.get("tip"), "mass": mass,
-                                       "com": c.tolist(), "inertia": Ic.tolist()})  # fmt: skip
+        r.info = dict(r.info, payload={"frame": frame, "mass": mass, "com": c.tolist(), "inertia": Ic.tolist()})
         return r
 
     # -- friction and rotor inertia ---------------------------------------------
@@ -704,7 +708,9 @@ class UrdfRobot(KernelRobot):
         p[o : o + self.n] = th[10 * self.n :]
         for c, v in more.items():  # 11 n + j: Coulomb, 12 n + j: rotor
             p[chain.friction_at(n, chain.F_COULOMB) + c - 11 * n] = v
-        return self._rebuilt(p)
+        r = self._rebuilt(p)
+        r.info.pop("payload", None)  # new bodies: nothing says which part of them is a payload
+        return r
 
     def _rebuilt(self, core) -> UrdfRobot:
         """This arm with the header, joints and friction ``core`` (its structure:

@@ -358,14 +358,14 @@ def _urdf_model(m, plant):
     if other:
         raise ScenarioError(f"model.{other[0]}: a URDF plant's model takes only friction, columns and "
                             "payload; give the law's initial estimates")  # fmt: skip
-    if given.get("payload"):
-        if given.get("columns"):
-            raise ScenarioError("model.columns: a payload's parameters have no friction columns")
-        return plant.parametrized("payload")
+    if given.get("payload") and given.get("columns"):
+        raise ScenarioError("model.columns: a payload's parameters have no friction columns")
     model = plant
     if given.get("friction") is False:
         fr = plant.friction
         model = plant.with_friction(coulomb=0.0, viscous=0.0, stribeck=0.0, armature=fr["armature"])
+    if given.get("payload"):
+        return model.parametrized("payload")
     cols = given.get("columns") or []
     if cols:
         model = model.parametrized("standard", friction="coulomb" in cols, armature="armature" in cols)

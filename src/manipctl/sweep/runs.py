@@ -108,11 +108,13 @@ BATCH_SETTINGS = ("t_final", "rtol", "atol", "dt_out", "h_max", "max_steps", "bo
 
 def _batchable(sc, controller, settings: dict) -> bool:
     """Whether a run can go through simulate_batch: the adaptive integrator, no
-    sensor, and no law solve that reports "singular" (batch members do not)."""
+    sensor, no payload picked up mid-run (two segments: simulate_scenario), and no
+    law solve that reports "singular" (batch members do not)."""
     return (
         settings.get("mode", "adaptive") == "adaptive"
         and set(settings) <= {"mode", *BATCH_SETTINGS}
         and sc.sensor is None
+        and sc.pickup is None
         and controller.singular_flag is None
     )
 
