@@ -538,21 +538,42 @@ def pointer(kernel, sig) -> KernelPointer:
     return ptr
 
 
+#: (id of a kernels tuple, used) -> (that tuple, its result): a run asks several times,
+#: and building the tuples costs about 0.1 ms a run (the tuple is kept, so its id
+#: cannot be reused while the entry lives)
+_SLOTTED: dict = {}
+_POINTED: dict = {}
+
+
 def slot_kernels(kernels, used=ALL_SLOTS) -> tuple:
     """A robot's model kernels for the slots in ``used``, the stand-in of
     :func:`unused_kernel` in every other slot."""
-    return tuple(
+    key = (id(kernels), used)
+    hit = _SLOTTED.get(key)
+    if hit is not None and hit[0] is kernels:
+        return hit[1]
+    out = tuple(
         k if slot in used else unused_kernel(sig)
         for slot, (k, sig) in enumerate(zip(kernels, MODEL_SIGNATURES, strict=True))
     )
+    if isinstance(kernels, tuple):  # immutable: safe to remember
+        _SLOTTED[key] = (kernels, out)
+    return out
 
 
 def model_pointers(kernels, used=ALL_SLOTS) -> tuple:
     """The model kernels of a robot as pointers (see the module docstring): those of
     the slots in ``used``; every other slot holds the stand-in of
     :func:`unused_kernel`, so a run compiles only the kernels it calls."""
+    key = (id(kernels), used)
+    hit = _POINTED.get(key)
+    if hit is not None and hit[0] is kernels:
+        return hit[1]
     ks = slot_kernels(kernels, used)
-    return tuple(pointer(k, sig) for k, sig in zip(ks, MODEL_SIGNATURES, strict=True))
+    out = tuple(pointer(k, sig) for k, sig in zip(ks, MODEL_SIGNATURES, strict=True))
+    if isinstance(kernels, tuple):
+        _POINTED[key] = (kernels, out)
+    return out
 
 
 @jit(cache=True, inline="always", _nrt=False)
