@@ -239,3 +239,15 @@ def test_mujoco_takes_the_friction_and_the_rotor_inertia(panda):
     assert abs(0.1 * creep + 0.5 * np.tanh(creep / 0.05) - 0.25) < 1e-3
     with pytest.raises(InputError, match="MuJoCo has no Stribeck"):
         MujocoPlant.from_urdf_robot(arm.with_friction(stribeck=0.1))
+
+
+def test_an_arm_seen_by_a_camera_keeps_its_friction(rng):
+    from manipctl.robots.visual_arm import Camera, VisualArm
+
+    arm = UrdfRobot.planar([0.3, 0.25]).with_friction(coulomb=[0.4, 0.2], armature=0.05)
+    seen = VisualArm(arm, Camera.looking_at([0.3, 0.2, 0.0], 1.0, 0.1))
+    for _ in range(3):
+        q, dq, u = rng.uniform(-1, 1, (3, 2))
+        ddq = seen.forward_dynamics(q, dq, u)
+        assert np.allclose(seen.inverse_dynamics(q, dq, ddq), u, rtol=0, atol=1e-12)
+        assert np.allclose(seen.joint_friction(dq), arm.joint_friction(dq), rtol=0, atol=0)

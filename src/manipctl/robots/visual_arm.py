@@ -221,6 +221,10 @@ class VisualArm(KernelRobot):
     dynamic_params = delegated("arm", "dynamic_params")
     gravity_params = delegated("arm", "gravity_params")
 
+    def joint_friction(self, dq) -> np.ndarray:
+        """The arm's dry friction (its kernels, which this robot runs, include it)."""
+        return self.arm.joint_friction(dq)
+
     @property
     def kinematic_params(self):
         return self.camera.theta_k(self.lengths)
