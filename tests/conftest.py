@@ -31,3 +31,31 @@ def robots():
         "panda": UrdfRobot.from_example("panda"),
         "fixed-middle": UrdfRobot.from_urdf(FIXED_URDF, tip="tool"),
     }
+
+
+@pytest.fixture(scope="session")
+def panda(robots):
+    return robots["panda"]
+
+
+@pytest.fixture(scope="session")
+def ur5(robots):
+    return robots["ur5"]
+
+
+@pytest.fixture
+def run_changed(tmp_path, capsys):
+    """``run(name, old, new)``: ``manipctl run`` of the built-in scenario ``name`` with
+    its text ``old`` (which must be there) replaced once by ``new``; returns (exit code,
+    stderr)."""
+    from manipctl.cli import main
+    from manipctl.scenarios import scenario_path
+
+    def run(name, old, new):
+        text = scenario_path(name).read_text()
+        assert old in text
+        (tmp_path / "changed.toml").write_text(text.replace(old, new, 1))
+        code = main(["run", str(tmp_path / "changed.toml"), "--no-plots", "--out", str(tmp_path / "out")])
+        return code, capsys.readouterr().err
+
+    return run

@@ -20,14 +20,6 @@ UR5_FC = [0.6, 0.55, 0.5, 0.3, 0.25, 0.2]
 UR5_FV = [0.6, 0.55, 0.5, 0.3, 0.25, 0.2]
 
 
-@pytest.fixture(scope="module")
-def panda():
-    return UrdfRobot.from_example("panda")
-
-
-@pytest.fixture(scope="module")
-def ur5():
-    return UrdfRobot.from_example("ur5")
 
 
 def test_rotor_inertia_is_on_the_diagonal_as_in_pinocchio(panda, rng):
@@ -180,24 +172,18 @@ def test_slotine_li_with_friction_columns_tracks_5x_better_and_v_never_rises():
     assert err[-1].sum() < 0.5 * err[0].sum()
 
 
-@pytest.mark.parametrize("change,message", [
-    ("coulomb = [0.55,", "plant.friction.coulomb: expected a number >= 0, or one per joint, got -0.55 at joint 1"),
-    ("columns = [\"coulomb\"]", "model.columns[0]: expected one of 'coulomb' or 'armature', got 'dry'"),
-    ("projection = { friction = [0, 5] }", "controller.projection.friction: expected [low, high] with low < high"),
-    ("L_friction = 50\n", "controller.L_friction: expected a positive number, got -1"),
+@pytest.mark.parametrize("old,new,message", [
+    ("coulomb = [0.55,", "coulomb = [-0.55,",
+     "plant.friction.coulomb: expected a number >= 0, or one per joint, got -0.55 at joint 1"),
+    ('columns = ["coulomb"]', 'columns = ["dry"]',
+     "model.columns[0]: expected one of 'coulomb' or 'armature', got 'dry'"),
+    ("projection = { friction = [0, 5] }", "projection = { friction = [5, 0] }",
+     "controller.projection.friction: expected [low, high] with low < high"),
+    ("L_friction = 50\n", "L_friction = -1\n", "controller.L_friction: expected a positive number, got -1"),
 ])  # fmt: skip
-def test_bad_friction_scenarios_are_one_line(tmp_path, capsys, change, message):
-    from importlib import resources
-
-    text = (resources.files("manipctl.scenarios") / "panda-friction-tracking.toml").read_text()
-    bad = {"coulomb = [0.55,": "coulomb = [-0.55,", "columns = [\"coulomb\"]": "columns = [\"dry\"]",
-           "projection = { friction = [0, 5] }": "projection = { friction = [5, 0] }",
-           "L_friction = 50\n": "L_friction = -1\n"}[change]  # fmt: skip
-    assert change in text
-    (tmp_path / "bad.toml").write_text(text.replace(change, bad, 1))
-    assert main(["run", str(tmp_path / "bad.toml"), "--no-plots", "--out", str(tmp_path / "out")]) == 2
-    err = capsys.readouterr().err
-    assert message in err and err.count("\n") == 1
+def test_bad_friction_scenarios_are_one_line(run_changed, old, new, message):
+    code, err = run_changed("panda-friction-tracking", old, new)
+    assert code == 2 and message in err and err.count("\n") == 1
 
 
 def test_mujoco_takes_the_friction_and_the_rotor_inertia(panda):

@@ -18,17 +18,6 @@ from manipctl import identification as ident
 from manipctl.cli import main
 from manipctl.errors import InputError
 from manipctl.identification import consistent  # the log-Cholesky room
-from manipctl.robots.urdf import UrdfRobot
-
-
-@pytest.fixture(scope="module")
-def ur5():
-    return UrdfRobot.from_example("ur5")
-
-
-@pytest.fixture(scope="module")
-def panda():
-    return UrdfRobot.from_example("panda")
 
 
 def test_fourier_series_its_derivatives_and_its_reference_agree(rng):

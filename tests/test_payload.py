@@ -12,15 +12,10 @@ import pytest
 from manipctl import identification as ident
 from manipctl.cli import main
 from manipctl.errors import InputError
-from manipctl.robots.urdf import UrdfRobot
 
 MASS, COM = 1.5, np.array([0.03, -0.02, 0.08])  # kg; m in the TCP frame, off the TCP
 INERTIA = np.array([[0.004, 0.0003, 0.0], [0.0003, 0.005, -0.0002], [0.0, -0.0002, 0.003]])
 
-
-@pytest.fixture(scope="module")
-def panda():
-    return UrdfRobot.from_example("panda")
 
 
 @pytest.fixture(scope="module")
@@ -68,7 +63,7 @@ def test_payload_identification_recovers_mass_and_com(panda, carrying, data):
     assert np.abs(back.gravity(q) - carrying.gravity(q)).max() < 0.01 * np.abs(carrying.gravity(q)).max()
 
 
-def test_identify_payload_cli_writes_the_file_and_the_vendor_forms(data, tmp_path, capsys):
+def test_identify_payload_cli_writes_the_file_and_the_vendor_forms(panda, data, tmp_path, capsys):
     _, path = data
     out = tmp_path / "pl"
     assert main(["identify", str(path), "--robot", "panda", "--payload", "--out", str(out),
@@ -94,8 +89,8 @@ def test_identify_payload_cli_writes_the_file_and_the_vendor_forms(data, tmp_pat
     assert found and abs(float(found.group(1)) / MASS - 1) < 0.02 and "frame panda_link8" in text
     # the centre of mass in the flange frame: the TCP is 0.1034 m beyond it along z
     com = np.array([float(x) for x in found.group(2).split(",")])
-    j, R, t = UrdfRobot.from_example("panda").frame_placement("panda_hand_tcp")
-    _, R8, t8 = UrdfRobot.from_example("panda").frame_placement("panda_link8")
+    j, R, t = panda.frame_placement("panda_hand_tcp")
+    _, R8, t8 = panda.frame_placement("panda_link8")
     assert np.abs(com - R8.T @ (t + R @ COM - t8)).max() < 5e-3
 
 
@@ -128,6 +123,9 @@ def test_bad_payloads_name_the_field(panda):
                     ({"mass": 1, "com": COM, "inertia": np.diag([1.0, 0.1, 0.1])}, "payload.inertia")):
         with pytest.raises(InputError, match=msg):
             panda.with_payload(**kw)
+    with pytest.raises(InputError, match="decimate: expected a positive integer"):
+        ident.identify_payload(ident.Recording.from_arrays(np.arange(100) * 1e-3, np.zeros((100, 7)),
+                                                           np.zeros((100, 7))), panda, decimate=0)  # fmt: skip
     with pytest.raises(InputError, match="robot: payload identification needs a URDF robot"):
         from manipctl.robots.two_link import TwoLinkArm
 
@@ -184,24 +182,15 @@ def test_online_payload_adaptation_recovers_the_mass_and_the_tracking(tmp_path):
     assert np.array_equal(back.t, res.t) and back.info["segment_starts"] == [b]
 
 
-@pytest.mark.parametrize("change,message", [
-    ("time = 10.0", "plant.pickup.time: expected a time before t_final = 30 s, got 40"),
-    ("mass = 2.0", "plant.pickup.mass: expected a positive number, got -2"),
-    ("com = [0.01, -0.01, 0.06]", "plant.pickup.com: expected 3 finite numbers"),
-    ("inertia = [[0.01, 0, 0]", "plant.pickup.inertia: expected a symmetric 3 x 3 matrix"),
+@pytest.mark.parametrize("old,new,message", [
+    ("time = 10.0", "time = 40.0", "plant.pickup.time: expected a time before t_final = 30 s, got 40"),
+    ("mass = 2.0", "mass = -2.0", "plant.pickup.mass: expected a positive number, got -2"),
+    ("com = [0.01, -0.01, 0.06]", "com = [0.01, 0.06]", "plant.pickup.com: expected 3 finite numbers"),
+    ("inertia = [[0.01, 0, 0]", "inertia = [[0.01, 0]", "plant.pickup.inertia: expected a symmetric 3 x 3 matrix"),
 ])  # fmt: skip
-def test_bad_pickups_are_one_line(tmp_path, capsys, change, message):
-    from importlib import resources
-
-    text = (resources.files("manipctl.scenarios") / "panda-payload-pickup.toml").read_text()
-    bad = {"time = 10.0": "time = 40.0", "mass = 2.0": "mass = -2.0",
-           "com = [0.01, -0.01, 0.06]": "com = [0.01, 0.06]",
-           "inertia = [[0.01, 0, 0]": "inertia = [[0.01, 0]"}[change]  # fmt: skip
-    assert change in text
-    (tmp_path / "bad.toml").write_text(text.replace(change, bad, 1))
-    assert main(["run", str(tmp_path / "bad.toml"), "--no-plots", "--out", str(tmp_path / "out")]) == 2
-    err = capsys.readouterr().err
-    assert message in err and err.count("\n") == 1
+def test_bad_pickups_are_one_line(run_changed, old, new, message):
+    code, err = run_changed("panda-payload-pickup", old, new)
+    assert code == 2 and message in err and err.count("\n") == 1
 
 
 def test_two_payloads_are_recorded_as_one_body(panda, rng):

@@ -8,11 +8,6 @@ import manipctl as mc
 from manipctl.errors import InputError
 
 
-@pytest.fixture(scope="module")
-def panda():
-    return mc.UrdfRobot.from_example("panda")
-
-
 def test_every_body_parameter_has_a_name(panda):
     names = panda.param_names
     assert len(names) == 11 * panda.n and names[:3] == ("m1", "cx1", "cy1") and "Izz7" in names

@@ -240,15 +240,7 @@ def identify(
         Fc tanh(dq / v_s), v_s the robot's: ``robot.friction["v_s"]``)
     armature : also each joint's rotor inertia (its column ddq_j)
     """
-    from ..robots.urdf import UrdfRobot
-
-    if not isinstance(robot, UrdfRobot):
-        raise InputError("robot: identification needs a URDF robot (its regressor and base parameters)")
-    rec = data if isinstance(data, Recording) else Recording.load(data)
-    if rec.n != robot.n:
-        raise InputError(
-            f"robot: {robot!r} has {robot.n} joints, the data {rec.source} has {rec.n} (q1..q{rec.n})"
-        )
+    rec = recording_for(data, robot, "identification needs a URDF robot (its regressor and base parameters)")
     if friction not in ("viscous", "coulomb"):
         raise InputError(f"friction: expected 'viscous' or 'coulomb', got {friction!r}")
     if not isinstance(armature, (bool, np.bool_)):
@@ -256,15 +248,7 @@ def identify(
     coulomb = friction == "coulomb"
     if not (isinstance(holdout, (int, float)) and 0 <= holdout < 0.5):
         raise InputError(f"holdout: expected a fraction in [0, 0.5), got {holdout!r}")
-    cutoff_hz = number("cutoff_hz", cutoff_hz, "a frequency in Hz")
-    trim = number("trim", trim, "seconds dropped at each end")
-    if trim < 0:
-        raise InputError(f"trim: expected seconds >= 0, got {trim}")
-    if decimate is not None and (not isinstance(decimate, (int, np.integer)) or isinstance(decimate, bool)
-                                 or decimate < 1):  # fmt: skip
-        raise InputError(f"decimate: expected a positive integer (keep every k-th sample), got {decimate!r}")
-    if not (isinstance(order, (int, np.integer)) and 1 <= order <= 12):
-        raise InputError(f"order: expected the filter's order, an integer in 1..12, got {order!r}")
+    cutoff_hz, trim = checked_filter(cutoff_hz, order, trim, decimate)
     if holdout > 0 and validation is None:
         cut = int(round((1 - holdout) * len(rec.t)))
         validation = rec.part(slice(cut, None), source=f"{rec.source} (its last "
@@ -272,31 +256,20 @@ def identify(
         rec = rec.part(slice(0, cut))
     full = robot.parametrized("standard", friction=coulomb, armature=armature)
     base = robot.base_parameters(friction=coulomb, armature=armature)
-    k = decimate if decimate is not None else max(1, int(round(1.0 / (2 * cutoff_hz * rec.dt))))
+    k = decimation(decimate, cutoff_hz, rec)
     _, q, dq, ddq, u = _prepared(rec, cutoff_hz, order, trim, k)
     N, n = q.shape
     if N * n <= base.rank:
         raise InputError(f"data: {N} samples after trimming and decimation; need more than "
                          f"{base.rank / n:.0f} for {base.rank} base parameters")  # fmt: skip
-    Wb = stacked_regressor(full, q, dq, ddq)[:, base.independent]
-    y = u.ravel()
-    # ordinary least squares, then one weight per joint from its residual (Gautier)
-    beta0 = np.linalg.lstsq(Wb, y, rcond=None)[0]
-    r = (y - Wb @ beta0).reshape(N, n)
-    sigma = np.sqrt(np.sum(r**2, axis=0) / max(N - base.rank / n, 1))
-    w = np.tile(1.0 / np.maximum(sigma, 1e-12 * np.abs(u).max()), N)
-    Ww, yw = Wb * w[:, None], y * w
-    Q, R = np.linalg.qr(Ww)
-    beta = np.linalg.solve(R, Q.T @ yw)
-    res = yw - Ww @ beta
-    s2 = float(res @ res) / (N * n - base.rank)
+    beta, R, s2, sigma, cond = weighted_fit(stacked_regressor(full, q, dq, ddq)[:, base.independent],
+                                            u.ravel(), n, np.abs(u).max())  # fmt: skip
     Rinv = np.linalg.inv(R)
     std = np.sqrt(s2 * np.sum(Rinv**2, axis=1))
-    sv = np.linalg.svd(Ww, compute_uv=False)
     names = [_standard_names(robot, coulomb, armature)[i] for i in base.independent]
     out = Identification(
         robot=robot, K=base.K, independent=base.independent, names=names, beta=beta, std=std,
-        rel_std=std / np.maximum(np.abs(beta), 1e-300), cond=float(sv[0] / sv[-1]), sigma=sigma,
+        rel_std=std / np.maximum(np.abs(beta), 1e-300), cond=cond, sigma=sigma,
         phi=None, beta_consistent=None, samples=N,
         settings={"cutoff_hz": cutoff_hz, "order": order, "trim_s": trim, "decimate": k,
                   "source": rec.source, "robot_spec": robot.spec, "friction": friction,
@@ -308,6 +281,62 @@ def identify(
     if validation is not None:
         out.validation = validate(out, validation, cutoff_hz=cutoff_hz, order=order, trim=trim)
     return out
+
+
+def recording_for(data, robot, why: str) -> Recording:
+    """``data`` (a Recording or a path) for ``robot``, a URDF arm (else ``why``) with
+    as many joints as the data."""
+    from ..robots.urdf import UrdfRobot
+
+    if not isinstance(robot, UrdfRobot):
+        raise InputError(f"robot: {why}")
+    rec = data if isinstance(data, Recording) else Recording.load(data)
+    if rec.n != robot.n:
+        raise InputError(
+            f"robot: {robot!r} has {robot.n} joints, the data {rec.source} has {rec.n} (q1..q{rec.n})"
+        )
+    return rec
+
+
+def checked_filter(cutoff_hz, order, trim, decimate) -> tuple[float, float]:
+    """The filter and decimation settings checked (one line naming the field):
+    (cutoff_hz, trim) as floats."""
+    cutoff_hz = number("cutoff_hz", cutoff_hz, "a frequency in Hz")
+    trim = number("trim", trim, "seconds dropped at each end")
+    if trim < 0:
+        raise InputError(f"trim: expected seconds >= 0, got {trim}")
+    if decimate is not None and (not isinstance(decimate, (int, np.integer)) or isinstance(decimate, bool)
+                                 or decimate < 1):  # fmt: skip
+        raise InputError(f"decimate: expected a positive integer (keep every k-th sample), got {decimate!r}")
+    if not (isinstance(order, (int, np.integer)) and 1 <= order <= 12):
+        raise InputError(f"order: expected the filter's order, an integer in 1..12, got {order!r}")
+    return cutoff_hz, trim
+
+
+def decimation(decimate, cutoff_hz: float, rec: Recording) -> int:
+    """Every k-th sample: ``decimate``, or by default the Nyquist rate of the
+    filtered band, fs / (2 cutoff)."""
+    return decimate if decimate is not None else max(1, int(round(1.0 / (2 * cutoff_hz * rec.dt))))
+
+
+def weighted_fit(W, y, n: int, scale: float):
+    """Weighted least squares of y ~ W beta over samples of n joints (Gautier):
+    ordinary least squares, then one weight per joint from its residual.
+    Returns (beta, R of the weighted W's QR, the residual variance s2, each joint's
+    residual standard deviation sigma (n,), the weighted W's condition number);
+    ``scale`` (the largest |torque|) floors the weights' sigma."""
+    N, p = y.size // n, W.shape[1]
+    beta0 = np.linalg.lstsq(W, y, rcond=None)[0]
+    r = (y - W @ beta0).reshape(N, n)
+    sigma = np.sqrt(np.sum(r**2, axis=0) / max(N - p / n, 1))
+    w = np.tile(1.0 / np.maximum(sigma, 1e-12 * scale), N)
+    Ww, yw = W * w[:, None], y * w
+    Q, R = np.linalg.qr(Ww)
+    beta = np.linalg.solve(R, Q.T @ yw)
+    res = yw - Ww @ beta
+    s2 = float(res @ res) / (N * n - p)
+    sv = np.linalg.svd(Ww, compute_uv=False)
+    return beta, R, s2, sigma, float(sv[0] / sv[-1])
 
 
 def _consistent(A, beta, K, n, prior, p=None):

@@ -28,8 +28,7 @@ from .consistent import (
     _pseudo_inertia,
     physically_consistent,
 )
-from .estimation import _prepared
-from .recording import Recording
+from .estimation import _prepared, checked_filter, decimation, recording_for, weighted_fit
 from .regressor import stacked_regressor
 
 
@@ -142,18 +141,11 @@ def identify_payload(
     model without the payload (its URDF, or ``load_identified(DIR)`` of an earlier
     identification, with its friction). The filter and decimation are those of
     :func:`manipctl.identification.identify`."""
-    from ..robots.urdf import UrdfRobot
-
-    if not isinstance(robot, UrdfRobot):
-        raise InputError("robot: payload identification needs a URDF robot with a tip frame on a moving link")
-    rec = data if isinstance(data, Recording) else Recording.load(data)
-    if rec.n != robot.n:
-        raise InputError(
-            f"robot: {robot!r} has {robot.n} joints, the data {rec.source} has {rec.n} (q1..q{rec.n})"
-        )
+    rec = recording_for(data, robot, "payload identification needs a URDF robot with a tip frame on a moving link")
+    cutoff_hz, trim = checked_filter(cutoff_hz, order, trim, decimate)
     frame = robot.info.get("tip") if frame is None else frame
     j, T = robot.payload_map(frame)
-    k = decimate if decimate is not None else max(1, int(round(1.0 / (2 * cutoff_hz * rec.dt))))
+    k = decimation(decimate, cutoff_hz, rec)
     _, q, dq, ddq, u = _prepared(rec, cutoff_hz, order, trim, k)
     N, n = q.shape
     if N * n <= 10:
@@ -164,19 +156,8 @@ def identify_payload(
                              armature=bool(np.any(fr["armature"] > 0)))  # fmt: skip
     tau_arm = stacked_regressor(arm, q, dq, ddq) @ arm.dynamic_params
     Yj = stacked_regressor(robot.parametrized("standard"), q, dq, ddq)[:, 10 * j : 10 * j + 10]
-    W = Yj @ T
-    y = u.ravel() - tau_arm
-    beta0 = np.linalg.lstsq(W, y, rcond=None)[0]
-    r = (y - W @ beta0).reshape(N, n)
-    sigma = np.sqrt(np.sum(r**2, axis=0) / max(N - 10 / n, 1))
-    w = np.tile(1.0 / np.maximum(sigma, 1e-12 * np.abs(u).max()), N)
-    Ww, yw = W * w[:, None], y * w
-    Q, R = np.linalg.qr(Ww)
-    phi = np.linalg.solve(R, Q.T @ yw)
-    res = yw - Ww @ phi
-    s2 = float(res @ res) / (N * n - 10)
+    phi, R, s2, sigma, cond = weighted_fit(Yj @ T, u.ravel() - tau_arm, n, np.abs(u).max())
     cov = s2 * np.linalg.inv(R.T @ R)
-    sv = np.linalg.svd(Ww, compute_uv=False)
     good = _consistent(R / math.sqrt(s2), phi)
     mass, com, Ic = _physical(good)
     # standard deviations to first order through (m, h, I_origin) -> (m, c, I_com)
@@ -186,7 +167,7 @@ def identify_payload(
     return Payload(
         frame=frame, mass=mass, com=com, inertia=Ic, mass_std=float(std[0]), com_std=std[1:4],
         inertia_std=std[4:13].reshape(3, 3), phi=phi, phi_std=np.sqrt(np.diag(cov)),
-        cond=float(sv[0] / sv[-1]), sigma=sigma, samples=N,
+        cond=cond, sigma=sigma, samples=N,
         settings={"cutoff_hz": cutoff_hz, "order": order, "trim_s": trim, "decimate": k,
                   "source": rec.source, "robot_spec": robot.spec, "body": robot.joint_names[j]},
     )  # fmt: skip
