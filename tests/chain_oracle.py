@@ -45,6 +45,7 @@ from manipctl.robots.chain import (
     TIP_T,
     chain_damping,  # noqa: F401  (a read of the damping: nothing to check)
 )
+from manipctl.robots.chain.layout import _core_size
 
 
 @kt.jit(cache=True)
@@ -363,7 +364,7 @@ def _select_columns(p, n, Yf, Y):
             for c in range(Yf.shape[1]):
                 Y[i, c] = Yf[i, c]
     else:
-        o = HDR + STRIDE * n + 4 * n + 4  # after the core (chain.core_size)
+        o = _core_size(n)  # the column list starts after the core
         for c in range(int(p[NBASE])):
             src = int(p[o + c])
             for i in range(Yf.shape[0]):

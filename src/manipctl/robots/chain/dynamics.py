@@ -13,10 +13,11 @@ from .layout import (
     _KERNEL,
     F_COLS,
     F_ON,
+    F_STRIBECK,
+    F_VISCOUS,
     F_VS,
     F_VST,
     GRAV,
-    HDR,
     NBASE,
     NTH,
     REGMODE,
@@ -30,11 +31,13 @@ from .layout import (
     S_UU,
     S_WF,
     S_ZV,
-    STRIDE,
     THETA,
     _clear,
+    _core_size,
     _fixed,
     _frames,
+    _friction_at,
+    _friction_settings,
     _parent,
     _pass_rows,
     _rows,
@@ -143,29 +146,17 @@ def _theta(p, n):
 
 
 @kt.jit(**_INLINE)
-def _settings(p, n):
-    """Where the friction settings start (layout.friction_settings)."""
-    return HDR + STRIDE * n + 4 * n
-
-
-@kt.jit(**_INLINE)
-def _base_columns(p, n):
-    """Where the base columns start (after the core: layout.core_size)."""
-    return HDR + STRIDE * n + 4 * n + 4
-
-
-@kt.jit(**_INLINE)
 def _sign(p, n, v):
     """sign(v) smoothed: tanh(v / v_s)."""
-    return math.tanh(v / p[_settings(p, n) + F_VS])
+    return math.tanh(v / p[_friction_settings(n) + F_VS])
 
 
 @kt.jit(**_INLINE)
 def _dry(p, n, th, dq, tau):
     """tau += the plant's dry friction: (Fc + Fs exp(-(dq / v_st)^2)) tanh(dq / v_s),
     with Fc from th and the Stribeck excess Fs from the core."""
-    st = HDR + STRIDE * n + 3 * n
-    vst = p[_settings(p, n) + F_VST]
+    st = _friction_at(n, F_STRIBECK)
+    vst = p[_friction_settings(n) + F_VST]
     for j in range(n):
         level = th[11 * n + j]
         fs = p[st + j]
@@ -201,7 +192,7 @@ def _full_theta(p, n, theta):
     if mode == 0:
         return theta
     th = _vector(p, S_TH, n, NTH * n)
-    o = _base_columns(p, n)
+    o = _core_size(n)
     if mode == PAYLOAD:
         own = _theta(p, n)
         for c in range(NTH * n):
@@ -228,7 +219,7 @@ def _gather(p, n, full, out):
         for c in range(11 * n):
             out[c] = full[c]
     elif mode == PAYLOAD:  # out = T^T (the 10 columns of body j)
-        o = _base_columns(p, n)
+        o = _core_size(n)
         j = int(p[o])
         for c in range(10):
             acc = 0.0
@@ -236,7 +227,7 @@ def _gather(p, n, full, out):
                 acc += p[o + 1 + 10 * r + c] * full[10 * j + r]
             out[c] = acc
     else:
-        o = _base_columns(p, n)
+        o = _core_size(n)
         for c in range(int(p[NBASE])):
             out[c] = full[int(p[o + c])]
 
@@ -257,7 +248,7 @@ def chain_forward_dynamics(q, dq, u, p, ddq):
     uu = _vector(p, S_UJ, n, n)
     th = _theta(p, n)
     t1 = _fixed(p, n, 6, 6)
-    on = p[_settings(p, n) + F_ON] != 0.0
+    on = p[_friction_settings(n) + F_ON] != 0.0
     if on:  # the dry friction first, into uu (then uu = u - the rest)
         _clear(uu)
         _dry(p, n, th, dq, uu)
@@ -314,7 +305,7 @@ def chain_bias(q, dq, p, h):
     _motion(p, n, dq, dq, _zeros(p, n), True, QUADRATIC)
     th = _theta(p, n)
     _forces(p, n, th, True, dq, h, QUADRATIC)
-    if p[_settings(p, n) + F_ON] != 0.0:
+    if p[_friction_settings(n) + F_ON] != 0.0:
         _dry(p, n, th, dq, h)
 
 
@@ -364,7 +355,7 @@ def chain_inertia(q, p, M):
         for j in range(n):
             if not _related(p, i, j):
                 M[i, j] = 0.0
-    if p[_settings(p, n) + F_ON] != 0.0:
+    if p[_friction_settings(n) + F_ON] != 0.0:
         for j in range(n):
             M[j, j] += th[12 * n + j]  # the rotor inertia
 
@@ -392,7 +383,7 @@ def chain_coriolis(q, dq, p, C):
 @kt.kernel(kt.Q_P_MAT, **_KERNEL)
 def chain_damping(q, p, D):
     n = q.shape[0]
-    o = HDR + STRIDE * n
+    o = _friction_at(n, F_VISCOUS)
     for i in range(n):
         for j in range(n):
             D[i, j] = 0.0
@@ -413,13 +404,13 @@ def chain_regressor_products(q, dq, dq_r, ddq_r, theta, s, p, tau, w):
     else:
         full = _vector(p, S_WF, n, NTH * n)
         _transpose_pass(p, n, s, dq_r, full)
-        if p[_settings(p, n) + F_COLS] != 0.0:  # Coulomb and rotor columns
+        if p[_friction_settings(n) + F_COLS] != 0.0:  # Coulomb and rotor columns
             for j in range(n):
                 sg = _sign(p, n, dq[j])
                 tau[j] += th[11 * n + j] * sg + th[12 * n + j] * ddq_r[j]
                 full[11 * n + j] = s[j] * sg
                 full[12 * n + j] = s[j] * ddq_r[j]
-        elif int(p[REGMODE]) == PAYLOAD and p[_settings(p, n) + F_ON] != 0.0:
+        elif int(p[REGMODE]) == PAYLOAD and p[_friction_settings(n) + F_ON] != 0.0:
             for j in range(n):  # the known arm's own dry friction and rotor inertia
                 tau[j] += th[11 * n + j] * _sign(p, n, dq[j]) + th[12 * n + j] * ddq_r[j]
         _gather(p, n, full, w)
@@ -434,7 +425,7 @@ def _rows_by_transpose(p, n, dq, w, acc, Y, gravity):
     e = _vector(p, S_EV, n, n)
     full = _vector(p, S_WF, n, NTH * n)
     _clear(e)
-    cols = not gravity and p[_settings(p, n) + F_COLS] != 0.0
+    cols = not gravity and p[_friction_settings(n) + F_COLS] != 0.0
     for k in range(n):
         e[k] = 1.0
         _transpose_pass(p, n, e, w, full)

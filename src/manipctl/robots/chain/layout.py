@@ -58,6 +58,9 @@ KINEMATICS_VALID = FIXED - 1  # 1.0 once the scratch holds the kinematics of q =
  S_TH, S_WF, S_OM, S_OD, S_OQ, S_EV, S_ZV, S_QK) = (_AT[k] for k, _ in _SLOTS)  # fmt: skip
 
 
+N_FIELDS, N_SETTINGS = 4, 4  # the friction fields (n floats each) and the settings
+
+
 def friction_at(n: int, field: int) -> int:
     """Where the n floats of a friction field (F_VISCOUS, ...) start in p."""
     return HDR + STRIDE * n + field * n
@@ -65,12 +68,19 @@ def friction_at(n: int, field: int) -> int:
 
 def friction_settings(n: int) -> int:
     """Where the four friction settings (F_ON, F_VS, F_VST, F_COLS) start in p."""
-    return HDR + STRIDE * n + 4 * n
+    return HDR + STRIDE * n + N_FIELDS * n
 
 
 def core_size(n: int) -> int:
-    """Floats of the header, the joints and the friction: what ``finish`` completes."""
-    return HDR + STRIDE * n + 4 * n + 4
+    """Floats of the header, the joints and the friction: what ``finish`` completes
+    (the regressor's column list starts here)."""
+    return HDR + STRIDE * n + N_FIELDS * n + N_SETTINGS
+
+
+# the same three, compiled (inlined) for the kernels: each offset is written once
+_friction_at = kt.jit(**_INLINE)(friction_at)
+_friction_settings = kt.jit(**_INLINE)(friction_settings)
+_core_size = kt.jit(**_INLINE)(core_size)
 
 
 def scratch_size(n: int) -> int:
