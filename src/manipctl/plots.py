@@ -124,18 +124,25 @@ def plot_estimates(res, name: str, true, path, title=None):
     return Path(path)
 
 
+#: the most parameters whose curves the error plot names one by one
+LEGEND_MAX = 16
+
+
 def plot_parameter_error(res, name: str, true, path, title=None):
     """The relative error |theta^_i - theta_i| / |theta_i| of each parameter, log scale."""
     est = res.states[name]
     true = np.asarray(true, dtype=float)
     rel = np.abs(est - true) / np.maximum(np.abs(true), 1e-12)
     fig, ax = plt.subplots(figsize=(6.0, 3.4))
-    for k in range(rel.shape[1]):
-        ax.semilogy(res.t, np.maximum(rel[:, k], 1e-16), lw=0.9, alpha=0.7, label=f"{k}")
+    p = rel.shape[1]
+    named = p <= LEGEND_MAX  # beyond that a legend of indices hides the plot: only the max is named
+    for k in range(p):
+        ax.semilogy(res.t, np.maximum(rel[:, k], 1e-16), lw=0.9, alpha=0.7, label=f"{k}" if named else None)
     ax.semilogy(res.t, np.maximum(rel.max(axis=1), 1e-16), "k", lw=1.6, label="max")
     ax.set_xlabel("t (s)")
     ax.set_ylabel("relative parameter error")
-    ax.legend(loc="best", fontsize=7, ncol=4, title=name, title_fontsize=8)
+    ax.legend(loc="best", fontsize=7, ncol=4 if named else 1,
+              title=name if named else f"{name} ({p} parameters)", title_fontsize=8)  # fmt: skip
     return _finish(fig, ax, path, title or f"Relative error of {name}")
 
 
