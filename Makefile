@@ -22,7 +22,7 @@ $(BIN)/python:
 	$(BIN)/python -m pip install --quiet --upgrade pip
 
 $(STAMP): $(BIN)/python pyproject.toml
-	$(BIN)/python -m pip install --quiet -e ".[urdf,mujoco,sweep,docs,dev]"
+	$(BIN)/python -m pip install --quiet -e ".[urdf,mujoco,sweep,docs,dev,hardware]"
 	touch $(STAMP) $(DEMO_STAMP)
 
 $(DEMO_STAMP): $(BIN)/python pyproject.toml

@@ -9,6 +9,13 @@ All references here are sums of sinusoids on top of a ramp, per coordinate::
     pos_d_i(t) = offset_i + slope_i t + sum_j amp_ij sin(omega_ij t + phase_ij)
 
 A set-point has no slope and no terms; Eq. 107 and Eq. 108 are two terms each.
+
+A reference may also be *blended in* from a start position (:meth:`Reference.blended`,
+what a run on a real arm starts with): over the first ``T_b`` seconds it adds
+``d b(s) + e T_b c(s)``, s = t / T_b, with d = start - pos_d(0), e = -vel_d(0),
+b(s) = 1 - (10 s^3 - 15 s^4 + 6 s^5) and c(s) = s (1 - s)^3, so it starts at the
+arm's pose with zero velocity and joins the reference at T_b with matching
+velocity and acceleration.
 """
 
 from __future__ import annotations
@@ -23,7 +30,8 @@ from .errors import InputError
 
 @kt.kernel(kt.REFERENCE_SIG, cache=True, error_model="numpy", _nrt=False)
 def trig_reference(t, rp, out):
-    # rp = [k, n_terms, offset (k), slope (k), (amp (k), omega (k), phase (k)) * n_terms]
+    # rp = [k, n_terms, offset (k), slope (k), (amp (k), omega (k), phase (k)) * n_terms,
+    #       optionally the blend: T_b, d (k), e (k)]
     k = int(rp[0])
     nt = int(rp[1])
     for i in range(k):
@@ -42,6 +50,22 @@ def trig_reference(t, rp, out):
             out[i] += a * s
             out[k + i] += a * w * c
             out[2 * k + i] -= a * w * w * s
+    o = base + 3 * k * nt
+    if rp.shape[0] > o and t < rp[o]:
+        tb = rp[o]
+        u = max(t, 0.0) / tb
+        b = 1.0 - u * u * u * (10.0 + u * (-15.0 + 6.0 * u))
+        db = -30.0 * u * u * (1.0 - u) * (1.0 - u) / tb
+        ddb = -60.0 * u * (1.0 - u) * (1.0 - 2.0 * u) / (tb * tb)
+        c = tb * u * (1.0 - u) ** 3
+        dc = (1.0 - u) * (1.0 - u) * (1.0 - 4.0 * u)
+        ddc = (1.0 - u) * (12.0 * u - 6.0) / tb
+        for i in range(k):
+            d = rp[o + 1 + i]
+            e = rp[o + 1 + k + i]
+            out[i] += d * b + e * c
+            out[k + i] += d * db + e * dc
+            out[2 * k + i] += d * ddb + e * ddc
 
 
 def _numbers(name: str, value, size: int | None = None) -> np.ndarray:
@@ -97,9 +121,37 @@ class Reference:
         if not np.all(np.isfinite(self.params)):
             raise InputError("reference: expected finite numbers")
 
+    @property
+    def blend(self):
+        """(T_b s, d (k,) the start's offset) of a blended reference (:meth:`blended`), else None."""
+        o = 2 + 2 * self.k + 3 * self.k * int(self.params[1])
+        if self.params.shape[0] <= o:
+            return None
+        return float(self.params[o]), self.params[o + 1 : o + 1 + self.k].copy()
+
+    def blended(self, start, duration: float) -> Reference:
+        """This reference blended in from the position ``start`` (k,) over
+        ``duration`` s (module docstring): pos_d(0) = start with zero velocity
+        and the reference itself from ``duration`` on.
+        What a run on an arm does from wherever the arm stands."""
+        start = _numbers("start", start, self.k)
+        if not (math.isfinite(duration) and duration > 0):
+            raise InputError(f"blend: expected a positive number of seconds, got {duration!r}")
+        if self.blend is not None:
+            raise InputError("blend: the reference is already blended")
+        ref = Reference.__new__(Reference)
+        ref.__dict__.update(self.__dict__)
+        r0 = self(0.0)
+        d, e = start - r0[: self.k], -r0[self.k : 2 * self.k]
+        ref.params = np.ascontiguousarray(np.concatenate([self.params, [duration], d, e]))
+        ref.is_setpoint = False
+        return ref
+
     def shifted(self, t0: float) -> Reference:
         """The same reference with its clock started at ``t0``: r'(t) = r(t + t0)
         (a run that goes on from t0, e.g. after a payload is picked up)."""
+        if self.blend is not None:
+            raise InputError("reference: a blended reference cannot be shifted")
         k, nt = self.k, int(self.params[1])
         offset, slope = self.params[2 : 2 + k], self.params[2 + k : 2 + 2 * k]
         terms = []

@@ -18,14 +18,26 @@ import sys
 
 from ..errors import InputError
 from ..writers import MACHINE_ERRORS
-from . import animate, check, compare, identify, reproduce, run, schema, stability, sweep, warmup
+from . import (
+    animate,
+    check,
+    compare,
+    hw,
+    identify,
+    reproduce,
+    run,
+    schema,
+    stability,
+    sweep,
+    warmup,
+)
 from . import list as list_
 from .common import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, Parser, err_console, error
 
 __all__ = ["main", "console", "build_parser", "EXIT_OK", "EXIT_FAILED", "EXIT_BAD_INPUT"]
 
 #: the subcommands, in the order --help lists them
-COMMANDS = (list_, run, reproduce, animate, compare, check, identify, sweep, stability, schema, warmup)
+COMMANDS = (list_, run, reproduce, animate, compare, check, identify, sweep, stability, hw, schema, warmup)
 
 
 def build_parser() -> argparse.ArgumentParser:

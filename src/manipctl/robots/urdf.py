@@ -45,7 +45,8 @@ _CONTINUOUS = {
 }
 _AXES = {"x": 0, "y": 1, "z": 2}
 
-#: example-robot-data names: (relative URDF path, tip frame, joints to lock)
+#: example robots: (URDF path, tip frame, joints to lock); a relative path is under
+#: example-robot-data's robots/ folder, "manipctl:" names a URDF shipped with manipctl
 EXAMPLES = {
     "panda": (
         "panda_description/urdf/panda.urdf",
@@ -53,7 +54,22 @@ EXAMPLES = {
         ("panda_finger_joint1", "panda_finger_joint2"),
     ),
     "ur5": ("ur_description/urdf/ur5_robot.urdf", "tool0", ()),
+    # the Franka Research 3 (franka-sim and a real FR3 are FR3s, not Pandas): the arm
+    # without its hand, link8 the flange, and the URDF's joint friction
+    "fr3": ("manipctl:fr3.urdf", "link8", ()),
 }
+
+#: the FR3's reflected rotor inertias (kg m^2), which its URDF does not state: MuJoCo
+#: Menagerie's franka_fr3 model (Apache-2.0), 0.195 on joints 1-4 and 0.074 on 5-7.
+#: Without them the wrist's M77 is 2e-4 kg m^2 and a 1 kHz loop cannot hold it.
+FR3_ARMATURE = (0.195, 0.195, 0.195, 0.195, 0.074, 0.074, 0.074)
+
+
+def example_path(rel: str) -> Path:
+    """Where an :data:`EXAMPLES` entry's URDF lies on this machine."""
+    if rel.startswith("manipctl:"):
+        return Path(str(resources.files("manipctl.robots") / "data" / rel.split(":", 1)[1]))
+    return example_robot_data_dir() / rel
 
 
 UrdfError = InputError  # the project's one bad-input error (manipctl.errors)
@@ -227,13 +243,16 @@ class UrdfRobot(KernelRobot):
 
     @classmethod
     def from_example(cls, name: str, task: str = "position", damping=None) -> UrdfRobot:
-        """A robot shipped in example-robot-data's wheel: "panda" (fingers locked) or "ur5"."""
+        """An example robot: "panda" (fingers locked) or "ur5" from example-robot-data's
+        wheel, or "fr3" (the Franka Research 3 arm, flange link8) shipped with manipctl."""
         if name not in EXAMPLES:
             raise UrdfError(f"robot: expected one of {', '.join(EXAMPLES)}, got {name!r}")
         rel, tip, lock = EXAMPLES[name]
         robot = cls.from_urdf(
-            example_robot_data_dir() / rel, tip=tip, task=task, damping=damping, lock=lock
+            example_path(rel), tip=tip, task=task, damping=damping, lock=lock
         )
+        if name == "fr3":
+            robot = robot.with_friction(armature=FR3_ARMATURE)
         robot.info["example"] = name
         return robot
 
@@ -667,6 +686,11 @@ class UrdfRobot(KernelRobot):
     def velocity_limits(self) -> np.ndarray:
         """(n,) rad/s from the URDF's <limit velocity> (inf where it states none)."""
         v = np.asarray(self._pin_model.velocityLimit, dtype=float)
+        return np.where(v > 0, v, np.inf)
+
+    def effort_limits(self) -> np.ndarray:
+        """(n,) N m from the URDF's <limit effort> (inf where it states none)."""
+        v = np.asarray(self._pin_model.effortLimit, dtype=float)
         return np.where(v > 0, v, np.inf)
 
     def replace_standard_params(self, theta, columns=None) -> UrdfRobot:

@@ -89,7 +89,7 @@ class TwoLinkPlant(ArmParameters):
         return self
 
 #: URDF robots shipped by the ``urdf`` extra
-URDF_ROBOTS = ("two-link-urdf", "panda", "ur5")
+URDF_ROBOTS = ("two-link-urdf", "panda", "ur5", "fr3")
 
 
 def _per_joint(v):

@@ -1,0 +1,159 @@
+"""manipctl hw run: a scenario's law and reference on a torque-controlled arm."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputError
+from .common import command, console, option, positive_float, progress_bar
+
+BACKENDS = ("franka", "mujoco")
+
+
+def add(sub) -> None:
+    hw = command(
+        sub,
+        "hw",
+        None,
+        help="run a scenario's law on an arm (a Franka through libfranka, or MuJoCo paced to the clock)",
+        description="Run a law on a torque-controlled arm at its rate (1 kHz).",
+    )
+    hsub = hw.add_subparsers(dest="hw_command", required=True)
+    r = hsub.add_parser(
+        "run",
+        help="run a scenario on an arm",
+        description="Run the scenario's law and reference on the arm, from the arm's current pose "
+        "(the joint-space reference blended in from there over --blend s), for the scenario's "
+        "t_final (or --duration) s, then ramp the torque to zero. Every period: the joint limits "
+        "watched, the momentum observer's external-torque estimate, the law through the step API, "
+        "and the torque sent saturated to the arm's limits and rate-limited (1000 N m/s); a Franka "
+        "adds gravity itself, so it is sent the law's torque minus the scenario plant's g(q). On "
+        "any fault (a limit, a collision, the arm's reflex) the sent torque ramps to zero and the "
+        "run stops cleanly. Writes DIR/NAME@hw-BACKEND/: trajectory.npz, metrics.json (with the "
+        "deadline statistics) and report.md. Exit code 0 when the run completes, 1 when it "
+        "stopped on a fault, 2 on bad input.",
+    )
+    r.set_defaults(func=run)
+    r.add_argument("scenario", metavar="NAME_OR_FILE", help="a built-in name or a .toml path")
+    r.add_argument("--backend", choices=BACKENDS, default="franka",
+                   help="franka: a Franka (or franka-sim) through pylibfranka at --host; mujoco: "
+                   "the scenario's plant in MuJoCo in this process, paced to the wall clock "
+                   "(default: franka)")  # fmt: skip
+    r.add_argument("--host", help="the Franka's address (needed by --backend franka)")
+    r.add_argument("--out", metavar="DIR", default="results", help="output folder (default: results)")
+    option(r, "--duration", positive_float, metavar="S",
+           help="seconds of the law (default: the scenario's t_final)")  # fmt: skip
+    r.add_argument("--blend", type=float, default=1.0, metavar="S",
+                   help="seconds over which the reference is blended in from the arm's pose "
+                   "(default: 1; 0: none)")  # fmt: skip
+    option(r, "--collision-threshold", positive_float, metavar="NM",
+           help="stop when the observer's external torque on a joint exceeds this (N m)")  # fmt: skip
+    r.add_argument("--dry-run", action="store_true",
+                   help="read the arm's state, print the torques the first cycles would send if "
+                   "the arm stood still, and send nothing")  # fmt: skip
+    r.add_argument("--no-pace", action="store_true",
+                   help="with --backend mujoco: run as fast as it computes, not at the wall clock")
+
+
+def _arm(args, scenario):
+    from ..hardware import FrankaArm, SimulatedArm
+
+    robot = scenario.plant
+    if not robot.has("joint_limits"):
+        raise InputError(f"scenario: hw run needs a URDF arm as the plant; {scenario.name} has "
+                         f"{type(robot).__name__}")  # fmt: skip
+    if args.backend == "franka":
+        if not args.host:
+            raise InputError("--host: expected the Franka's address with --backend franka")
+        if robot.n != 7:
+            raise InputError(f"scenario: a Franka has 7 joints, {scenario.name}'s plant {robot.n}")
+        return FrankaArm(args.host, robot)
+    if args.host:
+        raise InputError("--host: only for --backend franka")
+    return SimulatedArm(robot, q0=scenario.q0, pace=not args.no_pace)
+
+
+def _dry_run(arm, controller, scenario, blend, cycles: int = 5) -> int:
+    from ..realtime import StepController
+
+    state = arm.read()
+    ref = scenario.reference
+    if blend > 0 and ref.space == "joint":
+        ref = ref.blended(state.q, blend)
+    step = StepController(controller, ref, rate_hz=arm.rate_hz, late_factor=1e9)
+    step.reset(state.q, state.dq)
+    model = scenario.plant
+    h = 1.0 / arm.rate_hz
+    console.print(f"arm {arm.name}: q = {np.array2string(state.q, precision=4)} rad; gravity "
+                  f"{'added by the arm: sent = u - g(q)' if arm.adds_gravity else 'not added: sent = u'}")  # fmt: skip
+    sent = np.zeros(arm.n)
+    for k in range(cycles):
+        t = k * h
+        if controller.needs_measurement:
+            u = step.step(t, state.q, state.dq, model.fkine(state.q), model.jacobian(state.q) @ state.dq)
+        else:
+            u = step.step(t, state.q, state.dq)
+        g = model.gravity(state.q) if arm.adds_gravity else 0.0
+        want = np.clip(u - g, -arm.tau_max, arm.tau_max)
+        sent = np.clip(want, sent - arm.dtau_max * h, sent + arm.dtau_max * h)
+        console.print(f"cycle {k}  t = {t:.3f} s  sent = {np.array2string(sent, precision=4)} N m")
+    console.print("dry run: nothing was sent")
+    arm.close()
+    return 0
+
+
+def report(res) -> str:
+    """The report.md of a run on an arm: status, tracking, deadline statistics."""
+    d = res.metrics.get("deadline", {})
+    lines = [f"# {res.name} on {res.info.get('backend')}", "",
+             f"- status: **{res.status}**: {res.message}",
+             f"- gravity: {'added by the arm; sent u - g(q) of ' + str(res.info.get('gravity_model')) if res.info.get('adds_gravity') else 'not added by the arm; sent u'}",  # noqa: E501
+             f"- torque limits {res.info.get('tau_max')} N m, rate limit {res.info.get('dtau_max'):g} N m/s",
+             f"- final error {res.metrics.get('final_error', float('nan')):.4g}, peak |u| "
+             f"{res.metrics.get('peak_abs_u', float('nan')):.4g} N m, peak |r| (observer) "
+             f"{float(np.abs(res.extra['tau_ext_hat']).max()):.3g} N m", "",
+             "## Deadlines", "",
+             "| cycles | rate (Hz) | median (ms) | p99 (ms) | worst gap (ms) | missed | late |",
+             "|---|---|---|---|---|---|---|"]  # fmt: skip
+    if d.get("cycles", 0) > 1:
+        lines.append(f"| {d['cycles']} | {d['rate_hz']:.1f} | {d['median_ms']:.4f} | {d['p99_ms']:.4f} | "
+                     f"{d['worst_gap_ms']:.3f} | {d['missed']} | {d['late']} |")  # fmt: skip
+        lines += ["", "Cycle-time histogram (wall time between states):", "", "| ms | cycles |", "|---|---|"]
+        e, c = d["histogram"]["edges_ms"], d["histogram"]["counts"]
+        lines += [f"| {a:g} - {b:g} | {k} |" for a, b, k in zip(e[:-1], e[1:], c, strict=True) if k]
+    return "\n".join(lines) + "\n"
+
+
+def run(args) -> int:
+    from ..hardware import run_on_arm
+    from ..scenarios import load_scenario
+    from ..writers import output_folder
+
+    out = output_folder(args.out, create=False)
+    if not (math.isfinite(args.blend) and args.blend >= 0):
+        raise InputError(f"--blend: expected a number of seconds >= 0, got {args.blend!r}")
+    scenario = load_scenario(args.scenario)
+    controller = scenario.controller()
+    arm = _arm(args, scenario)
+    if args.dry_run:
+        return _dry_run(arm, controller, scenario, args.blend)
+    duration = args.duration or float(scenario.sim["t_final"])
+    with progress_bar(" s") as bar:
+        task = bar.add_task(f"{scenario.name} on {arm.name}", total=duration)
+        res = run_on_arm(arm, controller, scenario.reference, duration=duration, model=scenario.plant,
+                         blend=args.blend, collision_threshold=args.collision_threshold,
+                         name=scenario.name,
+                         progress=lambda f: bar.update(task, completed=round(f * duration, 2)))  # fmt: skip
+    res.info.update(scenario=scenario.name, source=scenario.source, law=controller.describe())
+    folder = Path(out) / f"{scenario.name}@hw-{arm.name}"
+    res.save(folder)
+    (folder / "report.md").write_text(report(res))
+    d = res.metrics["deadline"]
+    console.print(f"{scenario.name} on {arm.name}: {res.status}: {res.message}; wrote {folder}")
+    if d.get("cycles", 0) > 1:
+        console.print(f"cycles {d['cycles']}: median {d['median_ms']:.3f} ms, p99 {d['p99_ms']:.3f} ms, "
+                      f"worst gap {d['worst_gap_ms']:.2f} ms, missed {d['missed']}, late {d['late']}")  # fmt: skip
+    return 0 if res.status == "ok" else 1

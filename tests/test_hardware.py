@@ -1,0 +1,222 @@
+"""The hardware path (issue 27): a law on a torque-controlled arm at 1 kHz.
+
+The franka-sim tests drive a real libfranka client (pylibfranka, the hardware extra)
+against franka-sim, which this module installs into a virtual environment of its own
+under build/ (it pins numpy 1.26), with the FR3 model made locally, and starts on a
+loopback address (127.0.0.5; port 1337 is libfranka's) and stops by its PID. Every
+loop is bounded: a run lasts its duration, the server its lifetime (300 s).
+"""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import manipctl as mc
+from manipctl.cli import main
+from manipctl.hardware import FrankaArm, MomentumObserver, SimulatedArm, run_on_arm
+from manipctl.hardware import franka_sim as fs
+from manipctl.references import Reference
+from manipctl.results import SimResult
+from manipctl.robots.urdf import UrdfRobot
+
+ROOT = Path(__file__).resolve().parents[1]
+HOST = "127.0.0.5"
+#: franka-sim's start pose (its ARM_INITIAL_Q)
+Q_SIM = np.array([0.0, 0.0, 0.0, -1.57, 0.0, 1.57, 0.785])
+
+
+@pytest.fixture(scope="module")
+def fr3():
+    return UrdfRobot.from_example("fr3")
+
+
+@pytest.fixture(scope="module")
+def franka_sim(tmp_path_factory):
+    """franka-sim serving the FR3 on HOST: installed (once) into build/franka-sim-venv,
+    its model written here, started, and stopped by its PID at the end."""
+    py = fs.ensure_venv(ROOT / "build" / "franka-sim-venv")
+    d = tmp_path_factory.mktemp("franka-sim")
+    mjcf = fs.write_fr3_mjcf(py, d / "fr3.xml")
+    proc = fs.start_server(py, mjcf, host=HOST, comm_check=True, lifetime=300, log=d / "server.log")
+    try:
+        yield HOST
+    finally:
+        assert fs.stop_server(proc) is not None
+        assert proc.poll() is not None  # the process is gone
+
+
+def _rms_last(res, seconds):
+    sel = res.t >= res.t[-1] - seconds - 1e-9
+    return float(np.sqrt(np.mean(np.sum(res.error[sel] ** 2, axis=1))))
+
+
+def test_hw_run_on_franka_sim_completes_and_tracks_like_the_simulation(franka_sim, tmp_path, capsys):
+    out = tmp_path / "out"
+    for name in ("fr3-pd-gravity", "fr3-slotine-li"):
+        assert main(["hw", "run", name, "--host", franka_sim, "--out", str(out)]) == 0
+        folder = out / f"{name}@hw-franka"
+        hw = SimResult.load(folder)
+        assert hw.status == "ok" and hw.info["backend"] == "franka" and hw.info["adds_gravity"]
+        assert hw.t[-1] >= 5.0 - 1e-9 and np.all(np.diff(hw.t) > 0)
+        # the sent torque is the law's minus the model's gravity, within the limits
+        sent = hw.extra["tau_sent"]
+        assert np.all(np.abs(sent) <= np.asarray(hw.info["tau_max"]) + 1e-12)
+        assert np.abs(np.diff(sent, axis=0)).max() <= 1.0 + 1e-9  # 1000 N m/s at 1 kHz
+        # the deadline statistics in the metrics and the report
+        d = json.loads((folder / "metrics.json").read_text())["deadline"]
+        # (no time is asserted: the numbers depend on the machine's load; they are in the note)
+        c = hw.extra["cycle_time"][1:] * 1e3
+        assert d["cycles"] == len(hw.t) and d["median_ms"] == pytest.approx(np.median(c))
+        assert d["worst_gap_ms"] == pytest.approx(c.max())
+        assert d["worst_gap_ms"] >= d["p99_ms"] >= d["median_ms"] > 0
+        assert d["late"] == np.count_nonzero(c > 1.5) and d["missed"] >= 0
+        assert sum(d["histogram"]["counts"]) == len(hw.t) - 1
+        report = (folder / "report.md").read_text()
+        assert "worst gap" in report and f"| {d['cycles']} |" in report
+    # Slotine-Li's tracking error over the last 2 s is within 3x of simulate's on the FR3
+    sim = mc.run_scenario("fr3-slotine-li")
+    hw = SimResult.load(out / "fr3-slotine-li@hw-franka")
+    assert sim.status == "ok"
+    ratio = _rms_last(hw, 2.0) / _rms_last(sim, 2.0)
+    assert 1 / 3 <= ratio <= 3, ratio
+    # the PD set point ends at it, to within the dry friction's hold (Fc / Kp <= 4 mrad)
+    pd = SimResult.load(out / "fr3-pd-gravity@hw-franka")
+    assert np.abs(pd.error[-1]).max() < 0.2 / 50
+    # identify runs on a hardware run as on a simulated one
+    assert main(["identify", str(out / "fr3-slotine-li@hw-franka"), "--robot", "fr3",
+                 "--out", str(tmp_path / "id")]) == 0  # fmt: skip
+    assert (tmp_path / "id" / "identified.json").is_file()
+    capsys.readouterr()
+
+
+def test_a_stalled_loop_ends_in_the_reflex_and_keeps_every_cycle(franka_sim, fr3):
+    ctl = mc.PDGravity(fr3, Kp=[600, 600, 600, 600, 250, 150, 50], Kv=[50, 50, 50, 50, 30, 25, 15])
+    ref = Reference.setpoint(Q_SIM + 0.05)
+
+    def stall(k, t, q, dq):
+        if k == 400:
+            import time
+
+            time.sleep(0.05)  # 50 ms inside the callback: the FCI's communication check trips
+
+    res = run_on_arm(FrankaArm(franka_sim, fr3), ctl, ref, duration=3.0, hook=stall)
+    assert res.status == "reflex"
+    assert "communication_constraints_violation" in res.message
+    assert len(res.t) >= 401 and np.all(np.isfinite(res.q))  # every cycle before the stop
+    assert res.t[-1] < 1.0
+    assert np.abs(np.diff(res.extra["tau_sent"], axis=0)).max() <= 1.0 + 1e-9
+    # the arm recovers for the next run: a fresh connection reads it
+    assert np.all(np.isfinite(FrankaArm(franka_sim, fr3).read().q))
+
+
+def test_torque_is_saturated_and_rate_limited_and_a_joint_limit_stops_the_loop(fr3):
+    # Kp 5000 towards a far set point asks for far more than the 87 / 12 N m limits
+    ctl = mc.PDGravity(fr3, Kp=5000.0, Kv=50.0)
+    target = Q_SIM + np.array([0.3, 0.3, -0.3, 0.3, 0.3, 0.3, 0.3])
+    arm = SimulatedArm(fr3, q0=Q_SIM, pace=False)
+    res = run_on_arm(arm, ctl, Reference.setpoint(target), duration=0.3, blend=0)
+    sent = res.extra["tau_sent"]
+    lim = fr3.effort_limits()
+    assert np.all(np.abs(sent) <= lim + 1e-12)
+    assert np.any(np.isclose(np.abs(sent), lim).any(axis=0))  # it did saturate
+    steps = np.abs(np.diff(sent, axis=0))
+    assert steps.max() <= 1.0 + 1e-12 and np.isclose(steps.max(), 1.0)  # and rate-limit
+    # joint 4's upper limit is -0.1458 rad: a set point beyond it stops the loop there
+    ctl = mc.PDGravity(fr3, Kp=100.0, Kv=20.0)
+    beyond = Q_SIM.copy()
+    beyond[3] = 0.2
+    res = run_on_arm(SimulatedArm(fr3, q0=Q_SIM, pace=False), ctl, Reference.setpoint(beyond),
+                     duration=6.0, blend=4.0)  # fmt: skip
+    assert res.status == "limit" and "joint 4" in res.message and "upper limit" in res.message
+    assert res.q[:, 3].max() < fr3.joint_limits()[1][3]
+    assert res.t[-1] < 6.0 and np.abs(np.diff(res.extra["tau_sent"], axis=0)).max() <= 1.0 + 1e-12
+    # the ramp ends at the holding torque (zero beyond gravity)
+    assert np.allclose(res.extra["tau_sent"][-1], fr3.gravity(res.q[-1]), atol=1.0)
+
+
+def _pulse_run(panda, size):
+    q0 = np.array([0, -0.785, 0, -2.356, 0, 1.571, 0.785])
+    ctl = mc.PDGravity(panda, Kp=100.0, Kv=[20, 20, 20, 20, 5, 5, 2])
+
+    def pulse(t):
+        return np.array([0, size if 1.0 <= t < 1.2 else 0.0, 0, 0, 0, 0, 0])
+
+    arm = SimulatedArm(panda, q0=q0, pace=False, disturbance=pulse)
+    return run_on_arm(arm, ctl, Reference.setpoint(q0), duration=2.0, blend=0)
+
+
+def test_the_momentum_observer_estimates_and_detects_a_pulse(panda):
+    res = _pulse_run(panda, 5.0)
+    r, t = res.extra["tau_ext_hat"], res.t
+    assert res.status == "ok"
+    late = (t >= 1.1) & (t < 1.2)  # after 10 time constants of K_O = 100 1/s
+    assert np.abs(r[late, 1] - 5.0).max() < 0.1 * 5.0
+    detected = t[np.abs(r[:, 1]) > 1.0]
+    assert detected.size and 1.0 <= detected[0] <= 1.010
+    quiet = (t < 1.0) | (t > 1.3)
+    assert np.abs(r[quiet]).max() < 0.5
+    assert np.abs(np.delete(r[late], 1, axis=1)).max() < 0.5  # on the other joints too
+    # with no pulse the estimate stays below 0.5 N m
+    assert np.abs(_pulse_run(panda, 0.0).extra["tau_ext_hat"]).max() < 0.5
+    # and a collision threshold stops the loop within 10 ms, naming the joint
+    q0 = np.array([0, -0.785, 0, -2.356, 0, 1.571, 0.785])
+    arm = SimulatedArm(panda, q0=q0, pace=False,
+                       disturbance=lambda t: np.array([0, 5.0 if t >= 1.0 else 0, 0, 0, 0, 0, 0]))  # fmt: skip
+    res = run_on_arm(arm, mc.PDGravity(panda, Kp=100.0, Kv=[20, 20, 20, 20, 5, 5, 2]),
+                     Reference.setpoint(q0), duration=2.0, blend=0, collision_threshold=2.0)  # fmt: skip
+    assert res.status == "collision" and "joint 2" in res.message
+    stop = float(res.t[np.flatnonzero(np.abs(res.extra["tau_ext_hat"][:, 1]) > 2.0)[0]])
+    assert 1.0 <= stop <= 1.010
+
+
+def test_observer_first_order_response(panda):
+    """dr/dt = K_O (tau_ext - r): at rest under a constant tau_ext, r = tau_ext (1 -
+    exp(-K_O t)) to the discretization's accuracy."""
+    res = _pulse_run(panda, 5.0)
+    r, t = res.extra["tau_ext_hat"][:, 1], res.t
+    sel = (t > 1.0) & (t < 1.05)
+    expected = 5.0 * (1 - np.exp(-100.0 * (t[sel] - 1.0)))
+    assert np.abs(r[sel] - expected).max() < 0.1 * 5.0
+    with pytest.raises(mc.InputError, match="observer.gain"):
+        MomentumObserver(panda, gain=-1.0)
+
+
+def test_blended_reference_starts_at_the_pose_at_rest_and_joins():
+    r0 = Reference([0.0, 1.0], terms=[([0.2, 0.2], [1.0, 2.0], [0.0, 0.0])])
+    r = r0.blended([0.5, 0.5], 1.0)
+    assert np.allclose(r(0.0)[:4], [0.5, 0.5, 0.0, 0.0])
+    for t in (1.0, 1.5, 3.0):
+        assert np.array_equal(r(t), r0(t))
+    h = 1e-6
+    for t in (0.2, 0.7):  # velocity and acceleration are the derivatives
+        assert np.allclose((r(t + h) - r(t - h))[:4] / (2 * h), r(t)[2:], atol=1e-7)
+    assert np.allclose(r(1.0 - 1e-9), r0(1.0), atol=1e-6)  # joins continuously
+    with pytest.raises(mc.InputError, match="blend"):
+        r0.blended([0, 0], 0.0)
+
+
+def test_hw_run_bad_input_and_dry_run(capsys, tmp_path):
+    assert main(["hw", "run", "fr3-pd-gravity", "--out", str(tmp_path)]) == 2
+    assert "--host" in capsys.readouterr().err
+    assert main(["hw", "run", "pd-gravity", "--backend", "mujoco", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "URDF arm" in err and len(err.strip().splitlines()) == 1
+    assert main(["hw", "run", "fr3-pd-gravity", "--backend", "mujoco", "--blend", "-1"]) == 2
+    assert "--blend" in capsys.readouterr().err
+    with pytest.raises(mc.InputError, match="loopback"):
+        fs.start_server("python", "x.xml", host="0.0.0.0")
+    assert main(["hw", "run", "fr3-pd-gravity", "--backend", "mujoco", "--dry-run"]) == 0
+    out = capsys.readouterr().out
+    assert "cycle 4" in out and "nothing was sent" in out and not (tmp_path / "fr3-pd-gravity@hw-mujoco").exists()
+
+
+def test_hw_run_on_the_paced_mujoco_backend(tmp_path, capsys):
+    assert main(["hw", "run", "fr3-pd-gravity", "--backend", "mujoco", "--duration", "1",
+                 "--out", str(tmp_path)]) == 0  # fmt: skip
+    res = SimResult.load(tmp_path / "fr3-pd-gravity@hw-mujoco")
+    d = res.metrics["deadline"]
+    assert res.status == "ok" and d["cycles"] == len(res.t) >= 1001 and d["missed"] >= 0
+    assert not res.info["adds_gravity"]
+    capsys.readouterr()
