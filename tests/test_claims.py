@@ -162,6 +162,31 @@ def test_status_ok():
     assert not _passed(claim, _result(status="diverged"))
 
 
+def test_external_torque_estimated():
+    """The observer's record against a first-order response to one pulse, by hand."""
+    t = np.arange(0, 2.0, 1e-3)
+    on = (t >= 1.0) & (t < 1.2)
+    tau = np.where(on, 5.0, 0.0)
+    r = np.zeros((t.size, 2))
+    for k in range(1, t.size):  # dr/dt = K (tau - r), K = 100 1/s
+        r[k, 1] = r[k - 1, 1] + 1e-3 * 100.0 * (tau[k - 1] - r[k - 1, 1])
+    res = _result(t=t, err=np.zeros(t.size))
+    res.extra["tau_ext_hat"] = r
+
+    class Pulse:
+        disturbance = ((1, 1.0, 0.2, 5.0),)
+
+    rec = _claim(kind="external_torque_estimated").evaluate(Pulse, res, {})
+    assert rec["passed"] and rec["value"] < 1e-3 and 0.001 <= rec["detection_s"] <= 0.004
+    assert not _passed(_claim(kind="external_torque_estimated", detect_within=0.001), res, Pulse)
+    r[500, 0] = 0.6  # a false alarm away from the pulse
+    assert not _passed(_claim(kind="external_torque_estimated"), res, Pulse)
+    r[500, 0] = 0.0
+    r[1150:1200, 1] = 4.0  # the estimate 20 % low over the pulse's second half
+    assert not _passed(_claim(kind="external_torque_estimated"), res, Pulse)
+    assert not _passed(_claim(kind="external_torque_estimated"), res, _Sc)  # no pulses
+
+
 def test_every_kind_has_its_test_here():
     tests = [name for name in globals() if name.startswith("test_")]
     missing = [k for k in KINDS if not any(t == f"test_{k}" or t.startswith(f"test_{k}_") for t in tests)]

@@ -212,11 +212,31 @@ def test_hw_run_bad_input_and_dry_run(capsys, tmp_path):
     assert "cycle 4" in out and "nothing was sent" in out and not (tmp_path / "fr3-pd-gravity@hw-mujoco").exists()
 
 
-def test_hw_run_on_the_paced_mujoco_backend(tmp_path, capsys):
-    assert main(["hw", "run", "fr3-pd-gravity", "--backend", "mujoco", "--duration", "1",
+def test_hw_run_on_the_mujoco_backend(tmp_path, capsys, fr3):
+    assert main(["hw", "run", "fr3-pd-gravity", "--backend", "mujoco", "--duration", "1", "--no-pace",
                  "--out", str(tmp_path)]) == 0  # fmt: skip
     res = SimResult.load(tmp_path / "fr3-pd-gravity@hw-mujoco")
     d = res.metrics["deadline"]
-    assert res.status == "ok" and d["cycles"] == len(res.t) >= 1001 and d["missed"] >= 0
+    assert res.status == "ok" and d["cycles"] == len(res.t) >= 1001 and d["missed"] == 0
     assert not res.info["adds_gravity"]
     capsys.readouterr()
+    # paced to the wall clock (lost cycles tolerated here: a loaded test machine loses some)
+    ctl = mc.PDGravity(fr3, Kp=100.0, Kv=20.0)
+    arm = SimulatedArm(fr3, q0=Q_SIM, pace=True, max_missed=10**6)
+    res = run_on_arm(arm, ctl, Reference.setpoint(Q_SIM), duration=0.5)
+    lost = res.metrics["deadline"]["missed"]
+    assert res.status == "ok" and res.t[-1] >= 0.5 and len(res.t) + lost >= 501
+
+
+def test_a_disturbance_scenario_puts_the_observer_in_the_claims(run_changed):
+    res = mc.run_scenario("panda-collision-pulse")
+    rec = res.metrics["claims"] if "claims" in res.metrics else None
+    assert res.status == "ok" and "tau_ext" in res.extra and "tau_ext_hat" in res.extra
+    assert np.abs(res.extra["tau_ext"][:, 1]).max() == 5.0
+    records = rec or {k: v for k, v in res.metrics.items() if isinstance(v, dict) and v.get("kind")}
+    obs = [v for v in records.values() if v.get("kind") == "external_torque_estimated"]
+    assert obs and obs[0]["passed"] and obs[0]["value"] < 0.1 and obs[0]["detection_s"] <= 0.01
+    # a pulse on a joint the arm does not have is one line naming the field
+    code, err = run_changed("panda-collision-pulse", "joint = 2", "joint = 9")
+    assert code == 2 and "plant.disturbance[0].joint: expected 1 .. 7, got 9" in err
+    assert len(err.strip().splitlines()) == 1

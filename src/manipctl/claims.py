@@ -339,6 +339,42 @@ class Diverges(Claim):
         return self._out(**fields, value=v, threshold=self.threshold, passed=v > self.threshold)
 
 
+class ExternalTorqueEstimated(Claim):
+    """The momentum observer (``extra["tau_ext_hat"]`` of a run with
+    ``[[plant.disturbance]]`` pulses) estimates each pulse: over its last half, the
+    estimate on its joint is within ``within`` of its size (relative); it passes
+    ``threshold`` within ``detect_within`` s of the start; and away from the pulses
+    (before the first, and from 0.1 s after each ends) no joint's estimate reaches
+    ``quiet``. The value is the worst relative error."""
+
+    kind: Literal["external_torque_estimated"]
+    within: Positive = Field(0.1, description="relative error of the estimate over each pulse's last half")
+    threshold: Positive = Field(1.0, description="the detection threshold on |r| (N m)")
+    detect_within: Positive = Field(0.01, description="s from a pulse's start to its detection")
+    quiet: Positive = Field(0.5, description="|r| (N m) no joint reaches away from the pulses")
+
+    def evaluate(self, scenario, result, others):
+        r = result.extra.get("tau_ext_hat")
+        pulses = getattr(scenario, "disturbance", None)
+        if r is None or not pulses:
+            return self._undecided(self.within, "the run has no disturbance pulses or no observer")
+        t = result.t
+        away = np.ones(t.shape, dtype=bool)
+        worst, delay = 0.0, 0.0
+        for j, start, duration, size in pulses:
+            away &= (t < start) | (t >= start + duration + 0.1)
+            half = (t >= start + duration / 2) & (t < start + duration)
+            if not half.any():
+                return self._undecided(self.within, "the run ends before a pulse's second half")
+            worst = max(worst, float(np.abs(r[half, j] - size).max() / abs(size)))
+            over = t[(t >= start) & (np.abs(r[:, j]) > self.threshold)]
+            delay = max(delay, float(over[0] - start) if over.size else np.inf)
+        quiet = float(np.abs(r[away]).max()) if away.any() else 0.0
+        return self._out(value=worst, threshold=self.within, relation="<=", detection_s=delay,
+                         quiet_max=quiet, passed=bool(worst <= self.within and delay <= self.detect_within
+                                                      and quiet < self.quiet))  # fmt: skip
+
+
 #: claim kind -> class (the ``kind`` key of a ``[[claims]]`` table)
 KINDS = {
     c.model_fields["kind"].annotation.__args__[0]: c
@@ -355,6 +391,7 @@ KINDS = {
         Versus,
         LyapunovNonincreasing,
         StatusOk,
+        ExternalTorqueEstimated,
     )
 }
 #: a [[claims]] table: one of the kinds

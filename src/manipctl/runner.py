@@ -84,6 +84,8 @@ def simulate_scenario(
         return _annotate(res, scenario, controller)
     if scenario.pickup is not None:
         return _annotate(_with_pickup(scenario, controller, settings, progress), scenario, controller)
+    if scenario.disturbance is not None:
+        return _annotate(_with_disturbance(scenario, controller, settings, progress), scenario, controller)
     res = simulate(  # simulate checks its inputs (InputError) before it runs
         scenario.plant,
         controller,
@@ -96,6 +98,25 @@ def simulate_scenario(
         **settings,
     )
     return _annotate(res, scenario, controller)
+
+
+def _with_disturbance(scenario: Scenario, controller, settings: dict, progress) -> SimResult:
+    """A run with external torque pulses: the hardware loop (manipctl.hardware) on the
+    arm in MuJoCo, free-running at ``rate_hz``, the pulses added to the applied torque;
+    the momentum observer's estimate is ``extra["tau_ext_hat"]`` and the true pulses
+    ``extra["tau_ext"]``."""
+    from .hardware import SimulatedArm, run_on_arm
+    from .scenarios import disturbance_torque
+
+    if scenario.sensor is not None:
+        raise ScenarioError("plant.disturbance: not with a [sensor]")
+    push = disturbance_torque(scenario.disturbance, scenario.plant.n)
+    arm = SimulatedArm(scenario.plant, q0=scenario.q0, rate_hz=settings.get("rate_hz") or 1000.0,
+                       pace=False, disturbance=push)  # fmt: skip
+    res = run_on_arm(arm, controller, scenario.reference, duration=float(settings["t_final"]),
+                     model=scenario.plant, blend=0.0, name=scenario.name, progress=progress)  # fmt: skip
+    res.extra["tau_ext"] = np.array([push(t) for t in res.t])
+    return res
 
 
 def _with_pickup(scenario: Scenario, controller, settings: dict, progress) -> SimResult:

@@ -99,6 +99,8 @@ class Scenario:
     notices: list = field(default_factory=list)
     #: a payload picked up during the run: (time s, the plant carrying it from then on)
     pickup: tuple | None = None
+    #: external torque pulses: ((joint 0-based, start s, duration s, size N m), ...)
+    disturbance: tuple | None = None
 
     @property
     def space(self) -> str:
@@ -286,6 +288,9 @@ def parse_scenario(doc: dict, source: str = "") -> Scenario:
     pickup = None
     if getattr(f.plant, "pickup", None) is not None:
         pickup = _pickup(f.plant.pickup, plant, sim)
+    disturbance = None
+    if getattr(f.plant, "disturbance", None):
+        disturbance = _disturbance(f.plant.disturbance, plant, sim, pickup)
     sensor = None
     if f.sensor is not None:
         sensor = Sensor(**f.sensor.given())
@@ -299,7 +304,7 @@ def parse_scenario(doc: dict, source: str = "") -> Scenario:
         figures=f.figures or "", notes=f.notes or "", source=source, notices=notices,
         plant=plant, model=model, law=law, controller_args=args, reference=reference,
         q0=q0, dq0=dq0, initial=initial, random=random_init, sim=sim, sensor=sensor,
-        claims=list(f.claims), pickup=pickup,
+        claims=list(f.claims), pickup=pickup, disturbance=disturbance,
     )  # fmt: skip
     sc.controller()  # validates the gains (positive definite, ...)
     return sc
@@ -334,6 +339,35 @@ def _robots(f):
     elif cam_model is not None:
         raise ScenarioError("model.camera: there is no [camera] section")
     return plant, model
+
+
+def _disturbance(pulses, plant, sim, pickup) -> tuple:
+    """The [[plant.disturbance]] pulses, checked against the arm and the run."""
+    out = []
+    for i, p in enumerate(pulses):
+        if p.joint > plant.n:
+            raise ScenarioError(f"plant.disturbance[{i}].joint: expected 1 .. {plant.n}, got {p.joint}")
+        if p.start >= float(sim["t_final"]):
+            raise ScenarioError(f"plant.disturbance[{i}].start: expected a time before t_final = "
+                                f"{float(sim['t_final']):g} s, got {p.start:g}")  # fmt: skip
+        out.append((p.joint - 1, float(p.start), float(p.duration), float(p.size)))
+    if pickup is not None:
+        raise ScenarioError("plant.disturbance: not with [plant.pickup] in the same run")
+    return tuple(out)
+
+
+def disturbance_torque(pulses, n: int):
+    """t -> (n,) N m, the sum of the pulses acting at t."""
+    import numpy as np
+
+    def tau(t):
+        out = np.zeros(n)
+        for j, start, duration, size in pulses:
+            if start <= t < start + duration:
+                out[j] += size
+        return out
+
+    return tau
 
 
 def _pickup(v, plant, sim) -> tuple:

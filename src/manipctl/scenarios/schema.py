@@ -37,6 +37,7 @@ from ..filemodel import (
     FileModel,
     Flag,
     Gain,
+    NonNegative,
     Number,
     Positive,
     Seed,
@@ -144,13 +145,27 @@ class Pickup(FileModel):
     frame: Text | None = Field(None, description="the frame (default: the robot's tip frame)")
 
 
+class Pulse(FileModel):
+    """An external torque pulse on one joint: ``size`` N m from ``start`` for
+    ``duration`` s (what a collision or a push does; the momentum observer's test)."""
+
+    joint: int = Field(ge=1, description="the joint (1 .. n)")
+    start: NonNegative = Field(description="when it starts (s)")
+    duration: Positive = Field(description="how long it lasts (s)")
+    size: Number = Field(description="the torque (N m)")
+
+
 class UrdfPlant(FileModel):
-    """A URDF arm: the chapter's arm from its URDF, or Panda / UR5 of
-    example-robot-data (the ``urdf`` extra)."""
+    """A URDF arm: the chapter's arm from its URDF, Panda / UR5 of example-robot-data
+    (the ``urdf`` extra), or the FR3 shipped with manipctl."""
 
     robot: Literal[URDF_ROBOTS] = Field(description="the robot")
     friction: Friction | None = Field(None, description="joint friction and rotor inertia")
     pickup: Pickup | None = Field(None, description="a payload picked up during the run")
+    disturbance: list[Pulse] | None = Field(
+        None, description="external torque pulses; the run is then the hardware loop on the arm "
+        "in MuJoCo (manipctl.hardware), which records the momentum observer's estimate"
+    )
 
 
 Plant = tagged(
