@@ -240,3 +240,9 @@ def test_a_disturbance_scenario_puts_the_observer_in_the_claims(run_changed):
     code, err = run_changed("panda-collision-pulse", "joint = 2", "joint = 9")
     assert code == 2 and "plant.disturbance[0].joint: expected 1 .. 7, got 9" in err
     assert len(err.strip().splitlines()) == 1
+
+
+def test_a_disturbance_scenario_refuses_another_plant(capsys):
+    assert main(["run", "panda-collision-pulse", "--plant", "mujoco", "--no-plots"]) == 2
+    err = capsys.readouterr().err
+    assert "plant: --plant mujoco applies no disturbance" in err and len(err.strip().splitlines()) == 1

@@ -62,6 +62,9 @@ def simulate_scenario(
     if plant != "builtin" and scenario.pickup is not None:
         raise ScenarioError(f"plant: --plant {plant} does not pick up a payload mid-run; {scenario.name} "
                             "has [plant.pickup]")  # fmt: skip
+    if plant != "builtin" and scenario.disturbance is not None:
+        raise ScenarioError(f"plant: --plant {plant} applies no disturbance; {scenario.name} has "
+                            "[[plant.disturbance]] (it runs on the arm in MuJoCo already)")  # fmt: skip
     if plant == "urdf":
         scenario = _with_plant(scenario, UrdfRobot.two_link())
     if plant == "mujoco":

@@ -77,29 +77,23 @@ def _arm(args, scenario):
 
 
 def _dry_run(arm, controller, scenario, blend, cycles: int = 5) -> int:
-    from ..realtime import StepController
+    """What run_on_arm would send in its first ``cycles`` periods if the arm stood
+    still where it is (its own pieces: stepper, law_torque, holding_torque, limited)."""
+    from ..hardware.loop import holding_torque, law_torque, limited, stepper
 
     state = arm.read()
-    ref = scenario.reference
-    if blend > 0 and ref.space == "joint":
-        ref = ref.blended(state.q, blend)
-    step = StepController(controller, ref, rate_hz=arm.rate_hz, late_factor=1e9)
-    step.reset(state.q, state.dq)
     model = scenario.plant
+    step = stepper(arm, controller, scenario.reference, state.q, blend)
+    step.reset(state.q, state.dq)
     h = 1.0 / arm.rate_hz
     console.print(f"arm {arm.name}: q = {np.array2string(state.q, precision=4)} rad; gravity "
                   f"{'added by the arm: sent = u - g(q)' if arm.adds_gravity else 'not added: sent = u'}")  # fmt: skip
-    sent = np.zeros(arm.n)
+    sent = holding_torque(arm, model, state.q)
+    g = model.gravity(state.q) if arm.adds_gravity else 0.0
     for k in range(cycles):
-        t = k * h
-        if controller.needs_measurement:
-            u = step.step(t, state.q, state.dq, model.fkine(state.q), model.jacobian(state.q) @ state.dq)
-        else:
-            u = step.step(t, state.q, state.dq)
-        g = model.gravity(state.q) if arm.adds_gravity else 0.0
-        want = np.clip(u - g, -arm.tau_max, arm.tau_max)
-        sent = np.clip(want, sent - arm.dtau_max * h, sent + arm.dtau_max * h)
-        console.print(f"cycle {k}  t = {t:.3f} s  sent = {np.array2string(sent, precision=4)} N m")
+        u = law_torque(step, model, k * h, state.q, state.dq)
+        sent = limited(u - g, sent, arm.tau_max, arm.dtau_max * h)
+        console.print(f"cycle {k}  t = {k * h:.3f} s  sent = {np.array2string(sent, precision=4)} N m")
     console.print("dry run: nothing was sent")
     arm.close()
     return 0

@@ -125,10 +125,14 @@ def start_server(python, mjcf, host: str = "127.0.0.1", comm_check: bool = True,
     if _listening(host):
         raise InputError(f"host: something already listens on {host}:{PORT}")
     env = dict(os.environ, FR3_MJCF=str(mjcf), MUJOCO_GL="disable", PYTHONUNBUFFERED="1")
-    out = open(log, "w") if log else subprocess.DEVNULL  # noqa: SIM115 - the child owns it
-    proc = subprocess.Popen([str(python), "-c", _SERVER_SCRIPT, host, "1" if comm_check else "0",
-                             str(lifetime)], env=env, stdout=out, stderr=subprocess.STDOUT,
-                            start_new_session=True)  # fmt: skip
+    out = open(log, "w") if log else subprocess.DEVNULL  # noqa: SIM115 - closed below
+    try:
+        proc = subprocess.Popen([str(python), "-c", _SERVER_SCRIPT, host, "1" if comm_check else "0",
+                                 str(lifetime)], env=env, stdout=out, stderr=subprocess.STDOUT,
+                                start_new_session=True)  # fmt: skip
+    finally:
+        if log:
+            out.close()  # the child has its own copy
     end = time.monotonic() + timeout
     while time.monotonic() < end:
         if proc.poll() is not None:

@@ -76,6 +76,38 @@ def deadline_statistics(cycle_time, missed: int, period: float) -> dict:
     }
 
 
+def stepper(arm, controller, reference, start, blend: float) -> StepController:
+    """The law's :class:`StepController` for a run from the arm's pose ``start``
+    (n,) rad: a joint-space reference blended in from it over ``blend`` s (0: none),
+    compiled here, before the arm starts."""
+    if blend > 0 and reference.space == "joint":
+        reference = reference.blended(start, blend)
+    return StepController(controller, reference, rate_hz=arm.rate_hz, late_factor=1e9)
+
+
+def law_torque(step: StepController, model, t: float, q, dq) -> np.ndarray:
+    """The law's u (n,) N m at (t, q, dq); a task-space law is given x and dx from
+    the model's kinematics."""
+    if step.controller.needs_measurement:
+        return step.step(t, q, dq, model.fkine(q), model.jacobian(q) @ dq)
+    return step.step(t, q, dq)
+
+
+def holding_torque(arm, model, q) -> np.ndarray:
+    """What is sent to hold the arm at q with nothing beyond gravity: zero where the
+    arm adds its gravity itself, else the model's g(q) (as a brake or a holding
+    controller would), within the torque limits."""
+    if arm.adds_gravity:
+        return np.zeros(arm.n)
+    return np.clip(model.gravity(q), -arm.tau_max, arm.tau_max)
+
+
+def limited(target, previous, tau_max, dtau) -> np.ndarray:
+    """``target`` saturated to +-tau_max, then within +-dtau of ``previous`` (the
+    torque-rate limit over one period)."""
+    return np.clip(np.clip(target, -tau_max, tau_max), previous - dtau, previous + dtau)
+
+
 def run_on_arm(arm, controller, reference, *, duration: float, model=None, blend: float = 1.0,
                observer_gain=100.0, collision_threshold=None, position_margin: float = 0.05,
                velocity_fraction: float = 0.95, hook=None, name: str = "", progress=None):  # fmt: skip
@@ -107,13 +139,7 @@ def run_on_arm(arm, controller, reference, *, duration: float, model=None, blend
     if not (math.isfinite(blend) and blend >= 0):
         raise InputError(f"blend: expected a number of seconds >= 0, got {blend!r}")
     h = 1.0 / arm.rate_hz
-    task = controller.needs_measurement
-    first = arm.read()
-    ref = reference
-    if blend > 0 and reference.space == "joint":
-        ref = reference.blended(first.q, blend)
-    # compiled here, before the arm starts
-    step = StepController(controller, ref, rate_hz=arm.rate_hz, late_factor=1e9)
+    step = stepper(arm, controller, reference, arm.read().q, blend)
     observer = MomentumObserver(model, observer_gain, h, collision_threshold)
     lo, hi = arm.q_min + position_margin, arm.q_max - position_margin
     dq_lim = velocity_fraction * arm.dq_max
@@ -127,7 +153,6 @@ def run_on_arm(arm, controller, reference, *, duration: float, model=None, blend
     U, SENT, MEAS, R = (np.zeros((cap, n)) for _ in range(4))
     CYCLE, COMPUTE = np.zeros(cap), np.zeros(cap)
     status, why = "ok", ""
-    sent = np.zeros(n)
     missed = 0
     k = 0
     was_enabled = gc.isenabled()
@@ -135,10 +160,7 @@ def run_on_arm(arm, controller, reference, *, duration: float, model=None, blend
     try:
         state = arm.start()
         t0 = state.t
-        # what held the arm before: nothing beyond its own gravity compensation where it
-        # adds it, else g(q) (as a brake or a holding controller would)
-        sent = np.zeros(n) if arm.adds_gravity else np.clip(model.gravity(state.q), -tau_max, tau_max)
-        hold = sent
+        sent = holding_torque(arm, model, state.q)  # what held the arm before
         step.reset(state.q, state.dq)
         observer.reset(state.q, state.dq)
         last = time.perf_counter()
@@ -166,16 +188,12 @@ def run_on_arm(arm, controller, reference, *, duration: float, model=None, blend
                             fault = ("collision", f"the external torque on joint {j + 1} reached "
                                      f"{R[k, j]:.3g} N m (threshold {observer.threshold[j]:g})")  # fmt: skip
                     if fault is None:
-                        if task:
-                            u = step.step(t, q, dq, model.fkine(q), model.jacobian(q) @ dq)
-                        else:
-                            u = step.step(t, q, dq)
+                        u = law_torque(step, model, t, q, dq)
                         if step.last_fault is not None:
                             fault = ("fault", f"the step API's watchdog: {step.last_fault[1]} "
                                      f"input at t = {step.last_fault[0]:.4g} s")  # fmt: skip
                     if fault is None:
-                        want = np.clip(u - g, -tau_max, tau_max)
-                        sent = np.clip(want, sent - dtau, sent + dtau)
+                        sent = limited(u - g, sent, tau_max, dtau)
                         if k >= n_law:
                             ramping = True
                     else:
@@ -185,8 +203,8 @@ def run_on_arm(arm, controller, reference, *, duration: float, model=None, blend
                     status, why = "fault", f"{type(exc).__name__}: {exc}"
                     ramping = True
             if ramping:  # to zero beyond gravity: 0 where the arm adds it, g(q) where not
-                hold = np.zeros(n) if arm.adds_gravity else np.clip(model.gravity(q), -tau_max, tau_max)
-                sent = np.clip(hold, sent - dtau, sent + dtau)
+                hold = holding_torque(arm, model, q)
+                sent = limited(hold, sent, tau_max, dtau)
             U[k] = sent + g  # what the arm applies in all
             SENT[k] = sent
             observer.applied(q, dq, U[k])
@@ -210,7 +228,7 @@ def run_on_arm(arm, controller, reference, *, duration: float, model=None, blend
         finally:
             if was_enabled:
                 gc.enable()
-    return _result(arm, controller, ref, model, k, T, Y, U, SENT, MEAS, R, CYCLE, COMPUTE,
+    return _result(arm, controller, step.reference, model, k, T, Y, U, SENT, MEAS, R, CYCLE, COMPUTE,
                    status, why, missed, h, duration, blend, name)  # fmt: skip
 
 

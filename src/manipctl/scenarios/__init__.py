@@ -358,7 +358,6 @@ def _disturbance(pulses, plant, sim, pickup) -> tuple:
 
 def disturbance_torque(pulses, n: int):
     """t -> (n,) N m, the sum of the pulses acting at t."""
-    import numpy as np
 
     def tau(t):
         out = np.zeros(n)
