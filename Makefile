@@ -1,5 +1,5 @@
 # manipctl: the two commands of the quick start, plus benchmarks.
-#   make demo   creates .venv, installs manipctl with the URDF extra, runs `manipctl reproduce`
+#   make demo   creates .venv, installs manipctl with the URDF and MuJoCo extras, runs `manipctl reproduce`
 #   make test   ruff + the whole pytest suite (installs first)
 #   make test-fast  ruff + the suite without the tests marked slow (the inner loop)
 #   make warmup the kernels compiled ahead of time (manipctl warmup --all)
@@ -10,7 +10,7 @@ PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
-# make demo needs only the URDF extra (the Panda and UR5 scenarios); make test, bench,
+# make demo needs only the URDF and MuJoCo extras (the Panda, UR5 and FR3 scenarios; panda-collision-pulse runs in MuJoCo); make test, bench,
 # docs and dist install every extra (which also satisfies the demo)
 DEMO_STAMP := $(VENV)/.installed-demo
 OUT    ?= results
@@ -26,7 +26,7 @@ $(STAMP): $(BIN)/python pyproject.toml
 	touch $(STAMP) $(DEMO_STAMP)
 
 $(DEMO_STAMP): $(BIN)/python pyproject.toml
-	$(BIN)/python -m pip install --quiet -e ".[urdf]"
+	$(BIN)/python -m pip install --quiet -e ".[urdf,mujoco]"
 	touch $(DEMO_STAMP)
 
 install: $(STAMP)

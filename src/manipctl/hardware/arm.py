@@ -106,9 +106,9 @@ class SimulatedArm:
     def __init__(self, robot, q0=None, rate_hz: float = 1000.0, pace: bool = True,
                  adds_gravity: bool = False, max_missed: int = 20, disturbance=None,
                  dtau_max: float = FRANKA_DTAU_MAX):  # fmt: skip
-        import mujoco
+        from ..mujoco_plant import MujocoPlant, _mujoco
 
-        from ..mujoco_plant import MujocoPlant
+        mujoco = _mujoco()  # one line naming the extra where MuJoCo is missing
 
         if not (math.isfinite(rate_hz) and rate_hz > 0):
             raise InputError(f"rate_hz: expected a positive number, got {rate_hz!r}")
