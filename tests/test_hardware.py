@@ -15,7 +15,7 @@ import pytest
 
 import manipctl as mc
 from manipctl.cli import main
-from manipctl.hardware import FrankaArm, MomentumObserver, SimulatedArm, run_on_arm
+from manipctl.hardware import ArmState, FrankaArm, MomentumObserver, SimulatedArm, run_on_arm
 from manipctl.hardware import franka_sim as fs
 from manipctl.references import Reference
 from manipctl.results import SimResult
@@ -134,6 +134,47 @@ def test_torque_is_saturated_and_rate_limited_and_a_joint_limit_stops_the_loop(f
     assert res.t[-1] < 6.0 and np.abs(np.diff(res.extra["tau_sent"], axis=0)).max() <= 1.0 + 1e-12
     # the ramp ends at the holding torque (zero beyond gravity)
     assert np.allclose(res.extra["tau_sent"][-1], fr3.gravity(res.q[-1]), atol=1.0)
+
+
+class _ScriptedArm:
+    """An arm whose joint 1 is reported moving so that a PD's torque on it falls by
+    0.9 N m a period towards zero (the holding torque of an arm that adds gravity):
+    the law's last step and the ramp's first then point the same way."""
+
+    name, rate_hz, adds_gravity, dtau_max = "scripted", 1000.0, True, 1000.0
+
+    def __init__(self, robot, q0):
+        self.n, self.q0, self.k = robot.n, np.asarray(q0, float), 0
+        self.tau_max, self.q_min, self.q_max, self.dq_max = (
+            np.full(self.n, 87.0), self.q0 - 1.0, self.q0 + 1.0, np.full(self.n, 10.0))
+
+    def _state(self):
+        q = self.q0.copy()
+        q[0] -= max(0.3 - 0.009 * self.k, 0.0)  # e = 0.3 - 0.009 k rad: Kp e falls 0.9 N m
+        return ArmState(self.k * 1e-3, q, np.zeros(self.n), np.zeros(self.n))
+
+    read = start = _state
+
+    def send(self, tau, finished=False):
+        self.k += 1
+        return None if finished else self._state()
+
+    def close(self):
+        pass
+
+
+def test_the_end_of_the_law_never_steps_the_torque_twice(fr3):
+    # the sent torque climbs at the rate limit to meet the law's, which falls 0.9 N m a
+    # period from 30 N m; the law is cut at 20 ms and the ramp to zero goes on at the
+    # rate limit, never 0.9 + 1 in the period between
+    ctl = mc.PDGravity(fr3, Kp=100.0, Kv=1.0)  # dq is reported 0
+    res = run_on_arm(_ScriptedArm(fr3, Q_SIM), ctl, Reference.setpoint(Q_SIM), duration=0.02,
+                     blend=0)  # fmt: skip
+    sent = res.extra["tau_sent"][:, 0]
+    assert res.status == "ok" and sent[0] == pytest.approx(1.0)  # from 0 at the rate limit
+    steps = np.abs(np.diff(sent))
+    assert np.isclose(steps, 0.9).sum() >= 3  # it followed the falling law
+    assert steps.max() <= 1.0 + 1e-12 and sent[-1] == 0.0 and len(sent) > 25
 
 
 def _pulse_run(panda, size):

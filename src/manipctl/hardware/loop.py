@@ -179,6 +179,8 @@ def run_on_arm(arm, controller, reference, *, duration: float, model=None, blend
             if k:  # the observer starts at the first state with r = 0
                 R[k] = observer.update(q, dq)
             g = model.gravity(q) if arm.adds_gravity else 0.0
+            if k >= n_law:  # the law's time is over: from here only the ramp moves the torque,
+                ramping = True  # so no period steps twice (the law's, then the ramp's)
             if not ramping:
                 try:
                     fault = _watch(q, dq, lo, hi, dq_lim, arm, position_margin, velocity_fraction)
@@ -194,8 +196,6 @@ def run_on_arm(arm, controller, reference, *, duration: float, model=None, blend
                                      f"input at t = {step.last_fault[0]:.4g} s")  # fmt: skip
                     if fault is None:
                         sent = limited(u - g, sent, tau_max, dtau)
-                        if k >= n_law:
-                            ramping = True
                     else:
                         status, why = fault
                         ramping = True
