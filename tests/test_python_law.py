@@ -162,3 +162,26 @@ def test_a_python_law_and_its_compiled_twin_agree_on_the_panda(robots):
     # the exact model: e'' + 20 e' + 100 e = 0, e(0) = 0, e'(0) = -dq_d(0)
     r = runs[1]
     assert np.abs(r.error + r.vel_d[0] * (r.t * np.exp(-10.0 * r.t))[:, None]).max() < 1e-8
+
+
+def test_a_compiled_law_calls_inverse_dynamics_equal_to_m_ddq_plus_bias(robots):
+    # the compiled model view has the NumPy robot's inverse_dynamics: one body serves both
+    panda = robots["panda"]
+    q0 = np.array([0.0, -0.5, 0.0, -2.0, 0.0, 1.5, 0.8])
+    track = mc.Reference(q0, terms=[(0.1 * np.ones(7), np.linspace(0.8, 1.4, 7), np.zeros(7))])
+
+    def computed_torque(t, q, dq, ref, model, z):
+        a = ref[2] - 100.0 * (q - ref[0]) - 20.0 * (dq - ref[1])
+        return model.inverse_dynamics(q, dq, a), np.zeros(0)
+
+    for c in (True, False):
+        r = mc.simulate(panda, mc.PythonController(computed_torque, panda, compile=c), track,
+                        q0=q0, t_final=0.3, dt_out=0.05)  # fmt: skip
+        assert r.status == "ok"
+        for k in range(len(r.t)):
+            q, dq = r.q[k], r.dq[k]
+            a = r.acc_d[k] - 100.0 * (q - r.pos_d[k]) - 20.0 * (dq - r.vel_d[k])
+            expect = panda.inertia(q) @ a + panda.bias(q, dq)
+            assert np.abs(r.u[k] - expect).max() <= 1e-12 * max(1.0, np.abs(expect).max())
+        # and it tracks as computed torque on the exact model does (the test above)
+        assert np.abs(r.error + r.vel_d[0] * (r.t * np.exp(-10.0 * r.t))[:, None]).max() < 1e-8

@@ -25,7 +25,7 @@ With ``compile=True`` the function is compiled by numba instead, into the same
 fast path as the built-in laws; then ``model`` is a compiled view of the robot's
 kernels with the same method names (``inertia``, ``coriolis``, ``damping``,
 ``gravity``, ``fkine``, ``jacobian``, ``regressor``, ``bias``,
-``forward_dynamics``), so one function body serves both.
+``forward_dynamics``, ``inverse_dynamics``), so one function body serves both.
 
 An exception raised by the function, or a ``u`` or ``dz`` of the wrong shape,
 stops the run at that call (the compiled loop cannot carry a Python exception):
@@ -185,6 +185,27 @@ def _forward(self, q, dq, u):
     def impl(self, q, dq, u):
         out = np.empty(q.shape[0])
         self.kernels[kt.FORWARD_DYNAMICS](q, dq, u, self.params, out)
+        return out
+
+    return impl
+
+
+@overload_method(CompiledModelType, "inverse_dynamics")
+def _inverse(self, q, dq, ddq):
+    def impl(self, q, dq, ddq):
+        # u = M(q) ddq + bias(q, dq), the NumPy robot's inverse_dynamics (rotor
+        # inertia in M, damping and dry friction in the bias): the inertia kernel and
+        # the bias pass (Newton-Euler at ddq = 0), with no temporary beyond M
+        n = q.shape[0]
+        M = np.empty((n, n))
+        self.kernels[kt.INERTIA](q, self.params, M)
+        out = np.empty(n)
+        self.kernels[kt.BIAS](q, dq, self.params, out)
+        for i in range(n):
+            acc = out[i]
+            for j in range(n):
+                acc += M[i, j] * ddq[j]
+            out[i] = acc
         return out
 
     return impl
