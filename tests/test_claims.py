@@ -9,6 +9,7 @@ from manipctl.analysis import setpoint_offset
 from manipctl.claims import KINDS
 from manipctl.filemodel import validate
 from manipctl.results import SimResult, compute_metrics
+from manipctl.runner import simulate_scenario
 from manipctl.scenarios import load_scenario
 
 T = np.linspace(0.0, 10.0, 101)  # 0.1 s samples
@@ -219,3 +220,15 @@ def test_compute_metrics_by_hand():
     assert m["V_max_increase"] == 0.5  # 4.0 -> 4.5
     assert m["V_max_increase_relative"] == pytest.approx(0.5 / 5.0)
     assert m["error_unit"] == "rad"
+
+
+def test_matches_continuous():
+    """A digital run against the same scenario simulated as a continuous loop."""
+    sc = load_scenario("pd-gravity")
+    zoh = simulate_scenario(sc, mode="zoh", plant_scheme="implicit", t_final=2.0)
+    rec = _claim(kind="matches_continuous", threshold=1e-3).evaluate(sc, zoh, {})
+    assert rec["passed"] and 0 < rec["value"] < 1e-3
+    # the difference is real: a tighter threshold fails, and so does a held torque at 20 Hz
+    assert not _passed(_claim(kind="matches_continuous", threshold=rec["value"] / 2), zoh, sc)
+    slow = simulate_scenario(sc, mode="zoh", rate_hz=20, dt_out=0.05, t_final=2.0)
+    assert slow.status != "ok" or not _passed(_claim(kind="matches_continuous", threshold=1e-3), slow, sc)

@@ -375,6 +375,30 @@ class ExternalTorqueEstimated(Claim):
                                                       and quiet < self.quiet))  # fmt: skip
 
 
+class MatchesContinuous(Claim):
+    """A digital controller's run (``mode = "zoh"``) stays within ``threshold`` (rad,
+    max over joints and samples) of the continuous loop it stands for: the same
+    scenario simulated with ``mode = "adaptive"`` at its default tolerances. The value
+    is that largest difference."""
+
+    kind: Literal["matches_continuous"]
+    threshold: Positive = Field(description="the largest |q - q_continuous| (rad)")
+    at_end: ClassVar[bool] = True
+
+    def evaluate(self, scenario, result, others):
+        from .runner import simulate_scenario
+
+        if result.status != "ok":
+            return self._undecided(self.threshold, f"the run ended {result.status}")
+        cont = simulate_scenario(scenario, mode="adaptive", plant_scheme="rk4",
+                                 t_final=float(result.t[-1]))  # fmt: skip
+        if cont.status != "ok" or cont.t.shape != result.t.shape:
+            return self._undecided(self.threshold, f"the continuous run ended {cont.status}")
+        v = float(np.abs(result.q - cont.q).max())
+        return self._out(value=v, threshold=self.threshold, relation="<=",
+                         passed=bool(v <= self.threshold))  # fmt: skip
+
+
 #: claim kind -> class (the ``kind`` key of a ``[[claims]]`` table)
 KINDS = {
     c.model_fields["kind"].annotation.__args__[0]: c
@@ -392,6 +416,7 @@ KINDS = {
         LyapunovNonincreasing,
         StatusOk,
         ExternalTorqueEstimated,
+        MatchesContinuous,
     )
 }
 #: a [[claims]] table: one of the kinds

@@ -35,7 +35,9 @@ class SimResult:
     states : dict name -> (N, size), the controller's own state z
     dz : (N, nz), dz/dt at each sample
     V : (N,) or None, the controller's Lyapunov function, evaluated with the plant
-    status : "ok", "diverged", "singular", "max_steps" or "step_underflow"
+    status : "ok", "diverged", "unstable_step" (a fixed step beyond its stability
+        limit: the cause and remedy in ``message``), "singular", "max_steps" or
+        "step_underflow"
     message : str, a human-readable account of how the run ended
     metrics : dict, see :func:`compute_metrics` (claims are added by scenarios)
     info : dict, integrator statistics and the run's settings

@@ -179,9 +179,10 @@ def _with_pickup(scenario: Scenario, controller, settings: dict, progress) -> Si
 def scenario_kernels(scenario: Scenario, **overrides) -> tuple[list, list]:
     """The compiled kernels a run of ``scenario`` calls, as ``simulate.run_kernels``
     groups them (``kernel_types.prepare`` compiles many scenarios' at once)."""
-    mode = _settings(scenario, overrides).get("mode", "adaptive")
-    integrator = integrator_for(mode, scenario.sensor is not None)
-    return run_kernels(scenario.plant, scenario.controller(), scenario.reference, integrator)
+    settings = _settings(scenario, overrides)
+    mode, scheme = settings.get("mode", "adaptive"), settings.get("plant_scheme", "rk4")
+    integrator = integrator_for(mode, scenario.sensor is not None, scheme)
+    return run_kernels(scenario.plant, scenario.controller(), scenario.reference, integrator, scheme)
 
 
 def prepare_scenarios(scenarios, **overrides) -> None:

@@ -25,6 +25,7 @@ from .robots.base import KernelRobot
 from .sensors import Sensor, filter_start
 
 MODES = ig.MODES
+PLANT_SCHEMES = ig.PLANT_SCHEMES
 
 
 def _state(name, value, n):
@@ -38,38 +39,44 @@ def recorded_floats(plant, controller) -> int:
     return 2 * (2 + 2 * n + nz + n + 2 * m + 3 * controller.reference_size() + nz)
 
 
-def loop_slots(controller) -> tuple[frozenset, frozenset]:
+def loop_slots(controller, plant_scheme: str = "rk4") -> tuple[frozenset, frozenset]:
     """(the plant's, the controller model's) model-kernel slots a run calls: the
-    loop's and V's on the plant, the law's on its model (``Controller.kernel_slots``)."""
+    loop's and V's on the plant (and the implicit plant scheme's inertia and damping),
+    the law's on its model (``Controller.kernel_slots``)."""
     plant_slots, model_slots = controller.kernel_slots()
+    if plant_scheme == "implicit":
+        plant_slots = plant_slots | ig.IMPLICIT_SLOTS
     return ig.PLANT_SLOTS | plant_slots, model_slots
 
 
-def loop_models(plant, controller) -> tuple:
+def loop_models(plant, controller, plant_scheme: str = "rk4") -> tuple:
     """(the plant's, the controller model's) kernel tuples as pointers, with the slots
     of :func:`loop_slots` (stand-ins in the others)."""
-    plant_slots, model_slots = loop_slots(controller)
+    plant_slots, model_slots = loop_slots(controller, plant_scheme)
     return (
         kt.model_pointers(plant.kernels, plant_slots),
         kt.model_pointers(controller.model.kernels, model_slots),
     )
 
 
-def integrator_for(mode: str, sensor: bool):
-    """The compiled loop of a mode ("adaptive", "rk4", "zoh"; zoh with a sensor)."""
+def integrator_for(mode: str, sensor: bool, plant_scheme: str = "rk4"):
+    """The compiled loop of a mode ("adaptive", "rk4", "zoh"; zoh with a sensor, zoh
+    with a plant scheme other than RK4)."""
     if mode == "adaptive":
         return ig.integrate_adaptive
     if sensor:
         return ig.integrate_zoh_sensor
+    if mode == "zoh" and plant_scheme != "rk4":
+        return ig.integrate_zoh_scheme
     return ig.integrate_rk4 if mode == "rk4" else ig.integrate_zoh
 
 
-def run_kernels(plant, controller, reference, integrator) -> tuple[list, list]:
+def run_kernels(plant, controller, reference, integrator, plant_scheme: str = "rk4") -> tuple[list, list]:
     """Every compiled kernel one run calls, in two groups that share no compiled
     helpers (``kernel_types.prepare`` compiles them on two cores): the model kernels
     of the slots used (the stand-ins of the others) and the reference; the integrator,
     the output pass, the law and V."""
-    plant_slots, model_slots = loop_slots(controller)
+    plant_slots, model_slots = loop_slots(controller, plant_scheme)
     has_V = controller.lyapunov_kernel is not None
     robot = [
         *kt.slot_kernels(plant.kernels, plant_slots),
@@ -85,12 +92,12 @@ def run_kernels(plant, controller, reference, integrator) -> tuple[list, list]:
     return robot, loop
 
 
-def loop_pieces(plant, controller, reference) -> ig.Loop:
+def loop_pieces(plant, controller, reference, plant_scheme: str = "rk4") -> ig.Loop:
     """The closed-loop bundle every compiled loop takes: the plant's and the
     controller's model kernels with their parameters, the law with its gains, the
     reference with its parameters, and n."""
     f = np.ascontiguousarray  # the types ig.LOOP declares
-    plant_model, ctrl_model = loop_models(plant, controller)
+    plant_model, ctrl_model = loop_models(plant, controller, plant_scheme)
     return ig.Loop(
         plant_model,
         plant.kernel_params(),  # private copies: the kernels' scratch lives there
@@ -105,7 +112,8 @@ def loop_pieces(plant, controller, reference) -> ig.Loop:
 
 
 def check_run(plant, controller, reference, *, mode="adaptive", t_final, dt_out=0.01, rtol=1e-10,
-              atol=1e-10, h_max=None, max_steps=20_000_000, bound=1e6, substeps=1) -> dict:
+              atol=1e-10, h_max=None, max_steps=20_000_000, bound=1e6, substeps=1,
+              plant_scheme="rk4") -> dict:
     """The checks of one closed loop before it runs, shared by :func:`simulate` and
     :func:`manipctl.batch.simulate_batch` (each member): the three pieces and their
     sizes, the mode, and every setting as a number of the right kind. Returns the
@@ -130,6 +138,12 @@ def check_run(plant, controller, reference, *, mode="adaptive", t_final, dt_out=
         raise InputError(f"reference: expected {k} coordinates, got {reference.k}")
     if mode not in MODES:
         raise InputError(f"mode: expected one of {', '.join(MODES)}, got {mode!r}")
+    if plant_scheme not in PLANT_SCHEMES:
+        raise InputError(f"plant_scheme: expected one of {', '.join(PLANT_SCHEMES)}, "
+                         f"got {plant_scheme!r}")  # fmt: skip
+    if plant_scheme != "rk4" and mode != "zoh":
+        raise InputError(f"plant_scheme: {plant_scheme!r} is the plant between a digital "
+                         f"controller's samples: it needs mode = 'zoh', got {mode!r}")  # fmt: skip
     out = {
         "t_final": number("t_final", t_final, "a positive number of seconds"),
         "dt_out": number("dt_out", dt_out, "a positive number of seconds"),
@@ -162,6 +176,7 @@ def simulate(
     dt_out: float = 0.01,
     rate_hz: float = 1000.0,
     substeps: int = 1,
+    plant_scheme: str = "rk4",
     h_max: float | None = None,
     max_steps: int = 20_000_000,
     bound: float = 1e6,
@@ -192,7 +207,18 @@ def simulate(
     rtol, atol : adaptive error tolerances (on rad, rad/s and z).
     dt_out : s, the sample period of the recorded trajectory. In the fixed-step
         modes it must be a whole number of controller periods.
-    substeps : RK4 steps of the plant per sample in ``zoh`` mode.
+    substeps : the plant's steps per sample in ``zoh`` mode (RK4 or ROS2 steps; the
+        adaptive scheme's first step is the period over ``substeps``).
+    plant_scheme : "rk4" | "adaptive" | "implicit"
+        How ``zoh`` integrates the plant between two samples. ``rk4``: ``substeps``
+        RK4 steps with u held (the default; a digital controller as it is).
+        ``adaptive``: u held, Dormand-Prince 5(4) steps with error control (``rtol``,
+        ``atol``) inside each period. ``implicit``: the law's linearization at the
+        sample drives the plant within the period (u = u_k + du/dq (q - q_k) + du/ddq
+        (dq - dq_k), by forward differences: its stiffness and damping act on the
+        state as Drake's implicit PD gains do), with ``substeps`` linearly implicit
+        ROS2 steps whose W matrix holds the plant's inertia and joint damping: stable
+        wherever the continuous loop is, at any rate. See :mod:`manipctl.integrators`.
     h_max : s, largest adaptive step (default: unlimited; dense output fills the grid).
     max_steps : adaptive steps (accepted + rejected) before giving up.
     bound : the run is ``diverged`` once any ``|y_i|`` exceeds it.
@@ -211,7 +237,7 @@ def simulate(
     """
     checked = check_run(plant, controller, reference, mode=mode, t_final=t_final, dt_out=dt_out,
                         rtol=rtol, atol=atol, h_max=h_max, max_steps=max_steps, bound=bound,
-                        substeps=substeps)  # fmt: skip
+                        substeps=substeps, plant_scheme=plant_scheme)  # fmt: skip
     t_final, dt_out, rtol, atol, h_max, bound = (checked[k] for k in
                                                  ("t_final", "dt_out", "rtol", "atol", "h_max", "bound"))  # fmt: skip
     n, m, k = plant.n, plant.m, controller.reference_size()
@@ -228,20 +254,23 @@ def simulate(
     Y = np.zeros((t_grid.size + 1, ny))
 
     _check_sensor(sensor, mode, controller)
+    if sensor is not None and plant_scheme != "rk4":
+        raise InputError(f"plant_scheme: {plant_scheme!r} does not take a sensor yet; "
+                         "a sensed digital controller runs with plant_scheme = 'rk4'")  # fmt: skip
     m_measured = m if controller.needs_measurement else 0
     info: dict = {"mode": mode, "t_final": t_final, "dt_out": dt_out}
     W = ig.workspace(n, m_measured, nref, ny, controller.work_size)
-    integrator = integrator_for(mode, sensor is not None)
+    integrator = integrator_for(mode, sensor is not None, plant_scheme)
     with kt.first_use(law_label(controller)):  # everything the run compiles, said once
-        kt.prepare(*run_kernels(plant, controller, reference, integrator))
-    args = (loop_pieces(plant, controller, reference), W, y0, t_grid)
+        kt.prepare(*run_kernels(plant, controller, reference, integrator, plant_scheme))
+    args = (loop_pieces(plant, controller, reference, plant_scheme), W, y0, t_grid)
     if mode == "adaptive":
         status, count, sensed = _run_adaptive(progress, T, Y, t_final, integrator, args, info,
                                               rtol, atol, h_max, max_steps, bound)  # fmt: skip
     else:
         status, count, sensed = _run_fixed(progress, T, Y, t_final, integrator, args, info,
                                            plant, q0, dq0, rate_hz, dt_out, substeps, bound,
-                                           sensor)  # fmt: skip
+                                           sensor, plant_scheme, rtol, atol)  # fmt: skip
     _raise_law_error(controller)
     return _result(plant, controller, reference, T[:count].copy(), Y[:count].copy(), status, W,
                    info, name, bound, sensor, sensed, count)  # fmt: skip
@@ -272,7 +301,7 @@ def _run_adaptive(progress, T, Y, t_final, integrator, args, info, rtol, atol, h
 
 
 def _run_fixed(progress, T, Y, t_final, integrator, args, info, plant, q0, dq0, rate_hz,
-               dt_out, substeps, bound, sensor):  # fmt: skip
+               dt_out, substeps, bound, sensor, plant_scheme="rk4", rtol=1e-10, atol=1e-10):  # fmt: skip
     """The fixed-step run (rk4, zoh, zoh with a sensor): (status, samples written, the
     sensor's records (applied u, measured x, dx) or None)."""
     h, every = ig.controller_rate(rate_hz, dt_out, t_final)
@@ -293,8 +322,19 @@ def _run_fixed(progress, T, Y, t_final, integrator, args, info, plant, q0, dq0, 
             filter_start(x0, v0, h), *sensed,
         )  # fmt: skip
         info["sensor"] = sensor.as_dict()
+    elif integrator is ig.integrate_zoh_scheme:
+        code = ig.SCHEME_ADAPTIVE if plant_scheme == "adaptive" else ig.SCHEME_IMPLICIT
+        status, count, n_steps, n_rej = _watched(progress, T, t_final, integrator, *fixed,
+                                                 code, float(rtol), float(atol),
+                                                 *ig.scheme_scratch(plant.n, Y.shape[1]))  # fmt: skip
+        info.update(plant_scheme=plant_scheme, plant_steps=n_steps)
+        if plant_scheme == "adaptive":
+            info.update(rtol=rtol, atol=atol, plant_rejected=n_rej)
+        n_steps = int(round(float(T[count - 1]) / h))  # the controller periods, as zoh's
     else:
         status, count, n_steps, n_rej = _watched(progress, T, t_final, integrator, *fixed)
+    if info["mode"] == "zoh":
+        info.setdefault("plant_scheme", plant_scheme)
     info.update(rate_hz=rate_hz, substeps=int(substeps), n_steps=n_steps)
     return status, count, sensed
 
@@ -318,6 +358,8 @@ def _result(plant, controller, reference, T, Y, status, W, info, name, bound, se
         plant, controller, reference, T, Y, status_name, info, name, bound, U_applied, extra
     )
     _raise_law_error(controller)  # from the output pass
+    if status_name == "diverged" and info["mode"] in ("zoh", "rk4"):
+        _explain_divergence(res, plant, controller, reference, Y[0], info)
     if sensor is not None:
         res.metrics["sensor"] = sensor.as_dict()
         ok_rows = np.all(np.isfinite(extra["dx_measured"]), axis=1)
@@ -326,6 +368,23 @@ def _result(plant, controller, reference, T, Y, status, W, info, name, bound, se
             float(np.sqrt(np.mean(dv**2))) if dv.size else None
         )
     return res
+
+
+def _explain_divergence(res, plant, controller, reference, y0, info) -> None:
+    """A fixed-step run that diverged from its step's instability (the digital loop at
+    its rate, the RK4 sub-steps) says so: status "unstable_step", the cause and the
+    remedy in its message, the numbers in ``info["instability"]``
+    (:mod:`manipctl.step_stability`)."""
+    from .step_stability import diagnose
+
+    d = diagnose(plant, controller, reference, y0, mode=info["mode"], rate_hz=info["rate_hz"],
+                 substeps=info.get("substeps", 1), plant_scheme=info.get("plant_scheme", "rk4"))  # fmt: skip
+    if d is None:
+        return
+    res.status = "unstable_step"
+    res.message = (f"diverged at t = {float(res.t[-1]):.6g} s: {d['message']}; the trajectory "
+                   "up to that time is kept")  # fmt: skip
+    res.info["instability"] = {k: v for k, v in d.items() if k != "message"}
 
 
 def _raise_law_error(controller) -> None:

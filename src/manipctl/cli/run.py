@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from ..integrators import MODES
+from ..integrators import MODES, PLANT_SCHEMES
 from ..runner import PLANTS
 from .common import (
     add_out,
@@ -39,6 +39,14 @@ def add(sub) -> None:
     )
     r.add_argument("--mode", choices=MODES, help="integrator (default: the scenario's)")
     r.add_argument(
+        "--plant-scheme",
+        choices=PLANT_SCHEMES,
+        help="the plant between a digital controller's samples (--mode zoh): rk4 (u held, "
+        "RK4 sub-steps), adaptive (u held, error-controlled steps), implicit (the law's "
+        "stiffness and damping act within the period: stable wherever the continuous loop "
+        "is); default: the scenario's, else rk4",
+    )
+    r.add_argument(
         "--plant",
         choices=PLANTS,
         default=PLANTS[0],
@@ -63,7 +71,8 @@ def run(args) -> int:
 
     out = output_folder(args.out, create=False)  # before any work: a bad --out is one line, not a lost run
     scenario = load_scenario(args.scenario)
-    overrides = {"t_final": args.t_final, "mode": args.mode, "rate_hz": args.rate_hz}
+    overrides = {"t_final": args.t_final, "mode": args.mode, "rate_hz": args.rate_hz,
+                 "plant_scheme": args.plant_scheme}  # fmt: skip
     overrides = {k: v for k, v in overrides.items() if v is not None}
     with progress_bar(" s") as bar:
         t_final = overrides.get("t_final", scenario.sim["t_final"])
@@ -74,8 +83,10 @@ def run(args) -> int:
             progress=lambda f: bar.update(task, completed=round(f * t_final, 2)),
             **overrides,
         )
-    # each plant and mode its own folder: pd-gravity, pd-gravity@mujoco, pd-gravity@zoh
-    tag = "@".join(v for v in (args.plant if args.plant != PLANTS[0] else None, args.mode) if v)
+    # each plant, mode and scheme its own folder: pd-gravity, pd-gravity@mujoco,
+    # pd-gravity@zoh, pd-gravity@zoh@implicit
+    parts = (args.plant if args.plant != PLANTS[0] else None, args.mode, args.plant_scheme)
+    tag = "@".join(v for v in parts if v)
     folder = f"{scenario.name}@{tag}" if tag else scenario.name
     save(res, scenario, out, not args.no_plots, folder=folder)
     console.print(f"{scenario.name}: {res.status}: {res.message}; wrote {out / folder}")

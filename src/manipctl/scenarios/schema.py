@@ -47,7 +47,7 @@ from ..filemodel import (
     fail,
     tagged,
 )
-from ..integrators import MODES
+from ..integrators import MODES, PLANT_SCHEMES
 from ..robots.two_link import PARAM_NAMES, TwoLinkArm
 from ..sensors import DERIVATIVES
 
@@ -422,7 +422,10 @@ class SimulationSettings(FileModel):
     atol: Positive | None = Field(None, description="absolute tolerance (adaptive mode)")
     dt_out: Positive | None = Field(None, description="output sample period (s)")
     rate_hz: Positive | None = Field(None, description="controller rate (zoh and rk4 modes, Hz)")
-    substeps: Count | None = Field(None, description="RK4 steps per controller period")
+    substeps: Count | None = Field(None, description="the plant's steps per controller period (zoh)")
+    plant_scheme: Literal[PLANT_SCHEMES] | None = Field(
+        None, description=f"the plant between samples (zoh): {', '.join(PLANT_SCHEMES)}"
+    )
     bound: Positive | None = Field(None, description="divergence bound on |state|")
     max_steps: Count | None = Field(None, description="step budget of the adaptive integrator")
 
