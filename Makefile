@@ -4,6 +4,8 @@
 #   make test-fast  ruff + the suite without the tests marked slow (the inner loop)
 #   make warmup the kernels compiled ahead of time (manipctl warmup --all)
 #   make bench  speed against baselines measured in the same run
+#   make bench-peers  Drake (drake==1.51.1) in a venv of its own, build/drake-venv, for make bench's
+#               work-precision against Drake (never built by make test)
 #   make dist   sdist and wheel into dist/
 #   make docs   the documentation site into docs/_build/html (the gallery run; warnings are errors)
 PYTHON ?= python3
@@ -15,7 +17,7 @@ STAMP  := $(VENV)/.installed
 DEMO_STAMP := $(VENV)/.installed-demo
 OUT    ?= results
 
-.PHONY: demo test test-fast warmup lint bench docs dist install clean clean-cache
+.PHONY: demo test test-fast warmup lint bench bench-peers docs dist install clean clean-cache
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -52,6 +54,15 @@ warmup: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/run.py
+
+# Drake pins its own numpy and is only a peer to measure against: its own venv
+DRAKE_VENV := build/drake-venv
+bench-peers: $(DRAKE_VENV)/.installed
+
+$(DRAKE_VENV)/.installed:
+	$(PYTHON) -m venv $(DRAKE_VENV)
+	$(DRAKE_VENV)/bin/python -m pip install --quiet "drake==1.51.1" numpy example-robot-data
+	touch $@
 
 dist: $(STAMP)
 	$(BIN)/python -m build --outdir dist

@@ -100,8 +100,9 @@ def _arm(p):
     return M, C, np.diag([d1, d2]), G, J, fk
 
 
-def baseline(sc):
-    """A SciPy + NumPy closed loop for scenario ``sc``; returns a callable that runs it."""
+def baseline(sc, method="RK45", rtol=None, atol=None):
+    """A SciPy + NumPy closed loop for scenario ``sc``; returns a callable that runs it
+    (``method`` one of solve_ivp's; the tolerances default to the scenario's)."""
     M, C, D, G, J, fk = _arm(sc.plant.params)
     _, _, _, Gh, Jh, _ = _arm(sc.model.params)
     ctrl = sc.controller()  # its gain matrices, as the law's constructor built them
@@ -146,11 +147,11 @@ def baseline(sc):
     T = sc.sim["t_final"]
     dt = sc.sim.get("dt_out", 0.01)
     t_eval = np.linspace(0, T, int(round(T / dt)) + 1)
-    rtol = sc.sim.get("rtol", 1e-10)
-    atol = sc.sim.get("atol", 1e-10)
+    rtol = sc.sim.get("rtol", 1e-10) if rtol is None else rtol
+    atol = sc.sim.get("atol", 1e-10) if atol is None else atol
 
     def run():
-        return solve_ivp(rhs, (0, T), y0, method="RK45", rtol=rtol, atol=atol, t_eval=t_eval)
+        return solve_ivp(rhs, (0, T), y0, method=method, rtol=rtol, atol=atol, t_eval=t_eval)
 
     return run
 
@@ -211,6 +212,9 @@ def main(argv=None) -> int:
     import cold  # the first run of each law family with an empty numba cache, beside warm
 
     cold.main(["--quick"] if quick else [])
+    import work_precision  # issue 28: wall time against error, with SciPy and Drake
+
+    work_precision.main(["--quick"] if quick else [])
     return 0
 
 

@@ -115,7 +115,7 @@ def test_diverging_run_exit_1_and_partial_trajectory(tmp_path):
     p = _write(tmp_path, text)
     assert main(["run", str(p), "--out", str(tmp_path / "out")]) == 1
     m = json.loads((tmp_path / "out" / "mine" / "metrics.json").read_text())
-    assert m["status"] == "diverged"
+    assert m["status"] == "unstable_step"  # the 50 Hz digital loop, named with its remedy
     with np.load(tmp_path / "out" / "mine" / "trajectory.npz") as z:
         assert 2 < z["t"].shape[0] < 1001 and z["t"][-1] < 20
 

@@ -105,8 +105,8 @@ def test_divergence_keeps_the_trajectory():
     res = mc.simulate(
         arm, ctrl, mc.Reference.setpoint(QD), q0=Q0, t_final=20, mode="zoh", rate_hz=50, dt_out=0.02
     )
-    assert res.status == "diverged"
-    assert "diverged at t" in res.message
+    assert res.status == "unstable_step"  # the step's instability, with its cause and remedy
+    assert "diverged at t" in res.message and "sampled loop" in res.message
     assert 0 < res.t[-1] < 20
     assert len(res.t) > 2 and np.all(np.isfinite(res.q[:-1]))
     assert np.all(np.diff(res.t) > 0)

@@ -69,12 +69,9 @@ def test_adaptive_tracking_on_mujoco():
     assert np.abs(fast.q - zoh.q).max() < 1e-10
     slow = run_scenario("adaptive-tracking", plant="mujoco", rate_hz=1000, t_final=1.0)
     assert slow.status == "diverged"
-    assert (
-        simulate_scenario(
-            load_scenario("adaptive-tracking"), mode="zoh", rate_hz=1000, t_final=1.0
-        ).status
-        == "diverged"
-    )
+    own = simulate_scenario(load_scenario("adaptive-tracking"), mode="zoh", rate_hz=1000, t_final=1.0)
+    # manipctl's own loop names why: the digital loop at 1 kHz, with the rate that holds
+    assert own.status == "unstable_step" and own.info["instability"]["cause"] == "sampling"
 
 
 def test_cli_plant_mujoco(tmp_path, capsys):

@@ -66,7 +66,7 @@ def test_the_rate_the_diagnosis_names_is_the_stability_limit(panda):
     ref = mc.Reference.setpoint(Q_READY + 0.2)
     held = mc.simulate(panda, ctl, ref, q0=Q_READY, t_final=0.2, mode="zoh", dt_out=0.01)
     rate = held.info["instability"]["stable_rate_hz"]
-    assert 1000 < rate < 2000 and f"rate_hz >= {np.ceil(rate / 10) * 10:.0f}" in held.message
+    assert 1000 < rate < 2000 and f"rate_hz above {np.ceil(rate / 10) * 10:.0f}" in held.message
     # below the rate the held torque diverges, above it the same run holds
     lo, hi = 100 * np.floor(0.95 * rate / 100), 100 * np.ceil(1.05 * rate / 100)
     for r, ok in ((lo, False), (hi, True)):

@@ -30,6 +30,18 @@ Schemes
     MuJoCo loop) calls the same :func:`controller_period`, so the three agree by
     construction.
 
+``integrate_stiff``
+    The Rosenbrock-W method ROS34PW2 (order 3, L-stable, linearly implicit) with
+    error control and a forward-difference Jacobian of the compiled right-hand
+    side (``mode="stiff"``); with ``auto`` (``mode="auto"``), Dormand-Prince 5(4)
+    that switches to it where Hairer's stiffness test finds its steps limited by
+    stability, and back, as LSODA does. The adaptive laws' parameters are in y, in
+    the same integration.
+``integrate_zoh_scheme``
+    A digital controller whose plant between samples is integrated by error-
+    controlled Dormand-Prince steps (u held) or, ``plant_scheme="implicit"``, by
+    ROS2 with the law linearized at the sample (see :data:`PLANT_SCHEMES`).
+
 Every integrator stops when the state stops being finite or leaves ``|y_i| <=
 bound``, and returns the samples computed so far plus the last state reached.
 
@@ -57,8 +69,9 @@ STEP_UNDERFLOW = 3
 STATUS = {OK: "ok", DIVERGED: "diverged", MAX_STEPS: "max_steps", STEP_UNDERFLOW: "step_underflow"}
 
 #: the integration modes of ``simulate`` (module docstring): adaptive Dormand-Prince,
-#: fixed-step RK4 with the law at every stage, a digital controller (sample and hold)
-MODES = ("adaptive", "rk4", "zoh")
+#: fixed-step RK4 with the law at every stage, a digital controller (sample and hold),
+#: the stiff Rosenbrock-W method, and Dormand-Prince switching to it where stiff
+MODES = ("adaptive", "rk4", "zoh", "stiff", "auto")
 
 # --- tableaux -----------------------------------------------------------------
 # Dormand-Prince 5(4). Row 6 of A is the 5th-order solution (first same as last).
@@ -934,6 +947,349 @@ def integrate_zoh_scheme(L, W, y0, t_out, h, substeps, every, bound, T_out, Y_ou
         _copy(y, Y_out[count])
         count += 1
     return status, count, done_steps, rejected
+
+
+# --- the stiff solver: a Rosenbrock-W method, and the switch from Dormand-Prince ---
+#: ROS34PW2 (Rang & Angermann 2005): a Rosenbrock-W method of order 3 with an embedded
+#: order-2 solution, L-stable and stiffly accurate, of order 3 with any W (so the
+#: Jacobian may be kept over several steps). Stage i: (I - h g J) k_i = h f(t + c_i h,
+#: y + sum_j A_ij k_j) + h J sum_{j<i} G_ij k_j + G_i h^2 df/dt.
+ROSW_GAMMA = 4.3586652150845900e-1
+ROSW_A = np.array(
+    [
+        [0.0, 0.0, 0.0, 0.0],
+        [8.7173304301691801e-1, 0.0, 0.0, 0.0],
+        [8.4457060015369423e-1, -1.1299064236484185e-1, 0.0, 0.0],
+        [0.0, 0.0, 1.0, 0.0],
+    ]
+)
+ROSW_G = np.array(
+    [
+        [ROSW_GAMMA, 0.0, 0.0, 0.0],
+        [-8.7173304301691801e-1, ROSW_GAMMA, 0.0, 0.0],
+        [-9.0338057013044082e-1, 5.4180672388095326e-2, ROSW_GAMMA, 0.0],
+        [2.4212380706095346e-1, -1.2232505839045147, 5.4526025533510214e-1, ROSW_GAMMA],
+    ]
+)
+ROSW_B = np.array([2.4212380706095346e-1, -1.2232505839045147, 1.5452602553351020, 4.3586652150845900e-1])
+ROSW_BHAT = np.array([3.7810903145819369e-1, -9.6042292212423178e-2, 0.5, 2.1793326075422950e-1])
+ROSW_C = ROSW_A.sum(axis=1)  #: the stage times
+ROSW_GSUM = ROSW_G.sum(axis=1)  #: the df/dt weights
+#: Dormand-Prince's stiffness test (Hairer's DOPRI5): h |lambda| above this ...
+STIFF_HLAMBDA = 3.25
+#: ... on this many accepted steps (not interrupted by STIFF_CLEAR calm ones) switches
+STIFF_STEPS = 15
+STIFF_CLEAR = 6
+#: the Rosenbrock steps go back to Dormand-Prince after this many accepted steps with
+#: h rho(J) below NONSTIFF_HRHO (inside Dormand-Prince's stability region)
+NONSTIFF_STEPS = 5
+NONSTIFF_HRHO = 2.0
+#: accepted Rosenbrock steps over which one Jacobian is kept (W-method; a rejected
+#: step always takes a new one)
+JAC_EVERY = 4
+#: the counters the stiff entry leaves in its scratch (row STIFF_COUNTS of Sv):
+#: [Rosenbrock steps, Jacobians, switches to the stiff method, switches back]
+STIFF_COUNTS = 11
+
+
+def stiff_scratch(ny: int) -> tuple[np.ndarray, np.ndarray]:
+    """The scratch of :func:`integrate_stiff`: J and the factored I - h g J (2, ny,
+    ny), and 12 rows of ny (the layout of :func:`_stiff_rows`)."""
+    return np.zeros((2, ny, ny)), np.zeros((12, max(ny, 4)))
+
+
+@kt.jit(cache=True, inline="always")
+def _stiff_rows(Sm, Sv):
+    """J, A (the factored I - h g J), the stages k (4 rows), f0 = f(t, y), df/dt,
+    y_tmp, acc, f_new, pivots, v (power iteration), counts."""
+    return Sm[0], Sm[1], Sv[0:4], Sv[4], Sv[5], Sv[6], Sv[7], Sv[8], Sv[9], Sv[10], Sv[11]
+
+
+@kt.jit(cache=True, inline="always")
+def _jacobian_fd(t, y, f0, L, W, J, ft, yt, fn):
+    """J <- d f / d y at (t, y) by forward differences (ny evaluations of the closed
+    loop, f0 = f(t, y) given), ft <- d f / d t (one more)."""
+    ny = y.shape[0]
+    for i in range(ny):
+        yt[i] = y[i]
+    for j in range(ny):
+        e = FD_STEP * max(abs(y[j]), 1e-3)
+        yt[j] = y[j] + e
+        _closed_loop(t, yt, L, W, fn)
+        yt[j] = y[j]
+        for i in range(ny):
+            J[i, j] = (fn[i] - f0[i]) / e
+    e = FD_STEP * max(abs(t), 1.0)
+    _closed_loop(t + e, y, L, W, fn)
+    for i in range(ny):
+        ft[i] = (fn[i] - f0[i]) / e
+
+
+@kt.jit(cache=True, inline="always")
+def _spectral_radius(J, v, w):
+    """|lambda_max| of J, roughly: six power iterations from ones (v, w scratch)."""
+    ny = J.shape[0]
+    for i in range(ny):
+        v[i] = 1.0
+    rho = 0.0
+    for _ in range(6):
+        nv = 0.0
+        for i in range(ny):
+            acc = 0.0
+            for j in range(ny):
+                acc += J[i, j] * v[j]
+            w[i] = acc
+            nv += acc * acc
+        nv = math.sqrt(nv)
+        if not (nv > 0.0):
+            return 0.0
+        nold = 0.0
+        for i in range(ny):
+            nold += v[i] * v[i]
+        rho = nv / math.sqrt(nold)
+        for i in range(ny):
+            v[i] = w[i] / nv
+    return rho
+
+
+@kt.jit(cache=True, inline="always")
+def _rosw_step(t, y, h, L, W, Sm, Sv, y_new):
+    """One ROS34PW2 step from (t, y) with the kept J and df/dt (f0 = f(t, y)):
+    y_new and the scaled error's ingredients; returns False when I - h g J is
+    singular. The error vector is left in acc."""
+    ny = y.shape[0]
+    J, A, k, f0, ft, yt, acc, fn, piv, v, counts = _stiff_rows(Sm, Sv)
+    gh = ROSW_GAMMA * h
+    for i in range(ny):
+        for j in range(ny):
+            A[i, j] = -gh * J[i, j]
+        A[i, i] += 1.0
+    if not _lu_factor(A, piv, ny):
+        return False
+    for s in range(4):
+        if s == 0:
+            for i in range(ny):
+                fn[i] = f0[i]
+        else:
+            for i in range(ny):
+                acc_i = y[i]
+                for j in range(s):
+                    acc_i += ROSW_A[s, j] * k[j, i]
+                yt[i] = acc_i
+            _closed_loop(t + ROSW_C[s] * h, yt, L, W, fn)
+        for i in range(ny):  # sum_{j<s} G_sj k_j, then J times it
+            acc_i = 0.0
+            for j in range(s):
+                acc_i += ROSW_G[s, j] * k[j, i]
+            yt[i] = acc_i
+        for i in range(ny):
+            jv = 0.0
+            for j in range(ny):
+                jv += J[i, j] * yt[j]
+            k[s, i] = h * fn[i] + h * jv + ROSW_GSUM[s] * h * h * ft[i]
+        _lu_apply(A, piv, k[s], ny)
+    for i in range(ny):
+        yn = y[i]
+        er = 0.0
+        for s in range(4):
+            yn += ROSW_B[s] * k[s, i]
+            er += (ROSW_B[s] - ROSW_BHAT[s]) * k[s, i]
+        y_new[i] = yn
+        acc[i] = er
+    return True
+
+
+@kt.jit(cache=True, inline="always")
+def _hermite(t, h, y, y1, f0, f1, tq, out):
+    """The cubic Hermite interpolant of (y, f0) at t and (y1, f1) at t + h, at tq."""
+    th = (tq - t) / h
+    th2 = th * th
+    th3 = th2 * th
+    h00 = 2 * th3 - 3 * th2 + 1
+    h10 = th3 - 2 * th2 + th
+    h01 = -2 * th3 + 3 * th2
+    h11 = th3 - th2
+    for i in range(y.shape[0]):
+        out[i] = h00 * y[i] + h10 * h * f0[i] + h01 * y1[i] + h11 * h * f1[i]
+
+
+STIFF_SIG = _SIM_RET(*ADAPTIVE_SIG.args, types.boolean, CUBE, kt.mat)
+
+
+@kt.kernel(STIFF_SIG, **_ENTRY)
+def integrate_stiff(L, W, y0, t_out, rtol, atol, h_max, max_steps, bound, T_out, Y_out,
+                    auto, Sm, Sv):  # fmt: skip
+    """The closed loop over the grid t_out by the Rosenbrock-W method ROS34PW2 with
+    error control (rtol, atol) and a forward-difference Jacobian of the compiled
+    right-hand side, kept over JAC_EVERY steps; the output by cubic Hermite
+    interpolation. ``auto``: start with Dormand-Prince 5(4) and switch to the stiff
+    method when Hairer's test finds the steps limited by stability (h |lambda| >
+    STIFF_HLAMBDA on STIFF_STEPS steps), and back when h rho(J) stays inside
+    Dormand-Prince's region (NONSTIFF_STEPS steps below NONSTIFF_HRHO), as LSODA
+    switches Adams and BDF. ``Sm, Sv``: :func:`stiff_scratch`; its row STIFF_COUNTS
+    returns [Rosenbrock steps, Jacobians, switches to stiff, switches back]."""
+    ny = y0.shape[0]
+    N = t_out.shape[0]
+    J, A, k, f0, ft, yt, acc, fn, piv, v, counts = _stiff_rows(Sm, Sv)
+    K, y, y_new = W.K, W.y, W.y_stage
+    for i in range(4):
+        counts[i] = 0.0
+    _copy(y0, y)
+    t = t_out[0]
+    t_end = t_out[N - 1]
+    T_out[0] = t
+    _copy(y, Y_out[0])
+    count = 1
+    if N == 1:
+        return OK, count, 0, 0
+    if _out_of_bounds(y, bound):
+        return DIVERGED, count, 0, 0
+    _closed_loop_once(t, y, L, W, f0)
+    for i in range(ny):
+        K[0, i] = f0[i]
+    d0 = _rms_norm(y, y, rtol, atol)
+    d1 = _rms_norm(f0, y, rtol, atol)
+    h = 1e-6 if (d0 < 1e-5 or d1 < 1e-5) else 0.01 * d0 / d1
+    h = min(h, h_max, t_end - t)
+    stiff = not auto
+    need_j = True
+    jac_age = 0
+    n_stiff = 0
+    n_calm = 0
+    n_steps = 0
+    n_rej = 0
+    status = OK
+    while count < N:
+        if n_steps + n_rej >= max_steps:
+            status = MAX_STEPS
+            break
+        h = min(h, h_max)
+        if t + h > t_end:
+            h = t_end - t
+        h_min = 10.0 * 2.220446049250313e-16 * max(abs(t), 1.0)
+        if not (h >= h_min):
+            status = STEP_UNDERFLOW
+            break
+        if stiff:
+            if need_j:
+                _jacobian_fd(t, y, f0, L, W, J, ft, yt, fn)
+                counts[1] += 1.0
+                need_j = False
+                jac_age = 0
+            if not _rosw_step(t, y, h, L, W, Sm, Sv, y_new):
+                n_rej += 1
+                h *= 0.25
+                need_j = True
+                continue
+            err = 0.0
+            for i in range(ny):
+                err += (acc[i] / (atol + rtol * max(abs(y[i]), abs(y_new[i])))) ** 2
+            err = math.sqrt(err / ny)
+            if err <= 1.0:
+                _closed_loop(t + h, y_new, L, W, fn)
+                t_new = t + h
+                while count < N and t_out[count] <= t_new + 1e-12 * max(1.0, abs(t_new)):
+                    _hermite(t, h, y, y_new, f0, fn, min(t_out[count], t_new), Y_out[count])
+                    T_out[count] = t_out[count]
+                    count += 1
+                t = t_new
+                for i in range(ny):
+                    y[i] = y_new[i]
+                    f0[i] = fn[i]
+                n_steps += 1
+                counts[0] += 1.0
+                if _out_of_bounds(y, bound):
+                    status = DIVERGED
+                    break
+                fac = 5.0 if err == 0.0 else min(5.0, max(0.2, 0.9 * err ** (-1.0 / 3.0)))
+                jac_age += 1
+                if jac_age >= JAC_EVERY:
+                    need_j = True
+                if auto:  # back to Dormand-Prince once its steps would be stable
+                    if h * _spectral_radius(J, v, yt) < NONSTIFF_HRHO:
+                        n_calm += 1
+                        if n_calm >= NONSTIFF_STEPS:
+                            stiff = False
+                            n_calm = 0
+                            n_stiff = 0
+                            counts[3] += 1.0
+                            for i in range(ny):
+                                K[0, i] = f0[i]
+                    else:
+                        n_calm = 0
+                h = h * fac
+            else:
+                n_rej += 1
+                need_j = True
+                h = h * (0.2 if err != err else max(0.2, 0.9 * err ** (-1.0 / 3.0)))
+            continue
+        # Dormand-Prince 5(4), with K[0] = f(t, y)
+        _stages(DP_A, DP_C, t, y, h, L, W, _closed_loop)
+        err = 0.0
+        for i in range(ny):
+            e = 0.0
+            for s in range(7):
+                e += DP_E[s] * K[s, i]
+            err += (h * e / (atol + rtol * max(abs(y[i]), abs(y_new[i])))) ** 2
+        err = math.sqrt(err / ny)
+        if err <= 1.0:
+            # Hairer's stiffness test: h |lambda| from the last two stages (both at t + h)
+            num = 0.0
+            den = 0.0
+            for i in range(ny):
+                y6 = y[i]
+                for s in range(5):
+                    y6 += h * DP_A[5, s] * K[s, i]
+                num += (K[6, i] - K[5, i]) ** 2
+                den += (y_new[i] - y6) ** 2
+            t_new = t + h
+            while count < N and t_out[count] <= t_new + 1e-12 * max(1.0, abs(t_new)):
+                th = min((t_out[count] - t) / h, 1.0)
+                th2 = th * th
+                th3 = th2 * th
+                th4 = th3 * th
+                for i in range(ny):
+                    a = 0.0
+                    for s in range(7):
+                        a += K[s, i] * (DENSE_P[s, 0] * th + DENSE_P[s, 1] * th2
+                                        + DENSE_P[s, 2] * th3 + DENSE_P[s, 3] * th4)  # fmt: skip
+                    Y_out[count, i] = y[i] + h * a
+                T_out[count] = t_out[count]
+                count += 1
+            t = t_new
+            for i in range(ny):
+                y[i] = y_new[i]
+                K[0, i] = K[6, i]
+                f0[i] = K[6, i]
+            n_steps += 1
+            if _out_of_bounds(y, bound):
+                status = DIVERGED
+                break
+            fac = 10.0 if err == 0.0 else min(10.0, 0.9 * err ** (-0.2))
+            h = h * fac
+            if den > 0.0 and h / fac * math.sqrt(num / den) > STIFF_HLAMBDA:
+                n_stiff += 1
+                n_calm = 0
+                if n_stiff >= STIFF_STEPS:
+                    stiff = True
+                    need_j = True
+                    n_stiff = 0
+                    counts[2] += 1.0
+            else:
+                n_calm += 1
+                if n_calm >= STIFF_CLEAR:
+                    n_stiff = 0
+        else:
+            n_rej += 1
+            if err != err:
+                h = h * 0.2
+            else:
+                h = h * max(0.2, 0.9 * err ** (-0.2))
+    if status != OK:
+        T_out[count] = t
+        _copy(y, Y_out[count])
+        count += 1
+    return status, count, n_steps, n_rej
 
 
 @kt.kernel(kt.LYAPUNOV_SIG, uses=(), cache=True, error_model="numpy")

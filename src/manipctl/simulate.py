@@ -64,6 +64,8 @@ def integrator_for(mode: str, sensor: bool, plant_scheme: str = "rk4"):
     with a plant scheme other than RK4)."""
     if mode == "adaptive":
         return ig.integrate_adaptive
+    if mode in ("stiff", "auto"):
+        return ig.integrate_stiff
     if sensor:
         return ig.integrate_zoh_sensor
     if mode == "zoh" and plant_scheme != "rk4":
@@ -200,10 +202,15 @@ def simulate(
         Initial controller state; defaults to ``controller.initial_state(q0, dq0)``
         (``controller.z0`` for every law whose state does not filter measurements).
     t_final : s
-    mode : "adaptive" | "rk4" | "zoh"
+    mode : "adaptive" | "rk4" | "zoh" | "stiff" | "auto"
         ``adaptive``: Dormand-Prince 5(4), the accurate default. ``rk4``: fixed-step
         RK4 at ``rate_hz``, the law at every stage. ``zoh``: a digital controller at
-        ``rate_hz``, sample-and-hold (see :mod:`manipctl.integrators`).
+        ``rate_hz``, sample-and-hold. ``stiff``: the Rosenbrock-W method ROS34PW2
+        (order 3, linearly implicit, a forward-difference Jacobian), for loops whose
+        fast poles make explicit steps tiny. ``auto``: Dormand-Prince that switches to
+        the stiff method where its steps are limited by stability and back (as
+        LSODA); ``info`` counts the stiff steps, Jacobians and switches. See
+        :mod:`manipctl.integrators`.
     rtol, atol : adaptive error tolerances (on rad, rad/s and z).
     dt_out : s, the sample period of the recorded trajectory. In the fixed-step
         modes it must be a whole number of controller periods.
@@ -264,9 +271,9 @@ def simulate(
     with kt.first_use(law_label(controller)):  # everything the run compiles, said once
         kt.prepare(*run_kernels(plant, controller, reference, integrator, plant_scheme))
     args = (loop_pieces(plant, controller, reference, plant_scheme), W, y0, t_grid)
-    if mode == "adaptive":
+    if mode in ("adaptive", "stiff", "auto"):
         status, count, sensed = _run_adaptive(progress, T, Y, t_final, integrator, args, info,
-                                              rtol, atol, h_max, max_steps, bound)  # fmt: skip
+                                              rtol, atol, h_max, max_steps, bound, mode)  # fmt: skip
     else:
         status, count, sensed = _run_fixed(progress, T, Y, t_final, integrator, args, info,
                                            plant, q0, dq0, rate_hz, dt_out, substeps, bound,
@@ -289,13 +296,19 @@ def _check_sensor(sensor, mode: str, controller) -> None:
 
 
 def _run_adaptive(progress, T, Y, t_final, integrator, args, info, rtol, atol, h_max,
-                  max_steps, bound):  # fmt: skip
-    """The adaptive run: (status, samples written, None)."""
+                  max_steps, bound, mode="adaptive"):  # fmt: skip
+    """The error-controlled run (adaptive, stiff, auto): (status, samples written, None)."""
     hm = float(np.inf if h_max is None else h_max)
-    status, count, n_steps, n_rej = _watched(
-        progress, T, t_final, integrator, *args, float(rtol), float(atol), hm,
-        int(max_steps), float(bound), T, Y,
-    )  # fmt: skip
+    common = (*args, float(rtol), float(atol), hm, int(max_steps), float(bound), T, Y)
+    if mode == "adaptive":
+        status, count, n_steps, n_rej = _watched(progress, T, t_final, integrator, *common)
+    else:
+        Sm, Sv = ig.stiff_scratch(Y.shape[1])
+        status, count, n_steps, n_rej = _watched(progress, T, t_final, integrator, *common,
+                                                 mode == "auto", Sm, Sv)  # fmt: skip
+        c = Sv[ig.STIFF_COUNTS, :4].astype(int)
+        info.update(stiff_steps=int(c[0]), jacobians=int(c[1]), switches_to_stiff=int(c[2]),
+                    switches_to_explicit=int(c[3]))  # fmt: skip
     info.update(rtol=rtol, atol=atol, h_max=hm, n_steps=n_steps, n_rejected=n_rej)
     return status, count, None
 
@@ -359,7 +372,7 @@ def _result(plant, controller, reference, T, Y, status, W, info, name, bound, se
     )
     _raise_law_error(controller)  # from the output pass
     if status_name == "diverged" and info["mode"] in ("zoh", "rk4"):
-        _explain_divergence(res, plant, controller, reference, Y[0], info)
+        _explain_divergence(res, plant, controller, reference, T, Y, info)
     if sensor is not None:
         res.metrics["sensor"] = sensor.as_dict()
         ok_rows = np.all(np.isfinite(extra["dx_measured"]), axis=1)
@@ -370,14 +383,14 @@ def _result(plant, controller, reference, T, Y, status, W, info, name, bound, se
     return res
 
 
-def _explain_divergence(res, plant, controller, reference, y0, info) -> None:
+def _explain_divergence(res, plant, controller, reference, T, Y, info) -> None:
     """A fixed-step run that diverged from its step's instability (the digital loop at
     its rate, the RK4 sub-steps) says so: status "unstable_step", the cause and the
     remedy in its message, the numbers in ``info["instability"]``
     (:mod:`manipctl.step_stability`)."""
     from .step_stability import diagnose
 
-    d = diagnose(plant, controller, reference, y0, mode=info["mode"], rate_hz=info["rate_hz"],
+    d = diagnose(plant, controller, reference, T, Y, mode=info["mode"], rate_hz=info["rate_hz"],
                  substeps=info.get("substeps", 1), plant_scheme=info.get("plant_scheme", "rk4"))  # fmt: skip
     if d is None:
         return

@@ -1,0 +1,306 @@
+"""Work-precision (issue 28): wall time against the error from a tight reference,
+over a range of tolerances, for manipctl's methods, SciPy's and Drake's.
+
+Tasks (the Panda of example-robot-data, fingers locked, 5 s from the ready pose;
+the same definitions as benchmarks/drake_peer.py, which runs Drake's side):
+
+- ``pd``: PD plus gravity to q0 + 0.2 rad, Kp = 100, Kd = 20, continuous.
+- ``ct``: computed torque tracking, Kp = 100, Kd = 20 (manipctl: a plain-Python law
+  compiled with ``compile=True``, calling ``model.inverse_dynamics``; Drake: its C++
+  InverseDynamicsController).
+- ``sl``: Slotine-Li tracking (manipctl: the adaptive law, L = 1e-12; Drake: a Python
+  LeafSystem, the same torque with its bias term).
+- ``pd1k``: PD plus gravity at 1 kHz. manipctl ``mode="zoh"``: Kd = 10 with the
+  torque held (RK4 sub-steps), Kd = 20 with ``plant_scheme="implicit"``; Drake's
+  discrete plant (1 ms): Kd = 10 explicit (a PidController sampled by the plant's
+  step), Kd = 20 as the actuators' implicit PD gains. The error is against each
+  tool's continuous loop with the same gains.
+- ``adaptive-tracking``: the chapter's scenario (Figs. 14-17), manipctl against
+  SciPy's RK45, LSODA, BDF and Radau with a NumPy right-hand side (benchmarks/run.py).
+
+The error of a run is max |q - q_ref| (rad) over the 0.01 s grid, q_ref the same
+tool's run at its tightest setting (manipctl: rtol = atol = 1e-12; Drake: RK5 at
+accuracy 1e-10), so each tool is measured on its own system; SciPy's right-hand
+side is the same equations as manipctl's two-link arm in NumPy (benchmarks/run.py
+checks that they agree), so its reference is manipctl's. At each point of
+a peer, the ratio is the peer's time over the fastest manipctl run at least as
+accurate (error no larger); the tables give the smallest such ratio per method.
+
+Drake runs in its own virtual environment, ``make bench-peers`` (build/drake-venv);
+without it the Drake columns are left out, and the report says so. Writes
+results/bench/work_precision.png and results/bench/work_precision.md.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+import manipctl as mc
+from manipctl.robots.urdf import UrdfRobot
+
+ROOT = Path(__file__).resolve().parents[1]
+DRAKE_PY = ROOT / "build" / "drake-venv" / "bin" / "python"
+OUT = ROOT / "results" / "bench"
+Q0 = np.array([0, -0.785, 0, -2.356, 0, 1.571, 0.785])
+T_FINAL, DT = 5.0, 0.01
+TOLS = (1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-10)
+DRAKE_ACC = (1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7)
+DRAKE_METHODS = ("runge_kutta3", "runge_kutta5", "implicit_euler", "radau3")
+SCIPY_METHODS = ("RK45", "LSODA", "BDF", "Radau")
+
+
+def _best(fn, repeat):
+    """(the smallest wall time of ``repeat`` calls, the last result)."""
+    best, out = np.inf, None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        out = fn()
+        best = min(best, time.perf_counter() - t0)
+    return best, out
+
+
+def panda_tasks():
+    """name -> (controller, reference, kw) for manipctl's continuous Panda tasks."""
+    panda = UrdfRobot.from_example("panda")
+
+    def computed_torque(t, q, dq, ref, model, z):
+        a = ref[2] - 100.0 * (q - ref[0]) - 20.0 * (dq - ref[1])
+        return model.inverse_dynamics(q, dq, a), np.zeros(0)
+
+    Ks = 100 * np.diag(panda.inertia(Q0))
+    sl_ref = mc.Reference(Q0, terms=[(0.3 * np.ones(7), np.linspace(0.8, 1.6, 7), np.zeros(7))])
+    ct_ref = mc.Reference(Q0, terms=[(0.1 * np.ones(7), np.linspace(0.8, 1.4, 7), np.zeros(7))])
+    return panda, {
+        "pd": (mc.PDGravity(panda, Kp=100.0, Kv=20.0), mc.Reference.setpoint(Q0 + 0.2)),
+        "ct": (mc.PythonController(computed_torque, panda, compile=True), ct_ref),
+        "sl": (mc.SlotineLi(panda, Ks=Ks, lam=5, L=1e-12, theta_hat0=panda.dynamic_params), sl_ref),
+    }
+
+
+def _err(q, q_ref) -> float:
+    return float(np.abs(np.asarray(q) - q_ref).max())
+
+
+#: manipctl's continuous methods: the label and the mode
+MODES = (("manipctl DP5(4)", "adaptive"), ("manipctl auto", "auto"), ("manipctl stiff", "stiff"))
+
+
+def _sweep(run, q_ref, settings, repeat) -> list:
+    """[(error, time, label)] of ``run(setting)`` over ``settings``."""
+    pts = []
+    for label, setting in settings:
+        t, r = _best(lambda setting=setting: run(setting), repeat)
+        pts.append((_err(r.q, q_ref) if r.status == "ok" else np.inf, t, label))
+    return pts
+
+
+def manipctl_curves(repeat: int) -> dict:
+    """task -> {method: [(error, time, setting), ...]} for manipctl."""
+    panda, tasks = panda_tasks()
+    curves = {}
+    kw = dict(q0=Q0, t_final=T_FINAL, dt_out=DT)
+    tols = [(f"rtol {tol:g}", tol) for tol in TOLS]
+    for name, (ctl, ref) in tasks.items():
+        tight = mc.simulate(panda, ctl, ref, rtol=1e-12, atol=1e-12, **kw)
+
+        def run(tol, ctl=ctl, ref=ref, mode="adaptive"):
+            return mc.simulate(panda, ctl, ref, mode=mode, rtol=tol, atol=tol, **kw)
+
+        curves[name] = {label: _sweep(lambda tol, m=mode, run=run: run(tol, mode=m), tight.q, tols, repeat)
+                        for label, mode in MODES}  # fmt: skip
+    # 1 kHz: the torque held (Kd = 10) and the implicit plant scheme (Kd = 20)
+    curves["pd1k"] = {}
+    for kd, scheme in ((10.0, "rk4"), (20.0, "implicit")):
+        ctl = mc.PDGravity(panda, Kp=100.0, Kv=kd)
+        ref = mc.Reference.setpoint(Q0 + 0.2)
+        cont = mc.simulate(panda, ctl, ref, rtol=1e-12, atol=1e-12, **kw)
+
+        def held(sub, ctl=ctl, ref=ref, scheme=scheme):
+            return mc.simulate(panda, ctl, ref, mode="zoh", plant_scheme=scheme, substeps=sub, **kw)
+
+        label = f"manipctl zoh {scheme}, Kd {kd:g}"
+        curves["pd1k"][label] = _sweep(held, cont.q, [(f"substeps {k}", k) for k in (1, 2, 4)], repeat)
+    return curves
+
+
+def scipy_adaptive_tracking(repeat: int) -> dict:
+    """{method: [(error, time)]} on adaptive-tracking: manipctl and SciPy's four."""
+    sys.path.insert(0, str(Path(__file__).parent))
+    from manipctl.runner import simulate_scenario
+    from manipctl.scenarios import load_scenario
+    from run import baseline
+
+    sc = load_scenario("adaptive-tracking")
+    tight = simulate_scenario(sc, rtol=1e-12, atol=1e-12)
+    tols = [(f"rtol {tol:g}", tol) for tol in TOLS]
+    out = {label: _sweep(lambda tol, m=mode: simulate_scenario(sc, mode=m, rtol=tol, atol=tol), tight.q,
+                         tols, repeat) for label, mode in MODES}  # fmt: skip
+    for method in SCIPY_METHODS:
+        pts = []
+        for tol in TOLS[:-1]:
+            t, sol = _best(baseline(sc, method, tol, tol), 1)
+            q = sol.y[:2].T
+            pts.append((_err(q, tight.q) if q.shape == tight.q.shape else np.inf, t, f"rtol {tol:g}"))
+        out[f"SciPy {method}"] = pts
+    return out
+
+
+def drake_curves(quick: bool) -> dict | None:
+    """{task: {method: [(error, time)]}} from drake_peer.py in build/drake-venv, or
+    None without it."""
+    if not DRAKE_PY.is_file():
+        return None
+    accs = DRAKE_ACC[1:5] if quick else DRAKE_ACC
+    runs = []
+    for task in ("pd", "ct", "sl"):
+        runs.append({"task": task, "method": "runge_kutta5", "accuracy": 1e-10, "ref": True})
+        for m in DRAKE_METHODS:
+            for a in accs:
+                runs.append({"task": task, "method": m, "accuracy": a})
+    for kd in (10.0, 20.0):
+        runs.append({"task": "pd", "method": "runge_kutta5", "accuracy": 1e-10, "kd": kd, "ref": "pd1k"})
+    runs.append({"task": "pd1k", "method": "discrete", "kd": 10.0, "repeat": 2})
+    runs.append({"task": "pd1k", "method": "discrete_implicit_pd", "kd": 20.0, "repeat": 2})
+    env = {**os.environ, "PYTHONWARNINGS": "ignore"}
+    proc = subprocess.run([str(DRAKE_PY), str(Path(__file__).parent / "drake_peer.py")],
+                          input=json.dumps(runs), capture_output=True, text=True, env=env, timeout=3000)  # fmt: skip
+    if proc.returncode != 0:
+        print(f"drake_peer.py failed ({proc.returncode}): {proc.stderr.strip().splitlines()[-1:]}")
+        return None
+    res = [json.loads(line) for line in proc.stdout.splitlines() if line.startswith("{")]
+    refs = {}
+    for r in res:
+        if r.get("ref") is True:
+            refs[r["task"]] = np.array(r["q"])
+        elif r.get("ref") == "pd1k":
+            refs[f"pd1k-{r['kd']:g}"] = np.array(r["q"])
+    out: dict = {}
+    for r in res:
+        if r.get("ref"):
+            continue
+        q = np.array(r["q"])
+        if r["task"] == "pd1k":
+            kind = "explicit" if r["method"] == "discrete" else "implicit PD"
+            label, ref = f"Drake discrete, Kd {r['kd']:g} {kind}", refs[f"pd1k-{r['kd']:g}"]
+        else:
+            label, ref = f"Drake {r['method']}", refs[r["task"]]
+        e = _err(q, ref) if np.all(np.isfinite(q)) else np.inf
+        out.setdefault(r["task"], {}).setdefault(label, []).append(
+            (e, r["wall_s"], f"accuracy {r.get('accuracy', 0):g}"))  # fmt: skip
+    return out
+
+
+def ratios(ours: list, theirs: list) -> list:
+    """For each point of ``theirs``: (its error, its time / the fastest of ``ours``
+    at least as accurate), or None where none of ours is."""
+    out = []
+    for e, t, _ in theirs:
+        if not np.isfinite(e):
+            continue
+        fast = [tt for ee, tt, _ in ours if ee <= e]
+        out.append((e, t / min(fast) if fast else None))
+    return out
+
+
+def _fmt(v, unit=""):
+    return "-" if v is None else f"{v:.3g}{unit}"
+
+
+def report(curves: dict, drake: dict | None, quick: bool) -> str:
+    lines = ["# Work-precision (issue 28)", "",
+             "Wall time (s) against the error (max |q - q_ref| in rad on the 0.01 s grid, q_ref the "
+             "same tool's tightest run) on this machine. Ratio: the peer's time over the fastest "
+             "manipctl run at least as accurate, the smallest over the peer's points (None: no "
+             "manipctl run was as accurate).", ""]  # fmt: skip
+    if drake is None:
+        lines += ["Drake: not measured (build its venv with `make bench-peers`).", ""]
+    for task, methods in curves.items():
+        ours = {k: v for k, v in methods.items() if k.startswith("manipctl")}
+        peers = {k: v for k, v in methods.items() if not k.startswith("manipctl") and isinstance(v, list)}
+        if drake and task in drake:
+            peers.update(drake[task])
+        lines += [f"## {task}", "", "| method | setting | error (rad) | time (s) |", "|---|---|---|---|"]
+        for k, pts in {**ours, **peers}.items():
+            for e, t, setting in pts:
+                lines.append(f"| {k} | {setting} | {_fmt(e)} | {t:.4f} |")
+        lines.append("")
+        base = [p for pts in ours.values() for p in pts]
+        if task == "pd1k":  # compare like with like: each gain with its own
+            pairs = [("manipctl zoh rk4, Kd 10", "Drake discrete, Kd 10 explicit"),
+                     ("manipctl zoh implicit, Kd 20", "Drake discrete, Kd 20 implicit PD")]  # fmt: skip
+            lines += ["| pair | smallest ratio |", "|---|---|"]
+            for a, b in pairs:
+                if a in ours and b in peers:
+                    rs = [r for _, r in ratios(ours[a], peers[b]) if r is not None]
+                    lines.append(f"| {b} / {a} | {_fmt(min(rs) if rs else None, 'x')} |")
+            lines.append("")
+            continue
+        lines += ["| peer | smallest ratio | at error | points compared |", "|---|---|---|---|"]
+        for k, pts in peers.items():
+            rs = [(e, r) for e, r in ratios(base, pts) if r is not None]
+            if rs:
+                e, r = min(rs, key=lambda x: x[1])
+                lines.append(f"| {k} | {r:.3g}x | {e:.2g} | {len(rs)} of {len(pts)} |")
+            else:
+                lines.append(f"| {k} | - | - | 0 of {len(pts)} |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def plot(curves: dict, drake: dict | None, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    tasks = list(curves)
+    fig, axes = plt.subplots(1, len(tasks), figsize=(4.2 * len(tasks), 4.0), squeeze=False)
+    for ax, task in zip(axes[0], tasks, strict=True):
+        methods = {k: v for k, v in curves[task].items() if isinstance(v, list)}
+        if drake and task in drake:
+            methods.update(drake[task])
+        for k, pts in methods.items():
+            pts = [(e, t) for e, t, _ in pts if np.isfinite(e) and e > 0]
+            if not pts:
+                continue
+            e, t = zip(*sorted(pts), strict=True)
+            style = "-o" if k.startswith("manipctl") else "--s"
+            ax.loglog(e, t, style, ms=3, label=k)
+        ax.set_title(task)
+        ax.set_xlabel("error (rad)")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=6)
+    axes[0][0].set_ylabel("wall time (s)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def main(argv=None) -> int:
+    quick = "--quick" in (argv if argv is not None else sys.argv[1:])
+    repeat = 1 if quick else 3
+    OUT.mkdir(parents=True, exist_ok=True)
+    print("work-precision: manipctl ...", flush=True)
+    curves = manipctl_curves(repeat)
+    print("work-precision: SciPy on adaptive-tracking ...", flush=True)
+    curves["adaptive-tracking"] = scipy_adaptive_tracking(repeat)
+    print("work-precision: Drake ..." if DRAKE_PY.is_file() else "work-precision: no Drake venv "
+          "(make bench-peers)", flush=True)  # fmt: skip
+    drake = drake_curves(quick)
+    text = report(curves, drake, quick)
+    (OUT / "work_precision.md").write_text(text)
+    plot(curves, drake, OUT / "work_precision.png")
+    print(text)
+    print(f"wrote {OUT / 'work_precision.md'} and {OUT / 'work_precision.png'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
