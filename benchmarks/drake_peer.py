@@ -203,8 +203,11 @@ def main() -> int:
     for run in runs:
         best = None
         for _ in range(int(run.get("repeat", 1))):
-            r = simulate(run)
-            best = r if best is None or r["wall_s"] < best["wall_s"] else best
+            try:
+                r = simulate(run)
+            except RuntimeError as exc:  # a run that blew up (NaN torques): no point
+                r = {**run, "wall_s": float("nan"), "q": None, "failed": str(exc).splitlines()[0]}
+            best = r if best is None or not (r["wall_s"] >= best["wall_s"]) else best
         print(json.dumps(best), flush=True)
     return 0
 

@@ -19,12 +19,13 @@ the same definitions as benchmarks/drake_peer.py, which runs Drake's side):
   SciPy's RK45, LSODA, BDF and Radau with a NumPy right-hand side (benchmarks/run.py).
 
 The error of a run is max |q - q_ref| (rad) over the 0.01 s grid, q_ref the same
-tool's run at its tightest setting (manipctl: rtol = atol = 1e-12; Drake: RK5 at
-accuracy 1e-10), so each tool is measured on its own system; SciPy's right-hand
-side is the same equations as manipctl's two-link arm in NumPy (benchmarks/run.py
-checks that they agree), so its reference is manipctl's. At each point of
-a peer, the ratio is the peer's time over the fastest manipctl run at least as
-accurate (error no larger); the tables give the smallest such ratio per method.
+tool's run at its tightest setting (manipctl: rtol = atol = 1e-12; Drake: accuracy
+1e-10, RK5, or RK3 on the PD task where RK5 stops with NaN torques), so each tool
+is measured on its own system; SciPy's right-hand side is the same equations as
+manipctl's two-link arm in NumPy (benchmarks/run.py checks that they agree), so its
+reference is manipctl's. At each point of a peer, the ratio is the peer's time over
+the fastest manipctl run at least as accurate (error no larger); the tables give
+the smallest such ratio per method.
 
 Drake runs in its own virtual environment, ``make bench-peers`` (build/drake-venv);
 without it the Drake columns are left out, and the report says so. Writes
@@ -51,9 +52,15 @@ OUT = ROOT / "results" / "bench"
 Q0 = np.array([0, -0.785, 0, -2.356, 0, 1.571, 0.785])
 T_FINAL, DT = 5.0, 0.01
 TOLS = (1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-10)
+#: manipctl's tolerances: half decades (the ratio takes the fastest run at least as
+#: accurate as the peer's, so a finer grid is fairer to neither side's disadvantage)
+OUR_TOLS = (1e-4, 3e-5, 1e-5, 3e-6, 1e-6, 3e-7, 1e-7, 3e-8, 1e-8, 1e-9, 1e-10)
 DRAKE_ACC = (1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7)
 DRAKE_METHODS = ("runge_kutta3", "runge_kutta5", "implicit_euler", "radau3")
 SCIPY_METHODS = ("RK45", "LSODA", "BDF", "Radau")
+#: Drake's reference runs (accuracy 1e-10): RK5 on the PD task stops with NaN torques
+#: (its first steps blow up), so that one is RK3
+REF_METHOD = {"pd": "runge_kutta3", "ct": "runge_kutta5", "sl": "runge_kutta5"}
 
 
 def _best(fn, repeat):
@@ -106,7 +113,7 @@ def manipctl_curves(repeat: int) -> dict:
     panda, tasks = panda_tasks()
     curves = {}
     kw = dict(q0=Q0, t_final=T_FINAL, dt_out=DT)
-    tols = [(f"rtol {tol:g}", tol) for tol in TOLS]
+    tols = [(f"rtol {tol:g}", tol) for tol in OUR_TOLS]
     for name, (ctl, ref) in tasks.items():
         tight = mc.simulate(panda, ctl, ref, rtol=1e-12, atol=1e-12, **kw)
 
@@ -115,18 +122,19 @@ def manipctl_curves(repeat: int) -> dict:
 
         curves[name] = {label: _sweep(lambda tol, m=mode, run=run: run(tol, mode=m), tight.q, tols, repeat)
                         for label, mode in MODES}  # fmt: skip
-    # 1 kHz: the torque held (Kd = 10) and the implicit plant scheme (Kd = 20)
+    # 1 kHz: each plant scheme, Kd = 10 (the torque held is stable) and Kd = 20 (it is not)
     curves["pd1k"] = {}
-    for kd, scheme in ((10.0, "rk4"), (20.0, "implicit")):
+    for kd in (10.0, 20.0):
         ctl = mc.PDGravity(panda, Kp=100.0, Kv=kd)
         ref = mc.Reference.setpoint(Q0 + 0.2)
         cont = mc.simulate(panda, ctl, ref, rtol=1e-12, atol=1e-12, **kw)
+        for scheme in ("rk4", "semi-implicit", "implicit") if kd == 10.0 else ("semi-implicit", "implicit"):
 
-        def held(sub, ctl=ctl, ref=ref, scheme=scheme):
-            return mc.simulate(panda, ctl, ref, mode="zoh", plant_scheme=scheme, substeps=sub, **kw)
+            def held(sub, ctl=ctl, ref=ref, scheme=scheme):
+                return mc.simulate(panda, ctl, ref, mode="zoh", plant_scheme=scheme, substeps=sub, **kw)
 
-        label = f"manipctl zoh {scheme}, Kd {kd:g}"
-        curves["pd1k"][label] = _sweep(held, cont.q, [(f"substeps {k}", k) for k in (1, 2, 4)], repeat)
+            label = f"manipctl zoh {scheme}, Kd {kd:g}"
+            curves["pd1k"][label] = _sweep(held, cont.q, [(f"substeps {k}", k) for k in (1, 2, 4)], repeat)
     return curves
 
 
@@ -139,7 +147,7 @@ def scipy_adaptive_tracking(repeat: int) -> dict:
 
     sc = load_scenario("adaptive-tracking")
     tight = simulate_scenario(sc, rtol=1e-12, atol=1e-12)
-    tols = [(f"rtol {tol:g}", tol) for tol in TOLS]
+    tols = [(f"rtol {tol:g}", tol) for tol in OUR_TOLS]
     out = {label: _sweep(lambda tol, m=mode: simulate_scenario(sc, mode=m, rtol=tol, atol=tol), tight.q,
                          tols, repeat) for label, mode in MODES}  # fmt: skip
     for method in SCIPY_METHODS:
@@ -160,23 +168,34 @@ def drake_curves(quick: bool) -> dict | None:
     accs = DRAKE_ACC[1:5] if quick else DRAKE_ACC
     runs = []
     for task in ("pd", "ct", "sl"):
-        runs.append({"task": task, "method": "runge_kutta5", "accuracy": 1e-10, "ref": True})
+        runs.append({"task": task, "method": REF_METHOD[task], "accuracy": 1e-10, "ref": True})
         for m in DRAKE_METHODS:
             for a in accs:
+                if m == "implicit_euler" and a < 1e-5:  # first order: minutes per run below
+                    continue
                 runs.append({"task": task, "method": m, "accuracy": a})
     for kd in (10.0, 20.0):
-        runs.append({"task": "pd", "method": "runge_kutta5", "accuracy": 1e-10, "kd": kd, "ref": "pd1k"})
+        runs.append({"task": "pd", "method": REF_METHOD["pd"], "accuracy": 1e-10, "kd": kd, "ref": "pd1k"})
     runs.append({"task": "pd1k", "method": "discrete", "kd": 10.0, "repeat": 2})
     runs.append({"task": "pd1k", "method": "discrete_implicit_pd", "kd": 20.0, "repeat": 2})
-    env = {**os.environ, "PYTHONWARNINGS": "ignore"}
-    proc = subprocess.run([str(DRAKE_PY), str(Path(__file__).parent / "drake_peer.py")],
-                          input=json.dumps(runs), capture_output=True, text=True, env=env, timeout=3000)  # fmt: skip
-    if proc.returncode != 0:
-        print(f"drake_peer.py failed ({proc.returncode}): {proc.stderr.strip().splitlines()[-1:]}")
-        return None
-    res = [json.loads(line) for line in proc.stdout.splitlines() if line.startswith("{")]
+    raw = OUT / "drake_raw.jsonl"
+    if "--reuse-drake" in sys.argv and raw.is_file():
+        text = raw.read_text()
+    else:
+        env = {**os.environ, "PYTHONWARNINGS": "ignore"}
+        peer = str(Path(__file__).parent / "drake_peer.py")
+        proc = subprocess.run([str(DRAKE_PY), peer], input=json.dumps(runs), capture_output=True, text=True,
+                              env=env, timeout=3000)  # fmt: skip
+        if proc.returncode != 0:
+            print(f"drake_peer.py failed ({proc.returncode}): {proc.stderr.strip().splitlines()[-1:]}")
+            return None
+        text = proc.stdout
+        raw.write_text(text)  # the runs as they came, for --reuse-drake
+    res = [json.loads(line) for line in text.splitlines() if line.startswith("{")]
     refs = {}
     for r in res:
+        if r.get("q") is None:
+            continue
         if r.get("ref") is True:
             refs[r["task"]] = np.array(r["q"])
         elif r.get("ref") == "pd1k":
@@ -184,6 +203,10 @@ def drake_curves(quick: bool) -> dict | None:
     out: dict = {}
     for r in res:
         if r.get("ref"):
+            continue
+        if r.get("q") is None or (r["task"] != "pd1k" and r["task"] not in refs):  # blew up: no point
+            why = r.get("failed", "its reference run failed")
+            out.setdefault("failed", []).append(f"{r['task']} {r['method']} {r.get('accuracy', '')}: {why}")
             continue
         q = np.array(r["q"])
         if r["task"] == "pd1k":
@@ -220,7 +243,9 @@ def report(curves: dict, drake: dict | None, quick: bool) -> str:
              "manipctl run at least as accurate, the smallest over the peer's points (None: no "
              "manipctl run was as accurate).", ""]  # fmt: skip
     if drake is None:
-        lines += ["Drake: not measured (build its venv with `make bench-peers`).", ""]
+        lines += ["Drake: not measured (no build/drake-venv: `make bench-peers`, or its run failed).", ""]
+    elif drake.get("failed"):
+        lines += ["Drake runs that blew up (no point): " + "; ".join(drake["failed"]), ""]
     for task, methods in curves.items():
         ours = {k: v for k, v in methods.items() if k.startswith("manipctl")}
         peers = {k: v for k, v in methods.items() if not k.startswith("manipctl") and isinstance(v, list)}
@@ -232,14 +257,13 @@ def report(curves: dict, drake: dict | None, quick: bool) -> str:
                 lines.append(f"| {k} | {setting} | {_fmt(e)} | {t:.4f} |")
         lines.append("")
         base = [p for pts in ours.values() for p in pts]
-        if task == "pd1k":  # compare like with like: each gain with its own
-            pairs = [("manipctl zoh rk4, Kd 10", "Drake discrete, Kd 10 explicit"),
-                     ("manipctl zoh implicit, Kd 20", "Drake discrete, Kd 20 implicit PD")]  # fmt: skip
-            lines += ["| pair | smallest ratio |", "|---|---|"]
-            for a, b in pairs:
-                if a in ours and b in peers:
-                    rs = [r for _, r in ratios(ours[a], peers[b]) if r is not None]
-                    lines.append(f"| {b} / {a} | {_fmt(min(rs) if rs else None, 'x')} |")
+        if task == "pd1k":  # like with like: each gain against manipctl's runs of that gain
+            lines += ["| Drake | manipctl (any plant scheme, the same Kd) | ratio |", "|---|---|---|"]
+            for b, pts in peers.items():
+                kd = b.split("Kd ")[1].split()[0]
+                mine = [p for k, v in ours.items() if k.endswith(f"Kd {kd}") for p in v]
+                rs = [r for _, r in ratios(mine, pts) if r is not None]
+                lines.append(f"| {b} | {len(mine)} runs | {_fmt(min(rs) if rs else None, 'x')} |")
             lines.append("")
             continue
         lines += ["| peer | smallest ratio | at error | points compared |", "|---|---|---|---|"]
@@ -287,10 +311,15 @@ def main(argv=None) -> int:
     quick = "--quick" in (argv if argv is not None else sys.argv[1:])
     repeat = 1 if quick else 3
     OUT.mkdir(parents=True, exist_ok=True)
-    print("work-precision: manipctl ...", flush=True)
-    curves = manipctl_curves(repeat)
-    print("work-precision: SciPy on adaptive-tracking ...", flush=True)
-    curves["adaptive-tracking"] = scipy_adaptive_tracking(repeat)
+    cache = OUT / "manipctl_raw.json"
+    if "--reuse" in sys.argv and cache.is_file():  # re-report the last measurements
+        curves = {k: {m: [tuple(p) for p in v] for m, v in d.items()} for k, d in json.loads(cache.read_text()).items()}
+    else:
+        print("work-precision: manipctl ...", flush=True)
+        curves = manipctl_curves(repeat)
+        print("work-precision: SciPy on adaptive-tracking ...", flush=True)
+        curves["adaptive-tracking"] = scipy_adaptive_tracking(repeat)
+        cache.write_text(json.dumps(curves, default=float))
     print("work-precision: Drake ..." if DRAKE_PY.is_file() else "work-precision: no Drake venv "
           "(make bench-peers)", flush=True)  # fmt: skip
     drake = drake_curves(quick)

@@ -42,6 +42,11 @@ def test_the_implicit_scheme_is_second_order_in_its_substeps():
     assert all(r.status == "ok" for r in runs.values())
     for a, b in ((1, 2), (2, 4)):
         assert 3.0 < err[a] / err[b] < 5.0, err
+    # linearly implicit Euler (semi-implicit) is of order 1: halving halves
+    runs = {s: _zoh("semi-implicit", substeps=s) for s in (2, 4, 8, 256)}
+    err = {s: np.abs(runs[s].q - runs[256].q).max() for s in (2, 4, 8)}
+    for a, b in ((2, 4), (4, 8)):
+        assert 1.6 < err[a] / err[b] < 2.5, err
 
 
 def test_the_implicit_scheme_follows_the_continuous_loop_where_held_torque_diverges(panda):
@@ -54,6 +59,8 @@ def test_the_implicit_scheme_follows_the_continuous_loop_where_held_torque_diver
         imp = mc.simulate(panda, ctl, ref, mode="zoh", plant_scheme="implicit", **kw)
         assert cont.status == imp.status == "ok"
         assert np.abs(imp.q - cont.q).max() < 1e-3
+        semi = mc.simulate(panda, ctl, ref, mode="zoh", plant_scheme="semi-implicit", substeps=2, **kw)
+        assert semi.status == "ok" and np.abs(semi.q - cont.q).max() < 1e-3
         held = mc.simulate(panda, ctl, ref, mode="zoh", **{**kw, "t_final": 0.5})
         assert held.status == "unstable_step" and held.t[-1] < 0.5
         assert "sampled loop" in held.message and "plant_scheme = 'implicit'" in held.message

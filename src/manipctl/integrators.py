@@ -40,7 +40,8 @@ Schemes
 ``integrate_zoh_scheme``
     A digital controller whose plant between samples is integrated by error-
     controlled Dormand-Prince steps (u held) or, ``plant_scheme="implicit"``, by
-    ROS2 with the law linearized at the sample (see :data:`PLANT_SCHEMES`).
+    ROS2 (or linearly implicit Euler, ``"semi-implicit"``) with the law linearized
+    at the sample (see :data:`PLANT_SCHEMES`).
 
 Every integrator stops when the state stops being finite or leaves ``|y_i| <=
 bound``, and returns the samples computed so far plus the last state reached.
@@ -645,9 +646,13 @@ def integrate_zoh_sensor(L, W, y0, t_out, h, substeps, every, bound, T_out, Y_ou
 #: with u held; the law linearized at the sample and the plant by a linearly implicit
 #: (Rosenbrock-W) scheme, the law's stiffness and damping and the joint damping
 #: treated implicitly
-PLANT_SCHEMES = ("rk4", "adaptive", "implicit")
+PLANT_SCHEMES = ("rk4", "adaptive", "implicit", "semi-implicit")
 SCHEME_ADAPTIVE = 1
 SCHEME_IMPLICIT = 2
+#: the same linearization, one linearly implicit Euler step (I - h W) k = h f per
+#: sub-step: first order and L-stable, one plant evaluation a step (Drake's discrete
+#: plant with implicit PD gains is this kind of step)
+SCHEME_SEMI_IMPLICIT = 3
 #: the plant's kernels the implicit scheme adds to the loop's (its W matrix)
 IMPLICIT_SLOTS = kt.slots("inertia", "damping")
 #: ROS2's gamma (Verwer, Spee, Blom & Hundsdorfer 1999): L-stable, and of order 2
@@ -655,6 +660,11 @@ IMPLICIT_SLOTS = kt.slots("inertia", "damping")
 ROS2_GAMMA = 1.0 + 1.0 / math.sqrt(2.0)
 #: forward-difference step of the law's linearization, relative to max(1, |y_j|)
 FD_STEP = 1.4901161193847656e-08
+#: the implicit scheme linearizes the law (2 n + 1 law calls) and factors its W matrix
+#: every this many periods; between, u_k, q_k and dq_k are each sample's own and only
+#: the gains G and W are a few milliseconds old (ROS2 is a W-method: W may be
+#: approximate; G shapes the torque within a period only)
+LINEARIZE_EVERY = 10
 #: the most plant steps (accepted + rejected) the adaptive scheme takes in one period
 MAX_PERIOD_STEPS = 100_000
 
@@ -774,15 +784,14 @@ def _linearize_law(t, y, L, W, Sm, Sn, Sv):
 
 
 @kt.jit(cache=True, inline="always")
-def _implicit_matrix(L, W, Sm, Sn, Sv, hs):
-    """M, D <- the plant's inertia and damping at q_k; A <- M - g hs (Gd - D) -
-    (g hs)^2 Gq, factored (the Schur form of I - g hs J, J = [[0, I], [M^-1 Gq,
-    M^-1 (Gd - D)]]). False when A is singular."""
+def _implicit_matrix(L, W, Sm, Sn, Sv, gh):
+    """M, D <- the plant's inertia and damping at q_k; A <- M - gh (Gd - D) - gh^2 Gq,
+    factored (the Schur form of I - gh J, J = [[0, I], [M^-1 Gq, M^-1 (Gd - D)]]; gh
+    is g hs for ROS2, hs for linearly implicit Euler). False when A is singular."""
     n = L.n
     Gq, Gd, M, A, D, u0, qk, dqk, yt, k1, k2, f, piv, counts, b = _scheme_rows(Sm, Sn, Sv)
     L.plant[kt.INERTIA](qk, L.pp, M)
     L.plant[kt.DAMPING](qk, L.pp, D)
-    gh = ROS2_GAMMA * hs
     for i in range(n):
         for j in range(n):
             A[i, j] = M[i, j] - gh * (Gd[i, j] - D[i, j]) - gh * gh * Gq[i, j]
@@ -790,11 +799,10 @@ def _implicit_matrix(L, W, Sm, Sn, Sv, hs):
 
 
 @kt.jit(cache=True, inline="always")
-def _w_solve(Sm, Sn, Sv, n, hs, r, k):
-    """k <- (I - g hs J)^-1 r over the 2 n plant components (z's stay 0):
-    (M - g hs G' - (g hs)^2 Gq) b = M r2 + g hs Gq r1, a = r1 + g hs b."""
+def _w_solve(Sm, Sn, Sv, n, gh, r, k):
+    """k <- (I - gh J)^-1 r over the 2 n plant components (z's stay 0):
+    (M - gh G' - gh^2 Gq) b = M r2 + gh Gq r1, a = r1 + gh b."""
     Gq, Gd, M, A, D, u0, qk, dqk, yt, k1, k2, f, piv, counts, b = _scheme_rows(Sm, Sn, Sv)
-    gh = ROS2_GAMMA * hs
     for i in range(n):
         acc = 0.0
         for j in range(n):
@@ -817,15 +825,27 @@ def _ros2_step(y, hs, L, W, Sm, Sn, Sv):
     Gq, Gd, M, A, D, u0, qk, dqk, yt, k1, k2, f, piv, counts, b = _scheme_rows(Sm, Sn, Sv)
     ny = y.shape[0]
     _linearized_plant(y, L, W, Sm, Sn, Sv, f)
-    _w_solve(Sm, Sn, Sv, n, hs, f, k1)
+    _w_solve(Sm, Sn, Sv, n, ROS2_GAMMA * hs, f, k1)
     for i in range(ny):
         yt[i] = y[i] + hs * k1[i]
     _linearized_plant(yt, L, W, Sm, Sn, Sv, f)
     for i in range(2 * n):
         f[i] -= 2.0 * k1[i]
-    _w_solve(Sm, Sn, Sv, n, hs, f, k2)
+    _w_solve(Sm, Sn, Sv, n, ROS2_GAMMA * hs, f, k2)
     for i in range(2 * n):
         y[i] += hs * (1.5 * k1[i] + 0.5 * k2[i])
+
+
+@kt.jit(cache=True, inline="always")
+def _euler_w_step(y, hs, L, W, Sm, Sn, Sv):
+    """One linearly implicit Euler step of the linearized plant in place on y:
+    (I - hs J) k = f(y), y <- y + hs k."""
+    n = L.n
+    Gq, Gd, M, A, D, u0, qk, dqk, yt, k1, k2, f, piv, counts, b = _scheme_rows(Sm, Sn, Sv)
+    _linearized_plant(y, L, W, Sm, Sn, Sv, f)
+    _w_solve(Sm, Sn, Sv, n, hs, f, k1)
+    for i in range(2 * n):
+        y[i] += hs * k1[i]
 
 
 @kt.jit(cache=True, inline="always")
@@ -907,23 +927,35 @@ def integrate_zoh_scheme(L, W, y0, t_out, h, substeps, every, bound, T_out, Y_ou
         return DIVERGED, count, 0, 0
     for k in range(steps + 1):
         t = t0 + k * h
-        if scheme == SCHEME_IMPLICIT:
+        linear = scheme == SCHEME_IMPLICIT or scheme == SCHEME_SEMI_IMPLICIT
+        relinearize = linear and k % LINEARIZE_EVERY == 0
+        if relinearize:
             _linearize_law(t, y, L, W, Sm, Sn, Sv)
         _measure(y, L, W)
         controller_period(t, h, W.q, W.dq, W.x, W.dx, W.z, L.law, L.ctrl, L.mp, L.gains,
                           L.ref_fn, L.rp, W.ref, W.w, W.u, W.dz)  # fmt: skip
+        if linear:  # this sample's torque and state, whatever G's age
+            u0, qk, dqk = Sn[0], Sn[1], Sn[2]
+            for i in range(n):
+                u0[i] = W.u[i]
+                qk[i] = y[i]
+                dqk[i] = y[n + i]
         if k == steps:
             break
         z_next = loop_state(y, n)[2]
         for i in range(z_next.shape[0]):
             z_next[i] = W.z[i]  # z_{k+1}, held by the plant over the period
-        if scheme == SCHEME_IMPLICIT:
+        if linear:
             hs = h / substeps
-            if not _implicit_matrix(L, W, Sm, Sn, Sv, hs):
+            gh = ROS2_GAMMA * hs if scheme == SCHEME_IMPLICIT else hs
+            if relinearize and not _implicit_matrix(L, W, Sm, Sn, Sv, gh):
                 status = DIVERGED
                 break
             for _ in range(substeps):
-                _ros2_step(y, hs, L, W, Sm, Sn, Sv)
+                if scheme == SCHEME_IMPLICIT:
+                    _ros2_step(y, hs, L, W, Sm, Sn, Sv)
+                else:
+                    _euler_w_step(y, hs, L, W, Sm, Sn, Sv)
             done_steps += substeps
         else:
             counts[0] = 0.0
@@ -986,7 +1018,12 @@ NONSTIFF_STEPS = 5
 NONSTIFF_HRHO = 2.0
 #: accepted Rosenbrock steps over which one Jacobian is kept (W-method; a rejected
 #: step always takes a new one)
-JAC_EVERY = 4
+JAC_EVERY = 8
+#: the Rosenbrock steps' tolerance relative to the one asked for: its embedded error
+#: is of order 2 (Dormand-Prince's of order 4), so at the same rtol its global error
+#: would be some ten times Dormand-Prince's; this makes one rtol mean about the same
+#: error for both (measured on adaptive-tracking and the Panda PD, benchmarks/work_precision.py)
+ROSW_TOL = 0.2
 #: the counters the stiff entry leaves in its scratch (row STIFF_COUNTS of Sv):
 #: [Rosenbrock steps, Jacobians, switches to the stiff method, switches back]
 STIFF_COUNTS = 11
@@ -1154,6 +1191,8 @@ def integrate_stiff(L, W, y0, t_out, rtol, atol, h_max, max_steps, bound, T_out,
     stiff = not auto
     need_j = True
     jac_age = 0
+    rejected = False  # the last Rosenbrock try was rejected: the next step may not grow
+    err_prev = 1.0  # the last accepted Rosenbrock step's scaled error (the PI controller)
     n_stiff = 0
     n_calm = 0
     n_steps = 0
@@ -1179,11 +1218,13 @@ def integrate_stiff(L, W, y0, t_out, rtol, atol, h_max, max_steps, bound, T_out,
             if not _rosw_step(t, y, h, L, W, Sm, Sv, y_new):
                 n_rej += 1
                 h *= 0.25
-                need_j = True
+                need_j = jac_age > 0
+                rejected = True
                 continue
             err = 0.0
             for i in range(ny):
-                err += (acc[i] / (atol + rtol * max(abs(y[i]), abs(y_new[i])))) ** 2
+                sc = ROSW_TOL * (atol + rtol * max(abs(y[i]), abs(y_new[i])))
+                err += (acc[i] / sc) ** 2
             err = math.sqrt(err / ny)
             if err <= 1.0:
                 _closed_loop(t + h, y_new, L, W, fn)
@@ -1201,7 +1242,13 @@ def integrate_stiff(L, W, y0, t_out, rtol, atol, h_max, max_steps, bound, T_out,
                 if _out_of_bounds(y, bound):
                     status = DIVERGED
                     break
-                fac = 5.0 if err == 0.0 else min(5.0, max(0.2, 0.9 * err ** (-1.0 / 3.0)))
+                # a PI controller (Gustafsson): the last accepted error damps the step's swings
+                e1 = max(err, 1e-10)
+                fac = min(5.0, max(0.2, 0.9 * e1 ** (-0.7 / 3.0) * err_prev ** (0.4 / 3.0)))
+                err_prev = e1
+                if rejected:  # after a rejection, no growth (Hairer & Wanner IV.8)
+                    fac = min(fac, 1.0)
+                    rejected = False
                 jac_age += 1
                 if jac_age >= JAC_EVERY:
                     need_j = True
@@ -1218,9 +1265,10 @@ def integrate_stiff(L, W, y0, t_out, rtol, atol, h_max, max_steps, bound, T_out,
                     else:
                         n_calm = 0
                 h = h * fac
-            else:
+            else:  # too long a step: a shorter one, with a new J only if this one is old
                 n_rej += 1
-                need_j = True
+                need_j = jac_age > 0
+                rejected = True
                 h = h * (0.2 if err != err else max(0.2, 0.9 * err ** (-1.0 / 3.0)))
             continue
         # Dormand-Prince 5(4), with K[0] = f(t, y)

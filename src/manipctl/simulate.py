@@ -44,7 +44,7 @@ def loop_slots(controller, plant_scheme: str = "rk4") -> tuple[frozenset, frozen
     loop's and V's on the plant (and the implicit plant scheme's inertia and damping),
     the law's on its model (``Controller.kernel_slots``)."""
     plant_slots, model_slots = controller.kernel_slots()
-    if plant_scheme == "implicit":
+    if plant_scheme in ("implicit", "semi-implicit"):
         plant_slots = plant_slots | ig.IMPLICIT_SLOTS
     return ig.PLANT_SLOTS | plant_slots, model_slots
 
@@ -216,7 +216,7 @@ def simulate(
         modes it must be a whole number of controller periods.
     substeps : the plant's steps per sample in ``zoh`` mode (RK4 or ROS2 steps; the
         adaptive scheme's first step is the period over ``substeps``).
-    plant_scheme : "rk4" | "adaptive" | "implicit"
+    plant_scheme : "rk4" | "adaptive" | "implicit" | "semi-implicit"
         How ``zoh`` integrates the plant between two samples. ``rk4``: ``substeps``
         RK4 steps with u held (the default; a digital controller as it is).
         ``adaptive``: u held, Dormand-Prince 5(4) steps with error control (``rtol``,
@@ -225,7 +225,10 @@ def simulate(
         (dq - dq_k), by forward differences: its stiffness and damping act on the
         state as Drake's implicit PD gains do), with ``substeps`` linearly implicit
         ROS2 steps whose W matrix holds the plant's inertia and joint damping: stable
-        wherever the continuous loop is, at any rate. See :mod:`manipctl.integrators`.
+        wherever the continuous loop is, at any rate. ``semi-implicit``: the same with
+        one linearly implicit Euler step per sub-step (first order, the cheapest: one
+        plant evaluation). The law is linearized every ``LINEARIZE_EVERY`` periods.
+        See :mod:`manipctl.integrators`.
     h_max : s, largest adaptive step (default: unlimited; dense output fills the grid).
     max_steps : adaptive steps (accepted + rejected) before giving up.
     bound : the run is ``diverged`` once any ``|y_i|`` exceeds it.
@@ -336,7 +339,8 @@ def _run_fixed(progress, T, Y, t_final, integrator, args, info, plant, q0, dq0, 
         )  # fmt: skip
         info["sensor"] = sensor.as_dict()
     elif integrator is ig.integrate_zoh_scheme:
-        code = ig.SCHEME_ADAPTIVE if plant_scheme == "adaptive" else ig.SCHEME_IMPLICIT
+        code = {"adaptive": ig.SCHEME_ADAPTIVE, "implicit": ig.SCHEME_IMPLICIT,
+                "semi-implicit": ig.SCHEME_SEMI_IMPLICIT}[plant_scheme]  # fmt: skip
         status, count, n_steps, n_rej = _watched(progress, T, t_final, integrator, *fixed,
                                                  code, float(rtol), float(atol),
                                                  *ig.scheme_scratch(plant.n, Y.shape[1]))  # fmt: skip

@@ -184,7 +184,7 @@ def diagnose(plant, controller, reference, T, Y, *, mode: str, rate_hz: float, s
     recorded states (the rate named is the highest any of them needs: a lower
     bound, since the loop is only looked at there), or None where none finds the
     step unstable (or the scheme is implicit: its step is stable where the loop is)."""
-    if plant_scheme == "implicit":
+    if plant_scheme in ("implicit", "semi-implicit"):
         return None
     T, Y = np.asarray(T, float), np.asarray(Y, float)
     last = max(len(T) - 3, 0)
