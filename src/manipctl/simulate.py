@@ -224,8 +224,9 @@ def simulate(
         sample drives the plant within the period (u = u_k + du/dq (q - q_k) + du/ddq
         (dq - dq_k), by forward differences: its stiffness and damping act on the
         state as Drake's implicit PD gains do), with ``substeps`` linearly implicit
-        ROS2 steps whose W matrix holds the plant's inertia and joint damping: stable
-        wherever the continuous loop is, at any rate. ``semi-implicit``: the same with
+        ROS2 steps whose W matrix holds the plant's inertia and joint damping: L-stable
+        on the loop's linearization, so stable where the continuous loop is at any
+        rate the linearization holds over. ``semi-implicit``: the same with
         one linearly implicit Euler step per sub-step (first order, the cheapest: one
         plant evaluation). The law is linearized every ``LINEARIZE_EVERY`` periods.
         See :mod:`manipctl.integrators`.
