@@ -342,6 +342,14 @@ def _copy(src, dst):
 
 
 @kt.jit(cache=True, inline="always")
+def _record(t, y, T_out, Y_out, count):
+    """Row ``count`` of the output <- (t, y); returns the samples written."""
+    T_out[count] = t
+    _copy(y, Y_out[count])
+    return count + 1
+
+
+@kt.jit(cache=True, inline="always")
 def _out_of_bounds(y, bound):
     for i in range(y.shape[0]):
         v = y[i]
@@ -359,6 +367,58 @@ def _rms_norm(v, y, rtol, atol):
     return math.sqrt(acc / y.shape[0])
 
 
+@kt.jit(cache=True, inline="always")
+def _dp_error(h, y, y_new, K, rtol, atol):
+    """The scaled RMS error of a Dormand-Prince step from y to y_new over h (its
+    stages in K): h sum_s DP_E[s] K[s] against atol + rtol max(|y|, |y_new|)."""
+    ny = y.shape[0]
+    err = 0.0
+    for i in range(ny):
+        e = 0.0
+        for s in range(7):
+            e += DP_E[s] * K[s, i]
+        err += (h * e / (atol + rtol * max(abs(y[i]), abs(y_new[i])))) ** 2
+    return math.sqrt(err / ny)
+
+
+@kt.jit(cache=True, inline="always")
+def _dp_factor(err):
+    """The next step over this one for a Dormand-Prince step of scaled error err: at
+    most 10x after an accepted step, at least 0.2x after a rejected one (0.2 when err
+    is NaN: the trial state blew up)."""
+    if err <= 1.0:
+        return 10.0 if err == 0.0 else min(10.0, 0.9 * err ** (-0.2))
+    if err != err:
+        return 0.2
+    return max(0.2, 0.9 * err ** (-0.2))
+
+
+@kt.jit(cache=True, inline="always")
+def _dp_dense(t, h, y, K, t_out, T_out, Y_out, count):
+    """Shampine's dense output of the accepted step from (t, y) over h onto every grid
+    time of t_out inside (t, t + h]; returns the samples written so far."""
+    N = t_out.shape[0]
+    t_new = t + h
+    while count < N and t_out[count] <= t_new + 1e-12 * max(1.0, abs(t_new)):
+        th = min((t_out[count] - t) / h, 1.0)
+        th2 = th * th
+        th3 = th2 * th
+        th4 = th3 * th
+        for i in range(y.shape[0]):
+            acc = 0.0
+            for s in range(7):
+                acc += K[s, i] * (
+                    DENSE_P[s, 0] * th
+                    + DENSE_P[s, 1] * th2
+                    + DENSE_P[s, 2] * th3
+                    + DENSE_P[s, 3] * th4
+                )
+            Y_out[count, i] = y[i] + h * acc
+        T_out[count] = t_out[count]
+        count += 1
+    return count
+
+
 _SIM_RET = types.UniTuple(kt.i8, 4)
 
 ADAPTIVE_SIG = _SIM_RET(LOOP, WORK, kt.vec, kt.vec, kt.f8, kt.f8, kt.f8, kt.i8, kt.f8, kt.vec, kt.mat)
@@ -373,9 +433,7 @@ def integrate_adaptive(L, W, y0, t_out, rtol, atol, h_max, max_steps, bound, T_o
     _copy(y0, y)
     t = t_out[0]
     t_end = t_out[N - 1]
-    T_out[0] = t
-    _copy(y, Y_out[0])
-    count = 1
+    count = _record(t, y, T_out, Y_out, 0)
     if N == 1:
         return OK, count, 0, 0
     if _out_of_bounds(y, bound):
@@ -415,34 +473,10 @@ def integrate_adaptive(L, W, y0, t_out, rtol, atol, h_max, max_steps, bound, T_o
             status = STEP_UNDERFLOW
             break
         _stages(DP_A, DP_C, t, y, h, L, W, _closed_loop)  # K[0] holds f(t, y): first same as last
-        err = 0.0
-        for i in range(ny):
-            e = 0.0
-            for s in range(7):
-                e += DP_E[s] * K[s, i]
-            err += (h * e / (atol + rtol * max(abs(y[i]), abs(y_new[i])))) ** 2
-        err = math.sqrt(err / ny)
+        err = _dp_error(h, y, y_new, K, rtol, atol)
         if err <= 1.0:
-            t_new = t + h
-            # dense output onto every grid time inside (t, t_new]
-            while count < N and t_out[count] <= t_new + 1e-12 * max(1.0, abs(t_new)):
-                th = min((t_out[count] - t) / h, 1.0)
-                th2 = th * th
-                th3 = th2 * th
-                th4 = th3 * th
-                for i in range(ny):
-                    acc = 0.0
-                    for s in range(7):
-                        acc += K[s, i] * (
-                            DENSE_P[s, 0] * th
-                            + DENSE_P[s, 1] * th2
-                            + DENSE_P[s, 2] * th3
-                            + DENSE_P[s, 3] * th4
-                        )
-                    Y_out[count, i] = y[i] + h * acc
-                T_out[count] = t_out[count]
-                count += 1
-            t = t_new
+            count = _dp_dense(t, h, y, K, t_out, T_out, Y_out, count)
+            t = t + h
             for i in range(ny):
                 y[i] = y_new[i]
                 K[0, i] = K[6, i]
@@ -450,19 +484,12 @@ def integrate_adaptive(L, W, y0, t_out, rtol, atol, h_max, max_steps, bound, T_o
             if _out_of_bounds(y, bound):
                 status = DIVERGED
                 break
-            fac = 10.0 if err == 0.0 else min(10.0, 0.9 * err ** (-0.2))
-            h = h * fac
         else:
             n_rej += 1
-            if err != err:  # NaN: the trial state blew up
-                h = h * 0.2
-            else:
-                h = h * max(0.2, 0.9 * err ** (-0.2))
+        h = h * _dp_factor(err)
     if status != OK:
         # keep the last state reached, so a diverging run shows how it diverged
-        T_out[count] = t
-        _copy(y, Y_out[count])
-        count += 1
+        count = _record(t, y, T_out, Y_out, count)
     return status, count, n_steps, n_rej
 
 
@@ -534,9 +561,7 @@ def _fixed(L, W, y0, t_out, h, substeps, every, bound, T_out, Y_out, hold,
     y = W.y
     _copy(y0, y)
     t0 = t_out[0]
-    T_out[0] = t0
-    _copy(y, Y_out[0])
-    count = 1
+    count = _record(t0, y, T_out, Y_out, 0)
     steps = (N - 1) * every
     status = OK
     t = t0
@@ -573,16 +598,12 @@ def _fixed(L, W, y0, t_out, h, substeps, every, bound, T_out, Y_out, hold,
             _rk4_step(t, y, h, L, W, _closed_loop)
         t = t0 + (k + 1) * h
         if (k + 1) % every == 0:
-            T_out[count] = t
-            _copy(y, Y_out[count])
-            count += 1
+            count = _record(t, y, T_out, Y_out, count)
         if _out_of_bounds(y, bound):
             status = DIVERGED
             break
     if status != OK and T_out[count - 1] != t:
-        T_out[count] = t
-        _copy(y, Y_out[count])
-        count += 1
+        count = _record(t, y, T_out, Y_out, count)
     return status, count, done, 0
 
 
@@ -870,25 +891,18 @@ def _dp_period(t, h, y, L, W, h_try, rtol, atol, counts):
         if not (hs >= 10.0 * 2.220446049250313e-16 * max(abs(tc), 1.0)):
             return -1.0
         _stages(DP_A, DP_C, tc, y, hs, L, W, _held_plant)
-        err = 0.0
-        for i in range(ny):
-            e = 0.0
-            for s in range(7):
-                e += DP_E[s] * K[s, i]
-            err += (hs * e / (atol + rtol * max(abs(y[i]), abs(y_new[i])))) ** 2
-        err = math.sqrt(err / ny)
+        err = _dp_error(hs, y, y_new, K, rtol, atol)
         if err <= 1.0:
             tc = t_end if last else tc + hs
             for i in range(ny):
                 y[i] = y_new[i]
                 K[0, i] = K[6, i]
             counts[0] += 1
-            fac = 10.0 if err == 0.0 else min(10.0, 0.9 * err ** (-0.2))
             if not last or hs >= hi:  # a step shortened to reach the period's end keeps hi
-                hi = hs * fac
+                hi = hs * _dp_factor(err)
         else:
             counts[1] += 1
-            hi = hs * (0.2 if err != err else max(0.2, 0.9 * err ** (-0.2)))
+            hi = hs * _dp_factor(err)
     return hi
 
 
@@ -913,9 +927,7 @@ def integrate_zoh_scheme(L, W, y0, t_out, h, substeps, every, bound, T_out, Y_ou
     y = W.y
     _copy(y0, y)
     t0 = t_out[0]
-    T_out[0] = t0
-    _copy(y, Y_out[0])
-    count = 1
+    count = _record(t0, y, T_out, Y_out, 0)
     steps = (N - 1) * every
     status = OK
     t = t0
@@ -968,16 +980,12 @@ def integrate_zoh_scheme(L, W, y0, t_out, h, substeps, every, bound, T_out, Y_ou
                 break
         t = t0 + (k + 1) * h
         if (k + 1) % every == 0:
-            T_out[count] = t
-            _copy(y, Y_out[count])
-            count += 1
+            count = _record(t, y, T_out, Y_out, count)
         if _out_of_bounds(y, bound):
             status = DIVERGED
             break
     if status != OK and T_out[count - 1] != t:
-        T_out[count] = t
-        _copy(y, Y_out[count])
-        count += 1
+        count = _record(t, y, T_out, Y_out, count)
     return status, count, done_steps, rejected
 
 
@@ -1174,9 +1182,7 @@ def integrate_stiff(L, W, y0, t_out, rtol, atol, h_max, max_steps, bound, T_out,
     _copy(y0, y)
     t = t_out[0]
     t_end = t_out[N - 1]
-    T_out[0] = t
-    _copy(y, Y_out[0])
-    count = 1
+    count = _record(t, y, T_out, Y_out, 0)
     if N == 1:
         return OK, count, 0, 0
     if _out_of_bounds(y, bound):
@@ -1273,13 +1279,7 @@ def integrate_stiff(L, W, y0, t_out, rtol, atol, h_max, max_steps, bound, T_out,
             continue
         # Dormand-Prince 5(4), with K[0] = f(t, y)
         _stages(DP_A, DP_C, t, y, h, L, W, _closed_loop)
-        err = 0.0
-        for i in range(ny):
-            e = 0.0
-            for s in range(7):
-                e += DP_E[s] * K[s, i]
-            err += (h * e / (atol + rtol * max(abs(y[i]), abs(y_new[i])))) ** 2
-        err = math.sqrt(err / ny)
+        err = _dp_error(h, y, y_new, K, rtol, atol)
         if err <= 1.0:
             # Hairer's stiffness test: h |lambda| from the last two stages (both at t + h)
             num = 0.0
@@ -1290,21 +1290,8 @@ def integrate_stiff(L, W, y0, t_out, rtol, atol, h_max, max_steps, bound, T_out,
                     y6 += h * DP_A[5, s] * K[s, i]
                 num += (K[6, i] - K[5, i]) ** 2
                 den += (y_new[i] - y6) ** 2
-            t_new = t + h
-            while count < N and t_out[count] <= t_new + 1e-12 * max(1.0, abs(t_new)):
-                th = min((t_out[count] - t) / h, 1.0)
-                th2 = th * th
-                th3 = th2 * th
-                th4 = th3 * th
-                for i in range(ny):
-                    a = 0.0
-                    for s in range(7):
-                        a += K[s, i] * (DENSE_P[s, 0] * th + DENSE_P[s, 1] * th2
-                                        + DENSE_P[s, 2] * th3 + DENSE_P[s, 3] * th4)  # fmt: skip
-                    Y_out[count, i] = y[i] + h * a
-                T_out[count] = t_out[count]
-                count += 1
-            t = t_new
+            count = _dp_dense(t, h, y, K, t_out, T_out, Y_out, count)
+            t = t + h
             for i in range(ny):
                 y[i] = y_new[i]
                 K[0, i] = K[6, i]
@@ -1313,9 +1300,7 @@ def integrate_stiff(L, W, y0, t_out, rtol, atol, h_max, max_steps, bound, T_out,
             if _out_of_bounds(y, bound):
                 status = DIVERGED
                 break
-            fac = 10.0 if err == 0.0 else min(10.0, 0.9 * err ** (-0.2))
-            h = h * fac
-            if den > 0.0 and h / fac * math.sqrt(num / den) > STIFF_HLAMBDA:
+            if den > 0.0 and h * math.sqrt(num / den) > STIFF_HLAMBDA:
                 n_stiff += 1
                 n_calm = 0
                 if n_stiff >= STIFF_STEPS:
@@ -1329,14 +1314,9 @@ def integrate_stiff(L, W, y0, t_out, rtol, atol, h_max, max_steps, bound, T_out,
                     n_stiff = 0
         else:
             n_rej += 1
-            if err != err:
-                h = h * 0.2
-            else:
-                h = h * max(0.2, 0.9 * err ** (-0.2))
+        h = h * _dp_factor(err)
     if status != OK:
-        T_out[count] = t
-        _copy(y, Y_out[count])
-        count += 1
+        count = _record(t, y, T_out, Y_out, count)
     return status, count, n_steps, n_rej
 
 
