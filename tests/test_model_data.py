@@ -63,8 +63,15 @@ def test_two_threads_sharing_one_buffer_do_not():
     callers, as before make_data) gives wrong inertia matrices under two threads."""
     robot = _robots()["panda"]
     shared = robot.make_data()
-    alone, outs = _in_two_threads(robot, lambda i: shared)
-    wrong = sum(int(np.sum(np.any(a != b, axis=(1, 2)))) for a, b in zip(alone, outs, strict=True))
+    wrong = 0
+    # the race needs the two threads on two cores at once; beside another test worker on
+    # a 2-core machine one attempt may run them one after the other (CI saw wrong = 0
+    # once), so up to ten attempts, stopping at the first that shows it
+    for _ in range(10):
+        alone, outs = _in_two_threads(robot, lambda i: shared)
+        wrong = sum(int(np.sum(np.any(a != b, axis=(1, 2)))) for a, b in zip(alone, outs, strict=True))
+        if wrong:
+            break
     assert wrong > 0
 
 
