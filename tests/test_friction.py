@@ -197,9 +197,16 @@ def test_mujoco_takes_the_friction_and_the_rotor_inertia(panda):
     assert np.allclose(mp.model.dof_damping, 0.1)
     q = np.array([0, -0.3, 0, -2.2, 0, 2.0, 0.8])
     assert np.allclose(mp.inertia(q), arm.inertia(q), rtol=0, atol=1e-12)  # the rotor: the same model
+    # the constants MuJoCo derives from the inertia are those of a model compiled with the
+    # rotor inertia (mj_setConst after the armature is set)
+    spec = mj.MjSpec.from_file(mp.source)
+    for j in spec.joints:
+        j.armature = 0.1
+    assert np.allclose(mp.model.dof_invweight0, spec.compile().dof_invweight0, rtol=1e-9)
     # the dry friction: a different model (the docstring's numbers): under gravity held and
     # 0.25 N m more on the wrist, manipctl's joint creeps at v_s artanh(0.5); MuJoCo's too, by
-    # its soft constraint, at another speed
+    # its soft constraint, which below the bound Fc is a damping b d / ((1 - d) invweight0),
+    # b = 2 / (solimp dmax * solref timeconst), d = solimp d0
     m, d = mp.model, mp.data
     d.qpos[:] = q
     m.opt.timestep = 1e-3
@@ -208,7 +215,9 @@ def test_mujoco_takes_the_friction_and_the_rotor_inertia(panda):
         d.qfrc_applied[:] = arm.gravity(d.qpos.copy()) + np.eye(7)[6] * 0.25
         mj.mj_step(m, d)
         speeds.append(d.qvel[6])
-    assert 0.01 < np.mean(speeds[-500:]) < 0.1
+    (timeconst, _), (d0, dmax) = m.dof_solref[6], m.dof_solimp[6][:2]
+    soft = 2 / (dmax * timeconst) * d0 / ((1 - d0) * m.dof_invweight0[6])
+    assert np.mean(speeds[-500:]) == pytest.approx(0.25 / (0.1 + soft), rel=0.02)
     y, h = np.concatenate([q, np.zeros(7)]), 1e-3
 
     def f(y):

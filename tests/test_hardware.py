@@ -81,9 +81,18 @@ def test_hw_run_on_franka_sim_completes_and_tracks_like_the_simulation(franka_si
     assert sim.status == "ok"
     ratio = _rms_last(hw, 2.0) / _rms_last(sim, 2.0)
     assert 1 / 3 <= ratio <= 3, ratio
-    # the PD set point ends at it, to within the dry friction's hold (Fc / Kp <= 4 mrad)
+    # the PD set point ends at it, to within the dry friction's hold (Fc / Kp <= 4 mrad);
+    # its last 2 s are the creep against that friction, so they are set by the friction's
+    # model: within 3x of simulate's on the FR3 with MuJoCo's soft dry friction (the model
+    # franka-sim runs; the same URDF, friction levels and rotor inertias), where the smooth
+    # Fc tanh(dq / v_s) of the kernel plant creeps to the set point 100x sooner
     pd = SimResult.load(out / "fr3-pd-gravity@hw-franka")
     assert np.abs(pd.error[-1]).max() < 0.2 / 50
+    pd_sim = mc.run_scenario("fr3-pd-gravity", plant="mujoco")
+    assert pd_sim.status == "ok"
+    ratio = _rms_last(pd, 2.0) / _rms_last(pd_sim, 2.0)
+    assert 1 / 3 <= ratio <= 3, ratio
+    assert _rms_last(mc.run_scenario("fr3-pd-gravity"), 2.0) < _rms_last(pd_sim, 2.0) / 30
     # identify runs on a hardware run as on a simulated one
     assert main(["identify", str(out / "fr3-slotine-li@hw-franka"), "--robot", "fr3",
                  "--out", str(tmp_path / "id")]) == 0  # fmt: skip

@@ -110,13 +110,25 @@ class MujocoPlant:
         at v_s artanh(u / Fc). Measured on the Panda's wrist (Fc = 0.5 N m, Fv = 0.1
         N m s/rad, rotor 0.1 kg m^2, gravity held, 0.25 N m more, 1 ms steps, MuJoCo's
         default solver settings): it creeps at 0.027 rad/s in manipctl (v_s = 0.05)
-        and at 0.047 rad/s in MuJoCo. A Stribeck excess has no MuJoCo counterpart
-        and is refused."""
+        and at 0.0025 rad/s in MuJoCo, whose soft constraint acts below Fc as a damping
+        b d / ((1 - d) invweight0), b = 2 / (solimp dmax * solref timeconst) and d =
+        solimp d0 (here 100 N m s/rad). A Stribeck excess has no MuJoCo counterpart
+        and is refused.
+
+        The armature changes the constants MuJoCo derives from the inertia at compile
+        time, among them ``dof_invweight0``, which scales the softness of the dry
+        friction's constraint; ``mj_setConst`` derives them again (without it the
+        FR3's wrist kept the invweight of a wrist without its rotor, 9370 instead of
+        13.5, and its friction was 700x too soft)."""
         if np.any(fr["stribeck"] != 0):
             raise InputError("plant: MuJoCo has no Stribeck friction; set friction.stribeck = 0")
         self.model.dof_damping[:] = fr["viscous"]
-        self.model.dof_armature[:] = fr["armature"]
+        armature = np.asarray(fr["armature"], dtype=float)
+        changed = not np.array_equal(self.model.dof_armature, armature)
+        self.model.dof_armature[:] = armature
         self.model.dof_frictionloss[:] = fr["coulomb"]
+        if changed:
+            _mujoco().mj_setConst(self.model, self.data)
 
     # -- the NumPy face MuJoCo can give ---------------------------------------
     def _set(self, q, dq=None):
