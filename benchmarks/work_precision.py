@@ -54,7 +54,7 @@ T_FINAL, DT = 5.0, 0.01
 TOLS = (1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-10)
 #: manipctl's tolerances: half decades (the ratio takes the fastest run at least as
 #: accurate as the peer's, so a finer grid is fairer to neither side's disadvantage)
-OUR_TOLS = (1e-4, 3e-5, 1e-5, 3e-6, 1e-6, 3e-7, 1e-7, 3e-8, 1e-8, 1e-9, 1e-10)
+OUR_TOLS = (1e-4, 3e-5, 1e-5, 3e-6, 1e-6, 3e-7, 1e-7, 3e-8, 1e-8, 3e-9, 1e-9, 3e-10, 1e-10)
 DRAKE_ACC = (1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7)
 DRAKE_METHODS = ("runge_kutta3", "runge_kutta5", "implicit_euler", "radau3")
 SCIPY_METHODS = ("RK45", "LSODA", "BDF", "Radau")

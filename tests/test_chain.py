@@ -253,3 +253,21 @@ def test_no_kernel_without_reference_counting_returns_an_array():
                 checked.append(attr)
                 assert not _returns_an_array(res.signature.return_type), (info.name, attr, sig)
     assert len(set(checked)) >= 20, sorted(set(checked))  # the laws, models and helpers
+
+
+def test_the_inverse_dynamics_kernel_is_one_pass_of_m_ddq_plus_bias(robots):
+    """INVERSE_DYNAMICS (one Newton-Euler pass with the accelerations on a chain, the
+    closed forms on the two-link arm) is M(q) ddq + bias(q, dq), the rotor inertia and
+    the dry friction included, and forward dynamics inverts it."""
+    import manipctl as mc
+    from manipctl import kernel_types as kt
+    from manipctl.robots.urdf import UrdfRobot
+
+    arms = [mc.TwoLinkArm(), *robots.values(), UrdfRobot.from_example("fr3"),
+            robots["panda"].with_friction(coulomb=0.4, viscous=0.2, armature=0.1, stribeck=0.1)]  # fmt: skip
+    for r in arms:
+        out = np.empty(r.n)
+        for q, dq, _, ddq, _ in states(r.n, count=20):
+            r.kernels[kt.INVERSE_DYNAMICS](q, dq, ddq, r.kernel_params(), out)
+            assert close(out, r.inertia(q) @ ddq + r.bias(q, dq), 1e-12)
+            assert close(r.forward_dynamics(q, dq, out), ddq, 1e-9)

@@ -16,7 +16,7 @@ All kernels write their results into output arguments (the last ones) instead of
 returning new arrays: nothing is allocated per call, which is what a 1 kHz hardware
 loop and a batch of ten thousand runs need.
 
-A robot model is a tuple of thirteen function pointers, indexed by the constants below::
+A robot model is a tuple of fifteen function pointers, indexed by the constants below::
 
     model[INERTIA](q, p, M)                       M  (n, n)   kg m^2
     model[CORIOLIS](q, dq, p, C)                  C  (n, n)   Christoffel form (Eq. 6)
@@ -35,8 +35,9 @@ A robot model is a tuple of thirteen function pointers, indexed by the constants
     model[ESTIMATED_JACOBIAN](q, dq, theta_k, dtheta_k, p, Jh, Jd)
                                   Jh = Ĵ(q, theta_k) (m, n) with Ĵ v = Y_k(q, v) theta_k,
                                   Jd = dĴ/dt along dq with theta_k' = dtheta_k (Eq. 84)
+    model[INVERSE_DYNAMICS](q, dq, ddq, p, tau)   tau (n,)   M(q) ddq + C dq + D dq + g (Eq. 3)
 
-The last four are what a simulator and the adaptive laws need per step; a robot
+The last five are what a simulator and the adaptive laws need per step; a robot
 with recursive dynamics (:mod:`manipctl.robots.chain`) computes them in O(n)
 passes without forming M, C or Y, and a robot with closed forms (the two-link
 arm) computes them from those.
@@ -423,12 +424,14 @@ FORWARD_DYNAMICS = 10
 BIAS = 11
 REGRESSOR_PRODUCTS = 12
 ESTIMATED_JACOBIAN = 13
+INVERSE_DYNAMICS = 14
 #: the model kernels' names in slot order (a robot module names its kernels
 #: PREFIX + name: see ``model_kernels``)
 MODEL_KERNELS = (
     "inertia", "coriolis", "damping", "gravity", "fkine", "jacobian", "regressor",
     "kinematic_regressor", "gravity_regressor", "kinematic_regressor_dot",
     "forward_dynamics", "bias", "regressor_products", "estimated_jacobian",
+    "inverse_dynamics",
 )  # fmt: skip
 assert all(globals()[name.upper()] == slot for slot, name in enumerate(MODEL_KERNELS))
 
@@ -452,7 +455,7 @@ Q_DQ_P_MAT = types.void(vec, vec, vec, mat)  # coriolis, kinematic_regressor
 Q_P_VEC = types.void(vec, vec, vec)  # gravity, fkine
 REGRESSOR_SIG = types.void(vec, vec, vec, vec, vec, mat)
 Q_DQ_V_P_MAT = types.void(vec, vec, vec, vec, mat)  # kinematic_regressor_dot
-Q_DQ_U_P_VEC = types.void(vec, vec, vec, vec, vec)  # forward_dynamics
+Q_DQ_U_P_VEC = types.void(vec, vec, vec, vec, vec)  # forward_dynamics, inverse_dynamics
 Q_DQ_P_VEC = types.void(vec, vec, vec, vec)  # bias
 REGRESSOR_PRODUCTS_SIG = types.void(vec, vec, vec, vec, vec, vec, vec, vec, vec)
 ESTIMATED_JACOBIAN_SIG = types.void(vec, vec, vec, vec, vec, mat, mat)
@@ -472,6 +475,7 @@ MODEL_SIGNATURES = (
     Q_DQ_P_VEC,  # BIAS
     REGRESSOR_PRODUCTS_SIG,  # REGRESSOR_PRODUCTS
     ESTIMATED_JACOBIAN_SIG,  # ESTIMATED_JACOBIAN
+    Q_DQ_U_P_VEC,  # INVERSE_DYNAMICS
 )
 MODEL = types.Tuple([types.FunctionType(s) for s in MODEL_SIGNATURES])
 
@@ -647,7 +651,7 @@ _UNUSED = {
     ESTIMATED_JACOBIAN_SIG: _unused_estimated_jacobian,
 }  # fmt: skip
 #: the same, keyed by the identity of this module's signature constants (a run looks up
-#: 14 slots: by equality that cost about 0.2 ms a run, some 800 hashes of numba types)
+#: 15 slots: by equality that cost about 0.2 ms a run, some 800 hashes of numba types)
 _UNUSED_BY_ID = {id(sig): _UNUSED[sig] for sig in MODEL_SIGNATURES}
 
 
@@ -677,7 +681,7 @@ def bound_law(law, kernels):
     if hit is not None:
         return hit[0]
     K = tuple(kernels)
-    k0, k1, k2, k3, k4, k5, k6, k7, k8, k9, k10, k11, k12, k13 = K
+    k0, k1, k2, k3, k4, k5, k6, k7, k8, k9, k10, k11, k12, k13, k14 = K
 
     @njit(error_model="numpy")
     def call(t, q, dq, x, dx, z, ref, gains, mp, work, u, dz):
@@ -690,7 +694,7 @@ def bound_law(law, kernels):
             z,
             ref,
             gains,
-            (k0, k1, k2, k3, k4, k5, k6, k7, k8, k9, k10, k11, k12, k13),
+            (k0, k1, k2, k3, k4, k5, k6, k7, k8, k9, k10, k11, k12, k13, k14),
             mp,
             work,
             u,

@@ -92,7 +92,7 @@ def _compile(controller: Controller, reference: Reference):
 def _build(controller: Controller, reference: Reference):
     law = controller.law_kernel
     ref_fn = reference.kernel
-    k0, k1, k2, k3, k4, k5, k6, k7, k8, k9, k10, k11, k12, k13 = controller.model.kernels
+    k0, k1, k2, k3, k4, k5, k6, k7, k8, k9, k10, k11, k12, k13, k14 = controller.model.kernels
     grav = k3
     period = ig.controller_period
 
@@ -130,7 +130,7 @@ def _build(controller: Controller, reference: Reference):
         if code != 0:
             grav(qgood, mp, u)  # the safe torque: gravity at the last good q
         else:
-            model = (k0, k1, k2, k3, k4, k5, k6, k7, k8, k9, k10, k11, k12, k13)  # bound at compile
+            model = (k0, k1, k2, k3, k4, k5, k6, k7, k8, k9, k10, k11, k12, k13, k14)  # bound at compile
             period(t, h, q, dq, x, dx, z, law, model, mp, gains, ref_fn, rp, ref, work, u, dz)
             for i in range(n):
                 qgood[i] = q[i]

@@ -193,19 +193,11 @@ def _forward(self, q, dq, u):
 @overload_method(CompiledModelType, "inverse_dynamics")
 def _inverse(self, q, dq, ddq):
     def impl(self, q, dq, ddq):
-        # u = M(q) ddq + bias(q, dq), the NumPy robot's inverse_dynamics (rotor
-        # inertia in M, damping and dry friction in the bias): the inertia kernel and
-        # the bias pass (Newton-Euler at ddq = 0), with no temporary beyond M
-        n = q.shape[0]
-        M = np.empty((n, n))
-        self.kernels[kt.INERTIA](q, self.params, M)
-        out = np.empty(n)
-        self.kernels[kt.BIAS](q, dq, self.params, out)
-        for i in range(n):
-            acc = out[i]
-            for j in range(n):
-                acc += M[i, j] * ddq[j]
-            out[i] = acc
+        # u = M(q) ddq + bias(q, dq) (rotor inertia in M, damping and dry friction in
+        # the bias): the robot's INVERSE_DYNAMICS kernel, one Newton-Euler pass on a
+        # chain, without forming M
+        out = np.empty(q.shape[0])
+        self.kernels[kt.INVERSE_DYNAMICS](q, dq, ddq, self.params, out)
         return out
 
     return impl

@@ -5,7 +5,7 @@ A robot has ``n`` joints and ``m`` task coordinates. Its dynamics (Eq. 3) are::
     M(q) ddq + C(q, dq) dq + D(q) dq + g(q) = u
 
 Every method takes NumPy arrays (anything ``np.asarray`` accepts) and returns new
-arrays. ``KernelRobot`` implements all of them on top of the fourteen compiled model
+arrays. ``KernelRobot`` implements all of them on top of the fifteen compiled model
 kernels listed in :mod:`manipctl.kernel_types`, so the NumPy face of a robot and
 the compiled simulator share one implementation of every equation.
 

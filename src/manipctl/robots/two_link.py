@@ -184,6 +184,16 @@ def _bias(q, dq, p, h):
     h[1] = c21 * dq[0] + (c22 + p[D2]) * dq[1] + g2
 
 
+@kt.kernel(kt.Q_DQ_U_P_VEC, cache=True, error_model="numpy", _nrt=False)
+def _inverse_dynamics(q, dq, ddq, p, tau):
+    # Eq. 3 for u: M ddq + (C + D) dq + g, from the closed forms
+    m11, m12, m22 = _M(q, p)
+    c11, c12, c21, c22 = _C(q, dq, p)
+    g1, g2 = _g(q, p)
+    tau[0] = m11 * ddq[0] + m12 * ddq[1] + (c11 + p[D1]) * dq[0] + c12 * dq[1] + g1
+    tau[1] = m12 * ddq[0] + m22 * ddq[1] + c21 * dq[0] + (c22 + p[D2]) * dq[1] + g2
+
+
 @kt.kernel(kt.Q_DQ_P_MAT, cache=True, error_model="numpy", _nrt=False)
 def _kinematic_regressor(q, dq, p, Yk):
     # Eq. 19: Y_k(q, dq) [L1, L2] = J(q) dq

@@ -309,6 +309,21 @@ def chain_bias(q, dq, p, h):
         _dry(p, n, th, dq, h)
 
 
+@kt.kernel(kt.Q_DQ_U_P_VEC, **_KERNEL)
+def chain_inverse_dynamics(q, dq, ddq, p, tau):
+    """tau = M(q) ddq + C(q, dq) dq + D dq + g(q) (+ the rotor inertia Ia ddq and the
+    dry friction): one Newton-Euler pass with the joint accelerations ddq."""
+    n = q.shape[0]
+    _fk(q, p)
+    _motion(p, n, dq, dq, ddq, True, QUADRATIC)
+    th = _theta(p, n)
+    _forces(p, n, th, True, dq, tau, QUADRATIC)
+    if p[_friction_settings(n) + F_ON] != 0.0:
+        _dry(p, n, th, dq, tau)
+        for j in range(n):
+            tau[j] += th[12 * n + j] * ddq[j]  # the rotor inertia, M's diagonal
+
+
 @kt.kernel(kt.Q_P_VEC, **_KERNEL)
 def chain_gravity(q, p, g):
     n = q.shape[0]
