@@ -11,7 +11,8 @@ the same definitions as benchmarks/drake_peer.py, which runs Drake's side):
 - ``sl``: Slotine-Li tracking (manipctl: the adaptive law, L = 1e-12; Drake: a Python
   LeafSystem, the same torque with its bias term).
 - ``pd1k``: PD plus gravity at 1 kHz. manipctl ``mode="zoh"``: Kd = 10 with the
-  torque held (RK4 sub-steps), Kd = 20 with ``plant_scheme="implicit"``; Drake's
+  torque held (RK4 or symplectic Euler sub-steps, the latter Drake's own step), Kd = 20
+  with ``plant_scheme="implicit"`` or ``"semi-implicit"``; Drake's
   discrete plant (1 ms): Kd = 10 explicit (a PidController sampled by the plant's
   step), Kd = 20 as the actuators' implicit PD gains. The error is against each
   tool's continuous loop with the same gains.
@@ -128,7 +129,7 @@ def manipctl_curves(repeat: int) -> dict:
         ctl = mc.PDGravity(panda, Kp=100.0, Kv=kd)
         ref = mc.Reference.setpoint(Q0 + 0.2)
         cont = mc.simulate(panda, ctl, ref, rtol=1e-12, atol=1e-12, **kw)
-        for scheme in ("rk4", "semi-implicit", "implicit") if kd == 10.0 else ("semi-implicit", "implicit"):
+        for scheme in ("rk4", "euler", "semi-implicit", "implicit") if kd == 10.0 else ("semi-implicit", "implicit"):
 
             def held(sub, ctl=ctl, ref=ref, scheme=scheme):
                 return mc.simulate(panda, ctl, ref, mode="zoh", plant_scheme=scheme, substeps=sub, **kw)

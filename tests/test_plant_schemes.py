@@ -34,6 +34,23 @@ def test_the_adaptive_scheme_is_the_held_torque_integrated_exactly():
     assert 0 < np.abs(_zoh("rk4").q - fine.q).max()
 
 
+def test_the_euler_scheme_is_symplectic_euler_with_the_torque_held():
+    # one period by hand: dq <- dq + h ddq(q, dq, u_k), then q <- q + h dq (the new dq)
+    r = _zoh("euler", t_final=0.01, dt_out=0.001)
+    q, dq = np.zeros(2), np.zeros(2)
+    for k in range(10):
+        u = r.u[k]  # the law at sample k (the output pass evaluates it at the same state)
+        dq = dq + 1e-3 * ARM.forward_dynamics(q, dq, u)
+        q = q + 1e-3 * dq
+        assert np.abs(r.q[k + 1] - q).max() < 1e-13 and np.abs(r.dq[k + 1] - dq).max() < 1e-12
+    # first order in its sub-steps: against the torque held exactly, each halving of
+    # the sub-step halves the error
+    exact = _zoh("adaptive", rtol=1e-11, atol=1e-11)
+    err = [np.abs(_zoh("euler", substeps=s).q - exact.q).max() for s in (4, 8, 16)]
+    assert 1.8 < err[0] / err[1] < 2.2 and 1.8 < err[1] / err[2] < 2.2, err
+    assert _zoh("euler").info["plant_scheme"] == "euler"
+
+
 def test_the_implicit_scheme_is_second_order_in_its_substeps():
     # ROS2 is a W-method of order 2: halving the sub-step quarters the error against
     # a fine solution of the same linearized loop
@@ -131,7 +148,7 @@ def test_a_continuous_loop_that_is_itself_unstable_stays_diverged():
 @pytest.mark.parametrize(
     ("kw", "field"),
     [
-        ({"mode": "zoh", "plant_scheme": "euler"}, "plant_scheme"),
+        ({"mode": "zoh", "plant_scheme": "backward-euler"}, "plant_scheme"),
         ({"mode": "adaptive", "plant_scheme": "implicit"}, "plant_scheme"),
         ({"mode": "rk4", "plant_scheme": "adaptive"}, "plant_scheme"),
         ({"mode": "zoh", "plant_scheme": "implicit", "substeps": 0}, "substeps"),

@@ -666,14 +666,20 @@ def integrate_zoh_sensor(L, W, y0, t_out, h, substeps, every, bound, T_out, Y_ou
 #: sub-steps with u held (``integrate_zoh``); error-controlled Dormand-Prince steps
 #: with u held; the law linearized at the sample and the plant by a linearly implicit
 #: (Rosenbrock-W) scheme, the law's stiffness and damping and the joint damping
-#: treated implicitly
-PLANT_SCHEMES = ("rk4", "adaptive", "implicit", "semi-implicit")
+#: treated implicitly; the same with one linearly implicit Euler step; symplectic Euler
+PLANT_SCHEMES = ("rk4", "adaptive", "implicit", "semi-implicit", "euler")
 SCHEME_ADAPTIVE = 1
 SCHEME_IMPLICIT = 2
 #: the same linearization, one linearly implicit Euler step (I - h W) k = h f per
 #: sub-step: first order and L-stable, one plant evaluation a step (Drake's discrete
 #: plant with implicit PD gains is this kind of step)
 SCHEME_SEMI_IMPLICIT = 3
+#: u held, symplectic (semi-implicit) Euler sub-steps: dq <- dq + h ddq(q, dq, u), then
+#: q <- q + h dq with the new dq. First order, one forward-dynamics evaluation a
+#: sub-step, every force explicit: the step of Drake's discrete plant with an explicit
+#: PD (and of MuJoCo's Euler, less its implicit joint damping). Stable while h times
+#: each damping over its inertia (Kd h / M) stays below about 2
+SCHEME_EULER = 4
 #: the plant's kernels the implicit scheme adds to the loop's (its W matrix)
 IMPLICIT_SLOTS = kt.slots("inertia", "damping")
 #: ROS2's gamma (Verwer, Spee, Blom & Hundsdorfer 1999): L-stable, and of order 2
@@ -915,7 +921,8 @@ def integrate_zoh_scheme(L, W, y0, t_out, h, substeps, every, bound, T_out, Y_ou
     """A digital controller at period h (one :func:`controller_period` per sample, z
     by forward Euler, as ``integrate_zoh``) with the plant between samples by
     ``scheme``: ``SCHEME_ADAPTIVE``, u held and Dormand-Prince steps with error
-    control (rtol, atol) inside the period; ``SCHEME_IMPLICIT``, the law linearized
+    control (rtol, atol) inside the period; ``SCHEME_EULER``, u held and ``substeps``
+    symplectic Euler steps; ``SCHEME_IMPLICIT``, the law linearized
     at the sample (u = u_k + Gq (q - q_k) + Gd (dq - dq_k): its stiffness and damping
     act on the state within the period, as Drake's implicit PD gains and MuJoCo's
     implicit actuators do) and the plant by ``substeps`` ROS2 steps, its W matrix
@@ -968,6 +975,17 @@ def integrate_zoh_scheme(L, W, y0, t_out, h, substeps, every, bound, T_out, Y_ou
                     _ros2_step(y, hs, L, W, Sm, Sn, Sv)
                 else:
                     _euler_w_step(y, hs, L, W, Sm, Sn, Sv)
+            done_steps += substeps
+        elif scheme == SCHEME_EULER:
+            hs = h / substeps
+            for _ in range(substeps):
+                for i in range(n):
+                    W.q[i] = y[i]
+                    W.dq[i] = y[n + i]
+                _forward_dynamics(L, W)  # at u_k, held
+                for i in range(n):
+                    y[n + i] = W.dq[i] + hs * W.ddq[i]
+                    y[i] = W.q[i] + hs * y[n + i]
             done_steps += substeps
         else:
             counts[0] = 0.0

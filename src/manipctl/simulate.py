@@ -216,7 +216,7 @@ def simulate(
         modes it must be a whole number of controller periods.
     substeps : the plant's steps per sample in ``zoh`` mode (RK4 or ROS2 steps; the
         adaptive scheme's first step is the period over ``substeps``).
-    plant_scheme : "rk4" | "adaptive" | "implicit" | "semi-implicit"
+    plant_scheme : "rk4" | "adaptive" | "implicit" | "semi-implicit" | "euler"
         How ``zoh`` integrates the plant between two samples. ``rk4``: ``substeps``
         RK4 steps with u held (the default; a digital controller as it is).
         ``adaptive``: u held, Dormand-Prince 5(4) steps with error control (``rtol``,
@@ -229,7 +229,10 @@ def simulate(
         rate the linearization holds over. ``semi-implicit``: the same with
         one linearly implicit Euler step per sub-step (first order, the cheapest: one
         plant evaluation). The law is linearized every ``LINEARIZE_EVERY`` periods.
-        See :mod:`manipctl.integrators`.
+        ``euler``: u held, ``substeps`` symplectic Euler steps (dq first, then q with
+        the new dq: the step of Drake's discrete plant with an explicit PD), first
+        order, one forward-dynamics evaluation a step, stable while each joint's
+        Kd h / M stays below about 2. See :mod:`manipctl.integrators`.
     h_max : s, largest adaptive step (default: unlimited; dense output fills the grid).
     max_steps : adaptive steps (accepted + rejected) before giving up.
     bound : the run is ``diverged`` once any ``|y_i|`` exceeds it.
@@ -341,7 +344,7 @@ def _run_fixed(progress, T, Y, t_final, integrator, args, info, plant, q0, dq0, 
         info["sensor"] = sensor.as_dict()
     elif integrator is ig.integrate_zoh_scheme:
         code = {"adaptive": ig.SCHEME_ADAPTIVE, "implicit": ig.SCHEME_IMPLICIT,
-                "semi-implicit": ig.SCHEME_SEMI_IMPLICIT}[plant_scheme]  # fmt: skip
+                "semi-implicit": ig.SCHEME_SEMI_IMPLICIT, "euler": ig.SCHEME_EULER}[plant_scheme]  # fmt: skip
         status, count, n_steps, n_rej = _watched(progress, T, t_final, integrator, *fixed,
                                                  code, float(rtol), float(atol),
                                                  *ig.scheme_scratch(plant.n, Y.shape[1]))  # fmt: skip

@@ -44,7 +44,8 @@ def add(sub) -> None:
         help="the plant between a digital controller's samples (--mode zoh): rk4 (u held, "
         "RK4 sub-steps), adaptive (u held, error-controlled steps), implicit (the law's "
         "stiffness and damping act within the period: stable wherever the continuous loop "
-        "is); default: the scenario's, else rk4",
+        "is), semi-implicit (the same, one linearly implicit Euler step), euler (u held, "
+        "symplectic Euler: the cheapest, first order); default: the scenario's, else rk4",
     )
     r.add_argument(
         "--plant",
