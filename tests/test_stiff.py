@@ -64,6 +64,30 @@ def test_auto_switches_where_the_explicit_steps_are_stability_limited(panda):
     assert b.info["switches_to_stiff"] == 0 and np.abs(a.q - b.q).max() < 1e-12
 
 
+def test_an_adaptive_law_with_many_parameters_keeps_them_out_of_the_jacobian(panda, monkeypatch):
+    # Slotine-Li on the Panda: 77 parameters against 14 states, so J has only the
+    # q and dq columns (15 loop evaluations, a 14-square factorization instead of
+    # 92 and 91): a W-method, of the same order with that J; the same steps and
+    # error as with the whole J
+    import manipctl.integrators as ig
+
+    assert ig.jacobian_columns(7, 91) == 14 and ig.jacobian_columns(7, 14) == 14
+    assert ig.jacobian_columns(2, 11) == 4 and ig.jacobian_columns(2, 6) == 6
+    ctl = mc.SlotineLi(panda, Ks=100 * np.diag(panda.inertia(Q_READY)), lam=5, L=1e-12,
+                       theta_hat0=panda.dynamic_params)  # fmt: skip
+    ref = mc.Reference(Q_READY, terms=[(0.3 * np.ones(7), np.linspace(0.8, 1.6, 7), np.zeros(7))])
+    kw = dict(q0=Q_READY, t_final=1.0, dt_out=0.01, rtol=1e-6, atol=1e-6, mode="stiff")
+    tight = mc.simulate(panda, ctl, ref, **{**kw, "mode": "adaptive", "rtol": 1e-12, "atol": 1e-12})
+    part = mc.simulate(panda, ctl, ref, **kw)
+    monkeypatch.setattr(ig, "jacobian_columns", lambda n, ny: ny)
+    whole = mc.simulate(panda, ctl, ref, **kw)
+    assert part.info["jacobian_columns"] == 14 and whole.info["jacobian_columns"] == 91
+    assert part.status == whole.status == "ok"
+    e_part, e_whole = (np.abs(r.q - tight.q).max() for r in (part, whole))
+    assert e_part < 1e-5 and e_part < 2 * e_whole
+    assert abs(part.info["n_steps"] - whole.info["n_steps"]) <= 0.1 * whole.info["n_steps"]
+
+
 def _continuous():
     scs = [load_scenario(n) for n in builtin_names()]
     return [s.name for s in scs if s.sim.get("mode", "adaptive") == "adaptive" and s.disturbance is None]

@@ -33,7 +33,8 @@ Schemes
 ``integrate_stiff``
     The Rosenbrock-W method ROS34PW2 (order 3, L-stable, linearly implicit) with
     error control and a forward-difference Jacobian of the compiled right-hand
-    side (``mode="stiff"``); with ``auto`` (``mode="auto"``), Dormand-Prince 5(4)
+    side (only its q and dq columns where the law's state z is the larger part:
+    :func:`jacobian_columns`) (``mode="stiff"``); with ``auto`` (``mode="auto"``), Dormand-Prince 5(4)
     that switches to it where Hairer's stiffness test finds its steps limited by
     stability, and back, as LSODA does. The adaptive laws' parameters are in y, in
     the same integration.
@@ -1051,14 +1052,32 @@ JAC_EVERY = 8
 #: error for both (measured on adaptive-tracking and the Panda PD, benchmarks/work_precision.py)
 ROSW_TOL = 0.2
 #: the counters the stiff entry leaves in its scratch (row STIFF_COUNTS of Sv):
-#: [Rosenbrock steps, Jacobians, switches to the stiff method, switches back]
+#: [Rosenbrock steps, Jacobians, switches to the stiff method, switches back]; entry
+#: STIFF_NJ of that row says how many leading columns of J it computes (below)
 STIFF_COUNTS = 11
+STIFF_NJ = 4
 
 
-def stiff_scratch(ny: int) -> tuple[np.ndarray, np.ndarray]:
+def stiff_scratch(ny: int, nj: int | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The scratch of :func:`integrate_stiff`: J and the factored I - h g J (2, ny,
-    ny), and 12 rows of ny (the layout of :func:`_stiff_rows`)."""
-    return np.zeros((2, ny, ny)), np.zeros((12, max(ny, 4)))
+    ny), and 12 rows of ny (the layout of :func:`_stiff_rows`). ``nj``: the leading
+    columns of J that the solver computes (default all): ``2 n`` keeps only the
+    derivatives by the state (q, dq) and treats the law's own state z explicitly
+    (see :func:`jacobian_columns`)."""
+    Sv = np.zeros((12, max(ny, STIFF_NJ + 1)))
+    Sv[STIFF_COUNTS, STIFF_NJ] = ny if nj is None else nj
+    return np.zeros((2, ny, ny)), Sv
+
+
+def jacobian_columns(n: int, ny: int) -> int:
+    """The leading columns of J the stiff solver computes for a loop of n joints and
+    ny states: all of them, or only q and dq's (2 n) where the law's state z is
+    larger than them (an adaptive law's parameters: Slotine-Li on the Panda has 77
+    against 14). ROS34PW2 is a W-method, of order 3 with any matrix in place of J,
+    so leaving out dF/dz costs no order; it makes the z-coupling explicit, which a
+    slow adaptation does not notice, and the Jacobian takes 2 n + 1 loop evaluations
+    instead of ny + 1 and its factorization a (2 n)-square block."""
+    return 2 * n if ny - 2 * n > 2 * n else ny
 
 
 @kt.jit(cache=True, inline="always")
@@ -1069,13 +1088,16 @@ def _stiff_rows(Sm, Sv):
 
 
 @kt.jit(cache=True, inline="always")
-def _jacobian_fd(t, y, f0, L, W, J, ft, yt, fn):
-    """J <- d f / d y at (t, y) by forward differences (ny evaluations of the closed
-    loop, f0 = f(t, y) given), ft <- d f / d t (one more)."""
+def _jacobian_fd(t, y, f0, L, W, J, ft, yt, fn, nj):
+    """J <- d f / d y at (t, y) by forward differences in its first nj columns (nj
+    evaluations of the closed loop, f0 = f(t, y) given; the others zero), ft <- d f /
+    d t (one more)."""
     ny = y.shape[0]
     for i in range(ny):
         yt[i] = y[i]
-    for j in range(ny):
+        for j in range(nj, ny):
+            J[i, j] = 0.0
+    for j in range(nj):
         e = FD_STEP * max(abs(y[j]), 1e-3)
         yt[j] = y[j] + e
         _closed_loop(t, yt, L, W, fn)
@@ -1116,18 +1138,20 @@ def _spectral_radius(J, v, w):
 
 
 @kt.jit(cache=True, inline="always")
-def _rosw_step(t, y, h, L, W, Sm, Sv, y_new):
+def _rosw_step(t, y, h, L, W, Sm, Sv, y_new, nj):
     """One ROS34PW2 step from (t, y) with the kept J and df/dt (f0 = f(t, y)):
     y_new and the scaled error's ingredients; returns False when I - h g J is
-    singular. The error vector is left in acc."""
+    singular. The error vector is left in acc. J's columns from nj on are zero, so
+    I - h g J is block lower triangular: its leading (nj, nj) block is factored, and
+    the rest of each stage follows from that block's solution."""
     ny = y.shape[0]
     J, A, k, f0, ft, yt, acc, fn, piv, v, counts = _stiff_rows(Sm, Sv)
     gh = ROSW_GAMMA * h
-    for i in range(ny):
-        for j in range(ny):
+    for i in range(nj):
+        for j in range(nj):
             A[i, j] = -gh * J[i, j]
         A[i, i] += 1.0
-    if not _lu_factor(A, piv, ny):
+    if not _lu_factor(A, piv, nj):
         return False
     for s in range(4):
         if s == 0:
@@ -1147,10 +1171,15 @@ def _rosw_step(t, y, h, L, W, Sm, Sv, y_new):
             yt[i] = acc_i
         for i in range(ny):
             jv = 0.0
-            for j in range(ny):
+            for j in range(nj):
                 jv += J[i, j] * yt[j]
             k[s, i] = h * fn[i] + h * jv + ROSW_GSUM[s] * h * h * ft[i]
-        _lu_apply(A, piv, k[s], ny)
+        _lu_apply(A, piv, k[s], nj)
+        for i in range(nj, ny):  # the rows below the block: k_z = r_z + h g J_zx k_x
+            jk = 0.0
+            for j in range(nj):
+                jk += J[i, j] * k[s, j]
+            k[s, i] += gh * jk
     for i in range(ny):
         yn = y[i]
         er = 0.0
@@ -1195,6 +1224,7 @@ def integrate_stiff(L, W, y0, t_out, rtol, atol, h_max, max_steps, bound, T_out,
     N = t_out.shape[0]
     J, A, k, f0, ft, yt, acc, fn, piv, v, counts = _stiff_rows(Sm, Sv)
     K, y, y_new = W.K, W.y, W.y_stage
+    nj = min(int(counts[STIFF_NJ]), ny) if counts[STIFF_NJ] >= 1.0 else ny
     for i in range(4):
         counts[i] = 0.0
     _copy(y0, y)
@@ -1235,11 +1265,11 @@ def integrate_stiff(L, W, y0, t_out, rtol, atol, h_max, max_steps, bound, T_out,
             break
         if stiff:
             if need_j:
-                _jacobian_fd(t, y, f0, L, W, J, ft, yt, fn)
+                _jacobian_fd(t, y, f0, L, W, J, ft, yt, fn, nj)
                 counts[1] += 1.0
                 need_j = False
                 jac_age = 0
-            if not _rosw_step(t, y, h, L, W, Sm, Sv, y_new):
+            if not _rosw_step(t, y, h, L, W, Sm, Sv, y_new, nj):
                 n_rej += 1
                 h *= 0.25
                 need_j = jac_age > 0

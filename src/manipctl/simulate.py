@@ -310,12 +310,13 @@ def _run_adaptive(progress, T, Y, t_final, integrator, args, info, rtol, atol, h
     if mode == "adaptive":
         status, count, n_steps, n_rej = _watched(progress, T, t_final, integrator, *common)
     else:
-        Sm, Sv = ig.stiff_scratch(Y.shape[1])
+        nj = ig.jacobian_columns(int(args[0].n), Y.shape[1])
+        Sm, Sv = ig.stiff_scratch(Y.shape[1], nj)
         status, count, n_steps, n_rej = _watched(progress, T, t_final, integrator, *common,
                                                  mode == "auto", Sm, Sv)  # fmt: skip
         c = Sv[ig.STIFF_COUNTS, :4].astype(int)
         info.update(stiff_steps=int(c[0]), jacobians=int(c[1]), switches_to_stiff=int(c[2]),
-                    switches_to_explicit=int(c[3]))  # fmt: skip
+                    switches_to_explicit=int(c[3]), jacobian_columns=nj)  # fmt: skip
     info.update(rtol=rtol, atol=atol, h_max=hm, n_steps=n_steps, n_rejected=n_rej)
     return status, count, None
 
