@@ -26,10 +26,13 @@ is measured on its own system; SciPy's right-hand side is the same equations as
 manipctl's two-link arm in NumPy (benchmarks/run.py checks that they agree), so its
 reference is manipctl's. At each point of a peer, the ratio is the peer's time over
 the fastest manipctl run at least as accurate (error no larger); the tables give
-the smallest such ratio per method.
+the smallest such ratio per method. Each point is the best of ``REPEAT`` runs on
+both sides.
 
-Drake runs in its own virtual environment, ``make bench-peers`` (build/drake-venv);
-without it the Drake columns are left out, and the report says so. Writes
+Drake runs in its own virtual environment, ``make bench-peers`` (build/drake-venv),
+one process per task right after manipctl's runs of that task (this VM's speed
+drifts over minutes: so the two sides of a ratio are timed close together); without
+it the Drake columns are left out, and the report says so. Writes
 results/bench/work_precision.png and results/bench/work_precision.md.
 """
 
@@ -109,13 +112,20 @@ def _sweep(run, q_ref, settings, repeat) -> list:
     return pts
 
 
-def manipctl_curves(repeat: int) -> dict:
-    """task -> {method: [(error, time, setting), ...]} for manipctl."""
+#: the Panda tasks, in the order they are measured
+PANDA_TASKS = ("pd", "ct", "sl", "pd1k")
+
+
+def manipctl_curves(repeat: int, only=PANDA_TASKS) -> dict:
+    """task -> {method: [(error, time, setting), ...]} for manipctl, for the tasks
+    in ``only``."""
     panda, tasks = panda_tasks()
     curves = {}
     kw = dict(q0=Q0, t_final=T_FINAL, dt_out=DT)
     tols = [(f"rtol {tol:g}", tol) for tol in OUR_TOLS]
     for name, (ctl, ref) in tasks.items():
+        if name not in only:
+            continue
         tight = mc.simulate(panda, ctl, ref, rtol=1e-12, atol=1e-12, **kw)
 
         def run(tol, ctl=ctl, ref=ref, mode="adaptive"):
@@ -124,6 +134,8 @@ def manipctl_curves(repeat: int) -> dict:
         curves[name] = {label: _sweep(lambda tol, m=mode, run=run: run(tol, mode=m), tight.q, tols, repeat)
                         for label, mode in MODES}  # fmt: skip
     # 1 kHz: each plant scheme, Kd = 10 (the torque held is stable) and Kd = 20 (it is not)
+    if "pd1k" not in only:
+        return curves
     curves["pd1k"] = {}
     for kd in (10.0, 20.0):
         ctl = mc.PDGravity(panda, Kp=100.0, Kv=kd)
@@ -154,44 +166,52 @@ def scipy_adaptive_tracking(repeat: int) -> dict:
     for method in SCIPY_METHODS:
         pts = []
         for tol in TOLS[:-1]:
-            t, sol = _best(baseline(sc, method, tol, tol), 1)
+            t, sol = _best(baseline(sc, method, tol, tol), repeat)
             q = sol.y[:2].T
             pts.append((_err(q, tight.q) if q.shape == tight.q.shape else np.inf, t, f"rtol {tol:g}"))
         out[f"SciPy {method}"] = pts
     return out
 
 
-def drake_curves(quick: bool) -> dict | None:
-    """{task: {method: [(error, time)]}} from drake_peer.py in build/drake-venv, or
-    None without it."""
+def drake_runs(task: str, quick: bool) -> list:
+    """The runs drake_peer.py makes for one task (its reference runs first)."""
+    accs = DRAKE_ACC[1:5] if quick else DRAKE_ACC
+    repeat = 1 if quick else REPEAT  # the best of as many runs as manipctl's points
+    if task == "pd1k":  # each gain's continuous loop, then the discrete plant
+        runs = [{"task": "pd", "method": REF_METHOD["pd"], "accuracy": 1e-10, "kd": kd, "ref": "pd1k"}
+                for kd in (10.0, 20.0)]  # fmt: skip
+        return runs + [{"task": "pd1k", "method": "discrete", "kd": 10.0, "repeat": repeat},
+                       {"task": "pd1k", "method": "discrete_implicit_pd", "kd": 20.0, "repeat": repeat}]  # fmt: skip
+    runs = [{"task": task, "method": REF_METHOD[task], "accuracy": 1e-10, "ref": True}]
+    for m in DRAKE_METHODS:
+        for a in accs:
+            if m == "implicit_euler" and a < 1e-5:  # first order: minutes per run below
+                continue
+            runs.append({"task": task, "method": m, "accuracy": a, "repeat": repeat})
+    return runs
+
+
+def drake_measure(task: str, quick: bool) -> str | None:
+    """drake_peer.py's output lines for one task (its own process, right after
+    manipctl's runs of the task, so the two sides are timed minutes apart at most),
+    or None without build/drake-venv or when it failed."""
     if not DRAKE_PY.is_file():
         return None
-    accs = DRAKE_ACC[1:5] if quick else DRAKE_ACC
-    runs = []
-    for task in ("pd", "ct", "sl"):
-        runs.append({"task": task, "method": REF_METHOD[task], "accuracy": 1e-10, "ref": True})
-        for m in DRAKE_METHODS:
-            for a in accs:
-                if m == "implicit_euler" and a < 1e-5:  # first order: minutes per run below
-                    continue
-                runs.append({"task": task, "method": m, "accuracy": a})
-    for kd in (10.0, 20.0):
-        runs.append({"task": "pd", "method": REF_METHOD["pd"], "accuracy": 1e-10, "kd": kd, "ref": "pd1k"})
-    runs.append({"task": "pd1k", "method": "discrete", "kd": 10.0, "repeat": 2})
-    runs.append({"task": "pd1k", "method": "discrete_implicit_pd", "kd": 20.0, "repeat": 2})
-    raw = OUT / "drake_raw.jsonl"
-    if "--reuse-drake" in sys.argv and raw.is_file():
-        text = raw.read_text()
-    else:
-        env = {**os.environ, "PYTHONWARNINGS": "ignore"}
-        peer = str(Path(__file__).parent / "drake_peer.py")
-        proc = subprocess.run([str(DRAKE_PY), peer], input=json.dumps(runs), capture_output=True, text=True,
-                              env=env, timeout=3000)  # fmt: skip
-        if proc.returncode != 0:
-            print(f"drake_peer.py failed ({proc.returncode}): {proc.stderr.strip().splitlines()[-1:]}")
-            return None
-        text = proc.stdout
-        raw.write_text(text)  # the runs as they came, for --reuse-drake
+    env = {**os.environ, "PYTHONWARNINGS": "ignore"}
+    peer = str(Path(__file__).parent / "drake_peer.py")
+    proc = subprocess.run([str(DRAKE_PY), peer], input=json.dumps(drake_runs(task, quick)), capture_output=True,
+                          text=True, env=env, timeout=3000)  # fmt: skip
+    if proc.returncode != 0:
+        print(f"drake_peer.py failed on {task} ({proc.returncode}): {proc.stderr.strip().splitlines()[-1:]}")
+        return None
+    return proc.stdout
+
+
+def drake_curves(text: str | None) -> dict | None:
+    """{task: {method: [(error, time)]}} from drake_peer.py's output lines (every
+    task's), or None without them."""
+    if not text:
+        return None
     res = [json.loads(line) for line in text.splitlines() if line.startswith("{")]
     refs = {}
     for r in res:
@@ -308,22 +328,39 @@ def plot(curves: dict, drake: dict | None, path: Path) -> None:
     plt.close(fig)
 
 
+#: every point is the best wall time of this many runs, on both sides (this VM's
+#: timings drift by up to 2x between minutes; the best of a few is the stable part)
+REPEAT = 3
+
+
 def main(argv=None) -> int:
     quick = "--quick" in (argv if argv is not None else sys.argv[1:])
-    repeat = 1 if quick else 3
+    repeat = 1 if quick else REPEAT
     OUT.mkdir(parents=True, exist_ok=True)
     cache = OUT / "manipctl_raw.json"
-    if "--reuse" in sys.argv and cache.is_file():  # re-report the last measurements
+    raw = OUT / "drake_raw.jsonl"
+    reuse, reuse_drake = "--reuse" in sys.argv and cache.is_file(), "--reuse-drake" in sys.argv and raw.is_file()
+    if reuse:  # re-report the last measurements
         curves = {k: {m: [tuple(p) for p in v] for m, v in d.items()} for k, d in json.loads(cache.read_text()).items()}
     else:
-        print("work-precision: manipctl ...", flush=True)
-        curves = manipctl_curves(repeat)
+        curves = {}
+    peer_text = raw.read_text() if reuse_drake else ""
+    if not DRAKE_PY.is_file() and not reuse_drake:
+        print("work-precision: no Drake venv (make bench-peers)", flush=True)
+    for task in PANDA_TASKS:  # each task's manipctl runs, then Drake's of it
+        if not reuse:
+            print(f"work-precision: manipctl {task} ...", flush=True)
+            curves.update(manipctl_curves(repeat, only=(task,)))
+        if not reuse_drake and DRAKE_PY.is_file():
+            print(f"work-precision: Drake {task} ...", flush=True)
+            peer_text += drake_measure(task, quick) or ""
+    if not reuse:
         print("work-precision: SciPy on adaptive-tracking ...", flush=True)
         curves["adaptive-tracking"] = scipy_adaptive_tracking(repeat)
         cache.write_text(json.dumps(curves, default=float))
-    print("work-precision: Drake ..." if DRAKE_PY.is_file() else "work-precision: no Drake venv "
-          "(make bench-peers)", flush=True)  # fmt: skip
-    drake = drake_curves(quick)
+    if not reuse_drake and peer_text:
+        raw.write_text(peer_text)  # the runs as they came, for --reuse-drake
+    drake = drake_curves(peer_text)
     text = report(curves, drake, quick)
     (OUT / "work_precision.md").write_text(text)
     plot(curves, drake, OUT / "work_precision.png")

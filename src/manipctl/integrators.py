@@ -1111,17 +1111,18 @@ def _jacobian_fd(t, y, f0, L, W, J, ft, yt, fn, nj):
 
 
 @kt.jit(cache=True, inline="always")
-def _spectral_radius(J, v, w):
-    """|lambda_max| of J, roughly: six power iterations from ones (v, w scratch)."""
-    ny = J.shape[0]
-    for i in range(ny):
+def _spectral_radius(J, v, w, nj):
+    """|lambda_max| of J, roughly: six power iterations from ones (v, w scratch) on
+    its leading (nj, nj) block, which has J's eigenvalues but zeros when J's columns
+    from nj on are zero (J block lower triangular)."""
+    for i in range(nj):
         v[i] = 1.0
     rho = 0.0
     for _ in range(6):
         nv = 0.0
-        for i in range(ny):
+        for i in range(nj):
             acc = 0.0
-            for j in range(ny):
+            for j in range(nj):
                 acc += J[i, j] * v[j]
             w[i] = acc
             nv += acc * acc
@@ -1129,10 +1130,10 @@ def _spectral_radius(J, v, w):
         if not (nv > 0.0):
             return 0.0
         nold = 0.0
-        for i in range(ny):
+        for i in range(nj):
             nold += v[i] * v[i]
         rho = nv / math.sqrt(nold)
-        for i in range(ny):
+        for i in range(nj):
             v[i] = w[i] / nv
     return rho
 
@@ -1307,7 +1308,7 @@ def integrate_stiff(L, W, y0, t_out, rtol, atol, h_max, max_steps, bound, T_out,
                 if jac_age >= JAC_EVERY:
                     need_j = True
                 if auto:  # back to Dormand-Prince once its steps would be stable
-                    if h * _spectral_radius(J, v, yt) < NONSTIFF_HRHO:
+                    if h * _spectral_radius(J, v, yt, nj) < NONSTIFF_HRHO:
                         n_calm += 1
                         if n_calm >= NONSTIFF_STEPS:
                             stiff = False
