@@ -40,14 +40,18 @@ lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks examples
 
 # the kernels compiled first, once, on both cores (the two test workers would each
-# compile what they meet first); warm, that is a few seconds of loading
+# compile what they meet first); warm, that is a few seconds of loading. The 1 kHz
+# loops against franka-sim (marker realtime) run alone afterwards, as a lab runs a
+# real-time loop on a machine that does nothing else
 test: lint
 	$(BIN)/manipctl warmup --all
-	$(BIN)/python -m pytest -q -n 2 --dist loadfile
+	$(BIN)/python -m pytest -q -n 2 --dist loadfile -m "not realtime"
+	$(BIN)/python -m pytest -q -m realtime
 
 test-fast: lint
 	$(BIN)/manipctl warmup --all
-	$(BIN)/python -m pytest -q -n 2 --dist loadfile -m "not slow"
+	$(BIN)/python -m pytest -q -n 2 --dist loadfile -m "not slow and not realtime"
+	$(BIN)/python -m pytest -q -m "realtime and not slow"
 
 warmup: $(STAMP)
 	$(BIN)/manipctl warmup --all

@@ -52,6 +52,7 @@ def _rms_last(res, seconds):
     return float(np.sqrt(np.mean(np.sum(res.error[sel] ** 2, axis=1))))
 
 
+@pytest.mark.realtime
 def test_hw_run_on_franka_sim_completes_and_tracks_like_the_simulation(franka_sim, tmp_path, capsys):
     out = tmp_path / "out"
     for name in ("fr3-pd-gravity", "fr3-slotine-li"):
@@ -100,6 +101,7 @@ def test_hw_run_on_franka_sim_completes_and_tracks_like_the_simulation(franka_si
     capsys.readouterr()
 
 
+@pytest.mark.realtime
 def test_a_stalled_loop_ends_in_the_reflex_and_keeps_every_cycle(franka_sim, fr3):
     ctl = mc.PDGravity(fr3, Kp=[600, 600, 600, 600, 250, 150, 50], Kv=[50, 50, 50, 50, 30, 25, 15])
     ref = Reference.setpoint(Q_SIM + 0.05)
