@@ -65,6 +65,9 @@ SCIPY_METHODS = ("RK45", "LSODA", "BDF", "Radau")
 #: Drake's reference runs (accuracy 1e-10): RK5 on the PD task stops with NaN torques
 #: (its first steps blow up), so that one is RK3
 REF_METHOD = {"pd": "runge_kutta3", "ct": "runge_kutta5", "sl": "runge_kutta5"}
+#: every point is the best wall time of this many runs, on all sides (this VM's
+#: timings drift by up to 1.5x between minutes; the best of a few is the stable part)
+REPEAT = 3
 
 
 def _best(fn, repeat):
@@ -116,10 +119,10 @@ def _sweep(run, q_ref, settings, repeat) -> list:
 PANDA_TASKS = ("pd", "ct", "sl", "pd1k")
 
 
-def manipctl_curves(repeat: int, only=PANDA_TASKS) -> dict:
+def manipctl_curves(repeat: int, only=PANDA_TASKS, built=None) -> dict:
     """task -> {method: [(error, time, setting), ...]} for manipctl, for the tasks
-    in ``only``."""
-    panda, tasks = panda_tasks()
+    in ``only``; ``built``: what :func:`panda_tasks` returns (default: built here)."""
+    panda, tasks = built or panda_tasks()
     curves = {}
     kw = dict(q0=Q0, t_final=T_FINAL, dt_out=DT)
     tols = [(f"rtol {tol:g}", tol) for tol in OUR_TOLS]
@@ -328,11 +331,6 @@ def plot(curves: dict, drake: dict | None, path: Path) -> None:
     plt.close(fig)
 
 
-#: every point is the best wall time of this many runs, on both sides (this VM's
-#: timings drift by up to 2x between minutes; the best of a few is the stable part)
-REPEAT = 3
-
-
 def main(argv=None) -> int:
     quick = "--quick" in (argv if argv is not None else sys.argv[1:])
     repeat = 1 if quick else REPEAT
@@ -347,10 +345,11 @@ def main(argv=None) -> int:
     peer_text = raw.read_text() if reuse_drake else ""
     if not DRAKE_PY.is_file() and not reuse_drake:
         print("work-precision: no Drake venv (make bench-peers)", flush=True)
+    built = None if reuse else panda_tasks()  # the Panda and its laws, once
     for task in PANDA_TASKS:  # each task's manipctl runs, then Drake's of it
         if not reuse:
             print(f"work-precision: manipctl {task} ...", flush=True)
-            curves.update(manipctl_curves(repeat, only=(task,)))
+            curves.update(manipctl_curves(repeat, only=(task,), built=built))
         if not reuse_drake and DRAKE_PY.is_file():
             print(f"work-precision: Drake {task} ...", flush=True)
             peer_text += drake_measure(task, quick) or ""

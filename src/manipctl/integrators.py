@@ -669,18 +669,19 @@ def integrate_zoh_sensor(L, W, y0, t_out, h, substeps, every, bound, T_out, Y_ou
 #: (Rosenbrock-W) scheme, the law's stiffness and damping and the joint damping
 #: treated implicitly; the same with one linearly implicit Euler step; symplectic Euler
 PLANT_SCHEMES = ("rk4", "adaptive", "implicit", "semi-implicit", "euler")
-SCHEME_ADAPTIVE = 1
-SCHEME_IMPLICIT = 2
+#: each scheme's code for :func:`integrate_zoh_scheme` is its index in PLANT_SCHEMES
+SCHEME_ADAPTIVE = PLANT_SCHEMES.index("adaptive")
+SCHEME_IMPLICIT = PLANT_SCHEMES.index("implicit")
 #: the same linearization, one linearly implicit Euler step (I - h W) k = h f per
 #: sub-step: first order and L-stable, one plant evaluation a step (Drake's discrete
 #: plant with implicit PD gains is this kind of step)
-SCHEME_SEMI_IMPLICIT = 3
+SCHEME_SEMI_IMPLICIT = PLANT_SCHEMES.index("semi-implicit")
 #: u held, symplectic (semi-implicit) Euler sub-steps: dq <- dq + h ddq(q, dq, u), then
 #: q <- q + h dq with the new dq. First order, one forward-dynamics evaluation a
 #: sub-step, every force explicit: the step of Drake's discrete plant with an explicit
 #: PD (and of MuJoCo's Euler, less its implicit joint damping). Stable while h times
 #: each damping over its inertia (Kd h / M) stays below about 2
-SCHEME_EULER = 4
+SCHEME_EULER = PLANT_SCHEMES.index("euler")
 #: the plant's kernels the implicit scheme adds to the loop's (its W matrix)
 IMPLICIT_SLOTS = kt.slots("inertia", "damping")
 #: ROS2's gamma (Verwer, Spee, Blom & Hundsdorfer 1999): L-stable, and of order 2
@@ -1090,13 +1091,11 @@ def _stiff_rows(Sm, Sv):
 @kt.jit(cache=True, inline="always")
 def _jacobian_fd(t, y, f0, L, W, J, ft, yt, fn, nj):
     """J <- d f / d y at (t, y) by forward differences in its first nj columns (nj
-    evaluations of the closed loop, f0 = f(t, y) given; the others zero), ft <- d f /
-    d t (one more)."""
+    evaluations of the closed loop, f0 = f(t, y) given; the columns from nj on are
+    taken as zero and never read), ft <- d f / d t (one more)."""
     ny = y.shape[0]
     for i in range(ny):
         yt[i] = y[i]
-        for j in range(nj, ny):
-            J[i, j] = 0.0
     for j in range(nj):
         e = FD_STEP * max(abs(y[j]), 1e-3)
         yt[j] = y[j] + e
@@ -1114,7 +1113,7 @@ def _jacobian_fd(t, y, f0, L, W, J, ft, yt, fn, nj):
 def _spectral_radius(J, v, w, nj):
     """|lambda_max| of J, roughly: six power iterations from ones (v, w scratch) on
     its leading (nj, nj) block, which has J's eigenvalues but zeros when J's columns
-    from nj on are zero (J block lower triangular)."""
+    from nj on are taken as zero (J block lower triangular)."""
     for i in range(nj):
         v[i] = 1.0
     rho = 0.0
@@ -1142,8 +1141,8 @@ def _spectral_radius(J, v, w, nj):
 def _rosw_step(t, y, h, L, W, Sm, Sv, y_new, nj):
     """One ROS34PW2 step from (t, y) with the kept J and df/dt (f0 = f(t, y)):
     y_new and the scaled error's ingredients; returns False when I - h g J is
-    singular. The error vector is left in acc. J's columns from nj on are zero, so
-    I - h g J is block lower triangular: its leading (nj, nj) block is factored, and
+    singular. The error vector is left in acc. J's columns from nj on are taken as
+    zero (never read), so I - h g J is block lower triangular: its leading (nj, nj) block is factored, and
     the rest of each stage follows from that block's solution."""
     ny = y.shape[0]
     J, A, k, f0, ft, yt, acc, fn, piv, v, counts = _stiff_rows(Sm, Sv)

@@ -344,8 +344,7 @@ def _run_fixed(progress, T, Y, t_final, integrator, args, info, plant, q0, dq0, 
         )  # fmt: skip
         info["sensor"] = sensor.as_dict()
     elif integrator is ig.integrate_zoh_scheme:
-        code = {"adaptive": ig.SCHEME_ADAPTIVE, "implicit": ig.SCHEME_IMPLICIT,
-                "semi-implicit": ig.SCHEME_SEMI_IMPLICIT, "euler": ig.SCHEME_EULER}[plant_scheme]  # fmt: skip
+        code = ig.PLANT_SCHEMES.index(plant_scheme)  # the scheme's code (integrators.SCHEME_*)
         status, count, n_steps, n_rej = _watched(progress, T, t_final, integrator, *fixed,
                                                  code, float(rtol), float(atol),
                                                  *ig.scheme_scratch(plant.n, Y.shape[1]))  # fmt: skip

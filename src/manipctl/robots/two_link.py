@@ -175,23 +175,26 @@ def _forward_dynamics(q, dq, u, p, ddq):
     ddq[0] = (w1 - l21 * x2) / l11
 
 
-@kt.kernel(kt.Q_DQ_P_VEC, cache=True, error_model="numpy", _nrt=False)
-def _bias(q, dq, p, h):
+@kt.jit(cache=True, inline="always")
+def _h(q, dq, p):
     # C(q, dq) dq + D dq + g
     c11, c12, c21, c22 = _C(q, dq, p)
     g1, g2 = _g(q, p)
-    h[0] = (c11 + p[D1]) * dq[0] + c12 * dq[1] + g1
-    h[1] = c21 * dq[0] + (c22 + p[D2]) * dq[1] + g2
+    return (c11 + p[D1]) * dq[0] + c12 * dq[1] + g1, c21 * dq[0] + (c22 + p[D2]) * dq[1] + g2
+
+
+@kt.kernel(kt.Q_DQ_P_VEC, cache=True, error_model="numpy", _nrt=False)
+def _bias(q, dq, p, h):
+    h[0], h[1] = _h(q, dq, p)
 
 
 @kt.kernel(kt.Q_DQ_U_P_VEC, cache=True, error_model="numpy", _nrt=False)
 def _inverse_dynamics(q, dq, ddq, p, tau):
     # Eq. 3 for u: M ddq + (C + D) dq + g, from the closed forms
     m11, m12, m22 = _M(q, p)
-    c11, c12, c21, c22 = _C(q, dq, p)
-    g1, g2 = _g(q, p)
-    tau[0] = m11 * ddq[0] + m12 * ddq[1] + (c11 + p[D1]) * dq[0] + c12 * dq[1] + g1
-    tau[1] = m12 * ddq[0] + m22 * ddq[1] + c21 * dq[0] + (c22 + p[D2]) * dq[1] + g2
+    h1, h2 = _h(q, dq, p)
+    tau[0] = m11 * ddq[0] + m12 * ddq[1] + h1
+    tau[1] = m12 * ddq[0] + m22 * ddq[1] + h2
 
 
 @kt.kernel(kt.Q_DQ_P_MAT, cache=True, error_model="numpy", _nrt=False)
