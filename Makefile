@@ -56,7 +56,10 @@ test-fast: lint
 warmup: $(STAMP)
 	$(BIN)/manipctl warmup --all
 
+# warm kernels first: a benchmark measures runs, not the compile after a source change
+# (benchmarks/cold.py measures that one, in a cache of its own)
 bench: $(STAMP)
+	$(BIN)/manipctl warmup --all
 	$(BIN)/python benchmarks/run.py
 
 # Drake pins its own numpy and is only a peer to measure against: its own venv
