@@ -255,3 +255,34 @@ threshold = 1e-6
     (tmp_path / "traj.toml").unlink()
     with pytest.raises(InputError, match="reference.path"):
         run_scenario(tmp_path / "ur5-excite.toml")
+
+
+def test_a_hardware_run_that_missed_cycles_is_filled_in_for_identify(tmp_path, capsys):
+    # a 1 kHz run whose t steps by whole periods where cycles were missed (as a run on
+    # a Franka that missed some): identify fills them in (q, dq linear, u held) and says so
+    import dataclasses
+
+    import manipctl as mc
+
+    arm = mc.UrdfRobot.two_link()
+    run = mc.simulate(arm, mc.PDGravity(arm, Kp=50.0, Kv=5.0), mc.Reference.eq107(), q0=[0.0, 0.0],
+                      mode="zoh", rate_hz=1000, t_final=5.0, dt_out=0.001)  # fmt: skip
+    keep = np.setdiff1d(np.arange(len(run.t)), [40, 1200, 1201, 1850])  # 4 missed cycles
+    arrays = {f.name: getattr(run, f.name) for f in dataclasses.fields(run)}
+    cut = {k: v[keep] for k, v in arrays.items() if isinstance(v, np.ndarray) and v.shape[:1] == run.t.shape}
+    cut["states"] = {k: v[keep] for k, v in run.states.items()}
+    dataclasses.replace(run, **cut, extra={}).save(tmp_path / "hw")
+    rec = ident.Recording.from_run(tmp_path / "hw")
+    assert rec.filled == 4 and rec.t.shape == run.t.shape
+    assert np.allclose(rec.t, run.t, rtol=0, atol=1e-12)
+    kept = np.isin(np.arange(len(run.t)), keep)
+    assert np.array_equal(rec.q[kept], run.q[keep]) and np.array_equal(rec.u[kept], run.u[keep])
+    assert np.array_equal(rec.u[[40, 1200, 1201, 1850]], run.u[[39, 1199, 1199, 1849]])  # held
+    assert np.allclose(rec.q[40], (run.q[39] + run.q[41]) / 2, rtol=0, atol=1e-15)
+    assert main(["identify", str(tmp_path / "hw"), "--robot", "two-link-urdf", "--no-consistent"]) == 0
+    assert "4 samples filled in where the run missed cycles" in capsys.readouterr().err
+    # a spacing that is not whole periods is still refused
+    t = np.arange(20) * 1e-3
+    t[10:] += 0.4e-3
+    with pytest.raises(InputError, match="t: expected equally spaced"):
+        ident.Recording.from_arrays(t, np.zeros((20, 2)), np.zeros((20, 2)))

@@ -6,7 +6,16 @@ import dataclasses
 from pathlib import Path
 
 from ..errors import InputError
-from .common import EXIT_OK, command, console, option, positive_float, positive_int, progress_bar
+from .common import (
+    EXIT_OK,
+    command,
+    console,
+    option,
+    positive_float,
+    positive_int,
+    progress_bar,
+    warn,
+)
 
 
 def _robot_options(c, what: str) -> None:
@@ -137,6 +146,9 @@ def run_identify(args) -> int:
         if getattr(args, key) is not None and not args.payload:
             raise InputError(f"--{key}: goes with --payload")
     data = Recording.load(args.data)
+    if data.filled:
+        warn(f"{args.data}: {data.filled} samples filled in where the run missed cycles "
+             "(q and dq interpolated, u held)")  # fmt: skip
     robot = robot_from_args(args)
     if args.payload:
         return _run_payload(args, data, robot)

@@ -3,7 +3,7 @@ and experiments made in simulation."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -13,6 +13,26 @@ from .excitation import FourierTrajectory
 
 
 # --- data -----------------------------------------------------------------------------
+def _fill_missed(t, q, u, dq):
+    """(t, q, u, dq, filled): where t steps by whole periods (a hardware run's missed
+    cycles: every step within 1 % of a multiple of the median one), the samples in
+    between filled in, q and dq linear and u held; otherwise the arrays as they are."""
+    d = np.diff(t)
+    h = float(np.median(d)) if d.size and np.all(np.isfinite(d)) else 0.0
+    if not h > 0:
+        return t, q, u, dq, 0
+    k = np.rint(d / h)
+    if not (k.min() >= 1 and k.max() > 1 and np.all(np.abs(d - k * h) <= 0.01 * h)):
+        return t, q, u, dq, 0
+    idx = np.concatenate([[0], np.cumsum(k).astype(int)])  # each recorded sample's period
+    grid = t[0] + h * np.arange(idx[-1] + 1)
+    grid[idx] = t  # the recorded samples keep their own times and values
+    held = np.searchsorted(idx, np.arange(idx[-1] + 1), side="right") - 1
+    q = np.column_stack([np.interp(grid, t, c) for c in q.T])
+    dq = None if dq is None else np.column_stack([np.interp(grid, t, c) for c in dq.T])
+    return grid, q, u[held], dq, int(grid.shape[0] - t.shape[0])
+
+
 def _columns(n: int, with_dq: bool) -> list[str]:
     """The CSV header: t, q1..qn, u1..un, then dq1..dqn when recorded."""
     names = ["t", *(f"q{i}" for i in range(1, n + 1)), *(f"u{i}" for i in range(1, n + 1))]
@@ -30,6 +50,8 @@ class Recording:
     u: np.ndarray
     dq: np.ndarray | None = None
     source: str = ""
+    #: samples :meth:`from_run` filled in where a hardware run missed cycles
+    filled: int = 0
 
     @property
     def n(self) -> int:
@@ -120,11 +142,16 @@ class Recording:
 
     @classmethod
     def from_run(cls, directory) -> Recording:
-        """A run saved by ``manipctl run`` or ``SimResult.save`` (its t, q, dq, u)."""
+        """A run saved by ``manipctl run``, ``manipctl hw run`` or ``SimResult.save``
+        (its t, q, dq, u). Where a hardware run missed cycles, its t steps by whole
+        periods: the missing samples are filled in (q and dq linear, u held, as the
+        arm holds the last torque it was sent), and ``filled`` counts them."""
         from ..results import SimResult
 
         r = SimResult.load(directory)
-        return cls.from_arrays(r.t, r.q, r.u, r.dq, source=str(directory))
+        t, q, u, dq, filled = _fill_missed(r.t, r.q, r.u, r.dq)
+        rec = cls.from_arrays(t, q, u, dq, source=str(directory))
+        return replace(rec, filled=filled) if filled else rec
 
     @classmethod
     def load(cls, path) -> Recording:
