@@ -57,8 +57,16 @@ Q0 = np.array([0, -0.785, 0, -2.356, 0, 1.571, 0.785])
 T_FINAL, DT = 5.0, 0.01
 TOLS = (1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-10)
 #: manipctl's tolerances: half decades (the ratio takes the fastest run at least as
-#: accurate as the peer's, so a finer grid is fairer to neither side's disadvantage)
-OUR_TOLS = (1e-4, 3e-5, 1e-5, 3e-6, 1e-6, 3e-7, 1e-7, 3e-8, 1e-8, 3e-9, 1e-9, 3e-10, 1e-10)
+#: accurate as the peer's, so a finer grid is fairer to neither side's disadvantage),
+#: from 1e-3, the loosest the peers are run at (LSODA at 1e-4 is some ten times less
+#: accurate than manipctl at 1e-4: its like is a looser manipctl run, not that one)
+OUR_TOLS = (1e-3, 3e-4, 1e-4, 3e-5, 1e-5, 3e-6, 1e-6, 3e-7, 1e-7, 3e-8, 1e-8, 3e-9, 1e-9, 3e-10, 1e-10)
+#: "at least as accurate": an error no larger than the peer's by more than this share
+#: of it. Each tool's error is measured against its own reference, and the two
+#: references differ (on pd1k by 1.4e-11 rad, 1e-8 of the errors compared there): two
+#: errors closer than that are the same error (manipctl's euler scheme and Drake's
+#: discrete plant are one step: their trajectories agree to 4e-16 rad)
+SAME_ERROR = 1e-6
 DRAKE_ACC = (1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7)
 DRAKE_METHODS = ("runge_kutta3", "runge_kutta5", "implicit_euler", "radau3")
 SCIPY_METHODS = ("RK45", "LSODA", "BDF", "Radau")
@@ -246,12 +254,12 @@ def drake_curves(text: str | None) -> dict | None:
 
 def ratios(ours: list, theirs: list) -> list:
     """For each point of ``theirs``: (its error, its time / the fastest of ``ours``
-    at least as accurate), or None where none of ours is."""
+    at least as accurate, to ``SAME_ERROR``), or None where none of ours is."""
     out = []
     for e, t, _ in theirs:
         if not np.isfinite(e):
             continue
-        fast = [tt for ee, tt, _ in ours if ee <= e]
+        fast = [tt for ee, tt, _ in ours if ee <= e * (1.0 + SAME_ERROR)]
         out.append((e, t / min(fast) if fast else None))
     return out
 
@@ -264,8 +272,9 @@ def report(curves: dict, drake: dict | None, quick: bool) -> str:
     lines = ["# Work-precision (issue 28)", "",
              "Wall time (s) against the error (max |q - q_ref| in rad on the 0.01 s grid, q_ref the "
              "same tool's tightest run) on this machine. Ratio: the peer's time over the fastest "
-             "manipctl run at least as accurate, the smallest over the peer's points (None: no "
-             "manipctl run was as accurate).", ""]  # fmt: skip
+             "manipctl run at least as accurate (to a millionth of the error: the two tools' references "
+             "differ by more), the smallest over the peer's points (None: no manipctl run was as "
+             "accurate).", ""]  # fmt: skip
     if drake is None:
         lines += ["Drake: not measured (no build/drake-venv: `make bench-peers`, or its run failed).", ""]
     elif drake.get("failed"):

@@ -49,6 +49,32 @@ def test_the_euler_scheme_is_symplectic_euler_with_the_torque_held():
     err = [np.abs(_zoh("euler", substeps=s).q - exact.q).max() for s in (4, 8, 16)]
     assert 1.8 < err[0] / err[1] < 2.2 and 1.8 < err[1] / err[2] < 2.2, err
     assert _zoh("euler").info["plant_scheme"] == "euler"
+    assert _zoh("euler").info["joint_damping"].startswith("explicit")  # the closed forms
+
+
+def test_the_euler_scheme_takes_a_urdf_arms_joint_damping_implicitly():
+    # Drake's discrete step: (M + hs D) (dq' - dq) / hs = u - C dq - D dq - g, then q by
+    # the new dq; the Panda's URDF damping 0.003 N m s/rad, raised here so it counts
+    panda = mc.UrdfRobot.from_example("panda").with_friction(viscous=0.5)
+    ctl = mc.PDGravity(panda, Kp=100.0, Kv=10.0)
+    ref = mc.Reference.setpoint(Q_READY + 0.2)
+    r = mc.simulate(panda, ctl, ref, q0=Q_READY, t_final=0.01, dt_out=0.001, mode="zoh",
+                    plant_scheme="euler", substeps=2)  # fmt: skip
+    assert r.info["joint_damping"] == "implicit"
+    q, dq, hs = Q_READY.copy(), np.zeros(7), 5e-4
+    for k in range(10):
+        for _ in range(2):
+            M = panda.inertia(q) + hs * panda.damping(q)
+            dq = dq + hs * np.linalg.solve(M, r.u[k] - panda.bias(q, dq))
+            q = q + hs * dq
+        assert np.abs(r.q[k + 1] - q).max() < 1e-12 and np.abs(r.dq[k + 1] - dq).max() < 1e-10
+    # and not the explicit step: that one differs by h D / M's share
+    explicit = Q_READY.copy(), np.zeros(7)
+    qe, dqe = explicit
+    for _ in range(2):
+        dqe = dqe + hs * panda.forward_dynamics(qe, dqe, r.u[0])
+        qe = qe + hs * dqe
+    assert np.abs(r.dq[1] - dqe).max() > 1e-3 * np.abs(dqe).max()
 
 
 def test_the_implicit_scheme_is_second_order_in_its_substeps():

@@ -678,9 +678,11 @@ SCHEME_IMPLICIT = PLANT_SCHEMES.index("implicit")
 SCHEME_SEMI_IMPLICIT = PLANT_SCHEMES.index("semi-implicit")
 #: u held, symplectic (semi-implicit) Euler sub-steps: dq <- dq + h ddq(q, dq, u), then
 #: q <- q + h dq with the new dq. First order, one forward-dynamics evaluation a
-#: sub-step, every force explicit: the step of Drake's discrete plant with an explicit
-#: PD (and of MuJoCo's Euler, less its implicit joint damping). Stable while h times
-#: each damping over its inertia (Kd h / M) stays below about 2
+#: sub-step, the law's forces explicit and the joint damping implicit where the plant's
+#: data carries it (simulate passes ``implicit_damping_data``: ddq solves (M + h D) ddq
+#: = u - bias): the step of Drake's discrete plant with an explicit PD, and of MuJoCo's
+#: Euler. Stable while h times the law's damping over each inertia (Kd h / M) stays
+#: below about 2
 SCHEME_EULER = PLANT_SCHEMES.index("euler")
 #: the plant's kernels the implicit scheme adds to the loop's (its W matrix)
 IMPLICIT_SLOTS = kt.slots("inertia", "damping")

@@ -94,15 +94,16 @@ def run_kernels(plant, controller, reference, integrator, plant_scheme: str = "r
     return robot, loop
 
 
-def loop_pieces(plant, controller, reference, plant_scheme: str = "rk4") -> ig.Loop:
+def loop_pieces(plant, controller, reference, plant_scheme: str = "rk4", plant_data=None) -> ig.Loop:
     """The closed-loop bundle every compiled loop takes: the plant's and the
     controller's model kernels with their parameters, the law with its gains, the
-    reference with its parameters, and n."""
+    reference with its parameters, and n. ``plant_data``: the plant's data in place
+    of its own (``implicit_damping_data`` for the euler scheme)."""
     f = np.ascontiguousarray  # the types ig.LOOP declares
     plant_model, ctrl_model = loop_models(plant, controller, plant_scheme)
     return ig.Loop(
         plant_model,
-        plant.kernel_params(),  # private copies: the kernels' scratch lives there
+        plant.kernel_params() if plant_data is None else plant_data,  # private copies: the kernels' scratch lives there
         ctrl_model,
         controller.model.kernel_params(),
         kt.pointer(controller.law_kernel, kt.LAW_SIG),
@@ -230,9 +231,12 @@ def simulate(
         one linearly implicit Euler step per sub-step (first order, the cheapest: one
         plant evaluation). The law is linearized every ``LINEARIZE_EVERY`` periods.
         ``euler``: u held, ``substeps`` symplectic Euler steps (dq first, then q with
-        the new dq: the step of Drake's discrete plant with an explicit PD), first
-        order, one forward-dynamics evaluation a step, stable while each joint's
-        Kd h / M stays below about 2. See :mod:`manipctl.integrators`.
+        the new dq), the joint damping D implicit ((M + hs D) ddq = u - bias, by
+        :meth:`~manipctl.robots.base.KernelRobot.implicit_damping_data`: on a URDF
+        arm; the two-link arm's closed forms take it explicitly, and ``info
+        ["joint_damping"]`` says which): the step of Drake's discrete plant with an
+        explicit PD. First order, one forward-dynamics evaluation a step, stable while
+        each joint's Kd h / M stays below about 2. See :mod:`manipctl.integrators`.
     h_max : s, largest adaptive step (default: unlimited; dense output fills the grid).
     max_steps : adaptive steps (accepted + rejected) before giving up.
     bound : the run is ``diverged`` once any ``|y_i|`` exceeds it.
@@ -277,7 +281,12 @@ def simulate(
     integrator = integrator_for(mode, sensor is not None, plant_scheme)
     with kt.first_use(law_label(controller)):  # everything the run compiles, said once
         kt.prepare(*run_kernels(plant, controller, reference, integrator, plant_scheme))
-    args = (loop_pieces(plant, controller, reference, plant_scheme), W, y0, t_grid)
+    plant_data = None
+    if mode == "zoh" and plant_scheme == "euler" and int(substeps) >= 1:  # the joint damping implicit
+        plant_data = plant.implicit_damping_data(ig.controller_rate(rate_hz, dt_out, t_final)[0] / int(substeps))
+        info["joint_damping"] = "explicit (this robot's data takes no added inertia)" if plant_data is None \
+            else "implicit"  # fmt: skip
+    args = (loop_pieces(plant, controller, reference, plant_scheme, plant_data), W, y0, t_grid)
     if mode in ("adaptive", "stiff", "auto"):
         status, count, sensed = _run_adaptive(progress, T, Y, t_final, integrator, args, info,
                                               rtol, atol, h_max, max_steps, bound, mode)  # fmt: skip

@@ -201,6 +201,14 @@ class KernelRobot:
         )  # fmt: skip
         return tau, w
 
+    def implicit_damping_data(self, h: float) -> np.ndarray | None:
+        """The data (:meth:`make_data`) with which the FORWARD_DYNAMICS kernel solves
+        (M + h D) ddq = u - C dq - D dq - g instead of Eq. 3: the joint damping D taken
+        implicitly over a step of h s, as Drake's discrete plant and MuJoCo's Euler
+        take it (``plant_scheme="euler"``). None where this robot's data cannot carry
+        it (here: the closed forms have no rotor inertia to add h D to)."""
+        return None
+
     def joint_friction(self, dq) -> np.ndarray:
         """(n,) N m: the dry (Coulomb, Stribeck) friction at dq; none on this robot
         (:meth:`manipctl.robots.urdf.UrdfRobot.with_friction` gives an arm some)."""

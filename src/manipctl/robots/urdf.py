@@ -622,6 +622,16 @@ class UrdfRobot(KernelRobot):
         s = chain.friction_settings(n)
         return f | {"v_s": float(p[s + chain.F_VS]), "v_stribeck": float(p[s + chain.F_VST])}
 
+    def implicit_damping_data(self, h: float) -> np.ndarray:
+        """The data whose forward dynamics takes the joint damping (the viscous Fv,
+        diagonal) implicitly over a step h: the rotor inertia Ia + h Fv, which the
+        articulated-body pass adds to M's diagonal, so it solves (M + h D) ddq =
+        u - bias(q, dq) exactly (see :meth:`KernelRobot.implicit_damping_data`)."""
+        f = self.friction
+        if not np.any(f["viscous"]):
+            return self.make_data()
+        return self.with_friction(armature=f["armature"] + float(h) * f["viscous"]).make_data()
+
     def joint_friction(self, dq) -> np.ndarray:
         """(n,) N m: the dry part of the friction, (Fc + Fs exp(-(dq/v_st)^2)) tanh(dq/v_s)
         (the viscous part is ``damping(q) @ dq``)."""
