@@ -1247,6 +1247,7 @@ def integrate_stiff(L, W, y0, t_out, rtol, atol, h_max, max_steps, bound, T_out,
     stiff = not auto
     need_j = True
     jac_age = 0
+    rho = 0.0  # the spectral radius of the kept J (auto)
     rejected = False  # the last Rosenbrock try was rejected: the next step may not grow
     err_prev = 1.0  # the last accepted Rosenbrock step's scaled error (the PI controller)
     n_stiff = 0
@@ -1271,6 +1272,8 @@ def integrate_stiff(L, W, y0, t_out, rtol, atol, h_max, max_steps, bound, T_out,
                 counts[1] += 1.0
                 need_j = False
                 jac_age = 0
+                if auto:  # the switch back's test: rho(J) is J's, whatever the step
+                    rho = _spectral_radius(J, v, yt, nj)
             if not _rosw_step(t, y, h, L, W, Sm, Sv, y_new, nj):
                 n_rej += 1
                 h *= 0.25
@@ -1309,7 +1312,7 @@ def integrate_stiff(L, W, y0, t_out, rtol, atol, h_max, max_steps, bound, T_out,
                 if jac_age >= JAC_EVERY:
                     need_j = True
                 if auto:  # back to Dormand-Prince once its steps would be stable
-                    if h * _spectral_radius(J, v, yt, nj) < NONSTIFF_HRHO:
+                    if h * rho < NONSTIFF_HRHO:
                         n_calm += 1
                         if n_calm >= NONSTIFF_STEPS:
                             stiff = False
