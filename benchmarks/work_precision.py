@@ -56,11 +56,13 @@ OUT = ROOT / "results" / "bench"
 Q0 = np.array([0, -0.785, 0, -2.356, 0, 1.571, 0.785])
 T_FINAL, DT = 5.0, 0.01
 TOLS = (1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-10)
-#: manipctl's tolerances: half decades (the ratio takes the fastest run at least as
-#: accurate as the peer's, so a finer grid is fairer to neither side's disadvantage),
-#: from 1e-3, the loosest the peers are run at (LSODA at 1e-4 is some ten times less
-#: accurate than manipctl at 1e-4: its like is a looser manipctl run, not that one)
-OUR_TOLS = (1e-3, 3e-4, 1e-4, 3e-5, 1e-5, 3e-6, 1e-6, 3e-7, 1e-7, 3e-8, 1e-8, 3e-9, 1e-9, 3e-10, 1e-10)
+#: manipctl's tolerances: quarter decades from 1e-3, the loosest the peers are run at,
+#: to 1e-10. The ratio takes the fastest manipctl run at least as accurate as the
+#: peer's point, so it measures manipctl's cost at the peer's error only as finely as
+#: this grid: between two points of a half-decade grid an order-5 method's cost
+#: changes by 10^(1/10) = 1.26x, of a quarter-decade one by 1.12x. (LSODA at 1e-4 is
+#: some ten times less accurate than manipctl at 1e-4: its like is a looser run.)
+OUR_TOLS = tuple(float(f"{10.0 ** (-3 - k / 4):.3g}") for k in range(29))
 #: "at least as accurate": an error no larger than the peer's by more than this share
 #: of it. Each tool's error is measured against its own reference, and the two
 #: references differ (on pd1k by 1.4e-11 rad, 1e-8 of the errors compared there): two

@@ -84,3 +84,28 @@ def test_results_in_one_parallel_pass_equal_results_one_by_one(law):
         assert a.V is not None and b.V is not None  # both laws have V (Eq. 22, Eq. 49)
         assert np.array_equal(a.V, b.V)
         assert a.metrics["final_error"] == b.metrics["final_error"]
+
+
+@pytest.mark.parametrize("mode", ["stiff", "auto"])
+def test_a_stiff_batch_equals_the_stiff_runs_one_by_one(mode):
+    """simulate_batch(mode="stiff" | "auto"): each member its own Rosenbrock-W run (its
+    own Jacobian, its own switches), the same numbers as simulate's."""
+    ctrls = [mc.SlotineLi(ARM, Ks=15, lam=10, L=L, theta_hat0=np.zeros(7)) for L in (20, 50)]
+    ctrls.append(mc.SlotineLi(ARM, Ks=15, lam=10, L=5000.0, theta_hat0=np.zeros(7)))  # stiff adaptation
+    kw = {"t_final": 3.0, "mode": mode, "rtol": 1e-6, "atol": 1e-6}
+    br = simulate_batch(ARM, ctrls, mc.Reference.eq107(), q0=np.zeros((3, 2)), **kw)
+    assert br.info["mode"] == mode and br.status == ["ok"] * 3
+    together = br.results()
+    for b, c in enumerate(ctrls):
+        s = mc.simulate(ARM, c, mc.Reference.eq107(), q0=[0, 0], **kw)
+        rb = br.result(b)
+        assert np.array_equal(rb.q, s.q) and np.array_equal(rb.theta_hat, s.theta_hat)
+        assert np.array_equal(together[b].u, s.u)
+        for k in ("n_steps", "stiff_steps", "jacobians", "switches_to_stiff", "switches_to_explicit"):
+            assert rb.info[k] == s.info[k], k
+    assert br.result(0).info["jacobians"] != br.result(2).info["jacobians"]  # each its own
+
+
+def test_a_batch_refuses_a_fixed_step_mode():
+    with pytest.raises(ValueError, match="^mode: a batch runs one of adaptive, stiff, auto"):
+        simulate_batch(ARM, mc.PDGravity(ARM, Kp=1, Kv=1), REF, q0=np.zeros((2, 2)), t_final=1, mode="zoh")

@@ -73,6 +73,32 @@ def test_a_batched_chunk_equals_the_runs_one_by_one():
     assert all(r["status"] == "ok" for r in many[:-1])
 
 
+def test_a_stiff_sweep_is_batched_too(monkeypatch):
+    """[simulation] mode = "auto" (or "stiff") goes through simulate_batch as well,
+    with the same numbers as the runs one by one."""
+    import dataclasses
+
+    import manipctl.batch
+    from manipctl.sweep import run_chunk
+
+    spec = load_sweep("robustness")
+    spec = dataclasses.replace(spec, sim={**spec.sim, "mode": "auto", "rtol": 1e-6, "atol": 1e-6})
+    picked = design(spec)[:4]
+    one = run_chunk(spec, picked, batch=False)
+    modes = []
+    real = manipctl.batch.simulate_batch
+
+    def counted(*a, **kw):
+        modes.append(kw.get("mode"))
+        return real(*a, **kw)
+
+    monkeypatch.setattr(manipctl.batch, "simulate_batch", counted)
+    many = run_chunk(spec, picked, batch=True)
+    assert modes == ["auto"]  # the four members: one batch, in the sweep's mode
+    assert json.dumps(one) == json.dumps(many)
+    assert all(r["status"] == "ok" for r in many)
+
+
 @pytest.mark.slow
 def test_kill_9_then_resume_gives_the_same_table(tmp_path):
     spec = _spec(tmp_path, runs=40, chunk=8, t_final=20.0)  # 160 runs, 20 chunks

@@ -27,6 +27,9 @@ from .errors import InputError
 from .references import Reference
 from .simulate import check_run, loop_models, lyapunov_of, output_arrays, record
 
+#: the modes a batch runs: the error-controlled integrators of ``simulate``
+BATCH_MODES = ("adaptive", "stiff", "auto")
+
 
 @kt.jit(cache=True, inline="always")
 def _member(b, plant, PP, ctrl, MP, law, G, ref_fn, RP, n, m, nref, ny, Wv, WJ, K7):
@@ -49,6 +52,24 @@ def _run_batch(plant, PP, ctrl, MP, law, G, ref_fn, RP, n, m, nref, Y0, t_out, r
         L, W = _member(b, plant, PP, ctrl, MP, law, G, ref_fn, RP, n, m, nref, ny, Wv, WJ, K7)
         st, count, steps, rej = ig.integrate_adaptive(
             L, W, Y0[b], t_out, rtol, atol, h_max, max_steps, bound, T[b], Y[b]
+        )
+        S[b, 0] = st
+        S[b, 1] = count
+        S[b, 2] = steps
+        S[b, 3] = rej
+
+
+@kt.jit(parallel=True, cache=True)
+def _run_batch_stiff(plant, PP, ctrl, MP, law, G, ref_fn, RP, n, m, nref, Y0, t_out, rtol, atol,
+                     h_max, max_steps, bound, T, Y, S, Wv, WJ, K7, auto, SM, SV):  # fmt: skip
+    """The batch by ``ig.integrate_stiff`` (``auto``: from Dormand-Prince, switching),
+    each member with its own scratch SM[b], SV[b] (``ig.stiff_scratch``)."""
+    B = Y0.shape[0]
+    ny = Y0.shape[1]
+    for b in prange(B):
+        L, W = _member(b, plant, PP, ctrl, MP, law, G, ref_fn, RP, n, m, nref, ny, Wv, WJ, K7)
+        st, count, steps, rej = ig.integrate_stiff(
+            L, W, Y0[b], t_out, rtol, atol, h_max, max_steps, bound, T[b], Y[b], auto, SM[b], SV[b]
         )
         S[b, 0] = st
         S[b, 1] = count
@@ -83,6 +104,8 @@ class BatchResult:
     controllers: list
     references: list
     info: dict
+    #: (B, 4) the stiff modes' counters per member (see ``simulate``'s info), or None
+    stiff_counts: np.ndarray | None = None
 
     def __len__(self):
         return len(self.status)
@@ -95,15 +118,24 @@ class BatchResult:
         """Member b as a SimResult (the reference, u, the measurement, dz and V
         recomputed from its recorded states, as ``simulate`` does)."""
         c = int(self.count[b])
-        info = dict(self.info, member=b, n_steps=int(self.n_steps[b]))
+        info = self._info(b)
         return record(self.plants[b], self.controllers[b], self.references[b], self.t[b, :c].copy(),
                       self.y[b, :c].copy(), self.status[b], info, f"member {b}", self.info["bound"])  # fmt: skip
+
+    def _info(self, b: int) -> dict:
+        """Member b's info: the batch's, with its own step count (and stiff counters)."""
+        info = dict(self.info, member=b, n_steps=int(self.n_steps[b]))
+        if self.stiff_counts is not None:
+            c = self.stiff_counts[b]
+            info.update(stiff_steps=int(c[0]), jacobians=int(c[1]), switches_to_stiff=int(c[2]),
+                        switches_to_explicit=int(c[3]))  # fmt: skip
+        return info
 
     def results(self) -> list:
         """Every member as a SimResult, the output pass run for all of them at once
         (in parallel; the same numbers as ``result(b)`` one by one)."""
         B = len(self)
-        infos = [dict(self.info, member=b, n_steps=int(self.n_steps[b])) for b in range(B)]
+        infos = [self._info(b) for b in range(B)]
         ctrls = self.controllers
         vs = [lyapunov_of(p, c, i) for p, c, i in zip(self.plants, ctrls, infos, strict=True)]
         kinds = {(h, id(c.lyapunov_kernel), t.shape) for (h, _, t), c in zip(vs, ctrls, strict=True)}
@@ -151,6 +183,7 @@ def simulate_batch(
     q0,
     dq0=None,
     t_final: float,
+    mode: str = "adaptive",
     rtol: float = 1e-10,
     atol: float = 1e-10,
     dt_out: float = 0.01,
@@ -158,7 +191,10 @@ def simulate_batch(
     max_steps: int = 20_000_000,
     bound: float = 1e6,
 ) -> BatchResult:
-    """Simulate B closed loops in parallel (adaptive step, as ``simulate``'s default).
+    """Simulate B closed loops in parallel with an error-controlled integrator:
+    ``mode`` "adaptive" (Dormand-Prince 5(4), as ``simulate``'s default), "stiff" or
+    "auto" (the Rosenbrock-W method, alone or switched to from Dormand-Prince, as in
+    ``simulate``; each member switches on its own).
 
     Members run independently: one diverging member ends with its own status and
     does not change the others' results.
@@ -169,13 +205,16 @@ def simulate_batch(
         They must share their kernels (one robot class, one law, one reference kind).
     q0, dq0 : (B, n) rad, rad/s
         dq0 defaults to zero.
-    t_final, rtol, atol, dt_out, h_max, max_steps, bound
-        As in ``simulate``.
+    t_final, mode, rtol, atol, dt_out, h_max, max_steps, bound
+        As in ``simulate`` (``mode``: one of BATCH_MODES).
 
     Returns
     -------
     BatchResult
     """
+    if mode not in BATCH_MODES:
+        raise InputError(f"mode: a batch runs one of {', '.join(BATCH_MODES)}, got {mode!r} "
+                         "(a fixed-step or digital run goes through simulate, one by one)")  # fmt: skip
     q0 = np.atleast_2d(np.asarray(q0, dtype=float))
     B = q0.shape[0]
 
@@ -239,7 +278,7 @@ def simulate_batch(
     Y = np.zeros((B, n_out + 2, ny))
     S = np.zeros((B, 4), dtype=np.int64)
     plant_model, ctrl_model = loop_models(plants[0], c0)
-    _run_batch(
+    args = (
         plant_model, _stack("plant params", [p.params for p in plants]),
         ctrl_model, _stack("model params", [c.model.params for c in ctrls]),
         kt.pointer(c0.law_kernel, kt.LAW_SIG), _stack("gains", [c.gains for c in ctrls]),
@@ -248,7 +287,18 @@ def simulate_batch(
         float(math.inf if h_max is None else h_max), int(max_steps), float(bound),
         T, Y, S, Wv, WJ, K7,
     )  # fmt: skip
-    status = [ig.STATUS[int(s)] for s in S[:, 0]]
-    info = {"mode": "adaptive", "t_final": t_final, "dt_out": dt_out, "rtol": rtol, "atol": atol,
+    info = {"mode": mode, "t_final": t_final, "dt_out": dt_out, "rtol": rtol, "atol": atol,
             "bound": bound, "batch": B}  # fmt: skip
-    return BatchResult(status, S[:, 1].copy(), S[:, 2].copy(), T, Y, plants, ctrls, refs, info)
+    counts = None
+    if mode == "adaptive":
+        _run_batch(*args)
+    else:  # each member's own stiff scratch (its J and factors), as simulate's
+        nj = ig.jacobian_columns(n, ny)
+        Sm, Sv = ig.stiff_scratch(ny, nj)
+        SM = np.ascontiguousarray(np.broadcast_to(Sm, (B, *Sm.shape)))
+        SV = np.ascontiguousarray(np.broadcast_to(Sv, (B, *Sv.shape)))
+        _run_batch_stiff(*args, mode == "auto", SM, SV)
+        counts = SV[:, ig.STIFF_COUNTS, :4].astype(int)
+        info["jacobian_columns"] = nj
+    status = [ig.STATUS[int(s)] for s in S[:, 0]]
+    return BatchResult(status, S[:, 1].copy(), S[:, 2].copy(), T, Y, plants, ctrls, refs, info, counts)

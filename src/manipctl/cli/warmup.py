@@ -69,7 +69,8 @@ def run(args) -> int:
 
 
 def _batch() -> None:
-    """A two-member batch of the chapter's arm: the batch runner's own kernels."""
+    """A two-member batch of the chapter's arm: the batch runners' own kernels
+    (Dormand-Prince's and the stiff solver's)."""
     import numpy as np
 
     from .. import PDGravity, Reference, TwoLinkArm
@@ -79,3 +80,4 @@ def _batch() -> None:
     ctrl = PDGravity(arm, Kp=10.0, Kv=5.0)
     ref = Reference.setpoint([0.5, 0.2])
     simulate_batch(arm, ctrl, ref, q0=np.zeros((2, 2)), t_final=0.01).results()
+    simulate_batch(arm, ctrl, ref, q0=np.zeros((2, 2)), t_final=0.01, mode="stiff")  # its stiff runner

@@ -102,17 +102,20 @@ def _simulated(spec: SweepSpec, row: dict, sc) -> dict:
         return _invalid(spec, row, exc)
 
 
-#: the settings simulate_batch takes (the adaptive-step integrator)
-BATCH_SETTINGS = ("t_final", "rtol", "atol", "dt_out", "h_max", "max_steps", "bound")
+#: the settings simulate_batch takes (its error-controlled integrators)
+BATCH_SETTINGS = ("t_final", "mode", "rtol", "atol", "dt_out", "h_max", "max_steps", "bound")
 
 
 def _batchable(sc, controller, settings: dict) -> bool:
-    """Whether a run can go through simulate_batch: the adaptive integrator, no
-    sensor, no payload picked up mid-run (two segments: simulate_scenario), and no
-    law solve that reports "singular" (batch members do not)."""
+    """Whether a run can go through simulate_batch: an error-controlled integrator
+    (adaptive, stiff, auto), no sensor, no payload picked up mid-run (two segments:
+    simulate_scenario), and no law solve that reports "singular" (batch members do not)."""
+    from ..batch import BATCH_MODES
+
     return (
-        settings.get("mode", "adaptive") == "adaptive"
-        and set(settings) <= {"mode", *BATCH_SETTINGS}
+        settings.get("mode", "adaptive") in BATCH_MODES
+        and settings.get("plant_scheme", "rk4") == "rk4"
+        and set(settings) <= {"plant_scheme", *BATCH_SETTINGS}
         and sc.sensor is None
         and sc.pickup is None
         and controller.singular_flag is None
