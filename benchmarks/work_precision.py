@@ -25,14 +25,17 @@ tool's run at its tightest setting (manipctl: rtol = atol = 1e-12; Drake: accura
 is measured on its own system; SciPy's right-hand side is the same equations as
 manipctl's two-link arm in NumPy (benchmarks/run.py checks that they agree), so its
 reference is manipctl's. At each point of a peer, the ratio is the peer's time over
-the fastest manipctl run at least as accurate (error no larger); the tables give
-the smallest such ratio per method. Each point is the best of ``REPEAT`` runs on
-both sides.
+the fastest manipctl run at least as accurate (error no larger, to ``SAME_ERROR``);
+the tables give the smallest such ratio per method. Each point is the best of
+``REPEAT`` rounds, and the two sides alternate round by round (a round: every point
+of one side once), so both are sampled across the same minutes: this VM's speed
+drifts by up to 1.5x from one minute to the next, and best-of-3 runs in a row did
+not average that out.
 
 Drake runs in its own virtual environment, ``make bench-peers`` (build/drake-venv),
-one process per task right after manipctl's runs of that task (this VM's speed
-drifts over minutes: so the two sides of a ratio are timed close together); without
-it the Drake columns are left out, and the report says so. Writes
+one process per task and round, right after manipctl's round of that task (its
+reference runs in the first); without it the Drake columns are left out, and the
+report says so. Writes
 results/bench/work_precision.png and results/bench/work_precision.md.
 """
 
@@ -129,17 +132,25 @@ def _sweep(run, q_ref, settings, repeat) -> list:
 PANDA_TASKS = ("pd", "ct", "sl", "pd1k")
 
 
-def manipctl_curves(repeat: int, only=PANDA_TASKS, built=None) -> dict:
+def manipctl_curves(repeat: int, only=PANDA_TASKS, built=None, refs=None) -> dict:
     """task -> {method: [(error, time, setting), ...]} for manipctl, for the tasks
-    in ``only``; ``built``: what :func:`panda_tasks` returns (default: built here)."""
+    in ``only``; ``built``: what :func:`panda_tasks` returns (default: built here);
+    ``refs``: a dict that keeps the tight reference runs between calls."""
     panda, tasks = built or panda_tasks()
+    refs = {} if refs is None else refs
     curves = {}
     kw = dict(q0=Q0, t_final=T_FINAL, dt_out=DT)
     tols = [(f"rtol {tol:g}", tol) for tol in OUR_TOLS]
+
+    def tight_run(key, ctl, ref):
+        if key not in refs:
+            refs[key] = mc.simulate(panda, ctl, ref, rtol=1e-12, atol=1e-12, **kw)
+        return refs[key]
+
     for name, (ctl, ref) in tasks.items():
         if name not in only:
             continue
-        tight = mc.simulate(panda, ctl, ref, rtol=1e-12, atol=1e-12, **kw)
+        tight = tight_run(name, ctl, ref)
 
         def run(tol, ctl=ctl, ref=ref, mode="adaptive"):
             return mc.simulate(panda, ctl, ref, mode=mode, rtol=tol, atol=tol, **kw)
@@ -153,7 +164,7 @@ def manipctl_curves(repeat: int, only=PANDA_TASKS, built=None) -> dict:
     for kd in (10.0, 20.0):
         ctl = mc.PDGravity(panda, Kp=100.0, Kv=kd)
         ref = mc.Reference.setpoint(Q0 + 0.2)
-        cont = mc.simulate(panda, ctl, ref, rtol=1e-12, atol=1e-12, **kw)
+        cont = tight_run(f"pd1k-{kd:g}", ctl, ref)
         for scheme in ("rk4", "euler", "semi-implicit", "implicit") if kd == 10.0 else ("semi-implicit", "implicit"):
 
             def held(sub, ctl=ctl, ref=ref, scheme=scheme):
@@ -174,50 +185,83 @@ def scipy_adaptive_tracking(repeat: int) -> dict:
     sc = load_scenario("adaptive-tracking")
     tight = simulate_scenario(sc, rtol=1e-12, atol=1e-12)
     tols = [(f"rtol {tol:g}", tol) for tol in OUR_TOLS]
-    out = {label: _sweep(lambda tol, m=mode: simulate_scenario(sc, mode=m, rtol=tol, atol=tol), tight.q,
-                         tols, repeat) for label, mode in MODES}  # fmt: skip
-    for method in SCIPY_METHODS:
-        pts = []
-        for tol in TOLS[:-1]:
-            t, sol = _best(baseline(sc, method, tol, tol), repeat)
-            q = sol.y[:2].T
-            pts.append((_err(q, tight.q) if q.shape == tight.q.shape else np.inf, t, f"rtol {tol:g}"))
-        out[f"SciPy {method}"] = pts
-    return out
+    # ``repeat`` rounds, each every manipctl point then every SciPy point once, and the
+    # best of the rounds per point: both sides sampled across the same minutes (this
+    # VM's speed drifts by up to 1.5x between minutes)
+    rounds = []
+    for _ in range(repeat):
+        out = {label: _sweep(lambda tol, m=mode: simulate_scenario(sc, mode=m, rtol=tol, atol=tol), tight.q,
+                             tols, 1) for label, mode in MODES}  # fmt: skip
+        for method in SCIPY_METHODS:
+            pts = []
+            for tol in TOLS[:-1]:
+                t, sol = _best(baseline(sc, method, tol, tol), 1)
+                q = sol.y[:2].T
+                pts.append((_err(q, tight.q) if q.shape == tight.q.shape else np.inf, t, f"rtol {tol:g}"))
+            out[f"SciPy {method}"] = pts
+        rounds.append(out)
+    return {k: [(e, min(r[k][i][1] for r in rounds), lab) for i, (e, _, lab) in enumerate(pts)]
+            for k, pts in rounds[0].items()}  # fmt: skip
 
 
-def drake_runs(task: str, quick: bool) -> list:
-    """The runs drake_peer.py makes for one task (its reference runs first)."""
+def drake_runs(task: str, quick: bool, refs: bool = True) -> list:
+    """The runs drake_peer.py makes for one task in one round (each once; its
+    reference runs first, where ``refs``)."""
     accs = DRAKE_ACC[1:5] if quick else DRAKE_ACC
-    repeat = 1 if quick else REPEAT  # the best of as many runs as manipctl's points
     if task == "pd1k":  # each gain's continuous loop, then the discrete plant
         runs = [{"task": "pd", "method": REF_METHOD["pd"], "accuracy": 1e-10, "kd": kd, "ref": "pd1k"}
-                for kd in (10.0, 20.0)]  # fmt: skip
-        return runs + [{"task": "pd1k", "method": "discrete", "kd": 10.0, "repeat": repeat},
-                       {"task": "pd1k", "method": "discrete_implicit_pd", "kd": 20.0, "repeat": repeat}]  # fmt: skip
-    runs = [{"task": task, "method": REF_METHOD[task], "accuracy": 1e-10, "ref": True}]
+                for kd in (10.0, 20.0)] if refs else []  # fmt: skip
+        return runs + [{"task": "pd1k", "method": "discrete", "kd": 10.0},
+                       {"task": "pd1k", "method": "discrete_implicit_pd", "kd": 20.0}]  # fmt: skip
+    runs = [{"task": task, "method": REF_METHOD[task], "accuracy": 1e-10, "ref": True}] if refs else []
     for m in DRAKE_METHODS:
         for a in accs:
             if m == "implicit_euler" and a < 1e-5:  # first order: minutes per run below
                 continue
-            runs.append({"task": task, "method": m, "accuracy": a, "repeat": repeat})
+            runs.append({"task": task, "method": m, "accuracy": a})
     return runs
 
 
-def drake_measure(task: str, quick: bool) -> str | None:
-    """drake_peer.py's output lines for one task (its own process, right after
-    manipctl's runs of the task, so the two sides are timed minutes apart at most),
-    or None without build/drake-venv or when it failed."""
+def drake_measure(task: str, quick: bool, refs: bool = True) -> str | None:
+    """drake_peer.py's output lines for one task in one round (its own process,
+    right after manipctl's round of the task), or None without build/drake-venv or
+    when it failed."""
     if not DRAKE_PY.is_file():
         return None
     env = {**os.environ, "PYTHONWARNINGS": "ignore"}
     peer = str(Path(__file__).parent / "drake_peer.py")
-    proc = subprocess.run([str(DRAKE_PY), peer], input=json.dumps(drake_runs(task, quick)), capture_output=True,
+    runs = drake_runs(task, quick, refs)
+    proc = subprocess.run([str(DRAKE_PY), peer], input=json.dumps(runs), capture_output=True,
                           text=True, env=env, timeout=3000)  # fmt: skip
     if proc.returncode != 0:
         print(f"drake_peer.py failed on {task} ({proc.returncode}): {proc.stderr.strip().splitlines()[-1:]}")
         return None
     return proc.stdout
+
+
+def best_of_rounds(rounds: list) -> dict:
+    """manipctl's curves of several rounds as one: each point's smallest time (its
+    error is the same in every round: the runs are deterministic)."""
+    out = {}
+    for task, methods in rounds[0].items():
+        out[task] = {m: [(e, min(r[task][m][i][1] for r in rounds), lab) for i, (e, _, lab) in enumerate(pts)]
+                     for m, pts in methods.items()}  # fmt: skip
+    return out
+
+
+def best_drake_lines(texts: list) -> str:
+    """drake_peer.py's lines of several rounds as one set: each run's line with its
+    smallest wall time (a failed run's NaN never wins)."""
+    best: dict = {}
+    for text in texts:
+        for line in (text or "").splitlines():
+            if not line.startswith("{"):
+                continue
+            r = json.loads(line)
+            key = json.dumps({k: r.get(k) for k in ("task", "method", "accuracy", "kd", "ref")}, sort_keys=True)
+            if key not in best or r["wall_s"] < best[key]["wall_s"]:
+                best[key] = r
+    return "".join(json.dumps(r) + "\n" for r in best.values())
 
 
 def drake_curves(text: str | None) -> dict | None:
@@ -357,13 +401,19 @@ def main(argv=None) -> int:
     if not DRAKE_PY.is_file() and not reuse_drake:
         print("work-precision: no Drake venv (make bench-peers)", flush=True)
     built = None if reuse else panda_tasks()  # the Panda and its laws, once
-    for task in PANDA_TASKS:  # each task's manipctl runs, then Drake's of it
-        if not reuse:
-            print(f"work-precision: manipctl {task} ...", flush=True)
-            curves.update(manipctl_curves(repeat, only=(task,), built=built))
-        if not reuse_drake and DRAKE_PY.is_file():
-            print(f"work-precision: Drake {task} ...", flush=True)
-            peer_text += drake_measure(task, quick) or ""
+    refs: dict = {}  # manipctl's tight runs, once
+    for task in PANDA_TASKS:  # rounds of each task's manipctl runs, then Drake's
+        ours, theirs = [], []
+        for r in range(repeat):
+            if not reuse:
+                print(f"work-precision: manipctl {task}, round {r + 1} of {repeat} ...", flush=True)
+                ours.append(manipctl_curves(1, only=(task,), built=built, refs=refs))
+            if not reuse_drake and DRAKE_PY.is_file():
+                print(f"work-precision: Drake {task}, round {r + 1} of {repeat} ...", flush=True)
+                theirs.append(drake_measure(task, quick, refs=r == 0) or "")
+        if ours:
+            curves.update(best_of_rounds(ours))
+        peer_text += best_drake_lines(theirs)
     if not reuse:
         print("work-precision: SciPy on adaptive-tracking ...", flush=True)
         curves["adaptive-tracking"] = scipy_adaptive_tracking(repeat)

@@ -198,3 +198,35 @@ def test_a_scenario_and_the_command_line_take_the_scheme(tmp_path, capsys):
     with pytest.raises(SystemExit) as bad:
         main(["run", "pd-gravity", "--plant-scheme", "bogus", "--out", str(tmp_path)])
     assert bad.value.code == 2 and "--plant-scheme" in capsys.readouterr().err
+
+
+def _sensed(scheme, sensor):
+    from manipctl.control import ApproxJacobianPD
+
+    ctrl = ApproxJacobianPD(ARM, Kp=1000, Kv=100, jacobian=ARM.replace(l1=0.22, l2=0.18))
+    ref = mc.Reference.setpoint([0.1, 0.3], space="task")
+    return mc.simulate(ARM, ctrl, ref, q0=ARM.inverse_kinematics([0.3, 0.1]), t_final=0.5, mode="zoh",
+                       rate_hz=1000, dt_out=0.001, plant_scheme=scheme, substeps=2, sensor=sensor)  # fmt: skip
+
+
+@pytest.mark.parametrize("scheme", ["euler", "adaptive"])
+def test_a_sensed_digital_controller_takes_the_held_torque_schemes(scheme):
+    from manipctl.sensors import Sensor
+
+    # an ideal sensor (no noise, no delay, the true velocity) is the law on the true state
+    ideal, plain = _sensed(scheme, Sensor(sigma=0.0, derivative="true")), _sensed(scheme, None)
+    assert ideal.status == plain.status == "ok"
+    assert np.array_equal(ideal.q, plain.q) and np.array_equal(ideal.x_measured, plain.x)
+    assert np.array_equal(ideal.u, plain.u)  # the torque applied, as the output pass finds it
+    # a delayed one: the law sees x three samples old, and the arm moves otherwise
+    late = _sensed(scheme, Sensor(sigma=0.0, delay=3, derivative="true"))
+    assert np.array_equal(late.x_measured[3:], late.x[:-3]) and np.abs(late.q - plain.q).max() > 1e-6
+    assert late.info["plant_scheme"] == scheme and late.info["sensor"]["delay"] == 3
+
+
+@pytest.mark.parametrize("scheme", ["implicit", "semi-implicit"])
+def test_a_sensed_law_is_not_linearized(scheme):
+    from manipctl.sensors import Sensor
+
+    with pytest.raises(InputError, match=f"^plant_scheme: '{scheme}' linearizes the law"):
+        _sensed(scheme, Sensor(sigma=0.0, derivative="true"))

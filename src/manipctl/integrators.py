@@ -922,6 +922,26 @@ SCHEME_SIG = _SIM_RET(*FIXED_SIG.args, kt.i8, kt.f8, kt.f8, CUBE, kt.mat, kt.mat
 @kt.kernel(SCHEME_SIG, **_ENTRY)
 def integrate_zoh_scheme(L, W, y0, t_out, h, substeps, every, bound, T_out, Y_out, scheme,
                          rtol, atol, Sm, Sn, Sv):  # fmt: skip
+    """:func:`_scheme_held` without a sensor: the law reads the true state."""
+    return _scheme_held(L, W, y0, t_out, h, substeps, every, bound, T_out, Y_out, scheme,
+                        rtol, atol, Sm, Sn, Sv, False, *_NO_SENSOR(W, Y_out))  # fmt: skip
+
+
+SCHEME_SENSOR_SIG = _SIM_RET(*SCHEME_SIG.args, *SENSOR_SIG.args[len(FIXED_SIG.args) :])
+
+
+@kt.kernel(SCHEME_SENSOR_SIG, **_ENTRY)
+def integrate_zoh_scheme_sensor(L, W, y0, t_out, h, substeps, every, bound, T_out, Y_out, scheme,
+                                rtol, atol, Sm, Sn, Sv, sensor, noise, hist, sb, U_rec, XM, DXM):  # fmt: skip
+    """:func:`_scheme_held` with the law fed by a sensor (as ``integrate_zoh_sensor``;
+    the schemes that hold u: ``SCHEME_ADAPTIVE``, ``SCHEME_EULER``)."""
+    return _scheme_held(L, W, y0, t_out, h, substeps, every, bound, T_out, Y_out, scheme,
+                        rtol, atol, Sm, Sn, Sv, True, sensor, noise, hist, sb, U_rec, XM, DXM)  # fmt: skip
+
+
+@kt.kernel(None, **_FAST)  # use_sensor: a runtime flag (one compilation for both entries)
+def _scheme_held(L, W, y0, t_out, h, substeps, every, bound, T_out, Y_out, scheme, rtol, atol,
+                 Sm, Sn, Sv, use_sensor, sensor, noise, hist, sb, U_rec, XM, DXM):  # fmt: skip
     """A digital controller at period h (one :func:`controller_period` per sample, z
     by forward Euler, as ``integrate_zoh``) with the plant between samples by
     ``scheme``: ``SCHEME_ADAPTIVE``, u held and Dormand-Prince steps with error
@@ -931,7 +951,9 @@ def integrate_zoh_scheme(L, W, y0, t_out, h, substeps, every, bound, T_out, Y_ou
     act on the state within the period, as Drake's implicit PD gains and MuJoCo's
     implicit actuators do) and the plant by ``substeps`` ROS2 steps, its W matrix
     from the plant's inertia and damping at the sample. ``Sm, Sn, Sv``: the scratch of
-    :func:`scheme_scratch`.
+    :func:`scheme_scratch`. ``use_sensor``: the law reads the sensor of :func:`_sense`
+    (the linearized schemes linearize the law on the true state: simulate refuses a
+    sensor for them), and what it saw and applied is recorded at every output sample.
     Returns ``(status, count, plant steps, rejected steps)``."""
     n = L.n
     N = t_out.shape[0]
@@ -954,9 +976,19 @@ def integrate_zoh_scheme(L, W, y0, t_out, h, substeps, every, bound, T_out, Y_ou
         relinearize = linear and k % LINEARIZE_EVERY == 0
         if relinearize:
             _linearize_law(t, y, L, W, Sm, Sn, Sv)
-        _measure(y, L, W)
+        if use_sensor:
+            _sense(k, y, L, W, sensor, noise, hist, sb)
+        else:
+            _measure(y, L, W)
         controller_period(t, h, W.q, W.dq, W.x, W.dx, W.z, L.law, L.ctrl, L.mp, L.gains,
                           L.ref_fn, L.rp, W.ref, W.w, W.u, W.dz)  # fmt: skip
+        if use_sensor and k % every == 0:  # a recorded sample: what it saw and did
+            r = k // every
+            for i in range(n):
+                U_rec[r, i] = W.u[i]
+            for i in range(W.x.shape[0]):
+                XM[r, i] = W.x[i]
+                DXM[r, i] = W.dx[i]
         if linear:  # this sample's torque and state, whatever G's age
             u0, qk, dqk = Sn[0], Sn[1], Sn[2]
             for i in range(n):

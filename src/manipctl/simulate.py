@@ -66,10 +66,10 @@ def integrator_for(mode: str, sensor: bool, plant_scheme: str = "rk4"):
         return ig.integrate_adaptive
     if mode in ("stiff", "auto"):
         return ig.integrate_stiff
+    if mode == "zoh" and plant_scheme != "rk4":
+        return ig.integrate_zoh_scheme_sensor if sensor else ig.integrate_zoh_scheme
     if sensor:
         return ig.integrate_zoh_sensor
-    if mode == "zoh" and plant_scheme != "rk4":
-        return ig.integrate_zoh_scheme
     return ig.integrate_rk4 if mode == "rk4" else ig.integrate_zoh
 
 
@@ -242,7 +242,8 @@ def simulate(
     bound : the run is ``diverged`` once any ``|y_i|`` exceeds it.
     sensor : :class:`manipctl.sensors.Sensor`, optional
         Measure x with noise, delay and a velocity estimate (``mode="zoh"`` only,
-        task-space laws only). The recorded ``u`` is then the applied torque, and
+        task-space laws only; ``plant_scheme`` "rk4", "euler" or "adaptive": the
+        linearized schemes linearize the law on the true state). The recorded ``u`` is then the applied torque, and
         ``extra`` holds ``x_measured`` and ``dx_measured``.
     progress : callable, optional
         Called with the fraction of ``t_final`` simulated so far (0 to 1), about ten
@@ -272,9 +273,10 @@ def simulate(
     Y = np.zeros((t_grid.size + 1, ny))
 
     _check_sensor(sensor, mode, controller)
-    if sensor is not None and plant_scheme != "rk4":
-        raise InputError(f"plant_scheme: {plant_scheme!r} does not take a sensor yet; "
-                         "a sensed digital controller runs with plant_scheme = 'rk4'")  # fmt: skip
+    if sensor is not None and plant_scheme in ("implicit", "semi-implicit"):
+        raise InputError(f"plant_scheme: {plant_scheme!r} linearizes the law on the true state, which a "
+                         "sensed law does not read; a sensed digital controller runs with plant_scheme = "
+                         "'rk4', 'euler' or 'adaptive'")  # fmt: skip
     m_measured = m if controller.needs_measurement else 0
     info: dict = {"mode": mode, "t_final": t_final, "dt_out": dt_out}
     W = ig.workspace(n, m_measured, nref, ny, controller.work_size)
@@ -338,31 +340,28 @@ def _run_fixed(progress, T, Y, t_final, integrator, args, info, plant, q0, dq0, 
     if int(substeps) < 1:
         raise InputError(f"substeps: expected an integer >= 1, got {substeps}")
     fixed = (*args, h, int(substeps), every, float(bound), T, Y)
-    sensed = None
-    if sensor is not None:
+    sensed, sensing = None, ()
+    if sensor is not None:  # the sensor's arguments (after the scheme's, if any)
         n, m = plant.n, plant.m
         n_samples = (T.shape[0] - 2) * every + 1
         x0 = plant.fkine(q0)
         v0 = plant.jacobian(q0) @ dq0
         sensed = (np.full((T.shape[0], n), np.nan), np.full((T.shape[0], m), np.nan),
                   np.full((T.shape[0], m), np.nan))  # fmt: skip
-        status, count, n_steps, n_rej = _watched(
-            progress, T, t_final, integrator, *fixed, sensor.pack(h),
-            sensor.noise(n_samples, m), np.ascontiguousarray(np.tile(x0, (sensor.delay + 1, 1))),
-            filter_start(x0, v0, h), *sensed,
-        )  # fmt: skip
+        hist = np.ascontiguousarray(np.tile(x0, (sensor.delay + 1, 1)))
+        sensing = (sensor.pack(h), sensor.noise(n_samples, m), hist, filter_start(x0, v0, h), *sensed)
         info["sensor"] = sensor.as_dict()
-    elif integrator is ig.integrate_zoh_scheme:
+    if integrator in (ig.integrate_zoh_scheme, ig.integrate_zoh_scheme_sensor):
         code = ig.PLANT_SCHEMES.index(plant_scheme)  # the scheme's code (integrators.SCHEME_*)
         status, count, n_steps, n_rej = _watched(progress, T, t_final, integrator, *fixed,
                                                  code, float(rtol), float(atol),
-                                                 *ig.scheme_scratch(plant.n, Y.shape[1]))  # fmt: skip
+                                                 *ig.scheme_scratch(plant.n, Y.shape[1]), *sensing)  # fmt: skip
         info.update(plant_scheme=plant_scheme, plant_steps=n_steps)
         if plant_scheme == "adaptive":
             info.update(rtol=rtol, atol=atol, plant_rejected=n_rej)
         n_steps = int(round(float(T[count - 1]) / h))  # the controller periods, as zoh's
     else:
-        status, count, n_steps, n_rej = _watched(progress, T, t_final, integrator, *fixed)
+        status, count, n_steps, n_rej = _watched(progress, T, t_final, integrator, *fixed, *sensing)
     if info["mode"] == "zoh":
         info.setdefault("plant_scheme", plant_scheme)
     info.update(rate_hz=rate_hz, substeps=int(substeps), n_steps=n_steps)
