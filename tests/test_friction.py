@@ -186,13 +186,13 @@ def test_bad_friction_scenarios_are_one_line(run_changed, old, new, message):
     assert code == 2 and message in err and err.count("\n") == 1
 
 
-def test_mujoco_takes_the_friction_and_the_rotor_inertia(panda):
+def test_mujoco_takes_the_friction_and_the_rotor_inertia(panda, tmp_path):
     import mujoco as mj
 
     from manipctl.mujoco_plant import MujocoPlant
 
     arm = panda.with_friction(coulomb=0.5, viscous=0.1, armature=0.1)
-    mp = MujocoPlant.from_urdf_robot(arm)
+    mp = MujocoPlant.from_urdf_robot(arm, workdir=tmp_path)  # its URDF as MuJoCo read it stays
     assert np.allclose(mp.model.dof_frictionloss, 0.5) and np.allclose(mp.model.dof_armature, 0.1)
     assert np.allclose(mp.model.dof_damping, 0.1)
     q = np.array([0, -0.3, 0, -2.2, 0, 2.0, 0.8])

@@ -44,6 +44,19 @@ def test_urdf_arms_in_mujoco_agree_with_the_kernels(name, tmp_path):
         assert np.allclose(p.bias(q, dq), robot.coriolis(q, dq) @ dq + robot.gravity(q), atol=1e-9)
 
 
+def test_a_urdf_arm_read_into_mujoco_leaves_no_file_behind(tmp_path, monkeypatch):
+    # its URDF copy (meshes dropped) goes into a temporary folder MuJoCo reads once
+    import tempfile
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    robot = UrdfRobot.from_example("panda")
+    p = MujocoPlant.from_urdf_robot(robot)
+    assert list(tmp_path.iterdir()) == []
+    assert p.source == str(robot.info["source"]) and p.model.nv == robot.n
+    p.data.qpos[:] = 0.1  # the model lives on in memory
+    assert np.allclose(p.inertia(np.full(7, 0.1)), robot.inertia(np.full(7, 0.1)), atol=1e-9)
+
+
 @pytest.mark.parametrize("name", SETPOINT)
 def test_setpoint_scenarios_on_mujoco(name):
     """The claims hold on MuJoCo at 1 kHz; the trajectory equals manipctl's own

@@ -82,7 +82,8 @@ class MujocoPlant:
     def from_urdf_robot(cls, robot, integrator: str = "RK4", workdir=None) -> MujocoPlant:
         """MuJoCo's reading of the URDF that a :class:`UrdfRobot` came from: meshes
         (visual and collision elements) dropped, the joints the robot locked made
-        fixed, written to ``workdir`` (default: a temporary folder)."""
+        fixed, written to ``workdir``; by default to a temporary folder, removed once
+        MuJoCo has read it (``source`` then names the robot's own URDF)."""
         import re
         import tempfile
 
@@ -93,8 +94,12 @@ class MujocoPlant:
             text = re.sub(
                 rf'(<joint\s+name="{re.escape(name)}"\s+)type="\w+"', r'\1type="fixed"', text
             )
-        d = Path(workdir or tempfile.mkdtemp(prefix="manipctl-mujoco-"))
-        path = d / (Path(robot.info["source"]).stem + "_mujoco.urdf")
+        if workdir is None:  # MuJoCo keeps the model in memory: the file can go
+            with tempfile.TemporaryDirectory(prefix="manipctl-mujoco-") as d:
+                plant = cls.from_urdf_robot(robot, integrator, workdir=d)
+            plant.source = str(robot.info["source"])
+            return plant
+        path = Path(workdir) / (Path(robot.info["source"]).stem + "_mujoco.urdf")
         path.write_text(text)
         plant = cls(path, robot, integrator)
         plant._map_friction(robot.friction)

@@ -71,11 +71,8 @@ def simulate_scenario(
         from .mujoco_plant import MujocoPlant, simulate_mujoco
 
         # the chapter's arm from its MJCF; any other URDF arm as MuJoCo reads its URDF
-        if urdf_arm:
-            import tempfile
-
-            with tempfile.TemporaryDirectory(prefix="manipctl-mujoco-") as d:  # read once, then gone
-                mp = MujocoPlant.from_urdf_robot(scenario.plant, workdir=d)
+        if urdf_arm:  # its URDF copy for MuJoCo is read once, then gone
+            mp = MujocoPlant.from_urdf_robot(scenario.plant)
         else:
             mp = MujocoPlant.two_link()
         allowed = {"t_final", "dt_out", "rate_hz", "bound"}
