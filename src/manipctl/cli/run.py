@@ -45,7 +45,8 @@ def add(sub) -> None:
         "RK4 sub-steps), adaptive (u held, error-controlled steps), implicit (the law's "
         "stiffness and damping act within the period: stable wherever the continuous loop "
         "is), semi-implicit (the same, one linearly implicit Euler step), euler (u held, "
-        "symplectic Euler: the cheapest, first order); default: the scenario's, else rk4",
+        "symplectic Euler, the joint damping implicit on a URDF arm, as Drake's discrete plant: "
+        "the cheapest, first order); default: the scenario's, else rk4",
     )
     r.add_argument(
         "--plant",
