@@ -630,7 +630,14 @@ class UrdfRobot(KernelRobot):
         f = self.friction
         if not np.any(f["viscous"]):
             return self.make_data()
-        return self.with_friction(armature=f["armature"] + float(h) * f["viscous"]).make_data()
+        cache = self.__dict__.get("_implicit_damping")  # h -> the robot: a rebuild is ~0.4 ms
+        if cache is None or len(cache) > 8:
+            cache = {}
+            object.__setattr__(self, "_implicit_damping", cache)
+        h = float(h)
+        if h not in cache:
+            cache[h] = self.with_friction(armature=f["armature"] + h * f["viscous"])
+        return cache[h].make_data()
 
     def joint_friction(self, dq) -> np.ndarray:
         """(n,) N m: the dry part of the friction, (Fc + Fs exp(-(dq/v_st)^2)) tanh(dq/v_s)
