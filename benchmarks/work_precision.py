@@ -78,9 +78,10 @@ SCIPY_METHODS = ("RK45", "LSODA", "BDF", "Radau")
 #: Drake's reference runs (accuracy 1e-10): RK5 on the PD task stops with NaN torques
 #: (its first steps blow up), so that one is RK3
 REF_METHOD = {"pd": "runge_kutta3", "ct": "runge_kutta5", "sl": "runge_kutta5"}
-#: every point is the best wall time of this many runs, on all sides (this VM's
-#: timings drift by up to 1.5x between minutes; the best of a few is the stable part)
-REPEAT = 3
+#: every point is the best wall time of this many rounds, on all sides, the sides
+#: alternating round by round (this VM's timings drift by up to 1.5x between minutes,
+#: in slow phases that last a round or more: the best of a few rounds is the stable part)
+REPEAT = 5
 
 
 def _best(fn, repeat):
