@@ -200,9 +200,8 @@ def scipy_adaptive_tracking(repeat: int) -> dict:
                 q = sol.y[:2].T
                 pts.append((_err(q, tight.q) if q.shape == tight.q.shape else np.inf, t, f"rtol {tol:g}"))
             out[f"SciPy {method}"] = pts
-        rounds.append(out)
-    return {k: [(e, min(r[k][i][1] for r in rounds), lab) for i, (e, _, lab) in enumerate(pts)]
-            for k, pts in rounds[0].items()}  # fmt: skip
+        rounds.append({"adaptive-tracking": out})
+    return best_of_rounds(rounds)["adaptive-tracking"]
 
 
 def drake_runs(task: str, quick: bool, refs: bool = True) -> list:
@@ -241,8 +240,8 @@ def drake_measure(task: str, quick: bool, refs: bool = True) -> str | None:
 
 
 def best_of_rounds(rounds: list) -> dict:
-    """manipctl's curves of several rounds as one: each point's smallest time (its
-    error is the same in every round: the runs are deterministic)."""
+    """Curves (task -> method -> points) of several rounds as one: each point's
+    smallest time (its error is the same in every round: the runs are deterministic)."""
     out = {}
     for task, methods in rounds[0].items():
         out[task] = {m: [(e, min(r[task][m][i][1] for r in rounds), lab) for i, (e, _, lab) in enumerate(pts)]
