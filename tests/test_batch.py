@@ -104,6 +104,18 @@ def test_a_stiff_batch_equals_the_stiff_runs_one_by_one(mode):
         for k in ("n_steps", "stiff_steps", "jacobians", "switches_to_stiff", "switches_to_explicit"):
             assert rb.info[k] == s.info[k], k
     assert br.result(0).info["jacobians"] != br.result(2).info["jacobians"]  # each its own
+    one = simulate_batch(ARM, ctrls[2], mc.Reference.eq107(), q0=np.zeros((1, 2)), **kw)  # a batch of one
+    assert np.array_equal(one.result(0).q, br.result(2).q)
+
+
+def test_a_stiff_batch_member_that_diverges_stops_alone():
+    ctrl = mc.PIDGravity(ARM, Kp=10, Ki=2, Kv=5)
+    q0 = np.zeros((3, 2))
+    q0[1] = [2e6, 0.0]  # beyond the bound
+    br = simulate_batch(ARM, ctrl, REF, q0=q0, t_final=2, mode="auto", rtol=1e-6, atol=1e-6)
+    assert br.status == ["ok", "diverged", "ok"]
+    alone = mc.simulate(ARM, ctrl, REF, q0=q0[0], t_final=2, mode="auto", rtol=1e-6, atol=1e-6)
+    assert np.array_equal(br.result(0).q, alone.q) and np.array_equal(br.result(2).q, alone.q)
 
 
 def test_a_batch_refuses_a_fixed_step_mode():

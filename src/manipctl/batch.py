@@ -295,8 +295,8 @@ def simulate_batch(
     else:  # each member's own stiff scratch (its J and factors), as simulate's
         nj = ig.jacobian_columns(n, ny)
         Sm, Sv = ig.stiff_scratch(ny, nj)
-        SM = np.ascontiguousarray(np.broadcast_to(Sm, (B, *Sm.shape)))
-        SV = np.ascontiguousarray(np.broadcast_to(Sv, (B, *Sv.shape)))
+        SM = np.repeat(Sm[None], B, axis=0)  # copies (writable, also for B = 1)
+        SV = np.repeat(Sv[None], B, axis=0)
         _run_batch_stiff(*args, mode == "auto", SM, SV)
         counts = SV[:, ig.STIFF_COUNTS, :4].astype(int)
         info["jacobian_columns"] = nj
