@@ -53,7 +53,7 @@ def test_a_urdf_arm_read_into_mujoco_leaves_no_file_behind(tmp_path, monkeypatch
     p = MujocoPlant.from_urdf_robot(robot)
     assert list(tmp_path.iterdir()) == []
     assert p.source == str(robot.info["source"]) and p.model.nv == robot.n
-    p.data.qpos[:] = 0.1  # the model lives on in memory
+    # the model lives on in memory, its file gone
     assert np.allclose(p.inertia(np.full(7, 0.1)), robot.inertia(np.full(7, 0.1)), atol=1e-9)
 
 
