@@ -99,6 +99,20 @@ def test_a_stiff_sweep_is_batched_too(monkeypatch):
     assert all(r["status"] == "ok" for r in many)
 
 
+def test_what_a_batch_cannot_take_runs_one_by_one():
+    from manipctl.scenarios import load_scenario
+    from manipctl.sweep.runs import _batchable
+
+    sc = load_scenario("pd-gravity")
+    ctrl = sc.controller()
+    assert _batchable(sc, ctrl, {"mode": "stiff", "rtol": 1e-6})
+    assert not _batchable(sc, ctrl, {"mode": "zoh"})
+    assert not _batchable(sc, ctrl, {"mode": "auto", "plant_scheme": "euler"})
+    pulse = load_scenario("panda-collision-pulse")  # its pulses run on the arm in MuJoCo
+    assert pulse.disturbance is not None
+    assert not _batchable(pulse, pulse.controller(), {"mode": "adaptive"})
+
+
 @pytest.mark.slow
 def test_kill_9_then_resume_gives_the_same_table(tmp_path):
     spec = _spec(tmp_path, runs=40, chunk=8, t_final=20.0)  # 160 runs, 20 chunks

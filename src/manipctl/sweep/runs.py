@@ -109,7 +109,8 @@ BATCH_SETTINGS = ("t_final", "mode", "rtol", "atol", "dt_out", "h_max", "max_ste
 def _batchable(sc, controller, settings: dict) -> bool:
     """Whether a run can go through simulate_batch: an error-controlled integrator
     (adaptive, stiff, auto), no sensor, no payload picked up mid-run (two segments:
-    simulate_scenario), and no law solve that reports "singular" (batch members do not)."""
+    simulate_scenario), no disturbance (that one runs on the arm in MuJoCo), and no
+    law solve that reports "singular" (batch members do not)."""
     from ..batch import BATCH_MODES
 
     return (
@@ -118,6 +119,7 @@ def _batchable(sc, controller, settings: dict) -> bool:
         and set(settings) <= {"plant_scheme", *BATCH_SETTINGS}
         and sc.sensor is None
         and sc.pickup is None
+        and sc.disturbance is None
         and controller.singular_flag is None
     )
 
