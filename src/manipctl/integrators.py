@@ -542,6 +542,27 @@ def _sense(k, y, L, W, sensor, noise, hist, sb):
 
 
 @kt.jit(cache=True, inline="always")
+def _digital_sample(k, t, h, every, y, L, W, use_sensor, sensor, noise, hist, sb, U_rec, XM, DXM):
+    """Sample k of a digital controller (the loops of ``integrate_zoh`` and of the
+    plant schemes): the measurement (true, or the sensor's of :func:`_sense`), one
+    :func:`controller_period`, and with a sensor, at a recorded sample, what it saw
+    and applied (U_rec, XM, DXM row k // every)."""
+    if use_sensor:
+        _sense(k, y, L, W, sensor, noise, hist, sb)
+    else:
+        _measure(y, L, W)
+    controller_period(t, h, W.q, W.dq, W.x, W.dx, W.z, L.law, L.ctrl, L.mp, L.gains,
+                      L.ref_fn, L.rp, W.ref, W.w, W.u, W.dz)  # fmt: skip
+    if use_sensor and k % every == 0:
+        r = k // every
+        for i in range(L.n):
+            U_rec[r, i] = W.u[i]
+        for i in range(W.x.shape[0]):
+            XM[r, i] = W.x[i]
+            DXM[r, i] = W.dx[i]
+
+
+@kt.jit(cache=True, inline="always")
 def _NO_SENSOR(W, Y_out):
     """Stand-ins for the sensor arrays of :func:`_fixed` when there is no sensor
     (never read; this code may not allocate)."""
@@ -572,19 +593,7 @@ def _fixed(L, W, y0, t_out, h, substeps, every, bound, T_out, Y_out, hold,
     for k in range(steps + 1):
         t = t0 + k * h
         if hold:  # the digital controller: sample, law, z by forward Euler
-            if use_sensor:
-                _sense(k, y, L, W, sensor, noise, hist, sb)
-            else:
-                _measure(y, L, W)
-            controller_period(t, h, W.q, W.dq, W.x, W.dx, W.z, L.law, L.ctrl, L.mp, L.gains,
-                              L.ref_fn, L.rp, W.ref, W.w, W.u, W.dz)  # fmt: skip
-            if use_sensor and k % every == 0:  # a recorded sample: what it saw and did
-                r = k // every
-                for i in range(n):
-                    U_rec[r, i] = W.u[i]
-                for i in range(W.x.shape[0]):
-                    XM[r, i] = W.x[i]
-                    DXM[r, i] = W.dx[i]
+            _digital_sample(k, t, h, every, y, L, W, use_sensor, sensor, noise, hist, sb, U_rec, XM, DXM)
         if k == steps:
             break
         done = k + 1
@@ -976,19 +985,7 @@ def _scheme_held(L, W, y0, t_out, h, substeps, every, bound, T_out, Y_out, schem
         relinearize = linear and k % LINEARIZE_EVERY == 0
         if relinearize:
             _linearize_law(t, y, L, W, Sm, Sn, Sv)
-        if use_sensor:
-            _sense(k, y, L, W, sensor, noise, hist, sb)
-        else:
-            _measure(y, L, W)
-        controller_period(t, h, W.q, W.dq, W.x, W.dx, W.z, L.law, L.ctrl, L.mp, L.gains,
-                          L.ref_fn, L.rp, W.ref, W.w, W.u, W.dz)  # fmt: skip
-        if use_sensor and k % every == 0:  # a recorded sample: what it saw and did
-            r = k // every
-            for i in range(n):
-                U_rec[r, i] = W.u[i]
-            for i in range(W.x.shape[0]):
-                XM[r, i] = W.x[i]
-                DXM[r, i] = W.dx[i]
+        _digital_sample(k, t, h, every, y, L, W, use_sensor, sensor, noise, hist, sb, U_rec, XM, DXM)
         if linear:  # this sample's torque and state, whatever G's age
             u0, qk, dqk = Sn[0], Sn[1], Sn[2]
             for i in range(n):
