@@ -1,5 +1,6 @@
 """The compiled integrators: tableau, accuracy, fixed-step modes, divergence."""
 
+import importlib
 import math
 
 import numpy as np
@@ -204,3 +205,71 @@ def test_progress_follows_the_samples_written():
 
     with pytest.raises(RuntimeError, match="inside"):
         _watched(seen.append, T, 8.0, broken, T)  # an error in the worker reaches the caller
+
+
+def test_output_pass_in_two_halves_gives_the_one_pass_numbers(monkeypatch):
+    """The recorded u, x, dx, reference, dz and V of a run long enough to split its
+    output pass (two threads, each with its own loop and workspace) equal one pass
+    over all the samples, bit for bit; on one core it does not split."""
+    sim_mod = importlib.import_module("manipctl.simulate")  # the module (mc.simulate is the function)
+
+    arm = mc.TwoLinkArm()
+    ctrl = mc.SlotineLi(arm, Ks=15, lam=10, L=50, theta_hat0=np.zeros(7))
+    ref = mc.Reference.eq107()
+    calls = []
+    real = ig.evaluate_outputs
+
+    def counted(L, W, lyap, truth, T, Y, count, *arrays):
+        calls.append(count)
+        real(L, W, lyap, truth, T, Y, count, *arrays)
+
+    monkeypatch.setattr(ig, "evaluate_outputs", counted)
+    monkeypatch.setattr(sim_mod, "_cores", lambda: 2)
+    split = mc.simulate(arm, ctrl, ref, q0=[0, 0], t_final=4.0, rtol=1e-8, atol=1e-8)
+    n = split.t.size
+    assert n >= sim_mod.SPLIT_OUTPUTS and sorted(calls) == [n // 2, n - n // 2]
+    calls.clear()
+    monkeypatch.setattr(sim_mod, "_cores", lambda: 1)
+    one = mc.simulate(arm, ctrl, ref, q0=[0, 0], t_final=4.0, rtol=1e-8, atol=1e-8)
+    assert calls == [n]
+    for name in ("q", "u", "x", "dx", "pos_d", "vel_d", "acc_d", "dz", "V"):
+        a, b = getattr(split, name), getattr(one, name)
+        assert a.shape == b.shape and np.array_equal(a, b), name
+    assert np.isfinite(split.V).all() and np.abs(split.u).max() > 0
+
+
+FORKED = """
+import os, sys
+import numpy as np
+import manipctl as mc
+from manipctl import simulate as _  # noqa: F401
+sim = sys.modules["manipctl.simulate"]
+sim._cores = lambda: 2  # split on any machine
+arm = mc.TwoLinkArm(); ctrl = mc.PDGravity(arm, 10, 5); ref = mc.Reference.setpoint([1, 1])
+r = mc.simulate(arm, ctrl, ref, q0=[0, 0], t_final=5)  # the pool's thread starts here
+pid = os.fork()
+if pid == 0:  # the child inherits the pool, not its thread
+    r2 = mc.simulate(arm, ctrl, ref, q0=[0, 0], t_final=5)
+    os._exit(0 if np.array_equal(r.u, r2.u) else 3)
+import signal, time
+end = time.monotonic() + 120  # bounded: a child that hangs is killed by its PID
+while time.monotonic() < end:
+    done, st = os.waitpid(pid, os.WNOHANG)
+    if done:
+        sys.exit(os.waitstatus_to_exitcode(st))
+    time.sleep(0.05)
+os.kill(pid, signal.SIGKILL)
+os.waitpid(pid, 0)
+sys.exit(4)
+"""
+
+
+def test_a_forked_process_makes_its_own_output_thread():
+    """A process forked after a split output pass (a sweep's worker) runs its own
+    (before the pool was per process, the child's pass waited forever on a thread it
+    did not have)."""
+    import subprocess
+    import sys
+
+    proc = subprocess.run([sys.executable, "-c", FORKED], timeout=600, capture_output=True, text=True)
+    assert proc.returncode == 0, (proc.returncode, proc.stderr[-2000:])  # 4: the child hung

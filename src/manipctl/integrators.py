@@ -1412,11 +1412,12 @@ OUTPUTS_SIG = types.void(LOOP, WORK, kt.LYAPUNOV, kt.vec, kt.vec, kt.mat, kt.i8,
                          kt.mat, kt.mat, kt.mat, kt.mat, kt.mat, kt.vec)  # fmt: skip
 
 
-@kt.kernel(OUTPUTS_SIG, **_FAST)
+@kt.kernel(OUTPUTS_SIG, **_ENTRY)  # nogil: simulate.record runs two halves at once
 def evaluate_outputs(L, W, lyap, truth, T, Y, count, U, X, DX, REF, DZ, V):
     """At each recorded sample, recompute the reference, the true measurement, the
     torque and dz (the law at the recorded state, so u is exactly consistent), and
-    V with the true plant."""
+    V with the true plant. Each sample is computed from its own (T[k], Y[k]) alone,
+    so any split of the samples gives the same numbers."""
     for k in range(count):
         _law_at(T[k], Y[k], L, W)
         for i in range(L.n):

@@ -9,6 +9,7 @@ sample computed before the state stopped being finite or left its bound.
 from __future__ import annotations
 
 import math
+import os
 import threading
 from collections.abc import Callable
 from pathlib import Path
@@ -490,6 +491,41 @@ def output_arrays(plant, controller, count: int, batch: tuple = ()) -> tuple:
             e((*lead, controller.nz)), e(lead))  # fmt: skip
 
 
+#: the fewest samples whose output pass runs in two halves at once (below, one thread:
+#: handing half to another costs about 0.05 ms)
+SPLIT_OUTPUTS = 200
+#: (pid, the one worker thread of the output pass), made on first use in each process
+#: (a forked child inherits the pool but not its thread)
+_OUTPUT_POOL: list = []
+
+
+def _split_outputs(outputs_of, count: int) -> None:
+    """``outputs_of(a, b)`` over samples [0, count): on two cores, the second half on a
+    worker thread while this one computes the first (the pass releases the GIL; each
+    sample depends on its own state alone, so the numbers are those of one pass)."""
+    half = count // 2
+    if count < SPLIT_OUTPUTS or _cores() < 2:
+        outputs_of(0, count)
+        return
+    if not _OUTPUT_POOL or _OUTPUT_POOL[0][0] != os.getpid():
+        from concurrent.futures import ThreadPoolExecutor
+
+        _OUTPUT_POOL[:] = [(os.getpid(), ThreadPoolExecutor(1, thread_name_prefix="manipctl-outputs"))]
+    second = _OUTPUT_POOL[0][1].submit(outputs_of, half, count)
+    try:
+        outputs_of(0, half)
+    finally:
+        second.result()
+
+
+def _cores() -> int:
+    """The cores this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
 def record(
     plant, controller, reference, T, Y, status_name, info, name, bound, U_applied=None,
     extra=None, outputs=None,
@@ -505,11 +541,15 @@ def record(
     if outputs is None:
         has_V, lyap, truth = lyapunov_of(plant, controller, info)
         arrays = output_arrays(plant, controller, count)
-        ig.evaluate_outputs(
-            loop_pieces(plant, controller, reference),
-            ig.workspace(n, m, 3 * k, Y.shape[1], controller.work_size),
-            lyap, truth, T, Y, count, *arrays,
-        )  # fmt: skip
+
+        def outputs_of(a, b):  # samples a to b, with their own loop and workspace (the scratch)
+            ig.evaluate_outputs(
+                loop_pieces(plant, controller, reference),
+                ig.workspace(n, m, 3 * k, Y.shape[1], controller.work_size),
+                lyap, truth, T[a:b], Y[a:b], b - a, *(x[a:b] for x in arrays),
+            )  # fmt: skip
+
+        _split_outputs(outputs_of, count)
     else:
         has_V, *arrays = outputs
     U, X, DX, REF, DZ, V = arrays
