@@ -273,3 +273,34 @@ def test_a_forked_process_makes_its_own_output_thread():
 
     proc = subprocess.run([sys.executable, "-c", FORKED], timeout=600, capture_output=True, text=True)
     assert proc.returncode == 0, (proc.returncode, proc.stderr[-2000:])  # 4: the child hung
+
+
+def test_one_data_for_a_law_that_knows_its_plant(monkeypatch):
+    """Where the law's model is the plant (the same kernels and numbers), the loop
+    gives both one data, so the plant's step reuses the law's kinematics at the same
+    q: the run is bit for bit the run with two data. A model that differs keeps its
+    own."""
+    from manipctl.robots.urdf import UrdfRobot
+
+    sim_mod = importlib.import_module("manipctl.simulate")
+    panda = UrdfRobot.from_example("panda")
+    q0 = np.array([0, -0.785, 0, -2.356, 0, 1.571, 0.785])
+    ref = mc.Reference(q0, terms=[(0.3 * np.ones(7), np.linspace(0.8, 1.6, 7), np.zeros(7))])
+    ctrl = mc.SlotineLi(panda, Ks=20.0, lam=5, L=1e-3, theta_hat0=panda.dynamic_params)
+    L = sim_mod.loop_pieces(panda, ctrl, ref)
+    assert L.pp is L.mp
+    other = UrdfRobot.from_example("panda")  # another object, the same model
+    L = sim_mod.loop_pieces(other, ctrl, ref)
+    assert sim_mod.same_model(other, panda) and L.pp is L.mp
+    heavier = panda.replace(m7=2.0)  # a wrong link mass
+    L = sim_mod.loop_pieces(heavier, ctrl, ref)
+    assert not sim_mod.same_model(heavier, panda) and L.pp is not L.mp
+    run = lambda: mc.simulate(panda, ctrl, ref, q0=q0, t_final=0.5, rtol=1e-8, atol=1e-8)  # noqa: E731
+    shared = run()
+    monkeypatch.setattr(sim_mod, "same_model", lambda a, b: False)
+    L = sim_mod.loop_pieces(panda, ctrl, ref)
+    assert L.pp is not L.mp
+    own = run()
+    assert shared.info["n_steps"] == own.info["n_steps"] > 10
+    for name in ("q", "dq", "u", "x", "dz", "V"):
+        assert np.array_equal(getattr(shared, name), getattr(own, name)), name

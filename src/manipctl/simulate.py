@@ -102,17 +102,33 @@ def loop_pieces(plant, controller, reference, plant_scheme: str = "rk4", plant_d
     of its own (``implicit_damping_data`` for the euler scheme)."""
     f = np.ascontiguousarray  # the types ig.LOOP declares
     plant_model, ctrl_model = loop_models(plant, controller, plant_scheme)
+    pp = plant.kernel_params() if plant_data is None else plant_data  # private copies: the kernels' scratch lives there
+    # the law's model the plant itself (its kernels and numbers): one data for both, so
+    # the plant's step reuses the kinematics the law computed at the same q (the chain's
+    # cache, keyed by q) instead of computing them again, about 0.2 us an evaluation on
+    # the Panda; the same numbers, since the two models are the same numbers
+    mp = pp if plant_data is None and same_model(plant, controller.model) else controller.model.kernel_params()
     return ig.Loop(
         plant_model,
-        plant.kernel_params() if plant_data is None else plant_data,  # private copies: the kernels' scratch lives there
+        pp,
         ctrl_model,
-        controller.model.kernel_params(),
+        mp,
         kt.pointer(controller.law_kernel, kt.LAW_SIG),
         f(controller.gains, float),
         kt.pointer(reference.kernel, kt.REFERENCE_SIG),
         f(reference.params, float),
         int(plant.n),
     )
+
+
+def same_model(a: KernelRobot, b: KernelRobot) -> bool:
+    """Whether robots a and b are one model: the same kernels and the same parameters
+    (a controller that knows its plant exactly), so one data may serve both."""
+    if a is b:
+        return True
+    pa, pb = np.asarray(a.params), np.asarray(b.params)
+    return (type(a) is type(b) and tuple(a.kernels) == tuple(b.kernels)
+            and pa.shape == pb.shape and bool(np.array_equal(pa, pb)))  # fmt: skip
 
 
 def check_run(plant, controller, reference, *, mode="adaptive", t_final, dt_out=0.01, rtol=1e-10,
