@@ -210,12 +210,15 @@ def test_progress_follows_the_samples_written():
 def test_output_pass_in_two_halves_gives_the_one_pass_numbers(monkeypatch):
     """The recorded u, x, dx, reference, dz and V of a run long enough to split its
     output pass (two threads, each with its own loop and workspace) equal one pass
-    over all the samples, bit for bit; on one core it does not split."""
-    sim_mod = importlib.import_module("manipctl.simulate")  # the module (mc.simulate is the function)
+    over all the samples, bit for bit; on one core it does not split. (The Panda's
+    Slotine-Li at 2001 samples: a pass of some 5 ms, so the halves overlap.)"""
+    from manipctl.robots.urdf import UrdfRobot
 
-    arm = mc.TwoLinkArm()
-    ctrl = mc.SlotineLi(arm, Ks=15, lam=10, L=50, theta_hat0=np.zeros(7))
-    ref = mc.Reference.eq107()
+    sim_mod = importlib.import_module("manipctl.simulate")  # the module (mc.simulate is the function)
+    panda = UrdfRobot.from_example("panda")
+    q0 = np.array([0, -0.785, 0, -2.356, 0, 1.571, 0.785])
+    ref = mc.Reference(q0, terms=[(0.3 * np.ones(7), np.linspace(0.8, 1.6, 7), np.zeros(7))])
+    ctrl = mc.SlotineLi(panda, Ks=20.0, lam=5, L=1e-3, theta_hat0=panda.dynamic_params)
     calls = []
     real = ig.evaluate_outputs
 
@@ -223,18 +226,22 @@ def test_output_pass_in_two_halves_gives_the_one_pass_numbers(monkeypatch):
         calls.append(count)
         real(L, W, lyap, truth, T, Y, count, *arrays)
 
+    def run():
+        return mc.simulate(panda, ctrl, ref, q0=q0, t_final=2.0, dt_out=1e-3, rtol=1e-6, atol=1e-6)
+
     monkeypatch.setattr(ig, "evaluate_outputs", counted)
-    monkeypatch.setattr(sim_mod, "_cores", lambda: 2)
-    split = mc.simulate(arm, ctrl, ref, q0=[0, 0], t_final=4.0, rtol=1e-8, atol=1e-8)
-    n = split.t.size
-    assert n >= sim_mod.SPLIT_OUTPUTS and sorted(calls) == [n // 2, n - n // 2]
-    calls.clear()
     monkeypatch.setattr(sim_mod, "_cores", lambda: 1)
-    one = mc.simulate(arm, ctrl, ref, q0=[0, 0], t_final=4.0, rtol=1e-8, atol=1e-8)
-    assert calls == [n]
-    for name in ("q", "u", "x", "dx", "pos_d", "vel_d", "acc_d", "dz", "V"):
-        a, b = getattr(split, name), getattr(one, name)
-        assert a.shape == b.shape and np.array_equal(a, b), name
+    one = run()
+    n = one.t.size
+    assert calls == [n] and n >= sim_mod.SPLIT_OUTPUTS
+    monkeypatch.setattr(sim_mod, "_cores", lambda: 2)
+    for _ in range(4):  # several: the halves overlap once the worker is warm
+        calls.clear()
+        split = run()
+        assert sorted(calls) == [n // 2, n - n // 2]
+        for name in ("q", "u", "x", "dx", "pos_d", "vel_d", "acc_d", "dz", "V"):
+            a, b = getattr(split, name), getattr(one, name)
+            assert a.shape == b.shape and np.array_equal(a, b), name
     assert np.isfinite(split.V).all() and np.abs(split.u).max() > 0
 
 
@@ -304,3 +311,31 @@ def test_one_data_for_a_law_that_knows_its_plant(monkeypatch):
     assert shared.info["n_steps"] == own.info["n_steps"] > 10
     for name in ("q", "dq", "u", "x", "dz", "V"):
         assert np.array_equal(getattr(shared, name), getattr(own, name)), name
+
+
+def test_two_threads_simulating_at_once_get_their_own_numbers(monkeypatch):
+    """Two threads that simulate at once share the one output worker, each waiting
+    for its own half: both get the numbers of a run alone, bit for bit."""
+    import threading
+
+    sim_mod = importlib.import_module("manipctl.simulate")
+    monkeypatch.setattr(sim_mod, "_cores", lambda: 2)
+    arm = mc.TwoLinkArm()
+    jobs = {
+        "slotine-li": (mc.SlotineLi(arm, Ks=15, lam=10, L=50, theta_hat0=np.zeros(7)), mc.Reference.eq107()),
+        "pd": (mc.PDGravity(arm, 10, 5), mc.Reference.setpoint(QD)),
+    }
+    run = lambda name: mc.simulate(arm, *jobs[name], q0=[0, 0], t_final=6.0, rtol=1e-8, atol=1e-8)  # noqa: E731
+    alone = {name: run(name) for name in jobs}
+    together: dict = {}
+    threads = [threading.Thread(target=lambda k=name: together.__setitem__(k, [run(k) for _ in range(3)]))
+               for name in jobs]  # fmt: skip
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join(timeout=300)
+    for name, res in alone.items():
+        assert res.t.size >= sim_mod.SPLIT_OUTPUTS and len(together[name]) == 3
+        for r in together[name]:
+            for field in ("q", "u", "x", "dz"):
+                assert np.array_equal(getattr(r, field), getattr(res, field)), (name, field)
