@@ -120,8 +120,10 @@ class KernelRobot:
         """The data of one loop: a private, writable copy of ``params`` (the model,
         read-only), which the kernels take as their ``p`` and may use as scratch
         (:mod:`manipctl.robots.chain` keeps its kinematics there). Every simulation,
-        batch member, step controller and thread takes its own; two never share one.
-        (Pinocchio's Model and Data, with the data holding the model's numbers.)"""
+        batch member, step controller and thread takes its own; two never share one
+        (within one loop, a plant and a law's model that are one model, the same
+        kernels and numbers, take one: ``simulate.loop_pieces``). (Pinocchio's Model
+        and Data, with the data holding the model's numbers.)"""
         return np.array(self.params, dtype=np.float64)
 
     #: the name loops used before make_data
