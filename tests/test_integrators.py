@@ -207,18 +207,24 @@ def test_progress_follows_the_samples_written():
         _watched(seen.append, T, 8.0, broken, T)  # an error in the worker reaches the caller
 
 
+def _panda_slotine_li():
+    """The Panda from its ready pose, a Slotine-Li law that knows it and a sine
+    reference: (panda, q0, reference, controller)."""
+    from manipctl.robots.urdf import UrdfRobot
+
+    panda = UrdfRobot.from_example("panda")
+    q0 = np.array([0, -0.785, 0, -2.356, 0, 1.571, 0.785])
+    ref = mc.Reference(q0, terms=[(0.3 * np.ones(7), np.linspace(0.8, 1.6, 7), np.zeros(7))])
+    return panda, q0, ref, mc.SlotineLi(panda, Ks=20.0, lam=5, L=1e-3, theta_hat0=panda.dynamic_params)
+
+
 def test_output_pass_in_two_halves_gives_the_one_pass_numbers(monkeypatch):
     """The recorded u, x, dx, reference, dz and V of a run long enough to split its
     output pass (two threads, each with its own loop and workspace) equal one pass
     over all the samples, bit for bit; on one core it does not split. (The Panda's
     Slotine-Li at 2001 samples: a pass of some 5 ms, so the halves overlap.)"""
-    from manipctl.robots.urdf import UrdfRobot
-
     sim_mod = importlib.import_module("manipctl.simulate")  # the module (mc.simulate is the function)
-    panda = UrdfRobot.from_example("panda")
-    q0 = np.array([0, -0.785, 0, -2.356, 0, 1.571, 0.785])
-    ref = mc.Reference(q0, terms=[(0.3 * np.ones(7), np.linspace(0.8, 1.6, 7), np.zeros(7))])
-    ctrl = mc.SlotineLi(panda, Ks=20.0, lam=5, L=1e-3, theta_hat0=panda.dynamic_params)
+    panda, q0, ref, ctrl = _panda_slotine_li()
     calls = []
     real = ig.evaluate_outputs
 
@@ -287,16 +293,11 @@ def test_one_data_for_a_law_that_knows_its_plant(monkeypatch):
     gives both one data, so the plant's step reuses the law's kinematics at the same
     q: the run is bit for bit the run with two data. A model that differs keeps its
     own."""
-    from manipctl.robots.urdf import UrdfRobot
-
     sim_mod = importlib.import_module("manipctl.simulate")
-    panda = UrdfRobot.from_example("panda")
-    q0 = np.array([0, -0.785, 0, -2.356, 0, 1.571, 0.785])
-    ref = mc.Reference(q0, terms=[(0.3 * np.ones(7), np.linspace(0.8, 1.6, 7), np.zeros(7))])
-    ctrl = mc.SlotineLi(panda, Ks=20.0, lam=5, L=1e-3, theta_hat0=panda.dynamic_params)
+    panda, q0, ref, ctrl = _panda_slotine_li()
     L = sim_mod.loop_pieces(panda, ctrl, ref)
     assert L.pp is L.mp
-    other = UrdfRobot.from_example("panda")  # another object, the same model
+    other = type(panda).from_example("panda")  # another object, the same model
     L = sim_mod.loop_pieces(other, ctrl, ref)
     assert sim_mod.same_model(other, panda) and L.pp is L.mp
     heavier = panda.replace(m7=2.0)  # a wrong link mass
