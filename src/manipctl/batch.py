@@ -104,7 +104,7 @@ class BatchResult:
     controllers: list
     references: list
     info: dict
-    #: (B, 4) the stiff modes' counters per member (see ``simulate``'s info), or None
+    #: (B, 5) the stiff modes' counters per member (see ``simulate``'s info), or None
     stiff_counts: np.ndarray | None = None
 
     def __len__(self):
@@ -128,7 +128,7 @@ class BatchResult:
         if self.stiff_counts is not None:
             c = self.stiff_counts[b]
             info.update(stiff_steps=int(c[0]), jacobians=int(c[1]), switches_to_stiff=int(c[2]),
-                        switches_to_explicit=int(c[3]))  # fmt: skip
+                        switches_to_explicit=int(c[3]), rodas5p_steps=int(c[4]))  # fmt: skip
         return info
 
     def results(self) -> list:
@@ -193,7 +193,7 @@ def simulate_batch(
 ) -> BatchResult:
     """Simulate B closed loops in parallel with an error-controlled integrator:
     ``mode`` "adaptive" (Dormand-Prince 5(4), as ``simulate``'s default), "stiff" or
-    "auto" (the Rosenbrock-W method, alone or switched to from Dormand-Prince, as in
+    "auto" (the Rosenbrock methods, alone or switched to from Dormand-Prince, as in
     ``simulate``; each member switches on its own).
 
     Members run independently: one diverging member ends with its own status and
@@ -298,7 +298,7 @@ def simulate_batch(
         SM = np.repeat(Sm[None], B, axis=0)  # copies (writable, also for B = 1)
         SV = np.repeat(Sv[None], B, axis=0)
         _run_batch_stiff(*args, mode == "auto", SM, SV)
-        counts = SV[:, ig.STIFF_COUNTS, :4].astype(int)
+        counts = SV[:, ig.STIFF_COUNTS, [0, 1, 2, 3, ig.STIFF_RODAS]].astype(int)
         info["jacobian_columns"] = nj
     status = [ig.STATUS[int(s)] for s in S[:, 0]]
     return BatchResult(status, S[:, 1].copy(), S[:, 2].copy(), T, Y, plants, ctrls, refs, info, counts)

@@ -31,11 +31,13 @@ Schemes
     construction.
 
 ``integrate_stiff``
-    The Rosenbrock-W method ROS34PW2 (order 3, L-stable, linearly implicit) with
-    error control and a forward-difference Jacobian of the compiled right-hand
-    side (only its q and dq columns where the law's state z is the larger part:
-    :func:`jacobian_columns`) (``mode="stiff"``); with ``auto`` (``mode="auto"``), Dormand-Prince 5(4)
-    that switches to it where Hairer's stiffness test finds its steps limited by
+    The Rosenbrock method Rodas5P (order 5, L-stable, linearly implicit, a new
+    Jacobian every step) with error control and a forward-difference Jacobian of
+    the compiled right-hand side (only its q and dq columns where the law's state z
+    is by far the larger part: :func:`jacobian_columns`; while z's coupling is then
+    not small, the Rosenbrock-W method ROS34PW2, of order 3 with any Jacobian)
+    (``mode="stiff"``); with ``auto`` (``mode="auto"``), Dormand-Prince 5(4) that
+    switches to it where Hairer's stiffness test finds its steps limited by
     stability, and back, as LSODA does. The adaptive laws' parameters are in y, in
     the same integration.
 ``integrate_zoh_scheme``
@@ -1040,7 +1042,7 @@ def _scheme_held(L, W, y0, t_out, h, substeps, every, bound, T_out, Y_out, schem
     return status, count, done_steps, rejected
 
 
-# --- the stiff solver: a Rosenbrock-W method, and the switch from Dormand-Prince ---
+# --- the stiff solver: two Rosenbrock methods, and the switch from Dormand-Prince ---
 #: ROS34PW2 (Rang & Angermann 2005): a Rosenbrock-W method of order 3 with an embedded
 #: order-2 solution, L-stable and stiffly accurate, of order 3 with any W (so the
 #: Jacobian may be kept over several steps). Stage i: (I - h g J) k_i = h f(t + c_i h,
@@ -1075,8 +1077,8 @@ STIFF_CLEAR = 6
 #: h rho(J) below NONSTIFF_HRHO (inside Dormand-Prince's stability region)
 NONSTIFF_STEPS = 5
 NONSTIFF_HRHO = 2.0
-#: accepted Rosenbrock steps over which one Jacobian is kept (W-method; a rejected
-#: step always takes a new one)
+#: accepted ROS34PW2 steps over which one Jacobian is kept (W-method; a rejected
+#: step always takes a new one; Rodas5P takes one every step)
 JAC_EVERY = 8
 #: the Rosenbrock steps' tolerance relative to the one asked for: its embedded error
 #: is of order 2 (Dormand-Prince's of order 4), so at the same rtol its global error
@@ -1085,38 +1087,51 @@ JAC_EVERY = 8
 ROSW_TOL = 0.2
 #: the counters the stiff entry leaves in its scratch (row STIFF_COUNTS of Sv):
 #: [Rosenbrock steps, Jacobians, switches to the stiff method, switches back]; entry
-#: STIFF_NJ of that row says how many leading columns of J it computes (below)
-STIFF_COUNTS = 11
+#: STIFF_NJ of that row says how many leading columns of J it computes (below), and
+#: entry STIFF_RODAS returns how many of the Rosenbrock steps were Rodas5P's
+STIFF_COUNTS = 15
 STIFF_NJ = 4
+STIFF_RODAS = 5
+#: the closed-loop evaluations of one Rodas5P step (its stages; the last is f at y1)
+RODAS_STAGES = 8
+#: a Jacobian without the z columns serves Rodas5P while z barely moves over a step
+#: and what its motion would add to a stage is small: both, scaled by the tolerance,
+#: below this (:func:`_z_coupling`: an adaptation all but frozen). Otherwise
+#: ROS34PW2 (a W-method, of order 3 with that J) takes the steps
+Z_COUPLING = 0.1
 
 
 def stiff_scratch(ny: int, nj: int | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The scratch of :func:`integrate_stiff`: J and the factored I - h g J (2, ny,
-    ny), and 12 rows of ny (the layout of :func:`_stiff_rows`). ``nj``: the leading
+    ny), and 19 rows of ny (the layout of :func:`_stiff_rows`). ``nj``: the leading
     columns of J that the solver computes (default all): ``2 n`` keeps only the
     derivatives by the state (q, dq) and treats the law's own state z explicitly
     (see :func:`jacobian_columns`)."""
-    Sv = np.zeros((12, max(ny, STIFF_NJ + 1)))
+    Sv = np.zeros((19, max(ny, STIFF_RODAS + 1)))
     Sv[STIFF_COUNTS, STIFF_NJ] = ny if nj is None else nj
     return np.zeros((2, ny, ny)), Sv
 
 
 def jacobian_columns(n: int, ny: int) -> int:
     """The leading columns of J the stiff solver computes for a loop of n joints and
-    ny states: all of them, or only q and dq's (2 n) where the law's state z is
-    larger than them (an adaptive law's parameters: Slotine-Li on the Panda has 77
-    against 14). ROS34PW2 is a W-method, of order 3 with any matrix in place of J,
-    so leaving out dF/dz costs no order; it makes the z-coupling explicit, which a
-    slow adaptation does not notice, and the Jacobian takes 2 n + 1 loop evaluations
-    instead of ny + 1 and its factorization a (2 n)-square block."""
-    return 2 * n if ny - 2 * n > 2 * n else ny
+    ny states: all of them where that costs at most twice a Rodas5P step with only q
+    and dq's (ny + 1 <= 2 (8 + 2 n + 1) loop evaluations), else only q and dq's (2 n):
+    an adaptive law's many parameters (Slotine-Li on the Panda has 77 against 14).
+    Without z's columns, the Jacobian takes 2 n + 1 evaluations instead of ny + 1 and
+    its factorization a (2 n)-square block, and z's coupling is explicit: Rodas5P,
+    whose order needs the true J, takes the steps while that coupling is small
+    (:func:`_z_coupling` below ``Z_COUPLING``: a slow adaptation), ROS34PW2, a
+    W-method of order 3 with any matrix in place of J, while it is not."""
+    return ny if ny + 1 <= 2 * (RODAS_STAGES + 2 * n + 1) else 2 * n
 
 
 @kt.jit(cache=True, inline="always")
 def _stiff_rows(Sm, Sv):
-    """J, A (the factored I - h g J), the stages k (4 rows), f0 = f(t, y), df/dt,
-    y_tmp, acc, f_new, pivots, v (power iteration), counts."""
-    return Sm[0], Sm[1], Sv[0:4], Sv[4], Sv[5], Sv[6], Sv[7], Sv[8], Sv[9], Sv[10], Sv[11]
+    """J, A (the factored I - h g J), the stages k (8 rows), f0 = f(t, y), df/dt,
+    y_tmp, acc, f_new, pivots, v (power iteration), counts, and the dense output's
+    three rows."""
+    return Sm[0], Sm[1], Sv[0:8], Sv[8], Sv[9], Sv[10], Sv[11], Sv[12], Sv[13], Sv[14], \
+        Sv[15], Sv[16:19]  # fmt: skip
 
 
 @kt.jit(cache=True, inline="always")
@@ -1168,7 +1183,10 @@ def _spectral_radius(J, v, w, nj):
     return rho
 
 
-@kt.jit(cache=True, inline="always")
+#: a call, not inlined: the kernel inlines the closed loop into Rodas5P's stages
+#: (the common method); a second inlined copy in ROS34PW2's made every step of
+#: adaptive-tracking a third slower (measured), one call per step costs it nothing
+@kt.jit(cache=True, error_model="numpy", _nrt=False)
 def _rosw_step(t, y, h, L, W, Sm, Sv, y_new, nj):
     """One ROS34PW2 step from (t, y) with the kept J and df/dt (f0 = f(t, y)):
     y_new and the scaled error's ingredients; returns False when I - h g J is
@@ -1176,7 +1194,7 @@ def _rosw_step(t, y, h, L, W, Sm, Sv, y_new, nj):
     zero (never read), so I - h g J is block lower triangular: its leading (nj, nj) block is factored, and
     the rest of each stage follows from that block's solution."""
     ny = y.shape[0]
-    J, A, k, f0, ft, yt, acc, fn, piv, v, counts = _stiff_rows(Sm, Sv)
+    J, A, k, f0, ft, yt, acc, fn, piv, v, counts, dd = _stiff_rows(Sm, Sv)
     gh = ROSW_GAMMA * h
     for i in range(nj):
         for j in range(nj):
@@ -1222,6 +1240,165 @@ def _rosw_step(t, y, h, L, W, Sm, Sv, y_new, nj):
     return True
 
 
+#: Rodas5P (Steinebach 2023, BIT Numer. Math. 63:27): a Rosenbrock method of order 5
+#: with an embedded order-4 solution, 8 stages, L-stable and stiffly accurate, with a
+#: dense output of order 4 from its stages. In Hairer & Wanner's transformed form (IV.7):
+#: (I / (h g) - J) k_i = f(t + c_i h, y + sum_j a_ij k_j) + sum_j (C_ij / h) k_j + h d_i df/dt,
+#: y1 = y + sum_j b_j k_j, the error k_8. A Rosenbrock method, not a W-method: its order
+#: needs J at the step's start (a new Jacobian every step)
+RODAS_GAMMA = 0.21193756319429014
+_RA = [
+    [],
+    [3.0],
+    [2.849394379747939, 0.45842242204463923],
+    [-6.954028509809101, 2.489845061869568, -10.358996098473584],
+    [2.8029986275628964, 0.5072464736228206, -0.3988312541770524, -0.04721187230404641],
+    [-7.502846399306121, 2.561846144803919, -11.627539656261098, -0.18268767659942256,
+     0.030198172008377946],
+]
+_RC = [
+    [],
+    [-14.155112264123755],
+    [-17.97296035885952, -2.859693295451294],
+    [147.12150275711716, -1.41221402718213, 71.68940251302358],
+    [165.43517024871676, -0.4592823456491126, 42.90938336958603, -5.961986721573306],
+    [24.854864614690072, -3.0009227002832186, 47.4931110020768, 5.5814197821558125,
+     -0.6610691825249471],
+    [30.91273214028599, -3.1208243349937974, 77.79954646070892, 34.28646028294783,
+     -19.097331116725623, -28.087943162872662],
+    [37.80277123390563, -3.2571969029072276, 112.26918849496327, 66.9347231244047,
+     -40.06618937091002, -54.66780262877968, -9.48861652309627],
+]
+
+
+def _lower(rows, n):
+    """An (n, n) matrix whose leading rows are ``rows`` (ragged), zeros elsewhere."""
+    out = np.zeros((n, n))
+    for i, r in enumerate(rows):
+        out[i, : len(r)] = r
+    return out
+
+
+#: the stage inputs: stages 7 and 8 (and y1) add the last stage to the one before
+RODAS_A = _lower(_RA + [_RA[5] + [1.0], _RA[5] + [1.0, 1.0]], 8)
+RODAS_B = np.array(_RA[5] + [1.0, 1.0, 1.0])
+RODAS_CC = _lower(_RC, 8)
+RODAS_C = np.array([0.0, 0.6358126895828704, 0.4095798393397535, 0.9769306725060716,
+                    0.4288403609558664, 1.0, 1.0, 1.0])  # fmt: skip
+RODAS_D = np.array([0.21193756319429014, -0.42387512638858027, -0.3384627126235924,
+                    1.8046452872882734, 2.325825639765069, 0.0, 0.0, 0.0])  # fmt: skip
+#: the dense output: y(t + th h) = (1 - th) y + th (y1 + (1 - th) (e1 + th (e2 + th e3))),
+#: e_r = sum_j RODAS_H[r, j] k_j
+RODAS_H = np.array([
+    [25.948786856663858, -2.5579724845846235, 10.433815404888879, -2.3679251022685204,
+     0.524948541321073, 1.1241088310450404, 0.4272876194431874, -0.17202221070155493],
+    [-9.91568850695171, -0.9689944594115154, 3.0438037242978453, -24.495224566215796,
+     20.176138334709044, 15.98066361424651, -6.789040303419874, -6.710236069923372],
+    [11.419903575922262, 2.8879645146136994, 72.92137995996029, 80.12511834622643,
+     -52.072871366152654, -59.78993625266729, -0.15582684282751913, 4.883087185713722],
+])  # fmt: skip
+
+
+@kt.jit(cache=True, inline="always")
+def _rodas_step(t, y, h, L, W, Sm, Sv, y_new, nj):
+    """One Rodas5P step from (t, y) with J and df/dt at (t, y) (f0 = f(t, y)): y_new,
+    the error vector k_8 in acc, and the dense output's rows; False when I - h g J is
+    singular. J's columns from nj on are taken as zero (the block structure of
+    :func:`_rosw_step`)."""
+    ny = y.shape[0]
+    J, A, k, f0, ft, yt, acc, fn, piv, v, counts, dd = _stiff_rows(Sm, Sv)
+    gh = RODAS_GAMMA * h
+    for i in range(nj):
+        for j in range(nj):
+            A[i, j] = -gh * J[i, j]
+        A[i, i] += 1.0
+    if not _lu_factor(A, piv, nj):
+        return False
+    inv_h = 1.0 / h
+    for s in range(8):
+        if s == 0:
+            for i in range(ny):
+                fn[i] = f0[i]
+        else:
+            for i in range(ny):
+                acc_i = y[i]
+                for j in range(s):
+                    acc_i += RODAS_A[s, j] * k[j, i]
+                yt[i] = acc_i
+            _closed_loop(t + RODAS_C[s] * h, yt, L, W, fn)
+        dh = RODAS_D[s] * h
+        for i in range(ny):
+            r = fn[i] + dh * ft[i]
+            for j in range(s):
+                r += RODAS_CC[s, j] * inv_h * k[j, i]
+            k[s, i] = gh * r
+        _lu_apply(A, piv, k[s], nj)
+        for i in range(nj, ny):  # the rows below the block: k_z = gh r_z + gh J_zx k_x
+            jk = 0.0
+            for j in range(nj):
+                jk += J[i, j] * k[s, j]
+            k[s, i] += gh * jk
+    for i in range(ny):
+        yn = y[i]
+        e1 = 0.0
+        e2 = 0.0
+        e3 = 0.0
+        for s in range(8):
+            ks = k[s, i]
+            yn += RODAS_B[s] * ks
+            e1 += RODAS_H[0, s] * ks
+            e2 += RODAS_H[1, s] * ks
+            e3 += RODAS_H[2, s] * ks
+        y_new[i] = yn
+        acc[i] = k[7, i]
+        dd[0, i] = e1
+        dd[1, i] = e2
+        dd[2, i] = e3
+    return True
+
+
+@kt.jit(cache=True, inline="always")
+def _rodas_dense(t, h, y, y1, dd, tq, out):
+    """Rodas5P's dense output of the step [t, t + h] at tq."""
+    th = (tq - t) / h
+    th1 = 1.0 - th
+    for i in range(y.shape[0]):
+        out[i] = th1 * y[i] + th * (y1[i] + th1 * (dd[0, i] + th * (dd[1, i] + th * dd[2, i])))
+
+
+@kt.jit(cache=True, inline="always")
+def _z_coupling(t, y, h, f0, L, W, yt, fn, nj, rtol, atol):
+    """How much the columns of J from nj on (z's), which the solver leaves out, would
+    matter over a step h, each scaled by the tolerance (RMS): the larger of how far z
+    moves over the step, h |f_z|, and what its motion would add to a Rodas5P stage,
+    g h^2 |J_xz f_z| (by one directional difference of the closed loop along f_z: one
+    evaluation; yt, fn scratch). 0 when z does not move."""
+    ny = y.shape[0]
+    fz = 0.0
+    zmax = 1.0
+    mz = 0.0
+    for i in range(nj, ny):
+        fz = max(fz, abs(f0[i]))
+        zmax = max(zmax, abs(y[i]))
+        mz += (h * f0[i] / (atol + rtol * abs(y[i]))) ** 2
+    if not (fz > 0.0):
+        return 0.0 if fz == 0.0 else np.inf
+    mz = math.sqrt(mz / (ny - nj))
+    if mz >= Z_COUPLING:
+        return mz  # z moves: no need to look further
+    e = FD_STEP * zmax / fz  # the step moves z by FD_STEP * zmax at most
+    for i in range(nj):
+        yt[i] = y[i]
+    for i in range(nj, ny):
+        yt[i] = y[i] + e * f0[i]
+    _closed_loop(t, yt, L, W, fn)
+    acc = 0.0
+    for i in range(nj):
+        d = RODAS_GAMMA * h * h * (fn[i] - f0[i]) / e
+        acc += (d / (atol + rtol * abs(y[i]))) ** 2
+    return max(mz, math.sqrt(acc / nj))
+
+
 @kt.jit(cache=True, inline="always")
 def _hermite(t, h, y, y1, f0, f1, tq, out):
     """The cubic Hermite interpolant of (y, f0) at t and (y1, f1) at t + h, at tq."""
@@ -1242,22 +1419,28 @@ STIFF_SIG = _SIM_RET(*ADAPTIVE_SIG.args, types.boolean, CUBE, kt.mat)
 @kt.kernel(STIFF_SIG, **_ENTRY)
 def integrate_stiff(L, W, y0, t_out, rtol, atol, h_max, max_steps, bound, T_out, Y_out,
                     auto, Sm, Sv):  # fmt: skip
-    """The closed loop over the grid t_out by the Rosenbrock-W method ROS34PW2 with
-    error control (rtol, atol) and a forward-difference Jacobian of the compiled
-    right-hand side, kept over JAC_EVERY steps; the output by cubic Hermite
-    interpolation. ``auto``: start with Dormand-Prince 5(4) and switch to the stiff
+    """The closed loop over the grid t_out by the Rosenbrock method Rodas5P with
+    error control (rtol, atol), a forward-difference Jacobian of the compiled
+    right-hand side at every step and its own dense output of order 4. Where J
+    leaves z's columns out (:func:`jacobian_columns`), Rodas5P takes the steps while
+    what they would add is small (:func:`_z_coupling` below ``Z_COUPLING``, tested
+    at every Jacobian), and the Rosenbrock-W method ROS34PW2 (order 3 with any J,
+    kept over JAC_EVERY steps, the output by cubic Hermite interpolation) while it
+    is not. ``auto``: start with Dormand-Prince 5(4) and switch to the stiff
     method when Hairer's test finds the steps limited by stability (h |lambda| >
     STIFF_HLAMBDA on STIFF_STEPS steps), and back when h rho(J) stays inside
     Dormand-Prince's region (NONSTIFF_STEPS steps below NONSTIFF_HRHO), as LSODA
     switches Adams and BDF. ``Sm, Sv``: :func:`stiff_scratch`; its row STIFF_COUNTS
-    returns [Rosenbrock steps, Jacobians, switches to stiff, switches back]."""
+    returns [Rosenbrock steps, Jacobians, switches to stiff, switches back] and, at
+    STIFF_RODAS, the Rosenbrock steps that were Rodas5P's."""
     ny = y0.shape[0]
     N = t_out.shape[0]
-    J, A, k, f0, ft, yt, acc, fn, piv, v, counts = _stiff_rows(Sm, Sv)
+    J, A, k, f0, ft, yt, acc, fn, piv, v, counts, dd = _stiff_rows(Sm, Sv)
     K, y, y_new = W.K, W.y, W.y_stage
     nj = min(int(counts[STIFF_NJ]), ny) if counts[STIFF_NJ] >= 1.0 else ny
     for i in range(4):
         counts[i] = 0.0
+    counts[STIFF_RODAS] = 0.0
     _copy(y0, y)
     t = t_out[0]
     t_end = t_out[N - 1]
@@ -1279,6 +1462,7 @@ def integrate_stiff(L, W, y0, t_out, rtol, atol, h_max, max_steps, bound, T_out,
     rho = 0.0  # the spectral radius of the kept J (auto)
     rejected = False  # the last Rosenbrock try was rejected: the next step may not grow
     err_prev = 1.0  # the last accepted Rosenbrock step's scaled error (the PI controller)
+    rodas = nj >= ny  # Rodas5P (else ROS34PW2): with the whole J, or z's coupling small
     n_stiff = 0
     n_calm = 0
     n_steps = 0
@@ -1301,9 +1485,16 @@ def integrate_stiff(L, W, y0, t_out, rtol, atol, h_max, max_steps, bound, T_out,
                 counts[1] += 1.0
                 need_j = False
                 jac_age = 0
+                if nj < ny:  # Rodas5P needs J whole, unless what it leaves out is small
+                    use = _z_coupling(t, y, h, f0, L, W, yt, fn, nj, rtol, atol) < Z_COUPLING
+                    if use != rodas:
+                        rodas = use
+                        err_prev = 1.0
                 if auto:  # the switch back's test: rho(J) is J's, whatever the step
                     rho = _spectral_radius(J, v, yt, nj)
-            if not _rosw_step(t, y, h, L, W, Sm, Sv, y_new, nj):
+            ok = _rodas_step(t, y, h, L, W, Sm, Sv, y_new, nj) if rodas else \
+                _rosw_step(t, y, h, L, W, Sm, Sv, y_new, nj)  # fmt: skip
+            if not ok:
                 n_rej += 1
                 h *= 0.25
                 need_j = jac_age > 0
@@ -1311,14 +1502,17 @@ def integrate_stiff(L, W, y0, t_out, rtol, atol, h_max, max_steps, bound, T_out,
                 continue
             err = 0.0
             for i in range(ny):
-                sc = ROSW_TOL * (atol + rtol * max(abs(y[i]), abs(y_new[i])))
+                sc = (1.0 if rodas else ROSW_TOL) * (atol + rtol * max(abs(y[i]), abs(y_new[i])))
                 err += (acc[i] / sc) ** 2
             err = math.sqrt(err / ny)
             if err <= 1.0:
                 _closed_loop(t + h, y_new, L, W, fn)
                 t_new = t + h
                 while count < N and t_out[count] <= t_new + 1e-12 * max(1.0, abs(t_new)):
-                    _hermite(t, h, y, y_new, f0, fn, min(t_out[count], t_new), Y_out[count])
+                    if rodas:
+                        _rodas_dense(t, h, y, y_new, dd, min(t_out[count], t_new), Y_out[count])
+                    else:
+                        _hermite(t, h, y, y_new, f0, fn, min(t_out[count], t_new), Y_out[count])
                     T_out[count] = t_out[count]
                     count += 1
                 t = t_new
@@ -1327,18 +1521,21 @@ def integrate_stiff(L, W, y0, t_out, rtol, atol, h_max, max_steps, bound, T_out,
                     f0[i] = fn[i]
                 n_steps += 1
                 counts[0] += 1.0
+                if rodas:
+                    counts[STIFF_RODAS] += 1.0
                 if _out_of_bounds(y, bound):
                     status = DIVERGED
                     break
                 # a PI controller (Gustafsson): the last accepted error damps the step's swings
                 e1 = max(err, 1e-10)
-                fac = min(5.0, max(0.2, 0.9 * e1 ** (-0.7 / 3.0) * err_prev ** (0.4 / 3.0)))
+                p = 5.0 if rodas else 3.0  # the embedded solution's order + 1
+                fac = min(5.0, max(0.2, 0.9 * e1 ** (-0.7 / p) * err_prev ** (0.4 / p)))
                 err_prev = e1
                 if rejected:  # after a rejection, no growth (Hairer & Wanner IV.8)
                     fac = min(fac, 1.0)
                     rejected = False
                 jac_age += 1
-                if jac_age >= JAC_EVERY:
+                if jac_age >= (1 if rodas else JAC_EVERY):
                     need_j = True
                 if auto:  # back to Dormand-Prince once its steps would be stable
                     if h * rho < NONSTIFF_HRHO:
@@ -1357,7 +1554,8 @@ def integrate_stiff(L, W, y0, t_out, rtol, atol, h_max, max_steps, bound, T_out,
                 n_rej += 1
                 need_j = jac_age > 0
                 rejected = True
-                h = h * (0.2 if err != err else max(0.2, 0.9 * err ** (-1.0 / 3.0)))
+                p = 5.0 if rodas else 3.0
+                h = h * (0.2 if err != err else max(0.2, 0.9 * err ** (-1.0 / p)))
             continue
         # Dormand-Prince 5(4), with K[0] = f(t, y)
         _stages(DP_A, DP_C, t, y, h, L, W, _closed_loop)

@@ -223,11 +223,14 @@ def simulate(
     mode : "adaptive" | "rk4" | "zoh" | "stiff" | "auto"
         ``adaptive``: Dormand-Prince 5(4), the accurate default. ``rk4``: fixed-step
         RK4 at ``rate_hz``, the law at every stage. ``zoh``: a digital controller at
-        ``rate_hz``, sample-and-hold. ``stiff``: the Rosenbrock-W method ROS34PW2
-        (order 3, linearly implicit, a forward-difference Jacobian), for loops whose
-        fast poles make explicit steps tiny. ``auto``: Dormand-Prince that switches to
-        the stiff method where its steps are limited by stability and back (as
-        LSODA); ``info`` counts the stiff steps, Jacobians and switches. See
+        ``rate_hz``, sample-and-hold. ``stiff``: the Rosenbrock method Rodas5P
+        (order 5, L-stable, linearly implicit, a forward-difference Jacobian every
+        step), for loops whose fast poles make explicit steps tiny; an adaptive law
+        whose many parameters stay out of the Jacobian takes ROS34PW2 steps (order
+        3 with any Jacobian) while their coupling is not small. ``auto``:
+        Dormand-Prince that switches to the stiff method where its steps are limited
+        by stability and back (as LSODA); ``info`` counts the stiff steps (of them
+        ``rodas5p_steps`` Rodas5P's), Jacobians and switches. See
         :mod:`manipctl.integrators`.
     rtol, atol : adaptive error tolerances (on rad, rad/s and z).
     dt_out : s, the sample period of the recorded trajectory. In the fixed-step
@@ -342,9 +345,10 @@ def _run_adaptive(progress, T, Y, t_final, integrator, args, info, rtol, atol, h
         Sm, Sv = ig.stiff_scratch(Y.shape[1], nj)
         status, count, n_steps, n_rej = _watched(progress, T, t_final, integrator, *common,
                                                  mode == "auto", Sm, Sv)  # fmt: skip
-        c = Sv[ig.STIFF_COUNTS, :4].astype(int)
-        info.update(stiff_steps=int(c[0]), jacobians=int(c[1]), switches_to_stiff=int(c[2]),
-                    switches_to_explicit=int(c[3]), jacobian_columns=nj)  # fmt: skip
+        c = Sv[ig.STIFF_COUNTS].astype(int)
+        info.update(stiff_steps=int(c[0]), rodas5p_steps=int(c[ig.STIFF_RODAS]), jacobians=int(c[1]),
+                    switches_to_stiff=int(c[2]), switches_to_explicit=int(c[3]),
+                    jacobian_columns=nj)  # fmt: skip
     info.update(rtol=rtol, atol=atol, h_max=hm, n_steps=n_steps, n_rejected=n_rej)
     return status, count, None
 
