@@ -218,11 +218,16 @@ def _panda_slotine_li():
     return panda, q0, ref, mc.SlotineLi(panda, Ks=20.0, lam=5, L=1e-3, theta_hat0=panda.dynamic_params)
 
 
-def test_output_pass_in_two_halves_gives_the_one_pass_numbers(monkeypatch):
-    """The recorded u, x, dx, reference, dz and V of a run long enough to split its
-    output pass (two threads, each with its own loop and workspace) equal one pass
-    over all the samples, bit for bit; on one core it does not split. (The Panda's
-    Slotine-Li at 2001 samples: a pass of some 5 ms, so the halves overlap.)"""
+def test_output_pass_in_two_halves_or_alongside_gives_the_one_pass_numbers(monkeypatch):
+    """The recorded u, x, dx, reference, dz and V of a run long enough to share its
+    output pass between two threads equal one pass over all the samples after the
+    run, bit for bit: in two halves after the run (each with its own loop and
+    workspace; with a progress report), or alongside the run (this thread
+    integrating, the worker taking the samples written so far, some OUTPUT_CHUNK or
+    more at a time, the two sharing the rest). On one core it does neither. (The
+    Panda's Slotine-Li at 2001 samples: a pass of some 5 ms, so the threads overlap.)
+    With the worker busy until the run has ended, this thread takes every sample
+    and the follower, started late, finds none left."""
     sim_mod = importlib.import_module("manipctl.simulate")  # the module (mc.simulate is the function)
     panda, q0, ref, ctrl = _panda_slotine_li()
     calls = []
@@ -232,8 +237,8 @@ def test_output_pass_in_two_halves_gives_the_one_pass_numbers(monkeypatch):
         calls.append(count)
         real(L, W, lyap, truth, T, Y, count, *arrays)
 
-    def run():
-        return mc.simulate(panda, ctrl, ref, q0=q0, t_final=2.0, dt_out=1e-3, rtol=1e-6, atol=1e-6)
+    def run(**kw):
+        return mc.simulate(panda, ctrl, ref, q0=q0, t_final=2.0, dt_out=1e-3, rtol=1e-6, atol=1e-6, **kw)
 
     monkeypatch.setattr(ig, "evaluate_outputs", counted)
     monkeypatch.setattr(sim_mod, "_cores", lambda: 1)
@@ -241,14 +246,58 @@ def test_output_pass_in_two_halves_gives_the_one_pass_numbers(monkeypatch):
     n = one.t.size
     assert calls == [n] and n >= sim_mod.SPLIT_OUTPUTS
     monkeypatch.setattr(sim_mod, "_cores", lambda: 2)
-    for _ in range(4):  # several: the halves overlap once the worker is warm
-        calls.clear()
-        split = run()
-        assert sorted(calls) == [n // 2, n - n // 2]
-        for name in ("q", "u", "x", "dx", "pos_d", "vel_d", "acc_d", "dz", "V"):
-            a, b = getattr(split, name), getattr(one, name)
-            assert a.shape == b.shape and np.array_equal(a, b), name
-    assert np.isfinite(split.V).all() and np.abs(split.u).max() > 0
+    for kw in ({"progress": lambda f: None}, {}):
+        for _ in range(4):  # several: the threads overlap once the worker is warm
+            calls.clear()
+            shared = run(**kw)
+            if kw:
+                assert sorted(calls) == [n // 2, n - n // 2]
+            else:  # chunks while it ran, then the last two halves
+                assert sum(calls) == n and len(calls) >= 3, calls
+            for name in ("q", "u", "x", "dx", "pos_d", "vel_d", "acc_d", "dz", "V"):
+                a, b = getattr(shared, name), getattr(one, name)
+                assert a.shape == b.shape and np.array_equal(a, b), name
+    assert np.isfinite(shared.V).all() and np.abs(shared.u).max() > 0
+    import threading
+
+    gate = threading.Event()
+    blocker = sim_mod._pool().submit(gate.wait, 60)  # the one worker, busy
+    calls.clear()
+    try:
+        late = run()
+    finally:
+        gate.set()
+        blocker.result()
+    assert calls == [n]  # all here, in one call; the follower found nothing left
+    for name in ("u", "x", "dz", "V"):
+        assert np.array_equal(getattr(late, name), getattr(one, name)), name
+
+
+def test_a_run_that_stops_early_keeps_every_output_alongside(monkeypatch):
+    """A run that diverges with the output pass alongside it (the Panda at 1 kHz, Kd =
+    20, torque held: unstable at t = 0.016 s) records the outputs of every sample it
+    kept, its last state included, as one pass after it would."""
+    from manipctl.robots.urdf import UrdfRobot
+
+    sim_mod = importlib.import_module("manipctl.simulate")
+    panda = UrdfRobot.from_example("panda")
+    q0 = np.array([0, -0.785, 0, -2.356, 0, 1.571, 0.785])
+    args = (panda, mc.PDGravity(panda, Kp=100.0, Kv=20.0), mc.Reference.setpoint(q0 + 0.2))
+    kw = dict(q0=q0, t_final=1.0, dt_out=1e-3, mode="zoh", rate_hz=1000)
+    monkeypatch.setattr(sim_mod, "_cores", lambda: 2)
+    along = mc.simulate(*args, **kw)
+    monkeypatch.setattr(sim_mod, "_cores", lambda: 1)
+    one = mc.simulate(*args, **kw)
+    assert along.status == one.status == "unstable_step" and 10 < along.t.size < 100
+    for name in ("t", "q", "u", "x", "dz"):
+        assert np.array_equal(getattr(along, name), getattr(one, name), equal_nan=True), name
+
+
+def test_ready_samples_counts_the_rows_whose_time_is_written():
+    T = np.array([0.0, 0.1, 0.2, np.nan, np.nan])
+    assert ig.ready_samples(T, 0) == 3 and ig.ready_samples(T, 3) == 3
+    T[3:] = [0.3, 0.4]
+    assert ig.ready_samples(T, 1) == 5 and ig.ready_samples(T, 5) == 5
 
 
 FORKED = """

@@ -59,8 +59,10 @@ import math
 from typing import NamedTuple
 
 import numpy as np
+from llvmlite import ir
 from numba import types
-from numba.extending import typeof_impl
+from numba.core import cgutils
+from numba.extending import intrinsic, typeof_impl
 
 from . import kernel_types as kt
 from .errors import InputError
@@ -344,12 +346,63 @@ def _copy(src, dst):
         dst[i] = src[i]
 
 
+@intrinsic
+def _publish(typingctx, arr, i, v):
+    """``arr[i] = v`` (float64) as an atomic store with release order: a thread that
+    sees the new value (:func:`_observe`) also sees every store made before it."""
+    sig = types.void(arr, i, v)
+
+    def codegen(context, builder, signature, args):
+        aryty = signature.args[0]
+        ary = context.make_array(aryty)(context, builder, args[0])
+        ptr = cgutils.get_item_pointer(context, builder, aryty, ary, [args[1]])
+        val = context.cast(builder, args[2], signature.args[2], aryty.dtype)
+        i64 = ir.IntType(64)
+        builder.store_atomic(builder.bitcast(val, i64), builder.bitcast(ptr, i64.as_pointer()), "release", 8)
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+@intrinsic
+def _observe(typingctx, arr, i):
+    """``arr[i]`` (float64) as an atomic load with acquire order (the other half of
+    :func:`_publish`)."""
+    sig = arr.dtype(arr, i)
+
+    def codegen(context, builder, signature, args):
+        aryty = signature.args[0]
+        ary = context.make_array(aryty)(context, builder, args[0])
+        ptr = cgutils.get_item_pointer(context, builder, aryty, ary, [args[1]])
+        i64 = ir.IntType(64)
+        raw = builder.load_atomic(builder.bitcast(ptr, i64.as_pointer()), "acquire", 8)
+        return builder.bitcast(raw, ir.DoubleType())
+
+    return sig, codegen
+
+
 @kt.jit(cache=True, inline="always")
 def _record(t, y, T_out, Y_out, count):
-    """Row ``count`` of the output <- (t, y); returns the samples written."""
-    T_out[count] = t
+    """Row ``count`` of the output <- (t, y), the time last (:func:`_publish`: a
+    sample whose time is seen is whole); returns the samples written."""
     _copy(y, Y_out[count])
+    _publish(T_out, count, t)
     return count + 1
+
+
+@kt.kernel(types.int64(kt.vec, types.int64), **_ENTRY)
+def ready_samples(T_out, start):
+    """The samples an integrator running on another thread has written so far, from
+    ``start``: the first k >= start whose time is still NaN (the grid T_out starts
+    as NaN; every integrator writes a sample's row, then its time, :func:`_record`),
+    or T_out's length. Rows below it may be read (:func:`_observe`)."""
+    k = start
+    while k < T_out.shape[0]:
+        tk = _observe(T_out, k)
+        if tk != tk:
+            break
+        k += 1
+    return k
 
 
 @kt.jit(cache=True, inline="always")
@@ -417,7 +470,7 @@ def _dp_dense(t, h, y, K, t_out, T_out, Y_out, count):
                     + DENSE_P[s, 3] * th4
                 )
             Y_out[count, i] = y[i] + h * acc
-        T_out[count] = t_out[count]
+        _publish(T_out, count, t_out[count])
         count += 1
     return count
 
@@ -1513,7 +1566,7 @@ def integrate_stiff(L, W, y0, t_out, rtol, atol, h_max, max_steps, bound, T_out,
                         _rodas_dense(t, h, y, y_new, dd, min(t_out[count], t_new), Y_out[count])
                     else:
                         _hermite(t, h, y, y_new, f0, fn, min(t_out[count], t_new), Y_out[count])
-                    T_out[count] = t_out[count]
+                    _publish(T_out, count, t_out[count])
                     count += 1
                 t = t_new
                 for i in range(ny):

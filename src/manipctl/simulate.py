@@ -8,6 +8,7 @@ sample computed before the state stopped being finite or left its bound.
 
 from __future__ import annotations
 
+import concurrent.futures as cf
 import math
 import os
 import threading
@@ -289,7 +290,7 @@ def simulate(
     nref = 3 * k
 
     t_grid = ig.output_grid(t_final, dt_out, recorded_floats(plant, controller))
-    T = np.zeros(t_grid.size + 1)
+    T = np.full(t_grid.size + 1, np.nan)  # NaN: not written yet (ig.ready_samples)
     Y = np.zeros((t_grid.size + 1, ny))
 
     _check_sensor(sensor, mode, controller)
@@ -309,16 +310,20 @@ def simulate(
         info["joint_damping"] = "explicit (this robot's data takes no added inertia)" if plant_data is None \
             else "implicit"  # fmt: skip
     args = (loop_pieces(plant, controller, reference, plant_scheme, plant_data), W, y0, t_grid)
+    # the output pass alongside the integration, on two cores (without a progress report)
+    watch = progress if progress is not None or t_grid.size < SPLIT_OUTPUTS or _cores() < 2 \
+        else _OutputPass(plant, controller, reference, T, Y, info)  # fmt: skip
     if mode in ("adaptive", "stiff", "auto"):
-        status, count, sensed = _run_adaptive(progress, T, Y, t_final, integrator, args, info,
+        status, count, sensed = _run_adaptive(watch, T, Y, t_final, integrator, args, info,
                                               rtol, atol, h_max, max_steps, bound, mode)  # fmt: skip
     else:
-        status, count, sensed = _run_fixed(progress, T, Y, t_final, integrator, args, info,
+        status, count, sensed = _run_fixed(watch, T, Y, t_final, integrator, args, info,
                                            plant, q0, dq0, rate_hz, dt_out, substeps, bound,
                                            sensor, plant_scheme, rtol, atol)  # fmt: skip
     _raise_law_error(controller)
+    outputs = watch.outputs(count) if isinstance(watch, _OutputPass) else None
     return _result(plant, controller, reference, T[:count].copy(), Y[:count].copy(), status, W,
-                   info, name, bound, sensor, sensed, count)  # fmt: skip
+                   info, name, bound, sensor, sensed, count, outputs)  # fmt: skip
 
 
 def _check_sensor(sensor, mode: str, controller) -> None:
@@ -390,9 +395,10 @@ def _run_fixed(progress, T, Y, t_final, integrator, args, info, plant, q0, dq0, 
 
 
 def _result(plant, controller, reference, T, Y, status, W, info, name, bound, sensor, sensed,
-            count) -> SimResult:  # fmt: skip
+            count, outputs=None) -> SimResult:  # fmt: skip
     """The SimResult of a finished run: its status (a failed solve of Ĵ is "singular"),
-    what a sensor saw and applied, and the sensor's velocity error."""
+    what a sensor saw and applied, and the sensor's velocity error. ``outputs``: the
+    output pass already made alongside the run (:class:`_OutputPass`)."""
     status_name = ig.STATUS[status]
     flag = controller.singular_flag
     if status != ig.OK and flag is not None and W.w[flag] == 1.0:
@@ -405,7 +411,7 @@ def _result(plant, controller, reference, T, Y, status, W, info, name, bound, se
     if controller.speed_note:
         info["python_law"] = controller.speed_note
     res = record(
-        plant, controller, reference, T, Y, status_name, info, name, bound, U_applied, extra
+        plant, controller, reference, T, Y, status_name, info, name, bound, U_applied, extra, outputs
     )
     _raise_law_error(controller)  # from the output pass
     if status_name == "diverged" and info["mode"] in ("zoh", "rk4"):
@@ -461,10 +467,13 @@ def law_error(name: str, err: BaseException) -> LawError:
 
 def _watched(progress, T, t_final, fn, *args):
     """``fn(*args)``; with ``progress``, on a worker thread (the integrators release
-    the GIL) while this one reports how far T (zero beyond the samples written) has
-    got, about ten times a second."""
+    the GIL) while this one reports how far T (NaN beyond the samples written) has
+    got, about ten times a second; ``progress`` an :class:`_OutputPass`: while this
+    one computes the outputs of the samples written."""
     if progress is None:
         return fn(*args)
+    if isinstance(progress, _OutputPass):
+        return progress.alongside(fn, args)
     out: dict = {}
 
     def work():
@@ -511,31 +520,132 @@ def output_arrays(plant, controller, count: int, batch: tuple = ()) -> tuple:
             e((*lead, controller.nz)), e(lead))  # fmt: skip
 
 
-#: the fewest samples whose output pass runs in two halves at once (below, one thread:
-#: handing half to another costs about 0.05 ms)
+#: the fewest samples whose output pass runs in two halves at once, or alongside the
+#: integration (below, one thread: handing work to another costs about 0.05 ms)
 SPLIT_OUTPUTS = 200
+#: the fewest samples the output pass alongside an integration takes in one call
+#: while the run goes (a call from Python costs some 70 us; 128 samples of the
+#: two-link arm's pass some 55)
+OUTPUT_CHUNK = 128
 #: (pid, the one worker thread of the output pass), made on first use in each process
 #: (a forked child inherits the pool but not its thread)
 _OUTPUT_POOL: list = []
 
 
-def _split_outputs(outputs_of, count: int) -> None:
-    """``outputs_of(a, b)`` over samples [0, count): on two cores, the second half on a
-    worker thread while this one computes the first (the pass releases the GIL; each
-    sample depends on its own state alone, so the numbers are those of one pass)."""
-    half = count // 2
-    if count < SPLIT_OUTPUTS or _cores() < 2:
-        outputs_of(0, count)
-        return
+def _pool():
+    """This process's one worker thread (a ThreadPoolExecutor)."""
     if not _OUTPUT_POOL or _OUTPUT_POOL[0][0] != os.getpid():
-        from concurrent.futures import ThreadPoolExecutor
+        _OUTPUT_POOL[:] = [(os.getpid(), cf.ThreadPoolExecutor(1, thread_name_prefix="manipctl-outputs"))]
+    return _OUTPUT_POOL[0][1]
 
-        _OUTPUT_POOL[:] = [(os.getpid(), ThreadPoolExecutor(1, thread_name_prefix="manipctl-outputs"))]
-    second = _OUTPUT_POOL[0][1].submit(outputs_of, half, count)
+
+def _split_outputs(outputs_of, count: int, start: int = 0) -> None:
+    """``outputs_of(a, b)`` over samples [start, count): on two cores, the second half
+    on a worker thread while this one computes the first (the pass releases the GIL;
+    each sample depends on its own state alone, so the numbers are those of one pass)."""
+    half = (start + count) // 2
+    if count - start < SPLIT_OUTPUTS or _cores() < 2:
+        outputs_of(start, count)
+        return
+    second = _pool().submit(outputs_of, half, count)
     try:
-        outputs_of(0, half)
+        outputs_of(start, half)
     finally:
         second.result()
+
+
+class _OutputPass:
+    """The output pass of :func:`record` made alongside the integration: this thread
+    integrates (the integrator releases the GIL) while the worker thread computes
+    the outputs of the samples written so far, some ``OUTPUT_CHUNK`` or more at a
+    time (``integrators.ready_samples``: every integrator writes a sample's row,
+    then its time); once the run ends, the two share what is left. Each sample's
+    outputs come from its own state alone, so the numbers are those of the pass
+    after the run; it only overlaps the two. The worker is one per process: where
+    several threads simulate at once, a follower that starts after its run has
+    ended finds nothing left (this thread took it) and returns."""
+
+    def __init__(self, plant, controller, reference, T, Y, info):
+        self.plant, self.controller, self.reference, self.T, self.Y = plant, controller, reference, T, Y
+        self.has_V, self.lyap, self.truth = lyapunov_of(plant, controller, info)
+        self.arrays = output_arrays(plant, controller, T.shape[0])
+        self.done = 0  # samples [0, done) claimed by one thread or the other
+        self._lock = threading.Condition()
+        self._limit = None  # once the run ended: how far the follower may still claim
+        self._started = self._exited = self._busy = False
+        self._ended = threading.Event()
+
+    def _pieces(self):
+        """A loop and a workspace of the pass's own (the kernels keep their scratch there)."""
+        c = self.controller
+        ws = ig.workspace(self.plant.n, self.plant.m, 3 * c.reference_size(), self.Y.shape[1], c.work_size)
+        return loop_pieces(self.plant, c, self.reference), ws
+
+    def _compute(self, a, b, pieces=None):
+        L, W = pieces or self._pieces()
+        ig.evaluate_outputs(L, W, self.lyap, self.truth, self.T[a:b], self.Y[a:b], b - a,
+                            *(x[a:b] for x in self.arrays))  # fmt: skip
+
+    def _follow(self):
+        """The worker's part: chunks of the samples written, while the run goes, then
+        up to the limit this thread set when it ended."""
+        pieces = None
+        with self._lock:
+            self._started = True
+        while True:
+            with self._lock:
+                ready = ig.ready_samples(self.T, self.done)
+                if self._limit is not None:
+                    ready = min(ready, self._limit)
+                take = ready - self.done >= (1 if self._limit is not None else OUTPUT_CHUNK)
+                if take:
+                    a, b = self.done, ready
+                    self.done, self._busy = ready, True
+                elif self._limit is not None:
+                    self._exited = True
+                    self._lock.notify_all()
+                    return
+            if not take:
+                self._ended.wait(2e-4)
+                continue
+            try:
+                pieces = pieces or self._pieces()
+                self._compute(a, b, pieces)
+            finally:
+                with self._lock:
+                    self._busy = False
+                    self._lock.notify_all()
+
+    def alongside(self, fn, args):
+        """``fn(*args)`` on this thread, the worker computing outputs meanwhile."""
+        follower = _pool().submit(self._follow)
+        try:
+            result = fn(*args)
+        finally:
+            with self._lock:  # what is left: half to the follower if it runs, else all here
+                end = ig.ready_samples(self.T, self.done)
+                start = self.done
+                mid = (start + end) // 2 if self._started and not self._exited and \
+                    end - start >= SPLIT_OUTPUTS else start  # fmt: skip
+                self._limit = mid
+                if mid == start:
+                    self.done = end
+            self._ended.set()
+            if end > mid:
+                self._compute(mid, end)
+            with self._lock:  # the follower's last chunk, if it has one
+                while self._started and not self._exited and (self.done < mid or self._busy):
+                    self._lock.wait()
+                self.done = end
+        if follower.done():
+            follower.result()  # an error in the pass (none by design) is this thread's too
+        return result
+
+    def outputs(self, count: int) -> tuple:
+        """(has_V, U, X, DX, REF, DZ, V) of samples [0, count), as :func:`record` takes them."""
+        if self.done < count:  # an integrator that returned without publishing (never, by design)
+            self._compute(self.done, count)
+        return (self.has_V, *(x[:count] for x in self.arrays))
 
 
 def _cores() -> int:
