@@ -16,7 +16,8 @@ the same definitions as benchmarks/drake_peer.py, which runs Drake's side):
   discrete plant (1 ms): Kd = 10 explicit (a PidController sampled by the plant's
   step), Kd = 20 as the actuators' implicit PD gains. The error is against each
   tool's continuous loop with the same gains.
-- ``adaptive-tracking``: the chapter's scenario (Figs. 14-17), manipctl against
+- ``adaptive-tracking``: the chapter's scenario (Figs. 14-17), manipctl (``mc.simulate``, the
+  scenario's plant, law and reference built once, as SciPy's right-hand side is) against
   SciPy's RK45, LSODA, BDF and Radau with a NumPy right-hand side (benchmarks/run.py).
 
 The error of a run is max |q - q_ref| (rad) over the 0.01 s grid, q_ref the same
@@ -186,13 +187,23 @@ def scipy_adaptive_tracking(repeat: int) -> dict:
     sc = load_scenario("adaptive-tracking")
     tight = simulate_scenario(sc, rtol=1e-12, atol=1e-12)
     tols = [(f"rtol {tol:g}", tol) for tol in OUR_TOLS]
+    # the loop's pieces built once, as SciPy's right-hand side is (run.baseline builds
+    # it, and the law's gains, outside its timing) and as the Panda tasks' are: each
+    # run times mc.simulate, its output pass included (SciPy's times the states only)
+    ctrl = sc.controller()
+
+    def ours(tol, mode):
+        return mc.simulate(sc.plant, ctrl, sc.reference, q0=sc.q0, dq0=sc.dq0, name=sc.name,
+                           **{**sc.sim, "mode": mode, "rtol": tol, "atol": tol})  # fmt: skip
+
+    check = ours(1e-6, "auto")  # the same run as the scenario's
+    assert np.array_equal(check.q, simulate_scenario(sc, mode="auto", rtol=1e-6, atol=1e-6).q)
     # ``repeat`` rounds, each every manipctl point then every SciPy point once, and the
     # best of the rounds per point: both sides sampled across the same minutes (this
     # VM's speed drifts by up to 1.5x between minutes)
     rounds = []
     for _ in range(repeat):
-        out = {label: _sweep(lambda tol, m=mode: simulate_scenario(sc, mode=m, rtol=tol, atol=tol), tight.q,
-                             tols, 1) for label, mode in MODES}  # fmt: skip
+        out = {label: _sweep(lambda tol, m=mode: ours(tol, m), tight.q, tols, 1) for label, mode in MODES}
         for method in SCIPY_METHODS:
             pts = []
             for tol in TOLS[:-1]:
