@@ -273,6 +273,39 @@ def test_output_pass_in_two_halves_or_alongside_gives_the_one_pass_numbers(monke
         assert np.array_equal(getattr(late, name), getattr(one, name)), name
 
 
+def test_an_error_in_the_output_pass_alongside_reaches_the_caller(monkeypatch):
+    """The worker's part of the pass failing (it never does by design) ends the run
+    with that error, in the calling thread, instead of a wait for a share the worker
+    will not compute or outputs never written. Bounded: the run is on a thread
+    joined for at most 120 s."""
+    import threading
+
+    sim_mod = importlib.import_module("manipctl.simulate")
+    monkeypatch.setattr(sim_mod, "_cores", lambda: 2)
+    real = ig.evaluate_outputs
+
+    def failing(*args):
+        if threading.current_thread().name.startswith("manipctl-outputs"):
+            raise MemoryError("on the worker")
+        real(*args)
+
+    monkeypatch.setattr(ig, "evaluate_outputs", failing)
+    arm = mc.TwoLinkArm()
+    args = (arm, mc.SlotineLi(arm, Ks=15, lam=10, L=50, theta_hat0=np.zeros(7)), mc.Reference.eq107())
+    out: dict = {}
+
+    def run():
+        try:
+            mc.simulate(*args, q0=[0, 0], t_final=30.0, rtol=1e-8, atol=1e-8)
+        except MemoryError as e:
+            out["error"] = e
+
+    th = threading.Thread(target=run)
+    th.start()
+    th.join(timeout=120)
+    assert not th.is_alive() and str(out.get("error")) == "on the worker"
+
+
 def test_a_run_that_stops_early_keeps_every_output_alongside(monkeypatch):
     """A run that diverges with the output pass alongside it (the Panda at 1 kHz, Kd =
     20, torque held: unstable at t = 0.016 s) records the outputs of every sample it

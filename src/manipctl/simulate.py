@@ -574,6 +574,7 @@ class _OutputPass:
         self._limit = None  # once the run ended: how far the follower may still claim
         self._started = self._exited = self._busy = False
         self._ended = threading.Event()
+        self._error: BaseException | None = None  # what stopped the follower, if anything
 
     def _pieces(self):
         """A loop and a workspace of the pass's own (the kernels keep their scratch there)."""
@@ -592,33 +593,37 @@ class _OutputPass:
         pieces = None
         with self._lock:
             self._started = True
-        while True:
-            with self._lock:
-                ready = ig.ready_samples(self.T, self.done)
-                if self._limit is not None:
-                    ready = min(ready, self._limit)
-                take = ready - self.done >= (1 if self._limit is not None else OUTPUT_CHUNK)
-                if take:
-                    a, b = self.done, ready
-                    self.done, self._busy = ready, True
-                elif self._limit is not None:
-                    self._exited = True
-                    self._lock.notify_all()
-                    return
-            if not take:
-                self._ended.wait(2e-4)
-                continue
-            try:
+        try:
+            while True:
+                with self._lock:
+                    ready = ig.ready_samples(self.T, self.done)
+                    if self._limit is not None:
+                        ready = min(ready, self._limit)
+                    take = ready - self.done >= (1 if self._limit is not None else OUTPUT_CHUNK)
+                    if take:
+                        a, b = self.done, ready
+                        self.done, self._busy = ready, True
+                    elif self._limit is not None:
+                        return
+                if not take:
+                    self._ended.wait(2e-4)
+                    continue
                 pieces = pieces or self._pieces()
                 self._compute(a, b, pieces)
-            finally:
                 with self._lock:
                     self._busy = False
                     self._lock.notify_all()
+        except BaseException as e:  # handed to the calling thread (alongside)
+            self._error = e
+        finally:
+            with self._lock:
+                self._exited = True
+                self._busy = False
+                self._lock.notify_all()
 
     def alongside(self, fn, args):
         """``fn(*args)`` on this thread, the worker computing outputs meanwhile."""
-        follower = _pool().submit(self._follow)
+        _pool().submit(self._follow)  # it returns at once if this thread took everything
         try:
             result = fn(*args)
         finally:
@@ -637,8 +642,8 @@ class _OutputPass:
                 while self._started and not self._exited and (self.done < mid or self._busy):
                     self._lock.wait()
                 self.done = end
-        if follower.done():
-            follower.result()  # an error in the pass (none by design) is this thread's too
+        if self._error is not None:  # an error in the pass (none by design) is the run's
+            raise self._error
         return result
 
     def outputs(self, count: int) -> tuple:
