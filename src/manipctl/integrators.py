@@ -1236,6 +1236,40 @@ def _spectral_radius(J, v, w, nj):
     return rho
 
 
+@kt.jit(cache=True, inline="always")
+def _factor_w(J, A, piv, nj, gh):
+    """A <- I - gh J over the leading (nj, nj) block (J's columns from nj on are
+    taken as zero), factored (:func:`_lu_factor`); False when it is singular."""
+    for i in range(nj):
+        for j in range(nj):
+            A[i, j] = -gh * J[i, j]
+        A[i, i] += 1.0
+    return _lu_factor(A, piv, nj)
+
+
+@kt.jit(cache=True, inline="always")
+def _w_block_solve(J, A, piv, r, nj, gh):
+    """r <- (I - gh J)^-1 r with A from :func:`_factor_w`: J's columns from nj on are
+    zero, so I - gh J is block lower triangular; its leading block's solve, then the
+    rows below it, r_z + gh J_zx r_x."""
+    _lu_apply(A, piv, r, nj)
+    for i in range(nj, r.shape[0]):
+        jk = 0.0
+        for j in range(nj):
+            jk += J[i, j] * r[j]
+        r[i] += gh * jk
+
+
+@kt.jit(cache=True, inline="always")
+def _stage_state(y, k, a, s, out):
+    """out <- y + sum_{j<s} a[s, j] k_j: a Rosenbrock stage's argument."""
+    for i in range(y.shape[0]):
+        acc_i = y[i]
+        for j in range(s):
+            acc_i += a[s, j] * k[j, i]
+        out[i] = acc_i
+
+
 #: a call, not inlined: the kernel inlines the closed loop into Rodas5P's stages
 #: (the common method); a second inlined copy in ROS34PW2's made every step of
 #: adaptive-tracking a third slower (measured), one call per step costs it nothing
@@ -1249,22 +1283,14 @@ def _rosw_step(t, y, h, L, W, Sm, Sv, y_new, nj):
     ny = y.shape[0]
     J, A, k, f0, ft, yt, acc, fn, piv, v, counts, dd = _stiff_rows(Sm, Sv)
     gh = ROSW_GAMMA * h
-    for i in range(nj):
-        for j in range(nj):
-            A[i, j] = -gh * J[i, j]
-        A[i, i] += 1.0
-    if not _lu_factor(A, piv, nj):
+    if not _factor_w(J, A, piv, nj, gh):
         return False
     for s in range(4):
         if s == 0:
             for i in range(ny):
                 fn[i] = f0[i]
         else:
-            for i in range(ny):
-                acc_i = y[i]
-                for j in range(s):
-                    acc_i += ROSW_A[s, j] * k[j, i]
-                yt[i] = acc_i
+            _stage_state(y, k, ROSW_A, s, yt)
             _closed_loop(t + ROSW_C[s] * h, yt, L, W, fn)
         for i in range(ny):  # sum_{j<s} G_sj k_j, then J times it
             acc_i = 0.0
@@ -1276,12 +1302,7 @@ def _rosw_step(t, y, h, L, W, Sm, Sv, y_new, nj):
             for j in range(nj):
                 jv += J[i, j] * yt[j]
             k[s, i] = h * fn[i] + h * jv + ROSW_GSUM[s] * h * h * ft[i]
-        _lu_apply(A, piv, k[s], nj)
-        for i in range(nj, ny):  # the rows below the block: k_z = r_z + h g J_zx k_x
-            jk = 0.0
-            for j in range(nj):
-                jk += J[i, j] * k[s, j]
-            k[s, i] += gh * jk
+        _w_block_solve(J, A, piv, k[s], nj, gh)
     for i in range(ny):
         yn = y[i]
         er = 0.0
@@ -1357,15 +1378,11 @@ def _rodas_step(t, y, h, L, W, Sm, Sv, y_new, nj):
     """One Rodas5P step from (t, y) with J and df/dt at (t, y) (f0 = f(t, y)): y_new,
     the error vector k_8 in acc, and the dense output's rows; False when I - h g J is
     singular. J's columns from nj on are taken as zero (the block structure of
-    :func:`_rosw_step`)."""
+    :func:`_w_block_solve`)."""
     ny = y.shape[0]
     J, A, k, f0, ft, yt, acc, fn, piv, v, counts, dd = _stiff_rows(Sm, Sv)
     gh = RODAS_GAMMA * h
-    for i in range(nj):
-        for j in range(nj):
-            A[i, j] = -gh * J[i, j]
-        A[i, i] += 1.0
-    if not _lu_factor(A, piv, nj):
+    if not _factor_w(J, A, piv, nj, gh):
         return False
     inv_h = 1.0 / h
     for s in range(8):
@@ -1373,11 +1390,7 @@ def _rodas_step(t, y, h, L, W, Sm, Sv, y_new, nj):
             for i in range(ny):
                 fn[i] = f0[i]
         else:
-            for i in range(ny):
-                acc_i = y[i]
-                for j in range(s):
-                    acc_i += RODAS_A[s, j] * k[j, i]
-                yt[i] = acc_i
+            _stage_state(y, k, RODAS_A, s, yt)
             _closed_loop(t + RODAS_C[s] * h, yt, L, W, fn)
         dh = RODAS_D[s] * h
         for i in range(ny):
@@ -1385,12 +1398,7 @@ def _rodas_step(t, y, h, L, W, Sm, Sv, y_new, nj):
             for j in range(s):
                 r += RODAS_CC[s, j] * inv_h * k[j, i]
             k[s, i] = gh * r
-        _lu_apply(A, piv, k[s], nj)
-        for i in range(nj, ny):  # the rows below the block: k_z = gh r_z + gh J_zx k_x
-            jk = 0.0
-            for j in range(nj):
-                jk += J[i, j] * k[s, j]
-            k[s, i] += gh * jk
+        _w_block_solve(J, A, piv, k[s], nj, gh)
     for i in range(ny):
         yn = y[i]
         e1 = 0.0

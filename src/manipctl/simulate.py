@@ -647,9 +647,12 @@ class _OutputPass:
         return result
 
     def outputs(self, count: int) -> tuple:
-        """(has_V, U, X, DX, REF, DZ, V) of samples [0, count), as :func:`record` takes them."""
-        if self.done < count:  # an integrator that returned without publishing (never, by design)
-            self._compute(self.done, count)
+        """(has_V, U, X, DX, REF, DZ, V) of samples [0, count), as :func:`record` takes
+        them: those not computed alongside a run (all of them, for :func:`record`'s
+        own pass) now, in two halves at once (:func:`_split_outputs`)."""
+        if self.done < count:
+            _split_outputs(self._compute, count, self.done)
+            self.done = count
         return (self.has_V, *(x[:count] for x in self.arrays))
 
 
@@ -670,23 +673,12 @@ def record(
     ``U_applied`` replaces u where the applied torque differs (a sensor).
     ``outputs``: (has_V, U, X, DX, REF, DZ, V) already computed by that pass (a
     batch runs it for all its members at once)."""
-    n, m = plant.n, plant.m
+    n = plant.n
     k = controller.reference_size()
     count = T.shape[0]
-    if outputs is None:
-        has_V, lyap, truth = lyapunov_of(plant, controller, info)
-        arrays = output_arrays(plant, controller, count)
-
-        def outputs_of(a, b):  # samples a to b, with their own loop and workspace (the scratch)
-            ig.evaluate_outputs(
-                loop_pieces(plant, controller, reference),
-                ig.workspace(n, m, 3 * k, Y.shape[1], controller.work_size),
-                lyap, truth, T[a:b], Y[a:b], b - a, *(x[a:b] for x in arrays),
-            )  # fmt: skip
-
-        _split_outputs(outputs_of, count)
-    else:
-        has_V, *arrays = outputs
+    if outputs is None:  # the pass after the run: nothing of it made alongside
+        outputs = _OutputPass(plant, controller, reference, T, Y, info).outputs(count)
+    has_V, *arrays = outputs
     U, X, DX, REF, DZ, V = arrays
     if not has_V:
         V = None
