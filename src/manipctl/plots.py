@@ -21,9 +21,9 @@ def _finish(fig, ax, path, title, square: bool = False):
     ax.set_title(title, fontsize=10)
     # fixed margins: tight_layout measured every tick label and was half the cost
     if square:
-        fig.subplots_adjust(left=0.16, right=0.97, bottom=0.1, top=0.93)
+        fig.subplots_adjust(left=0.19, right=0.97, bottom=0.1, top=0.93)
     else:
-        fig.subplots_adjust(left=0.13, right=0.97, bottom=0.15, top=0.9)
+        fig.subplots_adjust(left=0.16, right=0.97, bottom=0.15, top=0.9)
     fig.savefig(path, dpi=DPI)
     plt.close(fig)
     return Path(path)
