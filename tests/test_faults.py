@@ -374,6 +374,26 @@ def test_a_python_law_error_is_a_law_error_with_its_line():
         mc.simulate(ARM, mc.PythonController(breaks, ARM), REF, q0=[0.0, 0.0], t_final=0.05)
 
 
+def test_a_law_under_a_folder_named_manipctl_keeps_its_line(tmp_path):
+    """A fresh `git clone` names its folder manipctl: a user's law anywhere under a
+    folder of that name is still the user's frame (only the package's own folder is
+    dropped from the traceback)."""
+    import importlib.util
+
+    from manipctl.errors import LawError
+
+    d = tmp_path / "manipctl" / "laws"
+    d.mkdir(parents=True)
+    (d / "mine.py").write_text("import numpy as np\n\n\ndef breaks(t, q, dq, ref, model, z):\n"
+                               "    if t > 0.01:\n        return {}['missing']\n"
+                               "    return np.zeros(2), np.zeros(0)\n")  # fmt: skip
+    spec = importlib.util.spec_from_file_location("mine_law", d / "mine.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    with pytest.raises(LawError, match=r"^law: breaks raised KeyError: 'missing' \(mine.py:6\)$"):
+        mc.simulate(ARM, mc.PythonController(module.breaks, ARM), REF, q0=[0.0, 0.0], t_final=0.05)
+
+
 # --- numbers checked before work ------------------------------------------------------------
 def test_excite_with_huge_harmonics_is_refused_at_once(tmp_path, capsys):
     t0 = time.perf_counter()

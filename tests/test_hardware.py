@@ -298,3 +298,146 @@ def test_a_disturbance_scenario_refuses_another_plant(capsys):
     assert main(["run", "panda-collision-pulse", "--plant", "mujoco", "--no-plots"]) == 2
     err = capsys.readouterr().err
     assert "plant: --plant mujoco applies no disturbance" in err and len(err.strip().splitlines()) == 1
+
+
+# --- hardening, round three (issue 40): the safety layer owns the torque -------------
+
+
+def _nan_law(robot, after: float, Kp=300.0, Kv=30.0):
+    """A PD + gravity plugin law in Python that returns NaN on joint 3 after ``after`` s."""
+
+    def stiff_nan(t, q, dq, ref, model, z):
+        u = model.gravity(q) + Kp * (ref[0] - q) - Kv * dq
+        if t > after:
+            u[2] = np.nan
+        return u, np.zeros(0)
+
+    return mc.PythonController(stiff_nan, robot)
+
+
+def _check_ramp(res, hold_last, dtau=1.0):
+    """tau_sent finite everywhere, within the rate limit every period, ending at the
+    holding torque."""
+    sent = res.extra["tau_sent"]
+    assert np.all(np.isfinite(sent))
+    assert np.abs(np.diff(sent, axis=0)).max() <= dtau + 1e-9
+    assert np.allclose(sent[-1], hold_last, atol=1e-12)
+
+
+def _nan_run(arm, robot, target):
+    res = run_on_arm(arm, _nan_law(robot, 0.3), Reference.setpoint(target), duration=1.0, blend=0)
+    assert res.status == "fault" and 'the law "stiff_nan" returned a non-finite u' in res.message
+    sent, t = res.extra["tau_sent"], res.t
+    k = int(np.flatnonzero(t > 0.3)[0])  # the first period of the NaN
+    # the ramp starts from the last good torque
+    assert np.abs(sent[k] - sent[k - 1]).max() <= 1.0 + 1e-12
+    assert np.abs(sent[k - 1]).max() > 2.0  # a torque worth ramping: the law was working
+    assert len(t) > k + 2  # the ramp took several periods at 1000 N m/s
+    return res
+
+
+def test_a_law_returning_nan_is_never_sent_on_mujoco(fr3):
+    # the arm adds its gravity (as a Franka): the ramp goes to zero
+    arm = SimulatedArm(fr3, q0=Q_SIM, pace=False, adds_gravity=True)
+    res = _nan_run(arm, fr3, Q_SIM + 0.05)
+    _check_ramp(res, np.zeros(7))
+    k = int(np.flatnonzero(res.t > 0.3)[0])
+    prev = res.extra["tau_sent"][k - 1]  # the last good torque, the ramp's first step from it
+    assert np.array_equal(res.extra["tau_sent"][k], np.clip(0.0, prev - 1.0, prev + 1.0))
+    # an arm without gravity: the ramp goes to g(q)
+    res = _nan_run(SimulatedArm(fr3, q0=Q_SIM, pace=False), fr3, Q_SIM + 0.05)
+    _check_ramp(res, np.clip(fr3.gravity(res.q[-1]), -fr3.effort_limits(), fr3.effort_limits()))
+
+
+@pytest.mark.realtime
+def test_a_law_returning_nan_is_never_sent_on_franka_sim(franka_sim, fr3):
+    res = _nan_run(FrankaArm(franka_sim, fr3), fr3, Q_SIM + 0.05)
+    _check_ramp(res, np.zeros(7))
+
+
+def _kill_at(ks, sig):
+    """A hook that sends ``sig`` to this process at the periods in ``ks``."""
+    import os
+
+    def hook(k, t, q, dq):
+        if k in ks:
+            os.kill(os.getpid(), sig)
+
+    return hook
+
+
+def _signal_run(arm, robot, sig):
+    ctl = mc.PDGravity(robot, Kp=300.0, Kv=30.0)
+    # a step of the set point, the signal during its transient (a torque worth ramping);
+    # a second signal 5 periods into the ramp changes nothing
+    ref = Reference.setpoint(Q_SIM + 0.2)
+    res = run_on_arm(arm, ctl, ref, duration=2.0, blend=0, hook=_kill_at({50, 55}, sig))
+    assert res.status == "interrupted" and res.info["signal"] == sig.name, res.message
+    assert f"{sig.name} received" in res.message
+    assert 50 < len(res.t) < 300 and np.all(np.isfinite(res.q))
+    sent = res.extra["tau_sent"]
+    assert np.abs(sent[50]).max() > 10.0  # it had something to ramp
+    assert (np.abs(np.diff(sent[50:], axis=0)).max(axis=1) > 0.99).sum() >= 10  # at the rate limit
+    return res
+
+
+@pytest.mark.parametrize("name", ["SIGINT", "SIGTERM"])
+def test_a_signal_ramps_the_torque_and_keeps_the_run_on_mujoco(fr3, name):
+    import signal
+
+    before = signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)
+    arm = SimulatedArm(fr3, q0=Q_SIM, pace=False, adds_gravity=True)
+    res = _signal_run(arm, fr3, signal.Signals[name])
+    _check_ramp(res, np.zeros(7))
+    assert (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)) == before
+
+
+@pytest.mark.realtime
+@pytest.mark.parametrize("name", ["SIGINT", "SIGTERM"])
+def test_a_signal_ramps_the_torque_and_keeps_the_run_on_franka_sim(franka_sim, fr3, name):
+    import signal
+
+    res = _signal_run(FrankaArm(franka_sim, fr3), fr3, signal.Signals[name])
+    _check_ramp(res, np.zeros(7))
+
+
+def test_hw_run_saves_an_interrupted_run_with_its_ramp(tmp_path, capsys, monkeypatch):
+    import os
+    import signal
+
+    calls = {"n": 0}
+    send = SimulatedArm.send
+
+    def send_then_term(self, tau, finished=False):
+        calls["n"] += 1
+        if calls["n"] in (200, 203):  # Ctrl-C twice mid-run (the second inside the ramp)
+            os.kill(os.getpid(), signal.SIGINT)
+        return send(self, tau, finished)
+
+    monkeypatch.setattr(SimulatedArm, "send", send_then_term)
+    code = main(["hw", "run", "fr3-pd-gravity", "--backend", "mujoco", "--no-pace", "--duration", "3",
+                 "--out", str(tmp_path)])  # fmt: skip
+    assert code == 130
+    res = SimResult.load(tmp_path / "fr3-pd-gravity@hw-mujoco")
+    assert res.status == "interrupted" and len(res.t) < 1000
+    sent = res.extra["tau_sent"]
+    assert np.all(np.isfinite(sent)) and np.abs(np.diff(sent, axis=0)).max() <= 1.0 + 1e-9
+    assert "interrupted" in (tmp_path / "fr3-pd-gravity@hw-mujoco" / "report.md").read_text()
+    capsys.readouterr()
+
+
+def test_hw_run_after_warmup_compiles_nothing(tmp_path):
+    """`make test` runs `manipctl warmup --all` first: a hw run then prints nothing on
+    stderr (no compile notice), with a built-in law and with a plain-Python plugin
+    law run for the second time."""
+    import os
+    import subprocess
+    import sys
+
+    env = {k: v for k, v in os.environ.items() if k != "MANIPCTL_QUIET_COMPILE"}
+    subprocess.run([sys.executable, "-m", "manipctl.cli", "warmup", "--all"], env=env, check=True,
+                   capture_output=True)  # fmt: skip
+    out = subprocess.run([sys.executable, "-m", "manipctl.cli", "hw", "run", "fr3-pd-gravity",
+                          "--backend", "mujoco", "--no-pace", "--duration", "0.2", "--out",
+                          str(tmp_path)], env=env, capture_output=True, text=True)  # fmt: skip
+    assert out.returncode == 0 and out.stderr == "", out.stderr

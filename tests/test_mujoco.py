@@ -81,10 +81,12 @@ def test_adaptive_tracking_on_mujoco():
     zoh = simulate_scenario(load_scenario("adaptive-tracking"), mode="zoh", rate_hz=10000)
     assert np.abs(fast.q - zoh.q).max() < 1e-10
     slow = run_scenario("adaptive-tracking", plant="mujoco", rate_hz=1000, t_final=1.0)
-    assert slow.status == "diverged"
     own = simulate_scenario(load_scenario("adaptive-tracking"), mode="zoh", rate_hz=1000, t_final=1.0)
-    # manipctl's own loop names why: the digital loop at 1 kHz, with the rate that holds
-    assert own.status == "unstable_step" and own.info["instability"]["cause"] == "sampling"
+    # both loops name why, alike: the digital loop at 1 kHz, with the rate that holds
+    for res in (slow, own):
+        assert res.status == "unstable_step" and res.info["instability"]["cause"] == "sampling"
+    assert slow.info["instability"]["stable_rate_hz"] == pytest.approx(
+        own.info["instability"]["stable_rate_hz"], rel=0.05)
 
 
 def test_cli_plant_mujoco(tmp_path, capsys):
@@ -108,3 +110,47 @@ def test_bad_mujoco_inputs(tmp_path):
     c = mc.PDGravity(mc.TwoLinkArm(), Kp=10, Kv=5)
     with pytest.raises(ValueError, match="^dt_out:"):
         simulate_mujoco(p, c, mc.Reference.setpoint([1, 1]), q0=[0, 0], t_final=1, dt_out=0.0015)
+
+
+# --- hardening, round three (issue 40) ------------------------------------------------
+
+
+def _ur5_unstable():
+    """The UR5 under a digital PD at 1 kHz whose damping the sampled loop cannot hold
+    (Kv = 60 on a wrist of small inertia): MuJoCo finds a huge qacc and resets."""
+    ur5 = UrdfRobot.from_example("ur5")
+    q0 = np.array([0, -1.0, 1.0, -1.0, -1.0, 0.0])
+    return ur5, q0, mc.PDGravity(ur5, Kp=100.0, Kv=60.0), mc.Reference.setpoint(q0 + 0.1)
+
+
+def test_a_mujoco_reset_is_a_status_with_the_sampled_loops_diagnosis(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # MuJoCo's default handler would write MUJOCO_LOG.TXT here
+    ur5, q0, ctl, ref = _ur5_unstable()
+    res = simulate_mujoco(MujocoPlant.from_urdf_robot(ur5), ctl, ref, q0=q0, t_final=1.0)
+    assert res.status == "unstable_step", res.message
+    assert "MuJoCo reset its state" in res.message and "spectral radius" in res.message
+    assert "plant_scheme" not in res.message  # not a remedy under MuJoCo
+    assert res.info["instability"]["sampled_radius"] > 1 and res.t[-1] < 0.1
+    assert np.abs(res.q).max() < 10  # what was kept is before the reset, not q0 again
+    assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
+
+
+def test_a_mujoco_reset_on_the_simulated_arm_stops_the_loop():
+    from manipctl.hardware import SimulatedArm, run_on_arm
+
+    # the torque limits keep the law's own loop stable: a 1e12 N m pulse breaks MuJoCo
+    ur5, q0, _, ref = _ur5_unstable()
+    ctl = mc.PDGravity(ur5, Kp=100.0, Kv=10.0)
+    arm = SimulatedArm(ur5, q0=q0, pace=False,
+                       disturbance=lambda t: np.array([0, 1e12 if t >= 0.1 else 0, 0, 0, 0, 0]))  # fmt: skip
+    res = run_on_arm(arm, ctl, ref, duration=1.0, blend=0)
+    assert res.status == "reflex" and "simulation_unstable: MuJoCo reset its state" in res.message
+    assert 0.1 <= res.t[-1] < 0.2
+
+
+@pytest.mark.parametrize("flag", [["--mode", "stiff"], ["--mode", "zoh", "--plant-scheme", "implicit"]])
+def test_options_mujoco_does_not_take_are_refused(flag, tmp_path, capsys):
+    assert main(["run", "pd-gravity", "--plant", "mujoco", *flag, "--no-plots", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "--plant mujoco" in err and "takes no" in err
+    assert not any(tmp_path.iterdir())

@@ -63,7 +63,7 @@ def test_watchdog_nan_missing_late_and_limits():
     sc.reset(q, dq)
     sc.step(0.0, q, dq)
     u = sc.step(0.001, q, dq)
-    assert sc.faults == {"missing": 0, "nonfinite": 0, "late": 0} and np.all(np.isfinite(u))
+    assert sc.faults == {"missing": 0, "nonfinite": 0, "late": 0, "law_nonfinite": 0} and np.all(np.isfinite(u))
 
 
 def test_task_space_law_needs_its_measurement():
@@ -86,10 +86,10 @@ import manipctl as mc
 from manipctl.realtime import StepController
 
 @njit
-def drive(step, t0, n, h, q, dq, x, dx, state):
+def drive(step, t0, n, h, q, dq, x, dx, loop, state):
     faults = 0
     for k in range(1, n + 1):
-        faults += step(t0 + k * h, q, dq, x, dx, True, state)
+        faults += step(t0 + k * h, q, dq, x, dx, True, loop, state)
     return faults
 
 arm = mc.TwoLinkArm()
@@ -105,7 +105,7 @@ q, dq = np.array([0.3, 0.1]), np.array([0.2, -0.1])
 x, dx = arm.fkine(q), arm.jacobian(q) @ dq
 for name, (ctrl, ref) in laws.items():
     s = StepController(ctrl, ref, rate_hz=1000)
-    args = (s._state,)
+    args = (s._loop, s._state)
     counts, t0, faults = [], 0.0, 0
     for n in (10, 1000, 3000):  # the first call compiles; then 1000 and 3000 steps
         before = rtsys.get_allocation_stats().alloc
@@ -161,4 +161,4 @@ def test_mujoco_example_matches_fixed_step():
     ref = mc.simulate(ARM, mc.PDGravity(ARM, Kp=10, Kv=5), REF, q0=[np.pi / 4, np.pi / 6], t_final=1.0,
                       mode="zoh", rate_hz=1000, dt_out=0.001)  # fmt: skip
     assert np.abs(qs - ref.q).max() < 1e-12
-    assert step.faults == {"missing": 0, "nonfinite": 0, "late": 0}
+    assert step.faults == {"missing": 0, "nonfinite": 0, "late": 0, "law_nonfinite": 0}

@@ -381,6 +381,10 @@ class _CompileListener(event.Listener):
     def on_start(self, ev):
         if os.environ.get("MANIPCTL_QUIET_COMPILE"):
             return
+        if type(ev.data["dispatcher"]).__name__ == "ObjModeLiftedWith":
+            # a cached kernel's object-mode block (the Python-law callback), lifted again
+            # at its first call in a process (numba cannot cache it; about 0.1 s)
+            return
         what = getattr(_local, "what", None)
         module = getattr(ev.data["dispatcher"].py_func, "__module__", None) or ""
         if what is None and not module.startswith("manipctl"):

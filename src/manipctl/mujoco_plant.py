@@ -15,6 +15,7 @@ kinematics; a test checks it) and the true plant of the Lyapunov monitor.
 
 from __future__ import annotations
 
+import re
 from importlib import resources
 from pathlib import Path
 
@@ -26,9 +27,20 @@ from .errors import InputError
 from .realtime import StepController
 from .references import Reference
 from .robots.base import KernelRobot
-from .simulate import record, recorded_floats
+from .simulate import _explain_divergence, record, recorded_floats
 
 INTEGRATORS = ("RK4", "Euler", "implicit", "implicitfast")
+
+
+#: MuJoCo's last warnings (its text), kept here by the handler _mujoco installs: by
+#: default MuJoCo appends them to MUJOCO_LOG.TXT in the working folder
+WARNINGS: list[str] = []
+_WARNINGS_KEPT = 20
+
+
+def _keep_warning(text: str) -> None:
+    WARNINGS.append(" ".join(str(text).split()))
+    del WARNINGS[:-_WARNINGS_KEPT]
 
 
 def _mujoco():
@@ -38,7 +50,29 @@ def _mujoco():
         raise InputError(
             "plant: MuJoCo needs the 'mujoco' extra (pip install manipctl[mujoco])"
         ) from None
+    if mujoco.get_mju_user_warning() is None:  # ours, once (unless a user set their own)
+        mujoco.set_mju_user_warning(_keep_warning)
     return mujoco
+
+
+#: the warnings that mean the simulation broke down: MuJoCo then resets the state
+#: (mj_resetData: q jumps back to the model's qpos0) and goes on as if nothing happened
+UNSTABLE_WARNINGS = ("mjWARN_BADQPOS", "mjWARN_BADQVEL", "mjWARN_BADQACC")
+
+
+def warning_counts(data) -> int:
+    """How many times MuJoCo found a non-finite or huge q, dq or ddq in ``data``
+    (each time it reset the state)."""
+    mj = _mujoco()
+    return sum(int(data.warning[int(getattr(mj.mjtWarning, w))].number) for w in UNSTABLE_WARNINGS)
+
+
+def unstable_message(data, t: float) -> str:
+    """One line: MuJoCo found the simulation unstable at t (s) and reset it, with its
+    own words where its handler kept them."""
+    said = f" (MuJoCo: {WARNINGS[-1]})" if WARNINGS else ""
+    return (f"MuJoCo found the simulation unstable at t = {t:.6g} s and reset its state{said}; "
+            "the samples before are kept")
 
 
 class MujocoPlant:
@@ -198,6 +232,7 @@ def simulate_mujoco(plant: MujocoPlant, controller: Controller, reference: Refer
     status = "ok"
     t = 0.0
     steps = n_out * every
+    warned = warning_counts(data)  # 0 after mj_resetData
     for k in range(steps + 1):
         t = k * h
         q = np.array(data.qpos)
@@ -217,9 +252,13 @@ def simulate_mujoco(plant: MujocoPlant, controller: Controller, reference: Refer
             u = step.step(t, q, dq)
         data.qfrc_applied[:] = u
         mj.mj_step(model, data)
+        if warning_counts(data) > warned:  # MuJoCo reset the state: the run ends here
+            status = "diverged"
+            break
         if progress is not None and k % 1000 == 0:
             progress(k / steps)
-    if status != "ok" and T[count - 1] != t:
+    reset = warning_counts(data) > warned
+    if status != "ok" and T[count - 1] != t and not reset:  # (after a reset, data holds qpos0)
         T[count] = t
         Y[count] = np.concatenate([data.qpos, data.qvel, step.z])
         count += 1
@@ -232,6 +271,19 @@ def simulate_mujoco(plant: MujocoPlant, controller: Controller, reference: Refer
         "n_steps": k,
         "watchdog_faults": dict(step.faults),
     }
-    return record(
+    res = record(
         twin, controller, reference, T[:count].copy(), Y[:count].copy(), status, info, name, bound
     )
+    if reset:
+        res.info["mujoco_warning"] = WARNINGS[-1] if WARNINGS else "unstable"
+        res.message = unstable_message(data, t)
+    if status == "diverged":  # why, as the built-in zero-order hold says it
+        # the digital loop at rate_hz, the plant by one step a period (MuJoCo's RK4)
+        _explain_divergence(res, twin, controller, reference, T[:count], Y[:count],
+                            {**info, "mode": "zoh", "substeps": 1})  # fmt: skip
+        res.info.pop("substeps", None)
+        # MuJoCo has no implicit scheme for the law: only the rate remains a remedy
+        res.message = re.sub(r"plant_scheme = 'implicit' \([^)]*\), or ", "", res.message)
+        if reset:
+            res.message = f"MuJoCo reset its state ({res.info['mujoco_warning']}); {res.message}"
+    return res

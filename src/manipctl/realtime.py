@@ -24,7 +24,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import types
 
 from . import integrators as ig
 from . import kernel_types as kt
@@ -33,8 +33,10 @@ from .control.layout import Block, LawLayout, flag, scalar, start, vec
 from .errors import InputError, numbers
 from .references import Reference
 
-OK, MISSING, NONFINITE, LATE = 0, 1, 2, 3
-FAULTS = {MISSING: "missing", NONFINITE: "nonfinite", LATE: "late"}
+OK, MISSING, NONFINITE, LATE, LAW_NONFINITE = 0, 1, 2, 3, 4
+#: the watchdog's faults: an input missing, not finite or late; the law's own output
+#: (u or dz) not finite
+FAULTS = {MISSING: "missing", NONFINITE: "nonfinite", LATE: "late", LAW_NONFINITE: "law_nonfinite"}
 
 
 #: the step kernel's settings (its "gains") and its one buffer (its "work")
@@ -53,97 +55,117 @@ STEP_LAYOUT = LawLayout(
         Block("work", ("nw",)),  # the law's scratch
         Block("ref", ("nref",)),
         Block("q_good", ("n",)),  # the last good q (the safe torque is gravity there)
+        Block("z_kept", ("nz",)),  # z before the step (restored when the law's output is not finite)
     ],
 )
 S_NEEDS_X, S_H, S_LATE, S_TLAST, S_UMAX = STEP_LAYOUT.gains_index(
     "needs_x", "h", "late", "t_last", "u_max"
 )
-B_Z, B_U, B_DZ, B_WORK, B_REF, B_QGOOD = STEP_LAYOUT.work_index(
-    "z", "u", "dz", "work", "ref", "q_good"
+B_Z, B_U, B_DZ, B_WORK, B_REF, B_QGOOD, B_ZKEPT = STEP_LAYOUT.work_index(
+    "z", "u", "dz", "work", "ref", "q_good", "z_kept"
 )
+
+def _loop(controller: Controller, reference: Reference) -> ig.Loop:
+    """The step kernel's :class:`~manipctl.integrators.Loop`: the law with its gains,
+    the controller's model kernels (the slots the law calls, and gravity for the safe
+    torque) with a private copy of its parameters (the kernels keep scratch there),
+    the reference with its parameters; the plant's slots are the model's (unused)."""
+    model = controller.model
+    ctrl = kt.model_pointers(model.kernels, _step_slots(controller))
+    mp = np.ascontiguousarray(model.kernel_params(), dtype=float)
+    return ig.Loop(ctrl, mp, ctrl, mp, kt.pointer(controller.law_kernel, kt.LAW_SIG),
+                   np.ascontiguousarray(controller.gains, dtype=float),
+                   kt.pointer(reference.kernel, kt.REFERENCE_SIG),
+                   np.ascontiguousarray(np.ravel(reference.params), dtype=float), int(model.n))  # fmt: skip
+
+
+def _step_slots(controller: Controller) -> frozenset:
+    return controller.kernel_slots()[1] | kt.slots("gravity")
+
+
+def run_step_kernels(controller: Controller, reference: Reference) -> list:
+    """The compiled kernels a step calls (``kernel_types.prepare`` loads them from the
+    cache, or compiles them, before the first step): the step kernel, the law, the
+    model kernels of its slots and the reference."""
+    ks = kt.slot_kernels(controller.model.kernels, _step_slots(controller))
+    return [step_kernel, controller.law_kernel, reference.kernel, *ks]
+
 
 #: the step kernel's one argument: the pieces, each found through its header
 STATE_LAYOUT = LawLayout(
     gains=[
         Block("settings", ("nl",)),  # STEP_LAYOUT's gains
         Block("buffer", ("nb",)),  # STEP_LAYOUT's work
-        Block("gains", ("ng",)),  # the law's gains
-        Block("model", ("nm",)),  # the model's kernel parameters
-        Block("reference", ("nr",)),  # the reference's parameters
     ]
 )
-T_SETTINGS, T_BUFFER, T_GAINS, T_MODEL, T_REF = STATE_LAYOUT.gains_index(
-    "settings", "buffer", "gains", "model", "reference"
-)
+T_SETTINGS, T_BUFFER = STATE_LAYOUT.gains_index("settings", "buffer")
 
-_COMPILED: dict = {}
-
-
-def _compile(controller: Controller, reference: Reference):
-    """The step kernel with the law, the model's kernels and the reference bound in
-    (compiled once per law, model kernels and reference kind, kept for the process)."""
-    key = (id(controller.law_kernel), tuple(map(id, controller.model.kernels)), id(reference.kernel))
-    hit = _COMPILED.get(key)
-    if hit is None:
-        hit = _COMPILED[key] = (_build(controller, reference), controller, reference)
-    return hit[0]
+#: step(t, q, dq, x, dx, have_x, loop, state) -> the watchdog's code; ``loop`` is an
+#: :class:`manipctl.integrators.Loop` whose law, controller model and reference are
+#: first-class function pointers, so one cached kernel serves every law (compiled once
+#: per install, by ``manipctl warmup --all`` or the first step)
+STEP_SIG = kt.i8(kt.f8, kt.vec, kt.vec, kt.vec, kt.vec, types.boolean, ig.LOOP, kt.vec)
 
 
-def _build(controller: Controller, reference: Reference):
-    law = controller.law_kernel
-    ref_fn = reference.kernel
-    k0, k1, k2, k3, k4, k5, k6, k7, k8, k9, k10, k11, k12, k13, k14 = controller.model.kernels
-    grav = k3
-    period = ig.controller_period
-
-    # no reference counting (as the integrators): the views of state cost nothing, and
-    # the compiler refuses an allocation here
-    @njit(error_model="numpy", _nrt=False)
-    def step(t, q, dq, x, dx, have_x, state):
-        # state: STATE_LAYOUT, one argument (each costs a dispatch from Python)
-        lay, buf = vec(state, state, T_SETTINGS), vec(state, state, T_BUFFER)
-        gains, mp = vec(state, state, T_GAINS), vec(state, state, T_MODEL)
-        rp = vec(state, state, T_REF)
-        # the law's state, output and scratch; the reference; the last good sample
-        z, u, dz = vec(buf, lay, B_Z), vec(buf, lay, B_U), vec(buf, lay, B_DZ)
-        work, ref, qgood = vec(buf, lay, B_WORK), vec(buf, lay, B_REF), vec(buf, lay, B_QGOOD)
-        n = u.shape[0]
-        h = scalar(lay, S_H)
-        late = scalar(lay, S_LATE)
-        u_max = vec(lay, lay, S_UMAX)
-        code = 0
-        if q.shape[0] != n or dq.shape[0] != n:
-            code = 1
-        elif flag(lay, S_NEEDS_X) and not have_x:
-            code = 1
-        else:
-            for i in range(n):
-                if not (math.isfinite(q[i]) and math.isfinite(dq[i])):
-                    code = 2
-            if have_x:
-                for i in range(x.shape[0]):
-                    if not (math.isfinite(x[i]) and math.isfinite(dx[i])):
-                        code = 2
-        t_last = scalar(lay, S_TLAST)
-        if code == 0 and t_last == t_last and not (t > t_last and t - t_last <= late * h):
-            code = 3  # not advancing, or more than `late` periods since the last step
-        if code != 0:
-            grav(qgood, mp, u)  # the safe torque: gravity at the last good q
-        else:
-            model = (k0, k1, k2, k3, k4, k5, k6, k7, k8, k9, k10, k11, k12, k13, k14)  # bound at compile
-            period(t, h, q, dq, x, dx, z, law, model, mp, gains, ref_fn, rp, ref, work, u, dz)
-            for i in range(n):
-                qgood[i] = q[i]
-            lay[start(lay, S_TLAST)] = t
-        for i in range(n):  # torque limits
-            lim = u_max[i]
-            if u[i] > lim:
-                u[i] = lim
-            elif u[i] < -lim:
-                u[i] = -lim
-        return code
-
-    return step
+# no reference counting (as the integrators): the views of state cost nothing, and
+# the compiler refuses an allocation here
+@kt.kernel(STEP_SIG, cache=True, error_model="numpy", _nrt=False)
+def step_kernel(t, q, dq, x, dx, have_x, L, state):
+    """One step of the step API (module docstring): the watchdog on the inputs, one
+    :func:`~manipctl.integrators.controller_period`, the watch on the law's outputs
+    (a non-finite u or dz: code LAW_NONFINITE, z kept as it was), the torque limits.
+    Returns OK or the fault's code; u is in the buffer's ``u`` block."""
+    lay, buf = vec(state, state, T_SETTINGS), vec(state, state, T_BUFFER)
+    # the law's state, output and scratch; the reference; the last good sample
+    z, u, dz = vec(buf, lay, B_Z), vec(buf, lay, B_U), vec(buf, lay, B_DZ)
+    work, ref, qgood = vec(buf, lay, B_WORK), vec(buf, lay, B_REF), vec(buf, lay, B_QGOOD)
+    z_kept = vec(buf, lay, B_ZKEPT)
+    n = u.shape[0]
+    h = scalar(lay, S_H)
+    late = scalar(lay, S_LATE)
+    u_max = vec(lay, lay, S_UMAX)
+    grav = L.ctrl[kt.GRAVITY]
+    code = OK
+    if q.shape[0] != n or dq.shape[0] != n:
+        code = MISSING
+    elif flag(lay, S_NEEDS_X) and not have_x:
+        code = MISSING
+    else:
+        for i in range(n):
+            if not (math.isfinite(q[i]) and math.isfinite(dq[i])):
+                code = NONFINITE
+        if have_x:
+            for i in range(x.shape[0]):
+                if not (math.isfinite(x[i]) and math.isfinite(dx[i])):
+                    code = NONFINITE
+    t_last = scalar(lay, S_TLAST)
+    if code == OK and t_last == t_last and not (t > t_last and t - t_last <= late * h):
+        code = LATE  # not advancing, or more than `late` periods since the last step
+    if code == OK:
+        for i in range(z.shape[0]):
+            z_kept[i] = z[i]
+        ig.controller_period(t, h, q, dq, x, dx, z, L.law, L.ctrl, L.mp, L.gains, L.ref_fn, L.rp, ref, work, u, dz)
+        for i in range(n):
+            qgood[i] = q[i]
+        lay[start(lay, S_TLAST)] = t
+        for i in range(n):
+            if not math.isfinite(u[i]):
+                code = LAW_NONFINITE
+        for i in range(dz.shape[0]):
+            if not math.isfinite(dz[i]):
+                code = LAW_NONFINITE
+        if code != OK:  # the law's state as it was before this step
+            for i in range(z.shape[0]):
+                z[i] = z_kept[i]
+    if code != OK:
+        grav(qgood, L.mp, u)  # the safe torque: gravity at the last good q
+    for i in range(n):  # torque limits
+        lim = u_max[i]
+        if u[i] > lim:
+            u[i] = lim
+        elif u[i] < -lim:
+            u[i] = -lim
+    return code
 
 
 class StepController:
@@ -183,31 +205,30 @@ class StepController:
                 "nref": 3 * controller.reference_size()}  # fmt: skip
         lay = STEP_LAYOUT.pack(dims, needs_x=controller.needs_measurement, h=self.h,
                                late=late_factor, t_last=np.nan, u_max=lim)  # fmt: skip
-        parts = {"settings": lay, "buffer": np.zeros(STEP_LAYOUT.work_size(dims)),
-                 "gains": controller.gains, "model": controller.model.kernel_params(),
-                 "reference": np.ravel(reference.params)}  # fmt: skip
-        sizes = {b.shape[0]: parts[b.name].size for b in STATE_LAYOUT.gains}  # nl, nb, ...
-        #: the step kernel's one argument; the pieces below are views into it
+        parts = {"settings": lay, "buffer": np.zeros(STEP_LAYOUT.work_size(dims))}
+        sizes = {b.shape[0]: parts[b.name].size for b in STATE_LAYOUT.gains}  # nl, nb
+        #: the step kernel's one state argument; the pieces below are views into it
         self._state = STATE_LAYOUT.pack(sizes, **parts)
         views = STATE_LAYOUT.unpack(self._state, sizes)
-        self._lay, self._buf, self._gains, self._mp, self._rp = (
-            views[k] for k in ("settings", "buffer", "gains", "model", "reference")
-        )
+        self._lay, self._buf = views["settings"], views["buffer"]
         blocks = {k: self._buf[a:b] for k, (a, b) in STEP_LAYOUT.offsets(dims)[1].items()}
         self._u, self._z, self._work, self._qgood = (blocks[k] for k in ("u", "z", "work", "q_good"))
+        #: the law, its model (with gravity, the safe torque) and the reference, as pointers
+        self._loop = _loop(controller, reference)
         self._t_last = STEP_LAYOUT.offsets(dims)[0]["t_last"][0]
         self._empty = np.zeros(controller.model.m)
         self._python = controller.speed_note is not None
         self.faults = {name: 0 for name in FAULTS.values()}
         self.last_fault = None
         with kt.first_use(f"{law_label(controller)} step"):  # compiled here, never in the loop
-            self._step = _compile(controller, reference)
+            kt.prepare(run_step_kernels(controller, reference))
+            self._step = step_kernel
             self.reset(np.zeros(n), np.zeros(n))
             self._warm()
 
     def _warm(self):
         z = self._empty
-        self._step(0.0, self._qgood, self._qgood, z, z, False, self._state)
+        self._step(0.0, self._qgood, self._qgood, z, z, False, self._loop, self._state)
         self._raise_law_error()
         self.reset(self._qgood.copy(), np.zeros(self.n))
 
@@ -242,15 +263,15 @@ class StepController:
                              f"{len(q)} and {len(dq)}")  # fmt: skip
         if q is None or dq is None:
             code = self._step(float(t), self._empty[:0], self._empty[:0], self._empty, self._empty,
-                              False, self._state)  # fmt: skip
+                              False, self._loop, self._state)  # fmt: skip
         else:
             try:
                 code = self._step(float(t), q, dq, x if have else self._empty,
-                                  dx if have else self._empty, have, self._state)  # fmt: skip
+                                  dx if have else self._empty, have, self._loop, self._state)  # fmt: skip
             except Exception:  # noqa: BLE001 (not float arrays: lists, ints, strings; off the hot path)
                 q, dq = numbers("q", q), numbers("dq", dq)
                 x, dx = (numbers("x", x), numbers("dx", dx)) if have else (self._empty, self._empty)
-                code = self._step(float(t), q, dq, x, dx, have, self._state)
+                code = self._step(float(t), q, dq, x, dx, have, self._loop, self._state)
         if self._python:  # (checked here: a method call per step costs the built-in laws)
             self._raise_law_error()
         if code:

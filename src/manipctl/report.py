@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from .writers import write_atomic
+
 
 def _fmt(v) -> str:
     if v is None:
@@ -89,7 +91,7 @@ def write_report(directory, results: dict, figures: dict, scenarios: dict) -> Pa
             lines.append(f"![{name} {key}]({rel.as_posix()})")
         lines.append("")
     path = d / "report.md"
-    path.write_text("\n".join(lines) + "\n")
+    write_atomic(path, "\n".join(lines) + "\n")  # whole or not at all (a full disk: one line)
     return path
 
 

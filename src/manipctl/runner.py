@@ -76,6 +76,11 @@ def simulate_scenario(
         else:
             mp = MujocoPlant.two_link()
         allowed = {"t_final", "dt_out", "rate_hz", "bound"}
+        ignored = sorted(k for k, v in overrides.items() if v is not None and k not in allowed)
+        if ignored:  # asked for, and MuJoCo would run without it
+            raise ScenarioError(f"{ignored[0]}: --plant mujoco runs a digital controller against MuJoCo's "
+                                f"own integrator and takes no {ignored[0]}; expected one of "
+                                f"{', '.join(sorted(allowed))}")  # fmt: skip
         kw = {k: v for k, v in settings.items() if k in allowed}
         res = simulate_mujoco(
             mp, controller, scenario.reference, q0=scenario.q0, dq0=scenario.dq0,

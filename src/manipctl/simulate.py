@@ -458,8 +458,11 @@ def law_error(name: str, err: BaseException) -> LawError:
     """``law: NAME raised Type: message (file.py:line)``: where in the user's code."""
     import traceback
 
+    # the user's frames: those outside this package's own folder (a user's law may well
+    # sit under a folder named manipctl, such as a clone of this repository)
+    package = Path(__file__).resolve().parent
     frames = [f for f in traceback.extract_tb(err.__traceback__)
-              if "/manipctl/" not in f.filename.replace("\\", "/")]  # fmt: skip
+              if not Path(f.filename).resolve().is_relative_to(package)]  # fmt: skip
     where = f" ({Path(frames[-1].filename).name}:{frames[-1].lineno})" if frames else ""
     msg = " ".join(str(err).split())
     return LawError(f"law: {name} raised {type(err).__name__}: {msg}{where}")

@@ -91,7 +91,9 @@ def add_out(parser, *, required: bool = False, help: str | None = None) -> None:
 
 
 def progress_bar(unit: str = "", *extra, transient: bool = True) -> Progress:
-    """The progress bar of long commands (on stderr): done/total, elapsed, time left."""
+    """The progress bar of long commands (on stderr): done/total, elapsed, time left.
+    Off where stderr is not a terminal (a log, a pipe): there a live bar draws nothing
+    but its last line, which is noise in a log that should say only what went wrong."""
     return Progress(
         TextColumn("{task.description}"),
         BarColumn(),
@@ -101,6 +103,7 @@ def progress_bar(unit: str = "", *extra, transient: bool = True) -> Progress:
         TimeRemainingColumn(),
         console=err_console,
         transient=transient,
+        disable=not err_console.is_terminal,
     )
 
 

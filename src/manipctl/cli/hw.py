@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import math
+import signal
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import InputError
+from ..hardware.safety import StopSignals
 from .common import command, console, option, positive_float, progress_bar
 
 BACKENDS = ("franka", "mujoco")
@@ -33,8 +35,11 @@ def add(sub) -> None:
         "adds gravity itself, so it is sent the law's torque minus the scenario plant's g(q). On "
         "any fault (a limit, a collision, the arm's reflex) the sent torque ramps to zero and the "
         "run stops cleanly. Writes DIR/NAME@hw-BACKEND/: trajectory.npz, metrics.json (with the "
-        "deadline statistics) and report.md. Exit code 0 when the run completes, 1 when it "
-        "stopped on a fault, 2 on bad input.",
+        "deadline statistics) and report.md. A law's non-finite torque never reaches the arm: "
+        "the last good torque is held, then ramped to zero (status fault). Ctrl-C or SIGTERM "
+        "ramps the torque to zero and saves the run (status interrupted; a second Ctrl-C does "
+        "not cut the ramp short). Exit code 0 when the run completes, 1 when it stopped on a "
+        "fault, 2 on bad input, 130 (SIGINT) or 143 (SIGTERM) when interrupted.",
     )
     r.set_defaults(func=run)
     r.add_argument("scenario", metavar="NAME_OR_FILE", help="a built-in name or a .toml path")
@@ -135,19 +140,24 @@ def run(args) -> int:
     if args.dry_run:
         return _dry_run(arm, controller, scenario, args.blend)
     duration = args.duration or float(scenario.sim["t_final"])
-    with progress_bar(" s") as bar:
+    folder = Path(out) / f"{scenario.name}@hw-{arm.name}"
+    # a signal from here on stops the loop in its ramp (run_on_arm's own StopSignals),
+    # and one during the save waits for the run to be written whole
+    with StopSignals() as stop, progress_bar(" s") as bar:
         task = bar.add_task(f"{scenario.name} on {arm.name}", total=duration)
         res = run_on_arm(arm, controller, scenario.reference, duration=duration, model=scenario.plant,
                          blend=args.blend, collision_threshold=args.collision_threshold,
                          name=scenario.name,
                          progress=lambda f: bar.update(task, completed=round(f * duration, 2)))  # fmt: skip
-    res.info.update(scenario=scenario.name, source=scenario.source, law=controller.describe())
-    folder = Path(out) / f"{scenario.name}@hw-{arm.name}"
-    res.save(folder)
-    (folder / "report.md").write_text(report(res))
+        res.info.update(scenario=scenario.name, source=scenario.source, law=controller.describe())
+        res.save(folder, also=lambda tmp: (tmp / "report.md").write_text(report(res)))
     d = res.metrics["deadline"]
     console.print(f"{scenario.name} on {arm.name}: {res.status}: {res.message}; wrote {folder}")
     if d.get("cycles", 0) > 1:
         console.print(f"cycles {d['cycles']}: median {d['median_ms']:.3f} ms, p99 {d['p99_ms']:.3f} ms, "
                       f"worst gap {d['worst_gap_ms']:.2f} ms, missed {d['missed']}, late {d['late']}")  # fmt: skip
+    if res.status == "interrupted":
+        return 128 + int(signal.Signals[res.info["signal"]])
+    if stop.requested:  # came while the run was being saved: it is saved whole
+        return stop.exit_code
     return 0 if res.status == "ok" else 1

@@ -8,7 +8,7 @@ import time
 from .common import EXIT_OK, command, console, progress_bar
 
 #: the modules whose declared kernels ``--all`` compiles (every law, robot model,
-#: reference, integrator and the identification kernel)
+#: reference, integrator, the step API's kernel and the identification kernel)
 KERNEL_MODULES = (
     "manipctl.control",
     "manipctl.control.visual",
@@ -16,6 +16,7 @@ KERNEL_MODULES = (
     "manipctl.robots.chain",
     "manipctl.references",
     "manipctl.integrators",
+    "manipctl.realtime",
     "manipctl.identification",
 )
 

@@ -49,8 +49,9 @@ from .base import Controller
 from .layout import Block, LawLayout, integer
 
 #: the gains of a Python law: the robot's sizes its compiled model view needs
-PYTHON_LAYOUT = LawLayout(gains=[Block("m", (), "int"), Block("p", (), "int")])
-P_M, P_P = PYTHON_LAYOUT.gains_index("m", "p")
+#: and the controller's registry key, which the one cached callback kernel reads
+PYTHON_LAYOUT = LawLayout(gains=[Block("m", (), "int"), Block("p", (), "int"), Block("key", (), "int")])
+P_M, P_P, P_KEY = PYTHON_LAYOUT.gains_index("m", "p", "key")
 
 # -- the Python side of the callback -----------------------------------------------
 
@@ -96,22 +97,23 @@ def _run_lyapunov(key, t, q, dq, z, ref):
         return np.nan
 
 
-def _callback_kernels(key):
-    """The law and V kernels of one PythonController: compiled shells that call
-    back into Python (object mode) with the controller's registry key."""
+# The law and V kernels of every PythonController: compiled shells that call back into
+# Python (object mode) with the controller's registry key, read from its gains. One
+# cached pair serves every law, so a law run again (in this process or the next) never
+# compiles: `manipctl warmup --all` compiles them once per install.
+@kt.kernel(kt.LAW_SIG, cache=True)
+def python_law_callback(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
+    key = integer(gains, P_KEY)
+    with objmode():
+        _run_law(key, t, q, dq, z, ref, u, dz)
 
-    @njit(kt.LAW_SIG)
-    def law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
-        with objmode():
-            _run_law(key, t, q, dq, z, ref, u, dz)
 
-    @njit(kt.LYAPUNOV_SIG)
-    def lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth):
-        with objmode(v="float64"):
-            v = _run_lyapunov(key, t, q, dq, z, ref)
-        return v
-
-    return law, lyapunov
+@kt.kernel(kt.LYAPUNOV_SIG, cache=True)
+def python_lyapunov_callback(t, q, dq, x, dx, z, ref, gains, plant, pp, truth):
+    key = integer(gains, P_KEY)
+    with objmode(v="float64"):
+        v = _run_lyapunov(key, t, q, dq, z, ref)
+    return v
 
 
 # -- the compiled side: a robot view with the NumPy method names --------------------
@@ -360,10 +362,10 @@ class PythonController(Controller):
         self._plant = None
         self.key = next(_KEYS)
         _REGISTRY[self.key] = self
-        law_kernel, lyapunov_kernel = _callback_kernels(self.key)
-        self.law_kernel = _compiled_kernel(law, self.key, self.name) if compile else law_kernel
-        self.lyapunov_kernel = lyapunov_kernel if lyapunov is not None else None
-        self._pack({}, m=model.m, p=len(model.dynamic_params))
+        self.law_kernel = (_compiled_kernel(law, self.key, self.name) if compile
+                           else python_law_callback)  # fmt: skip
+        self.lyapunov_kernel = python_lyapunov_callback if lyapunov is not None else None
+        self._pack({}, m=model.m, p=len(model.dynamic_params), key=self.key)
         #: a batch runs its members in parallel threads: only a compiled law without
         #: a Python V can join one
         self.batchable = bool(compile) and lyapunov is None

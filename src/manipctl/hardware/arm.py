@@ -106,7 +106,7 @@ class SimulatedArm:
     def __init__(self, robot, q0=None, rate_hz: float = 1000.0, pace: bool = True,
                  adds_gravity: bool = False, max_missed: int = 20, disturbance=None,
                  dtau_max: float = FRANKA_DTAU_MAX):  # fmt: skip
-        from ..mujoco_plant import MujocoPlant, _mujoco
+        from ..mujoco_plant import MujocoPlant, _mujoco, warning_counts
 
         mujoco = _mujoco()  # one line naming the extra where MuJoCo is missing
 
@@ -127,6 +127,8 @@ class SimulatedArm:
         mujoco.mj_resetData(m, d)
         d.qpos[:] = self.q0
         mujoco.mj_forward(m, d)
+        self._warnings = warning_counts
+        self._warned = warning_counts(d)
         self._k = 0
         self._tau = np.zeros(self.n)
         self._deadline = None
@@ -168,6 +170,11 @@ class SimulatedArm:
                 return self._state(missed, "communication_constraints_violation")
         self._tau = np.asarray(tau, dtype=float).copy()
         self._step(self._tau)
+        if self._warnings(self.plant.data) > self._warned:  # MuJoCo reset the state
+            from ..mujoco_plant import WARNINGS
+
+            said = WARNINGS[-1] if WARNINGS else "a non-finite or huge q, dq or ddq"
+            return self._state(missed, f"simulation_unstable: MuJoCo reset its state ({said})")
         if finished:
             return None
         if self.pace:

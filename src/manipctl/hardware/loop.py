@@ -39,9 +39,14 @@ import time
 
 import numpy as np
 
-from ..errors import InputError
+from ..control.base import law_label
+from ..errors import InputError, number
 from ..realtime import StepController
 from .observer import MomentumObserver
+from .safety import SafetyLayer, StopSignals, holding_torque, limited
+
+__all__ = ["STATUSES", "run_on_arm", "deadline_statistics", "stepper", "law_torque",
+           "holding_torque", "limited", "record_bound"]  # fmt: skip
 
 #: the statuses of a run on an arm, and what each means
 STATUSES = {
@@ -49,8 +54,14 @@ STATUSES = {
     "reflex": "the arm stopped the motion (its reflex)",
     "limit": "a joint came to its position or velocity limit",
     "collision": "the observer's external torque passed the threshold",
-    "fault": "the step API's watchdog or an exception stopped the loop",
+    "fault": "the step API's watchdog, a non-finite torque or an exception stopped the loop",
+    "interrupted": "a signal (Ctrl-C, SIGTERM) stopped the loop",
 }
+
+#: the share of the machine's free memory a run's record may take (the record, then
+#: the result's arrays built from it)
+RECORD_SHARE = 0.25
+
 
 
 def deadline_statistics(cycle_time, missed: int, period: float) -> dict:
@@ -93,19 +104,21 @@ def law_torque(step: StepController, model, t: float, q, dq) -> np.ndarray:
     return step.step(t, q, dq)
 
 
-def holding_torque(arm, model, q) -> np.ndarray:
-    """What is sent to hold the arm at q with nothing beyond gravity: zero where the
-    arm adds its gravity itself, else the model's g(q) (as a brake or a holding
-    controller would), within the torque limits."""
-    if arm.adds_gravity:
-        return np.zeros(arm.n)
-    return np.clip(model.gravity(q), -arm.tau_max, arm.tau_max)
+def record_bound(cycles: int, floats_per_cycle: int, field: str, rate_hz: float) -> None:
+    """Refuse (InputError naming ``field``) a run whose record of ``cycles`` rows of
+    ``floats_per_cycle`` floats would not fit in RECORD_SHARE of the free memory."""
+    import os
 
-
-def limited(target, previous, tau_max, dtau) -> np.ndarray:
-    """``target`` saturated to +-tau_max, then within +-dtau of ``previous`` (the
-    torque-rate limit over one period)."""
-    return np.clip(np.clip(target, -tau_max, tau_max), previous - dtau, previous + dtau)
+    need = 8.0 * cycles * floats_per_cycle
+    try:
+        free = os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):  # not a POSIX sysconf: a fixed 4 GiB
+        free = 4 * 2**30
+    if need > RECORD_SHARE * free:
+        most = RECORD_SHARE * free / (8.0 * floats_per_cycle) / rate_hz
+        raise InputError(f"{field}: {cycles:.3g} cycles at {rate_hz:g} Hz would need {need / 2**30:.3g} GiB "
+                         f"of record, more than {RECORD_SHARE:g} of the {free / 2**30:.3g} GiB free; "
+                         f"expected at most {most:.4g} s")  # fmt: skip
 
 
 def run_on_arm(arm, controller, reference, *, duration: float, model=None, blend: float = 1.0,
@@ -139,16 +152,19 @@ def run_on_arm(arm, controller, reference, *, duration: float, model=None, blend
     if not (math.isfinite(blend) and blend >= 0):
         raise InputError(f"blend: expected a number of seconds >= 0, got {blend!r}")
     h = 1.0 / arm.rate_hz
+    position_margin, velocity_fraction = _watch_settings(arm, position_margin, velocity_fraction)
+    nz = controller.nz
+    n_law = int(round(duration / h))
+    dtau = arm.dtau_max * h
+    tau_max = arm.tau_max
+    ramp_cap = int(np.ceil(np.max(np.where(np.isfinite(tau_max), tau_max, 1e3)) / dtau)) + 2
+    cap = n_law + ramp_cap + 2
+    record_bound(cap, 1 + (2 * n + nz) + 4 * n + 2, "duration", arm.rate_hz)
     step = stepper(arm, controller, reference, arm.read().q, blend)
     observer = MomentumObserver(model, observer_gain, h, collision_threshold)
     lo, hi = arm.q_min + position_margin, arm.q_max - position_margin
     dq_lim = velocity_fraction * arm.dq_max
-    dtau = arm.dtau_max * h
-    tau_max = arm.tau_max
-    n_law = int(round(duration / h))
-    ramp_cap = int(np.ceil(np.max(np.where(np.isfinite(tau_max), tau_max, 1e3)) / dtau)) + 2
-    cap = n_law + ramp_cap + 2
-    nz = controller.nz
+    label = law_label(controller)
     T, Y = np.full(cap, np.nan), np.zeros((cap, 2 * n + nz))
     U, SENT, MEAS, R = (np.zeros((cap, n)) for _ in range(4))
     CYCLE, COMPUTE = np.zeros(cap), np.zeros(cap)
@@ -158,78 +174,112 @@ def run_on_arm(arm, controller, reference, *, duration: float, model=None, blend
     was_enabled = gc.isenabled()
     gc.disable()
     try:
-        state = arm.start()
-        t0 = state.t
-        sent = holding_torque(arm, model, state.q)  # what held the arm before
-        step.reset(state.q, state.dq)
-        observer.reset(state.q, state.dq)
-        last = time.perf_counter()
-        ramping = False
-        while k < cap:
-            arrived = time.perf_counter()
-            CYCLE[k] = arrived - last
-            last = arrived
-            if state.error is not None:  # the arm stopped the motion: nothing more to send
-                status, why = "reflex", f"the arm stopped the motion: {state.error}"
-                break
-            q, dq, t = state.q, state.dq, state.t - t0
-            missed += state.missed
-            T[k], Y[k, :n], Y[k, n : 2 * n], MEAS[k] = t, q, dq, state.tau
-            Y[k, 2 * n :] = step._z
-            if k:  # the observer starts at the first state with r = 0
-                R[k] = observer.update(q, dq)
-            g = model.gravity(q) if arm.adds_gravity else 0.0
-            if k >= n_law:  # the law's time is over: from here only the ramp moves the torque,
-                ramping = True  # so no period steps twice (the law's, then the ramp's)
-            if not ramping:
-                try:
-                    fault = _watch(q, dq, lo, hi, dq_lim, arm, position_margin, velocity_fraction)
-                    if fault is None:
-                        j = observer.detected()
-                        if j is not None:
-                            fault = ("collision", f"the external torque on joint {j + 1} reached "
-                                     f"{R[k, j]:.3g} N m (threshold {observer.threshold[j]:g})")  # fmt: skip
-                    if fault is None:
-                        u = law_torque(step, model, t, q, dq)
-                        if step.last_fault is not None:
-                            fault = ("fault", f"the step API's watchdog: {step.last_fault[1]} "
-                                     f"input at t = {step.last_fault[0]:.4g} s")  # fmt: skip
-                    if fault is None:
-                        sent = limited(u - g, sent, tau_max, dtau)
-                    else:
-                        status, why = fault
-                        ramping = True
-                except Exception as exc:  # noqa: BLE001 - never an exception out of the loop
-                    status, why = "fault", f"{type(exc).__name__}: {exc}"
+        with StopSignals() as stop:
+            state = arm.start()
+            t0 = state.t
+            safety = SafetyLayer(arm, holding_torque(arm, model, state.q))  # what held the arm before
+            step.reset(state.q, state.dq)
+            observer.reset(state.q, state.dq)
+            last = time.perf_counter()
+            ramping = False
+            while k < cap:
+                arrived = time.perf_counter()
+                CYCLE[k] = arrived - last
+                last = arrived
+                if state.error is not None:  # the arm stopped the motion: nothing more to send
+                    status, why = "reflex", f"the arm stopped the motion: {state.error}"
+                    break
+                q, dq, t = state.q, state.dq, state.t - t0
+                missed += state.missed
+                T[k], Y[k, :n], Y[k, n : 2 * n], MEAS[k] = t, q, dq, state.tau
+                Y[k, 2 * n :] = step._z
+                if k:  # the observer starts at the first state with r = 0
+                    R[k] = observer.update(q, dq)
+                g = model.gravity(q) if arm.adds_gravity else 0.0
+                if k >= n_law:  # the law's time is over: from here only the ramp moves the torque,
+                    ramping = True  # so no period steps twice (the law's, then the ramp's)
+                if stop.requested and not ramping:
+                    status, why = "interrupted", f"{stop.requested} received: the torque ramped to zero"
                     ramping = True
-            if ramping:  # to zero beyond gravity: 0 where the arm adds it, g(q) where not
-                hold = holding_torque(arm, model, q)
-                sent = limited(hold, sent, tau_max, dtau)
-            U[k] = sent + g  # what the arm applies in all
-            SENT[k] = sent
-            observer.applied(q, dq, U[k])
-            if hook is not None:
-                try:
-                    hook(k, t, q, dq)
-                except Exception as exc:  # noqa: BLE001
-                    if not ramping:
-                        status, why, ramping = "fault", f"hook: {type(exc).__name__}: {exc}", True
-            done = ramping and np.array_equal(sent, hold)
-            COMPUTE[k] = time.perf_counter() - arrived
-            k += 1
-            state = arm.send(sent, finished=done)
-            if done or state is None:
-                break
-            if progress is not None and k % 250 == 0:
-                progress(min(k / n_law, 1.0))
+                if not ramping:
+                    try:
+                        fault = _watch(q, dq, lo, hi, dq_lim, arm, position_margin, velocity_fraction)
+                        if fault is None:
+                            j = observer.detected()
+                            if j is not None:
+                                fault = ("collision", f"the external torque on joint {j + 1} reached "
+                                         f"{R[k, j]:.3g} N m (threshold {observer.threshold[j]:g})")  # fmt: skip
+                        if fault is None:
+                            u = law_torque(step, model, t, q, dq)
+                            fault = _step_fault(step, label)
+                        if fault is None:
+                            refused = safety.law(u - g)
+                            if refused is not None:
+                                fault = ("fault", f"the torque to send is not finite ({refused}); the "
+                                         "last good torque was held, then ramped to zero")  # fmt: skip
+                        if fault is not None:
+                            status, why = fault
+                            ramping = True
+                    except Exception as exc:  # noqa: BLE001 - never an exception out of the loop
+                        status, why = "fault", f"{type(exc).__name__}: {exc}"
+                        ramping = True
+                done = False
+                if ramping:  # to zero beyond gravity: 0 where the arm adds it, g(q) where not
+                    done = safety.ramp(holding_torque(arm, model, q))
+                sent = safety.sent
+                U[k] = sent + g  # what the arm applies in all
+                SENT[k] = sent
+                observer.applied(q, dq, U[k])
+                if hook is not None:
+                    try:
+                        hook(k, t, q, dq)
+                    except Exception as exc:  # noqa: BLE001
+                        if not ramping:
+                            status, why, ramping = "fault", f"hook: {type(exc).__name__}: {exc}", True
+                COMPUTE[k] = time.perf_counter() - arrived
+                k += 1
+                state = arm.send(sent, finished=done)
+                if done or state is None:
+                    break
+                if progress is not None and k % 250 == 0:
+                    progress(min(k / n_law, 1.0))
     finally:
         try:
             arm.close()
         finally:
             if was_enabled:
                 gc.enable()
-    return _result(arm, controller, step.reference, model, k, T, Y, U, SENT, MEAS, R, CYCLE, COMPUTE,
-                   status, why, missed, h, duration, blend, name)  # fmt: skip
+    res = _result(arm, controller, step.reference, model, k, T, Y, U, SENT, MEAS, R, CYCLE, COMPUTE,
+                  status, why, missed, h, duration, blend, name)  # fmt: skip
+    if status == "interrupted":
+        res.info["signal"] = stop.requested
+    return res
+
+
+def _step_fault(step: StepController, label: str):
+    """("fault", why) where the step API's watchdog tripped on this step, else None."""
+    if step.last_fault is None:
+        return None
+    t_fault, name = step.last_fault
+    if name == "law_nonfinite":
+        return "fault", (f"the law \"{label}\" returned a non-finite u or dz at t = {t_fault:.4g} s; the "
+                         "last good torque was held, then ramped to zero")  # fmt: skip
+    return "fault", f"the step API's watchdog: {name} input at t = {t_fault:.4g} s"
+
+
+def _watch_settings(arm, margin, fraction) -> tuple[float, float]:
+    """The watched limits' settings, checked: a margin in [0, half the narrowest joint
+    range) rad and a velocity fraction in (0, 1]."""
+    span = np.asarray(arm.q_max, float) - np.asarray(arm.q_min, float)
+    widest = float(np.min(span)) / 2 if np.all(np.isfinite(span)) else math.inf
+    want = f"rad in [0, {widest:.4g}) (inside half the narrowest joint range)"
+    margin = number("position_margin", margin, want)
+    if not 0 <= margin < widest:
+        raise InputError(f"position_margin: expected {want}, got {margin!r}")
+    fraction = number("velocity_fraction", fraction, "a number in (0, 1]")
+    if not 0 < fraction <= 1:
+        raise InputError(f"velocity_fraction: expected a number in (0, 1], got {fraction!r}")
+    return margin, fraction
 
 
 def _watch(q, dq, lo, hi, dq_lim, arm, margin, fraction):

@@ -42,13 +42,13 @@ class MomentumObserver:
 
     def __init__(self, robot, gain=100.0, period: float = 1e-3, threshold=None):
         n = robot.n
-        k = np.broadcast_to(np.asarray(gain, dtype=float), (n,)).copy()
+        k = _per_joint("observer.gain", gain, n, "positive numbers (1/s)")
         if not np.all(np.isfinite(k) & (k > 0)):
             raise InputError(f"observer.gain: expected positive numbers (1/s), got {gain!r}")
         if not (math.isfinite(period) and period > 0):
             raise InputError(f"observer.period: expected a positive number of seconds, got {period!r}")
         if threshold is not None:
-            threshold = np.broadcast_to(np.asarray(threshold, dtype=float), (n,)).copy()
+            threshold = _per_joint("collision_threshold", threshold, n, "positive torques (N m)")
             if not np.all(threshold > 0):
                 raise InputError(
                     f"collision_threshold: expected positive torques (N m), got {threshold!r}"
@@ -92,3 +92,14 @@ class MomentumObserver:
             return None
         over = np.flatnonzero(np.abs(self.r) > self.threshold)
         return int(over[0]) if over.size else None
+
+
+def _per_joint(name: str, value, n: int, what: str) -> np.ndarray:
+    """``value`` (a number or (n,)) as (n,) floats, or an InputError naming ``name``."""
+    try:
+        arr = np.asarray(value, dtype=float)
+        return np.broadcast_to(arr, (n,)).copy()
+    except (TypeError, ValueError):
+        shape = getattr(np.asarray(value, dtype=object), "shape", ())
+        raise InputError(f"{name}: expected {what}, one number or {n} (one a joint), got "
+                         f"shape {shape}") from None  # fmt: skip

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import metrics
+from ..writers import write_atomic
 from .spec import (
     SweepSpec,
 )
@@ -38,7 +39,7 @@ def _report(spec: SweepSpec, summary: dict, figs: list, out: Path) -> Path:
     for f in figs:
         lines += [f"![{f.stem}]({f.name})", ""]
     p = out / "report.md"
-    p.write_text("\n".join(lines))
+    write_atomic(p, "\n".join(lines))  # whole or not at all (a full disk: one line)
     return p
 
 
