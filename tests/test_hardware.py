@@ -441,3 +441,21 @@ def test_hw_run_after_warmup_compiles_nothing(tmp_path):
                           "--backend", "mujoco", "--no-pace", "--duration", "0.2", "--out",
                           str(tmp_path)], env=env, capture_output=True, text=True)  # fmt: skip
     assert out.returncode == 0 and out.stderr == "", out.stderr
+
+
+def test_run_on_arm_checks_its_settings_in_one_line(fr3, capsys):
+    ctl, ref = mc.PDGravity(fr3, Kp=100.0, Kv=20.0), Reference.setpoint(Q_SIM)
+    arm = SimulatedArm(fr3, q0=Q_SIM, pace=False)
+    for kw, field in [({"position_margin": -0.1}, "position_margin"),
+                      ({"position_margin": 5.0}, "position_margin"),
+                      ({"velocity_fraction": 2.0}, "velocity_fraction"),
+                      ({"velocity_fraction": "x"}, "velocity_fraction"),
+                      ({"collision_threshold": [1.0, 2.0]}, "collision_threshold"),
+                      ({"duration": 1e9}, "duration")]:  # fmt: skip
+        kw = {"duration": 1.0, **kw}
+        with pytest.raises(mc.InputError, match=rf"^{field}: expected") as err:
+            run_on_arm(arm, ctl, ref, blend=0, **kw)
+        assert "\n" not in str(err.value)
+    assert main(["hw", "run", "fr3-pd-gravity", "--backend", "mujoco", "--duration", "1e9"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "duration:" in err and "GiB" in err

@@ -116,9 +116,9 @@ def record_bound(cycles: int, floats_per_cycle: int, field: str, rate_hz: float)
         free = 4 * 2**30
     if need > RECORD_SHARE * free:
         most = RECORD_SHARE * free / (8.0 * floats_per_cycle) / rate_hz
-        raise InputError(f"{field}: {cycles:.3g} cycles at {rate_hz:g} Hz would need {need / 2**30:.3g} GiB "
-                         f"of record, more than {RECORD_SHARE:g} of the {free / 2**30:.3g} GiB free; "
-                         f"expected at most {most:.4g} s")  # fmt: skip
+        raise InputError(f"{field}: expected at most {most:.4g} s: {cycles:.3g} cycles at {rate_hz:g} Hz "
+                         f"would need {need / 2**30:.3g} GiB of record, more than {RECORD_SHARE:g} of "
+                         f"the {free / 2**30:.3g} GiB free")  # fmt: skip
 
 
 def run_on_arm(arm, controller, reference, *, duration: float, model=None, blend: float = 1.0,
