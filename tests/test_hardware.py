@@ -459,3 +459,22 @@ def test_run_on_arm_checks_its_settings_in_one_line(fr3, capsys):
     assert main(["hw", "run", "fr3-pd-gravity", "--backend", "mujoco", "--duration", "1e9"]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "duration:" in err and "GiB" in err
+
+
+def test_hw_run_with_no_room_for_its_report_leaves_no_half_run(tmp_path, capsys, monkeypatch):
+    import errno
+    import pathlib
+
+    write_text = pathlib.Path.write_text
+
+    def full(self, text, *a, **kw):
+        if self.name == "report.md":
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return write_text(self, text, *a, **kw)
+
+    monkeypatch.setattr(pathlib.Path, "write_text", full)
+    code = main(["hw", "run", "fr3-pd-gravity", "--backend", "mujoco", "--no-pace", "--duration", "0.1",
+                 "--out", str(tmp_path)])  # fmt: skip
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1 and "No space left" in err
+    assert list(tmp_path.iterdir()) == []  # no run without its report, no temporary

@@ -2,6 +2,7 @@
 tables of a finished sweep."""
 
 import dataclasses
+import os
 
 import numpy as np
 import pytest
@@ -87,3 +88,33 @@ def test_a_finished_sweep_loads_as_a_table(tmp_path):
     assert sorted(df["run"]) == list(range(len(df)))
     with pytest.raises(InputError, match=r"^directory: .* has no runs\.parquet"):
         mc.load_sweep_results(tmp_path / "chunks")
+
+
+def test_a_writer_killed_while_saving_leaves_nothing_a_later_save_keeps(tmp_path):
+    """kill -9 while saving leaves the writers' temporaries; the next save in that
+    folder removes those whose process is gone, puts back a run one had moved aside,
+    and leaves a live process's alone."""
+    import subprocess
+    import sys
+
+    from manipctl.writers import write_atomic
+
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True,
+                          text=True, check=True).stdout.strip()  # fmt: skip
+    live = str(os.getppid())
+    (tmp_path / f".a.tmp-{dead}-abc123").mkdir()  # a run folder being written
+    (tmp_path / f".a.tmp-{dead}-abc123" / "trajectory.npz").write_bytes(b"half")
+    (tmp_path / f".m.json.{dead}.abc123.tmp").write_text("{")  # a file being written
+    moved = tmp_path / f".b.old-{dead}-def456"  # a previous run moved aside, never replaced
+    moved.mkdir()
+    (moved / "metrics.json").write_text("{}")
+    (tmp_path / f".c.tmp-{live}-abc123").mkdir()  # a live writer's
+    write_atomic(tmp_path / "x.txt", "x")
+    names = sorted(p.name for p in tmp_path.iterdir())
+    assert names == sorted([f".c.tmp-{live}-abc123", "b", "x.txt"]), names
+    assert (tmp_path / "b" / "metrics.json").read_text() == "{}"
+    (tmp_path / f".d.tmp-{dead}-abc123").mkdir()
+    res = mc.simulate(mc.TwoLinkArm(), mc.PDGravity(mc.TwoLinkArm(), Kp=10.0, Kv=5.0),
+                      mc.Reference.setpoint([0.1, 0.1]), q0=[0.0, 0.0], t_final=0.1)  # fmt: skip
+    res.save(tmp_path / "run")
+    assert not (tmp_path / f".d.tmp-{dead}-abc123").exists() and (tmp_path / "run").is_dir()

@@ -8,6 +8,8 @@
   saving the same run leave one complete run (the later one), never half of each,
   and a full disk leaves the previous run as it was.
 - :func:`output_folder` checks (and makes) an output folder before any work.
+- :func:`remove_stale` removes the temporaries of writers that were killed while
+  writing (their process is gone); both writers call it on the folder they write in.
 
 A write that fails for a reason of the machine (no space left, a read-only file
 system, no permission) is an :class:`~manipctl.errors.InputError` naming the path
@@ -20,6 +22,7 @@ import errno
 import json
 import math
 import os
+import re
 import secrets
 import shutil
 import tempfile
@@ -33,7 +36,8 @@ try:  # POSIX; elsewhere two writers of one folder are not serialized
 except ImportError:  # pragma: no cover
     fcntl = None
 
-__all__ = ["write_atomic", "write_json", "jsonable", "run_folder", "output_folder", "disk_error"]
+__all__ = ["write_atomic", "write_json", "jsonable", "run_folder", "output_folder", "disk_error",
+           "remove_stale"]  # fmt: skip
 
 #: errno values that are the machine's, not a bug: reported as one line
 MACHINE_ERRORS = {errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.EPERM, errno.EIO,
@@ -57,11 +61,56 @@ def _remove(path: Path) -> None:
         pass
 
 
+#: the temporaries of the writers: write_atomic's ``.NAME.PID.HEX.tmp``, run_folder's
+#: ``.NAME.tmp-PID-HEX`` and ``.NAME.old-PID-HEX``
+_TEMPORARY = re.compile(r"^\.(?P<name>.+?)(?:\.(?P<pid1>\d+)\.[0-9a-f]+\.tmp|"
+                        r"\.(?P<kind>tmp|old)-(?P<pid2>\d+)-[0-9a-f]+)$")  # fmt: skip
+
+
+def _alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:  # another user's process: alive
+        return True
+    return True
+
+
+def remove_stale(folder) -> list[Path]:
+    """Remove the writers' temporaries in ``folder`` whose process is gone (killed
+    while saving, e.g. by kill -9); returns what was removed. A previous run that
+    such a process had moved aside (``.NAME.old-...``) and not yet replaced is put
+    back as NAME instead. A temporary of a live process is left alone."""
+    removed = []
+    try:
+        entries = list(Path(folder).iterdir())
+    except OSError:
+        return removed
+    for entry in entries:
+        m = _TEMPORARY.match(entry.name)
+        if m is None or _alive(int(m["pid1"] or m["pid2"])):
+            continue
+        final = entry.with_name(m["name"])
+        if m["kind"] == "old" and not final.exists():
+            try:
+                os.rename(entry, final)  # the previous run, moved aside and never replaced
+                continue
+            except OSError:
+                pass
+        _remove(entry)
+        removed.append(entry)
+    return removed
+
+
 def write_atomic(path, text: str | bytes) -> Path:
     """Write ``text`` (or bytes) to ``path`` through a temporary file beside it and a
     rename, so a process killed while writing leaves the old file or the new one,
     never half; a failed write leaves the old file and removes the temporary."""
     path = Path(path)
+    remove_stale(path.parent)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.{secrets.token_hex(3)}.tmp")
     try:
         if isinstance(text, bytes):
@@ -174,6 +223,8 @@ def run_folder(path, carry=None):
         raise disk_error(parent, exc) from None
     if final.is_file():  # (one test: exists-then-is_dir races with another writer's swap)
         raise InputError(f"{final}: is a file, expected a folder")
+    with _locked(parent):  # (not while another writer swaps: its .old is then its own)
+        remove_stale(parent)
     token = f"{os.getpid()}-{secrets.token_hex(3)}"
     tmp = parent / f".{final.name}.tmp-{token}"
     try:
