@@ -490,3 +490,45 @@ def test_a_run_never_replaces_the_current_folder(tmp_path, monkeypatch):
     with pytest.raises(InputError, match=r"cannot replace the current folder"):
         _result(10, 1.0).save(".")
     assert (tmp_path / "mine.txt").read_text() == "keep"
+
+
+@pytest.mark.parametrize("tmp_ok", [True, False])
+def test_a_read_only_install_caches_in_a_temporary_folder_or_says_so(tmp_path, tmp_ok):
+    """numba finds no writable cache folder (as in a locked-down container: the
+    package, NUMBA_CACHE_DIR and HOME read-only; here every locator numba may use is
+    under a plain file, which even root cannot write into): the kernels are cached in
+    a temporary folder with one line saying so, or, where none can be made (mkdtemp
+    failing), the CLI says so in one line naming NUMBA_CACHE_DIR, exit code 2."""
+    import os
+    import subprocess
+    import sys
+
+    blocker = tmp_path / "a-file"
+    blocker.write_text("")
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(blocker / "cache"), TMPDIR=str(tmp_path),
+               NUMBA_CACHE_LOCATOR_CLASSES="UserProvidedCacheLocator", HOME=str(blocker / "home"))  # fmt: skip
+    env.pop("MANIPCTL_QUIET_COMPILE", None)
+    if tmp_ok:
+        code = "import numpy as np, manipctl as mc; print(mc.TwoLinkArm().gravity(np.zeros(2)))"
+    else:
+        code = ("import errno, sys, tempfile\n"
+                "made = tempfile.mkdtemp\n"
+                "def no(*a, prefix='', **k):\n"
+                "    if prefix.startswith('manipctl-numba'):\n"
+                "        raise OSError(errno.EROFS, 'Read-only file system')\n"
+                "    return made(*a, prefix=prefix, **k)\n"
+                "tempfile.mkdtemp = no\n"
+                "from manipctl.cli import main\n"
+                "sys.exit(main(['run', 'pd-gravity', '--no-plots', '--out', sys.argv[1]]))\n")  # fmt: skip
+    out = subprocess.run([sys.executable, "-c", code, str(tmp_path / "out")], env=env,
+                         capture_output=True, text=True)  # fmt: skip
+    assert "Traceback" not in out.stderr, out.stderr
+    if tmp_ok:
+        assert out.returncode == 0, out.stderr
+        lines = [ln for ln in out.stderr.splitlines() if "not writable" in ln]
+        assert len(lines) == 1 and "NUMBA_CACHE_DIR" in lines[0] and str(tmp_path) in lines[0]
+        assert any(p.name.startswith("manipctl-numba-cache-") for p in tmp_path.iterdir())
+    else:
+        err = [ln for ln in out.stderr.splitlines() if "error" in ln]
+        assert out.returncode == 2 and len(err) == 1, out.stderr
+        assert "NUMBA_CACHE_DIR: expected a writable folder" in err[0]

@@ -139,12 +139,43 @@ class LazyCacheDispatcher(CPUDispatcher):
         if self.__dict__.get("_cache_later"):
             with global_compiler_lock:
                 if self.__dict__.get("_cache_later"):
-                    self.enable_caching()
+                    try:
+                        self.enable_caching()
+                    except RuntimeError as exc:  # numba found no writable cache folder
+                        if "no locator available" not in str(exc):
+                            raise
+                        _writable_cache_instead()
+                        self.enable_caching()
                     self._cache_later = False
 
     def compile(self, sig):
         self.open_cache()
         return super().compile(sig)
+
+
+def _writable_cache_instead() -> None:
+    """Where numba has no writable cache folder (a read-only install: the package's
+    __pycache__, NUMBA_CACHE_DIR and HOME all read-only, as in a locked-down
+    container), cache in a new temporary folder for this process, saying so in one
+    line; where none can be made either, one InputError naming NUMBA_CACHE_DIR."""
+    import tempfile
+
+    from numba.core import config
+
+    from .errors import InputError
+
+    try:
+        folder = tempfile.mkdtemp(prefix="manipctl-numba-cache-")
+    except OSError as exc:
+        raise InputError(f"NUMBA_CACHE_DIR: expected a writable folder for numba's compiled kernels "
+                         f"(the package, HOME and the temporary folder are read-only: "
+                         f"{exc.strerror or exc})") from None  # fmt: skip
+    previous = config.CACHE_DIR
+    config.CACHE_DIR = folder
+    named = f"NUMBA_CACHE_DIR={previous}, " if previous else ""
+    print(f"manipctl: numba's cache folders are not writable ({named}the package's __pycache__, "
+          f"HOME): compiled kernels go to {folder} for this process "
+          "only; set NUMBA_CACHE_DIR to a writable folder to keep them", file=sys.stderr, flush=True)  # fmt: skip
 
 
 def _dispatcher(fn, cls, options: dict):
