@@ -532,3 +532,140 @@ def test_a_read_only_install_caches_in_a_temporary_folder_or_says_so(tmp_path, t
         err = [ln for ln in out.stderr.splitlines() if "error" in ln]
         assert out.returncode == 2 and len(err) == 1, out.stderr
         assert "NUMBA_CACHE_DIR: expected a writable folder" in err[0]
+
+
+# --- hardening, round three (issue 40): numbers and tables checked before work ---------------
+def test_a_friction_no_motor_overcomes_is_refused_at_once(run_changed):
+    t0 = time.perf_counter()
+    expected = "friction.coulomb: expected at most joint 1's effort limit 87 N m"
+    code, err = run_changed("panda-friction-tracking", "coulomb = [0.55, 0.45, 0.6, 0.5, 0.35, 0.3, 0.2]",
+                            "coulomb = 1e6")  # fmt: skip
+    assert code == 2 and expected in err and time.perf_counter() - t0 < 30, err
+    assert len([ln for ln in err.strip().splitlines() if "error" in ln]) == 1
+
+
+def test_substeps_beyond_what_can_be_computed_are_refused_at_once(run_changed):
+    t0 = time.perf_counter()
+    code, err = run_changed("panda-pd-gravity-1khz", 'mode = "zoh"', 'mode = "zoh"\nsubsteps = 1000000000')
+    assert code == 2 and "substeps: expected at most" in err and time.perf_counter() - t0 < 30, err
+
+
+def test_a_pickup_far_away_or_in_a_digital_mode_is_one_line(run_changed):
+    code, err = run_changed("panda-payload-pickup", "com = [0.01, -0.01, 0.06]", "com = [1e200, 0, 0]")
+    assert code == 2 and "plant.pickup.com: expected a centre of mass within 10 m" in err, err
+    from manipctl.runner import simulate_scenario
+    from manipctl.scenarios import load_scenario
+
+    sc = load_scenario("panda-payload-pickup")
+    with pytest.raises(InputError, match=r"^plant.pickup: runs in the error-controlled modes .* 'zoh'"):
+        simulate_scenario(sc, mode="zoh", t_final=10.5)
+
+
+def test_the_simulated_arm_checks_its_robot_and_pose():
+    from manipctl.hardware import SimulatedArm
+    from manipctl.robots.urdf import UrdfRobot
+
+    fr3 = UrdfRobot.from_example("fr3")
+    for q0, match in [(np.full(7, np.nan), "^q0: expected finite"), (np.zeros(3), "^q0: expected 7")]:
+        with pytest.raises(InputError, match=match):
+            SimulatedArm(fr3, q0=q0)
+    with pytest.raises(InputError, match="^robot: SimulatedArm needs an arm from a URDF"):
+        SimulatedArm(mc.TwoLinkArm())
+
+
+def test_friction_and_payload_values_of_the_wrong_kind(tmp_path):
+    import json
+
+    from manipctl.identification.payload import load_payload
+    from manipctl.robots.urdf import UrdfRobot
+
+    panda = UrdfRobot.from_example("panda")
+    for bad in (True, "1", [True] * 7):
+        with pytest.raises(InputError, match="^friction.coulomb: expected a number or 7 numbers"):
+            panda.with_friction(coulomb=bad)
+    doc = {"frame": "panda_hand", "mass": 1.0, "com": [0, 0, 0.1],
+           "inertia": [["0.01", "0", "0"], ["0", "0.01", "0"], ["0", "0", "0.01"]]}  # fmt: skip
+    (tmp_path / "payload.json").write_text(json.dumps(doc))
+    with pytest.raises(InputError, match=r"payload.json: inertia: expected numbers"):
+        load_payload(tmp_path)
+    with pytest.raises(InputError, match="^payload.com: expected a centre of mass within"):
+        panda.with_payload(1.0, [1e200, 0, 0])
+
+
+def test_the_chapters_urdf_arm_says_what_it_cannot_do():
+    from manipctl.mujoco_plant import MujocoPlant
+    from manipctl.robots.urdf import UrdfRobot
+
+    arm = UrdfRobot.two_link()
+    with pytest.raises(InputError, match=r"^payload: not supported on two_link.urdf: .* thin rod"):
+        arm.with_payload(1.0, [0, 0, 0])
+    with pytest.raises(InputError, match=r"^plant: .* is not supported by MuJoCo: .* thin rods"):
+        MujocoPlant.from_urdf_robot(arm)
+
+
+def test_a_huge_pulse_writes_no_mujoco_log(run_changed, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    code, err = run_changed("panda-collision-pulse", "size = 5.0", "size = 1e9")
+    assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
+    assert code in (0, 1)  # it ran: a fault is its status, not a crash
+
+
+def test_identify_on_data_no_fit_can_use_is_one_line(tmp_path, capsys):
+    from manipctl import identification as ident
+
+    t = np.arange(2000) * 1e-3
+    q = 0.1 * np.sin(np.outer(t, np.arange(1, 8)))
+    u = np.cos(np.outer(t, np.arange(1, 8)))
+    for name, qq, uu, args, expected in [
+        ("huge", q * 1e300, u, [], "q1: expected |value| <= 1e+06"),
+        ("torque", q, u * 1e300, [], "u1: expected |value| <= 1e+06"),
+        ("still", 0 * q, u, [], "data: the regressor is singular"),
+        ("still-payload", 0 * q, u, ["--payload"], "data: the regressor is singular"),
+    ]:  # fmt: skip
+        path = tmp_path / f"{name}.csv"
+        ident.Recording(t, qq, uu, None, "x").to_csv(path)
+        assert main(["identify", str(path), "--robot", "panda", *args]) == 2, name
+        assert expected in _one_line(capsys), name
+    two = tmp_path / "planar.csv"
+    ident.Recording(t, q[:, :2], u[:, :2], None, "x").to_csv(two)
+    assert main(["identify", str(two), "--robot", "two-link-urdf", "--payload"]) == 2
+    assert "data: the regressor is singular" in _one_line(capsys)
+
+
+@pytest.mark.parametrize("args,expected", [
+    (["--payload", "--validate", "X"], "--validate: not with --payload"),
+    (["--payload", "--armature"], "--armature: not with --payload"),
+    (["--payload", "--holdout", "0.3"], "--holdout: not with --payload"),
+    (["--validate", "X", "--holdout", "0.3"], "--holdout: not with --validate"),
+])  # fmt: skip
+def test_identify_options_that_would_be_ignored_are_refused(tmp_path, capsys, args, expected):
+    from manipctl import identification as ident
+
+    t = np.arange(200) * 1e-3
+    path = tmp_path / "d.csv"
+    ident.Recording(t, np.zeros((200, 7)), np.zeros((200, 7)), None, "x").to_csv(path)
+    args = [str(path) if a == "X" else a for a in args]
+    assert main(["identify", str(path), "--robot", "panda", *args]) == 2
+    assert expected in _one_line(capsys)
+
+
+def test_excite_with_a_negative_seed_or_a_folder_as_out(tmp_path, capsys):
+    assert main(["excite", "--robot", "two-link-urdf", "--out", str(tmp_path / "x.toml"), "--seed", "-1"]) == 2
+    assert "--seed: expected an integer >= 0" in _one_line(capsys)
+    (tmp_path / "d.toml").mkdir()
+    assert main(["excite", "--robot", "two-link-urdf", "--out", str(tmp_path / "d.toml"),
+                 "--iterations", "1"]) == 2  # fmt: skip
+    assert "is a folder" in _one_line(capsys)
+
+
+def test_a_sweep_varying_a_gain_twice_or_naming_its_scenario_file(tmp_path, capsys):
+    from manipctl.scenarios import scenario_path
+    from manipctl.sweep.spec import load_sweep
+
+    (tmp_path / "mine.toml").write_text(scenario_path("pd-gravity").read_text())
+    vary = '[[vary]]\ntarget = "controller"\nname = "Kp"\nrelative = 0.1\n'
+    (tmp_path / "s.toml").write_text('scenarios = ["mine.toml"]\nruns = 2\n' + vary)
+    assert load_sweep(tmp_path / "s.toml").scenarios == ["mine.toml"]  # found beside the spec
+    (tmp_path / "twice.toml").write_text('scenarios = ["mine"]\nruns = 2\n' + vary + vary)
+    with pytest.raises(InputError, match=r"^sweep.vary\[1\]: controller.Kp is varied twice"):
+        load_sweep(tmp_path / "twice.toml")

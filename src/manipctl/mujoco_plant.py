@@ -90,6 +90,13 @@ class MujocoPlant:
         try:
             self.model = mj.MjModel.from_xml_path(str(p))
         except Exception as exc:  # noqa: BLE001 - MuJoCo's parser errors
+            if "inertia must have positive eigenvalues" in str(exc):
+                raise InputError(
+                    f"plant: {twin.info.get('example') or p.name} is not supported by MuJoCo: its bodies "
+                    "are thin rods with no inertia about their axes (MuJoCo needs every body's inertia "
+                    "positive); the chapter's arm runs in MuJoCo from its own MJCF (--plant mujoco on a "
+                    "two-link scenario)"
+                ) from None
             raise InputError(
                 f"plant: {p.name} cannot be loaded: {str(exc).splitlines()[0]}"
             ) from None

@@ -8,7 +8,15 @@ import numpy as np
 
 from .claims import Versus
 from .results import SimResult
-from .scenarios import SIM_KEYS, Scenario, ScenarioError, load_scenario, parse_sim
+from .scenarios import (
+    PICKUP_MODES,
+    SIM_KEYS,
+    Scenario,
+    ScenarioError,
+    load_scenario,
+    parse_sim,
+    pickup_mode_error,  # fmt: skip
+)
 from .simulate import integrator_for, run_kernels, simulate
 
 OVERRIDABLE = tuple(sorted(SIM_KEYS))  # every [simulation] key can be overridden
@@ -133,6 +141,8 @@ def _with_pickup(scenario: Scenario, controller, settings: dict, progress) -> Si
     from .results import compute_metrics
 
     t_p, after = scenario.pickup
+    if settings.get("mode", "adaptive") not in PICKUP_MODES:  # (an override: the file's was checked)
+        raise ScenarioError(pickup_mode_error(settings.get("mode")))
     if float(settings["t_final"]) <= t_p:  # a shortened run ends before the pickup
         return simulate(scenario.plant, controller, scenario.reference, q0=scenario.q0, dq0=scenario.dq0,
                         name=scenario.name, progress=progress, **settings)  # fmt: skip

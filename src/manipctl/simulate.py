@@ -175,7 +175,7 @@ def check_run(plant, controller, reference, *, mode="adaptive", t_final, dt_out=
     }  # fmt: skip
     if not isinstance(max_steps, (int, np.integer)) or isinstance(max_steps, bool) or max_steps < 1:
         raise InputError(f"max_steps: expected a positive integer, got {max_steps!r}")
-    if not isinstance(substeps, (int, np.integer)) or isinstance(substeps, bool):
+    if not isinstance(substeps, (int, np.integer)) or isinstance(substeps, bool) or substeps < 1:
         raise InputError(f"substeps: expected an integer >= 1, got {substeps!r}")
     if not out["t_final"] > 0:
         raise InputError(f"t_final: expected a positive number of seconds, got {out['t_final']}")
@@ -365,6 +365,11 @@ def _run_fixed(progress, T, Y, t_final, integrator, args, info, plant, q0, dq0, 
     h, every = ig.controller_rate(rate_hz, dt_out, t_final)
     if int(substeps) < 1:
         raise InputError(f"substeps: expected an integer >= 1, got {substeps}")
+    if info["mode"] == "zoh" and t_final * float(rate_hz) * int(substeps) > ig.MAX_FIXED_STEPS:
+        raise InputError(f"substeps: expected at most {ig.MAX_FIXED_STEPS / (t_final * float(rate_hz)):.0f} "
+                         f"here: {int(substeps)} plant steps a period at {float(rate_hz):g} Hz over {t_final:g} s "
+                         f"is {t_final * float(rate_hz) * int(substeps):.3g} steps, beyond "
+                         f"{ig.MAX_FIXED_STEPS:.3g} (hours of compute)")  # fmt: skip
     fixed = (*args, h, int(substeps), every, float(bound), T, Y)
     sensed, sensing = None, ()
     if sensor is not None:  # the sensor's arguments (after the scheme's, if any)

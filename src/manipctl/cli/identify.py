@@ -75,7 +75,7 @@ def add(sub) -> None:
     i.add_argument("--validate", metavar="RUN_OR_CSV",
                    help="other data to predict, e.g. another trajectory (default: the last "
                    "--holdout of the data, kept out of the fit)")  # fmt: skip
-    i.add_argument("--holdout", type=float, default=0.25, metavar="F",
+    i.add_argument("--holdout", type=float, default=None, metavar="F",
                    help="without --validate: the fraction at the end of the data held out of the "
                    "fit and predicted (default 0.25; 0 fits everything and predicts nothing)")  # fmt: skip
     option(i, "--cutoff", positive_float, metavar="HZ", default=10.0,
@@ -112,12 +112,16 @@ def run_excite(args) -> int:
 
     if not 0 <= args.margin < 0.5:
         raise InputError(f"--margin: expected a fraction in [0, 0.5), got {args.margin}")
+    if args.seed < 0:
+        raise InputError(f"--seed: expected an integer >= 0, got {args.seed}")
     robot = robot_from_args(args)
     limits = Limits.of(robot, velocity=args.max_vel, acceleration=args.max_acc,
                        margin=args.margin)  # fmt: skip
     out = Path(args.out)
     if out.suffix != ".toml":
         raise InputError(f"--out: expected a .toml file, got {args.out!r}")
+    if out.is_dir():
+        raise InputError(f"--out: {args.out!r} is a folder, expected a .toml file to write")
     with progress_bar(" iterations") as bar:
         task = bar.add_task("excitation", total=args.iterations)
         ex = design_excitation(
@@ -145,6 +149,17 @@ def run_identify(args) -> int:
     for key in ("model", "frame", "export"):
         if getattr(args, key) is not None and not args.payload:
             raise InputError(f"--{key}: goes with --payload")
+    if args.payload:  # the payload's 10 parameters on the known arm: none of the arm's options
+        given = [f"--{k.replace('_', '-')}" for k in ("validate", "holdout", "armature", "no_consistent")
+                 if getattr(args, k) not in (None, False)]  # fmt: skip
+        given += ["--friction"] if args.friction != "viscous" else []
+        if given:
+            raise InputError(f"{given[0]}: not with --payload (it identifies only the payload's 10 "
+                             "parameters on the known arm)")  # fmt: skip
+    if args.holdout is not None and args.validate:
+        raise InputError("--holdout: not with --validate (the --validate data are predicted; nothing "
+                         "is held out of the fit)")  # fmt: skip
+    holdout = 0.25 if args.holdout is None else args.holdout
     data = Recording.load(args.data)
     if data.filled:
         warn(f"{args.data}: {data.filled} samples filled in where the run missed cycles "
@@ -154,7 +169,7 @@ def run_identify(args) -> int:
         return _run_payload(args, data, robot)
     val = Recording.load(args.validate) if args.validate else None
     res = identify(data, robot, cutoff_hz=args.cutoff, consistent=not args.no_consistent,
-                   validation=val, holdout=0.0 if val is not None else args.holdout,
+                   validation=val, holdout=0.0 if val is not None else holdout,
                    friction=args.friction, armature=args.armature)  # fmt: skip
     good = int(np.sum(res.rel_std < 0.01))
     console.print(

@@ -30,7 +30,7 @@ from typing import Protocol
 
 import numpy as np
 
-from ..errors import InputError
+from ..errors import InputError, numbers
 
 #: the Franka's torque-rate limit (N m/s), from its FCI documentation
 FRANKA_DTAU_MAX = 1000.0
@@ -107,10 +107,13 @@ class SimulatedArm:
                  adds_gravity: bool = False, max_missed: int = 20, disturbance=None,
                  dtau_max: float = FRANKA_DTAU_MAX):  # fmt: skip
         from ..mujoco_plant import MujocoPlant, _mujoco, warning_counts
+        from ..robots.urdf import UrdfRobot
 
         mujoco = _mujoco()  # one line naming the extra where MuJoCo is missing
-
-        if not (math.isfinite(rate_hz) and rate_hz > 0):
+        if not isinstance(robot, UrdfRobot):
+            raise InputError(f"robot: SimulatedArm needs an arm from a URDF (UrdfRobot, which MuJoCo "
+                             f"reads), got {type(robot).__name__}")  # fmt: skip
+        if not (isinstance(rate_hz, (int, float)) and math.isfinite(rate_hz) and rate_hz > 0):
             raise InputError(f"rate_hz: expected a positive number, got {rate_hz!r}")
         self.plant = MujocoPlant.from_urdf_robot(robot)
         self._mj = mujoco
@@ -121,7 +124,7 @@ class SimulatedArm:
         self.dtau_max = float(dtau_max)
         if q0 is None:
             q0 = np.clip(np.zeros(self.n), self.q_min, self.q_max)
-        self.q0 = np.asarray(q0, dtype=float).reshape(self.n)
+        self.q0 = numbers("q0", q0, self.n, f"{self.n} finite joint positions (rad)")
         m, d = self.plant.model, self.plant.data
         m.opt.timestep = self.h
         mujoco.mj_resetData(m, d)

@@ -326,6 +326,12 @@ def weighted_fit(W, y, n: int, scale: float):
     residual standard deviation sigma (n,), the weighted W's condition number);
     ``scale`` (the largest |torque|) floors the weights' sigma."""
     N, p = y.size // n, W.shape[1]
+    sv = np.linalg.svd(W, compute_uv=False) if np.all(np.isfinite(W)) else np.array([np.inf, 0.0])
+    if not sv[-1] > 1e-12 * sv[0]:  # a column the data never move: no fit can tell it
+        raise InputError(f"data: the regressor is singular (its smallest singular value "
+                         f"{sv[-1]:.3g} against {sv[0]:.3g}): these data do not excite every "
+                         "parameter (an arm at rest, or motion in a plane for a payload's 3-D "
+                         "parameters); record an excitation (manipctl excite)")  # fmt: skip
     beta0 = np.linalg.lstsq(W, y, rcond=None)[0]
     r = (y - W @ beta0).reshape(N, n)
     sigma = np.sqrt(np.sum(r**2, axis=0) / max(N - p / n, 1))

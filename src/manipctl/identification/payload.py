@@ -104,6 +104,13 @@ class Payload:
         raise InputError(f"export: expected 'ur' or 'franka', got {vendor!r}")
 
 
+def _all_numbers(v) -> bool:
+    """Whether ``v`` is a number or a (nested) list of numbers, none a bool or string."""
+    if isinstance(v, list):
+        return all(_all_numbers(x) for x in v)
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
 def load_payload(directory) -> dict:
     """``payload.json`` as keyword arguments of ``UrdfRobot.with_payload`` (mass, com,
     inertia, frame)."""
@@ -116,10 +123,13 @@ def load_payload(directory) -> dict:
     out = {"frame": readers.field(doc, "frame", str, path, "a frame name")}
     out["mass"] = readers.field(doc, "mass", (int, float), path, "a mass in kg")
     for key, shape in (("com", (3,)), ("inertia", (3, 3))):
+        raw = readers.field(doc, key, list, path, "numbers")
         try:
-            v = np.asarray(readers.field(doc, key, list, path, "numbers"), dtype=float)
+            if not _all_numbers(raw):  # "0.1" would convert; true would be 1
+                raise TypeError
+            v = np.asarray(raw, dtype=float)
         except (TypeError, ValueError):
-            raise InputError(f"{path}: {key}: expected numbers") from None
+            raise InputError(f"{path}: {key}: expected numbers, got {raw!r}") from None
         if v.shape != shape:
             raise InputError(f"{path}: {key}: expected shape {shape}, got {v.shape}")
         out[key] = v

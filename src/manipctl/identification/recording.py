@@ -39,6 +39,11 @@ def _columns(n: int, with_dq: bool) -> list[str]:
     return names + [f"dq{i}" for i in range(1, n + 1)] if with_dq else names
 
 
+#: the largest |q| (rad), |dq| (rad/s) or |u| (N m) a recording may hold: no arm comes
+#: near it, and the squares of much larger values overflow the fit
+MAX_ABS = 1e6
+
+
 @dataclass(frozen=True)
 class Recording:
     """Recorded joint data: t (N,) s, q (N, n) rad, u (N, n) N m, dq (N, n) rad/s or
@@ -100,6 +105,12 @@ class Recording:
                 col = f"{name}{int(bad[0][1]) + 1}" if v.ndim == 2 else name
                 raise InputError(f"{source}: {col}: not a finite number at sample {row} "
                                  f"(t = {t[row]:g} s)")  # fmt: skip
+            big = np.argwhere(np.abs(v) > MAX_ABS)
+            if big.size:  # finite, but its squares overflow the regressor's fit
+                row = int(big[0][0])
+                col = f"{name}{int(big[0][1]) + 1}" if v.ndim == 2 else name
+                raise InputError(f"{source}: {col}: expected |value| <= {MAX_ABS:g} (rad, rad/s, N m), "
+                                 f"got {v[tuple(big[0])]:g} at sample {row} (t = {t[row]:g} s)")  # fmt: skip
         if t.shape[0] < 10:
             raise InputError(f"{source}: t: expected at least 10 samples, got {t.shape[0]}")
         d = np.diff(t)

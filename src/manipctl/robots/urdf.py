@@ -179,6 +179,12 @@ def _param_index(field: str, j: int, n: int) -> int:
     return chain.HDR + chain.STRIDE * j + _BODY_OFFSET[field]
 
 
+
+#: the farthest centre of mass (m from its frame) and the heaviest payload (kg) taken:
+#: beyond them the numbers are a typo, not an arm's load
+PAYLOAD_REACH = 10.0
+PAYLOAD_MASS = 1e4
+
 class UrdfRobot(KernelRobot):
     """A Robot from a URDF. Use :meth:`from_urdf` or :meth:`from_example`."""
 
@@ -584,6 +590,11 @@ class UrdfRobot(KernelRobot):
             c = np.zeros(0)
         if c.shape != (3,) or not np.all(np.isfinite(c)):
             raise InputError(f"payload.com: expected 3 finite numbers (m), got {com!r}")
+        if np.abs(c).max() > PAYLOAD_REACH:  # (1e200 would overflow the inertia about the joint)
+            raise InputError(f"payload.com: expected a centre of mass within {PAYLOAD_REACH:g} m of the "
+                             f"frame along each axis, got {com!r}")  # fmt: skip
+        if mass > PAYLOAD_MASS:
+            raise InputError(f"payload.mass: expected at most {PAYLOAD_MASS:g} kg, got {mass:g}")
         try:
             Ic = np.zeros((3, 3)) if inertia is None else np.asarray(inertia, dtype=float)
         except (TypeError, ValueError):  # ragged rows
@@ -604,7 +615,15 @@ class UrdfRobot(KernelRobot):
             phi = phi + self.payload_params(frame)
             mass, c = float(phi[0]), phi[1:4] / phi[0]
             Ic = chain.inertia_matrix(phi[4:10]) - mass * (c @ c * np.eye(3) - np.outer(c, c))
-        r = self.replace_standard_params(th)
+        try:
+            r = self.replace_standard_params(th)
+        except InputError as exc:  # a valid payload on a body without a proper inertia of its own
+            if not str(exc).startswith("theta: body"):
+                raise
+            name = self.info.get("example") or Path(self.info.get("source", "this arm")).name
+            raise InputError(f"payload: not supported on {name}: the body "
+                             "that carries it is a thin rod with no inertia about its axis (a planar arm "
+                             "as the chapter's), to which a rigid payload cannot be added") from None  # fmt: skip
         r.info = dict(r.info, payload={"frame": frame, "mass": mass, "com": c.tolist(), "inertia": Ic.tolist()})
         return r
 
@@ -666,13 +685,24 @@ class UrdfRobot(KernelRobot):
             if value is None:
                 continue
             try:
-                v = np.broadcast_to(np.asarray(value, dtype=float), (n,)).copy()
+                raw = np.asarray(value)
+                if raw.dtype.kind not in "iuf":  # True taken as 1 N m, "3" read as 3: refused
+                    raise TypeError
+                v = np.broadcast_to(raw.astype(float), (n,)).copy()
             except (TypeError, ValueError):
                 raise InputError(f"friction.{key}: expected a number or {n} numbers, got {value!r}") from None
             bad = ~np.isfinite(v) | (v < 0)
             if bad.any():
                 j = int(np.argmax(bad))
                 raise InputError(f"friction.{key}: expected values >= 0, got {v[j]:g} at joint {j + 1}")
+            if key in ("coulomb", "stribeck"):  # a dry friction the motors could never overcome
+                limit = self.effort_limits() if self.has("joint_limits") else np.full(n, np.inf)
+                over = v > limit
+                if over.any():
+                    j = int(np.argmax(over))
+                    raise InputError(f"friction.{key}: expected at most joint {j + 1}'s effort limit "
+                                     f"{limit[j]:g} N m (a friction its motor could never overcome), "
+                                     f"got {v[j]:g}")  # fmt: skip
             p[chain.friction_at(n, field) :][:n] = v
         s = chain.friction_settings(n)
         for key, value, k in (("v_s", v_s, chain.F_VS), ("v_stribeck", v_stribeck, chain.F_VST)):

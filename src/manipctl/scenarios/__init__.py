@@ -369,13 +369,23 @@ def disturbance_torque(pulses, n: int):
     return tau
 
 
+#: the modes a pickup runs in: the error-controlled ones, whose two segments join at the
+#: pickup's sample exactly (a digital controller's would restart its hold there)
+PICKUP_MODES = ("adaptive", "stiff", "auto")
+
+
+def pickup_mode_error(mode) -> str:
+    return (f"plant.pickup: runs in the error-controlled modes ({', '.join(PICKUP_MODES)}), "
+            f"got mode = {mode!r}")  # fmt: skip
+
+
 def _pickup(v, plant, sim) -> tuple:
     """(time, the plant carrying the payload from then on)."""
     t_final = sim.get("t_final", 0.0)
     if not v.time < t_final:
         raise ScenarioError(f"plant.pickup.time: expected a time before t_final = {t_final:g} s, got {v.time:g}")
-    if sim.get("mode", "adaptive") != "adaptive":
-        raise ScenarioError("plant.pickup: runs in [simulation] mode = \"adaptive\" (continuous)")
+    if sim.get("mode", "adaptive") not in PICKUP_MODES:
+        raise ScenarioError(pickup_mode_error(sim.get("mode")))
     try:
         after = plant.with_payload(v.mass, v.com, v.inertia, frame=v.frame)
     except InputError as exc:

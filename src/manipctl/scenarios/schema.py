@@ -135,7 +135,8 @@ class Friction(FileModel):
 class Pickup(FileModel):
     """A rigid payload the arm picks up at ``time``: the run goes on from there with
     the arm carrying it (its mass, centre of mass and inertia about that centre, in
-    ``frame``, default the tip frame)."""
+    ``frame``, default the tip frame). It runs in the error-controlled modes
+    (adaptive, stiff, auto), whose two segments join at the pickup's sample exactly."""
 
     time: Positive = Field(description="when the payload is picked up (s; a sample of the output grid)")
     mass: Positive = Field(description="its mass (kg)")

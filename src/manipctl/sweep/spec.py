@@ -127,6 +127,11 @@ def load_sweep(name_or_path) -> SweepSpec:
                 f"this one, without a path), got {name!r}"
             )
         _sibling_scenario(p, name)  # validates
+    for i, v in enumerate(f.vary):
+        first = next(j for j, w in enumerate(f.vary) if w.column == v.column)
+        if first != i:
+            raise ScenarioError(f"sweep.vary[{i}]: {v.column} is varied twice (at vary[{first}] too); "
+                                "expected each parameter or gain once")  # fmt: skip
     spec = SweepSpec(
         name=f.name or p.stem, scenarios=list(f.scenarios), vary=list(f.vary), runs=f.runs,
         seed=f.seed, chunk_size=f.chunk_size, metrics=list(f.metrics),
@@ -138,7 +143,8 @@ def load_sweep(name_or_path) -> SweepSpec:
 
 
 def _sibling_scenario(spec_path: Path, name: str):
-    p = spec_path.with_name(f"{name}.toml")
+    """The scenario ``name`` (``x`` or ``x.toml``) beside the sweep file, else built in."""
+    p = spec_path.with_name(name if name.endswith(".toml") else f"{name}.toml")
     return load_scenario(p if p.is_file() else name)
 
 
