@@ -267,6 +267,7 @@ LAWS = {
     "no-such-name": ("other = 3\n", "defines no 'make'"),
     "import-missing": ("import no_such_module_here\n", "ModuleNotFoundError"),
     "latin-1": (b"# caf\xe9\nmake = 3\n", "UTF-8"),
+    "exits-at-import": ("import sys\nsys.exit(3)\n", ":2: called sys.exit(3) at import"),
 }
 
 
@@ -669,3 +670,18 @@ def test_a_sweep_varying_a_gain_twice_or_naming_its_scenario_file(tmp_path, caps
     (tmp_path / "twice.toml").write_text('scenarios = ["mine"]\nruns = 2\n' + vary + vary)
     with pytest.raises(InputError, match=r"^sweep.vary\[1\]: controller.Kp is varied twice"):
         load_sweep(tmp_path / "twice.toml")
+
+
+def test_a_file_reference_with_a_bad_table_names_that_file(tmp_path, capsys):
+    """The reader owns the included [reference]: its errors name the file they are in."""
+    from importlib import resources
+
+    base = (resources.files("manipctl") / "scenarios" / "pd-gravity.toml").read_text()
+    use = base.replace('kind = "setpoint"\nq_d = ["pi/2", "pi/3"]', 'kind = "file"\npath = "ref.toml"')
+    assert use != base
+    (tmp_path / "use.toml").write_text(use)
+    for table, word in (('kind = "sinus"', "reference.kind"), ('kind = "setpoint"\nq_d = [1, 2, 3]', "reference.q_d")):
+        (tmp_path / "ref.toml").write_text(f"[reference]\n{table}\n")
+        assert main(["run", str(tmp_path / "use.toml"), "--no-plots", "--out", str(tmp_path / "o")]) == 2
+        line = _one_line(capsys)
+        assert line.startswith(f"manipctl: error: {tmp_path / 'ref.toml'}: {word}"), line

@@ -3,11 +3,13 @@ as the compiled law they restate, in every mode, the step API and errors that
 name the law."""
 
 import math
+import re
 
 import numpy as np
 import pytest
 
 import manipctl as mc
+from manipctl.comparison import compare
 from manipctl.errors import InputError
 
 ARM = mc.TwoLinkArm()
@@ -117,6 +119,12 @@ def test_what_the_function_raises_stops_the_run_and_names_the_law():
         (lambda: mc.PythonController(pd_gravity, ARM, space="image"), "space"),
         (lambda: mc.PythonController(pd_gravity, ARM, z0=[math.nan]), "z0"),
         (lambda: mc.PythonController(pd_gravity, ARM, lyapunov=3), "lyapunov"),
+        (lambda: mc.PythonController(pd_gravity, ARM, z0="abc"), "z0"),
+        (lambda: mc.PythonController(pd_gravity, ARM, z0={"a": 1.0}), "z0"),
+        (lambda: mc.PythonController(pd_gravity, ARM, z0=[1.0], state_name="t"), "state_name"),
+        (lambda: mc.PythonController(pd_gravity, ARM, z0=[1.0], state_name="the integral"), "state_name"),
+        (lambda: mc.StepController(mc.PythonController(pd_gravity, ARM), "setpoint"), "reference"),
+        (lambda: mc.simulate("two-link", mc.PythonController(pd_gravity, ARM), REF, q0=Q0, t_final=1), "plant"),
         (lambda: mc.simulate_batch(ARM, mc.PythonController(pd_gravity, ARM), REF,
                                    q0=[Q0, Q0], t_final=1), "controllers"),  # fmt: skip
     ],
@@ -185,3 +193,55 @@ def test_a_compiled_law_calls_inverse_dynamics_equal_to_m_ddq_plus_bias(robots):
             assert np.abs(r.u[k] - expect).max() <= 1e-12 * max(1.0, np.abs(expect).max())
         # and it tracks as computed torque on the exact model does (the test above)
         assert np.abs(r.error + r.vel_d[0] * (r.t * np.exp(-10.0 * r.t))[:, None]).max() < 1e-8
+
+
+def _later(fn):
+    """pd_gravity until t = 0.05 s, then ``fn``'s return (past the first-call check)."""
+
+    def law(t, q, dq, ref, model, z):
+        return fn(q) if t > 0.05 else pd_gravity(t, q, dq, ref, model, z)
+
+    return law
+
+
+@pytest.mark.parametrize(
+    ("returned", "words"),
+    [
+        (lambda q: (q + 1j, np.zeros(0)), "returned complex numbers, expected u of shape (2,)"),
+        (lambda q: (q, np.zeros(0, dtype=complex)), "returned complex numbers, expected dz"),
+        (lambda q: None, "returned None, expected the pair (u, dz)"),
+        (lambda q: q, "returned a ndarray, expected the pair (u, dz)"),
+        (lambda q: (np.array(["1", "2"]), np.zeros(0)), "returned <U1 values, expected u of shape (2,)"),
+    ],
+)
+def test_a_law_output_that_is_not_a_pair_of_real_arrays_stops_the_run(returned, words):
+    """A complex u ran 'ok' on its real part; None was a TypeError in compare."""
+    ctrl = mc.PythonController(_later(returned), ARM, name="odd")
+    with pytest.raises(InputError, match=rf"^law: odd {re.escape(words)}"):
+        mc.simulate(ARM, ctrl, REF, q0=Q0, t_final=0.2)
+    with pytest.raises(InputError, match=rf"^law: odd {re.escape(words)}"):
+        compare(["pd-gravity"], laws=[("odd", mc.PythonController(_later(returned), ARM, name="odd"))],
+                t_final=0.2)  # fmt: skip
+
+
+def test_a_lyapunov_function_returning_an_array_is_named():
+    def v(t, q, dq, ref, plant, z):
+        return q - ref[0]
+
+    with pytest.raises(InputError, match=r"^lyapunov: v returned an array of shape \(2,\), expected one float"):
+        mc.simulate(ARM, mc.PythonController(pd_gravity, ARM, lyapunov=v), REF, q0=Q0, t_final=0.2)
+
+
+@pytest.mark.parametrize(
+    ("kw", "field"),
+    [
+        ({"scenarios": "pd-gravity"}, "scenarios"),
+        ({"scenarios": ["pd-gravity"], "laws": "pd"}, "laws"),
+        ({"scenarios": ["pd-gravity"], "laws": [mc.PythonController(pd_gravity, ARM)]}, r"laws\[0\]"),
+        ({"scenarios": ["pd-gravity"], "laws": ("mine", mc.PythonController(pd_gravity, ARM))}, "laws"),
+        ({"scenarios": ["pd-gravity"], "laws": [("mine", "pd")]}, r"laws\[0\]"),
+    ],
+)
+def test_compare_says_what_form_its_arguments_take(kw, field):
+    with pytest.raises(InputError, match=rf"^{field}: expected"):
+        compare(kw.pop("scenarios"), t_final=0.2, **kw)

@@ -215,6 +215,15 @@ def test_a_broken_plugin_is_one_line_naming_it(tmp_path):
     assert "ImportError: no such robot driver" in lines[0]
 
 
+def test_a_plugin_that_exits_at_import_does_not_end_manipctl(tmp_path):
+    env = _plugin(tmp_path, "import sys\nsys.exit(0)\n")
+    out = _manipctl(["schema", "scenario"], env, tmp_path)
+    assert out.returncode == 2 and "Traceback" not in out.stderr
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1
+    assert "plugin-pd (plugin_laws, from plugin-laws) failed to load: called sys.exit(0)" in lines[0]
+
+
 def test_threads_that_load_at_once_see_every_law(tmp_path):
     """The registry fills itself on first use; a thread per built-in scenario loading at once
     (as reproduce may) all find their law (a fresh process: the registry empty)."""

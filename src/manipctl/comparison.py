@@ -176,6 +176,26 @@ def load_law(spec: str, model) -> tuple[str, Controller]:
     return f"{name} ({p.name})", ctrl
 
 
+def _law_pairs(laws) -> list:
+    """``laws`` as a list of (label, Controller), or the one line saying what was
+    given instead (a bare Controller, a string, a flat pair)."""
+    form = "a list of (label, Controller) pairs, e.g. laws=[('mine', PythonController(...))]"
+    if isinstance(laws, str | Controller) or not hasattr(laws, "__iter__"):
+        raise InputError(f"laws: expected {form}, got {type(laws).__name__}")
+    laws = list(laws)
+    if len(laws) == 2 and isinstance(laws[0], str) and isinstance(laws[1], Controller):
+        raise InputError(f"laws: expected {form}, got one flat pair: write [({laws[0]!r}, ...)]")
+    for i, pair in enumerate(laws):
+        if isinstance(pair, Controller):
+            raise InputError(f"laws[{i}]: expected a (label, Controller) pair, got a bare "
+                             f"{type(pair).__name__}: write ('a label', controller)")  # fmt: skip
+        if (not isinstance(pair, tuple | list) or len(pair) != 2 or not isinstance(pair[0], str)
+                or not isinstance(pair[1], Controller)):  # fmt: skip
+            raise InputError(f"laws[{i}]: expected a (label, Controller) pair, got {type(pair).__name__} "
+                             f"{str(pair)[:60]!r}")  # fmt: skip
+    return laws
+
+
 def compare(scenarios, *, laws=(), windows=None, t_final=None, progress=None) -> Comparison:
     """Run every scenario's controller, and every ``(label, Controller)`` of ``laws``,
     on the task of the first scenario (names, paths or loaded Scenarios).
@@ -193,6 +213,11 @@ def compare(scenarios, *, laws=(), windows=None, t_final=None, progress=None) ->
     from .scenarios import Scenario, load_scenario
     from .simulate import simulate
 
+    if isinstance(scenarios, str | Path | Scenario) or not hasattr(scenarios, "__iter__"):
+        shown = str(scenarios)[:60]
+        raise InputError(f"scenarios: expected a list of scenarios (names, paths or Scenarios), got "
+                         f"{type(scenarios).__name__} {shown!r}: write [{shown!r}]")  # fmt: skip
+    laws = _law_pairs(laws)
     scs = [s if isinstance(s, Scenario) else load_scenario(s) for s in scenarios]
     if not scs:
         raise InputError("scenarios: expected at least one scenario (the first sets the task)")

@@ -236,8 +236,11 @@ def import_file(path, what: str = "--law"):
         exec(code, module.__dict__)
     except BaseException as exc:
         sys.modules.pop(name, None)
-        if isinstance(exc, KeyboardInterrupt | SystemExit):
+        if isinstance(exc, KeyboardInterrupt):
             raise
+        if isinstance(exc, SystemExit):  # a law file does not end manipctl
+            raise InputError(f"{what}: {p}:{line_in(exc, p)}: called sys.exit({exc.code!r}) at import; "
+                             "expected a module that defines its law") from None  # fmt: skip
         raise InputError(f"{what}: {p}:{line_in(exc, p)}: raised {describe(exc)} at import") from None
     return module
 

@@ -184,6 +184,9 @@ class StepController:
                  u_max=None, late_factor: float = 1.5):  # fmt: skip
         if not isinstance(controller, Controller):
             raise InputError(f"controller: expected a Controller, got {type(controller).__name__}")
+        if not isinstance(reference, Reference):
+            raise InputError(f"reference: expected a Reference (e.g. Reference.setpoint(q_d)), "
+                             f"got {type(reference).__name__}")  # fmt: skip
         if reference.space != controller.space:
             raise InputError(
                 f"reference: a {reference.space}-space reference for a {controller.space}-space law"

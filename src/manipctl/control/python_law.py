@@ -45,6 +45,7 @@ from numba.experimental import structref
 
 from .. import kernel_types as kt
 from ..errors import InputError
+from ..results import RESERVED_NAMES
 from .base import Controller
 from .layout import Block, LawLayout, integer
 
@@ -61,16 +62,30 @@ _REGISTRY: weakref.WeakValueDictionary[int, PythonController] = weakref.WeakValu
 _KEYS = itertools.count(1)
 
 
+def _real(name: str, what: str, value, expected: str) -> np.ndarray:
+    """``value`` as a float array, or the one line saying why it is not one: a law's
+    output is real numbers (a complex u used to run on its real part, silently)."""
+    a = np.asarray(value)
+    if np.iscomplexobj(a):
+        raise InputError(f"{what}: {name} returned complex numbers, expected {expected} (real)")
+    if a.dtype.kind not in "biuf":
+        raise InputError(f"{what}: {name} returned {a.dtype} values, expected {expected} (real numbers)")
+    return a.astype(float)
+
+
 def _run_law(key, t, q, dq, z, ref, u, dz):
     ctrl = _REGISTRY[key]
     if ctrl._error is not None:
         u[:] = np.nan
         return
     try:
-        uu, dzz = ctrl.function(t, q.copy(), dq.copy(), ref.reshape(3, -1).copy(), ctrl.model,
-                                z.copy())  # fmt: skip
-        uu = np.asarray(uu, dtype=float)
-        dzz = np.asarray(dzz, dtype=float).reshape(-1)
+        out = ctrl.function(t, q.copy(), dq.copy(), ref.reshape(3, -1).copy(), ctrl.model,
+                            z.copy())  # fmt: skip
+        if not isinstance(out, tuple | list) or len(out) != 2:
+            got = "None" if out is None else f"a {type(out).__name__}"
+            raise InputError(f"law: {ctrl.name} returned {got}, expected the pair (u, dz)")
+        uu = _real(ctrl.name, "law", out[0], f"u of shape {u.shape}")
+        dzz = _real(ctrl.name, "law", out[1], f"dz of shape {dz.shape}").reshape(-1)
         if uu.shape != u.shape or dzz.shape != dz.shape:
             raise InputError(
                 f"law: {ctrl.name} returned u of shape {uu.shape} and dz of shape {dzz.shape}, "
@@ -90,8 +105,12 @@ def _run_lyapunov(key, t, q, dq, z, ref):
     if plant is None or ctrl._error is not None:
         return np.nan
     try:
-        return float(ctrl.lyapunov(t, q.copy(), dq.copy(), ref.reshape(3, -1).copy(), plant,
-                                   z.copy()))  # fmt: skip
+        v = ctrl.lyapunov(t, q.copy(), dq.copy(), ref.reshape(3, -1).copy(), plant, z.copy())
+        name = getattr(ctrl.lyapunov, "__name__", "lyapunov")
+        a = _real(name, "lyapunov", v, "one float, V")
+        if a.ndim != 0 and a.size != 1:
+            raise InputError(f"lyapunov: {name} returned an array of shape {a.shape}, expected one float, V")
+        return float(a.reshape(()))
     except BaseException as exc:
         ctrl._error = exc
         return np.nan
@@ -353,11 +372,17 @@ class PythonController(Controller):
         self.function, self.lyapunov, self.space = law, lyapunov, space
         self.compiled_law = bool(compile)
         self.name = name or getattr(law, "__name__", "python-law")
-        z0 = np.zeros(0) if z0 is None else np.asarray(z0, dtype=float).reshape(-1)
-        if not np.all(np.isfinite(z0)):
-            raise InputError("z0: expected finite numbers")
+        z0 = np.zeros(0) if z0 is None else np.asarray(z0)
+        if z0.dtype.kind not in "biuf" or not np.all(np.isfinite(z0)):
+            raise InputError(f"z0: expected (nz,) finite real numbers, the law's initial state, got "
+                             f"{np.array2string(z0, threshold=6) if z0.ndim else repr(z0.item())}")  # fmt: skip
+        z0 = z0.astype(float).reshape(-1)
+        state_name = str(state_name)
+        if z0.size and (not state_name.isidentifier() or state_name in RESERVED_NAMES):
+            raise InputError(f"state_name: {state_name!r} is not a name a result can hold; expected an "
+                             f"identifier other than {', '.join(sorted(RESERVED_NAMES))}")  # fmt: skip
         self.z0 = np.ascontiguousarray(z0)
-        self.state_names = ((str(state_name), self.z0.size),) if self.z0.size else ()
+        self.state_names = ((state_name, self.z0.size),) if self.z0.size else ()
         self._error: BaseException | None = None
         self._plant = None
         self.key = next(_KEYS)

@@ -170,11 +170,13 @@ def _load(plugins: bool) -> None:
         for ep in entry_points(group=ENTRY_POINTS):
             try:
                 ep.load()
-            except Exception as exc:  # a broken plugin: one line naming it
+            except (Exception, SystemExit) as exc:  # a broken plugin: one line naming it
                 dist = getattr(ep.dist, "name", None) or "?"
+                what = (f"called sys.exit({exc.code!r})" if isinstance(exc, SystemExit)
+                        else f"{type(exc).__name__}: {exc}")  # fmt: skip
                 raise InputError(
                     f"entry point {ENTRY_POINTS}:{ep.name} ({ep.value}, from {dist}) failed "
-                    f"to load: {type(exc).__name__}: {exc}"
+                    f"to load: {what}"
                 ) from None
         _STATE["plugins"] = True
 

@@ -169,7 +169,16 @@ def robot_of(result):
 def load_scenario(name_or_path) -> Scenario:
     """Read and validate a scenario (a built-in name or a TOML path)."""
     path = scenario_path(name_or_path)
-    return parse_scenario(_included(read_toml(path), path), source=str(path))
+    doc = read_toml(path)
+    included = _included(doc, path)
+    try:
+        return parse_scenario(included, source=str(path))
+    except InputError as exc:  # an error in the included table names its file
+        msg = str(exc)
+        if included is doc or not msg.startswith("reference"):
+            raise
+        target = (path.parent / doc["reference"]["path"]).resolve()
+        raise ScenarioError(f"{target}: {msg} (the [reference] of {path.name})") from None
 
 
 def _included(doc: dict, path: Path) -> dict:
