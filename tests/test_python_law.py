@@ -245,3 +245,12 @@ def test_a_lyapunov_function_returning_an_array_is_named():
 def test_compare_says_what_form_its_arguments_take(kw, field):
     with pytest.raises(InputError, match=rf"^{field}: expected"):
         compare(kw.pop("scenarios"), t_final=0.2, **kw)
+
+
+def test_the_reserved_state_names_are_every_name_a_result_has():
+    from manipctl.control.base import RESERVED_NAMES
+    from manipctl.results import SimResult
+
+    r = mc.simulate(ARM, mc.PDGravity(ARM, Kp=10.0, Kv=5.0), REF, q0=Q0, t_final=0.05)
+    names = {n for n in dir(SimResult) if not n.startswith("_")} | set(SimResult.__dataclass_fields__)
+    assert names | set(r.arrays()) <= RESERVED_NAMES

@@ -227,14 +227,6 @@ class SimResult:
         return final
 
 
-#: the names a law's state cannot take: a result's own fields, properties and methods
-#: and the keys of trajectory.npz (a state named t hid the time and replaced it on saving)
-RESERVED_NAMES = frozenset(
-    {n for n in dir(SimResult) if not n.startswith("_")} | set(SimResult.__dataclass_fields__)
-    | {"q_d", "dq_d", "ddq_d", "x_d", "dx_d", "ddx_d"}
-)  # fmt: skip
-
-
 def _check_trajectory(a: dict, path) -> None:
     """The arrays of a saved run agree: one sample per entry of t along the first
     axis, t increasing, q, dq and u of one joint count."""

@@ -118,6 +118,17 @@ def positive_scalar(name: str, value) -> float:
     return v
 
 
+#: the names a law's state cannot take: a result's own fields, properties and methods
+#: and the keys of trajectory.npz (a state named t hid the time and replaced it on
+#: saving); tests/test_python_law.py checks it against SimResult
+RESERVED_NAMES = frozenset({
+    "t", "q", "dq", "u", "x", "dx", "pos_d", "vel_d", "acc_d", "space", "states", "dz", "V",
+    "status", "message", "metrics", "info", "name", "extra", "plant", "ok", "error",
+    "arrays", "load", "animate", "to_pandas", "save",
+    "q_d", "dq_d", "ddq_d", "x_d", "dx_d", "ddx_d",
+})  # fmt: skip
+
+
 class Controller:
     """Base class: holds a model, packed gains and the compiled kernels.
 

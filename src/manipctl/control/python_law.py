@@ -45,8 +45,7 @@ from numba.experimental import structref
 
 from .. import kernel_types as kt
 from ..errors import InputError
-from ..results import RESERVED_NAMES
-from .base import Controller
+from .base import RESERVED_NAMES, Controller
 from .layout import Block, LawLayout, integer
 
 #: the gains of a Python law: the robot's sizes its compiled model view needs
