@@ -85,7 +85,7 @@ def test_the_urdf_friction_is_the_coulomb_level(tmp_path):
     ({"coulomb": -0.1}, "friction.coulomb: expected values >= 0"),
     ({"viscous": [0.1] * 6 + [-1]}, "friction.viscous: expected values >= 0, got -1 at joint 7"),
     ({"armature": "x"}, "friction.armature: expected a number or 7 numbers"),
-    ({"v_s": 0}, "friction.v_s: expected a velocity > 0"),
+    ({"v_s": 0}, "friction.v_s: expected velocities > 0 rad/s, got 0 at joint 1"),
     ({"coulomb": [0.1, 0.2]}, "friction.coulomb: expected a number or 7 numbers"),
 ])  # fmt: skip
 def test_bad_friction_is_one_line_naming_the_field(panda, kw, field):
@@ -246,3 +246,87 @@ def test_an_arm_seen_by_a_camera_keeps_its_friction(rng):
         ddq = seen.forward_dynamics(q, dq, u)
         assert np.allclose(seen.inverse_dynamics(q, dq, ddq), u, rtol=0, atol=1e-12)
         assert np.allclose(seen.joint_friction(dq), arm.joint_friction(dq), rtol=0, atol=0)
+
+
+# -- the Coulomb edge: data made by Pinocchio alone ---------------------------------
+
+def _pinocchio_panda():
+    """The Panda of example-robot-data in Pinocchio, its fingers locked."""
+    import sysconfig
+    from pathlib import Path
+
+    path = Path(sysconfig.get_paths()["purelib"]) / "cmeel.prefix/share/example-robot-data/robots" \
+        / "panda_description/urdf/panda.urdf"  # fmt: skip
+    model = pin.buildModelFromUrdf(str(path))
+    lock = [model.getJointId(name) for name in ("panda_finger_joint1", "panda_finger_joint2")]
+    return pin.buildReducedModel(model, lock, pin.neutral(model))
+
+
+def _edge_data(edge: float, t0: float, T: float, seed: int):
+    """The shipped Panda excitation (its sine terms evaluated here) slowed 4x, so that
+    the joints dwell near zero velocity, where the edge shows; the torque is
+    Pinocchio's rnea plus Fv dq + Fc tanh(dq / edge), then 0.01 N m of noise."""
+    import tomllib
+    from importlib import resources
+
+    doc = tomllib.loads((resources.files("manipctl") / "excitations" / "panda.toml").read_text())
+    slow = 0.25
+    t = np.arange(t0, t0 + T, 1e-3)
+    q = np.tile(np.asarray(doc["reference"]["offset"]), (t.size, 1))
+    dq, ddq = np.zeros_like(q), np.zeros_like(q)
+    for term in doc["reference"]["terms"]:
+        a, w, ph = (np.asarray(term[k]) for k in ("amp", "omega", "phase"))
+        arg = np.outer(slow * t, w) + ph
+        q += a * np.sin(arg)
+        dq += slow * a * w * np.cos(arg)
+        ddq -= slow**2 * a * w**2 * np.sin(arg)
+    if t0 == 0:
+        assert np.allclose(q[0], doc["excitation"]["q_start"], atol=1e-12)  # the series read right
+    model = _pinocchio_panda()
+    data = model.createData()
+    u = np.array([pin.rnea(model, data, q[i], dq[i], ddq[i]) for i in range(t.size)])
+    u += np.asarray(PANDA_FV) * dq + np.asarray(PANDA_FC) * np.tanh(dq / edge)
+    rng = np.random.default_rng(seed)
+    return ident.Recording.from_arrays(t - t0, q, u + rng.normal(0, 0.01, u.shape), source=f"edge {edge}")
+
+
+@pytest.mark.parametrize("edge", [0.01, 0.1])
+def test_the_coulomb_width_is_fitted_per_joint_whatever_the_edge(panda, edge, tmp_path):
+    """Issue 40: with the default width (0.05 rad/s) a sharp or a wide edge leaves a
+    joint's held-out torque off by more than 5 %; fitted per joint, every joint is
+    within 5 %, the widths found are the edge, and the identified robot carries them."""
+    meas, val = _edge_data(edge, 0.0, 20.0, 1), _edge_data(edge, 20.0, 10.0, 2)
+    fixed = ident.identify(meas, panda, validation=val, friction="coulomb", coulomb_width=0.05)
+    res = ident.identify(meas, panda, validation=val, friction="coulomb")
+    worst = lambda r: max(r.validation["base"]["relative_rms_error_per_joint"])  # noqa: E731
+    assert worst(fixed) > 0.05
+    assert worst(res) <= 0.05
+    assert max(res.validation["consistent"]["relative_rms_error_per_joint"]) <= 0.05
+    table = res.friction_table()
+    # the widths are the edge seen through the 10 Hz zero-phase filter: within 15 %
+    assert all(abs(row["coulomb_width"] / edge - 1) < 0.15 for row in table), table
+    assert all(abs(row["coulomb"] / c - 1) < 0.05 for row, c in zip(table, PANDA_FC, strict=True)), table
+    model = ident.load_identified(res.save(tmp_path / "id"))
+    assert np.allclose(model.friction["v_s"], [row["coulomb_width"] for row in table])
+    dq = np.linspace(-3, 3, 7) * edge
+    truth = np.asarray(PANDA_FC) * np.tanh(dq / edge)
+    assert np.abs(model.joint_friction(dq) - truth).max() < 0.05 * max(PANDA_FC)
+
+
+def test_the_report_gives_the_width_and_a_fixed_width_is_kept(tmp_path, capsys):
+    meas = _edge_data(0.01, 0.0, 30.0, 3)  # 22.5 s fitted: each joint turns often enough
+    meas.to_csv(tmp_path / "data.csv")
+    out = tmp_path / "id"
+    assert main(["identify", str(tmp_path / "data.csv"), "--robot", "panda", "--friction", "coulomb",
+                 "--out", str(out)]) == 0  # fmt: skip
+    report = (out / "report.md").read_text()
+    assert "Coulomb width v_s of tanh(dq / v_s), fitted per joint" in report
+    doc = json.loads((out / "identified.json").read_text())
+    assert all(abs(r["coulomb_width"] / 0.01 - 1) < 0.15 for r in doc["friction"]), doc["friction"]
+    assert main(["identify", str(tmp_path / "data.csv"), "--robot", "panda", "--friction", "coulomb",
+                 "--coulomb-width", "0.05", "--out", str(tmp_path / "fixed")]) == 0  # fmt: skip
+    doc = json.loads((tmp_path / "fixed" / "identified.json").read_text())
+    assert [r["coulomb_width"] for r in doc["friction"]] == [0.05] * 7
+    capsys.readouterr()
+    assert main(["identify", str(tmp_path / "data.csv"), "--robot", "panda", "--coulomb-width", "0.05"]) == 2
+    assert "--coulomb-width: goes with --friction coulomb" in capsys.readouterr().err

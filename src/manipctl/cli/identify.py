@@ -84,7 +84,10 @@ def add(sub) -> None:
                    help="skip the physically consistent estimate")
     i.add_argument("--friction", choices=("viscous", "coulomb"), default="viscous",
                    help="the joint friction identified: viscous Fv dq (the default), or coulomb: "
-                   "also Fc tanh(dq / v_s), v_s = 0.05 rad/s")  # fmt: skip
+                   "also Fc tanh(dq / v_s), each joint's width v_s fitted (--coulomb-width)")  # fmt: skip
+    option(i, "--coulomb-width", positive_float, metavar="RAD_S", default=None,
+           help="with --friction coulomb: every joint's v_s fixed at this (rad/s) instead of "
+           "fitted per joint from the data")  # fmt: skip
     i.add_argument("--armature", action="store_true",
                    help="also identify each joint's rotor inertia (added to M's diagonal)")
     i.add_argument("--payload", action="store_true",
@@ -153,12 +156,15 @@ def run_identify(args) -> int:
         given = [f"--{k.replace('_', '-')}" for k in ("validate", "holdout", "armature", "no_consistent")
                  if getattr(args, k) not in (None, False)]  # fmt: skip
         given += ["--friction"] if args.friction != "viscous" else []
+        given += ["--coulomb-width"] if args.coulomb_width is not None else []
         if given:
             raise InputError(f"{given[0]}: not with --payload (it identifies only the payload's 10 "
                              "parameters on the known arm)")  # fmt: skip
     if args.holdout is not None and args.validate:
         raise InputError("--holdout: not with --validate (the --validate data are predicted; nothing "
                          "is held out of the fit)")  # fmt: skip
+    if args.coulomb_width is not None and args.friction != "coulomb":
+        raise InputError("--coulomb-width: goes with --friction coulomb")
     holdout = 0.25 if args.holdout is None else args.holdout
     data = Recording.load(args.data)
     if data.filled:
@@ -170,7 +176,8 @@ def run_identify(args) -> int:
     val = Recording.load(args.validate) if args.validate else None
     res = identify(data, robot, cutoff_hz=args.cutoff, consistent=not args.no_consistent,
                    validation=val, holdout=0.0 if val is not None else holdout,
-                   friction=args.friction, armature=args.armature)  # fmt: skip
+                   friction=args.friction, armature=args.armature,
+                   coulomb_width="fit" if args.coulomb_width is None else args.coulomb_width)  # fmt: skip
     good = int(np.sum(res.rel_std < 0.01))
     console.print(
         f"{args.robot}: {len(res.beta)} base parameters from {res.samples} samples "
@@ -245,6 +252,11 @@ def write_report(res, d: Path) -> None:
             cells += [f"{row[k]:.5g}" if k in row else "(combined)", f"{row[k + '_std']:.2g}" if k in row else "",
                       f"{row[k + '_consistent']:.5g}" if k + "_consistent" in row else ""]  # fmt: skip
         lines.append(f"| {row['joint']} | " + " | ".join(cells) + " |")
+    if "coulomb_width" in res.settings:
+        how = ("fitted per joint (a 1-D search on the weighted residual)" if res.settings["coulomb_width_fitted"]
+               else "fixed (--coulomb-width)")  # fmt: skip
+        widths = ", ".join(f"{row['joint']} {row['coulomb_width']:.3g}" for row in res.friction_table())
+        lines += ["", f"Coulomb width v_s of tanh(dq / v_s), {how}, rad/s: {widths}."]
     if res.validation:
         import matplotlib
 

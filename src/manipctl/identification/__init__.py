@@ -28,7 +28,9 @@ Gautier 1990; Wensing et al. 2017), on the same regressor the adaptive laws use
    carries the consistent estimate, so any law can take it as its model.
 
 5. **Friction** (``identify(..., friction="coulomb", armature=True)``): each joint's
-   Coulomb column tanh(dq_j / v_s) and rotor column ddq_j beside the viscous one.
+   Coulomb column tanh(dq_j / v_s_j) and rotor column ddq_j beside the viscous one;
+   each joint's width v_s_j fitted by a 1-D search on the residual
+   (:func:`fit_coulomb_widths`), or fixed with ``coulomb_width``.
 6. **Payload** (:func:`identify_payload`): on a known arm, only the 10 parameters
    of a rigid body at its tip frame, physically consistent, with their standard
    deviations (``payload.json``, and the vendors' forms by ``Payload.export``).
@@ -44,6 +46,7 @@ from .estimation import (
     STANDARD_NAMES,
     Identification,
     derivatives,
+    fit_coulomb_widths,
     identify,
     load_identified,
     validate,
@@ -71,6 +74,7 @@ __all__ = [
     "simulate_experiment",
     "Identification",
     "identify",
+    "fit_coulomb_widths",
     "validate",
     "derivatives",
     "load_identified",

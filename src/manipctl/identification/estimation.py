@@ -120,7 +120,8 @@ class Identification:
         """Per joint: the viscous Fv (N m s/rad), and with ``friction="coulomb"`` the
         Coulomb Fc (N m), with ``armature`` the rotor inertia (kg m^2), each with its
         standard deviation where the base parameter is that column alone (else only
-        the consistent value), and the consistent estimate."""
+        the consistent value), and the consistent estimate; with ``friction="coulomb"``
+        also ``coulomb_width``, the v_s (rad/s) of its tanh(dq / v_s)."""
         n = self.robot.n
         cols = self.columns
         kinds = [("viscous", 10 * n)] + ([("coulomb", 11 * n)] if self.friction == "coulomb" else []) \
@@ -137,6 +138,8 @@ class Identification:
                     row[kind], row[f"{kind}_std"] = float(self.beta[b] / self.K[b, c]), float(self.std[b])
                 if self.phi is not None:
                     row[f"{kind}_consistent"] = float(self.phi[c])
+            if self.friction == "coulomb":
+                row["coulomb_width"] = float(self.robot.friction["v_s"][j])
             rows.append(row)
         return rows
 
@@ -214,6 +217,7 @@ def identify(
     prior=None,
     friction: str = "viscous",
     armature: bool = False,
+    coulomb_width="fit",
 ) -> Identification:
     """Identify ``robot``'s base parameters from ``data`` (a Recording, or a path to
     a CSV or a saved run).
@@ -237,8 +241,12 @@ def identify(
         consistent fit (with the friction, (p,) in the order of
         ``Identification.columns``); default one 1 kg body with 0.01 kg m^2 per link
     friction : "viscous" (each joint's Fv dq, the default) or "coulomb" (also its
-        Fc tanh(dq / v_s), v_s the robot's: ``robot.friction["v_s"]``)
+        Fc tanh(dq / v_s_j))
     armature : also each joint's rotor inertia (its column ddq_j)
+    coulomb_width : "fit" (default), a number or (n,) rad/s: each joint's v_s_j.
+        "fit" finds it per joint from the data (:func:`fit_coulomb_widths`: a 1-D
+        search on the weighted residual); a number keeps it fixed (the robot's own is
+        ``robot.friction["v_s"]``). The identified robot carries it.
     """
     rec = recording_for(data, robot, "identification needs a URDF robot (its regressor and base parameters)")
     if friction not in ("viscous", "coulomb"):
@@ -246,6 +254,12 @@ def identify(
     if not isinstance(armature, (bool, np.bool_)):
         raise InputError(f"armature: expected true or false, got {armature!r}")
     coulomb = friction == "coulomb"
+    widths = None
+    if isinstance(coulomb_width, str):
+        if coulomb_width != "fit":
+            raise InputError(f"coulomb_width: expected 'fit' or velocities > 0 rad/s, got {coulomb_width!r}")
+    elif coulomb:
+        robot = robot.with_friction(v_s=coulomb_width)  # checked there (friction.v_s)
     if not (isinstance(holdout, (int, float)) and 0 <= holdout < 0.5):
         raise InputError(f"holdout: expected a fraction in [0, 0.5), got {holdout!r}")
     cutoff_hz, trim = checked_filter(cutoff_hz, order, trim, decimate)
@@ -262,8 +276,17 @@ def identify(
     if N * n <= base.rank:
         raise InputError(f"data: {N} samples after trimming and decimation; need more than "
                          f"{base.rank / n:.0f} for {base.rank} base parameters")  # fmt: skip
-    beta, R, s2, sigma, cond = weighted_fit(stacked_regressor(full, q, dq, ddq)[:, base.independent],
-                                            u.ravel(), n, np.abs(u).max())  # fmt: skip
+    W = stacked_regressor(full, q, dq, ddq)[:, base.independent]
+    if coulomb and coulomb_width == "fit":
+        cols = [np.flatnonzero(base.independent == 11 * n + j) for j in range(n)]
+        if any(c.size == 0 for c in cols):  # a Coulomb level that the data cannot tell apart
+            raise InputError("friction: a joint's Coulomb column is not a base parameter of this arm; "
+                             "identify with coulomb_width set (a number)")  # fmt: skip
+        widths = fit_coulomb_widths(W, u, dq, [int(c[0]) for c in cols], robot.friction["v_s"])
+        robot = robot.with_friction(v_s=widths)
+        full = robot.parametrized("standard", friction=coulomb, armature=armature)
+        W = stacked_regressor(full, q, dq, ddq)[:, base.independent]
+    beta, R, s2, sigma, cond = weighted_fit(W, u.ravel(), n, np.abs(u).max())
     Rinv = np.linalg.inv(R)
     std = np.sqrt(s2 * np.sum(Rinv**2, axis=1))
     names = [_standard_names(robot, coulomb, armature)[i] for i in base.independent]
@@ -273,7 +296,9 @@ def identify(
         phi=None, beta_consistent=None, samples=N,
         settings={"cutoff_hz": cutoff_hz, "order": order, "trim_s": trim, "decimate": k,
                   "source": rec.source, "robot_spec": robot.spec, "friction": friction,
-                  "armature": bool(armature)},
+                  "armature": bool(armature),
+                  **({"coulomb_width": robot.friction["v_s"].tolist(),
+                      "coulomb_width_fitted": widths is not None} if coulomb else {})},
     )  # fmt: skip
     if consistent:
         out.phi = _consistent(R / math.sqrt(s2), beta, base.K, n, prior, base.K.shape[1])
@@ -281,6 +306,70 @@ def identify(
     if validation is not None:
         out.validation = validate(out, validation, cutoff_hz=cutoff_hz, order=order, trim=trim)
     return out
+
+
+#: where fit_coulomb_widths looks (rad/s): from a harmonic drive's sharp edge to a
+#: sign ten times wider than the default's (Gaz et al.'s Panda sigmoids: 0.06-0.2)
+WIDTH_RANGE = (1e-3, 1.0)
+
+
+def fit_coulomb_widths(W, u, dq, columns, start, sweeps: int = 3) -> np.ndarray:
+    """Each joint's smoothing velocity v_s_j of its Coulomb column tanh(dq_j / v_s_j):
+    a 1-D search per joint on the least-squares residual of the whole fit, the other
+    columns (and the other joints' widths) held, in ``sweeps`` rounds.
+
+    For joint j the other columns are projected out once (QR), so a width costs one
+    projection of its column: RSS(v) = |r_y|^2 - (r_c . r_y)^2 / |r_c|^2, r the
+    residuals after the projection. The rows are weighted by each joint's residual
+    standard deviation of a first fit (as :func:`weighted_fit`). A width is kept
+    only where it lowers the residual by more than 0.1 % (else the data cannot tell
+    it: a joint without dry friction keeps ``start``).
+
+    Parameters
+    ----------
+    W : (N n, p_b) the base regressor at the robot's current widths
+    u : (N, n) N m, the measured torque
+    dq : (N, n) rad/s, the (filtered) joint velocity the regressor saw
+    columns : n ints, joint j's Coulomb column in W
+    start : (n,) rad/s, the widths W was built with
+    """
+    import scipy.optimize
+
+    N, n = u.shape
+    y = u.ravel()
+    W = np.array(W, dtype=float)
+    widths = np.array(start, dtype=float).copy()
+    r0 = y - W @ np.linalg.lstsq(W, y, rcond=None)[0]
+    sigma = np.sqrt(np.mean(r0.reshape(N, n) ** 2, axis=0))
+    w = np.tile(1.0 / np.maximum(sigma, 1e-12 * np.abs(u).max()), N)
+    Ww, yw = W * w[:, None], y * w
+    lo, hi = np.log(WIDTH_RANGE[0]), np.log(WIDTH_RANGE[1])
+    for _ in range(sweeps):
+        for j, c in enumerate(columns):
+            others = np.delete(Ww, c, axis=1)
+            Q, _ = np.linalg.qr(others)
+            ry = yw - Q @ (Q.T @ yw)
+            rows = np.arange(j, N * n, n)
+
+            def rss(logv, j=j, rows=rows, Q=Q, ry=ry):
+                col = np.zeros(N * n)
+                col[rows] = np.tanh(dq[:, j] / math.exp(logv)) * w[rows]
+                rc = col - Q @ (Q.T @ col)
+                cc = float(rc @ rc)
+                return float(ry @ ry) - (float(rc @ ry) ** 2 / cc if cc > 0 else 0.0)
+
+            grid = np.linspace(lo, hi, 25)
+            values = [rss(g) for g in grid]
+            k = int(np.argmin(values))
+            a, b = grid[max(k - 1, 0)], grid[min(k + 1, len(grid) - 1)]
+            best = scipy.optimize.minimize_scalar(rss, bounds=(a, b), method="bounded",
+                                                  options={"xatol": 1e-4})  # fmt: skip
+            now = rss(math.log(widths[j]))
+            if best.fun < (1 - 1e-3) * now:
+                widths[j] = math.exp(best.x)
+                Ww[:, c] = 0.0
+                Ww[rows, c] = np.tanh(dq[:, j] / widths[j]) * w[rows]
+    return widths
 
 
 def recording_for(data, robot, why: str) -> Recording:
@@ -446,6 +535,12 @@ def load_identified(directory, robot=None):
         if not isinstance(spec, dict):
             raise InputError(f"{path}: robot_spec: expected an object, got {type(spec).__name__}")
         robot = UrdfRobot.from_spec(spec)
+    settings = doc.get("settings") if isinstance(doc.get("settings"), dict) else {}
+    if settings.get("coulomb_width") is not None:  # each joint's fitted v_s
+        try:
+            robot = robot.with_friction(v_s=settings["coulomb_width"])
+        except InputError as exc:
+            raise InputError(f"{path}: settings.coulomb_width: {exc}") from None
     if columns is not None:
         try:
             columns = np.asarray(columns, dtype=int)

@@ -422,7 +422,7 @@ class UrdfRobot(KernelRobot):
             p[o + chain.J_INERTIA : o + chain.J_INERTIA + 6] = chain.inertia_six(I)
         p[chain.friction_at(n, chain.F_VISCOUS) :][:n] = d
         p[chain.friction_at(n, chain.F_COULOMB) :][:n] = fc
-        p[chain.friction_settings(n) + chain.F_VS] = chain.V_S
+        p[chain.friction_at(n, chain.F_WIDTH) :][:n] = chain.V_S
         p[chain.friction_settings(n) + chain.F_VST] = chain.V_STRIBECK
         _check_bodies(model, names)
         p = chain.finish(p, n)
@@ -633,13 +633,15 @@ class UrdfRobot(KernelRobot):
         """Each joint's friction, tau_f = Fv dq + (Fc + Fs exp(-(dq/v_st)^2)) tanh(dq/v_s),
         and rotor inertia: ``viscous`` Fv (n,) N m s/rad, ``coulomb`` Fc (n,) N m,
         ``stribeck`` Fs (n,) N m (the breakaway torque is Fc + Fs), ``armature`` Ia (n,)
-        kg m^2 (added to M's diagonal), ``v_s`` and ``v_stribeck`` rad/s."""
+        kg m^2 (added to M's diagonal), ``v_s`` (n,) rad/s (each joint's smoothing
+        velocity of the sign) and ``v_stribeck`` rad/s."""
         n, p = self.n, self.params
         f = {k: np.array(p[chain.friction_at(n, i) :][:n]) for k, i in
              (("viscous", chain.F_VISCOUS), ("coulomb", chain.F_COULOMB),
-              ("armature", chain.F_ARMATURE), ("stribeck", chain.F_STRIBECK))}  # fmt: skip
+              ("armature", chain.F_ARMATURE), ("stribeck", chain.F_STRIBECK),
+              ("v_s", chain.F_WIDTH))}  # fmt: skip
         s = chain.friction_settings(n)
-        return f | {"v_s": float(p[s + chain.F_VS]), "v_stribeck": float(p[s + chain.F_VST])}
+        return f | {"v_stribeck": float(p[s + chain.F_VST])}
 
     def implicit_damping_data(self, h: float) -> np.ndarray:
         """The data whose forward dynamics takes the joint damping (the viscous Fv,
@@ -674,14 +676,16 @@ class UrdfRobot(KernelRobot):
         (n,); what is not given stays. ``coulomb`` Fc N m, ``viscous`` Fv N m s/rad,
         ``armature`` kg m^2 (reflected rotor inertia, MJCF's ``armature``),
         ``stribeck`` Fs N m (the breakaway excess), ``v_s`` the smoothing velocity of
-        the sign (rad/s, default 0.05), ``v_stribeck`` rad/s (default 0.1). The
+        the sign (rad/s, default 0.05; a number or one per joint), ``v_stribeck``
+        rad/s (default 0.1). The
         simulator, every mode, the batch, ``inverse_dynamics`` and the regressor's
         Coulomb and rotor columns (:meth:`parametrized`) follow."""
         n = self.n
         p = self._core()
         for key, value, field in (("coulomb", coulomb, chain.F_COULOMB), ("viscous", viscous, chain.F_VISCOUS),
                                   ("armature", armature, chain.F_ARMATURE),
-                                  ("stribeck", stribeck, chain.F_STRIBECK)):  # fmt: skip
+                                  ("stribeck", stribeck, chain.F_STRIBECK),
+                                  ("v_s", v_s, chain.F_WIDTH)):  # fmt: skip
             if value is None:
                 continue
             try:
@@ -691,10 +695,11 @@ class UrdfRobot(KernelRobot):
                 v = np.broadcast_to(raw.astype(float), (n,)).copy()
             except (TypeError, ValueError):
                 raise InputError(f"friction.{key}: expected a number or {n} numbers, got {value!r}") from None
-            bad = ~np.isfinite(v) | (v < 0)
+            bad = ~np.isfinite(v) | ((v <= 0) if key == "v_s" else (v < 0))
             if bad.any():
                 j = int(np.argmax(bad))
-                raise InputError(f"friction.{key}: expected values >= 0, got {v[j]:g} at joint {j + 1}")
+                want = "velocities > 0 rad/s" if key == "v_s" else "values >= 0"
+                raise InputError(f"friction.{key}: expected {want}, got {v[j]:g} at joint {j + 1}")
             if key in ("coulomb", "stribeck"):  # a dry friction the motors could never overcome
                 limit = self.effort_limits() if self.has("joint_limits") else np.full(n, np.inf)
                 over = v > limit
@@ -705,13 +710,11 @@ class UrdfRobot(KernelRobot):
                                      f"got {v[j]:g}")  # fmt: skip
             p[chain.friction_at(n, field) :][:n] = v
         s = chain.friction_settings(n)
-        for key, value, k in (("v_s", v_s, chain.F_VS), ("v_stribeck", v_stribeck, chain.F_VST)):
-            if value is None:
-                continue
-            v = number(f"friction.{key}", value, "a velocity in rad/s")
+        if v_stribeck is not None:
+            v = number("friction.v_stribeck", v_stribeck, "a velocity in rad/s")
             if not v > 0:
-                raise InputError(f"friction.{key}: expected a velocity > 0 rad/s, got {v:g}")
-            p[s + k] = v
+                raise InputError(f"friction.v_stribeck: expected a velocity > 0 rad/s, got {v:g}")
+            p[s + chain.F_VST] = v
         return self._rebuilt(p)
 
     @property

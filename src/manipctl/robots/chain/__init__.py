@@ -40,7 +40,7 @@ simulation, batch member and step controller holds its own copy of ``p``
 (``KernelRobot.kernel_params``), and no kernel keeps anything there between calls.
 
 Friction and rotor inertia per joint: tau_f = Fv dq + (Fc + Fs exp(-(dq/v_st)^2))
-tanh(dq/v_s), the rotor inertia Ia on M's diagonal (D_j + Ia_j in the articulated-body
+tanh(dq/v_s) (v_s per joint), the rotor inertia Ia on M's diagonal (D_j + Ia_j in the articulated-body
 pass). Skipped when Fc, Ia and Fs are all zero (``F_ON``). The regressor's columns are
 the standard 11 n (REGMODE 0), a list into the full row of 13 n (REGMODE 1: base
 parameters, or the standard ones with Coulomb columns tanh(dq_j/v_s) and rotor columns
@@ -50,7 +50,7 @@ column slot, theta added through T onto body j's parameters).
 Layout of ``p``::
 
     header (HDR) | per joint STRIDE: parent, R (9), t (3), axis (3), m, c (3), I_com (6)
-    | Fv (n) | Fc (n) | Ia (n) | Fs (n) | F_ON, v_s, v_st, F_COLS
+    | Fv (n) | Fc (n) | Ia (n) | Fs (n) | v_s (n) | F_ON, v_st, F_COLS
     | columns (NBASE) | theta of the plant (13 n: 10 per body, Fv, Fc, Ia) | scratch
 """
 

@@ -15,8 +15,8 @@ from .layout import (
     F_ON,
     F_STRIBECK,
     F_VISCOUS,
-    F_VS,
     F_VST,
+    F_WIDTH,
     GRAV,
     NBASE,
     NTH,
@@ -146,9 +146,9 @@ def _theta(p, n):
 
 
 @kt.jit(**_INLINE)
-def _sign(p, n, v):
-    """sign(v) smoothed: tanh(v / v_s)."""
-    return math.tanh(v / p[_friction_settings(n) + F_VS])
+def _sign(p, n, j, v):
+    """sign(v) smoothed at joint j: tanh(v / v_s_j)."""
+    return math.tanh(v / p[_friction_at(n, F_WIDTH) + j])
 
 
 @kt.jit(**_INLINE)
@@ -163,7 +163,7 @@ def _dry(p, n, th, dq, tau):
         if fs != 0.0:
             r = dq[j] / vst
             level += fs * math.exp(-r * r)
-        tau[j] += level * _sign(p, n, dq[j])
+        tau[j] += level * _sign(p, n, j, dq[j])
 
 
 @kt.jit(**_INLINE)
@@ -421,13 +421,13 @@ def chain_regressor_products(q, dq, dq_r, ddq_r, theta, s, p, tau, w):
         _transpose_pass(p, n, s, dq_r, full)
         if p[_friction_settings(n) + F_COLS] != 0.0:  # Coulomb and rotor columns
             for j in range(n):
-                sg = _sign(p, n, dq[j])
+                sg = _sign(p, n, j, dq[j])
                 tau[j] += th[11 * n + j] * sg + th[12 * n + j] * ddq_r[j]
                 full[11 * n + j] = s[j] * sg
                 full[12 * n + j] = s[j] * ddq_r[j]
         elif int(p[REGMODE]) == PAYLOAD and p[_friction_settings(n) + F_ON] != 0.0:
             for j in range(n):  # the known arm's own dry friction and rotor inertia
-                tau[j] += th[11 * n + j] * _sign(p, n, dq[j]) + th[12 * n + j] * ddq_r[j]
+                tau[j] += th[11 * n + j] * _sign(p, n, j, dq[j]) + th[12 * n + j] * ddq_r[j]
         _gather(p, n, full, w)
 
 
@@ -449,7 +449,7 @@ def _rows_by_transpose(p, n, dq, w, acc, Y, gravity):
             for j in range(n):
                 full[11 * n + j] = 0.0
                 full[12 * n + j] = 0.0
-            full[11 * n + k] = _sign(p, n, dq[k])
+            full[11 * n + k] = _sign(p, n, k, dq[k])
             full[12 * n + k] = acc[k]
         if not gravity:
             _gather(p, n, full, Y[k])

@@ -28,12 +28,13 @@ J_PARENT, J_R, J_T, J_AXIS, J_MASS, J_COM, J_INERTIA = 0, 1, 10, 13, 16, 17, 20
 STRIDE = 26  # floats per joint: the fields above
 #: after the joints, n floats each: the viscous coefficient Fv (N m s/rad), the Coulomb
 #: level Fc (N m), the rotor inertia Ia (kg m^2, reflected: added to M's diagonal) and
-#: the Stribeck excess Fs (N m: the breakaway torque is Fc + Fs)
-F_VISCOUS, F_COULOMB, F_ARMATURE, F_STRIBECK = range(4)
-#: then four settings: whether any of Fc, Ia, Fs is non-zero (the kernels skip the
-#: terms when not), the smoothing velocity v_s of sign(dq) ~ tanh(dq / v_s) (rad/s),
-#: the Stribeck velocity (rad/s), and whether the regressor has Coulomb or rotor columns
-F_ON, F_VS, F_VST, F_COLS = range(4)
+#: the Stribeck excess Fs (N m: the breakaway torque is Fc + Fs) and the smoothing
+#: velocity v_s of sign(dq) ~ tanh(dq / v_s) (rad/s; per joint, as identify fits it)
+F_VISCOUS, F_COULOMB, F_ARMATURE, F_STRIBECK, F_WIDTH = range(5)
+#: then three settings: whether any of Fc, Ia, Fs is non-zero (the kernels skip the
+#: terms when not), the Stribeck velocity (rad/s), and whether the regressor has
+#: Coulomb or rotor columns
+F_ON, F_VST, F_COLS = range(3)
 #: v_s by default: the width 1 / phi_2 of Gaz et al.'s (2019) fitted Panda friction
 #: sigmoids is 0.06-0.2 rad/s; 0.05 keeps the sign sharp below their narrowest
 V_S = 0.05
@@ -58,7 +59,7 @@ KINEMATICS_VALID = FIXED - 1  # 1.0 once the scratch holds the kinematics of q =
  S_TH, S_WF, S_OM, S_OD, S_OQ, S_EV, S_ZV, S_QK) = (_AT[k] for k, _ in _SLOTS)  # fmt: skip
 
 
-N_FIELDS, N_SETTINGS = 4, 4  # the friction fields (n floats each) and the settings
+N_FIELDS, N_SETTINGS = 5, 3  # the friction fields (n floats each) and the settings
 
 
 def friction_at(n: int, field: int) -> int:
@@ -67,7 +68,7 @@ def friction_at(n: int, field: int) -> int:
 
 
 def friction_settings(n: int) -> int:
-    """Where the four friction settings (F_ON, F_VS, F_VST, F_COLS) start in p."""
+    """Where the three friction settings (F_ON, F_VST, F_COLS) start in p."""
     return HDR + STRIDE * n + N_FIELDS * n
 
 
@@ -111,7 +112,7 @@ def finish(core: np.ndarray, n: int, independent=(), payload: bool = False) -> n
         old = core[: HDR + STRIDE * n + n]
         core = np.zeros(core_size(n))
         core[: old.size] = old
-        core[friction_settings(n) + F_VS] = V_S
+        core[friction_at(n, F_WIDTH) :][:n] = V_S
         core[friction_settings(n) + F_VST] = V_STRIBECK
     core = np.array(core[: core_size(n)])
     idx = np.asarray(independent, dtype=float).reshape(-1)
@@ -123,7 +124,7 @@ def finish(core: np.ndarray, n: int, independent=(), payload: bool = False) -> n
         th[10 * j : 10 * j + 10] = [m, *(m * c), *inertia_six(Io)]
     th[10 * n :] = core[HDR + STRIDE * n : HDR + STRIDE * n + 3 * n]  # Fv, Fc, Ia
     s = friction_settings(n)
-    fields = core[friction_at(n, F_COULOMB) : s]  # Fc, Ia, Fs
+    fields = core[friction_at(n, F_COULOMB) : friction_at(n, F_WIDTH)]  # Fc, Ia, Fs
     core[s + F_ON] = 1.0 if np.any(fields != 0) else 0.0
     core[s + F_COLS] = 1.0 if not payload and np.any(idx >= 11 * n) else 0.0
     p = np.concatenate([core, idx, th, np.zeros(scratch_size(n))])
