@@ -17,6 +17,7 @@ import manipctl as mc
 from manipctl.cli import main
 from manipctl.hardware import ArmState, FrankaArm, MomentumObserver, SimulatedArm, run_on_arm
 from manipctl.hardware import franka_sim as fs
+from manipctl.hardware.loop import deadline_statistics
 from manipctl.references import Reference
 from manipctl.results import SimResult
 from manipctl.robots.urdf import UrdfRobot
@@ -76,6 +77,9 @@ def test_hw_run_on_franka_sim_completes_and_tracks_like_the_simulation(franka_si
         assert sum(d["histogram"]["counts"]) == len(hw.t) - 1
         report = (folder / "report.md").read_text()
         assert "worst gap" in report and f"| {d['cycles']} |" in report
+        # the arm's clock against the wall clock, and the periods it did not report, said
+        assert d["wall_clock_s"] >= d["arm_clock_s"] - 0.01 and d["unreported"] >= 0
+        assert (f"{d['unreported']} periods passed that no state reported" in report) == (d["unreported"] > 0)
     # Slotine-Li's tracking error over the last 2 s is within 3x of simulate's on the FR3
     sim = mc.run_scenario("fr3-slotine-li")
     hw = SimResult.load(out / "fr3-slotine-li@hw-franka")
@@ -478,3 +482,100 @@ def test_hw_run_with_no_room_for_its_report_leaves_no_half_run(tmp_path, capsys,
     err = capsys.readouterr().err.strip()
     assert code == 2 and len(err.splitlines()) == 1 and "No space left" in err
     assert list(tmp_path.iterdir()) == []  # no run without its report, no temporary
+
+
+# -- a stiff law it never saw (issue 40): computed torque, Kp 400 and Kv 40 ------------
+
+KP_CT, KV_CT = 400.0, 40.0
+#: two tones on every joint about franka-sim's start pose
+TWO_TONES = Reference(Q_SIM, terms=[([0.2] * 7, [1.0, 1.2, 1.4, 1.6, 1.8, 2.0, 2.2], [0.0] * 7),
+                                    ([0.05] * 7, [4.0, 4.4, 4.8, 5.2, 5.6, 6.0, 6.4], [0.0] * 7)])  # fmt: skip
+
+
+def _computed_torque(robot):
+    """u = M(q) (acc_d + Kv (vel_d - dq) + Kp (pos_d - q)) + bias(q, dq): every joint a
+    20 rad/s critically damped loop, compiled by numba as a user's law would be."""
+
+    def computed_torque(t, q, dq, ref, model, z):
+        v = ref[2] + KV_CT * (ref[1] - dq) + KP_CT * (ref[0] - q)
+        return model.inertia(q) @ v + model.bias(q, dq), np.zeros(0)
+
+    return mc.PythonController(computed_torque, robot, compile=True)
+
+
+class _UnreportedArm(SimulatedArm):
+    """The MuJoCo backend with franka-sim's fault: before the state of period k the
+    plant runs ``extra[k]`` periods on the held torque that its clock does not count."""
+
+    def __init__(self, robot, extra, **kw):
+        super().__init__(robot, **kw)
+        self._extra, self._reported = list(extra), 0
+
+    def _state(self, missed=0, error=None):
+        s = super()._state(missed, error)
+        s.t = self._reported * self.h
+        return s
+
+    def send(self, tau, finished=False):
+        for _ in range(self._extra[self._reported] if self._reported < len(self._extra) else 0):
+            self._step(self._tau)
+        self._reported += 1
+        return super().send(tau, finished)
+
+
+def _unreported_periods(res):
+    """Per period, the periods of wall time beyond the arm's clock that began in it."""
+    h = 1.0 / res.info["rate_hz"]
+    behind = np.cumsum(res.extra["cycle_time"][1:]) - (res.t[1:] - res.t[0])
+    lost = np.maximum.accumulate(np.maximum(np.floor(behind / h + 1e-9).astype(int), 0))
+    return np.concatenate([[0, 0], np.diff(lost)])
+
+
+def test_a_stiff_law_on_the_mujoco_backend_is_simulate_mujoco(fr3):
+    """The loop adds nothing of its own: on the MuJoCo backend the stiff law tracks as
+    simulate against MuJoCo does (the same blended reference), within 2 %."""
+    from manipctl.mujoco_plant import MujocoPlant, simulate_mujoco
+
+    arm = run_on_arm(SimulatedArm(fr3, q0=Q_SIM, pace=False, adds_gravity=True), _computed_torque(fr3),
+                     TWO_TONES, duration=5.0, blend=1.0)  # fmt: skip
+    sim = simulate_mujoco(MujocoPlant.from_urdf_robot(fr3), _computed_torque(fr3), TWO_TONES.blended(Q_SIM, 1.0),
+                          q0=Q_SIM, t_final=5.0, dt_out=1e-3)  # fmt: skip
+    assert arm.status == "ok" and sim.status == "ok"
+    assert _rms_last(arm, 2.0) == pytest.approx(_rms_last(sim, 2.0), rel=0.02)
+    assert _rms_last(arm, 2.0) < 5e-3  # 20 rad/s of bandwidth on a 0.2 rad, 2.2 rad/s tone
+    assert arm.metrics["deadline"]["unreported"] == 0  # the simulated arm's clock is its plant's
+
+
+def test_the_deadlines_count_periods_the_arm_did_not_report():
+    h = 1e-3
+    cycle = np.full(101, h)
+    cycle[[10, 20, 30]] = 2 * h  # three periods late
+    honest = deadline_statistics(cycle, 3, h, np.concatenate([[0.0], np.cumsum(cycle[1:])]))
+    assert honest["unreported"] == 0 and honest["wall_clock_s"] == pytest.approx(0.103)
+    silent = deadline_statistics(cycle, 0, h, np.arange(101) * h)  # its clock counted 1 ms each
+    assert silent["unreported"] == 3 and silent["arm_clock_s"] == pytest.approx(0.1)
+    assert silent["late"] == 3
+
+
+@pytest.mark.realtime
+def test_a_stiff_law_on_franka_sim_is_mujoco_but_for_the_unreported_periods(franka_sim, fr3):
+    """On franka-sim the stiff law tracks worse than simulate against MuJoCo whenever
+    franka-sim's state stream falls behind its wall-clock physics (on a 2-core machine,
+    about one period in ten): those periods pass on the held torque, unreported. The
+    same periods replayed on the MuJoCo backend give franka-sim's error within 25 %,
+    so the difference is the simulator's, not the loop's; where none are lost, that is
+    simulate's error (the note gives the numbers)."""
+    hw = run_on_arm(FrankaArm(franka_sim, fr3), _computed_torque(fr3), TWO_TONES, duration=5.0, blend=1.0)
+    assert hw.status == "ok"
+    sent = hw.extra["tau_sent"]
+    assert np.all(np.isfinite(sent)) and np.abs(np.diff(sent, axis=0)).max() <= 1.0 + 1e-9
+    extra = _unreported_periods(hw)
+    assert abs(int(extra.sum()) - hw.metrics["deadline"]["unreported"]) <= 2
+    replay = run_on_arm(_UnreportedArm(fr3, extra, q0=Q_SIM, pace=False, adds_gravity=True),
+                        _computed_torque(fr3), TWO_TONES, duration=5.0, blend=1.0)  # fmt: skip
+    assert replay.status == "ok"
+    ratio = _rms_last(hw, 2.0) / _rms_last(replay, 2.0)
+    assert 0.8 <= ratio <= 1.25, (_rms_last(hw, 2.0), _rms_last(replay, 2.0), int(extra.sum()))
+    # the loop's own compute is not what falls behind: under a tenth of the period at
+    # the median (no time is asserted beyond that order; the note has the numbers)
+    assert np.median(hw.extra["compute_time"]) < 1e-3

@@ -10,7 +10,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..hardware.safety import StopSignals
-from .common import command, console, option, positive_float, progress_bar
+from .common import command, console, option, positive_float, progress_bar, warn
 
 BACKENDS = ("franka", "mujoco")
 
@@ -123,7 +123,18 @@ def report(res) -> str:
         lines += ["", "Cycle-time histogram (wall time between states):", "", "| ms | cycles |", "|---|---|"]
         e, c = d["histogram"]["edges_ms"], d["histogram"]["counts"]
         lines += [f"| {a:g} - {b:g} | {k} |" for a, b, k in zip(e[:-1], e[1:], c, strict=True) if k]
+        if d.get("unreported"):
+            lines += ["", unreported_line(d)]
     return "\n".join(lines) + "\n"
+
+
+def unreported_line(d: dict) -> str:
+    """What a run whose arm's clock fell behind the wall clock should be told."""
+    return (f"The arm's clock advanced {d['arm_clock_s']:.3f} s in {d['wall_clock_s']:.3f} s of wall time: "
+            f"{d['unreported']} periods passed that no state reported. A real FCI counts a lost cycle "
+            "(missed); franka-sim's state stream, falling behind its wall-clock physics, does not, so the "
+            "plant ran those periods on the held torque while the reference stood still, and the tracking "
+            "error is larger than the loop's own.")  # fmt: skip
 
 
 def run(args) -> int:
@@ -156,6 +167,8 @@ def run(args) -> int:
     if d.get("cycles", 0) > 1:
         console.print(f"cycles {d['cycles']}: median {d['median_ms']:.3f} ms, p99 {d['p99_ms']:.3f} ms, "
                       f"worst gap {d['worst_gap_ms']:.2f} ms, missed {d['missed']}, late {d['late']}")  # fmt: skip
+        if d.get("unreported", 0) > 0.01 * d["cycles"]:
+            warn(unreported_line(d))
     if res.status == "interrupted":
         return 128 + int(signal.Signals[res.info["signal"]])
     if stop.requested:  # came while the run was being saved: it is saved whole

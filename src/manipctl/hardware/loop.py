@@ -64,14 +64,27 @@ RECORD_SHARE = 0.25
 
 
 
-def deadline_statistics(cycle_time, missed: int, period: float) -> dict:
+def deadline_statistics(cycle_time, missed: int, period: float, arm_time=None) -> dict:
     """The cycle-time statistics of a run: median, p99, worst gap (ms), the cycles
     the arm lost (``missed``), the late ones (a cycle longer than 1.5 periods of
-    wall time) and a histogram (edges ms, counts)."""
+    wall time) and a histogram (edges ms, counts).
+
+    With ``arm_time`` (the arm's clock at each cycle, s): ``arm_clock_s`` and
+    ``wall_clock_s``, how far the arm's clock and the wall clock advanced over the
+    run, and ``unreported``, the periods of wall time beyond the arm's clock. A real
+    FCI counts a lost cycle in its clock (``missed``), so these agree; franka-sim's
+    clock counts the states it sent while its physics runs on the wall clock, so when
+    its state stream falls behind, the plant runs periods that no state reports, on
+    the held torque, while the reference (on the arm's clock) stands still."""
     c = np.asarray(cycle_time, dtype=float)[1:] * 1e3  # the first has no previous cycle
     h = period * 1e3
     if c.size == 0:
         return {"cycles": 0, "missed": int(missed), "late": 0}
+    clocks = {}
+    if arm_time is not None and len(arm_time) > 1:
+        arm_s, wall_s = float(arm_time[-1] - arm_time[0]), float(c.sum() / 1e3)
+        clocks = {"arm_clock_s": arm_s, "wall_clock_s": wall_s,
+                  "unreported": max(int(round((wall_s - arm_s) / period)), 0)}  # fmt: skip
     edges = np.array([0, 0.5, 0.8, 0.9, 0.95, 1.05, 1.1, 1.2, 1.5, 2, 5, 10, 50, np.inf]) * h
     counts, _ = np.histogram(c, bins=edges)
     return {
@@ -84,6 +97,7 @@ def deadline_statistics(cycle_time, missed: int, period: float) -> dict:
         "late": int(np.count_nonzero(c > 1.5 * h)),
         "rate_hz": float(1e3 / np.mean(c)),
         "histogram": {"edges_ms": [float(e) for e in edges], "counts": [int(k) for k in counts]},
+        **clocks,
     }
 
 
@@ -302,7 +316,7 @@ def _result(arm, controller, ref, model, count, T, Y, U, SENT, MEAS, R, CYCLE, C
             status, why, missed, h, duration, blend, name):  # fmt: skip
     from ..simulate import record
 
-    stats = deadline_statistics(CYCLE[:count], missed, h)
+    stats = deadline_statistics(CYCLE[:count], missed, h, T[:count])
     info = {
         "mode": "hardware",
         "backend": arm.name,
@@ -329,7 +343,7 @@ def _result(arm, controller, ref, model, count, T, Y, U, SENT, MEAS, R, CYCLE, C
                    else f"{STATUSES[status]} at t = {T[count - 1]:.4g} s: {why}; the "
                    f"{count} cycles before are kept")  # fmt: skip
     res.metrics["deadline"] = stats
-    for key in ("median_ms", "p99_ms", "worst_gap_ms", "missed", "late"):
+    for key in ("median_ms", "p99_ms", "worst_gap_ms", "missed", "late", "unreported"):
         if key in stats:
             res.metrics[f"cycle_{key}" if key.endswith("ms") else f"{key}_cycles"] = stats[key]
     return res
