@@ -86,10 +86,10 @@ import manipctl as mc
 from manipctl.realtime import StepController
 
 @njit
-def drive(step, t0, n, h, q, dq, x, dx, loop, state):
+def drive(step, t0, n, h, q, dq, x, dx, state):
     faults = 0
     for k in range(1, n + 1):
-        faults += step(t0 + k * h, q, dq, x, dx, True, loop, state)
+        faults += step(t0 + k * h, q, dq, x, dx, True, state)
     return faults
 
 arm = mc.TwoLinkArm()
@@ -105,7 +105,7 @@ q, dq = np.array([0.3, 0.1]), np.array([0.2, -0.1])
 x, dx = arm.fkine(q), arm.jacobian(q) @ dq
 for name, (ctrl, ref) in laws.items():
     s = StepController(ctrl, ref, rate_hz=1000)
-    args = (s._loop, s._state)
+    args = (s._state,)
     counts, t0, faults = [], 0.0, 0
     for n in (10, 1000, 3000):  # the first call compiles; then 1000 and 3000 steps
         before = rtsys.get_allocation_stats().alloc

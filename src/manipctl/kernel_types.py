@@ -55,6 +55,7 @@ import threading
 import warnings
 from contextlib import contextmanager
 
+import numpy as np
 from numba import njit, types
 from numba.core import event
 from numba.core.compiler_lock import global_compiler_lock
@@ -563,6 +564,69 @@ class KernelPointer(WrapperAddressProtocol):
 def _typeof_kernel_pointer(val, c):
     # numba would rebuild FunctionType(sig) on every call; the pointer knows it
     return val.numba_type
+
+
+def addresses(*pointers) -> np.ndarray:
+    """The wrapper addresses of ``pointers`` (KernelPointers, or tuples of them, in
+    order) as one int64 array, for :func:`functions_at` inside a kernel. The
+    pointers must outlive every call that reads the array (they keep the code)."""
+    flat = [p for ps in pointers for p in (ps if isinstance(ps, tuple) else (ps,))]
+    return np.array([p.__wrapper_address__() for p in flat], dtype=np.int64)
+
+
+def functions_at(target):
+    """An intrinsic ``at(addrs, start)`` that makes ``target`` (a FunctionType, or a
+    Tuple of them such as MODEL) from the addresses ``addrs[start:]`` made by
+    :func:`addresses` (int64, or float64 holding their bits: ``.view(np.float64)``,
+    to ride in a float buffer).
+
+    Why: numba unboxes a first-class function argument through two Python calls and
+    a pickled signature (about 1.5 us each), so a kernel that takes a Loop (some 25
+    pointers) from Python pays about 90 us per call; an int64 array unboxes in a
+    fraction of a microsecond, and the functions it holds are rebuilt here as the
+    unboxing would have built them (the wrapper's address, calls through it).
+    """
+    from llvmlite import ir
+    from numba.core import cgutils
+    from numba.extending import intrinsic
+
+    members = list(target.types) if isinstance(target, types.BaseTuple) else [target]
+
+    @intrinsic
+    def at(typingctx, addrs, start):
+        if not (isinstance(addrs, types.Array) and addrs.dtype in (types.int64, types.float64)
+                and addrs.ndim == 1):  # fmt: skip (float64: the int64 bits, in a float buffer)
+            return None
+        if not isinstance(start, types.Integer):
+            return None
+
+        def codegen(context, builder, sig, args):
+            aty = sig.args[0]
+            arr = context.make_array(aty)(context, builder, args[0])
+            first = context.cast(builder, args[1], sig.args[1], types.int64)
+            vp = context.get_value_type(types.voidptr)
+            shape = cgutils.unpack_tuple(builder, arr.shape)
+            strides = cgutils.unpack_tuple(builder, arr.strides)
+            values = []
+            for i, fnty in enumerate(members):
+                idx = builder.add(first, ir.Constant(ir.IntType(64), i))
+                at_i = cgutils.get_item_pointer2(context, builder, data=arr.data, shape=shape, strides=strides,
+                                                 layout=aty.layout, inds=[idx])  # fmt: skip
+                addr = builder.load(at_i)
+                if aty.dtype == types.float64:
+                    addr = builder.bitcast(addr, ir.IntType(64))
+                f = cgutils.create_struct_proxy(fnty)(context, builder)
+                f.c_addr = builder.inttoptr(addr, vp)
+                f.py_addr = ir.Constant(vp, None)
+                f.jit_addr = ir.Constant(vp, None)  # calls go through c_addr, as unboxed
+                values.append(f._getvalue())
+            if isinstance(target, types.BaseTuple):
+                return context.make_tuple(builder, target, values)
+            return values[0]
+
+        return target(addrs, start), codegen
+
+    return at
 
 
 _POINTERS: dict = {}

@@ -66,10 +66,11 @@ B_Z, B_U, B_DZ, B_WORK, B_REF, B_QGOOD, B_ZKEPT = STEP_LAYOUT.work_index(
 )
 
 def _loop(controller: Controller, reference: Reference) -> ig.Loop:
-    """The step kernel's :class:`~manipctl.integrators.Loop`: the law with its gains,
-    the controller's model kernels (the slots the law calls, and gravity for the safe
-    torque) with a private copy of its parameters (the kernels keep scratch there),
-    the reference with its parameters; the plant's slots are the model's (unused)."""
+    """The step kernel's pieces as an :class:`~manipctl.integrators.Loop`: the law
+    with its gains, the controller's model kernels (the slots the law calls, and
+    gravity for the safe torque) with a private copy of its parameters (the kernels
+    keep scratch there), the reference with its parameters; the plant's slots are the
+    model's (unused). The kernel is given their addresses (:func:`_addresses`)."""
     model = controller.model
     ctrl = kt.model_pointers(model.kernels, _step_slots(controller))
     mp = np.ascontiguousarray(model.kernel_params(), dtype=float)
@@ -77,6 +78,16 @@ def _loop(controller: Controller, reference: Reference) -> ig.Loop:
                    np.ascontiguousarray(controller.gains, dtype=float),
                    kt.pointer(reference.kernel, kt.REFERENCE_SIG),
                    np.ascontiguousarray(np.ravel(reference.params), dtype=float), int(model.n))  # fmt: skip
+
+
+def _addresses(L: ig.Loop) -> np.ndarray:
+    """The addresses the step kernel rebuilds its functions from: the model's
+    (N_MODEL), the law's, the reference's."""
+    return kt.addresses(L.ctrl, L.law, L.ref_fn)
+
+
+N_MODEL = len(kt.MODEL_SIGNATURES)
+_model_at, _law_at, _reference_at = (kt.functions_at(t) for t in (kt.MODEL, kt.LAW, kt.REFERENCE))
 
 
 def _step_slots(controller: Controller) -> frozenset:
@@ -96,26 +107,37 @@ STATE_LAYOUT = LawLayout(
     gains=[
         Block("settings", ("nl",)),  # STEP_LAYOUT's gains
         Block("buffer", ("nb",)),  # STEP_LAYOUT's work
+        Block("addrs", ("na",)),  # the kernels' addresses (int64 bits): _addresses
+        Block("mp", ("nm",)),  # the controller model's parameters (its kernels' scratch too)
+        Block("gains", ("ng",)),  # the law's
+        Block("rp", ("nr",)),  # the reference's
     ]
 )
-T_SETTINGS, T_BUFFER = STATE_LAYOUT.gains_index("settings", "buffer")
+T_SETTINGS, T_BUFFER, T_ADDRS, T_MP, T_GAINS, T_RP = STATE_LAYOUT.gains_index(
+    "settings", "buffer", "addrs", "mp", "gains", "rp"
+)
 
-#: step(t, q, dq, x, dx, have_x, loop, state) -> the watchdog's code; ``loop`` is an
-#: :class:`manipctl.integrators.Loop` whose law, controller model and reference are
-#: first-class function pointers, so one cached kernel serves every law (compiled once
-#: per install, by ``manipctl warmup --all`` or the first step)
-STEP_SIG = kt.i8(kt.f8, kt.vec, kt.vec, kt.vec, kt.vec, types.boolean, ig.LOOP, kt.vec)
+#: step(t, q, dq, x, dx, have_x, state) -> the watchdog's code; ``state`` holds, beside
+#: the settings and the buffer, the addresses of the controller model's kernels, the
+#: law and the reference (:func:`_addresses`, as int64 bits) and their parameters. The
+#: functions are first-class pointers, so one cached kernel serves every law (compiled
+#: once per install, by ``manipctl warmup --all`` or the first step), and they are
+#: passed as addresses, not function objects, which numba unboxes at about 1.5 us each
+#: (a Loop of them cost 90 us a step)
+STEP_SIG = kt.i8(kt.f8, kt.vec, kt.vec, kt.vec, kt.vec, types.boolean, kt.vec)
 
 
 # no reference counting (as the integrators): the views of state cost nothing, and
 # the compiler refuses an allocation here
 @kt.kernel(STEP_SIG, cache=True, error_model="numpy", _nrt=False)
-def step_kernel(t, q, dq, x, dx, have_x, L, state):
+def step_kernel(t, q, dq, x, dx, have_x, state):
     """One step of the step API (module docstring): the watchdog on the inputs, one
     :func:`~manipctl.integrators.controller_period`, the watch on the law's outputs
     (a non-finite u or dz: code LAW_NONFINITE, z kept as it was), the torque limits.
     Returns OK or the fault's code; u is in the buffer's ``u`` block."""
     lay, buf = vec(state, state, T_SETTINGS), vec(state, state, T_BUFFER)
+    addrs, mp = vec(state, state, T_ADDRS), vec(state, state, T_MP)
+    gains, rp = vec(state, state, T_GAINS), vec(state, state, T_RP)
     # the law's state, output and scratch; the reference; the last good sample
     z, u, dz = vec(buf, lay, B_Z), vec(buf, lay, B_U), vec(buf, lay, B_DZ)
     work, ref, qgood = vec(buf, lay, B_WORK), vec(buf, lay, B_REF), vec(buf, lay, B_QGOOD)
@@ -124,7 +146,10 @@ def step_kernel(t, q, dq, x, dx, have_x, L, state):
     h = scalar(lay, S_H)
     late = scalar(lay, S_LATE)
     u_max = vec(lay, lay, S_UMAX)
-    grav = L.ctrl[kt.GRAVITY]
+    ctrl = _model_at(addrs, 0)
+    law = _law_at(addrs, N_MODEL)
+    ref_fn = _reference_at(addrs, N_MODEL + 1)
+    grav = ctrl[kt.GRAVITY]
     code = OK
     if q.shape[0] != n or dq.shape[0] != n:
         code = MISSING
@@ -144,7 +169,7 @@ def step_kernel(t, q, dq, x, dx, have_x, L, state):
     if code == OK:
         for i in range(z.shape[0]):
             z_kept[i] = z[i]
-        ig.controller_period(t, h, q, dq, x, dx, z, L.law, L.ctrl, L.mp, L.gains, L.ref_fn, L.rp, ref, work, u, dz)
+        ig.controller_period(t, h, q, dq, x, dx, z, law, ctrl, mp, gains, ref_fn, rp, ref, work, u, dz)
         for i in range(n):
             qgood[i] = q[i]
         lay[start(lay, S_TLAST)] = t
@@ -158,7 +183,7 @@ def step_kernel(t, q, dq, x, dx, have_x, L, state):
             for i in range(z.shape[0]):
                 z[i] = z_kept[i]
     if code != OK:
-        grav(qgood, L.mp, u)  # the safe torque: gravity at the last good q
+        grav(qgood, mp, u)  # the safe torque: gravity at the last good q
     for i in range(n):  # torque limits
         lim = u_max[i]
         if u[i] > lim:
@@ -208,16 +233,18 @@ class StepController:
                 "nref": 3 * controller.reference_size()}  # fmt: skip
         lay = STEP_LAYOUT.pack(dims, needs_x=controller.needs_measurement, h=self.h,
                                late=late_factor, t_last=np.nan, u_max=lim)  # fmt: skip
-        parts = {"settings": lay, "buffer": np.zeros(STEP_LAYOUT.work_size(dims))}
-        sizes = {b.shape[0]: parts[b.name].size for b in STATE_LAYOUT.gains}  # nl, nb
+        #: the law, its model (with gravity, the safe torque) and the reference, as pointers
+        #: (kept: they hold the code whose addresses the state carries)
+        self._loop = L = _loop(controller, reference)
+        parts = {"settings": lay, "buffer": np.zeros(STEP_LAYOUT.work_size(dims)),
+                 "addrs": _addresses(L).view(np.float64), "mp": L.mp, "gains": L.gains, "rp": L.rp}  # fmt: skip
+        sizes = {b.shape[0]: parts[b.name].size for b in STATE_LAYOUT.gains}  # nl, nb, na, ...
         #: the step kernel's one state argument; the pieces below are views into it
         self._state = STATE_LAYOUT.pack(sizes, **parts)
         views = STATE_LAYOUT.unpack(self._state, sizes)
         self._lay, self._buf = views["settings"], views["buffer"]
         blocks = {k: self._buf[a:b] for k, (a, b) in STEP_LAYOUT.offsets(dims)[1].items()}
         self._u, self._z, self._work, self._qgood = (blocks[k] for k in ("u", "z", "work", "q_good"))
-        #: the law, its model (with gravity, the safe torque) and the reference, as pointers
-        self._loop = _loop(controller, reference)
         self._t_last = STEP_LAYOUT.offsets(dims)[0]["t_last"][0]
         self._empty = np.zeros(controller.model.m)
         self._python = controller.speed_note is not None
@@ -231,7 +258,7 @@ class StepController:
 
     def _warm(self):
         z = self._empty
-        self._step(0.0, self._qgood, self._qgood, z, z, False, self._loop, self._state)
+        self._step(0.0, self._qgood, self._qgood, z, z, False, self._state)
         self._raise_law_error()
         self.reset(self._qgood.copy(), np.zeros(self.n))
 
@@ -266,15 +293,15 @@ class StepController:
                              f"{len(q)} and {len(dq)}")  # fmt: skip
         if q is None or dq is None:
             code = self._step(float(t), self._empty[:0], self._empty[:0], self._empty, self._empty,
-                              False, self._loop, self._state)  # fmt: skip
+                              False, self._state)  # fmt: skip
         else:
             try:
                 code = self._step(float(t), q, dq, x if have else self._empty,
-                                  dx if have else self._empty, have, self._loop, self._state)  # fmt: skip
+                                  dx if have else self._empty, have, self._state)  # fmt: skip
             except Exception:  # noqa: BLE001 (not float arrays: lists, ints, strings; off the hot path)
                 q, dq = numbers("q", q), numbers("dq", dq)
                 x, dx = (numbers("x", x), numbers("dx", dx)) if have else (self._empty, self._empty)
-                code = self._step(float(t), q, dq, x, dx, have, self._loop, self._state)
+                code = self._step(float(t), q, dq, x, dx, have, self._state)
         if self._python:  # (checked here: a method call per step costs the built-in laws)
             self._raise_law_error()
         if code:
