@@ -3,6 +3,7 @@ armature and the regressor's own identities), in identification (the issue's
 simulated Panda and UR5 data), and what bad input gets."""
 
 import json
+import re
 
 import numpy as np
 import pinocchio as pin
@@ -330,3 +331,11 @@ def test_the_report_gives_the_width_and_a_fixed_width_is_kept(tmp_path, capsys):
     capsys.readouterr()
     assert main(["identify", str(tmp_path / "data.csv"), "--robot", "panda", "--coulomb-width", "0.05"]) == 2
     assert "--coulomb-width: goes with --friction coulomb" in capsys.readouterr().err
+    # the API: a width per joint is kept as given; bad ones are one line naming the field
+    res = ident.identify(meas, UrdfRobot.from_example("panda"), friction="coulomb", coulomb_width=np.full(7, 0.02))
+    assert [r["coulomb_width"] for r in res.friction_table()] == [0.02] * 7
+    for kw, field in (({"coulomb_width": 0.05}, "coulomb_width: goes with friction='coulomb'"),
+                      ({"friction": "coulomb", "coulomb_width": "wide"}, "coulomb_width: expected 'fit'"),
+                      ({"friction": "coulomb", "coulomb_width": [0.1, -1]}, "friction.v_s: expected a number or 7")):
+        with pytest.raises(InputError, match=re.escape(field)):
+            ident.identify(meas, UrdfRobot.from_example("panda"), **kw)

@@ -612,9 +612,9 @@ def functions_at(target):
                 idx = builder.add(first, ir.Constant(ir.IntType(64), i))
                 at_i = cgutils.get_item_pointer2(context, builder, data=arr.data, shape=shape, strides=strides,
                                                  layout=aty.layout, inds=[idx])  # fmt: skip
-                addr = builder.load(at_i)
-                if aty.dtype == types.float64:
-                    addr = builder.bitcast(addr, ir.IntType(64))
+                # read as the integer it is (a float64 buffer holds its bits; no float
+                # operation may touch them: they are subnormal numbers as doubles)
+                addr = builder.load(builder.bitcast(at_i, ir.IntType(64).as_pointer()))
                 f = cgutils.create_struct_proxy(fnty)(context, builder)
                 f.c_addr = builder.inttoptr(addr, vp)
                 f.py_addr = ir.Constant(vp, None)

@@ -255,10 +255,12 @@ def identify(
         raise InputError(f"armature: expected true or false, got {armature!r}")
     coulomb = friction == "coulomb"
     widths = None
-    if isinstance(coulomb_width, str):
-        if coulomb_width != "fit":
-            raise InputError(f"coulomb_width: expected 'fit' or velocities > 0 rad/s, got {coulomb_width!r}")
-    elif coulomb:
+    fit = isinstance(coulomb_width, str)
+    if fit and coulomb_width != "fit":
+        raise InputError(f"coulomb_width: expected 'fit' or velocities > 0 rad/s, got {coulomb_width!r}")
+    if not fit and not coulomb:
+        raise InputError("coulomb_width: goes with friction='coulomb' (the width of its tanh(dq / v_s))")
+    if not fit:
         robot = robot.with_friction(v_s=coulomb_width)  # checked there (friction.v_s)
     if not (isinstance(holdout, (int, float)) and 0 <= holdout < 0.5):
         raise InputError(f"holdout: expected a fraction in [0, 0.5), got {holdout!r}")
@@ -277,7 +279,7 @@ def identify(
         raise InputError(f"data: {N} samples after trimming and decimation; need more than "
                          f"{base.rank / n:.0f} for {base.rank} base parameters")  # fmt: skip
     W = stacked_regressor(full, q, dq, ddq)[:, base.independent]
-    if coulomb and coulomb_width == "fit":
+    if coulomb and fit:
         cols = [np.flatnonzero(base.independent == 11 * n + j) for j in range(n)]
         if any(c.size == 0 for c in cols):  # a Coulomb level that the data cannot tell apart
             raise InputError("friction: a joint's Coulomb column is not a base parameter of this arm; "
