@@ -321,7 +321,7 @@ def fit_coulomb_widths(W, u, dq, columns, start, sweeps: int = 3) -> np.ndarray:
     columns (and the other joints' widths) held, in ``sweeps`` rounds.
 
     For joint j the other columns are projected out once (QR), so a width costs one
-    projection of its column: RSS(v) = |r_y|^2 - (r_c . r_y)^2 / |r_c|^2, r the
+    projection of its column: ``RSS(v) = |r_y|^2 - (r_c . r_y)^2 / |r_c|^2``, r the
     residuals after the projection. The rows are weighted by each joint's residual
     standard deviation of a first fit (as :func:`weighted_fit`). A width is kept
     only where it lowers the residual by more than 0.1 % (else the data cannot tell
