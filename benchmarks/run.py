@@ -215,6 +215,9 @@ def main(argv=None) -> int:
     import work_precision  # issue 28: wall time against error, with SciPy and Drake
 
     work_precision.main(["--quick"] if quick else [])
+    import loop_cost  # issue 47: the 1 kHz loop's own cost on both backends
+
+    loop_cost.main(["--quick"] if quick else [])
     return 0
 
 

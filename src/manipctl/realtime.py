@@ -127,14 +127,14 @@ T_SETTINGS, T_BUFFER, T_ADDRS, T_MP, T_GAINS, T_RP = STATE_LAYOUT.gains_index(
 STEP_SIG = kt.i8(kt.f8, kt.vec, kt.vec, kt.vec, kt.vec, types.boolean, kt.vec)
 
 
-# no reference counting (as the integrators): the views of state cost nothing, and
-# the compiler refuses an allocation here
-@kt.kernel(STEP_SIG, cache=True, error_model="numpy", _nrt=False)
-def step_kernel(t, q, dq, x, dx, have_x, state):
+@kt.jit(cache=True, inline="always", _nrt=False)
+def step_body(t, q, dq, x, dx, have_x, state):
     """One step of the step API (module docstring): the watchdog on the inputs, one
     :func:`~manipctl.integrators.controller_period`, the watch on the law's outputs
     (a non-finite u or dz: code LAW_NONFINITE, z kept as it was), the torque limits.
-    Returns OK or the fault's code; u is in the buffer's ``u`` block."""
+    Returns OK or the fault's code; u is in the buffer's ``u`` block. Inlined into
+    :func:`step_kernel` and into the arm loop's compiled cycle
+    (:mod:`manipctl.hardware.cycle`): one implementation of a step."""
     lay, buf = vec(state, state, T_SETTINGS), vec(state, state, T_BUFFER)
     addrs, mp = vec(state, state, T_ADDRS), vec(state, state, T_MP)
     gains, rp = vec(state, state, T_GAINS), vec(state, state, T_RP)
@@ -191,6 +191,14 @@ def step_kernel(t, q, dq, x, dx, have_x, state):
         elif u[i] < -lim:
             u[i] = -lim
     return code
+
+
+# no reference counting (as the integrators): the views of state cost nothing, and
+# the compiler refuses an allocation here
+@kt.kernel(STEP_SIG, cache=True, error_model="numpy", _nrt=False)
+def step_kernel(t, q, dq, x, dx, have_x, state):
+    """:func:`step_body` as the step API's one compiled call."""
+    return step_body(t, q, dq, x, dx, have_x, state)
 
 
 class StepController:

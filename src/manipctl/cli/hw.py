@@ -83,22 +83,22 @@ def _arm(args, scenario):
 
 def _dry_run(arm, controller, scenario, blend, cycles: int = 5) -> int:
     """What run_on_arm would send in its first ``cycles`` periods if the arm stood
-    still where it is (its own pieces: stepper, law_torque, holding_torque, limited)."""
-    from ..hardware.loop import holding_torque, law_torque, limited, stepper
+    still where it is: its own compiled cycle (loop.cycle_for), on the state read."""
+    from ..hardware.loop import cycle_for, holding_torque, stepper
 
     state = arm.read()
     model = scenario.plant
     step = stepper(arm, controller, scenario.reference, state.q, blend)
     step.reset(state.q, state.dq)
+    cycle = cycle_for(arm, step, model, n_law=cycles, cap=cycles)
+    cycle.begin(holding_torque(arm, model, state.q))
     h = 1.0 / arm.rate_hz
     console.print(f"arm {arm.name}: q = {np.array2string(state.q, precision=4)} rad; gravity "
                   f"{'added by the arm: sent = u - g(q)' if arm.adds_gravity else 'not added: sent = u'}")  # fmt: skip
-    sent = holding_torque(arm, model, state.q)
-    g = model.gravity(state.q) if arm.adds_gravity else 0.0
+    q, dq, tau = (np.ascontiguousarray(a, dtype=float) for a in (state.q, state.dq, state.tau))
     for k in range(cycles):
-        u = law_torque(step, model, k * h, state.q, state.dq)
-        sent = limited(u - g, sent, arm.tau_max, arm.dtau_max * h)
-        console.print(f"cycle {k}  t = {k * h:.3f} s  sent = {np.array2string(sent, precision=4)} N m")
+        cycle(k, k * h, q, dq, tau, False)
+        console.print(f"cycle {k}  t = {k * h:.3f} s  sent = {np.array2string(cycle.sent, precision=4)} N m")
     console.print("dry run: nothing was sent")
     arm.close()
     return 0
@@ -158,7 +158,7 @@ def run(args) -> int:
         task = bar.add_task(f"{scenario.name} on {arm.name}", total=duration)
         res = run_on_arm(arm, controller, scenario.reference, duration=duration, model=scenario.plant,
                          blend=args.blend, collision_threshold=args.collision_threshold,
-                         name=scenario.name,
+                         name=scenario.name, notice=warn,
                          progress=lambda f: bar.update(task, completed=round(f * duration, 2)))  # fmt: skip
         res.info.update(scenario=scenario.name, source=scenario.source, law=controller.describe())
         res.save(folder, also=lambda tmp: (tmp / "report.md").write_text(report(res)))

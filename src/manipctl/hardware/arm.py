@@ -99,13 +99,19 @@ class SimulatedArm:
     max_missed : with ``pace``, this many consecutive lost cycles end the motion
         with ``communication_constraints_violation`` (the Franka's reflex).
     disturbance : None, or a function t -> (n,) N m of external torque.
+    spin_s : with ``pace``, the s before each deadline that pacing spins instead of
+        sleeping (:func:`pace_until`); default: the whole period. A sleep costs the
+        next cycle: on a 2-core virtual machine the loop's compiled cycle took a
+        median 21 us after a 0.7 ms sleep, 13 us after 0.4 ms and 10 us without one
+        (the CPU's caches and the host's scheduling), so the rehearsal spins, on the
+        CPU the loop is given (:mod:`~manipctl.hardware.quiet`).
     """
 
     name = "mujoco"
 
     def __init__(self, robot, q0=None, rate_hz: float = 1000.0, pace: bool = True,
                  adds_gravity: bool = False, max_missed: int = 20, disturbance=None,
-                 dtau_max: float = FRANKA_DTAU_MAX):  # fmt: skip
+                 dtau_max: float = FRANKA_DTAU_MAX, spin_s: float | None = None):  # fmt: skip
         from ..mujoco_plant import MujocoPlant, _mujoco, warning_counts
         from ..robots.urdf import UrdfRobot
 
@@ -122,6 +128,9 @@ class SimulatedArm:
         self.disturbance = disturbance
         self.tau_max, self.q_min, self.q_max, self.dq_max = _limits_of(robot)
         self.dtau_max = float(dtau_max)
+        self.spin_s = self.h if spin_s is None else float(spin_s)
+        if not (math.isfinite(self.spin_s) and self.spin_s >= 0):
+            raise InputError(f"spin_s: expected a number of seconds >= 0, got {spin_s!r}")
         if q0 is None:
             q0 = np.clip(np.zeros(self.n), self.q_min, self.q_max)
         self.q0 = numbers("q0", q0, self.n, f"{self.n} finite joint positions (rad)")
@@ -181,13 +190,45 @@ class SimulatedArm:
         if finished:
             return None
         if self.pace:
-            wait = self._deadline - time.perf_counter()
-            if wait > 0:
-                time.sleep(wait)
+            pace_until(self._deadline, self.spin_s)
             self._deadline += self.h
         return self._state(missed)
 
+    def physics_cost(self, periods: int = 200) -> np.ndarray:
+        """The wall time (s) of ``periods`` physics steps as :meth:`send` takes them
+        (the torque applied, gravity added where the arm adds it, ``mj_step``), on a
+        copy of the plant's state: the arm itself does not move."""
+        m, d = self.plant.model, self.plant.data
+        scratch = self._mj.MjData(m)
+        self._mj.mj_copyData(scratch, m, d)
+        out = np.empty(periods)
+        clock = time.perf_counter
+        for k in range(periods):
+            a = clock()
+            applied = self._tau + self.robot.gravity(scratch.qpos) if self.adds_gravity else self._tau
+            scratch.qfrc_applied[:] = applied
+            self._mj.mj_step(m, scratch)
+            np.array(scratch.qpos), np.array(scratch.qvel)
+            out[k] = clock() - a
+        return out
+
     def close(self) -> None:
+        pass
+
+
+#: s before a deadline at which pacing stops sleeping and spins: a sleep on Linux
+#: overshoots by tens of microseconds (more on a virtual machine), a spin by none
+SPIN_S = 3e-4
+
+
+def pace_until(deadline: float, spin: float = SPIN_S) -> None:
+    """Return at ``deadline`` (``time.perf_counter`` s): sleep until ``spin`` s before
+    it, then spin to it."""
+    clock = time.perf_counter
+    wait = deadline - spin - clock()
+    if wait > 0:
+        time.sleep(wait)
+    while clock() < deadline:
         pass
 
 

@@ -33,7 +33,6 @@ are in ``metrics["deadline"]``.
 
 from __future__ import annotations
 
-import gc
 import math
 import time
 
@@ -41,12 +40,15 @@ import numpy as np
 
 from ..control.base import law_label
 from ..errors import InputError, number
-from ..realtime import StepController
+from ..realtime import FAULTS, StepController
+from . import cycle as cycle_mod
+from .cycle import Cycle
 from .observer import MomentumObserver
-from .safety import SafetyLayer, StopSignals, holding_torque, limited
+from .quiet import quiet_loop
+from .safety import StopSignals, holding_torque, limited
 
-__all__ = ["STATUSES", "run_on_arm", "deadline_statistics", "stepper", "law_torque",
-           "holding_torque", "limited", "record_bound"]  # fmt: skip
+__all__ = ["STATUSES", "run_on_arm", "deadline_statistics", "stepper", "holding_torque", "limited",
+           "record_bound"]  # fmt: skip
 
 #: the statuses of a run on an arm, and what each means
 STATUSES = {
@@ -110,12 +112,52 @@ def stepper(arm, controller, reference, start, blend: float) -> StepController:
     return StepController(controller, reference, rate_hz=arm.rate_hz, late_factor=1e9)
 
 
-def law_torque(step: StepController, model, t: float, q, dq) -> np.ndarray:
-    """The law's u (n,) N m at (t, q, dq); a task-space law is given x and dx from
-    the model's kinematics."""
-    if step.controller.needs_measurement:
-        return step.step(t, q, dq, model.fkine(q), model.jacobian(q) @ dq)
-    return step.step(t, q, dq)
+#: the share of the period a simulated arm's physics and manipctl's cycle may take
+#: at p99 (:func:`calibrate`) before the run is told to expect missed cycles
+CALIBRATION_SHARE = 0.8
+
+
+def calibrate(arm, cycle, periods: int = 200) -> dict:
+    """What one period costs on this machine before a paced simulated arm starts: its
+    physics step (``arm.physics_cost``) and the compiled cycle, each timed ``periods``
+    times on copies of their states (neither the arm nor the law moves). Returns
+    the medians and p99s in ms (``p99_ms``: their sum's)."""
+    h = 1.0 / arm.rate_hz
+    physics = arm.physics_cost(periods)
+    st, cs = cycle.step._state.copy(), cycle.state.copy()
+    rec = np.zeros((periods, cycle.record.shape[1]))
+    s = arm.read()
+    q, dq, tau = (np.ascontiguousarray(a, dtype=float) for a in (s.q, s.dq, s.tau))
+    own = np.empty(periods)
+    clock = time.perf_counter
+    for k in range(periods):
+        a = clock()
+        cycle.kernel(k, k * h, q, dq, tau, False, st, cs, rec)
+        own[k] = clock() - a
+    total = physics + own
+    ms = lambda v, p: float(np.percentile(v, p) * 1e3)  # noqa: E731
+    return {"periods": periods, "period_ms": h * 1e3, "physics_median_ms": ms(physics, 50),
+            "physics_p99_ms": ms(physics, 99), "cycle_median_ms": ms(own, 50), "cycle_p99_ms": ms(own, 99),
+            "p99_ms": ms(total, 99)}  # fmt: skip
+
+
+def calibration_line(c: dict) -> str:
+    """What a run is told when the machine cannot keep a simulated arm's period."""
+    return (f"this machine needs {c['p99_ms']:.3g} ms of each {c['period_ms']:.3g} ms period at p99 "
+            f"(MuJoCo's step {c['physics_p99_ms']:.3g} ms, manipctl's cycle {c['cycle_p99_ms']:.3g} ms), more "
+            f"than {CALIBRATION_SHARE:g} of it: expect missed cycles (--no-pace runs it off the wall clock)")
+
+
+def cycle_for(arm, step, model, n_law: int, cap: int, observer_gain=100.0, collision_threshold=None,
+              position_margin: float = 0.05, velocity_fraction: float = 0.95) -> Cycle:  # fmt: skip
+    """The compiled :class:`~manipctl.hardware.cycle.Cycle` of a run of ``n_law``
+    periods (``cap`` rows of record) with these settings (:func:`run_on_arm`'s),
+    checked; compiled (or loaded from the cache) here, before the arm starts."""
+    position_margin, velocity_fraction = _watch_settings(arm, position_margin, velocity_fraction)
+    observer = MomentumObserver(model, observer_gain, 1.0 / arm.rate_hz, collision_threshold)  # checks them
+    lo, hi = arm.q_min + position_margin, arm.q_max - position_margin
+    return Cycle(arm, step, model, n_law, cap, lo, hi, velocity_fraction * arm.dq_max, observer.gain,
+                 observer.threshold)  # fmt: skip
 
 
 def record_bound(cycles: int, floats_per_cycle: int, field: str, rate_hz: float) -> None:
@@ -137,7 +179,8 @@ def record_bound(cycles: int, floats_per_cycle: int, field: str, rate_hz: float)
 
 def run_on_arm(arm, controller, reference, *, duration: float, model=None, blend: float = 1.0,
                observer_gain=100.0, collision_threshold=None, position_margin: float = 0.05,
-               velocity_fraction: float = 0.95, hook=None, name: str = "", progress=None):  # fmt: skip
+               velocity_fraction: float = 0.95, hook=None, name: str = "", progress=None,
+               realtime: bool = True, notice=None):  # fmt: skip
     """Run ``controller`` tracking ``reference`` on ``arm`` for ``duration`` s
     (module docstring); returns the :class:`~manipctl.results.SimResult`.
 
@@ -156,6 +199,14 @@ def run_on_arm(arm, controller, reference, *, duration: float, model=None, blend
     velocity_fraction : the fraction of the velocity limits at which it stops.
     hook : None, or ``hook(k, t, q, dq)`` called every period before the torque is
         sent (e.g. to log, or in a test to stall the loop).
+    progress : None, or ``progress(fraction)``, called about 4 times a second from a
+        thread of its own (never from the loop's).
+    realtime : ask for real-time priority (SCHED_FIFO) and one CPU for the loop's
+        thread where the system allows (:func:`~manipctl.hardware.quiet.quiet_loop`);
+        ``info["realtime"]`` says what it got.
+    notice : None, or ``notice(text)``, told before the loop starts when a simulated
+        arm's calibration (:func:`calibrate`) finds that this machine cannot keep its
+        period (``info["calibration"]`` has the numbers either way).
     """
     model = controller.model if model is None else model
     n = arm.n
@@ -175,110 +226,126 @@ def run_on_arm(arm, controller, reference, *, duration: float, model=None, blend
     cap = n_law + ramp_cap + 2
     record_bound(cap, 1 + (2 * n + nz) + 4 * n + 2, "duration", arm.rate_hz)
     step = stepper(arm, controller, reference, arm.read().q, blend)
-    observer = MomentumObserver(model, observer_gain, h, collision_threshold)
-    lo, hi = arm.q_min + position_margin, arm.q_max - position_margin
-    dq_lim = velocity_fraction * arm.dq_max
-    label = law_label(controller)
-    T, Y = np.full(cap, np.nan), np.zeros((cap, 2 * n + nz))
-    U, SENT, MEAS, R = (np.zeros((cap, n)) for _ in range(4))
+    cycle = cycle_for(arm, step, model, n_law, cap, observer_gain, collision_threshold, position_margin,
+                      velocity_fraction)  # fmt: skip
+    python_law = step._python
+    calibration = None
+    if getattr(arm, "pace", False) and hasattr(arm, "physics_cost"):  # a simulated arm on the wall clock
+        calibration = calibrate(arm, cycle)
+        if python_law:
+            controller.take_error()  # what the law raised on the copies is not the run's
+        if calibration["p99_ms"] > CALIBRATION_SHARE * h * 1e3 and notice is not None:
+            notice(calibration_line(calibration))
     CYCLE, COMPUTE = np.zeros(cap), np.zeros(cap)
-    status, why = "ok", ""
+    why = ""
     missed = 0
     k = 0
-    was_enabled = gc.isenabled()
-    gc.disable()
-    try:
-        with StopSignals() as stop:
+    code = cycle_mod.RUNNING
+    reflexed = False
+    clock = time.perf_counter
+    realtime = realtime and getattr(arm, "pace", True)  # never a free-running plant at real-time priority
+    with quiet_loop(realtime, progress, lambda: min(k / n_law, 1.0)) as quiet, StopSignals() as stop:
+        try:
             state = arm.start()
             t0 = state.t
-            safety = SafetyLayer(arm, holding_torque(arm, model, state.q))  # what held the arm before
             step.reset(state.q, state.dq)
-            observer.reset(state.q, state.dq)
-            last = time.perf_counter()
-            ramping = False
+            cycle.begin(holding_torque(arm, model, state.q))  # what held the arm before
+            last = clock()
             while k < cap:
-                arrived = time.perf_counter()
+                arrived = clock()
                 CYCLE[k] = arrived - last
                 last = arrived
                 if state.error is not None:  # the arm stopped the motion: nothing more to send
-                    status, why = "reflex", f"the arm stopped the motion: {state.error}"
+                    why, reflexed = f"the arm stopped the motion: {state.error}", True
                     break
-                q, dq, t = state.q, state.dq, state.t - t0
                 missed += state.missed
-                T[k], Y[k, :n], Y[k, n : 2 * n], MEAS[k] = t, q, dq, state.tau
-                Y[k, 2 * n :] = step._z
-                if k:  # the observer starts at the first state with r = 0
-                    R[k] = observer.update(q, dq)
-                g = model.gravity(q) if arm.adds_gravity else 0.0
-                if k >= n_law:  # the law's time is over: from here only the ramp moves the torque,
-                    ramping = True  # so no period steps twice (the law's, then the ramp's)
-                if stop.requested and not ramping:
-                    status, why = "interrupted", f"{stop.requested} received: the torque ramped to zero"
-                    ramping = True
-                if not ramping:
-                    try:
-                        fault = _watch(q, dq, lo, hi, dq_lim, arm, position_margin, velocity_fraction)
-                        if fault is None:
-                            j = observer.detected()
-                            if j is not None:
-                                fault = ("collision", f"the external torque on joint {j + 1} reached "
-                                         f"{R[k, j]:.3g} N m (threshold {observer.threshold[j]:g})")  # fmt: skip
-                        if fault is None:
-                            u = law_torque(step, model, t, q, dq)
-                            fault = _step_fault(step, label)
-                        if fault is None:
-                            refused = safety.law(u - g)
-                            if refused is not None:
-                                fault = ("fault", f"the torque to send is not finite ({refused}); the "
-                                         "last good torque was held, then ramped to zero")  # fmt: skip
-                        if fault is not None:
-                            status, why = fault
-                            ramping = True
-                    except Exception as exc:  # noqa: BLE001 - never an exception out of the loop
-                        status, why = "fault", f"{type(exc).__name__}: {exc}"
-                        ramping = True
-                done = False
-                if ramping:  # to zero beyond gravity: 0 where the arm adds it, g(q) where not
-                    done = safety.ramp(holding_torque(arm, model, q))
-                sent = safety.sent
-                U[k] = sent + g  # what the arm applies in all
-                SENT[k] = sent
-                observer.applied(q, dq, U[k])
+                try:
+                    code = cycle(k, state.t - t0, state.q, state.dq, state.tau, stop.requested is not None)
+                except Exception as exc:  # noqa: BLE001 - never an exception out of the loop
+                    why = why or f"{type(exc).__name__}: {exc}"
+                    code = _python_ramp(cycle, arm, model, k, state.t - t0, state.q)
+                if python_law:
+                    err = controller.take_error()
+                    if err is not None and not why:  # a law in Python raised
+                        why = f"{type(err).__name__}: {err}"
                 if hook is not None:
                     try:
-                        hook(k, t, q, dq)
+                        hook(k, state.t - t0, state.q, state.dq)
                     except Exception as exc:  # noqa: BLE001
-                        if not ramping:
-                            status, why, ramping = "fault", f"hook: {type(exc).__name__}: {exc}", True
-                COMPUTE[k] = time.perf_counter() - arrived
+                        if cycle.status == cycle_mod.S_OK and code == cycle_mod.RUNNING:
+                            why = f"hook: {type(exc).__name__}: {exc}"
+                            cycle.stop()
+                COMPUTE[k] = clock() - arrived
                 k += 1
-                state = arm.send(sent, finished=done)
-                if done or state is None:
+                state = arm.send(cycle.sent, finished=code == cycle_mod.DONE)
+                if code == cycle_mod.DONE or state is None:
                     break
-                if progress is not None and k % 250 == 0:
-                    progress(min(k / n_law, 1.0))
-    finally:
-        try:
-            arm.close()
         finally:
-            if was_enabled:
-                gc.enable()
-    res = _result(arm, controller, step.reference, model, k, T, Y, U, SENT, MEAS, R, CYCLE, COMPUTE,
+            arm.close()
+    status, why = _status(cycle, why, reflexed, stop, controller, arm, position_margin, velocity_fraction)
+    res = _result(arm, controller, step.reference, model, k, cycle, CYCLE, COMPUTE,
                   status, why, missed, h, duration, blend, name)  # fmt: skip
+    res.info["realtime"] = quiet.report
+    if calibration is not None:
+        res.info["calibration"] = calibration
     if status == "interrupted":
         res.info["signal"] = stop.requested
     return res
 
 
-def _step_fault(step: StepController, label: str):
-    """("fault", why) where the step API's watchdog tripped on this step, else None."""
-    if step.last_fault is None:
-        return None
-    t_fault, name = step.last_fault
-    if name == "law_nonfinite":
-        return "fault", (f"the law \"{label}\" returned a non-finite u or dz at t = {t_fault:.4g} s; the "
-                         "last good torque was held, then ramped to zero")  # fmt: skip
-    return "fault", f"the step API's watchdog: {name} input at t = {t_fault:.4g} s"
+def _python_ramp(cycle, arm, model, k, t, q) -> int:
+    """The cycle's call raised (an arm's state it cannot take): the ramp from here on,
+    one period of it in Python, as the kernel would (RAMPING or DONE); the record's
+    row k has t, the sent torque and NaN for what could not be read."""
+    cycle.stop()
+    try:
+        hold = holding_torque(arm, model, np.asarray(q, dtype=float))
+    except Exception:  # noqa: BLE001 - a q the model cannot take: zero beyond gravity
+        hold = np.zeros(arm.n)
+    hold = np.where(np.isfinite(hold), hold, 0.0)
+    cycle.sent[:] = limited(hold, cycle.sent, arm.tau_max, arm.dtau_max / arm.rate_hz)
+    cq, _, _, cu, cs, cm, cr, end = cycle.columns
+    row = cycle.record[k]
+    row[cq:end] = np.nan
+    row[0] = t
+    row[cs:cm] = cycle.sent
+    row[cr:end] = cycle._views["r"]
+    row[cu:cs] = cycle.sent if arm.adds_gravity is False else np.nan
+    return cycle_mod.DONE if np.array_equal(cycle.sent, np.clip(hold, -arm.tau_max, arm.tau_max)) else cycle_mod.RAMPING
+
+
+def _status(cycle, why, reflexed, stop, controller, arm, margin, fraction) -> tuple[str, str]:
+    """The run's status and why, from the cycle's state and what the loop saw."""
+    s = cycle.status
+    if reflexed:
+        return "reflex", why
+    if s == cycle_mod.S_OK:
+        return "ok", why
+    j, value, t = cycle.fault()
+    if s == cycle_mod.S_LIMIT_Q:
+        side, lim = ("lower", arm.q_min[j]) if value < cycle.lo[j] else ("upper", arm.q_max[j])
+        return "limit", (f"joint {j + 1} at {value:.4f} rad came within {margin:g} rad of its "
+                         f"{side} limit {lim:.4f} rad")  # fmt: skip
+    if s == cycle_mod.S_LIMIT_DQ:
+        return "limit", (f"joint {j + 1} at {value:.4f} rad/s passed {fraction:g} of its velocity "
+                         f"limit {arm.dq_max[j]:g} rad/s")  # fmt: skip
+    if s == cycle_mod.S_COLLISION:
+        return "collision", (f"the external torque on joint {j + 1} reached {value:.3g} N m "
+                             f"(threshold {cycle.threshold[j]:g})")  # fmt: skip
+    if s == cycle_mod.S_INTERRUPTED:
+        return "interrupted", f"{stop.requested} received: the torque ramped to zero"
+    if why:  # a law in Python that raised, a hook, an exception of the loop
+        return "fault", why
+    if s == cycle_mod.S_LAW:
+        return "fault", (f"the law \"{law_label(controller)}\" returned a non-finite u or dz at t = {t:.4g} s; "
+                         "the last good torque was held, then ramped to zero")  # fmt: skip
+    if s == cycle_mod.S_WATCHDOG:
+        name = FAULTS.get(cycle.step_code, str(cycle.step_code))
+        return "fault", f"the step API's watchdog: {name} input at t = {t:.4g} s"
+    if s == cycle_mod.S_REFUSED:
+        return "fault", (f"the torque to send is not finite (u[{j}] = {value!r}); the last good torque "
+                         "was held, then ramped to zero")  # fmt: skip
+    return "fault", why or "stopped"
 
 
 def _watch_settings(arm, margin, fraction) -> tuple[float, float]:
@@ -296,27 +363,13 @@ def _watch_settings(arm, margin, fraction) -> tuple[float, float]:
     return margin, fraction
 
 
-def _watch(q, dq, lo, hi, dq_lim, arm, margin, fraction):
-    """("limit", why) for the first joint past its watched limits, else None."""
-    bad = np.flatnonzero((q < lo) | (q > hi))
-    if bad.size:
-        j = int(bad[0])
-        side, lim = ("lower", arm.q_min[j]) if q[j] < lo[j] else ("upper", arm.q_max[j])
-        return "limit", (f"joint {j + 1} at {q[j]:.4f} rad came within {margin:g} rad of its "
-                         f"{side} limit {lim:.4f} rad")  # fmt: skip
-    bad = np.flatnonzero(np.abs(dq) > dq_lim)
-    if bad.size:
-        j = int(bad[0])
-        return "limit", (f"joint {j + 1} at {dq[j]:.4f} rad/s passed {fraction:g} of its velocity "
-                         f"limit {arm.dq_max[j]:g} rad/s")  # fmt: skip
-    return None
-
-
-def _result(arm, controller, ref, model, count, T, Y, U, SENT, MEAS, R, CYCLE, COMPUTE,
+def _result(arm, controller, ref, model, count, cycle, CYCLE, COMPUTE,
             status, why, missed, h, duration, blend, name):  # fmt: skip
     from ..simulate import record
 
-    stats = deadline_statistics(CYCLE[:count], missed, h, T[:count])
+    rec = cycle.columns_of(count)
+    T = rec["t"]
+    stats = deadline_statistics(CYCLE[:count], missed, h, T)
     info = {
         "mode": "hardware",
         "backend": arm.name,
@@ -332,13 +385,13 @@ def _result(arm, controller, ref, model, count, T, Y, U, SENT, MEAS, R, CYCLE, C
         "n_steps": count,
         "stop_reason": why,
     }
-    extra = {"tau_sent": SENT[:count].copy(), "tau_measured": MEAS[:count].copy(),
-             "tau_ext_hat": R[:count].copy(), "cycle_time": CYCLE[:count].copy(),
+    extra = {"tau_sent": rec["tau_sent"], "tau_measured": rec["tau_measured"],
+             "tau_ext_hat": rec["tau_ext_hat"], "cycle_time": CYCLE[:count].copy(),
              "compute_time": COMPUTE[:count].copy()}  # fmt: skip
     if count == 0:
         raise InputError(f"backend: {arm.name} gave no state ({why or 'nothing recorded'})")
-    res = record(model, controller, ref, T[:count].copy(), Y[:count].copy(), status, info, name,
-                 1e6, U_applied=U[:count].copy(), extra=extra)  # fmt: skip
+    res = record(model, controller, ref, T, rec["y"], status, info, name,
+                 1e6, U_applied=rec["u"], extra=extra)  # fmt: skip
     res.message = (f"completed {duration:g} s on {arm.name}" if status == "ok"
                    else f"{STATUSES[status]} at t = {T[count - 1]:.4g} s: {why}; the "
                    f"{count} cycles before are kept")  # fmt: skip
