@@ -17,6 +17,7 @@ KERNEL_MODULES = (
     "manipctl.references",
     "manipctl.integrators",
     "manipctl.realtime",
+    "manipctl.hardware.cycle",
     "manipctl.identification",
 )
 
