@@ -7,8 +7,9 @@ both backends, beside the bare step-API call and a bare pylibfranka loop.
   state arriving and the torque going out: the compiled cycle, its call, the loop's
   Python), median / p99 / p99.9, and the cycle rate;
 - a bare pylibfranka loop against the same franka-sim: read a state, send zero
-  torque (franka-sim adds gravity), nothing else: the floor of that path, whose
-  rate the loop's is compared with.
+  torque (franka-sim adds gravity), nothing else, in the same quiet process
+  (:func:`~manipctl.hardware.quiet.quiet_loop`): the floor of that path, whose
+  rate the loop's is compared with (it runs before and after the loop).
 
 The law is computed torque (Kp 400, Kv 40) compiled by numba as a user's law
 would be, tracking two tones on every FR3 joint. Nothing here is asserted.
@@ -68,6 +69,13 @@ def bare_pylibfranka(host: str, seconds: float) -> np.ndarray:
     """The cycle times (s) of a loop that only reads and sends zero torque."""
     import pylibfranka as plf
 
+    from manipctl.hardware.quiet import quiet_loop
+
+    with quiet_loop():  # the process as run_on_arm's: the same priority, CPU and idle states
+        return _bare(plf, host, seconds)
+
+
+def _bare(plf, host, seconds):
     robot = plf.Robot(host, plf.RealtimeConfig.kIgnore)
     ctl = robot.start_torque_control()
     ctl.readOnce()

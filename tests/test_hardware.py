@@ -156,7 +156,7 @@ class _ScriptedArm:
     0.9 N m a period towards zero (the holding torque of an arm that adds gravity):
     the law's last step and the ramp's first then point the same way."""
 
-    name, rate_hz, adds_gravity, dtau_max = "scripted", 1000.0, True, 1000.0
+    name, rate_hz, adds_gravity, dtau_max, pace, simulated = "scripted", 1000.0, True, 1000.0, False, False
 
     def __init__(self, robot, q0):
         self.n, self.q0, self.k = robot.n, np.asarray(q0, float), 0
@@ -282,6 +282,15 @@ def test_hw_run_on_the_mujoco_backend(tmp_path, capsys, fr3):
     res = run_on_arm(arm, ctl, Reference.setpoint(Q_SIM), duration=0.5)
     lost = res.metrics["deadline"]["missed"]
     assert res.status == "ok" and res.t[-1] >= 0.5 and len(res.t) + lost >= 501
+    # what the process got and what the calibration found are said (issue 47)
+    assert res.info["realtime"]["gc"] == "frozen" and "scheduler" in res.info["realtime"]
+    cal = res.info["calibration"]
+    assert 0 < cal["cycle_median_ms"] <= cal["cycle_p99_ms"] and 0 < cal["physics_median_ms"]
+    assert main(["hw", "run", "fr3-pd-gravity", "--backend", "mujoco", "--duration", "0.3", "--out",
+                 str(tmp_path / "paced")]) == 0  # fmt: skip
+    text = (tmp_path / "paced" / "fr3-pd-gravity@hw-mujoco" / "report.md").read_text()
+    assert "- the loop's process: " in text and "garbage collector frozen" in text
+    assert "- calibration before the start: MuJoCo's step" in text
 
 
 def test_a_disturbance_scenario_puts_the_observer_in_the_claims(run_changed):

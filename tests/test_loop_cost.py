@@ -101,11 +101,16 @@ def test_quiet_loop_freezes_the_collector_and_gives_everything_back():
     assert gc.isenabled() and gc.get_freeze_count() == 0
     assert sys.getswitchinterval() == interval
     assert quiet.report["gc"] == "frozen"
-    assert "scheduler" in quiet.report and "cpu" in quiet.report
-    assert len(calls) >= 2 and all(f == 0.5 for f in calls)
-    assert any(t is not threading.main_thread() for t in threads)  # reported from a thread of its own
+    assert "scheduler" in quiet.report and "cpu" in quiet.report and "idle" in quiet.report
     import os
 
+    if os.path.exists("/dev/cpu_dma_latency") and os.access("/dev/cpu_dma_latency", os.W_OK):
+        assert quiet.report["idle"].startswith("deep idle states off")
+    with quiet_loop(True, hold_idle=False) as q2:
+        pass
+    assert q2.report["idle"].startswith("deep idle states left")
+    assert len(calls) >= 2 and all(f == 0.5 for f in calls)
+    assert any(t is not threading.main_thread() for t in threads)  # reported from a thread of its own
     if hasattr(os, "sched_getscheduler"):
         assert os.sched_getscheduler(0) == os.SCHED_OTHER  # the priority given back
 
@@ -115,7 +120,7 @@ def test_a_machine_that_cannot_keep_the_period_is_told_at_the_start(fr3):
     time: the calibration says so before the loop starts, with its numbers."""
     told = []
     sc = load_scenario("fr3-pd-gravity")
-    arm = SimulatedArm(fr3, q0=Q_SIM, rate_hz=50_000.0, adds_gravity=True, max_missed=10**9)
+    arm = SimulatedArm(fr3, q0=Q_SIM, rate_hz=50_000.0, adds_gravity=True, max_missed=10**9, dtau_max=1e6)
     res = run_on_arm(arm, sc.controller(), sc.reference, duration=0.01, notice=told.append, blend=0.0)
     cal = res.info["calibration"]
     assert cal["period_ms"] == pytest.approx(0.02)

@@ -113,7 +113,10 @@ def report(res) -> str:
              f"- torque limits {res.info.get('tau_max')} N m, rate limit {res.info.get('dtau_max'):g} N m/s",
              f"- final error {res.metrics.get('final_error', float('nan')):.4g}, peak |u| "
              f"{res.metrics.get('peak_abs_u', float('nan')):.4g} N m, peak |r| (observer) "
-             f"{float(np.abs(res.extra['tau_ext_hat']).max()):.3g} N m", "",
+             f"{float(np.abs(res.extra['tau_ext_hat']).max()):.3g} N m",
+             f"- the loop's process: {realtime_line(res.info.get('realtime', {}))}",
+             *([f"- calibration before the start: {calibration_summary(res.info['calibration'])}"]
+               if "calibration" in res.info else []), "",
              "## Deadlines", "",
              "| cycles | rate (Hz) | median (ms) | p99 (ms) | worst gap (ms) | missed | late |",
              "|---|---|---|---|---|---|---|"]  # fmt: skip
@@ -126,6 +129,19 @@ def report(res) -> str:
         if d.get("unreported"):
             lines += ["", unreported_line(d)]
     return "\n".join(lines) + "\n"
+
+
+def realtime_line(r: dict) -> str:
+    """What the loop's process got (run_on_arm's info["realtime"]), in one line."""
+    parts = [r.get("scheduler", "default scheduler"), f"CPU {r['cpu']}" if "cpu" in r else "any CPU",
+             r.get("idle", ""), f"garbage collector {r['gc']}" if "gc" in r else ""]  # fmt: skip
+    return "; ".join(p for p in parts if p)
+
+
+def calibration_summary(c: dict) -> str:
+    return (f"MuJoCo's step {c['physics_median_ms']:.3g} ms median ({c['physics_p99_ms']:.3g} p99), manipctl's "
+            f"cycle {c['cycle_median_ms'] * 1e3:.3g} us median ({c['cycle_p99_ms'] * 1e3:.3g} p99), of a "
+            f"{c['period_ms']:.3g} ms period")  # fmt: skip
 
 
 def unreported_line(d: dict) -> str:

@@ -12,7 +12,10 @@ stopped the motion. What the arm expects is declared, not guessed:
   (the Franka does, as its FCI documents; the loop then sends u - g(q));
 - ``tau_max`` (n,) N m and ``dtau_max`` N m/s: the torque and torque-rate limits
   the loop holds what it sends to;
-- ``q_min``, ``q_max`` (n,) rad, ``dq_max`` (n,) rad/s: the joint limits it watches.
+- ``q_min``, ``q_max`` (n,) rad, ``dq_max`` (n,) rad/s: the joint limits it watches;
+- ``pace``: whether it runs on the wall clock (a real arm does; a simulated one may
+  run free), and ``simulated``: whether its physics steps in this process (then it
+  has ``physics_cost(periods)``, what the loop's calibration times).
 
 Backends: :class:`FrankaArm` (``pylibfranka``, the ``hardware`` extra: a real
 Franka or franka-sim) and :class:`SimulatedArm` (MuJoCo in-process, paced to the
@@ -63,6 +66,8 @@ class Arm(Protocol):
     q_min: np.ndarray
     q_max: np.ndarray
     dq_max: np.ndarray
+    pace: bool
+    simulated: bool
 
     def read(self) -> ArmState: ...
     def start(self) -> ArmState: ...
@@ -108,6 +113,7 @@ class SimulatedArm:
     """
 
     name = "mujoco"
+    simulated = True
 
     def __init__(self, robot, q0=None, rate_hz: float = 1000.0, pace: bool = True,
                  adds_gravity: bool = False, max_missed: int = 20, disturbance=None,
@@ -258,6 +264,8 @@ class FrankaArm:
     name = "franka"
     adds_gravity = True
     rate_hz = 1000.0
+    pace = True  # a real arm (and franka-sim) runs on the wall clock
+    simulated = False  # its physics is not in this process
 
     def __init__(self, host: str, robot=None, realtime: str = "ignore"):
         try:

@@ -114,22 +114,39 @@ def _listening(host: str, timeout: float = 0.2) -> bool:
         return False
 
 
+def server_cpus() -> set | None:
+    """The CPUs franka-sim runs on: all this process may use but the last, the one a
+    run's loop takes (:mod:`manipctl.hardware.quiet`), as a real arm's controller
+    is another machine; None (anywhere) with a single CPU or no affinity."""
+    try:
+        cpus = os.sched_getaffinity(0)
+    except (AttributeError, OSError):
+        return None
+    return cpus - {max(cpus)} if len(cpus) > 1 else None
+
+
 def start_server(python, mjcf, host: str = "127.0.0.1", comm_check: bool = True,
-                 lifetime: float = 300.0, log=None, timeout: float = 60.0) -> subprocess.Popen:
+                 lifetime: float = 300.0, log=None, timeout: float = 60.0, cpus="auto") -> subprocess.Popen:
     """Start franka-sim on ``host`` (a loopback address), port 1337, with the model
     ``mjcf``; ``comm_check``: it enforces the communication constraints (a stalled
     client's motion aborts with ``communication_constraints_violation``). Returns
-    once it accepts connections; the process stops itself after ``lifetime`` s."""
+    once it accepts connections; the process stops itself after ``lifetime`` s.
+    ``cpus``: the CPUs it may run on ("auto": :func:`server_cpus`; None: any). On a
+    2-core machine, franka-sim free to run on the loop's CPU cost the loop a median
+    13-21 us of compute a cycle against 9-10 us with it on the other CPU, and
+    984-997 Hz against 994-1000 Hz (three runs each, twice)."""
     if not host.startswith("127."):
         raise InputError(f"host: franka-sim is started on loopback only (127.x.x.x), got {host!r}")
     if _listening(host):
         raise InputError(f"host: something already listens on {host}:{PORT}")
     env = dict(os.environ, FR3_MJCF=str(mjcf), MUJOCO_GL="disable", PYTHONUNBUFFERED="1")
+    cpus = server_cpus() if cpus == "auto" else cpus
+    pin = (lambda: os.sched_setaffinity(0, cpus)) if cpus else None
     out = open(log, "w") if log else subprocess.DEVNULL  # noqa: SIM115 - closed below
     try:
         proc = subprocess.Popen([str(python), "-c", _SERVER_SCRIPT, host, "1" if comm_check else "0",
                                  str(lifetime)], env=env, stdout=out, stderr=subprocess.STDOUT,
-                                start_new_session=True)  # fmt: skip
+                                start_new_session=True, preexec_fn=pin)  # fmt: skip
     finally:
         if log:
             out.close()  # the child has its own copy

@@ -230,21 +230,24 @@ def run_on_arm(arm, controller, reference, *, duration: float, model=None, blend
                       velocity_fraction)  # fmt: skip
     python_law = step._python
     calibration = None
-    if getattr(arm, "pace", False) and hasattr(arm, "physics_cost"):  # a simulated arm on the wall clock
+    if arm.pace and arm.simulated:  # a simulated arm on the wall clock
         calibration = calibrate(arm, cycle)
         if python_law:
             controller.take_error()  # what the law raised on the copies is not the run's
         if calibration["p99_ms"] > CALIBRATION_SHARE * h * 1e3 and notice is not None:
             notice(calibration_line(calibration))
     CYCLE, COMPUTE = np.zeros(cap), np.zeros(cap)
+    CYCLE[:], COMPUTE[:] = 0.0, 0.0  # touched now: no page is first written inside the loop
     why = ""
     missed = 0
     k = 0
     code = cycle_mod.RUNNING
     reflexed = False
     clock = time.perf_counter
-    realtime = realtime and getattr(arm, "pace", True)  # never a free-running plant at real-time priority
-    with quiet_loop(realtime, progress, lambda: min(k / n_law, 1.0)) as quiet, StopSignals() as stop:
+    realtime = realtime and arm.pace  # never a free-running plant at real-time priority
+    # a simulated arm spins to its deadlines (its CPU never idles); a real one blocks
+    with quiet_loop(realtime, progress, lambda: min(k / n_law, 1.0), hold_idle=not arm.simulated) as quiet, \
+            StopSignals() as stop:
         try:
             state = arm.start()
             t0 = state.t

@@ -12,6 +12,13 @@ control thread:
   one CPU of its own (the last it may run on), where the system allows (a real-time
   kernel, or CAP_SYS_NICE); what it got, or why not, is in the report
   (``info["realtime"]`` of the run), and both are given back after the loop;
+- the CPUs are kept out of their deep idle states (``/dev/cpu_dma_latency`` held at
+  0 us, the kernel's PM QoS request that real-time setups make), where the system
+  allows: a CPU that halts while the loop waits for the next state (a sleep, or
+  libfranka's blocking read) wakes with cold caches, and on a virtual machine its
+  host may have given it away. On a 2-core VM against franka-sim the compute of a
+  cycle was a median 13-21 us with deep idle states allowed, 9-10 us without. This
+  holds for the whole machine while the loop runs, and is given back after;
 - progress is reported from a thread of its own, four times a second, never from
   the loop's thread (which prints and draws nothing).
 """
@@ -21,6 +28,7 @@ from __future__ import annotations
 import contextlib
 import gc
 import os
+import struct
 import sys
 import threading
 
@@ -64,11 +72,37 @@ def _realtime(report: dict):
     return undo
 
 
+#: the kernel's PM QoS device: while a process holds it open with a value written,
+#: no CPU enters an idle state whose exit latency exceeds it (us)
+DMA_LATENCY = "/dev/cpu_dma_latency"
+
+
+def _no_deep_idle(report: dict):
+    """Hold DMA_LATENCY at 0 us; returns how to give it back (closing it)."""
+    try:
+        f = open(DMA_LATENCY, "wb", buffering=0)  # noqa: SIM115 - held open for the loop
+    except OSError as exc:
+        report["idle"] = f"deep idle states allowed ({DMA_LATENCY}: {exc.strerror or exc})"
+        return []
+    try:
+        f.write(struct.pack("i", 0))
+    except OSError as exc:
+        f.close()
+        report["idle"] = f"deep idle states allowed ({DMA_LATENCY}: {exc.strerror or exc})"
+        return []
+    report["idle"] = f"deep idle states off while the loop runs ({DMA_LATENCY} = 0 us)"
+    return [f.close]
+
+
 @contextlib.contextmanager
-def quiet_loop(realtime: bool = True, progress=None, fraction=None):
+def quiet_loop(realtime: bool = True, progress=None, fraction=None, hold_idle: bool = True):
     """``with quiet_loop(realtime, progress, fraction) as quiet:`` the loop runs in a
     quiet process (module docstring); ``progress(fraction())`` is called from a thread
-    of its own every PROGRESS_PERIOD_S, and once at the end."""
+    of its own every PROGRESS_PERIOD_S, and once at the end. ``hold_idle``: keep the
+    CPUs out of deep idle (with ``realtime``), for a loop that blocks between periods
+    (libfranka's read); a loop that spins to its deadlines keeps its own CPU awake,
+    and the hold would only keep the others polling (on a 2-core VM that cost the
+    MuJoCo backend 2-6 missed cycles in 10 s, against none without it)."""
     quiet = Quiet()
     stop = threading.Event()
     thread = None
@@ -92,6 +126,10 @@ def quiet_loop(realtime: bool = True, progress=None, fraction=None):
     try:
         if realtime:
             undo = _realtime(quiet.report)
+            if hold_idle:
+                undo += _no_deep_idle(quiet.report)
+            else:
+                quiet.report["idle"] = "deep idle states left as they are (the loop spins to its deadlines)"
         else:
             quiet.report["scheduler"] = "default (not asked)"
         quiet.report["thread"] = "main" if in_main else threading.current_thread().name
