@@ -547,6 +547,59 @@ class UrdfRobot(KernelRobot):
             raise InputError(f"frame: {frame!r} is on the fixed base; a payload needs a frame on a moving link")
         return j, np.array(f.placement.rotation), np.array(f.placement.translation)
 
+    # -- the pose of a frame (issue 41) ---------------------------------------------
+    def frame_names(self) -> list[str]:
+        """The frames of the URDF (links, joints and fixed frames), in its order."""
+        return [f.name for f in self._pin_model.frames][1:]  # [0] is Pinocchio's universe
+
+    def frame_spec(self, frame: str | None = None, tool=None) -> np.ndarray:
+        """The (13,) spec the pose kernels take (``chain.FRAME_SPEC_SIZE``): the joint
+        (0-based, -1: the base) whose body carries ``frame`` (default: the tip), then
+        the rotation (9) and origin (3) in that joint's frame of the frame composed
+        with ``tool`` = (R (3, 3), t (3,) m), a fixed offset in the frame's coordinates
+        (default: none)."""
+        frame = self.info.get("tip") if frame is None else frame
+        m = self._pin_model
+        if not isinstance(frame, str) or not m.existFrame(frame):
+            raise InputError(f"frame: {frame!r} is not a frame of this URDF; it has {', '.join(self.frame_names())}")
+        f = m.frames[m.getFrameId(frame)]
+        R, t = np.array(f.placement.rotation), np.array(f.placement.translation)
+        if tool is not None:
+            try:
+                Rt, tt = (np.asarray(a, dtype=float) for a in tool)
+            except (TypeError, ValueError):
+                raise InputError("tool: expected (R (3, 3), t (3,) m), the tool's offset in the frame") from None
+            if Rt.shape != (3, 3) or tt.shape != (3,) or not (np.all(np.isfinite(Rt)) and np.all(np.isfinite(tt))):
+                raise InputError(f"tool: expected a finite R of shape (3, 3) and t of shape (3,), got shapes "
+                                 f"{Rt.shape} and {tt.shape}")  # fmt: skip
+            if not np.allclose(Rt @ Rt.T, np.eye(3), atol=1e-9) or np.linalg.det(Rt) < 0:
+                raise InputError("tool: expected R a rotation (R R^T = I within 1e-9, det R = 1)")
+            R, t = R @ Rt, t + R @ tt
+        return np.concatenate([[int(f.parentJoint) - 1], R.ravel(), t])
+
+    def frame_pose(self, q, frame: str | None = None, tool=None) -> tuple[np.ndarray, np.ndarray]:
+        """(R (3, 3), x (3,) m): the world rotation and origin of ``frame`` (with
+        ``tool``, :meth:`frame_spec`) at q (n,) rad."""
+        R, x = np.empty((3, 3)), np.empty(3)
+        chain.chain_frame_pose(_q(self, q), self.thread_data(), self.frame_spec(frame, tool), R, x)
+        return R, x
+
+    def frame_jacobian(self, q, frame: str | None = None, tool=None) -> np.ndarray:
+        """J (6, n): [v; omega] = J dq, the frame origin's velocity (m/s) and the
+        frame's angular velocity (rad/s), both in world coordinates (Pinocchio's
+        LOCAL_WORLD_ALIGNED; linear rows first)."""
+        J = np.empty((6, self.n))
+        chain.chain_frame_jacobian(_q(self, q), self.thread_data(), self.frame_spec(frame, tool), J)
+        return J
+
+    def frame_drift(self, q, dq, frame: str | None = None, tool=None) -> np.ndarray:
+        """dJ/dt dq (6,): the frame origin's acceleration (m/s^2) and the frame's angular
+        acceleration (rad/s^2) at ddq = 0, world-aligned (so [a; alpha] = J ddq + this)."""
+        out = np.empty(6)
+        chain.chain_frame_drift(_q(self, q), _q(self, dq, "dq"), self.thread_data(), self.frame_spec(frame, tool),
+                                out)  # fmt: skip
+        return out
+
     def payload_params(self, frame: str | None = None) -> np.ndarray:
         """(10,) the payload this arm carries (:meth:`with_payload`) as parameters in
         ``frame`` (m, m c, its inertia about the frame's origin); zeros without one."""
@@ -994,3 +1047,11 @@ def _deprecated(old: str, new: str) -> None:
     import warnings
 
     warnings.warn(f"UrdfRobot.{old} is now UrdfRobot.{new}", DeprecationWarning, stacklevel=3)
+
+
+def _q(robot, q, name: str = "q") -> np.ndarray:
+    """q as (n,) contiguous float64 of ``robot``, or an InputError naming ``name``."""
+    a = np.ascontiguousarray(q, dtype=float)
+    if a.shape != (robot.n,):
+        raise InputError(f"{name}: expected {robot.n} joint values, got shape {a.shape}")
+    return a

@@ -322,3 +322,139 @@ def chain_estimated_jacobian(q, dq, thk, dthk, p, Jh, Jd):
 
 
 #: the model kernels in kernel_types order
+
+
+# --- the pose of a frame (issue 41) -----------------------------------------------
+#: a frame's spec (13,): the joint whose body carries it (-1: the base), then its
+#: rotation R_f (9, row-major) and origin t_f (3) in that joint's frame (a URDF
+#: frame's placement composed with a tool offset: ``UrdfRobot.frame_spec``)
+FRAME_SPEC_SIZE = 13
+FRAME_POSE_SIG = kt.types.void(kt.vec, kt.vec, kt.vec, kt.mat, kt.vec)  # q, p, spec, R, x
+FRAME_JACOBIAN_SIG = kt.types.void(kt.vec, kt.vec, kt.vec, kt.mat)  # q, p, spec, J (6, n)
+FRAME_DRIFT_SIG = kt.types.void(kt.vec, kt.vec, kt.vec, kt.vec, kt.vec)  # q, dq, p, spec, out (6,)
+
+
+@kt.jit(**_INLINE)
+def _frame_origin(p, n, spec):
+    """The frame's world origin (3 scalars) and its joint (after ``_fk``)."""
+    tj = int(spec[0])
+    if tj < 0:
+        return spec[10], spec[11], spec[12], tj
+    Rw, ow, _, _ = _frames(p, n)
+    t0, t1, t2 = spec[10], spec[11], spec[12]
+    x0 = ow[tj, 0] + Rw[tj, 0] * t0 + Rw[tj, 1] * t1 + Rw[tj, 2] * t2
+    x1 = ow[tj, 1] + Rw[tj, 3] * t0 + Rw[tj, 4] * t1 + Rw[tj, 5] * t2
+    x2 = ow[tj, 2] + Rw[tj, 6] * t0 + Rw[tj, 7] * t1 + Rw[tj, 8] * t2
+    return x0, x1, x2, tj
+
+
+@kt.kernel(FRAME_POSE_SIG, **_KERNEL)
+def chain_frame_pose(q, p, spec, R, x):
+    """The frame's world rotation R (3, 3) and origin x (3,) m: R = R_j R_f, x = o_j
+    + R_j t_f with (R_j, o_j) its joint's frame from the forward kinematics."""
+    n = q.shape[0]
+    _fk(q, p)
+    x[0], x[1], x[2], tj = _frame_origin(p, n, spec)
+    if tj < 0:
+        for a in range(3):
+            for b in range(3):
+                R[a, b] = spec[1 + 3 * a + b]
+        return
+    Rw = _frames(p, n)[0]
+    for a in range(3):
+        for b in range(3):
+            acc = 0.0
+            for c in range(3):
+                acc += Rw[tj, 3 * a + c] * spec[1 + 3 * c + b]
+            R[a, b] = acc
+
+
+@kt.kernel(FRAME_JACOBIAN_SIG, **_KERNEL)
+def chain_frame_jacobian(q, p, spec, J):
+    """The frame's 6 x n geometric Jacobian, world-aligned, linear rows first
+    (Pinocchio's LOCAL_WORLD_ALIGNED): column k of an ancestor joint k is
+    (z_k x (x - o_k), z_k), of any other joint zero."""
+    n = q.shape[0]
+    _fk(q, p)
+    _, ow, zw, _ = _frames(p, n)
+    x0, x1, x2, tj = _frame_origin(p, n, spec)
+    for i in range(6):
+        for j in range(n):
+            J[i, j] = 0.0
+    k = tj
+    while k >= 0:
+        d0, d1, d2 = x0 - ow[k, 0], x1 - ow[k, 1], x2 - ow[k, 2]
+        J[0, k] = zw[k, 1] * d2 - zw[k, 2] * d1
+        J[1, k] = zw[k, 2] * d0 - zw[k, 0] * d2
+        J[2, k] = zw[k, 0] * d1 - zw[k, 1] * d0
+        J[3, k] = zw[k, 0]
+        J[4, k] = zw[k, 1]
+        J[5, k] = zw[k, 2]
+        k = _parent(p, k)
+
+
+@kt.jit(**_INLINE)
+def _on_path(p, k, j):
+    """Whether joint k is j or one of its ancestors."""
+    while j > k:
+        j = _parent(p, j)
+    return j == k
+
+
+@kt.jit(**_INLINE)
+def _cross(a0, a1, a2, b0, b1, b2):
+    return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
+
+
+@kt.kernel(FRAME_DRIFT_SIG, **_KERNEL)
+def chain_frame_drift(q, dq, p, spec, out):
+    """dJ/dt dq (6,) of :func:`chain_frame_jacobian`: the frame origin's classical
+    acceleration and the frame's angular acceleration at ddq = 0 (world-aligned).
+
+    With z_k fixed in joint k's parent body, dz_k/dt = w_par x z_k (w_par the
+    parent's angular velocity), and the column's derivative is (dz_k x (x - o_k) +
+    z_k x (dx - do_k), dz_k). Summed with dq_k, the linear part is A x x - B + C x dx
+    - D with A = sum dq_k dz_k (the angular part), B = sum dq_k dz_k x o_k, C = sum
+    dq_k z_k and D = sum dq_k z_k x do_k: one pass from the root to the frame's
+    joint, the parent's w and do carried along (parents come before children)."""
+    n = q.shape[0]
+    _fk(q, p)
+    _, ow, zw, _ = _frames(p, n)
+    x0, x1, x2, tj = _frame_origin(p, n, spec)
+    w0 = w1 = w2 = 0.0  # the angular velocity of the last ancestor's body
+    o0 = o1 = o2 = 0.0  # the last ancestor's origin, and its velocity
+    v0 = v1 = v2 = 0.0
+    A0 = A1 = A2 = B0 = B1 = B2 = C0 = C1 = C2 = D0 = D1 = D2 = 0.0
+    first = True
+    for k in range(tj + 1):
+        if not _on_path(p, k, tj):
+            continue  # not on the path to the frame
+        if first:  # the first joint's origin is fixed to the base
+            v0 = v1 = v2 = 0.0
+            first = False
+        else:
+            c0, c1, c2 = _cross(w0, w1, w2, ow[k, 0] - o0, ow[k, 1] - o1, ow[k, 2] - o2)
+            v0, v1, v2 = v0 + c0, v1 + c1, v2 + c2
+        o0, o1, o2 = ow[k, 0], ow[k, 1], ow[k, 2]
+        z0, z1, z2 = zw[k, 0], zw[k, 1], zw[k, 2]
+        e0, e1, e2 = _cross(w0, w1, w2, z0, z1, z2)  # dz_k/dt
+        s = dq[k]
+        A0, A1, A2 = A0 + s * e0, A1 + s * e1, A2 + s * e2
+        b0, b1, b2 = _cross(e0, e1, e2, o0, o1, o2)
+        B0, B1, B2 = B0 + s * b0, B1 + s * b1, B2 + s * b2
+        C0, C1, C2 = C0 + s * z0, C1 + s * z1, C2 + s * z2
+        d0, d1, d2 = _cross(z0, z1, z2, v0, v1, v2)
+        D0, D1, D2 = D0 + s * d0, D1 + s * d1, D2 + s * d2
+        w0, w1, w2 = w0 + s * z0, w1 + s * z1, w2 + s * z2
+    if tj < 0:
+        for i in range(6):
+            out[i] = 0.0
+        return
+    c0, c1, c2 = _cross(w0, w1, w2, x0 - o0, x1 - o1, x2 - o2)
+    xd0, xd1, xd2 = v0 + c0, v1 + c1, v2 + c2  # the frame origin's velocity
+    a0, a1, a2 = _cross(A0, A1, A2, x0, x1, x2)
+    f0, f1, f2 = _cross(C0, C1, C2, xd0, xd1, xd2)
+    out[0] = a0 - B0 + f0 - D0
+    out[1] = a1 - B1 + f1 - D1
+    out[2] = a2 - B2 + f2 - D2
+    out[3], out[4], out[5] = A0, A1, A2
