@@ -6,8 +6,13 @@
 - :mod:`.loop`: :func:`run_on_arm`, the law through the step API with the vendor's
   gravity convention, saturation, the torque-rate limit, the watched joint limits,
   the ramp to zero on any fault, and the deadline statistics;
+- :mod:`.cycle`: one period of that loop as one compiled call (the record, the
+  observer, the watched limits, the law, the safety layer);
+- :mod:`.quiet`: the loop's quiet process (the collector frozen, real-time priority,
+  one CPU, no deep idle, progress from another thread);
+- :mod:`.safety`: the stop signals, and the safety layer's rules in Python;
 - :mod:`.observer`: the momentum observer (external-torque estimate, collision
-  detection);
+  detection), in Python;
 - :mod:`.franka_sim`: franka-sim in a virtual environment of its own, on loopback
   (what the tests drive, and a way to try a run before touching an arm).
 """

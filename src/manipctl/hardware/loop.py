@@ -22,7 +22,12 @@ zero sent where the arm adds its gravity, g(q) where it does not (a simulated ar
 without it would otherwise fall); the same torque is the one taken to have held the
 arm before the first period, from which the rate limit starts.
 
-Garbage collection is off inside the loop. The run is a :class:`SimResult` like a
+Steps 1-3 and the record are one compiled call a period
+(:mod:`~manipctl.hardware.cycle`), in a quiet process (:mod:`~manipctl.hardware.quiet`:
+the collector frozen, real-time priority where allowed, progress from another
+thread). A paced simulated arm is calibrated first (:func:`calibrate`: its physics
+and the cycle timed on copies; a law in Python is called on those copies too). The
+run is a :class:`SimResult` like a
 simulated one: t (the arm's clock), q, dq, u (the torque the arm applies in all:
 what was sent, plus g where the arm adds it), the law's
 states, V (with the model as the truth), the status, and in ``extra``: ``tau_sent``

@@ -1,7 +1,10 @@
-"""The safety layer: the one owner of the torque sent to an arm.
+"""The safety layer's rules for the torque sent to an arm, and the stop signals.
 
-Nothing reaches an arm except through :class:`SafetyLayer` (as libfranka's rate
-limiter and its reflex on a NaN command, and franka_ros's ``saturateTorqueRate``):
+In a run on an arm nothing reaches the arm except through the safety step of the
+loop's compiled cycle (:mod:`~manipctl.hardware.cycle`, as libfranka's rate limiter
+and its reflex on a NaN command, and franka_ros's ``saturateTorqueRate``).
+:class:`SafetyLayer` states the same rules in Python, for use outside the loop (the
+tests replay runs through it and find the same torques to the last bit):
 
 - :meth:`SafetyLayer.law` takes the torque a law asks for. A target that is not
   finite everywhere is refused: the last good torque is held (it is returned
