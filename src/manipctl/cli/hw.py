@@ -38,7 +38,11 @@ def add(sub) -> None:
         "deadline statistics) and report.md. A law's non-finite torque never reaches the arm: "
         "the last good torque is held, then ramped to zero (status fault). Ctrl-C or SIGTERM "
         "ramps the torque to zero and saves the run (status interrupted; a second Ctrl-C does "
-        "not cut the ramp short). Exit code 0 when the run completes, 1 when it stopped on a "
+        "not cut the ramp short). Each period is one compiled call; the loop's thread asks for "
+        "real-time priority (SCHED_FIFO) and a CPU of its own where the system allows, and "
+        "report.md says what it got. With --backend mujoco the plant's step and the cycle are "
+        "timed first: a machine that cannot keep the period is told so before the run. "
+        "Exit code 0 when the run completes, 1 when it stopped on a "
         "fault, 2 on bad input, 130 (SIGINT) or 143 (SIGTERM) when interrupted.",
     )
     r.set_defaults(func=run)
