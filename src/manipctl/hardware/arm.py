@@ -2,8 +2,10 @@
 
 An :class:`Arm` is a torque-controlled arm behind a fixed-rate exchange: ``read()``
 before control (the pose to start from), ``start()`` (torque control on; the first
-state), then once a period ``send(tau)`` (the torque for this period; returns the
-next state, after the arm's clock has moved on one period), and ``close()``.
+state), then once a period ``send(tau)`` (the torque for this period: a view of
+the loop's buffer, which the next period overwrites, so a backend copies what it
+keeps; returns the next state, after the arm's clock has moved on one period), and
+``close()``.
 Each state is an :class:`ArmState`: the arm's clock, q, dq, the measured joint
 torque, the cycles the arm lost before it, and the arm's error (a reflex) if it
 stopped the motion. What the arm expects is declared, not guessed:
@@ -109,7 +111,8 @@ class SimulatedArm:
         next cycle: on a 2-core virtual machine the loop's compiled cycle took a
         median 21 us after a 0.7 ms sleep, 13 us after 0.4 ms and 10 us without one
         (the CPU's caches and the host's scheduling), so the rehearsal spins, on the
-        CPU the loop is given (:mod:`~manipctl.hardware.quiet`).
+        CPU the loop is given (:mod:`~manipctl.hardware.quiet`), but for one period
+        in YIELD_EVERY, which sleeps to give the CPU's other tasks their turn.
     """
 
     name = "mujoco"
@@ -195,8 +198,8 @@ class SimulatedArm:
             return self._state(missed, f"simulation_unstable: MuJoCo reset its state ({said})")
         if finished:
             return None
-        if self.pace:
-            pace_until(self._deadline, self.spin_s)
+        if self.pace:  # once a second it sleeps: the CPU's other tasks get it (the loop is SCHED_FIFO)
+            pace_until(self._deadline, self.spin_s if self._k % YIELD_EVERY else min(self.spin_s, SPIN_S))
             self._deadline += self.h
         return self._state(missed)
 
@@ -225,6 +228,10 @@ class SimulatedArm:
 #: s before a deadline at which pacing stops sleeping and spins: a sleep on Linux
 #: overshoots by tens of microseconds (more on a virtual machine), a spin by none
 SPIN_S = 3e-4
+#: a simulated arm that spins its whole period sleeps until SPIN_S before the deadline
+#: once every this many periods: at SCHED_FIFO a spinning thread would otherwise keep
+#: its CPU from every other task on it (the kernel's per-CPU threads too) for the run
+YIELD_EVERY = 1000
 
 
 def pace_until(deadline: float, spin: float = SPIN_S) -> None:
