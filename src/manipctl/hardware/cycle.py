@@ -8,7 +8,7 @@ object made:
    law's z before the step and the measured torque (:func:`record_columns`);
 2. the momentum observer (:mod:`~manipctl.hardware.observer`, the same
    discretization): r = K_O (M(q) dq - p0 - I), I advanced with the torque applied
-   over the last period; r is recorded;
+   over the last period and beta = bias - dM/dt dq; r is recorded;
 3. while the law runs: the watched joint limits, the observer's threshold, the law
    through the step API's own body (:func:`manipctl.realtime.step_body`: its
    watchdog, :func:`~manipctl.integrators.controller_period`, its watch on u and
@@ -29,7 +29,9 @@ state (``status``, with the joint, the value and the time of a fault), which
 
 The Python classes :class:`~manipctl.hardware.observer.MomentumObserver` and
 :class:`~manipctl.hardware.safety.SafetyLayer` state the same two pieces for use
-outside the loop (and are what the tests compare this kernel with, to 1e-12).
+outside the loop, and are what the tests compare this kernel with: the torque sent
+to the last bit, r within 1e-7 N m (the kernel takes dM/dt dq by a central
+difference of M along dq, :func:`_beta`, where the class forms the Christoffel C).
 """
 
 from __future__ import annotations
