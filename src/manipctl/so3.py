@@ -28,8 +28,10 @@ Conventions, written down once:
   d/dt e_R = J_l^{-1}(e_R) (omega - R_e omega_d) for world-frame angular velocities
   omega of R and omega_d of R_d (:func:`error_rate`).
 
-Every function is a compiled helper (``manipctl.kernel_types.jit``) that a law's
-kernel can call, and that Python can call too (with float64 arrays).
+The maps are compiled helpers (``manipctl.kernel_types.jit``) that Python calls with
+float64 arrays. They return new arrays, so a law kernel compiled without reference
+counting (every built-in law) cannot call them as they are: the pose laws will need
+in-place forms of them.
 """
 
 from __future__ import annotations
