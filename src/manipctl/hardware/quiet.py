@@ -115,6 +115,7 @@ def quiet_loop(realtime: bool = True, progress=None, fraction=None, hold_idle: b
         thread = threading.Thread(target=report_progress, name="manipctl-progress", daemon=True)
         thread.start()
     was_enabled = gc.isenabled()
+    was_frozen = gc.get_freeze_count() > 0  # a caller's own freeze is left as it was
     gc.collect()
     gc.freeze()
     gc.disable()
@@ -139,7 +140,8 @@ def quiet_loop(realtime: bool = True, progress=None, fraction=None, hold_idle: b
             with contextlib.suppress(OSError):
                 give_back()
         sys.setswitchinterval(interval)
-        gc.unfreeze()
+        if not was_frozen:
+            gc.unfreeze()
         if was_enabled:
             gc.enable()
         stop.set()
