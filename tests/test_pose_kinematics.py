@@ -129,5 +129,5 @@ def test_bad_frames_and_tools_are_one_line(arms):
         r.frame_pose(np.zeros(7), tool=(np.eye(2), np.zeros(3)))
     with pytest.raises(InputError, match="^tool: expected R a rotation"):
         r.frame_pose(np.zeros(7), tool=(2 * np.eye(3), np.zeros(3)))
-    with pytest.raises(InputError, match="^q: expected 7 joint values"):
+    with pytest.raises(InputError, match="^q: expected shape \\(7,\\), got \\(6,\\)"):
         r.frame_jacobian(np.zeros(6))

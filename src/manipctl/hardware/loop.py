@@ -229,7 +229,7 @@ def run_on_arm(arm, controller, reference, *, duration: float, model=None, blend
     tau_max = arm.tau_max
     ramp_cap = int(np.ceil(np.max(np.where(np.isfinite(tau_max), tau_max, 1e3)) / dtau)) + 2
     cap = n_law + ramp_cap + 2
-    record_bound(cap, 1 + (2 * n + nz) + 4 * n + 2, "duration", arm.rate_hz)
+    record_bound(cap, cycle_mod.record_columns.py_func(n, nz)[-1] + 2, "duration", arm.rate_hz)  # + CYCLE, COMPUTE
     step = stepper(arm, controller, reference, arm.read().q, blend)
     cycle = cycle_for(arm, step, model, n_law, cap, observer_gain, collision_threshold, position_margin,
                       velocity_fraction)  # fmt: skip
@@ -241,8 +241,7 @@ def run_on_arm(arm, controller, reference, *, duration: float, model=None, blend
             controller.take_error()  # what the law raised on the copies is not the run's
         if calibration["p99_ms"] > CALIBRATION_SHARE * h * 1e3 and notice is not None:
             notice(calibration_line(calibration))
-    CYCLE, COMPUTE = np.zeros(cap), np.zeros(cap)
-    CYCLE[:], COMPUTE[:] = 0.0, 0.0  # touched now: no page is first written inside the loop
+    CYCLE, COMPUTE = np.full(cap, 0.0), np.full(cap, 0.0)  # written now: no page is first touched in the loop
     why = ""
     missed = 0
     k = 0

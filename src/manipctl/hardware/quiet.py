@@ -79,15 +79,13 @@ DMA_LATENCY = "/dev/cpu_dma_latency"
 
 def _no_deep_idle(report: dict):
     """Hold DMA_LATENCY at 0 us; returns how to give it back (closing it)."""
+    f = None
     try:
         f = open(DMA_LATENCY, "wb", buffering=0)  # noqa: SIM115 - held open for the loop
-    except OSError as exc:
-        report["idle"] = f"deep idle states allowed ({DMA_LATENCY}: {exc.strerror or exc})"
-        return []
-    try:
         f.write(struct.pack("i", 0))
     except OSError as exc:
-        f.close()
+        if f is not None:
+            f.close()
         report["idle"] = f"deep idle states allowed ({DMA_LATENCY}: {exc.strerror or exc})"
         return []
     report["idle"] = f"deep idle states off while the loop runs ({DMA_LATENCY} = 0 us)"

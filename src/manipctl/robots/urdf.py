@@ -35,7 +35,7 @@ import numpy as np
 
 from ..errors import InputError, number
 from . import chain
-from .base import KernelRobot, frozen
+from .base import KernelRobot, _vec, frozen
 
 _REVOLUTE = {"JointModelRX": (1, 0, 0), "JointModelRY": (0, 1, 0), "JointModelRZ": (0, 0, 1)}
 _CONTINUOUS = {
@@ -581,7 +581,7 @@ class UrdfRobot(KernelRobot):
         """(R (3, 3), x (3,) m): the world rotation and origin of ``frame`` (with
         ``tool``, :meth:`frame_spec`) at q (n,) rad."""
         R, x = np.empty((3, 3)), np.empty(3)
-        chain.chain_frame_pose(_q(self, q), self.thread_data(), self.frame_spec(frame, tool), R, x)
+        chain.chain_frame_pose(_vec("q", q, self.n), self.thread_data(), self.frame_spec(frame, tool), R, x)
         return R, x
 
     def frame_jacobian(self, q, frame: str | None = None, tool=None) -> np.ndarray:
@@ -589,15 +589,15 @@ class UrdfRobot(KernelRobot):
         frame's angular velocity (rad/s), both in world coordinates (Pinocchio's
         LOCAL_WORLD_ALIGNED; linear rows first)."""
         J = np.empty((6, self.n))
-        chain.chain_frame_jacobian(_q(self, q), self.thread_data(), self.frame_spec(frame, tool), J)
+        chain.chain_frame_jacobian(_vec("q", q, self.n), self.thread_data(), self.frame_spec(frame, tool), J)
         return J
 
     def frame_drift(self, q, dq, frame: str | None = None, tool=None) -> np.ndarray:
         """dJ/dt dq (6,): the frame origin's acceleration (m/s^2) and the frame's angular
         acceleration (rad/s^2) at ddq = 0, world-aligned (so [a; alpha] = J ddq + this)."""
         out = np.empty(6)
-        chain.chain_frame_drift(_q(self, q), _q(self, dq, "dq"), self.thread_data(), self.frame_spec(frame, tool),
-                                out)  # fmt: skip
+        chain.chain_frame_drift(_vec("q", q, self.n), _vec("dq", dq, self.n), self.thread_data(),
+                                self.frame_spec(frame, tool), out)  # fmt: skip
         return out
 
     def payload_params(self, frame: str | None = None) -> np.ndarray:
@@ -1048,10 +1048,3 @@ def _deprecated(old: str, new: str) -> None:
 
     warnings.warn(f"UrdfRobot.{old} is now UrdfRobot.{new}", DeprecationWarning, stacklevel=3)
 
-
-def _q(robot, q, name: str = "q") -> np.ndarray:
-    """q as (n,) contiguous float64 of ``robot``, or an InputError naming ``name``."""
-    a = np.ascontiguousarray(q, dtype=float)
-    if a.shape != (robot.n,):
-        raise InputError(f"{name}: expected {robot.n} joint values, got shape {a.shape}")
-    return a

@@ -101,16 +101,24 @@ def _fk(q, p):
 
 # --- kinematics ----------------------------------------------------------------------
 @kt.jit(**_INLINE)
-def _tip(p, n):
-    """The tip's world position (3 scalars) and its joint (after ``_fk``)."""
-    tj = int(p[TIP])
+def _point(p, n, tj, src, o):
+    """The world position (3 scalars) of the point src[o : o + 3] given in joint tj's
+    frame (tj < 0: the base's, the world's), after ``_fk``."""
+    t0, t1, t2 = src[o], src[o + 1], src[o + 2]
     if tj < 0:
-        return p[TIP_T], p[TIP_T + 1], p[TIP_T + 2], tj
+        return t0, t1, t2
     Rw, ow, _, _ = _frames(p, n)
-    t0, t1, t2 = p[TIP_T], p[TIP_T + 1], p[TIP_T + 2]
     x0 = ow[tj, 0] + Rw[tj, 0] * t0 + Rw[tj, 1] * t1 + Rw[tj, 2] * t2
     x1 = ow[tj, 1] + Rw[tj, 3] * t0 + Rw[tj, 4] * t1 + Rw[tj, 5] * t2
     x2 = ow[tj, 2] + Rw[tj, 6] * t0 + Rw[tj, 7] * t1 + Rw[tj, 8] * t2
+    return x0, x1, x2
+
+
+@kt.jit(**_INLINE)
+def _tip(p, n):
+    """The tip's world position (3 scalars) and its joint (after ``_fk``)."""
+    tj = int(p[TIP])
+    x0, x1, x2 = _point(p, n, tj, p, TIP_T)
     return x0, x1, x2, tj
 
 
@@ -338,13 +346,7 @@ FRAME_DRIFT_SIG = kt.types.void(kt.vec, kt.vec, kt.vec, kt.vec, kt.vec)  # q, dq
 def _frame_origin(p, n, spec):
     """The frame's world origin (3 scalars) and its joint (after ``_fk``)."""
     tj = int(spec[0])
-    if tj < 0:
-        return spec[10], spec[11], spec[12], tj
-    Rw, ow, _, _ = _frames(p, n)
-    t0, t1, t2 = spec[10], spec[11], spec[12]
-    x0 = ow[tj, 0] + Rw[tj, 0] * t0 + Rw[tj, 1] * t1 + Rw[tj, 2] * t2
-    x1 = ow[tj, 1] + Rw[tj, 3] * t0 + Rw[tj, 4] * t1 + Rw[tj, 5] * t2
-    x2 = ow[tj, 2] + Rw[tj, 6] * t0 + Rw[tj, 7] * t1 + Rw[tj, 8] * t2
+    x0, x1, x2 = _point(p, n, tj, spec, 10)
     return x0, x1, x2, tj
 
 
