@@ -49,6 +49,8 @@ open(out, "w").write(spec.to_xml())
 
 _SERVER_SCRIPT = r"""
 import logging, signal, sys, threading, os
+if sys.argv[4]:  # the CPUs it may run on, before anything starts a thread (they inherit them)
+    os.sched_setaffinity(0, {int(c) for c in sys.argv[4].split(",")})
 logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
 from franka_sim.franka_sim_server import FrankaSimServer
 host, comm, lifetime = sys.argv[1], sys.argv[2] == "1", float(sys.argv[3])
@@ -141,12 +143,11 @@ def start_server(python, mjcf, host: str = "127.0.0.1", comm_check: bool = True,
         raise InputError(f"host: something already listens on {host}:{PORT}")
     env = dict(os.environ, FR3_MJCF=str(mjcf), MUJOCO_GL="disable", PYTHONUNBUFFERED="1")
     cpus = server_cpus() if cpus == "auto" else cpus
-    pin = (lambda: os.sched_setaffinity(0, cpus)) if cpus else None
     out = open(log, "w") if log else subprocess.DEVNULL  # noqa: SIM115 - closed below
     try:
         proc = subprocess.Popen([str(python), "-c", _SERVER_SCRIPT, host, "1" if comm_check else "0",
-                                 str(lifetime)], env=env, stdout=out, stderr=subprocess.STDOUT,
-                                start_new_session=True, preexec_fn=pin)  # fmt: skip
+                                 str(lifetime), ",".join(str(c) for c in sorted(cpus or ()))], env=env,
+                                stdout=out, stderr=subprocess.STDOUT, start_new_session=True)  # fmt: skip
     finally:
         if log:
             out.close()  # the child has its own copy
