@@ -362,6 +362,32 @@ def test_a_law_returning_nan_is_never_sent_on_mujoco(fr3):
     _check_ramp(res, np.clip(fr3.gravity(res.q[-1]), -fr3.effort_limits(), fr3.effort_limits()))
 
 
+class _FailingArm(SimulatedArm):
+    """MuJoCo's arm whose own send raises after ``after`` periods (a user's Arm, a driver bug)."""
+
+    def __init__(self, *args, after: int, **kw):
+        super().__init__(*args, **kw)
+        self.after, self.sent = after, 0
+
+    def send(self, tau, finished: bool = False):
+        self.sent += 1
+        if self.sent > self.after:
+            raise RuntimeError("driver lost the link")
+        return super().send(tau, finished)
+
+
+def test_an_exception_in_the_arms_send_ends_as_a_reflex_with_the_run_kept(fr3, tmp_path):
+    arm = _FailingArm(fr3, q0=Q_SIM, pace=False, adds_gravity=True, after=250)
+    res = run_on_arm(arm, mc.PDGravity(fr3, Kp=50.0, Kv=10.0), Reference.setpoint(Q_SIM + 0.05),
+                     duration=1.0, blend=0)  # fmt: skip
+    assert res.status == "reflex"
+    assert "the arm's send raised RuntimeError: driver lost the link" in res.message
+    assert len(res.t) == 251  # every period computed, the one whose send failed included
+    assert np.all(np.isfinite(res.extra["tau_sent"]))
+    res.save(tmp_path / "run")
+    assert SimResult.load(tmp_path / "run").status == "reflex"
+
+
 @pytest.mark.realtime
 def test_a_law_returning_nan_is_never_sent_on_franka_sim(franka_sim, fr3):
     res = _nan_run(FrankaArm(franka_sim, fr3), fr3, Q_SIM + 0.05)

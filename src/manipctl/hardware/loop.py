@@ -14,7 +14,8 @@ Each period, from the arm's state:
    the next.
 
 On any fault (a limit, a collision, a watchdog fault of the step API, an exception
-of the law or of this loop, the arm's own reflex) the loop records why, and, where
+of the law or of this loop, the arm's own reflex, an exception of the arm's own
+``send``, taken as a reflex: the run up to it is kept) the loop records why, and, where
 the arm still listens, ramps the sent torque to zero at the rate limit and stops
 cleanly: no exception leaves the loop. The run ends, after ``duration``, the same
 way (a ramp to zero, then the arm's motion finished). "Zero" is zero beyond gravity:
@@ -284,7 +285,11 @@ def run_on_arm(arm, controller, reference, *, duration: float, model=None, blend
                             cycle.stop()
                 COMPUTE[k] = clock() - arrived
                 k += 1
-                state = arm.send(cycle.sent, finished=code == cycle_mod.DONE)
+                try:
+                    state = arm.send(cycle.sent, finished=code == cycle_mod.DONE)
+                except Exception as exc:  # noqa: BLE001 - the arm's own failure: as a reflex, the run kept
+                    why, reflexed = f"the arm's send raised {type(exc).__name__}: {exc}", True
+                    break
                 if code == cycle_mod.DONE or state is None:
                     break
         finally:
