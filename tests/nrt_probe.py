@@ -23,6 +23,7 @@ from manipctl.control.visual import VisualServo
 from manipctl.robots.urdf import UrdfRobot
 from manipctl.robots.visual_arm import Camera, VisualArm
 from manipctl.scenarios import load_scenario
+from manipctl.so3 import exp as so3_exp
 
 T = 0.3
 
@@ -191,6 +192,21 @@ def laws():
             mc.AdaptiveJacobian(r, Kp=200, Kv=20, alpha=2, Lk=1.0, Ld=1.0), task
         ),
     }
+    from manipctl.pose_references import PoseMove, PoseReference
+
+    R0, x0 = r.frame_pose(q0)
+    pose = PoseReference(PoseMove(x0, R0, x0 + 0.05, so3_exp([0.2, -0.1, 0.3]) @ R0, 2.0))
+    K = np.diag([150.0] * 3 + [10.0] * 3)
+    tool = (so3_exp([0.1, 0.0, 0.2]), np.array([0.0, 0.0, 0.05]))
+    panda.update({
+        "cartesian-impedance": (mc.CartesianImpedance(r, K=K), pose),
+        "cartesian-impedance-full": (mc.CartesianImpedance(r, K=K, q_ns=q0, coriolis=True, error="rotvec",
+                                                           clip_position=0.1, clip_orientation=0.25, tool=tool),
+                                     pose),
+        "operational-space": (mc.OperationalSpace(r, Kp=100.0), pose),
+        "operational-space-full": (mc.OperationalSpace(r, Kp=100.0, q_ns=q0, split=True, error="quaternion"),
+                                   pose),
+    })  # fmt: skip
     for name, (ctrl, ref) in panda.items():
         out[f"panda:{name}"] = law_call(r, ctrl, ref, q0 + 0.05, 0.1 + 0 * q0)
     import math

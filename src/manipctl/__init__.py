@@ -34,6 +34,11 @@ _LAZY = {
     "design_excitation": ".identification",
     "Recording": ".identification",
     "compare": ".comparison",
+    "PoseReference": ".pose_references",
+    "PoseSetpoint": ".pose_references",
+    "PoseMove": ".pose_references",
+    "PoseLissajous": ".pose_references",
+    "TimedPoses": ".pose_references",
 }
 
 

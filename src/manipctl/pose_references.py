@@ -17,8 +17,16 @@ An orientation is given (:func:`orientation`) as one of ``{"quat": [w, x, y, z]}
 rotation vector) or ``{"rpy_deg": [roll, pitch, yaw]}`` (degrees, about the fixed
 x, then y, then z axes: the URDF's convention), or directly as a (3, 3) rotation.
 
-These are the NumPy statement of the references; the pose laws' compiled kernels
-are to come (issue 41).
+These classes are the NumPy statement of the references. :class:`PoseReference`
+is what a run takes: any of them as one compiled kernel, :func:`pose_reference`,
+whose output ``[pos_d, vel_d, acc_d]`` has k = 6 coordinates in each block::
+
+    pos_d = [p (3) m, r (3) rad]        r = log(R), the world-frame rotation vector
+    vel_d = [v (3) m/s, w (3) rad/s]    w the angular velocity, not dr/dt
+    acc_d = [a (3) m/s^2, alpha (3) rad/s^2]
+
+(a law rebuilds R = exp(r); |r| = pi, where r's sign is free, is the same R either
+way).
 """
 
 from __future__ import annotations
@@ -27,11 +35,16 @@ import math
 
 import numpy as np
 
+from . import kernel_types as kt
 from . import so3
 from .errors import InputError
+from .references import Reference
 
 __all__ = ["PoseSample", "PoseSetpoint", "PoseMove", "PoseLissajous", "TimedPoses", "orientation",
-           "min_jerk"]  # fmt: skip
+           "min_jerk", "PoseReference", "pose_reference", "POSE_K"]  # fmt: skip
+
+#: the coordinates of one block of a pose reference (module docstring)
+POSE_K = 6
 
 
 class PoseSample(tuple):
@@ -187,3 +200,139 @@ class TimedPoses:
     def at(self, t: float) -> PoseSample:
         i = int(np.clip(np.searchsorted(self.times, t, side="right") - 1, 0, len(self.moves) - 1))
         return self.moves[i].at(t)
+
+
+# --- compiled ------------------------------------------------------------------------
+#: rp = [kind, t_shift, ...]: kind MOVES, then [n, (t0, T, p0 (3), d (3), e (3), q0 (4)) * n];
+#: kind LISSAJOUS, then [p_c (3), q_c (4), e1 (3), e2 (3), u (3), A, B, W, k, phase, theta_max]
+MOVES, LISSAJOUS = 0, 1
+SEGMENT = 15
+
+
+@kt.jit(cache=True, inline="always", _nrt=False)
+def _rotvec_of(w, x, y, z, out, o):
+    """out[o : o + 3] = the rotation vector of the unit quaternion (w, x, y, z)."""
+    if w < 0.0:
+        w, x, y, z = -w, -x, -y, -z
+    s = math.sqrt(x * x + y * y + z * z)
+    f = 2.0 / w if s < 1e-12 else 2.0 * math.atan2(s, w) / s
+    out[o], out[o + 1], out[o + 2] = f * x, f * y, f * z
+
+
+@kt.jit(cache=True, inline="always", _nrt=False)
+def _turned(th, u0, u1, u2, a, b, c, d):
+    """exp(th u) (x) (a, b, c, d): the quaternion turned by th (rad) about the unit u, in the world."""
+    h = 0.5 * th
+    w, sn = math.cos(h), math.sin(h)
+    x, y, z = sn * u0, sn * u1, sn * u2
+    return (w * a - x * b - y * c - z * d, w * b + x * a + y * d - z * c,
+            w * c - x * d + y * a + z * b, w * d + x * c - y * b + z * a)  # fmt: skip
+
+
+@kt.kernel(kt.REFERENCE_SIG, cache=True, error_model="numpy", _nrt=False)
+def pose_reference(t, rp, out):
+    """The pose reference's ``[p, r | v, w | a, alpha]`` (18,) at t (module docstring)."""
+    t = t + rp[1]
+    if int(rp[0]) == MOVES:
+        n = int(rp[2])
+        o = 3
+        for j in range(1, n):  # the last segment that has started (the first before any)
+            if t >= rp[3 + SEGMENT * j]:
+                o = 3 + SEGMENT * j
+        T = rp[o + 1]
+        x = (t - rp[o]) / T
+        if x <= 0.0:
+            sv, ds, dds = 0.0, 0.0, 0.0
+        elif x >= 1.0:
+            sv, ds, dds = 1.0, 0.0, 0.0
+        else:
+            sv = x * x * x * (10.0 + x * (-15.0 + 6.0 * x))
+            ds = 30.0 * x * x * (1.0 - x) * (1.0 - x) / T
+            dds = 60.0 * x * (1.0 - x) * (1.0 - 2.0 * x) / (T * T)
+        e0, e1, e2 = rp[o + 8], rp[o + 9], rp[o + 10]
+        th = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+        for i in range(3):
+            out[i] = rp[o + 2 + i] + sv * rp[o + 5 + i]
+            out[6 + i] = ds * rp[o + 5 + i]
+            out[12 + i] = dds * rp[o + 5 + i]
+            out[9 + i] = ds * rp[o + 8 + i]
+            out[15 + i] = dds * rp[o + 8 + i]
+        u0, u1, u2 = (e0 / th, e1 / th, e2 / th) if th > 0.0 else (0.0, 0.0, 1.0)
+        w, x, y, z = _turned(sv * th, u0, u1, u2, rp[o + 11], rp[o + 12], rp[o + 13], rp[o + 14])
+        _rotvec_of(w, x, y, z, out, 3)
+        return
+    W, k, ph, thm = rp[20], rp[21], rp[22], rp[23]
+    s1, c1 = math.sin(W * t), math.cos(W * t)
+    s2, c2 = math.sin(k * W * t + ph), math.cos(k * W * t + ph)
+    A, B = rp[18], rp[19]
+    for i in range(3):
+        e1, e2, u = rp[9 + i], rp[12 + i], rp[15 + i]
+        out[i] = rp[2 + i] + A * s1 * e1 + B * s2 * e2
+        out[6 + i] = A * W * c1 * e1 + B * k * W * c2 * e2
+        out[12 + i] = -A * W * W * s1 * e1 - B * (k * W) ** 2 * s2 * e2
+        out[9 + i] = thm * W * c1 * u
+        out[15 + i] = -thm * W * W * s1 * u
+    w, x, y, z = _turned(thm * s1, rp[15], rp[16], rp[17], rp[5], rp[6], rp[7], rp[8])
+    _rotvec_of(w, x, y, z, out, 3)
+
+
+def _segment(move: PoseMove) -> list:
+    return [move.t0, move.T, *move.p0, *(move.p1 - move.p0), *move.e, *so3.matrix_to_quat(move.R0)]
+
+
+class PoseReference(Reference):
+    """A pose reference as a run takes it (``space = "pose"``, k = 6): one of the
+    NumPy references above compiled into :func:`pose_reference` (module docstring).
+
+    Parameters
+    ----------
+    source : PoseSetpoint, PoseMove, PoseLissajous or TimedPoses
+    label : str, how results name it
+    """
+
+    kernel = staticmethod(pose_reference)
+
+    def __init__(self, source, label: str = ""):
+        if isinstance(source, PoseSetpoint):
+            segs = [[0.0, 1.0, *source.p, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, *so3.matrix_to_quat(source.R)]]
+            params = [MOVES, 0.0, 1, *segs[0]]
+        elif isinstance(source, PoseMove):
+            params = [MOVES, 0.0, 1, *_segment(source)]
+        elif isinstance(source, TimedPoses):
+            params = [MOVES, 0.0, len(source.moves), *(v for m in source.moves for v in _segment(m))]
+        elif isinstance(source, PoseLissajous):
+            L = source
+            params = [LISSAJOUS, 0.0, *L.pc, *so3.matrix_to_quat(L.Rc), *L.e1, *L.e2, *L.u, L.A, L.B, L.W, L.k,
+                      L.phase, L.th]  # fmt: skip
+        else:
+            raise InputError(f"reference: expected a PoseSetpoint, PoseMove, PoseLissajous or TimedPoses, got "
+                             f"{type(source).__name__}")  # fmt: skip
+        self.params = np.ascontiguousarray(params, dtype=float)
+        if not np.all(np.isfinite(self.params)):
+            raise InputError("reference: expected finite numbers")
+        self.source = source
+        self.k = POSE_K
+        self.space = "pose"
+        self.label = label or type(source).__name__
+        self.is_setpoint = isinstance(source, PoseSetpoint)
+
+    @property
+    def blend(self):
+        """None: a pose reference is never blended (a run on an arm moves to its start first)."""
+        return None
+
+    def blended(self, start, duration: float):
+        raise InputError("reference: a pose reference is not blended in; the arm moves to its first pose")
+
+    def shifted(self, t0: float) -> PoseReference:
+        """The same reference with its clock started at ``t0``: r'(t) = r(t + t0)."""
+        ref = PoseReference.__new__(PoseReference)
+        ref.__dict__.update(self.__dict__)
+        ref.params = self.params.copy()
+        ref.params[1] += float(t0)
+        return ref
+
+    def at(self, t: float) -> PoseSample:
+        """(p, v, a, R, w, alpha) at t (s), from the compiled kernel."""
+        r = self(t)
+        return PoseSample(r[0:3], r[6:9], r[12:15], so3.exp(r[3:6]), r[9:12], r[15:18])

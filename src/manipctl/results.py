@@ -17,6 +17,10 @@ from . import metrics, readers
 from .errors import InputError
 from .writers import jsonable, output_folder, run_folder, write_atomic  # noqa: F401 (write_atomic: the old home)
 
+#: the stem of the reference's keys in trajectory.npz per space (q_d, dq_d, ddq_d; x_d ...;
+#: pose_d = [p, r], dpose_d = [v, w], ddpose_d = [a, alpha])
+_REFERENCE_KEY = {"joint": "q", "task": "x", "pose": "pose"}
+
 #: the files a saved run consists of (the rest of its folder is carried over)
 RUN_FILES = ("trajectory.npz", "metrics.json")
 
@@ -76,7 +80,11 @@ class SimResult:
 
     @property
     def error(self) -> np.ndarray:
-        """(N, k): q - q_d in joint space (rad), x - x_d in task space (m)."""
+        """(N, k): q - q_d in joint space (rad), x - x_d in task space (m); for a pose
+        law (N, 3) the frame's position error p - p_d (m), its orientation error in
+        ``extra["pose_error"][:, 3:]`` (rad)."""
+        if self.space == "pose":
+            return self.extra["pose_error"][:, :3]
         return (self.q if self.space == "joint" else self.x) - self.pos_d
 
     def __getattr__(self, item):
@@ -90,7 +98,7 @@ class SimResult:
     # -- files ---------------------------------------------------------------------
     def arrays(self) -> dict[str, np.ndarray]:
         """The arrays of trajectory.npz, under their documented keys."""
-        d = "q" if self.space == "joint" else "x"
+        d = _REFERENCE_KEY[self.space]
         out = {
             "t": self.t,
             "q": self.q,
@@ -136,15 +144,15 @@ class SimResult:
             raise InputError(f"directory: {str(meta)!r} was written by an older manipctl "
                              "(no layout): run it again")  # fmt: skip
         layout = readers.field(doc, "layout", dict, meta)
-        space = readers.field(layout, "space", str, meta, '"joint" or "task"')
-        if space not in ("joint", "task"):
-            raise InputError(f'{meta}: layout.space: expected "joint" or "task", got {space!r}')
+        space = readers.field(layout, "space", str, meta, '"joint", "task" or "pose"')
+        if space not in _REFERENCE_KEY:
+            raise InputError(f'{meta}: layout.space: expected "joint", "task" or "pose", got {space!r}')
         names = {}
         for key in ("states", "extra"):
             names[key] = readers.field(layout, key, list, meta, "a list of array names")
             if not all(isinstance(k, str) for k in names[key]):
                 raise InputError(f"{meta}: layout.{key}: expected a list of array names")
-        d = "q" if space == "joint" else "x"
+        d = _REFERENCE_KEY[space]
         required = ["t", "q", "dq", "u", "x", "dx", f"{d}_d", f"d{d}_d", f"dd{d}_d",
                     *names["states"], *names["extra"]]  # fmt: skip
         a = readers.read_npz(traj, required, "a saved trajectory")

@@ -714,6 +714,7 @@ def record(
         extra=extra or {},
         plant=plant,
     )
+    res.extra.update(controller.records(res, plant))
     res.metrics = compute_metrics(res)
     res.metrics.update(controller.metrics(res, plant))
     if V is not None:

@@ -29,9 +29,10 @@ Conventions, written down once:
   omega of R and omega_d of R_d (:func:`error_rate`).
 
 The maps are compiled helpers (``manipctl.kernel_types.jit``) that Python calls with
-float64 arrays. They return new arrays, so a law kernel compiled without reference
-counting (every built-in law) cannot call them as they are: the pose laws will need
-in-place forms of them.
+float64 arrays; they return new arrays. Each is a thin wrapper of an allocation-free
+form that returns scalars or writes into an output (:func:`log3`, :func:`exp_into`,
+:func:`quat_of`, :func:`quat_error3`): those are what the pose laws' kernels, compiled
+without reference counting, call. One implementation of each map.
 """
 
 from __future__ import annotations
@@ -43,10 +44,13 @@ import numpy as np
 from . import kernel_types as kt
 
 __all__ = ["hat", "exp", "log", "quat_to_matrix", "matrix_to_quat", "quat_multiply", "rotation_error",
-           "quat_error", "log_jacobian_inv", "error_rate", "normalized_quat", "rpy_to_matrix"]  # fmt: skip
+           "quat_error", "log_jacobian_inv", "error_rate", "normalized_quat", "rpy_to_matrix", "exp_into",
+           "log3", "quat_of", "quat_error3"]  # fmt: skip
 
 #: below this angle (rad) the maps use their series (the exact forms lose digits)
 SMALL = 1e-4
+#: the allocation-free forms: no reference counting, callable from the law kernels
+_FREE = {"cache": True, "_nrt": False}
 
 
 @kt.jit(cache=True)
@@ -59,10 +63,11 @@ def hat(w):
     return out
 
 
-@kt.jit(cache=True)
-def exp(w):
-    """R (3, 3) = exp([w]x), Rodrigues' formula (a series below SMALL rad)."""
-    t2 = w[0] * w[0] + w[1] * w[1] + w[2] * w[2]
+@kt.jit(**_FREE)
+def exp_into(w0, w1, w2, R):
+    """R (3, 3) = exp([w]x) for w = (w0, w1, w2), written into R: Rodrigues' formula
+    (a series below SMALL rad)."""
+    t2 = w0 * w0 + w1 * w1 + w2 * w2
     t = math.sqrt(t2)
     if t < SMALL:
         a = 1.0 - t2 / 6.0
@@ -70,8 +75,24 @@ def exp(w):
     else:
         a = math.sin(t) / t
         b = (1.0 - math.cos(t)) / t2
-    K = hat(w)
-    return np.eye(3) + a * K + b * (K @ K)
+    # I + a K + b K^2 with K = [w]x and K^2 = w w^T - t2 I
+    R[0, 0] = 1.0 + b * (w0 * w0 - t2)
+    R[1, 1] = 1.0 + b * (w1 * w1 - t2)
+    R[2, 2] = 1.0 + b * (w2 * w2 - t2)
+    R[0, 1] = -a * w2 + b * w0 * w1
+    R[1, 0] = a * w2 + b * w0 * w1
+    R[0, 2] = a * w1 + b * w0 * w2
+    R[2, 0] = -a * w1 + b * w0 * w2
+    R[1, 2] = -a * w0 + b * w1 * w2
+    R[2, 1] = a * w0 + b * w1 * w2
+
+
+@kt.jit(cache=True)
+def exp(w):
+    """R (3, 3) = exp([w]x), Rodrigues' formula (a series below SMALL rad)."""
+    R = np.empty((3, 3))
+    exp_into(w[0], w[1], w[2], R)
+    return R
 
 
 @kt.jit(cache=True)
@@ -79,16 +100,22 @@ def log(R):
     """w (3,) with exp(w) = R, |w| in [0, pi] (module docstring): robust near 0 (a
     series) and near pi (the axis from the symmetric part, its sign from the skew
     part)."""
+    out = np.empty(3)
+    out[0], out[1], out[2] = log3(R)
+    return out
+
+
+@kt.jit(**_FREE)
+def log3(R):
+    """:func:`log` of R (3, 3) as three scalars (allocation-free)."""
     c = 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0)
     c = min(max(c, -1.0), 1.0)
     s0, s1, s2 = R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]  # 2 sin(t) axis
-    out = np.empty(3)
     s = 0.5 * math.sqrt(s0 * s0 + s1 * s1 + s2 * s2)  # sin(t), right to the matrix's digits
     t = math.atan2(s, c)  # not acos(c): near pi it loses half the digits
     if c > 0.0:  # t < pi/2: the axis from the skew part, accurate there
         f = 0.5 * (1.0 + t * t / 6.0) if t < SMALL else 0.5 * t / s
-        out[0], out[1], out[2] = f * s0, f * s1, f * s2
-        return out
+        return f * s0, f * s1, f * s2
     # t >= pi/2: the axis from the symmetric part,
     # R + R^T = 2 cos(t) I + 2 (1 - cos t) a a^T: the largest |a_k| from the diagonal
     # (at least 1/sqrt(3): no digits lost), the others from row k, the sign from the
@@ -113,8 +140,7 @@ def log(R):
     if sk < 0.0:
         a0, a1, a2 = -a0, -a1, -a2
     norm = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
-    out[0], out[1], out[2] = t * a0 / norm, t * a1 / norm, t * a2 / norm
-    return out
+    return t * a0 / norm, t * a1 / norm, t * a2 / norm
 
 
 @kt.jit(cache=True)
@@ -133,27 +159,31 @@ def quat_to_matrix(q):
 def matrix_to_quat(R):
     """The unit quaternion (w, x, y, z) of R, w >= 0 (Shepperd's method: from the
     largest of w, x, y, z, so no digits are lost anywhere)."""
-    tr = R[0, 0] + R[1, 1] + R[2, 2]
     q = np.empty(4)
+    q[0], q[1], q[2], q[3] = quat_of(R)
+    return q
+
+
+@kt.jit(**_FREE)
+def quat_of(R):
+    """:func:`matrix_to_quat` of R as four scalars (w, x, y, z), w >= 0 (allocation-free)."""
+    tr = R[0, 0] + R[1, 1] + R[2, 2]
     if tr >= R[0, 0] and tr >= R[1, 1] and tr >= R[2, 2]:
         s = 2.0 * math.sqrt(1.0 + tr)
-        q[0], q[1], q[2], q[3] = 0.25 * s, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s
+        w, x, y, z = 0.25 * s, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s
     elif R[0, 0] >= R[1, 1] and R[0, 0] >= R[2, 2]:
         s = 2.0 * math.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2])
-        q[0], q[1], q[2], q[3] = (R[2, 1] - R[1, 2]) / s, 0.25 * s, (R[0, 1] + R[1, 0]) / s, (R[0, 2] + R[2, 0]) / s
+        w, x, y, z = (R[2, 1] - R[1, 2]) / s, 0.25 * s, (R[0, 1] + R[1, 0]) / s, (R[0, 2] + R[2, 0]) / s
     elif R[1, 1] >= R[2, 2]:
         s = 2.0 * math.sqrt(1.0 + R[1, 1] - R[0, 0] - R[2, 2])
-        q[0], q[1], q[2], q[3] = (R[0, 2] - R[2, 0]) / s, (R[0, 1] + R[1, 0]) / s, 0.25 * s, (R[1, 2] + R[2, 1]) / s
+        w, x, y, z = (R[0, 2] - R[2, 0]) / s, (R[0, 1] + R[1, 0]) / s, 0.25 * s, (R[1, 2] + R[2, 1]) / s
     else:
         s = 2.0 * math.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1])
-        q[0], q[1], q[2], q[3] = (R[1, 0] - R[0, 1]) / s, (R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, 0.25 * s
-    if q[0] < 0.0:
-        for i in range(4):
-            q[i] = -q[i]
-    n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
-    for i in range(4):
-        q[i] /= n
-    return q
+        w, x, y, z = (R[1, 0] - R[0, 1]) / s, (R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, 0.25 * s
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    if w < 0.0:
+        n = -n
+    return w / n, x / n, y / n, z / n
 
 
 @kt.jit(cache=True)
@@ -178,14 +208,26 @@ def rotation_error(R, Rd):
 def quat_error(R, Rd):
     """libfranka's e_o (3,) = -R vec(q^-1 (x) q_d), q_d flipped where q_d . q < 0:
     sin(theta / 2) times the axis from R_d to R, in world coordinates."""
-    q, qd = matrix_to_quat(R), matrix_to_quat(Rd)
-    if q[0] * qd[0] + q[1] * qd[1] + q[2] * qd[2] + q[3] * qd[3] < 0.0:
-        for i in range(4):
-            qd[i] = -qd[i]
-    qi = np.empty(4)
-    qi[0], qi[1], qi[2], qi[3] = q[0], -q[1], -q[2], -q[3]
-    e = quat_multiply(qi, qd)
-    return -(R @ e[1:])
+    out = np.empty(3)
+    out[0], out[1], out[2], _ = quat_error3(R, Rd)
+    return out
+
+
+@kt.jit(**_FREE)
+def quat_error3(R, Rd):
+    """:func:`quat_error` as three scalars (allocation-free), and eta >= 0, the
+    scalar part of q^-1 (x) q_d after the flip (cos(theta / 2)): (e0, e1, e2, eta)."""
+    w, x, y, z = quat_of(R)
+    a, b, c, d = quat_of(Rd)
+    if w * a + x * b + y * c + z * d < 0.0:
+        a, b, c, d = -a, -b, -c, -d
+    # q^-1 (x) q_d with q^-1 = (w, -x, -y, -z)
+    eta = w * a + x * b + y * c + z * d
+    v0 = w * b - x * a - y * d + z * c
+    v1 = w * c + x * d - y * a - z * b
+    v2 = w * d - x * c + y * b - z * a
+    return (-(R[0, 0] * v0 + R[0, 1] * v1 + R[0, 2] * v2), -(R[1, 0] * v0 + R[1, 1] * v1 + R[1, 2] * v2),
+            -(R[2, 0] * v0 + R[2, 1] * v1 + R[2, 2] * v2), eta)  # fmt: skip
 
 
 @kt.jit(cache=True)

@@ -13,6 +13,7 @@ from .approx_jacobian import (
 from .base import Controller
 from .composite import CompositeAdaptive
 from .joint_space import PID, PDDesiredGravity, PDGravity, PIDGravity, SaturatedPID
+from .pose import CartesianImpedance, OperationalSpace
 from .python_law import PythonController, python_law
 from .task_space import TaskPDGravity
 
@@ -36,6 +37,8 @@ __all__ = [
     "ApproxJacobianTranspose",
     "JacobianKernel",
     "AdaptiveJacobian",
+    "CartesianImpedance",
+    "OperationalSpace",
     "PythonController",
     "python_law",
 ]

@@ -125,7 +125,7 @@ RESERVED_NAMES = frozenset({
     "t", "q", "dq", "u", "x", "dx", "pos_d", "vel_d", "acc_d", "space", "states", "dz", "V",
     "status", "message", "metrics", "info", "name", "extra", "plant", "ok", "error",
     "arrays", "load", "animate", "to_pandas", "save",
-    "q_d", "dq_d", "ddq_d", "x_d", "dx_d", "ddx_d",
+    "q_d", "dq_d", "ddq_d", "x_d", "dx_d", "ddx_d", "pose_d", "dpose_d", "ddpose_d", "pose", "pose_error",
 })  # fmt: skip
 
 
@@ -283,6 +283,12 @@ class Controller:
         """An exception the law raised during the last run, cleared (a law in Python
         can raise; a compiled law cannot: None)."""
         return None
+
+    def records(self, result, plant) -> dict:
+        """Arrays (N, ...) the law adds to a run's ``extra``, from its recorded states
+        and the true plant, before the metrics are computed (default: none; the pose
+        laws add the frame's pose and its error)."""
+        return {}
 
     def metrics(self, result, plant) -> dict:
         """Law-specific entries for metrics.json (default: none)."""

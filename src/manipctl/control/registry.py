@@ -53,7 +53,7 @@ KEY_KINDS = ("number", "positive", "gain", "vector", "flag", "count", "text")
 _BUILTIN = tuple(
     f"manipctl.control.{m}"
     for m in ("joint_space", "task_space", "adaptive", "composite", "approx_jacobian",
-              "adaptive_jacobian", "visual")
+              "adaptive_jacobian", "visual", "pose")
 )  # fmt: skip
 
 
