@@ -191,3 +191,43 @@ def test_bad_input_is_one_line_naming_the_field(panda):
 def _pose_setpoint(robot, q=None):
     R, x = robot.frame_pose(np.zeros(robot.n) if q is None else q)
     return PoseReference(PoseSetpoint(x, R))
+
+
+def test_impedance_from_the_nominal_pose_to_200_random_poses(panda):
+    """200 targets, the FK of random configurations within 80 % of each joint's range
+    (rotation errors past 150 degrees among them), each from the nominal pose, 10 s of
+    the continuous plant: V never rises; most arrive within 1 mm and 0.1 degree;
+    every other run is named (most stall at a singular configuration, where J^T K e
+    vanishes with e not zero: the law descends the potential in joint space); no
+    torque jump where the frame's own quaternion would change sign."""
+    rng = np.random.default_rng(41)
+    lo, hi = (np.asarray(a, float) for a in panda.joint_limits())
+    mid, half = (lo + hi) / 2, (hi - lo) / 2
+    q_nom = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])
+    R0, _ = panda.frame_pose(q_nom)
+    targets = [mid + 0.8 * half * rng.uniform(-1, 1, 7) for _ in range(200)]
+    refs = [_pose_setpoint(panda, q) for q in targets]
+    angles = [np.degrees(np.linalg.norm(so3.log(panda.frame_pose(q)[0] @ R0.T))) for q in targets]
+    assert max(angles) > 150
+    ctrl = mc.CartesianImpedance(panda, K=np.diag([600.0] * 3 + [50.0] * 3), D_ns=3.0, ns_damping=1e-3)
+    batch = mc.simulate_batch(panda, ctrl, refs, q0=np.tile(q_nom, (200, 1)), t_final=10.0, rtol=1e-8, atol=1e-8,
+                              dt_out=0.01)  # fmt: skip
+    kinds = {}
+    flips = 0
+    for b in range(200):
+        res = batch.result(b)
+        assert res.status == "ok" and res.metrics["lyapunov_valid"]
+        assert res.metrics["V_max_increase_relative"] < 1e-9  # V never rises
+        outcome = res.metrics["pose_outcome"]
+        kind = outcome.split(":")[0].split(" (")[0]
+        assert kind in ("converged", "stalled at a singularity", "still moving", "stalled at rest"), outcome
+        kinds[kind] = kinds.get(kind, 0) + 1
+        r = res.extra["pose"][:, 3:]
+        du = np.abs(np.diff(res.u, axis=0)).max(axis=1)
+        for k in np.flatnonzero(np.sum(r[1:] * r[:-1], axis=1) < 0):  # the rotation vector turns round
+            if np.linalg.norm(r[k]) > 3.0 and 5 <= k < du.size - 5:  # |r| = pi: w changes sign
+                flips += 1
+                near = np.concatenate([du[k - 5 : k], du[k + 1 : k + 6]])
+                assert du[k] <= 2 * near.max() + 1e-6, (b, k, du[k], near)
+    assert kinds["converged"] >= 170, kinds  # 177 of 200 measured
+    assert flips > 0

@@ -646,9 +646,11 @@ class CartesianImpedance(_PoseLaw):
     coriolis : add C^(q, dq) dq (libfranka's example does; the energy argument then fails)
 
     V = 1/2 dq^T M dq + 1/2 e_p^T K_p e_p + 2 k_o (1 - cos(theta/2)) (quaternion) or
-    k_o theta^2 / 2 (rotvec); dV/dt = -(J dq)^T D (J dq) - dq^T D_j dq <= 0 at a set
-    point, with the plant's gravity and kinematics, K block diagonal with K_o = k_o I,
-    no clip, no null space and no Coriolis term (:meth:`lyapunov_valid`).
+    k_o theta^2 / 2 (rotvec); dV/dt = -(J dq)^T D (J dq) - dq^T D_j dq - D_ns dq^T N dq
+    <= 0 at a set point (N = I - J^T J^T# is symmetric positive semi-definite), with the
+    plant's gravity and kinematics, K block diagonal with K_o = k_o I, no clip, no
+    null-space stiffness (D_ns alone damps the self-motion) and no Coriolis term
+    (:meth:`lyapunov_valid`).
     """
 
     law_kernel = staticmethod(cartesian_impedance_law)
@@ -678,7 +680,7 @@ class CartesianImpedance(_PoseLaw):
         from .joint_space import _same_gravity
 
         return (self._same_kinematics(plant) and _same_gravity(self.model, plant) and self._isotropic(self.K)
-                and not self.null_space and not self.coriolis and not np.any(np.isfinite(self.clip)))  # fmt: skip
+                and self.K_ns == 0 and not self.coriolis and not np.any(np.isfinite(self.clip)))  # fmt: skip
 
 
 @law("operational-space", required=("Kp",),
