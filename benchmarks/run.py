@@ -218,6 +218,9 @@ def main(argv=None) -> int:
     import loop_cost  # issue 47: the 1 kHz loop's own cost on both backends
 
     loop_cost.main(["--quick"] if quick else [])
+    import pose_laws  # issue 41: Cartesian impedance and OSC on the FR3 against NumPy + Pinocchio
+
+    pose_laws.main()
     return 0
 
 

@@ -134,13 +134,13 @@ IMPEDANCE_LAYOUT = LawLayout(
            Block("clip", (2,)), Block("error", (), "int"), Block("coriolis", (), "flag"),
            Block("null_space", (), "flag")],
     work=[Block("J", (6, "n")), Block("R", (3, 3)), Block("Rd", (3, 3)), Block("x", (3,)), Block("e", (6,)),
-          Block("de", (6,)), Block("A", (6, 6)), Block("s", (6,)), Block("y", ("n",)), Block("Dj", ("n", "n"))],
+          Block("de", (6,)), Block("A", (6, 6)), Block("s", (6,)), Block("y", ("n",)), Block("h", ("n",))],
 )  # fmt: skip
 (I_FRAME, I_K, I_D, I_KNS, I_DNS, I_QNS, I_LAM, I_CLIP, I_ERR, I_COR,
  I_NS) = IMPEDANCE_LAYOUT.gains_index("frame", "K", "D", "K_ns", "D_ns", "q_ns", "ns_damping", "clip", "error",
                                       "coriolis", "null_space")  # fmt: skip
-W_J, W_R, W_RD, W_X, W_E, W_DE, W_A, W_S, W_Y, W_DJ = IMPEDANCE_LAYOUT.work_index(
-    "J", "R", "Rd", "x", "e", "de", "A", "s", "y", "Dj")
+W_J, W_R, W_RD, W_X, W_E, W_DE, W_A, W_S, W_Y, W_H = IMPEDANCE_LAYOUT.work_index(
+    "J", "R", "Rd", "x", "e", "de", "A", "s", "y", "h")
 
 
 @kt.jit(**_FREE)
@@ -171,7 +171,7 @@ def null_space_torque(J, y, A, s, lam, u):
         u[j] += acc
 
 
-@kt.kernel(kt.LAW_SIG, uses=("gravity", "bias", "damping"), cache=True, error_model="numpy", _nrt=False)
+@kt.kernel(kt.LAW_SIG, uses=("gravity", "bias"), cache=True, error_model="numpy", _nrt=False)
 def cartesian_impedance_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
     """Cartesian impedance (libfranka's and franka_ros's form)::
 
@@ -201,15 +201,18 @@ def cartesian_impedance_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, 
         for j in range(6):
             acc -= K[6 * i + j] * e[j] + D[6 * i + j] * de[j]
         s[i] = acc
-    if flag(gains, I_COR):  # C dq + g = bias - D_j dq
-        Dj = mat(work, gains, W_DJ, n, n)
+    if flag(gains, I_COR):
+        # C(q, dq) dq + g, not the model's damping or friction (libfranka's coriolis): C dq
+        # is even in dq, damping and friction odd, so it is the mean of h(q, dq) and
+        # h(q, -dq), two O(n) passes (the n x n matrix C costs four times as much)
+        y = vec(work, gains, W_Y)
+        h = vec(work, gains, W_H)
+        for j in range(n):
+            y[j] = -dq[j]
         model[kt.BIAS](q, dq, mp, u)
-        model[kt.DAMPING](q, mp, Dj)
-        for i in range(n):
-            acc = 0.0
-            for j in range(n):
-                acc += Dj[i, j] * dq[j]
-            u[i] -= acc
+        model[kt.BIAS](q, y, mp, h)
+        for j in range(n):
+            u[j] = 0.5 * (u[j] + h[j])
     else:
         model[kt.GRAVITY](q, mp, u)
     for j in range(n):
