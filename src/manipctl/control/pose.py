@@ -253,7 +253,7 @@ def pose_potential(q, pp, gains, i_frame, i_k, i_err, ref):
 @kt.kernel(kt.LYAPUNOV_SIG, uses=("inertia",), cache=True, error_model="numpy")
 def cartesian_impedance_lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth):
     """V = 1/2 dq^T M(q) dq + the pose potential (:func:`pose_potential`), with the
-    true M and the plant's kinematics; with the null space, + K_ns |q - q_ns|^2 / 2."""
+    true M and the plant's kinematics; with the null space, + K_ns (q - q_ns)^T (q - q_ns) / 2."""
     V = kinetic(plant, pp, q, dq) + pose_potential(q, pp, gains, I_FRAME, I_K, I_ERR, ref)
     if gains[int(gains[I_NS])] == 1.0:
         kns = gains[int(gains[I_KNS])]
@@ -427,7 +427,7 @@ def _cholesky_resolve(L, b, m):
 
 @kt.kernel(kt.LYAPUNOV_SIG, uses=(), cache=True, error_model="numpy")
 def operational_space_lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth):
-    """V = 1/2 |J dq - [v_d; w_d]|^2 + the pose potential with Kp (:func:`pose_potential`),
+    """V = 1/2 de^T de with de = J dq - [v_d; w_d], plus the pose potential with Kp (:func:`pose_potential`),
     the plant's kinematics: the closed loop's energy per unit task inertia."""
     n = q.shape[0]
     J = np.empty((6, n))
@@ -634,6 +634,13 @@ class CartesianImpedance(_PoseLaw):
 
         u = J^T (-K e - D (J dq - [v_d; w_d])) + (I - J^T J^T#) (K_ns (q_ns - q) - D_ns dq) + g^(q)
 
+    V = 1/2 dq^T M dq + 1/2 e_p^T K_p e_p + 2 k_o (1 - cos(theta/2)) (quaternion) or
+    k_o theta^2 / 2 (rotvec); dV/dt = -(J dq)^T D (J dq) - dq^T D_j dq - D_ns dq^T N dq
+    <= 0 at a set point (N = I - J^T J^T# is symmetric positive semi-definite), with the
+    plant's gravity and kinematics, K block diagonal with K_o = k_o I, no clip, no
+    null-space stiffness (D_ns alone damps the self-motion) and no Coriolis term
+    (:meth:`lyapunov_valid`).
+
     Parameters
     ----------
     model : UrdfRobot, the controller's model (its kinematics, gravity)
@@ -643,17 +650,10 @@ class CartesianImpedance(_PoseLaw):
     frame : a frame of the URDF (default: the tip); ``tool``: (R, t) or {position,
         orientation}, a fixed offset in that frame
     error : "quaternion" (libfranka's e_o) or "rotvec"
-    q_ns : (n,) rad, a null-space posture (with ``K_ns`` N m/rad, default 10, ``D_ns``
+    q_ns : (n,) rad, a null-space posture (with ``K_ns`` N m/rad, default 0.5, ``D_ns``
         default 2 sqrt(K_ns)); ``ns_damping`` the pseudo-inverse's damping (0.2, franka_ros's)
     clip_position, clip_orientation : the largest error fed back (m; rad or sin(theta/2))
     coriolis : add C^(q, dq) dq (libfranka's example does; the energy argument then fails)
-
-    V = 1/2 dq^T M dq + 1/2 e_p^T K_p e_p + 2 k_o (1 - cos(theta/2)) (quaternion) or
-    k_o theta^2 / 2 (rotvec); dV/dt = -(J dq)^T D (J dq) - dq^T D_j dq - D_ns dq^T N dq
-    <= 0 at a set point (N = I - J^T J^T# is symmetric positive semi-definite), with the
-    plant's gravity and kinematics, K block diagonal with K_o = k_o I, no clip, no
-    null-space stiffness (D_ns alone damps the self-motion) and no Coriolis term
-    (:meth:`lyapunov_valid`).
     """
 
     law_kernel = staticmethod(cartesian_impedance_law)
@@ -703,7 +703,7 @@ class OperationalSpace(_PoseLaw):
 
     With the model exact and J of full rank (``damping`` 0) the frame follows
     d/dt (J dq) = a_d - Kp e - Kd (J dq - v_d): for the position a linear second-order
-    error, for the orientation (rotvec, Kp_o = k I) V = 1/2 |J dq - v_d|^2 + 1/2 e_p^T
+    error, for the orientation (rotvec, Kp_o = k I) V = 1/2 de^T de (de = J dq - v_d) + 1/2 e_p^T
     Kp_p e_p + k theta^2 / 2 decreasing as -(J dq - v_d)^T Kd (J dq - v_d).
 
     Parameters

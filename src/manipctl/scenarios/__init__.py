@@ -523,6 +523,9 @@ RANDOM_KEYS = {"seed": "seed", "theta_hat_uniform": "uniform"}
 def _controller_args(ctrl, plant, model) -> tuple[dict, dict]:
     """The law's constructor arguments from its table, and the random-draw record."""
     entry = registry.law_file(ctrl.law)
+    if entry.space == "pose":  # pose references are not in the scenario files yet (issue 41)
+        raise ScenarioError(f"controller.law: {ctrl.law!r} is a pose law, and scenario files have no pose "
+                            "reference yet; use it from Python (manipctl.PoseReference, docs/pose.md)")  # fmt: skip
     args, random_init = {}, {}
     for k, v in ctrl.given().items():
         if k == "law":
