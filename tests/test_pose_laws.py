@@ -243,3 +243,17 @@ def test_a_scenario_file_with_a_pose_law_is_one_line_until_pose_references_come(
     assert main(["run", str(f), "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("manipctl: error: controller.law: 'cartesian-impedance' is a pose law") and "\n" not in err
+
+
+def test_a_pose_run_saves_and_loads_with_its_pose_records(panda, tmp_path):
+    q0 = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])
+    R0, p0 = panda.frame_pose(q0)
+    ref = PoseReference(PoseSetpoint(p0 + [0.05, 0.0, -0.05], so3.exp([0.0, 0.0, 0.3]) @ R0))
+    res = mc.simulate(panda, mc.CartesianImpedance(panda, K=np.diag([600.0] * 3 + [50.0] * 3), D_ns=3.0), ref,
+                      q0=q0, t_final=3.0)  # fmt: skip
+    assert res.metrics["pose_outcome"] == "converged" and res.metrics["V_max_increase_relative"] < 1e-9
+    res.save(tmp_path / "pose")
+    back = mc.SimResult.load(tmp_path / "pose")
+    assert back.space == "pose" and back.pos_d.shape == (res.t.size, 6)
+    assert np.array_equal(back.extra["pose_error"], res.extra["pose_error"])
+    assert np.array_equal(back.error, res.error)  # the position part, m

@@ -83,8 +83,9 @@ class SimResult:
         """(N, k): q - q_d in joint space (rad), x - x_d in task space (m); for a pose
         law (N, 3) the frame's position error p - p_d (m), its orientation error in
         ``extra["pose_error"][:, 3:]`` (rad)."""
-        if self.space == "pose":
-            return self.extra["pose_error"][:, :3]
+        if self.space == "pose":  # without the frame's records (a plant without it): the tip's position
+            pe = self.extra.get("pose_error")
+            return pe[:, :3] if pe is not None else self.x - self.pos_d[:, :3]
         return (self.q if self.space == "joint" else self.x) - self.pos_d
 
     def __getattr__(self, item):

@@ -540,7 +540,10 @@ class _PoseLaw(Controller):
         log(R R_d^T) (rad)], world frame, whatever error the law feeds back."""
         if not self._same_frames(plant):
             return {}
-        spec = plant.frame_spec(self.frame, self.tool)
+        try:
+            spec = plant.frame_spec(self.frame, self.tool)
+        except InputError:  # a plant without the law's frame: no pose records (the error falls back)
+            return {}
         pp = plant.kernel_params()
         N = result.t.shape[0]
         pose, err = np.empty((N, 6)), np.empty((N, 6))
