@@ -293,9 +293,8 @@ class PoseReference(Reference):
     kernel = staticmethod(pose_reference)
 
     def __init__(self, source, label: str = ""):
-        if isinstance(source, PoseSetpoint):
-            segs = [[0.0, 1.0, *source.p, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, *so3.matrix_to_quat(source.R)]]
-            params = [MOVES, 0.0, 1, *segs[0]]
+        if isinstance(source, PoseSetpoint):  # a move of nothing
+            params = [MOVES, 0.0, 1, 0.0, 1.0, *source.p, *np.zeros(6), *so3.matrix_to_quat(source.R)]
         elif isinstance(source, PoseMove):
             params = [MOVES, 0.0, 1, *_segment(source)]
         elif isinstance(source, TimedPoses):

@@ -23,7 +23,7 @@ from .control.base import Controller, law_label
 from .errors import InputError, LawError, number, numbers
 from .references import Reference
 from .results import SimResult, compute_metrics
-from .robots.base import KernelRobot
+from .robots.base import KernelRobot, same_model
 from .sensors import Sensor, filter_start
 
 MODES = ig.MODES
@@ -120,16 +120,6 @@ def loop_pieces(plant, controller, reference, plant_scheme: str = "rk4", plant_d
         f(reference.params, float),
         int(plant.n),
     )
-
-
-def same_model(a: KernelRobot, b: KernelRobot) -> bool:
-    """Whether robots a and b are one model: the same kernels and the same parameters
-    (a controller that knows its plant exactly), so one data may serve both."""
-    if a is b:
-        return True
-    pa, pb = np.asarray(a.params), np.asarray(b.params)
-    return (type(a) is type(b) and tuple(a.kernels) == tuple(b.kernels)
-            and pa.shape == pb.shape and bool(np.array_equal(pa, pb)))  # fmt: skip
 
 
 def check_run(plant, controller, reference, *, mode="adaptive", t_final, dt_out=0.01, rtol=1e-10,

@@ -31,7 +31,7 @@ Conventions, written down once:
 The maps are compiled helpers (``manipctl.kernel_types.jit``) that Python calls with
 float64 arrays; they return new arrays. Each is a thin wrapper of an allocation-free
 form that returns scalars or writes into an output (:func:`log3`, :func:`exp_into`,
-:func:`quat_of`, :func:`quat_error3`): those are what the pose laws' kernels, compiled
+:func:`quat_of`, :func:`quat_error3`, :func:`rotation_error3`): those are what the pose laws' kernels, compiled
 without reference counting, call. One implementation of each map.
 """
 
@@ -45,7 +45,7 @@ from . import kernel_types as kt
 
 __all__ = ["hat", "exp", "log", "quat_to_matrix", "matrix_to_quat", "quat_multiply", "rotation_error",
            "quat_error", "log_jacobian_inv", "error_rate", "normalized_quat", "rpy_to_matrix", "exp_into",
-           "log3", "quat_of", "quat_error3"]  # fmt: skip
+           "log3", "quat_of", "quat_error3", "rotation_error3"]  # fmt: skip
 
 #: below this angle (rad) the maps use their series (the exact forms lose digits)
 SMALL = 1e-4
@@ -201,7 +201,28 @@ def quat_multiply(a, b):
 def rotation_error(R, Rd):
     """e_R (3,) rad = log(R R_d^T): the world-frame rotation vector from R_d to R
     (module docstring)."""
-    return log(R @ Rd.T)
+    out = np.empty(3)
+    out[0], out[1], out[2] = rotation_error3(R, Rd, np.empty((3, 3)))
+    return out
+
+
+@kt.jit(**_FREE)
+def rotation_error3(R, Rd, W):
+    """:func:`rotation_error` as three scalars (allocation-free), with R R_d^T into the
+    scratch W (3, 3), which may be Rd itself."""
+    r00 = R[0, 0] * Rd[0, 0] + R[0, 1] * Rd[0, 1] + R[0, 2] * Rd[0, 2]
+    r01 = R[0, 0] * Rd[1, 0] + R[0, 1] * Rd[1, 1] + R[0, 2] * Rd[1, 2]
+    r02 = R[0, 0] * Rd[2, 0] + R[0, 1] * Rd[2, 1] + R[0, 2] * Rd[2, 2]
+    r10 = R[1, 0] * Rd[0, 0] + R[1, 1] * Rd[0, 1] + R[1, 2] * Rd[0, 2]
+    r11 = R[1, 0] * Rd[1, 0] + R[1, 1] * Rd[1, 1] + R[1, 2] * Rd[1, 2]
+    r12 = R[1, 0] * Rd[2, 0] + R[1, 1] * Rd[2, 1] + R[1, 2] * Rd[2, 2]
+    r20 = R[2, 0] * Rd[0, 0] + R[2, 1] * Rd[0, 1] + R[2, 2] * Rd[0, 2]
+    r21 = R[2, 0] * Rd[1, 0] + R[2, 1] * Rd[1, 1] + R[2, 2] * Rd[1, 2]
+    r22 = R[2, 0] * Rd[2, 0] + R[2, 1] * Rd[2, 1] + R[2, 2] * Rd[2, 2]
+    W[0, 0], W[0, 1], W[0, 2] = r00, r01, r02
+    W[1, 0], W[1, 1], W[1, 2] = r10, r11, r12
+    W[2, 0], W[2, 1], W[2, 2] = r20, r21, r22
+    return log3(W)
 
 
 @kt.jit(cache=True)

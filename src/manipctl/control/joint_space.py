@@ -210,3 +210,12 @@ def _same_gravity(model, plant) -> bool:
     a, b = np.asarray(model.gravity_params), np.asarray(plant.gravity_params)
     # another robot class may parameterize gravity otherwise: then not comparable
     return a.shape == b.shape and bool(np.allclose(a, b, rtol=1e-12, atol=0))
+
+
+def _same_kinematics(model, plant) -> bool:
+    """Whether the model's kinematic parameters are the plant's (to 1e-12); another
+    robot class, whose parameters are not comparable, is not."""
+    try:
+        return bool(np.allclose(model.kinematic_params, plant.kinematic_params, rtol=1e-12, atol=0))
+    except ValueError:
+        return False

@@ -30,9 +30,11 @@ import numpy as np
 
 from .. import kernel_types as kt
 from ..errors import InputError
+from ..robots.base import same_model
 from ..robots.chain import kinematics as chain
-from ..so3 import exp_into, log3, quat_error3
+from ..so3 import exp_into, log3, quat_error3, rotation_error3
 from .base import Controller, gain_matrix, kinetic, positive_scalar
+from .joint_space import _same_gravity, _same_kinematics
 from .layout import Block, LawLayout, flag, integer, mat, scalar, start, vec
 from .registry import law
 
@@ -49,29 +51,16 @@ _INLINE = {"cache": True, "inline": "always", "_nrt": False}
 @kt.jit(**_FREE)
 def pose_error(q, p, spec, ref, kind, R, Rd, x, e):
     """e (6,) = [p - p_d, e_o] of the frame ``spec`` at q (module docstring), with its
-    pose into R (3, 3), x (3,) and R_d into Rd; returns cos(theta / 2) >= 0, theta the
-    angle between R and R_d."""
+    pose into R (3, 3), x (3,) and R_d into Rd (R R_d^T for the rotation vector);
+    returns cos(theta / 2) >= 0, theta the angle between R and R_d."""
     chain.chain_frame_pose(q, p, spec, R, x)
     exp_into(ref[3], ref[4], ref[5], Rd)
     for i in range(3):
         e[i] = x[i] - ref[i]
-    e[3], e[4], e[5], eta = quat_error3(R, Rd)
     if kind == ROTVEC:
-        r00 = R[0, 0] * Rd[0, 0] + R[0, 1] * Rd[0, 1] + R[0, 2] * Rd[0, 2]
-        r11 = R[1, 0] * Rd[1, 0] + R[1, 1] * Rd[1, 1] + R[1, 2] * Rd[1, 2]
-        r22 = R[2, 0] * Rd[2, 0] + R[2, 1] * Rd[2, 1] + R[2, 2] * Rd[2, 2]
-        # R R_d^T, into Rd's place (R_d is not needed again)
-        a = Rd
-        r01 = R[0, 0] * a[1, 0] + R[0, 1] * a[1, 1] + R[0, 2] * a[1, 2]
-        r02 = R[0, 0] * a[2, 0] + R[0, 1] * a[2, 1] + R[0, 2] * a[2, 2]
-        r10 = R[1, 0] * a[0, 0] + R[1, 1] * a[0, 1] + R[1, 2] * a[0, 2]
-        r12 = R[1, 0] * a[2, 0] + R[1, 1] * a[2, 1] + R[1, 2] * a[2, 2]
-        r20 = R[2, 0] * a[0, 0] + R[2, 1] * a[0, 1] + R[2, 2] * a[0, 2]
-        r21 = R[2, 0] * a[1, 0] + R[2, 1] * a[1, 1] + R[2, 2] * a[1, 2]
-        a[0, 0], a[0, 1], a[0, 2] = r00, r01, r02
-        a[1, 0], a[1, 1], a[1, 2] = r10, r11, r12
-        a[2, 0], a[2, 1], a[2, 2] = r20, r21, r22
-        e[3], e[4], e[5] = log3(a)
+        e[3], e[4], e[5] = rotation_error3(R, Rd, Rd)
+        return math.cos(0.5 * math.sqrt(e[3] * e[3] + e[4] * e[4] + e[5] * e[5]))
+    e[3], e[4], e[5], eta = quat_error3(R, Rd)
     return eta
 
 
@@ -86,10 +75,9 @@ def _clip(e, o, c):
 
 
 @kt.jit(**_FREE)
-def cholesky_solve(A, b, m):
-    """Solve A x = b for the leading m x m block of the symmetric positive definite A
-    (its lower triangle overwritten with its Cholesky factor) and the first m entries
-    of b (overwritten with x); returns False where A is not positive definite."""
+def cholesky_factor(A, m):
+    """The Cholesky factor L of the leading m x m block of the symmetric positive
+    definite A, into its lower triangle; returns False where A is not positive definite."""
     for j in range(m):
         d = A[j, j]
         for k in range(j):
@@ -103,17 +91,44 @@ def cholesky_solve(A, b, m):
             for k in range(j):
                 s -= A[i, k] * A[j, k]
             A[i, j] = s / d
+    return True
+
+
+@kt.jit(**_FREE)
+def cholesky_resolve(L, b, m):
+    """Solve L L^T x = b[:m] in place, with the factor :func:`cholesky_factor` left in
+    L's lower triangle."""
     for i in range(m):
         s = b[i]
         for k in range(i):
-            s -= A[i, k] * b[k]
-        b[i] = s / A[i, i]
+            s -= L[i, k] * b[k]
+        b[i] = s / L[i, i]
     for i in range(m - 1, -1, -1):
         s = b[i]
         for k in range(i + 1, m):
-            s -= A[k, i] * b[k]
-        b[i] = s / A[i, i]
+            s -= L[k, i] * b[k]
+        b[i] = s / L[i, i]
+
+
+@kt.jit(**_FREE)
+def cholesky_solve(A, b, m):
+    """Solve A x = b for the leading m x m block of the symmetric positive definite A
+    (its lower triangle overwritten with its Cholesky factor) and the first m entries
+    of b (overwritten with x); returns False where A is not positive definite."""
+    if not cholesky_factor(A, m):
+        return False
+    cholesky_resolve(A, b, m)
     return True
+
+
+@kt.jit(**_FREE)
+def posture(q, dq, gains, i_kns, i_dns, i_qns, y):
+    """y (n,) = K_ns (q_ns - q) - D_ns dq, the null-space term's joint torque before its
+    projection (the gains blocks at the indices given)."""
+    qns = vec(gains, gains, i_qns)
+    kns, dns = scalar(gains, i_kns), scalar(gains, i_dns)
+    for j in range(q.shape[0]):
+        y[j] = kns * (qns[j] - q[j]) - dns * dq[j]
 
 
 @kt.jit(**_FREE)
@@ -161,8 +176,7 @@ def null_space_torque(J, y, A, s, lam, u):
             A[k, i] = acc
         A[i, i] += lam * lam
     if not cholesky_solve(A, s, 6):
-        for j in range(n):
-            u[j] = math.nan
+        kt._nan_vec(u)
         return
     for j in range(n):
         acc = y[j]
@@ -222,10 +236,7 @@ def cartesian_impedance_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, 
         u[j] += acc
     if flag(gains, I_NS):
         y = vec(work, gains, W_Y)
-        qns = vec(gains, gains, I_QNS)
-        kns, dns = scalar(gains, I_KNS), scalar(gains, I_DNS)
-        for j in range(n):
-            y[j] = kns * (qns[j] - q[j]) - dns * dq[j]
+        posture(q, dq, gains, I_KNS, I_DNS, I_QNS, y)
         null_space_torque(J, y, mat(work, gains, W_A, 6, 6), s, scalar(gains, I_LAM), u)
 
 
@@ -235,14 +246,14 @@ def pose_potential(q, pp, gains, i_frame, i_k, i_err, ref):
     cos(theta / 2)) for the quaternion error, k_o theta^2 / 2 for the rotation vector
     (docs/pose.md), the frame's pose from the plant's data ``pp``."""
     R, Rd, x, e = np.empty((3, 3)), np.empty((3, 3)), np.empty(3), np.empty(6)
-    kind = int(gains[int(gains[i_err])])
-    eta = pose_error(q, pp, gains[int(gains[i_frame]) : int(gains[i_frame + 1])], ref, kind, R, Rd, x, e)
-    k0 = int(gains[i_k])
+    kind = integer(gains, i_err)
+    eta = pose_error(q, pp, vec(gains, gains, i_frame), ref, kind, R, Rd, x, e)
+    K = vec(gains, gains, i_k)
     V = 0.0
     for i in range(3):
         for j in range(3):
-            V += 0.5 * e[i] * gains[k0 + 6 * i + j] * e[j]
-    ko = gains[k0 + 6 * 3 + 3]
+            V += 0.5 * e[i] * K[6 * i + j] * e[j]
+    ko = K[6 * 3 + 3]
     if kind == QUATERNION:
         V += 2.0 * ko * (1.0 - eta)
     else:
@@ -255,11 +266,11 @@ def cartesian_impedance_lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, trut
     """V = 1/2 dq^T M(q) dq + the pose potential (:func:`pose_potential`), with the
     true M and the plant's kinematics; with the null space, + K_ns (q - q_ns)^T (q - q_ns) / 2."""
     V = kinetic(plant, pp, q, dq) + pose_potential(q, pp, gains, I_FRAME, I_K, I_ERR, ref)
-    if gains[int(gains[I_NS])] == 1.0:
-        kns = gains[int(gains[I_KNS])]
-        o = int(gains[I_QNS])
+    if flag(gains, I_NS):
+        kns = scalar(gains, I_KNS)
+        qns = vec(gains, gains, I_QNS)
         for j in range(q.shape[0]):
-            V += 0.5 * kns * (q[j] - gains[o + j]) ** 2
+            V += 0.5 * kns * (q[j] - qns[j]) ** 2
     return V
 
 
@@ -350,17 +361,13 @@ def operational_space_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz
         a[i] = acc
     model[kt.INERTIA](q, mp, M)
     # X = M^-1 J^T, column by column, M factored once (M's lower triangle becomes L)
+    if not cholesky_factor(M, n):
+        kt._nan_vec(u)
+        return
     for i in range(6):
         for j in range(n):
             col[j] = J[i, j]
-        if i == 0:
-            ok = cholesky_solve(M, col, n)
-        else:
-            ok = _cholesky_resolve(M, col, n)
-        if not ok:
-            for j in range(n):
-                u[j] = math.nan
-            return
+        cholesky_resolve(M, col, n)
         for j in range(n):
             X[j, i] = col[j]
     for i in range(6):  # Lambda^-1 = J X
@@ -374,8 +381,7 @@ def operational_space_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz
     AA = mat(work, gains, V_AA, 6, 6)
     split = flag(gains, O_SPLIT)
     if not damped_inverse_times(Li, AA, a, F, lam, split):
-        for j in range(n):
-            u[j] = math.nan
+        kt._nan_vec(u)
         return
     model[kt.BIAS](q, dq, mp, u)
     for j in range(n):
@@ -386,10 +392,7 @@ def operational_space_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz
     if flag(gains, O_NS):
         # tau_0 = M y; (I - J^T Jbar^T) tau_0 = M y - J^T Lambda J y (Jbar^T M y = Lambda J y)
         y = vec(work, gains, V_Y)
-        qns = vec(gains, gains, O_QNS)
-        kns, dns = scalar(gains, O_KNS), scalar(gains, O_DNS)
-        for j in range(n):
-            y[j] = kns * (qns[j] - q[j]) - dns * dq[j]
+        posture(q, dq, gains, O_KNS, O_DNS, O_QNS, y)
         model[kt.INERTIA](q, mp, M)  # M again (its factor took its place)
         for i in range(6):
             acc = 0.0
@@ -397,8 +400,7 @@ def operational_space_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz
                 acc += J[i, j] * y[j]
             a[i] = acc
         if not damped_inverse_times(Li, AA, a, F, lam, split):
-            for j in range(n):
-                u[j] = math.nan
+            kt._nan_vec(u)
             return
         for i in range(n):
             acc = 0.0
@@ -409,22 +411,6 @@ def operational_space_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz
             u[i] += acc
 
 
-@kt.jit(**_FREE)
-def _cholesky_resolve(L, b, m):
-    """Solve with the factor :func:`cholesky_solve` left in L's lower triangle."""
-    for i in range(m):
-        s = b[i]
-        for k in range(i):
-            s -= L[i, k] * b[k]
-        b[i] = s / L[i, i]
-    for i in range(m - 1, -1, -1):
-        s = b[i]
-        for k in range(i + 1, m):
-            s -= L[k, i] * b[k]
-        b[i] = s / L[i, i]
-    return True
-
-
 @kt.kernel(kt.LYAPUNOV_SIG, uses=(), cache=True, error_model="numpy")
 def operational_space_lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth):
     """V = 1/2 de^T de with de = J dq - [v_d; w_d], plus the pose potential with Kp (:func:`pose_potential`),
@@ -432,8 +418,7 @@ def operational_space_lyapunov(t, q, dq, x, dx, z, ref, gains, plant, pp, truth)
     n = q.shape[0]
     J = np.empty((6, n))
     de = np.empty(6)
-    spec = gains[int(gains[O_FRAME]) : int(gains[O_FRAME + 1])]
-    chain.chain_frame_jacobian(q, pp, spec, J)
+    chain.chain_frame_jacobian(q, pp, vec(gains, gains, O_FRAME), J)
     jacobian_velocity(J, dq, ref, de)
     V = pose_potential(q, pp, gains, O_FRAME, O_KP, O_ERR, ref)
     for i in range(6):
@@ -525,14 +510,10 @@ class _PoseLaw(Controller):
         return bool(off == 0 and np.allclose(Ko, Ko[0, 0] * np.eye(3), rtol=1e-12, atol=0))
 
     def _same_kinematics(self, plant) -> bool:
+        """The plant is a URDF arm (its frames) with the model's kinematics."""
         from ..robots.urdf import UrdfRobot
 
-        if not isinstance(plant, UrdfRobot):
-            return False
-        try:
-            return bool(np.allclose(self.model.kinematic_params, plant.kinematic_params, rtol=1e-12, atol=0))
-        except ValueError:
-            return False
+        return isinstance(plant, UrdfRobot) and _same_kinematics(self.model, plant)
 
     def records(self, result, plant) -> dict:
         """``pose`` (N, 6) = [p (m), log R (rad)], the frame's true pose (the plant's
@@ -683,8 +664,6 @@ class CartesianImpedance(_PoseLaw):
                    null_space=self.null_space)  # fmt: skip
 
     def lyapunov_valid(self, plant) -> bool:
-        from .joint_space import _same_gravity
-
         return (self._same_kinematics(plant) and _same_gravity(self.model, plant) and self._isotropic(self.K)
                 and self.K_ns == 0 and not self.coriolis and not np.any(np.isfinite(self.clip)))  # fmt: skip
 
@@ -741,7 +720,5 @@ class OperationalSpace(_PoseLaw):
                    null_space=self.null_space, feedforward=bool(feedforward))  # fmt: skip
 
     def lyapunov_valid(self, plant) -> bool:
-        same = type(plant) is type(self.model) and np.array_equal(np.asarray(plant.params),
-                                                                  np.asarray(self.model.params))
-        return (same and self._isotropic(self.Kp) and self._isotropic(self.Kd)
+        return (same_model(self.model, plant) and self._isotropic(self.Kp) and self._isotropic(self.Kd)
                 and self.error_kind == "rotvec" and self.damping == 0 and not self.split)  # fmt: skip

@@ -6,11 +6,9 @@ The reference is task-space: ``ref = [x_d (m), dx_d (m), ddx_d (m)]`` in metres.
 
 from __future__ import annotations
 
-import numpy as np
-
 from .. import kernel_types as kt
 from .base import Controller, half_quadratic, kinetic
-from .joint_space import _same_gravity
+from .joint_space import _same_gravity, _same_kinematics
 from .layout import Block, LawLayout, mat, reference, reference_starts, start, vec
 from .registry import law
 
@@ -77,10 +75,4 @@ class TaskPDGravity(Controller):
         self._pack({"n": model.n, "m": model.m}, **self._gains(model.m, Kp=Kp, Kv=Kv))
 
     def lyapunov_valid(self, plant) -> bool:
-        try:
-            same_kin = np.allclose(
-                self.model.kinematic_params, plant.kinematic_params, rtol=1e-12, atol=0
-            )
-        except ValueError:  # another robot class: not comparable
-            return False
-        return _same_gravity(self.model, plant) and bool(same_kin)
+        return _same_kinematics(self.model, plant) and _same_gravity(self.model, plant)

@@ -94,6 +94,17 @@ def frozen(params) -> np.ndarray:
     return p
 
 
+def same_model(a, b) -> bool:
+    """Whether robots a and b are one model: the same kernels and the same parameters
+    (a controller that knows its plant exactly: one data may serve both, and a law's
+    cancellation is exact)."""
+    if a is b:
+        return True
+    pa, pb = np.asarray(a.params), np.asarray(b.params)
+    return (type(a) is type(b) and tuple(a.kernels) == tuple(b.kernels)
+            and pa.shape == pb.shape and bool(np.array_equal(pa, pb)))  # fmt: skip
+
+
 class KernelRobot:
     """A robot whose model is a tuple of compiled kernels plus a parameter vector.
 
