@@ -30,12 +30,13 @@ import numpy as np
 
 from .. import kernel_types as kt
 from ..errors import InputError
+from ..pose_references import POSE_K
 from ..robots.base import same_model
 from ..robots.chain import kinematics as chain
 from ..so3 import exp_into, log3, quat_error3, rotation_error3
 from .base import Controller, gain_matrix, kinetic, positive_scalar
 from .joint_space import _same_gravity, _same_kinematics
-from .layout import Block, LawLayout, flag, integer, mat, scalar, start, vec
+from .layout import Block, LawLayout, flag, integer, mat, reference_starts, scalar, start, vec
 from .registry import law
 
 __all__ = ["CartesianImpedance", "OperationalSpace", "ERRORS"]
@@ -53,10 +54,11 @@ def pose_error(q, p, spec, ref, kind, R, Rd, x, e):
     """e (6,) = [p - p_d, e_o] of the frame ``spec`` at q (module docstring), with its
     pose into R (3, 3), x (3,) and R_d into Rd (R R_d^T for the rotation vector);
     returns cos(theta / 2) >= 0, theta the angle between R and R_d."""
+    rp = reference_starts(POSE_K)[0]
     chain.chain_frame_pose(q, p, spec, R, x)
-    exp_into(ref[3], ref[4], ref[5], Rd)
+    exp_into(ref[rp + 3], ref[rp + 4], ref[rp + 5], Rd)
     for i in range(3):
-        e[i] = x[i] - ref[i]
+        e[i] = x[i] - ref[rp + i]
     if kind == ROTVEC:
         e[3], e[4], e[5] = rotation_error3(R, Rd, Rd)
         return math.cos(0.5 * math.sqrt(e[3] * e[3] + e[4] * e[4] + e[5] * e[5]))
@@ -135,11 +137,12 @@ def posture(q, dq, gains, i_kns, i_dns, i_qns, y):
 def jacobian_velocity(J, dq, ref, f):
     """f (6,) = J dq - [v_d, w_d]: the frame's velocity error (world)."""
     n = dq.shape[0]
+    rv = reference_starts(POSE_K)[1]
     for i in range(6):
         s = 0.0
         for j in range(n):
             s += J[i, j] * dq[j]
-        f[i] = s - ref[6 + i]
+        f[i] = s - ref[rv + i]
 
 
 # --- Cartesian impedance -------------------------------------------------------------
@@ -354,8 +357,9 @@ def operational_space_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz
     jacobian_velocity(J, dq, ref, de)
     chain.chain_frame_drift(q, dq, mp, spec, a)  # a = dJ/dt dq for now
     ff = 1.0 if flag(gains, O_FF) else 0.0
+    ra = reference_starts(POSE_K)[2]
     for i in range(6):
-        acc = ff * ref[12 + i] - a[i]
+        acc = ff * ref[ra + i] - a[i]
         for j in range(6):
             acc -= Kp[6 * i + j] * e[j] + Kd[6 * i + j] * de[j]
         a[i] = acc
@@ -471,7 +475,7 @@ class _PoseLaw(Controller):
     needs_measurement = False
 
     def reference_size(self) -> int:
-        return 6
+        return POSE_K
 
     def _common(self, model, frame, tool, error, q_ns, K_ns, D_ns):
         _urdf(model)
@@ -529,9 +533,9 @@ class _PoseLaw(Controller):
         N = result.t.shape[0]
         pose, err = np.empty((N, 6)), np.empty((N, 6))
         R, Rd, x = np.empty((3, 3)), np.empty((3, 3)), np.empty(3)
-        ref = np.empty(18)
+        ref = np.empty(3 * POSE_K)
         for i in range(N):
-            ref[:6] = result.pos_d[i]
+            ref[:POSE_K] = result.pos_d[i]
             e = err[i]
             pose_error(np.ascontiguousarray(result.q[i]), pp, spec, ref, ROTVEC, R, Rd, x, e)
             pose[i, :3] = x
