@@ -232,3 +232,66 @@ def test_matches_continuous():
     assert not _passed(_claim(kind="matches_continuous", threshold=rec["value"] / 2), zoh, sc)
     slow = simulate_scenario(sc, mode="zoh", rate_hz=20, dt_out=0.05, t_final=2.0)
     assert slow.status != "ok" or not _passed(_claim(kind="matches_continuous", threshold=1e-3), slow, sc)
+
+
+def _pose_result(mm, deg, t=T):
+    """A run whose pose error is mm (m x 1e3) along x and deg about z, per sample."""
+    res = _result(t=t)
+    err = np.zeros((t.size, 6))
+    err[:, 0], err[:, 5] = np.asarray(mm) * 1e-3, np.radians(deg)
+    res.extra["pose_error"] = err
+    return res
+
+
+def test_pose_error_window_max_and_rms():
+    res = _pose_result(mm=2.0 * E, deg=0.5 * E)  # 2 mm and 0.5 deg at t = 0, decaying as exp(-t)
+    w = (T >= 2) & (T <= 4)
+    mx = (2.0 * E[w].max(), 0.5 * E[w].max())
+    rms = (2.0 * np.sqrt(np.mean(E[w] ** 2)), 0.5 * np.sqrt(np.mean(E[w] ** 2)))
+    for stat, (a, b) in (("max", mx), ("rms", rms)):
+        ok = _claim(kind="pose_error_window", window=[2, 4], statistic=stat, position_mm=1.01 * a,
+                    orientation_deg=1.01 * b)  # fmt: skip
+        rec = ok.evaluate(_Sc, res, {})
+        assert rec["passed"] and rec["value"] == pytest.approx([a, b], rel=1e-12)
+        for pos, ori in ((0.99 * a, 1.01 * b), (1.01 * a, 0.99 * b)):  # either bound alone fails it
+            bad = _claim(kind="pose_error_window", window=[2, 4], statistic=stat, position_mm=pos, orientation_deg=ori)
+            assert not _passed(bad, res)
+    no_pose = _claim(kind="pose_error_window", window=[2, 4], position_mm=1.0, orientation_deg=1.0)
+    assert not _passed(no_pose, _result())  # not a pose law: undecided, not passed
+    late = _claim(kind="pose_error_window", window=[2, 12], position_mm=1.0, orientation_deg=1.0)
+    assert not _passed(late, res)
+
+
+def test_torque_within_limits():
+    from manipctl.robots.urdf import UrdfRobot
+
+    class Arm:
+        plant = UrdfRobot.two_link()  # effort limits from its URDF
+
+    limits = Arm.plant.effort_limits()
+    u = np.zeros((T.size, 2))
+    u[50] = 0.5 * limits
+    u[60, 1] = -0.9 * limits[1]
+    rec = _claim(kind="torque_within_limits").evaluate(Arm, _result(u=u), {})
+    assert rec["passed"] and rec["value"] == pytest.approx(0.9)
+    assert not _passed(_claim(kind="torque_within_limits", factor=0.8), _result(u=u), Arm)
+    u[70, 0] = np.nan  # a non-finite torque never passes
+    assert not _passed(_claim(kind="torque_within_limits"), _result(u=u), Arm)
+
+    class NoLimits:
+        plant = SC.plant  # the chapter's arm states none
+
+    assert not _passed(_claim(kind="torque_within_limits"), _result(), NoLimits)
+
+
+def test_metric():
+    res = _result(metrics={"sigma_min_min": 2e-4, "pose_outcome": "converged"})
+    assert _passed(_claim(kind="metric", metric="sigma_min_min", threshold=1e-3), res)
+    assert not _passed(_claim(kind="metric", metric="sigma_min_min", threshold=1e-4), res)
+    assert _passed(_claim(kind="metric", metric="sigma_min_min", relation=">", threshold=1e-4), res)
+    assert not _passed(_claim(kind="metric", metric="sigma_min_min", relation=">", threshold=1e-3), res)
+    rec = _claim(kind="metric", metric="pose_outcome", threshold=1.0).evaluate(_Sc, res, {})
+    assert rec["passed"] is False and "no number 'pose_outcome'" in rec["note"]  # not a number
+    assert not _passed(_claim(kind="metric", metric="nothing", threshold=1.0), res)
+    diverged = _result(status="diverged", metrics={"sigma_min_min": 0.0})
+    assert not _passed(_claim(kind="metric", metric="sigma_min_min", threshold=1e-3), diverged)

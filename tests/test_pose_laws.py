@@ -233,18 +233,6 @@ def test_impedance_from_the_nominal_pose_to_200_random_poses(panda):
     assert flips > 0
 
 
-def test_a_scenario_file_with_a_pose_law_is_one_line_until_pose_references_come(tmp_path, capsys):
-    from manipctl.cli import main
-
-    f = tmp_path / "pose.toml"
-    f.write_text('title = "x"\n[plant]\nrobot = "panda"\n[controller]\nlaw = "cartesian-impedance"\nK = 100.0\n'
-                 '[reference]\nkind = "setpoint"\nx_d = [0.4, 0.0, 0.4]\n[initial]\n'
-                 'q0 = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]\n[simulation]\nt_final = 1.0\n')  # fmt: skip
-    assert main(["run", str(f), "--out", str(tmp_path / "out")]) == 2
-    err = capsys.readouterr().err.strip()
-    assert err.startswith("manipctl: error: controller.law: 'cartesian-impedance' is a pose law") and "\n" not in err
-
-
 def test_a_pose_run_saves_and_loads_with_its_pose_records(panda, tmp_path):
     q0 = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])
     R0, p0 = panda.frame_pose(q0)

@@ -19,7 +19,7 @@ from pydantic import Field
 
 from . import metrics
 from .analysis import setpoint_offset
-from .filemodel import FileModel, NonNegative, Positive, Text, Window, tagged
+from .filemodel import FileModel, NonNegative, Number, Positive, Text, Window, tagged
 from .results import SimResult
 
 #: metrics that a ``versus`` claim can use: every metric of :mod:`manipctl.metrics`
@@ -399,6 +399,78 @@ class MatchesContinuous(Claim):
                          passed=bool(v <= self.threshold))  # fmt: skip
 
 
+class PoseErrorWindow(Claim):
+    """A pose law's run: the ``statistic`` (``max`` or ``rms``) over ``window = [start,
+    end]`` s of the frame's position error norm is below ``position_mm`` and of its
+    orientation error angle below ``orientation_deg`` (``extra["pose_error"]``: the true
+    frame against the reference, whatever error the law feeds back). The value is the
+    pair [mm, deg]."""
+
+    kind: Literal["pose_error_window"]
+    window: Window = Field(description="[start, end] s")
+    position_mm: Positive = Field(description="the bound on the position error norm (mm)")
+    orientation_deg: Positive = Field(description="the bound on the orientation error angle (deg)")
+    statistic: Literal["max", "rms"] = Field("max", description="'max' or 'rms'")
+
+    def needed_time(self, scenario):
+        return float(self.window[1])
+
+    def evaluate(self, scenario, result, others):
+        thr = [self.position_mm, self.orientation_deg]
+        fields = dict(window=self.window, statistic=self.statistic, relation="<")
+        err = result.extra.get("pose_error")
+        if err is None:
+            return self._undecided(thr, "the run has no pose error (not a pose law)", **fields)
+        if _window(result, self.window) is None:
+            return self._undecided(thr, "the run ended before the window", **fields)
+        a, b = self.window
+        sel = (result.t >= a - 1e-12) & (result.t <= b + 1e-12)
+        mm = np.linalg.norm(err[sel, :3], axis=1) * 1e3
+        deg = np.degrees(np.linalg.norm(err[sel, 3:], axis=1))
+        stat = np.max if self.statistic == "max" else _rms
+        v = [float(stat(mm)), float(stat(deg))]
+        return self._out(**fields, value=v, threshold=thr, passed=bool(v[0] < thr[0] and v[1] < thr[1]))
+
+
+class TorqueWithinLimits(Claim):
+    """Every joint's commanded torque stays within ``factor`` times the plant's effort
+    limit (the URDF's, tau_max) at every sample; the value is the largest ratio
+    max_t |u_j| / tau_max_j."""
+
+    kind: Literal["torque_within_limits"]
+    factor: Positive = Field(1.0, description="the fraction of tau_max allowed")
+
+    def evaluate(self, scenario, result, others):
+        if not scenario.plant.has("joint_limits") or result.u.shape[0] == 0:
+            return self._undecided(self.factor, "the plant has no effort limits")
+        ratio = float((np.abs(result.u).max(axis=0) / scenario.plant.effort_limits()).max())
+        ok = bool(np.all(np.isfinite(result.u)) and ratio <= self.factor)
+        return self._out(value=ratio, threshold=self.factor, relation="<=", passed=ok)
+
+
+class MetricBound(Claim):
+    """``metric relation threshold`` for one number of the run's metrics.json (the
+    metrics of :mod:`manipctl.metrics` and the law's own, e.g. a pose law's
+    ``final_orientation_error_deg``)."""
+
+    kind: Literal["metric"]
+    metric: Text = Field(description="a number of the run's metrics.json")
+    relation: Literal["<", ">"] = Field("<", description="'<' or '>'")
+    threshold: Number = Field(description="the bound")
+    at_end: ClassVar[bool] = True
+
+    def evaluate(self, scenario, result, others):
+        v = result.metrics.get(self.metric)
+        fields = dict(metric=self.metric, relation=self.relation)
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            have = ", ".join(k for k, x in result.metrics.items() if isinstance(x, float))
+            return self._undecided(self.threshold, f"no number {self.metric!r} in the metrics (numbers: {have})",
+                                   **fields)  # fmt: skip
+        below = v < self.threshold
+        passed = bool(result.ok and (below if self.relation == "<" else v > self.threshold))
+        return self._out(**fields, value=float(v), threshold=self.threshold, passed=passed)
+
+
 #: claim kind -> class (the ``kind`` key of a ``[[claims]]`` table)
 KINDS = {
     c.model_fields["kind"].annotation.__args__[0]: c
@@ -417,6 +489,9 @@ KINDS = {
         StatusOk,
         ExternalTorqueEstimated,
         MatchesContinuous,
+        PoseErrorWindow,
+        TorqueWithinLimits,
+        MetricBound,
     )
 }
 #: a [[claims]] table: one of the kinds

@@ -331,6 +331,20 @@ class PoseReference(Reference):
         ref.params[1] += float(t0)
         return ref
 
+    def waypoints(self) -> np.ndarray:
+        """(N, 3) m: positions whose convex hull holds the whole path (a move's two
+        ends; a Lissajous path sampled finely over its period, which its convex hull
+        holds to within A W^2 dt^2 / 8)."""
+        src = self.source
+        if isinstance(src, PoseSetpoint):
+            return src.p[None, :].copy()
+        if isinstance(src, PoseMove):
+            return np.array([src.p0, src.p1])
+        if isinstance(src, TimedPoses):
+            return np.array([m.p0 for m in src.moves] + [src.moves[-1].p1])
+        period = 2 * math.pi / src.W if src.W != 0 else 1.0
+        return np.array([src.at(t).p for t in np.linspace(0.0, period, 721)])
+
     def at(self, t: float) -> PoseSample:
         """(p, v, a, R, w, alpha) at t (s), from the compiled kernel."""
         r = self(t)

@@ -12,6 +12,8 @@ def _fmt(v) -> str:
         return "-"
     if isinstance(v, float):
         return f"{v:.3g}"
+    if isinstance(v, (list, tuple)):  # e.g. a pose claim's [mm, deg]
+        return "[" + ", ".join(_fmt(x) for x in v) + "]"
     return str(v)
 
 

@@ -125,7 +125,8 @@ RESERVED_NAMES = frozenset({
     "t", "q", "dq", "u", "x", "dx", "pos_d", "vel_d", "acc_d", "space", "states", "dz", "V",
     "status", "message", "metrics", "info", "name", "extra", "plant", "ok", "error",
     "arrays", "load", "animate", "to_pandas", "save",
-    "q_d", "dq_d", "ddq_d", "x_d", "dx_d", "ddx_d", "pose_d", "dpose_d", "ddpose_d", "pose", "pose_error",
+    "q_d", "dq_d", "ddq_d", "x_d", "dx_d", "ddx_d", "pose_d", "dpose_d", "ddpose_d", "pose", "pose_error", "sigma_min",
+    "damping",
 })  # fmt: skip
 
 

@@ -30,7 +30,7 @@ import numpy as np
 
 from .. import kernel_types as kt
 from ..errors import InputError
-from ..pose_references import POSE_K
+from ..pose_references import POSE_K, PoseReference
 from ..robots.base import same_model
 from ..robots.chain import kinematics as chain
 from ..so3 import exp_into, log3, quat_error3, rotation_error3
@@ -468,6 +468,24 @@ def damping_from(name: str, K: np.ndarray, D=None, zeta=None) -> np.ndarray:
     return np.ascontiguousarray(2.0 * z * (V * np.sqrt(w)) @ V.T)
 
 
+def check_reach(plant, frame, tool, reference) -> None:
+    """An InputError naming ``reference`` when a position of its path lies outside the
+    ball that ``frame`` (with ``tool``) of ``plant`` cannot leave (:meth:`UrdfRobot.reach`)."""
+    if not isinstance(reference, PoseReference):  # not a pose reference: the space check says so
+        return
+    c, r = plant.reach(frame, tool)
+    P = reference.waypoints()
+    d = np.linalg.norm(P - c, axis=1)
+    i = int(np.argmax(d))
+    if d[i] > r:
+        name = plant.info.get("example") or "the arm"
+        raise InputError(
+            f"reference: the position {np.round(P[i], 4).tolist()} m is out of reach of {name}'s frame "
+            f"{frame!r}: {d[i]:.3f} m from joint 1's origin {np.round(c, 4).tolist()}, farther than the "
+            f"{r:.3f} m the arm can stretch"
+        )
+
+
 class _PoseLaw(Controller):
     """What the pose laws share: the frame, the null space, the checks."""
 
@@ -504,7 +522,10 @@ class _PoseLaw(Controller):
         return spec
 
     def check_first_call(self, plant, reference, q0, dq0, z0) -> None:
+        """The plant is a URDF arm, and the reference's path lies within the reach of
+        the law's frame (:meth:`UrdfRobot.reach`): one InputError line otherwise."""
         _urdf(plant, "plant")
+        check_reach(plant, self.frame, self.tool, reference)
 
     def _isotropic(self, K) -> bool:
         """Whether K is block diagonal with an orientation block k_o I (the potential
@@ -531,16 +552,21 @@ class _PoseLaw(Controller):
             return {}
         pp = plant.kernel_params()
         N = result.t.shape[0]
-        pose, err = np.empty((N, 6)), np.empty((N, 6))
+        pose, err, sigma = np.empty((N, 6)), np.empty((N, 6)), np.empty(N)
         R, Rd, x = np.empty((3, 3)), np.empty((3, 3)), np.empty(3)
+        J = np.empty((6, plant.n))
         ref = np.empty(3 * POSE_K)
         for i in range(N):
             ref[:POSE_K] = result.pos_d[i]
             e = err[i]
-            pose_error(np.ascontiguousarray(result.q[i]), pp, spec, ref, ROTVEC, R, Rd, x, e)
+            q = np.ascontiguousarray(result.q[i])
+            pose_error(q, pp, spec, ref, ROTVEC, R, Rd, x, e)
             pose[i, :3] = x
             pose[i, 3:] = log3(R)
-        return {"pose": pose, "pose_error": err}
+            chain.chain_frame_jacobian(q, pp, spec, J)
+            sigma[i] = np.linalg.svd(J, compute_uv=False)[-1] if np.all(np.isfinite(J)) else np.nan
+        return {"pose": pose, "pose_error": err, "sigma_min": sigma,
+                "damping": np.full(N, self.pinv_damping)}  # fmt: skip
 
     def _same_frames(self, plant) -> bool:
         from ..robots.urdf import UrdfRobot
@@ -564,6 +590,13 @@ class _PoseLaw(Controller):
             out[f"rms_orientation_error_deg{tag}"] = float(np.sqrt(np.mean(np.sum(deg[sel] ** 2, axis=1))))
         out["peak_position_error_mm"] = float(np.linalg.norm(mm, axis=1).max())
         out["peak_orientation_error_deg"] = float(np.linalg.norm(deg, axis=1).max())
+        sigma = result.extra.get("sigma_min")
+        if sigma is not None and np.any(np.isfinite(sigma)):
+            out["sigma_min_min"] = float(np.nanmin(sigma))  # J's smallest singular value, its least over the run
+            out["pinv_damping"] = self.pinv_damping
+        if self.K_ns > 0:  # how far the posture is from q_ns, at the start and the end (rad)
+            out["posture_error_rad_initial"] = float(np.linalg.norm(result.q[0] - self.q_ns))
+            out["posture_error_rad_final"] = float(np.linalg.norm(result.q[-1] - self.q_ns))
         out["pose_outcome"] = self.outcome(result, plant, out)
         return out
 
@@ -663,6 +696,7 @@ class CartesianImpedance(_PoseLaw):
         clip = [math.inf if c is None else positive_scalar(f"clip_{w}", c)
                 for c, w in ((clip_position, "position"), (clip_orientation, "orientation"))]  # fmt: skip
         self.clip, self.coriolis, self.ns_damping = clip, bool(coriolis), lam
+        self.pinv_damping = lam  #: the damping of the pseudo-inverse (recorded as extra["damping"])
         self._pack({"n": model.n}, frame=spec, K=self.K, D=self.D, K_ns=self.K_ns, D_ns=self.D_ns, q_ns=self.q_ns,
                    ns_damping=lam, clip=np.array(clip), error=ERRORS.index(error), coriolis=bool(coriolis),
                    null_space=self.null_space)  # fmt: skip
@@ -719,6 +753,7 @@ class OperationalSpace(_PoseLaw):
         if not (math.isfinite(lam) and lam >= 0):
             raise InputError(f"damping: expected a number >= 0, got {damping!r}")
         self.damping, self.split, self.feedforward = lam, bool(split), bool(feedforward)
+        self.pinv_damping = lam  #: the damping of the pseudo-inverse (recorded as extra["damping"])
         self._pack({"n": model.n}, frame=spec, Kp=self.Kp, Kd=self.Kd, K_ns=self.K_ns, D_ns=self.D_ns,
                    q_ns=self.q_ns, damping=lam, error=ERRORS.index(error), split=bool(split),
                    null_space=self.null_space, feedforward=bool(feedforward))  # fmt: skip

@@ -584,6 +584,22 @@ class UrdfRobot(KernelRobot):
         chain.chain_frame_pose(_vec("q", q, self.n), self.thread_data(), self.frame_spec(frame, tool), R, x)
         return R, x
 
+    def reach(self, frame: str | None = None, tool=None) -> tuple[np.ndarray, float]:
+        """(c (3,) m, r m): a ball the origin of ``frame`` (with ``tool``) never leaves,
+        whatever q: centred on joint 1's origin, of radius the sum of the distances
+        between consecutive joint origins up to the frame's joint and of the frame's
+        offset from that joint (each fixed in its link; the triangle inequality). A
+        pose outside it is out of reach; one inside may still be (joint limits, the
+        orientation)."""
+        spec = self.frame_spec(frame, tool)
+        j = int(spec[0])
+        m = self._pin_model
+        if j < 0:  # a frame on the base: it is where it is
+            return spec[10:13].copy(), 0.0
+        c = np.array(m.jointPlacements[1].translation)
+        r = sum(float(np.linalg.norm(m.jointPlacements[i].translation)) for i in range(2, j + 2))
+        return c, r + float(np.linalg.norm(spec[10:13]))
+
     def frame_jacobian(self, q, frame: str | None = None, tool=None) -> np.ndarray:
         """J (6, n): [v; omega] = J dq, the frame origin's velocity (m/s) and the
         frame's angular velocity (rad/s), both in world coordinates (Pinocchio's

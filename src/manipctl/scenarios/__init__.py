@@ -290,8 +290,11 @@ def parse_scenario(doc: dict, source: str = "") -> Scenario:
     law = f.controller.law
     cls = registry.law_file(law).cls
     args, random_init = _controller_args(f.controller, plant, model)
-    reference = _reference(f.reference, plant, cls.space)
     q0, dq0, initial = _initial(f.initial, plant, model)
+    if cls.space == "pose":
+        reference = _pose_reference(f.reference, plant, args.get("frame"), q0)
+    else:
+        reference = _reference(f.reference, plant, cls.space)
     sim = f.simulation.settings()
 
     pickup = None
@@ -523,9 +526,6 @@ RANDOM_KEYS = {"seed": "seed", "theta_hat_uniform": "uniform"}
 def _controller_args(ctrl, plant, model) -> tuple[dict, dict]:
     """The law's constructor arguments from its table, and the random-draw record."""
     entry = registry.law_file(ctrl.law)
-    if entry.space == "pose":  # pose references are not in the scenario files yet (issue 41)
-        raise ScenarioError(f"controller.law: {ctrl.law!r} is a pose law, and scenario files have no pose "
-                            "reference yet; use it from Python (manipctl.PoseReference, docs/pose.md)")  # fmt: skip
     args, random_init = {}, {}
     for k, v in ctrl.given().items():
         if k == "law":
@@ -566,7 +566,65 @@ def _out_of_reach(plant, value, label: str) -> ScenarioError:
     )
 
 
+def _pose_reference(r, plant, frame, q0) -> Reference:
+    """A pose law's reference (kinds pose, pose-move, pose-lissajous, pose-timed): the
+    NumPy statement of :mod:`manipctl.pose_references`, compiled; what a table leaves
+    out is the law's frame at q(0)."""
+    from .. import pose_references as pr
+    from ..pose_references import PoseReference
+
+    if r.kind not in schema.POSE_REFERENCES:
+        raise ScenarioError(f"reference.kind: a pose law takes a pose reference ({', '.join(schema.POSE_REFERENCES)}), "
+                            f"got {r.kind!r}")  # fmt: skip
+    try:
+        R0, p0 = plant.frame_pose(q0, frame)  # (R, x)
+    except InputError as exc:  # the law's frame, named in its table
+        raise ScenarioError(f"controller.{exc}") from None
+
+    def pose(path, table, relative=False, base=(p0, R0)):
+        """(p, R) of a Pose table at ``path``; left out: ``base``; ``relative``: offsets from it."""
+        bp, bR = base
+        p, R = bp.copy(), bR.copy()
+        if table is not None and table.position is not None:
+            d = vector(f"{path}.position", table.position, 3)
+            p = bp + d if relative else d
+        if table is not None and table.orientation is not None:
+            Ro = pr.orientation(f"{path}.orientation", table.orientation.value())
+            R = Ro @ bR if relative else Ro
+        return p, R
+
+    try:
+        if r.kind == "pose":
+            p, R = pose("reference", r, r.relative)
+            return PoseReference(pr.PoseSetpoint(p, R), label="pose set point")
+        if r.kind == "pose-move":
+            start = pose("reference.start", r.start)
+            end = pose("reference.end", r.end, r.relative, base=start)
+            return PoseReference(pr.PoseMove(*start, *end, r.duration, r.t0), label="pose move")
+        if r.kind == "pose-lissajous":
+            pc, Rc = pose("reference.center", r.center)
+            e1, e2 = vector("reference.e1", r.e1, 3), vector("reference.e2", r.e2, 3)
+            for name, e in (("e1", e1), ("e2", e2)):
+                if abs(np.linalg.norm(e) - 1.0) > 1e-6:
+                    raise ScenarioError(f"reference.{name}: expected a unit vector, got |{name}| = "
+                                        f"{np.linalg.norm(e):.6g}")  # fmt: skip
+            W = 2.0 * np.pi / r.period
+            src = pr.PoseLissajous(pc, Rc, r.A, r.B, W, r.k, r.phase, e1, e2, np.radians(r.theta_max_deg), r.axis)
+            return PoseReference(src, label="figure-8" if (r.k == 2 and r.phase == 0) else "pose lissajous")
+        n = len(r.times)
+        if len(r.positions) != n:
+            raise ScenarioError(f"reference.positions: expected {n} positions (one per time), got {len(r.positions)}")
+        P = [vector(f"reference.positions[{i}]", x, 3) for i, x in enumerate(r.positions)]
+        return PoseReference(pr.TimedPoses(r.times, P, [o.value() for o in r.orientations]), label="timed poses")
+    except InputError as exc:  # the NumPy references name reference.* already
+        msg = str(exc)
+        raise ScenarioError(msg if msg.startswith("reference") else f"reference.{msg}") from None
+
+
 def _reference(r, plant, space: str) -> Reference:
+    if r.kind in schema.POSE_REFERENCES:
+        raise ScenarioError(f"reference.kind: {r.kind!r} is a pose reference, for a pose law "
+                            f"(cartesian-impedance, operational-space); this law is {space}-space")  # fmt: skip
     size = plant.n if space == "joint" else plant.m
     if r.kind == "setpoint":
         pos, other = ("q_d", "x_d") if space == "joint" else ("x_d", "q_d")

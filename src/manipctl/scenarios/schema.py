@@ -398,11 +398,97 @@ class FileReference(FileModel):
     path: str = Field(description="a TOML file with a [reference] table")
 
 
+class Orientation(FileModel):
+    """An orientation, by exactly one of: ``quat = [w, x, y, z]`` (scalar first, unit
+    within 1e-6), ``rotvec = [x, y, z]`` (rad, the world-frame rotation vector) or
+    ``rpy_deg = [roll, pitch, yaw]`` (degrees, about the fixed x, then y, then z axes:
+    R = Rz(yaw) Ry(pitch) Rx(roll), the URDF's convention); docs/pose.md."""
+
+    quat: Vector | None = Field(None, description="unit quaternion [w, x, y, z] (scalar first)")
+    rotvec: Vector | None = Field(None, description="rotation vector (rad, world frame)")
+    rpy_deg: Vector | None = Field(None, description="roll, pitch, yaw about the fixed x, y, z axes (deg)")
+
+    @model_validator(mode="after")
+    def _one(self):
+        given = [k for k in ("quat", "rotvec", "rpy_deg") if getattr(self, k) is not None]
+        if len(given) != 1:
+            raise fail("orientation", f"expected exactly one of quat, rotvec or rpy_deg, got "
+                       f"{', '.join(given) or 'none'}")  # fmt: skip
+        return self
+
+    def value(self) -> dict:
+        """``{kind: [...]}``, what :func:`manipctl.pose_references.orientation` reads."""
+        return {k: v for k, v in self.given().items()}
+
+
+class Pose(FileModel):
+    """A pose of the law's frame: ``position`` (m, 3, world) and ``orientation``; what
+    is left out is the frame's pose at q(0) (with ``relative``, each is an offset from it)."""
+
+    position: Vector | None = Field(None, description="the frame origin (m, 3, world frame)")
+    orientation: Orientation | None = Field(None, description="the frame's orientation")
+
+
+class PoseSetpointTable(Pose):
+    """A pose set point of a pose law (``cartesian-impedance``, ``operational-space``)."""
+
+    kind: Literal["pose"] = Field(description="the reference kind")
+    relative: Flag = Field(False, description="position and orientation as offsets from the pose at q(0): "
+                           "p = p0 + position, R = R_o R0 (R_o the orientation, world frame)")
+
+
+class PoseMoveTable(FileModel):
+    """A move of a pose law's frame from ``start`` (default: its pose at q(0)) to
+    ``end`` over ``duration`` s from ``t0``: minimum jerk in position, the geodesic
+    (slerp) in orientation; with ``relative``, ``end`` is an offset from ``start``."""
+
+    kind: Literal["pose-move"] = Field(description="the reference kind")
+    start: Pose | None = Field(None, description="the first pose (default: the frame's pose at q(0))")
+    end: Pose = Field(description="the last pose")
+    duration: Positive = Field(description="the move's duration (s)")
+    t0: NonNegative = Field(0.0, description="when the move starts (s)")
+    relative: Flag = Field(False, description="end as an offset from start (as reference kind 'pose')")
+
+
+class PoseLissajousTable(FileModel):
+    """A closed path of a pose law's frame about ``center`` (default: its pose at
+    q(0)): p = p_c + A sin(W t) e1 + B sin(k W t + phase) e2 (k = 2, phase 0: a
+    figure-8; k = 1, phase = pi/2, A = B: a circle), R = exp(theta(t) axis) R_c with
+    theta = theta_max sin(W t); W = 2 pi / period."""
+
+    kind: Literal["pose-lissajous"] = Field(description="the reference kind")
+    center: Pose | None = Field(None, description="the centre pose (default: the frame's pose at q(0))")
+    A: NonNegative = Field(description="amplitude along e1 (m)")
+    B: NonNegative = Field(description="amplitude along e2 (m)")
+    period: Positive = Field(description="the period of the e1 motion (s)")
+    k: Count = Field(2, description="frequency ratio of the e2 motion (2: a figure-8)")
+    phase: Number = Field(0.0, description="phase of the e2 motion (rad)")
+    e1: Vector = Field([1.0, 0.0, 0.0], description="first direction (unit, world frame)")
+    e2: Vector = Field([0.0, 1.0, 0.0], description="second direction (unit, world frame)")
+    theta_max_deg: Number = Field(0.0, description="amplitude of the orientation swing (deg)")
+    axis: Vector = Field([0.0, 0.0, 1.0], description="axis of the orientation swing (world frame)")
+
+
+class TimedPosesTable(FileModel):
+    """Timed poses of a pose law's frame: between two, a minimum-jerk and slerp move
+    (the frame comes to rest at each); held before the first and after the last."""
+
+    kind: Literal["pose-timed"] = Field(description="the reference kind")
+    times: Vector = Field(description="increasing times (s)")
+    positions: list[Vector] = Field(description="the positions (m, N x 3, world frame)")
+    orientations: list[Orientation] = Field(description="the orientations (N tables)")
+
+
+#: the reference kinds of the pose laws (space "pose")
+POSE_REFERENCES = ("pose", "pose-move", "pose-lissajous", "pose-timed")
+
 Reference = tagged(
     "kind",
-    {"setpoint": Setpoint, "eq107": Eq107, "eq108": Eq108, "trig": Trig, "file": FileReference},
+    {"setpoint": Setpoint, "eq107": Eq107, "eq108": Eq108, "trig": Trig, "file": FileReference,
+     "pose": PoseSetpointTable, "pose-move": PoseMoveTable, "pose-lissajous": PoseLissajousTable,
+     "pose-timed": TimedPosesTable},
     "setpoint",
-)
+)  # fmt: skip
 
 
 class Initial(FileModel):
