@@ -21,6 +21,7 @@ from manipctl.hardware.loop import deadline_statistics
 from manipctl.references import Reference
 from manipctl.results import SimResult
 from manipctl.robots.urdf import UrdfRobot
+from manipctl.scenarios import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 HOST = "127.0.0.5"
@@ -614,3 +615,129 @@ def test_a_stiff_law_on_franka_sim_is_mujoco_but_for_the_unreported_periods(fran
     # the loop's own compute is not what falls behind: under a tenth of the period at
     # the median (no time is asserted beyond that order; the note has the numbers)
     assert np.median(hw.extra["compute_time"]) < 1e-3
+
+
+# -- the move to the start (issue 41) ----------------------------------------------------
+Q_READY = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])
+#: 1 rad away from the ready pose on every joint (0.7 on joint 2, whose range is smaller)
+Q_FAR = Q_READY + np.array([1.0, 0.7, 1.0, 1.0, 1.0, 1.0, 1.0])
+
+
+def test_the_move_is_ruckigs_trajectory_exactly(fr3):
+    from ruckig import Trajectory
+
+    from manipctl.hardware.move import _ruckig, plan_move
+
+    move = plan_move(fr3, Q_FAR, Q_READY, torque_rate=1000.0)
+    traj = _ruckig(Q_FAR, Q_READY, move.limits)
+    assert isinstance(traj, Trajectory) and move.duration == pytest.approx(traj.duration, rel=1e-12)
+    for t in np.linspace(-0.1, move.duration + 0.1, 97):
+        p, v, a = (np.array(x) for x in traj.at_time(min(max(t, 0.0), traj.duration)))
+        r = move(t)
+        assert np.allclose(r[:7], p, atol=1e-12) and np.allclose(r[7:14], v, atol=1e-11)
+        assert np.allclose(r[14:], a, atol=1e-9)
+    assert np.allclose(move(move.duration + 1.0)[:7], Q_READY, atol=1e-12)
+    # within the fractions of the robot's limits, the jerk also within the torque rate's
+    from manipctl.hardware.move import FRACTION, joint_limits, torque_rate_jerk
+
+    full = joint_limits(fr3)
+    assert np.allclose(move.limits[:2], np.array(FRACTION[:2])[:, None] * full[:2])
+    cap = torque_rate_jerk(fr3, (Q_FAR, Q_READY), 1000.0)
+    assert np.all(move.limits[2] <= FRACTION[2] * full[2] + 1e-9) and np.all(move.limits[2] <= FRACTION[2] * cap + 1e-9)
+    assert cap[1] < 0.2 * full[2, 1]  # joint 2 cannot follow Franka's documented jerk at 1000 N m/s
+    # starting from a drift: the plan starts from the measured velocity
+    drift = np.zeros(7)
+    drift[1] = -0.3
+    moving = plan_move(fr3, Q_FAR, Q_READY, velocity=drift)
+    assert np.allclose(moving(0.0)[7:14], drift, atol=1e-12)
+
+
+def test_the_move_to_the_start_from_1_rad_away_within_the_limits(fr3):
+    from manipctl.hardware.move import move_to
+
+    arm = SimulatedArm(fr3, q0=Q_FAR, pace=False)
+    report, res = move_to(arm, Q_READY, fr3, realtime=False)
+    assert report.ok and res.status == "ok"
+    assert np.abs(res.q[-1] - Q_READY).max() < 0.01
+    assert report.arrived_s <= 1.2 * report.optimal_s, (report.arrived_s, report.optimal_s)
+    for ratios in (report.commanded, report.measured):  # the robot's velocity, acceleration, jerk
+        assert max(ratios.values()) <= 1.0, ratios
+    assert report.commanded["velocity"] == pytest.approx(0.9, abs=1e-9)  # the plan uses its margin
+    # the commanded motion checked here again, from the recorded reference
+    from manipctl.hardware.move import joint_limits, ratios
+
+    full = joint_limits(fr3)
+    again = ratios(res.t, res.pos_d, res.vel_d, full, w=1)
+    assert again["velocity"] <= 0.9 + 1e-9 and again["acceleration"] <= 0.85 + 1e-6
+    # bad input, one line each
+    from manipctl.hardware.move import plan_move
+
+    with pytest.raises(mc.InputError, match=r"goal: joint 4 at 0.1 rad is outside its limits"):
+        plan_move(fr3, Q_READY, np.where(np.arange(7) == 3, 0.1, Q_READY))
+    with pytest.raises(mc.InputError, match="fraction: expected a number in"):
+        plan_move(fr3, Q_READY, Q_FAR, fraction=1.5)
+    with pytest.raises(mc.InputError, match="start: expected 7 finite"):
+        plan_move(fr3, Q_READY[:6], Q_FAR)
+    with pytest.raises(mc.InputError, match="acceleration: expected the arm's acceleration limits"):
+        plan_move(UrdfRobot.from_example("ur5"), np.zeros(6), np.full(6, 0.1))
+
+
+def test_hw_run_moves_to_the_start_then_runs_a_pose_law(tmp_path, capsys):
+    start = ",".join(f"{v:.4f}" for v in Q_FAR)
+    assert main(["hw", "run", "fr3-osc-figure8-1khz", "--backend", "mujoco", "--no-pace", "--start", start,
+                 "--duration", "3", "--out", str(tmp_path)]) == 0  # fmt: skip
+    out = capsys.readouterr().out
+    assert "move to q(0): arrived in" in out
+    folder = tmp_path / "fr3-osc-figure8-1khz@hw-mujoco"
+    res = SimResult.load(folder)
+    move = res.info["move_to_start"]
+    assert move["arrived_s"] <= 1.2 * move["optimal_s"] and max(move["measured_ratio"].values()) <= 1.0
+    assert np.abs(res.q[0] - Q_READY).max() < 0.01  # the scenario starts at its q(0)
+    assert "move to q(0)" in (folder / "report.md").read_text()
+    moved = SimResult.load(folder / "move-to-start")  # the move's own run, kept beside
+    assert moved.status == "ok" and np.abs(moved.q[0] - Q_FAR).max() < 1e-9
+    # the pose law on the arm tracks as simulated against the same plant (MuJoCo)
+    sim = mc.run_scenario("fr3-osc-figure8-1khz", plant="mujoco", t_final=3.0)
+    for key in ("pose", "pose_error"):
+        assert res.extra[key].shape == (res.t.size, 6)
+    a, b = (r.metrics["rms_position_error_mm_last_5s"] for r in (res, sim))
+    assert 1 / 3 <= a / b <= 3, (a, b)
+    # bad --start, one line each
+    for args, what in ((["--start", "1,2"], "--start: expected 7 finite"),
+                       (["--start", "9,0,0,-1,0,1,0"], "--start: joint 1 at 9 rad is outside its limits"),
+                       (["--start", "a,b"], "--start: expected 7 comma-separated numbers")):  # fmt: skip
+        assert main(["hw", "run", "fr3-osc-figure8-1khz", "--backend", "mujoco", *args]) == 2
+        err = capsys.readouterr().err.strip()
+        assert what in err and "\n" not in err, err
+    assert main(["hw", "run", "fr3-pd-gravity", "--host", "127.0.0.9", "--start", "0,0,0,-1,0,1,0"]) == 2
+    assert "--start: only for --backend mujoco" in capsys.readouterr().err
+
+
+def test_a_pose_out_of_reach_stops_hw_run_before_the_arm_moves(tmp_path, capsys, fr3):
+    from manipctl import pose_references as pr
+
+    ctl = mc.CartesianImpedance(fr3, K=[600, 600, 600, 50, 50, 50])
+    ref = pr.PoseReference(pr.PoseSetpoint([1.5, 0.0, 0.5], np.eye(3)))
+    arm = SimulatedArm(fr3, q0=Q_READY, pace=False)
+    with pytest.raises(mc.InputError, match=r"reference: the position \[1.5, 0.0, 0.5\] m is out of reach"):
+        run_on_arm(arm, ctl, ref, duration=1.0)
+    assert np.allclose(arm.read().q, Q_READY)  # nothing was sent
+
+
+@pytest.mark.realtime
+def test_hw_run_of_a_pose_law_on_franka_sim_tracks_like_the_simulation(franka_sim, tmp_path, capsys):
+    name = "fr3-osc-figure8-1khz"
+    assert main(["hw", "run", name, "--host", franka_sim, "--out", str(tmp_path)]) == 0
+    hw = SimResult.load(tmp_path / f"{name}@hw-franka")
+    assert hw.status == "ok" and hw.t[-1] >= 8.0 - 1e-9
+    move = hw.info["move_to_start"]  # from franka-sim's start pose (or the last test's end) to q(0)
+    assert move["status"] == "ok" and move["arrived_s"] <= 1.2 * move["optimal_s"]
+    assert max(move["commanded_ratio"].values()) <= 1.0 and move["measured_ratio"]["velocity"] <= 0.95
+    assert np.abs(hw.q[0] - load_scenario(name).q0).max() < 0.01
+    # the figure-8's RMS over the last 5 s within 3x of simulate's against the same plant model (MuJoCo)
+    sim = mc.run_scenario(name, plant="mujoco")
+    a, b = (r.metrics["rms_position_error_mm_last_5s"] for r in (hw, sim))
+    c, d = (r.metrics["rms_orientation_error_deg_last_5s"] for r in (hw, sim))
+    assert 1 / 3 <= a / b <= 3 and 1 / 3 <= c / d <= 3, (a, b, c, d)
+    assert a < 1.0 and c < 0.5  # and the tracking claim's own bounds
+    capsys.readouterr()

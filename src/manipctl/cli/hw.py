@@ -27,9 +27,13 @@ def add(sub) -> None:
     r = hsub.add_parser(
         "run",
         help="run a scenario on an arm",
-        description="Run the scenario's law and reference on the arm, from the arm's current pose "
-        "(the joint-space reference blended in from there over --blend s), for the scenario's "
-        "t_final (or --duration) s, then ramp the torque to zero. Every period: the joint limits "
+        description="Move the arm from wherever it stands to the scenario's initial configuration "
+        "q(0) on a time-optimal jerk-limited joint trajectory (ruckig; within 0.9 of the robot's "
+        "velocity, acceleration and jerk limits, the jerk also within what the arm's torque rate "
+        "can follow), tracked through the same safety layer; then run the scenario's law and "
+        "reference on the arm from there, as simulated, for the scenario's "
+        "t_final (or --duration) s, then ramp the torque to zero. With --no-move the scenario starts "
+        "where the arm stands, a joint-space reference blended in over --blend s. Every period: the joint limits "
         "watched, the momentum observer's external-torque estimate, the law through the step API, "
         "and the torque sent saturated to the arm's limits and rate-limited (1000 N m/s); a Franka "
         "adds gravity itself, so it is sent the law's torque minus the scenario plant's g(q). On "
@@ -55,14 +59,19 @@ def add(sub) -> None:
     r.add_argument("--out", metavar="DIR", default="results", help="output folder (default: results)")
     option(r, "--duration", positive_float, metavar="S",
            help="seconds of the law (default: the scenario's t_final)")  # fmt: skip
-    r.add_argument("--blend", type=float, default=1.0, metavar="S",
-                   help="seconds over which the reference is blended in from the arm's pose "
-                   "(default: 1; 0: none)")  # fmt: skip
+    r.add_argument("--no-move", action="store_true",
+                   help="start the scenario where the arm stands, without the move to q(0)")
+    r.add_argument("--blend", type=float, default=None, metavar="S",
+                   help="seconds over which a joint-space reference is blended in from the arm's pose "
+                   "(default: 0 after the move to q(0), 1 with --no-move; 0: none)")  # fmt: skip
     option(r, "--collision-threshold", positive_float, metavar="NM",
            help="stop when the observer's external torque on a joint exceeds this (N m)")  # fmt: skip
     r.add_argument("--dry-run", action="store_true",
                    help="read the arm's state, print the torques the first cycles would send if "
                    "the arm stood still, and send nothing")  # fmt: skip
+    r.add_argument("--start", metavar="Q1,...,QN",
+                   help="with --backend mujoco: where the simulated arm stands before the move (rad, "
+                   "comma-separated; default: the scenario's q(0))")  # fmt: skip
     r.add_argument("--no-pace", action="store_true",
                    help="with --backend mujoco: run as fast as it computes, not at the wall clock")
 
@@ -75,6 +84,8 @@ def _arm(args, scenario):
         raise InputError(f"scenario: hw run needs a URDF arm as the plant; {scenario.name} has "
                          f"{type(robot).__name__}")  # fmt: skip
     if args.backend == "franka":
+        if args.start is not None:
+            raise InputError("--start: only for --backend mujoco (a real arm stands where it stands)")
         if not args.host:
             raise InputError("--host: expected the Franka's address with --backend franka")
         if robot.n != 7:
@@ -82,7 +93,24 @@ def _arm(args, scenario):
         return FrankaArm(args.host, robot)
     if args.host:
         raise InputError("--host: only for --backend franka")
-    return SimulatedArm(robot, q0=scenario.q0, pace=not args.no_pace)
+    q0 = scenario.q0 if args.start is None else _start(args.start, robot)
+    return SimulatedArm(robot, q0=q0, pace=not args.no_pace)
+
+
+def _start(text: str, robot) -> np.ndarray:
+    """--start's joint positions, within the joint limits."""
+    try:
+        q = np.array([float(v) for v in text.split(",")])
+    except ValueError:
+        raise InputError(f"--start: expected {robot.n} comma-separated numbers (rad), got {text!r}") from None
+    lo, hi = robot.joint_limits()
+    if q.shape != (robot.n,) or not np.all(np.isfinite(q)):
+        raise InputError(f"--start: expected {robot.n} finite joint positions (rad), got {text!r}")
+    out = (q < lo) | (q > hi)
+    if out.any():
+        j = int(np.argmax(out))
+        raise InputError(f"--start: joint {j + 1} at {q[j]:g} rad is outside its limits [{lo[j]:.4g}, {hi[j]:.4g}]")
+    return q
 
 
 def _dry_run(arm, controller, scenario, blend, cycles: int = 5) -> int:
@@ -108,6 +136,29 @@ def _dry_run(arm, controller, scenario, blend, cycles: int = 5) -> int:
     return 0
 
 
+def _move(arm, scenario, bar):
+    """The move to the scenario's q(0) (:func:`manipctl.hardware.move.move_to`): (its
+    MoveReport, its run)."""
+    from ..hardware.move import move_to
+
+    task = bar.add_task(f"move to q(0) on {arm.name}", total=None)
+    move, res = move_to(arm, scenario.q0, scenario.plant, notice=warn)
+    bar.update(task, total=1, completed=1)
+    console.print(move_line(move.as_dict()))
+    return move, res
+
+
+def move_line(m: dict) -> str:
+    """The move to the start in one line."""
+    if m["planned_s"] == 0:
+        return "move to q(0): the arm stands there already"
+    worst = max(m["measured_ratio"].values())
+    arrived = f"arrived in {m['arrived_s']:.3f} s" if math.isfinite(m["arrived_s"]) else "did not arrive"
+    return (f"move to q(0): {arrived} ({m['arrived_s'] / m['optimal_s']:.2f}x ruckig's time-optimal "
+            f"{m['optimal_s']:.3f} s within the robot's limits; planned {m['planned_s']:.3f} s); measured "
+            f"velocity, acceleration and jerk at most {worst:.2f} of the limits")  # fmt: skip
+
+
 def report(res) -> str:
     """The report.md of a run on an arm: status, tracking, deadline statistics."""
     d = res.metrics.get("deadline", {})
@@ -120,7 +171,8 @@ def report(res) -> str:
              f"{float(np.abs(res.extra['tau_ext_hat']).max()):.3g} N m",
              f"- the loop's process: {realtime_line(res.info.get('realtime', {}))}",
              *([f"- calibration before the start: {calibration_summary(res.info['calibration'])}"]
-               if "calibration" in res.info else []), "",
+               if "calibration" in res.info else []),
+             *([f"- {move_line(res.info['move_to_start'])}"] if "move_to_start" in res.info else []), "",
              "## Deadlines", "",
              "| cycles | rate (Hz) | median (ms) | p99 (ms) | worst gap (ms) | missed | late |",
              "|---|---|---|---|---|---|---|"]  # fmt: skip
@@ -163,25 +215,44 @@ def run(args) -> int:
     from ..writers import output_folder
 
     out = output_folder(args.out, create=False)
-    if not (math.isfinite(args.blend) and args.blend >= 0):
+    blend = args.blend if args.blend is not None else (1.0 if args.no_move else 0.0)
+    if not (math.isfinite(blend) and blend >= 0):
         raise InputError(f"--blend: expected a number of seconds >= 0, got {args.blend!r}")
     scenario = load_scenario(args.scenario)
     controller = scenario.controller()
     arm = _arm(args, scenario)
     if args.dry_run:
-        return _dry_run(arm, controller, scenario, args.blend)
+        return _dry_run(arm, controller, scenario, blend)
     duration = args.duration or float(scenario.sim["t_final"])
     folder = Path(out) / f"{scenario.name}@hw-{arm.name}"
     # a signal from here on stops the loop in its ramp (run_on_arm's own StopSignals),
     # and one during the save waits for the run to be written whole
     with StopSignals() as stop, progress_bar(" s") as bar:
+        moved = None
+        if not args.no_move:
+            moved = _move(arm, scenario, bar)
+            if not moved[0].ok:
+                move, mres = moved
+                mres.info.update(scenario=scenario.name, move_to_start=move.as_dict())
+                mres.save(folder, also=lambda tmp: (tmp / "report.md").write_text(report(mres)))
+                console.print(f"{scenario.name} on {arm.name}: the move to q(0) did not arrive: {move.message}; "
+                              f"wrote {folder}")  # fmt: skip
+                return 1
         task = bar.add_task(f"{scenario.name} on {arm.name}", total=duration)
         res = run_on_arm(arm, controller, scenario.reference, duration=duration, model=scenario.plant,
-                         blend=args.blend, collision_threshold=args.collision_threshold,
+                         blend=blend, collision_threshold=args.collision_threshold,
                          name=scenario.name, notice=warn,
                          progress=lambda f: bar.update(task, completed=round(f * duration, 2)))  # fmt: skip
         res.info.update(scenario=scenario.name, source=scenario.source, law=controller.describe())
-        res.save(folder, also=lambda tmp: (tmp / "report.md").write_text(report(res)))
+        if moved is not None:
+            res.info["move_to_start"] = moved[0].as_dict()
+
+        def also(tmp):
+            (tmp / "report.md").write_text(report(res))
+            if moved is not None and moved[1] is not None:  # the move's own run beside the scenario's
+                moved[1].save(tmp / "move-to-start")
+
+        res.save(folder, also=also)
     d = res.metrics["deadline"]
     console.print(f"{scenario.name} on {arm.name}: {res.status}: {res.message}; wrote {folder}")
     if d.get("cycles", 0) > 1:

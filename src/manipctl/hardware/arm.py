@@ -334,5 +334,11 @@ class FrankaArm:
         return self._state(st, missed)
 
     def close(self) -> None:
+        """The end of one motion: the connection stays, and a later :meth:`start`
+        begins another (the move to the start, then the scenario); :meth:`disconnect`
+        ends it."""
+        self._ctl = None
+
+    def disconnect(self) -> None:
         self._ctl = None
         self._robot = None

@@ -231,7 +231,10 @@ def run_on_arm(arm, controller, reference, *, duration: float, model=None, blend
     ramp_cap = int(np.ceil(np.max(np.where(np.isfinite(tau_max), tau_max, 1e3)) / dtau)) + 2
     cap = n_law + ramp_cap + 2
     record_bound(cap, cycle_mod.record_columns.py_func(n, nz)[-1] + 2, "duration", arm.rate_hz)  # + CYCLE, COMPUTE
-    step = stepper(arm, controller, reference, arm.read().q, blend)
+    first = arm.read()
+    step = stepper(arm, controller, reference, first.q, blend)
+    # the law's own checks before the first period (a pose out of reach, a Python law's first call)
+    controller.check_first_call(model, step.reference, first.q, first.dq, controller.initial_state(first.q, first.dq))
     cycle = cycle_for(arm, step, model, n_law, cap, observer_gain, collision_threshold, position_margin,
                       velocity_fraction)  # fmt: skip
     python_law = step._python
