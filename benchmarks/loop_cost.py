@@ -12,7 +12,9 @@ both backends, beside the bare step-API call and a bare pylibfranka loop.
   rate the loop's is compared with (it runs before and after the loop).
 
 The law is computed torque (Kp 400, Kv 40) compiled by numba as a user's law
-would be, tracking two tones on every FR3 joint. Nothing here is asserted.
+would be, tracking two tones on every FR3 joint; then the two pose laws (issue 41)
+along the figure-8 of ``fr3-osc-figure8-1khz`` on franka-sim, after the move to its
+q(0). Nothing here is asserted.
 """
 
 from __future__ import annotations
@@ -114,6 +116,9 @@ def main(argv=None) -> int:
         try:
             bare = bare_pylibfranka(HOST, seconds)
             res = run_on_arm(FrankaArm(HOST, fr3), ctrl, TWO_TONES, duration=seconds)
+            pose = {}
+            for law in ("operational-space", "cartesian-impedance"):  # the pose laws, from the figure-8's q(0)
+                pose[law] = _pose_run(fr3, law, seconds)
             bare2 = bare_pylibfranka(HOST, seconds)
         finally:
             fs.stop_server(proc)
@@ -121,12 +126,28 @@ def main(argv=None) -> int:
     bare_rate = 1.0 / np.mean(np.concatenate([bare[1:], bare2[1:]]))
     rows.append(("franka-sim, compiled law", _stats(res.extra["compute_time"]),
                  f"rate {d['rate_hz']:.1f} Hz = {d['rate_hz'] / bare_rate:.3f} of the bare loop's"))  # fmt: skip
+    for law, r in pose.items():
+        rows.append((f"franka-sim, {law}", _stats(r.extra["compute_time"]),
+                     f"rate {r.metrics['deadline']['rate_hz']:.1f} Hz, fr3-osc-figure8-1khz's figure-8"))  # fmt: skip
     rows.append(("bare pylibfranka loop (read, send)", "-", f"rate {bare_rate:.1f} Hz, p99 cycle "
                  f"{np.percentile(np.concatenate([bare, bare2]), 99) * 1e3:.3f} ms"))  # fmt: skip
     print("The 1 kHz loop's own cost (issue 47): manipctl's compute per cycle, us (median / p99 / p99.9)")
     for name, st, note in rows:
         print(f"  {name:38s} {st:>24s}  {note}")
     return 0
+
+
+def _pose_run(fr3, law: str, seconds: float):
+    """A pose law along fr3-osc-figure8-1khz's figure-8 on franka-sim: the move to its q(0), then the law."""
+    from manipctl.hardware.move import move_to
+    from manipctl.scenarios import load_scenario
+
+    sc = load_scenario("fr3-osc-figure8-1khz")
+    arm = FrankaArm(HOST, fr3)
+    move_to(arm, sc.q0, fr3)
+    ctrl = sc.controller() if law == "operational-space" else mc.CartesianImpedance(fr3, K=[600] * 3 + [50] * 3,
+                                                                                    D_ns=2.0)  # fmt: skip
+    return run_on_arm(arm, ctrl, sc.reference, duration=seconds, model=sc.plant)
 
 
 def _python_law(robot):

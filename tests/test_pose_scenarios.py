@@ -196,3 +196,41 @@ def test_the_pose_scenarios_numbers(pose_runs):
     # the null space turned the elbow while the tool held
     ns = pose_runs["panda-impedance-nullspace"]
     assert np.abs(ns.q[-1, [0, 2]] - ns.q[0, [0, 2]]).min() > 0.1
+
+
+def test_pose_runs_have_their_figures_report_lines_and_compare_columns(pose_runs, tmp_path):
+    from manipctl.comparison import compare
+    from manipctl.plots import scenario_figures
+    from manipctl.report import write_report
+    from manipctl.scenarios import load_scenario
+
+    name = "panda-osc-singularity"
+    res = pose_runs[name]
+    figs = scenario_figures(res, load_scenario(name).plant, tmp_path / name)
+    assert {"errors", "sigma_min", "path", "torques"} <= set(figs)
+    assert all(p.stat().st_size > 10_000 for p in figs.values())
+    text = write_report(tmp_path, {name: res}, {name: figs}, {name: load_scenario(name)}).read_text()
+    m = res.metrics
+    final = f"final {m['final_position_error_mm']:.3g} mm and {m['final_orientation_error_deg']:.3g} deg"
+    assert f"- pose error: {final}" in text
+    assert "![panda-osc-singularity sigma_min](panda-osc-singularity/sigma_min.png)" in text
+    # compare on a pose task: the frame's errors in mm and degrees, computed here again
+    table = compare(["panda-impedance-170", "panda-impedance-nullspace"], t_final=2.0, windows=[(0.0, 2.0)])
+    assert table.pose
+    head, rows = table.table()
+    assert head[2] == "RMS error (mm, deg) [0, 2] s"
+    for row, r in zip(table.rows, rows, strict=True):
+        run = table.results[row["label"]]
+        err = run.extra["pose_error"]
+        mm = np.sqrt(np.mean(np.sum(err[:, :3] ** 2, axis=1))) * 1e3
+        deg = np.degrees(np.sqrt(np.mean(np.sum(err[:, 3:] ** 2, axis=1))))
+        assert r[2] == f"{mm:.3g}, {deg:.3g}"
+    # two laws on the Panda's task: libfranka's orientation stiffness, 10 N m/rad, turns the 170 degrees
+    # slower than the other's 50
+    a, b = (table.rows[i]["windows"][0]["rms_deg"] for i in (0, 1))
+    assert b < a
+    # a law of another robot on this task: its frame is not on this arm, one line
+    with pytest.raises(InputError, match="frame: 'link8' is not a frame of this URDF"):
+        compare(["panda-impedance-170", "fr3-impedance-170"], t_final=0.1)
+    table.save(tmp_path / "cmp")
+    assert "orientation error (deg)" in (tmp_path / "cmp" / "report.md").read_text()

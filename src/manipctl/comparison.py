@@ -7,7 +7,8 @@ own model, so a wrong model stays wrong) and runs on that task; a plain-Python l
 scenario whose own plant, reference and initial state are the task's has its claims
 evaluated on its run; for the others the claims column says "other task".
 
-The table (per controller): RMS and max tracking error over each window, peak abs(u)
+The table (per controller): RMS and max tracking error over each window (for a pose
+task the frame's position error in mm and orientation error in degrees), peak abs(u)
 over joints and time, RMS torque ``sqrt(mean_t |u|^2)``, control energy
 ``integral |u|^2 dt`` (trapezoid over the samples), and the claims held.
 """
@@ -44,25 +45,37 @@ class Comparison:
     def table(self) -> tuple[list[str], list[list[str]]]:
         """The header and rows of the table, as text."""
         head = ["controller", "law"]
+        pose = self.pose
         for a, b in self.windows:
-            head += [f"RMS error [{a:g}, {b:g}] s", f"max error [{a:g}, {b:g}] s"]
+            what = " (mm, deg)" if pose else ""
+            head += [f"RMS error{what} [{a:g}, {b:g}] s", f"max error{what} [{a:g}, {b:g}] s"]
         head += [f"{_HEADS[k]} ({metrics.unit(k)})" for k in TABLE_METRICS] + ["claims"]
         out = []
         for r in self.rows:
             line = [r["label"], r["law"]]
             for w in r["windows"]:
-                line += [f"{w['rms']:.3g}", f"{w['max']:.3g}"]
+                if pose:
+                    line += [f"{w['rms_mm']:.3g}, {w['rms_deg']:.3g}", f"{w['max_mm']:.3g}, {w['max_deg']:.3g}"]
+                else:
+                    line += [f"{w['rms']:.3g}", f"{w['max']:.3g}"]
             line += [f"{r[k]:.4g}" for k in TABLE_METRICS] + [r["claims_text"]]
             out.append(line)
         return head, out
 
+    @property
+    def pose(self) -> bool:
+        """A pose task: every run has the frame's pose error (the table gives mm and degrees)."""
+        return bool(self.rows) and all("rms_mm" in w for r in self.rows for w in r["windows"])
+
     def markdown(self) -> str:
         head, rows = self.table()
         unit = next(iter(self.results.values())).metrics.get("error_unit", "")
+        what = ("the norms of the frame's position error (mm) and orientation error (deg)" if self.pose
+                else f"the norm of the tracking error ({unit})")  # fmt: skip
         lines = [
             f"# Comparison on the task of {self.task}",
             "",
-            f"Errors are the norm of the tracking error ({unit}); every controller ran on the "
+            f"Errors are {what}; every controller ran on the "
             f"plant, reference and initial state of {self.task}.",
             "",
             "| " + " | ".join(head) + " |",
@@ -94,13 +107,25 @@ class Comparison:
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
 
-        fig, ax = plt.subplots(figsize=(8, 3.5))
-        for label, res in self.results.items():
-            en = np.linalg.norm(res.error, axis=1)
-            ax.semilogy(res.t, np.maximum(en, 1e-16), lw=1, label=label)
-        ax.set_xlabel("t (s)")
-        ax.set_ylabel(f"|error| ({next(iter(self.results.values())).metrics.get('error_unit', '')})")
-        ax.legend(fontsize=8)
+        if self.pose:  # the position (mm) and orientation (deg) errors, one panel each
+            fig, axes = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
+            for label, res in self.results.items():
+                err = res.extra["pose_error"]
+                axes[0].semilogy(res.t, np.maximum(np.linalg.norm(err[:, :3], axis=1) * 1e3, 1e-16), lw=1,
+                                 label=label)  # fmt: skip
+                axes[1].semilogy(res.t, np.maximum(np.degrees(np.linalg.norm(err[:, 3:], axis=1)), 1e-16), lw=1)
+            axes[0].set_ylabel("|position error| (mm)")
+            axes[1].set_ylabel("orientation error (deg)")
+            axes[1].set_xlabel("t (s)")
+            axes[0].legend(fontsize=8)
+        else:
+            fig, ax = plt.subplots(figsize=(8, 3.5))
+            for label, res in self.results.items():
+                en = np.linalg.norm(res.error, axis=1)
+                ax.semilogy(res.t, np.maximum(en, 1e-16), lw=1, label=label)
+            ax.set_xlabel("t (s)")
+            ax.set_ylabel(f"|error| ({next(iter(self.results.values())).metrics.get('error_unit', '')})")
+            ax.legend(fontsize=8)
         fig.tight_layout()
         fig.savefig(d / "errors.png", dpi=90)
         plt.close(fig)
@@ -126,14 +151,23 @@ def _folder(label: str) -> str:
 def row_numbers(res, windows) -> dict:
     """The table's numbers for one run (see the module docstring)."""
     en = np.linalg.norm(res.error, axis=1)
+    pose = res.extra.get("pose_error")  # a pose law's run: the frame's errors in mm and degrees too
+    norms = {}
+    if pose is not None:
+        norms = {"mm": np.linalg.norm(pose[:, :3], axis=1) * 1e3,
+                 "deg": np.degrees(np.linalg.norm(pose[:, 3:], axis=1))}  # fmt: skip
     out = []
     for a, b in windows:
         sel = (res.t >= a - 1e-12) & (res.t <= b + 1e-12)
         if not np.any(sel):
-            out.append({"window": [a, b], "rms": math.nan, "max": math.nan})
+            w = {"window": [a, b], "rms": math.nan, "max": math.nan}
+            w.update({f"{s}_{u}": math.nan for u in norms for s in ("rms", "max")})
+            out.append(w)
             continue
-        out.append({"window": [a, b], "rms": float(np.sqrt(np.mean(en[sel] ** 2))),
-                    "max": float(en[sel].max())})  # fmt: skip
+        w = {"window": [a, b], "rms": float(np.sqrt(np.mean(en[sel] ** 2))), "max": float(en[sel].max())}
+        for u, v in norms.items():
+            w[f"rms_{u}"], w[f"max_{u}"] = float(np.sqrt(np.mean(v[sel] ** 2))), float(v[sel].max())
+        out.append(w)
     once = metrics.Measured(res)
     return {"windows": out, **{k: metrics.value(k, once) for k in TABLE_METRICS}}
 

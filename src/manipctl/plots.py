@@ -51,6 +51,43 @@ def plot_errors(res, path, title="Position error"):
     return _lines(res, e, labels, ylabel, path, title)
 
 
+def plot_pose_errors(res, path, title="Pose error"):
+    """A pose law's error (``extra["pose_error"]``, world frame): the position error per
+    axis in mm above, the orientation error log(R R_d^T) per axis in degrees below, each
+    with its norm."""
+    err = res.extra["pose_error"]
+    fig, axes = plt.subplots(2, 1, figsize=(6.0, 5.0), sharex=True)
+    for ax, part, scale, unit, sym in ((axes[0], err[:, :3], 1e3, "mm", "p"),
+                                       (axes[1], np.degrees(err[:, 3:]), 1.0, "deg", "\\theta")):  # fmt: skip
+        part = part * scale
+        for i, axis in enumerate("xyz"):
+            ax.plot(res.t, part[:, i], lw=1.2, label=f"${sym}_{axis}$")
+        ax.plot(res.t, np.linalg.norm(part, axis=1), "k--", lw=1.0, label="norm")
+        ax.set_ylabel(f"error ({unit})")
+        ax.grid(True, alpha=0.35)
+        ax.legend(loc="best", fontsize=8, ncol=4)
+    axes[1].set_xlabel("t (s)")
+    axes[0].set_title(title, fontsize=10)
+    fig.subplots_adjust(left=0.14, right=0.97, bottom=0.1, top=0.93, hspace=0.12)
+    fig.savefig(path, dpi=DPI)
+    plt.close(fig)
+    return Path(path)
+
+
+def plot_singular_value(res, path, title="Smallest singular value of J"):
+    """J's smallest singular value along a pose run (``extra["sigma_min"]``), log scale,
+    with the pseudo-inverse's damping (``extra["damping"]``)."""
+    fig, ax = plt.subplots(figsize=(6.0, 3.4))
+    ax.semilogy(res.t, np.maximum(res.extra["sigma_min"], 1e-12), lw=1.4, label="$\\sigma_{min}(J)$")
+    lam = res.extra.get("damping")
+    if lam is not None and np.nanmax(lam) > 0:
+        ax.semilogy(res.t, lam, "r--", lw=1.0, label="damping $\\lambda$")
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("singular value")
+    ax.legend(loc="best", fontsize=9)
+    return _finish(fig, ax, path, title)
+
+
 def plot_velocities(res, path, title="Joint velocities"):
     """Joint velocities dq (rad/s) against time (Fig. 13)."""
     labels = [f"$\\dot q_{i + 1}$" for i in range(res.dq.shape[1])]
@@ -312,7 +349,13 @@ def scenario_figures(res, plant, directory, figures: str = "", key: str | None =
 
 def _draw_figures(res, plant, d: Path, figures: str) -> dict[str, Path]:
     tag = (f" (Fig. {figures})" if figures[:1].isdigit() else f" ({figures})") if figures else ""
-    out = {"errors": plot_errors(res, d / "errors.png", f"{res.name}: position error{tag}")}
+    pose = res.space == "pose" and "pose_error" in res.extra
+    if pose:  # the frame's position (mm) and orientation (deg) errors, and J's conditioning
+        out = {"errors": plot_pose_errors(res, d / "errors.png", f"{res.name}: pose error{tag}")}
+        if "sigma_min" in res.extra:
+            out["sigma_min"] = plot_singular_value(res, d / "sigma_min.png", f"{res.name}: J's smallest singular value")
+    else:
+        out = {"errors": plot_errors(res, d / "errors.png", f"{res.name}: position error{tag}")}
     tracking = res.space == "joint" and np.ptp(res.pos_d, axis=0).max() > 0
     if tracking:  # Figs. 22-25: each joint against its reference
         for i in range(res.q.shape[1]):
@@ -330,6 +373,11 @@ def _draw_figures(res, plant, d: Path, figures: str) -> dict[str, Path]:
         out["velocities"] = plot_velocities(
             res, d / "velocities.png", f"{res.name}: joint velocities"
         )
+    elif pose:  # the law's frame (with its tool), not the robot's tip
+        import dataclasses
+
+        framed = dataclasses.replace(res, x=res.extra["pose"][:, :3], pos_d=res.pos_d[:, :3])
+        out["path"] = plot_path_3d(framed, d / "path.png", f"{res.name}: the frame's path")
     else:
         if res.x.shape[1] == 3:
             out["path"] = plot_path_3d(res, d / "path.png", f"{res.name}: tool path")

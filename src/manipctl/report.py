@@ -83,6 +83,13 @@ def write_report(directory, results: dict, figures: dict, scenarios: dict) -> Pa
             f"- peak |u| per joint: {', '.join(f'{v:.3g}' for v in _peaks(m))} N m",
             f"- 2 % settling time: {_fmt(m['settling_time_2pct'])} s",
         ]
+        if "final_position_error_mm" in m:  # a pose law: the frame's errors in mm and degrees
+            lines.append(
+                f"- pose error: final {m['final_position_error_mm']:.3g} mm and {m['final_orientation_error_deg']:.3g}"
+                f" deg; RMS over the last 5 s {m['rms_position_error_mm_last_5s']:.3g} mm and "
+                f"{m['rms_orientation_error_deg_last_5s']:.3g} deg; peak {m['peak_position_error_mm']:.3g} mm and "
+                f"{m['peak_orientation_error_deg']:.3g} deg; {m['pose_outcome']}"
+            )
         if "V_max_increase" in m:
             lines.append(
                 f"- largest rise of V between samples: {m['V_max_increase']:.3g} (V(0) = {m['V0']:.3g})"
