@@ -47,6 +47,8 @@ arm) computes them from those.
 
 from __future__ import annotations
 
+import functools
+import hashlib
 import math
 import os
 import subprocess
@@ -54,6 +56,7 @@ import sys
 import threading
 import warnings
 from contextlib import contextmanager
+from pathlib import Path
 
 import numpy as np
 from numba import njit, types
@@ -127,6 +130,107 @@ def _preload_cython_blas() -> None:
         sys.meta_path.insert(0, _BindCythonBlas())
 
 
+# --- a cache that cannot go stale (issue 42) ------------------------------------------
+#: the package's own folder: every kernel's cache entry is stamped with its sources
+PACKAGE_ROOT = Path(__file__).resolve().parent
+
+
+#: manipctl's folders that hold no compiled code and nothing a kernel reads (the
+#: command line): an edit there compiles nothing again (tests/test_cache_stamp.py checks it)
+UNSTAMPED = ("cli",)
+
+
+@functools.cache
+def sources_hash(root: str) -> str:
+    """sha256 of every ``*.py`` file under the folder ``root`` (relative paths and
+    contents, in sorted order; in manipctl's own, not those in :data:`UNSTAMPED`): what
+    a kernel compiled from there may depend on."""
+    h = hashlib.sha256()
+    base = Path(root)
+    skip = UNSTAMPED if base == PACKAGE_ROOT else ()
+    for path in sorted(base.rglob("*.py")):
+        rel = path.relative_to(base).parts
+        if "__pycache__" in path.parts or rel[0] in skip:
+            continue
+        h.update(path.relative_to(base).as_posix().encode())
+        h.update(b"\0")
+        h.update(path.read_bytes())
+        h.update(b"\0")
+    return h.hexdigest()
+
+
+def _package_of(py_file: str) -> str | None:
+    """The top package folder that holds ``py_file`` (walking up while a folder has an
+    ``__init__.py``), or None for a lone script."""
+    folder = Path(py_file).resolve().parent
+    top = None
+    while (folder / "__init__.py").is_file():
+        top = folder
+        folder = folder.parent
+    return None if top is None else str(top)
+
+
+def dependency_stamp(py_file: str) -> tuple:
+    """What a compiled kernel's freshness depends on beyond its own file (numba checks
+    only that): the sources of manipctl and of the kernel's own top package (a user's
+    law package that calls its own helpers or manipctl's). A change to any of them
+    makes every cached kernel that depends on them compile again."""
+    roots = {str(PACKAGE_ROOT)}
+    own = _package_of(py_file)
+    if own is not None:
+        roots.add(own)
+    return tuple(sources_hash(r) for r in sorted(roots))
+
+
+def _stamped(base):
+    """numba's cache locator ``base`` with :func:`dependency_stamp` in its source stamp."""
+
+    class Stamped(base):
+        def get_source_stamp(self):
+            return (super().get_source_stamp(), dependency_stamp(self._py_file))
+
+    Stamped.__name__ = Stamped.__qualname__ = f"Stamped{base.__name__}"
+    return Stamped
+
+
+def _stamped_cache_class():
+    """numba's FunctionCache whose locators stamp each entry with its dependencies'
+    sources (:func:`dependency_stamp`): an entry written before a helper in another
+    file changed no longer matches and is compiled again (numba #1833, #8851)."""
+    from numba.core import caching
+
+    class StampedImpl(caching.CompileResultCacheImpl):
+        _locator_classes = [*(_stamped(c) for c in (caching.UserProvidedCacheLocator, caching.InTreeCacheLocator,
+                                                    caching.UserWideCacheLocator)),
+                            caching.IPythonCacheLocator, caching.ZipCacheLocator]  # fmt: skip
+
+    class StampedFunctionCache(caching.FunctionCache):
+        _impl_class = StampedImpl
+
+    return StampedFunctionCache
+
+
+def cache_location() -> str:
+    """Where numba keeps manipctl's compiled kernels, in one line (``manipctl warmup``)."""
+    from numba.core import config
+
+    where = (f"NUMBA_CACHE_DIR ({config.CACHE_DIR})" if config.CACHE_DIR
+             else f"the __pycache__ folders beside the package's modules ({PACKAGE_ROOT})")  # fmt: skip
+    return (f"numba's cache is in {where}, each entry stamped with the hash of manipctl's sources "
+            f"({sources_hash(str(PACKAGE_ROOT))[:12]}): an edit or an upgrade compiles again what it touched")
+
+
+_STAMPED_CACHE: list = []
+
+
+def _enable_stamped_caching(disp) -> None:
+    """``disp.enable_caching()`` with the stamped cache (NUMBA_CACHE_LOCATOR_CLASSES,
+    where a user sets it, still chooses the locators: numba reads it first)."""
+    if not _STAMPED_CACHE:
+        _STAMPED_CACHE.append(_stamped_cache_class())
+    disp._cache = _STAMPED_CACHE[0](disp.py_func)
+
+
 # --- declared kernels, compiled on first use ---------------------------------------
 class LazyCacheDispatcher(CPUDispatcher):
     """numba's dispatcher with ``cache=True`` taking effect at the first compilation:
@@ -141,12 +245,12 @@ class LazyCacheDispatcher(CPUDispatcher):
             with global_compiler_lock:
                 if self.__dict__.get("_cache_later"):
                     try:
-                        self.enable_caching()
+                        _enable_stamped_caching(self)
                     except RuntimeError as exc:  # numba found no writable cache folder
                         if "no locator available" not in str(exc):
                             raise
                         _writable_cache_instead()
-                        self.enable_caching()
+                        _enable_stamped_caching(self)
                     self._cache_later = False
 
     def compile(self, sig):

@@ -32,7 +32,11 @@ def add(sub) -> None:
         "it in its on-disk cache, e.g. for a Docker image or a lab machine before a "
         "robot session). Without --all: every kernel the built-in scenarios run (what "
         "reproduce needs). With --all: every declared kernel of every "
-        "law, robot, reference and integrator (a superset), and the batch runner.",
+        "law, robot, reference and integrator (a superset), and the batch runner. "
+        "The cache lives in the __pycache__ folders beside the package's modules (or "
+        "NUMBA_CACHE_DIR); each entry is stamped with the hash of manipctl's sources (and "
+        "of a law package's own), so an edited helper or an upgrade compiles again "
+        "instead of running stale code.",
     )
     r.add_argument(
         "--all",
@@ -66,7 +70,10 @@ def run(args) -> int:
             bar.add_task(f"compile the kernels of {len(names)} scenarios", total=None)
             prepare_scenarios(load_scenario(name) for name in names)
         what = f"the kernels of {len(names)} scenarios"
+    from ..kernel_types import cache_location
+
     console.print(f"warmup: {what} compiled or found in the cache in {time.perf_counter() - start:.1f} s")
+    console.print(cache_location())
     return EXIT_OK
 
 
