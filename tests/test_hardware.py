@@ -741,3 +741,20 @@ def test_hw_run_of_a_pose_law_on_franka_sim_tracks_like_the_simulation(franka_si
     assert 1 / 3 <= a / b <= 3 and 1 / 3 <= c / d <= 3, (a, b, c, d)
     assert a < 1.0 and c < 0.5  # and the tracking claim's own bounds
     capsys.readouterr()
+
+
+def test_hw_run_dry_run_shows_the_move_and_an_arm_without_known_limits_blends(tmp_path, capsys):
+    start = ",".join(f"{v:.4f}" for v in Q_FAR)
+    assert main(["hw", "run", "fr3-osc-figure8-1khz", "--backend", "mujoco", "--start", start, "--dry-run"]) == 0
+    out = capsys.readouterr().out
+    assert "the first cycles of the move to q(0)" in out and "cycle 4" in out and "nothing was sent" in out
+    # the UR5's URDF states no acceleration or jerk limits: no move, the reference blended in, said once
+    f = tmp_path / "ur5.toml"
+    f.write_text('name = "ur5-hold"\n[plant]\nrobot = "ur5"\n[controller]\nlaw = "pd-gravity"\nKp = 100.0\n'
+                 'Kv = 20.0\n[reference]\nkind = "setpoint"\nq_d = [0.0, -1.2, 1.2, -1.5, -1.5, 0.0]\n[initial]\n'
+                 'q0 = [0.0, -1.2, 1.2, -1.5, -1.5, 0.0]\n[simulation]\nt_final = 0.2\n')  # fmt: skip
+    assert main(["hw", "run", str(f), "--backend", "mujoco", "--no-pace", "--out", str(tmp_path / "out")]) == 0
+    captured = capsys.readouterr()
+    assert "no acceleration and jerk limits are known for this arm" in captured.err
+    res = SimResult.load(tmp_path / "out" / "ur5-hold@hw-mujoco")
+    assert res.status == "ok" and "move_to_start" not in res.info and res.info["blend_s"] == 1.0

@@ -113,14 +113,32 @@ def _start(text: str, robot) -> np.ndarray:
     return q
 
 
-def _dry_run(arm, controller, scenario, blend, cycles: int = 5) -> int:
+def _limits_known(robot) -> bool:
+    """Whether the move to q(0) knows the arm's acceleration and jerk limits."""
+    from ..hardware.move import joint_limits
+
+    try:
+        joint_limits(robot)
+    except InputError:
+        return False
+    return True
+
+
+def _dry_run(arm, controller, scenario, blend, move: bool, cycles: int = 5) -> int:
     """What run_on_arm would send in its first ``cycles`` periods if the arm stood
-    still where it is: its own compiled cycle (loop.cycle_for), on the state read."""
+    still where it is: its own compiled cycle (loop.cycle_for), on the state read; with
+    ``move``, the first periods of the move to q(0) (its law and trajectory)."""
     from ..hardware.loop import cycle_for, holding_torque, stepper
+    from ..hardware.move import move_law, plan_move
 
     state = arm.read()
     model = scenario.plant
-    step = stepper(arm, controller, scenario.reference, state.q, blend)
+    reference = scenario.reference
+    if move and np.abs(state.q - scenario.q0).max() >= 1e-6:
+        reference = plan_move(model, state.q, scenario.q0, torque_rate=arm.dtau_max)
+        controller, blend = move_law(model, state.q), 0.0
+        console.print(f"the first cycles of the move to q(0) ({reference.duration:.3f} s planned)")
+    step = stepper(arm, controller, reference, state.q, blend)
     step.reset(state.q, state.dq)
     cycle = cycle_for(arm, step, model, n_law=cycles, cap=cycles)
     cycle.begin(holding_torque(arm, model, state.q))
@@ -221,15 +239,21 @@ def run(args) -> int:
     scenario = load_scenario(args.scenario)
     controller = scenario.controller()
     arm = _arm(args, scenario)
+    move = not args.no_move
+    if move and not _limits_known(scenario.plant):
+        warn(f"{scenario.name}: no acceleration and jerk limits are known for this arm (its URDF states none and "
+             "it is not a Franka): no move to q(0); the scenario starts where the arm stands, blended in over "
+             f"{args.blend if args.blend is not None else 1.0:g} s")  # fmt: skip
+        move, blend = False, (args.blend if args.blend is not None else 1.0)
     if args.dry_run:
-        return _dry_run(arm, controller, scenario, blend)
+        return _dry_run(arm, controller, scenario, blend, move)
     duration = args.duration or float(scenario.sim["t_final"])
     folder = Path(out) / f"{scenario.name}@hw-{arm.name}"
     # a signal from here on stops the loop in its ramp (run_on_arm's own StopSignals),
     # and one during the save waits for the run to be written whole
     with StopSignals() as stop, progress_bar(" s") as bar:
         moved = None
-        if not args.no_move:
+        if move:
             moved = _move(arm, scenario, bar)
             if not moved[0].ok:
                 move, mres = moved
