@@ -224,14 +224,23 @@ def test_compute_metrics_by_hand():
 
 def test_matches_continuous():
     """A digital run against the same scenario simulated as a continuous loop."""
+    from manipctl.claims import CONTINUOUS
+    from manipctl.runner import continuous_twin
+
     sc = load_scenario("pd-gravity")
     zoh = simulate_scenario(sc, mode="zoh", plant_scheme="implicit", t_final=2.0)
-    rec = _claim(kind="matches_continuous", threshold=1e-3).evaluate(sc, zoh, {})
+    twin = {CONTINUOUS: continuous_twin(sc, zoh)}
+    rec = _claim(kind="matches_continuous", threshold=1e-3).evaluate(sc, zoh, twin)
     assert rec["passed"] and 0 < rec["value"] < 1e-3
     # the difference is real: a tighter threshold fails, and so does a held torque at 20 Hz
-    assert not _passed(_claim(kind="matches_continuous", threshold=rec["value"] / 2), zoh, sc)
+    assert not _passed(_claim(kind="matches_continuous", threshold=rec["value"] / 2), zoh, sc, twin)
     slow = simulate_scenario(sc, mode="zoh", rate_hz=20, dt_out=0.05, t_final=2.0)
-    assert slow.status != "ok" or not _passed(_claim(kind="matches_continuous", threshold=1e-3), slow, sc)
+    if slow.status == "ok":
+        slow_twin = {CONTINUOUS: continuous_twin(sc, slow)}
+        assert not _passed(_claim(kind="matches_continuous", threshold=1e-3), slow, sc, slow_twin)
+    # the claim runs nothing itself: without the continuous loop it is not passed
+    rec = _claim(kind="matches_continuous", threshold=1e-3).evaluate(sc, zoh, {})
+    assert rec["passed"] is False and "not run" in rec["note"]
 
 
 def _pose_result(mm, deg, t=T):

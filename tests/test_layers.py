@@ -108,3 +108,50 @@ def test_the_check_catches_an_import_that_looks_up(module, code):
     sources[module] = (src + "\n" + code, is_pkg)
     found = violations(sources, declared_layers())
     assert len(found) == 1 and found[0].startswith(module), found
+
+
+def import_cycles(sources) -> list[list[str]]:
+    """The strongly connected components of more than one module of the import graph
+    (every import, function-level ones included): the circles."""
+    known = set(sources)
+    graph = {m: sorted(d for d in imports_of(m, s, p, known) if d in known and d != m)
+             for m, (s, p) in sources.items()}  # fmt: skip
+    index, low, stack, on, out = {}, {}, [], set(), []
+
+    def visit(v):  # Tarjan's, iteratively deep enough for this package
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on.add(v)
+        for w in graph[v]:
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                out.append(sorted(comp))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return out
+
+
+def test_no_import_circles():
+    assert import_cycles(package_sources()) == []
+
+
+def test_the_circle_check_catches_a_circle():
+    sources = package_sources()
+    src, is_pkg = sources["manipctl.claims"]
+    sources["manipctl.claims"] = (src + "\ndef f():\n    from .runner import simulate_scenario\n", is_pkg)
+    assert import_cycles(sources) == [sorted(["manipctl.claims", "manipctl.runner", "manipctl.scenarios",
+                                              "manipctl.scenarios.schema"])]  # fmt: skip

@@ -49,6 +49,9 @@ class Claim(FileModel):
     name: Text | None = Field(None, description="the claim's label (default: its kind)")
     #: whether the claim reads the end of the scenario's own run (its t_final)
     at_end: ClassVar[bool] = False
+    #: whether the claim reads the continuous loop a digital run stands for, which the
+    #: runner then simulates and passes in ``others[CONTINUOUS]``
+    needs_continuous: ClassVar[bool] = False
 
     @property
     def label(self) -> str:
@@ -375,23 +378,29 @@ class ExternalTorqueEstimated(Claim):
                                                       and quiet < self.quiet))  # fmt: skip
 
 
+#: the key of ``others`` under which the runner passes a claim the continuous loop a
+#: digital run stands for (:attr:`Claim.needs_continuous`; manipctl.runner.continuous_twin)
+CONTINUOUS = "@continuous"
+
+
 class MatchesContinuous(Claim):
     """A digital controller's run (``mode = "zoh"``) stays within ``threshold`` (rad,
     max over joints and samples) of the continuous loop it stands for: the same
-    scenario simulated with ``mode = "adaptive"`` at its default tolerances. The value
-    is that largest difference."""
+    scenario simulated with ``mode = "adaptive"`` at its default tolerances, which the
+    runner simulates and passes in ``others[CONTINUOUS]`` (claims are data: they
+    never run a simulation themselves). The value is that largest difference."""
 
     kind: Literal["matches_continuous"]
     threshold: Positive = Field(description="the largest |q - q_continuous| (rad)")
     at_end: ClassVar[bool] = True
+    needs_continuous: ClassVar[bool] = True
 
     def evaluate(self, scenario, result, others):
-        from .runner import simulate_scenario
-
         if result.status != "ok":
             return self._undecided(self.threshold, f"the run ended {result.status}")
-        cont = simulate_scenario(scenario, mode="adaptive", plant_scheme="rk4",
-                                 t_final=float(result.t[-1]))  # fmt: skip
+        cont = others.get(CONTINUOUS)
+        if cont is None:
+            return self._undecided(self.threshold, "the continuous loop was not run")
         if cont.status != "ok" or cont.t.shape != result.t.shape:
             return self._undecided(self.threshold, f"the continuous run ended {cont.status}")
         v = float(np.abs(result.q - cont.q).max())

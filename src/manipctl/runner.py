@@ -6,7 +6,7 @@ import threading
 
 import numpy as np
 
-from .claims import Versus
+from .claims import CONTINUOUS, Versus
 from .results import SimResult
 from .scenarios import (
     PICKUP_MODES,
@@ -297,6 +297,13 @@ def run_scenario(
     return _run(name_or_path, {} if _cache is None else _cache, plant, progress, overrides, True)
 
 
+def continuous_twin(scenario: Scenario, res):
+    """The continuous loop a digital run ``res`` of ``scenario`` stands for: the same
+    scenario with ``mode = "adaptive"`` (default tolerances, the plant by RK4 between
+    samples) over the same time (what ``matches_continuous`` compares with)."""
+    return simulate_scenario(scenario, mode="adaptive", plant_scheme="rk4", t_final=float(res.t[-1]))
+
+
 def _run(name_or_path, cache: dict, plant: str, progress, overrides: dict, complete: bool):
     scenario = name_or_path if isinstance(name_or_path, Scenario) else load_scenario(name_or_path)
     key = (scenario.source, plant, tuple(sorted(overrides.items())))
@@ -315,6 +322,8 @@ def _run(name_or_path, cache: dict, plant: str, progress, overrides: dict, compl
             if isinstance(claim, Versus) and claim.other not in others:
                 others[claim.other] = _run(_sibling(scenario, claim.other), cache, plant, None,
                                            overrides, False)  # fmt: skip
+            if claim.needs_continuous and CONTINUOUS not in others and res.status == "ok":
+                others[CONTINUOUS] = continuous_twin(scenario, res)
         res.metrics["claims"] = {c.label: c.record(scenario, res, others) for c in scenario.claims}
         # a claim the run was too short to decide (passed None) neither holds nor fails
         res.metrics["all_claims_passed"] = all(
