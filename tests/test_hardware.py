@@ -758,3 +758,17 @@ def test_hw_run_dry_run_shows_the_move_and_an_arm_without_known_limits_blends(tm
     assert "no acceleration and jerk limits are known for this arm" in captured.err
     res = SimResult.load(tmp_path / "out" / "ur5-hold@hw-mujoco")
     assert res.status == "ok" and "move_to_start" not in res.info and res.info["blend_s"] == 1.0
+
+
+def test_a_move_that_does_not_arrive_saves_its_run_and_starts_nothing(tmp_path, capsys, monkeypatch):
+    from manipctl.hardware import move as move_mod
+
+    real = move_mod.move_to
+    monkeypatch.setattr(move_mod, "move_to", lambda *a, **kw: real(*a, **{**kw, "tolerance": 1e-12}))
+    start = ",".join(f"{v:.4f}" for v in Q_FAR)
+    assert main(["hw", "run", "fr3-pd-gravity", "--backend", "mujoco", "--no-pace", "--start", start,
+                 "--out", str(tmp_path)]) == 1  # fmt: skip
+    assert "the move to q(0) did not arrive" in capsys.readouterr().out
+    res = SimResult.load(tmp_path / "fr3-pd-gravity@hw-mujoco")
+    assert res.name == "move-to-start" and res.info["move_to_start"]["arrived_s"] is None  # never (JSON: null)
+    assert res.t[-1] < 2.0  # the move's run only: the scenario's 5 s never started

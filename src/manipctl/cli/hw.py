@@ -29,8 +29,9 @@ def add(sub) -> None:
         help="run a scenario on an arm",
         description="Move the arm from wherever it stands to the scenario's initial configuration "
         "q(0) on a time-optimal jerk-limited joint trajectory (ruckig; within 0.9 of the robot's "
-        "velocity, acceleration and jerk limits, the jerk also within what the arm's torque rate "
-        "can follow), tracked through the same safety layer; then run the scenario's law and "
+        "velocity limits and 0.85 of its acceleration and jerk limits, the jerk also within what the "
+        "arm's torque rate can follow; an arm whose acceleration and jerk limits are unknown is not "
+        "moved), tracked through the same safety layer; then run the scenario's law and "
         "reference on the arm from there, as simulated, for the scenario's "
         "t_final (or --duration) s, then ramp the torque to zero. With --no-move the scenario starts "
         "where the arm stands, a joint-space reference blended in over --blend s. Every period: the joint limits "
@@ -38,7 +39,8 @@ def add(sub) -> None:
         "and the torque sent saturated to the arm's limits and rate-limited (1000 N m/s); a Franka "
         "adds gravity itself, so it is sent the law's torque minus the scenario plant's g(q). On "
         "any fault (a limit, a collision, the arm's reflex) the sent torque ramps to zero and the "
-        "run stops cleanly. Writes DIR/NAME@hw-BACKEND/: trajectory.npz, metrics.json (with the "
+        "run stops cleanly. Writes DIR/NAME@hw-BACKEND/ (the move's own run in move-to-start/): "
+        "trajectory.npz, metrics.json (with the "
         "deadline statistics) and report.md. A law's non-finite torque never reaches the arm: "
         "the last good torque is held, then ramped to zero (status fault). Ctrl-C or SIGTERM "
         "ramps the torque to zero and saves the run (status interrupted; a second Ctrl-C does "
@@ -47,7 +49,8 @@ def add(sub) -> None:
         "report.md says what it got. With --backend mujoco the plant's step and the cycle are "
         "timed first: a machine that cannot keep the period is told so before the run. "
         "Exit code 0 when the run completes, 1 when it stopped on a "
-        "fault, 2 on bad input, 130 (SIGINT) or 143 (SIGTERM) when interrupted.",
+        "fault or the move to q(0) did not arrive (its run is saved, the scenario not started), "
+        "2 on bad input, 130 (SIGINT) or 143 (SIGTERM) when interrupted.",
     )
     r.set_defaults(func=run)
     r.add_argument("scenario", metavar="NAME_OR_FILE", help="a built-in name or a .toml path")
@@ -255,12 +258,14 @@ def run(args) -> int:
         moved = None
         if move:
             moved = _move(arm, scenario, bar)
-            if not moved[0].ok:
-                move, mres = moved
-                mres.info.update(scenario=scenario.name, move_to_start=move.as_dict())
+            if not moved[0].ok:  # the scenario does not start: the move's run is saved, and why
+                report_, mres = moved
+                mres.info.update(scenario=scenario.name, move_to_start=report_.as_dict())
                 mres.save(folder, also=lambda tmp: (tmp / "report.md").write_text(report(mres)))
-                console.print(f"{scenario.name} on {arm.name}: the move to q(0) did not arrive: {move.message}; "
-                              f"wrote {folder}")  # fmt: skip
+                console.print(f"{scenario.name} on {arm.name}: the move to q(0) did not arrive: "
+                              f"{report_.message}; wrote {folder}")  # fmt: skip
+                if mres.status == "interrupted":
+                    return 128 + int(signal.Signals[mres.info["signal"]])
                 return 1
         task = bar.add_task(f"{scenario.name} on {arm.name}", total=duration)
         res = run_on_arm(arm, controller, scenario.reference, duration=duration, model=scenario.plant,
