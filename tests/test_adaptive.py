@@ -10,8 +10,8 @@ from hand import gravity_regressor_by_hand, regressor_by_hand  # the tests' own 
 from manipctl import kernel_types as kt
 from manipctl.control import AdaptiveGravity, DesiredRegressor, Projection, SlotineLi
 from manipctl.control.adaptation import _no_projection, _project, adaptation_blocks
-from manipctl.control.layout import LawLayout
 from manipctl.control.saturation import FLAT, TANH, saturate, saturate_integral
+from manipctl.layout import LawLayout
 from manipctl.runner import run_scenario
 
 NAMES = [

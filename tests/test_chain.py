@@ -240,7 +240,8 @@ def test_no_kernel_without_reference_counting_returns_an_array():
         simulate_scenario(load_scenario(name), t_final=0.05)
     checked = []
     for info in pkgutil.walk_packages(manipctl.__path__, "manipctl."):
-        if info.name.endswith("__main__") or info.name in ("manipctl.fileformat", "manipctl.formats"):
+        if info.name.endswith("__main__") or info.name in ("manipctl.fileformat", "manipctl.formats",
+                                                                       "manipctl.control.layout"):
             continue  # runs the CLI; deprecated aliases (they warn on import, test_names.py)
         module = importlib.import_module(info.name)
         for attr, obj in vars(module).items():

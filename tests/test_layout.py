@@ -1,4 +1,4 @@
-"""Every law's buffers come from its one declaration (control/layout.py).
+"""Every law's buffers come from its one declaration (layout.py).
 
 The gains and the scratch space are padded with NaN beyond the declared blocks: a
 kernel that read past them would put NaN into u or dz, and one that wrote past its
@@ -14,9 +14,9 @@ import manipctl as mc
 from manipctl import integrators as ig
 from manipctl import kernel_types as kt
 from manipctl.control.joint_space import PD_LAYOUT, PID_LAYOUT
-from manipctl.control.layout import Block, LawLayout
 from manipctl.control.task_space import TASK_PD_LAYOUT
 from manipctl.errors import InputError
+from manipctl.layout import Block, LawLayout
 from manipctl.scenarios import builtin_names, load_scenario
 
 PAD = 64

@@ -11,13 +11,14 @@ import pytest
 from manipctl.scenarios import parse_scenario
 
 
-@pytest.mark.parametrize("old, new", [("fileformat", "filemodel"), ("formats", "schemas")])
+@pytest.mark.parametrize("old, new", [("fileformat", "filemodel"), ("formats", "schemas"),
+                                      ("control.layout", "layout")])  # fmt: skip
 def test_an_old_module_name_warns_and_forwards(old, new):
     sys.modules.pop(f"manipctl.{old}", None)
     with pytest.warns(DeprecationWarning, match=rf"manipctl\.{old} is now manipctl\.{new}"):
         mod = importlib.import_module(f"manipctl.{old}")
     target = importlib.import_module(f"manipctl.{new}")
-    name = "validate" if new == "filemodel" else "json_schema"
+    name = {"filemodel": "validate", "schemas": "json_schema", "layout": "LawLayout"}[new]
     assert getattr(mod, name) is getattr(target, name)
     with pytest.raises(AttributeError):
         mod.no_such_name  # noqa: B018

@@ -29,8 +29,8 @@ from numba import types
 from . import integrators as ig
 from . import kernel_types as kt
 from .control.base import Controller, law_label
-from .control.layout import Block, LawLayout, flag, scalar, start, vec
 from .errors import InputError, numbers
+from .layout import Block, LawLayout, flag, scalar, start, vec
 from .references import Reference
 
 OK, MISSING, NONFINITE, LATE, LAW_NONFINITE = 0, 1, 2, 3, 4

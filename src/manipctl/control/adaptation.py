@@ -31,8 +31,8 @@ import numpy as np
 
 from .. import kernel_types as kt
 from ..errors import InputError
+from ..layout import Block, LawLayout, flag, start
 from .base import gain_matrix, half_quadratic
-from .layout import Block, LawLayout, flag, start
 
 # ---------------------------------------------------------------------------------
 # the declaration: one group of blocks per adapted vector

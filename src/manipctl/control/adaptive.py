@@ -18,6 +18,19 @@ import numpy as np
 
 from .. import kernel_types as kt
 from ..errors import InputError
+from ..layout import (
+    Block,
+    LawLayout,
+    flag,
+    integer,
+    mat,
+    reference,
+    reference_starts,
+    scalar,
+    sole_state,
+    start,
+    vec,
+)
 from .adaptation import (  # noqa: F401 (the machinery's old home: its names stay importable)
     A_DIAG,
     A_EPS,
@@ -40,19 +53,6 @@ from .adaptation import (  # noqa: F401 (the machinery's old home: its names sta
     attach_adaptation,
 )
 from .base import Controller, gain_matrix, kinetic, positive_scalar
-from .layout import (
-    Block,
-    LawLayout,
-    flag,
-    integer,
-    mat,
-    reference,
-    reference_starts,
-    scalar,
-    sole_state,
-    start,
-    vec,
-)
 from .registry import law
 from .saturation import Saturation, saturate, saturate_integral
 

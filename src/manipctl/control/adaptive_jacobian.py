@@ -28,6 +28,7 @@ import numpy as np
 
 from .. import kernel_types as kt
 from ..errors import InputError, number, numbers
+from ..layout import Block, LawLayout, mat, reference, reference_starts, scalar, start, vec
 from .adaptation import (
     L_times,
     _minus_L_times,
@@ -38,7 +39,6 @@ from .adaptation import (
 )
 from .approx_jacobian import SINGULAR_FLAG, lu_solve, pinv_apply
 from .base import Controller, half_quadratic, kinetic, positive_scalar
-from .layout import Block, LawLayout, mat, reference, reference_starts, scalar, start, vec
 from .registry import law
 
 

@@ -37,17 +37,7 @@ import numpy as np
 
 from .. import kernel_types as kt
 from ..errors import InputError
-from ..robots.base import KernelRobot, delegated
-from .adaptation import (
-    _minus_L_times,
-    _no_projection,
-    _project,
-    _times,
-    adaptation_blocks,
-    attach_adaptation,
-)
-from .base import Controller, gain_matrix, positive_scalar
-from .layout import (
+from ..layout import (
     Block,
     LawLayout,
     flag,
@@ -59,6 +49,16 @@ from .layout import (
     start,
     vec,
 )
+from ..robots.base import KernelRobot, delegated
+from .adaptation import (
+    _minus_L_times,
+    _no_projection,
+    _project,
+    _times,
+    adaptation_blocks,
+    attach_adaptation,
+)
+from .base import Controller, gain_matrix, positive_scalar
 from .registry import law
 from .saturation import Saturation, saturate
 

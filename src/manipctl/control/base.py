@@ -12,7 +12,7 @@ returns the torque ``u`` (n,) N m and ``dz``. ``ref`` is the reference evaluated
 unpacks, and ``work`` is scratch space of ``work_size`` floats that the caller
 allocates once, so that a law (a regressor product, a matrix-vector product) need
 not allocate per call. Both come from one declaration per law, its ``layout``
-(:class:`manipctl.control.layout.LawLayout`): the blocks' names, shapes and kinds,
+(:class:`manipctl.layout.LawLayout`): the blocks' names, shapes and kinds,
 from which Python packs the gains and the kernel finds every block. The joint-space laws,
 task-space PD, the adaptive laws of ``adaptive.py`` and the approximate-Jacobian
 family allocate nothing; the adaptive-Jacobian and visual laws still allocate their
@@ -34,8 +34,8 @@ import numpy as np
 
 from .. import kernel_types as kt
 from ..errors import InputError
+from ..layout import LawLayout
 from ..robots.base import KernelRobot
-from .layout import LawLayout
 
 
 @kt.jit(cache=True, inline="always")
@@ -134,7 +134,7 @@ class Controller:
     """Base class: holds a model, packed gains and the compiled kernels.
 
     Subclasses set ``law_kernel`` (and ``lyapunov_kernel`` where a V exists),
-    ``layout`` (the law's :class:`~manipctl.control.layout.LawLayout`), ``space``
+    ``layout`` (the law's :class:`~manipctl.layout.LawLayout`), ``space``
     ("joint" or "task"), ``equation`` (e.g. "Eq. 20"), and in ``__init__`` call
     ``self._pack(dims, **blocks)`` (which sets ``gains`` and ``work_size`` from the
     layout) and fill ``self.state_names`` and ``self.z0``.

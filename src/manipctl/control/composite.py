@@ -44,10 +44,10 @@ import numpy as np
 
 from .. import kernel_types as kt
 from ..errors import InputError
+from ..layout import Block, LawLayout, mat, reference_starts, scalar, start, vec
 from .adaptation import _minus_L_times, _parameter_error, _project, adaptation_blocks
 from .adaptive import AdaptiveController, sliding_at
 from .base import gain_matrix, kinetic, positive_scalar
-from .layout import Block, LawLayout, mat, reference_starts, scalar, start, vec
 from .registry import law
 
 COMPOSITE_LAYOUT = LawLayout(

@@ -9,8 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from .. import kernel_types as kt
-from .base import Controller, half_quadratic, kinetic, positive_scalar
-from .layout import (
+from ..layout import (
     Block,
     LawLayout,
     integer,
@@ -21,6 +20,7 @@ from .layout import (
     start,
     vec,
 )
+from .base import Controller, half_quadratic, kinetic, positive_scalar
 from .registry import law
 from .saturation import Saturation, saturate
 

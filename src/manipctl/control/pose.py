@@ -30,13 +30,13 @@ import numpy as np
 
 from .. import kernel_types as kt
 from ..errors import InputError
+from ..layout import Block, LawLayout, flag, integer, mat, reference_starts, scalar, start, vec
 from ..pose_references import POSE_K, PoseReference
 from ..robots.base import same_model
 from ..robots.chain import kinematics as chain
 from ..so3 import exp_into, log3, quat_error3, rotation_error3
 from .base import Controller, gain_matrix, kinetic, positive_scalar
 from .joint_space import _same_gravity, _same_kinematics
-from .layout import Block, LawLayout, flag, integer, mat, reference_starts, scalar, start, vec
 from .registry import law
 
 __all__ = ["CartesianImpedance", "OperationalSpace", "ERRORS"]

@@ -45,8 +45,8 @@ from numba.experimental import structref
 
 from .. import kernel_types as kt
 from ..errors import InputError
+from ..layout import Block, LawLayout, integer
 from .base import RESERVED_NAMES, Controller
-from .layout import Block, LawLayout, integer
 
 #: the gains of a Python law: the robot's sizes its compiled model view needs
 #: and the controller's registry key, which the one cached callback kernel reads

@@ -7,9 +7,9 @@ The reference is task-space: ``ref = [x_d (m), dx_d (m), ddx_d (m)]`` in metres.
 from __future__ import annotations
 
 from .. import kernel_types as kt
+from ..layout import Block, LawLayout, mat, reference, reference_starts, start, vec
 from .base import Controller, half_quadratic, kinetic
 from .joint_space import _same_gravity, _same_kinematics
-from .layout import Block, LawLayout, mat, reference, reference_starts, start, vec
 from .registry import law
 
 TASK_PD_LAYOUT = LawLayout(

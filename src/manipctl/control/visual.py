@@ -66,6 +66,7 @@ import numpy as np
 
 from .. import kernel_types as kt
 from ..errors import InputError
+from ..layout import Block, LawLayout, flag, mat, reference, reference_starts, scalar, start, vec
 from ..robots.visual_arm import (  # noqa: F401 (Camera, VisualArm, wrong_camera_models: their old home)
     Camera,
     VisualArm,
@@ -87,7 +88,6 @@ from .adaptation import (
 from .adaptive_jacobian import pinv_blocks, pinv_rates
 from .approx_jacobian import SINGULAR_FLAG, lu_solve
 from .base import Controller, half_quadratic, kinetic, positive_scalar
-from .layout import Block, LawLayout, flag, mat, reference, reference_starts, scalar, start, vec
 from .registry import law
 
 # ------------------------------------------------------------------------------

@@ -43,7 +43,7 @@ from numba import types
 
 from .. import kernel_types as kt
 from .. import realtime as rt
-from ..control.layout import Block, LawLayout, flag, integer, mat, scalar, start, vec
+from ..layout import Block, LawLayout, flag, integer, mat, scalar, start, vec
 
 RUNNING, RAMPING, DONE = 0, 1, 2
 #: the kernel's answer to a q, dq or tau not of n joints (nothing touched)

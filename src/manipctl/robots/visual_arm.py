@@ -18,8 +18,8 @@ import math
 import numpy as np
 
 from .. import kernel_types as kt
-from ..control.layout import Block, LawLayout
 from ..errors import InputError
+from ..layout import Block, LawLayout
 from .base import KernelRobot, delegated, frozen
 from .two_link import TwoLinkArm
 
