@@ -28,17 +28,27 @@ METRICS = metrics.METRICS
 convergence_time = metrics.convergence_time
 
 
-def _window(result: SimResult, window) -> np.ndarray | None:
-    """The error norms of the samples in [start, end], or None if the run ended first."""
-    a, b = window
+def _selection(result: SimResult, window) -> np.ndarray | None:
+    """The samples of the run in [start, end], or None if the run ended first."""
+    b = window[1]
     if result.status != "ok" or result.t[-1] < b - 1e-9 * max(1.0, b):
         return None
-    sel = (result.t >= a - 1e-12) & (result.t <= b + 1e-12)
-    return np.linalg.norm(result.error[sel], axis=1)
+    return metrics.window_mask(result.t, window)
+
+
+def _window(result: SimResult, window) -> np.ndarray | None:
+    """The error norms of the samples in [start, end], or None if the run ended first."""
+    sel = _selection(result, window)
+    return None if sel is None else np.linalg.norm(result.error[sel], axis=1)
 
 
 def _rms(e: np.ndarray) -> float:
     return float(np.sqrt(np.mean(e**2)))
+
+
+def _statistic(e: np.ndarray, statistic: str) -> float:
+    """``max`` or ``rms`` of the samples e."""
+    return float(e.max()) if statistic == "max" else _rms(e)
 
 
 class Claim(FileModel):
@@ -220,7 +230,7 @@ class ErrorWindow(Claim):
         fields = dict(window=self.window, statistic=self.statistic, relation="<")
         if e is None:
             return self._undecided(self.threshold, "the run ended before the window", **fields)
-        v = float(e.max()) if self.statistic == "max" else _rms(e)
+        v = _statistic(e, self.statistic)
         return self._out(**fields, value=v, threshold=self.threshold, passed=v < self.threshold)
 
 
@@ -430,14 +440,10 @@ class PoseErrorWindow(Claim):
         err = result.extra.get("pose_error")
         if err is None:
             return self._undecided(thr, "the run has no pose error (not a pose law)", **fields)
-        if _window(result, self.window) is None:
+        sel = _selection(result, self.window)
+        if sel is None:
             return self._undecided(thr, "the run ended before the window", **fields)
-        a, b = self.window
-        sel = (result.t >= a - 1e-12) & (result.t <= b + 1e-12)
-        mm = np.linalg.norm(err[sel, :3], axis=1) * 1e3
-        deg = np.degrees(np.linalg.norm(err[sel, 3:], axis=1))
-        stat = np.max if self.statistic == "max" else _rms
-        v = [float(stat(mm)), float(stat(deg))]
+        v = [_statistic(x, self.statistic) for x in metrics.pose_error_norms(err[sel])]
         return self._out(**fields, value=v, threshold=thr, passed=bool(v[0] < thr[0] and v[1] < thr[1]))
 
 

@@ -110,10 +110,9 @@ class Comparison:
         if self.pose:  # the position (mm) and orientation (deg) errors, one panel each
             fig, axes = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
             for label, res in self.results.items():
-                err = res.extra["pose_error"]
-                axes[0].semilogy(res.t, np.maximum(np.linalg.norm(err[:, :3], axis=1) * 1e3, 1e-16), lw=1,
-                                 label=label)  # fmt: skip
-                axes[1].semilogy(res.t, np.maximum(np.degrees(np.linalg.norm(err[:, 3:], axis=1)), 1e-16), lw=1)
+                mm, deg = metrics.pose_error_norms(res.extra["pose_error"])
+                axes[0].semilogy(res.t, np.maximum(mm, 1e-16), lw=1, label=label)
+                axes[1].semilogy(res.t, np.maximum(deg, 1e-16), lw=1)
             axes[0].set_ylabel("|position error| (mm)")
             axes[1].set_ylabel("orientation error (deg)")
             axes[1].set_xlabel("t (s)")
@@ -152,13 +151,10 @@ def row_numbers(res, windows) -> dict:
     """The table's numbers for one run (see the module docstring)."""
     en = np.linalg.norm(res.error, axis=1)
     pose = res.extra.get("pose_error")  # a pose law's run: the frame's errors in mm and degrees too
-    norms = {}
-    if pose is not None:
-        norms = {"mm": np.linalg.norm(pose[:, :3], axis=1) * 1e3,
-                 "deg": np.degrees(np.linalg.norm(pose[:, 3:], axis=1))}  # fmt: skip
+    norms = {} if pose is None else dict(zip(("mm", "deg"), metrics.pose_error_norms(pose), strict=True))
     out = []
     for a, b in windows:
-        sel = (res.t >= a - 1e-12) & (res.t <= b + 1e-12)
+        sel = metrics.window_mask(res.t, (a, b))
         if not np.any(sel):
             w = {"window": [a, b], "rms": math.nan, "max": math.nan}
             w.update({f"{s}_{u}": math.nan for u in norms for s in ("rms", "max")})

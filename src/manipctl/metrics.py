@@ -101,6 +101,19 @@ def describe() -> list[tuple[str, str, str]]:
 # -- the helpers ----------------------------------------------------------------------
 
 
+def window_mask(t: np.ndarray, window) -> np.ndarray:
+    """The samples of ``t`` (s) in ``window = [start, end]`` s, its ends to 1e-12 s."""
+    a, b = window
+    return (t >= a - 1e-12) & (t <= b + 1e-12)
+
+
+def pose_error_norms(err: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(mm, deg) per sample of a pose run's ``extra["pose_error"]`` (N, 6): the norm of
+    the position error in mm and the angle of the orientation error log(R R_d^T) in
+    degrees."""
+    return np.linalg.norm(err[:, :3], axis=1) * 1e3, np.degrees(np.linalg.norm(err[:, 3:], axis=1))
+
+
 def _norm(result) -> np.ndarray:
     """|e| per sample (a :class:`Measured` result holds it once)."""
     cached = getattr(result, "error_norm", None)
