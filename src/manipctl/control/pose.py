@@ -133,16 +133,33 @@ def posture(q, dq, gains, i_kns, i_dns, i_qns, y):
         y[j] = kns * (qns[j] - q[j]) - dns * dq[j]
 
 
+@kt.jit(**_INLINE)
+def jacobian_times(J, v, out):
+    """out (6,) = J v, v (n,)."""
+    for i in range(6):
+        acc = 0.0
+        for j in range(v.shape[0]):
+            acc += J[i, j] * v[j]
+        out[i] = acc
+
+
+@kt.jit(**_INLINE)
+def add_transpose_times(J, f, u):
+    """u (n,) += J^T f, f (6,): a task-space wrench as joint torques."""
+    for j in range(u.shape[0]):
+        acc = 0.0
+        for i in range(6):
+            acc += J[i, j] * f[i]
+        u[j] += acc
+
+
 @kt.jit(**_FREE)
 def jacobian_velocity(J, dq, ref, f):
     """f (6,) = J dq - [v_d, w_d]: the frame's velocity error (world)."""
-    n = dq.shape[0]
     rv = reference_starts(POSE_K)[1]
+    jacobian_times(J, dq, f)
     for i in range(6):
-        s = 0.0
-        for j in range(n):
-            s += J[i, j] * dq[j]
-        f[i] = s - ref[rv + i]
+        f[i] -= ref[rv + i]
 
 
 # --- Cartesian impedance -------------------------------------------------------------
@@ -232,11 +249,7 @@ def cartesian_impedance_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, 
             u[j] = 0.5 * (u[j] + h[j])
     else:
         model[kt.GRAVITY](q, mp, u)
-    for j in range(n):
-        acc = 0.0
-        for i in range(6):
-            acc += J[i, j] * s[i]
-        u[j] += acc
+    add_transpose_times(J, s, u)
     if flag(gains, I_NS):
         y = vec(work, gains, W_Y)
         posture(q, dq, gains, I_KNS, I_DNS, I_QNS, y)
@@ -388,21 +401,13 @@ def operational_space_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz
         kt._nan_vec(u)
         return
     model[kt.BIAS](q, dq, mp, u)
-    for j in range(n):
-        acc = 0.0
-        for i in range(6):
-            acc += J[i, j] * F[i]
-        u[j] += acc
+    add_transpose_times(J, F, u)
     if flag(gains, O_NS):
         # tau_0 = M y; (I - J^T Jbar^T) tau_0 = M y - J^T Lambda J y (Jbar^T M y = Lambda J y)
         y = vec(work, gains, V_Y)
         posture(q, dq, gains, O_KNS, O_DNS, O_QNS, y)
         model[kt.INERTIA](q, mp, M)  # M again (its factor took its place)
-        for i in range(6):
-            acc = 0.0
-            for j in range(n):
-                acc += J[i, j] * y[j]
-            a[i] = acc
+        jacobian_times(J, y, a)
         if not damped_inverse_times(Li, AA, a, F, lam, split):
             kt._nan_vec(u)
             return
