@@ -772,3 +772,13 @@ def test_a_move_that_does_not_arrive_saves_its_run_and_starts_nothing(tmp_path, 
     res = SimResult.load(tmp_path / "fr3-pd-gravity@hw-mujoco")
     assert res.name == "move-to-start" and res.info["move_to_start"]["arrived_s"] is None  # never (JSON: null)
     assert res.t[-1] < 2.0  # the move's run only: the scenario's 5 s never started
+
+
+def test_hw_runs_help_states_the_moves_fractions(capsys):
+    from manipctl.hardware.move import FRACTION
+
+    with pytest.raises(SystemExit):
+        main(["hw", "run", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert f"within {FRACTION[0]:g} of the robot's velocity limits and {FRACTION[1]:g} of its acceleration" in text
+    assert FRACTION[1] == FRACTION[2]  # the help names one fraction for both

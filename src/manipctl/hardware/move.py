@@ -81,12 +81,13 @@ class JointMove(Reference):
 
     Attributes: ``duration`` (s), ``limits`` ((3, n): the velocity, acceleration and
     jerk it was planned within), ``optimal`` (s: ruckig's time-optimal duration within
-    the robot's own limits), ``start`` and ``goal`` (n,) rad.
+    the robot's own limits), ``robot_limits`` ((3, n): those limits), ``start`` and
+    ``goal`` (n,) rad.
     """
 
     kernel = staticmethod(joint_move_reference)
 
-    def __init__(self, trajectory, n: int, start, goal, limits, optimal: float):
+    def __init__(self, trajectory, n: int, start, goal, limits, optimal: float, robot_limits):
         params = [float(n), float(trajectory.duration)]
         for i in range(n):
             p = trajectory.profiles[0][i]
@@ -98,6 +99,7 @@ class JointMove(Reference):
         self.duration, self.optimal = float(trajectory.duration), float(optimal)
         self.start, self.goal = np.array(start, dtype=float), np.array(goal, dtype=float)
         self.limits = np.array(limits, dtype=float)
+        self.robot_limits = np.array(robot_limits, dtype=float)
 
     @property
     def blend(self):
@@ -186,15 +188,16 @@ def plan_move(robot, start, goal, fraction=FRACTION, acceleration=None, jerk=Non
         velocity = np.asarray(velocity, dtype=float).reshape(-1)
         if velocity.shape != (n,) or not np.all(np.isfinite(velocity)):
             raise InputError(f"velocity: expected {n} finite joint velocities (rad/s)")
-    limits = joint_limits(robot, acceleration, jerk)
-    optimal = _ruckig(start, goal, limits, velocity).duration  # within the robot's limits alone
+    own = joint_limits(robot, acceleration, jerk)
+    optimal = _ruckig(start, goal, own, velocity).duration  # within the robot's limits alone
+    limits = own.copy()
     if torque_rate is not None:
         limits[2] = np.minimum(limits[2], torque_rate_jerk(robot, (start, goal), torque_rate))
     if velocity is not None and np.any(np.abs(velocity) > f[0] * limits[0]):
         raise InputError(f"velocity: the arm moves at {np.round(velocity, 3).tolist()} rad/s, beyond "
                          f"{f[0, 0]:g} of its velocity limits: let it come to rest first")  # fmt: skip
     traj = _ruckig(start, goal, f * limits, velocity)
-    return JointMove(traj, n, start, goal, f * limits, optimal)
+    return JointMove(traj, n, start, goal, f * limits, optimal, own)
 
 
 @dataclass
@@ -302,7 +305,7 @@ def move_to(arm, goal, model, *, fraction=FRACTION, settle: float = 0.3, toleran
         outside = np.flatnonzero(err > tolerance)
         first = 0 if outside.size == 0 else outside[-1] + 1
         arrived = float(res.t[first])
-    full = joint_limits(model, acceleration, jerk)  # the robot's limits (the plan's are within them)
+    full = move.robot_limits  # the robot's limits (the plan's are within them)
     ts = np.arange(0.0, move.duration + 1e-3, 1e-3)
     cmd = np.array([move(t) for t in ts])
     k = move.k
