@@ -743,6 +743,23 @@ def test_hw_run_of_a_pose_law_on_franka_sim_tracks_like_the_simulation(franka_si
     capsys.readouterr()
 
 
+@pytest.mark.realtime
+def test_hw_run_of_the_adaptive_pose_law_on_franka_sim(franka_sim, tmp_path, capsys):
+    """The law that reads the tool's pose runs on franka-sim through the same cycle:
+    the loop's model is the plant measured by its tool (UrdfRobot.pose_task)."""
+    name = "fr3-adaptive-pose"
+    assert main(["hw", "run", name, "--host", franka_sim, "--duration", "6", "--out", str(tmp_path)]) == 0
+    hw = SimResult.load(tmp_path / f"{name}@hw-franka")
+    assert hw.status == "ok" and hw.t[-1] >= 6.0 - 1e-9
+    assert hw.x.shape == (hw.t.size, 12) and hw.extra["pose_error"].shape == (hw.t.size, 6)
+    k = hw.states["theta_k_hat"]
+    assert np.abs(k[-1] - k[0]).max() > 1e-3  # it adapted
+    sim = mc.run_scenario(name, plant="mujoco", t_final=6.0)
+    a, b = (r.metrics["rms_position_error_mm"] for r in (hw, sim))
+    assert 1 / 3 <= a / b <= 3, (a, b)
+    capsys.readouterr()
+
+
 def test_hw_run_dry_run_shows_the_move_and_an_arm_without_known_limits_blends(tmp_path, capsys):
     start = ",".join(f"{v:.4f}" for v in Q_FAR)
     assert main(["hw", "run", "fr3-osc-figure8-1khz", "--backend", "mujoco", "--start", start, "--dry-run"]) == 0

@@ -52,8 +52,9 @@ def _state(ctrl, sc, seed=0):
     n = model.n
     q = (sc.q0 if sc is not None else np.zeros(n)) + 0.05 * rng.standard_normal(n)
     dq = 0.1 * rng.standard_normal(n)
-    x = model.fkine(q)
-    dx = model.jacobian(q) @ dq
+    sensed = sc.plant if ctrl.measures_pose else model  # the tool's pose is the plant's measurement
+    x = sensed.fkine(q)
+    dx = sensed.jacobian(q) @ dq
     if sc is not None:
         ref = sc.reference(0.3)
     else:

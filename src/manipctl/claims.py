@@ -15,11 +15,11 @@ from __future__ import annotations
 from typing import Annotated, ClassVar, Literal
 
 import numpy as np
-from pydantic import Field
+from pydantic import Field, model_validator
 
 from . import metrics
 from .analysis import setpoint_offset
-from .filemodel import FileModel, NonNegative, Number, Positive, Text, Window, tagged
+from .filemodel import FileModel, NonNegative, Number, Positive, Text, Window, fail, tagged
 from .results import SimResult
 
 #: metrics that a ``versus`` claim can use: every metric of :mod:`manipctl.metrics`
@@ -163,33 +163,57 @@ class OffsetMatchesRoot(Claim):
         )
 
 
+def _metric_of(name: str, result) -> float | None:
+    """A registered metric of ``result`` (:mod:`manipctl.metrics`) or a number of its
+    law's metrics; None where it has neither."""
+    if name in metrics.names():
+        return metrics.value(name, result)
+    v = result.metrics.get(name)
+    return None if isinstance(v, bool) or not isinstance(v, (int, float)) else float(v)
+
+
 class Versus(Claim):
     """``metric(this) relation factor * metric(other)``, where ``other`` is another
     scenario run with the same overrides. (Its first name, ``compare``, is still read,
     with a notice: ``manipctl compare`` is another idea, several laws on one task.)"""
 
     kind: Literal["versus"]
-    metric: Literal[metrics.names()] = Field(
-        description=f"a metric of manipctl.metrics: one of {', '.join(metrics.names())}"
+    metric: Literal[metrics.names()] | None = Field(
+        None, description=f"a metric of manipctl.metrics: one of {', '.join(metrics.names())}"
+    )
+    law_metric: Text | None = Field(
+        None, description="instead of metric: a number of the law's own in metrics.json (e.g. a pose "
+        "law's rms_position_error_mm_last_5s)"
     )
     other: Text = Field(description="the other scenario (a file beside this one or a built-in)")
     relation: Literal["<", ">"] = Field(description="'<' or '>'")
     factor: Positive = Field(1.0, description="the factor on the other's metric")
     at_end: ClassVar[bool] = True
 
+    @model_validator(mode="after")
+    def _one_metric(self):
+        if (self.metric is None) == (self.law_metric is None):
+            raise fail("metric", "expected exactly one of metric (a metric of manipctl.metrics) or "
+                       "law_metric (a number of the law's metrics.json)")  # fmt: skip
+        return self
+
     def evaluate(self, scenario, result, others):
         other = others.get(self.other)
+        name = self.metric or self.law_metric
         if other is None:
-            return self._undecided(None, f"{self.other} was not run")
-        a = metrics.value(self.metric, result)
-        b = self.factor * metrics.value(self.metric, other)
+            return self._undecided(None, f"{self.other} was not run", metric=name)
+        a, b = _metric_of(name, result), _metric_of(name, other)
+        if a is None or b is None:
+            return self._undecided(None, f"no number {name!r} in the metrics of "
+                                   f"{'this run' if a is None else self.other}", metric=name)  # fmt: skip
+        b *= self.factor
         passed = a < b if self.relation == "<" else a > b
         return self._out(
             value=a,
             threshold=b,
             relation=self.relation,
             other=self.other,
-            metric=self.metric,
+            metric=name,
             passed=bool(passed and result.ok and other.ok),
         )
 

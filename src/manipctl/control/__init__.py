@@ -2,6 +2,7 @@
 
 from .adaptive import AdaptiveGravity, DesiredRegressor, Projection, SlotineLi
 from .adaptive_jacobian import AdaptiveJacobian
+from .adaptive_pose import AdaptivePose
 from .approx_jacobian import (
     ApproxJacobian,
     ApproxJacobianInverse,
@@ -39,6 +40,7 @@ __all__ = [
     "AdaptiveJacobian",
     "CartesianImpedance",
     "OperationalSpace",
+    "AdaptivePose",
     "PythonController",
     "python_law",
 ]

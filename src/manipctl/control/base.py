@@ -150,6 +150,8 @@ class Controller:
     space: str = "joint"
     #: whether the law reads the measured x, dx (task-space laws do)
     needs_measurement: bool = False
+    #: whether the measurement is the tool's pose (the plant's pose task, m = 12)
+    measures_pose: bool = False
     equation: str = ""
     name: str = ""
     #: whether simulate_batch may run it (its members run in parallel threads)

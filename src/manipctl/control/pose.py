@@ -552,7 +552,7 @@ class _PoseLaw(Controller):
         if not self._same_frames(plant):
             return {}
         try:
-            spec = plant.frame_spec(self.frame, self.tool)
+            spec = self.record_spec(plant)
         except InputError:  # a plant without the law's frame: no pose records (the error falls back)
             return {}
         pp = plant.kernel_params()
@@ -572,6 +572,11 @@ class _PoseLaw(Controller):
             sigma[i] = np.linalg.svd(J, compute_uv=False)[-1] if np.all(np.isfinite(J)) else np.nan
         return {"pose": pose, "pose_error": err, "sigma_min": sigma,
                 "damping": np.full(N, self.pinv_damping)}  # fmt: skip
+
+    def record_spec(self, plant) -> np.ndarray:
+        """The frame spec, on the plant, of the pose the records and the outcome read:
+        the law's frame and tool."""
+        return plant.frame_spec(self.frame, self.tool)
 
     def _same_frames(self, plant) -> bool:
         from ..robots.urdf import UrdfRobot
@@ -617,7 +622,7 @@ class _PoseLaw(Controller):
             return "converged"
         q, dq = np.ascontiguousarray(result.q[-1]), result.dq[-1]
         J = np.empty((6, plant.n))
-        chain.chain_frame_jacobian(q, plant.kernel_params(), plant.frame_spec(self.frame, self.tool), J)
+        chain.chain_frame_jacobian(q, plant.kernel_params(), self.record_spec(plant), J)
         sigma = float(np.linalg.svd(J, compute_uv=False)[-1])
         speed = float(np.linalg.norm(dq))
         left = f"{m['final_position_error_mm']:.3g} mm and {m['final_orientation_error_deg']:.3g} deg left"

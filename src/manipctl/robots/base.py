@@ -127,6 +127,12 @@ class KernelRobot:
     #: the physical parameters ``replace`` accepts by name (e.g. "m1"); may be empty
     param_names: tuple = ()
 
+    @property
+    def kinematic_rows(self) -> int:
+        """Rows of the kinematic regressor Y_k and of Ĵ: the task's (m); a robot
+        whose task has rows that do not depend on theta_k says fewer."""
+        return self.m
+
     def make_data(self) -> np.ndarray:
         """The data of one loop: a private, writable copy of ``params`` (the model,
         read-only), which the kernels take as their ``p`` and may use as scratch
@@ -281,7 +287,7 @@ class KernelRobot:
 
     def kinematic_regressor(self, q, dq) -> np.ndarray:
         """Kinematic regressor Y_k (m, p_k), Eq. 16: ``Y_k @ kinematic_params = J dq``."""
-        out = np.empty((self.m, self.p_k))
+        out = np.empty((self.kinematic_rows, self.p_k))
         self.kernels[kt.KINEMATIC_REGRESSOR](
             _vec("q", q, self.n), _vec("dq", dq, self.n), self.thread_data(), out
         )
@@ -296,8 +302,8 @@ class KernelRobot:
     def estimated_jacobian(self, q, dq, theta_k, dtheta_k) -> tuple[np.ndarray, np.ndarray]:
         """(Ĵ (m, n), dĴ/dt (m, n)) for kinematic parameters ``theta_k`` (p_k,) moving
         at ``dtheta_k``: Ĵ v = Y_k(q, v) theta_k, and the rate along dq (Eq. 84)."""
-        Jh = np.empty((self.m, self.n))
-        Jd = np.empty((self.m, self.n))
+        Jh = np.empty((self.kinematic_rows, self.n))
+        Jd = np.empty((self.kinematic_rows, self.n))
         self.kernels[kt.ESTIMATED_JACOBIAN](
             _vec("q", q, self.n), _vec("dq", dq, self.n), _vec("theta_k", theta_k, self.p_k),
             _vec("dtheta_k", dtheta_k, self.p_k), self.thread_data(), Jh, Jd,
@@ -308,7 +314,7 @@ class KernelRobot:
         """d/dt Y_k(q, v) (m, p_k) along dq with v held (1/s times Y_k's units):
         ``d/dt [J(q, theta_k) v] = kinematic_regressor_dot(q, dq, v) @ theta_k``
         for a constant v and theta_k (the d/dt J^-1 of Eq. 84)."""
-        out = np.empty((self.m, self.p_k))
+        out = np.empty((self.kinematic_rows, self.p_k))
         self.kernels[kt.KINEMATIC_REGRESSOR_DOT](
             _vec("q", q, self.n), _vec("dq", dq, self.n), _vec("v", v, self.n), self.thread_data(), out
         )

@@ -215,7 +215,8 @@ class UrdfRobot(KernelRobot):
     ) -> UrdfRobot:
         """Load ``path``; the task space is the world position of frame ``tip``.
 
-        task : "position" (m = 3) or two world axes such as "xz" (a planar arm, m = 2).
+        task : "position" (m = 3), two world axes such as "xz" (a planar arm, m = 2),
+        or "pose" (m = 12: x = [p, vec R], R row-major, :meth:`pose_task`).
         damping : None (the URDF's <dynamics damping>), a number, or (n,) N m s/rad.
         The URDF's ``<dynamics friction>`` is each joint's Coulomb level (N m);
         :meth:`with_friction` sets any friction and the rotor inertia.
@@ -381,12 +382,14 @@ class UrdfRobot(KernelRobot):
         frame = model.frames[model.getFrameId(tip)]
         tip_joint = int(frame.parentJoint) - 1  # -1: the base
         if task == "position":
-            mode, ax0, ax1, m = 0, 0, 0, 3
-        elif len(task) == 2 and all(c in _AXES for c in task) and task[0] != task[1]:
-            mode, ax0, ax1, m = 1, _AXES[task[0]], _AXES[task[1]], 2
+            mode, ax0, ax1, m = chain.TASK_POSITION, 0, 0, 3
+        elif task == "pose":
+            mode, ax0, ax1, m = chain.TASK_POSE, 0, 0, 12
+        elif isinstance(task, str) and len(task) == 2 and all(c in _AXES for c in task) and task[0] != task[1]:
+            mode, ax0, ax1, m = chain.TASK_AXES, _AXES[task[0]], _AXES[task[1]], 2
         else:
             raise UrdfError(
-                f"task: expected 'position' or two world axes such as 'xz', got {task!r}"
+                f"task: expected 'position', 'pose' or two world axes such as 'xz', got {task!r}"
             )
         if damping is None:
             d = np.asarray(model.damping, dtype=float).reshape(-1)
@@ -548,6 +551,52 @@ class UrdfRobot(KernelRobot):
         return j, np.array(f.placement.rotation), np.array(f.placement.translation)
 
     # -- the pose of a frame (issue 41) ---------------------------------------------
+    @property
+    def kinematic_rows(self) -> int:
+        """Rows of Y_k and Ĵ: the task's position rows (3 for the pose task, whose
+        rotation rows do not depend on the translations theta_k)."""
+        return 3 if self.params[chain.TASK] == chain.TASK_POSE else self.m
+
+    def pose_task(self, frame: str | None = None, tool=None) -> UrdfRobot:
+        """This arm measured by its pose: the task is ``frame`` (default: the tip) with
+        ``tool`` = (R (3, 3), t (3,) m), a fixed offset in the frame's coordinates, and
+        x = [p (3) m, vec R (9), row-major] (m = 12), dx = J dq = [v, vec([w]x R)]
+        exactly: what a pose sensor (motion capture, a calibrated camera) reads of the
+        tool. The last kinematic parameters (the tip translation) become the frame's
+        origin with the tool in the carrying joint's frame; the dynamics are this
+        arm's."""
+        spec = self.frame_spec(frame, tool)
+        j = int(spec[0])
+        if j < 0:
+            raise InputError(f"frame: {frame!r} is on the fixed base; a pose task needs a frame on a moving link")
+        p = self._core()
+        p[chain.TASK], p[chain.AX0], p[chain.AX1] = chain.TASK_POSE, 0, 0
+        p[chain.TIP] = j
+        p[chain.TIP_R : chain.TIP_R + 9] = spec[1:10]
+        p[chain.TIP_T : chain.TIP_T + 3] = spec[10:13]
+        info = dict(self.info, task="pose", tip=frame if frame is not None else self.info.get("tip"))
+        if tool is not None:
+            Rt, tt = (np.asarray(a, dtype=float) for a in tool)
+            info["tool"] = {"R": Rt.tolist(), "t": tt.tolist()}
+        return self._carry(UrdfRobot(self._finish(p), self.n, 12, self.joint_names, info))
+
+    def task_frame_spec(self) -> np.ndarray:
+        """The (13,) frame spec (:meth:`frame_spec`) of the task's tip: its joint, then
+        its rotation and origin in that joint's frame (with the tool of :meth:`pose_task`)."""
+        p = self.params
+        return np.concatenate([[p[chain.TIP]], p[chain.TIP_R : chain.TIP_R + 9], p[chain.TIP_T : chain.TIP_T + 3]])
+
+    def task_pose(self, q) -> tuple[np.ndarray, np.ndarray]:
+        """(R (3, 3), x (3,) m) of the task's tip at q (the tool of :meth:`pose_task`)."""
+        R, x = np.empty((3, 3)), np.empty(3)
+        chain.chain_frame_pose(_vec("q", q, self.n), self.thread_data(), self.task_frame_spec(), R, x)
+        return R, x
+
+    def tool(self):
+        """The tool of :meth:`pose_task` as (R (3, 3), t (3,) m) in the tip frame, or None."""
+        t = self.info.get("tool")
+        return None if t is None else (np.asarray(t["R"], dtype=float), np.asarray(t["t"], dtype=float))
+
     def frame_names(self) -> list[str]:
         """The frames of the URDF (links, joints and fixed frames), in its order."""
         return [f.name for f in self._pin_model.frames][1:]  # [0] is Pinocchio's universe

@@ -289,6 +289,7 @@ def parse_scenario(doc: dict, source: str = "") -> Scenario:
     plant, model = _robots(f)
     law = f.controller.law
     cls = registry.law_file(law).cls
+    plant = _measured_tool(f.plant, plant, cls)
     args, random_init = _controller_args(f.controller, plant, model)
     q0, dq0, initial = _initial(f.initial, plant, model)
     if cls.space == "pose":
@@ -351,6 +352,30 @@ def _robots(f):
     elif cam_model is not None:
         raise ScenarioError("model.camera: there is no [camera] section")
     return plant, model
+
+
+def _measured_tool(table, plant, cls):
+    """The plant a pose-measuring law reads (``cls.measures_pose``): the arm measured
+    by the pose of its tip with ``[plant] tool`` (:meth:`UrdfRobot.pose_task`); the
+    model stays the arm without the tool."""
+    tool = getattr(table, "tool", None)
+    if not cls.measures_pose:
+        if tool is not None:
+            raise ScenarioError(f"plant.tool: law {cls.name!r} does not read the tool's pose; a tool on the plant "
+                                "is for a pose-measuring law (adaptive-pose)")  # fmt: skip
+        return plant
+    from ..pose_references import orientation
+    from ..robots.urdf import UrdfRobot
+
+    if not isinstance(plant, UrdfRobot):
+        raise ScenarioError(f"plant.robot: law {cls.name!r} reads the measured pose of a URDF arm's tool")
+    pair = None
+    if tool is not None:
+        t = np.zeros(3) if tool.position is None else vector("plant.tool.position", tool.position, 3)
+        R = np.eye(3) if tool.orientation is None else orientation("plant.tool.orientation",
+                                                                   tool.orientation.value())  # fmt: skip
+        pair = (R, t)
+    return plant.pose_task(tool=pair)
 
 
 def _disturbance(pulses, plant, sim, pickup) -> tuple:
@@ -576,8 +601,8 @@ def _pose_reference(r, plant, frame, q0) -> Reference:
     if r.kind not in schema.POSE_REFERENCES:
         raise ScenarioError(f"reference.kind: a pose law takes a pose reference ({', '.join(schema.POSE_REFERENCES)}), "
                             f"got {r.kind!r}")  # fmt: skip
-    try:
-        R0, p0 = plant.frame_pose(q0, frame)  # (R, x)
+    try:  # a plant measured by its tool's pose: the tool's pose at q(0)
+        R0, p0 = plant.task_pose(q0) if plant.info.get("task") == "pose" else plant.frame_pose(q0, frame)
     except InputError as exc:  # the law's frame, named in its table
         raise ScenarioError(f"controller.{exc}") from None
 

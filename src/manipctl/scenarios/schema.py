@@ -156,11 +156,44 @@ class Pulse(FileModel):
     size: Number = Field(description="the torque (N m)")
 
 
+class Orientation(FileModel):
+    """An orientation, by exactly one of: ``quat = [w, x, y, z]`` (scalar first, unit
+    within 1e-6), ``rotvec = [x, y, z]`` (rad, the world-frame rotation vector) or
+    ``rpy_deg = [roll, pitch, yaw]`` (degrees, about the fixed x, then y, then z axes:
+    R = Rz(yaw) Ry(pitch) Rx(roll), the URDF's convention); docs/pose.md."""
+
+    quat: Vector | None = Field(None, description="unit quaternion [w, x, y, z] (scalar first)")
+    rotvec: Vector | None = Field(None, description="rotation vector (rad, world frame)")
+    rpy_deg: Vector | None = Field(None, description="roll, pitch, yaw about the fixed x, y, z axes (deg)")
+
+    @model_validator(mode="after")
+    def _one(self):
+        given = [k for k in ("quat", "rotvec", "rpy_deg") if getattr(self, k) is not None]
+        if len(given) != 1:
+            raise fail("orientation", f"expected exactly one of quat, rotvec or rpy_deg, got "
+                       f"{', '.join(given) or 'none'}")  # fmt: skip
+        return self
+
+    def value(self) -> dict:
+        """``{kind: [...]}``, what :func:`manipctl.pose_references.orientation` reads."""
+        return {k: v for k, v in self.given().items()}
+
+
+class Tool(FileModel):
+    """A rigid tool fixed to the tip frame: its point ``position`` (m, 3) and its
+    ``orientation`` in the tip frame's coordinates (left out: none)."""
+
+    position: Vector | None = Field(None, description="the tool point in the tip frame (m, 3)")
+    orientation: Orientation | None = Field(None, description="the tool's rotation from the tip frame")
+
+
 class UrdfPlant(FileModel):
     """A URDF arm: the chapter's arm from its URDF, Panda / UR5 of example-robot-data
     (the ``urdf`` extra), or the FR3 shipped with manipctl."""
 
     robot: Literal[URDF_ROBOTS] = Field(description="the robot")
+    tool: Tool | None = Field(None, description="a tool on the tip frame, unknown to the law: the pose a "
+                              "pose-measuring law (adaptive-pose) reads is the tool's")
     friction: Friction | None = Field(None, description="joint friction and rotor inertia")
     pickup: Pickup | None = Field(None, description="a payload picked up during the run")
     disturbance: list[Pulse] | None = Field(
@@ -396,29 +429,6 @@ class FileReference(FileModel):
 
     kind: Literal["file"] = Field(description="the reference kind")
     path: str = Field(description="a TOML file with a [reference] table")
-
-
-class Orientation(FileModel):
-    """An orientation, by exactly one of: ``quat = [w, x, y, z]`` (scalar first, unit
-    within 1e-6), ``rotvec = [x, y, z]`` (rad, the world-frame rotation vector) or
-    ``rpy_deg = [roll, pitch, yaw]`` (degrees, about the fixed x, then y, then z axes:
-    R = Rz(yaw) Ry(pitch) Rx(roll), the URDF's convention); docs/pose.md."""
-
-    quat: Vector | None = Field(None, description="unit quaternion [w, x, y, z] (scalar first)")
-    rotvec: Vector | None = Field(None, description="rotation vector (rad, world frame)")
-    rpy_deg: Vector | None = Field(None, description="roll, pitch, yaw about the fixed x, y, z axes (deg)")
-
-    @model_validator(mode="after")
-    def _one(self):
-        given = [k for k in ("quat", "rotvec", "rpy_deg") if getattr(self, k) is not None]
-        if len(given) != 1:
-            raise fail("orientation", f"expected exactly one of quat, rotvec or rpy_deg, got "
-                       f"{', '.join(given) or 'none'}")  # fmt: skip
-        return self
-
-    def value(self) -> dict:
-        """``{kind: [...]}``, what :func:`manipctl.pose_references.orientation` reads."""
-        return {k: v for k, v in self.given().items()}
 
 
 class Pose(FileModel):

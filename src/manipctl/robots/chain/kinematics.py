@@ -22,6 +22,7 @@ from .layout import (
     STRIDE,
     TASK,
     TIP,
+    TIP_R,
     TIP_T,
     _fixed,
     _frames,
@@ -122,12 +123,32 @@ def _tip(p, n):
     return x0, x1, x2, tj
 
 
+#: the task modes (header TASK): the tip's position (m = 3), two of its world axes
+#: (m = 2), or its pose (m = 12: the position, then the tip frame's world rotation R,
+#: row-major; dx = [v, vec(dR/dt)] with dR/dt = [w]x R)
+TASK_POSITION, TASK_AXES, TASK_POSE = 0, 1, 2
+
+
 @kt.jit(**_INLINE)
 def _task_rows(p):
-    """The world axes of the task coordinates (3 for position, else 2)."""
-    if int(p[TASK]) == 0:
+    """The world axes of the task's position coordinates (3 for position and for the
+    pose's first rows, else 2)."""
+    if int(p[TASK]) != TASK_AXES:
         return 0, 1, 2
     return int(p[AX0]), int(p[AX1]), -1
+
+
+@kt.jit(**_INLINE)
+def _tip_rotation(p, n, a, b):
+    """Entry (a, b) of the tip frame's world rotation R_tipjoint R_tip (after ``_fk``)."""
+    tj = int(p[TIP])
+    if tj < 0:
+        return p[TIP_R + 3 * a + b]
+    Rw = _frames(p, n)[0]
+    acc = 0.0
+    for c in range(3):
+        acc += Rw[tj, 3 * a + c] * p[TIP_R + 3 * c + b]
+    return acc
 
 
 @kt.kernel(kt.Q_P_VEC, **_KERNEL)
@@ -139,6 +160,10 @@ def chain_fkine(q, p, x):
     for i, a in enumerate((r0, r1, r2)):
         if a >= 0:
             x[i] = x0 if a == 0 else (x1 if a == 1 else x2)
+    if int(p[TASK]) == TASK_POSE:
+        for a in range(3):
+            for b in range(3):
+                x[3 + 3 * a + b] = _tip_rotation(p, n, a, b)
 
 
 @kt.kernel(kt.Q_P_MAT, **_KERNEL)
@@ -161,6 +186,7 @@ def chain_jacobian(q, p, J):
     x0, x1, x2, tj = _tip(p, n)
     rows = _task_rows(p)
     m = J.shape[0]
+    pose = int(p[TASK]) == TASK_POSE
     for i in range(m):
         for j in range(n):
             J[i, j] = 0.0
@@ -169,8 +195,17 @@ def chain_jacobian(q, p, J):
         d0, d1, d2 = x0 - ow[k, 0], x1 - ow[k, 1], x2 - ow[k, 2]
         c = (zw[k, 1] * d2 - zw[k, 2] * d1, zw[k, 2] * d0 - zw[k, 0] * d2,
              zw[k, 0] * d1 - zw[k, 1] * d0)  # fmt: skip
-        for i in range(m):
-            J[i, k] = c[rows[i]]
+        if pose:  # d vec(R) / dq_k = vec([z_k]x R), column by column of R
+            for i in range(3):
+                J[i, k] = c[i]
+            for b in range(3):
+                e0, e1, e2 = _tip_rotation(p, n, 0, b), _tip_rotation(p, n, 1, b), _tip_rotation(p, n, 2, b)
+                J[3 + b, k] = zw[k, 1] * e2 - zw[k, 2] * e1
+                J[6 + b, k] = zw[k, 2] * e0 - zw[k, 0] * e2
+                J[9 + b, k] = zw[k, 0] * e1 - zw[k, 1] * e0
+        else:
+            for i in range(m):
+                J[i, k] = c[rows[i]]
         k = _parent(p, k)
 
 
