@@ -228,7 +228,7 @@ def test_output_pass_in_two_halves_or_alongside_gives_the_one_pass_numbers(monke
     Panda's Slotine-Li at 2001 samples: a pass of some 5 ms, so the threads overlap.)
     With the worker busy until the run has ended, this thread takes every sample
     and the follower, started late, finds none left."""
-    sim_mod = importlib.import_module("manipctl.simulate")  # the module (mc.simulate is the function)
+    sim_mod = importlib.import_module("manipctl.simulate.outputs")  # the output pass (mc.simulate is the function)
     panda, q0, ref, ctrl = _panda_slotine_li()
     calls = []
     real = ig.evaluate_outputs
@@ -280,7 +280,7 @@ def test_an_error_in_the_output_pass_alongside_reaches_the_caller(monkeypatch):
     joined for at most 120 s."""
     import threading
 
-    sim_mod = importlib.import_module("manipctl.simulate")
+    sim_mod = importlib.import_module("manipctl.simulate.outputs")
     monkeypatch.setattr(sim_mod, "_cores", lambda: 2)
     real = ig.evaluate_outputs
 
@@ -312,7 +312,7 @@ def test_a_run_that_stops_early_keeps_every_output_alongside(monkeypatch):
     kept, its last state included, as one pass after it would."""
     from manipctl.robots.urdf import UrdfRobot
 
-    sim_mod = importlib.import_module("manipctl.simulate")
+    sim_mod = importlib.import_module("manipctl.simulate.outputs")
     panda = UrdfRobot.from_example("panda")
     q0 = np.array([0, -0.785, 0, -2.356, 0, 1.571, 0.785])
     args = (panda, mc.PDGravity(panda, Kp=100.0, Kv=20.0), mc.Reference.setpoint(q0 + 0.2))
@@ -375,7 +375,7 @@ def test_one_data_for_a_law_that_knows_its_plant(monkeypatch):
     gives both one data, so the plant's step reuses the law's kinematics at the same
     q: the run is bit for bit the run with two data. A model that differs keeps its
     own."""
-    sim_mod = importlib.import_module("manipctl.simulate")
+    sim_mod = importlib.import_module("manipctl.simulate.setup")
     panda, q0, ref, ctrl = _panda_slotine_li()
     L = sim_mod.loop_pieces(panda, ctrl, ref)
     assert L.pp is L.mp
@@ -401,7 +401,7 @@ def test_two_threads_simulating_at_once_get_their_own_numbers(monkeypatch):
     for its own half: both get the numbers of a run alone, bit for bit."""
     import threading
 
-    sim_mod = importlib.import_module("manipctl.simulate")
+    sim_mod = importlib.import_module("manipctl.simulate.outputs")
     monkeypatch.setattr(sim_mod, "_cores", lambda: 2)
     arm = mc.TwoLinkArm()
     jobs = {
