@@ -13,7 +13,7 @@ import time
 import numpy as np
 
 import manipctl as mc
-from manipctl.batch import simulate_batch
+from manipctl.simulate.batch import simulate_batch
 from real_arms import latency, rk4_held
 
 

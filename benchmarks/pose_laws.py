@@ -25,7 +25,7 @@ from scipy.spatial.transform import Rotation
 
 import manipctl as mc
 from manipctl import kernel_types as kt
-from manipctl.pose_references import PoseMove, PoseReference
+from manipctl.references.pose import PoseMove, PoseReference
 from manipctl.robots.urdf import UrdfRobot
 from manipctl.so3 import exp as so3_exp
 from manipctl.so3 import log as so3_log

@@ -30,9 +30,9 @@ import pinocchio as pin
 from numba import njit
 
 import manipctl as mc
-from manipctl.batch import simulate_batch
-from manipctl.realtime import StepController
 from manipctl.robots.urdf import UrdfRobot
+from manipctl.simulate.batch import simulate_batch
+from manipctl.simulate.realtime import StepController
 
 Q0 = {
     "panda": np.array([0, -0.5, 0, -2.0, 0, 1.5, 0.8]),
@@ -301,7 +301,7 @@ def sweep(repeat=2):
 def reproduce():
     """The whole ``manipctl reproduce`` into one folder, three times: the first draws
     every figure (numba's cache already warm), the next two find every run identical
-    and keep its figures (manipctl.figcache): the warm time."""
+    and keep its figures (manipctl.viz.figcache): the warm time."""
     with tempfile.TemporaryDirectory() as out:
         cmd = [str(Path(sys.executable).with_name("manipctl")), "reproduce", "--out", out]
         times = []

@@ -19,8 +19,8 @@ from rich.console import Console
 from rich.table import Table
 
 from baseline import baseline
-from manipctl.runner import simulate_scenario
 from manipctl.scenarios import load_scenario
+from manipctl.scenarios.runner import simulate_scenario
 
 NAMES = [
     "pd-gravity",

@@ -181,8 +181,8 @@ def scipy_adaptive_tracking(repeat: int) -> dict:
     """{method: [(error, time)]} on adaptive-tracking: manipctl and SciPy's four."""
     sys.path.insert(0, str(Path(__file__).parent))
     from baseline import baseline
-    from manipctl.runner import simulate_scenario
     from manipctl.scenarios import load_scenario
+    from manipctl.scenarios.runner import simulate_scenario
 
     sc = load_scenario("adaptive-tracking")
     tight = simulate_scenario(sc, rtol=1e-12, atol=1e-12)

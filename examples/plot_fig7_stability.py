@@ -11,7 +11,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import manipctl as mc
-from manipctl.stability import analyse
+from manipctl.simulate.stability import analyse
 
 out = analyse(mc.TwoLinkArm(), kv=50.0, a_values=np.geomspace(0.2, 10, 3),
               e_values=np.linspace(0.0, 0.6, 3))  # fmt: skip

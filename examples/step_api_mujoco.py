@@ -13,7 +13,7 @@ import mujoco
 import numpy as np
 
 import manipctl as mc
-from manipctl.realtime import StepController
+from manipctl.simulate.realtime import StepController
 
 
 def run(t_final=2.0, rate_hz=1000.0):

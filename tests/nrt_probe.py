@@ -192,7 +192,7 @@ def laws():
             mc.AdaptiveJacobian(r, Kp=200, Kv=20, alpha=2, Lk=1.0, Ld=1.0), task
         ),
     }
-    from manipctl.pose_references import PoseMove, PoseReference
+    from manipctl.references.pose import PoseMove, PoseReference
 
     R0, x0 = r.frame_pose(q0)
     pose = PoseReference(PoseMove(x0, R0, x0 + 0.05, so3_exp([0.2, -0.1, 0.3]) @ R0, 2.0))

@@ -12,7 +12,7 @@ from manipctl.control import AdaptiveGravity, DesiredRegressor, Projection, Slot
 from manipctl.control.adaptation import _no_projection, _project, adaptation_blocks
 from manipctl.control.saturation import FLAT, TANH, saturate, saturate_integral
 from manipctl.layout import LawLayout
-from manipctl.runner import run_scenario
+from manipctl.scenarios.runner import run_scenario
 
 NAMES = [
     "adaptive-tracking",

@@ -11,10 +11,10 @@ from manipctl import kernel_types as kt
 from manipctl import so3
 from manipctl.control.adaptive_pose import AdaptivePose
 from manipctl.errors import InputError
-from manipctl.pose_references import PoseLissajous, PoseReference
+from manipctl.references.pose import PoseLissajous, PoseReference
 from manipctl.robots.urdf import UrdfRobot
-from manipctl.runner import run_scenario
 from manipctl.scenarios import load_scenario, parse_scenario
+from manipctl.scenarios.runner import run_scenario
 
 Q0 = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])
 TOOL = (Rotation.from_euler("xyz", [10, 0, 0], degrees=True).as_matrix(), np.array([0.0, 0.03, 0.04]))
@@ -154,7 +154,7 @@ def test_adaptation_removes_the_error_that_fixed_estimates_leave(pair):
 
 
 def test_compare_shows_the_pair_side_by_side():
-    from manipctl.comparison import compare
+    from manipctl.scenarios.comparison import compare
 
     table = compare(["fr3-adaptive-pose", "fr3-adaptive-pose-fixed"], windows=[(35.0, 40.0)])
     assert table.pose
@@ -187,7 +187,7 @@ def test_bad_input_of_the_adaptive_pose_law(fr3):
 
 def test_hw_run_of_the_adaptive_pose_law_on_the_mujoco_backend(tmp_path, capsys):
     from manipctl.cli import main
-    from manipctl.results import SimResult
+    from manipctl.simulate.results import SimResult
 
     name = "fr3-adaptive-pose"
     assert main(["hw", "run", name, "--backend", "mujoco", "--no-pace", "--duration", "10",

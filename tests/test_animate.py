@@ -7,7 +7,7 @@ from PIL import Image
 import manipctl as mc
 from manipctl.cli import main
 from manipctl.errors import InputError
-from manipctl.runner import run_scenario
+from manipctl.scenarios.runner import run_scenario
 
 
 def _frames(path):

@@ -1,5 +1,5 @@
 """Hardening, second round: every file manipctl reads back is read by one checked
-reader per format (manipctl.readers), so a damaged file is one InputError line naming
+reader per format (manipctl.io.readers), so a damaged file is one InputError line naming
 the file and the field, from the API and from the CLI (exit code 2, no traceback)."""
 
 import json
@@ -282,7 +282,7 @@ def test_a_scenario_with_a_byte_order_mark_runs(tmp_path):
 
 # --- the readers themselves ---------------------------------------------------------
 def test_read_npz_refuses_pickles(tmp_path):
-    from manipctl.readers import read_npz
+    from manipctl.io.readers import read_npz
 
     with zipfile.ZipFile(tmp_path / "x.npz", "w") as z:
         z.writestr("q.npy", b"\x93NUMPY\x01\x00v\x00{'descr': '|O', 'fortran_order': False, 'shape': (1,), }"
@@ -292,7 +292,7 @@ def test_read_npz_refuses_pickles(tmp_path):
 
 
 def test_check_count_names_the_option():
-    from manipctl.readers import check_count
+    from manipctl.io.readers import check_count
 
     assert check_count(10, "frames") == 10
     with pytest.raises(InputError, match=r"^harmonics: would need .* GiB"):

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import manipctl as mc
-from manipctl.batch import simulate_batch
+from manipctl.simulate.batch import simulate_batch
 
 ARM = mc.TwoLinkArm()
 REF = mc.Reference.setpoint([np.pi / 2, np.pi / 3])

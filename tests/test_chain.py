@@ -233,8 +233,8 @@ def test_no_kernel_without_reference_counting_returns_an_array():
     from numba.core.registry import CPUDispatcher
 
     import manipctl
-    from manipctl.runner import simulate_scenario
     from manipctl.scenarios import builtin_names, load_scenario
+    from manipctl.scenarios.runner import simulate_scenario
 
     for name in builtin_names():
         simulate_scenario(load_scenario(name), t_final=0.05)

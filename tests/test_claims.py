@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 
 from manipctl.analysis import setpoint_offset
-from manipctl.claims import KINDS
-from manipctl.filemodel import validate
-from manipctl.results import SimResult, compute_metrics
-from manipctl.runner import simulate_scenario
+from manipctl.io.filemodel import validate
 from manipctl.scenarios import load_scenario
+from manipctl.scenarios.claims import KINDS
+from manipctl.scenarios.runner import simulate_scenario
+from manipctl.simulate.results import SimResult, compute_metrics
 
 T = np.linspace(0.0, 10.0, 101)  # 0.1 s samples
 E = np.exp(-T)  # an error norm that halves every 0.69 s: e(t) = exp(-t) rad
@@ -224,8 +224,8 @@ def test_compute_metrics_by_hand():
 
 def test_matches_continuous():
     """A digital run against the same scenario simulated as a continuous loop."""
-    from manipctl.claims import CONTINUOUS
-    from manipctl.runner import continuous_twin
+    from manipctl.scenarios.claims import CONTINUOUS
+    from manipctl.scenarios.runner import continuous_twin
 
     sc = load_scenario("pd-gravity")
     zoh = simulate_scenario(sc, mode="zoh", plant_scheme="implicit", t_final=2.0)

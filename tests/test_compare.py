@@ -5,8 +5,8 @@ import json
 import numpy as np
 
 from manipctl.cli import main
-from manipctl.comparison import row_numbers
-from manipctl.results import SimResult
+from manipctl.scenarios.comparison import row_numbers
+from manipctl.simulate.results import SimResult
 
 LAW = '''
 import numpy as np

@@ -6,7 +6,7 @@ import pytest
 
 import manipctl as mc
 from manipctl.control import CompositeAdaptive
-from manipctl.runner import run_scenario
+from manipctl.scenarios.runner import run_scenario
 
 
 @pytest.fixture(scope="module")

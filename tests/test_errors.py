@@ -5,9 +5,9 @@ import pytest
 
 import manipctl as mc
 from manipctl.errors import InputError, ScenarioError, UrdfError
-from manipctl.realtime import StepController
 from manipctl.robots.urdf import UrdfRobot
 from manipctl.scenarios import load_scenario, parse_scenario
+from manipctl.simulate.realtime import StepController
 
 ARM = mc.TwoLinkArm()
 REF = mc.Reference.setpoint([1.0, 0.5])

@@ -149,7 +149,7 @@ def test_a_full_disk_during_run_is_one_line(small_disk, capsys):
 
 
 def test_write_atomic_on_a_full_disk_keeps_the_old_file(small_disk):
-    from manipctl.writers import write_atomic
+    from manipctl.io.writers import write_atomic
 
     p = write_atomic(small_disk / "a.json", "old")
     with pytest.raises(InputError, match=r"a.json: cannot write: No space left"):
@@ -554,8 +554,8 @@ def test_substeps_beyond_what_can_be_computed_are_refused_at_once(run_changed):
 def test_a_pickup_far_away_or_in_a_digital_mode_is_one_line(run_changed):
     code, err = run_changed("panda-payload-pickup", "com = [0.01, -0.01, 0.06]", "com = [1e200, 0, 0]")
     assert code == 2 and "plant.pickup.com: expected a centre of mass within 10 m" in err, err
-    from manipctl.runner import simulate_scenario
     from manipctl.scenarios import load_scenario
+    from manipctl.scenarios.runner import simulate_scenario
 
     sc = load_scenario("panda-payload-pickup")
     with pytest.raises(InputError, match=r"^plant.pickup: runs in the error-controlled modes .* 'zoh'"):
@@ -594,8 +594,8 @@ def test_friction_and_payload_values_of_the_wrong_kind(tmp_path):
 
 
 def test_the_chapters_urdf_arm_says_what_it_cannot_do():
-    from manipctl.mujoco_plant import MujocoPlant
     from manipctl.robots.urdf import UrdfRobot
+    from manipctl.simulate.mujoco_plant import MujocoPlant
 
     arm = UrdfRobot.two_link()
     with pytest.raises(InputError, match=r"^payload: not supported on two_link.urdf: .* thin rod"):

@@ -1,12 +1,12 @@
 """Figures are kept when the run they are drawn from is identical, and redrawn
-when anything they show changes (manipctl.figcache)."""
+when anything they show changes (manipctl.viz.figcache)."""
 
 import dataclasses
 import json
 
-from manipctl.figcache import FIGURES_STAMP
-from manipctl.plots import scenario_figures
-from manipctl.runner import run_scenario
+from manipctl.scenarios.runner import run_scenario
+from manipctl.viz.figcache import FIGURES_STAMP
+from manipctl.viz.plots import scenario_figures
 
 
 def test_identical_runs_keep_their_figures_and_changed_ones_redraw(tmp_path):

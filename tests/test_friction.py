@@ -151,8 +151,8 @@ def test_identify_cli_friction_writes_the_table(ur5, tmp_path, capsys):
 
 
 def test_slotine_li_with_friction_columns_tracks_5x_better_and_v_never_rises():
-    from manipctl.runner import run_scenario
     from manipctl.scenarios import load_scenario
+    from manipctl.scenarios.runner import run_scenario
 
     res = run_scenario("panda-friction-tracking")
     claims = res.metrics["claims"]
@@ -190,7 +190,7 @@ def test_bad_friction_scenarios_are_one_line(run_changed, old, new, message):
 def test_mujoco_takes_the_friction_and_the_rotor_inertia(panda, tmp_path):
     import mujoco as mj
 
-    from manipctl.mujoco_plant import MujocoPlant
+    from manipctl.simulate.mujoco_plant import MujocoPlant
 
     arm = panda.with_friction(coulomb=0.5, viscous=0.1, armature=0.1)
     mp = MujocoPlant.from_urdf_robot(arm, workdir=tmp_path)  # its URDF as MuJoCo read it stays

@@ -19,9 +19,9 @@ from manipctl.hardware import ArmState, FrankaArm, MomentumObserver, SimulatedAr
 from manipctl.hardware import franka_sim as fs
 from manipctl.hardware.loop import deadline_statistics
 from manipctl.references import Reference
-from manipctl.results import SimResult
 from manipctl.robots.urdf import UrdfRobot
 from manipctl.scenarios import load_scenario
+from manipctl.simulate.results import SimResult
 
 ROOT = Path(__file__).resolve().parents[1]
 HOST = "127.0.0.5"
@@ -570,7 +570,7 @@ def _unreported_periods(res):
 def test_a_stiff_law_on_the_mujoco_backend_is_simulate_mujoco(fr3):
     """The loop adds nothing of its own: on the MuJoCo backend the stiff law tracks as
     simulate against MuJoCo does (the same blended reference), within 2 %."""
-    from manipctl.mujoco_plant import MujocoPlant, simulate_mujoco
+    from manipctl.simulate.mujoco_plant import MujocoPlant, simulate_mujoco
 
     arm = run_on_arm(SimulatedArm(fr3, q0=Q_SIM, pace=False, adds_gravity=True), _computed_torque(fr3),
                      TWO_TONES, duration=5.0, blend=1.0)  # fmt: skip
@@ -714,7 +714,7 @@ def test_hw_run_moves_to_the_start_then_runs_a_pose_law(tmp_path, capsys):
 
 
 def test_a_pose_out_of_reach_stops_hw_run_before_the_arm_moves(tmp_path, capsys, fr3):
-    from manipctl import pose_references as pr
+    from manipctl.references import pose as pr
 
     ctl = mc.CartesianImpedance(fr3, K=[600, 600, 600, 50, 50, 50])
     ref = pr.PoseReference(pr.PoseSetpoint([1.5, 0.0, 0.5], np.eye(3)))

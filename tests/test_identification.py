@@ -220,8 +220,8 @@ def test_a_scenario_tracks_the_shipped_excitation_through_a_file_reference(tmp_p
     """[reference] kind = "file" reads an excitation written by manipctl excite."""
     from importlib import resources
 
-    from manipctl.runner import run_scenario
     from manipctl.scenarios import read_toml
+    from manipctl.scenarios.runner import run_scenario
 
     src = resources.files("manipctl") / "excitations" / "ur5.toml"
     (tmp_path / "traj.toml").write_text(src.read_text())

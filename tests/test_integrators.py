@@ -9,7 +9,7 @@ from scipy.integrate import solve_ivp
 from scipy.integrate._ivp.rk import RK45
 
 import manipctl as mc
-from manipctl import integrators as ig
+from manipctl.simulate import integrators as ig
 
 Q0 = [math.pi / 4, math.pi / 6]
 QD = [math.pi / 2, math.pi / 3]

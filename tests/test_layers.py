@@ -95,7 +95,7 @@ def test_no_module_imports_a_higher_layer():
 @pytest.mark.parametrize(
     "module,code",
     [
-        ("manipctl.results", "from .runner import run_scenario\n"),
+        ("manipctl.simulate.results", "from ..scenarios.runner import run_scenario\n"),
         ("manipctl.errors", "def f():\n    from .cli import main\n    return main\n"),
         ("manipctl.robots.base", "def g():\n    import manipctl.simulate\n"),
         ("manipctl.control.base", "class C:\n    def m(self):\n        from ..scenarios import load_scenario\n"),
@@ -151,7 +151,7 @@ def test_no_import_circles():
 
 def test_the_circle_check_catches_a_circle():
     sources = package_sources()
-    src, is_pkg = sources["manipctl.claims"]
-    sources["manipctl.claims"] = (src + "\ndef f():\n    from .runner import simulate_scenario\n", is_pkg)
-    assert import_cycles(sources) == [sorted(["manipctl.claims", "manipctl.runner", "manipctl.scenarios",
-                                              "manipctl.scenarios.schema"])]  # fmt: skip
+    src, is_pkg = sources["manipctl.scenarios.claims"]
+    sources["manipctl.scenarios.claims"] = (src + "\ndef f():\n    from .runner import simulate_scenario\n", is_pkg)
+    assert import_cycles(sources) == [sorted(["manipctl.scenarios.claims", "manipctl.scenarios.runner",
+                                              "manipctl.scenarios", "manipctl.scenarios.schema"])]  # fmt: skip

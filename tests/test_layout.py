@@ -11,13 +11,13 @@ import pytest
 from numba import njit
 
 import manipctl as mc
-from manipctl import integrators as ig
 from manipctl import kernel_types as kt
 from manipctl.control.joint_space import PD_LAYOUT, PID_LAYOUT
 from manipctl.control.task_space import TASK_PD_LAYOUT
 from manipctl.errors import InputError
 from manipctl.layout import Block, LawLayout
 from manipctl.scenarios import builtin_names, load_scenario
+from manipctl.simulate import integrators as ig
 
 PAD = 64
 

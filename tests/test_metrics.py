@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 
 from manipctl import metrics
-from manipctl.claims import KINDS
-from manipctl.comparison import TABLE_METRICS, row_numbers
 from manipctl.errors import InputError
-from manipctl.filemodel import validate
-from manipctl.results import SimResult, compute_metrics
+from manipctl.io.filemodel import validate
+from manipctl.scenarios.claims import KINDS
+from manipctl.scenarios.comparison import TABLE_METRICS, row_numbers
+from manipctl.simulate.results import SimResult, compute_metrics
 from manipctl.sweep.runs import _measured
 from manipctl.sweep.spec import METRIC_NAMES, SweepSpec
 

@@ -6,10 +6,10 @@ import pytest
 
 import manipctl as mc
 from manipctl.cli import main
-from manipctl.mujoco_plant import MujocoPlant, simulate_mujoco
 from manipctl.robots.urdf import UrdfRobot
-from manipctl.runner import run_scenario, simulate_scenario
 from manipctl.scenarios import load_scenario
+from manipctl.scenarios.runner import run_scenario, simulate_scenario
+from manipctl.simulate.mujoco_plant import MujocoPlant, simulate_mujoco
 
 SETPOINT = [
     "pd-gravity",

@@ -106,8 +106,8 @@ def test_a_mutated_scenario_that_loads_runs_to_a_status_inside_out(case):
     from pathlib import Path
 
     from manipctl.cli.common import save
-    from manipctl.integrators import STATUS
-    from manipctl.runner import run_scenario
+    from manipctl.scenarios.runner import run_scenario
+    from manipctl.simulate.integrators import STATUS
 
     name, doc = case
     try:

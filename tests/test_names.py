@@ -11,17 +11,46 @@ import pytest
 from manipctl.scenarios import parse_scenario
 
 
-@pytest.mark.parametrize("old, new", [("fileformat", "filemodel"), ("formats", "schemas"),
-                                      ("control.layout", "layout")])  # fmt: skip
-def test_an_old_module_name_warns_and_forwards(old, new):
-    sys.modules.pop(f"manipctl.{old}", None)
-    with pytest.warns(DeprecationWarning, match=rf"manipctl\.{old} is now manipctl\.{new}"):
-        mod = importlib.import_module(f"manipctl.{old}")
-    target = importlib.import_module(f"manipctl.{new}")
-    name = {"filemodel": "validate", "schemas": "json_schema", "layout": "LawLayout"}[new]
-    assert getattr(mod, name) is getattr(target, name)
+def _moved():
+    from manipctl._renamed import MOVED
+
+    return sorted(MOVED.items())
+
+
+@pytest.mark.parametrize("old, new", _moved())
+def test_an_old_module_path_warns_and_forwards(old, new):
+    """Every moved path (issue 42) and the old aliases: the module at its new path,
+    with a DeprecationWarning naming both, and no file left at the old one."""
+    from pathlib import Path
+
+    import manipctl
+
+    sys.modules.pop(old, None)
+    with pytest.warns(DeprecationWarning, match=rf"^{old} is now {new} \(the old path will be removed"):
+        mod = importlib.import_module(old)
+    target = importlib.import_module(new)
+    assert mod is target and mod.__spec__.name == new and mod.__name__ == new
+    stem = Path(manipctl.__file__).parent.joinpath(*old.split(".")[1:])
+    assert not stem.with_suffix(".py").exists() and not stem.is_dir()
     with pytest.raises(AttributeError):
         mod.no_such_name  # noqa: B018
+
+
+def test_a_moved_packages_submodule_and_from_imports_forward():
+    with pytest.warns(DeprecationWarning, match=r"manipctl.integrators.loop is now manipctl.simulate.integrators.loop"):
+        sys.modules.pop("manipctl.integrators.loop", None)
+        from manipctl.integrators.loop import controller_period
+    from manipctl.simulate.integrators import controller_period as new
+
+    assert controller_period is new
+
+
+def test_every_public_name_answers_from_manipctl():
+    import manipctl as mc
+
+    for name in mc.__all__:
+        assert getattr(mc, name) is not None, name
+    assert callable(mc.simulate) and mc.simulate.__module__ == "manipctl.simulate.run"
 
 
 def test_the_standard_parameter_methods_have_one_name_each(robots):

@@ -159,8 +159,8 @@ def test_the_payload_regressor_is_the_arm_carrying_it(panda, rng):
 
 
 def test_online_payload_adaptation_recovers_the_mass_and_the_tracking(tmp_path):
-    from manipctl.results import SimResult
-    from manipctl.runner import run_scenario
+    from manipctl.scenarios.runner import run_scenario
+    from manipctl.simulate.results import SimResult
 
     res = run_scenario("panda-payload-pickup")
     claims = res.metrics["claims"]

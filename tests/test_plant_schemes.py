@@ -7,8 +7,8 @@ import pytest
 
 import manipctl as mc
 from manipctl.errors import InputError
-from manipctl.integrators import ROS2_GAMMA
-from manipctl.step_stability import linearize, rk4_amplification, sampled_radius
+from manipctl.simulate.integrators import ROS2_GAMMA
+from manipctl.simulate.step_stability import linearize, rk4_amplification, sampled_radius
 
 ARM = mc.TwoLinkArm()
 PD = mc.PDGravity(ARM, Kp=100.0, Kv=20.0)
@@ -187,7 +187,7 @@ def test_bad_plant_scheme_input_names_the_field(kw, field):
 
 def test_a_scenario_and_the_command_line_take_the_scheme(tmp_path, capsys):
     from manipctl.cli import main
-    from manipctl.runner import run_scenario
+    from manipctl.scenarios.runner import run_scenario
 
     res = run_scenario("pd-gravity", mode="zoh", plant_scheme="implicit", t_final=1.0)
     assert res.status == "ok" and res.info["plant_scheme"] == "implicit"
@@ -211,7 +211,7 @@ def _sensed(scheme, sensor):
 
 @pytest.mark.parametrize("scheme", ["euler", "adaptive"])
 def test_a_sensed_digital_controller_takes_the_held_torque_schemes(scheme):
-    from manipctl.sensors import Sensor
+    from manipctl.simulate.sensors import Sensor
 
     # an ideal sensor (no noise, no delay, the true velocity) is the law on the true state
     ideal, plain = _sensed(scheme, Sensor(sigma=0.0, derivative="true")), _sensed(scheme, None)
@@ -226,7 +226,7 @@ def test_a_sensed_digital_controller_takes_the_held_torque_schemes(scheme):
 
 @pytest.mark.parametrize("scheme", ["implicit", "semi-implicit"])
 def test_a_sensed_law_is_not_linearized(scheme):
-    from manipctl.sensors import Sensor
+    from manipctl.simulate.sensors import Sensor
 
     with pytest.raises(InputError, match=f"^plant_scheme: '{scheme}' linearizes the law"):
         _sensed(scheme, Sensor(sigma=0.0, derivative="true"))

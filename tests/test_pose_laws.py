@@ -10,7 +10,7 @@ from scipy.spatial.transform import Rotation
 import manipctl as mc
 from manipctl import so3
 from manipctl.errors import InputError
-from manipctl.pose_references import PoseReference, PoseSetpoint
+from manipctl.references.pose import PoseReference, PoseSetpoint
 from manipctl.robots.urdf import UrdfRobot
 
 RNG = np.random.default_rng(4142)
@@ -106,7 +106,7 @@ def _random_state(robot):
 
 def _moving_ref(robot):
     """A pose reference sample with velocity and acceleration (a move half way)."""
-    from manipctl.pose_references import PoseMove
+    from manipctl.references.pose import PoseMove
 
     p0 = RNG.uniform([0.2, -0.4, 0.2], [0.6, 0.4, 0.7])
     R0 = Rotation.random(random_state=int(RNG.integers(1 << 30))).as_matrix()

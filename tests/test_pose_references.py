@@ -8,7 +8,7 @@ from scipy.spatial.transform import Rotation
 
 from manipctl import so3
 from manipctl.errors import InputError
-from manipctl.pose_references import PoseLissajous, PoseMove, PoseSetpoint, TimedPoses, orientation
+from manipctl.references.pose import PoseLissajous, PoseMove, PoseSetpoint, TimedPoses, orientation
 
 H = 1e-5
 

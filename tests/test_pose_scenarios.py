@@ -1,5 +1,5 @@
 """Pose tasks in scenario files (issue 41): the pose references of the TOML format
-against the NumPy statement of manipctl.pose_references, every bad input as one line
+against the NumPy statement of manipctl.references.pose, every bad input as one line
 naming its field, the reach check, and the shipped pose scenarios' claims."""
 
 import json
@@ -8,12 +8,12 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from manipctl import pose_references as pr
 from manipctl import so3
 from manipctl.cli import main
 from manipctl.errors import InputError
-from manipctl.runner import run_scenario
+from manipctl.references import pose as pr
 from manipctl.scenarios import builtin_names, parse_scenario
+from manipctl.scenarios.runner import run_scenario
 
 Q0 = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]
 POSE_SCENARIOS = ["fr3-impedance-170", "panda-impedance-170", "panda-impedance-nullspace", "fr3-osc-figure8",
@@ -199,10 +199,10 @@ def test_the_pose_scenarios_numbers(pose_runs):
 
 
 def test_pose_runs_have_their_figures_report_lines_and_compare_columns(pose_runs, tmp_path):
-    from manipctl.comparison import compare
-    from manipctl.plots import scenario_figures
-    from manipctl.report import write_report
     from manipctl.scenarios import load_scenario
+    from manipctl.scenarios.comparison import compare
+    from manipctl.viz.plots import scenario_figures
+    from manipctl.viz.report import write_report
 
     name = "panda-osc-singularity"
     res = pose_runs[name]

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 import manipctl as mc
-from manipctl.comparison import compare
 from manipctl.errors import InputError
+from manipctl.scenarios.comparison import compare
 
 ARM = mc.TwoLinkArm()
 Q0 = [math.pi / 4, math.pi / 6]
@@ -249,7 +249,7 @@ def test_compare_says_what_form_its_arguments_take(kw, field):
 
 def test_the_reserved_state_names_are_every_name_a_result_has():
     from manipctl.control.base import RESERVED_NAMES
-    from manipctl.results import SimResult
+    from manipctl.simulate.results import SimResult
 
     r = mc.simulate(ARM, mc.PDGravity(ARM, Kp=10.0, Kv=5.0), REF, q0=Q0, t_final=0.05)
     names = {n for n in dir(SimResult) if not n.startswith("_")} | set(SimResult.__dataclass_fields__)

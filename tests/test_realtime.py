@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import manipctl as mc
-from manipctl.realtime import StepController
+from manipctl.simulate.realtime import StepController
 
 ARM = mc.TwoLinkArm()
 REF = mc.Reference.setpoint([np.pi / 2, np.pi / 3])
@@ -83,7 +83,7 @@ import numpy as np
 from numba import njit
 from numba.core.runtime import rtsys
 import manipctl as mc
-from manipctl.realtime import StepController
+from manipctl.simulate.realtime import StepController
 
 @njit
 def drive(step, t0, n, h, q, dq, x, dx, state):

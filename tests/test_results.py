@@ -9,9 +9,9 @@ import pytest
 
 import manipctl as mc
 from manipctl.errors import InputError
-from manipctl.results import SimResult
-from manipctl.runner import run_scenario
-from manipctl.writers import jsonable as _jsonable
+from manipctl.io.writers import jsonable as _jsonable
+from manipctl.scenarios.runner import run_scenario
+from manipctl.simulate.results import SimResult
 
 
 @pytest.fixture(scope="module", params=["adaptive-tracking", "task-pd-gravity"])
@@ -41,7 +41,9 @@ def test_load_round_trips_what_save_wrote(saved):
     assert back.extra.keys() == res.extra.keys()
     # a loaded run is a run: its error and its own metrics recomputed agree
     assert np.array_equal(back.error, res.error)
-    assert mc.results.compute_metrics(back)["steady_state_error"] == res.metrics["steady_state_error"]
+    from manipctl.simulate.results import compute_metrics
+
+    assert compute_metrics(back)["steady_state_error"] == res.metrics["steady_state_error"]
 
 
 def test_to_pandas_is_one_row_per_sample_one_column_per_variable(saved):
@@ -97,7 +99,7 @@ def test_a_writer_killed_while_saving_leaves_nothing_a_later_save_keeps(tmp_path
     import subprocess
     import sys
 
-    from manipctl.writers import write_atomic
+    from manipctl.io.writers import write_atomic
 
     dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True,
                           text=True, check=True).stdout.strip()  # fmt: skip

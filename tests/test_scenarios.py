@@ -8,8 +8,8 @@ import pytest
 
 import manipctl as mc
 from manipctl.analysis import setpoint_offset
-from manipctl.runner import run_scenario
 from manipctl.scenarios import builtin_names, load_scenario
+from manipctl.scenarios.runner import run_scenario
 
 NAMES = [
     "pd-gravity",
@@ -175,7 +175,7 @@ def test_threads_sharing_a_cache_run_each_scenario_once_and_never_wait_on_each_o
     import time
     from concurrent.futures import ThreadPoolExecutor
 
-    from manipctl import runner
+    from manipctl.scenarios import runner
 
     calls, lock = [], threading.Lock()
     real = runner.simulate_scenario

@@ -6,8 +6,8 @@ import pytest
 
 import manipctl as mc
 from manipctl.control import ApproxJacobianPD
-from manipctl.runner import run_scenario
-from manipctl.sensors import Sensor
+from manipctl.scenarios.runner import run_scenario
+from manipctl.simulate.sensors import Sensor
 
 ARM = mc.TwoLinkArm()
 

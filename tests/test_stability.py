@@ -1,4 +1,4 @@
-"""The stability condition of Eq. 56-68 (manipctl.stability): its constants against
+"""The stability condition of Eq. 56-68 (manipctl.simulate.stability): its constants against
 stability.md and independent computations, Eq. 119 along runs, unit (in)variance,
 and the sound "analytic stable => converged" check."""
 
@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 import manipctl as mc
-from manipctl import stability as st
 from manipctl.cli import main
 from manipctl.control import ApproxJacobianPD
 from manipctl.control.saturation import Saturation
+from manipctl.simulate import stability as st
 
 ARM = mc.TwoLinkArm()
 JH = ARM.replace(l1=0.22, l2=0.18)

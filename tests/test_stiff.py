@@ -7,7 +7,9 @@ import numpy as np
 import pytest
 
 import manipctl as mc
-from manipctl.integrators import (
+from manipctl.scenarios import builtin_names, load_scenario
+from manipctl.scenarios.runner import run_scenario
+from manipctl.simulate.integrators import (
     RODAS_A,
     RODAS_B,
     RODAS_C,
@@ -21,8 +23,6 @@ from manipctl.integrators import (
     ROSW_G,
     ROSW_GAMMA,
 )
-from manipctl.runner import run_scenario
-from manipctl.scenarios import builtin_names, load_scenario
 
 Q_READY = np.array([0, -0.785, 0, -2.356, 0, 1.571, 0.785])
 
@@ -160,7 +160,7 @@ def test_an_adaptive_law_with_many_parameters_keeps_them_out_of_the_jacobian(pan
     # 92 and 91). The adaptation is all but frozen (L = 1e-12), so what the missing
     # columns would add is nothing and Rodas5P takes every step with that J: the
     # same steps and error as with the whole J
-    import manipctl.integrators as ig
+    from manipctl.simulate import integrators as ig
 
     assert ig.jacobian_columns(7, 91) == 14 and ig.jacobian_columns(7, 14) == 14
     # the whole J where it costs at most twice a Rodas5P step with the partial one
@@ -187,7 +187,7 @@ def test_an_adaptation_that_moves_takes_the_w_method_where_j_leaves_it_out(monke
     # columns left out: Rodas5P, whose order needs the true J, would crawl (its error
     # estimate sees what J misses); the coupling test hands the steps to ROS34PW2,
     # which keeps its order with any J. With the whole J, Rodas5P takes them all
-    import manipctl.integrators as ig
+    from manipctl.simulate import integrators as ig
 
     name = "adaptive-tracking"
     kw = dict(mode="stiff", rtol=1e-6, atol=1e-6)

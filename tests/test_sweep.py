@@ -78,7 +78,7 @@ def test_a_stiff_sweep_is_batched_too(monkeypatch):
     with the same numbers as the runs one by one."""
     import dataclasses
 
-    import manipctl.batch
+    from manipctl.simulate import batch as batch_module  # (manipctl.simulate is the function)
     from manipctl.sweep import run_chunk
 
     spec = load_sweep("robustness")
@@ -86,13 +86,13 @@ def test_a_stiff_sweep_is_batched_too(monkeypatch):
     picked = design(spec)[:4]
     one = run_chunk(spec, picked, batch=False)
     modes = []
-    real = manipctl.batch.simulate_batch
+    real = batch_module.simulate_batch
 
     def counted(*a, **kw):
         modes.append(kw.get("mode"))
         return real(*a, **kw)
 
-    monkeypatch.setattr(manipctl.batch, "simulate_batch", counted)
+    monkeypatch.setattr(batch_module, "simulate_batch", counted)
     many = run_chunk(spec, picked, batch=True)
     assert modes == ["auto"]  # the four members: one batch, in the sweep's mode
     assert json.dumps(one) == json.dumps(many)

@@ -17,7 +17,7 @@ from manipctl.control import (
     ApproxJacobianPD,
     ApproxJacobianTranspose,
 )
-from manipctl.runner import run_scenario
+from manipctl.scenarios.runner import run_scenario
 
 ARM = mc.TwoLinkArm()
 JH = ARM.replace(l1=0.22, l2=0.18)
@@ -194,7 +194,9 @@ def test_ddq_r_is_the_derivative_of_dq_r_along_the_run():
     """q_r'' of Eq. 84 against a central difference of q_r' (Eq. 83) along a finely
     sampled run."""
     sc = mc.load_scenario("adaptive-jacobian-tracking")
-    res = mc.runner.simulate_scenario(sc, t_final=3.0, dt_out=1e-4)
+    from manipctl.scenarios import runner
+
+    res = runner.simulate_scenario(sc, t_final=3.0, dt_out=1e-4)
     I2, I7 = np.eye(2), np.eye(7)
     dqr, ddqr = [], []
     for k in range(res.t.size):

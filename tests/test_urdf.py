@@ -13,8 +13,8 @@ from manipctl.cli import main
 from manipctl.control import SlotineLi
 from manipctl.robots.checks import check_properties
 from manipctl.robots.urdf import UrdfError, UrdfRobot
-from manipctl.runner import simulate_scenario
 from manipctl.scenarios import load_scenario
+from manipctl.scenarios.runner import simulate_scenario
 
 DATA = Path(__file__).parent / "data"
 FIXED = DATA / "fixed_middle.urdf"
@@ -143,7 +143,7 @@ def test_random_estimate_scenario_on_the_urdf_plant(robots):
     the same claims."""
     import dataclasses
 
-    from manipctl.runner import run_scenario
+    from manipctl.scenarios.runner import run_scenario
 
     sc = load_scenario("adaptive-jacobian-tracking")
     ref = simulate_scenario(sc)
@@ -281,7 +281,7 @@ def test_check_command_prints_p_and_p_b(capsys):
 
 
 def test_panda_adaptive_jacobian_scenarios():
-    from manipctl.runner import run_scenario
+    from manipctl.scenarios.runner import run_scenario
 
     res = run_scenario("panda-adaptive-jacobian")
     assert res.ok and res.metrics["all_claims_passed"], res.metrics["claims"]

@@ -13,8 +13,8 @@ from manipctl.cli import main
 from manipctl.control.visual import VisualServo
 from manipctl.errors import InputError
 from manipctl.robots.visual_arm import Camera, VisualArm, wrong_camera_models
-from manipctl.runner import run_scenario
 from manipctl.scenarios import load_scenario
+from manipctl.scenarios.runner import run_scenario
 
 ARM = mc.TwoLinkArm()
 KW = dict(target=[0.2, 0.15, 0], distance=0.55, tilt=math.radians(55), f=400, u0=320, v0=240)

@@ -2,7 +2,7 @@
 numba's cache) the declared kernels named ``module:qualname`` on the command line, in
 that order, into the on-disk cache the process that started it reads.
 
-``python -m manipctl.compile_worker manipctl.integrators:integrate_adaptive ...``
+``python -m manipctl.compile_worker manipctl.simulate.integrators:integrate_adaptive ...``
 """
 
 from __future__ import annotations

@@ -2,7 +2,7 @@
 with its meaning and its unit.
 
 The same name means the same number everywhere: in ``metrics.json``
-(:func:`manipctl.results.compute_metrics`), in a ``compare`` claim
+(:func:`manipctl.simulate.results.compute_metrics`), in a ``compare`` claim
 (``metric = "..."``), in the comparison table and in a sweep's columns. Each
 metric is a scalar (float; NaN where a run has no such number, e.g. no V);
 per-joint detail lives under its own name (``peak_abs_u_joints`` beside

@@ -17,7 +17,7 @@ import os
 import sys
 
 from ..errors import InputError
-from ..writers import MACHINE_ERRORS
+from ..io.writers import MACHINE_ERRORS
 from . import (
     animate,
     check,

@@ -29,8 +29,8 @@ def add(sub) -> None:
 
 
 def run(args) -> int:
-    from ..results import SimResult
     from ..scenarios import robot_of
+    from ..simulate.results import SimResult
 
     res = SimResult.load(args.run_dir)
     out = res.animate(args.run_dir, robot=robot_of(res), fps=args.fps, max_frames=max(2, args.max_frames))

@@ -127,7 +127,7 @@ def print_claims(results: dict, *after: str) -> int:
 
 def claims_table(results: dict) -> tuple[Table, bool]:
     """The claims of every result as one table, and whether they all hold."""
-    from ..report import claim_rows
+    from ..viz.report import claim_rows
 
     t = Table(title="claims")
     t.add_column("scenario", no_wrap=True)
@@ -152,7 +152,7 @@ def save(res, scenario, out: Path, plots: bool, folder: str | None = None) -> di
     figures: dict = {}
 
     def draw(tmp):  # into the new folder, before it replaces the old one
-        from ..plots import scenario_figures  # matplotlib: only where a figure is drawn
+        from ..viz.plots import scenario_figures  # matplotlib: only where a figure is drawn
 
         drawn = scenario_figures(res, scenario.plant, tmp, scenario.figures)
         figures.update({k: final / Path(p).name for k, p in drawn.items()})

@@ -41,8 +41,8 @@ def add(sub) -> None:
 
 
 def run(args) -> int:
-    from ..comparison import compare, load_law
     from ..scenarios import load_scenario
+    from ..scenarios.comparison import compare, load_law
     from .common import progress_bar
 
     task = load_scenario(args.scenarios[0])

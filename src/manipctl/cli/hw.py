@@ -232,8 +232,8 @@ def unreported_line(d: dict) -> str:
 
 def run(args) -> int:
     from ..hardware import run_on_arm
+    from ..io.writers import output_folder
     from ..scenarios import load_scenario
-    from ..writers import output_folder
 
     out = output_folder(args.out, create=False)
     blend = args.blend if args.blend is not None else (1.0 if args.no_move else 0.0)

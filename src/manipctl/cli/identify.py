@@ -110,7 +110,7 @@ def run_excite(args) -> int:
     import numpy as np
 
     from ..identification import Limits, design_excitation
-    from ..writers import output_folder, write_atomic
+    from ..io.writers import output_folder, write_atomic
     from .check import robot_from_args
 
     if not 0 <= args.margin < 0.5:
@@ -224,7 +224,7 @@ def write_report(res, d: Path) -> None:
     """report.md: the estimates with their statistics, and the validation figure."""
     import numpy as np
 
-    from ..writers import write_atomic, write_json
+    from ..io.writers import write_atomic, write_json
 
     lines = [
         "# Identified parameters",

@@ -45,11 +45,11 @@ def run(args) -> int:
     import time
     from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor, as_completed
 
-    from ..figcache import cached_figures, digest
-    from ..report import write_report
-    from ..runner import run_scenario
+    from ..io.writers import output_folder, write_json
     from ..scenarios import builtin_names, load_scenario
-    from ..writers import output_folder, write_json
+    from ..scenarios.runner import run_scenario
+    from ..viz.figcache import cached_figures, digest
+    from ..viz.report import write_report
 
     out = output_folder(args.out, create=False)
     names = builtin_names()
@@ -74,7 +74,7 @@ def run(args) -> int:
             hit = cached_figures(d, key)
             if hit is not None:
                 return hit
-            from ..plots import scenario_figures
+            from ..viz.plots import scenario_figures
 
             # (the worker gets the arrays; the plant it draws is passed, or none)
             return pool.submit(scenario_figures, dataclasses.replace(res, plant=None), plant, d, tag, key)
@@ -92,7 +92,7 @@ def run(args) -> int:
         # every scenario's kernels first, at once, on two cores: simulating threads
         # would each compile what they meet first, the same kernel in two processes at
         # times; warm, this only loads them from the cache
-        from ..runner import prepare_scenarios
+        from ..scenarios.runner import prepare_scenarios
 
         progress.update(task, description="reproduce: compiling (first run only)")
         prepare_scenarios(loaded.values(), **overrides)

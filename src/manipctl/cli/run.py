@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from ..integrators import MODES, PLANT_SCHEMES
-from ..runner import PLANTS
+from ..scenarios.runner import PLANTS
+from ..simulate.integrators import MODES, PLANT_SCHEMES
 from .common import (
     add_out,
     add_t_final,
@@ -67,9 +67,9 @@ def add(sub) -> None:
 
 
 def run(args) -> int:
-    from ..runner import run_scenario
+    from ..io.writers import output_folder
     from ..scenarios import load_scenario
-    from ..writers import output_folder
+    from ..scenarios.runner import run_scenario
 
     out = output_folder(args.out, create=False)  # before any work: a bad --out is one line, not a lost run
     scenario = load_scenario(args.scenario)

@@ -63,12 +63,12 @@ def run(args) -> int:
 
     import numpy as np
 
-    from .. import stability as st
     from ..control.approx_jacobian import ApproxJacobian
-    from ..plots import plot_fig7
-    from ..readers import check_count
+    from ..io.readers import check_count
     from ..robots import TwoLinkArm
     from ..scenarios import builtin_names, load_scenario
+    from ..simulate import stability as st
+    from ..viz.plots import plot_fig7
 
     #: a grid of simulated runs takes about 5 ms a run on one core: a million is hours
     check_count(args.grid_a * args.grid_e, "--grid-a x --grid-e", limit=10**6, unit="runs")
@@ -79,7 +79,7 @@ def run(args) -> int:
         raise InputError(f"--q2: |q2| is an angle in [0, pi] rad, got MAX = {hi:g}")
     region = st.Region(q2_abs=(lo, hi))
     plant = TwoLinkArm()
-    from ..writers import output_folder, write_json
+    from ..io.writers import output_folder, write_json
 
     out = output_folder(args.out)
 

@@ -15,8 +15,8 @@ KERNEL_MODULES = (
     "manipctl.robots.two_link",
     "manipctl.robots.chain",
     "manipctl.references",
-    "manipctl.integrators",
-    "manipctl.realtime",
+    "manipctl.simulate.integrators",
+    "manipctl.simulate.realtime",
     "manipctl.hardware.cycle",
     "manipctl.identification",
 )
@@ -62,8 +62,8 @@ def run(args) -> int:
             _batch()
         what = f"{count} declared kernels and the batch runner"
     else:  # what reproduce compiles first
-        from ..runner import prepare_scenarios
         from ..scenarios import builtin_names, load_scenario
+        from ..scenarios.runner import prepare_scenarios
 
         names = builtin_names()
         with progress_bar() as bar:
@@ -83,7 +83,7 @@ def _batch() -> None:
     import numpy as np
 
     from .. import PDGravity, Reference, TwoLinkArm
-    from ..batch import simulate_batch
+    from ..simulate.batch import simulate_batch
 
     arm = TwoLinkArm()
     ctrl = PDGravity(arm, Kp=10.0, Kv=5.0)

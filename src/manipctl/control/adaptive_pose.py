@@ -38,7 +38,7 @@ import numpy as np
 from .. import kernel_types as kt
 from ..errors import InputError
 from ..layout import Block, LawLayout, flag, mat, reference_starts, scalar, start, vec
-from ..pose_references import POSE_K
+from ..references.pose import POSE_K
 from ..robots.chain import kinematics as chain
 from ..so3 import exp_into, rotation_error3
 from .adaptation import (

@@ -6,7 +6,7 @@ offset, ``UrdfRobot.frame_spec``; its pose comes from the chain's own kinematics
 (``chain_frame_pose``, ``chain_frame_jacobian``, ``chain_frame_drift``), called
 directly: a pose law needs a URDF arm (:class:`~manipctl.robots.urdf.UrdfRobot`) as
 its model and as the plant it is checked on. The reference is a pose reference
-(``space = "pose"``, :class:`manipctl.pose_references.PoseReference`): ``[p, r | v,
+(``space = "pose"``, :class:`manipctl.references.pose.PoseReference`): ``[p, r | v,
 w | a, alpha]``, r the world-frame rotation vector of R_d.
 
 The pose error, in world coordinates, linear part first (docs/pose.md)::
@@ -31,7 +31,7 @@ import numpy as np
 from .. import kernel_types as kt
 from ..errors import InputError
 from ..layout import Block, LawLayout, flag, integer, mat, reference_starts, scalar, start, vec
-from ..pose_references import POSE_K, PoseReference
+from ..references.pose import POSE_K, PoseReference
 from ..robots.base import same_model
 from ..robots.chain import kinematics as chain
 from ..so3 import exp_into, log3, quat_error3, rotation_error3
@@ -449,7 +449,7 @@ def _tool(tool):
     if tool is None:
         return None
     if isinstance(tool, dict):
-        from ..pose_references import _vector3, orientation
+        from ..references.pose import _vector3, orientation
 
         unknown = set(tool) - {"position", "orientation"}
         if unknown:

@@ -121,8 +121,8 @@ class SimulatedArm:
     def __init__(self, robot, q0=None, rate_hz: float = 1000.0, pace: bool = True,
                  adds_gravity: bool = False, max_missed: int = 20, disturbance=None,
                  dtau_max: float = FRANKA_DTAU_MAX, spin_s: float | None = None):  # fmt: skip
-        from ..mujoco_plant import MujocoPlant, _mujoco, warning_counts
         from ..robots.urdf import UrdfRobot
+        from ..simulate.mujoco_plant import MujocoPlant, _mujoco, warning_counts
 
         mujoco = _mujoco()  # one line naming the extra where MuJoCo is missing
         if not isinstance(robot, UrdfRobot):
@@ -192,7 +192,7 @@ class SimulatedArm:
         self._tau = np.asarray(tau, dtype=float).copy()
         self._step(self._tau)
         if self._warnings(self.plant.data) > self._warned:  # MuJoCo reset the state
-            from ..mujoco_plant import WARNINGS
+            from ..simulate.mujoco_plant import WARNINGS
 
             said = WARNINGS[-1] if WARNINGS else "a non-finite or huge q, dq or ddq"
             return self._state(missed, f"simulation_unstable: MuJoCo reset its state ({said})")

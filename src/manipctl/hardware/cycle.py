@@ -10,8 +10,8 @@ object made:
    discretization): r = K_O (M(q) dq - p0 - I), I advanced with the torque applied
    over the last period and beta = bias - dM/dt dq; r is recorded;
 3. while the law runs: the watched joint limits, the observer's threshold, the law
-   through the step API's own body (:func:`manipctl.realtime.step_body`: its
-   watchdog, :func:`~manipctl.integrators.controller_period`, its watch on u and
+   through the step API's own body (:func:`manipctl.simulate.realtime.step_body`: its
+   watchdog, :func:`~manipctl.simulate.integrators.controller_period`, its watch on u and
    dz), a task-space law given x = fkine(q) and dx = J(q) dq of the loop's model;
 4. the safety layer: the target u - g(q) (g where the arm adds its own gravity) is
    refused where it is not finite (the last good torque held), else saturated to
@@ -42,8 +42,8 @@ import numpy as np
 from numba import types
 
 from .. import kernel_types as kt
-from .. import realtime as rt
 from ..layout import Block, LawLayout, flag, integer, mat, scalar, start, vec
+from ..simulate import realtime as rt
 
 RUNNING, RAMPING, DONE = 0, 1, 2
 #: the kernel's answer to a q, dq or tau not of n joints (nothing touched)
@@ -307,7 +307,7 @@ class Cycle:
     Parameters
     ----------
     arm : the Arm (its limits, rate and gravity convention).
-    step : the law's :class:`~manipctl.realtime.StepController` (its state is
+    step : the law's :class:`~manipctl.simulate.realtime.StepController` (its state is
         stepped in place).
     model : the loop's model: gravity, the observer's dynamics, x and dx.
     n_law : periods of the law.

@@ -6,7 +6,7 @@ Each period, from the arm's state:
    below ``velocity_fraction`` of its limit) and the momentum observer
    (:class:`~manipctl.hardware.observer.MomentumObserver`) updates its
    external-torque estimate r, which stops the loop above ``collision_threshold``;
-2. the law runs through the step API (:class:`manipctl.realtime.StepController`,
+2. the law runs through the step API (:class:`manipctl.simulate.realtime.StepController`,
    compiled before the arm starts): u (n,) N m, the joint torque it wants;
 3. what is sent is u minus the model's g(q) where the arm adds its own gravity
    (``arm.adds_gravity``: the Franka), saturated to ``tau_max`` and rate-limited to
@@ -46,7 +46,7 @@ import numpy as np
 
 from ..control.base import law_label
 from ..errors import InputError, number
-from ..realtime import FAULTS, StepController
+from ..simulate.realtime import FAULTS, StepController
 from . import cycle as cycle_mod
 from .cycle import Cycle
 from .observer import MomentumObserver
@@ -188,7 +188,7 @@ def run_on_arm(arm, controller, reference, *, duration: float, model=None, blend
                velocity_fraction: float = 0.95, hook=None, name: str = "", progress=None,
                realtime: bool = True, notice=None):  # fmt: skip
     """Run ``controller`` tracking ``reference`` on ``arm`` for ``duration`` s
-    (module docstring); returns the :class:`~manipctl.results.SimResult`.
+    (module docstring); returns the :class:`~manipctl.simulate.results.SimResult`.
 
     Parameters
     ----------

@@ -145,7 +145,7 @@ class Identification:
 
     def save(self, directory) -> Path:
         """Write ``identified.json`` (everything :func:`load_identified` needs)."""
-        from ..writers import output_folder, write_json
+        from ..io.writers import output_folder, write_json
 
         d = output_folder(directory)
         doc = dict(self.summary(), robot_spec=self.settings.get("robot_spec"),
@@ -519,7 +519,7 @@ def load_identified(directory, robot=None):
     path = Path(directory) / "identified.json"
     if not path.is_file():
         raise InputError(f"{directory}: no identified.json (write one with manipctl identify --out)")
-    from .. import readers
+    from ..io import readers
 
     doc = readers.read_json(path, "identified parameters")
     values = readers.field(doc, "standard_consistent", list, path, "a list of numbers")

@@ -265,7 +265,7 @@ def design_excitation(
     """
     import scipy.optimize
 
-    from ..readers import check_count
+    from ..io.readers import check_count
     from ..robots.urdf import UrdfRobot
 
     _check_series(robot, harmonics, period)
@@ -329,7 +329,7 @@ def _check_series(robot, harmonics, period) -> None:
     """A Fourier series' settings (design_excitation and random_excitation): a
     positive integer of harmonics, a positive period, and the limits grid (128
     points per harmonic, each of every joint's harmonics) within check_count's limit."""
-    from ..readers import check_count
+    from ..io.readers import check_count
 
     if not isinstance(harmonics, int) or isinstance(harmonics, bool) or harmonics < 1:
         raise InputError(f"harmonics: expected a positive integer, got {harmonics!r}")

@@ -80,7 +80,7 @@ class Payload:
 
     def save(self, directory) -> Path:
         """Write ``payload.json``."""
-        from ..writers import output_folder, write_json
+        from ..io.writers import output_folder, write_json
 
         d = output_folder(directory)
         write_json(d / "payload.json", self.as_dict())
@@ -114,7 +114,7 @@ def _all_numbers(v) -> bool:
 def load_payload(directory) -> dict:
     """``payload.json`` as keyword arguments of ``UrdfRobot.with_payload`` (mass, com,
     inertia, frame)."""
-    from .. import readers
+    from ..io import readers
 
     path = Path(directory) / "payload.json"
     if not path.is_file():

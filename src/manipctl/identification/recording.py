@@ -123,7 +123,7 @@ class Recording:
     @classmethod
     def from_csv(cls, path) -> Recording:
         """A CSV with the header ``t, q1..qn, u1..un`` (optionally ``dq1..dqn``)."""
-        from .. import readers
+        from ..io import readers
 
         path = Path(path)
         header, rows = readers.read_csv(path, "a CSV with the header t, q1..qn, u1..un")
@@ -157,7 +157,7 @@ class Recording:
         (its t, q, dq, u). Where a hardware run missed cycles, its t steps by whole
         periods: the missing samples are filled in (q and dq linear, u held, as the
         arm holds the last torque it was sent), and ``filled`` counts them."""
-        from ..results import SimResult
+        from ..simulate.results import SimResult
 
         r = SimResult.load(directory)
         t, q, u, dq, filled = _fill_missed(r.t, r.q, r.u, r.dq)

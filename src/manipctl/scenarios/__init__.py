@@ -5,7 +5,7 @@ reference, an initial state, the simulation settings and the claims the run must
 satisfy. See ``pd-gravity.toml`` for a commented example, and
 ``docs/formats/scenario.md`` (generated from :mod:`.schema`) for every key.
 
-Loading is two steps. :func:`manipctl.filemodel.validate` checks the file
+Loading is two steps. :func:`manipctl.io.filemodel.validate` checks the file
 against :func:`.schema.scenario_file` (types, names, ranges); then
 :func:`parse_scenario` builds the robots, the reference and the initial state
 and checks what depends on the robot (vector lengths, reach, positive definite
@@ -27,12 +27,12 @@ import numpy as np
 
 from ..control import registry
 from ..errors import InputError
-from ..filemodel import number, validate
+from ..io.filemodel import number, validate
 from ..references import Reference
 from ..robots.base import Robot
 from ..robots.two_link import PARAM_NAMES, TwoLinkArm
 from ..robots.visual_arm import Camera, VisualArm
-from ..sensors import Sensor
+from ..simulate.sensors import Sensor
 from . import schema
 from .schema import SIZED_GAINS, URDF_ROBOTS, scenario_file
 
@@ -89,7 +89,7 @@ class Scenario:
     q0: np.ndarray
     dq0: np.ndarray
     sim: dict
-    claims: list = field(default_factory=list)  #: manipctl.claims.Claim objects
+    claims: list = field(default_factory=list)  #: manipctl.scenarios.claims.Claim objects
     source: str = ""
     notes: str = ""
     initial: dict = field(default_factory=dict)
@@ -143,8 +143,8 @@ def scenario_path(name_or_path) -> Path:
 
 def read_toml(path: Path) -> dict:
     """A TOML file as a dict, or one InputError line naming the file
-    (:func:`manipctl.readers.read_toml`)."""
-    from .. import readers
+    (:func:`manipctl.io.readers.read_toml`)."""
+    from ..io import readers
 
     return readers.read_toml(path, "a TOML file", shown=Path(path).name)
 
@@ -249,7 +249,7 @@ def _spelled(doc: dict, notices: list) -> dict:
 
 def _claim_kinds(doc: dict, notices: list) -> dict:
     """The claims with each claim kind's current name (``compare`` -> ``versus``)."""
-    from ..claims import OLD_KINDS
+    from .claims import OLD_KINDS
 
     claims = doc.get("claims")
     if not isinstance(claims, list):
@@ -364,7 +364,7 @@ def _measured_tool(table, plant, cls):
             raise ScenarioError(f"plant.tool: law {cls.name!r} does not read the tool's pose; a tool on the plant "
                                 "is for a pose-measuring law (adaptive-pose)")  # fmt: skip
         return plant
-    from ..pose_references import orientation
+    from ..references.pose import orientation
     from ..robots.urdf import UrdfRobot
 
     if not isinstance(plant, UrdfRobot):
@@ -593,10 +593,10 @@ def _out_of_reach(plant, value, label: str) -> ScenarioError:
 
 def _pose_reference(r, plant, frame, q0) -> Reference:
     """A pose law's reference (kinds pose, pose-move, pose-lissajous, pose-timed): the
-    NumPy statement of :mod:`manipctl.pose_references`, compiled; what a table leaves
+    NumPy statement of :mod:`manipctl.references.pose`, compiled; what a table leaves
     out is the law's frame at q(0)."""
-    from .. import pose_references as pr
-    from ..pose_references import PoseReference
+    from ..references import pose as pr
+    from ..references.pose import PoseReference
 
     if r.kind not in schema.POSE_REFERENCES:
         raise ScenarioError(f"reference.kind: a pose law takes a pose reference ({', '.join(schema.POSE_REFERENCES)}), "

@@ -4,7 +4,7 @@
 laws of the registry (:mod:`manipctl.control.registry`: each law declares its keys
 beside its class, and the union on ``law`` is made from them), the reference one of
 the reference kinds (on ``kind``), the plant one of the robots (on ``robot``),
-each claim one of :data:`manipctl.claims.KINDS`. These models check the types,
+each claim one of :data:`manipctl.scenarios.claims.KINDS`. These models check the types,
 the names and what a field can hold by itself (a positive number, a window);
 what depends on the robot (vector lengths, reach, positive definite gains) is
 checked when the scenario is built, by :func:`manipctl.scenarios.parse_scenario`
@@ -27,12 +27,11 @@ from pydantic import (
     model_validator,
 )
 
-from ..claims import AnyClaim
 from ..control import registry
 from ..control.registry import LawFile
 from ..control.saturation import KINDS as SATURATIONS
 from ..errors import InputError
-from ..filemodel import (
+from ..io.filemodel import (
     Count,
     FileModel,
     Flag,
@@ -47,9 +46,10 @@ from ..filemodel import (
     fail,
     tagged,
 )
-from ..integrators import MODES, PLANT_SCHEMES
 from ..robots.two_link import PARAM_NAMES, TwoLinkArm
-from ..sensors import DERIVATIVES
+from ..simulate.integrators import MODES, PLANT_SCHEMES
+from ..simulate.sensors import DERIVATIVES
+from .claims import AnyClaim
 
 #: Table 1's parameters, in the file's units
 _PARAM_HELP = {
@@ -175,7 +175,7 @@ class Orientation(FileModel):
         return self
 
     def value(self) -> dict:
-        """``{kind: [...]}``, what :func:`manipctl.pose_references.orientation` reads."""
+        """``{kind: [...]}``, what :func:`manipctl.references.pose.orientation` reads."""
         return {k: v for k, v in self.given().items()}
 
 

@@ -1,7 +1,7 @@
 """The closed loop: a plant, a controller and a reference, integrated as one ODE.
 
 ``simulate`` checks its inputs, hands the compiled kernels to one of the
-integrators of :mod:`manipctl.integrators`, and returns a :class:`SimResult`. It
+integrators of :mod:`manipctl.simulate.integrators`, and returns a :class:`SimResult`. It
 never raises on a diverging run: the result carries ``status`` and keeps every
 sample computed before the state stopped being finite or left its bound.
 

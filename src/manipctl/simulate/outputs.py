@@ -10,9 +10,9 @@ import threading
 
 import numpy as np
 
-from .. import integrators as ig
 from .. import kernel_types as kt
-from ..results import SimResult, compute_metrics
+from . import integrators as ig
+from .results import SimResult, compute_metrics
 from .setup import loop_pieces
 
 

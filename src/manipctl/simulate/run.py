@@ -11,16 +11,16 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import integrators as ig
 from .. import kernel_types as kt
 from ..control.base import Controller, law_label
 from ..errors import InputError, LawError
 from ..references import Reference
-from ..results import SimResult
 from ..robots.base import KernelRobot
-from ..sensors import Sensor, filter_start
+from . import integrators as ig
 from . import outputs as _outputs
 from .outputs import SPLIT_OUTPUTS, _OutputPass, record
+from .results import SimResult
+from .sensors import Sensor, filter_start
 from .setup import _state, check_run, integrator_for, loop_pieces, recorded_floats, run_kernels
 
 
@@ -74,7 +74,7 @@ def simulate(
         Dormand-Prince that switches to the stiff method where its steps are limited
         by stability and back (as LSODA); ``info`` counts the stiff steps (of them
         ``rodas5p_steps`` Rodas5P's), Jacobians and switches. See
-        :mod:`manipctl.integrators`.
+        :mod:`manipctl.simulate.integrators`.
     rtol, atol : adaptive error tolerances (on rad, rad/s and z).
     dt_out : s, the sample period of the recorded trajectory. In the fixed-step
         modes it must be a whole number of controller periods.
@@ -99,11 +99,11 @@ def simulate(
         arm; the two-link arm's closed forms take it explicitly, and ``info
         ["joint_damping"]`` says which): the step of Drake's discrete plant with an
         explicit PD. First order, one forward-dynamics evaluation a step, stable while
-        each joint's Kd h / M stays below about 2. See :mod:`manipctl.integrators`.
+        each joint's Kd h / M stays below about 2. See :mod:`manipctl.simulate.integrators`.
     h_max : s, largest adaptive step (default: unlimited; dense output fills the grid).
     max_steps : adaptive steps (accepted + rejected) before giving up.
     bound : the run is ``diverged`` once any ``|y_i|`` exceeds it.
-    sensor : :class:`manipctl.sensors.Sensor`, optional
+    sensor : :class:`manipctl.simulate.sensors.Sensor`, optional
         Measure x with noise, delay and a velocity estimate (``mode="zoh"`` only,
         task-space laws only; ``plant_scheme`` "rk4", "euler" or "adaptive": the
         linearized schemes linearize the law on the true state). The recorded ``u`` is then the applied torque, and
@@ -173,7 +173,7 @@ def _check_sensor(sensor, mode: str, controller) -> None:
     if sensor is None:
         return
     if not isinstance(sensor, Sensor):
-        raise InputError(f"sensor: expected a manipctl.sensors.Sensor, got {type(sensor).__name__}")
+        raise InputError(f"sensor: expected a manipctl.Sensor, got {type(sensor).__name__}")
     if mode != "zoh":
         raise InputError(f"sensor: a sensor needs mode = 'zoh' (a digital controller), got {mode!r}")
     if not controller.needs_measurement:
@@ -277,8 +277,8 @@ def _explain_divergence(res, plant, controller, reference, T, Y, info) -> None:
     """A fixed-step run that diverged from its step's instability (the digital loop at
     its rate, the RK4 sub-steps) says so: status "unstable_step", the cause and the
     remedy in its message, the numbers in ``info["instability"]``
-    (:mod:`manipctl.step_stability`)."""
-    from ..step_stability import diagnose
+    (:mod:`manipctl.simulate.step_stability`)."""
+    from .step_stability import diagnose
 
     d = diagnose(plant, controller, reference, T, Y, mode=info["mode"], rate_hz=info["rate_hz"],
                  substeps=info.get("substeps", 1), plant_scheme=info.get("plant_scheme", "rk4"))  # fmt: skip

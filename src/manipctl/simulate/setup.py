@@ -1,6 +1,6 @@
 """What a run is made of, before it runs: the checked initial state, the model kernels
 the loop and the law call (only those are compiled), the integrator of each mode, and
-the :class:`~manipctl.integrators.Loop` of a plant, a law and a reference; shared by
+the :class:`~manipctl.simulate.integrators.Loop` of a plant, a law and a reference; shared by
 ``simulate``, ``simulate_batch`` and the MuJoCo loop."""
 
 from __future__ import annotations
@@ -9,12 +9,12 @@ import math
 
 import numpy as np
 
-from .. import integrators as ig
 from .. import kernel_types as kt
 from ..control.base import Controller
 from ..errors import InputError, number, numbers
 from ..references import Reference
 from ..robots.base import KernelRobot, same_model
+from . import integrators as ig
 
 MODES = ig.MODES
 
@@ -118,7 +118,7 @@ def check_run(plant, controller, reference, *, mode="adaptive", t_final, dt_out=
               atol=1e-10, h_max=None, max_steps=20_000_000, bound=1e6, substeps=1,
               plant_scheme="rk4") -> dict:
     """The checks of one closed loop before it runs, shared by :func:`simulate` and
-    :func:`manipctl.batch.simulate_batch` (each member): the three pieces and their
+    :func:`manipctl.simulate.batch.simulate_batch` (each member): the three pieces and their
     sizes, the mode, and every setting as a number of the right kind. Returns the
     settings as floats (``h_max`` None or a float); an InputError names the field."""
     if not isinstance(plant, KernelRobot):

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import metrics
-from ..writers import write_atomic
+from ..io.writers import write_atomic
 from .spec import (
     SweepSpec,
 )

@@ -6,9 +6,9 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..errors import InputError
-from ..readers import read_json
+from ..io.readers import read_json
+from ..io.writers import write_json
 from ..scenarios import ScenarioError
-from ..writers import write_json
 from .report import _report, summarize, sweep_figures
 from .runs import (
     run_chunk,

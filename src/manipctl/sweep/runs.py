@@ -94,7 +94,7 @@ def run_one(spec: SweepSpec, row: dict) -> dict:
 
 def _simulated(spec: SweepSpec, row: dict, sc) -> dict:
     """The row with the metrics of its prepared scenario, simulated alone."""
-    from ..runner import simulate_scenario
+    from ..scenarios.runner import simulate_scenario
 
     try:
         return _measured(spec, row, simulate_scenario(sc, **spec.sim))
@@ -111,7 +111,7 @@ def _batchable(sc, controller, settings: dict) -> bool:
     (adaptive, stiff, auto), no sensor, no payload picked up mid-run (two segments:
     simulate_scenario), no disturbance (that one runs on the arm in MuJoCo), and no
     law solve that reports "singular" (batch members do not)."""
-    from ..batch import BATCH_MODES
+    from ..simulate.batch import BATCH_MODES
 
     return (
         settings.get("mode", "adaptive") in BATCH_MODES
@@ -128,8 +128,8 @@ def run_chunk(spec: SweepSpec, rows: list, batch: bool = True) -> list:
     """The rows of one chunk with their metrics. The members of one base scenario
     (one law, one robot class, one reference kind) run as one compiled batch
     (``simulate_batch``), the rest one by one; both give the same numbers."""
-    from ..batch import simulate_batch
-    from ..runner import _settings
+    from ..scenarios.runner import _settings
+    from ..simulate.batch import simulate_batch
 
     out: list = [None] * len(rows)
     groups: dict = {}

@@ -15,7 +15,7 @@ import numpy as np
 from pydantic import Field, model_validator
 
 from .. import metrics
-from ..filemodel import Count, FileModel, Number, Seed, Text, Vector, fail, validate
+from ..io.filemodel import Count, FileModel, Number, Seed, Text, Vector, fail, validate
 from ..robots.base import KernelRobot
 from ..scenarios import ScenarioError, load_scenario, read_toml
 from ..scenarios.schema import SimulationSettings

@@ -7,7 +7,7 @@ import os
 from pathlib import Path
 
 from ..errors import InputError
-from ..readers import read_json
+from ..io.readers import read_json
 from ..scenarios import ScenarioError
 
 
@@ -33,9 +33,9 @@ def _write_table(rows: list, path: Path) -> Path:
 
 
 def _read_table(path: Path) -> list:
-    """A chunk or runs table (:func:`manipctl.readers.read_table`), each row checked
+    """A chunk or runs table (:func:`manipctl.io.readers.read_table`), each row checked
     to have its run number."""
-    from ..readers import read_table
+    from ..io.readers import read_table
 
     again = "; delete it to run its chunk again" if path.name.startswith("chunk-") else ""
     try:

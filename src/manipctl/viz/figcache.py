@@ -68,7 +68,7 @@ def cached_figures(directory, key: str) -> dict[str, Path] | None:
 
 def stamp_figures(directory, key: str, figures: dict) -> None:
     """Record (atomically) that ``figures`` (name -> path) were drawn for ``key``."""
-    from .writers import write_json
+    from ..io.writers import write_json
 
     write_json(Path(directory) / FIGURES_STAMP,
                {"digest": key, "figures": {k: Path(p).name for k, p in figures.items()}})

@@ -10,7 +10,7 @@ is MuJoCo's passive force (``qfrc_passive``), never added twice.
 
 The twin gives the task-space measurement (MuJoCo and the twin have the same
 kinematics; a test checks it) and the true plant of the Lyapunov monitor.
-:func:`simulate_mujoco` returns the usual :class:`~manipctl.results.SimResult`.
+:func:`simulate_mujoco` returns the usual :class:`~manipctl.simulate.results.SimResult`.
 """
 
 from __future__ import annotations
@@ -21,13 +21,13 @@ from pathlib import Path
 
 import numpy as np
 
+from ..control.base import Controller
+from ..errors import InputError
+from ..references import Reference
+from ..robots.base import KernelRobot
+from . import _explain_divergence, record, recorded_floats
 from . import integrators as ig
-from .control.base import Controller
-from .errors import InputError
 from .realtime import StepController
-from .references import Reference
-from .robots.base import KernelRobot
-from .simulate import _explain_divergence, record, recorded_floats
 
 INTEGRATORS = ("RK4", "Euler", "implicit", "implicitfast")
 
@@ -114,7 +114,7 @@ class MujocoPlant:
     @classmethod
     def two_link(cls, integrator: str = "RK4") -> MujocoPlant:
         """The chapter's arm from the MJCF shipped with manipctl, twin ``TwoLinkArm()``."""
-        from .robots.two_link import TwoLinkArm
+        from ..robots.two_link import TwoLinkArm
 
         path = Path(str(resources.files("manipctl.robots") / "data" / "two_link.xml"))
         return cls(path, TwoLinkArm(), integrator)

@@ -11,7 +11,7 @@ import math
 import numpy as np
 from numba import types
 
-from .. import kernel_types as kt
+from ... import kernel_types as kt
 from .dormand_prince import _SIM_RET, ADAPTIVE_SIG, DP_A, DP_C, _dp_dense, _dp_error, _dp_factor
 from .loop import (
     _ENTRY,

@@ -26,7 +26,7 @@ Schemes
     law once and advances the controller state by forward Euler,
     ``z_{k+1} = z_k + T dz_k`` (what a controller running at that rate computes),
     and u is held for the sample period while the plant is integrated with RK4
-    sub-steps. :class:`~manipctl.realtime.StepController` (and through it the
+    sub-steps. :class:`~manipctl.simulate.realtime.StepController` (and through it the
     MuJoCo loop) calls the same :func:`controller_period`, so the three agree by
     construction.
 

@@ -17,10 +17,10 @@ from typing import Annotated, ClassVar, Literal
 import numpy as np
 from pydantic import Field, model_validator
 
-from . import metrics
-from .analysis import setpoint_offset
-from .filemodel import FileModel, NonNegative, Number, Positive, Text, Window, fail, tagged
-from .results import SimResult
+from .. import metrics
+from ..analysis import setpoint_offset
+from ..io.filemodel import FileModel, NonNegative, Number, Positive, Text, Window, fail, tagged
+from ..simulate.results import SimResult
 
 #: metrics that a ``versus`` claim can use: every metric of :mod:`manipctl.metrics`
 METRICS = metrics.METRICS
@@ -413,7 +413,7 @@ class ExternalTorqueEstimated(Claim):
 
 
 #: the key of ``others`` under which the runner passes a claim the continuous loop a
-#: digital run stands for (:attr:`Claim.needs_continuous`; manipctl.runner.continuous_twin)
+#: digital run stands for (:attr:`Claim.needs_continuous`; manipctl.scenarios.runner.continuous_twin)
 CONTINUOUS = "@continuous"
 
 

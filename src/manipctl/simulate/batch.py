@@ -4,11 +4,11 @@
 reference kind (so one set of kernels: the same ones single runs use), each with
 its own plant parameters, controller model parameters, gains, reference
 parameters and initial state. The members run in a numba ``prange`` loop over
-the cached adaptive-step integrator of :mod:`manipctl.integrators`, each with its
+the cached adaptive-step integrator of :mod:`manipctl.simulate.integrators`, each with its
 own workspace, so a diverging member stops alone and the others are untouched.
 
 It returns a :class:`BatchResult` of arrays (statuses, recorded states), and
-``results()`` turns members into ordinary :class:`~manipctl.results.SimResult`
+``results()`` turns members into ordinary :class:`~manipctl.simulate.results.SimResult`
 objects (the same post-processing as ``simulate``).
 """
 
@@ -20,12 +20,12 @@ from dataclasses import dataclass
 import numpy as np
 from numba import prange
 
+from .. import kernel_types as kt
+from ..control.base import Controller
+from ..errors import InputError
+from ..references import Reference
+from . import check_run, loop_models, lyapunov_of, output_arrays, record
 from . import integrators as ig
-from . import kernel_types as kt
-from .control.base import Controller
-from .errors import InputError
-from .references import Reference
-from .simulate import check_run, loop_models, lyapunov_of, output_arrays, record
 
 #: the modes a batch runs: the error-controlled integrators of ``simulate``
 BATCH_MODES = ("adaptive", "stiff", "auto")

@@ -10,7 +10,7 @@ import math
 import numpy as np
 from numba import types
 
-from .. import kernel_types as kt
+from ... import kernel_types as kt
 from .loop import (
     _ENTRY,
     DIVERGED,

@@ -6,18 +6,18 @@ import threading
 
 import numpy as np
 
-from .claims import CONTINUOUS, Versus
-from .results import SimResult
-from .scenarios import (
+from ..simulate import integrator_for, run_kernels, simulate
+from ..simulate.results import SimResult
+from . import (
     PICKUP_MODES,
     SIM_KEYS,
     Scenario,
     ScenarioError,
     load_scenario,
     parse_sim,
-    pickup_mode_error,  # fmt: skip
+    pickup_mode_error,
 )
-from .simulate import integrator_for, run_kernels, simulate
+from .claims import CONTINUOUS, Versus
 
 OVERRIDABLE = tuple(sorted(SIM_KEYS))  # every [simulation] key can be overridden
 
@@ -55,8 +55,8 @@ def simulate_scenario(
     if plant not in PLANTS:
         raise ScenarioError(f"plant: expected one of {', '.join(PLANTS)}, got {plant!r}")
     if plant != "builtin":
-        from .robots.two_link import TwoLinkArm
-        from .robots.urdf import UrdfRobot
+        from ..robots.two_link import TwoLinkArm
+        from ..robots.urdf import UrdfRobot
 
         urdf_arm = isinstance(scenario.plant, UrdfRobot) and "source" in scenario.plant.info
         if scenario.sensor is not None or not (
@@ -76,7 +76,7 @@ def simulate_scenario(
     if plant == "urdf":
         scenario = _with_plant(scenario, UrdfRobot.two_link())
     if plant == "mujoco":
-        from .mujoco_plant import MujocoPlant, simulate_mujoco
+        from ..simulate.mujoco_plant import MujocoPlant, simulate_mujoco
 
         # the chapter's arm from its MJCF; any other URDF arm as MuJoCo reads its URDF
         if urdf_arm:  # its URDF copy for MuJoCo is read once, then gone
@@ -118,8 +118,8 @@ def _with_disturbance(scenario: Scenario, controller, settings: dict, progress) 
     arm in MuJoCo, free-running at ``rate_hz``, the pulses added to the applied torque;
     the momentum observer's estimate is ``extra["tau_ext_hat"]`` and the true pulses
     ``extra["tau_ext"]``."""
-    from .hardware import SimulatedArm, run_on_arm
-    from .scenarios import disturbance_torque
+    from ..hardware import SimulatedArm, run_on_arm
+    from . import disturbance_torque
 
     if scenario.sensor is not None:
         raise ScenarioError("plant.disturbance: not with a [sensor]")
@@ -138,7 +138,7 @@ def _with_pickup(scenario: Scenario, controller, settings: dict, progress) -> Si
     the law), the reference's clock going on. The joined result keeps every sample
     (the pickup instant once, from the second segment: its V has the new truth) and
     says where the second segment starts (``info["segment_starts"]``)."""
-    from .results import compute_metrics
+    from ..simulate.results import compute_metrics
 
     t_p, after = scenario.pickup
     if settings.get("mode", "adaptive") not in PICKUP_MODES:  # (an override: the file's was checked)
@@ -200,7 +200,7 @@ def scenario_kernels(scenario: Scenario, **overrides) -> tuple[list, list]:
 def prepare_scenarios(scenarios, **overrides) -> None:
     """Compile (or load) every kernel that runs of ``scenarios`` call, at once, on two
     cores where numba would compile (``kernel_types.prepare``)."""
-    from . import kernel_types as kt
+    from .. import kernel_types as kt
 
     groups = [scenario_kernels(sc, **overrides) for sc in scenarios]
     kt.prepare([k for g in groups for k in g[0]], [k for g in groups for k in g[1]])

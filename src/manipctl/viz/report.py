@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .writers import write_atomic
+from ..io.writers import write_atomic
 
 
 def _fmt(v) -> str:

@@ -19,7 +19,7 @@ import shutil
 
 import numpy as np
 
-from .errors import InputError
+from ..errors import InputError
 
 
 def _planar_points(lengths, q) -> np.ndarray:
@@ -41,8 +41,8 @@ def animate(res, directory, robot=None, fps: int = 20, max_frames: int = 200) ->
     import matplotlib.pyplot as plt
     from matplotlib.animation import FFMpegWriter, FuncAnimation
 
-    from .robots.urdf import UrdfRobot
-    from .writers import output_folder
+    from ..io.writers import output_folder
+    from ..robots.urdf import UrdfRobot
 
     if not (isinstance(fps, int) and fps > 0):
         raise InputError(f"fps: expected a positive integer, got {fps!r}")

@@ -24,8 +24,8 @@ import math
 
 import numpy as np
 
-from . import kernel_types as kt
-from .errors import InputError
+from .. import kernel_types as kt
+from ..errors import InputError
 
 
 @kt.kernel(kt.REFERENCE_SIG, cache=True, error_model="numpy", _nrt=False)

@@ -35,10 +35,10 @@ import math
 
 import numpy as np
 
-from . import kernel_types as kt
-from . import so3
-from .errors import InputError
-from .references import Reference
+from .. import kernel_types as kt
+from .. import so3
+from ..errors import InputError
+from . import Reference
 
 __all__ = ["PoseSample", "PoseSetpoint", "PoseMove", "PoseLissajous", "TimedPoses", "orientation",
            "min_jerk", "PoseReference", "pose_reference", "POSE_K"]  # fmt: skip

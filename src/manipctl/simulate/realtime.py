@@ -7,7 +7,7 @@ bound in. Each ``step(t, q, dq, x=None, dx=None)`` then, with nothing allocated:
 1. checks the inputs (the watchdog): q and dq (and x, dx for task-space laws) must
    be present and finite, and t must advance by at most ``late_factor`` periods
    since the previous step;
-2. runs one controller period, :func:`manipctl.integrators.controller_period`: the
+2. runs one controller period, :func:`manipctl.simulate.integrators.controller_period`: the
    reference at t, the law (u and dz), and the controller's own state advanced by
    forward Euler over one period, ``z <- z + T dz`` (T = 1 / rate_hz). It is the
    same compiled function that ``simulate(mode="zoh")`` and the MuJoCo loop call;
@@ -26,12 +26,12 @@ import math
 import numpy as np
 from numba import types
 
+from .. import kernel_types as kt
+from ..control.base import Controller, law_label
+from ..errors import InputError, numbers
+from ..layout import Block, LawLayout, flag, scalar, start, vec
+from ..references import Reference
 from . import integrators as ig
-from . import kernel_types as kt
-from .control.base import Controller, law_label
-from .errors import InputError, numbers
-from .layout import Block, LawLayout, flag, scalar, start, vec
-from .references import Reference
 
 OK, MISSING, NONFINITE, LATE, LAW_NONFINITE = 0, 1, 2, 3, 4
 #: the watchdog's faults: an input missing, not finite or late; the law's own output
@@ -66,7 +66,7 @@ B_Z, B_U, B_DZ, B_WORK, B_REF, B_QGOOD, B_ZKEPT = STEP_LAYOUT.work_index(
 )
 
 def _loop(controller: Controller, reference: Reference) -> ig.Loop:
-    """The step kernel's pieces as an :class:`~manipctl.integrators.Loop`: the law
+    """The step kernel's pieces as an :class:`~manipctl.simulate.integrators.Loop`: the law
     with its gains, the controller's model kernels (the slots the law calls, and
     gravity for the safe torque) with a private copy of its parameters (the kernels
     keep scratch there), the reference with its parameters; the plant's slots are the
@@ -130,7 +130,7 @@ STEP_SIG = kt.i8(kt.f8, kt.vec, kt.vec, kt.vec, kt.vec, types.boolean, kt.vec)
 @kt.jit(cache=True, inline="always", _nrt=False)
 def step_body(t, q, dq, x, dx, have_x, state):
     """One step of the step API (module docstring): the watchdog on the inputs, one
-    :func:`~manipctl.integrators.controller_period`, the watch on the law's outputs
+    :func:`~manipctl.simulate.integrators.controller_period`, the watch on the law's outputs
     (a non-finite u or dz: code LAW_NONFINITE, z kept as it was), the torque limits.
     Returns OK or the fault's code; u is in the buffer's ``u`` block. Inlined into
     :func:`step_kernel` and into the arm loop's compiled cycle

@@ -41,13 +41,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import kernel_types as kt
+from .. import kernel_types as kt
+from ..control.approx_jacobian import ApproxJacobianPD, JacobianKernel
+from ..control.saturation import Saturation
+from ..errors import InputError
+from ..references import Reference
+from ..robots.two_link import L1, L2
 from .batch import simulate_batch
-from .control.approx_jacobian import ApproxJacobianPD, JacobianKernel
-from .control.saturation import Saturation
-from .errors import InputError
-from .references import Reference
-from .robots.two_link import L1, L2
 
 
 @dataclass(frozen=True)
@@ -316,7 +316,7 @@ def empirical_map(
 ) -> list[MapPoint]:
     """Simulate Eq. 55 on a grid of gains ratios a and length errors e (Ĵ of
     :func:`jacobian_error_family`), K_v = k_v I, K_p = a k_v I, exact gravity: one
-    :func:`~manipctl.batch.simulate_batch` per gains ratio.
+    :func:`~manipctl.simulate.batch.simulate_batch` per gains ratio.
 
     The horizon is ``max(20, horizon / a)`` s (the slow eigenvalue scales with a).
     A run is ``converged`` if its error falls below ``tol`` m, ``left_region`` if q

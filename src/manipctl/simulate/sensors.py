@@ -25,8 +25,8 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from . import kernel_types as kt
-from .errors import InputError
+from .. import kernel_types as kt
+from ..errors import InputError
 
 DERIVATIVES = {"true": 0, "difference": 1, "dirty1": 2, "dirty2": 3}
 #: the compiled loop's view of a sensor (:meth:`Sensor.pack`): these entries, in order

@@ -31,7 +31,7 @@ from pydantic import (
 )
 from pydantic_core import PydanticCustomError
 
-from .errors import InputError
+from ..errors import InputError
 
 __all__ = [
     "FileModel",

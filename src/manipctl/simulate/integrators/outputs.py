@@ -10,8 +10,8 @@ import math
 import numpy as np
 from numba import types
 
-from .. import kernel_types as kt
-from ..errors import InputError
+from ... import kernel_types as kt
+from ...errors import InputError
 from .loop import _ENTRY, LOOP, WORK, _law_at
 
 

@@ -10,7 +10,7 @@ import math
 import numpy as np
 from numba import types
 
-from .. import kernel_types as kt
+from ... import kernel_types as kt
 from .dormand_prince import _SIM_RET, DP_A, DP_C, _dp_error, _dp_factor
 from .fixed import _NO_SENSOR, FIXED_SIG, SENSOR_SIG, _digital_sample
 from .loop import (

@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError, shown
+from ..errors import InputError, shown
 
 __all__ = [
     "read_bytes",

@@ -13,9 +13,10 @@ from pathlib import Path
 
 import numpy as np
 
-from . import metrics, readers
-from .errors import InputError
-from .writers import jsonable, output_folder, run_folder, write_atomic  # noqa: F401 (write_atomic: the old home)
+from .. import metrics
+from ..errors import InputError
+from ..io import readers
+from ..io.writers import jsonable, output_folder, run_folder, write_atomic  # noqa: F401 (write_atomic: the old home)
 
 #: the stem of the reference's keys in trajectory.npz per space (q_d, dq_d, ddq_d; x_d ...;
 #: pose_d = [p, r], dpose_d = [v, w], ddpose_d = [a, alpha])
@@ -130,7 +131,7 @@ class SimResult:
         back as JSON gives them (lists, and None where a metric was NaN or inf).
         A missing or foreign folder, a truncated or corrupt file, a missing field or
         arrays that disagree in length are an ``InputError`` naming the file and
-        the field (read by :mod:`manipctl.readers`)."""
+        the field (read by :mod:`manipctl.io.readers`)."""
         path = Path(directory)
         traj, meta = (path / f for f in RUN_FILES)
         if path.exists() and not path.is_dir():
@@ -178,8 +179,8 @@ class SimResult:
         """Write ``directory``/animation.gif (and .mp4 with ffmpeg) of the arm
         moving; ``robot`` is the plant (default: :attr:`plant`, the one it was
         simulated with; a loaded run needs it given, e.g. ``mc.robot_of(result)``).
-        See :mod:`manipctl.animate`."""
-        from .animate import animate
+        See :mod:`manipctl.viz.animate`."""
+        from ..viz.animate import animate
 
         return animate(self, directory, robot=robot, fps=fps, max_frames=max_frames)
 
@@ -208,7 +209,7 @@ class SimResult:
     def save(self, directory, also=None) -> Path:
         """Write ``trajectory.npz`` and ``metrics.json`` into the folder ``directory``,
         whole: into a temporary sibling that then replaces ``directory``
-        (:func:`manipctl.writers.run_folder`), so two processes saving the same run
+        (:func:`manipctl.io.writers.run_folder`), so two processes saving the same run
         leave one complete run, and a run killed while saving or a full disk leaves
         the previous one as it was. ``also(folder)``, if given, writes more files
         (figures) into the new folder before it takes its place. Files of the old

@@ -29,7 +29,7 @@ import tempfile
 from contextlib import contextmanager
 from pathlib import Path
 
-from .errors import InputError
+from ..errors import InputError
 
 try:  # POSIX; elsewhere two writers of one folder are not serialized
     import fcntl

@@ -21,9 +21,9 @@ from pathlib import Path
 
 import numpy as np
 
-from . import metrics
-from .control import Controller
-from .errors import InputError, numbers
+from .. import metrics
+from ..control import Controller
+from ..errors import InputError, numbers
 
 __all__ = ["Comparison", "compare", "load_law"]
 
@@ -88,7 +88,7 @@ class Comparison:
     def save(self, directory) -> Path:
         """report.md, comparison.json, errors.png and torques.png in ``directory``, and
         every run in ``directory/runs/LABEL`` (:meth:`SimResult.load` reads it back)."""
-        from .writers import output_folder, write_atomic, write_json
+        from ..io.writers import output_folder, write_atomic, write_json
 
         d = output_folder(directory)
         for r in self.rows:
@@ -186,7 +186,7 @@ def load_law(spec: str, model) -> tuple[str, Controller]:
     p = Path(path)
     if not p.is_file():
         raise InputError(f"--law: no such file {path!r}")
-    from .readers import describe, import_file, line_in
+    from ..io.readers import describe, import_file, line_in
 
     module = import_file(p, "--law")
     obj = getattr(module, name, None)
@@ -239,9 +239,9 @@ def compare(scenarios, *, laws=(), windows=None, t_final=None, progress=None) ->
     progress : callable, optional
         Called with the label before each run.
     """
+    from ..simulate import simulate
+    from . import Scenario, load_scenario
     from .runner import run_scenario
-    from .scenarios import Scenario, load_scenario
-    from .simulate import simulate
 
     if isinstance(scenarios, str | Path | Scenario) or not hasattr(scenarios, "__iter__"):
         shown = str(scenarios)[:60]

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import kernel_types as kt
+from ... import kernel_types as kt
 from ..sensors import SENSOR_A, SENSOR_DELAY, SENSOR_KIND, filter_state
 from .dormand_prince import _SIM_RET
 from .loop import (

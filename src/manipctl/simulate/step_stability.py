@@ -92,7 +92,7 @@ def linearize(plant, controller, reference, t: float, q, dq, z) -> dict:
 def sampled_radius(lin: dict, h: float) -> float:
     """The spectral radius of the digital loop over one period h s: the plant's exact
     step with u_k = Gu y_k held, and z by forward Euler, z_{k+1} = z_k + h Gz y_k
-    (the linearized :func:`~manipctl.integrators.controller_period`)."""
+    (the linearized :func:`~manipctl.simulate.integrators.controller_period`)."""
     Ao, B, Gu, Gz = lin["Ao"], lin["B"], lin["Gu"], lin["Gz"]
     m, k, ny = Ao.shape[0], B.shape[1], Gu.shape[1]
     aug = np.zeros((m + k, m + k))

@@ -17,7 +17,7 @@ from numba import types
 from numba.core import cgutils
 from numba.extending import intrinsic, typeof_impl
 
-from .. import kernel_types as kt
+from ... import kernel_types as kt
 
 OK = 0
 
