@@ -128,6 +128,41 @@ def _gram(Jh, A):
             A[i, j] = acc
 
 
+@kt.jit(cache=True, inline="always")
+def square_rates(Jh, Jd, xr, xrr, dqr, ddqr, work, gains, g):
+    """A square Ĵ (n = m): dq_r = Ĵ^-1 x_r and ddq_r = Ĵ^-1 (x_r' - dĴ/dt dq_r) (Eq.
+    83-84; x_r' in xrr is overwritten), on the scratch of :func:`pinv_blocks` whose
+    first is at header index ``g``. False where Ĵ is singular."""
+    m, n = Jh.shape
+    A = mat(work, gains, g + P_A, m, m)
+    rhs, sol = vec(work, gains, g + P_RHS), vec(work, gains, g + P_SOL)
+    ok = pinv_apply(Jh, xr, A, rhs, sol, dqr)
+    for i in range(m):
+        acc = 0.0
+        for j in range(n):
+            acc += Jd[i, j] * dqr[j]
+        xrr[i] -= acc
+    ok = pinv_apply(Jh, xrr, A, rhs, sol, ddqr) and ok
+    return ok
+
+
+@kt.jit(cache=True, inline="always")
+def dynamic_half(q, dq, dqr, ddqr, thd, s, F, Jh, model, mp, gains, i_ld, u, wd, td, dthd):
+    """The dynamic half of Eq. 89-92 for any task force F (m,) and Ĵ (m, n): u = Y
+    theta_d^ - Ĵ^T F, with Y theta_d^ and Y^T s (into wd) from the model's regressor
+    products (Y never formed), and theta_d^' = -L_d Y^T s projected (the adaptation
+    group at header index ``i_ld``; td its raw rate)."""
+    m, n = Jh.shape
+    model[kt.REGRESSOR_PRODUCTS](q, dq, dqr, ddqr, thd, s, mp, u, wd)
+    for k in range(n):
+        acc = u[k]
+        for i in range(m):
+            acc -= Jh[i, k] * F[i]
+        u[k] = acc  # Eq. 90
+    _minus_L_times(gains, i_ld, wd, td)  # Eq. 92, then the projection
+    _project(thd, td, gains, i_ld, dthd)
+
+
 @kt.kernel(None, cache=True)
 def _reference_rates(x, dx, ref, alpha, q, dq, gains, work, Jh, Jd, dqr, ddqr):
     """dq_r (Eq. 83, or Eq. 105 when n > m) and its exact derivative ddq_r (Eq. 84),
@@ -147,16 +182,7 @@ def _reference_rates(x, dx, ref, alpha, q, dq, gains, work, Jh, Jd, dqr, ddqr):
         xr[i] = ref[rv + i] - alpha * (x[i] - ref[rp + i])  # Eq. 78
         xrr[i] = ref[ra + i] - alpha * (dx[i] - ref[rv + i])  # Eq. 79
     if n == m:  # the square solve borrows pinv_rates' blocks
-        A = mat(work, gains, KW_PINV + P_A, m, m)
-        rhs, sol = vec(work, gains, KW_PINV + P_RHS), vec(work, gains, KW_PINV + P_SOL)
-        ok = pinv_apply(Jh, xr, A, rhs, sol, dqr)
-        for i in range(m):
-            acc = 0.0
-            for j in range(n):
-                acc += Jd[i, j] * dqr[j]
-            xrr[i] -= acc
-        ok = pinv_apply(Jh, xrr, A, rhs, sol, ddqr) and ok
-        return ok
+        return square_rates(Jh, Jd, xr, xrr, dqr, ddqr, work, gains, KW_PINV)
     _nullspace(q, gains, psi, dpsi, dq)
     return pinv_rates(Jh, Jd, xr, xrr, psi, dpsi, dqr, ddqr, work, gains, KW_PINV)
 
@@ -259,16 +285,8 @@ def adaptive_jacobian_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz
     ok = _reference_rates(x, dx, ref, alpha, q, dq, gains, work, Jh, Jd, dqr, ddqr)
     for i in range(n):
         s[i] = dq[i] - dqr[i]  # Eq. 85
-    # Eq. 89: Y theta_d^ and Y^T s without forming Y
-    model[kt.REGRESSOR_PRODUCTS](q, dq, dqr, ddqr, thd, s, mp, u, wd)
-    for k in range(n):
-        acc = u[k]
-        for i in range(m):
-            acc -= Jh[i, k] * f[i]
-        u[k] = acc  # Eq. 90
-    # Eq. 92: theta_d^' = -L_d Y^T s, then the projection
-    _minus_L_times(gains, K_LD, wd, td)
-    _project(thd, td, gains, K_LD, dthd)
+    # Eq. 89-90, 92: Y theta_d^ and Y^T s without forming Y
+    dynamic_half(q, dq, dqr, ddqr, thd, s, f, Jh, model, mp, gains, K_LD, u, wd, td, dthd)
     if not ok:
         work[start(gains, KW_SINGULAR)] = 1.0
         for k in range(n):

@@ -43,22 +43,20 @@ from ..robots.chain import kinematics as chain
 from ..so3 import exp_into, rotation_error3
 from .adaptation import (
     L_times,
-    _minus_L_times,
     _parameter_error,
     _project,
     adaptation_block,
     adaptation_blocks,
 )
 from .adaptive_jacobian import (
-    P_A,
-    P_RHS,
-    P_SOL,
     _nullspace_setup,
+    dynamic_half,
     nullspace_cost,
     pinv_blocks,
     pinv_rates,
+    square_rates,
 )
-from .approx_jacobian import SINGULAR_FLAG, pinv_apply
+from .approx_jacobian import SINGULAR_FLAG
 from .base import half_quadratic, kinetic, positive_scalar
 from .pose import _PoseLaw, _urdf, check_reach
 from .registry import law
@@ -229,15 +227,7 @@ def pose_reference_rates(q, dq, gains, work):
     dqr, ddqr = vec(work, gains, W_DQR), vec(work, gains, W_DDQR)
     psi, dpsi = vec(work, gains, W_PSI), vec(work, gains, W_DPSI)
     if n == 6:
-        A = mat(work, gains, W_PINV + P_A, 6, 6)
-        rhs, sol = vec(work, gains, W_PINV + P_RHS), vec(work, gains, W_PINV + P_SOL)
-        ok = pinv_apply(Jh, xr, A, rhs, sol, dqr)
-        for i in range(6):
-            acc = 0.0
-            for j in range(n):
-                acc += Jd[i, j] * dqr[j]
-            xrr[i] -= acc
-        return pinv_apply(Jh, xrr, A, rhs, sol, ddqr) and ok
+        return square_rates(Jh, Jd, xr, xrr, dqr, ddqr, work, gains, W_PINV)
     k = scalar(gains, G_NK)
     c, w = vec(gains, gains, G_NC), vec(gains, gains, G_NW)
     for i in range(n):
@@ -282,14 +272,7 @@ def adaptive_pose_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
     ok = pose_reference_rates(q, dq, gains, work)
     for i in range(n):
         s[i] = dq[i] - dqr[i]  # Eq. 85
-    model[kt.REGRESSOR_PRODUCTS](q, dq, dqr, ddqr, thd, s, mp, u, wd)  # u = Y theta_d^, wd = Y^T s
-    for k in range(n):
-        acc = u[k]
-        for i in range(6):
-            acc -= Jh[i, k] * F[i]
-        u[k] = acc  # Eq. 90
-    _minus_L_times(gains, G_LD, wd, td)
-    _project(thd, td, gains, G_LD, dthd)
+    dynamic_half(q, dq, dqr, ddqr, thd, s, F, Jh, model, mp, gains, G_LD, u, wd, td, dthd)  # Eq. 90, 92
     if not adapt:
         for k in range(thd.shape[0]):
             dthd[k] = 0.0
