@@ -151,6 +151,18 @@ def _tip_rotation(p, n, a, b):
     return acc
 
 
+#: the rotation rows' stand-in outside the pose task (nothing computed)
+_NO_ROTATION = (0.0,) * 9
+
+
+@kt.jit(**_INLINE)
+def _tip_rotation9(p, n):
+    """The tip frame's world rotation, its 9 entries row-major (after ``_fk``)."""
+    return (_tip_rotation(p, n, 0, 0), _tip_rotation(p, n, 0, 1), _tip_rotation(p, n, 0, 2),
+            _tip_rotation(p, n, 1, 0), _tip_rotation(p, n, 1, 1), _tip_rotation(p, n, 1, 2),
+            _tip_rotation(p, n, 2, 0), _tip_rotation(p, n, 2, 1), _tip_rotation(p, n, 2, 2))  # fmt: skip
+
+
 @kt.kernel(kt.Q_P_VEC, **_KERNEL)
 def chain_fkine(q, p, x):
     n = q.shape[0]
@@ -187,6 +199,7 @@ def chain_jacobian(q, p, J):
     rows = _task_rows(p)
     m = J.shape[0]
     pose = int(p[TASK]) == TASK_POSE
+    Rt = _tip_rotation9(p, n) if pose else _NO_ROTATION  # once, for every column of the rotation rows
     for i in range(m):
         for j in range(n):
             J[i, j] = 0.0
@@ -199,7 +212,7 @@ def chain_jacobian(q, p, J):
             for i in range(3):
                 J[i, k] = c[i]
             for b in range(3):
-                e0, e1, e2 = _tip_rotation(p, n, 0, b), _tip_rotation(p, n, 1, b), _tip_rotation(p, n, 2, b)
+                e0, e1, e2 = Rt[b], Rt[3 + b], Rt[6 + b]
                 J[3 + b, k] = zw[k, 1] * e2 - zw[k, 2] * e1
                 J[6 + b, k] = zw[k, 2] * e0 - zw[k, 0] * e2
                 J[9 + b, k] = zw[k, 0] * e1 - zw[k, 1] * e0
