@@ -17,14 +17,14 @@ STAMP  := $(VENV)/.installed
 DEMO_STAMP := $(VENV)/.installed-demo
 OUT    ?= results
 
-.PHONY: demo test test-fast warmup lint bench bench-peers docs dist install clean clean-cache
+.PHONY: demo test test-fast chromium warmup lint bench bench-peers docs dist install clean clean-cache
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 
 $(STAMP): $(BIN)/python pyproject.toml
-	$(BIN)/python -m pip install --quiet -e ".[urdf,mujoco,sweep,docs,dev,hardware]"
+	$(BIN)/python -m pip install --quiet -e ".[urdf,mujoco,sweep,docs,dev,hardware,view]"
 	touch $(STAMP) $(DEMO_STAMP)
 
 $(DEMO_STAMP): $(BIN)/python pyproject.toml
@@ -43,10 +43,19 @@ lint: $(STAMP)
 # compile what they meet first); warm, that is a few seconds of loading. The 1 kHz
 # loops against franka-sim (marker realtime) run alone afterwards, as a lab runs a
 # real-time loop on a machine that does nothing else
-test: lint
+test: lint chromium
 	$(BIN)/manipctl warmup --all
-	$(BIN)/python -m pytest -q -n 2 --dist loadfile -m "not realtime"
-	$(BIN)/python -m pytest -q -m realtime
+	$(BIN)/python -m pytest -q -rs -n 2 --dist loadfile -m "not realtime"
+	$(BIN)/python -m pytest -q -rs -m realtime
+
+# the browser tests (tests/test_view.py) drive Debian's chromium headless: installed here where it
+# is missing and we are root (as CI runs); elsewhere they skip, and this says so
+chromium:
+	@command -v chromium >/dev/null 2>&1 || { \
+	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
+	    echo "make test: installing Debian's chromium for the browser tests"; \
+	    apt-get install -y -qq chromium >/dev/null 2>&1 || { apt-get update -qq && apt-get install -y -qq chromium >/dev/null; }; \
+	  else echo "make test: no chromium and not root: the browser tests in tests/test_view.py skip"; fi; }
 
 test-fast: lint
 	$(BIN)/manipctl warmup --all

@@ -40,6 +40,7 @@ _LAZY = {
     "PoseMove": ".references.pose",
     "PoseLissajous": ".references.pose",
     "TimedPoses": ".references.pose",
+    "view": ".cli.view",
 }
 
 

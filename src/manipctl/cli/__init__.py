@@ -29,6 +29,7 @@ from . import (
     schema,
     stability,
     sweep,
+    view,
     warmup,
 )
 from . import list as list_
@@ -37,7 +38,7 @@ from .common import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, Parser, err_console, e
 __all__ = ["main", "console", "build_parser", "EXIT_OK", "EXIT_FAILED", "EXIT_BAD_INPUT"]
 
 #: the subcommands, in the order --help lists them
-COMMANDS = (list_, run, reproduce, animate, compare, check, identify, sweep, stability, hw, schema, warmup)
+COMMANDS = (list_, run, reproduce, animate, view, compare, check, identify, sweep, stability, hw, schema, warmup)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,4 +1,5 @@
-"""manipctl hw run: a scenario's law and reference on a torque-controlled arm."""
+"""manipctl hw run: a scenario's law and reference on a torque-controlled arm; manipctl hw sim:
+franka-sim on loopback, to rehearse on."""
 
 from __future__ import annotations
 
@@ -53,6 +54,7 @@ def add(sub) -> None:
         "2 on bad input, 130 (SIGINT) or 143 (SIGTERM) when interrupted.",
     )
     r.set_defaults(func=run)
+    _add_sim(hsub)
     r.add_argument("scenario", metavar="NAME_OR_FILE", help="a built-in name or a .toml path")
     r.add_argument("--backend", choices=BACKENDS, default="franka",
                    help="franka: a Franka (or franka-sim) through pylibfranka at --host; mujoco: "
@@ -75,8 +77,85 @@ def add(sub) -> None:
     r.add_argument("--start", metavar="Q1,...,QN",
                    help="with --backend mujoco: where the simulated arm stands before the move (rad, "
                    "comma-separated; default: the scenario's q(0))")  # fmt: skip
+    r.add_argument("--view", action="store_true",
+                   help="watch the arm and its joints live in the browser while the loop runs (the view "
+                   "extra): a viewer process of its own on 127.0.0.1:--view-port, fed every 20th period "
+                   "by one UDP datagram on loopback; it closes with the run")  # fmt: skip
+    r.add_argument("--view-port", type=int, default=8090, metavar="P",
+                   help="the live view's port (default 8090; the next free one when it is taken)")
     r.add_argument("--no-pace", action="store_true",
                    help="with --backend mujoco: run as fast as it computes, not at the wall clock")
+
+
+def _add_sim(hsub) -> None:
+    s = hsub.add_parser(
+        "sim",
+        help="start franka-sim (a simulated FR3 that speaks libfranka's protocol) on loopback, to rehearse on",
+        description="Start franka-sim on HOST:1337 (libfranka's fixed port) serving the FR3 that "
+        "`hw run --backend franka --host HOST` then drives: MuJoCo at 1 ms paced to the wall clock, torque "
+        "mode, gravity compensated inside as the real FCI does. On first use franka-sim is installed into "
+        "a virtual environment of its own (it pins numpy 1.26; --venv, default "
+        "$MANIPCTL_FRANKA_SIM_VENV or ~/.cache/manipctl/franka-sim-venv), and its FR3 model is written from "
+        "the FR3 URDF shipped with manipctl (or --scene). It listens on loopback only unless --host says "
+        "otherwise (with a warning). Ctrl-C (or SIGTERM, or --lifetime) stops it, with nothing left running.",
+    )
+    s.set_defaults(func=run_sim)
+    s.add_argument("--host", default="127.0.0.11", help="the address to listen on (default 127.0.0.11)")
+    s.add_argument("--scene", metavar="FILE", help="an MJCF model of the FR3 to serve instead of manipctl's")
+    option(s, "--lifetime", positive_float, metavar="S", default=3600.0,
+           help="stop by itself after S seconds (default 3600)")  # fmt: skip
+    s.add_argument("--venv", metavar="DIR", help="franka-sim's virtual environment (made on first use)")
+
+
+def sim_venv(given=None) -> Path:
+    """Where franka-sim's own virtual environment lives (see ``hw sim --help``)."""
+    import os
+
+    if given:
+        return Path(given)
+    if os.environ.get("MANIPCTL_FRANKA_SIM_VENV"):
+        return Path(os.environ["MANIPCTL_FRANKA_SIM_VENV"])
+    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "manipctl" / "franka-sim-venv"
+
+
+def run_sim(args) -> int:
+    import subprocess
+    import tempfile
+    import threading
+
+    from ..hardware import franka_sim as fs
+
+    loopback = args.host.startswith("127.") or args.host == "localhost"
+    if not loopback:
+        warn(f"--host {args.host}: franka-sim listens beyond this machine; anything that reaches "
+             f"{args.host}:{fs.PORT} can drive the simulated arm")  # fmt: skip
+    if args.scene and not Path(args.scene).is_file():
+        raise InputError(f"--scene: no such file {args.scene!r} (expected an MJCF model of the FR3)")
+    venv = sim_venv(args.venv)
+    if not (venv / f".franka-sim-{fs.VERSION}").is_file():
+        console.print(f"installing franka-sim {fs.VERSION} into {venv} (once)")
+    try:
+        py = fs.ensure_venv(venv)
+    except (OSError, subprocess.CalledProcessError) as exc:
+        raise InputError(f"--venv: franka-sim could not be installed into {venv}: {exc}") from None
+    with tempfile.TemporaryDirectory(prefix="manipctl-hw-sim-") as tmp:
+        mjcf = Path(args.scene) if args.scene else fs.write_fr3_mjcf(py, Path(tmp) / "fr3.xml")
+        proc = fs.start_server(py, mjcf, host=args.host, comm_check=True, lifetime=args.lifetime,
+                               log=Path(tmp) / "server.log", anywhere=not loopback)  # fmt: skip
+        stop = threading.Event()
+        previous = signal.signal(signal.SIGTERM, lambda *_: stop.set())
+        print(f"franka-sim (pid {proc.pid}) on {args.host}:{fs.PORT}; rehearse with: manipctl hw run NAME "
+              f"--backend franka --host {args.host}   (Ctrl-C stops it)", flush=True)  # fmt: skip
+        try:
+            while not stop.wait(0.2) and proc.poll() is None:
+                pass
+        except KeyboardInterrupt:
+            pass
+        finally:
+            signal.signal(signal.SIGTERM, previous)
+            fs.stop_server(proc)
+        console.print(f"franka-sim stopped (exit {proc.returncode})")
+    return 0
 
 
 def _arm(args, scenario):
@@ -155,6 +234,21 @@ def _dry_run(arm, controller, scenario, blend, move: bool, cycles: int = 5) -> i
     console.print("dry run: nothing was sent")
     arm.close()
     return 0
+
+
+def _live_view(args, scenario):
+    """With --view: the live viewer started (on the CPUs the loop leaves free) and the
+    loop's hook that feeds it; else (None, None)."""
+    if not args.view:
+        return None, None
+    from ..hardware.franka_sim import server_cpus
+    from ..viz.live import LiveSender, start_viewer
+
+    live = start_viewer(scenario.plant.as_dict(), scenario.name, port=args.view_port, cpus=server_cpus())
+    if not live.url.endswith(f":{args.view_port}"):
+        warn(f"--view-port {args.view_port} is in use: the live view is on {live.url}")
+    print(f"live view: {live.url}", flush=True)  # now, also into a pipe: the page is there while the loop runs
+    return live, LiveSender(live.udp, scenario.plant.n)
 
 
 def _move(arm, scenario, bar):
@@ -268,10 +362,18 @@ def run(args) -> int:
                     return 128 + int(signal.Signals[mres.info["signal"]])
                 return 1
         task = bar.add_task(f"{scenario.name} on {arm.name}", total=duration)
-        res = run_on_arm(arm, controller, scenario.reference, duration=duration, model=scenario.plant,
-                         blend=blend, collision_threshold=args.collision_threshold,
-                         name=scenario.name, notice=warn,
-                         progress=lambda f: bar.update(task, completed=round(f * duration, 2)))  # fmt: skip
+        live, hook = _live_view(args, scenario)
+        try:
+            res = run_on_arm(arm, controller, scenario.reference, duration=duration, model=scenario.plant,
+                             blend=blend, collision_threshold=args.collision_threshold,
+                             name=scenario.name, notice=warn, hook=hook,
+                             progress=lambda f: bar.update(task, completed=round(f * duration, 2)))  # fmt: skip
+        finally:
+            if live is not None:
+                live.stop()
+                hook.close()
+        if hook is not None:
+            res.info["view"] = {"url": live.url, "every": hook.every, "sent": hook.sent, "dropped": hook.dropped}
         res.info.update(scenario=scenario.name, source=scenario.source, law=controller.describe())
         if moved is not None:
             res.info["move_to_start"] = moved[0].as_dict()

@@ -128,7 +128,8 @@ def server_cpus() -> set | None:
 
 
 def start_server(python, mjcf, host: str = "127.0.0.1", comm_check: bool = True,
-                 lifetime: float = 300.0, log=None, timeout: float = 60.0, cpus="auto") -> subprocess.Popen:
+                 lifetime: float = 300.0, log=None, timeout: float = 60.0, cpus="auto",
+                 anywhere: bool = False) -> subprocess.Popen:
     """Start franka-sim on ``host`` (a loopback address), port 1337, with the model
     ``mjcf``; ``comm_check``: it enforces the communication constraints (a stalled
     client's motion aborts with ``communication_constraints_violation``). Returns
@@ -136,8 +137,9 @@ def start_server(python, mjcf, host: str = "127.0.0.1", comm_check: bool = True,
     ``cpus``: the CPUs it may run on ("auto": :func:`server_cpus`; None: any). On a
     2-core machine, franka-sim free to run on the loop's CPU cost the loop a median
     13-21 us of compute a cycle against 9-10 us with it on the other CPU, and
-    984-997 Hz against 994-1000 Hz (three runs each, twice)."""
-    if not host.startswith("127."):
+    984-997 Hz against 994-1000 Hz (three runs each, twice). ``anywhere``: ``host``
+    may be an address beyond loopback (``hw sim --host``, which warns)."""
+    if not anywhere and not host.startswith("127."):
         raise InputError(f"host: franka-sim is started on loopback only (127.x.x.x), got {host!r}")
     if _listening(host):
         raise InputError(f"host: something already listens on {host}:{PORT}")

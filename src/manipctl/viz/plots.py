@@ -39,27 +39,36 @@ def _lines(res, data, labels, ylabel, path, title):
     return _finish(fig, ax, path, title)
 
 
-def plot_errors(res, path, title="Position error"):
-    """Joint errors q~ (rad) or task errors x~ (m) against time (Figs. 12, 15, 16, 18)."""
+def error_series(res) -> list[tuple[str, str, list[str], np.ndarray]]:
+    """The run's error as (title, unit, labels, data (N, k)) per panel: the one source of
+    the error figure and of ``manipctl view``'s error plots. Joint errors q~ (rad), task
+    errors x~ (m, or px on an image), or a pose law's position (mm) and orientation
+    (deg) errors per world axis (``extra["pose_error"]``)."""
+    if res.space == "pose" and "pose_error" in res.extra:
+        err = res.extra["pose_error"]
+        return [("position error", "mm", ["x", "y", "z"], err[:, :3] * 1e3),
+                ("orientation error", "deg", ["x", "y", "z"], np.degrees(err[:, 3:]))]  # fmt: skip
     e = res.error
     if res.space == "joint":
-        labels = [f"$\\tilde q_{i + 1}$" for i in range(e.shape[1])]
-        ylabel = "error (rad)"
-    else:
-        labels = [f"$\\tilde x_{i + 1}$" for i in range(e.shape[1])]
-        ylabel = f"error ({res.metrics.get('error_unit', 'm')})"
-    return _lines(res, e, labels, ylabel, path, title)
+        return [("joint error", "rad", [f"q{i + 1}" for i in range(e.shape[1])], e)]
+    unit = res.metrics.get("error_unit", "m")
+    return [("task error", unit, [f"x{i + 1}" for i in range(e.shape[1])], e)]
+
+
+def plot_errors(res, path, title="Position error"):
+    """Joint errors q~ (rad) or task errors x~ (m) against time (Figs. 12, 15, 16, 18)."""
+    ((_, unit, labels, e),) = error_series(res)
+    sym = "q" if res.space == "joint" else "x"
+    labels = [f"$\\tilde {sym}_{label[1:]}$" for label in labels]
+    return _lines(res, e, labels, f"error ({unit})", path, title)
 
 
 def plot_pose_errors(res, path, title="Pose error"):
     """A pose law's error (``extra["pose_error"]``, world frame): the position error per
     axis in mm above, the orientation error log(R R_d^T) per axis in degrees below, each
     with its norm."""
-    err = res.extra["pose_error"]
     fig, axes = plt.subplots(2, 1, figsize=(6.0, 5.0), sharex=True)
-    for ax, part, scale, unit, sym in ((axes[0], err[:, :3], 1e3, "mm", "p"),
-                                       (axes[1], np.degrees(err[:, 3:]), 1.0, "deg", "\\theta")):  # fmt: skip
-        part = part * scale
+    for ax, (_, unit, _, part), sym in zip(axes, error_series(res), ("p", "\\theta"), strict=True):
         for i, axis in enumerate("xyz"):
             ax.plot(res.t, part[:, i], lw=1.2, label=f"${sym}_{axis}$")
         ax.plot(res.t, np.linalg.norm(part, axis=1), "k--", lw=1.0, label="norm")
@@ -165,11 +174,16 @@ def plot_estimates(res, name: str, true, path, title=None):
 LEGEND_MAX = 16
 
 
+def parameter_relative_error(estimate, true) -> np.ndarray:
+    """(N, p) |theta^_i - theta_i| / |theta_i| of an estimate ``(N, p)`` against its
+    true values ``(p,)`` (the parameter-error figure's and ``manipctl view``'s)."""
+    true = np.asarray(true, dtype=float)
+    return np.abs(np.asarray(estimate) - true) / np.maximum(np.abs(true), 1e-12)
+
+
 def plot_parameter_error(res, name: str, true, path, title=None):
     """The relative error |theta^_i - theta_i| / |theta_i| of each parameter, log scale."""
-    est = res.states[name]
-    true = np.asarray(true, dtype=float)
-    rel = np.abs(est - true) / np.maximum(np.abs(true), 1e-12)
+    rel = parameter_relative_error(res.states[name], true)
     fig, ax = plt.subplots(figsize=(6.0, 3.4))
     p = rel.shape[1]
     named = p <= LEGEND_MAX  # beyond that a legend of indices hides the plot: only the max is named
