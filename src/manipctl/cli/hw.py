@@ -370,8 +370,11 @@ def run(args) -> int:
                              progress=lambda f: bar.update(task, completed=round(f * duration, 2)))  # fmt: skip
         finally:
             if live is not None:
+                why = live.failure()  # before it is stopped: did it end by itself?
                 live.stop()
                 hook.close()
+                if why:
+                    warn(f"--view: the live view ended during the run: {why}")
         if hook is not None:
             res.info["view"] = {"url": live.url, "every": hook.every, "sent": hook.sent, "dropped": hook.dropped}
         res.info.update(scenario=scenario.name, source=scenario.source, law=controller.describe())

@@ -71,8 +71,16 @@ class LiveProcess:
     """A viewer process started by :func:`start_viewer`: ``url`` its page, ``udp`` the
     address the loop sends to; :meth:`stop` stops it by its PID."""
 
-    def __init__(self, proc: subprocess.Popen, url: str, udp: tuple[str, int]):
-        self.proc, self.url, self.udp = proc, url, udp
+    def __init__(self, proc: subprocess.Popen, url: str, udp: tuple[str, int], log=None):
+        self.proc, self.url, self.udp, self.log = proc, url, udp, log
+
+    def failure(self) -> str | None:
+        """Why the viewer ended before it was stopped (its last line of stderr), or None."""
+        if self.proc.poll() is None or self.log is None:
+            return None
+        self.log.seek(0)
+        lines = self.log.read().decode(errors="replace").strip().splitlines()
+        return lines[-1] if lines else f"exit code {self.proc.returncode}"
 
     def stop(self, grace: float = 10.0) -> int | None:
         if self.proc.poll() is None:
@@ -95,7 +103,10 @@ def start_viewer(plant: dict, name: str, port: int = 8090, lifetime: float = 360
            "--port", str(port), "--lifetime", str(lifetime)]  # fmt: skip
     if cpus:
         cmd += ["--cpus", ",".join(map(str, sorted(cpus)))]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    import tempfile
+
+    log = tempfile.TemporaryFile()  # the viewer's stderr, read only when it failed
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=log, text=True)
     line = [""]
     reader = threading.Thread(target=lambda: line.__setitem__(0, proc.stdout.readline()), daemon=True)
     reader.start()
@@ -105,10 +116,10 @@ def start_viewer(plant: dict, name: str, port: int = 8090, lifetime: float = 360
         with contextlib.suppress(ProcessLookupError):
             os.kill(proc.pid, signal.SIGKILL)
         proc.wait(10)
-        err = (proc.stderr.read() or "").strip().splitlines()
-        raise InputError(f"--view: the viewer did not start: {err[-1] if err else 'no output'}")
+        why = LiveProcess(proc, "", ("", 0), log).failure()
+        raise InputError(f"--view: the viewer did not start: {why or 'no output'}")
     host, udp = parts[3].rsplit(":", 1)
-    return LiveProcess(proc, parts[1], (host, int(udp)))
+    return LiveProcess(proc, parts[1], (host, int(udp)), log)
 
 
 def serve(plant: dict, name: str, port: int, lifetime: float, stop: threading.Event) -> None:

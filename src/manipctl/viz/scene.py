@@ -216,9 +216,13 @@ def drawing_of(plant: dict, name: str = "?") -> Drawing:
 
 
 def scene_of(res, frames_max: int = FRAMES_MAX) -> Scene:
-    """The :class:`Scene` of a saved (or in-memory) run ``res`` (a SimResult)."""
+    """The :class:`Scene` of a saved (or in-memory) run ``res`` (a SimResult): its robot
+    from ``info.plant``, or for a run made in Python from the plant it carries."""
     name = res.name or "?"
     plant = (res.info or {}).get("plant")
+    if not isinstance(plant, dict) and res.plant is not None:  # a run made in Python: its plant
+        as_dict = getattr(type(res.plant), "as_dict", None)
+        plant = as_dict(res.plant) if as_dict is not None else None
     drawing = drawing_of(plant, name)
     if res.q.shape[1] != drawing.n_joints:
         raise InputError(f"view: run {name!r}: its robot, {drawing.robot}, does not have the {res.q.shape[1]} "

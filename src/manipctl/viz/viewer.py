@@ -27,6 +27,8 @@ from .scene import Scene
 
 #: the ghost's colour and opacity
 GHOST = ((235, 120, 40), 0.35)
+#: the paths' lines: 2 pixels wide whatever the zoom
+_LINE = {"thickness": 2.0, "thickness_units": "screen"}
 #: playback speeds offered
 SPEEDS = ("0.1", "0.25", "0.5", "1", "2", "4")
 
@@ -98,7 +100,7 @@ class Viewer:
                                                   opacity=opacity, flat_shading=False))  # fmt: skip
             self._handles.append(handles)
             tip_color = (235, 120, 40) if ghost else (30, 120, 230)
-            sc.add_spline_catmull_rom(f"{root}/tip_path", scene.tip, color=tip_color, line_width=2.0)
+            sc.add_spline_catmull_rom(f"{root}/tip_path", scene.tip, color=tip_color, **_LINE)
             self._tips.append(sc.add_icosphere(f"{root}/tip", radius=0.012, color=tip_color))
             frames = {}
             for name, poses in scene.frames.items():
@@ -106,7 +108,7 @@ class Viewer:
                                              axes_radius=0.004), poses)  # fmt: skip
             self._frames.append(frames)
         if main.tip_desired is not None:
-            sc.add_spline_catmull_rom("/desired_path", main.tip_desired, color=(220, 40, 40), line_width=1.5)
+            sc.add_spline_catmull_rom("/desired_path", main.tip_desired, color=(220, 40, 40), **_LINE)
         if main.target is not None:
             sc.add_icosphere("/target", radius=0.016, color=(220, 40, 40), position=tuple(main.target))
         cam = main.camera
@@ -117,8 +119,8 @@ class Viewer:
             c = cam["corners"]
             sc.add_line_segments("/image_plane/border", np.stack([c[:-1], c[1:]], axis=1), colors=(40, 40, 40),
                                  thickness=0.002)  # fmt: skip
-            sc.add_spline_catmull_rom("/image_plane/desired", cam["desired"], color=(220, 40, 40), line_width=1.5)
-            sc.add_spline_catmull_rom("/image_plane/feature_path", cam["path"], color=(30, 120, 230), line_width=2)
+            sc.add_spline_catmull_rom("/image_plane/desired", cam["desired"], color=(220, 40, 40), **_LINE)
+            sc.add_spline_catmull_rom("/image_plane/feature_path", cam["path"], color=(30, 120, 230), **_LINE)
             self._feature = sc.add_icosphere("/image_plane/feature", radius=0.004, color=(30, 120, 230))
 
     # -- the panel -----------------------------------------------------------------
