@@ -9,8 +9,10 @@ own errors (a full socket buffer, a viewer that is gone): an exception in the ho
 is a fault that would ramp the torque down.
 
 The viewer applies the newest state at most :data:`RATE_HZ` times a second and the
-plot of q over the last :data:`WINDOW_S` s about 10 times a second; its page shows
-how many updates it applies a second.
+plot of q over the last :data:`WINDOW_S` s 5 times a second, and only while a page
+is open; its page shows how many updates it applies a second. It sleeps in the
+socket between datagrams and runs at a lower priority (nice 10) than the plant's
+simulator and the loop: the view is the first thing to give way.
 """
 
 from __future__ import annotations
@@ -36,6 +38,8 @@ from ..errors import InputError
 RATE_HZ = 60.0
 #: seconds of q the live plot shows
 WINDOW_S = 10.0
+#: the viewer process's niceness (above 0: the plant's simulator and the loop come first)
+NICE = int(os.environ.get("MANIPCTL_VIEW_NICE", "10"))
 
 
 class LiveSender:
@@ -156,26 +160,33 @@ def serve(plant: dict, name: str, port: int, lifetime: float, stop: threading.Ev
     history: deque = deque(maxlen=int(WINDOW_S * RATE_HZ))
     newest, applied, last_apply, last_plot, last_rate = None, 0, 0.0, 0.0, time.monotonic()
     end = time.monotonic() + lifetime
+    sock.settimeout(0.05)  # woken by the loop's datagrams (50 a second), not by polling
     while not stop.is_set() and time.monotonic() < end:
         try:
+            data = sock.recv(65536)
+            sock.setblocking(False)
             while True:  # drain: only the newest state is drawn
-                data = sock.recv(65536)
                 if len(data) == 8 * (1 + 2 * n):
                     newest = np.frombuffer(data, dtype=np.float64)
-        except BlockingIOError:
+                data = sock.recv(65536)
+        except (BlockingIOError, TimeoutError):
             pass
+        finally:
+            sock.settimeout(0.05)
         now = time.monotonic()
         if newest is not None and now - last_apply >= 1.0 / RATE_HZ:
             t, q = float(newest[0]), newest[1 : 1 + n]
-            poses = drawing.poses(q)
-            with server.atomic():
-                for h, pose in zip(handles, poses, strict=True):
-                    h.position = pose[:3]
-                    h.wxyz = pose[3:]
-                tip_h.position = drawing.tip(q)
             history.append(np.concatenate([[t], q]))
-            newest, last_apply, applied = None, now, applied + 1
-        if now - last_plot >= 0.1 and len(history) > 1:
+            if server.get_clients():  # nobody watching: nothing to draw
+                poses = drawing.poses(q)
+                with server.atomic():
+                    for h, pose in zip(handles, poses, strict=True):
+                        h.position = pose[:3]
+                        h.wxyz = pose[3:]
+                    tip_h.position = drawing.tip(q)
+                applied += 1
+            newest, last_apply = None, now
+        if now - last_plot >= 0.2 and len(history) > 1 and server.get_clients():
             h = np.array(history)
             plot.data = (h[:, 0], *[h[:, 1 + i] for i in range(n)])
             plot.scales = {"x": {"time": False, "range": [float(h[-1, 0]) - WINDOW_S, float(h[-1, 0])]},
@@ -184,7 +195,6 @@ def serve(plant: dict, name: str, port: int, lifetime: float, stop: threading.Ev
         if now - last_rate >= 1.0:
             rate.content = f"{applied / (now - last_rate):.0f} updates/s"
             applied, last_rate = 0, now
-        time.sleep(0.002)
     with contextlib.redirect_stdout(io.StringIO()):
         server.stop()
 
@@ -200,6 +210,8 @@ def main(argv=None) -> int:
     if args.cpus:
         with contextlib.suppress(OSError, AttributeError):
             os.sched_setaffinity(0, {int(c) for c in args.cpus.split(",")})
+    with contextlib.suppress(OSError):
+        os.nice(NICE)  # below franka-sim and the loop: the view gives way first
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     signal.signal(signal.SIGINT, lambda *_: stop.set())
