@@ -205,8 +205,12 @@ def _to_the_end(page):
 
 
 def _orange(img) -> int:
-    """The ghost's translucent orange: pixels much redder than blue."""
-    return int(np.sum((img[..., 0] - img[..., 2] > 0.15) & (img[..., 0] > 0.6)))
+    """The ghost's translucent orange (its orange at 0.35 over the light scene, about
+    (0.97, 0.81, 0.70)), counted in the 3-D view left of the panel and below the
+    renderer's notice: red over green over a pale blue. The solid red of the target and
+    the notice's orange bar have almost no blue and do not count."""
+    r = img[160:, :900]
+    return int(np.sum((r[..., 0] - r[..., 2] > 0.15) & (r[..., 1] - r[..., 2] > 0.04) & (r[..., 2] > 0.45)))
 
 
 @pytest.mark.parametrize("which, joints", [("panda", 7), ("planar", 2), ("visual", 2)])
@@ -242,7 +246,7 @@ def test_the_page_shows_the_run_and_the_slider_moves_arm_and_cursors(runs, which
     assert cols.size and cols.min() < 0.3 * ap.shape[1] and cols.max() > 0.7 * ap.shape[1]
     assert _local(requests) == [] and requests
     if which == "panda":
-        assert _orange(ghost) > 300 + 3 * _orange(b3)
+        assert _orange(ghost) > 1000 + 20 * _orange(b3)
         assert _changed(b3, ghost) > 0.01
 
 
@@ -382,3 +386,39 @@ def test_the_live_view_of_hw_run_gets_30_updates_a_second(tmp_path):
     res = SimResult.load(tmp_path / "fr3-pd-gravity@hw-mujoco")
     view = res.info["view"]
     assert view["dropped"] == 0 and view["sent"] >= 0.9 * res.t.size / view["every"]
+
+
+def test_the_live_sender_never_raises_and_a_step_api_loop_feeds_the_viewer():
+    import socket
+
+    from manipctl.viz.live import LiveSender, start_viewer
+
+    # nobody listening, then a closed socket: counted, never raised (a raise would be a fault)
+    spare = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    spare.bind(("127.0.0.1", 0))
+    gone = spare.getsockname()
+    spare.close()
+    send = LiveSender(gone, 2, every=3)
+    for k in range(9):
+        send(k, k * 1e-3, np.zeros(2), np.zeros(2))
+    assert send.sent + send.dropped == 3  # every third period
+    send.sock.close()
+    send(0, 0.0, np.zeros(2), np.zeros(2))
+    assert send.dropped >= 1
+    # a step-API loop of your own, fed to the viewer process
+    import manipctl as mc
+
+    arm = mc.TwoLinkArm()
+    live = start_viewer(arm.as_dict(), "my loop", port=8497, lifetime=60)
+    try:
+        feed = LiveSender(live.udp, arm.n, every=20)
+        step = mc.StepController(mc.PDGravity(arm, Kp=10, Kv=5), mc.Reference.setpoint([1.0, 0.5]))
+        q, dq = np.array([0.2, 0.1]), np.zeros(2)
+        for k in range(400):
+            u = step.step(k * 1e-3, q, dq)
+            feed(k, k * 1e-3, q, dq)
+        assert np.all(np.isfinite(u)) and feed.sent == 20 and feed.dropped == 0
+        assert live.failure() is None  # still serving
+    finally:
+        live.stop()
+    assert live.proc.poll() is not None

@@ -236,9 +236,11 @@ def _dry_run(arm, controller, scenario, blend, move: bool, cycles: int = 5) -> i
     return 0
 
 
-def _live_view(args, scenario):
-    """With --view: the live viewer started (on the CPUs the loop leaves free) and the
-    loop's hook that feeds it; else (None, None)."""
+def _live_view(args, scenario, arm):
+    """With --view: the live viewer started and the loop's hook that feeds it; else
+    (None, None). The viewer runs on the CPUs the loop leaves to others (as franka-sim
+    does): on its own CPU, the loop's real-time priority comes first, but the viewer
+    beside a loop that spins to each deadline (the MuJoCo backend) would get nothing."""
     if not args.view:
         return None, None
     from ..hardware.franka_sim import server_cpus
@@ -362,7 +364,7 @@ def run(args) -> int:
                     return 128 + int(signal.Signals[mres.info["signal"]])
                 return 1
         task = bar.add_task(f"{scenario.name} on {arm.name}", total=duration)
-        live, hook = _live_view(args, scenario)
+        live, hook = _live_view(args, scenario, arm)
         try:
             res = run_on_arm(arm, controller, scenario.reference, duration=duration, model=scenario.plant,
                              blend=blend, collision_threshold=args.collision_threshold,

@@ -11,8 +11,9 @@ is a fault that would ramp the torque down.
 The viewer applies the newest state at most :data:`RATE_HZ` times a second and the
 plot of q over the last :data:`WINDOW_S` s 5 times a second, and only while a page
 is open; its page shows how many updates it applies a second. It sleeps in the
-socket between datagrams and runs at a lower priority (nice 10) than the plant's
-simulator and the loop: the view is the first thing to give way.
+socket between datagrams, at normal priority: ``hw run`` starts it on the CPUs the
+loop leaves to others. At a lower priority (nice 10) a browser on the same CPU
+starved it (0 updates a second, measured).
 """
 
 from __future__ import annotations
@@ -38,8 +39,6 @@ from ..errors import InputError
 RATE_HZ = 60.0
 #: seconds of q the live plot shows
 WINDOW_S = 10.0
-#: the viewer process's niceness (above 0: the plant's simulator and the loop come first)
-NICE = int(os.environ.get("MANIPCTL_VIEW_NICE", "10"))
 
 
 class LiveSender:
@@ -144,8 +143,10 @@ def serve(plant: dict, name: str, port: int, lifetime: float, stop: threading.Ev
     q0 = np.zeros(n)
     handles = []
     for (shape, v, f, color), pose in zip(drawing.shapes, drawing.poses(q0), strict=True):
+        # no shadows: a shadow map is a second render pass of every update, in the browser
         handles.append(server.scene.add_mesh_simple(f"/arm/{shape}", v, f, color=color, position=pose[:3],
-                                                    wxyz=pose[3:]))  # fmt: skip
+                                                    wxyz=pose[3:], cast_shadow=False,
+                                                    receive_shadow=False))  # fmt: skip
     server.scene.add_grid("/grid", width=2.0, height=2.0, cell_size=0.1)
     tip_h = server.scene.add_icosphere("/tip", radius=0.012, color=(30, 120, 230))
     gui = server.gui
@@ -210,8 +211,6 @@ def main(argv=None) -> int:
     if args.cpus:
         with contextlib.suppress(OSError, AttributeError):
             os.sched_setaffinity(0, {int(c) for c in args.cpus.split(",")})
-    with contextlib.suppress(OSError):
-        os.nice(NICE)  # below franka-sim and the loop: the view gives way first
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     signal.signal(signal.SIGINT, lambda *_: stop.set())

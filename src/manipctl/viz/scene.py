@@ -237,6 +237,8 @@ def scene_of(res, frames_max: int = FRAMES_MAX) -> Scene:
         scene.camera = _camera(camera, res, idx)
     elif res.space == "joint":
         scene.tip_desired = np.array([drawing.tip(qd) for qd in pos_d])
+        if np.ptp(pos_d, axis=0).max() == 0:  # a set-point: where the tip is to end
+            scene.target = scene.tip_desired[-1]
     elif res.space == "pose":
         scene.tip_desired, scene.target = pos_d[:, :3], pos_d[-1, :3]
         scene.frames["target frame"] = _rotvec_poses(pos_d)

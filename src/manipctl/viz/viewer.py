@@ -86,10 +86,10 @@ class Viewer:
     def _build_scene(self) -> None:
         sc = self.server.scene
         main = self.scenes[0]
-        reach = max(float(np.abs(main.tip).max()), 0.3)
-        self.server.initial_camera.position = (1.6 * reach + 0.3, -1.6 * reach - 0.3, 1.2 * reach + 0.3)
-        self.server.initial_camera.look_at = (0.0, 0.0, 0.35 * reach)
-        sc.add_grid("/grid", width=4 * reach, height=4 * reach, cell_size=0.1)
+        reach = max(float(np.linalg.norm(main.tip, axis=1).max()), 0.15)  # the arm fills the view
+        self.server.initial_camera.position = (1.3 * reach + 0.1, -1.3 * reach - 0.1, 1.0 * reach + 0.1)
+        self.server.initial_camera.look_at = (0.0, 0.0, 0.3 * reach)
+        sc.add_grid("/grid", width=3 * reach, height=3 * reach, cell_size=0.1 if reach > 0.5 else 0.05)
         for s, scene in enumerate(self.scenes):
             ghost = s > 0
             root = f"/run{s}"
