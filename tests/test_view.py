@@ -27,6 +27,9 @@ from manipctl.viz import scene as vs
 
 CHROMIUM = "/usr/bin/chromium"
 ARGS = ["--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--no-sandbox"]
+VIEWPORT = {"width": 960, "height": 640}
+#: the panel's width on the right of the page (px), left out of the 3-D view's pixels
+PANEL = 340
 
 PANDA = {"robot": "urdf", "source": "/somewhere/else/panda.urdf", "tip": "panda_hand_tcp", "task": "position",
          "lock": ["panda_finger_joint1", "panda_finger_joint2"], "example": "panda", "n": 7, "m": 3}  # fmt: skip
@@ -119,6 +122,11 @@ def test_bad_runs_get_one_line(runs, tmp_path, capsys):
         main(["view", str(runs["panda"]), "--port", "0"])
     assert exit_.value.code == 2 and "expected a port number" in capsys.readouterr().err
     assert main(["view", str(runs["planar"]), "--save", str(tmp_path / "page.txt")]) == 2
+    assert main(["hw", "sim", "--scene", str(tmp_path / "none.xml")]) == 2  # before anything starts
+    assert "--scene: no such file" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exit_:
+        main(["hw", "run", "fr3-pd-gravity", "--backend", "mujoco", "--view", "--view-port", "70000"])
+    assert exit_.value.code == 2 and "--view-port: expected a port number" in capsys.readouterr().err
     with pytest.raises(InputError, match="at least one run"):
         import manipctl as mc
 
@@ -184,10 +192,10 @@ def _changed(a, b) -> float:
 
 
 def _open(browser, url, requests):
-    page = browser.new_page(viewport={"width": 1280, "height": 800})
+    page = browser.new_page(viewport=VIEWPORT)  # SwiftShader draws a smaller page faster
     page.on("request", lambda r: requests.append(r.url))
     page.goto(url)
-    page.get_by_text("Connected").wait_for(timeout=30000)
+    page.get_by_text("Connected").wait_for(timeout=90000)  # SwiftShader, beside a busy test worker
     return page
 
 
@@ -209,7 +217,7 @@ def _orange(img) -> int:
     (0.97, 0.81, 0.70)), counted in the 3-D view left of the panel and below the
     renderer's notice: red over green over a pale blue. The solid red of the target and
     the notice's orange bar have almost no blue and do not count."""
-    r = img[160:, :900]
+    r = img[160:, : img.shape[1] - PANEL]
     return int(np.sum((r[..., 0] - r[..., 2] > 0.15) & (r[..., 1] - r[..., 2] > 0.04) & (r[..., 2] > 0.45)))
 
 
@@ -232,6 +240,7 @@ def test_the_page_shows_the_run_and_the_slider_moves_arm_and_cursors(runs, which
         b3 = _pixels(page, scene, tmp_path / f"{which}-end.png")
         bp = _pixels(page, plots.first, tmp_path / f"{which}-plot1.png")
         page.screenshot(path=str(tmp_path / f"{which}-page.png"))
+        page.close()  # one page drawing at a time
         if which == "panda":  # and a ghost beside it, at the end, where the two runs differ most
             with Served(runs["panda"], runs["panda-ghost"], port=port + 5) as both:
                 ghost_page = _open(browser, both.url, requests)
@@ -355,9 +364,11 @@ def test_hw_sim_serves_a_run_and_ctrl_c_leaves_nothing_running(tmp_path):
 
 @pytest.mark.realtime
 def test_the_live_view_of_hw_run_gets_30_updates_a_second(tmp_path):
-    frames, stamps = [], []
+    from manipctl.hardware import franka_sim as fs
+
+    stamps = []
     run = subprocess.Popen([sys.executable, "-m", "manipctl.cli", "hw", "run", "fr3-pd-gravity", "--backend", "mujoco",
-                            "--duration", "6", "--view", "--view-port", "8491", "--out", str(tmp_path)],
+                            "--duration", "12", "--view", "--view-port", "8491", "--out", str(tmp_path)],
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
     try:
         url = None
@@ -366,23 +377,37 @@ def test_the_live_view_of_hw_run_gets_30_updates_a_second(tmp_path):
                 url = line.split()[2]
                 break
         assert url, run.stderr.read()
-        with _browser() as pw:
+        # the browser where a lab puts it: off the CPU the loop spins on (a software-rendered
+        # page beside the loop's SCHED_FIFO thread ended runs in the communication reflex)
+        mine = os.sched_getaffinity(0)
+        os.sched_setaffinity(0, fs.server_cpus() or mine)
+        try:
+            pw_cm = _browser()
+            pw = pw_cm.__enter__()
             browser = pw.chromium.launch(executable_path=CHROMIUM, args=ARGS)
+        finally:
+            os.sched_setaffinity(0, mine)  # the browser and its driver keep theirs
+        try:
             page = browser.new_page(viewport={"width": 800, "height": 600})
             page.on("websocket", lambda ws: ws.on("framereceived", lambda _: stamps.append(time.monotonic())))
             page.goto(url)
-            page.get_by_text("live: fr3 (7 joints)").wait_for(timeout=30000)
-            page.wait_for_timeout(3000)
+            page.get_by_text("live: fr3 (7 joints)").wait_for(timeout=60000)
+            page.wait_for_timeout(1000)
+            start = time.monotonic()
+            page.wait_for_timeout(3000)  # a window well inside the 12 s run
+            window = (start, time.monotonic())
             page.screenshot(path=str(tmp_path / "live.png"))
-            frames = [s for s in stamps if s > stamps[-1] - 2.0]  # the last 2 s
             browser.close()
+        finally:
+            pw_cm.__exit__(None, None, None)
         out, err = run.communicate(timeout=60)
     finally:
         if run.poll() is None:
             os.kill(run.pid, signal.SIGTERM)
             run.wait(timeout=30)
     assert run.returncode == 0, err
-    assert len(frames) / 2.0 >= 30, f"{len(frames) / 2.0:.0f} updates/s"
+    rate = sum(window[0] <= s <= window[1] for s in stamps) / (window[1] - window[0])
+    assert rate >= 30, f"{rate:.0f} updates/s"
     res = SimResult.load(tmp_path / "fr3-pd-gravity@hw-mujoco")
     view = res.info["view"]
     assert view["dropped"] == 0 and view["sent"] >= 0.9 * res.t.size / view["every"]

@@ -81,10 +81,16 @@ def add(sub) -> None:
                    help="watch the arm and its joints live in the browser while the loop runs (the view "
                    "extra): a viewer process of its own on 127.0.0.1:--view-port, fed every 20th period "
                    "by one UDP datagram on loopback; it closes with the run")  # fmt: skip
-    r.add_argument("--view-port", type=int, default=8090, metavar="P",
+    r.add_argument("--view-port", type=_view_port, default=8090, metavar="P",
                    help="the live view's port (default 8090; the next free one when it is taken)")
     r.add_argument("--no-pace", action="store_true",
                    help="with --backend mujoco: run as fast as it computes, not at the wall clock")
+
+
+def _view_port(text: str) -> int:
+    from .view import _port
+
+    return _port(text, "--view-port")
 
 
 def _add_sim(hsub) -> None:

@@ -41,13 +41,13 @@ def add(sub) -> None:
     v.add_argument("--lifetime", type=float, default=None, metavar="S", help=argparse.SUPPRESS)
 
 
-def _port(text: str) -> int:
+def _port(text: str, flag: str = "--port") -> int:
     try:
         p = int(text)
     except ValueError:
         p = -1
     if not 1 <= p <= 65535:
-        raise argparse.ArgumentTypeError(f"--port: expected a port number 1-65535, got {text!r}")
+        raise argparse.ArgumentTypeError(f"{flag}: expected a port number 1-65535, got {text!r}")
     return p
 
 

@@ -29,6 +29,8 @@ from .scene import Scene
 GHOST = ((235, 120, 40), 0.35)
 #: the paths' lines: 2 pixels wide whatever the zoom
 _LINE = {"thickness": 2.0, "thickness_units": "screen"}
+#: the arm casts shadows (a second render pass: in a software-rendered browser it doubles each frame)
+SHADOWS = False
 #: playback speeds offered
 SPEEDS = ("0.1", "0.25", "0.5", "1", "2", "4")
 
@@ -97,7 +99,8 @@ class Viewer:
             for b in scene.bodies:
                 color, opacity = (GHOST[0], GHOST[1]) if ghost else (b.color, None)
                 handles.append(sc.add_mesh_simple(f"{root}/{b.name}", b.vertices, b.faces, color=color,
-                                                  opacity=opacity, flat_shading=False))  # fmt: skip
+                                                  opacity=opacity, flat_shading=False, cast_shadow=SHADOWS,
+                                                  receive_shadow=SHADOWS))  # fmt: skip
             self._handles.append(handles)
             tip_color = (235, 120, 40) if ghost else (30, 120, 230)
             sc.add_spline_catmull_rom(f"{root}/tip_path", scene.tip, color=tip_color, **_LINE)
