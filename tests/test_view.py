@@ -228,10 +228,10 @@ def test_the_page_shows_the_run_and_the_slider_moves_arm_and_cursors(runs, which
     with _browser() as pw, Served(runs[which], port=port) as served:
         browser = pw.chromium.launch(executable_path=CHROMIUM, args=ARGS)
         page = _open(browser, served.url, requests)
-        assert page.get_by_text(f"({joints} joints)").count() >= 1
+        page.get_by_text(f"({joints} joints)").first.wait_for(timeout=60000)  # the panel names the robot
         scene = page.locator("canvas").first
         plots = page.locator(".uplot canvas")
-        assert plots.count() >= 3  # error, torques, V
+        plots.nth(2).wait_for(timeout=60000)  # error, torques, V
         a3 = _pixels(page, scene, tmp_path / f"{which}-start.png")
         ap = _pixels(page, plots.first, tmp_path / f"{which}-plot0.png")
         slider = _to_the_end(page)
@@ -244,7 +244,7 @@ def test_the_page_shows_the_run_and_the_slider_moves_arm_and_cursors(runs, which
         if which == "panda":  # and a ghost beside it, at the end, where the two runs differ most
             with Served(runs["panda"], runs["panda-ghost"], port=port + 5) as both:
                 ghost_page = _open(browser, both.url, requests)
-                assert ghost_page.get_by_text("ghost: panda-ghost").count() == 1
+                ghost_page.get_by_text("ghost: panda-ghost").wait_for(timeout=60000)
                 _to_the_end(ghost_page)
                 ghost = _pixels(ghost_page, ghost_page.locator("canvas").first, tmp_path / "ghost.png")
                 ghost_page.screenshot(path=str(tmp_path / "ghost-page.png"))
