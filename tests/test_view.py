@@ -169,21 +169,23 @@ class Served:
         self.stop()
 
 
-def _pixels(page, locator, path, settle: float = 8.0) -> np.ndarray:
-    """A screenshot of ``locator`` once the page has drawn it the same twice in a row
-    (SwiftShader draws the first frames slowly); at most ``settle`` s."""
+def _pixels(page, locator, path, settle: float = 30.0) -> np.ndarray:
+    """A screenshot of ``locator`` once the page has drawn it the same over a whole
+    second (SwiftShader draws slowly, and viser fades new objects in: on a loaded
+    machine two quick shots of a half-faded scene looked alike); at most ``settle`` s."""
     import matplotlib.image as mpimg
 
     box = locator.bounding_box()
-    last = None
+    page.screenshot(path=str(path), clip=box)
+    last = mpimg.imread(str(path))[..., :3]
     deadline = time.monotonic() + settle
     while True:
+        page.wait_for_timeout(1000)
         page.screenshot(path=str(path), clip=box)
         img = mpimg.imread(str(path))[..., :3]
-        if last is not None and _changed(img, last) < 1e-3 or time.monotonic() > deadline:
+        if _changed(img, last) < 1e-3 or time.monotonic() > deadline:
             return img
         last = img
-        page.wait_for_timeout(250)
 
 
 def _changed(a, b) -> float:

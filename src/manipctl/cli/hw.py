@@ -242,7 +242,19 @@ def _dry_run(arm, controller, scenario, blend, move: bool, cycles: int = 5) -> i
     return 0
 
 
-def _live_view(args, scenario, arm):
+def _close_view(live, hook) -> None:
+    """The live viewer stopped by its PID, and its sender closed; a viewer that had
+    ended by itself during the run is reported."""
+    if live is None:
+        return
+    why = live.failure()  # before it is stopped: did it end by itself?
+    live.stop()
+    hook.close()
+    if why:
+        warn(f"--view: the live view ended during the run: {why}")
+
+
+def _live_view(args, scenario):
     """With --view: the live viewer started and the loop's hook that feeds it; else
     (None, None). The viewer runs on the CPUs the loop leaves to others (as franka-sim
     does): on its own CPU, the loop's real-time priority comes first, but the viewer
@@ -354,47 +366,43 @@ def run(args) -> int:
         return _dry_run(arm, controller, scenario, blend, move)
     duration = args.duration or float(scenario.sim["t_final"])
     folder = Path(out) / f"{scenario.name}@hw-{arm.name}"
-    # a signal from here on stops the loop in its ramp (run_on_arm's own StopSignals),
-    # and one during the save waits for the run to be written whole
-    with StopSignals() as stop, progress_bar(" s") as bar:
-        moved = None
-        if move:
-            moved = _move(arm, scenario, bar)
-            if not moved[0].ok:  # the scenario does not start: the move's run is saved, and why
-                report_, mres = moved
-                mres.info.update(scenario=scenario.name, move_to_start=report_.as_dict())
-                mres.save(folder, also=lambda tmp: (tmp / "report.md").write_text(report(mres)))
-                console.print(f"{scenario.name} on {arm.name}: the move to q(0) did not arrive: "
-                              f"{report_.message}; wrote {folder}")  # fmt: skip
-                if mres.status == "interrupted":
-                    return 128 + int(signal.Signals[mres.info["signal"]])
-                return 1
-        task = bar.add_task(f"{scenario.name} on {arm.name}", total=duration)
-        live, hook = _live_view(args, scenario, arm)
-        try:
+    # before anything moves: a viewer that cannot start is bad input, and the arm stands
+    live, hook = _live_view(args, scenario)
+    try:
+        # a signal from here on stops the loop in its ramp (run_on_arm's own StopSignals),
+        # and one during the save waits for the run to be written whole
+        with StopSignals() as stop, progress_bar(" s") as bar:
+            moved = None
+            if move:
+                moved = _move(arm, scenario, bar)
+                if not moved[0].ok:  # the scenario does not start: the move's run is saved, and why
+                    report_, mres = moved
+                    mres.info.update(scenario=scenario.name, move_to_start=report_.as_dict())
+                    mres.save(folder, also=lambda tmp: (tmp / "report.md").write_text(report(mres)))
+                    console.print(f"{scenario.name} on {arm.name}: the move to q(0) did not arrive: "
+                                  f"{report_.message}; wrote {folder}")  # fmt: skip
+                    if mres.status == "interrupted":
+                        return 128 + int(signal.Signals[mres.info["signal"]])
+                    return 1
+            task = bar.add_task(f"{scenario.name} on {arm.name}", total=duration)
             res = run_on_arm(arm, controller, scenario.reference, duration=duration, model=scenario.plant,
                              blend=blend, collision_threshold=args.collision_threshold,
                              name=scenario.name, notice=warn, hook=hook,
                              progress=lambda f: bar.update(task, completed=round(f * duration, 2)))  # fmt: skip
-        finally:
-            if live is not None:
-                why = live.failure()  # before it is stopped: did it end by itself?
-                live.stop()
-                hook.close()
-                if why:
-                    warn(f"--view: the live view ended during the run: {why}")
-        if hook is not None:
-            res.info["view"] = {"url": live.url, "every": hook.every, "sent": hook.sent, "dropped": hook.dropped}
-        res.info.update(scenario=scenario.name, source=scenario.source, law=controller.describe())
-        if moved is not None:
-            res.info["move_to_start"] = moved[0].as_dict()
+            if hook is not None:
+                res.info["view"] = {"url": live.url, "every": hook.every, "sent": hook.sent, "dropped": hook.dropped}
+            res.info.update(scenario=scenario.name, source=scenario.source, law=controller.describe())
+            if moved is not None:
+                res.info["move_to_start"] = moved[0].as_dict()
 
-        def also(tmp):
-            (tmp / "report.md").write_text(report(res))
-            if moved is not None and moved[1] is not None:  # the move's own run beside the scenario's
-                moved[1].save(tmp / "move-to-start")
+            def also(tmp):
+                (tmp / "report.md").write_text(report(res))
+                if moved is not None and moved[1] is not None:  # the move's own run beside the scenario's
+                    moved[1].save(tmp / "move-to-start")
 
-        res.save(folder, also=also)
+            res.save(folder, also=also)
+    finally:
+        _close_view(live, hook)
     d = res.metrics["deadline"]
     console.print(f"{scenario.name} on {arm.name}: {res.status}: {res.message}; wrote {folder}")
     if d.get("cycles", 0) > 1:

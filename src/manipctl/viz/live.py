@@ -126,7 +126,8 @@ def start_viewer(plant: dict, name: str, port: int = 8090, lifetime: float = 360
 
 
 def serve(plant: dict, name: str, port: int, lifetime: float, stop: threading.Event) -> None:
-    """The viewer process's work (module docstring)."""
+    """The viewer process's work (module docstring), until ``stop`` is set, ``lifetime``
+    s have passed or the process that started it is gone."""
     from .scene import drawing_of
     from .viewer import _COLORS, _viser
 
@@ -161,8 +162,9 @@ def serve(plant: dict, name: str, port: int, lifetime: float, stop: threading.Ev
     history: deque = deque(maxlen=int(WINDOW_S * RATE_HZ))
     newest, applied, last_apply, last_plot, last_rate = None, 0, 0.0, 0.0, time.monotonic()
     end = time.monotonic() + lifetime
+    parent = os.getppid()
     sock.settimeout(0.05)  # woken by the loop's datagrams (50 a second), not by polling
-    while not stop.is_set() and time.monotonic() < end:
+    while not stop.is_set() and time.monotonic() < end and os.getppid() == parent:  # not beyond its run
         try:
             data = sock.recv(65536)
             sock.setblocking(False)
