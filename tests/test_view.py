@@ -325,6 +325,14 @@ def _sim_env():
     return dict(os.environ, MANIPCTL_FRANKA_SIM_VENV=str(ROOT / "build" / "franka-sim-venv"))
 
 
+def _plain_scheduling():
+    """This process back to SCHED_OTHER: libfranka, connected in-process by an earlier
+    test, leaves the calling thread at SCHED_FIFO 99, and every process started from
+    it would inherit that (a software-rendered browser at FIFO 99 hung the machine)."""
+    if os.sched_getscheduler(0) != os.SCHED_OTHER:
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+
+
 def _gone(pid: int) -> bool:
     try:
         os.kill(pid, 0)
@@ -339,6 +347,7 @@ def test_hw_sim_serves_a_run_and_ctrl_c_leaves_nothing_running(tmp_path):
 
     from manipctl.hardware import franka_sim as fs
 
+    _plain_scheduling()
     fs.ensure_venv(ROOT / "build" / "franka-sim-venv")  # the tests' own, installed once
     host = "127.0.0.13"
     sim = subprocess.Popen([sys.executable, "-m", "manipctl.cli", "hw", "sim", "--host", host, "--lifetime", "120"],
@@ -354,7 +363,14 @@ def test_hw_sim_serves_a_run_and_ctrl_c_leaves_nothing_running(tmp_path):
     finally:
         if sim.poll() is None:
             os.kill(sim.pid, signal.SIGINT)  # Ctrl-C
-        sim.wait(timeout=30)
+        try:
+            sim.wait(timeout=30)
+        except subprocess.TimeoutExpired:  # it ignored Ctrl-C: nothing may outlive the test
+            sim.kill()
+            sim.wait(timeout=30)
+            if "server" in locals() and not _gone(server):
+                os.kill(server, signal.SIGKILL)
+            raise
     assert sim.returncode == 0 and "franka-sim stopped" in sim.stdout.read()
     deadline = time.monotonic() + 10
     while not _gone(server) and time.monotonic() < deadline:
@@ -368,6 +384,7 @@ def test_hw_sim_serves_a_run_and_ctrl_c_leaves_nothing_running(tmp_path):
 def test_the_live_view_of_hw_run_gets_30_updates_a_second(tmp_path):
     from manipctl.hardware import franka_sim as fs
 
+    _plain_scheduling()
     stamps = []
     run = subprocess.Popen([sys.executable, "-m", "manipctl.cli", "hw", "run", "fr3-pd-gravity", "--backend", "mujoco",
                             "--duration", "12", "--view", "--view-port", "8491", "--out", str(tmp_path)],

@@ -149,7 +149,9 @@ def run_sim(args) -> int:
         proc = fs.start_server(py, mjcf, host=args.host, comm_check=True, lifetime=args.lifetime,
                                log=Path(tmp) / "server.log", anywhere=not loopback)  # fmt: skip
         stop = threading.Event()
-        previous = signal.signal(signal.SIGTERM, lambda *_: stop.set())
+        # both set here: a process started in the background inherits SIGINT ignored,
+        # and Ctrl-C must stop it all the same
+        previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
         print(f"franka-sim (pid {proc.pid}) on {args.host}:{fs.PORT}; rehearse with: manipctl hw run NAME "
               f"--backend franka --host {args.host}   (Ctrl-C stops it)", flush=True)  # fmt: skip
         try:
@@ -158,7 +160,8 @@ def run_sim(args) -> int:
         except KeyboardInterrupt:
             pass
         finally:
-            signal.signal(signal.SIGTERM, previous)
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
             fs.stop_server(proc)
         console.print(f"franka-sim stopped (exit {proc.returncode})")
     return 0

@@ -70,7 +70,8 @@ def run(args) -> int:
     if viewer.port != args.port:
         warn(f"--port {args.port} is in use: serving on {viewer.port}")
     stop = threading.Event()
-    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    for sig in (signal.SIGINT, signal.SIGTERM):  # SIGINT too: a background start inherits it ignored
+        signal.signal(sig, lambda *_: stop.set())
     if args.lifetime is not None:
         timer = threading.Timer(args.lifetime, stop.set)
         timer.daemon = True
