@@ -54,10 +54,9 @@ def _port(text: str, flag: str = "--port") -> int:
 def run(args) -> int:
     from ..simulate.results import SimResult
     from ..viz.scene import scene_of
-    from ..viz.viewer import Viewer, check_ghosts, save_html
+    from ..viz.viewer import Viewer, save_html
 
-    scenes = [scene_of(SimResult.load(d)) for d in args.run_dirs]
-    check_ghosts(scenes)
+    scenes = [scene_of(SimResult.load(d)) for d in args.run_dirs]  # Viewer and save_html check the ghosts
     if args.save:
         if not args.save.endswith((".html", ".htm")):
             raise InputError(f"--save: expected a FILE.html, got {args.save!r}")

@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
+from ..io.writers import write_atomic
 from .scene import Scene
 
 #: the ghost's colour and opacity
@@ -254,5 +255,4 @@ def save_html(scenes: list[Scene], path, fps: float = 30.0) -> Path:
         raise InputError("view: viser's client page has no <head>: cannot embed the recording")
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(page[: head + 6] + embed + page[head + 6 :], encoding="utf-8")
-    return out
+    return write_atomic(out, (page[: head + 6] + embed + page[head + 6 :]).encode("utf-8"))  # never half a page
