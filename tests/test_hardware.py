@@ -560,10 +560,15 @@ class _UnreportedArm(SimulatedArm):
 
 
 def _unreported_periods(res):
-    """Per period, the periods of wall time beyond the arm's clock that began in it."""
+    """Per period, the periods of wall time beyond the arm's clock that began in it and
+    were never made up: the lag that persists to the end of the run. A lag that a
+    later cycle recovers (a state read late, the next one read at once from the
+    buffer) is the loop's jitter, not a lost period, and the run's metric, taken
+    from the two clocks at the end, does not count it either."""
     h = 1.0 / res.info["rate_hz"]
     behind = np.cumsum(res.extra["cycle_time"][1:]) - (res.t[1:] - res.t[0])
-    lost = np.maximum.accumulate(np.maximum(np.floor(behind / h + 1e-9).astype(int), 0))
+    lag = np.maximum(np.floor(behind / h + 1e-9).astype(int), 0)
+    lost = np.minimum.accumulate(lag[::-1])[::-1]  # the lag still there at every later cycle
     return np.concatenate([[0, 0], np.diff(lost)])
 
 
@@ -596,22 +601,28 @@ def test_the_deadlines_count_periods_the_arm_did_not_report():
 @pytest.mark.realtime
 def test_a_stiff_law_on_franka_sim_is_mujoco_but_for_the_unreported_periods(franka_sim, fr3):
     """On franka-sim the stiff law tracks worse than simulate against MuJoCo whenever
-    franka-sim's state stream falls behind its wall-clock physics (on a 2-core machine,
-    about one period in ten): those periods pass on the held torque, unreported. The
-    same periods replayed on the MuJoCo backend give franka-sim's error within 25 %,
-    so the difference is the simulator's, not the loop's; where none are lost, that is
-    simulate's error (the note gives the numbers)."""
+    franka-sim falls behind the wall clock (on a 2-core machine, a few to 35 periods in
+    5,000). Its error lies between two runs on the MuJoCo backend: one that loses no
+    period (simulate's error), and one in which every period of lag passes on the held
+    torque, unreported. The lag is both kinds in franka-sim: its state stream skips
+    physics steps (unreported periods), and its physics drops a backlog it cannot make
+    up (no period at all). Measured over 18 runs here: franka-sim / lossless
+    1.01-1.08, franka-sim / every-lag-a-period 0.80-1.03."""
     hw = run_on_arm(FrankaArm(franka_sim, fr3), _computed_torque(fr3), TWO_TONES, duration=5.0, blend=1.0)
     assert hw.status == "ok"
     sent = hw.extra["tau_sent"]
     assert np.all(np.isfinite(sent)) and np.abs(np.diff(sent, axis=0)).max() <= 1.0 + 1e-9
     extra = _unreported_periods(hw)
-    assert abs(int(extra.sum()) - hw.metrics["deadline"]["unreported"]) <= 2
-    replay = run_on_arm(_UnreportedArm(fr3, extra, q0=Q_SIM, pace=False, adds_gravity=True),
-                        _computed_torque(fr3), TWO_TONES, duration=5.0, blend=1.0)  # fmt: skip
-    assert replay.status == "ok"
-    ratio = _rms_last(hw, 2.0) / _rms_last(replay, 2.0)
-    assert 0.8 <= ratio <= 1.25, (_rms_last(hw, 2.0), _rms_last(replay, 2.0), int(extra.sum()))
+    assert abs(int(extra.sum()) - hw.metrics["deadline"]["unreported"]) <= 1  # floor and round of one lag
+
+    def replay(lost):
+        arm = _UnreportedArm(fr3, lost, q0=Q_SIM, pace=False, adds_gravity=True)
+        res = run_on_arm(arm, _computed_torque(fr3), TWO_TONES, duration=5.0, blend=1.0)
+        assert res.status == "ok"
+        return _rms_last(res, 2.0)
+
+    lossless, lossy, seen = replay(np.zeros_like(extra)), replay(extra), _rms_last(hw, 2.0)
+    assert 0.97 * lossless <= seen <= 1.15 * lossy, (lossless, seen, lossy, int(extra.sum()))
     # the loop's own compute is not what falls behind: under a tenth of the period at
     # the median (no time is asserted beyond that order; the note has the numbers)
     assert np.median(hw.extra["compute_time"]) < 1e-3
