@@ -188,6 +188,54 @@ def test_external_torque_estimated():
     assert not _passed(_claim(kind="external_torque_estimated"), res, _Sc)  # no pulses
 
 
+def _pressed(t, onset=1.0, tau=0.05, target=10.0, overshoot=0.0):
+    """A run in contact from ``onset``: f = target (1 - exp(-(t - onset) / tau)), with a
+    bump of ``overshoot`` target at 2 tau after the onset."""
+    s = np.clip(t - onset, 0.0, None)
+    f = np.where(t >= onset, target * (1 - np.exp(-s / tau)) + overshoot * target * np.exp(-((s - 2 * tau) / tau) ** 2),
+                 0.0)  # fmt: skip
+    res = _result(t=t, err=np.zeros(t.size))
+    res.extra["normal_force"] = f
+    res.extra["penetration"] = np.where(t >= onset, 1e-3, -1e-3)
+    res.extra["contact_force"] = np.column_stack([np.zeros(t.size), np.zeros(t.size), f])
+    return res
+
+
+def test_contact_force_settles_peaks_and_needs_a_contact():
+    t = np.linspace(0.0, 3.0, 3001)
+    res = _pressed(t)  # within 0.5 N of 10 N from 1 + 0.05 ln 20 = 1.15 s
+    rec = _claim(kind="contact_force", force=10.0, tolerance=0.5).evaluate(_Sc, res, {})
+    assert rec["passed"] and rec["onset_s"] == pytest.approx(1.0) and rec["overshoot"] < 1e-9
+    assert not _passed(_claim(kind="contact_force", force=10.0, tolerance=0.5, settle_within=0.1), res)
+    assert not _passed(_claim(kind="contact_force", force=11.0, tolerance=0.5), res)
+    bumped = _pressed(t, overshoot=0.6)  # a peak of 14.6 N
+    assert not _passed(_claim(kind="contact_force", force=10.0, tolerance=0.5, overshoot=0.3), bumped)
+    assert _passed(_claim(kind="contact_force", force=10.0, tolerance=0.5, overshoot=0.5), bumped)
+    rms = float(np.sqrt(np.mean((res.extra["normal_force"][t >= 1.5] - 10.0) ** 2)))
+    assert _passed(_claim(kind="contact_force", force=10.0, tolerance=0.5, rms=1.01 * rms), res)
+    assert not _passed(_claim(kind="contact_force", force=10.0, tolerance=0.5, rms=0.99 * rms), res)
+    free = _pressed(t, onset=5.0)  # never touches
+    assert not _passed(_claim(kind="contact_force", force=10.0, tolerance=0.5), free)
+    rec = _claim(kind="contact_force", force=10.0, tolerance=0.5).evaluate(_Sc, _result(), {})  # no environment
+    assert rec["passed"] is False and rec["value"] is None and "no environment" in rec["note"]
+
+
+def test_wrench_estimated_follows_within_its_error_and_lag():
+    t = np.linspace(0.0, 3.0, 3001)
+    res = _pressed(t)
+    F = res.extra["contact_force"]
+    Fh = np.zeros_like(F)
+    for k in range(1, t.size):  # a first-order estimate, K = 100 1/s
+        Fh[k] = Fh[k - 1] + 1e-3 * 100.0 * (F[k - 1] - Fh[k - 1])
+    res.extra["force_hat"] = Fh
+    rec = _claim(kind="wrench_estimated", window=[2.0, 3.0]).evaluate(_Sc, res, {})
+    assert rec["passed"] and rec["value"] < 1e-3 and 0.005 <= rec["onset_lag_s"] <= 0.02
+    assert not _passed(_claim(kind="wrench_estimated", window=[2.0, 3.0], onset_within=0.005), res)
+    res.extra["force_hat"] = Fh * 1.15  # 15 % high
+    assert not _passed(_claim(kind="wrench_estimated", window=[2.0, 3.0]), res)
+    assert not _passed(_claim(kind="wrench_estimated", window=[0.5, 3.0]), res)  # not in contact throughout
+
+
 def test_every_kind_has_its_test_here():
     tests = [name for name in globals() if name.startswith("test_")]
     missing = [k for k in KINDS if not any(t == f"test_{k}" or t.startswith(f"test_{k}_") for t in tests)]

@@ -13,6 +13,7 @@ from .approx_jacobian import (
 )
 from .base import Controller
 from .composite import CompositeAdaptive
+from .force import ForceImpedance
 from .joint_space import PID, PDDesiredGravity, PDGravity, PIDGravity, SaturatedPID
 from .pose import CartesianImpedance, OperationalSpace
 from .python_law import PythonController, python_law
@@ -40,6 +41,7 @@ __all__ = [
     "AdaptiveJacobian",
     "CartesianImpedance",
     "OperationalSpace",
+    "ForceImpedance",
     "AdaptivePose",
     "PythonController",
     "python_law",

@@ -160,6 +160,12 @@ class KernelRobot:
             data = cache[tid] = self.make_data()
         return data
 
+    def records(self, result) -> dict:
+        """What this plant adds to a run's ``extra`` (arrays per sample of
+        ``result``): none here; a contact plant records its contact
+        (:class:`manipctl.robots.contact.ContactRobot`)."""
+        return {}
+
     def has(self, capability: str) -> bool:
         """Whether this robot offers ``capability`` (one of ``CAPABILITIES``)."""
         if capability not in CAPABILITIES:

@@ -30,6 +30,7 @@ from ..errors import InputError
 from ..io.filemodel import number, validate
 from ..references import Reference
 from ..robots.base import Robot
+from ..robots.contact import ContactRobot
 from ..robots.two_link import PARAM_NAMES, TwoLinkArm
 from ..robots.visual_arm import Camera, VisualArm
 from ..simulate.sensors import Sensor
@@ -292,6 +293,10 @@ def parse_scenario(doc: dict, source: str = "") -> Scenario:
     plant = _measured_tool(f.plant, plant, cls)
     args, random_init = _controller_args(f.controller, plant, model)
     q0, dq0, initial = _initial(f.initial, plant, model)
+    if isinstance(plant, ContactRobot):
+        where = plant.inside(q0)
+        if where is not None:
+            raise ScenarioError(f"plant.environment: the arm at q(0) intersects it: {where}")
     if cls.space == "pose":
         reference = _pose_reference(f.reference, plant, args.get("frame"), q0)
     else:
@@ -341,6 +346,8 @@ def _robots(f):
             except InputError as exc:
                 raise ScenarioError(f"plant.{exc}") from None
         model = plant if f.model is None else _urdf_model(f.model, plant)
+        if f.plant.environment is not None:  # last: the arm's own model is the law's
+            plant = _environment(f.plant, plant)
     else:
         plant = _arm("plant", f.plant.given(), None)
         model = plant if f.model is None else _model(f.model, plant)
@@ -376,6 +383,29 @@ def _measured_tool(table, plant, cls):
                                                                    tool.orientation.value())  # fmt: skip
         pair = (R, t)
     return plant.pose_task(tool=pair)
+
+
+def _environment(table, plant):
+    """The plant meeting ``[plant.environment]`` at its contact point."""
+    from ..references.pose import orientation
+    from ..robots.contact import Environment, with_environment
+
+    e = table.environment
+    R = np.eye(3) if e.orientation is None else orientation("plant.environment.orientation",
+                                                             e.orientation.value())  # fmt: skip
+    if e.point is not None:
+        point = vector("plant.environment.point", e.point, 3)
+    elif table.tool is not None and table.tool.position is not None:
+        point = vector("plant.tool.position", table.tool.position, 3)
+    else:
+        point = None
+    try:
+        env = Environment(shape=e.shape, origin=vector("plant.environment.origin", e.origin, 3), R=R,
+                          half=e.half, stiffness=e.stiffness, damping=e.damping, friction=e.friction, v_s=e.v_s,
+                          where="plant.environment")  # fmt: skip
+    except InputError as exc:
+        raise ScenarioError(str(exc)) from None
+    return with_environment(plant, env, point)
 
 
 def _disturbance(pulses, plant, sim, pickup) -> tuple:

@@ -412,6 +412,85 @@ class ExternalTorqueEstimated(Claim):
                                                       and quiet < self.quiet))  # fmt: skip
 
 
+def _onset(t, f, level):
+    """The first time f reaches ``level``, or None."""
+    hit = np.flatnonzero(f >= level)
+    return float(t[hit[0]]) if hit.size else None
+
+
+class ContactForce(Claim):
+    """The contact force (``extra["normal_force"]``, N, a run on a plant with
+    ``[plant.environment]``) settles at ``force``: from ``settle_within`` s after the
+    contact's onset (the first sample in contact) to the end of ``window`` (default: the
+    run) it stays within ``force +- tolerance``, and after the onset it peaks below
+    ``force (1 + overshoot)``. With ``rms``, the RMS of its error over ``window`` is below
+    that too. The value is the largest error after the settling time (N)."""
+
+    kind: Literal["contact_force"]
+    force: Positive = Field(description="the force it settles at (N)")
+    tolerance: Positive = Field(description="the band about it (N)")
+    settle_within: Positive = Field(0.5, description="s from the contact's onset to the band")
+    overshoot: Positive = Field(0.3, description="the largest peak over force, relative")
+    rms: Positive | None = Field(None, description="the largest RMS error over the window (N)")
+    window: Window | None = Field(None, description="[start, end] s of the band (default: onset to the end)")
+
+    def evaluate(self, scenario, result, others):
+        f, pen = result.extra.get("normal_force"), result.extra.get("penetration")
+        if f is None:
+            return self._undecided(self.tolerance, "the run has no environment")
+        t = result.t
+        onset = _onset(t, pen, 1e-12)
+        if onset is None:
+            return self._out(value=np.inf, threshold=self.tolerance, relation="<=", onset_s=None, passed=False,
+                             reason="the arm never touched the environment")  # fmt: skip
+        a, b = (onset + self.settle_within, t[-1]) if self.window is None else self.window
+        a = max(a, onset + self.settle_within)
+        band = (t >= a - 1e-12) & (t <= b + 1e-12)
+        if not band.any():
+            return self._undecided(self.tolerance, "no samples after the settling time")
+        err = np.abs(f[band] - self.force)
+        peak = float(f[t >= onset].max())
+        rms = float(np.sqrt(np.mean((f[band] - self.force) ** 2)))
+        ok = err.max() <= self.tolerance and peak < self.force * (1 + self.overshoot)
+        if self.rms is not None:
+            ok = ok and rms < self.rms
+        return self._out(value=float(err.max()), threshold=self.tolerance, relation="<=", onset_s=onset,
+                         peak_n=peak, overshoot=peak / self.force - 1.0, rms_n=rms, passed=bool(ok))  # fmt: skip
+
+
+class WrenchEstimated(Claim):
+    """The law's force estimate (``extra["force_hat"]``, the momentum observer's, N)
+    follows the true contact force (``extra["contact_force"]``): over ``window`` its
+    error is within ``within`` of the true force's norm (relative, at every sample),
+    and at the onset its normal part reaches ``level`` N at most ``onset_within`` s after
+    the true one does. The value is the worst relative error."""
+
+    kind: Literal["wrench_estimated"]
+    window: Window = Field(description="[start, end] s of steady contact")
+    within: Positive = Field(0.1, description="relative error in steady contact")
+    onset_within: Positive = Field(0.02, description="s the estimate's onset may lag the true one")
+    level: Positive = Field(1.0, description="the force (N) that marks the onset")
+
+    def evaluate(self, scenario, result, others):
+        F, Fh, fn = (result.extra.get(k) for k in ("contact_force", "force_hat", "normal_force"))
+        if F is None or Fh is None:
+            return self._undecided(self.within, "the run has no environment or no force estimate")
+        sel = _selection(result, self.window)
+        if sel is None or not sel.any():
+            return self._undecided(self.within, "the run ends before the window")
+        norm = np.linalg.norm(F[sel], axis=1)
+        if not np.all(norm > 0):
+            return self._out(value=np.inf, threshold=self.within, relation="<=", passed=False,
+                             reason="not in contact throughout the window")  # fmt: skip
+        worst = float((np.linalg.norm(Fh[sel] - F[sel], axis=1) / norm).max())
+        n = F / np.maximum(np.linalg.norm(F, axis=1), 1e-300)[:, None]  # the true force's direction
+        t_true = _onset(result.t, fn, self.level)
+        t_hat = _onset(result.t, np.einsum("ij,ij->i", Fh, np.nan_to_num(n)), self.level)
+        lag = np.inf if t_true is None or t_hat is None else t_hat - t_true
+        return self._out(value=worst, threshold=self.within, relation="<=", onset_lag_s=lag,
+                         passed=bool(worst <= self.within and lag <= self.onset_within))  # fmt: skip
+
+
 #: the key of ``others`` under which the runner passes a claim the continuous loop a
 #: digital run stands for (:attr:`Claim.needs_continuous`; manipctl.scenarios.runner.continuous_twin)
 CONTINUOUS = "@continuous"
@@ -516,6 +595,8 @@ KINDS = {
     for c in (
         ErrorBelow,
         ErrorWindow,
+        ContactForce,
+        WrenchEstimated,
         ErrorShrinks,
         SteadyStateBelow,
         ParametersConverge,

@@ -187,6 +187,26 @@ class Tool(FileModel):
     orientation: Orientation | None = Field(None, description="the tool's rotation from the tip frame")
 
 
+class ContactEnvironment(FileModel):
+    """A rigid environment the arm's contact point meets, a compliant contact in the
+    plant's dynamics (docs/contact.md): a plane (``shape = "plane"``, its frame's z axis
+    the outward normal, the surface z = 0; bounded by ``half`` sizes along x and y,
+    or not) or a box (``half`` its three half sizes, centred on ``origin``)."""
+
+    shape: Literal["plane", "box"] = Field("plane", description="plane (a table or a wall) or box")
+    origin: Vector = Field(description="the environment frame's origin in the world (m, 3): a plane's point")
+    orientation: Orientation | None = Field(None, description="the frame's orientation (default: the world's, "
+                                            "a horizontal table)")
+    half: Vector | None = Field(None, description="half sizes (m): a plane's x and y (default unbounded; an "
+                                "edge where contact is lost), a box's x, y and z")
+    stiffness: Positive = Field(1e4, description="contact stiffness k (N/m)")
+    damping: NonNegative = Field(100.0, description="contact damping c (N s/m)")
+    friction: NonNegative = Field(0.0, description="Coulomb friction coefficient mu")
+    v_s: Positive = Field(1e-3, description="the sliding speed over which friction's sign is smoothed (m/s)")
+    point: Vector | None = Field(None, description="the contact point in the tip frame (m, 3; default the "
+                                 "plant's tool position, or the tip frame's origin)")
+
+
 class UrdfPlant(FileModel):
     """A URDF arm: the chapter's arm from its URDF, Panda / UR5 of example-robot-data
     (the ``urdf`` extra), or the FR3 shipped with manipctl."""
@@ -196,6 +216,8 @@ class UrdfPlant(FileModel):
                               "pose-measuring law (adaptive-pose) reads is the tool's")
     friction: Friction | None = Field(None, description="joint friction and rotor inertia")
     pickup: Pickup | None = Field(None, description="a payload picked up during the run")
+    environment: ContactEnvironment | None = Field(
+        None, description="a table, wall or box the arm's contact point meets (docs/contact.md)")
     disturbance: list[Pulse] | None = Field(
         None, description="external torque pulses; the run is then the hardware loop on the arm "
         "in MuJoCo (manipctl.hardware), which records the momentum observer's estimate"

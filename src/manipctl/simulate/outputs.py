@@ -231,6 +231,7 @@ def record(
         plant=plant,
     )
     res.extra.update(controller.records(res, plant))
+    res.extra.update(plant.records(res))
     res.metrics = compute_metrics(res)
     res.metrics.update(controller.metrics(res, plant))
     if V is not None:

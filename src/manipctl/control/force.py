@@ -1,0 +1,298 @@
+"""Force control (issue 44): Cartesian impedance with a force task along one direction,
+the force read from a momentum observer inside the law (docs/contact.md).
+
+The law carries the generalized-momentum observer (De Luca and Mattone 2005) in its
+state, so the same law runs in simulation and on an arm whose external wrench is not
+reported (franka-sim), and the estimate it acts on is recorded with every run::
+
+    r    = K_o (M^(q) dq - z_p)                      the external torque's estimate
+    dz_p = u + (C^ + C^T) dq - h^(q, dq) + r          z_p(0) = M^(q0) dq0
+    F^   = (J_p J_p^T + lam^2 I)^-1 J_p r            the external force (world), damped
+                                                    where J_p loses rank
+    f    = -d . F^                                   the force the tool applies along d
+
+and the control, d the unit direction the tool pushes in (world), P = I - d d^T::
+
+    f_c  = f_d + k_f (f_d - f) + xi,   dxi = k_i (f_d - f) while f >= f_contact (in contact),
+                                       else 0; xi kept within [-xi_max, xi_max] (anti-windup)
+    W    = [P (-K e - D de)_p + d (f_c - D_f d . v); (-K e - D de)_o]
+    u    = g^(q) + J^T W + (I - J^T J^T#) (K_ns (q_ns - q) - D_ns dq)
+
+e, de the pose error and its rate (``control.pose``), v the frame's velocity: the
+position along d is not held (the force is), the tangential position and the whole
+orientation are under impedance. With the model exact and the arm at rest in
+contact, r is the contact torque J_p^T F exactly, and f = f_d is the only equilibrium
+of the integral."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .. import kernel_types as kt
+from ..errors import InputError, number, numbers
+from ..layout import Block, LawLayout, flag, integer, mat, scalar, start, vec
+from ..robots.chain import kinematics as chain
+from .base import gain_matrix, positive_scalar
+from .pose import (
+    ERRORS,
+    _PoseLaw,
+    _urdf,
+    cholesky_solve,
+    damping_from,
+    jacobian_velocity,
+    null_space_torque,
+    pose_error,
+    posture,
+)
+from .registry import law
+
+__all__ = ["ForceImpedance"]
+
+FORCE_LAYOUT = LawLayout(
+    gains=[Block("frame", (chain.FRAME_SPEC_SIZE,)), Block("K", (6, 6)), Block("D", (6, 6)),
+           Block("direction", (3,)), Block("f_d", ()), Block("k_f", ()), Block("k_i", ()), Block("xi_max", ()),
+           Block("f_contact", ()), Block("D_f", ()), Block("K_o", ()), Block("lam", ()), Block("K_ns", ()),
+           Block("D_ns", ()), Block("q_ns", ("n",)), Block("ns_damping", ()), Block("error", (), "int"),
+           Block("null_space", (), "flag")],
+    work=[Block("J", (6, "n")), Block("R", (3, 3)), Block("Rd", (3, 3)), Block("x", (3,)), Block("e", (6,)),
+          Block("de", (6,)), Block("A", (6, 6)), Block("s", (6,)), Block("y", ("n",)), Block("h", ("n",)),
+          Block("M", ("n", "n")), Block("r", ("n",)), Block("F", (3,))],
+    state=[Block("momentum", ("n",)), Block("force_integral", ())],
+)  # fmt: skip
+(I_FRAME, I_K, I_D, I_DIR, I_FD, I_KF, I_KI, I_XIMAX, I_FC, I_DF, I_KO, I_LAMF, I_KNS, I_DNS, I_QNS, I_LAM, I_ERR,
+ I_NS) = FORCE_LAYOUT.gains_index("frame", "K", "D", "direction", "f_d", "k_f", "k_i", "xi_max", "f_contact", "D_f",
+                                  "K_o",
+                                  "lam", "K_ns", "D_ns", "q_ns", "ns_damping", "error", "null_space")  # fmt: skip
+W_J, W_R, W_RD, W_X, W_E, W_DE, W_A, W_S, W_Y, W_H, W_M, W_RES, W_F = FORCE_LAYOUT.work_index(
+    "J", "R", "Rd", "x", "e", "de", "A", "s", "y", "h", "M", "r", "F")
+S_P, S_XI = FORCE_LAYOUT.state_index("momentum", "force_integral")
+_FREE = {"cache": True, "_nrt": False}
+
+
+@kt.jit(**_FREE)
+def observed_torque(q, dq, z_p, K_o, model, mp, M, r):
+    """r (n,) = K_o (M^(q) dq - z_p): the momentum observer's external torque (M into M)."""
+    n = q.shape[0]
+    model[kt.INERTIA](q, mp, M)
+    for i in range(n):
+        acc = 0.0
+        for j in range(n):
+            acc += M[i, j] * dq[j]
+        r[i] = K_o * (acc - z_p[i])
+
+
+@kt.jit(**_FREE)
+def observer_rate(q, dq, u, r, model, mp, C, h, dz_p):
+    """dz_p (n,) = u + (C^ + C^T) dq - h^(q, dq) + r (C^ into C, h^ into h)."""
+    n = q.shape[0]
+    model[kt.CORIOLIS](q, dq, mp, C)
+    model[kt.BIAS](q, dq, mp, h)
+    for i in range(n):
+        acc = u[i] - h[i] + r[i]
+        for j in range(n):
+            acc += (C[i, j] + C[j, i]) * dq[j]
+        dz_p[i] = acc
+
+
+@kt.jit(**_FREE)
+def force_estimate(J, r, lam, A, F):
+    """F (3,) = (J_p J_p^T + lam^2 I)^-1 J_p r, J_p the first three rows of J (6, n);
+    A (6, 6) scratch. NaN where it cannot solve."""
+    n = r.shape[0]
+    for i in range(3):
+        acc = 0.0
+        for j in range(n):
+            acc += J[i, j] * r[j]
+        F[i] = acc
+        for k in range(i + 1):
+            acc = 0.0
+            for j in range(n):
+                acc += J[i, j] * J[k, j]
+            A[i, k] = acc
+            A[k, i] = acc
+        A[i, i] += lam * lam
+    if not cholesky_solve(A, F, 3):
+        for i in range(3):
+            F[i] = math.nan
+
+
+@kt.kernel(kt.LAW_SIG, uses=("gravity", "bias", "inertia", "coriolis"), cache=True, error_model="numpy",
+           _nrt=False)  # fmt: skip
+def force_impedance_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
+    """Impedance with a force task along d, the force from the law's own momentum
+    observer (module docstring). gains, work and z: FORCE_LAYOUT."""
+    n = q.shape[0]
+    spec = vec(gains, gains, I_FRAME)
+    K = vec(gains, gains, I_K)
+    D = vec(gains, gains, I_D)
+    d = vec(gains, gains, I_DIR)
+    J = mat(work, gains, W_J, 6, n)
+    e = vec(work, gains, W_E)
+    de = vec(work, gains, W_DE)
+    s = vec(work, gains, W_S)
+    A = mat(work, gains, W_A, 6, 6)
+    M = mat(work, gains, W_M, n, n)
+    r = vec(work, gains, W_RES)
+    F = vec(work, gains, W_F)
+    z_p, dz_p = vec(z, gains, S_P), vec(dz, gains, S_P)
+    xi = z[start(gains, S_XI)]
+    pose_error(q, mp, spec, ref, integer(gains, I_ERR), mat(work, gains, W_R, 3, 3), mat(work, gains, W_RD, 3, 3),
+               vec(work, gains, W_X), e)  # fmt: skip
+    chain.chain_frame_jacobian(q, mp, spec, J)
+    jacobian_velocity(J, dq, ref, de)
+    # the force the tool applies along d, from the observer
+    observed_torque(q, dq, z_p, scalar(gains, I_KO), model, mp, M, r)
+    force_estimate(J, r, scalar(gains, I_LAMF), A, F)
+    f = -(d[0] * F[0] + d[1] * F[1] + d[2] * F[2])
+    fd = scalar(gains, I_FD)
+    ef = fd - f
+    fc = fd + scalar(gains, I_KF) * ef + xi
+    # the velocity along d: J_p dq . d
+    vd = 0.0
+    for i in range(3):
+        acc = 0.0
+        for j in range(n):
+            acc += J[i, j] * dq[j]
+        vd += d[i] * acc
+    for i in range(6):  # the impedance wrench -K e - D de, into s
+        acc = 0.0
+        for j in range(6):
+            acc -= K[6 * i + j] * e[j] + D[6 * i + j] * de[j]
+        s[i] = acc
+    along = d[0] * s[0] + d[1] * s[1] + d[2] * s[2]
+    push = fc - scalar(gains, I_DF) * vd
+    for i in range(3):  # P s_p + d (f_c - D_f v . d)
+        s[i] += d[i] * (push - along)
+    model[kt.GRAVITY](q, mp, u)
+    for j in range(n):
+        acc = 0.0
+        for i in range(6):
+            acc += J[i, j] * s[i]
+        u[j] += acc
+    if flag(gains, I_NS):
+        y = vec(work, gains, W_Y)
+        posture(q, dq, gains, I_KNS, I_DNS, I_QNS, y)
+        null_space_torque(J, y, A, s, scalar(gains, I_LAM), u)
+    # the states' rates: the observer's (with the torque just computed) and the integral's
+    observer_rate(q, dq, u, r, model, mp, M, vec(work, gains, W_H), dz_p)
+    rate = scalar(gains, I_KI) * ef if f >= scalar(gains, I_FC) else 0.0  # in contact only
+    cap = scalar(gains, I_XIMAX)
+    if (xi >= cap and rate > 0.0) or (xi <= -cap and rate < 0.0):
+        rate = 0.0  # anti-windup: the integral stops at its bound
+    dz[start(gains, S_XI)] = rate
+
+
+@law("force-impedance", required=("K", "force"),
+     optional=("D", "damping_ratio", "direction", "k_f", "k_i", "xi_max", "f_contact", "D_f", "K_o", "lam",
+               "frame", "error", "q_ns", "K_ns", "D_ns", "ns_damping"),
+     keys={"K": ("gain", "6 x 6 stiffness [N/m, N m/rad] of the pose impedance, position rows first"),
+           "D": ("gain", "6 x 6 damping [N s/m, N m s/rad]"),
+           "damping_ratio": ("positive", "D = 2 zeta K^(1/2) (default 1)"),
+           "force": ("positive", "the force f_d (N) the tool applies along direction"),
+           "direction": ("vector", "the unit direction (world) the tool pushes in (default [0, 0, -1]: down)"),
+           "k_f": ("number", "proportional force gain (default 0.5)"),
+           "k_i": ("number", "integral force gain (1/s, default 5)"),
+           "xi_max": ("number", "the integral term's bound, N (anti-windup; default 5)"),
+           "f_contact": ("number", "the measured force (N) above which the integral runs: contact (default 1)"),
+           "D_f": ("positive", "damping along the force direction (N s/m, default 400)"),
+           "K_o": ("positive", "the momentum observer's gain (1/s, default 100)"),
+           "lam": ("number", "damping of the force estimate's pseudo-inverse (m, default 0.01)"),
+           "frame": ("text", "the task frame of the URDF (default: the robot's tip)"),
+           "error": ("text", "orientation error: 'quaternion' or 'rotvec'"),
+           "q_ns": ("vector", "null-space posture (rad)"),
+           "K_ns": ("positive", "null-space stiffness toward q_ns (N m/rad)"),
+           "D_ns": ("positive", "null-space damping (N m s/rad)"),
+           "ns_damping": ("number", "damping of J^T's pseudo-inverse in the null space (default 0.2)")})  # fmt: skip
+class ForceImpedance(_PoseLaw):
+    """Cartesian impedance with a force task along one direction, the force read from
+    the law's own momentum observer (module docstring; docs/contact.md).
+
+    Parameters
+    ----------
+    model : UrdfRobot, the controller's model (kinematics, dynamics: the observer's)
+    K, D / damping_ratio : the pose impedance, as :class:`~manipctl.control.pose.CartesianImpedance`
+    force : f_d, N > 0, the force the tool applies along ``direction`` (3,), a unit
+        vector in the world (default [0, 0, -1]: down onto a table)
+    k_f : the proportional force gain (>= 0, default 0.5); k_i (1/s, >= 0, default 5) and
+        xi_max (N, >= 0, default 5): the integral term and its bound; it runs only while
+        the measured force is at least f_contact (N, >= 0, default 1): in contact
+    D_f : N s/m, the damping along the direction (default 400: it sets the approach
+        speed before contact, (1 + k_f) f_d / D_f)
+    K_o : 1/s, the observer's gain (default 100: a 10 ms lag); lam : m, the damping of
+        the force's pseudo-inverse (default 0.01)
+    frame, tool, error, q_ns, K_ns, D_ns, ns_damping : as CartesianImpedance
+    """
+
+    law_kernel = staticmethod(force_impedance_law)
+    lyapunov_kernel = None
+    layout = FORCE_LAYOUT
+    equation = "impedance with a force task and a momentum observer (issue 44)"
+    name = "force-impedance"
+
+    def __init__(self, model, K, force, D=None, damping_ratio=None, direction=(0.0, 0.0, -1.0), k_f=0.5, k_i=5.0,
+                 xi_max=5.0, f_contact=1.0, D_f=400.0, K_o=100.0, lam=0.01, frame=None, tool=None,
+                 error="quaternion", q_ns=None, K_ns=None, D_ns=None, ns_damping=0.2):  # fmt: skip
+        super().__init__(_urdf(model))
+        spec = self._common(model, frame, tool, error, q_ns, K_ns, D_ns)
+        self.K = gain_matrix("K", K, 6)
+        self.D = damping_from("D", self.K, D, damping_ratio)
+        d = numbers("direction", direction, 3)
+        if not abs(np.linalg.norm(d) - 1.0) <= 1e-6:
+            raise InputError(f"direction: expected a unit vector (|d| = 1 within 1e-6), got |d| = "
+                             f"{np.linalg.norm(d):.6g}")  # fmt: skip
+        self.direction = d
+        self.force = positive_scalar("force", force)
+        for name, v in (("k_f", k_f), ("k_i", k_i), ("xi_max", xi_max), ("f_contact", f_contact), ("lam", lam),
+                        ("ns_damping", ns_damping)):
+            v = number(name, v, "a number >= 0")
+            if not (math.isfinite(v) and v >= 0):
+                raise InputError(f"{name}: expected a number >= 0, got {v:g}")
+            setattr(self, name, v)
+        self.D_f, self.K_o = positive_scalar("D_f", D_f), positive_scalar("K_o", K_o)
+        self.pinv_damping = self.ns_damping
+        self._pack({"n": model.n}, frame=spec, K=self.K, D=self.D, direction=d, f_d=self.force, k_f=self.k_f,
+                   k_i=self.k_i, xi_max=self.xi_max, f_contact=self.f_contact, D_f=self.D_f, K_o=self.K_o,
+                   lam=self.lam, K_ns=self.K_ns,
+                   D_ns=self.D_ns, q_ns=self.q_ns, ns_damping=self.ns_damping, error=ERRORS.index(error),
+                   null_space=self.null_space)  # fmt: skip
+        self.z0 = np.zeros(self.nz)
+
+    def initial_state(self, q0, dq0) -> np.ndarray:
+        """The observer starts from the arm's momentum M^(q0) dq0 (r(0) = 0), the
+        integral from 0."""
+        return self.state_vector(momentum=self.model.inertia(q0) @ np.asarray(dq0, dtype=float))
+
+    def records(self, result, plant) -> dict:
+        """The pose records (``control.pose``), and the observer's estimates at every
+        sample: ``tau_ext_hat`` (N, n) N m and ``force_hat`` (N, 3) N (world, the
+        environment's force on the arm)."""
+        out = super().records(result, plant)
+        z_p = result.states.get("momentum")
+        if z_p is None or result.t.shape[0] == 0:
+            return out
+        mp = self.model.kernel_params()
+        spec = self.model.frame_spec(self.frame, self.tool)
+        N, n = result.t.shape[0], self.model.n
+        tau, F = np.empty((N, n)), np.empty((N, 3))
+        J, A = np.empty((6, n)), np.empty((6, 6))
+        for i in range(N):
+            q, dq = np.ascontiguousarray(result.q[i]), np.ascontiguousarray(result.dq[i])
+            tau[i] = self.K_o * (self.model.inertia(q) @ dq - z_p[i])
+            chain.chain_frame_jacobian(q, mp, spec, J)
+            force_estimate(J, np.ascontiguousarray(tau[i]), self.lam, A, F[i])
+        return {**out, "tau_ext_hat": tau, "force_hat": F}
+
+    def metrics(self, result, plant) -> dict:
+        out = super().metrics(result, plant)
+        F = result.extra.get("force_hat")
+        if F is not None and F.shape[0]:
+            f = -(F @ self.direction)
+            out["force_hat_final_n"] = float(f[-1])
+        return out
+
+    def describe(self) -> dict:
+        out = super().describe()
+        out.update(force=self.force, direction=self.direction.tolist())
+        return out

@@ -1,0 +1,174 @@
+"""Contact (issue 44): the compliant environment in the plant's compiled dynamics, the
+force-impedance law with its momentum observer, the press scenario, bad input."""
+
+import numpy as np
+import pytest
+
+import manipctl as mc
+from manipctl.cli import main
+from manipctl.control import ForceImpedance
+from manipctl.robots.contact import ENV_SIZE, Environment, contact_force, with_environment
+from manipctl.robots.urdf import UrdfRobot
+from manipctl.scenarios import parse_scenario
+
+Q0 = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])
+
+
+@pytest.fixture(scope="module")
+def panda():
+    return UrdfRobot.from_example("panda")
+
+
+def _force(env, x, v):
+    F = np.empty(4)
+    d = contact_force(np.asarray(x, float), np.asarray(v, float), env.block(np.zeros(13))[:ENV_SIZE], F)
+    return d, F
+
+
+def test_a_plane_pushes_out_along_its_normal_and_never_pulls():
+    env = Environment(origin=(0, 0, 1.0), stiffness=2000.0, damping=50.0)
+    d, F = _force(env, [0.3, -0.2, 0.99], [0, 0, -0.1])  # 1 cm in, moving in at 0.1 m/s
+    assert d == pytest.approx(0.01) and np.allclose(F[:3], [0, 0, 2000 * 0.01 + 50 * 0.1]) and F[3] == F[2]
+    d, F = _force(env, [0, 0, 0.99], [0, 0, 1.0])  # leaving faster than the spring pushes
+    assert d > 0 and np.all(F == 0)
+    assert _force(env, [0, 0, 1.001], [0, 0, -1.0])[0] < 0 and np.all(_force(env, [0, 0, 1.001], [0, 0, 0])[1] == 0)
+    # a tilted wall: the normal is its frame's z axis
+    R = np.array([[0, 0, 1], [0, 1, 0], [-1, 0, 0.0]])  # z -> world x
+    wall = Environment(origin=(0.5, 0, 0), R=R, stiffness=1000.0, damping=0.0)
+    d, F = _force(wall, [0.49, 0.1, 0.2], [0, 0, 0])
+    assert d == pytest.approx(0.01) and np.allclose(F[:3], [10.0, 0, 0])
+
+
+def test_a_bounded_plane_ends_at_its_edges_and_a_box_pushes_out_of_its_nearest_face():
+    table = Environment(origin=(0.4, 0, 0.5), half=(0.1, 0.2))
+    assert _force(table, [0.49, 0.19, 0.49], [0, 0, 0])[0] > 0
+    assert _force(table, [0.51, 0.0, 0.49], [0, 0, 0])[0] < 0  # past the edge: no contact
+    box = Environment(shape="box", origin=(0, 0, 0), half=(0.1, 0.2, 0.3), stiffness=100.0, damping=0.0)
+    d, F = _force(box, [0.095, 0.0, 0.0], [0, 0, 0])  # 5 mm inside the +x face
+    assert d == pytest.approx(0.005) and np.allclose(F[:3], [0.5, 0, 0])
+    d, F = _force(box, [0.0, -0.19, 0.1], [0, 0, 0])  # nearest: the -y face
+    assert d == pytest.approx(0.01) and np.allclose(F[:3], [0, -1.0, 0])
+
+
+def test_friction_opposes_sliding_and_is_bounded_by_mu_times_the_normal_force():
+    env = Environment(origin=(0, 0, 0), stiffness=1e4, damping=0.0, friction=0.4, v_s=1e-3)
+    for v in ([0.05, 0, 0], [0.03, -0.04, 0], [1e-4, 0, 0]):
+        d, F = _force(env, [0, 0, -0.001], v)
+        ft = F[:2]
+        assert F[2] == pytest.approx(10.0) and np.linalg.norm(ft) <= 0.4 * 10.0 + 1e-12
+        assert ft @ np.asarray(v)[:2] < 0 and abs(ft[0] * v[1] - ft[1] * v[0]) < 1e-9
+    assert np.linalg.norm(_force(env, [0, 0, -0.001], [0.05, 0, 0])[1][:2]) == pytest.approx(4.0, rel=1e-9)
+    assert np.all(_force(env, [0, 0, -0.001], [0, 0, 0])[1][:2] == 0)
+
+
+def test_the_contact_plant_is_the_arm_with_its_contact_torque_added(panda):
+    R, x = panda.frame_pose(Q0)
+    env = Environment(origin=(0.3, 0, x[2] + 0.002), half=(0.2, 0.2), stiffness=1e4, damping=80.0, friction=0.3)
+    tool = np.array([0.0, 0.0, 0.01])
+    plant = with_environment(panda, env, point=tool)
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        dq, u = rng.normal(0, 0.3, 7), rng.normal(0, 5, 7)
+        c = plant.contact(Q0[None], dq[None])
+        J = panda.frame_jacobian(Q0, tool=(np.eye(3), tool))[:3]
+        # the force from the docstring's formula, in NumPy
+        xc = panda.frame_pose(Q0, tool=(np.eye(3), tool))[1]
+        v = J @ dq
+        d = env.origin[2] - xc[2]
+        fn = max(0.0, 1e4 * d - 80.0 * v[2])
+        vt = np.array([v[0], v[1], 0.0])
+        ft = -0.3 * fn * np.tanh(np.linalg.norm(vt) / 1e-3) * vt / np.linalg.norm(vt)
+        F = np.array([0, 0, fn]) + ft
+        assert d > 0 and np.allclose(c["contact_force"][0], F, rtol=1e-10, atol=1e-10)
+        assert np.allclose(c["contact_point"][0], xc) and c["normal_force"][0] == pytest.approx(fn)
+        assert np.allclose(plant.forward_dynamics(Q0, dq, u), panda.forward_dynamics(Q0, dq, u + J.T @ F),
+                           rtol=1e-12, atol=1e-9)  # fmt: skip
+        m = c["wrist_wrench"][0, 3:]
+        assert np.allclose(m, np.cross(xc - x, F))
+    # out of contact, the arm itself
+    clear = with_environment(panda, Environment(origin=(0, 0, 0.1), half=(0.05, 0.05)))
+    dq = np.full(7, 0.2)
+    assert np.array_equal(clear.forward_dynamics(Q0, dq, np.ones(7)), panda.forward_dynamics(Q0, dq, np.ones(7)))
+    assert clear.as_dict()["environment"]["half"] == [0.05, 0.05]
+
+
+def test_a_derived_contact_plant_keeps_its_environment(panda):
+    env = Environment(origin=(0.3, 0, 0.45), half=(0.2, 0.2))
+    plant = with_environment(panda, env).with_friction(viscous=0.1)
+    assert type(plant).__name__ == "ContactRobot" and plant.environment == env
+    assert plant.params[-1] == pytest.approx(plant.params.size - 1 - ENV_SIZE - (16 + 7 * 7))
+
+
+@pytest.fixture(scope="module")
+def press():
+    return mc.run_scenario("panda-press")
+
+
+def test_the_press_holds_10_n_within_half_a_second_of_contact_with_every_claim(press):
+    claims = press.metrics["claims"]
+    assert all(c["passed"] for c in claims.values()), claims
+    c = claims["10 N +- 0.5 N within 0.5 s of contact, overshoot below 30 %"]
+    assert 0.6 < c["onset_s"] < 1.0  # 3 cm at (1 + k_f) f_d / D_f = 3.75 cm/s, from rest
+    assert c["overshoot"] < 0.3 and c["value"] <= 0.5
+    f = press.extra["normal_force"]
+    assert abs(f[-1] - 10.0) < 0.02 and np.all(press.extra["penetration"][: int(0.5 / 1e-3)] < 0)
+    # the tangential position and the orientation held while pressing
+    err = press.extra["pose_error"][-1]
+    assert np.abs(err[:2]).max() < 1e-4 and np.abs(err[3:]).max() < 1e-4
+
+
+def test_the_observer_in_the_law_reads_the_contact_torque_at_rest_in_contact(press, panda):
+    """In steady contact the observer's torque is the contact's J_p^T F (the model is
+    the plant's arm exactly), and its force estimate is the contact force."""
+    tau, F = press.extra["tau_ext_hat"][-1], press.extra["contact_force"][-1]
+    J = panda.frame_jacobian(press.q[-1])[:3]
+    assert np.allclose(tau, J.T @ F, atol=0.01 * np.abs(J.T @ F).max())
+    assert np.allclose(press.extra["force_hat"][-1], F, atol=0.02)
+    lag = press.metrics["claims"]["the observer's force within 10 % in steady contact, its onset within 20 ms"]
+    assert 0 <= lag["onset_lag_s"] <= 0.02  # K_o = 100 1/s: a 10 ms time constant
+
+
+def test_without_its_integral_or_observer_gain_the_law_says_what_it_needs(panda):
+    with pytest.raises(mc.InputError, match=r"^direction: expected a unit vector"):
+        ForceImpedance(panda, K=1000.0, force=10.0, direction=[0, 0, -2])
+    with pytest.raises(mc.InputError, match=r"^force: expected a positive number"):
+        ForceImpedance(panda, K=1000.0, force=-1.0)
+    with pytest.raises(mc.InputError, match=r"^xi_max: expected a number >= 0"):
+        ForceImpedance(panda, K=1000.0, force=10.0, xi_max=-1)
+
+
+def _press_doc(**changes):
+    import tomllib
+    from importlib import resources
+
+    doc = tomllib.loads(resources.files("manipctl.scenarios").joinpath("panda-press.toml").read_text())
+    for path, value in changes.items():
+        table, _, key = path.rpartition(".")
+        d = doc
+        for k in table.split("."):
+            d = d[k]
+        d[key] = value
+    return doc
+
+
+@pytest.mark.parametrize("path, value, message", [
+    ("plant.environment.stiffness", -1.0, r"plant\.environment\.stiffness"),
+    ("plant.environment.origin", [0.4, 0.0, 0.5], r"plant\.environment: the arm at q\(0\) intersects it: the "
+                                                  r"contact point is 13.1 mm inside the plane"),
+    ("plant.environment.half", [0.15, 0.3, 0.1], r"plant\.environment\.half: expected 2 numbers"),
+    ("controller.direction", [0.0, 0.0, -0.5], r"controller\.direction|direction: expected a unit vector"),
+])  # fmt: skip
+def test_bad_environments_and_force_tasks_are_one_line_naming_the_field(path, value, message):
+    with pytest.raises(mc.InputError, match=message):
+        parse_scenario(_press_doc(**{path: value}))
+
+
+def test_the_cli_says_a_bad_environment_in_one_line_and_exits_2(tmp_path, capsys):
+    from importlib import resources
+
+    text = resources.files("manipctl.scenarios").joinpath("panda-press.toml").read_text()
+    f = tmp_path / "bad.toml"
+    f.write_text(text.replace("stiffness = 1e4", "stiffness = -5.0"))
+    assert main(["run", str(f), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "plant.environment.stiffness" in err and "\n" not in err and "Traceback" not in err
