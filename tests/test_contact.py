@@ -101,27 +101,53 @@ def test_a_derived_contact_plant_keeps_its_environment(panda):
 
 @pytest.fixture(scope="module")
 def press():
-    return mc.run_scenario("panda-press")
+    return mc.run_scenario("fr3-press")
+
+
+@pytest.fixture(scope="module")
+def fr3():
+    return UrdfRobot.from_example("fr3")
+
+
+def test_the_compliant_plant_and_mujocos_contact_agree_on_the_press(press):
+    """Same law, same gains: the built-in plant's steady force and MuJoCo's (its soft
+    contact pair, solref mapped from k and c) agree within 5 %, their onsets within 10
+    ms; MuJoCo's contact is the spring it was given (force over penetration = k)."""
+    mj = mc.run_scenario("fr3-press", plant="mujoco")
+    assert mj.status == "ok" and mj.info["contact"].startswith("MuJoCo")
+    assert all(c["passed"] for c in mj.metrics["claims"].values()), mj.metrics["claims"]
+    steady = [float(r.extra["normal_force"][r.t >= 2.0].mean()) for r in (press, mj)]
+    assert steady[1] == pytest.approx(steady[0], rel=0.05)
+    onsets = [r.metrics["claims"]["10 N +- 0.5 N within 0.5 s of contact, overshoot below 30 %"]["onset_s"]
+              for r in (press, mj)]  # fmt: skip
+    assert abs(onsets[1] - onsets[0]) <= 0.010
+    sel = mj.t >= 2.5
+    k = mj.extra["normal_force"][sel] / mj.extra["penetration"][sel]
+    assert np.allclose(k, 1e4, rtol=0.01)
+    # MuJoCo's force is its own, not the twin's model: the two differ where the dampers act
+    twin = mc.run_scenario("fr3-press").plant.contact(mj.q, mj.dq)["normal_force"]
+    assert not np.allclose(twin, mj.extra["normal_force"], atol=1e-6)
 
 
 def test_the_press_holds_10_n_within_half_a_second_of_contact_with_every_claim(press):
     claims = press.metrics["claims"]
     assert all(c["passed"] for c in claims.values()), claims
     c = claims["10 N +- 0.5 N within 0.5 s of contact, overshoot below 30 %"]
-    assert 0.6 < c["onset_s"] < 1.0  # 3 cm at (1 + k_f) f_d / D_f = 3.75 cm/s, from rest
+    assert 0.7 < c["onset_s"] < 1.0  # 3 cm at (1 + k_f) f_d / D_f = 3.75 cm/s, from rest (and friction)
     assert c["overshoot"] < 0.3 and c["value"] <= 0.5
     f = press.extra["normal_force"]
     assert abs(f[-1] - 10.0) < 0.02 and np.all(press.extra["penetration"][: int(0.5 / 1e-3)] < 0)
-    # the tangential position and the orientation held while pressing
+    # the tangential position and the orientation held while pressing (within what the
+    # joints' Coulomb friction, 0.2 N m, leaves against 100 N m/rad: 2 mrad at most)
     err = press.extra["pose_error"][-1]
-    assert np.abs(err[:2]).max() < 1e-4 and np.abs(err[3:]).max() < 1e-4
+    assert np.abs(err[:2]).max() < 1e-4 and np.abs(err[3:]).max() < 2e-3
 
 
-def test_the_observer_in_the_law_reads_the_contact_torque_at_rest_in_contact(press, panda):
+def test_the_observer_in_the_law_reads_the_contact_torque_at_rest_in_contact(press, fr3):
     """In steady contact the observer's torque is the contact's J_p^T F (the model is
     the plant's arm exactly), and its force estimate is the contact force."""
     tau, F = press.extra["tau_ext_hat"][-1], press.extra["contact_force"][-1]
-    J = panda.frame_jacobian(press.q[-1])[:3]
+    J = fr3.frame_jacobian(press.q[-1])[:3]
     assert np.allclose(tau, J.T @ F, atol=0.01 * np.abs(J.T @ F).max())
     assert np.allclose(press.extra["force_hat"][-1], F, atol=0.02)
     lag = press.metrics["claims"]["the observer's force within 10 % in steady contact, its onset within 20 ms"]
@@ -141,7 +167,7 @@ def _press_doc(**changes):
     import tomllib
     from importlib import resources
 
-    doc = tomllib.loads(resources.files("manipctl.scenarios").joinpath("panda-press.toml").read_text())
+    doc = tomllib.loads(resources.files("manipctl.scenarios").joinpath("fr3-press.toml").read_text())
     for path, value in changes.items():
         table, _, key = path.rpartition(".")
         d = doc
@@ -153,8 +179,8 @@ def _press_doc(**changes):
 
 @pytest.mark.parametrize("path, value, message", [
     ("plant.environment.stiffness", -1.0, r"plant\.environment\.stiffness"),
-    ("plant.environment.origin", [0.4, 0.0, 0.5], r"plant\.environment: the arm at q\(0\) intersects it: the "
-                                                  r"contact point is 13.1 mm inside the plane"),
+    ("plant.environment.origin", [0.4, 0.0, 0.6], r"plant\.environment: the arm at q\(0\) intersects it: the "
+                                                  r"contact point is 9.73 mm inside the plane"),
     ("plant.environment.half", [0.15, 0.3, 0.1], r"plant\.environment\.half: expected 2 numbers"),
     ("controller.direction", [0.0, 0.0, -0.5], r"controller\.direction|direction: expected a unit vector"),
 ])  # fmt: skip
@@ -166,7 +192,7 @@ def test_bad_environments_and_force_tasks_are_one_line_naming_the_field(path, va
 def test_the_cli_says_a_bad_environment_in_one_line_and_exits_2(tmp_path, capsys):
     from importlib import resources
 
-    text = resources.files("manipctl.scenarios").joinpath("panda-press.toml").read_text()
+    text = resources.files("manipctl.scenarios").joinpath("fr3-press.toml").read_text()
     f = tmp_path / "bad.toml"
     f.write_text(text.replace("stiffness = 1e4", "stiffness = -5.0"))
     assert main(["run", str(f), "--out", str(tmp_path / "out")]) == 2

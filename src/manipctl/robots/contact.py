@@ -270,21 +270,33 @@ class ContactRobot(UrdfRobot):
     def __repr__(self):
         return f"ContactRobot({self.info.get('source', '?')!r}, n={self.n}, {self.environment.shape})"
 
-    def contact(self, Q, DQ) -> dict:
-        """The contact along a trajectory, Q and DQ (N, n): ``contact_force`` (N, 3) N,
-        the environment's force on the arm (world), ``penetration`` (N,) m (<= 0: none),
-        ``contact_point`` (N, 3) m, and ``wrist_wrench`` (N, 6), what an ideal
-        force/torque sensor at the tip frame's origin reads of it: [F, (x_c - x_w) x F]
-        (world, N and N m; the tool's own weight left out), and ``normal_force`` (N,) N,
-        F's part along the surface's outward normal."""
+    def _sweep(self, Q, DQ):
+        """(P (N, 4): the force and its normal part, D (N,): the penetration, X (N, 3):
+        the contact point, Xw (N, 3): the tip frame's origin) along Q, DQ (N, n)."""
         Q, DQ = (np.ascontiguousarray(np.atleast_2d(a), dtype=float) for a in (Q, DQ))
         N = Q.shape[0]
         P, D, X, Xw = np.empty((N, 4)), np.empty(N), np.empty((N, 3)), np.empty((N, 3))
         _trajectory(Q, DQ, self.make_data(), self.frame_spec(), P, D, X, Xw, np.empty((3, 3)), np.empty(3),
                     np.empty((6, self.n)), np.empty(4))  # fmt: skip
+        return P, D, X, Xw
+
+    def contact(self, Q, DQ) -> dict:
+        """The contact along a trajectory, Q and DQ (N, n): ``contact_force`` (N, 3) N,
+        the environment's force on the arm (world), ``normal_force`` (N,) N, its part
+        along the surface's outward normal, ``penetration`` (N,) m (<= 0: none),
+        ``contact_point`` (N, 3) m, and ``wrist_wrench`` (N, 6) (:meth:`wrist_wrench`)."""
+        P, D, X, Xw = self._sweep(Q, DQ)
         F = np.ascontiguousarray(P[:, :3])
         return {"contact_force": F, "normal_force": P[:, 3].copy(), "penetration": D, "contact_point": X,
                 "wrist_wrench": np.hstack([F, np.cross(X - Xw, F)])}  # fmt: skip
+
+    def wrist_wrench(self, Q, F) -> np.ndarray:
+        """(N, 6) [F, (x_c - x_w) x F] (world, N and N m): a force F (N, 3) N at the
+        contact point as an ideal force/torque sensor at the tip frame's origin x_w
+        reads it, at Q (N, n) (the tool's own weight left out)."""
+        Q = np.atleast_2d(Q)
+        _, _, X, Xw = self._sweep(Q, np.zeros_like(Q))
+        return np.hstack([F, np.cross(X - Xw, F)])
 
     def inside(self, q) -> str | None:
         """Where the arm at q (n,) rad lies in the environment: the contact point or a

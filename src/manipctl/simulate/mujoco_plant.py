@@ -25,6 +25,7 @@ from ..control.base import Controller
 from ..errors import InputError
 from ..references import Reference
 from ..robots.base import KernelRobot
+from ..robots.contact import ContactRobot
 from . import _explain_divergence, record, recorded_floats
 from . import integrators as ig
 from .realtime import StepController
@@ -142,9 +143,55 @@ class MujocoPlant:
             return plant
         path = Path(workdir) / (Path(robot.info["source"]).stem + "_mujoco.urdf")
         path.write_text(text)
+        if isinstance(robot, ContactRobot):
+            path = _with_environment(path, robot)
         plant = cls(path, robot, integrator)
         plant._map_friction(robot.friction)
+        if isinstance(robot, ContactRobot):
+            plant._map_contact(robot)
         return plant
+
+    #: the impedance d of the contact's soft constraint (solimp's dmin = dmax): small,
+    #: so that its regularizer R = (1 - d) / d A^ is much larger than the contact's
+    #: inverse inertia A, and the constraint behaves as the spring and damper it is
+    #: given (:meth:`_map_contact`)
+    CONTACT_IMPEDANCE = 0.01
+
+    def _map_contact(self, robot) -> None:
+        """The contact pair's solref from the environment's stiffness k (N/m) and
+        damping c (N s/m). MuJoCo's soft constraint, with solref = (-k', -b') and a
+        constant impedance d, has reference acceleration a_ref = -(b' / d) v - (k' / d) r
+        and regularizer R = (1 - d) / d A^ (A^ the contact's diagApprox, the body's
+        translational invweight0); at rest its force is f = -a_ref / R, so k' = k (1 - d)
+        A^ and b' = c (1 - d) A^ make it f = k |r| - c v. In motion the constraint's
+        dynamics are the spring's scaled by R / (A + R), within 1 % of 1 at d = 0.01
+        where A is near A^. Friction: elliptic cones, MuJoCo's own Coulomb (its soft
+        constraint, not manipctl's tanh)."""
+        m = self.model
+        d = self.CONTACT_IMPEDANCE
+        env = robot.environment
+        body = int(m.geom_bodyid[m.pair_geom2[0]])
+        a_hat = float(m.body_invweight0[body, 0])
+        m.pair_solref[0] = [-env.stiffness * (1 - d) * a_hat, -env.damping * (1 - d) * a_hat]
+        m.pair_solimp[0] = [d, d, 0.001, 0.5, 2.0]
+        self.contact_geoms = (int(m.pair_geom1[0]), int(m.pair_geom2[0]))  # (the environment, the point)
+
+    def contact_force(self) -> tuple[np.ndarray, float]:
+        """MuJoCo's force of the environment on the arm now (3,) N (world), and its part
+        along the contact normal (N); zeros out of contact."""
+        mj = _mujoco()
+        env_geom, point = self.contact_geoms
+        F, fn, f6 = np.zeros(3), 0.0, np.zeros(6)
+        for i in range(self.data.ncon):
+            c = self.data.contact[i]
+            if {int(c.geom1), int(c.geom2)} != {env_geom, point}:
+                continue
+            mj.mj_contactForce(self.model, self.data, i, f6)
+            frame = np.asarray(c.frame).reshape(3, 3)  # rows: the normal (geom1 to geom2), two tangents
+            sign = 1.0 if int(c.geom1) == env_geom else -1.0  # the normal out of the environment
+            F += sign * (frame.T @ f6[:3])
+            fn += f6[0]
+        return F, fn
 
     def _map_friction(self, fr: dict) -> None:
         """The twin's friction and rotor inertia in MuJoCo's terms: viscous Fv as
@@ -208,6 +255,47 @@ class MujocoPlant:
         return f"MujocoPlant({self.source!r}, integrator={self.integrator!r})"
 
 
+#: the contact point's sphere (m): the environment's geom is moved in by it, so that
+#: the sphere touches where the point does
+_POINT_RADIUS = 1e-3
+
+
+def _with_environment(urdf: Path, robot) -> Path:
+    """The MJCF of ``urdf`` with the contact plant's environment (a plane, a deep box for
+    a bounded plane, or a box) and a small sphere at its contact point, one contact
+    pair between them (no other geom collides), written beside it."""
+    mj = _mujoco()
+    spec = mj.MjSpec.from_file(str(urdf))
+    first = spec.compile()
+    env, d = robot.environment, robot.info["environment"]
+    point = np.asarray(d["spec"], dtype=float)
+    body = spec.body(first.body(int(first.jnt_bodyid[int(point[0])])).name)
+    r = _POINT_RADIUS
+    for g in spec.geoms:  # MuJoCo's own collisions stay off: the pair below is the contact
+        g.contype, g.conaffinity = 0, 0
+    body.add_geom(name="manipctl_contact_point", type=mj.mjtGeom.mjGEOM_SPHERE, size=[r, 0, 0],
+                  pos=point[10:13], contype=0, conaffinity=0, mass=0.0, density=0.0)  # fmt: skip
+    R = np.asarray(env.R)
+    quat = np.empty(4)
+    mj.mju_mat2Quat(quat, R.ravel())
+    o, normal = np.asarray(env.origin), R[:, 2]
+    if env.shape == "plane" and not np.all(np.isfinite(env.half)):
+        kind, size, pos = mj.mjtGeom.mjGEOM_PLANE, [0, 0, 1], o - r * normal
+    elif env.shape == "plane":  # with edges: the prism under it, 1 m deep
+        kind, size, pos = mj.mjtGeom.mjGEOM_BOX, [*env.half, 1.0], o - (r + 1.0) * normal
+    else:
+        kind, size, pos = mj.mjtGeom.mjGEOM_BOX, [h - r for h in env.half], o
+    spec.worldbody.add_geom(name="manipctl_environment", type=kind, size=size, pos=pos, quat=quat,
+                            contype=0, conaffinity=0)  # fmt: skip
+    mu = env.friction
+    spec.add_pair(geomname1="manipctl_environment", geomname2="manipctl_contact_point", condim=3 if mu > 0 else 1,
+                  friction=[mu, mu, 0.0, 0.0, 0.0])  # fmt: skip
+    spec.option.cone = mj.mjtCone.mjCONE_ELLIPTIC
+    out = urdf.with_suffix(".xml")
+    out.write_text(spec.to_xml())
+    return out
+
+
 def simulate_mujoco(plant: MujocoPlant, controller: Controller, reference: Reference, *, q0,
                     dq0=None, z0=None, t_final: float, rate_hz: float = 1000.0,
                     dt_out: float = 0.01, bound: float = 1e6, name: str = "",
@@ -240,6 +328,9 @@ def simulate_mujoco(plant: MujocoPlant, controller: Controller, reference: Refer
     t = 0.0
     steps = n_out * every
     warned = warning_counts(data)  # 0 after mj_resetData
+    touching = isinstance(twin, ContactRobot)
+    if touching:  # MuJoCo's own contact force at each sample, beside the twin's geometry
+        contact = np.zeros((n_out + 2, 4))
     for k in range(steps + 1):
         t = k * h
         q = np.array(data.qpos)
@@ -258,6 +349,9 @@ def simulate_mujoco(plant: MujocoPlant, controller: Controller, reference: Refer
         else:
             u = step.step(t, q, dq)
         data.qfrc_applied[:] = u
+        if touching and k % every == 0:  # the contact of this state under this torque
+            mj.mj_forward(model, data)
+            contact[count - 1, :3], contact[count - 1, 3] = plant.contact_force()
         mj.mj_step(model, data)
         if warning_counts(data) > warned:  # MuJoCo reset the state: the run ends here
             status = "diverged"
@@ -281,6 +375,14 @@ def simulate_mujoco(plant: MujocoPlant, controller: Controller, reference: Refer
     res = record(
         twin, controller, reference, T[:count].copy(), Y[:count].copy(), status, info, name, bound
     )
+    if touching:  # the force MuJoCo applied, in place of the twin's model of it
+        if k == steps or status != "ok":  # the last sample's: under the torque held
+            mj.mj_forward(model, data)
+            contact[count - 1, :3], contact[count - 1, 3] = plant.contact_force()
+        F = np.ascontiguousarray(contact[:count, :3])
+        res.extra.update(contact_force=F, normal_force=contact[:count, 3].copy(),
+                         wrist_wrench=twin.wrist_wrench(res.q, F))  # fmt: skip
+        res.info["contact"] = "MuJoCo's (its soft contact pair)"
     if reset:
         res.info["mujoco_warning"] = WARNINGS[-1] if WARNINGS else "unstable"
         res.message = unstable_message(data, t)
