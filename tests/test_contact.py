@@ -143,6 +143,21 @@ def test_the_press_holds_10_n_within_half_a_second_of_contact_with_every_claim(p
     assert np.abs(err[:2]).max() < 1e-4 and np.abs(err[3:]).max() < 2e-3
 
 
+@pytest.mark.parametrize("plant", ["builtin", "mujoco"])
+def test_the_wipe_slides_20_cm_at_5_cm_s_within_1_n_and_2_mm(plant):
+    res = mc.run_scenario("fr3-wipe", plant=plant)
+    assert all(c["passed"] for c in res.metrics["claims"].values()), res.metrics["claims"]
+    sel = (res.t >= 2.0) & (res.t <= 5.5)  # the cruise
+    v = np.gradient(res.extra["contact_point"][:, 0], res.t)[sel]
+    assert np.abs(v - 0.05).max() < 0.005  # sliding at 5 cm/s
+    f = res.extra["normal_force"][sel]
+    assert np.abs(f - 10.0).max() < 1.0 and np.sqrt(np.mean((f - 10.0) ** 2)) < 0.5
+    assert np.abs(res.extra["pose_error"][sel, :2]).max() < 2e-3  # the tangential path error
+    drag = -res.extra["contact_force"][sel, 0]  # the table's friction against the slide: mu f_n
+    assert np.allclose(drag, 0.3 * res.extra["normal_force"][sel], rtol=0.05)
+    assert res.extra["contact_point"][-1, 0] - res.extra["contact_point"][0, 0] == pytest.approx(0.2, abs=2e-3)
+
+
 def test_the_observer_in_the_law_reads_the_contact_torque_at_rest_in_contact(press, fr3):
     """In steady contact the observer's torque is the contact's J_p^T F (the model is
     the plant's arm exactly), and its force estimate is the contact force."""

@@ -43,6 +43,29 @@ def test_a_move_is_min_jerk_and_a_geodesic():
     np.testing.assert_allclose(mid.R, ref, atol=1e-12)
 
 
+def test_a_move_with_a_ramp_cruises_at_a_constant_speed_between_smooth_ramps():
+    R0 = Rotation.from_rotvec([0.1, 0.0, 0.0]).as_matrix()
+    move = PoseMove([0.3, 0.0, 0.5], R0, [0.5, 0.0, 0.5], R0, T=4.5, t0=1.5, ramp=0.5)
+    _check_consistent(move, np.concatenate([np.linspace(1.51, 5.99, 45), [2.0 - 1e-3, 2.0 + 1e-3, 5.5 + 1e-3]]))
+    speeds = [np.linalg.norm(move.at(t).v) for t in np.linspace(2.0, 5.5, 36)]
+    np.testing.assert_allclose(speeds, 0.2 / 4.0, rtol=1e-12)  # 20 cm over T - ramp
+    assert np.all(move.at(1.5).v == 0) and np.all(move.at(6.0).v == 0)
+    np.testing.assert_allclose(move.at(6.0).p, [0.5, 0.0, 0.5], atol=1e-15)
+    np.testing.assert_allclose(move.at(1.5 + 1e-9).a, 0.0, atol=1e-6)  # the ramp starts at zero acceleration
+    # the compiled reference is the same profile
+    from manipctl.references.pose import PoseReference
+
+    ref, out = PoseReference(move), np.empty(18)
+    for t in np.linspace(1.0, 6.5, 23):
+        ref.kernel(t, ref.params, out)
+        s = move.at(t)
+        np.testing.assert_allclose(out[:3], s.p, atol=1e-14)
+        np.testing.assert_allclose(out[6:9], s.v, atol=1e-13)
+        np.testing.assert_allclose(out[12:15], s.a, atol=1e-12)
+    with pytest.raises(InputError, match=r"^reference.ramp: expected a number of seconds from 0 to half"):
+        PoseMove([0.3, 0.0, 0.5], R0, [0.5, 0.0, 0.5], R0, T=4.5, ramp=3.0)
+
+
 @pytest.mark.parametrize("k, phase", [(2, 0.0), (1, np.pi / 2)], ids=["figure-8", "circle"])
 def test_lissajous_paths_with_a_changing_orientation(k, phase):
     ref = PoseLissajous([0.5, 0.0, 0.4], {"rpy_deg": [180, 0, 0]}, A=0.1, B=0.05 if k == 2 else 0.1,

@@ -75,6 +75,27 @@ def min_jerk(t: float, T: float) -> tuple[float, float, float]:
             (60 * x - 180 * x**2 + 120 * x**3) / T**2)  # fmt: skip
 
 
+def cruise(t: float, T: float, ramp: float) -> tuple[float, float, float]:
+    """s, ds/dt, d2s/dt2 from 0 to 1 over [0, T] at a constant speed V = 1 / (T - ramp)
+    between a speed-up over [0, ramp] and a slow-down over [T - ramp, T], each along
+    the smoothstep V (3 x^2 - 2 x^3) (x = t / ramp: the acceleration starts and ends at
+    0); ramp = 0 is :func:`min_jerk`."""
+    if ramp <= 0.0:
+        return min_jerk(t, T)
+    if t <= 0.0:
+        return 0.0, 0.0, 0.0
+    if t >= T:
+        return 1.0, 0.0, 0.0
+    V = 1.0 / (T - ramp)
+    if t < ramp:
+        x = t / ramp
+        return V * ramp * x**3 * (1.0 - 0.5 * x), V * x * x * (3.0 - 2.0 * x), V / ramp * 6.0 * x * (1.0 - x)
+    if t > T - ramp:
+        x = (T - t) / ramp
+        return 1.0 - V * ramp * x**3 * (1.0 - 0.5 * x), V * x * x * (3.0 - 2.0 * x), -V / ramp * 6.0 * x * (1.0 - x)
+    return V * (0.5 * ramp + (t - ramp)), V, 0.0
+
+
 def _vector3(field: str, value) -> np.ndarray:
     try:
         a = np.asarray(value, dtype=float)
@@ -127,11 +148,17 @@ class PoseSetpoint:
 class PoseMove:
     """From (p0, R0) at t0 to (p1, R1) at t0 + T (s): minimum jerk in position, the
     geodesic (slerp) in orientation on the same profile; held outside [t0, t0 + T].
+    With ``ramp`` (s, at most T / 2) the profile is :func:`cruise`: a constant speed
+    between a smooth speed-up and slow-down of that length (a wipe at a given speed).
     A move of exactly pi in orientation is refused (its geodesic is not unique)."""
 
-    def __init__(self, p0, R0, p1, R1, T: float, t0: float = 0.0):
+    def __init__(self, p0, R0, p1, R1, T: float, t0: float = 0.0, ramp: float = 0.0):
         if not (math.isfinite(T) and T > 0):
             raise InputError(f"reference.duration: expected a positive number of seconds, got {T!r}")
+        if not (math.isfinite(ramp) and 0 <= ramp <= 0.5 * T):
+            raise InputError(f"reference.ramp: expected a number of seconds from 0 to half the duration "
+                             f"({0.5 * T:g} s), got {ramp!r}")  # fmt: skip
+        self.ramp = float(ramp)
         self.p0, self.p1 = _vector3("reference.start.position", p0), _vector3("reference.end.position", p1)
         self.R0 = orientation("reference.start.orientation", R0)
         R1 = orientation("reference.end.orientation", R1)
@@ -142,7 +169,7 @@ class PoseMove:
         self.T, self.t0 = float(T), float(t0)
 
     def at(self, t: float) -> PoseSample:
-        s, ds, dds = min_jerk(t - self.t0, self.T)
+        s, ds, dds = cruise(t - self.t0, self.T, self.ramp)
         d = self.p1 - self.p0
         return PoseSample(self.p0 + s * d, ds * d, dds * d, so3.exp(s * self.e) @ self.R0, ds * self.e,
                           dds * self.e)  # fmt: skip
@@ -206,7 +233,7 @@ class TimedPoses:
 #: rp = [kind, t_shift, ...]: kind MOVES, then [n, (t0, T, p0 (3), d (3), e (3), q0 (4)) * n];
 #: kind LISSAJOUS, then [p_c (3), q_c (4), e1 (3), e2 (3), u (3), A, B, W, k, phase, theta_max]
 MOVES, LISSAJOUS = 0, 1
-SEGMENT = 15
+SEGMENT = 16
 
 
 @kt.jit(cache=True, inline="always", _nrt=False)
@@ -240,11 +267,25 @@ def pose_reference(t, rp, out):
             if t >= rp[3 + SEGMENT * j]:
                 o = 3 + SEGMENT * j
         T = rp[o + 1]
-        x = (t - rp[o]) / T
+        ramp = rp[o + 15]
+        tau = t - rp[o]
+        x = tau / T
         if x <= 0.0:
             sv, ds, dds = 0.0, 0.0, 0.0
         elif x >= 1.0:
             sv, ds, dds = 1.0, 0.0, 0.0
+        elif ramp > 0.0:  # cruise(): constant speed between two smoothstep ramps
+            V = 1.0 / (T - ramp)
+            if tau < ramp:
+                y = tau / ramp
+                sv = V * ramp * y * y * y * (1.0 - 0.5 * y)
+                ds, dds = V * y * y * (3.0 - 2.0 * y), V / ramp * 6.0 * y * (1.0 - y)
+            elif tau > T - ramp:
+                y = (T - tau) / ramp
+                sv = 1.0 - V * ramp * y * y * y * (1.0 - 0.5 * y)
+                ds, dds = V * y * y * (3.0 - 2.0 * y), -V / ramp * 6.0 * y * (1.0 - y)
+            else:
+                sv, ds, dds = V * (0.5 * ramp + (tau - ramp)), V, 0.0
         else:
             sv = x * x * x * (10.0 + x * (-15.0 + 6.0 * x))
             ds = 30.0 * x * x * (1.0 - x) * (1.0 - x) / T
@@ -277,7 +318,7 @@ def pose_reference(t, rp, out):
 
 
 def _segment(move: PoseMove) -> list:
-    return [move.t0, move.T, *move.p0, *(move.p1 - move.p0), *move.e, *so3.matrix_to_quat(move.R0)]
+    return [move.t0, move.T, *move.p0, *(move.p1 - move.p0), *move.e, *so3.matrix_to_quat(move.R0), move.ramp]
 
 
 class PoseReference(Reference):
@@ -294,7 +335,7 @@ class PoseReference(Reference):
 
     def __init__(self, source, label: str = ""):
         if isinstance(source, PoseSetpoint):  # a move of nothing
-            params = [MOVES, 0.0, 1, 0.0, 1.0, *source.p, *np.zeros(6), *so3.matrix_to_quat(source.R)]
+            params = [MOVES, 0.0, 1, 0.0, 1.0, *source.p, *np.zeros(6), *so3.matrix_to_quat(source.R), 0.0]
         elif isinstance(source, PoseMove):
             params = [MOVES, 0.0, 1, *_segment(source)]
         elif isinstance(source, TimedPoses):

@@ -655,7 +655,7 @@ def _pose_reference(r, plant, frame, q0) -> Reference:
         if r.kind == "pose-move":
             start = pose("reference.start", r.start)
             end = pose("reference.end", r.end, r.relative, base=start)
-            return PoseReference(pr.PoseMove(*start, *end, r.duration, r.t0), label="pose move")
+            return PoseReference(pr.PoseMove(*start, *end, r.duration, r.t0, r.ramp), label="pose move")
         if r.kind == "pose-lissajous":
             pc, Rc = pose("reference.center", r.center)
             e1, e2 = vector("reference.e1", r.e1, 3), vector("reference.e2", r.e2, 3)

@@ -479,6 +479,8 @@ class PoseMoveTable(FileModel):
     end: Pose = Field(description="the last pose")
     duration: Positive = Field(description="the move's duration (s)")
     t0: NonNegative = Field(0.0, description="when the move starts (s)")
+    ramp: NonNegative = Field(0.0, description="a constant speed between a smooth speed-up and slow-down of "
+                              "this many s each (at most duration / 2; 0: minimum jerk throughout)")
     relative: Flag = Field(False, description="end as an offset from start (as reference kind 'pose')")
 
 
