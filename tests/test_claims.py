@@ -236,6 +236,48 @@ def test_wrench_estimated_follows_within_its_error_and_lag():
     assert not _passed(_claim(kind="wrench_estimated", window=[0.5, 3.0]), res)  # not in contact throughout
 
 
+def _falling(t, lost=1.0, rate=0.03, stop=None):
+    """A contact point in contact (1 mm in, on a table whose normal is +z) until
+    ``lost``, then moving along x at 0.1 m/s and falling at ``rate`` m/s (until ``stop``)."""
+    res = _result(t=t, err=np.zeros(t.size))
+    s = np.clip(t - lost, 0.0, None if stop is None else stop - lost)
+    X = np.column_stack([0.1 * np.clip(t - lost, 0, None), np.zeros(t.size), -rate * s])
+    res.extra["contact_point"] = X
+    res.extra["penetration"] = np.where(t < lost, 1e-3, -1e-3)
+    res.extra["contact_normal"] = np.where((t < lost)[:, None], [0.0, 0.0, 1.0], 0.0)
+    return res
+
+
+def test_contact_loss_measures_the_fall_past_the_surface_not_the_commanded_motion():
+    t = np.linspace(0.0, 3.0, 3001)
+    res = _falling(t, stop=1.5)  # falls 1.5 cm, then stops; moves 20 cm along x
+    rec = _claim(kind="contact_loss", travel=0.02).evaluate(_Sc, res, {})
+    assert rec["passed"] and rec["value"] == pytest.approx(0.015, abs=1e-4) and rec["lost_at_s"] == pytest.approx(1.0)
+    assert rec["distance_m"] > 0.15
+    assert not _passed(_claim(kind="contact_loss", travel=0.01), res)
+    assert _passed(_claim(kind="contact_loss", at_least=0.01), res) and not _passed(
+        _claim(kind="contact_loss", at_least=0.02), res)  # fmt: skip
+    held = _falling(t, lost=5.0)  # never lost within the run
+    assert not _passed(_claim(kind="contact_loss", travel=0.02), held)
+    with pytest.raises(Exception, match="exactly one of travel or at_least"):
+        _claim(kind="contact_loss", travel=0.02, at_least=0.01)
+
+
+def test_tank_books_balance_and_the_floor_is_kept():
+    t = np.linspace(0.0, 2.0, 2001)
+    P = np.sin(3 * t) ** 2  # W given
+    E = 2.0 - (t / 2 - np.sin(6 * t) / 12)  # its integral, by hand
+    res = _result(t=t, err=np.zeros(t.size), metrics={"tank_floor_j": 0.1})
+    res.extra["tank_energy"], res.extra["tank_power"] = E, P
+    rec = _claim(kind="tank_books").evaluate(_Sc, res, {})
+    assert rec["passed"] and rec["value"] < 1e-5 and rec["tank_min_j"] == pytest.approx(E.min())
+    res.extra["tank_energy"] = E + 0.01 * (t > 1.0)  # energy from nowhere
+    assert not _passed(_claim(kind="tank_books"), res)
+    res.extra["tank_energy"] = E
+    assert not _passed(_claim(kind="tank_books", floor=1.5), res)  # E ends at 1.05 J
+    assert not _passed(_claim(kind="tank_books"), _result())  # no tank
+
+
 def test_every_kind_has_its_test_here():
     tests = [name for name in globals() if name.startswith("test_")]
     missing = [k for k in KINDS if not any(t == f"test_{k}" or t.startswith(f"test_{k}_") for t in tests)]

@@ -20,7 +20,7 @@ def panda():
 
 
 def _force(env, x, v):
-    F = np.empty(4)
+    F = np.empty(7)
     d = contact_force(np.asarray(x, float), np.asarray(v, float), env.block(np.zeros(13))[:ENV_SIZE], F)
     return d, F
 
@@ -29,8 +29,9 @@ def test_a_plane_pushes_out_along_its_normal_and_never_pulls():
     env = Environment(origin=(0, 0, 1.0), stiffness=2000.0, damping=50.0)
     d, F = _force(env, [0.3, -0.2, 0.99], [0, 0, -0.1])  # 1 cm in, moving in at 0.1 m/s
     assert d == pytest.approx(0.01) and np.allclose(F[:3], [0, 0, 2000 * 0.01 + 50 * 0.1]) and F[3] == F[2]
+    assert np.allclose(F[4:], [0, 0, 1])  # the outward normal
     d, F = _force(env, [0, 0, 0.99], [0, 0, 1.0])  # leaving faster than the spring pushes
-    assert d > 0 and np.all(F == 0)
+    assert d > 0 and np.all(F[:4] == 0)
     assert _force(env, [0, 0, 1.001], [0, 0, -1.0])[0] < 0 and np.all(_force(env, [0, 0, 1.001], [0, 0, 0])[1] == 0)
     # a tilted wall: the normal is its frame's z axis
     R = np.array([[0, 0, 1], [0, 1, 0], [-1, 0, 0.0]])  # z -> world x
@@ -96,7 +97,7 @@ def test_a_derived_contact_plant_keeps_its_environment(panda):
     env = Environment(origin=(0.3, 0, 0.45), half=(0.2, 0.2))
     plant = with_environment(panda, env).with_friction(viscous=0.1)
     assert type(plant).__name__ == "ContactRobot" and plant.environment == env
-    assert plant.params[-1] == pytest.approx(plant.params.size - 1 - ENV_SIZE - (16 + 7 * 7))
+    assert plant.params[-1] == pytest.approx(plant.params.size - 1 - ENV_SIZE - (19 + 7 * 7))
 
 
 @pytest.fixture(scope="module")
@@ -156,6 +157,33 @@ def test_the_wipe_slides_20_cm_at_5_cm_s_within_1_n_and_2_mm(plant):
     drag = -res.extra["contact_force"][sel, 0]  # the table's friction against the slide: mu f_n
     assert np.allclose(drag, 0.3 * res.extra["normal_force"][sel], rtol=0.05)
     assert res.extra["contact_point"][-1, 0] - res.extra["contact_point"][0, 0] == pytest.approx(0.2, abs=2e-3)
+
+
+@pytest.mark.parametrize("plant", ["builtin", "mujoco"])
+def test_at_the_edge_the_tank_bounds_the_fall_and_keeps_its_books(plant):
+    """Off the table's edge the force task would push the tool down as long as the run
+    lasts; its tank (0.55 J, the approach takes 0.45 J) empties to its floor within 2
+    cm, never below it, and its energy is its initial energy less what it gave."""
+    tank = mc.run_scenario("fr3-edge", plant=plant)
+    bare = mc.run_scenario("fr3-edge-no-tank", plant=plant)
+    for res in (tank, bare):
+        assert all(c["passed"] for c in res.metrics["claims"].values()), res.metrics["claims"]
+    fall = tank.metrics["claims"]["the tool travels less than 2 cm past the edge"]["value"]
+    free = bare.metrics["claims"]["the tool falls more than 5 cm past the edge (what the tank prevents)"]["value"]
+    assert fall < 0.02 and free > 4 * fall
+    E = tank.extra["tank_energy"]
+    assert E.min() >= 0.03 and E[0] == 0.55 and np.all(np.diff(E[tank.t < 0.85]) <= 1e-12)  # it pays the approach
+    assert 0.4 < E[0] - E[tank.t <= 1.4][-1] < 0.5  # ~ (1 + k_f) f_d 3 cm
+    # the tank funds the force alone: with it full, the press is the bare law's
+    t = (tank.t > 1.2) & (tank.t < 3.5)
+    assert np.allclose(tank.extra["normal_force"][t], bare.extra["normal_force"][t], atol=1e-6)
+
+
+def test_a_tank_floor_above_its_initial_energy_is_refused(fr3):
+    with pytest.raises(mc.InputError, match=r"^tank_floor: expected a number of joules from 0 to below the initial"):
+        ForceImpedance(fr3, K=1000.0, force=10.0, tank_energy=0.5, tank_floor=0.6)
+    with pytest.raises(mc.InputError, match=r"^tank_floor: a tank's floor and band need its initial energy"):
+        ForceImpedance(fr3, K=1000.0, force=10.0, tank_floor=0.1)
 
 
 def test_the_observer_in_the_law_reads_the_contact_torque_at_rest_in_contact(press, fr3):

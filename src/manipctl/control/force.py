@@ -18,6 +18,17 @@ and the control, d the unit direction the tool pushes in (world), P = I - d d^T:
     W    = [P (-K e - D de)_p + d (f_c - D_f d . v); (-K e - D de)_o]
     u    = g^(q) + J^T W + (I - J^T J^T#) (K_ns (q_ns - q) - D_ns dq)
 
+With a tank (``tank_energy`` E0 > 0, Ferraguti et al. 2013; Schindlbeck and Haddadin
+2015), the force task is the non-passive action, and its power comes from the tank E::
+
+    f_c <- gamma f_c,   gamma = 1 - (1 - s((E - E_floor) / band)) s(d . v / v0),   s the smoothstep
+    dE  = -f_c (d . v)                            E(0) = E0
+
+so E never goes below E_floor (at the floor, gamma = 0 wherever the force would push
+the tool along d), the force is cut smoothly, and energy the force takes back from the
+arm (d . v < 0) returns to the tank. When contact is lost, the tool falls at most
+about (E - E_floor) / f_c before the force is cut; the damping D_f then stops it.
+
 e, de the pose error and its rate (``control.pose``), v the frame's velocity: the
 position along d is not held (the force is), the tangential position and the whole
 orientation are under impedance. With the model exact and the arm at rest in
@@ -55,20 +66,42 @@ FORCE_LAYOUT = LawLayout(
            Block("direction", (3,)), Block("f_d", ()), Block("k_f", ()), Block("k_i", ()), Block("xi_max", ()),
            Block("f_contact", ()), Block("D_f", ()), Block("K_o", ()), Block("lam", ()), Block("K_ns", ()),
            Block("D_ns", ()), Block("q_ns", ("n",)), Block("ns_damping", ()), Block("error", (), "int"),
-           Block("null_space", (), "flag")],
+           Block("null_space", (), "flag"), Block("tank", (), "flag"), Block("tank_floor", ()),
+           Block("tank_band", ()), Block("tank_speed", ())],
     work=[Block("J", (6, "n")), Block("R", (3, 3)), Block("Rd", (3, 3)), Block("x", (3,)), Block("e", (6,)),
           Block("de", (6,)), Block("A", (6, 6)), Block("s", (6,)), Block("y", ("n",)), Block("h", ("n",)),
           Block("M", ("n", "n")), Block("r", ("n",)), Block("F", (3,))],
-    state=[Block("momentum", ("n",)), Block("force_integral", ())],
+    state=[Block("momentum", ("n",)), Block("force_integral", ()), Block("tank", ())],
 )  # fmt: skip
 (I_FRAME, I_K, I_D, I_DIR, I_FD, I_KF, I_KI, I_XIMAX, I_FC, I_DF, I_KO, I_LAMF, I_KNS, I_DNS, I_QNS, I_LAM, I_ERR,
- I_NS) = FORCE_LAYOUT.gains_index("frame", "K", "D", "direction", "f_d", "k_f", "k_i", "xi_max", "f_contact", "D_f",
-                                  "K_o",
-                                  "lam", "K_ns", "D_ns", "q_ns", "ns_damping", "error", "null_space")  # fmt: skip
+ I_NS, I_TANK, I_FLOOR, I_BAND, I_TSPEED) = FORCE_LAYOUT.gains_index(
+    "frame", "K", "D", "direction", "f_d", "k_f", "k_i", "xi_max", "f_contact", "D_f", "K_o", "lam", "K_ns", "D_ns",
+    "q_ns", "ns_damping", "error", "null_space", "tank", "tank_floor", "tank_band", "tank_speed")  # fmt: skip
 W_J, W_R, W_RD, W_X, W_E, W_DE, W_A, W_S, W_Y, W_H, W_M, W_RES, W_F = FORCE_LAYOUT.work_index(
     "J", "R", "Rd", "x", "e", "de", "A", "s", "y", "h", "M", "r", "F")
-S_P, S_XI = FORCE_LAYOUT.state_index("momentum", "force_integral")
+S_P, S_XI, S_TANK = FORCE_LAYOUT.state_index("momentum", "force_integral", "tank")
 _FREE = {"cache": True, "_nrt": False}
+
+
+@kt.jit(cache=True, inline="always", _nrt=False)
+def smoothstep(x):
+    """3 x^2 - 2 x^3 on [0, 1], 0 below and 1 above (C1)."""
+    if x <= 0.0:
+        return 0.0
+    if x >= 1.0:
+        return 1.0
+    return x * x * (3.0 - 2.0 * x)
+
+
+@kt.jit(cache=True, inline="always", _nrt=False)
+def tank_factor(E, floor, band, vd, v0):
+    """gamma in [0, 1], the share of the force task the tank lets through (module
+    docstring): 1 while the tank holds band above its floor, or while the force does
+    not push the tool along d (vd <= 0: it takes energy from the arm); between, the
+    smoothstep of both, so that the action is cut smoothly and never jumps."""
+    g = smoothstep((E - floor) / band)
+    h = smoothstep(vd / v0)
+    return 1.0 - (1.0 - g) * h
 
 
 @kt.jit(**_FREE)
@@ -149,6 +182,7 @@ def force_impedance_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
     fd = scalar(gains, I_FD)
     ef = fd - f
     fc = fd + scalar(gains, I_KF) * ef + xi
+    on_tank = flag(gains, I_TANK)
     # the velocity along d: J_p dq . d
     vd = 0.0
     for i in range(3):
@@ -162,6 +196,9 @@ def force_impedance_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
             acc -= K[6 * i + j] * e[j] + D[6 * i + j] * de[j]
         s[i] = acc
     along = d[0] * s[0] + d[1] * s[1] + d[2] * s[2]
+    if on_tank:  # the force task drawn from the tank: gamma f_c, its power -dE/dt
+        fc *= tank_factor(z[start(gains, S_TANK)], scalar(gains, I_FLOOR), scalar(gains, I_BAND), vd,
+                          scalar(gains, I_TSPEED))  # fmt: skip
     push = fc - scalar(gains, I_DF) * vd
     for i in range(3):  # P s_p + d (f_c - D_f v . d)
         s[i] += d[i] * (push - along)
@@ -182,11 +219,13 @@ def force_impedance_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
     if (xi >= cap and rate > 0.0) or (xi <= -cap and rate < 0.0):
         rate = 0.0  # anti-windup: the integral stops at its bound
     dz[start(gains, S_XI)] = rate
+    dz[start(gains, S_TANK)] = -fc * vd if on_tank else 0.0
 
 
 @law("force-impedance", required=("K", "force"),
      optional=("D", "damping_ratio", "direction", "k_f", "k_i", "xi_max", "f_contact", "D_f", "K_o", "lam",
-               "frame", "error", "q_ns", "K_ns", "D_ns", "ns_damping"),
+               "frame", "error", "q_ns", "K_ns", "D_ns", "ns_damping", "tank_energy", "tank_floor", "tank_band",
+               "tank_speed"),
      keys={"K": ("gain", "6 x 6 stiffness [N/m, N m/rad] of the pose impedance, position rows first"),
            "D": ("gain", "6 x 6 damping [N s/m, N m s/rad]"),
            "damping_ratio": ("positive", "D = 2 zeta K^(1/2) (default 1)"),
@@ -204,7 +243,11 @@ def force_impedance_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
            "q_ns": ("vector", "null-space posture (rad)"),
            "K_ns": ("positive", "null-space stiffness toward q_ns (N m/rad)"),
            "D_ns": ("positive", "null-space damping (N m s/rad)"),
-           "ns_damping": ("number", "damping of J^T's pseudo-inverse in the null space (default 0.2)")})  # fmt: skip
+           "ns_damping": ("number", "damping of J^T's pseudo-inverse in the null space (default 0.2)"),
+           "tank_energy": ("positive", "an energy tank for the force task: its initial energy (J)"),
+           "tank_floor": ("number", "the tank's floor (J, default 0.05 E0), below its initial energy"),
+           "tank_band": ("positive", "the energy over the floor where the cut starts (J, default 0.1 E0)"),
+           "tank_speed": ("positive", "the speed along d over which the cut sets in (m/s, default 1e-3)")})  # fmt: skip
 class ForceImpedance(_PoseLaw):
     """Cartesian impedance with a force task along one direction, the force read from
     the law's own momentum observer (module docstring; docs/contact.md).
@@ -233,7 +276,8 @@ class ForceImpedance(_PoseLaw):
 
     def __init__(self, model, K, force, D=None, damping_ratio=None, direction=(0.0, 0.0, -1.0), k_f=0.5, k_i=5.0,
                  xi_max=5.0, f_contact=1.0, D_f=400.0, K_o=100.0, lam=0.01, frame=None, tool=None,
-                 error="quaternion", q_ns=None, K_ns=None, D_ns=None, ns_damping=0.2):  # fmt: skip
+                 error="quaternion", q_ns=None, K_ns=None, D_ns=None, ns_damping=0.2, tank_energy=None,
+                 tank_floor=None, tank_band=None, tank_speed=1e-3):  # fmt: skip
         super().__init__(_urdf(model))
         spec = self._common(model, frame, tool, error, q_ns, K_ns, D_ns)
         self.K = gain_matrix("K", K, 6)
@@ -251,18 +295,34 @@ class ForceImpedance(_PoseLaw):
                 raise InputError(f"{name}: expected a number >= 0, got {v:g}")
             setattr(self, name, v)
         self.D_f, self.K_o = positive_scalar("D_f", D_f), positive_scalar("K_o", K_o)
+        self.tank = tank_energy is not None
+        if self.tank:
+            E0 = positive_scalar("tank_energy", tank_energy)
+            floor = 0.05 * E0 if tank_floor is None else number("tank_floor", tank_floor, "a number of joules")
+            if not (math.isfinite(floor) and 0 <= floor < E0):
+                raise InputError(f"tank_floor: expected a number of joules from 0 to below the initial energy "
+                                 f"tank_energy = {E0:g} J, got {floor:g}")  # fmt: skip
+            band = 0.1 * E0 if tank_band is None else positive_scalar("tank_band", tank_band)
+            self.tank_energy, self.tank_floor, self.tank_band = E0, floor, band
+        elif tank_floor is not None or tank_band is not None:
+            raise InputError("tank_floor: a tank's floor and band need its initial energy; give tank_energy")
+        else:
+            E0, floor, band = 0.0, 0.0, 1.0
+        self.tank_speed = positive_scalar("tank_speed", tank_speed)
         self.pinv_damping = self.ns_damping
         self._pack({"n": model.n}, frame=spec, K=self.K, D=self.D, direction=d, f_d=self.force, k_f=self.k_f,
                    k_i=self.k_i, xi_max=self.xi_max, f_contact=self.f_contact, D_f=self.D_f, K_o=self.K_o,
                    lam=self.lam, K_ns=self.K_ns,
                    D_ns=self.D_ns, q_ns=self.q_ns, ns_damping=self.ns_damping, error=ERRORS.index(error),
-                   null_space=self.null_space)  # fmt: skip
-        self.z0 = np.zeros(self.nz)
+                   null_space=self.null_space, tank=self.tank, tank_floor=floor, tank_band=band,
+                   tank_speed=self.tank_speed)  # fmt: skip
+        self.z0 = self.state_vector(tank=E0)
 
     def initial_state(self, q0, dq0) -> np.ndarray:
         """The observer starts from the arm's momentum M^(q0) dq0 (r(0) = 0), the
         integral from 0."""
-        return self.state_vector(momentum=self.model.inertia(q0) @ np.asarray(dq0, dtype=float))
+        E0 = self.tank_energy if self.tank else 0.0
+        return self.state_vector(momentum=self.model.inertia(q0) @ np.asarray(dq0, dtype=float), tank=E0)
 
     def records(self, result, plant) -> dict:
         """The pose records (``control.pose``), and the observer's estimates at every
@@ -282,7 +342,13 @@ class ForceImpedance(_PoseLaw):
             tau[i] = self.K_o * (self.model.inertia(q) @ dq - z_p[i])
             chain.chain_frame_jacobian(q, mp, spec, J)
             force_estimate(J, np.ascontiguousarray(tau[i]), self.lam, A, F[i])
-        return {**out, "tau_ext_hat": tau, "force_hat": F}
+        out = {**out, "tau_ext_hat": tau, "force_hat": F}
+        if self.tank and result.dz is not None:  # the tank's energy (J) and the power it gives (W)
+            names = [name for name, _ in self.state_names]
+            k = sum(size for name, size in self.state_names[: names.index("tank")])
+            out["tank_energy"] = result.states["tank"][:, 0].copy()
+            out["tank_power"] = -result.dz[:, k].copy()
+        return out
 
     def metrics(self, result, plant) -> dict:
         out = super().metrics(result, plant)
@@ -290,9 +356,15 @@ class ForceImpedance(_PoseLaw):
         if F is not None and F.shape[0]:
             f = -(F @ self.direction)
             out["force_hat_final_n"] = float(f[-1])
+        E = result.extra.get("tank_energy")
+        if E is not None and E.shape[0]:
+            out["tank_energy_min_j"] = float(E.min())
+            out["tank_floor_j"] = self.tank_floor
         return out
 
     def describe(self) -> dict:
         out = super().describe()
         out.update(force=self.force, direction=self.direction.tolist())
+        if self.tank:
+            out.update(tank_energy=self.tank_energy, tank_floor=self.tank_floor, tank_band=self.tank_band)
         return out

@@ -57,16 +57,16 @@ E_SHAPE, E_ORIGIN, E_R, E_HALF, E_K, E_C, E_MU, E_VS, E_POINT = (_AT[k] for k, _
 
 
 def _scratch_size(n: int) -> int:
-    """The contact kernel's scratch: R (9), x (3), F (4), tau (n), J (6 n)."""
-    return 16 + 7 * n
+    """The contact kernel's scratch: R (9), x (3), F (7), tau (n), J (6 n)."""
+    return 19 + 7 * n
 
 
 # --- the contact, compiled ----------------------------------------------------------
 @kt.jit(**_FREE)
 def contact_force(x, v, env, F):
-    """F (4,) <- the environment's force on the point x (3,) m moving at v (3,) m/s
-    (module docstring), N, and its normal part f_n; returns the penetration d (m, <= 0:
-    no contact, F = 0)."""
+    """F (7,) <- the environment's force on the point x (3,) m moving at v (3,) m/s
+    (module docstring), N, its normal part f_n and the outward normal n (3,) where the
+    point is inside; returns the penetration d (m, <= 0: no contact, F = 0)."""
     o, r = E_ORIGIN, E_R
     l0, l1, l2 = 0.0, 0.0, 0.0
     for a in range(3):  # the point in the environment's frame: R^T (x - o)
@@ -74,7 +74,8 @@ def contact_force(x, v, env, F):
         l0 += env[r + 3 * a] * d
         l1 += env[r + 3 * a + 1] * d
         l2 += env[r + 3 * a + 2] * d
-    F[0], F[1], F[2], F[3] = 0.0, 0.0, 0.0, 0.0
+    for a in range(7):
+        F[a] = 0.0
     h0, h1, h2 = env[E_HALF], env[E_HALF + 1], env[E_HALF + 2]
     if abs(l0) > h0 or abs(l1) > h1:
         return -1.0
@@ -91,6 +92,7 @@ def contact_force(x, v, env, F):
     if not depth > 0.0:
         return depth
     n0, n1, n2 = sign * env[r + axis], sign * env[r + 3 + axis], sign * env[r + 6 + axis]
+    F[4], F[5], F[6] = n0, n1, n2
     vn = v[0] * n0 + v[1] * n1 + v[2] * n2
     fn = env[E_K] * depth - env[E_C] * vn
     if not fn > 0.0:
@@ -117,8 +119,8 @@ def _environment(p):
 @kt.jit(**_FREE)
 def contact_state(q, dq, p, R, x, J, F):
     """The contact at (q, dq): the point's pose into R (3, 3) and x (3,), its 6 x n
-    Jacobian into J, the force and its normal part into F (4,); returns the
-    penetration (m)."""
+    Jacobian into J, the force, its normal part and the normal into F (7,); returns
+    the penetration (m)."""
     env, _ = _environment(p)
     spec = env[E_POINT : E_POINT + chain_kin.FRAME_SPEC_SIZE]
     chain_kin.chain_frame_pose(q, p, spec, R, x)
@@ -139,8 +141,8 @@ def contact_forward_dynamics(q, dq, u, p, ddq):
     n = q.shape[0]
     _, w = _environment(p)
     R = w[:9].reshape((3, 3))
-    x, F, tau = w[9:12], w[12:16], w[16 : 16 + n]
-    J = w[16 + n : 16 + 7 * n].reshape((6, n))
+    x, F, tau = w[9:12], w[12:19], w[19 : 19 + n]
+    J = w[19 + n : 19 + 7 * n].reshape((6, n))
     contact_state(q, dq, p, R, x, J, F)
     for j in range(n):
         tau[j] = u[j] + J[0, j] * F[0] + J[1, j] * F[1] + J[2, j] * F[2]
@@ -149,12 +151,12 @@ def contact_forward_dynamics(q, dq, u, p, ddq):
 
 @kt.kernel(None, **_FREE)
 def _trajectory(Q, DQ, p, tip, P, D, X, Xw, R, x, J, F):
-    """Per sample i of Q, DQ (N, n): P[i] the force (3) and its normal part (P[i, 3]),
-    D[i] the penetration, X[i] the contact point and Xw[i] the origin of the frame
+    """Per sample i of Q, DQ (N, n): P[i] the force (3), its normal part (P[i, 3]) and
+    the normal (P[i, 4:7]), D[i] the penetration, X[i] the contact point and Xw[i] the origin of the frame
     ``tip`` (its spec)."""
     for i in range(Q.shape[0]):
         D[i] = contact_state(Q[i], DQ[i], p, R, x, J, F)
-        for a in range(4):
+        for a in range(7):
             P[i, a] = F[a]
         for a in range(3):
             X[i, a] = x[a]
@@ -271,23 +273,25 @@ class ContactRobot(UrdfRobot):
         return f"ContactRobot({self.info.get('source', '?')!r}, n={self.n}, {self.environment.shape})"
 
     def _sweep(self, Q, DQ):
-        """(P (N, 4): the force and its normal part, D (N,): the penetration, X (N, 3):
+        """(P (N, 7): the force, its normal part and the normal, D (N,): the penetration, X (N, 3):
         the contact point, Xw (N, 3): the tip frame's origin) along Q, DQ (N, n)."""
         Q, DQ = (np.ascontiguousarray(np.atleast_2d(a), dtype=float) for a in (Q, DQ))
         N = Q.shape[0]
-        P, D, X, Xw = np.empty((N, 4)), np.empty(N), np.empty((N, 3)), np.empty((N, 3))
+        P, D, X, Xw = np.empty((N, 7)), np.empty(N), np.empty((N, 3)), np.empty((N, 3))
         _trajectory(Q, DQ, self.make_data(), self.frame_spec(), P, D, X, Xw, np.empty((3, 3)), np.empty(3),
-                    np.empty((6, self.n)), np.empty(4))  # fmt: skip
+                    np.empty((6, self.n)), np.empty(7))  # fmt: skip
         return P, D, X, Xw
 
     def contact(self, Q, DQ) -> dict:
         """The contact along a trajectory, Q and DQ (N, n): ``contact_force`` (N, 3) N,
         the environment's force on the arm (world), ``normal_force`` (N,) N, its part
-        along the surface's outward normal, ``penetration`` (N,) m (<= 0: none),
-        ``contact_point`` (N, 3) m, and ``wrist_wrench`` (N, 6) (:meth:`wrist_wrench`)."""
+        along the surface's outward normal ``contact_normal`` (N, 3; zero out of contact),
+        ``penetration`` (N,) m (<= 0: none), ``contact_point`` (N, 3) m, and
+        ``wrist_wrench`` (N, 6) (:meth:`wrist_wrench`)."""
         P, D, X, Xw = self._sweep(Q, DQ)
         F = np.ascontiguousarray(P[:, :3])
-        return {"contact_force": F, "normal_force": P[:, 3].copy(), "penetration": D, "contact_point": X,
+        return {"contact_force": F, "normal_force": P[:, 3].copy(), "contact_normal": np.ascontiguousarray(P[:, 4:]),
+                "penetration": D, "contact_point": X,
                 "wrist_wrench": np.hstack([F, np.cross(X - Xw, F)])}  # fmt: skip
 
     def wrist_wrench(self, Q, F) -> np.ndarray:
@@ -305,7 +309,7 @@ class ContactRobot(UrdfRobot):
         env = self.make_data()
         env = env[int(env[-1]) : int(env[-1]) + ENV_SIZE]
         c = self.contact(q[None], np.zeros((1, self.n)))
-        F = np.empty(4)
+        F = np.empty(7)
         points = [("the contact point", c["contact_point"][0])]
         X = self.skeleton(q)  # joint 1's origin is where the arm is mounted: left out
         points += [(f"joint {j + 1}'s origin", X[j]) for j in range(1, self.n)] + [("the tip frame", X[self.n])]

@@ -491,6 +491,69 @@ class WrenchEstimated(Claim):
                          passed=bool(worst <= self.within and lag <= self.onset_within))  # fmt: skip
 
 
+class ContactLoss(Claim):
+    """Where the contact is lost for good (the first sample after which the contact point
+    never touches the environment again, ``extra["penetration"]``), the contact point
+    then goes less than ``travel`` (m) past the surface: its largest displacement from
+    where it was at the loss against the surface's last outward normal (what a force
+    task pushing into a surface that ends does: the fall past a table's edge), to the
+    end of the run; or (``at_least``) at least that far, the claim of a run that shows
+    what happens without a safeguard. The value is that distance; ``distance_m`` the
+    whole travel (with the motion the reference commands)."""
+
+    kind: Literal["contact_loss"]
+    travel: Positive | None = Field(None, description="the largest travel after the contact is lost (m)")
+    at_least: Positive | None = Field(None, description="instead: the least travel (m)")
+    at_end: ClassVar[bool] = True
+
+    @model_validator(mode="after")
+    def _one_bound(self):
+        if (self.travel is None) == (self.at_least is None):
+            raise fail("contact_loss", "expected exactly one of travel or at_least")
+        return self
+
+    def evaluate(self, scenario, result, others):
+        pen, X, N = (result.extra.get(k) for k in ("penetration", "contact_point", "contact_normal"))
+        bound, relation = (self.travel, "<") if self.travel is not None else (self.at_least, ">=")
+        if pen is None:
+            return self._undecided(bound, "the run has no environment")
+        touching = np.flatnonzero(pen > 0)
+        if touching.size == 0 or touching[-1] == pen.size - 1:
+            return self._out(value=None, threshold=bound, relation=relation, passed=False,
+                             note="the contact is never lost" if touching.size else "never in contact")  # fmt: skip
+        i = int(touching[-1]) + 1
+        n = N[i - 1]  # the normal at the last sample in contact
+        past = float(np.max((X[i] - X[i:]) @ n))
+        ok = past < bound if self.travel is not None else past >= bound
+        return self._out(value=past, threshold=bound, relation=relation, lost_at_s=float(result.t[i]),
+                         distance_m=float(np.linalg.norm(X[i:] - X[i], axis=1).max()), passed=bool(ok))  # fmt: skip
+
+
+class TankBooks(Claim):
+    """An energy tank's books balance and it keeps its floor: at every sample, the energy
+    it holds (``extra["tank_energy"]``, J) equals its initial energy less the energy it
+    gave (the integral of ``extra["tank_power"]``, W, by the trapezoid rule over the
+    samples) within ``tolerance`` J, and it never goes below ``floor`` J (default: the
+    law's ``tank_floor``). The value is the largest imbalance."""
+
+    kind: Literal["tank_books"]
+    tolerance: Positive = Field(1e-3, description="the largest imbalance (J)")
+    floor: Number | None = Field(None, description="the floor (J; default the law's tank_floor)")
+
+    def evaluate(self, scenario, result, others):
+        E, P = result.extra.get("tank_energy"), result.extra.get("tank_power")
+        if E is None or P is None:
+            return self._undecided(self.tolerance, "the run has no energy tank")
+        t = result.t
+        given = np.concatenate([[0.0], np.cumsum(0.5 * (P[1:] + P[:-1]) * np.diff(t))])
+        imbalance = float(np.abs(E - (E[0] - given)).max())
+        floor = result.metrics.get("tank_floor_j") if self.floor is None else float(self.floor)
+        lowest = float(E.min())
+        kept = floor is None or lowest >= floor - 1e-9
+        return self._out(value=imbalance, threshold=self.tolerance, relation="<=", tank_min_j=lowest,
+                         floor_j=floor, given_j=float(given[-1]), passed=bool(imbalance <= self.tolerance and kept))
+
+
 #: the key of ``others`` under which the runner passes a claim the continuous loop a
 #: digital run stands for (:attr:`Claim.needs_continuous`; manipctl.scenarios.runner.continuous_twin)
 CONTINUOUS = "@continuous"
@@ -597,6 +660,8 @@ KINDS = {
         ErrorWindow,
         ContactForce,
         WrenchEstimated,
+        ContactLoss,
+        TankBooks,
         ErrorShrinks,
         SteadyStateBelow,
         ParametersConverge,
