@@ -189,7 +189,7 @@ def test_a_tank_floor_above_its_initial_energy_is_refused(fr3):
 def test_the_observer_in_the_law_reads_the_contact_torque_at_rest_in_contact(press, fr3):
     """In steady contact the observer's torque is the contact's J_p^T F (the model is
     the plant's arm exactly), and its force estimate is the contact force."""
-    tau, F = press.extra["tau_ext_hat"][-1], press.extra["contact_force"][-1]
+    tau, F = press.extra["law_tau_ext_hat"][-1], press.extra["contact_force"][-1]
     J = fr3.frame_jacobian(press.q[-1])[:3]
     assert np.allclose(tau, J.T @ F, atol=0.01 * np.abs(J.T @ F).max())
     assert np.allclose(press.extra["force_hat"][-1], F, atol=0.02)
@@ -241,3 +241,73 @@ def test_the_cli_says_a_bad_environment_in_one_line_and_exits_2(tmp_path, capsys
     assert main(["run", str(f), "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err.strip()
     assert "plant.environment.stiffness" in err and "\n" not in err and "Traceback" not in err
+
+
+# -- on franka-sim, a table in its scene (realtime: the server runs on the wall clock) --
+@pytest.fixture
+def sim_with(tmp_path):
+    """start(name): franka-sim serving the FR3 with scenario name's environment on
+    127.0.0.15, stopped by its PID at the end."""
+    from pathlib import Path
+
+    from manipctl.hardware import franka_sim as fs
+    from manipctl.scenarios import load_scenario
+
+    procs = []
+
+    def start(name):
+        py = fs.ensure_venv(Path(__file__).resolve().parents[1] / "build" / "franka-sim-venv")
+        env = load_scenario(name).plant.as_dict()["environment"]
+        mjcf = fs.write_fr3_mjcf(py, tmp_path / f"{name}.xml", env)
+        assert "manipctl_environment" in mjcf.read_text() and 'solref="-' in mjcf.read_text()
+        procs.append(fs.start_server(py, mjcf, host="127.0.0.15", comm_check=True, lifetime=120,
+                                     log=tmp_path / f"{name}.log"))  # fmt: skip
+        return "127.0.0.15"
+
+    try:
+        yield start
+    finally:
+        for p in procs:
+            fs.stop_server(p)
+            assert p.poll() is not None
+
+
+@pytest.mark.realtime
+def test_hw_run_of_the_press_on_franka_sim_holds_10_n_by_its_observer(sim_with, tmp_path):
+    """franka-sim reports no external wrench: the law's own observer gives the force it
+    holds, 10 N +- 1 N, and the table in the server's scene (its stiffness mapped as
+    MujocoPlant maps it) is pressed 1 mm: k times the measured penetration, the force
+    the scene's spring gives at the measured pose, is 10 N +- 1 N too."""
+    from manipctl.simulate.results import SimResult
+
+    host = sim_with("fr3-press")
+    assert main(["hw", "run", "fr3-press", "--host", host, "--out", str(tmp_path / "out")]) == 0
+    hw = SimResult.load(tmp_path / "out" / "fr3-press@hw-franka")
+    assert hw.status == "ok" and hw.info["contact"].startswith("manipctl's contact model")
+    last = hw.t >= hw.t[-1] - 1.0
+    f_hat = -hw.extra["force_hat"][last] @ np.array([0.0, 0.0, -1.0])
+    assert np.abs(f_hat - 10.0).max() < 1.0
+    assert np.abs(1e4 * hw.extra["penetration"][last] - 10.0).max() < 1.0
+    assert "tau_ext_hat" in hw.extra and "law_tau_ext_hat" in hw.extra  # the loop's observer and the law's
+
+
+@pytest.mark.realtime
+def test_hw_run_off_the_edge_on_franka_sim_ends_held_within_3_cm(sim_with, tmp_path):
+    from manipctl.simulate.results import SimResult
+
+    host = sim_with("fr3-edge")
+    assert main(["hw", "run", "fr3-edge", "--host", host, "--out", str(tmp_path / "out")]) == 0
+    hw = SimResult.load(tmp_path / "out" / "fr3-edge@hw-franka")
+    assert hw.status == "ok"
+    X = hw.extra["contact_point"]
+    assert X[:, 0].max() > 0.45  # it went past the edge at 0.40 m
+    assert 0.56027 - X[:, 2].min() < 0.03  # and fell less than 3 cm below the table's surface
+    assert hw.extra["tank_energy"].min() >= 0.03
+
+
+def test_hw_sim_takes_a_scenarios_environment_and_refuses_one_without(capsys):
+    assert main(["hw", "sim", "--environment", "fr3-pd-gravity", "--lifetime", "1"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "--environment: expected a scenario of the FR3 with a [plant.environment]" in err and "\n" not in err
+    assert main(["hw", "sim", "--environment", "fr3-press", "--scene", "/nonexistent.xml"]) == 2
+    assert "--scene: no such file" in capsys.readouterr().err

@@ -102,12 +102,16 @@ def _add_sim(hsub) -> None:
         "mode, gravity compensated inside as the real FCI does. On first use franka-sim is installed into "
         "a virtual environment of its own (it pins numpy 1.26; --venv, default "
         "$MANIPCTL_FRANKA_SIM_VENV or ~/.cache/manipctl/franka-sim-venv), and its FR3 model is written from "
-        "the FR3 URDF shipped with manipctl (or --scene). It listens on loopback only unless --host says "
+        "the FR3 URDF shipped with manipctl (or --scene), with a scenario's [plant.environment] in it with "
+        "--environment (a table the arm touches, with the scenario's stiffness and damping). It listens on "
+        "loopback only unless --host says "
         "otherwise (with a warning). Ctrl-C (or SIGTERM, or --lifetime) stops it, with nothing left running.",
     )
     s.set_defaults(func=run_sim)
     s.add_argument("--host", default="127.0.0.11", help="the address to listen on (default 127.0.0.11)")
     s.add_argument("--scene", metavar="FILE", help="an MJCF model of the FR3 to serve instead of manipctl's")
+    s.add_argument("--environment", metavar="SCENARIO",
+                   help="put this scenario's [plant.environment] (a table, wall or box) into the served FR3's scene")
     option(s, "--lifetime", positive_float, metavar="S", default=3600.0,
            help="stop by itself after S seconds (default 3600)")  # fmt: skip
     s.add_argument("--venv", metavar="DIR", help="franka-sim's virtual environment (made on first use)")
@@ -137,6 +141,11 @@ def run_sim(args) -> int:
              f"{args.host}:{fs.PORT} can drive the simulated arm")  # fmt: skip
     if args.scene and not Path(args.scene).is_file():
         raise InputError(f"--scene: no such file {args.scene!r} (expected an MJCF model of the FR3)")
+    environment = None
+    if args.environment:
+        environment = _environment_of(args.environment)
+        if args.scene:
+            raise InputError("--environment: goes into manipctl's FR3 scene, not into --scene's")
     venv = sim_venv(args.venv)
     if not (venv / f".franka-sim-{fs.VERSION}").is_file():
         console.print(f"installing franka-sim {fs.VERSION} into {venv} (once)")
@@ -145,7 +154,7 @@ def run_sim(args) -> int:
     except (OSError, subprocess.CalledProcessError) as exc:
         raise InputError(f"--venv: franka-sim could not be installed into {venv}: {exc}") from None
     with tempfile.TemporaryDirectory(prefix="manipctl-hw-sim-") as tmp:
-        mjcf = Path(args.scene) if args.scene else fs.write_fr3_mjcf(py, Path(tmp) / "fr3.xml")
+        mjcf = Path(args.scene) if args.scene else fs.write_fr3_mjcf(py, Path(tmp) / "fr3.xml", environment)
         proc = fs.start_server(py, mjcf, host=args.host, comm_check=True, lifetime=args.lifetime,
                                log=Path(tmp) / "server.log", anywhere=not loopback)  # fmt: skip
         stop = threading.Event()
@@ -165,6 +174,18 @@ def run_sim(args) -> int:
             fs.stop_server(proc)
         console.print(f"franka-sim stopped (exit {proc.returncode})")
     return 0
+
+
+def _environment_of(name: str) -> dict:
+    """The [plant.environment] of scenario ``name``, as the scene takes it."""
+    from ..robots.contact import ContactRobot
+    from ..scenarios import load_scenario
+
+    sc = load_scenario(name)
+    if not isinstance(sc.plant, ContactRobot) or sc.plant.info.get("example") != "fr3":
+        raise InputError(f"--environment: expected a scenario of the FR3 with a [plant.environment]; {name} has "
+                         f"{'none' if not isinstance(sc.plant, ContactRobot) else 'another arm'}")  # fmt: skip
+    return sc.plant.as_dict()["environment"]
 
 
 def _arm(args, scenario):

@@ -325,9 +325,10 @@ class ForceImpedance(_PoseLaw):
         return self.state_vector(momentum=self.model.inertia(q0) @ np.asarray(dq0, dtype=float), tank=E0)
 
     def records(self, result, plant) -> dict:
-        """The pose records (``control.pose``), and the observer's estimates at every
-        sample: ``tau_ext_hat`` (N, n) N m and ``force_hat`` (N, 3) N (world, the
-        environment's force on the arm)."""
+        """The pose records (``control.pose``), and the law's observer's estimates at
+        every sample: ``law_tau_ext_hat`` (N, n) N m (beside a hardware run's own
+        ``tau_ext_hat``, the loop's observer) and ``force_hat`` (N, 3) N (world, the
+        environment's force on the arm); with a tank, ``tank_energy`` and ``tank_power``."""
         out = super().records(result, plant)
         z_p = result.states.get("momentum")
         if z_p is None or result.t.shape[0] == 0:
@@ -342,7 +343,7 @@ class ForceImpedance(_PoseLaw):
             tau[i] = self.K_o * (self.model.inertia(q) @ dq - z_p[i])
             chain.chain_frame_jacobian(q, mp, spec, J)
             force_estimate(J, np.ascontiguousarray(tau[i]), self.lam, A, F[i])
-        out = {**out, "tau_ext_hat": tau, "force_hat": F}
+        out = {**out, "law_tau_ext_hat": tau, "force_hat": F}
         if self.tank and result.dz is not None:  # the tank's energy (J) and the power it gives (W)
             names = [name for name, _ in self.state_names]
             k = sum(size for name, size in self.state_names[: names.index("tank")])

@@ -33,7 +33,7 @@ VERSION = "1.1.7"
 PORT = 1337
 
 _MJCF_SCRIPT = r"""
-import re, sys, mujoco
+import json, re, runpy, sys, mujoco
 urdf, out, armature = sys.argv[1], sys.argv[2], [float(a) for a in sys.argv[3].split(",")]
 text = open(urdf).read()
 text = re.sub(r"<visual\b.*?</visual>", "", text, flags=re.S)
@@ -44,6 +44,8 @@ spec = mujoco.MjSpec.from_string(text)
 for j, a in zip([j for j in spec.joints if j.name.startswith("joint")], armature):
     j.armature = a
 spec.compile()
+if len(sys.argv) > 4:  # a contact plant's environment, by manipctl's one implementation of it
+    runpy.run_path(sys.argv[4])["add_environment"](spec, json.loads(sys.argv[5]))
 open(out, "w").write(spec.to_xml())
 """
 
@@ -93,18 +95,25 @@ def ensure_venv(venv, python: str | None = None, quiet: bool = True) -> Path:
     return py
 
 
-def write_fr3_mjcf(python, out) -> Path:
+def write_fr3_mjcf(python, out, environment=None) -> Path:
     """The FR3 as MuJoCo reads manipctl's FR3 URDF (meshes dropped, the rotor
     inertias of ``FR3_ARMATURE`` added), written to ``out`` with the MuJoCo of the
-    environment whose interpreter is ``python`` (franka-sim's)."""
+    environment whose interpreter is ``python`` (franka-sim's). ``environment``: a
+    contact plant's (``ContactRobot.as_dict()["environment"]``), put into the scene as
+    ``MujocoPlant`` puts it (:mod:`manipctl.simulate.contact_scene`: a table the arm
+    touches on franka-sim, with the same stiffness and damping)."""
+    import json
     from importlib import resources
 
     from ..robots.urdf import FR3_ARMATURE
 
     urdf = Path(str(resources.files("manipctl.robots") / "data" / "fr3.urdf"))
     out = Path(out)
-    subprocess.run([str(python), "-c", _MJCF_SCRIPT, str(urdf), str(out),
-                    ",".join(map(str, FR3_ARMATURE))], check=True)  # fmt: skip
+    cmd = [str(python), "-c", _MJCF_SCRIPT, str(urdf), str(out), ",".join(map(str, FR3_ARMATURE))]
+    if environment is not None:
+        scene = Path(str(resources.files("manipctl.simulate") / "contact_scene.py"))
+        cmd += [str(scene), json.dumps(environment)]
+    subprocess.run(cmd, check=True)
     return out
 
 

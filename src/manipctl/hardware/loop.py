@@ -46,6 +46,7 @@ import numpy as np
 
 from ..control.base import law_label
 from ..errors import InputError, number
+from ..robots.contact import ContactRobot
 from ..simulate.realtime import FAULTS, StepController
 from . import cycle as cycle_mod
 from .cycle import Cycle
@@ -405,6 +406,9 @@ def _result(arm, controller, ref, model, count, cycle, CYCLE, COMPUTE,
              "compute_time": COMPUTE[:count].copy()}  # fmt: skip
     if count == 0:
         raise InputError(f"backend: {arm.name} gave no state ({why or 'nothing recorded'})")
+    if isinstance(model, ContactRobot):  # its records are the model's, at the measured states
+        info["contact"] = ("manipctl's contact model of the declared environment at the measured states (the arm "
+                           "reports no contact)")  # fmt: skip
     res = record(model, controller, ref, T, rec["y"], status, info, name,
                  1e6, U_applied=rec["u"], extra=extra)  # fmt: skip
     res.message = (f"completed {duration:g} s on {arm.name}" if status == "ok"

@@ -26,7 +26,7 @@ from ..errors import InputError
 from ..references import Reference
 from ..robots.base import KernelRobot
 from ..robots.contact import ContactRobot
-from . import _explain_divergence, record, recorded_floats
+from . import _explain_divergence, contact_scene, record, recorded_floats
 from . import integrators as ig
 from .realtime import StepController
 
@@ -151,30 +151,16 @@ class MujocoPlant:
             plant._map_contact(robot)
         return plant
 
-    #: the impedance d of the contact's soft constraint (solimp's dmin = dmax): small,
-    #: so that its regularizer R = (1 - d) / d A^ is much larger than the contact's
-    #: inverse inertia A, and the constraint behaves as the spring and damper it is
-    #: given (:meth:`_map_contact`)
-    CONTACT_IMPEDANCE = 0.01
-
     def _map_contact(self, robot) -> None:
-        """The contact pair's solref from the environment's stiffness k (N/m) and
-        damping c (N s/m). MuJoCo's soft constraint, with solref = (-k', -b') and a
-        constant impedance d, has reference acceleration a_ref = -(b' / d) v - (k' / d) r
-        and regularizer R = (1 - d) / d A^ (A^ the contact's diagApprox, the body's
-        translational invweight0); at rest its force is f = -a_ref / R, so k' = k (1 - d)
-        A^ and b' = c (1 - d) A^ make it f = k |r| - c v. In motion the constraint's
-        dynamics are the spring's scaled by R / (A + R), within 1 % of 1 at d = 0.01
-        where A is near A^. Friction: elliptic cones, MuJoCo's own Coulomb (its soft
-        constraint, not manipctl's tanh)."""
+        """The contact pair's solref from the environment's stiffness k (N/m) and damping
+        c (N s/m), on this model's invweight0 (after the rotor inertias changed it):
+        :func:`manipctl.simulate.contact_scene.solref`. Friction: elliptic cones,
+        MuJoCo's own Coulomb (its soft constraint, not manipctl's tanh)."""
         m = self.model
-        d = self.CONTACT_IMPEDANCE
-        env = robot.environment
-        body = int(m.geom_bodyid[m.pair_geom2[0]])
-        a_hat = float(m.body_invweight0[body, 0])
-        m.pair_solref[0] = [-env.stiffness * (1 - d) * a_hat, -env.damping * (1 - d) * a_hat]
-        m.pair_solimp[0] = [d, d, 0.001, 0.5, 2.0]
-        self.contact_geoms = (int(m.pair_geom1[0]), int(m.pair_geom2[0]))  # (the environment, the point)
+        env = robot.as_dict()["environment"]
+        ref, imp = contact_scene.solref(env, float(m.body_invweight0[contact_scene.body_id(m), 0]))
+        m.pair_solref[0], m.pair_solimp[0] = ref, imp
+        self.contact_geoms = contact_scene.contact_ids(m)  # (the environment, the point)
 
     def contact_force(self) -> tuple[np.ndarray, float]:
         """MuJoCo's force of the environment on the arm now (3,) N (world), and its part
@@ -255,42 +241,12 @@ class MujocoPlant:
         return f"MujocoPlant({self.source!r}, integrator={self.integrator!r})"
 
 
-#: the contact point's sphere (m): the environment's geom is moved in by it, so that
-#: the sphere touches where the point does
-_POINT_RADIUS = 1e-3
-
-
 def _with_environment(urdf: Path, robot) -> Path:
-    """The MJCF of ``urdf`` with the contact plant's environment (a plane, a deep box for
-    a bounded plane, or a box) and a small sphere at its contact point, one contact
-    pair between them (no other geom collides), written beside it."""
+    """The MJCF of ``urdf`` with the contact plant's environment
+    (:func:`manipctl.simulate.contact_scene.add_environment`), written beside it."""
     mj = _mujoco()
     spec = mj.MjSpec.from_file(str(urdf))
-    first = spec.compile()
-    env, d = robot.environment, robot.info["environment"]
-    point = np.asarray(d["spec"], dtype=float)
-    body = spec.body(first.body(int(first.jnt_bodyid[int(point[0])])).name)
-    r = _POINT_RADIUS
-    for g in spec.geoms:  # MuJoCo's own collisions stay off: the pair below is the contact
-        g.contype, g.conaffinity = 0, 0
-    body.add_geom(name="manipctl_contact_point", type=mj.mjtGeom.mjGEOM_SPHERE, size=[r, 0, 0],
-                  pos=point[10:13], contype=0, conaffinity=0, mass=0.0, density=0.0)  # fmt: skip
-    R = np.asarray(env.R)
-    quat = np.empty(4)
-    mj.mju_mat2Quat(quat, R.ravel())
-    o, normal = np.asarray(env.origin), R[:, 2]
-    if env.shape == "plane" and not np.all(np.isfinite(env.half)):
-        kind, size, pos = mj.mjtGeom.mjGEOM_PLANE, [0, 0, 1], o - r * normal
-    elif env.shape == "plane":  # with edges: the prism under it, 1 m deep
-        kind, size, pos = mj.mjtGeom.mjGEOM_BOX, [*env.half, 1.0], o - (r + 1.0) * normal
-    else:
-        kind, size, pos = mj.mjtGeom.mjGEOM_BOX, [h - r for h in env.half], o
-    spec.worldbody.add_geom(name="manipctl_environment", type=kind, size=size, pos=pos, quat=quat,
-                            contype=0, conaffinity=0)  # fmt: skip
-    mu = env.friction
-    spec.add_pair(geomname1="manipctl_environment", geomname2="manipctl_contact_point", condim=3 if mu > 0 else 1,
-                  friction=[mu, mu, 0.0, 0.0, 0.0])  # fmt: skip
-    spec.option.cone = mj.mjtCone.mjCONE_ELLIPTIC
+    contact_scene.add_environment(spec, robot.as_dict()["environment"])
     out = urdf.with_suffix(".xml")
     out.write_text(spec.to_xml())
     return out
