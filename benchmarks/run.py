@@ -98,6 +98,9 @@ def main(argv=None) -> int:
     import pose_laws  # issue 41: Cartesian impedance and OSC on the FR3 against NumPy + Pinocchio
 
     pose_laws.main()
+    import contact  # issue 44: the energy tank's cost in a law's call, the contact plant's in a run
+
+    contact.main(["--quick"] if quick else [])
     return 0
 
 
