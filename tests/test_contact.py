@@ -311,3 +311,39 @@ def test_hw_sim_takes_a_scenarios_environment_and_refuses_one_without(capsys):
     assert "--environment: expected a scenario of the FR3 with a [plant.environment]" in err and "\n" not in err
     assert main(["hw", "sim", "--environment", "fr3-press", "--scene", "/nonexistent.xml"]) == 2
     assert "--scene: no such file" in capsys.readouterr().err
+
+
+def test_a_push_on_an_impedance_held_pose_is_estimated_by_the_loops_observer():
+    res = mc.run_scenario("fr3-push")
+    assert all(c["passed"] for c in res.metrics["claims"].values()), res.metrics["claims"]
+    during = (res.t >= 1.25) & (res.t < 1.5)
+    W, F = res.extra["wrench_hat"], res.extra["push_force"]
+    assert np.allclose(W[during, :3], F[during], atol=0.1 * 20.0)
+    assert np.abs(W[res.t < 0.99, :3]).max() < 0.5  # quiet before the push
+    # the tool yields by about F / K along the push, and comes back
+    dy = res.extra["pose_error"][:, 1]
+    assert 0.8 * 20 / 600 < dy.max() < 1.2 * 20 / 600 and abs(dy[-1]) < 2e-3
+    # the true torque is the push's J^T F at the arm's pose
+    fr3 = UrdfRobot.from_example("fr3")
+    i = int(np.argmax(res.t >= 1.3))
+    assert np.allclose(res.extra["tau_ext"][i], fr3.frame_jacobian(res.q[i])[:3].T @ F[i])
+
+
+def test_the_wrench_estimate_stays_finite_at_a_singular_pose(fr3):
+    from manipctl.hardware.observer import wrench_estimate
+
+    q = np.zeros(7)  # the arm stretched up: J loses rank
+    J = fr3.frame_jacobian(q)
+    assert np.linalg.svd(J, compute_uv=False)[-1] < 1e-6
+    tau = J[:3].T @ np.array([0.0, 5.0, 0.0])
+    W = wrench_estimate(fr3, q[None], tau[None])
+    assert np.all(np.isfinite(W)) and np.abs(W).max() < 100.0
+    assert np.allclose(J.T @ W[0], tau, atol=0.05)  # it explains the torque
+
+
+def test_a_push_after_the_run_is_refused_in_one_line():
+    doc = _press_doc()
+    doc["plant"].pop("environment")
+    doc["plant"]["push"] = [{"force": [0, 10, 0], "start": 5.0, "duration": 0.5}]
+    with pytest.raises(mc.InputError, match=r"^plant\.push\[0\]\.start: expected a time before t_final = 3 s"):
+        parse_scenario(doc)

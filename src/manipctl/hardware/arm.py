@@ -88,6 +88,22 @@ def _limits_of(robot):
     return robot.effort_limits(), lo, hi, robot.velocity_limits()
 
 
+def _of_time_and_pose(f):
+    """A disturbance as a function of (t, q): one of t alone is wrapped."""
+    if f is None:
+        return None
+    import inspect
+
+    try:
+        params = [p for p in inspect.signature(f).parameters.values()
+                  if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD, p.VAR_POSITIONAL)]  # fmt: skip
+    except (TypeError, ValueError):  # a builtin without a signature: called as documented first
+        return lambda t, q: f(t)
+    if len(params) >= 2 or any(p.kind == p.VAR_POSITIONAL for p in params):
+        return f
+    return lambda t, q: f(t)
+
+
 class SimulatedArm:
     """A URDF robot as MuJoCo simulates it (:class:`manipctl.MujocoPlant`), behind
     the :class:`Arm` protocol.
@@ -105,7 +121,8 @@ class SimulatedArm:
     adds_gravity : True: it adds the robot's g(q) to what it is sent, as a Franka does.
     max_missed : with ``pace``, this many consecutive lost cycles end the motion
         with ``communication_constraints_violation`` (the Franka's reflex).
-    disturbance : None, or a function t -> (n,) N m of external torque.
+    disturbance : None, or a function t -> (n,) N m of external torque, or (t, q) ->
+        (n,) N m, of the time and the pose (a push on the tool: J_p(q)^T F).
     spin_s : with ``pace``, the s before each deadline that pacing spins instead of
         sleeping (:func:`pace_until`); default: the whole period. A sleep costs the
         next cycle: on a 2-core virtual machine the loop's compiled cycle took a
@@ -134,7 +151,7 @@ class SimulatedArm:
         self._mj = mujoco
         self.robot, self.n, self.rate_hz, self.h = robot, robot.n, float(rate_hz), 1.0 / rate_hz
         self.pace, self.adds_gravity, self.max_missed = pace, adds_gravity, int(max_missed)
-        self.disturbance = disturbance
+        self.disturbance = _of_time_and_pose(disturbance)
         self.tau_max, self.q_min, self.q_max, self.dq_max = _limits_of(robot)
         self.dtau_max = float(dtau_max)
         self.spin_s = self.h if spin_s is None else float(spin_s)
@@ -171,7 +188,7 @@ class SimulatedArm:
         d = self.plant.data
         applied = tau + self.robot.gravity(d.qpos) if self.adds_gravity else tau
         if self.disturbance is not None:
-            applied = applied + self.disturbance(self._k * self.h)
+            applied = applied + self.disturbance(self._k * self.h, d.qpos)
         d.qfrc_applied[:] = applied
         self._mj.mj_step(self.plant.model, d)
         self._k += 1

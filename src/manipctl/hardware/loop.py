@@ -47,10 +47,11 @@ import numpy as np
 from ..control.base import law_label
 from ..errors import InputError, number
 from ..robots.contact import ContactRobot
+from ..robots.urdf import UrdfRobot
 from ..simulate.realtime import FAULTS, StepController
 from . import cycle as cycle_mod
 from .cycle import Cycle
-from .observer import MomentumObserver
+from .observer import MomentumObserver, wrench_estimate
 from .quiet import quiet_loop
 from .safety import StopSignals, holding_torque, limited
 
@@ -406,6 +407,8 @@ def _result(arm, controller, ref, model, count, cycle, CYCLE, COMPUTE,
              "compute_time": COMPUTE[:count].copy()}  # fmt: skip
     if count == 0:
         raise InputError(f"backend: {arm.name} gave no state ({why or 'nothing recorded'})")
+    if isinstance(model, UrdfRobot):  # the wrench the loop's observer means, at the tip
+        extra["wrench_hat"] = wrench_estimate(model, rec["y"][:, : model.n], rec["tau_ext_hat"])
     if isinstance(model, ContactRobot):  # its records are the model's, at the measured states
         info["contact"] = ("manipctl's contact model of the declared environment at the measured states (the arm "
                            "reports no contact)")  # fmt: skip

@@ -103,3 +103,18 @@ def _per_joint(name: str, value, n: int, what: str) -> np.ndarray:
         shape = getattr(np.asarray(value, dtype=object), "shape", ())
         raise InputError(f"{name}: expected {what}, one number or {n} (one a joint), got "
                          f"shape {shape}") from None  # fmt: skip
+
+
+def wrench_estimate(robot, Q, TAU, lam: float = 0.01) -> np.ndarray:
+    """(N, 6) [F (N), M (N m)]: the external wrench at the tip frame's origin (world)
+    that the observer's torque TAU (N, n) means at the poses Q (N, n): the damped
+    least-squares solution of J(q)^T w = tau, w = (J J^T + lam^2 I)^-1 J tau (J the
+    6 x n frame Jacobian, world-aligned), so that a direction in which J loses rank
+    (a singular pose) gets no wrench rather than a huge one."""
+    Q, TAU = np.atleast_2d(Q), np.atleast_2d(TAU)
+    out = np.empty((Q.shape[0], 6))
+    eye = lam * lam * np.eye(6)
+    for i, (q, tau) in enumerate(zip(Q, TAU, strict=True)):
+        J = robot.frame_jacobian(q)
+        out[i] = np.linalg.solve(J @ J.T + eye, J @ tau) if np.all(np.isfinite(tau)) else np.nan
+    return out

@@ -102,6 +102,8 @@ class Scenario:
     pickup: tuple | None = None
     #: external torque pulses: ((joint 0-based, start s, duration s, size N m), ...)
     disturbance: tuple | None = None
+    #: pushes on the tool: ((start s, duration s, force (3,) N), ...)
+    push: tuple | None = None
 
     @property
     def space(self) -> str:
@@ -309,6 +311,9 @@ def parse_scenario(doc: dict, source: str = "") -> Scenario:
     disturbance = None
     if getattr(f.plant, "disturbance", None):
         disturbance = _disturbance(f.plant.disturbance, plant, sim, pickup)
+    push = None
+    if getattr(f.plant, "push", None):
+        push = _pushes(f.plant.push, sim, pickup)
     sensor = None
     if f.sensor is not None:
         sensor = Sensor(**f.sensor.given())
@@ -322,7 +327,7 @@ def parse_scenario(doc: dict, source: str = "") -> Scenario:
         figures=f.figures or "", notes=f.notes or "", source=source, notices=notices,
         plant=plant, model=model, law=law, controller_args=args, reference=reference,
         q0=q0, dq0=dq0, initial=initial, random=random_init, sim=sim, sensor=sensor,
-        claims=list(f.claims), pickup=pickup, disturbance=disturbance,
+        claims=list(f.claims), pickup=pickup, disturbance=disturbance, push=push,
     )  # fmt: skip
     sc.controller()  # validates the gains (positive definite, ...)
     return sc
@@ -423,14 +428,41 @@ def _disturbance(pulses, plant, sim, pickup) -> tuple:
     return tuple(out)
 
 
-def disturbance_torque(pulses, n: int):
-    """t -> (n,) N m, the sum of the pulses acting at t."""
+def _pushes(pushes, sim, pickup) -> tuple:
+    """The [[plant.push]] forces, checked against the run."""
+    out = []
+    for i, p in enumerate(pushes):
+        F = vector(f"plant.push[{i}].force", p.force, 3)
+        if p.start >= float(sim["t_final"]):
+            raise ScenarioError(f"plant.push[{i}].start: expected a time before t_final = "
+                                f"{float(sim['t_final']):g} s, got {p.start:g}")  # fmt: skip
+        out.append((float(p.start), float(p.duration), F))
+    if pickup is not None:
+        raise ScenarioError("plant.push: not with [plant.pickup] in the same run")
+    return tuple(out)
 
-    def tau(t):
+
+def push_force(pushes, t: float) -> np.ndarray:
+    """(3,) N, the sum of the pushes acting at t."""
+    out = np.zeros(3)
+    for start, duration, F in pushes or ():
+        if start <= t < start + duration:
+            out += F
+    return out
+
+
+def disturbance_torque(pulses, n: int, pushes=None, robot=None):
+    """(t, q) -> (n,) N m, the sum of the pulses acting at t and of the pushes' J_p(q)^T F
+    (``robot``'s tip frame)."""
+
+    def tau(t, q=None):
         out = np.zeros(n)
-        for j, start, duration, size in pulses:
+        for j, start, duration, size in pulses or ():
             if start <= t < start + duration:
                 out[j] += size
+        F = push_force(pushes, t)
+        if np.any(F != 0):
+            out += robot.frame_jacobian(q)[:3].T @ F
         return out
 
     return tau

@@ -459,22 +459,28 @@ class ContactForce(Claim):
 
 
 class WrenchEstimated(Claim):
-    """The law's force estimate (``extra["force_hat"]``, the momentum observer's, N)
-    follows the true contact force (``extra["contact_force"]``): over ``window`` its
-    error is within ``within`` of the true force's norm (relative, at every sample),
-    and at the onset its normal part reaches ``level`` N at most ``onset_within`` s after
-    the true one does. The value is the worst relative error."""
+    """A force estimate (``extra[estimate]``, default ``force_hat``, the force law's
+    observer's; ``wrench_hat``, the hardware loop's observer's, its first three columns)
+    follows the true force (``extra[truth]``, default ``contact_force``; ``push_force``,
+    the pushes'): over ``window`` its error is within ``within`` of the true force's
+    norm (relative, at every sample), and at the onset its part along the true force
+    reaches ``level`` N at most ``onset_within`` s after the true force's norm does. The
+    value is the worst relative error."""
 
     kind: Literal["wrench_estimated"]
     window: Window = Field(description="[start, end] s of steady contact")
     within: Positive = Field(0.1, description="relative error in steady contact")
     onset_within: Positive = Field(0.02, description="s the estimate's onset may lag the true one")
     level: Positive = Field(1.0, description="the force (N) that marks the onset")
+    estimate: Literal["force_hat", "wrench_hat"] = Field("force_hat", description="the estimate's record")
+    truth: Literal["contact_force", "push_force"] = Field("contact_force", description="the true force's record")
 
     def evaluate(self, scenario, result, others):
-        F, Fh, fn = (result.extra.get(k) for k in ("contact_force", "force_hat", "normal_force"))
+        F, Fh = result.extra.get(self.truth), result.extra.get(self.estimate)
         if F is None or Fh is None:
-            return self._undecided(self.within, "the run has no environment or no force estimate")
+            return self._undecided(self.within, f"the run has no {self.truth} or no {self.estimate}")
+        Fh = Fh[:, :3]
+        fn = np.linalg.norm(F, axis=1)
         sel = _selection(result, self.window)
         if sel is None or not sel.any():
             return self._undecided(self.within, "the run ends before the window")
@@ -483,7 +489,7 @@ class WrenchEstimated(Claim):
             return self._out(value=np.inf, threshold=self.within, relation="<=", passed=False,
                              reason="not in contact throughout the window")  # fmt: skip
         worst = float((np.linalg.norm(Fh[sel] - F[sel], axis=1) / norm).max())
-        n = F / np.maximum(np.linalg.norm(F, axis=1), 1e-300)[:, None]  # the true force's direction
+        n = F / np.maximum(fn, 1e-300)[:, None]  # the true force's direction
         t_true = _onset(result.t, fn, self.level)
         t_hat = _onset(result.t, np.einsum("ij,ij->i", Fh, np.nan_to_num(n)), self.level)
         lag = np.inf if t_true is None or t_hat is None else t_hat - t_true

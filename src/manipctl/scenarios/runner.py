@@ -70,7 +70,7 @@ def simulate_scenario(
     if plant != "builtin" and scenario.pickup is not None:
         raise ScenarioError(f"plant: --plant {plant} does not pick up a payload mid-run; {scenario.name} "
                             "has [plant.pickup]")  # fmt: skip
-    if plant != "builtin" and scenario.disturbance is not None:
+    if plant != "builtin" and (scenario.disturbance is not None or scenario.push is not None):
         raise ScenarioError(f"plant: --plant {plant} applies no disturbance; {scenario.name} has "
                             "[[plant.disturbance]] (it runs on the arm in MuJoCo already)")  # fmt: skip
     if plant == "urdf":
@@ -97,7 +97,7 @@ def simulate_scenario(
         return _annotate(res, scenario, controller)
     if scenario.pickup is not None:
         return _annotate(_with_pickup(scenario, controller, settings, progress), scenario, controller)
-    if scenario.disturbance is not None:
+    if scenario.disturbance is not None or scenario.push is not None:
         return _annotate(_with_disturbance(scenario, controller, settings, progress), scenario, controller)
     res = simulate(  # simulate checks its inputs (InputError) before it runs
         scenario.plant,
@@ -114,21 +114,24 @@ def simulate_scenario(
 
 
 def _with_disturbance(scenario: Scenario, controller, settings: dict, progress) -> SimResult:
-    """A run with external torque pulses: the hardware loop (manipctl.hardware) on the
-    arm in MuJoCo, free-running at ``rate_hz``, the pulses added to the applied torque;
-    the momentum observer's estimate is ``extra["tau_ext_hat"]`` and the true pulses
-    ``extra["tau_ext"]``."""
+    """A run with external torque pulses or pushes: the hardware loop (manipctl.hardware)
+    on the arm in MuJoCo, free-running at ``rate_hz``, their torque added to the applied
+    one; the momentum observer's estimate is ``extra["tau_ext_hat"]`` (and the wrench it
+    means at the tip, ``extra["wrench_hat"]``), the true torque ``extra["tau_ext"]`` and
+    the pushes' force ``extra["push_force"]``."""
     from ..hardware import SimulatedArm, run_on_arm
-    from . import disturbance_torque
+    from . import disturbance_torque, push_force
 
     if scenario.sensor is not None:
         raise ScenarioError("plant.disturbance: not with a [sensor]")
-    push = disturbance_torque(scenario.disturbance, scenario.plant.n)
+    push = disturbance_torque(scenario.disturbance, scenario.plant.n, scenario.push, scenario.plant)
     arm = SimulatedArm(scenario.plant, q0=scenario.q0, rate_hz=settings.get("rate_hz") or 1000.0,
                        pace=False, disturbance=push)  # fmt: skip
     res = run_on_arm(arm, controller, scenario.reference, duration=float(settings["t_final"]),
                      model=scenario.plant, blend=0.0, name=scenario.name, progress=progress)  # fmt: skip
-    res.extra["tau_ext"] = np.array([push(t) for t in res.t])
+    res.extra["tau_ext"] = np.array([push(t, q) for t, q in zip(res.t, res.q, strict=True)])
+    if scenario.push is not None:
+        res.extra["push_force"] = np.array([push_force(scenario.push, t) for t in res.t])
     return res
 
 

@@ -156,6 +156,17 @@ class Pulse(FileModel):
     size: Number = Field(description="the torque (N m)")
 
 
+class Push(FileModel):
+    """A push on the arm's tool (what a person does): a force ``force`` (N, 3, world) at
+    the tip frame's origin, from ``start`` for ``duration`` s; its joint torque is
+    J_p(q)^T F at the arm's pose. Like a pulse it runs on the arm in MuJoCo, whose
+    hardware loop records the momentum observer's estimate and the wrench it means."""
+
+    force: Vector = Field(description="the force (N, 3, world)")
+    start: NonNegative = Field(description="when it starts (s)")
+    duration: Positive = Field(description="how long it lasts (s)")
+
+
 class Orientation(FileModel):
     """An orientation, by exactly one of: ``quat = [w, x, y, z]`` (scalar first, unit
     within 1e-6), ``rotvec = [x, y, z]`` (rad, the world-frame rotation vector) or
@@ -218,6 +229,8 @@ class UrdfPlant(FileModel):
     pickup: Pickup | None = Field(None, description="a payload picked up during the run")
     environment: ContactEnvironment | None = Field(
         None, description="a table, wall or box the arm's contact point meets (docs/contact.md)")
+    push: list[Push] | None = Field(None, description="pushes on the tool (forces at the tip), run as the "
+                                    "disturbance pulses are")
     disturbance: list[Pulse] | None = Field(
         None, description="external torque pulses; the run is then the hardware loop on the arm "
         "in MuJoCo (manipctl.hardware), which records the momentum observer's estimate"

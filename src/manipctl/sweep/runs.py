@@ -120,6 +120,7 @@ def _batchable(sc, controller, settings: dict) -> bool:
         and sc.sensor is None
         and sc.pickup is None
         and sc.disturbance is None
+        and sc.push is None
         and controller.singular_flag is None
     )
 
