@@ -347,3 +347,28 @@ def test_a_push_after_the_run_is_refused_in_one_line():
     doc["plant"]["push"] = [{"force": [0, 10, 0], "start": 5.0, "duration": 0.5}]
     with pytest.raises(mc.InputError, match=r"^plant\.push\[0\]\.start: expected a time before t_final = 3 s"):
         parse_scenario(doc)
+
+
+@pytest.mark.parametrize("plant", ["builtin", "mujoco"])
+def test_the_admittance_press_holds_10_n_by_moving_its_virtual_position(plant):
+    """The measured force moves the admittance's virtual position; the inner impedance
+    tracks it: before contact it comes down at f_d / D_a = 4 cm/s, and on the table it
+    stops where the force is f_d, below the surface by f_d over the two springs in
+    series (the inner 3000 N/m, the table's 10 kN/m)."""
+    res = mc.run_scenario("fr3-press-admittance", plant=plant)
+    assert all(c["passed"] for c in res.metrics["claims"].values()), res.metrics["claims"]
+    xa = res.extra["x_a"]
+    v = np.gradient(xa[:, 2], res.t)[(res.t > 0.3) & (res.t < 0.7)]
+    assert np.allclose(v, -10.0 / 250.0, rtol=0.05)
+    depth = 0.560270 - xa[-1, 2]
+    assert depth == pytest.approx(10.0 / 3000.0 + 10.0 / 1e4, rel=0.1)
+    assert abs(res.extra["normal_force"][-1] - 10.0) < 0.1
+
+
+def test_the_admittance_law_refuses_a_bad_gain(fr3):
+    with pytest.raises(mc.InputError, match=r"^D_a: expected a number > 0 or three"):
+        mc.Admittance(fr3, K=3000.0, D_a=[200, 0, 200])
+    with pytest.raises(mc.InputError, match=r"^K_a: expected a number >= 0 or three"):
+        mc.Admittance(fr3, K=3000.0, K_a=-1.0)
+    with pytest.raises(mc.InputError, match=r"^direction: expected a unit vector"):
+        mc.Admittance(fr3, K=3000.0, direction=[1, 1, 0])

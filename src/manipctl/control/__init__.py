@@ -13,7 +13,7 @@ from .approx_jacobian import (
 )
 from .base import Controller
 from .composite import CompositeAdaptive
-from .force import ForceImpedance
+from .force import Admittance, ForceImpedance
 from .joint_space import PID, PDDesiredGravity, PDGravity, PIDGravity, SaturatedPID
 from .pose import CartesianImpedance, OperationalSpace
 from .python_law import PythonController, python_law
@@ -42,6 +42,7 @@ __all__ = [
     "CartesianImpedance",
     "OperationalSpace",
     "ForceImpedance",
+    "Admittance",
     "AdaptivePose",
     "PythonController",
     "python_law",

@@ -59,7 +59,7 @@ from .pose import (
 )
 from .registry import law
 
-__all__ = ["ForceImpedance"]
+__all__ = ["ForceImpedance", "Admittance"]
 
 FORCE_LAYOUT = LawLayout(
     gains=[Block("frame", (chain.FRAME_SPEC_SIZE,)), Block("K", (6, 6)), Block("D", (6, 6)),
@@ -368,4 +368,199 @@ class ForceImpedance(_PoseLaw):
         out.update(force=self.force, direction=self.direction.tolist())
         if self.tank:
             out.update(tank_energy=self.tank_energy, tank_floor=self.tank_floor, tank_band=self.tank_band)
+        return out
+
+
+# --- admittance ------------------------------------------------------------------------
+ADMITTANCE_LAYOUT = LawLayout(
+    gains=[Block("frame", (chain.FRAME_SPEC_SIZE,)), Block("K", (6, 6)), Block("D", (6, 6)), Block("M_a", ()),
+           Block("D_a", (3,)), Block("K_a", (3,)), Block("direction", (3,)), Block("f_d", ()), Block("K_o", ()),
+           Block("lam", ()), Block("K_ns", ()), Block("D_ns", ()), Block("q_ns", ("n",)), Block("ns_damping", ()),
+           Block("error", (), "int"), Block("null_space", (), "flag")],
+    work=[Block("J", (6, "n")), Block("R", (3, 3)), Block("Rd", (3, 3)), Block("x", (3,)), Block("e", (6,)),
+          Block("de", (6,)), Block("A", (6, 6)), Block("s", (6,)), Block("y", ("n",)), Block("h", ("n",)),
+          Block("M", ("n", "n")), Block("r", ("n",)), Block("F", (3,)), Block("ref", (18,))],
+    state=[Block("momentum", ("n",)), Block("x_a", (3,)), Block("v_a", (3,))],
+)  # fmt: skip
+(A_FRAME, A_K, A_D, A_MA, A_DA, A_KA, A_DIR, A_FD, A_KO, A_LAMF, A_KNS, A_DNS, A_QNS, A_LAM, A_ERR,
+ A_NS) = ADMITTANCE_LAYOUT.gains_index("frame", "K", "D", "M_a", "D_a", "K_a", "direction", "f_d", "K_o", "lam",
+                                       "K_ns", "D_ns", "q_ns", "ns_damping", "error", "null_space")  # fmt: skip
+(B_J, B_R, B_RD, B_X, B_E, B_DE, B_A, B_S, B_Y, B_H, B_M, B_RES, B_F,
+ B_REF) = ADMITTANCE_LAYOUT.work_index("J", "R", "Rd", "x", "e", "de", "A", "s", "y", "h", "M", "r", "F", "ref")
+T_P, T_XA, T_VA = ADMITTANCE_LAYOUT.state_index("momentum", "x_a", "v_a")
+
+
+@kt.kernel(kt.LAW_SIG, uses=("gravity", "bias", "inertia", "coriolis"), cache=True, error_model="numpy",
+           _nrt=False)  # fmt: skip
+def admittance_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
+    """Admittance (docs/contact.md): the measured force (the law's momentum observer)
+    moves a virtual position x_a, which an inner Cartesian impedance tracks::
+
+        M_a (dv_a - a_d) = F^ + f_d d - D_a (v_a - v_d) - K_a (x_a - p_d),   dx_a = v_a
+        u = g^(q) + J^T (-K e_a - D de_a) + (I - J^T J^T#) (K_ns (q_ns - q) - D_ns dq)
+
+    e_a, de_a the pose error and its rate against (x_a, v_a, dv_a) and the reference's
+    orientation. gains, work and z: ADMITTANCE_LAYOUT."""
+    n = q.shape[0]
+    spec = vec(gains, gains, A_FRAME)
+    K = vec(gains, gains, A_K)
+    D = vec(gains, gains, A_D)
+    J = mat(work, gains, B_J, 6, n)
+    e = vec(work, gains, B_E)
+    de = vec(work, gains, B_DE)
+    s = vec(work, gains, B_S)
+    A = mat(work, gains, B_A, 6, 6)
+    M = mat(work, gains, B_M, n, n)
+    r = vec(work, gains, B_RES)
+    F = vec(work, gains, B_F)
+    r2 = vec(work, gains, B_REF)
+    z_p, dz_p = vec(z, gains, T_P), vec(dz, gains, T_P)
+    xa, va = vec(z, gains, T_XA), vec(z, gains, T_VA)
+    dxa, dva = vec(dz, gains, T_XA), vec(dz, gains, T_VA)
+    d = vec(gains, gains, A_DIR)
+    Da, Ka = vec(gains, gains, A_DA), vec(gains, gains, A_KA)
+    chain.chain_frame_jacobian(q, mp, spec, J)
+    observed_torque(q, dq, z_p, scalar(gains, A_KO), model, mp, M, r)
+    force_estimate(J, r, scalar(gains, A_LAMF), A, F)
+    fd, ma = scalar(gains, A_FD), scalar(gains, A_MA)
+    rp, rv, ra = 0, 6, 12  # the pose reference's blocks: [p, r | v, w | a, alpha]
+    for i in range(18):
+        r2[i] = ref[i]
+    for i in range(3):  # the outer loop: the virtual position's dynamics
+        acc = F[i] + fd * d[i] - Da[i] * (va[i] - ref[rv + i]) - Ka[i] * (xa[i] - ref[rp + i])
+        dxa[i] = va[i]
+        dva[i] = ref[ra + i] + acc / ma
+        r2[rp + i], r2[rv + i], r2[ra + i] = xa[i], va[i], dva[i]
+    pose_error(q, mp, spec, r2, integer(gains, A_ERR), mat(work, gains, B_R, 3, 3), mat(work, gains, B_RD, 3, 3),
+               vec(work, gains, B_X), e)  # fmt: skip
+    jacobian_velocity(J, dq, r2, de)
+    for i in range(6):
+        acc = 0.0
+        for j in range(6):
+            acc -= K[6 * i + j] * e[j] + D[6 * i + j] * de[j]
+        s[i] = acc
+    model[kt.GRAVITY](q, mp, u)
+    for j in range(n):
+        acc = 0.0
+        for i in range(6):
+            acc += J[i, j] * s[i]
+        u[j] += acc
+    if flag(gains, A_NS):
+        y = vec(work, gains, B_Y)
+        posture(q, dq, gains, A_KNS, A_DNS, A_QNS, y)
+        null_space_torque(J, y, A, s, scalar(gains, A_LAM), u)
+    observer_rate(q, dq, u, r, model, mp, M, vec(work, gains, B_H), dz_p)
+
+
+def _per_axis(name, v, allow_zero) -> np.ndarray:
+    a = np.asarray(v, dtype=float).reshape(-1)
+    if a.size == 1:
+        a = np.full(3, a[0])
+    if a.shape != (3,) or not np.all(np.isfinite(a)) or np.any(a < 0) or (not allow_zero and np.any(a == 0)):
+        raise InputError(f"{name}: expected a number {'>=' if allow_zero else '>'} 0 or three (N/m, N s/m), "
+                         f"got {v!r}")  # fmt: skip
+    return a
+
+
+@law("admittance", required=("K",),
+     optional=("D", "damping_ratio", "M_a", "D_a", "K_a", "force", "direction", "K_o", "lam", "frame", "error",
+               "q_ns", "K_ns", "D_ns", "ns_damping"),
+     keys={"K": ("gain", "6 x 6 stiffness of the inner impedance [N/m, N m/rad], position rows first"),
+           "D": ("gain", "6 x 6 damping of the inner impedance [N s/m, N m s/rad]"),
+           "damping_ratio": ("positive", "D = 2 zeta K^(1/2) (default 1)"),
+           "M_a": ("positive", "the admittance's mass (kg, default 2)"),
+           "D_a": ("vector", "its damping per world axis (N s/m, default 200)"),
+           "K_a": ("vector", "its stiffness toward the reference per world axis (N/m, default 300; 0: free)"),
+           "force": ("number", "a force f_d (N, default 0) applied along direction"),
+           "direction": ("vector", "the unit direction of f_d (world, default [0, 0, -1])"),
+           "K_o": ("positive", "the momentum observer's gain (1/s, default 100)"),
+           "lam": ("number", "damping of the force estimate's pseudo-inverse (m, default 0.01)"),
+           "frame": ("text", "the task frame of the URDF (default: the robot's tip)"),
+           "error": ("text", "orientation error: 'quaternion' or 'rotvec'"),
+           "q_ns": ("vector", "null-space posture (rad)"),
+           "K_ns": ("positive", "null-space stiffness toward q_ns (N m/rad)"),
+           "D_ns": ("positive", "null-space damping (N m s/rad)"),
+           "ns_damping": ("number", "damping of J^T's pseudo-inverse in the null space (default 0.2)")})  # fmt: skip
+class Admittance(_PoseLaw):
+    """Admittance control, the way UR and industrial arms are driven: an outer loop turns
+    the measured force (the law's own momentum observer, as :class:`ForceImpedance`)
+    into a virtual position, a mass-damper-spring driven by it, which an inner Cartesian
+    impedance tracks (:func:`admittance_law`; docs/contact.md).
+
+    Parameters
+    ----------
+    model : UrdfRobot
+    K, D / damping_ratio : the inner impedance (stiff: it tracks the virtual position)
+    M_a : kg (default 2); D_a, K_a : per world axis, N s/m (default 200) and N/m (default
+        300; 0 along an axis leaves it free, so a force there is held: f_d with K_a = 0
+        along d presses with f_d)
+    force, direction : f_d N >= 0 along the unit d (world; default 0 along [0, 0, -1])
+    K_o, lam, frame, tool, error, q_ns, K_ns, D_ns, ns_damping : as ForceImpedance
+    """
+
+    law_kernel = staticmethod(admittance_law)
+    lyapunov_kernel = None
+    layout = ADMITTANCE_LAYOUT
+    equation = "admittance with an inner impedance and a momentum observer (issue 44)"
+    name = "admittance"
+
+    def __init__(self, model, K, D=None, damping_ratio=None, M_a=2.0, D_a=200.0, K_a=300.0, force=0.0,
+                 direction=(0.0, 0.0, -1.0), K_o=100.0, lam=0.01, frame=None, tool=None, error="quaternion",
+                 q_ns=None, K_ns=None, D_ns=None, ns_damping=0.2):  # fmt: skip
+        super().__init__(_urdf(model))
+        spec = self._common(model, frame, tool, error, q_ns, K_ns, D_ns)
+        self.K = gain_matrix("K", K, 6)
+        self.D = damping_from("D", self.K, D, damping_ratio)
+        self.M_a = positive_scalar("M_a", M_a)
+        self.D_a, self.K_a = _per_axis("D_a", D_a, False), _per_axis("K_a", K_a, True)
+        d = numbers("direction", direction, 3)
+        if not abs(np.linalg.norm(d) - 1.0) <= 1e-6:
+            raise InputError(f"direction: expected a unit vector (|d| = 1 within 1e-6), got |d| = "
+                             f"{np.linalg.norm(d):.6g}")  # fmt: skip
+        f = number("force", force, "a number of newtons >= 0")
+        if not (math.isfinite(f) and f >= 0):
+            raise InputError(f"force: expected a number of newtons >= 0, got {f:g}")
+        self.direction, self.force = d, f
+        self.K_o = positive_scalar("K_o", K_o)
+        for name, v in (("lam", lam), ("ns_damping", ns_damping)):
+            v = number(name, v, "a number >= 0")
+            if not (math.isfinite(v) and v >= 0):
+                raise InputError(f"{name}: expected a number >= 0, got {v:g}")
+            setattr(self, name, v)
+        self.pinv_damping = self.ns_damping
+        self._spec = spec
+        self._pack({"n": model.n}, frame=spec, K=self.K, D=self.D, M_a=self.M_a, D_a=self.D_a, K_a=self.K_a,
+                   direction=d, f_d=f, K_o=self.K_o, lam=self.lam, K_ns=self.K_ns, D_ns=self.D_ns, q_ns=self.q_ns,
+                   ns_damping=self.ns_damping, error=ERRORS.index(error), null_space=self.null_space)  # fmt: skip
+        self.z0 = np.zeros(self.nz)
+
+    def initial_state(self, q0, dq0) -> np.ndarray:
+        """The observer from the arm's momentum M^(q0) dq0, the virtual position at the
+        frame's position at q0 and at rest."""
+        R, x = np.empty((3, 3)), np.empty(3)
+        q0 = np.ascontiguousarray(q0, dtype=float)
+        chain.chain_frame_pose(q0, self.model.kernel_params(), self._spec, R, x)
+        return self.state_vector(momentum=self.model.inertia(q0) @ np.asarray(dq0, dtype=float), x_a=x)
+
+    def records(self, result, plant) -> dict:
+        """The pose records, the law's observer's ``force_hat`` (N, 3) N and
+        ``law_tau_ext_hat`` (N, n), and the virtual position ``x_a`` (N, 3) m."""
+        out = super().records(result, plant)
+        z_p = result.states.get("momentum")
+        if z_p is None or result.t.shape[0] == 0:
+            return out
+        mp = self.model.kernel_params()
+        N, n = result.t.shape[0], self.model.n
+        tau, F = np.empty((N, n)), np.empty((N, 3))
+        J, A = np.empty((6, n)), np.empty((6, 6))
+        for i in range(N):
+            q, dq = np.ascontiguousarray(result.q[i]), np.ascontiguousarray(result.dq[i])
+            tau[i] = self.K_o * (self.model.inertia(q) @ dq - z_p[i])
+            chain.chain_frame_jacobian(q, mp, self._spec, J)
+            force_estimate(J, np.ascontiguousarray(tau[i]), self.lam, A, F[i])
+        return {**out, "law_tau_ext_hat": tau, "force_hat": F, "x_a": result.states["x_a"].copy()}
+
+    def describe(self) -> dict:
+        out = super().describe()
+        out.update(M_a=self.M_a, D_a=self.D_a.tolist(), K_a=self.K_a.tolist(), force=self.force)
         return out
