@@ -372,3 +372,42 @@ def test_the_admittance_law_refuses_a_bad_gain(fr3):
         mc.Admittance(fr3, K=3000.0, K_a=-1.0)
     with pytest.raises(mc.InputError, match=r"^direction: expected a unit vector"):
         mc.Admittance(fr3, K=3000.0, direction=[1, 1, 0])
+
+
+def _wipe_stiffened(**tank):
+    from manipctl.scenarios import load_scenario
+    from manipctl.scenarios.runner import simulate_scenario
+
+    sc = load_scenario("fr3-wipe")
+    sc.controller_args = {**sc.controller_args, "K": [2000, 2000, 2000, 100, 100, 100],
+                          "K_to": [5000, 5000, 2000, 100, 100, 100], "ramp": [2.5, 3.5], **tank}  # fmt: skip
+    return simulate_scenario(sc)
+
+
+def test_a_stiffness_schedule_is_paid_by_the_tank_or_waits():
+    """Raising the tangential stiffness from 2000 to 5000 N/m mid-wipe stores energy in
+    the spring: a tank with enough left pays it (the share sigma reaches 1, the friction's
+    drag then leaves 1 mm instead of 2.4 mm); a tank near its floor does not, and the
+    schedule waits. Both keep their books and their floor."""
+    rich = _wipe_stiffened(tank_energy=0.6, tank_floor=0.03, tank_band=0.02)
+    poor = _wipe_stiffened(tank_energy=0.47, tank_floor=0.03, tank_band=0.02)
+    free = _wipe_stiffened()  # no tank: the schedule as it is
+    assert rich.extra["stiffness_share"][-1] > 0.999 and free.extra["stiffness_share"][-1] > 0.999
+    assert poor.extra["stiffness_share"][-1] < 0.2
+    i, j = int(np.argmax(rich.t >= 2.4)), int(np.argmax(rich.t >= 4.0))
+    assert abs(rich.extra["pose_error"][j, 0]) < 0.5 * abs(rich.extra["pose_error"][i, 0])
+    from manipctl.scenarios.claims import KINDS
+
+    books = KINDS["tank_books"](kind="tank_books")
+    for res in (rich, poor):
+        rec = books.evaluate(None, res, {})
+        assert rec["passed"], rec
+    paid = rich.extra["tank_energy"][int(np.argmax(rich.t >= 2.45))] - rich.extra["tank_energy"][j]
+    assert 0 < paid < 0.02  # 1/2 e^T (K_to - K) e over the ramp: millijoules
+
+
+def test_a_stiffness_schedule_needs_its_target_and_an_ordered_ramp(fr3):
+    with pytest.raises(mc.InputError, match=r"^ramp: a stiffness schedule needs the stiffness it goes to"):
+        ForceImpedance(fr3, K=1000.0, force=10.0, ramp=[1.0, 2.0])
+    with pytest.raises(mc.InputError, match=r"^ramp: expected 0 <= t0 < t1"):
+        ForceImpedance(fr3, K=1000.0, force=10.0, K_to=2000.0, ramp=[2.0, 1.0])

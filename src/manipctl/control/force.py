@@ -21,13 +21,27 @@ and the control, d the unit direction the tool pushes in (world), P = I - d d^T:
 With a tank (``tank_energy`` E0 > 0, Ferraguti et al. 2013; Schindlbeck and Haddadin
 2015), the force task is the non-passive action, and its power comes from the tank E::
 
-    f_c <- gamma f_c,   gamma = 1 - (1 - s((E - E_floor) / band)) s(d . v / v0),   s the smoothstep
-    dE  = -f_c (d . v)                            E(0) = E0
+    f_c <- gamma f_c,   gamma = 1 - (1 - s(u)) s(d . v / (v0 u)),   u = (E - E_floor) / band in [0, 1]
+    dE  = -f_c (d . v)                            E(0) = E0,  s the smoothstep
 
-so E never goes below E_floor (at the floor, gamma = 0 wherever the force would push
-the tool along d), the force is cut smoothly, and energy the force takes back from the
-arm (d . v < 0) returns to the tank. When contact is lost, the tool falls at most
-about (E - E_floor) / f_c before the force is cut; the damping D_f then stops it.
+so E never goes below E_floor (the speeds it lets through shrink with u, so that what
+leaks through at low speeds goes to zero with E - E_floor; at the floor gamma = 0
+wherever the force would push the tool on), the force is cut smoothly, and energy the
+force takes back from the arm (d . v < 0) returns to the tank. When contact is lost, the tool falls
+about (E - E_floor) / f_c before the force fades, then creeps as it fades
+(docs/contact.md); the damping D_f stops it.
+
+A stiffness schedule (``K_to``, ``ramp = [t0, t1]``) takes K to K_to along a smoothstep
+s(t) over [t0, t1]: K(sigma) = K + sigma (K_to - K). Raising a stiffness while the
+error is e stores 1/2 e^T (K_to - K) e dsigma in the spring, energy from nowhere in a
+passive law; with a tank it is drawn from the tank::
+
+    dsigma = s'(t) (1 - (1 - s(u)) s(P_K / (1 mW u))),   P_K = 1/2 e_P^T (K_to - K) e_P s'(t)
+    dE     = -(f_c (d . v) + 1/2 e_P^T (K_to - K) e_P dsigma)
+
+(e_P the error without its part along d, where no spring acts; the orientation's
+potential is taken as 1/2 e_o^T K_o e_o, the quaternion error's to second order), so
+the schedule is followed while the tank can pay for it and waits where it cannot.
 
 e, de the pose error and its rate (``control.pose``), v the frame's velocity: the
 position along d is not held (the force is), the tangential position and the whole
@@ -67,19 +81,21 @@ FORCE_LAYOUT = LawLayout(
            Block("f_contact", ()), Block("D_f", ()), Block("K_o", ()), Block("lam", ()), Block("K_ns", ()),
            Block("D_ns", ()), Block("q_ns", ("n",)), Block("ns_damping", ()), Block("error", (), "int"),
            Block("null_space", (), "flag"), Block("tank", (), "flag"), Block("tank_floor", ()),
-           Block("tank_band", ()), Block("tank_speed", ())],
-    work=[Block("J", (6, "n")), Block("R", (3, 3)), Block("Rd", (3, 3)), Block("x", (3,)), Block("e", (6,)),
-          Block("de", (6,)), Block("A", (6, 6)), Block("s", (6,)), Block("y", ("n",)), Block("h", ("n",)),
-          Block("M", ("n", "n")), Block("r", ("n",)), Block("F", (3,))],
-    state=[Block("momentum", ("n",)), Block("force_integral", ()), Block("tank", ())],
+           Block("tank_band", ()), Block("tank_speed", ()), Block("schedule", (), "flag"), Block("K_to", (6, 6)),
+           Block("ramp", (2,))],
+    work=[Block("Kw", (6, 6)), Block("J", (6, "n")), Block("R", (3, 3)), Block("Rd", (3, 3)), Block("x", (3,)),
+          Block("e", (6,)), Block("de", (6,)), Block("A", (6, 6)), Block("s", (6,)), Block("y", ("n",)),
+          Block("h", ("n",)), Block("M", ("n", "n")), Block("r", ("n",)), Block("F", (3,))],
+    state=[Block("momentum", ("n",)), Block("force_integral", ()), Block("tank", ()), Block("sigma", ())],
 )  # fmt: skip
 (I_FRAME, I_K, I_D, I_DIR, I_FD, I_KF, I_KI, I_XIMAX, I_FC, I_DF, I_KO, I_LAMF, I_KNS, I_DNS, I_QNS, I_LAM, I_ERR,
- I_NS, I_TANK, I_FLOOR, I_BAND, I_TSPEED) = FORCE_LAYOUT.gains_index(
+ I_NS, I_TANK, I_FLOOR, I_BAND, I_TSPEED, I_SCHED, I_KTO, I_RAMP) = FORCE_LAYOUT.gains_index(
     "frame", "K", "D", "direction", "f_d", "k_f", "k_i", "xi_max", "f_contact", "D_f", "K_o", "lam", "K_ns", "D_ns",
-    "q_ns", "ns_damping", "error", "null_space", "tank", "tank_floor", "tank_band", "tank_speed")  # fmt: skip
-W_J, W_R, W_RD, W_X, W_E, W_DE, W_A, W_S, W_Y, W_H, W_M, W_RES, W_F = FORCE_LAYOUT.work_index(
-    "J", "R", "Rd", "x", "e", "de", "A", "s", "y", "h", "M", "r", "F")
-S_P, S_XI, S_TANK = FORCE_LAYOUT.state_index("momentum", "force_integral", "tank")
+    "q_ns", "ns_damping", "error", "null_space", "tank", "tank_floor", "tank_band", "tank_speed", "schedule", "K_to",
+    "ramp")  # fmt: skip
+W_KW, W_J, W_R, W_RD, W_X, W_E, W_DE, W_A, W_S, W_Y, W_H, W_M, W_RES, W_F = FORCE_LAYOUT.work_index(
+    "Kw", "J", "R", "Rd", "x", "e", "de", "A", "s", "y", "h", "M", "r", "F")
+S_P, S_XI, S_TANK, S_SIGMA = FORCE_LAYOUT.state_index("momentum", "force_integral", "tank", "sigma")
 _FREE = {"cache": True, "_nrt": False}
 
 
@@ -94,14 +110,21 @@ def smoothstep(x):
 
 
 @kt.jit(cache=True, inline="always", _nrt=False)
-def tank_factor(E, floor, band, vd, v0):
-    """gamma in [0, 1], the share of the force task the tank lets through (module
-    docstring): 1 while the tank holds band above its floor, or while the force does
-    not push the tool along d (vd <= 0: it takes energy from the arm); between, the
-    smoothstep of both, so that the action is cut smoothly and never jumps."""
-    g = smoothstep((E - floor) / band)
-    h = smoothstep(vd / v0)
-    return 1.0 - (1.0 - g) * h
+def tank_factor(E, floor, band, x, x0):
+    """gamma in [0, 1], the share of a non-passive action the tank lets through (module
+    docstring): with u = (E - E_floor) / band clipped to [0, 1],
+    ``1 - (1 - s(u)) s(x / (x0 u))``, x the action's rate of drawing energy (the speed
+    along d; the stiffness's power) and x0 its scale. 1 while the tank holds band above
+    its floor or the action gives energy back (x <= 0); cut smoothly between; and as
+    the tank nears its floor the rates it lets through shrink with u, so that what
+    leaks through at low rates goes to zero with E - E_floor: E approaches its floor
+    and never crosses it. At the floor (u = 0) it is 0 for any x > 0."""
+    u = (E - floor) / band
+    if u >= 1.0:
+        return 1.0
+    if u <= 0.0:
+        return 0.0 if x > 0.0 else 1.0
+    return 1.0 - (1.0 - smoothstep(u)) * smoothstep(x / (x0 * u))
 
 
 @kt.jit(**_FREE)
@@ -161,6 +184,19 @@ def force_impedance_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
     K = vec(gains, gains, I_K)
     D = vec(gains, gains, I_D)
     d = vec(gains, gains, I_DIR)
+    scheduled = flag(gains, I_SCHED)
+    ds_dt = 0.0
+    if scheduled:  # K(sigma) = K + sigma (K_to - K), sigma the schedule's share done
+        K0, K1, Kw = K, vec(gains, gains, I_KTO), vec(work, gains, W_KW)
+        sig = z[start(gains, S_SIGMA)]
+        for i in range(36):
+            Kw[i] = K0[i] + sig * (K1[i] - K0[i])
+        K = Kw
+        rs = start(gains, I_RAMP)
+        t0, t1 = gains[rs], gains[rs + 1]
+        if t0 <= t < t1:
+            y_ = (t - t0) / (t1 - t0)
+            ds_dt = 6.0 * y_ * (1.0 - y_) / (t1 - t0)  # the smoothstep's rate
     J = mat(work, gains, W_J, 6, n)
     e = vec(work, gains, W_E)
     de = vec(work, gains, W_DE)
@@ -219,13 +255,32 @@ def force_impedance_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
     if (xi >= cap and rate > 0.0) or (xi <= -cap and rate < 0.0):
         rate = 0.0  # anti-windup: the integral stops at its bound
     dz[start(gains, S_XI)] = rate
-    dz[start(gains, S_TANK)] = -fc * vd if on_tank else 0.0
+    power = fc * vd  # the force task's power (the tank's outflow)
+    dsig = 0.0
+    if scheduled and ds_dt > 0.0:  # the stiffness's change stores 1/2 e^T (K_to - K) e dsigma in the spring
+        K0, K1 = vec(gains, gains, I_K), vec(gains, gains, I_KTO)
+        ed = d[0] * e[0] + d[1] * e[1] + d[2] * e[2]  # along d no spring stores anything
+        for i in range(3):
+            de[i] = e[i] - d[i] * ed  # de is free now: the projected error
+        for i in range(3, 6):
+            de[i] = e[i]
+        quad = 0.0
+        for i in range(6):
+            for j in range(6):
+                quad += de[i] * (K1[6 * i + j] - K0[6 * i + j]) * de[j]
+        dsig = ds_dt
+        if on_tank:  # drawn from the tank: the change slows where the tank is low and it would store energy
+            dsig *= tank_factor(z[start(gains, S_TANK)], scalar(gains, I_FLOOR), scalar(gains, I_BAND),
+                                0.5 * quad * ds_dt, 1e-3)  # fmt: skip
+        power += 0.5 * quad * dsig
+    dz[start(gains, S_SIGMA)] = dsig
+    dz[start(gains, S_TANK)] = -power if on_tank else 0.0
 
 
 @law("force-impedance", required=("K", "force"),
      optional=("D", "damping_ratio", "direction", "k_f", "k_i", "xi_max", "f_contact", "D_f", "K_o", "lam",
                "frame", "error", "q_ns", "K_ns", "D_ns", "ns_damping", "tank_energy", "tank_floor", "tank_band",
-               "tank_speed"),
+               "tank_speed", "K_to", "ramp"),
      keys={"K": ("gain", "6 x 6 stiffness [N/m, N m/rad] of the pose impedance, position rows first"),
            "D": ("gain", "6 x 6 damping [N s/m, N m s/rad]"),
            "damping_ratio": ("positive", "D = 2 zeta K^(1/2) (default 1)"),
@@ -247,7 +302,9 @@ def force_impedance_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
            "tank_energy": ("positive", "an energy tank for the force task: its initial energy (J)"),
            "tank_floor": ("number", "the tank's floor (J, default 0.05 E0), below its initial energy"),
            "tank_band": ("positive", "the energy over the floor where the cut starts (J, default 0.1 E0)"),
-           "tank_speed": ("positive", "the speed along d over which the cut sets in (m/s, default 1e-3)")})  # fmt: skip
+           "tank_speed": ("positive", "the speed along d over which the cut sets in (m/s, default 1e-3)"),
+           "K_to": ("gain", "a stiffness schedule: the stiffness K goes to (6 x 6), through the tank if any"),
+           "ramp": ("vector", "[t0, t1] (s): when the stiffness goes from K to K_to (a smoothstep)")})  # fmt: skip
 class ForceImpedance(_PoseLaw):
     """Cartesian impedance with a force task along one direction, the force read from
     the law's own momentum observer (module docstring; docs/contact.md).
@@ -277,7 +334,7 @@ class ForceImpedance(_PoseLaw):
     def __init__(self, model, K, force, D=None, damping_ratio=None, direction=(0.0, 0.0, -1.0), k_f=0.5, k_i=5.0,
                  xi_max=5.0, f_contact=1.0, D_f=400.0, K_o=100.0, lam=0.01, frame=None, tool=None,
                  error="quaternion", q_ns=None, K_ns=None, D_ns=None, ns_damping=0.2, tank_energy=None,
-                 tank_floor=None, tank_band=None, tank_speed=1e-3):  # fmt: skip
+                 tank_floor=None, tank_band=None, tank_speed=1e-3, K_to=None, ramp=None):  # fmt: skip
         super().__init__(_urdf(model))
         spec = self._common(model, frame, tool, error, q_ns, K_ns, D_ns)
         self.K = gain_matrix("K", K, 6)
@@ -309,13 +366,29 @@ class ForceImpedance(_PoseLaw):
         else:
             E0, floor, band = 0.0, 0.0, 1.0
         self.tank_speed = positive_scalar("tank_speed", tank_speed)
+        self.schedule = K_to is not None
+        if self.schedule:
+            self.K_to = gain_matrix("K_to", K_to, 6)
+            try:
+                t0, t1 = (float(v) for v in ramp)
+            except (TypeError, ValueError):
+                raise InputError(f"ramp: expected [t0, t1] (s), when the stiffness goes from K to K_to, got "
+                                 f"{ramp!r}") from None  # fmt: skip
+            if not (math.isfinite(t0) and math.isfinite(t1) and 0 <= t0 < t1):
+                raise InputError(f"ramp: expected 0 <= t0 < t1 (s), got [{t0:g}, {t1:g}]")
+            self.ramp = (t0, t1)
+        elif ramp is not None:
+            raise InputError("ramp: a stiffness schedule needs the stiffness it goes to; give K_to")
+        else:
+            self.K_to, self.ramp = self.K, (0.0, 1.0)
         self.pinv_damping = self.ns_damping
         self._pack({"n": model.n}, frame=spec, K=self.K, D=self.D, direction=d, f_d=self.force, k_f=self.k_f,
                    k_i=self.k_i, xi_max=self.xi_max, f_contact=self.f_contact, D_f=self.D_f, K_o=self.K_o,
                    lam=self.lam, K_ns=self.K_ns,
                    D_ns=self.D_ns, q_ns=self.q_ns, ns_damping=self.ns_damping, error=ERRORS.index(error),
                    null_space=self.null_space, tank=self.tank, tank_floor=floor, tank_band=band,
-                   tank_speed=self.tank_speed)  # fmt: skip
+                   tank_speed=self.tank_speed, schedule=self.schedule, K_to=self.K_to,
+                   ramp=np.array(self.ramp))  # fmt: skip
         self.z0 = self.state_vector(tank=E0)
 
     def initial_state(self, q0, dq0) -> np.ndarray:
@@ -349,6 +422,8 @@ class ForceImpedance(_PoseLaw):
             k = sum(size for name, size in self.state_names[: names.index("tank")])
             out["tank_energy"] = result.states["tank"][:, 0].copy()
             out["tank_power"] = -result.dz[:, k].copy()
+        if self.schedule:  # how much of the stiffness change has been made (0 to 1)
+            out["stiffness_share"] = result.states["sigma"][:, 0].copy()
         return out
 
     def metrics(self, result, plant) -> dict:
