@@ -411,3 +411,29 @@ def test_a_stiffness_schedule_needs_its_target_and_an_ordered_ramp(fr3):
         ForceImpedance(fr3, K=1000.0, force=10.0, ramp=[1.0, 2.0])
     with pytest.raises(mc.InputError, match=r"^ramp: expected 0 <= t0 < t1"):
         ForceImpedance(fr3, K=1000.0, force=10.0, K_to=2000.0, ramp=[2.0, 1.0])
+
+
+def test_the_admittance_with_a_tank_stops_near_the_edge_and_keeps_its_books():
+    """The tank wraps the admittance's force setpoint as it does the force task: off the
+    edge of fr3-edge's table the virtual position, and the tool, stop 1.2 cm past it (9.6
+    cm and falling without); the books balance and the floor holds."""
+    import tomllib
+    from importlib import resources
+
+    from manipctl.scenarios.claims import KINDS
+    from manipctl.scenarios.runner import simulate_scenario
+
+    doc = tomllib.loads(resources.files("manipctl.scenarios").joinpath("fr3-edge.toml").read_text())
+    ctrl = {"law": "admittance", "K": [5000, 5000, 3000, 100, 100, 100], "D_a": [200, 200, 250],
+            "K_a": [5000, 5000, 0], "force": 10.0, "D_ns": 2.0}  # fmt: skip
+    falls = {}
+    for tank in (True, False):
+        c = {**ctrl, **({"tank_energy": 0.4, "tank_floor": 0.03, "tank_band": 0.02} if tank else {})}
+        sc = parse_scenario({**doc, "name": "edge-admittance", "controller": c})
+        res = simulate_scenario(sc)
+        assert res.status == "ok"
+        falls[tank] = KINDS["contact_loss"](kind="contact_loss", travel=0.02).evaluate(sc, res, {})["value"]
+        if tank:
+            books = KINDS["tank_books"](kind="tank_books").evaluate(sc, res, {})
+            assert books["passed"] and books["tank_min_j"] >= 0.03, books
+    assert falls[True] < 0.02 and falls[False] > 4 * falls[True]

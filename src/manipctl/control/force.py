@@ -277,6 +277,31 @@ def force_impedance_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
     dz[start(gains, S_TANK)] = -power if on_tank else 0.0
 
 
+def _tank(law_, E0, floor, band) -> tuple:
+    """The tank's settings, checked, kept on ``law_`` (tank, tank_energy, tank_floor,
+    tank_band); returns (E0, floor, band) to pack (0, 0, 1 without a tank)."""
+    law_.tank = E0 is not None
+    if law_.tank:
+        E0 = positive_scalar("tank_energy", E0)
+        floor = 0.05 * E0 if floor is None else number("tank_floor", floor, "a number of joules")
+        if not (math.isfinite(floor) and 0 <= floor < E0):
+            raise InputError(f"tank_floor: expected a number of joules from 0 to below the initial energy "
+                             f"tank_energy = {E0:g} J, got {floor:g}")  # fmt: skip
+        band = 0.1 * E0 if band is None else positive_scalar("tank_band", band)
+        law_.tank_energy, law_.tank_floor, law_.tank_band = E0, floor, band
+        return E0, floor, band
+    if floor is not None or band is not None:
+        raise InputError("tank_floor: a tank's floor and band need its initial energy; give tank_energy")
+    return 0.0, 0.0, 1.0
+
+
+def _tank_records(law_, result) -> dict:
+    """The tank's energy (J) and the power it gives (W: -dE/dt) at every sample."""
+    names = [name for name, _ in law_.state_names]
+    k = sum(size for _, size in law_.state_names[: names.index("tank")])
+    return {"tank_energy": result.states["tank"][:, 0].copy(), "tank_power": -result.dz[:, k].copy()}
+
+
 @law("force-impedance", required=("K", "force"),
      optional=("D", "damping_ratio", "direction", "k_f", "k_i", "xi_max", "f_contact", "D_f", "K_o", "lam",
                "frame", "error", "q_ns", "K_ns", "D_ns", "ns_damping", "tank_energy", "tank_floor", "tank_band",
@@ -352,19 +377,7 @@ class ForceImpedance(_PoseLaw):
                 raise InputError(f"{name}: expected a number >= 0, got {v:g}")
             setattr(self, name, v)
         self.D_f, self.K_o = positive_scalar("D_f", D_f), positive_scalar("K_o", K_o)
-        self.tank = tank_energy is not None
-        if self.tank:
-            E0 = positive_scalar("tank_energy", tank_energy)
-            floor = 0.05 * E0 if tank_floor is None else number("tank_floor", tank_floor, "a number of joules")
-            if not (math.isfinite(floor) and 0 <= floor < E0):
-                raise InputError(f"tank_floor: expected a number of joules from 0 to below the initial energy "
-                                 f"tank_energy = {E0:g} J, got {floor:g}")  # fmt: skip
-            band = 0.1 * E0 if tank_band is None else positive_scalar("tank_band", tank_band)
-            self.tank_energy, self.tank_floor, self.tank_band = E0, floor, band
-        elif tank_floor is not None or tank_band is not None:
-            raise InputError("tank_floor: a tank's floor and band need its initial energy; give tank_energy")
-        else:
-            E0, floor, band = 0.0, 0.0, 1.0
+        E0, floor, band = _tank(self, tank_energy, tank_floor, tank_band)
         self.tank_speed = positive_scalar("tank_speed", tank_speed)
         self.schedule = K_to is not None
         if self.schedule:
@@ -417,11 +430,8 @@ class ForceImpedance(_PoseLaw):
             chain.chain_frame_jacobian(q, mp, spec, J)
             force_estimate(J, np.ascontiguousarray(tau[i]), self.lam, A, F[i])
         out = {**out, "law_tau_ext_hat": tau, "force_hat": F}
-        if self.tank and result.dz is not None:  # the tank's energy (J) and the power it gives (W)
-            names = [name for name, _ in self.state_names]
-            k = sum(size for name, size in self.state_names[: names.index("tank")])
-            out["tank_energy"] = result.states["tank"][:, 0].copy()
-            out["tank_power"] = -result.dz[:, k].copy()
+        if self.tank and result.dz is not None:
+            out.update(_tank_records(self, result))
         if self.schedule:  # how much of the stiffness change has been made (0 to 1)
             out["stiffness_share"] = result.states["sigma"][:, 0].copy()
         return out
@@ -451,18 +461,20 @@ ADMITTANCE_LAYOUT = LawLayout(
     gains=[Block("frame", (chain.FRAME_SPEC_SIZE,)), Block("K", (6, 6)), Block("D", (6, 6)), Block("M_a", ()),
            Block("D_a", (3,)), Block("K_a", (3,)), Block("direction", (3,)), Block("f_d", ()), Block("K_o", ()),
            Block("lam", ()), Block("K_ns", ()), Block("D_ns", ()), Block("q_ns", ("n",)), Block("ns_damping", ()),
-           Block("error", (), "int"), Block("null_space", (), "flag")],
+           Block("error", (), "int"), Block("null_space", (), "flag"), Block("tank", (), "flag"),
+           Block("tank_floor", ()), Block("tank_band", ()), Block("tank_speed", ())],
     work=[Block("J", (6, "n")), Block("R", (3, 3)), Block("Rd", (3, 3)), Block("x", (3,)), Block("e", (6,)),
           Block("de", (6,)), Block("A", (6, 6)), Block("s", (6,)), Block("y", ("n",)), Block("h", ("n",)),
           Block("M", ("n", "n")), Block("r", ("n",)), Block("F", (3,)), Block("ref", (18,))],
-    state=[Block("momentum", ("n",)), Block("x_a", (3,)), Block("v_a", (3,))],
+    state=[Block("momentum", ("n",)), Block("x_a", (3,)), Block("v_a", (3,)), Block("tank", ())],
 )  # fmt: skip
 (A_FRAME, A_K, A_D, A_MA, A_DA, A_KA, A_DIR, A_FD, A_KO, A_LAMF, A_KNS, A_DNS, A_QNS, A_LAM, A_ERR,
- A_NS) = ADMITTANCE_LAYOUT.gains_index("frame", "K", "D", "M_a", "D_a", "K_a", "direction", "f_d", "K_o", "lam",
-                                       "K_ns", "D_ns", "q_ns", "ns_damping", "error", "null_space")  # fmt: skip
+ A_NS, A_TANK, A_FLOOR, A_BAND, A_TSPEED) = ADMITTANCE_LAYOUT.gains_index(
+    "frame", "K", "D", "M_a", "D_a", "K_a", "direction", "f_d", "K_o", "lam", "K_ns", "D_ns", "q_ns", "ns_damping",
+    "error", "null_space", "tank", "tank_floor", "tank_band", "tank_speed")  # fmt: skip
 (B_J, B_R, B_RD, B_X, B_E, B_DE, B_A, B_S, B_Y, B_H, B_M, B_RES, B_F,
  B_REF) = ADMITTANCE_LAYOUT.work_index("J", "R", "Rd", "x", "e", "de", "A", "s", "y", "h", "M", "r", "F", "ref")
-T_P, T_XA, T_VA = ADMITTANCE_LAYOUT.state_index("momentum", "x_a", "v_a")
+T_P, T_XA, T_VA, T_TANK = ADMITTANCE_LAYOUT.state_index("momentum", "x_a", "v_a", "tank")
 
 
 @kt.kernel(kt.LAW_SIG, uses=("gravity", "bias", "inertia", "coriolis"), cache=True, error_model="numpy",
@@ -475,7 +487,9 @@ def admittance_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
         u = g^(q) + J^T (-K e_a - D de_a) + (I - J^T J^T#) (K_ns (q_ns - q) - D_ns dq)
 
     e_a, de_a the pose error and its rate against (x_a, v_a, dv_a) and the reference's
-    orientation. gains, work and z: ADMITTANCE_LAYOUT."""
+    orientation. With a tank, f_d is drawn from it as the force-impedance law's force is
+    (its power into the virtual mass f_d d . v_a; :func:`tank_factor`). gains, work and
+    z: ADMITTANCE_LAYOUT."""
     n = q.shape[0]
     spec = vec(gains, gains, A_FRAME)
     K = vec(gains, gains, A_K)
@@ -498,6 +512,13 @@ def admittance_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
     observed_torque(q, dq, z_p, scalar(gains, A_KO), model, mp, M, r)
     force_estimate(J, r, scalar(gains, A_LAMF), A, F)
     fd, ma = scalar(gains, A_FD), scalar(gains, A_MA)
+    vd = d[0] * va[0] + d[1] * va[1] + d[2] * va[2]  # the virtual position's speed along d
+    if flag(gains, A_TANK):  # the force setpoint is the non-passive input: drawn from the tank
+        fd *= tank_factor(z[start(gains, T_TANK)], scalar(gains, A_FLOOR), scalar(gains, A_BAND), vd,
+                          scalar(gains, A_TSPEED))  # fmt: skip
+        dz[start(gains, T_TANK)] = -fd * vd
+    else:
+        dz[start(gains, T_TANK)] = 0.0
     rp, rv, ra = 0, 6, 12  # the pose reference's blocks: [p, r | v, w | a, alpha]
     for i in range(18):
         r2[i] = ref[i]
@@ -539,7 +560,7 @@ def _per_axis(name, v, allow_zero) -> np.ndarray:
 
 @law("admittance", required=("K",),
      optional=("D", "damping_ratio", "M_a", "D_a", "K_a", "force", "direction", "K_o", "lam", "frame", "error",
-               "q_ns", "K_ns", "D_ns", "ns_damping"),
+               "q_ns", "K_ns", "D_ns", "ns_damping", "tank_energy", "tank_floor", "tank_band", "tank_speed"),
      keys={"K": ("gain", "6 x 6 stiffness of the inner impedance [N/m, N m/rad], position rows first"),
            "D": ("gain", "6 x 6 damping of the inner impedance [N s/m, N m s/rad]"),
            "damping_ratio": ("positive", "D = 2 zeta K^(1/2) (default 1)"),
@@ -555,7 +576,11 @@ def _per_axis(name, v, allow_zero) -> np.ndarray:
            "q_ns": ("vector", "null-space posture (rad)"),
            "K_ns": ("positive", "null-space stiffness toward q_ns (N m/rad)"),
            "D_ns": ("positive", "null-space damping (N m s/rad)"),
-           "ns_damping": ("number", "damping of J^T's pseudo-inverse in the null space (default 0.2)")})  # fmt: skip
+           "ns_damping": ("number", "damping of J^T's pseudo-inverse in the null space (default 0.2)"),
+           "tank_energy": ("positive", "an energy tank for the force setpoint: its initial energy (J)"),
+           "tank_floor": ("number", "the tank's floor (J, default 0.05 E0), below its initial energy"),
+           "tank_band": ("positive", "the energy over the floor where the cut starts (J, default 0.1 E0)"),
+           "tank_speed": ("positive", "the speed along d over which the cut sets in (m/s, default 1e-3)")})  # fmt: skip
 class Admittance(_PoseLaw):
     """Admittance control, the way UR and industrial arms are driven: an outer loop turns
     the measured force (the law's own momentum observer, as :class:`ForceImpedance`)
@@ -581,7 +606,8 @@ class Admittance(_PoseLaw):
 
     def __init__(self, model, K, D=None, damping_ratio=None, M_a=2.0, D_a=200.0, K_a=300.0, force=0.0,
                  direction=(0.0, 0.0, -1.0), K_o=100.0, lam=0.01, frame=None, tool=None, error="quaternion",
-                 q_ns=None, K_ns=None, D_ns=None, ns_damping=0.2):  # fmt: skip
+                 q_ns=None, K_ns=None, D_ns=None, ns_damping=0.2, tank_energy=None, tank_floor=None,
+                 tank_band=None, tank_speed=1e-3):  # fmt: skip
         super().__init__(_urdf(model))
         spec = self._common(model, frame, tool, error, q_ns, K_ns, D_ns)
         self.K = gain_matrix("K", K, 6)
@@ -604,10 +630,13 @@ class Admittance(_PoseLaw):
             setattr(self, name, v)
         self.pinv_damping = self.ns_damping
         self._spec = spec
+        E0, floor, band = _tank(self, tank_energy, tank_floor, tank_band)
+        self.tank_speed = positive_scalar("tank_speed", tank_speed)
         self._pack({"n": model.n}, frame=spec, K=self.K, D=self.D, M_a=self.M_a, D_a=self.D_a, K_a=self.K_a,
                    direction=d, f_d=f, K_o=self.K_o, lam=self.lam, K_ns=self.K_ns, D_ns=self.D_ns, q_ns=self.q_ns,
-                   ns_damping=self.ns_damping, error=ERRORS.index(error), null_space=self.null_space)  # fmt: skip
-        self.z0 = np.zeros(self.nz)
+                   ns_damping=self.ns_damping, error=ERRORS.index(error), null_space=self.null_space,
+                   tank=self.tank, tank_floor=floor, tank_band=band, tank_speed=self.tank_speed)  # fmt: skip
+        self.z0 = self.state_vector(tank=E0)
 
     def initial_state(self, q0, dq0) -> np.ndarray:
         """The observer from the arm's momentum M^(q0) dq0, the virtual position at the
@@ -615,7 +644,8 @@ class Admittance(_PoseLaw):
         R, x = np.empty((3, 3)), np.empty(3)
         q0 = np.ascontiguousarray(q0, dtype=float)
         chain.chain_frame_pose(q0, self.model.kernel_params(), self._spec, R, x)
-        return self.state_vector(momentum=self.model.inertia(q0) @ np.asarray(dq0, dtype=float), x_a=x)
+        return self.state_vector(momentum=self.model.inertia(q0) @ np.asarray(dq0, dtype=float), x_a=x,
+                                 tank=self.tank_energy if self.tank else 0.0)  # fmt: skip
 
     def records(self, result, plant) -> dict:
         """The pose records, the law's observer's ``force_hat`` (N, 3) N and
@@ -633,7 +663,18 @@ class Admittance(_PoseLaw):
             tau[i] = self.K_o * (self.model.inertia(q) @ dq - z_p[i])
             chain.chain_frame_jacobian(q, mp, self._spec, J)
             force_estimate(J, np.ascontiguousarray(tau[i]), self.lam, A, F[i])
-        return {**out, "law_tau_ext_hat": tau, "force_hat": F, "x_a": result.states["x_a"].copy()}
+        out = {**out, "law_tau_ext_hat": tau, "force_hat": F, "x_a": result.states["x_a"].copy()}
+        if self.tank and result.dz is not None:
+            out.update(_tank_records(self, result))
+        return out
+
+    def metrics(self, result, plant) -> dict:
+        out = super().metrics(result, plant)
+        E = result.extra.get("tank_energy")
+        if E is not None and E.shape[0]:
+            out["tank_energy_min_j"] = float(E.min())
+            out["tank_floor_j"] = self.tank_floor
+        return out
 
     def describe(self) -> dict:
         out = super().describe()
