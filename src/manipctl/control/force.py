@@ -64,7 +64,9 @@ from .pose import (
     ERRORS,
     _PoseLaw,
     _urdf,
+    add_transpose_times,
     cholesky_solve,
+    damped_gram,
     damping_from,
     jacobian_velocity,
     null_space_torque,
@@ -156,19 +158,7 @@ def observer_rate(q, dq, u, r, model, mp, C, h, dz_p):
 def force_estimate(J, r, lam, A, F):
     """F (3,) = (J_p J_p^T + lam^2 I)^-1 J_p r, J_p the first three rows of J (6, n);
     A (6, 6) scratch. NaN where it cannot solve."""
-    n = r.shape[0]
-    for i in range(3):
-        acc = 0.0
-        for j in range(n):
-            acc += J[i, j] * r[j]
-        F[i] = acc
-        for k in range(i + 1):
-            acc = 0.0
-            for j in range(n):
-                acc += J[i, j] * J[k, j]
-            A[i, k] = acc
-            A[k, i] = acc
-        A[i, i] += lam * lam
+    damped_gram(J, r, lam, A, F, 3)
     if not cholesky_solve(A, F, 3):
         for i in range(3):
             F[i] = math.nan
@@ -239,11 +229,7 @@ def force_impedance_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
     for i in range(3):  # P s_p + d (f_c - D_f v . d)
         s[i] += d[i] * (push - along)
     model[kt.GRAVITY](q, mp, u)
-    for j in range(n):
-        acc = 0.0
-        for i in range(6):
-            acc += J[i, j] * s[i]
-        u[j] += acc
+    add_transpose_times(J, s, u)
     if flag(gains, I_NS):
         y = vec(work, gains, W_Y)
         posture(q, dq, gains, I_KNS, I_DNS, I_QNS, y)
@@ -302,6 +288,84 @@ def _tank_records(law_, result) -> dict:
     return {"tank_energy": result.states["tank"][:, 0].copy(), "tank_power": -result.dz[:, k].copy()}
 
 
+#: the keys both force laws read the same way (the observer, the frame, the null space,
+#: the tank), beside each law's own (``control.pose._COMMON_KEYS`` for the pose laws)
+_OBSERVER_KEYS = {
+    "K_o": ("positive", "the momentum observer's gain (1/s, default 100)"),
+    "lam": ("number", "damping of the force estimate's pseudo-inverse (m, default 0.01)"),
+    "frame": ("text", "the task frame of the URDF (default: the robot's tip)"),
+    "error": ("text", "orientation error: 'quaternion' or 'rotvec'"),
+    "q_ns": ("vector", "null-space posture (rad)"),
+    "K_ns": ("positive", "null-space stiffness toward q_ns (N m/rad)"),
+    "D_ns": ("positive", "null-space damping (N m s/rad)"),
+    "ns_damping": ("number", "damping of J^T's pseudo-inverse in the null space (default 0.2)"),
+    "tank_floor": ("number", "the tank's floor (J, default 0.05 E0), below its initial energy"),
+    "tank_band": ("positive", "the energy over the floor where the cut starts (J, default 0.1 E0)"),
+    "tank_speed": ("positive", "the speed along d over which the cut sets in (m/s, default 1e-3)"),
+}
+
+
+class _ObserverLaw(_PoseLaw):
+    """What the two force laws share: the momentum observer in their state (its gain
+    and the force estimate's damping), the unit direction, the tank, and their records."""
+
+    def _settings(self, direction, K_o, tank_energy, tank_floor, tank_band, tank_speed, **nonnegative):
+        """Check and keep the direction (unit), K_o (> 0), the tank's settings and the
+        numbers >= 0 in ``nonnegative``; returns the tank's (E0, floor, band) to pack."""
+        d = numbers("direction", direction, 3)
+        if not abs(np.linalg.norm(d) - 1.0) <= 1e-6:
+            raise InputError(f"direction: expected a unit vector (|d| = 1 within 1e-6), got |d| = "
+                             f"{np.linalg.norm(d):.6g}")  # fmt: skip
+        self.direction = d
+        for name, v in nonnegative.items():
+            v = number(name, v, "a number >= 0")
+            if not (math.isfinite(v) and v >= 0):
+                raise InputError(f"{name}: expected a number >= 0, got {v:g}")
+            setattr(self, name, v)
+        self.K_o = positive_scalar("K_o", K_o)
+        self.pinv_damping = self.ns_damping
+        tank = _tank(self, tank_energy, tank_floor, tank_band)
+        self.tank_speed = positive_scalar("tank_speed", tank_speed)
+        return tank
+
+    def _start(self, q0, dq0, **blocks) -> np.ndarray:
+        """z(0): the observer from the arm's momentum M^(q0) dq0 (r(0) = 0), the tank
+        full, the other blocks as given."""
+        momentum = self.model.inertia(q0) @ np.asarray(dq0, dtype=float)
+        return self.state_vector(momentum=momentum, tank=self.tank_energy if self.tank else 0.0, **blocks)
+
+    def records(self, result, plant) -> dict:
+        """The pose records (``control.pose``), and the law's observer's estimates at
+        every sample: ``law_tau_ext_hat`` (N, n) N m (beside a hardware run's own
+        ``tau_ext_hat``, the loop's observer) and ``force_hat`` (N, 3) N (world, the
+        environment's force on the arm); with a tank, ``tank_energy`` and ``tank_power``."""
+        out = super().records(result, plant)
+        z_p = result.states.get("momentum")
+        if z_p is None or result.t.shape[0] == 0:
+            return out
+        mp = self.model.kernel_params()
+        N, n = result.t.shape[0], self.model.n
+        tau, F = np.empty((N, n)), np.empty((N, 3))
+        J, A = np.empty((6, n)), np.empty((6, 6))
+        for i in range(N):
+            q, dq = np.ascontiguousarray(result.q[i]), np.ascontiguousarray(result.dq[i])
+            tau[i] = self.K_o * (self.model.inertia(q) @ dq - z_p[i])
+            chain.chain_frame_jacobian(q, mp, self._spec, J)
+            force_estimate(J, np.ascontiguousarray(tau[i]), self.lam, A, F[i])
+        out = {**out, "law_tau_ext_hat": tau, "force_hat": F}
+        if self.tank and result.dz is not None:
+            out.update(_tank_records(self, result))
+        return out
+
+    def metrics(self, result, plant) -> dict:
+        out = super().metrics(result, plant)
+        E = result.extra.get("tank_energy")
+        if E is not None and E.shape[0]:
+            out["tank_energy_min_j"] = float(E.min())
+            out["tank_floor_j"] = self.tank_floor
+        return out
+
+
 @law("force-impedance", required=("K", "force"),
      optional=("D", "damping_ratio", "direction", "k_f", "k_i", "xi_max", "f_contact", "D_f", "K_o", "lam",
                "frame", "error", "q_ns", "K_ns", "D_ns", "ns_damping", "tank_energy", "tank_floor", "tank_band",
@@ -316,21 +380,11 @@ def _tank_records(law_, result) -> dict:
            "xi_max": ("number", "the integral term's bound, N (anti-windup; default 5)"),
            "f_contact": ("number", "the measured force (N) above which the integral runs: contact (default 1)"),
            "D_f": ("positive", "damping along the force direction (N s/m, default 400)"),
-           "K_o": ("positive", "the momentum observer's gain (1/s, default 100)"),
-           "lam": ("number", "damping of the force estimate's pseudo-inverse (m, default 0.01)"),
-           "frame": ("text", "the task frame of the URDF (default: the robot's tip)"),
-           "error": ("text", "orientation error: 'quaternion' or 'rotvec'"),
-           "q_ns": ("vector", "null-space posture (rad)"),
-           "K_ns": ("positive", "null-space stiffness toward q_ns (N m/rad)"),
-           "D_ns": ("positive", "null-space damping (N m s/rad)"),
-           "ns_damping": ("number", "damping of J^T's pseudo-inverse in the null space (default 0.2)"),
            "tank_energy": ("positive", "an energy tank for the force task: its initial energy (J)"),
-           "tank_floor": ("number", "the tank's floor (J, default 0.05 E0), below its initial energy"),
-           "tank_band": ("positive", "the energy over the floor where the cut starts (J, default 0.1 E0)"),
-           "tank_speed": ("positive", "the speed along d over which the cut sets in (m/s, default 1e-3)"),
+           **_OBSERVER_KEYS,
            "K_to": ("gain", "a stiffness schedule: the stiffness K goes to (6 x 6), through the tank if any"),
            "ramp": ("vector", "[t0, t1] (s): when the stiffness goes from K to K_to (a smoothstep)")})  # fmt: skip
-class ForceImpedance(_PoseLaw):
+class ForceImpedance(_ObserverLaw):
     """Cartesian impedance with a force task along one direction, the force read from
     the law's own momentum observer (module docstring; docs/contact.md).
 
@@ -364,21 +418,12 @@ class ForceImpedance(_PoseLaw):
         spec = self._common(model, frame, tool, error, q_ns, K_ns, D_ns)
         self.K = gain_matrix("K", K, 6)
         self.D = damping_from("D", self.K, D, damping_ratio)
-        d = numbers("direction", direction, 3)
-        if not abs(np.linalg.norm(d) - 1.0) <= 1e-6:
-            raise InputError(f"direction: expected a unit vector (|d| = 1 within 1e-6), got |d| = "
-                             f"{np.linalg.norm(d):.6g}")  # fmt: skip
-        self.direction = d
         self.force = positive_scalar("force", force)
-        for name, v in (("k_f", k_f), ("k_i", k_i), ("xi_max", xi_max), ("f_contact", f_contact), ("lam", lam),
-                        ("ns_damping", ns_damping)):
-            v = number(name, v, "a number >= 0")
-            if not (math.isfinite(v) and v >= 0):
-                raise InputError(f"{name}: expected a number >= 0, got {v:g}")
-            setattr(self, name, v)
-        self.D_f, self.K_o = positive_scalar("D_f", D_f), positive_scalar("K_o", K_o)
-        E0, floor, band = _tank(self, tank_energy, tank_floor, tank_band)
-        self.tank_speed = positive_scalar("tank_speed", tank_speed)
+        self.D_f = positive_scalar("D_f", D_f)
+        E0, floor, band = self._settings(direction, K_o, tank_energy, tank_floor, tank_band, tank_speed, k_f=k_f,
+                                         k_i=k_i, xi_max=xi_max, f_contact=f_contact, lam=lam,
+                                         ns_damping=ns_damping)  # fmt: skip
+        self._spec, d = spec, self.direction
         self.schedule = K_to is not None
         if self.schedule:
             self.K_to = gain_matrix("K_to", K_to, 6)
@@ -394,7 +439,6 @@ class ForceImpedance(_PoseLaw):
             raise InputError("ramp: a stiffness schedule needs the stiffness it goes to; give K_to")
         else:
             self.K_to, self.ramp = self.K, (0.0, 1.0)
-        self.pinv_damping = self.ns_damping
         self._pack({"n": model.n}, frame=spec, K=self.K, D=self.D, direction=d, f_d=self.force, k_f=self.k_f,
                    k_i=self.k_i, xi_max=self.xi_max, f_contact=self.f_contact, D_f=self.D_f, K_o=self.K_o,
                    lam=self.lam, K_ns=self.K_ns,
@@ -406,33 +450,14 @@ class ForceImpedance(_PoseLaw):
 
     def initial_state(self, q0, dq0) -> np.ndarray:
         """The observer starts from the arm's momentum M^(q0) dq0 (r(0) = 0), the
-        integral from 0."""
-        E0 = self.tank_energy if self.tank else 0.0
-        return self.state_vector(momentum=self.model.inertia(q0) @ np.asarray(dq0, dtype=float), tank=E0)
+        integral from 0, the schedule from K."""
+        return self._start(q0, dq0)
 
     def records(self, result, plant) -> dict:
-        """The pose records (``control.pose``), and the law's observer's estimates at
-        every sample: ``law_tau_ext_hat`` (N, n) N m (beside a hardware run's own
-        ``tau_ext_hat``, the loop's observer) and ``force_hat`` (N, 3) N (world, the
-        environment's force on the arm); with a tank, ``tank_energy`` and ``tank_power``."""
+        """The observer's and the tank's records (:class:`_ObserverLaw`); with a stiffness
+        schedule, ``stiffness_share``, how much of the change has been made (0 to 1)."""
         out = super().records(result, plant)
-        z_p = result.states.get("momentum")
-        if z_p is None or result.t.shape[0] == 0:
-            return out
-        mp = self.model.kernel_params()
-        spec = self.model.frame_spec(self.frame, self.tool)
-        N, n = result.t.shape[0], self.model.n
-        tau, F = np.empty((N, n)), np.empty((N, 3))
-        J, A = np.empty((6, n)), np.empty((6, 6))
-        for i in range(N):
-            q, dq = np.ascontiguousarray(result.q[i]), np.ascontiguousarray(result.dq[i])
-            tau[i] = self.K_o * (self.model.inertia(q) @ dq - z_p[i])
-            chain.chain_frame_jacobian(q, mp, spec, J)
-            force_estimate(J, np.ascontiguousarray(tau[i]), self.lam, A, F[i])
-        out = {**out, "law_tau_ext_hat": tau, "force_hat": F}
-        if self.tank and result.dz is not None:
-            out.update(_tank_records(self, result))
-        if self.schedule:  # how much of the stiffness change has been made (0 to 1)
+        if self.schedule and "momentum" in result.states and result.t.shape[0]:
             out["stiffness_share"] = result.states["sigma"][:, 0].copy()
         return out
 
@@ -442,10 +467,6 @@ class ForceImpedance(_PoseLaw):
         if F is not None and F.shape[0]:
             f = -(F @ self.direction)
             out["force_hat_final_n"] = float(f[-1])
-        E = result.extra.get("tank_energy")
-        if E is not None and E.shape[0]:
-            out["tank_energy_min_j"] = float(E.min())
-            out["tank_floor_j"] = self.tank_floor
         return out
 
     def describe(self) -> dict:
@@ -536,11 +557,7 @@ def admittance_law(t, q, dq, x, dx, z, ref, gains, model, mp, work, u, dz):
             acc -= K[6 * i + j] * e[j] + D[6 * i + j] * de[j]
         s[i] = acc
     model[kt.GRAVITY](q, mp, u)
-    for j in range(n):
-        acc = 0.0
-        for i in range(6):
-            acc += J[i, j] * s[i]
-        u[j] += acc
+    add_transpose_times(J, s, u)
     if flag(gains, A_NS):
         y = vec(work, gains, B_Y)
         posture(q, dq, gains, A_KNS, A_DNS, A_QNS, y)
@@ -569,19 +586,9 @@ def _per_axis(name, v, allow_zero) -> np.ndarray:
            "K_a": ("vector", "its stiffness toward the reference per world axis (N/m, default 300; 0: free)"),
            "force": ("number", "a force f_d (N, default 0) applied along direction"),
            "direction": ("vector", "the unit direction of f_d (world, default [0, 0, -1])"),
-           "K_o": ("positive", "the momentum observer's gain (1/s, default 100)"),
-           "lam": ("number", "damping of the force estimate's pseudo-inverse (m, default 0.01)"),
-           "frame": ("text", "the task frame of the URDF (default: the robot's tip)"),
-           "error": ("text", "orientation error: 'quaternion' or 'rotvec'"),
-           "q_ns": ("vector", "null-space posture (rad)"),
-           "K_ns": ("positive", "null-space stiffness toward q_ns (N m/rad)"),
-           "D_ns": ("positive", "null-space damping (N m s/rad)"),
-           "ns_damping": ("number", "damping of J^T's pseudo-inverse in the null space (default 0.2)"),
            "tank_energy": ("positive", "an energy tank for the force setpoint: its initial energy (J)"),
-           "tank_floor": ("number", "the tank's floor (J, default 0.05 E0), below its initial energy"),
-           "tank_band": ("positive", "the energy over the floor where the cut starts (J, default 0.1 E0)"),
-           "tank_speed": ("positive", "the speed along d over which the cut sets in (m/s, default 1e-3)")})  # fmt: skip
-class Admittance(_PoseLaw):
+           **_OBSERVER_KEYS})  # fmt: skip
+class Admittance(_ObserverLaw):
     """Admittance control, the way UR and industrial arms are driven: an outer loop turns
     the measured force (the law's own momentum observer, as :class:`ForceImpedance`)
     into a virtual position, a mass-damper-spring driven by it, which an inner Cartesian
@@ -614,24 +621,13 @@ class Admittance(_PoseLaw):
         self.D = damping_from("D", self.K, D, damping_ratio)
         self.M_a = positive_scalar("M_a", M_a)
         self.D_a, self.K_a = _per_axis("D_a", D_a, False), _per_axis("K_a", K_a, True)
-        d = numbers("direction", direction, 3)
-        if not abs(np.linalg.norm(d) - 1.0) <= 1e-6:
-            raise InputError(f"direction: expected a unit vector (|d| = 1 within 1e-6), got |d| = "
-                             f"{np.linalg.norm(d):.6g}")  # fmt: skip
         f = number("force", force, "a number of newtons >= 0")
         if not (math.isfinite(f) and f >= 0):
             raise InputError(f"force: expected a number of newtons >= 0, got {f:g}")
-        self.direction, self.force = d, f
-        self.K_o = positive_scalar("K_o", K_o)
-        for name, v in (("lam", lam), ("ns_damping", ns_damping)):
-            v = number(name, v, "a number >= 0")
-            if not (math.isfinite(v) and v >= 0):
-                raise InputError(f"{name}: expected a number >= 0, got {v:g}")
-            setattr(self, name, v)
-        self.pinv_damping = self.ns_damping
-        self._spec = spec
-        E0, floor, band = _tank(self, tank_energy, tank_floor, tank_band)
-        self.tank_speed = positive_scalar("tank_speed", tank_speed)
+        self.force = f
+        E0, floor, band = self._settings(direction, K_o, tank_energy, tank_floor, tank_band, tank_speed, lam=lam,
+                                         ns_damping=ns_damping)  # fmt: skip
+        self._spec, d = spec, self.direction
         self._pack({"n": model.n}, frame=spec, K=self.K, D=self.D, M_a=self.M_a, D_a=self.D_a, K_a=self.K_a,
                    direction=d, f_d=f, K_o=self.K_o, lam=self.lam, K_ns=self.K_ns, D_ns=self.D_ns, q_ns=self.q_ns,
                    ns_damping=self.ns_damping, error=ERRORS.index(error), null_space=self.null_space,
@@ -644,36 +640,14 @@ class Admittance(_PoseLaw):
         R, x = np.empty((3, 3)), np.empty(3)
         q0 = np.ascontiguousarray(q0, dtype=float)
         chain.chain_frame_pose(q0, self.model.kernel_params(), self._spec, R, x)
-        return self.state_vector(momentum=self.model.inertia(q0) @ np.asarray(dq0, dtype=float), x_a=x,
-                                 tank=self.tank_energy if self.tank else 0.0)  # fmt: skip
+        return self._start(q0, dq0, x_a=x)
 
     def records(self, result, plant) -> dict:
-        """The pose records, the law's observer's ``force_hat`` (N, 3) N and
-        ``law_tau_ext_hat`` (N, n), and the virtual position ``x_a`` (N, 3) m."""
+        """The observer's and the tank's records (:class:`_ObserverLaw`), and the
+        virtual position ``x_a`` (N, 3) m."""
         out = super().records(result, plant)
-        z_p = result.states.get("momentum")
-        if z_p is None or result.t.shape[0] == 0:
-            return out
-        mp = self.model.kernel_params()
-        N, n = result.t.shape[0], self.model.n
-        tau, F = np.empty((N, n)), np.empty((N, 3))
-        J, A = np.empty((6, n)), np.empty((6, 6))
-        for i in range(N):
-            q, dq = np.ascontiguousarray(result.q[i]), np.ascontiguousarray(result.dq[i])
-            tau[i] = self.K_o * (self.model.inertia(q) @ dq - z_p[i])
-            chain.chain_frame_jacobian(q, mp, self._spec, J)
-            force_estimate(J, np.ascontiguousarray(tau[i]), self.lam, A, F[i])
-        out = {**out, "law_tau_ext_hat": tau, "force_hat": F, "x_a": result.states["x_a"].copy()}
-        if self.tank and result.dz is not None:
-            out.update(_tank_records(self, result))
-        return out
-
-    def metrics(self, result, plant) -> dict:
-        out = super().metrics(result, plant)
-        E = result.extra.get("tank_energy")
-        if E is not None and E.shape[0]:
-            out["tank_energy_min_j"] = float(E.min())
-            out["tank_floor_j"] = self.tank_floor
+        if "momentum" in result.states and result.t.shape[0]:
+            out["x_a"] = result.states["x_a"].copy()
         return out
 
     def describe(self) -> dict:

@@ -178,12 +178,12 @@ W_J, W_R, W_RD, W_X, W_E, W_DE, W_A, W_S, W_Y, W_H = IMPEDANCE_LAYOUT.work_index
     "J", "R", "Rd", "x", "e", "de", "A", "s", "y", "h")
 
 
-@kt.jit(**_FREE)
-def null_space_torque(J, y, A, s, lam, u):
-    """u += (I - J^T J^T#) y, J^T# = (J J^T + lam^2 I)^-1 J the damped pseudo-inverse
-    of J^T (franka_ros's, by its SVD: V S / (S^2 + lam^2) U^T, the same matrix)."""
+@kt.jit(**_INLINE)
+def damped_gram(J, y, lam, A, s, m):
+    """The damped least-squares system of J's first m rows: A[:m, :m] = J_m J_m^T +
+    lam^2 I and s[:m] = J_m y, y (n,) (what :func:`cholesky_solve` then solves)."""
     n = y.shape[0]
-    for i in range(6):
+    for i in range(m):
         acc = 0.0
         for j in range(n):
             acc += J[i, j] * y[j]
@@ -195,6 +195,14 @@ def null_space_torque(J, y, A, s, lam, u):
             A[i, k] = acc
             A[k, i] = acc
         A[i, i] += lam * lam
+
+
+@kt.jit(**_FREE)
+def null_space_torque(J, y, A, s, lam, u):
+    """u += (I - J^T J^T#) y, J^T# = (J J^T + lam^2 I)^-1 J the damped pseudo-inverse
+    of J^T (franka_ros's, by its SVD: V S / (S^2 + lam^2) U^T, the same matrix)."""
+    n = y.shape[0]
+    damped_gram(J, y, lam, A, s, 6)
     if not cholesky_solve(A, s, 6):
         kt._nan_vec(u)
         return
